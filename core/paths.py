@@ -1,0 +1,117 @@
+"""Geometric joint paths q(s) through waypoints.
+
+A ``JointPath`` interpolates K waypoints of n joints, ``waypoints`` of shape (K, n) (rad or m), at
+path parameters ``knots`` of shape (K,), strictly increasing. Without knots the path parameter is the
+cumulative chord length sum |q_k - q_{k-1}| (Euclidean, in joint units), so a unit of s is about a
+unit of joint motion and the path speed ds/dt is comparable to joint speeds.
+
+Interpolations (scipy.interpolate.CubicSpline, C2 cubic pieces between knots):
+- ``cubic``: not-a-knot end conditions (the default);
+- ``natural``: q'' = 0 at both ends;
+- ``clamped``: q' = 0 at both ends.
+q''' of a cubic spline is piecewise constant and jumps at the knots.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .errors import InvalidInput
+
+Interpolation = Literal["cubic", "natural", "clamped"]
+INTERPOLATIONS: tuple[str, ...] = ("cubic", "natural", "clamped")
+_BC = {"cubic": "not-a-knot", "natural": "natural", "clamped": "clamped"}
+
+# Relative size below which two consecutive waypoints count as the same point.
+DUPLICATE_TOLERANCE = 1e-9
+
+
+def chord_length_knots(waypoints: np.ndarray) -> np.ndarray:
+    """Cumulative Euclidean distance along the waypoints, starting at 0; shape (K,)."""
+    steps = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+    return np.concatenate(([0.0], np.cumsum(steps)))
+
+
+class JointPath:
+    """A C2 cubic-spline path q(s): R -> R^n through waypoints; see the module docstring."""
+
+    def __init__(
+        self,
+        waypoints: np.ndarray,
+        knots: np.ndarray | None = None,
+        interpolation: Interpolation = "cubic",
+    ) -> None:
+        q = np.asarray(waypoints, dtype=float)
+        if q.ndim != 2 or q.shape[0] < 2 or q.shape[1] < 1:
+            raise InvalidInput(
+                f"waypoints must be a K x n array with K >= 2 and n >= 1, got shape {q.shape}",
+                field=("waypoints",),
+            )
+        if not np.isfinite(q).all():
+            k, j = np.argwhere(~np.isfinite(q))[0]
+            raise InvalidInput(f"waypoints[{k}][{j}] is not finite", field=("waypoints", int(k), int(j)))
+        if interpolation not in _BC:
+            raise InvalidInput(
+                f"interpolation '{interpolation}' is not one of {list(INTERPOLATIONS)}",
+                field=("interpolation",),
+            )
+        steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
+        scale = max(float(np.abs(q).max()), 1.0)
+        if steps.sum() <= DUPLICATE_TOLERANCE * scale:
+            raise InvalidInput(
+                "the path has zero length: all waypoints are the same point", field=("waypoints",)
+            )
+        dup = np.flatnonzero(steps <= DUPLICATE_TOLERANCE * scale)
+        if dup.size:
+            k = int(dup[0]) + 1
+            raise InvalidInput(
+                f"waypoints[{k}] repeats waypoints[{k - 1}]; remove consecutive duplicates "
+                "(a stop at a waypoint is expressed by the time scaling, not by repeating it)",
+                field=("waypoints", k),
+            )
+        if knots is None:
+            s = chord_length_knots(q)
+        else:
+            s = np.asarray(knots, dtype=float)
+            if s.shape != (q.shape[0],):
+                raise InvalidInput(
+                    f"knots must have one entry per waypoint ({q.shape[0]}), got {s.size}",
+                    field=("knots",),
+                )
+            if not np.isfinite(s).all():
+                k = int(np.flatnonzero(~np.isfinite(s))[0])
+                raise InvalidInput(f"knots[{k}] is not finite", field=("knots", k))
+            bad = np.flatnonzero(np.diff(s) <= 0)
+            if bad.size:
+                k = int(bad[0]) + 1
+                raise InvalidInput(
+                    f"knots must be strictly increasing: knots[{k}] = {s[k]:g} <= knots[{k - 1}] = {s[k - 1]:g}",
+                    field=("knots", k),
+                )
+        self.waypoints = q
+        self.knots = s
+        self.interpolation = interpolation
+        self._spline = CubicSpline(s, q, axis=0, bc_type=_BC[interpolation])
+        self._derivatives = [self._spline] + [self._spline.derivative(k) for k in (1, 2, 3)]
+
+    @property
+    def dof(self) -> int:
+        return self.waypoints.shape[1]
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return float(self.knots[0]), float(self.knots[-1])
+
+    @property
+    def length(self) -> float:
+        return float(self.knots[-1] - self.knots[0])
+
+    def __call__(self, s: np.ndarray | float, order: int = 0) -> np.ndarray:
+        """d^order q / ds^order at s: shape (len(s), n) for an array, (n,) for a scalar."""
+        if not 0 <= order <= 3:
+            raise ValueError("order must be 0..3")
+        s0, s1 = self.interval
+        return self._derivatives[order](np.clip(s, s0, s1))

@@ -1,0 +1,254 @@
+"""Robot models: built-in registry, models from URDF text, joint subsets, limits and dynamics.
+
+A ``RobotModel`` wraps a Pinocchio model reduced to the joints a path moves (the others locked at
+zero). Joint coordinates are one number per joint (rad for revolute, m for prismatic), also for
+continuous joints, which Pinocchio stores as (cos, sin); the conversion happens here and nowhere else.
+
+Limits come from the URDF: ``position_lower`` / ``position_upper`` (rad or m), ``velocity_limit``
+(rad/s or m/s), ``effort_limit`` (N m or N), each of shape (n_joints,), NaN where the model declares
+none (URDF writes 0 for "not given"; an unbounded joint has infinite position limits).
+
+Dynamics, all batched over K configurations, arrays of shape (K, n_joints):
+- ``inverse_dynamics(q, qd, qdd)``: tau = M(q) qdd + C(q, qd) qd + g(q).
+- ``path_dynamics(q, dq, ddq)``: along a path q(s) with q' = dq, q'' = ddq, the factors of
+  tau(s) = m(s) s_ddot + c(s) s_dot^2 + g(s): m = M q', c = M q'' + C(q, q') q', g = g(q).
+"""
+
+from __future__ import annotations
+
+import functools
+import pathlib
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, distribution
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidInput
+
+
+@dataclass(frozen=True)
+class BuiltinRobot:
+    """An entry of the registry: a URDF of example-robot-data and the joints a path moves."""
+
+    name: str
+    urdf: str  # relative to example-robot-data's robots/ folder
+    joints: tuple[str, ...] | None  # None: every joint of the model
+    description: str
+
+
+BUILTIN_ROBOTS: dict[str, BuiltinRobot] = {
+    r.name: r
+    for r in (
+        BuiltinRobot(
+            "panda",
+            "panda_description/urdf/panda.urdf",
+            tuple(f"panda_joint{i}" for i in range(1, 8)),
+            "Franka Emika Panda, 7 arm joints (fingers locked)",
+        ),
+        BuiltinRobot("ur5", "ur_description/urdf/ur5_robot.urdf", None, "Universal Robots UR5"),
+        BuiltinRobot("ur10", "ur_description/urdf/ur10_robot.urdf", None, "Universal Robots UR10"),
+        BuiltinRobot(
+            "kinova", "kinova_description/robots/kinova.urdf", None, "Kinova Jaco j2s6s200 (6 joints)"
+        ),
+        BuiltinRobot(
+            "double_pendulum",
+            "double_pendulum_description/urdf/double_pendulum.urdf",
+            None,
+            "Planar double pendulum (declares no velocity or effort limits)",
+        ),
+        BuiltinRobot(
+            "z1",
+            "z1_description/urdf/z1.urdf",
+            tuple(f"joint{i}" for i in range(1, 7)),
+            "Unitree Z1, 6 arm joints (gripper locked)",
+        ),
+        BuiltinRobot("xarm7", "xarm_description/urdf/xarm7.urdf", None, "UFactory xArm 7"),
+        BuiltinRobot(
+            "so100",
+            "so_arm_description/urdf/so100.urdf",
+            ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"),
+            "SO-100 arm, 5 joints (gripper locked)",
+        ),
+    )
+}
+
+
+def _robots_folder() -> pathlib.Path:
+    try:
+        dist = distribution("example-robot-data")
+    except PackageNotFoundError as exc:  # pragma: no cover - an installation defect
+        raise RuntimeError("example-robot-data is not installed") from exc
+    return pathlib.Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
+
+
+@dataclass(eq=False)
+class RobotModel:
+    """A Pinocchio model restricted to ``joint_names``; see the module docstring for units."""
+
+    name: str
+    model: pin.Model = field(repr=False)
+    joint_names: tuple[str, ...]
+    position_lower: np.ndarray
+    position_upper: np.ndarray
+    velocity_limit: np.ndarray
+    effort_limit: np.ndarray
+    _q_index: np.ndarray = field(repr=False)  # first index in Pinocchio's q of each joint
+    _continuous: np.ndarray = field(repr=False)  # True where q stores (cos, sin)
+
+    def __post_init__(self) -> None:
+        self._data = self.model.createData()
+        self._model_no_gravity = self.model.copy()
+        self._model_no_gravity.gravity.linear[:] = 0.0
+        self._data_no_gravity = self._model_no_gravity.createData()
+
+    @property
+    def dof(self) -> int:
+        return len(self.joint_names)
+
+    def configuration(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio configuration vector (nq,) of joint coordinates q (n_joints,)."""
+        if not self._continuous.any():
+            return np.asarray(q, dtype=float)
+        config = np.empty(self.model.nq)
+        for j, (iq, cont) in enumerate(zip(self._q_index, self._continuous)):
+            if cont:
+                config[iq], config[iq + 1] = np.cos(q[j]), np.sin(q[j])
+            else:
+                config[iq] = q[j]
+        return config
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Joint torques (K, n) for positions, velocities, accelerations of shape (K, n)."""
+        q, qd, qdd = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd)
+        tau = np.empty_like(qd, dtype=float)
+        for k in range(q.shape[0]):
+            tau[k] = pin.rnea(self.model, self._data, self.configuration(q[k]), qd[k], qdd[k])
+        return tau
+
+    def path_dynamics(
+        self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Path-projected dynamics (m, c, g), each (K, n), at path points q with q', q''."""
+        q, dq, ddq = np.atleast_2d(q), np.atleast_2d(dq), np.atleast_2d(ddq)
+        m, c, g = (np.empty_like(dq, dtype=float) for _ in range(3))
+        zero = np.zeros(self.model.nv)
+        model0, data0 = self._model_no_gravity, self._data_no_gravity
+        for k in range(q.shape[0]):
+            config = self.configuration(q[k])
+            m[k] = pin.rnea(model0, data0, config, zero, dq[k])
+            c[k] = pin.rnea(model0, data0, config, dq[k], ddq[k])
+            g[k] = pin.computeGeneralizedGravity(self.model, self._data, config)
+        return m, c, g
+
+    def summary(self) -> dict:
+        """Plain description of the model (names, limits with None where not declared)."""
+
+        def listed(values: np.ndarray) -> list[float | None]:
+            return [None if not np.isfinite(v) else float(v) for v in values]
+
+        return {
+            "name": self.name,
+            "dof": self.dof,
+            "joint_names": list(self.joint_names),
+            "position_lower": listed(self.position_lower),
+            "position_upper": listed(self.position_upper),
+            "velocity_limit": listed(self.velocity_limit),
+            "effort_limit": listed(self.effort_limit),
+        }
+
+
+def _build(name: str, full: pin.Model, joints: tuple[str, ...] | None, field_path: tuple) -> RobotModel:
+    names = list(full.names)[1:]
+    if joints is None:
+        joints = tuple(names)
+    if len(joints) == 0:
+        raise InvalidInput("at least one joint must be selected", field=field_path)
+    if len(set(joints)) != len(joints):
+        dup = next(j for j in joints if joints.count(j) > 1)
+        raise InvalidInput(f"joint '{dup}' is listed twice", field=field_path, joint=dup)
+    for k, joint in enumerate(joints):
+        if joint not in names:
+            raise InvalidInput(
+                f"robot '{name}' has no joint '{joint}'; its joints are {names}",
+                field=(*field_path, k),
+                joint=joint,
+            )
+    for k, joint in enumerate(joints):
+        jm = full.joints[full.getJointId(joint)]
+        if jm.nv != 1:
+            raise InvalidInput(
+                f"joint '{joint}' is a {jm.shortname()} with {jm.nv} degrees of freedom; "
+                "only one-degree-of-freedom joints (revolute, continuous, prismatic) are supported",
+                field=(*field_path, k),
+                joint=joint,
+            )
+    locked = [full.getJointId(j) for j in names if j not in joints]
+    model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full.copy()
+    # Reduction keeps the model's joint order; report joints in that order too.
+    order = [n for n in list(model.names)[1:]]
+    q_index, continuous, lo, hi, vel, eff = [], [], [], [], [], []
+    for joint in order:
+        jm = model.joints[model.getJointId(joint)]
+        iq, iv = jm.idx_q, jm.idx_v
+        is_cont = jm.nq == 2
+        q_index.append(iq)
+        continuous.append(is_cont)
+        if is_cont:
+            lo.append(-np.inf)
+            hi.append(np.inf)
+        else:
+            lo.append(model.lowerPositionLimit[iq])
+            hi.append(model.upperPositionLimit[iq])
+        v, e = model.velocityLimit[iv], model.effortLimit[iv]
+        vel.append(v if v > 0 else np.nan)
+        eff.append(e if e > 0 else np.nan)
+    lo_a, hi_a = np.array(lo, float), np.array(hi, float)
+    undeclared = ~(hi_a > lo_a)  # URDF without position limits gives 0..0
+    lo_a[undeclared], hi_a[undeclared] = -np.inf, np.inf
+    return RobotModel(
+        name=name,
+        model=model,
+        joint_names=tuple(order),
+        position_lower=lo_a,
+        position_upper=hi_a,
+        velocity_limit=np.array(vel, float),
+        effort_limit=np.array(eff, float),
+        _q_index=np.array(q_index, int),
+        _continuous=np.array(continuous, bool),
+    )
+
+
+def builtin_names() -> list[str]:
+    return sorted(BUILTIN_ROBOTS)
+
+
+@functools.lru_cache(maxsize=None)
+def _builtin_full(name: str) -> pin.Model:
+    return pin.buildModelFromXML((_robots_folder() / BUILTIN_ROBOTS[name].urdf).read_text())
+
+
+@functools.lru_cache(maxsize=64)
+def load_builtin(name: str, joints: tuple[str, ...] | None = None) -> RobotModel:
+    """A built-in model by name; ``joints`` selects a subset (default: the registry's selection)."""
+    if name not in BUILTIN_ROBOTS:
+        raise InvalidInput(
+            f"unknown robot '{name}'; built-in robots are {builtin_names()}", field=("robot",), robot=name
+        )
+    entry = BUILTIN_ROBOTS[name]
+    field_path = ("robot", "joints") if joints is not None else ("robot",)
+    return _build(name, _builtin_full(name), joints if joints is not None else entry.joints, field_path)
+
+
+@functools.lru_cache(maxsize=16)
+def from_urdf(text: str, joints: tuple[str, ...] | None = None) -> RobotModel:
+    """A model parsed from URDF text (kinematics and inertias only: no meshes, files or network)."""
+    try:
+        full = pin.buildModelFromXML(text)
+    except Exception as exc:  # pinocchio raises ValueError / RuntimeError with the parser's words
+        raise InvalidInput(
+            f"URDF could not be parsed: {str(exc).strip() or type(exc).__name__}", field=("robot", "urdf")
+        ) from None
+    if full.njoints <= 1:
+        raise InvalidInput("URDF defines no movable joint", field=("robot", "urdf"))
+    return _build(full.name or "urdf", full, joints, ("robot", "joints"))

@@ -1,0 +1,150 @@
+"""The one result type of every method: a trajectory q(t) on [0, duration].
+
+``Trajectory.evaluate(t)`` gives ``Samples`` at times t of shape (K,): positions (K, n) in rad or m,
+velocities (K, n) /s, accelerations (K, n) /s^2, jerks (K, n) /s^3, and with a robot model joint
+torques (K, n) in N m from inverse dynamics of those samples (not from any solver's internal model).
+
+``PathTrajectory`` is a geometric path composed with a time scaling s(t). Its time scaling is the
+exact constant-path-acceleration reading of a solution given on a grid s_0 < ... < s_N of squared
+path speeds x_i = s_dot(s_i)^2: on [s_i, s_{i+1}] the path acceleration is constant,
+u_i = (x_{i+1} - x_i) / (2 (s_{i+1} - s_i)), so s(t) is a quadratic in time on each segment and the
+segment lasts 2 (s_{i+1} - s_i) / (s_dot_i + s_dot_{i+1}). Joint derivatives follow the chain rule:
+qd = q' s_dot, qdd = q'' s_dot^2 + q' s_ddot, qddd = q''' s_dot^3 + 3 q'' s_dot s_ddot (s_dddot = 0
+inside a segment; the path jerk is impulsive at grid points, where s_ddot jumps).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InvalidInput
+from .paths import JointPath
+
+
+@dataclass
+class Samples:
+    time: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    jerks: np.ndarray
+    torques: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return self.time.shape[0]
+
+
+def sample_times(duration: float, period: float) -> np.ndarray:
+    """0, period, 2 period, ... and the exact final time ``duration`` (no sliver step before it)."""
+    if not (np.isfinite(period) and period > 0):
+        raise InvalidInput(f"sample_period must be positive, got {period:g}", field=("sample_period",))
+    n = int(np.floor(duration / period + 1e-9))
+    t = np.arange(n + 1) * period
+    if duration - t[-1] > 1e-9 * max(period, 1.0):
+        t = np.append(t, duration)
+    else:
+        t[-1] = duration
+    return t
+
+
+class Trajectory(ABC):
+    """A motion of ``dof`` joints over [0, ``duration``] seconds."""
+
+    duration: float
+    dof: int
+
+    @abstractmethod
+    def evaluate(self, t: np.ndarray) -> Samples:
+        """Positions and derivatives at times t (K,), clipped to [0, duration]; torques left None."""
+
+    def sample(self, period: float, robot=None) -> Samples:
+        """Samples every ``period`` seconds with the exact final time, torques if ``robot`` is given."""
+        return self.evaluate_with_torques(sample_times(self.duration, period), robot)
+
+    def evaluate_with_torques(self, t: np.ndarray, robot=None) -> Samples:
+        samples = self.evaluate(t)
+        if robot is not None:
+            samples.torques = robot.inverse_dynamics(
+                samples.positions, samples.velocities, samples.accelerations
+            )
+        return samples
+
+
+@dataclass(frozen=True)
+class PathTiming:
+    """Squared path speeds on a grid, read with constant path acceleration per segment.
+
+    ``s`` (N+1,) grid of path positions, ``x`` (N+1,) squared path speeds (x >= 0).
+    Derived: ``s_dot`` (N+1,), ``s_ddot`` (N,) per segment, ``t`` (N+1,) time at each grid point.
+    """
+
+    s: np.ndarray
+    x: np.ndarray
+
+    def __post_init__(self) -> None:
+        s, x = np.asarray(self.s, float), np.maximum(np.asarray(self.x, float), 0.0)
+        object.__setattr__(self, "s", s)
+        object.__setattr__(self, "x", x)
+        ds = np.diff(s)
+        sd = np.sqrt(x)
+        speed_sum = sd[:-1] + sd[1:]
+        if np.any(speed_sum <= 0):
+            i = int(np.flatnonzero(speed_sum <= 0)[0])
+            raise ValueError(f"path speed is zero at both ends of segment {i}: the motion never ends")
+        object.__setattr__(self, "s_dot", sd)
+        object.__setattr__(self, "s_ddot", (x[1:] - x[:-1]) / (2.0 * ds))
+        object.__setattr__(self, "t", np.concatenate(([0.0], np.cumsum(2.0 * ds / speed_sum))))
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def at_time(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Path position, speed and acceleration (each (K,)) at times t."""
+        t = np.clip(np.asarray(t, float), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.s) - 2)
+        tau = t - self.t[i]
+        u = self.s_ddot[i]
+        s = np.clip(self.s[i] + self.s_dot[i] * tau + 0.5 * u * tau**2, self.s[i], self.s[i + 1])
+        sd = np.maximum(self.s_dot[i] + u * tau, 0.0)
+        return s, sd, u
+
+    def time_at(self, s: np.ndarray) -> np.ndarray:
+        """Time (K,) at which the path position s is reached."""
+        s = np.clip(np.asarray(s, float), self.s[0], self.s[-1])
+        i = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2)
+        d = s - self.s[i]
+        disc = np.maximum(self.x[i] + 2.0 * self.s_ddot[i] * d, 0.0)
+        denom = self.s_dot[i] + np.sqrt(disc)
+        tau = np.divide(2.0 * d, denom, out=np.zeros_like(d), where=denom > 0)
+        return self.t[i] + tau
+
+
+class PathTrajectory(Trajectory):
+    """A JointPath followed with a PathTiming; see the module docstring."""
+
+    def __init__(self, path: JointPath, timing: PathTiming) -> None:
+        self.path = path
+        self.timing = timing
+        self.duration = timing.duration
+        self.dof = path.dof
+
+    def evaluate(self, t: np.ndarray) -> Samples:
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
+        s, sd, sdd = self.timing.at_time(t)
+        d1, d2, d3 = (self.path(s, k) for k in (1, 2, 3))
+        sd_, sdd_ = sd[:, None], sdd[:, None]
+        return Samples(
+            time=t,
+            positions=self.path(s, 0),
+            velocities=d1 * sd_,
+            accelerations=d2 * sd_**2 + d1 * sdd_,
+            jerks=d3 * sd_**3 + 3.0 * d2 * sd_ * sdd_,
+        )
+
+    def waypoint_times(self) -> np.ndarray:
+        """Times (K,) at which the trajectory passes the path's waypoints."""
+        return self.timing.time_at(self.path.knots)

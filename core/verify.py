@@ -1,0 +1,91 @@
+"""Dense verification of a trajectory against limits, independent of the method that made it.
+
+``check`` samples the trajectory uniformly in time with its own sampling (``samples`` points, by
+default at least ten per grid stage of the solver and never fewer than ``MIN_SAMPLES``), recomputes
+joint torques by inverse dynamics of those samples when a robot is given, and reports for each
+limited quantity the largest ratio |value| / limit over all samples and joints. Position limits are
+reported as |q - centre| / half-range, so 1 means on a position bound.
+
+A trajectory is ``feasible`` when every ratio is at most 1 + ``TOLERANCE`` (1e-3 relative).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .limits import Limits
+from .trajectory import Trajectory
+
+TOLERANCE = 1e-3
+MIN_SAMPLES = 1000
+MAX_SAMPLES = 200_000
+
+
+@dataclass(frozen=True)
+class Worst:
+    """Where a quantity comes closest to (or beyond) its limit."""
+
+    ratio: float
+    time: float
+    joint: int
+    value: float
+    limit: float
+
+
+@dataclass(frozen=True)
+class Check:
+    feasible: bool
+    max_ratio: dict[str, float]
+    worst: dict[str, Worst] = field(default_factory=dict)
+    samples: int = 0
+    tolerance: float = TOLERANCE
+
+
+def _worst(values: np.ndarray, limit: np.ndarray, time: np.ndarray) -> Worst:
+    ratios = np.abs(values) / limit
+    k, j = np.unravel_index(int(np.argmax(ratios)), ratios.shape)
+    return Worst(float(ratios[k, j]), float(time[k]), int(j), float(values[k, j]), float(limit[j]))
+
+
+def check(
+    trajectory: Trajectory,
+    limits: Limits,
+    robot=None,
+    *,
+    samples: int | None = None,
+    grid_size: int | None = None,
+) -> Check:
+    """Verify ``trajectory`` against ``limits`` on dense samples; see the module docstring."""
+    n = samples or max(MIN_SAMPLES, 10 * (grid_size or 0) + 1)
+    n = min(n, MAX_SAMPLES)
+    t = np.linspace(0.0, trajectory.duration, n)
+    need_torque = limits.torque is not None and robot is not None
+    data = trajectory.evaluate_with_torques(t, robot if need_torque else None)
+
+    worst: dict[str, Worst] = {}
+    for name, values in (
+        ("velocity", data.velocities),
+        ("acceleration", data.accelerations),
+        ("jerk", data.jerks),
+        ("torque", data.torques),
+    ):
+        limit = getattr(limits, name)
+        if limit is not None and values is not None:
+            worst[name] = _worst(values, limit, t)
+
+    if limits.position_lower is not None and limits.position_upper is not None:
+        lo, hi = limits.position_lower, limits.position_upper
+        bounded = np.isfinite(lo) & np.isfinite(hi)
+        if bounded.any():
+            centre = np.zeros_like(lo)
+            half = np.full_like(lo, np.inf)
+            centre[bounded] = (lo[bounded] + hi[bounded]) / 2
+            half[bounded] = (hi[bounded] - lo[bounded]) / 2
+            w = _worst(data.positions - centre, half, t)
+            worst["position"] = Worst(w.ratio, w.time, w.joint, w.value + centre[w.joint], w.limit)
+
+    max_ratio = {name: w.ratio for name, w in worst.items()}
+    feasible = all(r <= 1.0 + TOLERANCE for r in max_ratio.values())
+    return Check(feasible=feasible, max_ratio=max_ratio, worst=worst, samples=n)
