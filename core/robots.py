@@ -64,12 +64,6 @@ BUILTIN_ROBOTS: dict[str, BuiltinRobot] = {
             "Unitree Z1, 6 arm joints (gripper locked)",
         ),
         BuiltinRobot("xarm7", "xarm_description/urdf/xarm7.urdf", None, "UFactory xArm 7"),
-        BuiltinRobot(
-            "so100",
-            "so_arm_description/urdf/so100.urdf",
-            ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"),
-            "SO-100 arm, 5 joints (gripper locked)",
-        ),
     )
 }
 
@@ -94,6 +88,7 @@ class RobotModel:
     velocity_limit: np.ndarray
     effort_limit: np.ndarray
     _q_index: np.ndarray = field(repr=False)  # first index in Pinocchio's q of each joint
+    _v_index: np.ndarray = field(repr=False)  # index in Pinocchio's v of each joint
     _continuous: np.ndarray = field(repr=False)  # True where q stores (cos, sin)
 
     def __post_init__(self) -> None:
@@ -101,6 +96,19 @@ class RobotModel:
         self._model_no_gravity = self.model.copy()
         self._model_no_gravity.gravity.linear[:] = 0.0
         self._data_no_gravity = self._model_no_gravity.createData()
+        # Joints in the model's own order need no permutation between user and Pinocchio vectors.
+        self._natural = bool(np.array_equal(self._v_index, np.arange(self.dof)))
+
+    def _to_v(self, values: np.ndarray) -> np.ndarray:
+        """(K, n) joint-ordered values as (K, nv) in Pinocchio's order."""
+        if self._natural:
+            return values
+        out = np.empty_like(values)
+        out[:, self._v_index] = values
+        return out
+
+    def _from_v(self, values: np.ndarray) -> np.ndarray:
+        return values if self._natural else values[:, self._v_index]
 
     @property
     def dof(self) -> int:
@@ -108,7 +116,7 @@ class RobotModel:
 
     def configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio configuration vector (nq,) of joint coordinates q (n_joints,)."""
-        if not self._continuous.any():
+        if self._natural and not self._continuous.any():
             return np.asarray(q, dtype=float)
         config = np.empty(self.model.nq)
         for j, (iq, cont) in enumerate(zip(self._q_index, self._continuous)):
@@ -120,17 +128,19 @@ class RobotModel:
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Joint torques (K, n) for positions, velocities, accelerations of shape (K, n)."""
-        q, qd, qdd = np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd)
+        q = np.atleast_2d(q)
+        qd, qdd = self._to_v(np.atleast_2d(qd)), self._to_v(np.atleast_2d(qdd))
         tau = np.empty_like(qd, dtype=float)
         for k in range(q.shape[0]):
             tau[k] = pin.rnea(self.model, self._data, self.configuration(q[k]), qd[k], qdd[k])
-        return tau
+        return self._from_v(tau)
 
     def path_dynamics(
         self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Path-projected dynamics (m, c, g), each (K, n), at path points q with q', q''."""
-        q, dq, ddq = np.atleast_2d(q), np.atleast_2d(dq), np.atleast_2d(ddq)
+        q = np.atleast_2d(q)
+        dq, ddq = self._to_v(np.atleast_2d(dq)), self._to_v(np.atleast_2d(ddq))
         m, c, g = (np.empty_like(dq, dtype=float) for _ in range(3))
         zero = np.zeros(self.model.nv)
         model0, data0 = self._model_no_gravity, self._data_no_gravity
@@ -139,7 +149,7 @@ class RobotModel:
             m[k] = pin.rnea(model0, data0, config, zero, dq[k])
             c[k] = pin.rnea(model0, data0, config, dq[k], ddq[k])
             g[k] = pin.computeGeneralizedGravity(self.model, self._data, config)
-        return m, c, g
+        return self._from_v(m), self._from_v(c), self._from_v(g)
 
     def summary(self) -> dict:
         """Plain description of the model (names, limits with None where not declared)."""
@@ -184,15 +194,18 @@ def _build(name: str, full: pin.Model, joints: tuple[str, ...] | None, field_pat
                 joint=joint,
             )
     locked = [full.getJointId(j) for j in names if j not in joints]
-    model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full.copy()
-    # Reduction keeps the model's joint order; report joints in that order too.
-    order = [n for n in list(model.names)[1:]]
-    q_index, continuous, lo, hi, vel, eff = [], [], [], [], [], []
-    for joint in order:
+    try:
+        model = pin.buildReducedModel(full, locked, pin.neutral(full)) if locked else full.copy()
+    except Exception as exc:  # e.g. a model whose frames share names
+        raise InvalidInput(f"cannot lock the unselected joints of '{name}': {exc}", field=field_path) from None
+    # Columns of waypoints follow the order the joints were listed in.
+    q_index, v_index, continuous, lo, hi, vel, eff = [], [], [], [], [], [], []
+    for joint in joints:
         jm = model.joints[model.getJointId(joint)]
         iq, iv = jm.idx_q, jm.idx_v
         is_cont = jm.nq == 2
         q_index.append(iq)
+        v_index.append(iv)
         continuous.append(is_cont)
         if is_cont:
             lo.append(-np.inf)
@@ -209,12 +222,13 @@ def _build(name: str, full: pin.Model, joints: tuple[str, ...] | None, field_pat
     return RobotModel(
         name=name,
         model=model,
-        joint_names=tuple(order),
+        joint_names=tuple(joints),
         position_lower=lo_a,
         position_upper=hi_a,
         velocity_limit=np.array(vel, float),
         effort_limit=np.array(eff, float),
         _q_index=np.array(q_index, int),
+        _v_index=np.array(v_index, int),
         _continuous=np.array(continuous, bool),
     )
 

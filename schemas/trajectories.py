@@ -1,0 +1,175 @@
+"""Wire format of POST /v1/trajectories: request and response models (pydantic v2).
+
+Shapes and finiteness are checked here; everything that needs the robot model (joint count,
+joint names, model limits) is checked when the request is turned into core objects.
+Units: rad or m, s, N m. A per-joint limit is one number for all joints or a list with one
+number per joint.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, field_validator, model_validator
+
+from .common import PerJoint, Strict
+
+
+class RobotRef(Strict):
+    """A built-in model by ``name`` or a model from ``urdf`` text, optionally reduced to ``joints``."""
+
+    name: str | None = Field(None, description="built-in robot name, see GET /v1/robots")
+    urdf: str | None = Field(None, description="URDF text; meshes are not loaded")
+    joints: list[str] | None = Field(
+        None, min_length=1, description="joints the path moves, in waypoint column order; others locked at 0"
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "RobotRef":
+        if (self.name is None) == (self.urdf is None):
+            raise ValueError("give exactly one of 'name' (a built-in robot) or 'urdf' (URDF text)")
+        return self
+
+
+class TrajectoryLimits(Strict):
+    velocity: PerJoint | None = Field(None, description="rad/s; default: the robot model's velocity limits")
+    acceleration: PerJoint | None = Field(None, description="rad/s^2")
+    jerk: PerJoint | None = Field(None, description="rad/s^3 (objectives other than time, later)")
+    torque: PerJoint | Literal["model"] | None = Field(
+        None, description="N m, or \"model\" for the model's effort limits; needs a robot"
+    )
+
+
+class TrajectoryRequest(Strict):
+    robot: Any = Field(
+        None,
+        description="built-in name, {\"name\", \"joints\"} or {\"urdf\", \"joints\"}; omitted: kinematic limits only",
+        examples=["panda"],
+    )
+    waypoints: list[list[FiniteFloat]] = Field(
+        ..., min_length=2, description="K x n joint positions (rad or m), K >= 2"
+    )
+    knots: list[FiniteFloat] | None = Field(
+        None, description="strictly increasing path parameters of the waypoints; default: cumulative chord length"
+    )
+    interpolation: Literal["cubic", "natural", "clamped", "quintic", "linear"] = Field(
+        "cubic", description="path through the waypoints: not-a-knot cubic spline (default), natural, clamped"
+    )
+    limits: TrajectoryLimits = Field(default_factory=TrajectoryLimits)
+    objective: Literal["time", "jerk", "energy"] = "time"
+    duration: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = Field(
+        None, description="s; total time for the jerk / energy objectives"
+    )
+    time_factor: Annotated[float, Field(ge=1, allow_inf_nan=False)] | None = Field(
+        None, description="jerk / energy: total time as a multiple of the minimum time (default 1.5)"
+    )
+    start_path_velocity: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
+        0.0, description="ds/dt at the start, in knot units per second (0: start at rest)"
+    )
+    end_path_velocity: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
+        0.0, description="ds/dt at the end, in knot units per second (0: end at rest)"
+    )
+    gridpoints: Annotated[int, Field(ge=2)] | None = Field(
+        None, description="uniform discretisation size; default: graded grid within 5e-4 of the optimum"
+    )
+    sample_period: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
+        0.01, description="s; output sampling period (the exact final time is always included)"
+    )
+    format: Literal["json", "ros"] = Field(
+        "json", description="\"ros\": trajectory_msgs/JointTrajectory shape (also via the Accept header)"
+    )
+    cartesian: Any = Field(None, description="task-space path (not available in this version)")
+    initial_configuration: Any = Field(None, description="with cartesian (not available in this version)")
+
+    @field_validator("robot", mode="before")
+    @classmethod
+    def _robot(cls, value: Any) -> Any:
+        if value is None or isinstance(value, RobotRef):
+            return value
+        if isinstance(value, str):
+            if not value:
+                raise ValueError("robot name must not be empty")
+            return RobotRef(name=value)
+        if isinstance(value, dict):
+            return RobotRef.model_validate(value)
+        raise ValueError("robot must be a built-in name, {\"name\", \"joints\"} or {\"urdf\", \"joints\"}")
+
+    @field_validator("waypoints")
+    @classmethod
+    def _rectangular(cls, rows: list[list[float]]) -> list[list[float]]:
+        width = len(rows[0])
+        if width == 0:
+            raise ValueError("waypoints[0] is empty: each waypoint needs one position per joint")
+        for k, row in enumerate(rows):
+            if len(row) != width:
+                raise ValueError(f"waypoints[{k}] has {len(row)} positions, waypoints[0] has {width}")
+        return rows
+
+    @field_validator("cartesian", "initial_configuration")
+    @classmethod
+    def _not_yet(cls, value: Any) -> Any:
+        if value is not None:
+            raise ValueError("task-space paths are not available in this version; send joint waypoints")
+        return value
+
+    @model_validator(mode="after")
+    def _knots_match(self) -> "TrajectoryRequest":
+        if self.knots is not None and len(self.knots) != len(self.waypoints):
+            raise ValueError(
+                f"knots has {len(self.knots)} entries but there are {len(self.waypoints)} waypoints"
+            )
+        return self
+
+
+class Samples(BaseModel):
+    time: list[float]
+    positions: list[list[float]]
+    velocities: list[list[float]]
+    accelerations: list[list[float]]
+    jerks: list[list[float]]
+    torques: list[list[float]] | None = None
+
+
+class Grid(BaseModel):
+    s: list[float] = Field(description="grid of path positions (knot units)")
+    s_dot: list[float] = Field(description="path speed at each grid point")
+    s_ddot: list[float] = Field(description="constant path acceleration on each stage (one fewer)")
+
+
+class WorstSample(BaseModel):
+    ratio: float
+    time: float
+    joint: str
+    value: float
+    limit: float
+
+
+class CheckReport(BaseModel):
+    feasible: bool
+    max_ratio: dict[str, float] = Field(description="largest |value| / limit over the dense samples")
+    worst: dict[str, WorstSample]
+    samples: int = Field(description="number of dense samples, uniform in time")
+    tolerance: float = Field(description="feasible when every ratio <= 1 + tolerance")
+
+
+class SolverReport(BaseModel):
+    method: str
+    gridpoints: int
+    estimated_excess: float | None = Field(
+        description="predicted relative excess of the duration over the true minimum time"
+    )
+    iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve")
+
+
+class TrajectoryResponse(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    objective: str
+    duration: float
+    joint_names: list[str]
+    samples: Samples
+    grid: Grid
+    check: CheckReport
+    solver: SolverReport
+    timing_ms: dict[str, float]
+    waypoint_times: list[float]

@@ -1,0 +1,54 @@
+"""The FastAPI application factory: settings, worker pool, routers, error handlers, metrics."""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, Request
+
+from . import errors, jobs
+from .limits_middleware import BodySizeLimit
+from .metrics import Metrics
+from .routes import health, robots, trajectories
+from .settings import Settings
+from .workers import WorkerPool
+
+logger = logging.getLogger(__name__)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        pool = WorkerPool(settings.workers, settings.max_queue, initializer=jobs.warm_up)
+        app.state.pool = pool
+        await pool.start()
+        logger.info("topp-service ready with %d solver workers", settings.workers)
+        try:
+            yield
+        finally:
+            await pool.close()
+
+    app = FastAPI(
+        title="topp-service",
+        version="0.1.0",
+        summary="Time-optimal robot trajectories along a path (TOPP-RA + Pinocchio), verified densely.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.metrics = Metrics()
+    errors.install(app)
+    for router in (trajectories.router, robots.router, health.router):
+        app.include_router(router)
+
+    @app.middleware("http")
+    async def count_requests(request: Request, call_next):
+        response = await call_next(request)
+        route = request.scope.get("route")
+        app.state.metrics.requests.labels(getattr(route, "path", "unmatched"), str(response.status_code)).inc()
+        return response
+
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    return app

@@ -1,0 +1,150 @@
+"""One table from error class to HTTP status and problem type; handlers that answer problem+json.
+
+Every error the service returns is RFC 9457 problem details (application/problem+json) with
+``type``, ``title``, ``status``, ``detail``, ``instance``, a JSON ``pointer`` to the offending
+field where there is one, ``errors`` (all field errors of a validation failure) and ``details``
+(structured fields of domain errors: joint, limit, s, value, bound).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed, ToppError
+
+from .workers import PoolError, PoolSaturated, SolveTimeout, WorkerCrashed
+
+logger = logging.getLogger(__name__)
+
+PROBLEM_MEDIA_TYPE = "application/problem+json"
+
+# error class -> (status, problem type, title); the first matching class in order wins.
+PROBLEMS: list[tuple[type[Exception], int, str, str]] = [
+    (Infeasible, 422, "infeasible", "No trajectory satisfies the limits"),
+    (InvalidInput, 422, "invalid-input", "Invalid input"),
+    (SolverFailed, 422, "solver-failed", "The solver did not converge"),
+    (BudgetExceeded, 422, "budget-exceeded", "A request budget was exceeded"),
+    (PoolSaturated, 503, "saturated", "All solver workers are busy"),
+    (SolveTimeout, 504, "solve-timeout", "The solve exceeded its time budget"),
+    (WorkerCrashed, 500, "worker-crashed", "A solver process crashed"),
+]
+
+
+class CapExceeded(Exception):
+    """A request is larger than a configured cap (status 413 for the body, 422 for counts)."""
+
+    def __init__(self, detail: str, status: int = 422, pointer: str | None = None, cap: int | None = None):
+        super().__init__(detail)
+        self.detail, self.status, self.pointer, self.cap = detail, status, pointer, cap
+
+
+def pointer(path) -> str:
+    """JSON pointer (RFC 6901) of a path of keys and indices."""
+    return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in path)
+
+
+def problem(
+    status: int, kind: str, title: str, detail: str, request: Request | None,
+    headers: dict[str, str] | None = None, **extra: Any,
+) -> JSONResponse:
+    body = {"type": f"/problems/{kind}", "title": title, "status": status, "detail": detail}
+    if request is not None:
+        body["instance"] = request.url.path
+    body.update({k: v for k, v in extra.items() if v is not None})
+    return JSONResponse(_jsonable(body), status_code=status, media_type=PROBLEM_MEDIA_TYPE, headers=headers)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    if hasattr(value, "item"):  # numpy scalars
+        return _jsonable(value.item())
+    return str(value)
+
+
+def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
+    for cls, status, kind, title in PROBLEMS:
+        if isinstance(exc, cls):
+            break
+    else:
+        raise TypeError(f"no problem mapping for {type(exc).__name__}")
+    extra: dict[str, Any] = {}
+    if isinstance(exc, ToppError):
+        if exc.field is not None:
+            extra["pointer"] = pointer(exc.field)
+        if exc.details:
+            extra["details"] = exc.details
+    if isinstance(exc, PoolSaturated):
+        extra["headers"] = {"Retry-After": str(exc.retry_after)}
+    if isinstance(exc, WorkerCrashed):
+        logger.error("solver worker crashed on %s: %s", request.url.path if request else "?", exc)
+    return problem(status, kind, title, str(exc), request, **extra)
+
+
+# pydantic puts the member of a union that failed into the location ("constrained-float",
+# "list[...]", "str"); those are not request fields.
+_UNION_TAG = re.compile(r"[\[\-]|^(str|int|float|bool|list|dict|none|function-.*)$")
+
+
+def _validation_pointer(loc) -> str:
+    parts = list(loc)
+    if parts and parts[0] in ("body", "query", "path", "header"):
+        parts = parts[1:]
+    return pointer(p for p in parts if not (isinstance(p, str) and _UNION_TAG.search(p)))
+
+
+def install(app: FastAPI) -> None:
+    @app.exception_handler(ToppError)
+    async def _domain(request: Request, exc: ToppError) -> JSONResponse:
+        return domain_problem(exc, request)
+
+    @app.exception_handler(PoolError)
+    async def _pool(request: Request, exc: PoolError) -> JSONResponse:
+        return domain_problem(exc, request)
+
+    @app.exception_handler(CapExceeded)
+    async def _cap(request: Request, exc: CapExceeded) -> JSONResponse:
+        kind = "request-too-large" if exc.status == 413 else "cap-exceeded"
+        return problem(exc.status, kind, "Request exceeds a service cap", exc.detail, request,
+                       pointer=exc.pointer, details={"cap": exc.cap} if exc.cap is not None else None)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors, seen = [], set()
+        for err in exc.errors():
+            msg = err.get("msg", "invalid")
+            if msg.startswith("Value error, "):
+                msg = msg[len("Value error, "):]
+            where = _validation_pointer(err.get("loc", ()))
+            if where not in seen:  # one message per field: the first union member's is the telling one
+                seen.add(where)
+                errors.append({"pointer": where, "detail": msg})
+        first = errors[0] if errors else {"pointer": "", "detail": "invalid request"}
+        where = first["pointer"] or "the request body"
+        return problem(422, "invalid-input", "Invalid input", f"{where}: {first['detail']}", request,
+                       pointer=first["pointer"], errors=errors)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        kinds = {404: "not-found", 405: "method-not-allowed", 413: "request-too-large", 415: "unsupported-media-type"}
+        return problem(exc.status_code, kinds.get(exc.status_code, "http-error"), str(exc.detail), str(exc.detail),
+                       request, headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
+        logger.exception("unhandled error on %s", request.url.path)
+        return problem(500, "internal", "Internal error", "an unexpected error occurred; it has been logged", request)

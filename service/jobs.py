@@ -1,0 +1,211 @@
+"""Work that runs inside the solver worker processes.
+
+Each job takes a validated request model, builds the core objects (robot, path, limits), calls the
+core solver, verifies the result densely with ``core.verify`` and encodes the response body, so
+the event loop only moves bytes. Everything here is plain functions of picklable arguments.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from core import robots, topp, verify
+from core.errors import InvalidInput
+from core.limits import Limits, joint_vector
+from core.paths import INTERPOLATIONS, JointPath
+from core.trajectory import Samples, sample_times
+from schemas.trajectories import RobotRef, TrajectoryRequest
+
+ROS_MEDIA_TYPE = "application/x-ros-joint-trajectory+json"
+
+
+@dataclass(frozen=True)
+class Caps:
+    max_samples: int
+
+
+@dataclass(frozen=True)
+class JobResult:
+    body: bytes
+    media_type: str
+    solve_ms: float
+    total_ms: float
+
+
+def warm_up() -> None:
+    """Worker initializer: import the solver stack and load the built-in models once."""
+    logging.getLogger("toppra").setLevel(logging.WARNING)
+    topp._toppra()
+    for name in robots.builtin_names():
+        robots.load_builtin(name)
+
+
+def build_robot(ref: RobotRef | None) -> robots.RobotModel | None:
+    if ref is None:
+        return None
+    joints = tuple(ref.joints) if ref.joints is not None else None
+    if ref.urdf is not None:
+        return robots.from_urdf(ref.urdf, joints)
+    return robots.load_builtin(ref.name, joints)
+
+
+def build_limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: int, names) -> Limits:
+    """Request limits merged with the model's: velocity and "model" torque default from the URDF."""
+    lim = req.limits
+    velocity = joint_vector(lim.velocity, dof, "velocity", names)
+    if velocity is None and robot is not None and np.isfinite(robot.velocity_limit).any():
+        velocity = np.where(np.isfinite(robot.velocity_limit), robot.velocity_limit, np.inf)
+    acceleration = joint_vector(lim.acceleration, dof, "acceleration", names)
+    jerk = joint_vector(lim.jerk, dof, "jerk", names)
+    if lim.torque is not None and robot is None:
+        raise InvalidInput(
+            "torque limits need a robot model: give 'robot' (a built-in name or URDF)",
+            field=("limits", "torque"),
+        )
+    if lim.torque == "model":
+        missing = [n for n, e in zip(names, robot.effort_limit) if not np.isfinite(e)]
+        if missing:
+            raise InvalidInput(
+                f"the model declares no effort limit for {missing}; give limits.torque as numbers",
+                field=("limits", "torque"),
+            )
+        torque = robot.effort_limit.copy()
+    else:
+        torque = joint_vector(lim.torque, dof, "torque", names)
+    if acceleration is None and torque is None:
+        unbounded = [n for n, v in zip(names, velocity if velocity is not None else [np.inf] * dof) if not np.isfinite(v)]
+        if unbounded:
+            raise InvalidInput(
+                f"no limit bounds the motion of {unbounded}: the model declares no velocity limit for "
+                "them; give limits.velocity or limits.acceleration",
+                field=("limits",),
+            )
+    if jerk is not None:
+        raise InvalidInput(
+            "jerk limits arrive with the jerk-limited objectives; remove limits.jerk for objective time",
+            field=("limits", "jerk"),
+        )
+    lower = robot.position_lower if robot is not None else None
+    upper = robot.position_upper if robot is not None else None
+    return Limits(velocity, acceleration, jerk, torque, lower, upper)
+
+
+def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobResult:
+    """POST /v1/trajectories, objective "time": solve, verify, sample, encode."""
+    t_start = time.perf_counter()
+    robot = build_robot(req.robot)
+    waypoints = np.asarray(req.waypoints, dtype=float)
+    dof = waypoints.shape[1]
+    if robot is not None and dof != robot.dof:
+        raise InvalidInput(
+            f"each waypoint needs {robot.dof} positions, one per joint {list(robot.joint_names)}; got {dof}",
+            field=("waypoints", 0),
+        )
+    names = robot.joint_names if robot is not None else tuple(f"joint{j + 1}" for j in range(dof))
+    if req.interpolation not in INTERPOLATIONS:
+        raise InvalidInput(
+            f"interpolation '{req.interpolation}' is not available yet; use one of {list(INTERPOLATIONS)}",
+            field=("interpolation",),
+        )
+    limits = build_limits(req, robot, dof, names)
+    path = JointPath(waypoints, req.knots, req.interpolation)
+
+    t_solve = time.perf_counter()
+    result = topp.time_optimal(
+        path,
+        limits,
+        robot if limits.torque is not None else None,
+        start_path_velocity=req.start_path_velocity,
+        end_path_velocity=req.end_path_velocity,
+        gridpoints=req.gridpoints,
+        joint_names=names,
+    )
+    solve_ms = (time.perf_counter() - t_solve) * 1e3
+    trajectory = result.trajectory
+
+    n_out = len(sample_times(trajectory.duration, req.sample_period))
+    if n_out > caps.max_samples:
+        raise InvalidInput(
+            f"sample_period {req.sample_period:g} s gives {n_out} samples over {trajectory.duration:.4g} s; "
+            f"the cap is {caps.max_samples}: use sample_period >= {trajectory.duration / (caps.max_samples - 1):.3g}",
+            field=("sample_period",),
+            cap=caps.max_samples,
+        )
+
+    t_verify = time.perf_counter()
+    report = verify.check(trajectory, limits, robot, grid_size=result.grid_size)
+    verify_ms = (time.perf_counter() - t_verify) * 1e3
+    samples = trajectory.sample(req.sample_period, robot)
+    timing = trajectory.timing
+
+    if want_ros:
+        body = ros_joint_trajectory(names, samples)
+        media = ROS_MEDIA_TYPE
+    else:
+        body = {
+            "objective": "time",
+            "duration": trajectory.duration,
+            "joint_names": list(names),
+            "samples": samples_json(samples),
+            "grid": {"s": timing.s.tolist(), "s_dot": timing.s_dot.tolist(), "s_ddot": timing.s_ddot.tolist()},
+            "waypoint_times": trajectory.waypoint_times().tolist(),
+            "check": check_json(report, names),
+            "solver": {
+                "method": "toppra-seidel-interpolation",
+                "gridpoints": result.grid_size,
+                "estimated_excess": None if np.isnan(result.estimated_excess) else result.estimated_excess,
+                "iterations": [list(it) for it in result.iterations],
+            },
+        }
+        media = "application/json"
+    total_ms = (time.perf_counter() - t_start) * 1e3
+    if not want_ros:
+        body["timing_ms"] = {"solve": solve_ms, "verify": verify_ms, "total": total_ms}
+    return JobResult(json.dumps(body, allow_nan=False).encode(), media, solve_ms, total_ms)
+
+
+def samples_json(samples: Samples) -> dict:
+    out = {
+        "time": samples.time.tolist(),
+        "positions": samples.positions.tolist(),
+        "velocities": samples.velocities.tolist(),
+        "accelerations": samples.accelerations.tolist(),
+        "jerks": samples.jerks.tolist(),
+    }
+    if samples.torques is not None:
+        out["torques"] = samples.torques.tolist()
+    return out
+
+
+def check_json(report: verify.Check, names) -> dict:
+    return {
+        "feasible": report.feasible,
+        "max_ratio": report.max_ratio,
+        "worst": {
+            q: {"ratio": w.ratio, "time": w.time, "joint": names[w.joint], "value": w.value, "limit": w.limit}
+            for q, w in report.worst.items()
+        },
+        "samples": report.samples,
+        "tolerance": report.tolerance,
+    }
+
+
+def ros_joint_trajectory(names, samples: Samples) -> dict:
+    """trajectory_msgs/JointTrajectory as JSON: joint_names and points with time_from_start."""
+    nanos = np.round(samples.time * 1e9).astype(np.int64)
+    points = []
+    for k in range(len(samples)):
+        point = {
+            "positions": samples.positions[k].tolist(),
+            "velocities": samples.velocities[k].tolist(),
+            "accelerations": samples.accelerations[k].tolist(),
+            "effort": samples.torques[k].tolist() if samples.torques is not None else [],
+            "time_from_start": {"sec": int(nanos[k] // 1_000_000_000), "nanosec": int(nanos[k] % 1_000_000_000)},
+        }
+        points.append(point)
+    return {"header": {"frame_id": ""}, "joint_names": list(names), "points": points}

@@ -1,0 +1,74 @@
+"""POST /v1/trajectories: a trajectory along a joint path (objective "time" in this version)."""
+
+from __future__ import annotations
+
+import time
+
+from fastapi import APIRouter, Request
+from fastapi.responses import Response
+
+from core.errors import InvalidInput
+from schemas.common import Problem
+from schemas.trajectories import TrajectoryRequest, TrajectoryResponse
+
+from .. import jobs
+from ..deps import MetricsDep, PoolDep, SettingsDep
+from ..errors import CapExceeded
+
+router = APIRouter(prefix="/v1", tags=["trajectories"])
+
+PROBLEM_RESPONSES = {
+    status: {"model": Problem, "content": {"application/problem+json": {}}, "description": text}
+    for status, text in (
+        (413, "request body over the cap"),
+        (422, "invalid input, or infeasible (type ends with 'infeasible')"),
+        (503, "all workers busy; retry after Retry-After seconds"),
+        (504, "the solve exceeded its time budget"),
+    )
+}
+
+
+def _enforce_caps(req: TrajectoryRequest, settings) -> None:
+    if len(req.waypoints) > settings.max_waypoints:
+        raise CapExceeded(
+            f"{len(req.waypoints)} waypoints exceed the cap of {settings.max_waypoints}",
+            pointer="/waypoints", cap=settings.max_waypoints,
+        )
+    if len(req.waypoints[0]) > settings.max_joints:
+        raise CapExceeded(
+            f"{len(req.waypoints[0])} joints exceed the cap of {settings.max_joints}",
+            pointer="/waypoints/0", cap=settings.max_joints,
+        )
+    if req.gridpoints is not None and req.gridpoints > settings.max_gridpoints:
+        raise CapExceeded(
+            f"gridpoints {req.gridpoints} exceeds the cap of {settings.max_gridpoints}",
+            pointer="/gridpoints", cap=settings.max_gridpoints,
+        )
+
+
+@router.post(
+    "/trajectories",
+    response_model=TrajectoryResponse,
+    responses={200: {"content": {jobs.ROS_MEDIA_TYPE: {}}}, **PROBLEM_RESPONSES},
+    summary="Minimum-time trajectory along a joint path, verified on dense samples",
+)
+async def create_trajectory(
+    body: TrajectoryRequest, request: Request, pool: PoolDep, settings: SettingsDep, metrics: MetricsDep
+) -> Response:
+    started = time.perf_counter()
+    _enforce_caps(body, settings)
+    if body.objective != "time":
+        raise InvalidInput(
+            f"objective '{body.objective}' is not available in this version; use \"time\"",
+            field=("objective",),
+        )
+    want_ros = body.format == "ros" or jobs.ROS_MEDIA_TYPE in request.headers.get("accept", "")
+    caps = jobs.Caps(max_samples=settings.max_samples)
+    result = await pool.run(jobs.solve_trajectory, body, caps, want_ros, timeout=settings.solve_timeout_s)
+    metrics.solve_seconds.labels("/v1/trajectories").observe(result.total_ms / 1e3)
+    total_ms = (time.perf_counter() - started) * 1e3
+    return Response(
+        content=result.body,
+        media_type=result.media_type,
+        headers={"Server-Timing": f"solve;dur={result.solve_ms:.2f}, worker;dur={result.total_ms:.2f}, total;dur={total_ms:.2f}"},
+    )

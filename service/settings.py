@@ -1,0 +1,22 @@
+"""Service settings, read once from the environment (prefix TOPP_), e.g. TOPP_WORKERS=4."""
+
+from __future__ import annotations
+
+import os
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="TOPP_", extra="ignore")
+
+    workers: int = Field(default_factory=lambda: max(1, os.cpu_count() or 1), ge=1, description="solver processes")
+    max_queue: int = Field(16, ge=0, description="requests waiting for a worker before 503")
+    solve_timeout_s: float = Field(10.0, gt=0, description="time budget of one solve; past it 504")
+    max_body_bytes: int = Field(2_000_000, gt=0, description="request body cap; past it 413")
+    max_waypoints: int = Field(2_000, ge=2)
+    max_joints: int = Field(32, ge=1)
+    max_gridpoints: int = Field(20_001, ge=2)
+    max_samples: int = Field(200_000, ge=2, description="output samples per response")
+    log_level: str = "INFO"
