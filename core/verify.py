@@ -4,7 +4,8 @@
 default at least ten per grid stage of the solver and never fewer than ``MIN_SAMPLES``), recomputes
 joint torques by inverse dynamics of those samples when a robot is given, and reports for each
 limited quantity the largest ratio |value| / limit over all samples and joints. Position limits are
-reported as |q - centre| / half-range, so 1 means on a position bound.
+reported as |q - centre| / half-range, so 1 means on a position bound (``Worst.limit`` is then
+the nearer bound itself).
 
 A trajectory is ``feasible`` when every ratio is at most 1 + ``TOLERANCE`` (1e-3 relative).
 """
@@ -84,7 +85,8 @@ def check(
             centre[bounded] = (lo[bounded] + hi[bounded]) / 2
             half[bounded] = (hi[bounded] - lo[bounded]) / 2
             w = _worst(data.positions - centre, half, t)
-            worst["position"] = Worst(w.ratio, w.time, w.joint, w.value + centre[w.joint], w.limit)
+            bound = hi[w.joint] if w.value >= 0 else lo[w.joint]  # report the nearer bound, in rad
+            worst["position"] = Worst(w.ratio, w.time, w.joint, w.value + centre[w.joint], float(bound))
 
     max_ratio = {name: w.ratio for name, w in worst.items()}
     feasible = all(r <= 1.0 + TOLERANCE for r in max_ratio.values())
