@@ -1,0 +1,615 @@
+"""Asyncio-facing pool of long-lived worker processes for CPU-heavy solves.
+
+This module owns the worker processes: spawning them with the "spawn" start
+method (the server has threads, so fork is unsafe), running an optional
+initializer once per worker to import heavy libraries and warm caches,
+dispatching one job at a time to each worker over a ``multiprocessing.Pipe``,
+waiting for replies without blocking the event loop, bounding the wait queue,
+and killing and replacing workers that time out, crash or are abandoned by a
+cancelled caller, so that capacity recovers on its own.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import io
+import logging
+import math
+import multiprocessing
+import os
+import pickle
+import signal
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
+from multiprocessing.reduction import ForkingPickler
+from types import TracebackType
+from typing import Any, TypeVar
+
+__all__ = [
+    "PoolError",
+    "PoolSaturated",
+    "SolveTimeout",
+    "WorkerCrashed",
+    "WorkerPool",
+]
+
+logger = logging.getLogger(__name__)
+
+T = TypeVar("T")
+
+
+def _dumps(obj: Any) -> bytes:
+    # Not ForkingPickler.dumps: its memoryview over a BytesIO trips
+    # BufferError when a traceback cycle keeps it alive.
+    buf = io.BytesIO()
+    ForkingPickler(buf, pickle.HIGHEST_PROTOCOL).dump(obj)
+    return buf.getvalue()
+
+
+_SHUTDOWN = _dumps(None)
+_REPLACE_ATTEMPTS = 5
+_MAX_RETRY_AFTER = 60
+
+
+class PoolError(Exception):
+    """Base class for errors raised by the worker pool itself."""
+
+
+class PoolSaturated(PoolError):
+    """All workers are busy and the wait queue is full."""
+
+    def __init__(self, retry_after: int) -> None:
+        super().__init__(retry_after)
+        self.retry_after = retry_after
+
+    def __str__(self) -> str:
+        return f"worker pool saturated; retry after {self.retry_after} s"
+
+
+class SolveTimeout(PoolError):
+    """The job ran longer than its timeout; its worker was killed."""
+
+    def __init__(self, timeout: float) -> None:
+        super().__init__(timeout)
+        self.timeout = timeout
+
+    def __str__(self) -> str:
+        return f"job exceeded its {self.timeout:g} s timeout"
+
+
+class WorkerCrashed(PoolError):
+    """The worker process died while running the job."""
+
+    def __init__(self, exitcode: int | None) -> None:
+        super().__init__(exitcode)
+        self.exitcode = exitcode
+
+    def __str__(self) -> str:
+        return f"worker process died during the job (exitcode {self.exitcode})"
+
+
+# --------------------------------------------------------------------------
+# Worker side
+# --------------------------------------------------------------------------
+
+
+def _encode(status: str, value: Any) -> bytes:
+    """Serialize a reply; any non-"ok" status carries an exception."""
+    if status == "ok":
+        try:
+            return _dumps(("ok", value))
+        except Exception as exc:
+            status = "error"
+            value = RuntimeError(f"job result could not be pickled: {exc!r}")
+    note = "".join(traceback.format_exception(value))
+    try:
+        value.add_note(f"Traceback in worker process {os.getpid()}:\n{note}")
+    except Exception:
+        pass
+    try:
+        data = _dumps((status, value))
+        # Round-trip here: exceptions with custom __init__ often pickle fine
+        # but fail to unpickle, which would surface far from the cause.
+        pickle.loads(data)
+        return data
+    except Exception:
+        try:
+            text = repr(value)
+        except Exception:
+            text = f"<unrepresentable {type(value).__qualname__}>"
+        fallback = RuntimeError(text)
+        fallback.add_note(f"Traceback in worker process {os.getpid()}:\n{note}")
+        return _dumps((status, fallback))
+
+
+def _worker_main(conn: Connection, initializer: Callable[[], None] | None) -> None:
+    """Entry point of a worker process."""
+    # Ctrl-C hits the whole process group; let the parent shut us down
+    # gracefully instead of dying mid-job.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        if initializer is not None:
+            initializer()
+    except BaseException as exc:
+        conn.send_bytes(_encode("init_error", exc))
+        return
+    conn.send(("ready", os.getpid()))
+    while True:
+        try:
+            data = conn.recv_bytes()
+        except (EOFError, OSError):
+            return  # parent went away
+        try:
+            msg = pickle.loads(data)
+        except Exception as exc:  # e.g. fn's module not importable here
+            conn.send_bytes(_encode("error", exc))
+            continue
+        if msg is None:
+            return
+        fn, args, kwargs = msg
+        try:
+            reply = _encode("ok", fn(*args, **kwargs))
+        except Exception as exc:
+            reply = _encode("error", exc)
+        del msg, fn, args, kwargs
+        try:
+            conn.send_bytes(reply)
+        except OSError:
+            return
+        del reply
+
+
+# --------------------------------------------------------------------------
+# Parent side
+# --------------------------------------------------------------------------
+
+
+@dataclass(eq=False)
+class _Worker:
+    process: BaseProcess
+    conn: Connection
+    pid: int  # cached: BaseProcess.pid raises once the process is closed
+
+    def is_alive(self) -> bool:
+        try:
+            return self.process.is_alive()
+        except ValueError:  # process object already closed
+            return False
+
+    def close_conn(self) -> None:
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+
+
+def _stop_process(process: BaseProcess, grace: float) -> None:
+    """Blocking: terminate, then kill if needed, and reap the process."""
+    try:
+        if process.exitcode is None:
+            process.terminate()
+            process.join(grace)
+        if process.exitcode is None:
+            process.kill()
+            process.join(5.0)
+    except ValueError:
+        return  # already closed
+    if process.exitcode is None:
+        logger.error("worker pid %s did not die after SIGKILL", process.pid)
+        return
+    process.close()
+
+
+def _reap(worker: _Worker, grace: float) -> None:
+    _stop_process(worker.process, grace)
+    worker.close_conn()
+
+
+def _join_exitcode(process: BaseProcess, timeout: float) -> int | None:
+    try:
+        process.join(timeout)
+        return process.exitcode
+    except ValueError:  # closed concurrently by close()
+        return None
+
+
+def _stop_all(processes: list[tuple[BaseProcess, Connection | None]], grace: float) -> None:
+    """Blocking: ask every worker to exit, then force the stragglers."""
+    for _, conn in processes:
+        if conn is None:
+            continue
+        try:
+            conn.send_bytes(_SHUTDOWN)
+        except (OSError, ValueError):
+            pass
+    deadline = time.monotonic() + grace
+    for process, _ in processes:
+        try:
+            process.join(max(0.0, deadline - time.monotonic()))
+        except (AssertionError, ValueError):
+            continue  # never started or already closed
+    for process, _ in processes:
+        _stop_process(process, 0.5)
+
+
+def _wake(fut: asyncio.Future[None]) -> None:
+    if not fut.done():
+        fut.set_result(None)
+
+
+class WorkerPool:
+    """A fixed-size pool of worker processes driven from one event loop."""
+
+    def __init__(
+        self,
+        size: int,
+        max_queue: int,
+        initializer: Callable[[], None] | None = None,
+        *,
+        start_timeout: float = 120.0,
+        grace: float = 1.0,
+    ) -> None:
+        if size < 1:
+            raise ValueError("size must be >= 1")
+        if max_queue < 0:
+            raise ValueError("max_queue must be >= 0")
+        self._size = size
+        self._max_queue = max_queue
+        self._initializer = initializer
+        self._start_timeout = start_timeout
+        self._grace = grace
+        self._ctx = multiprocessing.get_context("spawn")
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._started = False
+        self._closed = False
+        self._workers: set[_Worker] = set()  # live workers, idle or busy
+        self._idle: collections.deque[_Worker] = collections.deque()
+        self._waiters: collections.deque[asyncio.Future[_Worker]] = collections.deque()
+        self._busy = 0
+        self._pending = 0  # replacements in flight
+        self._restarts = 0
+        self._avg_job = 1.0  # EWMA of job seconds, for retry_after
+        self._tasks: set[asyncio.Task[None]] = set()
+        self._spawning: set[BaseProcess] = set()  # touched from threads
+        self._spawning_lock = threading.Lock()
+
+    # -- stats ------------------------------------------------------------
+
+    @property
+    def size(self) -> int:
+        return self._size
+
+    @property
+    def busy(self) -> int:
+        return self._busy
+
+    @property
+    def waiting(self) -> int:
+        return len(self._waiters)
+
+    @property
+    def restarts(self) -> int:
+        return self._restarts
+
+    @property
+    def ready(self) -> bool:
+        return (
+            self._started
+            and not self._closed
+            and len(self._workers) == self._size
+            and all(w.is_alive() for w in self._workers)
+        )
+
+    # -- lifecycle --------------------------------------------------------
+
+    async def start(self) -> None:
+        if self._started or self._closed:
+            raise PoolError("pool already started or closed")
+        self._loop = asyncio.get_running_loop()
+        workers = await asyncio.to_thread(self._spawn_many, self._size)
+        if self._closed:  # closed while starting
+            await asyncio.to_thread(_stop_all, [(w.process, w.conn) for w in workers], 0.0)
+            for w in workers:
+                w.close_conn()
+            return
+        self._workers.update(workers)
+        self._idle.extend(workers)
+        self._started = True
+        logger.info("worker pool started with %d workers", self._size)
+
+    async def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._fail_waiters(PoolError("worker pool is closed"))
+        idle = list(self._idle)
+        everyone = list(self._workers)
+        self._idle.clear()
+        self._workers.clear()
+        with self._spawning_lock:
+            spawning = list(self._spawning)
+        targets = [(w.process, w.conn) for w in everyone]
+        targets += [(p, None) for p in spawning]
+        await asyncio.to_thread(_stop_all, targets, self._grace)
+        # Busy workers' connections are closed by their run() call, which
+        # still owns them.
+        for w in idle:
+            w.close_conn()
+        if self._tasks:
+            await asyncio.gather(*self._tasks, return_exceptions=True)
+        logger.info("worker pool closed")
+
+    async def __aenter__(self) -> WorkerPool:
+        await self.start()
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        await self.close()
+
+    # -- running jobs -----------------------------------------------------
+
+    async def run(self, fn: Callable[..., T], *args: Any, timeout: float, **kwargs: Any) -> T:
+        """Run ``fn(*args, **kwargs)`` in a worker; ``timeout`` bounds the computation."""
+        if timeout <= 0:
+            raise ValueError("timeout must be > 0")
+        loop = self._check_loop()
+        worker = await self._acquire()
+        self._busy += 1
+        try:
+            return await self._execute(loop, worker, fn, args, kwargs, timeout)
+        finally:
+            self._busy -= 1
+
+    def _check_loop(self) -> asyncio.AbstractEventLoop:
+        if not self._started or self._closed:
+            raise PoolError("worker pool is not running")
+        loop = asyncio.get_running_loop()
+        if loop is not self._loop:
+            raise RuntimeError("WorkerPool used from a different event loop than start()")
+        return loop
+
+    async def _execute(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        worker: _Worker,
+        fn: Callable[..., T],
+        args: tuple[Any, ...],
+        kwargs: dict[str, Any],
+        timeout: float,
+    ) -> T:
+        keep = False  # whether the worker is known clean and can be reused
+        try:
+            try:
+                payload = _dumps((fn, args, kwargs))
+            except Exception:
+                keep = True  # nothing was sent
+                raise
+            try:
+                # Blocks only while the idle worker drains a payload larger
+                # than the pipe buffer, i.e. at memory speed.
+                worker.conn.send_bytes(payload)
+            except OSError:
+                raise WorkerCrashed(await self._exitcode(worker)) from None
+
+            started = time.monotonic()
+            fut: asyncio.Future[None] = loop.create_future()
+            fd = worker.conn.fileno()
+            loop.add_reader(fd, _wake, fut)
+            try:
+                async with asyncio.timeout(timeout):
+                    await fut
+            except TimeoutError:
+                self._record(timeout)
+                logger.warning("job %s timed out after %g s; killing worker pid %s",
+                               getattr(fn, "__qualname__", fn), timeout, worker.pid)
+                raise SolveTimeout(timeout) from None
+            except asyncio.CancelledError:
+                # Kill and replace (keep=False) so the stale reply can never reach another job.
+                logger.info("job %s cancelled; replacing worker pid %s",
+                            getattr(fn, "__qualname__", fn), worker.pid)
+                raise
+            finally:
+                loop.remove_reader(fd)
+
+            # Readable means the worker has serialized its whole reply and is
+            # writing it, so this recv finishes at memory speed.
+            try:
+                data = worker.conn.recv_bytes()
+            except (EOFError, OSError):
+                if self._closed:
+                    raise PoolError("worker pool closed while the job was running") from None
+                exitcode = await self._exitcode(worker)
+                logger.warning("worker pid %s died during job %s (exitcode %s)",
+                               worker.pid, getattr(fn, "__qualname__", fn), exitcode)
+                raise WorkerCrashed(exitcode) from None
+            keep = True
+            self._record(time.monotonic() - started)
+            try:
+                status, value = pickle.loads(data)
+            except Exception as exc:
+                raise RuntimeError(f"could not unpickle worker reply: {exc!r}") from exc
+            if status == "ok":
+                return value  # type: ignore[no-any-return]
+            raise value
+        finally:
+            if keep:
+                self._release(worker)
+            else:
+                self._retire(worker)
+
+    async def _exitcode(self, worker: _Worker) -> int | None:
+        # EOF can precede the kernel marking the process exited.
+        return await asyncio.to_thread(_join_exitcode, worker.process, 1.0)
+
+    def _record(self, seconds: float) -> None:
+        self._avg_job = 0.8 * self._avg_job + 0.2 * seconds
+
+    def _retry_after(self) -> int:
+        estimate = self._avg_job * (len(self._waiters) + 1) / self._size
+        return max(1, min(_MAX_RETRY_AFTER, math.ceil(estimate)))
+
+    # -- worker bookkeeping (event loop thread only) ----------------------
+
+    async def _acquire(self) -> _Worker:
+        while True:
+            while self._idle:
+                worker = self._idle.popleft()
+                if worker.is_alive():
+                    return worker
+                self._retire_dead(worker)
+            if not self._workers and self._pending == 0:
+                raise PoolError("worker pool has no live workers")
+            if len(self._waiters) >= self._max_queue:
+                raise PoolSaturated(self._retry_after())
+            assert self._loop is not None
+            fut: asyncio.Future[_Worker] = self._loop.create_future()
+            self._waiters.append(fut)
+            try:
+                worker = await fut
+            except asyncio.CancelledError:
+                if fut.done() and not fut.cancelled() and fut.exception() is None:
+                    self._release(fut.result())  # handed over just as we were cancelled
+                else:
+                    try:
+                        self._waiters.remove(fut)
+                    except ValueError:
+                        pass
+                raise
+            if worker.is_alive():
+                return worker
+            self._retire_dead(worker)
+
+    def _release(self, worker: _Worker) -> None:
+        if self._closed:
+            worker.close_conn()
+            return
+        while self._waiters:
+            fut = self._waiters.popleft()
+            if not fut.done():
+                fut.set_result(worker)
+                return
+        self._idle.append(worker)
+
+    def _retire_dead(self, worker: _Worker) -> None:
+        logger.warning("worker pid %s found dead while idle", worker.pid)
+        self._retire(worker)
+
+    def _retire(self, worker: _Worker) -> None:
+        """Drop a worker that may be mid-job; reap and replace it in the background."""
+        self._workers.discard(worker)
+        if self._closed:
+            worker.close_conn()  # close() already stops every process it knew about
+            return
+        assert self._loop is not None
+        self._restarts += 1
+        self._pending += 1
+        task = self._loop.create_task(self._replace(worker))
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
+    async def _replace(self, old: _Worker) -> None:
+        try:
+            await asyncio.to_thread(_reap, old, 0.5)
+            delay = 0.5
+            for attempt in range(1, _REPLACE_ATTEMPTS + 1):
+                if self._closed:
+                    return
+                try:
+                    [new] = await asyncio.to_thread(self._spawn_many, 1)
+                except Exception:
+                    if self._closed:
+                        return
+                    logger.exception("starting replacement worker failed (attempt %d/%d)",
+                                     attempt, _REPLACE_ATTEMPTS)
+                    await asyncio.sleep(delay)
+                    delay *= 2
+                    continue
+                if self._closed:
+                    await asyncio.to_thread(_reap, new, 0.5)
+                    return
+                self._workers.add(new)
+                self._release(new)
+                logger.info("replacement worker pid %s ready", new.pid)
+                return
+            logger.error("giving up on replacing a worker; pool capacity is reduced")
+        finally:
+            self._pending -= 1
+            if not self._workers and self._pending == 0 and not self._closed:
+                self._fail_waiters(PoolError("worker pool has no live workers"))
+
+    def _fail_waiters(self, exc: PoolError) -> None:
+        while self._waiters:
+            fut = self._waiters.popleft()
+            if not fut.done():
+                fut.set_exception(exc)
+
+    # -- spawning (runs in a thread) --------------------------------------
+
+    def _spawn_many(self, count: int) -> list[_Worker]:
+        """Blocking: start ``count`` workers and wait until each finished its initializer."""
+        launched: list[_Worker] = []
+        try:
+            for _ in range(count):
+                launched.append(self._launch())
+            deadline = time.monotonic() + self._start_timeout
+            for worker in launched:
+                self._handshake(worker, deadline)
+        except BaseException:
+            for worker in launched:
+                _reap(worker, 0.0)
+            raise
+        finally:
+            with self._spawning_lock:
+                for worker in launched:
+                    self._spawning.discard(worker.process)
+        return launched
+
+    def _launch(self) -> _Worker:
+        parent_conn, child_conn = self._ctx.Pipe(duplex=True)
+        process = self._ctx.Process(
+            target=_worker_main,
+            args=(child_conn, self._initializer),
+            name="topp-worker",
+            daemon=True,  # multiprocessing kills daemonic children at interpreter exit
+        )
+        try:
+            process.start()
+        except BaseException:
+            parent_conn.close()
+            raise
+        finally:
+            # Only the child may hold its end, or we would never see EOF on a crash.
+            child_conn.close()
+        # Registered so close() can kill workers stuck in their initializer.
+        with self._spawning_lock:
+            self._spawning.add(process)
+        assert process.pid is not None
+        return _Worker(process, parent_conn, process.pid)
+
+    def _handshake(self, worker: _Worker, deadline: float) -> None:
+        conn = worker.conn
+        if not conn.poll(max(0.0, deadline - time.monotonic())):
+            raise PoolError(
+                f"worker did not finish its initializer within {self._start_timeout:g} s"
+            )
+        try:
+            status, value = conn.recv()
+        except (EOFError, OSError):
+            worker.process.join(1.0)
+            raise PoolError(
+                f"worker exited during startup (exitcode {worker.process.exitcode})"
+            ) from None
+        if status == "init_error":
+            raise PoolError(f"worker initializer failed: {value!r}") from value
+        logger.debug("worker pid %s ready", value)
