@@ -27,6 +27,10 @@ _BC = {"cubic": "not-a-knot", "natural": "natural", "clamped": "clamped"}
 
 # Relative size below which two consecutive waypoints count as the same point.
 DUPLICATE_TOLERANCE = 1e-9
+# Largest accepted coordinate or knot: keeps every derived quantity (chord lengths, spline
+# coefficients, squared speeds) far from floating-point overflow.
+MAX_COORDINATE = 1e6
+MIN_KNOT_STEP = 1e-9  # relative to the knots' span (or 1); closer knots make q' overflow
 
 
 def chord_length_knots(waypoints: np.ndarray) -> np.ndarray:
@@ -58,6 +62,12 @@ class JointPath:
                 f"interpolation '{interpolation}' is not one of {list(INTERPOLATIONS)}",
                 field=("interpolation",),
             )
+        if np.abs(q).max() > MAX_COORDINATE:
+            k, j = np.argwhere(np.abs(q) > MAX_COORDINATE)[0]
+            raise InvalidInput(
+                f"waypoints[{k}][{j}] = {q[k, j]:g} is beyond {MAX_COORDINATE:g} (rad or m)",
+                field=("waypoints", int(k), int(j)),
+            )
         steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
         scale = max(float(np.abs(q).max()), 1.0)
         if steps.sum() <= DUPLICATE_TOLERANCE * scale:
@@ -84,11 +94,15 @@ class JointPath:
             if not np.isfinite(s).all():
                 k = int(np.flatnonzero(~np.isfinite(s))[0])
                 raise InvalidInput(f"knots[{k}] is not finite", field=("knots", k))
-            bad = np.flatnonzero(np.diff(s) <= 0)
+            if np.abs(s).max() > MAX_COORDINATE:
+                k = int(np.argmax(np.abs(s)))
+                raise InvalidInput(f"knots[{k}] = {s[k]:g} is beyond {MAX_COORDINATE:g}", field=("knots", k))
+            bad = np.flatnonzero(np.diff(s) <= MIN_KNOT_STEP * max(s[-1] - s[0], 1.0))
             if bad.size:
                 k = int(bad[0]) + 1
                 raise InvalidInput(
-                    f"knots must be strictly increasing: knots[{k}] = {s[k]:g} <= knots[{k - 1}] = {s[k - 1]:g}",
+                    f"knots must be strictly increasing by more than {MIN_KNOT_STEP:g} (relative): "
+                    f"knots[{k}] = {s[k]:g}, knots[{k - 1}] = {s[k - 1]:g}",
                     field=("knots", k),
                 )
         self.waypoints = q

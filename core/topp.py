@@ -256,10 +256,15 @@ def time_optimal(
             "no limit bounds the motion: give limits.velocity, limits.acceleration or limits.torque",
             field=("limits",),
         )
+    L = path.length
     for name, value in (("start_path_velocity", start_path_velocity), ("end_path_velocity", end_path_velocity)):
         if not (np.isfinite(value) and value >= 0):
             raise InvalidInput(f"{name} must be a finite number >= 0, got {value:g}", field=(name,))
-    L = path.length
+        if value / L > np.sqrt(_X_CAP):
+            raise InvalidInput(
+                f"{name} {value:g} is beyond any speed the solver represents ({np.sqrt(_X_CAP) * L:g})",
+                field=(name,),
+            )
     x_start, x_end = (start_path_velocity / L) ** 2, (end_path_velocity / L) ** 2
 
     if joint_names is None:
@@ -271,6 +276,23 @@ def time_optimal(
         x, algo, K = _solve_on_grid(data, sigma, x_start, x_end)
         if x is None:
             raise _diagnose(data, algo, K, sigma, x_start, x_end, start_path_velocity, end_path_velocity)
+        stalled = np.flatnonzero((x[:-1] <= 0) & (x[1:] <= 0))
+        if stalled.size:
+            i = int(stalled[0])
+            s_a, s_b = path.interval[0] + L * sigma[i], path.interval[0] + L * sigma[i + 1]
+            if sigma.size == 2:
+                raise InvalidInput(
+                    "a grid of 2 points cannot start and end at rest (its one stage has zero speed "
+                    "at both ends); use gridpoints >= 3",
+                    field=("gridpoints",),
+                )
+            raise Infeasible(
+                f"the limits allow no motion between s={s_a:.4g} and s={s_b:.4g} (the path speed is "
+                "zero there); they are too small to move along this path",
+                field=("limits",),
+                limit="all",
+                s=float(s_a),
+            )
         iterations.append((sigma.size, PathTiming(sigma, x).duration))
         return x
 

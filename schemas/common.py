@@ -11,9 +11,10 @@ PerJoint = PositiveFinite | list[PositiveFinite]
 
 
 class Strict(BaseModel):
-    """Request models reject unknown fields, so a typo is an error instead of a silent default."""
+    """Request models reject unknown fields, so a typo is an error instead of a silent default,
+    and are strict about types: "1" or true is not a number (an integer still is)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class FieldError(BaseModel):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator, model_validator
 
 from .common import PerJoint, Strict
 
@@ -112,13 +112,14 @@ class TrajectoryRequest(Strict):
             raise ValueError("task-space paths are not available in this version; send joint waypoints")
         return value
 
-    @model_validator(mode="after")
-    def _knots_match(self) -> "TrajectoryRequest":
-        if self.knots is not None and len(self.knots) != len(self.waypoints):
-            raise ValueError(
-                f"knots has {len(self.knots)} entries but there are {len(self.waypoints)} waypoints"
-            )
-        return self
+    @field_validator("knots")
+    @classmethod
+    def _knots_match(cls, knots: list[float] | None, info: ValidationInfo) -> list[float] | None:
+        # a field validator, not a model validator, so the error points at /knots
+        waypoints = info.data.get("waypoints")  # absent when the waypoints themselves are invalid
+        if knots is not None and waypoints is not None and len(knots) != len(waypoints):
+            raise ValueError(f"knots has {len(knots)} entries but there are {len(waypoints)} waypoints")
+        return knots
 
 
 class Samples(BaseModel):

@@ -43,6 +43,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (trajectories.router, robots.router, health.router):
         app.include_router(router)
 
+    # Added first, so it runs inside count_requests and the bodies it refuses (413) are counted too.
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+
     @app.middleware("http")
     async def count_requests(request: Request, call_next):
         response = await call_next(request)
@@ -50,5 +53,4 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.metrics.requests.labels(getattr(route, "path", "unmatched"), str(response.status_code)).inc()
         return response
 
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     return app

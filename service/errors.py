@@ -100,11 +100,39 @@ def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
 _UNION_TAG = re.compile(r"[\[\-]|^(str|int|float|bool|list|dict|none|function-.*)$")
 
 
+def _is_union_tag(part) -> bool:
+    return isinstance(part, str) and bool(_UNION_TAG.search(part))
+
+
 def _validation_pointer(loc) -> str:
     parts = list(loc)
     if parts and parts[0] in ("body", "query", "path", "header"):
         parts = parts[1:]
-    return pointer(p for p in parts if not (isinstance(p, str) and _UNION_TAG.search(p)))
+    return pointer(p for p in parts if not _is_union_tag(p))
+
+
+def _first_union_tag(loc: tuple) -> int | None:
+    return next((i for i, p in enumerate(loc) if _is_union_tag(p)), None)
+
+
+def _telling_errors(errs: list[dict]) -> list[dict]:
+    """Drop the union members that merely rejected the input's type when another member of the same
+    union accepted it and failed further in: for limits.velocity = [1, -1] the telling error is
+    "greater than 0" at /limits/velocity/1, not "should be a valid number" at /limits/velocity."""
+    deeper = set()
+    for err in errs:
+        loc = tuple(err.get("loc", ()))
+        i = _first_union_tag(loc)
+        if i is not None and i + 1 < len(loc):
+            deeper.add(loc[:i])
+    kept = []
+    for err in errs:
+        loc = tuple(err.get("loc", ()))
+        i = _first_union_tag(loc)
+        if i is not None and i + 1 == len(loc) and loc[:i] in deeper:
+            continue
+        kept.append(err)
+    return kept
 
 
 def install(app: FastAPI) -> None:
@@ -125,11 +153,16 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
         errors, seen = [], set()
-        for err in exc.errors():
+        for err in _telling_errors(list(exc.errors())):
             msg = err.get("msg", "invalid")
             if msg.startswith("Value error, "):
                 msg = msg[len("Value error, "):]
-            where = _validation_pointer(err.get("loc", ()))
+            if err.get("type") == "json_invalid":  # loc is ("body", character offset): not a field
+                where = ""
+                offset = err.get("loc", ("body", "?"))[-1]
+                msg = f"not valid JSON ({(err.get('ctx') or {}).get('error', msg)} at character {offset})"
+            else:
+                where = _validation_pointer(err.get("loc", ()))
             if where not in seen:  # one message per field: the first union member's is the telling one
                 seen.add(where)
                 errors.append({"pointer": where, "detail": msg})

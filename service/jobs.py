@@ -128,10 +128,12 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
     solve_ms = (time.perf_counter() - t_solve) * 1e3
     trajectory = result.trajectory
 
-    n_out = len(sample_times(trajectory.duration, req.sample_period))
+    # Count before building: a tiny sample_period would otherwise allocate the samples it is refused for.
+    ratio = trajectory.duration / req.sample_period
+    n_out = len(sample_times(trajectory.duration, req.sample_period)) if ratio < 2 * caps.max_samples else ratio + 1
     if n_out > caps.max_samples:
         raise InvalidInput(
-            f"sample_period {req.sample_period:g} s gives {n_out} samples over {trajectory.duration:.4g} s; "
+            f"sample_period {req.sample_period:g} s gives {n_out:.0f} samples over {trajectory.duration:.4g} s; "
             f"the cap is {caps.max_samples}: use sample_period >= {trajectory.duration / (caps.max_samples - 1):.3g}",
             field=("sample_period",),
             cap=caps.max_samples,

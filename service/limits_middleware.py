@@ -52,6 +52,7 @@ class BodySizeLimit:
             "status": 413,
             "detail": f"the request body exceeds the cap of {self.max_bytes} bytes",
             "instance": scope.get("path"),
+            "pointer": "",  # the whole body
             "details": {"cap": self.max_bytes},
         }).encode()
         await send({"type": "http.response.start", "status": 413,

@@ -388,20 +388,12 @@ def test_jobs_run_in_parallel(pool: WorkerPool, run: Callable[[Awaitable[Any]], 
         )
         return single, time.monotonic() - start, spans
 
-    timings = []
-    for _ in range(3):  # other processes share the 2 cores; best of 3
-        single, pair, spans = run(measure())
-        # Load-independent part: both jobs ran at once in different processes.
-        (pid_a, start_a, end_a), (pid_b, start_b, end_b) = spans
-        assert pid_a != pid_b
-        overlap = min(end_a, end_b) - max(start_a, start_b)
-        assert overlap > 0.5 * min(end_a - start_a, end_b - start_b)
-        timings.append((single, pair))
-        # Serial execution would take ~2x a single job; two free cores ~1x.
-        if pair < 1.6 * single:
-            break
-    else:
-        pytest.fail(f"no speed-up from 2 workers: (single, pair) = {timings}")
+    # Concurrency, not speed: speed is measured in tests/bench, never asserted in a timed test.
+    _single, _pair, spans = run(measure())
+    (pid_a, start_a, end_a), (pid_b, start_b, end_b) = spans
+    assert pid_a != pid_b
+    overlap = min(end_a, end_b) - max(start_a, start_b)
+    assert overlap > 0.5 * min(end_a - start_a, end_b - start_b)
 
 
 def test_event_loop_stays_responsive(
