@@ -16,9 +16,9 @@ is refined:
 - torque:       |m_j u + c_j x + g_j| <= tau_j, with m, c, g the path-projected dynamics.
 
 Grid: the result on a uniform grid exceeds the true minimum time by roughly C / N. Instead of a
-large uniform grid, ``time_optimal`` starts coarse and bisects only the stages whose path
-acceleration jumps (switches between limits), where the discretisation error comes from, until the
-duration changes by less than ``tolerance`` (relative) between refinements; see ``refine_grid``.
+large uniform grid, ``time_optimal`` measures C with two coarse pilots, grades a grid by where the
+pilot's error is made (``error_density``, ``graded_grid``) and confirms the accuracy by solving
+that grid with half and all of its stages; see ``_adaptive``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_TOLERANCE = 5e-4  # target relative excess of the duration over the true minimum
 PILOT_STAGES = 200
-SAFETY = 2.0  # margin on the predicted number of stages
+AIM = 0.5  # the graded grid is sized for AIM x tolerance ...
+ACCEPT = 0.9  # ... and accepted when the measured estimate is below ACCEPT x tolerance
 MAX_STAGES = 20_000
 _X_CAP = 1e8  # bound on x = (d sigma/dt)^2 where no velocity limit binds (sigma in [0, 1])
 
@@ -256,6 +257,15 @@ def time_optimal(
             "no limit bounds the motion: give limits.velocity, limits.acceleration or limits.torque",
             field=("limits",),
         )
+    for name, value in limits.limited().items():
+        if value.shape != (path.dof,):
+            raise InvalidInput(
+                f"limits.{name} has {value.size} entries for a path of {path.dof} joints", field=("limits", name)
+            )
+    if robot is not None and robot.dof != path.dof:
+        raise InvalidInput(
+            f"the robot has {robot.dof} joints but the waypoints have {path.dof} columns", field=("waypoints",)
+        )
     L = path.length
     for name, value in (("start_path_velocity", start_path_velocity), ("end_path_velocity", end_path_velocity)):
         if not (np.isfinite(value) and value >= 0):
@@ -271,6 +281,7 @@ def time_optimal(
         joint_names = robot.joint_names if robot is not None else tuple(f"joint {j}" for j in range(path.dof))
     _check_position_range(path, limits, joint_names)
     data = _GridData(path, limits, robot, joint_names)
+    _check_boundary_speeds(data, x_start, x_end, start_path_velocity, end_path_velocity)
 
     def solve(sigma: np.ndarray) -> np.ndarray:
         x, algo, K = _solve_on_grid(data, sigma, x_start, x_end)
@@ -301,36 +312,74 @@ def time_optimal(
     if fixed is not None:
         sigma, x, excess = fixed, solve(fixed), float("nan")
     else:
-        sigma, x, excess = _adaptive(solve, iterations, tolerance, max_stages)
+        knots = (path.knots - path.knots[0]) / L
+        sigma, x, excess = _adaptive(solve, iterations, tolerance, max_stages, knots)
 
     timing = PathTiming(path.interval[0] + L * sigma, x * L**2)
     logger.debug("time_optimal: grids and durations %s", iterations)
     return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess)
 
 
-def _adaptive(solve, iterations, tolerance: float, max_stages: int):
-    """Pilot solves on uniform grids, then one solve on a grid graded to reach ``tolerance``.
+def _adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.ndarray):
+    """Pilot solves on uniform grids, then graded grids refined until the error is measured small.
 
-    Two uniform pilots (N/2 and N stages) measure the first-order error of the discretisation,
-    e(N) ~ C / N, by their difference; ``error_density`` of the finer pilot says where it is made.
-    The final grid follows that density with as many stages as the predicted error C' / N needs.
-    Returns (grid, squared speeds, predicted relative excess of the duration over the optimum).
+    Two uniform pilots (N/2 and N stages) measure the first-order discretisation error of uniform
+    grids, e(N) ~ C / N, by their difference; ``error_density`` of the finer pilot says where that
+    error is made. The graded grid follows that density with the number of stages predicted to
+    reach ``tolerance``; it is solved with half and with all of its stages, and their difference,
+    the same first-order estimate, must confirm the prediction. Otherwise the stages grow as the
+    measured error says and the estimate is repeated against the previous grid. The grid always contains the
+    path's knots, where the third derivative of the spline jumps. Returns (grid, squared speeds,
+    estimated relative excess of the duration over the optimum).
     """
-    coarse = np.linspace(0.0, 1.0, PILOT_STAGES // 2 + 1)
-    pilot = np.linspace(0.0, 1.0, PILOT_STAGES + 1)
+    coarse = np.union1d(np.linspace(0.0, 1.0, PILOT_STAGES // 2 + 1), knots)
+    pilot = np.union1d(np.linspace(0.0, 1.0, PILOT_STAGES + 1), knots)
     solve(coarse)
     x_pilot = solve(pilot)
     (_, t_coarse), (_, t_pilot) = iterations[-2], iterations[-1]
-    # Relative error of a uniform grid of N stages: C / N, measured from the two pilots.
-    c_uniform = max(t_coarse - t_pilot, 0.0) / t_pilot * PILOT_STAGES
-    if c_uniform / PILOT_STAGES <= tolerance * 0.25:
-        return pilot, x_pilot, c_uniform / PILOT_STAGES
+    error = max(t_coarse - t_pilot, 0.0) / t_pilot  # of the pilot, first-order estimate
+    if error <= ACCEPT * tolerance:
+        return pilot, x_pilot, error
     k = error_density(pilot, x_pilot)
-    k *= c_uniform / max(float((k * np.diff(pilot)).sum()), 1e-300)  # so that uniform gives C / N
+    k *= error * PILOT_STAGES / max(float((k * np.diff(pilot)).sum()), 1e-300)  # uniform gives C / N
     _, factor = graded_grid(pilot, k, PILOT_STAGES)
-    stages = int(np.clip(np.ceil(SAFETY * factor / tolerance), PILOT_STAGES, max_stages))
-    grid, factor = graded_grid(pilot, k, stages)
-    return grid, solve(grid), factor / stages
+    stages = int(np.clip(np.ceil(factor / (AIM * tolerance)), PILOT_STAGES, max_stages))
+    previous = stages // 2
+    solve(np.union1d(graded_grid(pilot, k, previous)[0], knots))
+    t_previous = iterations[-1][1]
+    while True:
+        grid = np.union1d(graded_grid(pilot, k, stages)[0], knots)
+        x = solve(grid)
+        duration = iterations[-1][1]
+        # First order, T(N) = T* + C / N, on two grids of one density: error of the finer one.
+        error = max(t_previous - duration, 0.0) / duration / (stages / previous - 1.0)
+        if error <= ACCEPT * tolerance or stages >= max_stages:
+            return grid, x, error
+        grown = int(min(max_stages, max(1.25 * stages, np.ceil(stages * error / (AIM * tolerance)))))
+        previous, stages, t_previous = stages, grown, duration
+
+
+def _check_boundary_speeds(data: _GridData, x_start, x_end, sd_start, sd_end) -> None:
+    """A boundary path speed above the velocity limit there (toppra does not check the end)."""
+    if data.limits.velocity is None:
+        return
+    data.at(np.array([0.0, 1.0]))
+    xmax = data.velocity_bound()
+    for name, xb, i, value in (("start_path_velocity", x_start, 0, sd_start), ("end_path_velocity", x_end, 1, sd_end)):
+        if xb > xmax[i] * (1 + 1e-9):
+            joint = int(np.argmin((data.limits.velocity / np.abs(data.dq[i])) ** 2))
+            vmax = np.sqrt(xmax[i]) * data.length
+            s = data.s0 + data.length * i
+            raise Infeasible(
+                f"{name} {value:g} exceeds the largest path speed the velocity limits allow at s={s:.4g} "
+                f"({vmax:.4g}), set by the velocity limit of {data.names[joint]}",
+                field=(name,),
+                limit="velocity",
+                joint=data.names[joint],
+                s=float(s),
+                value=float(value),
+                bound=float(vmax),
+            )
 
 
 def _check_position_range(path: JointPath, limits: Limits, names: tuple[str, ...], samples: int = 2000) -> None:
@@ -361,22 +410,40 @@ def _diagnose(data: _GridData, algo, K, sigma, x_start, x_end, sd_start, sd_end)
     s_of = lambda i: float(data.s0 + data.length * sigma[i])  # noqa: E731
     limits = data.limits
 
-    # 1. Torque at rest: no path acceleration u makes |m_j u + g_j| <= tau_j for every joint.
+    # 1. Torque at rest. At x = 0 the admissible path accelerations are an interval [lo, hi]
+    # (|m_j u + g_j| <= tau_j for every joint); it must be non-empty to hold the path, contain
+    # some u > 0 to start from rest and some u < 0 to stop.
     if limits.torque is not None:
         m, _c, g = data.dyn
         tau = limits.torque
-        for i in range(sigma.size):
+        last = sigma.size - 1
+
+        def rest_interval(i: int):
             lo, hi, lo_j, hi_j = -np.inf, np.inf, None, None
             for j in range(m.shape[1]):
                 if abs(m[i, j]) < 1e-12:
                     if abs(g[i, j]) > tau[j]:
-                        return _torque_error(data, j, s_of(i), g[i, j], tau[j])
+                        return j, None, None, None
                     continue
                 a, b = sorted(((-tau[j] - g[i, j]) / m[i, j], (tau[j] - g[i, j]) / m[i, j]))
                 if a > lo:
                     lo, lo_j = a, j
                 if b < hi:
                     hi, hi_j = b, j
+            return lo, hi, lo_j, hi_j
+
+        for i in ([0] if x_start == 0 else []) + ([last] if x_end == 0 else []):
+            lo, hi, lo_j, hi_j = rest_interval(i)
+            if hi is None:
+                return _torque_error(data, lo, s_of(i), g[i, lo], tau[lo])
+            if i == 0 and hi <= 0 and hi_j is not None:
+                return _torque_error(data, hi_j, s_of(i), g[i, hi_j], tau[hi_j], "start moving along the path")
+            if i == last and lo >= 0 and lo_j is not None:
+                return _torque_error(data, lo_j, s_of(i), g[i, lo_j], tau[lo_j], "stop at the end of the path")
+        for i in range(sigma.size):
+            lo, hi, lo_j, hi_j = rest_interval(i)
+            if hi is None:
+                return _torque_error(data, lo, s_of(i), g[i, lo], tau[lo])
             if lo > hi:
                 j = lo_j if abs(g[i, lo_j]) / tau[lo_j] >= abs(g[i, hi_j]) / tau[hi_j] else hi_j
                 return _torque_error(data, j, s_of(i), g[i, j], tau[j])
@@ -417,6 +484,16 @@ def _diagnose(data: _GridData, algo, K, sigma, x_start, x_end, sd_start, sd_end)
             limit="controllability",
             s=s_of(i),
         )
+    if K is not None and x_start < K[0, 0]:
+        vmin = np.sqrt(max(K[0, 0], 0.0)) * data.length
+        return Infeasible(
+            f"start_path_velocity {sd_start:g} is too slow: the limits can only follow the path from "
+            f"s={s_of(0):.4g} at a path speed of at least {vmin:.4g}",
+            field=("start_path_velocity",),
+            limit="controllability",
+            s=s_of(0),
+            bound=float(vmin),
+        )
     if K is not None and x_start > K[0, 1]:
         vmax = np.sqrt(max(K[0, 1], 0.0)) * data.length
         return Infeasible(
@@ -430,10 +507,12 @@ def _diagnose(data: _GridData, algo, K, sigma, x_start, x_end, sd_start, sd_end)
     return SolverFailed("toppra found no parameterisation (numerical failure)", status="toppra-failed")
 
 
-def _torque_error(data: _GridData, j: int, s: float, load: float, tau: float) -> Infeasible:
+def _torque_error(
+    data: _GridData, j: int, s: float, load: float, tau: float, action: str = "hold the path"
+) -> Infeasible:
     return Infeasible(
-        f"torque limit of {data.names[j]} ({tau:g} N m) is below the load needed to hold the path at "
-        f"s={s:.4g} ({abs(load):.4g} N m from gravity)",
+        f"torque limit of {data.names[j]} ({tau:g} N m) is too small to {action} at "
+        f"s={s:.4g} (gravity load {abs(load):.4g} N m)",
         field=("limits", "torque"),
         limit="torque",
         joint=data.names[j],

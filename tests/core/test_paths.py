@@ -1,0 +1,198 @@
+"""core.paths: chord-length knots, interpolation end conditions, derivatives, input errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from core.errors import InvalidInput
+from core.paths import INTERPOLATIONS, JointPath, chord_length_knots
+
+WAYPOINTS = np.array(
+    [
+        [0.0, 0.5, -1.0],
+        [0.4, 0.9, -0.7],
+        [1.1, 0.2, -0.2],
+        [0.8, -0.6, 0.3],
+        [1.5, -0.4, 1.0],
+    ]
+)
+
+
+def test_chord_length_knots_are_cumulative_euclidean_distances():
+    expected = [0.0]
+    for a, b in zip(WAYPOINTS[:-1], WAYPOINTS[1:]):
+        expected.append(expected[-1] + math.dist(a, b))
+    np.testing.assert_allclose(chord_length_knots(WAYPOINTS), expected, rtol=1e-14)
+    path = JointPath(WAYPOINTS)
+    np.testing.assert_allclose(path.knots, expected, rtol=1e-14)
+    assert path.interval == (0.0, pytest.approx(expected[-1]))
+    assert path.length == pytest.approx(expected[-1])
+    assert path.dof == 3
+
+
+def test_user_knots_are_kept():
+    knots = [2.0, 2.5, 4.0, 4.1, 7.0]
+    path = JointPath(WAYPOINTS, knots=knots)
+    np.testing.assert_array_equal(path.knots, knots)
+    assert path.interval == (2.0, 7.0)
+    assert path.length == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+def test_spline_passes_through_waypoints(interpolation):
+    path = JointPath(WAYPOINTS, interpolation=interpolation)
+    np.testing.assert_allclose(path(path.knots), WAYPOINTS, atol=1e-12)
+    for k, s in enumerate(path.knots):  # scalar evaluation gives one configuration
+        q = path(float(s))
+        assert q.shape == (3,)
+        np.testing.assert_allclose(q, WAYPOINTS[k], atol=1e-12)
+
+
+def test_natural_spline_has_zero_second_derivative_at_both_ends():
+    path = JointPath(WAYPOINTS, interpolation="natural")
+    np.testing.assert_allclose(path(np.array(path.interval), 2), 0.0, atol=1e-12)
+    assert np.abs(path(np.array(path.interval), 1)).min() > 1e-3  # but it does move there
+
+
+def test_clamped_spline_has_zero_first_derivative_at_both_ends():
+    path = JointPath(WAYPOINTS, interpolation="clamped")
+    np.testing.assert_allclose(path(np.array(path.interval), 1), 0.0, atol=1e-12)
+    assert np.abs(path(np.array(path.interval), 2)).max() > 1e-3
+
+
+def test_cubic_spline_is_not_a_knot():
+    """Not-a-knot: q''' is continuous across the second and the second-to-last knots."""
+    path = JointPath(WAYPOINTS)  # default interpolation
+    assert path.interpolation == "cubic"
+    eps = 1e-7
+    for knot in (path.knots[1], path.knots[-2]):
+        np.testing.assert_allclose(path(knot - eps, 3), path(knot + eps, 3), rtol=1e-6, atol=1e-9)
+    # ... and does jump at an interior knot where the condition does not apply.
+    knot = path.knots[2]
+    assert np.abs(path(knot - eps, 3) - path(knot + eps, 3)).max() > 1e-3
+
+
+def test_two_waypoints_give_a_straight_line_at_uniform_speed():
+    path = JointPath([[0.0, 1.0], [3.0, -3.0]])  # chord length 5
+    s = np.linspace(0.0, 5.0, 11)
+    np.testing.assert_allclose(path(s), np.outer(s / 5.0, [3.0, -4.0]) + [0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(path(s, 1), np.tile([0.6, -0.8], (11, 1)), atol=1e-12)
+    np.testing.assert_allclose(path(s, 2), 0.0, atol=1e-12)
+
+
+def _points_away_from_knots(path: JointPath, margin: float, count: int = 40) -> np.ndarray:
+    s = np.linspace(*path.interval, count + 2)[1:-1]
+    distance = np.abs(s[:, None] - path.knots[None, :]).min(axis=1)
+    return s[distance > margin]
+
+
+@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+def test_derivatives_match_central_finite_differences(interpolation):
+    path = JointPath(WAYPOINTS, knots=[0.0, 0.7, 1.5, 2.6, 3.0], interpolation=interpolation)
+    # On one cubic piece the central stencils below are exact but for rounding, except the first
+    # derivative's, which is off by h^2 q''' / 6: it gets a smaller step.
+    h, h1 = 1e-3, 1e-5
+    s = _points_away_from_knots(path, margin=2.5 * h)
+    assert s.size >= 20
+    q = {k: path(s + k * h) for k in (-2, -1, 0, 1, 2)}
+    first = (path(s + h1) - path(s - h1)) / (2 * h1)
+    second = (q[1] - 2 * q[0] + q[-1]) / h**2
+    third = (q[2] - 2 * q[1] + 2 * q[-1] - q[-2]) / (2 * h**3)
+    np.testing.assert_allclose(path(s, 1), first, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(path(s, 2), second, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(path(s, 3), third, rtol=0, atol=1e-4)
+
+
+def test_derivatives_of_order_one_and_two_are_continuous_at_knots():
+    path = JointPath(WAYPOINTS)
+    eps = 1e-9
+    for knot in path.knots[1:-1]:
+        for order in (0, 1, 2):
+            np.testing.assert_allclose(path(knot - eps, order), path(knot + eps, order), atol=1e-6)
+
+
+def test_order_out_of_range_is_rejected():
+    path = JointPath(WAYPOINTS)
+    with pytest.raises(ValueError):
+        path(0.5, 4)
+
+
+# -- invalid input ---------------------------------------------------------------------------------
+
+
+def _field_of(**kwargs) -> tuple:
+    with pytest.raises(InvalidInput) as err:
+        JointPath(**kwargs)
+    assert str(err.value)  # a message for people
+    return err.value.field
+
+
+@pytest.mark.parametrize("k", [1, 2, 4])
+def test_consecutive_duplicate_waypoints(k):
+    w = WAYPOINTS.copy()
+    w[k] = w[k - 1]
+    assert _field_of(waypoints=w) == ("waypoints", k)
+
+
+def test_nearly_duplicate_waypoints_count_as_duplicates_but_small_steps_do_not():
+    w = WAYPOINTS.copy()
+    w[3] = w[2] + 1e-12
+    assert _field_of(waypoints=w) == ("waypoints", 3)
+    w[3] = w[2] + 1e-6
+    JointPath(w)  # a small but real step is a valid path
+
+
+def test_non_consecutive_repeats_are_a_valid_path():
+    JointPath([[0.0], [1.0], [0.0], [1.0]])  # back and forth
+
+
+def test_zero_length_path():
+    assert _field_of(waypoints=[[0.3, 0.4]] * 3) == ("waypoints",)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")])
+def test_non_finite_waypoint(bad):
+    w = WAYPOINTS.copy()
+    w[2, 1] = bad
+    assert _field_of(waypoints=w) == ("waypoints", 2, 1)
+
+
+@pytest.mark.parametrize(
+    "waypoints",
+    [
+        pytest.param([0.0, 1.0, 2.0], id="1-d"),
+        pytest.param([[0.0, 1.0]], id="one-waypoint"),
+        pytest.param(np.zeros((3, 0)), id="no-joint"),
+        pytest.param(np.zeros((2, 2, 2)), id="3-d"),
+    ],
+)
+def test_waypoints_of_the_wrong_shape(waypoints):
+    assert _field_of(waypoints=waypoints) == ("waypoints",)
+
+
+@pytest.mark.parametrize(
+    "knots, k",
+    [
+        ([0.0, 1.0, 1.0, 2.0, 3.0], 2),  # repeated
+        ([0.0, 1.0, 2.0, 1.5, 3.0], 3),  # decreasing
+        ([3.0, 2.0, 1.0, 0.5, 0.0], 1),  # reversed
+    ],
+)
+def test_knots_not_strictly_increasing(knots, k):
+    assert _field_of(waypoints=WAYPOINTS, knots=knots) == ("knots", k)
+
+
+def test_non_finite_knot():
+    assert _field_of(waypoints=WAYPOINTS, knots=[0.0, 1.0, float("nan"), 3.0, 4.0]) == ("knots", 2)
+
+
+@pytest.mark.parametrize("count", [4, 6])
+def test_wrong_number_of_knots(count):
+    assert _field_of(waypoints=WAYPOINTS, knots=np.arange(count, dtype=float)) == ("knots",)
+
+
+def test_unknown_interpolation():
+    assert _field_of(waypoints=WAYPOINTS, interpolation="linear") == ("interpolation",)

@@ -1,0 +1,530 @@
+"""core.topp.time_optimal against independent references.
+
+References used here, none of them produced by the code under test:
+- closed-form bang-bang times of a straight-line motion with velocity and acceleration limits;
+- an analytic maximum-velocity-curve solution of a torque-limited single pendulum;
+- Richardson extrapolation of fine uniform grids (first-order convergence of the duration);
+- dense verification of the returned trajectory (core.verify samples it on its own time grid).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.integrate import quad
+from scipy.optimize import brentq
+
+from core import verify
+from core.errors import Infeasible, InvalidInput, ToppError
+from core.limits import Limits
+from core.paths import JointPath
+from core.robots import load_builtin
+from core.topp import DEFAULT_TOLERANCE, time_optimal
+
+
+def rest_to_rest_time(distance: float, v: float, a: float) -> float:
+    """Minimum time over ``distance`` from rest to rest with |speed| <= v and |acceleration| <= a."""
+    d = abs(distance)
+    if d >= v * v / a:  # trapezoid: accelerate to v, cruise, brake
+        return d / v + v / a
+    return 2.0 * np.sqrt(d / a)  # triangle: accelerate half way, brake half way
+
+
+def rel(value: float, reference: float) -> float:
+    return value / reference - 1.0
+
+
+# -- closed forms: one joint ----------------------------------------------------------------------
+
+CLOSED_FORM_CASES = [
+    # (start, D, v, a)
+    (0.0, 2.0, 1.0, 1.0),  # trapezoid
+    (0.0, 1.0, 1.0, 1.0),  # D = v^2/a: both formulas agree
+    (0.0, 0.2, 1.0, 1.0),  # triangle
+    (0.7, 3.0, 2.0, 0.5),  # triangle, long
+    (0.0, 5.0, 0.3, 4.0),  # trapezoid with short ramps, long cruise
+    (1.0, -2.0, 0.5, 3.0),  # moving down, trapezoid
+    (0.0, -0.3, 2.0, 1.0),  # moving down, triangle
+    (-0.4, -0.05, 2.0, 10.0),  # short and fast
+]
+
+
+@pytest.mark.parametrize("q0, D, v, a", CLOSED_FORM_CASES)
+def test_single_joint_rest_to_rest_matches_closed_form(q0, D, v, a):
+    path = JointPath([[q0], [q0 + D]])
+    result = time_optimal(path, Limits.create(1, velocity=v, acceleration=a))
+    expected = rest_to_rest_time(D, v, a)
+    assert result.trajectory.duration == pytest.approx(expected, rel=1e-4)
+    # The discrete solution is feasible for the continuous problem, so it is never faster.
+    assert result.trajectory.duration >= expected * (1 - 1e-9)
+
+
+@pytest.mark.parametrize("q0, D, v, a", CLOSED_FORM_CASES[:3])
+def test_single_joint_closed_form_with_user_knots(q0, D, v, a):
+    """Knots [5, 9] make s = 5 + 4 (q - q0) / D: the motion in joint space is unchanged."""
+    path = JointPath([[q0], [q0 + D]], knots=[5.0, 9.0])
+    result = time_optimal(path, Limits.create(1, velocity=v, acceleration=a))
+    assert result.trajectory.duration == pytest.approx(rest_to_rest_time(D, v, a), rel=1e-4)
+    assert result.trajectory.timing.s[0] == pytest.approx(5.0)
+    assert result.trajectory.timing.s[-1] == pytest.approx(9.0)
+
+
+# -- closed forms: n joints on a straight line ----------------------------------------------------
+
+STRAIGHT_LINE_CASES = [
+    # (D per joint, v per joint, a per joint)
+    ([1.0, 0.5], [1.0, 1.0], [2.0, 2.0]),  # joint 0 decides both limits
+    ([1.0, -2.0, 0.3], [1.0, 1.5, 0.2], [1.0, 4.0, 3.0]),  # joint 2 decides v, joint 0 decides a
+    ([0.4, 0.4, -0.4, 0.1], [2.0, 0.5, 3.0, 1.0], [0.5, 9.0, 9.0, 9.0]),  # triangle, joint 0 decides a
+    ([2.0, 0.0, -1.0], [0.8, 0.01, 0.9], [1.5, 0.01, 5.0]),  # a joint that does not move limits nothing
+]
+
+
+@pytest.mark.parametrize("D, v, a", STRAIGHT_LINE_CASES)
+def test_straight_line_in_joint_space_matches_path_level_closed_form(D, v, a):
+    D, v, a = (np.asarray(x, float) for x in (D, v, a))
+    q0 = np.linspace(-0.5, 0.5, D.size)
+    path = JointPath(np.vstack((q0, q0 + D)))
+    # s is the chord length L and q_j(s) = q0_j + D_j s / L, so |qd_j| = |D_j| / L s_dot and
+    # |qdd_j| = |D_j| / L |s_ddot|: path-level limits are the tightest joint's, scaled by L / |D_j|.
+    L = float(np.linalg.norm(D))
+    moving = D != 0
+    v_path = float(np.min(v[moving] * L / np.abs(D[moving])))
+    a_path = float(np.min(a[moving] * L / np.abs(D[moving])))
+    expected = rest_to_rest_time(L, v_path, a_path)
+
+    limits = Limits.create(D.size, velocity=v, acceleration=a)
+    result = time_optimal(path, limits)
+    assert result.trajectory.duration == pytest.approx(expected, rel=1e-4)
+    assert result.trajectory.duration >= expected * (1 - 1e-9)
+    # The slowest joint's own closed form is a lower bound: a joint alone could go faster.
+    own = max(rest_to_rest_time(D[j], v[j], a[j]) for j in np.flatnonzero(moving))
+    assert result.trajectory.duration >= own * (1 - 1e-9)
+
+
+# -- non-zero boundary path speeds ----------------------------------------------------------------
+
+BOUNDARY_CASES = [(2.0, 1.0, 1.0), (-1.5, 0.8, 2.0), (0.5, 1.0, 1.0), (4.0, 0.5, 0.2)]
+
+
+@pytest.mark.parametrize("D, v, a", BOUNDARY_CASES)
+def test_start_at_velocity_limit_cruises_then_brakes(D, v, a):
+    assert abs(D) >= v * v / (2 * a)  # long enough to brake from v
+    path = JointPath([[0.3], [0.3 + D]])  # chord length s = |q - q0|: ds/dt is the joint speed
+    result = time_optimal(path, Limits.create(1, velocity=v, acceleration=a), start_path_velocity=v)
+    expected = abs(D) / v + v / (2 * a)  # cruise |D| - v^2/(2a) at v, then brake for v/a
+    assert result.trajectory.duration == pytest.approx(expected, rel=1e-4)
+    samples = result.trajectory.evaluate(np.array([0.0]))
+    assert abs(samples.velocities[0, 0]) == pytest.approx(v, rel=1e-9)
+
+
+@pytest.mark.parametrize("D, v, a", BOUNDARY_CASES)
+def test_end_at_velocity_limit_accelerates_then_cruises(D, v, a):
+    path = JointPath([[0.3], [0.3 + D]])
+    result = time_optimal(path, Limits.create(1, velocity=v, acceleration=a), end_path_velocity=v)
+    assert result.trajectory.duration == pytest.approx(abs(D) / v + v / (2 * a), rel=1e-4)
+
+
+def test_start_path_velocity_is_in_user_s_units():
+    """With knots [0, 4] over a joint motion of 1, ds/dt = 4 qd: joint speed v is s speed 4 v."""
+    v, a = 0.5, 1.0
+    path = JointPath([[0.0], [1.0]], knots=[0.0, 4.0])
+    result = time_optimal(path, Limits.create(1, velocity=v, acceleration=a), start_path_velocity=4 * v)
+    assert result.trajectory.duration == pytest.approx(1.0 / v + v / (2 * a), rel=1e-4)
+
+
+
+@pytest.mark.parametrize(
+    "which, factor",
+    [
+        ("start_path_velocity", 1.01),
+        ("start_path_velocity", 1.2),
+        pytest.param("end_path_velocity", 1.01),
+        ("end_path_velocity", 1.2),
+    ],
+)
+def test_boundary_path_velocity_above_velocity_limit_is_infeasible(which, factor):
+    v = 0.8
+    path = JointPath([[0.0], [2.0]])
+    with pytest.raises(Infeasible) as err:
+        time_optimal(path, Limits.create(1, velocity=v, acceleration=1.0), **{which: factor * v})
+    assert err.value.field == (which,)
+    assert err.value.details["limit"] == "velocity"
+    assert err.value.details["bound"] == pytest.approx(v, rel=1e-6)
+
+
+def test_start_path_velocity_too_fast_to_stop_is_infeasible():
+    # Braking from 0.9 needs 0.9^2 / 2 = 0.405 > 0.1 of path; at most sqrt(2 a D) = 0.447 stops.
+    path = JointPath([[0.0], [0.1]])
+    with pytest.raises(Infeasible) as err:
+        time_optimal(path, Limits.create(1, velocity=1.0, acceleration=1.0), start_path_velocity=0.9)
+    assert err.value.field == ("start_path_velocity",)
+    assert err.value.details["bound"] == pytest.approx(np.sqrt(2 * 1.0 * 0.1), rel=1e-3)
+
+
+@pytest.mark.parametrize("value", [-0.1, float("nan"), float("inf")])
+def test_invalid_boundary_path_velocity(value):
+    path = JointPath([[0.0], [1.0]])
+    with pytest.raises(InvalidInput) as err:
+        time_optimal(path, Limits.create(1, velocity=1.0), start_path_velocity=value)
+    assert err.value.field == ("start_path_velocity",)
+
+
+def test_no_limit_at_all_is_invalid():
+    with pytest.raises(InvalidInput) as err:
+        time_optimal(JointPath([[0.0], [1.0]]), Limits())
+    assert err.value.field == ("limits",)
+
+
+def test_torque_limit_without_robot_is_invalid():
+    with pytest.raises(InvalidInput) as err:
+        time_optimal(JointPath([[0.0], [1.0]]), Limits.create(1, velocity=1.0, torque=1.0))
+    assert err.value.field == ("limits", "torque")
+
+
+def test_limits_for_another_number_of_joints_are_invalid():
+    path = JointPath([[0.0, 1.0], [0.5, 0.2], [1.0, 1.0]])
+    with pytest.raises(InvalidInput) as err:
+        time_optimal(path, Limits.create(1, velocity=1.0))
+    assert err.value.field[:1] == ("limits",)
+
+
+# -- torque-limited single pendulum ---------------------------------------------------------------
+
+Q0, Q1 = -0.3, 0.3  # path of the pendulum tests, rad
+V_GEN, A_GEN = 10.0, 20.0  # generous kinematic limits
+
+
+def pendulum_reference(p, torque: float, q0: float = Q0, q1: float = Q1) -> float:
+    """Minimum time of the pendulum from q0 < q1 at rest to q1 at rest, by its phase-plane solution.
+
+    With s = q - q0 (q' = 1, q'' = 0) and x = s_dot^2, the dynamics tau = I u - mgl cos q make every
+    limit a bound on u = s_ddot that does not depend on x:
+        u <= min(a, (tau_max + mgl cos q) / I),   u >= max(-a, (mgl cos q - tau_max) / I).
+    The fastest profile is x*(s) = min(x_f, x_b, v^2): x_f accelerates at the upper bound from rest,
+    x_b brakes at the lower bound into rest at the end. For the limits used here the upper bound is
+    the acceleration limit a, the lower bound the torque, and v^2 is never reached (asserted below), so
+        x_f = 2 a s,   x_b(s) = 2 / I * (tau_max r - mgl (sin q1 - sin(q1 - r))),  r = L - s,
+    and the duration is sqrt(2 s_c / a) + int_{s_c}^{L} ds / sqrt(x_b), s_c where x_f = x_b.
+    """
+    I, mgl, L = p.inertia, p.mgl, q1 - q0
+    q = np.linspace(q0, q1, 2001)
+    assert np.all((torque + mgl * np.cos(q)) / I >= A_GEN)  # accelerating: the a limit binds
+    assert np.all((torque - mgl * np.cos(q)) / I <= A_GEN)  # braking: the torque limit binds
+
+    def k(r):  # x_b / r, written to stay accurate as r -> 0
+        return 2.0 / I * (torque - mgl * np.cos(q1 - r / 2) * np.sinc(r / (2 * np.pi)))
+
+    def x_b(s):
+        return (L - s) * k(L - s)
+
+    s_c = brentq(lambda s: 2 * A_GEN * s - x_b(s), 0.0, L, xtol=1e-15)
+    s = np.linspace(s_c, L, 2001)
+    assert np.all(x_b(s) < 2 * A_GEN * s + 1e-12)  # x_b stays below x_f after the crossing
+    assert np.all(x_b(s[:-1]) > 0) and x_b(s).max() < V_GEN**2
+    # int ds / sqrt(x_b) with s = L - w^2 removes the 1/sqrt singularity at the end.
+    braking = quad(
+        lambda w: 2.0 / np.sqrt(k(w * w)), 0.0, np.sqrt(L - s_c), epsabs=1e-13, epsrel=1e-12, limit=200
+    )
+    return float(np.sqrt(2 * s_c / A_GEN) + braking[0])
+
+
+def pendulum_path(direction: int = +1) -> JointPath:
+    q0, q1 = (Q0, Q1) if direction > 0 else (Q1, Q0)
+    return JointPath([[q0], [q1]])
+
+
+def test_pendulum_with_generous_limits_is_kinematic(pendulum):
+    t_kin = rest_to_rest_time(Q1 - Q0, V_GEN, A_GEN)
+    for torque in (None, 100.0):  # 100 N m is 20 x the gravity load
+        limits = Limits.create(1, velocity=V_GEN, acceleration=A_GEN, torque=torque)
+        result = time_optimal(pendulum_path(), limits, pendulum.robot)
+        assert result.trajectory.duration == pytest.approx(t_kin, rel=1e-4)
+
+
+@pytest.mark.parametrize("direction", [+1, -1])
+def test_pendulum_torque_limit_above_gravity_load_slows_it_down(pendulum, direction):
+    limits = Limits.create(1, velocity=V_GEN, acceleration=A_GEN, torque=1.3 * pendulum.mgl)
+    result = time_optimal(pendulum_path(direction), limits, pendulum.robot)
+    t_kin = rest_to_rest_time(Q1 - Q0, V_GEN, A_GEN)
+    assert result.trajectory.duration > t_kin * 1.01
+
+    report = verify.check(result.trajectory, limits, pendulum.robot, grid_size=result.grid_size)
+    assert report.feasible
+    assert all(r <= 1.001 for r in report.max_ratio.values()), report.max_ratio
+    assert report.max_ratio["torque"] >= 0.99  # torque is the active limit while braking
+    assert report.worst["torque"].joint == 0
+
+    # Torques recomputed by the closed-form pendulum dynamics, not by Pinocchio.
+    t = np.linspace(0.0, result.trajectory.duration, 4001)
+    samples = result.trajectory.evaluate(t)
+    tau = pendulum.torque(samples.positions[:, 0], samples.accelerations[:, 0])
+    assert np.max(np.abs(tau)) <= 1.3 * pendulum.mgl * 1.001
+
+
+@pytest.mark.parametrize("direction", [+1, -1])
+@pytest.mark.parametrize(
+    "factor",
+    [
+        1.3,
+        pytest.param(
+            1.05,
+        ),
+        pytest.param(
+            1.0,
+        ),
+    ],
+)
+def test_pendulum_duration_matches_phase_plane_reference(pendulum, factor, direction):
+    """Going down (+1) brakes against gravity; going up (-1) is its time reversal: same duration."""
+    torque = factor * pendulum.mgl
+    reference = pendulum_reference(pendulum, torque)
+    limits = Limits.create(1, velocity=V_GEN, acceleration=A_GEN, torque=torque)
+    result = time_optimal(pendulum_path(direction), limits, pendulum.robot)
+    assert rel(result.trajectory.duration, reference) >= -1e-4  # never faster than the optimum
+    assert rel(result.trajectory.duration, reference) <= DEFAULT_TOLERANCE
+
+
+def test_pendulum_reference_agrees_with_fine_uniform_grids(pendulum):
+    """Cross-check of the reference itself: Richardson extrapolation of two uniform grids."""
+    torque = 1.3 * pendulum.mgl
+    limits = Limits.create(1, velocity=V_GEN, acceleration=A_GEN, torque=torque)
+    t_n, t_2n = (
+        time_optimal(pendulum_path(), limits, pendulum.robot, gridpoints=n).trajectory.duration
+        for n in (3201, 6401)
+    )
+    assert 2 * t_2n - t_n == pytest.approx(pendulum_reference(pendulum, torque), rel=2e-5)
+
+
+def test_pendulum_passes_through_a_region_it_could_not_hold_still(pendulum):
+    """0.99 mgl is below the static load m g l cos q for |q| < 0.14 rad, yet the path is feasible:
+    moving, the arm may accelerate through that region (gravity helps) and brake after it."""
+    torque = 0.99 * pendulum.mgl
+    q = np.linspace(Q0, Q1, 1001)
+    assert np.max(pendulum.mgl * np.cos(q)) > torque
+    limits = Limits.create(1, velocity=V_GEN, acceleration=A_GEN, torque=torque)
+    result = time_optimal(pendulum_path(), limits, pendulum.robot)
+    report = verify.check(result.trajectory, limits, pendulum.robot, grid_size=result.grid_size)
+    assert report.feasible and report.max_ratio["torque"] <= 1.001
+    assert rel(result.trajectory.duration, pendulum_reference(pendulum, torque)) >= -1e-4
+
+
+# The torque limit is below the static load m g l cos q everywhere on [-0.3, 0.3]: going down the
+# arm can never brake (it cannot stop at the end), going up it can never start.
+_BELOW_LOAD = 0.9 * np.cos(0.3)
+
+
+@pytest.mark.parametrize(
+    "direction",
+    [
+        +1,
+        pytest.param(
+            -1,
+        ),
+    ],
+)
+def test_pendulum_torque_limit_below_gravity_load_is_infeasible(pendulum, direction):
+    limits = Limits.create(1, velocity=V_GEN, acceleration=A_GEN, torque=_BELOW_LOAD * pendulum.mgl)
+    with pytest.raises(ToppError) as err:
+        time_optimal(pendulum_path(direction), limits, pendulum.robot)
+    assert isinstance(err.value, Infeasible), f"{type(err.value).__name__}: {err.value}"
+
+
+@pytest.mark.parametrize("direction", [+1, -1])
+def test_pendulum_torque_limit_below_gravity_load_names_torque_and_joint(pendulum, direction):
+    limits = Limits.create(1, velocity=V_GEN, acceleration=A_GEN, torque=_BELOW_LOAD * pendulum.mgl)
+    with pytest.raises(Infeasible) as err:
+        time_optimal(pendulum_path(direction), limits, pendulum.robot)
+    assert err.value.details["limit"] == "torque"
+    assert err.value.details["joint"] == "hinge"
+
+
+# -- accuracy of the adaptive grid on a real robot ------------------------------------------------
+
+
+def panda_problem(seed: int):
+    robot = load_builtin("panda")
+    lo, hi = robot.position_lower, robot.position_upper
+    rng = np.random.default_rng(seed)
+    waypoints = (lo + hi) / 2 + 0.35 * (hi - lo) / 2 * rng.uniform(-1, 1, (6, robot.dof))
+    limits = Limits.create(
+        robot.dof,
+        velocity=robot.velocity_limit,
+        acceleration=5.0,
+        torque=0.8 * robot.effort_limit,
+        position_lower=lo,
+        position_upper=hi,
+    )
+    return JointPath(waypoints), limits, robot
+
+
+def test_adaptive_grid_is_within_tolerance_of_converged_reference_on_panda():
+    path, limits, robot = panda_problem(seed=0)
+    result = time_optimal(path, limits, robot)
+    # Uniform grids converge at first order, T(N) ~ T* + C / N: T* = 2 T(2N) - T(N).
+    t_n, t_2n = (
+        time_optimal(path, limits, robot, gridpoints=n).trajectory.duration for n in (6401, 12801)
+    )
+    reference = 2 * t_2n - t_n
+    excess = rel(result.trajectory.duration, reference)
+    assert excess <= DEFAULT_TOLERANCE
+    assert excess >= -1e-4
+    report = verify.check(result.trajectory, limits, robot, grid_size=result.grid_size)
+    assert report.feasible, report.max_ratio
+
+
+# -- property test: random feasible problems ------------------------------------------------------
+
+
+@st.composite
+def random_problems(draw):
+    n = draw(st.integers(1, 4))
+    k = draw(st.integers(2, 6))
+    unit = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
+    start = np.array(draw(st.lists(unit, min_size=n, max_size=n)))
+    steps = []
+    for _ in range(k - 1):
+        step = np.array(draw(st.lists(unit, min_size=n, max_size=n)))
+        lead = draw(st.integers(0, n - 1))  # one component of at least 0.2: no duplicates
+        step[lead] = draw(st.sampled_from([-1.0, 1.0])) * draw(st.floats(0.2, 1.0))
+        steps.append(step)
+    waypoints = start + np.vstack((np.zeros(n), np.cumsum(steps, axis=0)))  # inside [-6, 6]^n
+    velocity = draw(st.lists(st.floats(0.2, 4.0), min_size=n, max_size=n))
+    acceleration = draw(st.lists(st.floats(0.5, 20.0), min_size=n, max_size=n))
+    return waypoints, velocity, acceleration
+
+
+@settings(
+    max_examples=25,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(random_problems())
+def test_random_problems_are_feasible_time_optimal_and_pass_waypoints(problem):
+    # derandomize seeds the examples from this function's code: an edit draws new examples, and
+    # about 1 in 60 hits the knot overshoot of KNOT_OVERSHOOT_CASES below until it is fixed.
+    waypoints, velocity, acceleration = problem
+    n = waypoints.shape[1]
+    path = JointPath(waypoints)
+    limits = Limits.create(n, velocity=velocity, acceleration=acceleration)
+    result = time_optimal(path, limits)
+    trajectory = result.trajectory
+
+    report = verify.check(trajectory, limits, grid_size=result.grid_size)
+    assert report.feasible, report.max_ratio
+    assert set(report.max_ratio) == {"velocity", "acceleration"}
+    assert all(r <= 1.001 for r in report.max_ratio.values()), report.max_ratio
+    assert max(report.max_ratio.values()) >= 0.99, report.max_ratio  # some limit is active
+
+    times = trajectory.waypoint_times()
+    assert times.shape == (waypoints.shape[0],)
+    assert times[0] == 0.0
+    assert times[-1] == pytest.approx(trajectory.duration, rel=1e-9)
+    assert np.all(np.diff(times) > 0)
+    np.testing.assert_allclose(trajectory.evaluate(times).positions, waypoints, atol=1e-6, rtol=0)
+    # Rest to rest.
+    ends = trajectory.evaluate(np.array([0.0, trajectory.duration]))
+    np.testing.assert_allclose(ends.velocities, 0.0, atol=1e-9)
+
+
+# Counterexamples the property above finds with other seeds (about 1.7% of random problems of that
+# family): the adaptive grid lets a stage straddle a spline knot, where q''' jumps, and the
+# acceleration between the stage's ends overshoots by 0.17-0.5%, beyond verify.TOLERANCE.
+KNOT_OVERSHOOT_CASES = [
+    pytest.param(
+        [[0.0, 0.0], [-1.0, 0.0], [-1.0, -0.5], [-2.0, -0.5], [-3.0, -0.5]],
+        [0.25, 0.5],
+        [1.0, 0.5],
+        id="2-joints-corners",
+    ),
+    pytest.param([[0.0], [-0.5], [-1.0], [-1.5], [-1.75], [-1.25]], [1.0], [0.5], id="1-joint-reversal"),
+]
+
+
+@pytest.mark.parametrize("waypoints, velocity, acceleration", KNOT_OVERSHOOT_CASES)
+def test_adaptive_solution_verifies_across_spline_knots(waypoints, velocity, acceleration):
+    waypoints = np.asarray(waypoints, float)
+    limits = Limits.create(waypoints.shape[1], velocity=velocity, acceleration=acceleration)
+    result = time_optimal(JointPath(waypoints), limits)
+    report = verify.check(result.trajectory, limits, grid_size=result.grid_size)
+    assert report.feasible, report.max_ratio
+
+
+@pytest.mark.parametrize("waypoints, velocity, acceleration", KNOT_OVERSHOOT_CASES)
+def test_grid_containing_the_knots_verifies(waypoints, velocity, acceleration):
+    """The same problems on a uniform grid to which the knots are added are within the limits."""
+    waypoints = np.asarray(waypoints, float)
+    path = JointPath(waypoints)
+    limits = Limits.create(waypoints.shape[1], velocity=velocity, acceleration=acceleration)
+    grid = np.union1d(np.linspace(*path.interval, 1001), path.knots)
+    grid = grid[np.concatenate(([True], np.diff(grid) > 1e-9 * path.length))]
+    grid[-1] = path.interval[1]
+    result = time_optimal(path, limits, gridpoints=grid)
+    report = verify.check(result.trajectory, limits, grid_size=result.grid_size)
+    assert report.max_ratio["acceleration"] <= 1.0001, report.max_ratio
+    assert report.feasible, report.max_ratio
+
+
+# -- gridpoints -----------------------------------------------------------------------------------
+
+GRID_PATH = [[0.0, 1.0], [0.5, 0.2], [1.0, 1.0], [1.4, 0.6]]
+GRID_LIMITS = dict(velocity=1.0, acceleration=2.0)
+
+
+@pytest.mark.parametrize("n", [3, 7, 50, 401])
+def test_gridpoints_as_a_number_is_honoured(n):
+    path = JointPath(GRID_PATH)
+    result = time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=n)
+    assert result.grid_size == n
+    np.testing.assert_allclose(result.trajectory.timing.s, np.linspace(*path.interval, n), rtol=0, atol=1e-12)
+
+
+def test_gridpoints_as_positions_are_honoured():
+    path = JointPath(GRID_PATH, knots=[1.0, 2.0, 4.0, 5.0])
+    s = 1.0 + 4.0 * np.linspace(0.0, 1.0, 41) ** 1.5  # non-uniform, from 1 to 5
+    result = time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=s)
+    assert result.grid_size == s.size
+    np.testing.assert_allclose(result.trajectory.timing.s, s, rtol=0, atol=1e-12)
+    # A finer uniform grid can only be as fast or faster (first-order convergence from above).
+    fine = time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=2001)
+    assert fine.trajectory.duration <= result.trajectory.duration * (1 + 1e-9)
+
+
+@pytest.mark.parametrize(
+    "gridpoints",
+    [
+        pytest.param(lambda L: np.linspace(0.01, L, 33), id="not-at-start"),
+        pytest.param(lambda L: np.linspace(-0.5, L, 33), id="before-start"),
+        pytest.param(lambda L: np.linspace(0.0, 0.9 * L, 33), id="not-at-end"),
+        pytest.param(lambda L: np.array([0.0, 0.6 * L, 0.3 * L, L]), id="not-increasing"),
+        pytest.param(lambda L: np.array([0.0]), id="single-point"),
+        pytest.param(lambda L: 1, id="number-below-2"),
+    ],
+)
+def test_invalid_gridpoints(gridpoints):
+    path = JointPath(GRID_PATH)
+    with pytest.raises(InvalidInput) as err:
+        time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=gridpoints(path.length))
+    assert err.value.field == ("gridpoints",)
+
+
+def test_one_stage_grid_from_rest_to_rest_is_invalid():
+    """One stage with zero speed at both ends cannot move: a domain error, not a bare ValueError."""
+    path = JointPath(GRID_PATH)
+    with pytest.raises(InvalidInput) as err:
+        time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=2)
+    assert err.value.field == ("gridpoints",)
+
+
+def test_one_stage_grid_with_a_start_speed_moves():
+    """With a start speed one stage is enough: brake uniformly, x linear in s from v0^2 to 0."""
+    v, a, D = 1.0, 1.0, 1.0  # braking from v over D needs a >= v^2 / (2 D) = 0.5
+    path = JointPath([[0.0], [D]])
+    limits = Limits.create(1, velocity=v, acceleration=a)
+    result = time_optimal(path, limits, start_path_velocity=v, gridpoints=2)
+    assert result.grid_size == 2
+    assert result.trajectory.duration == pytest.approx(2 * D / v, rel=1e-9)  # mean speed v / 2

@@ -1,0 +1,235 @@
+"""core.trajectory: PathTiming on hand-built grids, sample_times, PathTrajectory derivatives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.errors import InvalidInput
+from core.limits import Limits
+from core.paths import JointPath
+from core.topp import time_optimal
+from core.trajectory import PathTiming, PathTrajectory, sample_times
+
+# -- PathTiming -----------------------------------------------------------------------------------
+
+
+def _uneven_grid(length: float, n: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    inner = np.sort(rng.uniform(0.0, length, n - 2))
+    return np.concatenate(([0.0], inner, [length]))
+
+
+def test_constant_acceleration_from_rest():
+    """x = s_dot^2 = 2 a s is constant path acceleration a: s = a t^2 / 2, t(s) = sqrt(2 s / a)."""
+    a, length = 1.7, 2.0
+    s = _uneven_grid(length, 23)
+    timing = PathTiming(s, 2 * a * s)
+    np.testing.assert_allclose(timing.t, np.sqrt(2 * s / a), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(timing.s_dot, np.sqrt(2 * a * s), rtol=1e-12)
+    np.testing.assert_allclose(timing.s_ddot, a, rtol=1e-12)
+    assert timing.duration == pytest.approx(np.sqrt(2 * length / a), rel=1e-12)
+
+    t = np.linspace(0.0, timing.duration, 97)
+    pos, speed, acc = timing.at_time(t)
+    np.testing.assert_allclose(pos, a * t**2 / 2, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(speed, a * t, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(acc, a, rtol=1e-12)
+
+    s_query = np.linspace(0.0, length, 101)
+    np.testing.assert_allclose(timing.time_at(s_query), np.sqrt(2 * s_query / a), rtol=1e-10, atol=1e-14)
+
+
+def test_constant_acceleration_from_a_start_speed():
+    """x = v0^2 + 2 a s: t(s) = (sqrt(v0^2 + 2 a s) - v0) / a."""
+    v0, a, length = 0.8, -0.1, 3.0  # decelerating, never stopping: 0.64 - 0.6 > 0
+    s = _uneven_grid(length, 17, seed=1)
+    timing = PathTiming(s, v0**2 + 2 * a * s)
+    expected = (np.sqrt(v0**2 + 2 * a * s) - v0) / a
+    np.testing.assert_allclose(timing.t, expected, rtol=1e-10)
+    t = np.linspace(0.0, timing.duration, 51)
+    pos, speed, _ = timing.at_time(t)
+    np.testing.assert_allclose(pos, v0 * t + a * t**2 / 2, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(speed, v0 + a * t, rtol=1e-10)
+
+
+def test_accelerate_then_brake_to_rest():
+    """Triangle profile: x = 2 a min(s, L - s); duration 2 sqrt(L / a)."""
+    a, length = 2.0, 1.0
+    s = np.linspace(0.0, length, 11)  # the switch s = L / 2 is a grid point
+    timing = PathTiming(s, 2 * a * np.minimum(s, length - s))
+    assert timing.duration == pytest.approx(2 * np.sqrt(length / a), rel=1e-12)
+    np.testing.assert_allclose(timing.s_ddot, np.where(s[:-1] < length / 2, a, -a), rtol=1e-12)
+    mid = timing.duration / 2
+    pos, speed, _ = timing.at_time(np.array([mid, timing.duration]))
+    np.testing.assert_allclose(pos, [length / 2, length], rtol=1e-12)
+    np.testing.assert_allclose(speed, [np.sqrt(a * length), 0.0], rtol=1e-10, atol=1e-12)
+
+
+def test_at_time_and_time_at_are_inverse():
+    s = _uneven_grid(1.5, 30, seed=2)
+    x = 0.3 + np.sin(3 * s) ** 2
+    timing = PathTiming(s, x)
+    t = np.linspace(0.0, timing.duration, 200)
+    np.testing.assert_allclose(timing.time_at(timing.at_time(t)[0]), t, rtol=1e-10, atol=1e-12)
+
+
+def test_times_outside_the_motion_are_clipped():
+    timing = PathTiming(np.array([0.0, 1.0]), np.array([1.0, 1.0]))
+    pos, speed, _ = timing.at_time(np.array([-1.0, 5.0]))
+    np.testing.assert_allclose(pos, [0.0, 1.0])
+    np.testing.assert_allclose(speed, [1.0, 1.0])
+
+
+def test_a_segment_at_rest_at_both_ends_is_rejected():
+    with pytest.raises(ValueError):
+        PathTiming(np.array([0.0, 0.5, 1.0]), np.array([0.0, 0.0, 1.0]))
+
+
+# -- sample_times ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "duration, period",
+    [
+        (1.0, 0.3),  # remainder 0.1
+        (0.3, 0.1),  # 0.3 / 0.1 = 2.9999999999999996 in floating point
+        (1.0, 0.1),
+        (2.0, 0.001),
+        (0.7, 0.01),  # 0.7 / 0.01 = 69.99999999999999
+        (0.05, 0.1),  # shorter than one period
+        (123.456, 0.004),
+    ],
+)
+def test_sample_times_end_exactly_at_the_duration_without_a_sliver(duration, period):
+    t = sample_times(duration, period)
+    assert t[0] == 0.0
+    assert t[-1] == duration  # exactly
+    steps = np.diff(t)
+    assert np.all(steps > 0)
+    np.testing.assert_allclose(steps[:-1], period, rtol=1e-9)  # regular before the end
+    assert steps[-1] <= period * (1 + 1e-9)
+    # The last step is a real remainder, never a rounding sliver.
+    remainder = duration - period * np.floor(duration / period + 1e-9)
+    if remainder > 1e-6 * period:
+        assert steps[-1] == pytest.approx(remainder, rel=1e-6)
+    else:
+        assert steps[-1] == pytest.approx(period, rel=1e-6)
+    assert t.size == int(np.ceil(duration / period - 1e-9)) + 1
+
+
+def test_sample_times_of_a_whole_number_of_periods_computed_in_floating_point():
+    period = 0.01
+    for k in range(1, 400):
+        duration = k * period  # rounding makes duration / period slightly off k
+        t = sample_times(duration, period)
+        assert t.size == k + 1
+        assert t[-1] == duration
+        assert np.diff(t).min() > 0.99 * period
+
+
+@pytest.mark.parametrize("period", [0.0, -0.1, float("nan"), float("inf")])
+def test_sample_times_rejects_a_bad_period(period):
+    with pytest.raises(InvalidInput) as err:
+        sample_times(1.0, period)
+    assert err.value.field == ("sample_period",)
+
+
+# -- PathTrajectory derivatives -------------------------------------------------------------------
+
+KNOTS = np.array([0.0, 0.6, 1.3, 2.0, 2.4])
+WAYPOINTS = np.array(
+    [
+        [0.0, 0.5, -0.2],
+        [0.4, 0.9, 0.1],
+        [1.0, 0.3, 0.3],
+        [0.8, -0.4, 0.9],
+        [1.3, -0.2, 1.1],
+    ]
+)
+
+
+@pytest.fixture(scope="module")
+def trajectory() -> PathTrajectory:
+    """A hand-built timing, rest to rest, whose grid contains the knots of the path."""
+    path = JointPath(WAYPOINTS, knots=KNOTS)
+    s = np.unique(np.concatenate([np.linspace(a, b, 7) for a, b in zip(KNOTS[:-1], KNOTS[1:])]))
+    assert np.isin(KNOTS, s).all() and np.diff(s).min() > 0.05
+    x = 1.5 * np.sin(np.pi * s / KNOTS[-1]) ** 0.8  # smooth inside, rest at both ends
+    x[[0, -1]] = 0.0
+    return PathTrajectory(path, PathTiming(s, x))
+
+
+def _segment_midpoints(trajectory: PathTrajectory) -> tuple[np.ndarray, float]:
+    t = trajectory.timing.t
+    return (t[:-1] + t[1:]) / 2, float(np.diff(t).min())
+
+
+def test_evaluate_shapes_and_clipping(trajectory):
+    samples = trajectory.evaluate(np.array([-1.0, 0.0, trajectory.duration, trajectory.duration + 3]))
+    for array in (samples.positions, samples.velocities, samples.accelerations, samples.jerks):
+        assert array.shape == (4, 3)
+    assert samples.torques is None
+    np.testing.assert_allclose(samples.positions[:2], WAYPOINTS[[0, 0]], atol=1e-12)
+    np.testing.assert_allclose(samples.positions[2:], WAYPOINTS[[-1, -1]], atol=1e-12)
+    np.testing.assert_allclose(samples.velocities, 0.0, atol=1e-12)
+    assert trajectory.evaluate(0.5).positions.shape == (1, 3)  # a scalar time
+
+
+def test_velocity_and_acceleration_match_finite_differences_in_time(trajectory):
+    mid, shortest = _segment_midpoints(trajectory)
+    h = 1e-3 * shortest  # stays inside the segment: the acceleration jumps at grid points
+    at = trajectory.evaluate
+    pos = {k: at(mid + k * h).positions for k in (-1, 0, 1)}
+    vel = {k: at(mid + k * h).velocities for k in (-1, 1)}
+    samples = at(mid)
+    np.testing.assert_allclose(samples.velocities, (pos[1] - pos[-1]) / (2 * h), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(
+        samples.accelerations, (pos[1] - 2 * pos[0] + pos[-1]) / h**2, rtol=1e-4, atol=1e-4
+    )
+    np.testing.assert_allclose(samples.accelerations, (vel[1] - vel[-1]) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
+def test_jerk_inside_a_segment_matches_finite_differences(trajectory):
+    mid, shortest = _segment_midpoints(trajectory)
+    h = 1e-3 * shortest
+    acc_plus = trajectory.evaluate(mid + h).accelerations
+    acc_minus = trajectory.evaluate(mid - h).accelerations
+    np.testing.assert_allclose(
+        trajectory.evaluate(mid).jerks, (acc_plus - acc_minus) / (2 * h), rtol=1e-5, atol=1e-6
+    )
+
+
+def test_velocity_of_a_solved_trajectory_matches_finite_differences():
+    """Also on an adaptive grid that does not contain the knots (the velocity is continuous)."""
+    path = JointPath(WAYPOINTS, knots=KNOTS)
+    result = time_optimal(path, Limits.create(3, velocity=[1.0, 0.8, 1.2], acceleration=[2.0, 3.0, 1.5]))
+    traj = result.trajectory
+    t = np.linspace(0.0, traj.duration, 301)[1:-1]
+    h = 1e-6 * traj.duration
+    fd = (traj.evaluate(t + h).positions - traj.evaluate(t - h).positions) / (2 * h)
+    np.testing.assert_allclose(traj.evaluate(t).velocities, fd, rtol=0, atol=1e-5)
+
+
+def test_waypoint_times_of_constant_path_acceleration():
+    """A straight line (q = s) at constant acceleration a from rest: waypoint k at sqrt(2 s_k / a)."""
+    a = 0.9
+    path = JointPath([[0.0], [1.0], [3.0], [3.5]])  # collinear: chord knots 0, 1, 3, 3.5
+    np.testing.assert_allclose(path(np.linspace(0, 3.5, 8)), np.linspace(0, 3.5, 8)[:, None], atol=1e-12)
+    s = np.linspace(0.0, 3.5, 8)  # does not contain the knot 1
+    trajectory = PathTrajectory(path, PathTiming(s, 2 * a * s))
+    expected = np.sqrt(2 * np.array([0.0, 1.0, 3.0, 3.5]) / a)
+    np.testing.assert_allclose(trajectory.waypoint_times(), expected, rtol=1e-12)
+    positions = trajectory.evaluate(expected).positions[:, 0]
+    np.testing.assert_allclose(positions, [0.0, 1.0, 3.0, 3.5], atol=1e-12)
+
+
+def test_sample_includes_the_final_time_and_torques_with_a_robot(pendulum):
+    timing = PathTiming(np.array([0.0, 0.3, 0.6]), np.array([0.0, 0.36, 0.0]))
+    one_joint = PathTrajectory(JointPath([[-0.3], [0.3]]), timing)
+    samples = one_joint.sample(0.07, robot=pendulum.robot)
+    assert samples.time[-1] == one_joint.duration
+    assert len(samples) == samples.time.size
+    expected = pendulum.torque(samples.positions[:, 0], samples.accelerations[:, 0])
+    np.testing.assert_allclose(samples.torques[:, 0], expected, rtol=1e-9, atol=1e-9)
+    assert one_joint.sample(0.07).torques is None

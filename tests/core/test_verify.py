@@ -1,0 +1,163 @@
+"""core.verify.check on trajectories whose extremes are known in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core import verify
+from core.limits import Limits
+from core.trajectory import Samples, Trajectory
+
+
+class SineTrajectory(Trajectory):
+    """q_j(t) = centre_j + amplitude_j sin(w t) on [0, pi / w]: every extreme is known.
+
+    max |qd_j| = A_j w at t = 0, max |qdd_j| = A_j w^2 at t = pi / (2 w), max |qddd_j| = A_j w^3 at 0,
+    max q_j = centre_j + A_j at t = pi / (2 w).
+    """
+
+    def __init__(self, centre, amplitude, omega: float) -> None:
+        self.centre = np.asarray(centre, float)
+        self.amplitude = np.asarray(amplitude, float)
+        self.omega = omega
+        self.duration = np.pi / omega
+        self.dof = self.centre.size
+
+    def evaluate(self, t):
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)[:, None]
+        w, A = self.omega, self.amplitude
+        return Samples(
+            time=t[:, 0],
+            positions=self.centre + A * np.sin(w * t),
+            velocities=A * w * np.cos(w * t),
+            accelerations=-A * w**2 * np.sin(w * t),
+            jerks=-A * w**3 * np.cos(w * t),
+        )
+
+
+CENTRE = [0.1, -0.2, 0.5]
+AMPLITUDE = np.array([0.5, 1.0, 0.25])
+OMEGA = 2.0
+PEAK = {  # per joint
+    "velocity": AMPLITUDE * OMEGA,
+    "acceleration": AMPLITUDE * OMEGA**2,
+    "jerk": AMPLITUDE * OMEGA**3,
+}
+
+
+def _limits_with(quantity: str, joint: int, ratio: float, **others) -> Limits:
+    """Limits under which ``joint`` reaches ``ratio`` of its ``quantity`` limit, the others 0.9."""
+    peak = PEAK[quantity]
+    limit = peak / 0.9
+    limit[joint] = peak[joint] / ratio
+    return Limits.create(3, **{quantity: limit}, **others)
+
+
+@pytest.mark.parametrize("quantity", ["velocity", "acceleration", "jerk"])
+@pytest.mark.parametrize("joint", [0, 1, 2])
+def test_one_percent_over_a_limit_is_infeasible_with_the_worst_joint(quantity, joint):
+    trajectory = SineTrajectory(CENTRE, AMPLITUDE, OMEGA)
+    report = verify.check(trajectory, _limits_with(quantity, joint, 1.01))
+    assert not report.feasible
+    assert set(report.max_ratio) == {quantity}
+    assert report.max_ratio[quantity] == pytest.approx(1.01, rel=1e-4)
+    worst = report.worst[quantity]
+    assert worst.joint == joint
+    assert abs(worst.value) == pytest.approx(PEAK[quantity][joint], rel=1e-4)
+    assert worst.limit == pytest.approx(PEAK[quantity][joint] / 1.01)
+    expected_time = np.pi / (2 * OMEGA) if quantity == "acceleration" else 0.0
+    assert worst.time == pytest.approx(expected_time, abs=2 * trajectory.duration / report.samples)
+
+
+@pytest.mark.parametrize("ratio, feasible", [(0.95, True), (1.0, True), (1.0005, True), (1.002, False)])
+def test_feasible_within_the_tolerance(ratio, feasible):
+    trajectory = SineTrajectory(CENTRE, AMPLITUDE, OMEGA)
+    report = verify.check(trajectory, _limits_with("velocity", 1, ratio))
+    assert report.max_ratio["velocity"] == pytest.approx(ratio, rel=1e-9)  # t = 0 is sampled
+    assert report.feasible is feasible
+    assert report.tolerance == verify.TOLERANCE == 1e-3
+
+
+def test_all_quantities_inside_is_feasible_and_reports_each():
+    trajectory = SineTrajectory(CENTRE, AMPLITUDE, OMEGA)
+    limits = Limits.create(3, velocity=PEAK["velocity"] / 0.8, acceleration=4.0, jerk=100.0)
+    report = verify.check(trajectory, limits)
+    assert report.feasible
+    assert set(report.max_ratio) == {"velocity", "acceleration", "jerk"}
+    assert report.max_ratio["velocity"] == pytest.approx(0.8, rel=1e-9)
+    assert report.max_ratio["acceleration"] == pytest.approx(PEAK["acceleration"].max() / 4.0, rel=1e-4)
+    assert report.max_ratio["jerk"] == pytest.approx(PEAK["jerk"].max() / 100.0, rel=1e-9)
+
+
+def test_one_quantity_over_makes_the_whole_report_infeasible():
+    trajectory = SineTrajectory(CENTRE, AMPLITUDE, OMEGA)
+    limits = Limits.create(3, velocity=100.0, acceleration=PEAK["acceleration"] / 1.05)
+    report = verify.check(trajectory, limits)
+    assert report.max_ratio["velocity"] < 0.1
+    assert not report.feasible
+
+
+def test_position_bounds_report_the_nearer_bound():
+    trajectory = SineTrajectory(CENTRE, AMPLITUDE, OMEGA)
+    top = np.asarray(CENTRE) + AMPLITUDE  # reached at t = pi / (2 w)
+    lower = np.asarray(CENTRE) - 2.0  # far below: sin >= 0 on [0, pi / w]
+    upper = top + 1.0
+    # Joint 2 overshoots its upper bound by 1% of its half-range h: top - (lower + h) = 1.01 h.
+    half = (top[2] - lower[2]) / 2.01
+    upper[2] = lower[2] + 2 * half
+    limits = Limits.create(3, velocity=100.0, position_lower=lower, position_upper=upper)
+    report = verify.check(trajectory, limits)
+    assert not report.feasible
+    assert report.max_ratio["position"] == pytest.approx(1.01, rel=1e-5)
+    worst = report.worst["position"]
+    assert worst.joint == 2
+    assert worst.value == pytest.approx(top[2], rel=1e-6)
+    assert worst.limit == pytest.approx(upper[2])
+
+
+def test_unbounded_joints_are_not_checked_for_position():
+    trajectory = SineTrajectory(CENTRE, AMPLITUDE, OMEGA)
+    inf = np.inf
+    limits = Limits.create(
+        3, velocity=100.0, position_lower=[-inf, -inf, -10.0], position_upper=[inf, inf, 10.0]
+    )
+    report = verify.check(trajectory, limits)
+    assert report.worst["position"].joint == 2
+    assert report.max_ratio["position"] == pytest.approx((CENTRE[2] + AMPLITUDE[2]) / 10.0, rel=1e-5)
+
+
+# -- torque: only with a robot --------------------------------------------------------------------
+
+
+def test_torque_is_checked_only_with_a_robot(pendulum):
+    trajectory = SineTrajectory([0.0], [0.3], 3.0)
+    t = np.linspace(0.0, trajectory.duration, 20001)
+    samples = trajectory.evaluate(t)
+    peak = np.abs(pendulum.torque(samples.positions[:, 0], samples.accelerations[:, 0])).max()
+    limits = Limits.create(1, velocity=100.0, torque=peak / 1.01)
+
+    with_robot = verify.check(trajectory, limits, pendulum.robot)
+    assert not with_robot.feasible
+    assert with_robot.max_ratio["torque"] == pytest.approx(1.01, rel=1e-4)
+    assert with_robot.worst["torque"].joint == 0
+
+    without = verify.check(trajectory, limits)
+    assert "torque" not in without.max_ratio and "torque" not in without.worst
+    assert without.feasible  # velocity alone is far inside
+
+    inside = verify.check(trajectory, Limits.create(1, velocity=100.0, torque=peak / 0.99), pendulum.robot)
+    assert inside.feasible and inside.max_ratio["torque"] == pytest.approx(0.99, rel=1e-4)
+
+
+# -- sampling -------------------------------------------------------------------------------------
+
+
+def test_number_of_samples():
+    trajectory = SineTrajectory(CENTRE, AMPLITUDE, OMEGA)
+    limits = Limits.create(3, velocity=10.0)
+    assert verify.check(trajectory, limits).samples == verify.MIN_SAMPLES
+    assert verify.check(trajectory, limits, grid_size=50).samples == verify.MIN_SAMPLES
+    assert verify.check(trajectory, limits, grid_size=500).samples == 5001
+    assert verify.check(trajectory, limits, grid_size=10**6).samples == verify.MAX_SAMPLES
+    assert verify.check(trajectory, limits, samples=123).samples == 123
