@@ -39,7 +39,8 @@ class JobResult:
 
 def warm_up() -> None:
     """Worker initializer: import the solver stack and load the built-in models once."""
-    logging.getLogger("toppra").setLevel(logging.WARNING)
+    # toppra warns on every infeasible problem; here that is a client's 422, not a server warning.
+    logging.getLogger("toppra").setLevel(logging.ERROR)
     topp._toppra()
     for name in robots.builtin_names():
         robots.load_builtin(name)
