@@ -432,21 +432,18 @@ def _diagnose(data: _GridData, algo, K, sigma, x_start, x_end, sd_start, sd_end)
                     hi, hi_j = b, j
             return lo, hi, lo_j, hi_j
 
-        for i in ([0] if x_start == 0 else []) + ([last] if x_end == 0 else []):
+        boundary = ([0] if x_start == 0 else []) + ([last] if x_end == 0 else [])
+        for i in boundary + list(range(sigma.size)):
             lo, hi, lo_j, hi_j = rest_interval(i)
             if hi is None:
                 return _torque_error(data, lo, s_of(i), g[i, lo], tau[lo])
-            if i == 0 and hi <= 0 and hi_j is not None:
-                return _torque_error(data, hi_j, s_of(i), g[i, hi_j], tau[hi_j], "start moving along the path")
-            if i == last and lo >= 0 and lo_j is not None:
-                return _torque_error(data, lo_j, s_of(i), g[i, lo_j], tau[lo_j], "stop at the end of the path")
-        for i in range(sigma.size):
-            lo, hi, lo_j, hi_j = rest_interval(i)
-            if hi is None:
-                return _torque_error(data, lo, s_of(i), g[i, lo], tau[lo])
-            if lo > hi:
+            if lo > hi:  # cannot even hold still: name the joint most loaded by gravity
                 j = lo_j if abs(g[i, lo_j]) / tau[lo_j] >= abs(g[i, hi_j]) / tau[hi_j] else hi_j
                 return _torque_error(data, j, s_of(i), g[i, j], tau[j])
+            if i in boundary and i == 0 and hi <= 0 and hi_j is not None:
+                return _torque_error(data, hi_j, s_of(i), g[i, hi_j], tau[hi_j], "start moving along the path")
+            if i in boundary and i == last and lo >= 0 and lo_j is not None:
+                return _torque_error(data, lo_j, s_of(i), g[i, lo_j], tau[lo_j], "stop at the end of the path")
 
     # 2. Boundary speeds above what the limits allow at the ends.
     xmax_v = data.velocity_bound()
