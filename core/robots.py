@@ -92,12 +92,14 @@ class RobotModel:
     _continuous: np.ndarray = field(repr=False)  # True where q stores (cos, sin)
 
     def __post_init__(self) -> None:
-        self._data = self.model.createData()
         self._model_no_gravity = self.model.copy()
         self._model_no_gravity.gravity.linear[:] = 0.0
-        self._data_no_gravity = self._model_no_gravity.createData()
+        # Batched RNEA in C++ (one thread: the service parallelises across worker processes).
+        self._pool = pin.ModelPool(self.model, 1)
+        self._pool_no_gravity = pin.ModelPool(self._model_no_gravity, 1)
         # Joints in the model's own order need no permutation between user and Pinocchio vectors.
         self._natural = bool(np.array_equal(self._v_index, np.arange(self.dof)))
+        self._plain = self._natural and not bool(self._continuous.any())
 
     def _to_v(self, values: np.ndarray) -> np.ndarray:
         """(K, n) joint-ordered values as (K, nv) in Pinocchio's order."""
@@ -114,41 +116,47 @@ class RobotModel:
     def dof(self) -> int:
         return len(self.joint_names)
 
+    def configurations(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio configuration vectors (K, nq) of joint coordinates q (K, n_joints)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if self._plain:
+            return q
+        config = np.empty((q.shape[0], self.model.nq))
+        cont, iq = self._continuous, self._q_index
+        config[:, iq[~cont]] = q[:, ~cont]
+        config[:, iq[cont]] = np.cos(q[:, cont])
+        config[:, iq[cont] + 1] = np.sin(q[:, cont])
+        return config
+
     def configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio configuration vector (nq,) of joint coordinates q (n_joints,)."""
-        if self._natural and not self._continuous.any():
-            return np.asarray(q, dtype=float)
-        config = np.empty(self.model.nq)
-        for j, (iq, cont) in enumerate(zip(self._q_index, self._continuous)):
-            if cont:
-                config[iq], config[iq + 1] = np.cos(q[j]), np.sin(q[j])
-            else:
-                config[iq] = q[j]
-        return config
+        return self.configurations(np.asarray(q, dtype=float)[None, :])[0]
+
+    def _rnea(self, pool, config: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """RNEA of K states, (K, nv), through Pinocchio's batched rneaInParallel."""
+        tau = np.empty((self.model.nv, config.shape[0]), order="F")
+        if config.shape[0]:
+            pin.rneaInParallel(
+                1, pool, np.asfortranarray(config.T), np.asfortranarray(v.T), np.asfortranarray(a.T), tau
+            )
+        return tau.T
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Joint torques (K, n) for positions, velocities, accelerations of shape (K, n)."""
-        q = np.atleast_2d(q)
+        config = self.configurations(q)
         qd, qdd = self._to_v(np.atleast_2d(qd)), self._to_v(np.atleast_2d(qdd))
-        tau = np.empty_like(qd, dtype=float)
-        for k in range(q.shape[0]):
-            tau[k] = pin.rnea(self.model, self._data, self.configuration(q[k]), qd[k], qdd[k])
-        return self._from_v(tau)
+        return self._from_v(self._rnea(self._pool, config, qd, qdd))
 
     def path_dynamics(
         self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Path-projected dynamics (m, c, g), each (K, n), at path points q with q', q''."""
-        q = np.atleast_2d(q)
+        config = self.configurations(q)
         dq, ddq = self._to_v(np.atleast_2d(dq)), self._to_v(np.atleast_2d(ddq))
-        m, c, g = (np.empty_like(dq, dtype=float) for _ in range(3))
-        zero = np.zeros(self.model.nv)
-        model0, data0 = self._model_no_gravity, self._data_no_gravity
-        for k in range(q.shape[0]):
-            config = self.configuration(q[k])
-            m[k] = pin.rnea(model0, data0, config, zero, dq[k])
-            c[k] = pin.rnea(model0, data0, config, dq[k], ddq[k])
-            g[k] = pin.computeGeneralizedGravity(self.model, self._data, config)
+        zero = np.zeros_like(dq)
+        m = self._rnea(self._pool_no_gravity, config, zero, dq)
+        c = self._rnea(self._pool_no_gravity, config, dq, ddq)
+        g = self._rnea(self._pool, config, zero, zero)
         return self._from_v(m), self._from_v(c), self._from_v(g)
 
     def summary(self) -> dict:

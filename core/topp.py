@@ -158,15 +158,70 @@ class _UnitPath:
 
 
 def _solve_on_grid(data: _GridData, sigma: np.ndarray, x_start: float, x_end: float):
-    """Squared speeds x (N+1,) in sigma units on grid ``sigma``, or None with toppra's K if it fails."""
-    toppra, _ = _toppra()
+    """Squared speeds x (N+1,) in sigma units on grid ``sigma``, or None with K if it fails."""
+    from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
+
     data.at(sigma)
-    path = _UnitPath(data.path.dof)
-    algo = toppra.algorithm.TOPPRA(_constraints(data), path, gridpoints=sigma, solver_wrapper="seidel")
-    _sdd, sd, _v, K = algo.compute_parameterization(np.sqrt(x_start), np.sqrt(x_end), return_data=True)
-    if sd is None or not np.all(np.isfinite(sd)):
-        return None, algo, K
-    return np.asarray(sd) ** 2, algo, K
+    constraints = _constraints(data)
+    x, K = reachability_pass(seidelWrapper(constraints, _UnitPath(data.path.dof), sigma, solve_lp1d=True), x_start, x_end)
+    return x, constraints, K
+
+
+def reachability_pass(solver, x_start: float, x_end: float):
+    """TOPP-RA's two passes on toppra's stage-wise LP solver: controllable sets, then greedy forward.
+
+    The same steps, constants and safeguards as toppra's
+    ``ReachabilityAlgorithm.compute_parameterization`` with ``TOPPRA._forward_step`` (the result
+    agrees to rounding, see tests/core/test_topp.py), without its per-stage Python overhead
+    (array allocations, logging checks), which is about three quarters of its run time: the
+    seidel LPs themselves take ~4 us per stage. Returns (x (N+1,), K (N+1, 2)), or (None, K).
+    """
+    from toppra.constants import MAX_TRIES, SMALL, TINY
+
+    n_stages = solver.get_no_stages()
+    deltas = solver.get_deltas()
+    n_vars = solver.get_no_vars()
+    solve = solver.solve_stagewise_optim
+    nan = np.nan
+    g_upper = np.zeros(n_vars)
+    g_upper[0], g_upper[1] = 1e-9, -1.0
+    g_lower = -g_upper
+    K = np.zeros((n_stages + 1, 2))
+    K[n_stages] = x_end, x_end
+    solver.setup_solver()
+    try:
+        for i in range(n_stages - 1, -1, -1):
+            k_min, k_max = K[i + 1, 0], K[i + 1, 1]
+            x_max = solve(i, None, g_upper, nan, nan, k_min, k_max)[1]
+            x_min = solve(i, None, g_lower, nan, nan, k_min, k_max)[1]
+            if x_max != x_max or x_min != x_min:  # NaN: not controllable from here
+                K[i] = nan
+                return None, K
+            K[i, 0], K[i, 1] = (x_min if x_min > 0 else 0.0), x_max
+        if x_start + SMALL < K[0, 0] or K[0, 1] + SMALL < x_start:
+            return None, K
+        xs = np.empty(n_stages + 1)
+        xs[0] = x_start
+        g_forward = np.zeros(n_vars)
+        g_forward[1] = -1.0
+        tries, i = 0, 0
+        while i < n_stages:
+            g_forward[0] = -2.0 * deltas[i]
+            u = solve(i, None, g_forward, xs[i], xs[i], K[i + 1, 0], K[i + 1, 1])[0]
+            if u != u:  # slightly infeasible by rounding: retry from a slightly lower speed
+                if tries < MAX_TRIES:
+                    xs[i] = max(xs[i] - TINY, 0.999 * xs[i])
+                    tries += 1
+                    continue
+                return None, K
+            tries = 0
+            x_next = xs[i] + 2.0 * deltas[i] * u
+            x_next = max(x_next - TINY, 0.9999 * x_next)
+            xs[i + 1] = min(K[i + 1, 1], max(K[i + 1, 0], x_next))
+            i += 1
+    finally:
+        solver.close_solver()
+    return xs, K
 
 
 def error_density(sigma: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -284,9 +339,9 @@ def time_optimal(
     _check_boundary_speeds(data, x_start, x_end, start_path_velocity, end_path_velocity)
 
     def solve(sigma: np.ndarray) -> np.ndarray:
-        x, algo, K = _solve_on_grid(data, sigma, x_start, x_end)
+        x, constraints, K = _solve_on_grid(data, sigma, x_start, x_end)
         if x is None:
-            raise _diagnose(data, algo, K, sigma, x_start, x_end, start_path_velocity, end_path_velocity)
+            raise _diagnose(data, constraints, K, sigma, x_start, x_end, start_path_velocity, end_path_velocity)
         stalled = np.flatnonzero((x[:-1] <= 0) & (x[1:] <= 0))
         if stalled.size:
             i = int(stalled[0])
@@ -344,6 +399,7 @@ def _adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.nd
     k *= error * PILOT_STAGES / max(float((k * np.diff(pilot)).sum()), 1e-300)  # uniform gives C / N
     _, factor = graded_grid(pilot, k, PILOT_STAGES)
     stages = int(np.clip(np.ceil(factor / (AIM * tolerance)), PILOT_STAGES, max_stages))
+    stages += stages % 2  # so the half grid is a subset and its dynamics are reused
     previous = stages // 2
     solve(np.union1d(graded_grid(pilot, k, previous)[0], knots))
     t_previous = iterations[-1][1]
@@ -356,6 +412,7 @@ def _adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.nd
         if error <= ACCEPT * tolerance or stages >= max_stages:
             return grid, x, error
         grown = int(min(max_stages, max(1.25 * stages, np.ceil(stages * error / (AIM * tolerance)))))
+        grown += grown % 2
         previous, stages, t_previous = stages, grown, duration
 
 
@@ -405,8 +462,10 @@ def _check_position_range(path: JointPath, limits: Limits, names: tuple[str, ...
             )
 
 
-def _diagnose(data: _GridData, algo, K, sigma, x_start, x_end, sd_start, sd_end) -> Exception:
+def _diagnose(data: _GridData, constraints, K, sigma, x_start, x_end, sd_start, sd_end) -> Exception:
     """The most specific error we can name for a failed solve."""
+    toppra, _ = _toppra()
+    algo = toppra.algorithm.TOPPRA(constraints, _UnitPath(data.path.dof), gridpoints=sigma, solver_wrapper="seidel")
     s_of = lambda i: float(data.s0 + data.length * sigma[i])  # noqa: E731
     limits = data.limits
 

@@ -57,15 +57,18 @@ class Trajectory(ABC):
     dof: int
 
     @abstractmethod
-    def evaluate(self, t: np.ndarray) -> Samples:
-        """Positions and derivatives at times t (K,), clipped to [0, duration]; torques left None."""
+    def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
+        """Positions and derivatives at times t (K,), clipped to [0, duration]; torques left None.
+
+        ``jerk=False`` may skip the jerks (left as NaN) where a caller does not need them.
+        """
 
     def sample(self, period: float, robot=None) -> Samples:
         """Samples every ``period`` seconds with the exact final time, torques if ``robot`` is given."""
         return self.evaluate_with_torques(sample_times(self.duration, period), robot)
 
-    def evaluate_with_torques(self, t: np.ndarray, robot=None) -> Samples:
-        samples = self.evaluate(t)
+    def evaluate_with_torques(self, t: np.ndarray, robot=None, jerk: bool = True) -> Samples:
+        samples = self.evaluate(t, jerk)
         if robot is not None:
             samples.torques = robot.inverse_dynamics(
                 samples.positions, samples.velocities, samples.accelerations
@@ -132,17 +135,18 @@ class PathTrajectory(Trajectory):
         self.duration = timing.duration
         self.dof = path.dof
 
-    def evaluate(self, t: np.ndarray) -> Samples:
+    def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
         s, sd, sdd = self.timing.at_time(t)
-        d1, d2, d3 = (self.path(s, k) for k in (1, 2, 3))
+        d1, d2 = self.path(s, 1), self.path(s, 2)
         sd_, sdd_ = sd[:, None], sdd[:, None]
+        jerks = self.path(s, 3) * sd_**3 + 3.0 * d2 * sd_ * sdd_ if jerk else np.full_like(d1, np.nan)
         return Samples(
             time=t,
             positions=self.path(s, 0),
             velocities=d1 * sd_,
             accelerations=d2 * sd_**2 + d1 * sdd_,
-            jerks=d3 * sd_**3 + 3.0 * d2 * sd_ * sdd_,
+            jerks=jerks,
         )
 
     def waypoint_times(self) -> np.ndarray:

@@ -63,7 +63,7 @@ def check(
     n = min(n, MAX_SAMPLES)
     t = np.linspace(0.0, trajectory.duration, n)
     need_torque = limits.torque is not None and robot is not None
-    data = trajectory.evaluate_with_torques(t, robot if need_torque else None)
+    data = trajectory.evaluate_with_torques(t, robot if need_torque else None, jerk=limits.jerk is not None)
 
     worst: dict[str, Worst] = {}
     for name, values in (

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
@@ -16,12 +17,19 @@ from .workers import WorkerPool
 
 logger = logging.getLogger(__name__)
 
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        # Workers inherit the environment when they are spawned. One BLAS thread each: the pool
+        # already uses the cores, and OpenBLAS threads inside toppra's setup made a solve 2-3x
+        # slower whenever another worker was busy (tests/bench).
+        for name in BLAS_THREAD_VARIABLES:
+            os.environ.setdefault(name, "1")
         pool = WorkerPool(settings.workers, settings.max_queue, initializer=jobs.warm_up)
         app.state.pool = pool
         await pool.start()

@@ -528,3 +528,38 @@ def test_one_stage_grid_with_a_start_speed_moves():
     result = time_optimal(path, limits, start_path_velocity=v, gridpoints=2)
     assert result.grid_size == 2
     assert result.trajectory.duration == pytest.approx(2 * D / v, rel=1e-9)  # mean speed v / 2
+
+
+# -- the lean reachability pass against toppra's own ----------------------------------------------
+@pytest.mark.parametrize("name, x_start, x_end", [("panda", 0.0, 0.0), ("ur5", 0.0, 0.0), ("kinova", 0.01, 0.0)])
+def test_reachability_pass_reproduces_toppra(name, x_start, x_end):
+    """core.topp.reachability_pass must give toppra's answer: same K and x on the same constraints."""
+    import toppra.algorithm
+
+    from core import topp
+    from core.robots import load_builtin
+
+    robot = load_builtin(name)
+    rng = np.random.default_rng(5)
+    lo = np.where(np.isfinite(robot.position_lower), robot.position_lower, -3.0)
+    hi = np.where(np.isfinite(robot.position_upper), robot.position_upper, 3.0)
+    waypoints = [lo + (hi - lo) * rng.uniform(0.35, 0.65, robot.dof)]
+    for _ in range(3):
+        waypoints.append(np.clip(waypoints[-1] + rng.uniform(-0.4, 0.4, robot.dof), lo + 0.05, hi - 0.05))
+    path = JointPath(np.array(waypoints))
+    limits = Limits.create(
+        robot.dof, velocity=robot.velocity_limit, acceleration=4.0, torque=robot.effort_limit * 0.8
+    )
+    data = topp._GridData(path, limits, robot, robot.joint_names)
+    sigma = np.linspace(0.0, 1.0, 401)
+    data.at(sigma)
+    reference = toppra.algorithm.TOPPRA(
+        topp._constraints(data), topp._UnitPath(path.dof), gridpoints=sigma, solver_wrapper="seidel"
+    )
+    _sdd, sd, _v, K_ref = reference.compute_parameterization(np.sqrt(x_start), np.sqrt(x_end), return_data=True)
+    fresh = toppra.algorithm.TOPPRA(
+        topp._constraints(data), topp._UnitPath(path.dof), gridpoints=sigma, solver_wrapper="seidel"
+    )
+    x, K = topp.reachability_pass(fresh.solver_wrapper, x_start, x_end)
+    np.testing.assert_allclose(K, K_ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(x, np.asarray(sd) ** 2, rtol=1e-12, atol=1e-14)

@@ -24,7 +24,7 @@ class SineTrajectory(Trajectory):
         self.duration = np.pi / omega
         self.dof = self.centre.size
 
-    def evaluate(self, t):
+    def evaluate(self, t, jerk=True):
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)[:, None]
         w, A = self.omega, self.amplitude
         return Samples(

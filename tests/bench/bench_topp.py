@@ -1,0 +1,649 @@
+"""Benchmark: plain toppra vs this project's adaptive solve vs the HTTP service.
+
+Run from the repository root:
+
+    PYTHONPATH=. .venv/bin/python tests/bench/bench_topp.py [--quick] [--workers N]
+
+Prints Markdown tables (machine, date, and every number measured in this run):
+
+1. Same grid: plain toppra in process (SplineInterpolator + JointVelocity/Acceleration/Torque
+   constraints, seidel, ParametrizeConstAccel, 100 Hz sampling) on the grid our adaptive solver
+   ends with; ``core.topp.time_optimal`` alone and with verify + sampling; the HTTP round trip
+   against a ``service.cli serve`` subprocess.
+2. Accuracy at equal cost: excess of the durations over a Richardson-extrapolated reference T*,
+   adaptive default vs plain toppra on uniform grids, and the uniform size of equal accuracy.
+3. Cost of ``core.topp.time_optimal`` vs the number of grid stages.
+
+Timings: ``time.perf_counter``, warm-up runs first, median of R repetitions (R = 15, 3 with
+``--quick``). Not collected by pytest (the file name does not start with ``test_``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import gc
+import logging
+import os
+import platform
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from importlib.metadata import PackageNotFoundError, version
+
+# Same BLAS threading as the service's workers (one thread each), set before numpy loads BLAS.
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import numpy as np  # noqa: E402
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+if REPO not in sys.path:
+    sys.path.insert(0, REPO)
+
+import pinocchio as pin  # noqa: E402
+import toppra  # noqa: E402
+import toppra.algorithm  # noqa: E402
+import toppra.constraint as tc  # noqa: E402
+
+from core import topp, verify  # noqa: E402
+from core.limits import Limits  # noqa: E402
+from core.paths import JointPath, chord_length_knots  # noqa: E402
+from core.robots import load_builtin  # noqa: E402
+from core.trajectory import sample_times  # noqa: E402
+
+logging.getLogger("toppra").setLevel(logging.WARNING)
+
+# --------------------------------------------------------------------------------------------
+# The standard case: Panda, 6 waypoints (rad), chord-length knots, not-a-knot cubic spline.
+# Generated once with numpy.random.default_rng(7) from the "ready" pose (steps of 0.3-0.6 rad
+# per joint with random signs, at least 0.2 rad inside the joint limits), then frozen here.
+WAYPOINTS = np.array(
+    [
+        [0.000, -0.785, 0.000, -2.356, 0.000, 1.571, 0.785],
+        [-0.488, -0.216, -0.533, -1.988, -0.390, 1.009, 1.087],
+        [-0.871, 0.161, -0.099, -2.440, 0.076, 0.410, 0.549],
+        [-1.175, 0.518, -0.607, -2.080, -0.335, 0.711, 1.098],
+        [-0.722, 1.072, -0.115, -2.602, -0.007, 1.174, 0.645],
+        [-0.318, 0.595, -0.620, -2.196, -0.463, 0.644, 1.218],
+    ]
+)
+# Per-joint acceleration limits of the Franka datasheet (rad/s^2). With 5 rad/s^2 for every joint
+# the torque limits never bind on this path.
+ACCELERATION = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+# Torque limit = TORQUE_SCALE x the model's effort limits (87 / 12 N m). At 1.0x (and 0.8x) the
+# torque never exceeds ~50% of its limit (gravity on joint 2 dominates), so the limit is tightened
+# until it binds: at 0.42x torque is active on joints 2 and 6 and lengthens the motion by ~0.4%.
+TORQUE_SCALE = 0.42
+SAMPLE_PERIOD = 0.01
+UNIFORM_N = (100, 200, 400, 800, 1600, 3200, 6400)
+REFERENCE_N = (6400, 12800)
+COST_N = (100, 200, 500, 1000, 2000, 5000)
+
+
+def problem():
+    robot = load_builtin("panda")
+    torque = TORQUE_SCALE * robot.effort_limit
+    limits = Limits(
+        velocity=robot.velocity_limit.copy(),
+        acceleration=ACCELERATION.copy(),
+        torque=torque,
+        position_lower=robot.position_lower,
+        position_upper=robot.position_upper,
+    )
+    request = {
+        "robot": "panda",
+        "waypoints": WAYPOINTS.tolist(),
+        "limits": {"acceleration": ACCELERATION.tolist(), "torque": torque.tolist()},  # velocity: model
+        "sample_period": SAMPLE_PERIOD,
+    }
+    return robot, limits, request
+
+
+# --------------------------------------------------------------------------------------------
+# Timing
+
+
+def timed(fn, reps: int, warmup: int) -> tuple[float, float, object]:
+    """(median ms, min ms, last result) of ``reps`` calls of fn() after ``warmup`` calls."""
+    out = None
+    for _ in range(warmup):
+        out = fn()
+    gc.collect()
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times), min(times), out
+
+
+def timed_interleaved(fns: dict, reps: int, warmup: int) -> dict[str, tuple[float, float, object, list]]:
+    """Like ``timed`` for several functions run in turn in each repetition (name -> (median ms,
+    min ms, last result, all ms)), so that load from other processes hits each of them alike."""
+    out = {name: None for name in fns}
+    for _ in range(warmup):
+        for name, fn in fns.items():
+            out[name] = fn()
+    gc.collect()
+    times = {name: [] for name in fns}
+    for _ in range(reps):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            out[name] = fn()
+            times[name].append((time.perf_counter() - t0) * 1e3)
+    return {n: (statistics.median(times[n]), min(times[n]), out[n], times[n]) for n in fns}
+
+
+# --------------------------------------------------------------------------------------------
+# Plain toppra: what a user of toppra 0.6 would write for the same problem.
+
+
+class PlainToppra:
+    def __init__(self, robot, limits: Limits) -> None:
+        self.robot = robot
+        self.model = robot.model
+        self.data = self.model.createData()
+        assert robot.model.nq == robot.dof == robot.model.nv  # Panda: revolute joints in model order
+        self.vlim = np.column_stack((-limits.velocity, limits.velocity))
+        self.alim = np.column_stack((-limits.acceleration, limits.acceleration))
+        self.tlim = np.column_stack((-limits.torque, limits.torque))
+
+    def inv_dyn(self, q, v, a):
+        return pin.rnea(self.model, self.data, q, v, a)
+
+    def solve(self, waypoints: np.ndarray, gridpoints: np.ndarray | None):
+        """Trajectory sampled at 100 Hz (positions, velocities, accelerations) and its duration.
+
+        ``gridpoints`` in path (s) units; None: a uniform grid of the default size."""
+        knots = chord_length_knots(waypoints)
+        path = toppra.SplineInterpolator(knots, waypoints)
+        constraints = [
+            tc.JointVelocityConstraint(self.vlim),
+            tc.JointAccelerationConstraint(self.alim, discretization_scheme=tc.DiscretizationType.Interpolation),
+            tc.JointTorqueConstraint(
+                self.inv_dyn,
+                self.tlim,
+                np.zeros(self.robot.dof),
+                discretization_scheme=tc.DiscretizationType.Interpolation,
+            ),
+        ]
+        algo = toppra.algorithm.TOPPRA(
+            constraints, path, gridpoints=gridpoints, solver_wrapper="seidel", parametrizer="ParametrizeConstAccel"
+        )
+        traj = algo.compute_trajectory(0, 0)
+        if traj is None:
+            raise RuntimeError("plain toppra failed")
+        duration = float(traj.duration)
+        t = sample_times(duration, SAMPLE_PERIOD)
+        samples = (traj(t, 0), traj(t, 1), traj(t, 2))
+        return duration, samples
+
+    def duration(self, waypoints: np.ndarray, gridpoints: np.ndarray) -> float:
+        return self.solve(waypoints, gridpoints)[0]
+
+
+# --------------------------------------------------------------------------------------------
+# Our core, in process
+
+
+def core_solve(robot, limits, **kw):
+    path = JointPath(WAYPOINTS)
+    return topp.time_optimal(path, limits, robot, **kw)
+
+
+def core_full(robot, limits):
+    """solve + dense verification + 100 Hz sampling with torques, as the service's worker does."""
+    res = core_solve(robot, limits)
+    report = verify.check(res.trajectory, limits, robot, grid_size=res.grid_size)
+    samples = res.trajectory.sample(SAMPLE_PERIOD, robot)
+    return res, report, samples
+
+
+# --------------------------------------------------------------------------------------------
+# HTTP server as a subprocess
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    def __init__(self, workers: int) -> None:
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log = tempfile.NamedTemporaryFile("w+", prefix="bench_topp_server_", suffix=".log", delete=False)
+        env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port),
+             "--workers", str(workers), "--log-level", "warning"],
+            cwd=REPO, env=env, stdout=self.log, stderr=subprocess.STDOUT,
+        )
+
+    def wait_ready(self, client, timeout: float = 180.0) -> float:
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < timeout:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"server exited with {self.proc.returncode}:\n{self.tail()}")
+            try:
+                if client.get(self.url + "/readyz", timeout=2.0).status_code == 200:
+                    return time.perf_counter() - t0
+            except Exception:  # noqa: BLE001 - not listening yet
+                pass
+            time.sleep(0.1)
+        raise RuntimeError(f"server not ready after {timeout:.0f} s:\n{self.tail()}")
+
+    def tail(self) -> str:
+        self.log.flush()
+        with open(self.log.name) as f:
+            return "".join(f.readlines()[-30:])
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.log.close()
+        os.unlink(self.log.name)
+
+
+class CpuMonitor:
+    """CPU time used by other processes on the machine (from /proc/stat) while the bench runs.
+
+    The bench process and its children (the server and, once reaped, its workers) are subtracted;
+    what is left is load that competes with the measurements.
+    """
+
+    def __init__(self) -> None:
+        self.hz = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+        self.start = self.snapshot()
+
+    def snapshot(self):
+        try:
+            with open("/proc/stat") as f:
+                v = [int(x) for x in f.readline().split()[1:]]
+        except (OSError, ValueError):
+            return None
+        busy = (v[0] + v[1] + v[2] + v[5] + v[6]) / self.hz  # user nice system irq softirq
+        steal = (v[7] if len(v) > 7 else 0) / self.hz
+        t = os.times()
+        own = t.user + t.system + t.children_user + t.children_system + self.descendants_cpu()
+        return time.perf_counter(), busy, steal, own
+
+    def descendants_cpu(self) -> float:
+        """CPU seconds of the live descendants of this process (the server and its workers)."""
+        parent, cpu = {}, {}
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit():
+                continue
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            pid = int(entry)
+            parent[pid] = int(fields[1])
+            cpu[pid] = sum(int(x) for x in fields[11:15]) / self.hz  # utime stime cutime cstime
+        me, total = os.getpid(), 0.0
+        for pid in cpu:
+            p, seen = parent.get(pid), 0
+            while p and p != me and seen < 64:
+                p, seen = parent.get(p), seen + 1
+            if p == me:
+                total += cpu[pid]
+        return total
+
+    def since(self, start=None) -> tuple[float, float, float] | None:
+        """(wall s, other processes' CPU in cores, steal in cores) since ``start``."""
+        a, b = start or self.start, self.snapshot()
+        if a is None or b is None:
+            return None
+        wall = b[0] - a[0]
+        return wall, max((b[1] - a[1]) - (b[3] - a[3]), 0.0) / wall, (b[2] - a[2]) / wall
+
+
+def disturbance(other) -> str:
+    if other is None:
+        return "(CPU use of other processes unknown: no /proc/stat.)"
+    wall, foreign, steal = other
+    note = f"Other processes used {foreign:.2f} cores (steal {steal:.2f}) during these {wall:.0f} s"
+    if foreign > 0.1 or steal > 0.1:
+        return note + " - WARNING: disturbed, rerun on an idle machine."
+    return note + "."
+
+
+def wait_idle(limit: float, window: float = 3.0) -> None:
+    monitor = CpuMonitor()
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < limit:
+        start = monitor.snapshot()
+        time.sleep(window)
+        other = monitor.since(start)
+        if other is None or other[1] < 0.1:
+            return
+    print(f"(still busy after waiting {limit:.0f} s; running anyway)", file=sys.stderr)
+
+
+def parse_server_timing(header: str) -> dict[str, float]:
+    out = {}
+    for part in header.split(","):
+        name, _, dur = part.strip().partition(";dur=")
+        try:
+            out[name] = float(dur)
+        except ValueError:
+            pass
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Output helpers
+
+
+def table(headers, rows) -> str:
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def pkg_version(name: str) -> str:
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "?"
+
+
+def machine_table(workers: int, reps: int, warmup: int) -> str:
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    rows = [
+        ("date", datetime.datetime.now().astimezone().isoformat(timespec="seconds")),
+        ("CPU", cpu_model()),
+        ("cores", f"{os.cpu_count()} logical, {affinity} usable by this process"),
+        ("OS", f"{platform.system()} {platform.release()}"),
+        ("load average at start (1/5/15 min)", load),
+        ("python", platform.python_version()),
+        ("toppra", pkg_version("toppra")),
+        ("pinocchio", pin.__version__),
+        ("numpy / scipy", f"{np.__version__} / {pkg_version('scipy')}"),
+        ("BLAS threads", ", ".join(f"{v}={os.environ[v]}" for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+                                   if v in os.environ) or "not limited (OpenBLAS default: one per core)"),
+        ("timing", f"time.perf_counter, {warmup} warm-up run(s), median of R={reps}"),
+        ("server", f"python -m service.cli serve --workers {workers}, httpx keep-alive client"),
+    ]
+    return table(("", ""), rows)
+
+
+def ms(x: float) -> str:
+    return f"{x:.1f}" if x >= 10 else f"{x:.2f}"
+
+
+def table2_measure(robot, limits, plain, L, dur_adaptive, http_call, reps, warmup):
+    """Reference T*, plain toppra on uniform grids, the uniform N of the adaptive accuracy, and the
+    HTTP round trip interleaved with plain toppra at that N."""
+    n1, n2 = REFERENCE_N
+    t_ref = {n: core_solve(robot, limits, gridpoints=n + 1).trajectory.duration for n in (n1 // 2, n1, n2)}
+    t_star = 2 * t_ref[n2] - t_ref[n1]
+    excess_adaptive = (dur_adaptive - t_star) / t_star
+
+    uniform = []  # (N, duration, excess, median ms, core.topp duration on the same grid, R)
+    grids = {n: np.linspace(0.0, L, n + 1) for n in UNIFORM_N}
+    sweep = timed_interleaved({n: (lambda g=g: plain.duration(WAYPOINTS, g)) for n, g in grids.items()}, reps, warmup)
+    for n in UNIFORM_N:
+        t_n, _, dur_n, _ = sweep[n]
+        dur_core = core_solve(robot, limits, gridpoints=n + 1).trajectory.duration
+        uniform.append((n, dur_n, (dur_n - t_star) / t_star, t_n, dur_core, reps))
+
+    # Uniform N with the adaptive excess: excess ~ C / N, so interpolate log(excess) vs log(N)
+    # between the bracketing sizes (extrapolate from the end pairs outside the table).
+    ns = np.array([u[0] for u in uniform], float)
+    ex = np.array([u[2] for u in uniform])
+    if excess_adaptive <= 0 or np.any(ex <= 0):
+        n_eq_est = float("nan")
+    else:
+        le, ln = np.log(ex), np.log(ns)
+        i = int(np.clip(np.searchsorted(-le, -np.log(excess_adaptive)), 1, len(ns) - 1))
+        slope = (ln[i] - ln[i - 1]) / (le[i] - le[i - 1])
+        n_eq_est = float(np.exp(ln[i - 1] + slope * (np.log(excess_adaptive) - le[i - 1])))
+    n_eq = int(round(n_eq_est)) if np.isfinite(n_eq_est) else UNIFORM_N[-1]
+    grid_eq = np.linspace(0.0, L, n_eq + 1)
+    pair = timed_interleaved(
+        {"plain": lambda: plain.duration(WAYPOINTS, grid_eq), "http": http_call}, reps, warmup
+    )
+    t_eq, t_eq_min, dur_eq, t_eq_all = pair["plain"]
+    t_c2, t_c2_min, _, t_c2_all = pair["http"]
+    pair_ratio = statistics.median(h / p for h, p in zip(t_c2_all, t_eq_all))
+    return (t_ref, t_star, excess_adaptive, uniform, n_eq_est, n_eq, dur_eq, t_eq, t_eq_min, t_c2, t_c2_min,
+            pair_ratio)
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="R=3 repetitions, 1 warm-up (~15 s)")
+    ap.add_argument("--workers", type=int, default=1, help="server worker processes (default 1)")
+    ap.add_argument("--wait-idle", type=float, default=0.0, metavar="S",
+                    help="first wait up to S seconds for other processes to use < 0.1 core (shared machines)")
+    args = ap.parse_args(argv)
+    if args.wait_idle > 0:
+        wait_idle(args.wait_idle)
+    reps, warmup = (3, 1) if args.quick else (15, 2)
+    wall0 = time.perf_counter()
+    cpu = CpuMonitor()
+
+    import httpx  # the bench extra; imported here so that --help works without it
+
+    robot, limits, request = problem()
+    plain = PlainToppra(robot, limits)
+    L = float(chord_length_knots(WAYPOINTS)[-1])
+
+    print("# topp-service benchmark" + (" (--quick)" if args.quick else ""))
+    print()
+    print(machine_table(args.workers, reps, warmup))
+    print()
+    print(
+        f"Standard case: Panda (7 joints), {len(WAYPOINTS)} waypoints, chord-length knots (path length "
+        f"{L:.4f} rad), cubic not-a-knot; velocity limits from the model, acceleration "
+        f"{ACCELERATION.tolist()} rad/s^2, torque {TORQUE_SCALE} x model effort limits "
+        f"({np.round(limits.torque, 2).tolist()} N m), rest to rest, output every {SAMPLE_PERIOD} s."
+    )
+    print()
+
+    # ---------------- Table 1 ----------------
+    # The server runs from here to the end of Table 2 (idle in between); the rows of Table 1, and
+    # the HTTP / plain-toppra pair of Table 2, are measured interleaved, one of each per repetition.
+    res = core_solve(robot, limits)
+    grid_s = res.trajectory.timing.s.copy()
+    grid_n = grid_s.size
+    traj = res.trajectory
+    dur_b = traj.duration
+
+    client = httpx.Client(timeout=60.0)
+    mark = cpu.snapshot()
+    server = Server(args.workers)
+    try:
+        ready_s = server.wait_ready(client)
+        url = server.url + "/v1/trajectories"
+        worker_ms, solve_ms = [], []
+
+        def http_call():
+            r = client.post(url, json=request)
+            body = r.json()
+            if r.status_code != 200:
+                raise RuntimeError(f"HTTP {r.status_code}: {body}")
+            parts = parse_server_timing(r.headers.get("server-timing", ""))
+            worker_ms.append(parts.get("worker", float("nan")))
+            solve_ms.append(parts.get("solve", float("nan")))
+            return body
+
+        http_call()  # the worker's first solve (lazy imports, caches)
+        t1 = timed_interleaved(
+            {
+                "a": lambda: plain.solve(WAYPOINTS, grid_s),
+                "b_solve": lambda: core_solve(robot, limits),
+                "b_full": lambda: core_full(robot, limits),
+                "verify": lambda: verify.check(traj, limits, robot, grid_size=grid_n),
+                "sample": lambda: traj.sample(SAMPLE_PERIOD, robot),
+                "c": http_call,
+            },
+            reps,
+            warmup,
+        )
+        worker_ms, solve_ms = worker_ms[-reps:], solve_ms[-reps:]
+        (t_a, t_a_min, (dur_a, _sa), _), (t_b_solve, t_b_solve_min, _, _) = t1["a"], t1["b_solve"]
+        t_b_full, t_b_full_min, (res_full, report, _samples), _ = t1["b_full"]
+        t_verify, t_sample = t1["verify"][0], t1["sample"][0]
+        t_c, t_c_min, body, _ = t1["c"]
+        other1, mark = cpu.since(mark), cpu.snapshot()
+        t2 = table2_measure(robot, limits, plain, L, dur_b, http_call, reps, warmup)
+        other2 = cpu.since(mark)
+    finally:
+        client.close()
+        server.stop()
+
+    dur_c = float(body["duration"])
+    grid_c = np.asarray(body["grid"]["s"])
+    same_grid = grid_c.size == grid_n and np.allclose(grid_c, grid_s, rtol=0, atol=1e-12)
+    torque_ratio = body["check"]["max_ratio"].get("torque")
+
+    print(f"## Table 1 - same grid ({grid_n} points, the grid the adaptive solver ends with)")
+    print()
+    rows = [
+        ("a) plain toppra in process (spline, 3 constraints, seidel, ConstAccel, 100 Hz samples)",
+         ms(t_a), "1.00", f"{dur_a:.6f}", grid_n),
+        ("b) core.topp.time_optimal, adaptive default (solve only)",
+         ms(t_b_solve), f"{t_b_solve / t_a:.2f}", f"{dur_b:.6f}", f"{grid_n} (solves on {', '.join(str(n) for n, _ in res.iterations)})"),
+        ("b) core solve + verify.check + sample(0.01, robot)",
+         ms(t_b_full), f"{t_b_full / t_a:.2f}", f"{res_full.trajectory.duration:.6f}", grid_n),
+        (f"b) of which verify.check ({report.samples} samples, torques by RNEA)",
+         ms(t_verify), f"{t_verify / t_a:.2f}", "", ""),
+        (f"b) of which sample(0.01, robot) ({len(_samples)} samples)",
+         ms(t_sample), f"{t_sample / t_a:.2f}", "", ""),
+        (f"c) HTTP POST /v1/trajectories round trip incl. JSON decode ({args.workers} worker)",
+         ms(t_c), f"{t_c / t_a:.2f}", f"{dur_c:.6f}", grid_c.size),
+        ("c) of which in the worker (Server-Timing worker)",
+         ms(statistics.median(worker_ms)), f"{statistics.median(worker_ms) / t_a:.2f}", "", ""),
+        ("c) of which the solve (Server-Timing solve)",
+         ms(statistics.median(solve_ms)), f"{statistics.median(solve_ms) / t_a:.2f}", "", ""),
+    ]
+    print(table(("row", "ms (median)", "ratio to a)", "duration (s)", "grid points"), rows))
+    print()
+    print(
+        f"Minimum times (ms): a) {ms(t_a_min)}, b) solve {ms(t_b_solve_min)}, b) full {ms(t_b_full_min)}, "
+        f"c) {ms(t_c_min)}. Durations a) vs b) differ by {abs(dur_a - dur_b) / dur_b:.1e} (relative); "
+        f"HTTP grid identical to the in-process grid: {same_grid}. Server ready after {ready_s:.1f} s."
+    )
+    print(
+        f"Response check: feasible={body['check']['feasible']}, max_ratio "
+        + ", ".join(f"{k} {v:.4f}" for k, v in body["check"]["max_ratio"].items())
+        + f"; in-process check max_ratio torque {report.max_ratio.get('torque', float('nan')):.4f}. "
+        f"solver.iterations {body['solver']['iterations']}, estimated_excess {body['solver']['estimated_excess']:.2e}."
+    )
+    print(disturbance(other1))
+    if torque_ratio is None or abs(torque_ratio - 1) > 0.01:
+        print(f"WARNING: torque is not active (max_ratio.torque = {torque_ratio}); the case is not as intended.")
+    print()
+
+    # ---------------- Table 2 ----------------
+    (t_ref, t_star, excess_adaptive, uniform, n_eq_est, n_eq, dur_eq, t_eq, t_eq_min, t_c2, t_c2_min,
+     pair_ratio) = t2
+    n1, n2 = REFERENCE_N
+    excess_eq = (dur_eq - t_star) / t_star
+    ratio_eq = t_c2 / t_eq
+
+    print("## Table 2 - accuracy at equal cost")
+    print()
+    print(
+        f"Reference T* = 2 T(N={n2}) - T(N={n1}) = 2 x {t_ref[n2]:.9f} - {t_ref[n1]:.9f} = {t_star:.9f} s "
+        f"(Richardson extrapolation of core.topp.time_optimal on uniform grids of N={n1} and {n2} stages; "
+        f"the same from N={n1 // 2} and {n1} differs by {abs(2 * t_ref[n1] - t_ref[n1 // 2] - t_star) / t_star:.1e} relative)."
+    )
+    print()
+    rows = [
+        ("adaptive default, HTTP round trip (interleaved with the last row)", f"{grid_n - 1} (graded)",
+         f"{dur_c:.6f}", f"{(dur_c - t_star) / t_star:.2e}", "", ms(t_c2), reps),
+        ("adaptive default, core solve in process", f"{grid_n - 1} (graded)", f"{dur_b:.6f}",
+         f"{excess_adaptive:.2e}", "", ms(t_b_solve), reps),
+    ]
+    for n, dur_n, e_n, t_n, dur_core, r_n in uniform:
+        rows.append(("plain toppra, uniform", n, f"{dur_n:.6f}", f"{e_n:.2e}",
+                     f"{(dur_core - t_star) / t_star:.2e}", ms(t_n), r_n))
+    rows.append((f"plain toppra, uniform of equal accuracy (interpolated N = {n_eq_est:.0f}; confirming run)",
+                 n_eq, f"{dur_eq:.6f}", f"{excess_eq:.2e}", "", ms(t_eq), reps))
+    print(table(("method", "stages", "duration (s)", "excess over T*", "core.topp same grid: excess",
+                 "ms (median)", "R"), rows))
+    print()
+    print(
+        f"HTTP round trip / plain toppra on a uniform grid of equal accuracy (N = {n_eq}): "
+        f"{ms(t_c2)} / {ms(t_eq)} = **{ratio_eq:.2f}** (target <= 1.0, aim 0.5); median of the "
+        f"per-repetition ratios {pair_ratio:.2f}, of the minimum times {t_c2_min / t_eq_min:.2f}. "
+        f"In-process core solve (Table 1) / same: {t_b_solve / t_eq:.2f}."
+    )
+    print(disturbance(other2))
+    print()
+
+    # ---------------- Table 3 ----------------
+    mark = cpu.snapshot()
+    t3 = timed_interleaved({n: (lambda n=n: core_solve(robot, limits, gridpoints=n + 1)) for n in COST_N}, reps, warmup)
+    cost = [(n, t3[n][0]) for n in COST_N]
+    other3 = cpu.since(mark)
+    cn = np.array([c[0] for c in cost], float)
+    ct = np.array([c[1] for c in cost])
+    slope, intercept = np.polyfit(cn, ct, 1)
+    resid = ct - (slope * cn + intercept)
+    print("## Table 3 - cost of core.topp.time_optimal vs grid stages (uniform, gridpoints = N+1)")
+    print()
+    rows = [(n, ms(t), f"{t / n * 1e3:.1f}", f"{slope * n + intercept:.1f}") for n, t in cost]
+    print(table(("stages N", "ms (median)", "us per stage", "linear fit ms"), rows))
+    print()
+    print(
+        f"Least-squares fit: {intercept:.2f} ms + {slope * 1e3:.1f} us x N; largest residual "
+        f"{np.abs(resid).max():.2f} ms ({np.abs(resid).max() / ct.max() * 100:.1f}% of the N={COST_N[-1]} time); "
+        f"us per stage at N>={COST_N[2]}: {(ct / cn * 1e3)[2:].min():.1f}-{(ct / cn * 1e3)[2:].max():.1f}."
+    )
+    print(disturbance(other3))
+    print()
+
+    wall = time.perf_counter() - wall0
+    other = cpu.since()
+    if other is not None:
+        _, foreign, steal = other
+        print(
+            f"CPU used by other processes during the run: {foreign:.2f} cores on average "
+            f"(steal {steal:.2f}) of {os.cpu_count()}."
+            + (" WARNING: the machine was not idle; timings are disturbed - rerun on an idle machine."
+               if foreign > 0.1 or steal > 0.1 else "")
+        )
+        print()
+    print(
+        f"**Summary:** same grid ({grid_n} pts): core solve / plain toppra = {t_b_solve / t_a:.2f}, "
+        f"core solve+verify+sample / plain = {t_b_full / t_a:.2f}, HTTP / plain = {t_c / t_a:.2f}; "
+        f"adaptive excess {excess_adaptive:.1e} vs T*, equal-accuracy uniform N = {n_eq}: "
+        f"HTTP / plain toppra = {ratio_eq:.2f} (target <= 1.0); core cost {slope * 1e3:.0f} us/stage. "
+        f"Bench wall time {wall:.0f} s."
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
