@@ -18,7 +18,7 @@ is refined:
 Grid: the result on a uniform grid exceeds the true minimum time by roughly C / N. Instead of a
 large uniform grid, ``time_optimal`` measures C with two coarse pilots, grades a grid by where the
 pilot's error is made (``error_density``, ``graded_grid``) and confirms the accuracy by solving
-that grid with half and all of its stages; see ``_adaptive``.
+that grid with a quarter and all of its stages; see ``_adaptive``.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ DEFAULT_TOLERANCE = 5e-4  # target relative excess of the duration over the true
 PILOT_STAGES = 200
 AIM = 0.5  # the graded grid is sized for AIM x tolerance ...
 ACCEPT = 0.9  # ... and accepted when the measured estimate is below ACCEPT x tolerance
+CHECK_RATIO = 4  # the accuracy check solves the graded grid with 1 / CHECK_RATIO of its stages
 MAX_STAGES = 20_000
 _X_CAP = 1e8  # bound on x = (d sigma/dt)^2 where no velocity limit binds (sigma in [0, 1])
 
@@ -381,8 +382,8 @@ def _adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.nd
     Two uniform pilots (N/2 and N stages) measure the first-order discretisation error of uniform
     grids, e(N) ~ C / N, by their difference; ``error_density`` of the finer pilot says where that
     error is made. The graded grid follows that density with the number of stages predicted to
-    reach ``tolerance``; it is solved with half and with all of its stages, and their difference,
-    the same first-order estimate, must confirm the prediction. Otherwise the stages grow as the
+    reach ``tolerance``; it is solved with a quarter and with all of its stages, and their
+    difference, the same first-order estimate, must confirm the prediction. Otherwise the stages grow as the
     measured error says and the estimate is repeated against the previous grid. The grid always contains the
     path's knots, where the third derivative of the spline jumps. Returns (grid, squared speeds,
     estimated relative excess of the duration over the optimum).
@@ -399,8 +400,8 @@ def _adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.nd
     k *= error * PILOT_STAGES / max(float((k * np.diff(pilot)).sum()), 1e-300)  # uniform gives C / N
     _, factor = graded_grid(pilot, k, PILOT_STAGES)
     stages = int(np.clip(np.ceil(factor / (AIM * tolerance)), PILOT_STAGES, max_stages))
-    stages += stages % 2  # so the half grid is a subset and its dynamics are reused
-    previous = stages // 2
+    stages += -stages % CHECK_RATIO  # so the check grid is a subset and its dynamics are reused
+    previous = stages // CHECK_RATIO
     solve(np.union1d(graded_grid(pilot, k, previous)[0], knots))
     t_previous = iterations[-1][1]
     while True:
@@ -412,7 +413,7 @@ def _adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.nd
         if error <= ACCEPT * tolerance or stages >= max_stages:
             return grid, x, error
         grown = int(min(max_stages, max(1.25 * stages, np.ceil(stages * error / (AIM * tolerance)))))
-        grown += grown % 2
+        grown += -grown % CHECK_RATIO
         previous, stages, t_previous = stages, grown, duration
 
 

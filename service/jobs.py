@@ -7,12 +7,12 @@ the event loop only moves bytes. Everything here is plain functions of picklable
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass
 
 import numpy as np
+import orjson
 
 from core import robots, topp, verify
 from core.errors import InvalidInput
@@ -31,10 +31,11 @@ class Caps:
 
 @dataclass(frozen=True)
 class JobResult:
-    body: bytes
+    body: bytes  # JSON object; the route appends timing_ms to it
     media_type: str
     solve_ms: float
-    total_ms: float
+    verify_ms: float
+    total_ms: float  # in the worker
 
 
 def warm_up() -> None:
@@ -155,8 +156,8 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
             "duration": trajectory.duration,
             "joint_names": list(names),
             "samples": samples_json(samples),
-            "grid": {"s": timing.s.tolist(), "s_dot": timing.s_dot.tolist(), "s_ddot": timing.s_ddot.tolist()},
-            "waypoint_times": trajectory.waypoint_times().tolist(),
+            "grid": {"s": timing.s, "s_dot": timing.s_dot, "s_ddot": timing.s_ddot},
+            "waypoint_times": trajectory.waypoint_times(),
             "check": check_json(report, names),
             "solver": {
                 "method": "toppra-seidel-interpolation",
@@ -166,22 +167,26 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
             },
         }
         media = "application/json"
+    encoded = encode(body)
     total_ms = (time.perf_counter() - t_start) * 1e3
-    if not want_ros:
-        body["timing_ms"] = {"solve": solve_ms, "verify": verify_ms, "total": total_ms}
-    return JobResult(json.dumps(body, allow_nan=False).encode(), media, solve_ms, total_ms)
+    return JobResult(encoded, media, solve_ms, verify_ms, total_ms)
+
+
+def encode(body: dict) -> bytes:
+    """JSON bytes of a response body; numpy arrays are written directly (orjson)."""
+    return orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 def samples_json(samples: Samples) -> dict:
     out = {
-        "time": samples.time.tolist(),
-        "positions": samples.positions.tolist(),
-        "velocities": samples.velocities.tolist(),
-        "accelerations": samples.accelerations.tolist(),
-        "jerks": samples.jerks.tolist(),
+        "time": samples.time,
+        "positions": samples.positions,
+        "velocities": samples.velocities,
+        "accelerations": samples.accelerations,
+        "jerks": samples.jerks,
     }
     if samples.torques is not None:
-        out["torques"] = samples.torques.tolist()
+        out["torques"] = samples.torques
     return out
 
 

@@ -67,8 +67,12 @@ async def create_trajectory(
     result = await pool.run(jobs.solve_trajectory, body, caps, want_ros, timeout=settings.solve_timeout_s)
     metrics.solve_seconds.labels("/v1/trajectories").observe(result.total_ms / 1e3)
     total_ms = (time.perf_counter() - started) * 1e3
+    content = result.body
+    if not want_ros:  # timing of the whole request is only known here: append it to the object
+        timing = {"solve": result.solve_ms, "verify": result.verify_ms, "worker": result.total_ms, "total": total_ms}
+        content = content[:-1] + b',"timing_ms":' + jobs.encode(timing) + b"}"
     return Response(
-        content=result.body,
+        content=content,
         media_type=result.media_type,
         headers={"Server-Timing": f"solve;dur={result.solve_ms:.2f}, worker;dur={result.total_ms:.2f}, total;dur={total_ms:.2f}"},
     )
