@@ -1,4 +1,4 @@
-"""Minimum-time path parameterisation with TOPP-RA (toppra, seidel solver).
+"""Minimum-time path parameterisation with TOPP-RA (toppra's seidel stage-wise solver).
 
 Given a ``JointPath`` q(s), ``Limits`` (joint velocity, acceleration and, with a ``RobotModel``,
 torque) and boundary path speeds, ``time_optimal`` returns the fastest ``PathTrajectory`` along the
@@ -48,7 +48,7 @@ _X_CAP = 1e8  # bound on x = (d sigma/dt)^2 where no velocity limit binds (sigma
 class TimeOptimalResult:
     trajectory: PathTrajectory
     iterations: list[tuple[int, float]] = field(default_factory=list)  # (grid points, duration)
-    estimated_excess: float = 0.0  # relative, last change of duration between refinements
+    estimated_excess: float = 0.0  # relative, first-order estimate; NaN for a grid given by the caller
 
     @property
     def grid_size(self) -> int:
