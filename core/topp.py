@@ -11,7 +11,8 @@ up to O(stage length^2); Collocation would exceed them by 8-70% between grid poi
 coefficients are computed once per grid point, vectorised where possible, and reused when the grid
 is refined:
 
-- velocity:     x <= min_j (v_j / |q'_j|)^2                      (x = s_dot^2)
+- velocity:     x <= min_j (v_j / |q'_j|)^2 at the grid points  (x = s_dot^2), and inside each
+                stage at interior fractions lambda: x + 2 lambda h u <= min_j (v_j / |q'_j|)^2
 - acceleration: |q'_j u + q''_j x| <= a_j                        (u = s_ddot)
 - torque:       |m_j u + c_j x + g_j| <= tau_j, with m, c, g the path-projected dynamics.
 
@@ -41,6 +42,7 @@ AIM = 0.5  # the graded grid is sized for AIM x tolerance ...
 ACCEPT = 0.9  # ... and accepted when the measured estimate is below ACCEPT x tolerance
 CHECK_RATIO = 4  # the accuracy check solves the graded grid with 1 / CHECK_RATIO of its stages
 MAX_STAGES = 20_000
+VELOCITY_SUBSAMPLES = 3  # interior points per stage at which the velocity bound is sampled
 _X_CAP = 1e8  # bound on x = (d sigma/dt)^2 where no velocity limit binds (sigma in [0, 1])
 
 
@@ -90,13 +92,33 @@ class _GridData:
                 self.dyn = [d[keep] for d in self.dyn]
 
     def velocity_bound(self) -> np.ndarray:
-        """x upper bound (N+1,) from the joint velocity limits."""
+        """x upper bound (N+1,) at each grid point from the joint velocity limits."""
         v = self.limits.velocity
         if v is None:
             return np.full(self.sigma.shape, _X_CAP)
         with np.errstate(divide="ignore"):
             bound = np.min((v / np.abs(self.dq)) ** 2, axis=1)
         return np.minimum(bound, _X_CAP)
+
+    def stage_velocity_bound(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Velocity limits inside the stages: x_i + 2 lambda_k h_i u_i <= x_max(s_i + lambda_k h_i).
+
+        On a stage x is linear in s (constant path acceleration), so these rows, at the interior
+        fractions lambda_k, bound the joint speeds between grid points as a linear constraint on
+        (u_i, x_i); the bound at the grid points alone lets the speed overshoot wherever
+        |q'_j| changes fast, e.g. near a joint's turning point, where that bound is unlimited.
+        Returns lambda (k,) and x_max (N, k), or None without velocity limits.
+        """
+        v = self.limits.velocity
+        if v is None:
+            return None
+        sigma = self.sigma
+        frac = np.arange(1, VELOCITY_SUBSAMPLES + 1) / (VELOCITY_SUBSAMPLES + 1)
+        inner = (sigma[:-1, None] + np.diff(sigma)[:, None] * frac).ravel()
+        dq_inner = self.path(self.s0 + self.length * inner, 1) * self.length
+        with np.errstate(divide="ignore"):
+            xmax = np.min((v / np.abs(dq_inner)) ** 2, axis=1).reshape(-1, VELOCITY_SUBSAMPLES)
+        return frac, np.minimum(xmax, _X_CAP)
 
 
 def _toppra():
@@ -141,7 +163,29 @@ def _constraints(data: _GridData):
         def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
             return None, None, None, None, None, None, self.xbound
 
+    class StageSpeedBound(LinearConstraint):
+        """Rows 2 lambda_k h_i u + x <= x_max(i, k) of each stage i (see stage_velocity_bound)."""
+
+        def __init__(self, frac, xmax):
+            super().__init__()
+            h = np.diff(data.sigma)
+            k = frac.size
+            self.a = np.zeros((n_grid, k))
+            self.a[:-1] = 2.0 * h[:, None] * frac
+            self.b = np.ones((n_grid, k))
+            self.c = np.zeros((n_grid, k))
+            self.F = np.broadcast_to(np.eye(k), (n_grid, k, k))
+            self.g = np.full((n_grid, k), _X_CAP)
+            self.g[:-1] = xmax
+            self.identical = False
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            return self.a, self.b, self.c, self.F, self.g, None, None
+
     out = [SpeedBound(data.velocity_bound())]
+    inside = data.stage_velocity_bound()
+    if inside is not None:
+        out.append(StageSpeedBound(*inside))
     if data.limits.acceleration is not None:
         out.append(BoxConstraint(data.dq, data.ddq, np.zeros_like(data.dq), data.limits.acceleration))
     if data.limits.torque is not None:

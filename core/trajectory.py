@@ -63,6 +63,10 @@ class Trajectory(ABC):
         ``jerk=False`` may skip the jerks (left as NaN) where a caller does not need them.
         """
 
+    def breakpoints(self) -> np.ndarray:
+        """Times (M,) from 0 to duration where the trajectory's smooth pieces join (may be empty)."""
+        return np.empty(0)
+
     def sample(self, period: float, robot=None) -> Samples:
         """Samples every ``period`` seconds with the exact final time, torques if ``robot`` is given."""
         return self.evaluate_with_torques(sample_times(self.duration, period), robot)
@@ -148,6 +152,10 @@ class PathTrajectory(Trajectory):
             accelerations=d2 * sd_**2 + d1 * sdd_,
             jerks=jerks,
         )
+
+    def breakpoints(self) -> np.ndarray:
+        """The grid's times: the path acceleration is constant between two of them."""
+        return self.timing.t
 
     def waypoint_times(self) -> np.ndarray:
         """Times (K,) at which the trajectory passes the path's waypoints."""

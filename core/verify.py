@@ -1,9 +1,10 @@
 """Dense verification of a trajectory against limits, independent of the method that made it.
 
-``check`` samples the trajectory uniformly in time with its own sampling (``samples`` points, by
-default at least ten per grid stage of the solver and never fewer than ``MIN_SAMPLES``), recomputes
-joint torques by inverse dynamics of those samples when a robot is given, and reports for each
-limited quantity the largest ratio |value| / limit over all samples and joints. Position limits are
+``check`` samples the trajectory with its own sampling: ``per_piece`` points in every smooth piece
+(``Trajectory.breakpoints``; for a TOPP-RA solution, every grid stage, however short in time, at
+its start and at equal steps inside it) plus ``MIN_SAMPLES`` uniform in time, and the final time.
+It recomputes joint torques by inverse dynamics of those samples when a robot is given, and
+reports for each limited quantity the largest ratio |value| / limit over all samples and joints. Position limits are
 reported as |q - centre| / half-range, so 1 means on a position bound (``Worst.limit`` is then
 the nearer bound itself).
 
@@ -20,8 +21,9 @@ from .limits import Limits
 from .trajectory import Trajectory
 
 TOLERANCE = 1e-3
+PER_PIECE = 10
 MIN_SAMPLES = 1000
-MAX_SAMPLES = 200_000
+MAX_SAMPLES = 400_000
 
 
 @dataclass(frozen=True)
@@ -50,18 +52,29 @@ def _worst(values: np.ndarray, limit: np.ndarray, time: np.ndarray) -> Worst:
     return Worst(float(ratios[k, j]), float(time[k]), int(j), float(values[k, j]), float(limit[j]))
 
 
+def check_times(trajectory: Trajectory, per_piece: int = PER_PIECE, uniform: int = MIN_SAMPLES) -> np.ndarray:
+    """The sample times of ``check``: ``per_piece`` per smooth piece, ``uniform`` uniform, the end."""
+    duration = trajectory.duration
+    times = [np.linspace(0.0, duration, uniform)]
+    pieces = trajectory.breakpoints()
+    if pieces.size >= 2:
+        per_piece = max(1, min(per_piece, MAX_SAMPLES // (pieces.size - 1)))
+        steps = np.arange(per_piece) / per_piece
+        times.append((pieces[:-1, None] + np.diff(pieces)[:, None] * steps).ravel())
+    return np.unique(np.concatenate(times))
+
+
 def check(
     trajectory: Trajectory,
     limits: Limits,
     robot=None,
     *,
-    samples: int | None = None,
-    grid_size: int | None = None,
+    per_piece: int = PER_PIECE,
+    uniform: int = MIN_SAMPLES,
 ) -> Check:
     """Verify ``trajectory`` against ``limits`` on dense samples; see the module docstring."""
-    n = samples or max(MIN_SAMPLES, 10 * (grid_size or 0) + 1)
-    n = min(n, MAX_SAMPLES)
-    t = np.linspace(0.0, trajectory.duration, n)
+    t = check_times(trajectory, per_piece, uniform)
+    n = t.size
     need_torque = limits.torque is not None and robot is not None
     data = trajectory.evaluate_with_torques(t, robot if need_torque else None, jerk=limits.jerk is not None)
 

@@ -142,7 +142,7 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
         )
 
     t_verify = time.perf_counter()
-    report = verify.check(trajectory, limits, robot, grid_size=result.grid_size)
+    report = verify.check(trajectory, limits, robot)
     verify_ms = (time.perf_counter() - t_verify) * 1e3
     samples = trajectory.sample(req.sample_period, robot)
     timing = trajectory.timing

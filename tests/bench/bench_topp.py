@@ -198,7 +198,7 @@ def core_solve(robot, limits, **kw):
 def core_full(robot, limits):
     """solve + dense verification + 100 Hz sampling with torques, as the service's worker does."""
     res = core_solve(robot, limits)
-    report = verify.check(res.trajectory, limits, robot, grid_size=res.grid_size)
+    report = verify.check(res.trajectory, limits, robot)
     samples = res.trajectory.sample(SAMPLE_PERIOD, robot)
     return res, report, samples
 
@@ -502,7 +502,7 @@ def main(argv=None) -> int:
                 "a": lambda: plain.solve(WAYPOINTS, grid_s),
                 "b_solve": lambda: core_solve(robot, limits),
                 "b_full": lambda: core_full(robot, limits),
-                "verify": lambda: verify.check(traj, limits, robot, grid_size=grid_n),
+                "verify": lambda: verify.check(traj, limits, robot),
                 "sample": lambda: traj.sample(SAMPLE_PERIOD, robot),
                 "c": http_call,
             },

@@ -251,7 +251,7 @@ def test_pendulum_torque_limit_above_gravity_load_slows_it_down(pendulum, direct
     t_kin = rest_to_rest_time(Q1 - Q0, V_GEN, A_GEN)
     assert result.trajectory.duration > t_kin * 1.01
 
-    report = verify.check(result.trajectory, limits, pendulum.robot, grid_size=result.grid_size)
+    report = verify.check(result.trajectory, limits, pendulum.robot)
     assert report.feasible
     assert all(r <= 1.001 for r in report.max_ratio.values()), report.max_ratio
     assert report.max_ratio["torque"] >= 0.99  # torque is the active limit while braking
@@ -306,7 +306,7 @@ def test_pendulum_passes_through_a_region_it_could_not_hold_still(pendulum):
     assert np.max(pendulum.mgl * np.cos(q)) > torque
     limits = Limits.create(1, velocity=V_GEN, acceleration=A_GEN, torque=torque)
     result = time_optimal(pendulum_path(), limits, pendulum.robot)
-    report = verify.check(result.trajectory, limits, pendulum.robot, grid_size=result.grid_size)
+    report = verify.check(result.trajectory, limits, pendulum.robot)
     assert report.feasible and report.max_ratio["torque"] <= 1.001
     assert rel(result.trajectory.duration, pendulum_reference(pendulum, torque)) >= -1e-4
 
@@ -371,7 +371,7 @@ def test_adaptive_grid_is_within_tolerance_of_converged_reference_on_panda():
     excess = rel(result.trajectory.duration, reference)
     assert excess <= DEFAULT_TOLERANCE
     assert excess >= -1e-4
-    report = verify.check(result.trajectory, limits, robot, grid_size=result.grid_size)
+    report = verify.check(result.trajectory, limits, robot)
     assert report.feasible, report.max_ratio
 
 
@@ -414,7 +414,7 @@ def test_random_problems_are_feasible_time_optimal_and_pass_waypoints(problem):
     result = time_optimal(path, limits)
     trajectory = result.trajectory
 
-    report = verify.check(trajectory, limits, grid_size=result.grid_size)
+    report = verify.check(trajectory, limits)
     assert report.feasible, report.max_ratio
     assert set(report.max_ratio) == {"velocity", "acceleration"}
     assert all(r <= 1.001 for r in report.max_ratio.values()), report.max_ratio
@@ -450,7 +450,7 @@ def test_adaptive_solution_verifies_across_spline_knots(waypoints, velocity, acc
     waypoints = np.asarray(waypoints, float)
     limits = Limits.create(waypoints.shape[1], velocity=velocity, acceleration=acceleration)
     result = time_optimal(JointPath(waypoints), limits)
-    report = verify.check(result.trajectory, limits, grid_size=result.grid_size)
+    report = verify.check(result.trajectory, limits)
     assert report.feasible, report.max_ratio
 
 
@@ -464,7 +464,7 @@ def test_grid_containing_the_knots_verifies(waypoints, velocity, acceleration):
     grid = grid[np.concatenate(([True], np.diff(grid) > 1e-9 * path.length))]
     grid[-1] = path.interval[1]
     result = time_optimal(path, limits, gridpoints=grid)
-    report = verify.check(result.trajectory, limits, grid_size=result.grid_size)
+    report = verify.check(result.trajectory, limits)
     assert report.max_ratio["acceleration"] <= 1.0001, report.max_ratio
     assert report.feasible, report.max_ratio
 

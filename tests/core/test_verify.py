@@ -7,6 +7,7 @@ import pytest
 
 from core import verify
 from core.limits import Limits
+from core.paths import JointPath
 from core.trajectory import Samples, Trajectory
 
 
@@ -153,11 +154,34 @@ def test_torque_is_checked_only_with_a_robot(pendulum):
 # -- sampling -------------------------------------------------------------------------------------
 
 
-def test_number_of_samples():
+def test_samples_without_pieces_are_uniform():
     trajectory = SineTrajectory(CENTRE, AMPLITUDE, OMEGA)
     limits = Limits.create(3, velocity=10.0)
     assert verify.check(trajectory, limits).samples == verify.MIN_SAMPLES
-    assert verify.check(trajectory, limits, grid_size=50).samples == verify.MIN_SAMPLES
-    assert verify.check(trajectory, limits, grid_size=500).samples == 5001
-    assert verify.check(trajectory, limits, grid_size=10**6).samples == verify.MAX_SAMPLES
-    assert verify.check(trajectory, limits, samples=123).samples == 123
+    assert verify.check(trajectory, limits, uniform=123).samples == 123
+
+
+def test_every_stage_is_sampled_however_short():
+    """Uniform-in-time sampling misses fast stages; check samples each stage per_piece times."""
+    from core.topp import time_optimal
+
+    path = JointPath([[0.0], [1.0], [0.0]])
+    result = time_optimal(path, Limits.create(1, velocity=1.0), gridpoints=101)
+    times = verify.check_times(result.trajectory)
+    stage_starts = result.trajectory.breakpoints()
+    counts = np.histogram(times, bins=stage_starts)[0]
+    assert counts.min() >= verify.PER_PIECE
+    assert times[0] == 0.0 and times[-1] == result.trajectory.duration
+
+
+def test_check_sees_a_violation_inside_a_fast_stage():
+    """A coarse user grid around a turnaround, where speed is bounded at the nodes only: the
+    check's ratio agrees with a 100-samples-per-stage reference."""
+    from core.topp import time_optimal
+
+    path = JointPath([[0.0], [1.0], [0.0]])
+    limits = Limits.create(1, velocity=1.0)
+    result = time_optimal(path, limits, gridpoints=101)
+    report = verify.check(result.trajectory, limits)
+    reference = verify.check(result.trajectory, limits, per_piece=100)
+    assert report.max_ratio["velocity"] == pytest.approx(reference.max_ratio["velocity"], rel=0.02)
