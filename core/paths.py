@@ -101,8 +101,12 @@ class JointPath:
             if bad.size:
                 k = int(bad[0]) + 1
                 raise InvalidInput(
-                    f"knots must be strictly increasing by more than {MIN_KNOT_STEP:g} (relative): "
-                    f"knots[{k}] = {s[k]:g}, knots[{k - 1}] = {s[k - 1]:g}",
+                    (
+                        f"knots must be strictly increasing: knots[{k}] = {s[k]:g} <= knots[{k - 1}] = {s[k - 1]:g}"
+                        if s[k] <= s[k - 1]
+                        else f"knots[{k}] and knots[{k - 1}] are too close: their step {s[k] - s[k - 1]:g} is "
+                        f"below {MIN_KNOT_STEP:g} of the knots' span"
+                    ),
                     field=("knots", k),
                 )
         self.waypoints = q

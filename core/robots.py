@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import pathlib
+from xml.etree import ElementTree
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, distribution
 
@@ -110,7 +111,7 @@ class RobotModel:
         return out
 
     def _from_v(self, values: np.ndarray) -> np.ndarray:
-        return values if self._natural else values[:, self._v_index]
+        return values if self._natural else np.ascontiguousarray(values[:, self._v_index])
 
     @property
     def dof(self) -> int:
@@ -139,7 +140,7 @@ class RobotModel:
             pin.rneaInParallel(
                 1, pool, np.asfortranarray(config.T), np.asfortranarray(v.T), np.asfortranarray(a.T), tau
             )
-        return tau.T
+        return np.ascontiguousarray(tau.T)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Joint torques (K, n) for positions, velocities, accelerations of shape (K, n)."""
@@ -241,6 +242,40 @@ def _build(name: str, full: pin.Model, joints: tuple[str, ...] | None, field_pat
     )
 
 
+def _reject_mimic_joints(text: str) -> None:
+    """Pinocchio builds a mimic joint as an independent one: its dynamics would be wrong."""
+    try:
+        root = ElementTree.fromstring(text)
+    except ElementTree.ParseError:
+        return  # pinocchio's parser accepted it; nothing more to learn here
+    for joint in root.iter("joint"):
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            name = joint.get("name", "?")
+            raise InvalidInput(
+                f"joint '{name}' mimics '{mimic.get('joint', '?')}'; mimic joints are not supported",
+                field=("robot", "urdf"),
+                joint=name,
+            )
+
+
+def _check_inertias(model: pin.Model) -> None:
+    """Masses must be finite and >= 0 and rotational inertias positive semi-definite."""
+    for name, inertia in zip(list(model.names)[1:], list(model.inertias)[1:]):
+        rotational = np.asarray(inertia.inertia)
+        ok = np.isfinite(inertia.mass) and inertia.mass >= 0 and np.isfinite(rotational).all()
+        if ok:
+            scale = max(float(np.abs(rotational).max()), 1e-300)
+            ok = bool(np.linalg.eigvalsh(0.5 * (rotational + rotational.T)).min() >= -1e-9 * scale)
+        if not ok:
+            raise InvalidInput(
+                f"the body moved by joint '{name}' has a physically impossible inertia "
+                f"(mass {inertia.mass:g} kg, rotational inertia not positive semi-definite or not finite)",
+                field=("robot", "urdf"),
+                joint=name,
+            )
+
+
 def builtin_names() -> list[str]:
     return sorted(BUILTIN_ROBOTS)
 
@@ -273,4 +308,6 @@ def from_urdf(text: str, joints: tuple[str, ...] | None = None) -> RobotModel:
         ) from None
     if full.njoints <= 1:
         raise InvalidInput("URDF defines no movable joint", field=("robot", "urdf"))
+    _reject_mimic_joints(text)
+    _check_inertias(full)
     return _build(full.name or "urdf", full, joints, ("robot", "joints"))

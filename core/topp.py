@@ -42,6 +42,8 @@ AIM = 0.5  # the graded grid is sized for AIM x tolerance ...
 ACCEPT = 0.9  # ... and accepted when the measured estimate is below ACCEPT x tolerance
 CHECK_RATIO = 4  # the accuracy check solves the graded grid with 1 / CHECK_RATIO of its stages
 MAX_STAGES = 20_000
+MAX_REPAIRS = 6  # rounds of splitting stages whose interior breaks a limit ...
+REPAIR_TOLERANCE = 5e-4  # ... by more than this (half of core.verify's tolerance)
 VELOCITY_SUBSAMPLES = 3  # interior points per stage at which the velocity bound is sampled
 _X_CAP = 1e8  # bound on x = (d sigma/dt)^2 where no velocity limit binds (sigma in [0, 1])
 
@@ -51,6 +53,7 @@ class TimeOptimalResult:
     trajectory: PathTrajectory
     iterations: list[tuple[int, float]] = field(default_factory=list)  # (grid points, duration)
     estimated_excess: float = 0.0  # relative, first-order estimate; NaN for a grid given by the caller
+    converged: bool = False  # estimated_excess is known and within the tolerance
 
     @property
     def grid_size(self) -> int:
@@ -164,7 +167,11 @@ def _constraints(data: _GridData):
             return None, None, None, None, None, None, self.xbound
 
     class StageSpeedBound(LinearConstraint):
-        """Rows 2 lambda_k h_i u + x <= x_max(i, k) of each stage i (see stage_velocity_bound)."""
+        """Rows 2 lambda_k h_i u + x - x_max(i, k) <= 0 of each stage i (see stage_velocity_bound).
+
+        Written with identical F = I and g = 0, the bound moved into c: toppra's seidel wrapper
+        sets up per-stage F and g several times slower.
+        """
 
         def __init__(self, frac, xmax):
             super().__init__()
@@ -173,11 +180,11 @@ def _constraints(data: _GridData):
             self.a = np.zeros((n_grid, k))
             self.a[:-1] = 2.0 * h[:, None] * frac
             self.b = np.ones((n_grid, k))
-            self.c = np.zeros((n_grid, k))
-            self.F = np.broadcast_to(np.eye(k), (n_grid, k, k))
-            self.g = np.full((n_grid, k), _X_CAP)
-            self.g[:-1] = xmax
-            self.identical = False
+            self.c = np.full((n_grid, k), -_X_CAP)
+            self.c[:-1] = -xmax
+            self.F = np.eye(k)
+            self.g = np.zeros(k)
+            self.identical = True
 
         def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
             return self.a, self.b, self.c, self.F, self.g, None, None
@@ -309,6 +316,20 @@ def graded_grid(sigma: np.ndarray, k: np.ndarray, stages: int, floor: float = 0.
     return np.unique(grid), float((k / rho * ds).sum())
 
 
+def with_knots(grid: np.ndarray, knots: np.ndarray, closeness: float = 0.3) -> np.ndarray:
+    """``grid`` with the knots added, dropping grid points closer to a knot than ``closeness``
+    times their stage. A sliver stage next to a knot reads its path acceleration as
+    (x_{i+1} - x_i) / (2 h), which magnifies rounding and toppra's 1e-8 safety margin on x by
+    1 / h: seen as 16% over an acceleration limit on a 200-waypoint path."""
+    j = np.clip(np.searchsorted(grid, knots), 1, grid.size - 1)
+    spacing = grid[j] - grid[j - 1]
+    drop = np.zeros(grid.size, bool)
+    drop[j - 1] |= (knots - grid[j - 1]) < closeness * spacing
+    drop[j] |= (grid[j] - knots) < closeness * spacing
+    drop[0] = drop[-1] = False
+    return np.union1d(grid[~drop], knots)
+
+
 def _grid_from_request(path: JointPath, gridpoints) -> np.ndarray | None:
     if gridpoints is None:
         return None
@@ -410,55 +431,117 @@ def time_optimal(
     iterations: list[tuple[int, float]] = []
     fixed = _grid_from_request(path, gridpoints)
     if fixed is not None:
-        sigma, x, excess = fixed, solve(fixed), float("nan")
+        sigma, x, excess, converged = fixed, solve(fixed), float("nan"), False
     else:
         knots = (path.knots - path.knots[0]) / L
-        sigma, x, excess = _adaptive(solve, iterations, tolerance, max_stages, knots)
+        # Half the stage budget for accuracy, the rest to repair stages that break a limit inside.
+        sigma, x, excess, converged = _adaptive(solve, iterations, tolerance, max_stages // 2, knots)
+        for _ in range(MAX_REPAIRS):
+            over = stage_excess(data, sigma, x) > REPAIR_TOLERANCE
+            if not over.any() or sigma.size - 1 + over.sum() > max_stages:
+                break
+            # Bisect the stages that break a limit inside, and their neighbours.
+            over[1:] |= over[:-1].copy()
+            over[:-1] |= over[1:].copy()
+            sigma = np.union1d(sigma, sigma[:-1][over] + 0.5 * np.diff(sigma)[over])
+            x = solve(sigma)
 
     timing = PathTiming(path.interval[0] + L * sigma, x * L**2)
     logger.debug("time_optimal: grids and durations %s", iterations)
-    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess)
+    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged)
+
+
+def stage_excess(data: _GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Largest |value| / limit - 1 (N,) of acceleration and torque at the middle of each stage.
+
+    The Interpolation scheme holds the limits at both ends of every stage; inside, the joint
+    accelerations q' u + q'' x(s) and torques follow the path's curvature, and on stages where
+    that changes fast (dense or noisy waypoints) they overshoot, most at the middle for a
+    quadratic error. x(s) = x_i + 2 (s - s_i) u_i is exact on the stage; torques come from one
+    RNEA of the joint state there. Velocity is already bounded inside stages by the solve.
+    """
+    limits = data.limits
+    worst = np.zeros(sigma.size - 1)
+    if limits.acceleration is None and limits.torque is None:
+        return worst - 1.0
+    h = np.diff(sigma)
+    u = np.diff(x) / (2.0 * h)
+    mid = data.s0 + data.length * (sigma[:-1] + 0.5 * h)
+    x_mid = x[:-1] + h * u
+    dq = data.path(mid, 1) * data.length
+    ddq = data.path(mid, 2) * data.length**2
+    qdd = dq * u[:, None] + ddq * x_mid[:, None]
+    if limits.acceleration is not None:
+        worst = np.max(np.abs(qdd) / limits.acceleration, axis=1)
+    if limits.torque is not None:
+        qd = dq * np.sqrt(np.maximum(x_mid, 0.0))[:, None]
+        tau = data.robot.inverse_dynamics(data.path(mid, 0), qd, qdd)
+        worst = np.maximum(worst, np.max(np.abs(tau) / limits.torque, axis=1))
+    return worst - 1.0
+
+
+def _bisect(grid: np.ndarray) -> np.ndarray:
+    return np.union1d(grid, grid[:-1] + 0.5 * np.diff(grid))
+
+
+def _pilot_grid(knots: np.ndarray, stages: int) -> np.ndarray:
+    """About ``stages`` stages, uniform inside each knot interval, at least one per interval."""
+    pieces = np.maximum(1, np.round(stages * np.diff(knots)).astype(int))
+    inner = [np.linspace(a, b, n, endpoint=False) for a, b, n in zip(knots[:-1], knots[1:], pieces)]
+    return np.concatenate(inner + [np.array([1.0])])
+
+
+def _first_order_error(t_coarse: float, n_coarse: int, t_fine: float, n_fine: int) -> float:
+    """Relative excess of the finer of two solves, if T(N) = T* + C / N; NaN if T grew with N."""
+    drop = (t_coarse - t_fine) / t_fine
+    if drop < -1e-7:  # finer and slower beyond rounding: not in the first-order regime, no estimate
+        return float("nan")
+    return max(drop, 0.0) / (n_fine / n_coarse - 1.0)
 
 
 def _adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.ndarray):
-    """Pilot solves on uniform grids, then graded grids refined until the error is measured small.
+    """Pilot solves, then graded grids refined until their measured error is below ``tolerance``.
 
-    Two uniform pilots (N/2 and N stages) measure the first-order discretisation error of uniform
-    grids, e(N) ~ C / N, by their difference; ``error_density`` of the finer pilot says where that
-    error is made. The graded grid follows that density with the number of stages predicted to
-    reach ``tolerance``; it is solved with a quarter and with all of its stages, and their
-    difference, the same first-order estimate, must confirm the prediction. Otherwise the stages grow as the
-    measured error says and the estimate is repeated against the previous grid. The grid always contains the
-    path's knots, where the third derivative of the spline jumps. Returns (grid, squared speeds,
-    estimated relative excess of the duration over the optimum).
+    Two pilots, uniform within each knot interval with N/2 and N stages (the finer bisects the
+    coarser), measure the first-order discretisation error e(N) ~ C / N by their difference;
+    ``error_density`` of the finer pilot says where that error is made. The graded grid follows
+    that density with the number of stages predicted to reach ``tolerance``; it is solved with a
+    quarter and with all of its stages, and their difference, the same first-order estimate, must
+    confirm the prediction. Otherwise the stages grow as the measured error says and the estimate
+    is repeated against the previous grid; a pair of solves whose duration grew with the number of
+    stages gives no estimate and doubles the stages. Every grid contains the path's knots, where
+    the third derivative of the spline jumps. Returns (grid, squared speeds, estimated relative
+    excess of the duration over the optimum, whether that estimate is within ``tolerance``).
     """
-    coarse = np.union1d(np.linspace(0.0, 1.0, PILOT_STAGES // 2 + 1), knots)
-    pilot = np.union1d(np.linspace(0.0, 1.0, PILOT_STAGES + 1), knots)
+    accept = ACCEPT * tolerance
+    coarse = _pilot_grid(knots, PILOT_STAGES // 2)
+    pilot = _bisect(coarse)
     solve(coarse)
     x_pilot = solve(pilot)
-    (_, t_coarse), (_, t_pilot) = iterations[-2], iterations[-1]
-    error = max(t_coarse - t_pilot, 0.0) / t_pilot  # of the pilot, first-order estimate
-    if error <= ACCEPT * tolerance:
-        return pilot, x_pilot, error
+    error = _first_order_error(iterations[-2][1], coarse.size - 1, iterations[-1][1], pilot.size - 1)
+    while not np.isfinite(error) and 2 * (pilot.size - 1) <= max_stages:
+        coarse, pilot = pilot, _bisect(pilot)
+        x_pilot = solve(pilot)
+        error = _first_order_error(iterations[-2][1], coarse.size - 1, iterations[-1][1], pilot.size - 1)
+    if error <= accept or not np.isfinite(error):
+        return pilot, x_pilot, error, bool(error <= accept)
+    n_pilot = pilot.size - 1
     k = error_density(pilot, x_pilot)
-    k *= error * PILOT_STAGES / max(float((k * np.diff(pilot)).sum()), 1e-300)  # uniform gives C / N
-    _, factor = graded_grid(pilot, k, PILOT_STAGES)
-    stages = int(np.clip(np.ceil(factor / (AIM * tolerance)), PILOT_STAGES, max_stages))
+    k *= error * n_pilot / max(float((k * np.diff(pilot)).sum()), 1e-300)  # uniform gives C / N
+    _, factor = graded_grid(pilot, k, n_pilot)
+    stages = int(np.clip(np.ceil(factor / (AIM * tolerance)), n_pilot, max_stages))
     stages += -stages % CHECK_RATIO  # so the check grid is a subset and its dynamics are reused
-    previous = stages // CHECK_RATIO
-    solve(np.union1d(graded_grid(pilot, k, previous)[0], knots))
-    t_previous = iterations[-1][1]
+    previous = with_knots(graded_grid(pilot, k, stages // CHECK_RATIO)[0], knots)
+    solve(previous)
     while True:
-        grid = np.union1d(graded_grid(pilot, k, stages)[0], knots)
+        grid = with_knots(graded_grid(pilot, k, stages)[0], knots)
         x = solve(grid)
-        duration = iterations[-1][1]
-        # First order, T(N) = T* + C / N, on two grids of one density: error of the finer one.
-        error = max(t_previous - duration, 0.0) / duration / (stages / previous - 1.0)
-        if error <= ACCEPT * tolerance or stages >= max_stages:
-            return grid, x, error
-        grown = int(min(max_stages, max(1.25 * stages, np.ceil(stages * error / (AIM * tolerance)))))
-        grown += -grown % CHECK_RATIO
-        previous, stages, t_previous = stages, grown, duration
+        error = _first_order_error(iterations[-2][1], previous.size - 1, iterations[-1][1], grid.size - 1)
+        if error <= accept or grid.size - 1 >= max_stages:
+            return grid, x, error, bool(error <= accept)
+        wanted = stages * error / (AIM * tolerance) if np.isfinite(error) else 2 * stages
+        grown = int(min(max_stages, max(1.25 * stages, np.ceil(wanted))))
+        previous, stages = grid, grown + (-grown % CHECK_RATIO)
 
 
 def _check_boundary_speeds(data: _GridData, x_start, x_end, sd_start, sd_end) -> None:

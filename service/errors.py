@@ -31,10 +31,13 @@ PROBLEMS: list[tuple[type[Exception], int, str, str]] = [
     (Infeasible, 422, "infeasible", "No trajectory satisfies the limits"),
     (InvalidInput, 422, "invalid-input", "Invalid input"),
     (SolverFailed, 422, "solver-failed", "The solver did not converge"),
-    (BudgetExceeded, 422, "budget-exceeded", "A request budget was exceeded"),
+    (BudgetExceeded, 422, "cap-exceeded", "Request exceeds a service cap"),
     (PoolSaturated, 503, "saturated", "All solver workers are busy"),
     (SolveTimeout, 504, "solve-timeout", "The solve exceeded its time budget"),
-    (WorkerCrashed, 500, "worker-crashed", "A solver process crashed"),
+    # A native crash on this input: the worker is replaced; answering 5xx would invite a retry
+    # that crashes again, so it is reported against the request (and logged as an error).
+    (WorkerCrashed, 422, "solver-crashed", "The solver process crashed on this input"),
+    (PoolError, 503, "unavailable", "No solver worker is available"),
 ]
 
 
@@ -88,11 +91,15 @@ def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
             extra["pointer"] = pointer(exc.field)
         if exc.details:
             extra["details"] = exc.details
+    headers = None
     if isinstance(exc, PoolSaturated):
-        extra["headers"] = {"Retry-After": str(exc.retry_after)}
+        headers = {"Retry-After": str(exc.retry_after)}
+    elif type(exc) is PoolError:
+        headers = {"Retry-After": "5"}
     if isinstance(exc, WorkerCrashed):
+        extra["pointer"] = ""  # the request as a whole
         logger.error("solver worker crashed on %s: %s", request.url.path if request else "?", exc)
-    return problem(status, kind, title, str(exc), request, **extra)
+    return problem(status, kind, title, str(exc), request, headers=headers, **extra)
 
 
 # pydantic puts the member of a union that failed into the location ("constrained-float",
@@ -173,9 +180,15 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        kinds = {404: "not-found", 405: "method-not-allowed", 413: "request-too-large", 415: "unsupported-media-type"}
-        return problem(exc.status_code, kinds.get(exc.status_code, "http-error"), str(exc.detail), str(exc.detail),
-                       request, headers=getattr(exc, "headers", None))
+        if exc.status_code == 400:  # a body FastAPI could not parse (e.g. nested too deep)
+            return problem(422, "invalid-input", "Invalid input", f"the request body: {exc.detail}", request,
+                           pointer="")
+        kinds = {404: ("not-found", "Not found"), 405: ("method-not-allowed", "Method not allowed"),
+                 413: ("request-too-large", "Request body too large"),
+                 415: ("unsupported-media-type", "Unsupported media type")}
+        kind, title = kinds.get(exc.status_code, ("http-error", "HTTP error"))
+        return problem(exc.status_code, kind, title, str(exc.detail), request,
+                       headers=getattr(exc, "headers", None))
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:

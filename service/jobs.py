@@ -15,7 +15,7 @@ import numpy as np
 import orjson
 
 from core import robots, topp, verify
-from core.errors import InvalidInput
+from core.errors import BudgetExceeded, InvalidInput, SolverFailed
 from core.limits import Limits, joint_vector
 from core.paths import INTERPOLATIONS, JointPath
 from core.trajectory import Samples, sample_times
@@ -134,16 +134,19 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
     ratio = trajectory.duration / req.sample_period
     n_out = len(sample_times(trajectory.duration, req.sample_period)) if ratio < 2 * caps.max_samples else ratio + 1
     if n_out > caps.max_samples:
-        raise InvalidInput(
-            f"sample_period {req.sample_period:g} s gives {n_out:.0f} samples over {trajectory.duration:.4g} s; "
+        raise BudgetExceeded(
+            f"sample_period {req.sample_period:g} s gives {n_out:.3g} samples over {trajectory.duration:.4g} s; "
             f"the cap is {caps.max_samples}: use sample_period >= {trajectory.duration / (caps.max_samples - 1):.3g}",
             field=("sample_period",),
+            budget="samples",
             cap=caps.max_samples,
         )
 
     t_verify = time.perf_counter()
     report = verify.check(trajectory, limits, robot)
     verify_ms = (time.perf_counter() - t_verify) * 1e3
+    if not report.feasible:
+        raise_limits_not_met(report, names, result.grid_size, user_grid=req.gridpoints is not None)
     samples = trajectory.sample(req.sample_period, robot)
     timing = trajectory.timing
 
@@ -163,6 +166,7 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
                 "method": "toppra-seidel-interpolation",
                 "gridpoints": result.grid_size,
                 "estimated_excess": None if np.isnan(result.estimated_excess) else result.estimated_excess,
+                "converged": result.converged,
                 "iterations": [list(it) for it in result.iterations],
             },
         }
@@ -170,6 +174,30 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
     encoded = encode(body)
     total_ms = (time.perf_counter() - t_start) * 1e3
     return JobResult(encoded, media, solve_ms, verify_ms, total_ms)
+
+
+def raise_limits_not_met(report: verify.Check, names, grid_size: int, user_grid: bool) -> None:
+    """A trajectory that fails the dense check is never returned: say where and by how much."""
+    quantity, worst = max(
+        ((q, w) for q, w in report.worst.items() if w.ratio > 1.0 + report.tolerance), key=lambda item: item[1].ratio
+    )
+    hint = (
+        "use more gridpoints, or omit gridpoints for the automatic grid"
+        if user_grid
+        else "the path bends too sharply for the grid budget: smooth it or use fewer waypoints"
+    )
+    raise SolverFailed(
+        f"the trajectory found on {grid_size} grid points exceeds the {quantity} limit of "
+        f"{names[worst.joint]} by {100 * (worst.ratio - 1):.3g}% at t={worst.time:.4g} s "
+        f"(dense check tolerance {100 * report.tolerance:g}%); {hint}",
+        field=("gridpoints",) if user_grid else ("waypoints",),
+        status="limits-not-met",
+        limit=quantity,
+        joint=names[worst.joint],
+        time=worst.time,
+        ratio=worst.ratio,
+        gridpoints=grid_size,
+    )
 
 
 def encode(body: dict) -> bytes:

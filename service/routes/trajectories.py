@@ -46,6 +46,19 @@ def _enforce_caps(req: TrajectoryRequest, settings) -> None:
         )
 
 
+def _accepts_ros(accept: str) -> bool:
+    """Whether an Accept header asks for the ROS shape (a media range with q > 0)."""
+    for media_range in accept.split(","):
+        media, *params = (part.strip() for part in media_range.split(";"))
+        if media.lower() == jobs.ROS_MEDIA_TYPE:
+            q = next((p[2:] for p in params if p.lower().startswith("q=")), "1")
+            try:
+                return float(q) > 0
+            except ValueError:
+                return False
+    return False
+
+
 @router.post(
     "/trajectories",
     response_model=TrajectoryResponse,
@@ -62,7 +75,7 @@ async def create_trajectory(
             f"objective '{body.objective}' is not available in this version; use \"time\"",
             field=("objective",),
         )
-    want_ros = body.format == "ros" or jobs.ROS_MEDIA_TYPE in request.headers.get("accept", "")
+    want_ros = body.format == "ros" or _accepts_ros(request.headers.get("accept", ""))
     caps = jobs.Caps(max_samples=settings.max_samples)
     result = await pool.run(jobs.solve_trajectory, body, caps, want_ros, timeout=settings.solve_timeout_s)
     metrics.solve_seconds.labels("/v1/trajectories").observe(result.total_ms / 1e3)

@@ -563,3 +563,57 @@ def test_reachability_pass_reproduces_toppra(name, x_start, x_end):
     x, K = topp.reachability_pass(fresh.solver_wrapper, x_start, x_end)
     np.testing.assert_allclose(K, K_ref, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(x, np.asarray(sd) ** 2, rtol=1e-12, atol=1e-14)
+
+
+# -- review findings: speeds inside stages, pilots on dense knots, estimates -----------------------
+def test_velocity_holds_inside_stages_at_a_turning_point():
+    """Joint 1 turns around at the middle waypoint: v / |q'| is unbounded there, so bounding the
+    speed at grid points alone let it reach 2.3x the limit between them."""
+    path = JointPath([[0.0], [1.0], [0.0]])
+    limits = Limits.create(1, velocity=1.0)
+    result = time_optimal(path, limits)
+    report = verify.check(result.trajectory, limits, per_piece=50)
+    assert report.max_ratio["velocity"] <= 1.0 + 1e-3
+    # 1 rad out and back at 1 rad/s, the reversal instantaneous without an acceleration limit.
+    assert result.trajectory.duration == pytest.approx(2.0, rel=5e-4)
+    assert result.trajectory.duration >= 2.0
+
+
+def test_pilot_grids_subdivide_every_knot_interval():
+    from core import topp
+
+    knots = np.concatenate(([0.0], np.sort(np.random.default_rng(1).uniform(0, 1, 500)), [1.0]))
+    coarse = topp._pilot_grid(knots, 100)
+    fine = topp._bisect(coarse)
+    assert np.isin(knots, coarse).all()
+    assert np.histogram(coarse, bins=knots)[0].min() >= 1  # at least one stage per interval
+    assert fine.size - 1 == 2 * (coarse.size - 1) and np.isin(coarse, fine).all()
+
+
+@pytest.mark.parametrize(
+    "t_coarse, n_coarse, t_fine, n_fine, expected",
+    [(1.02, 100, 1.01, 200, 0.01 / 1.01), (1.04, 100, 1.01, 400, 0.03 / 1.01 / 3), (1.0, 100, 1.0, 200, 0.0)],
+)
+def test_first_order_error_estimate(t_coarse, n_coarse, t_fine, n_fine, expected):
+    from core import topp
+
+    assert topp._first_order_error(t_coarse, n_coarse, t_fine, n_fine) == pytest.approx(expected)
+
+
+def test_a_finer_grid_that_is_slower_gives_no_estimate():
+    from core import topp
+
+    assert np.isnan(topp._first_order_error(1.0, 100, 1.001, 200))
+
+
+def test_dense_waypoints_are_verified_and_reported_honestly():
+    """200 waypoints a few mrad apart: the default result must pass the dense check; if the stage
+    budget stops it short of the tolerance it says so rather than claiming convergence."""
+    rng = np.random.default_rng(0)
+    s = np.linspace(0.0, 6.0, 200)
+    waypoints = 0.3 * np.column_stack((np.sin(s), np.cos(1.3 * s))) + rng.normal(scale=0.002, size=(200, 2))
+    limits = Limits.create(2, velocity=2.0, acceleration=5.0)
+    result = time_optimal(JointPath(waypoints), limits)
+    report = verify.check(result.trajectory, limits)
+    assert report.feasible, report.max_ratio
+    assert result.converged == (result.estimated_excess <= 5e-4)

@@ -29,7 +29,7 @@ MAIN_SETTINGS = dict(
 
 # One worker, no wait queue, and a solve budget far below what a 20 000-point torque solve takes
 # (about 2 s) yet far above what a small kinematic solve takes (about 10 ms).
-SMALL_POOL_SETTINGS = dict(workers=1, max_queue=0, solve_timeout_s=0.25, max_body_bytes=64_000)
+SMALL_POOL_SETTINGS = dict(workers=1, max_queue=0, solve_timeout_s=0.1, max_body_bytes=64_000)
 
 
 def _wait_ready(client: TestClient, timeout: float = 60.0) -> dict:

@@ -44,7 +44,8 @@ DESIGN_EXAMPLE = {
 }
 KINEMATIC = {"waypoints": [[0.0, 0.0], [1.0, 0.5], [1.5, -0.5]], "limits": {"velocity": 1.0, "acceleration": 2.0}}
 SMALL = {"waypoints": [[0.0], [1.0]], "limits": {"velocity": 1.0, "acceleration": 2.0}}
-# About 2 s of work in a worker: 20 000 grid points with the torque model of the panda.
+# Well over the small pool's 0.1 s budget: 20 000 grid points with the torque model of the panda
+# (about 0.5 s of solving and checking).
 HEAVY = {"robot": "panda", "waypoints": [P0, P1, P2], "limits": {"acceleration": 5.0, "torque": "model"},
          "gridpoints": 20_000}
 
@@ -434,9 +435,9 @@ BAD_INPUTS = [
     ("no-limits", with_(KINEMATIC, limits={}), 422, "/limits", "no limit bounds the motion", "invalid-input"),
     ("no-limits-model-without-any", with_(KINEMATIC, robot="double_pendulum", limits={}),
       422, "/limits", "no limit bounds the motion", "invalid-input"),
-    ("too-many-samples", with_(SMALL, sample_period=1e-5), 422, "/sample_period", "cap is 20000", "invalid-input"),
+    ("too-many-samples", with_(SMALL, sample_period=1e-5), 422, "/sample_period", "cap is 20000", "cap-exceeded"),
     ("absurd-sample-period", with_(SMALL, sample_period=1e-300),
-      422, "/sample_period", "cap is 20000", "invalid-input"),
+      422, "/sample_period", "cap is 20000", "cap-exceeded"),
 ]
 
 
@@ -534,7 +535,7 @@ def test_solve_timeout_is_504_and_the_worker_is_replaced(small_pool_client, wait
     problem = assert_problem_5xx(post(c, HEAVY), 504)
     assert time.monotonic() - started < 5.0  # answered at the budget, not after the whole solve
     assert problem["type"].endswith("solve-timeout")
-    assert "0.25" in problem["detail"]
+    assert "0.1" in problem["detail"]
     # The busy worker was killed; a replacement comes up and serves the next request.
     wait_ready(c)
     assert _restarts(c) == restarts + 1
@@ -687,3 +688,80 @@ def test_fuzz_never_500(client):
             assert "pointer" in assert_problem(r, 422), (text, r.text)
     assert statuses.count(422) >= 20  # most mutations are invalid input
     ok(post(client, SMALL))
+
+
+# --------------------------------------------------------------------------------------------------
+# 6. Review findings
+# --------------------------------------------------------------------------------------------------
+
+
+def test_robot_subset_in_another_order_keeps_its_columns(client):
+    """Waypoint columns follow the listed joints, torques included (a permuted subset was a 500)."""
+    listed = ["elbow_joint", "shoulder_pan_joint"]
+    body = {"robot": {"name": "ur5", "joints": listed}, "waypoints": [[0.0, 0.0], [0.5, -0.4]],
+            "limits": {"acceleration": 3.0}}
+    data = ok(post(client, body))
+    assert data["joint_names"] == listed
+    assert np.asarray(data["samples"]["positions"])[-1] == pytest.approx([0.5, -0.4])
+    assert np.asarray(data["samples"]["torques"]).shape[1] == 2
+    same = ok(post(client, {**body, "robot": {"name": "ur5", "joints": listed[::-1]},
+                            "waypoints": [[0.0, 0.0], [-0.4, 0.5]]}))
+    np.testing.assert_allclose(np.asarray(same["samples"]["torques"])[:, ::-1], data["samples"]["torques"],
+                               rtol=1e-6, atol=1e-6)
+
+
+def test_a_grid_too_coarse_for_the_limits_is_refused(client):
+    """A trajectory that fails the dense check is never returned as a 200."""
+    problem = assert_problem(post(client, with_(KINEMATIC, gridpoints=4)), 422)
+    assert problem["type"].endswith("solver-failed") and problem["pointer"] == "/gridpoints"
+    assert problem["details"]["status"] == "limits-not-met"
+    assert problem["details"]["ratio"] > 1.001 and problem["details"]["limit"] in ("velocity", "acceleration")
+
+
+def test_the_default_grid_reports_convergence(client):
+    solver = ok(post(client, KINEMATIC))["solver"]
+    assert solver["converged"] is True and solver["estimated_excess"] <= 5e-4
+
+
+MIMIC_URDF = PENDULUM_URDF.replace("</robot>", """  <link name="arm2">
+    <inertial><mass value="1.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="follower" type="revolute">
+    <parent link="arm"/><child link="arm2"/><axis xyz="0 1 0"/><mimic joint="hinge"/>
+    <limit lower="-3" upper="3" effort="15" velocity="3"/>
+  </joint>
+</robot>""")
+
+
+@pytest.mark.parametrize(
+    "urdf, says",
+    [(MIMIC_URDF, "mimic"), (PENDULUM_URDF.replace('value="2.0"', 'value="-5"'), "impossible inertia"),
+     (PENDULUM_URDF.replace('iyy="0.02"', 'iyy="-0.02"'), "impossible inertia")],
+    ids=["mimic-joint", "negative-mass", "indefinite-inertia"],
+)
+def test_urdfs_the_dynamics_cannot_honour_are_refused(client, urdf, says):
+    body = {"robot": {"urdf": urdf, "joints": ["hinge"]}, "waypoints": [[0.0], [0.5]],
+            "limits": {"acceleration": 3.0, "torque": 50.0}}
+    problem = assert_problem(post(client, body), 422)
+    assert problem["pointer"] == "/robot/urdf" and says in problem["detail"]
+
+
+def test_pool_errors_map_to_problems():
+    from service.errors import domain_problem
+    from service.workers import PoolError, WorkerCrashed
+
+    unavailable = domain_problem(PoolError("worker pool has no live workers"), None)
+    assert unavailable.status_code == 503 and unavailable.headers["retry-after"].isdigit()
+    crashed = domain_problem(WorkerCrashed(-11), None)
+    assert crashed.status_code == 422 and json.loads(crashed.body)["type"].endswith("solver-crashed")
+
+
+@pytest.mark.parametrize(
+    "accept, ros",
+    [("application/x-ros-joint-trajectory+json", True), ("application/x-ros-joint-trajectory+json;q=0", False),
+     ("application/json, application/x-ros-joint-trajectory+json; q=0.5", True), ("application/json", False)],
+)
+def test_accept_header_media_ranges(client, accept, ros):
+    r = post(client, SMALL, headers={"accept": accept})
+    assert r.status_code == 200
+    assert ("points" in r.json()) is ros
