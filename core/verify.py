@@ -2,7 +2,8 @@
 
 ``check`` samples the trajectory with its own sampling: ``per_piece`` points in every smooth piece
 (``Trajectory.breakpoints``; for a TOPP-RA solution, every grid stage, however short in time, at
-its start and at equal steps inside it) plus ``MIN_SAMPLES`` uniform in time, and the final time.
+its start and at equal steps inside it), the final time, and ``MIN_SAMPLES`` uniform in time
+when the pieces give fewer samples than that.
 It recomputes joint torques by inverse dynamics of those samples when a robot is given, and
 reports for each limited quantity the largest ratio |value| / limit over all samples and joints. Position limits are
 reported as |q - centre| / half-range, so 1 means on a position bound (``Worst.limit`` is then
@@ -53,10 +54,14 @@ def _worst(values: np.ndarray, limit: np.ndarray, time: np.ndarray) -> Worst:
 
 
 def check_times(trajectory: Trajectory, per_piece: int = PER_PIECE, uniform: int = MIN_SAMPLES) -> np.ndarray:
-    """The sample times of ``check``: ``per_piece`` per smooth piece, ``uniform`` uniform, the end."""
+    """The sample times of ``check``: ``per_piece`` per smooth piece and the end; ``uniform``
+    uniform in time where the trajectory has fewer than ``uniform`` samples that way."""
     duration = trajectory.duration
-    times = [np.linspace(0.0, duration, uniform)]
     pieces = trajectory.breakpoints()
+    if pieces.size < 2 or per_piece * (pieces.size - 1) < uniform:
+        times = [np.linspace(0.0, duration, uniform)]
+    else:
+        times = [np.array([duration])]
     if pieces.size >= 2:
         per_piece = max(1, min(per_piece, MAX_SAMPLES // (pieces.size - 1)))
         steps = np.arange(per_piece) / per_piece
