@@ -452,27 +452,34 @@ def time_optimal(
 
 
 def stage_excess(data: _GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Largest |value| / limit - 1 (N,) of acceleration and torque at the middle of each stage.
+    """Largest |value| / limit - 1 (N,) inside each stage of a solution.
 
-    The Interpolation scheme holds the limits at both ends of every stage; inside, the joint
-    accelerations q' u + q'' x(s) and torques follow the path's curvature, and on stages where
-    that changes fast (dense or noisy waypoints) they overshoot, most at the middle for a
-    quadratic error. x(s) = x_i + 2 (s - s_i) u_i is exact on the stage; torques come from one
-    RNEA of the joint state there. Velocity is already bounded inside stages by the solve.
+    The Interpolation scheme holds acceleration and torque limits at both ends of every stage,
+    and the solve bounds joint speeds at three interior points; in between, the values follow the
+    path's curvature, and on stages where that changes fast (dense or noisy waypoints, a joint
+    turning) they overshoot. Measured here with x(s) = x_i + 2 (s - s_i) u_i, exact on the
+    stage: acceleration and torque (one RNEA of the joint state) at the middle, where a
+    quadratic error peaks, and speed halfway between the points the solve bounds it at.
     """
     limits = data.limits
-    worst = np.zeros(sigma.size - 1)
-    if limits.acceleration is None and limits.torque is None:
-        return worst - 1.0
     h = np.diff(sigma)
     u = np.diff(x) / (2.0 * h)
+    worst = np.zeros(h.size)
+    if limits.velocity is not None:
+        frac = (np.arange(VELOCITY_SUBSAMPLES + 1) + 0.5) / (VELOCITY_SUBSAMPLES + 1)
+        at = data.s0 + data.length * (sigma[:-1, None] + h[:, None] * frac).ravel()
+        x_at = (x[:-1, None] + 2.0 * (h * u)[:, None] * frac).ravel()
+        speed = np.abs(data.path(at, 1) * data.length) * np.sqrt(np.maximum(x_at, 0.0))[:, None]
+        worst = np.max(speed / limits.velocity, axis=1).reshape(-1, frac.size).max(axis=1)
+    if limits.acceleration is None and limits.torque is None:
+        return worst - 1.0
     mid = data.s0 + data.length * (sigma[:-1] + 0.5 * h)
     x_mid = x[:-1] + h * u
     dq = data.path(mid, 1) * data.length
     ddq = data.path(mid, 2) * data.length**2
     qdd = dq * u[:, None] + ddq * x_mid[:, None]
     if limits.acceleration is not None:
-        worst = np.max(np.abs(qdd) / limits.acceleration, axis=1)
+        worst = np.maximum(worst, np.max(np.abs(qdd) / limits.acceleration, axis=1))
     if limits.torque is not None:
         qd = dq * np.sqrt(np.maximum(x_mid, 0.0))[:, None]
         tau = data.robot.inverse_dynamics(data.path(mid, 0), qd, qdd)
