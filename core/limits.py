@@ -15,7 +15,6 @@ import numpy as np
 from .errors import InvalidInput
 
 QUANTITIES = ("velocity", "acceleration", "jerk", "torque")
-UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m"}
 
 
 def joint_vector(value, dof: int, name: str, joint_names=None) -> np.ndarray | None:

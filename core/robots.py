@@ -129,10 +129,6 @@ class RobotModel:
         config[:, iq[cont] + 1] = np.sin(q[:, cont])
         return config
 
-    def configuration(self, q: np.ndarray) -> np.ndarray:
-        """Pinocchio configuration vector (nq,) of joint coordinates q (n_joints,)."""
-        return self.configurations(np.asarray(q, dtype=float)[None, :])[0]
-
     def _rnea(self, pool, config: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """RNEA of K states, (K, nv), through Pinocchio's batched rneaInParallel."""
         tau = np.empty((self.model.nv, config.shape[0]), order="F")

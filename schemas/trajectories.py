@@ -159,6 +159,7 @@ class SolverReport(BaseModel):
     estimated_excess: float | None = Field(
         description="predicted relative excess of the duration over the true minimum time"
     )
+    converged: bool = Field(description="estimated_excess is known and within the tolerance (5e-4)")
     iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve")
 
 
@@ -172,5 +173,5 @@ class TrajectoryResponse(BaseModel):
     grid: Grid
     check: CheckReport
     solver: SolverReport
-    timing_ms: dict[str, float]
-    waypoint_times: list[float]
+    timing_ms: dict[str, float] = Field(description="solve, verify, worker (in the solver process), total")
+    waypoint_times: list[float] = Field(description="s; when each waypoint is passed")

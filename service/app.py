@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import os
 from contextlib import asynccontextmanager
@@ -33,6 +34,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         pool = WorkerPool(settings.workers, settings.max_queue, initializer=jobs.warm_up)
         app.state.pool = pool
         await pool.start()
+        await asyncio.to_thread(robots.describe_all)  # GET /v1/robots then answers from memory
         logger.info("topp-service ready with %d solver workers", settings.workers)
         try:
             yield

@@ -19,4 +19,3 @@ class Settings(BaseSettings):
     max_joints: int = Field(32, ge=1)
     max_gridpoints: int = Field(20_001, ge=2)
     max_samples: int = Field(200_000, ge=2, description="output samples per response")
-    log_level: str = "INFO"

@@ -17,9 +17,13 @@ def _describe(name: str) -> dict:
     return {**model.summary(), "description": robots.BUILTIN_ROBOTS[name].description}
 
 
+def describe_all() -> list[dict]:
+    return [_describe(name) for name in robots.builtin_names()]
+
+
 @router.get("", summary="Built-in robot models")
 async def list_robots() -> dict:
-    return {"robots": [_describe(name) for name in robots.builtin_names()]}
+    return {"robots": describe_all()}
 
 
 @router.get("/{name}", summary="One built-in robot: joints, dof, position / velocity / effort limits")

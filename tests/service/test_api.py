@@ -765,3 +765,11 @@ def test_accept_header_media_ranges(client, accept, ros):
     r = post(client, SMALL, headers={"accept": accept})
     assert r.status_code == 200
     assert ("points" in r.json()) is ros
+
+
+def test_responses_match_the_documented_schema(client):
+    """The route returns encoded bytes, so FastAPI does not validate them: check the schema here."""
+    from schemas.trajectories import TrajectoryResponse
+
+    for body in (DESIGN_EXAMPLE, KINEMATIC):
+        TrajectoryResponse.model_validate(ok(post(client, body)))
