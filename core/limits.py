@@ -65,6 +65,62 @@ class Limits:
             position_upper=None if hi is None else np.asarray(hi, float),
         )
 
+    @classmethod
+    def for_robot(
+        cls,
+        robot,
+        dof: int,
+        joint_names,
+        *,
+        velocity=None,
+        acceleration=None,
+        jerk=None,
+        torque=None,
+        torque_from_model: bool = False,
+    ) -> "Limits":
+        """Given limits completed from the robot model (None: kinematic limits only).
+
+        Velocity defaults to the model's URDF limits (unlimited for joints that declare none);
+        ``torque_from_model`` takes the URDF effort limits, which every joint must declare;
+        position limits always come from the model. Raises InvalidInput when a joint would be
+        bounded by nothing, or torque limits are given without a model.
+        """
+        given = cls.create(dof, joint_names, velocity=velocity, acceleration=acceleration, jerk=jerk, torque=torque)
+        if (torque is not None or torque_from_model) and robot is None:
+            raise InvalidInput(
+                "torque limits need a robot model: give 'robot' (a built-in name or URDF)",
+                field=("limits", "torque"),
+            )
+        velocity_, torque_ = given.velocity, given.torque
+        if velocity_ is None and robot is not None and np.isfinite(robot.velocity_limit).any():
+            velocity_ = np.where(np.isfinite(robot.velocity_limit), robot.velocity_limit, np.inf)
+        if torque_from_model:
+            missing = [n for n, e in zip(joint_names, robot.effort_limit) if not np.isfinite(e)]
+            if missing:
+                raise InvalidInput(
+                    f"the model declares no effort limit for {missing}; give limits.torque as numbers",
+                    field=("limits", "torque"),
+                )
+            torque_ = robot.effort_limit.copy()
+        if given.acceleration is None and torque_ is None:
+            speeds = velocity_ if velocity_ is not None else np.full(dof, np.inf)
+            unbounded = [n for n, v in zip(joint_names, speeds) if not np.isfinite(v)]
+            if unbounded:
+                raise InvalidInput(
+                    f"no limit bounds the motion of {unbounded}"
+                    + (": the model declares no velocity limit for them" if robot is not None else "")
+                    + "; give limits.velocity or limits.acceleration",
+                    field=("limits",),
+                )
+        return cls(
+            velocity_,
+            given.acceleration,
+            given.jerk,
+            torque_,
+            robot.position_lower if robot is not None else None,
+            robot.position_upper if robot is not None else None,
+        )
+
     def limited(self) -> dict[str, np.ndarray]:
         """The limited rate quantities (velocity, acceleration, jerk, torque) and their arrays."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name in QUANTITIES and getattr(self, f.name) is not None}

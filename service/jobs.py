@@ -16,7 +16,7 @@ import orjson
 
 from core import robots, topp, verify
 from core.errors import BudgetExceeded, InvalidInput, SolverFailed
-from core.limits import Limits, joint_vector
+from core.limits import Limits
 from core.paths import INTERPOLATIONS, JointPath
 from core.trajectory import Samples, sample_times
 from schemas.trajectories import RobotRef, TrajectoryRequest
@@ -57,44 +57,23 @@ def build_robot(ref: RobotRef | None) -> robots.RobotModel | None:
 
 
 def build_limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: int, names) -> Limits:
-    """Request limits merged with the model's: velocity and "model" torque default from the URDF."""
+    """The request's limits completed from the model (see ``Limits.for_robot``)."""
     lim = req.limits
-    velocity = joint_vector(lim.velocity, dof, "velocity", names)
-    if velocity is None and robot is not None and np.isfinite(robot.velocity_limit).any():
-        velocity = np.where(np.isfinite(robot.velocity_limit), robot.velocity_limit, np.inf)
-    acceleration = joint_vector(lim.acceleration, dof, "acceleration", names)
-    jerk = joint_vector(lim.jerk, dof, "jerk", names)
-    if lim.torque is not None and robot is None:
-        raise InvalidInput(
-            "torque limits need a robot model: give 'robot' (a built-in name or URDF)",
-            field=("limits", "torque"),
-        )
-    if lim.torque == "model":
-        missing = [n for n, e in zip(names, robot.effort_limit) if not np.isfinite(e)]
-        if missing:
-            raise InvalidInput(
-                f"the model declares no effort limit for {missing}; give limits.torque as numbers",
-                field=("limits", "torque"),
-            )
-        torque = robot.effort_limit.copy()
-    else:
-        torque = joint_vector(lim.torque, dof, "torque", names)
-    if acceleration is None and torque is None:
-        unbounded = [n for n, v in zip(names, velocity if velocity is not None else [np.inf] * dof) if not np.isfinite(v)]
-        if unbounded:
-            raise InvalidInput(
-                f"no limit bounds the motion of {unbounded}: the model declares no velocity limit for "
-                "them; give limits.velocity or limits.acceleration",
-                field=("limits",),
-            )
-    if jerk is not None:
+    if lim.jerk is not None:
         raise InvalidInput(
             "jerk limits arrive with the jerk-limited objectives; remove limits.jerk for objective time",
             field=("limits", "jerk"),
         )
-    lower = robot.position_lower if robot is not None else None
-    upper = robot.position_upper if robot is not None else None
-    return Limits(velocity, acceleration, jerk, torque, lower, upper)
+    from_model = lim.torque == "model"
+    return Limits.for_robot(
+        robot,
+        dof,
+        names,
+        velocity=lim.velocity,
+        acceleration=lim.acceleration,
+        torque=None if from_model else lim.torque,
+        torque_from_model=from_model,
+    )
 
 
 def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobResult:
