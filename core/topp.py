@@ -31,7 +31,7 @@ import numpy as np
 
 from .errors import Infeasible, InvalidInput, SolverFailed
 from .limits import Limits
-from .paths import JointPath
+from .paths import JointPath, chord_length_knots
 from .trajectory import PathTiming, PathTrajectory
 
 logger = logging.getLogger(__name__)
@@ -45,7 +45,7 @@ MAX_STAGES = 20_000
 MAX_REPAIRS = 6  # rounds of splitting stages whose interior breaks a limit ...
 REPAIR_TOLERANCE = 5e-4  # ... by more than this (half of core.verify's tolerance)
 VELOCITY_SUBSAMPLES = 3  # interior points per stage at which the velocity bound is sampled
-_X_CAP = 1e8  # bound on x = (d sigma/dt)^2 where no velocity limit binds (sigma in [0, 1])
+_X_CAP = 1e8  # bound on (dr/dt)^2, r the chord length along the path, where no limit binds
 
 
 @dataclass
@@ -66,6 +66,12 @@ class _GridData:
     def __init__(self, path: JointPath, limits: Limits, robot, joint_names: tuple[str, ...]) -> None:
         self.path, self.limits, self.robot, self.names = path, limits, robot, joint_names
         self.s0, self.length = path.interval[0], path.length
+        # The solver works in r = R sigma, R the joint-space chord length of the waypoints, so that
+        # |dq/dr| ~ 1 and (dr/dt)^2 ~ joint speed^2 whatever the path's size or knot units;
+        # in sigma in [0, 1] a path of a few mrad had coefficients ~1e-3 that toppra's fixed
+        # thresholds misread as infeasible.
+        self.R = float(chord_length_knots(path.waypoints)[-1])
+        self.x_cap = _X_CAP / self.R**2  # in sigma units
         self.sigma = np.empty(0)
         self.dq = np.empty((0, path.dof))
         self.ddq = np.empty((0, path.dof))
@@ -98,10 +104,10 @@ class _GridData:
         """x upper bound (N+1,) at each grid point from the joint velocity limits."""
         v = self.limits.velocity
         if v is None:
-            return np.full(self.sigma.shape, _X_CAP)
+            return np.full(self.sigma.shape, self.x_cap)
         with np.errstate(divide="ignore"):
             bound = np.min((v / np.abs(self.dq)) ** 2, axis=1)
-        return np.minimum(bound, _X_CAP)
+        return np.minimum(bound, self.x_cap)
 
     def stage_velocity_bound(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Velocity limits inside the stages: x_i + 2 lambda_k h_i u_i <= x_max(s_i + lambda_k h_i).
@@ -121,7 +127,7 @@ class _GridData:
         dq_inner = self.path(self.s0 + self.length * inner, 1) * self.length
         with np.errstate(divide="ignore"):
             xmax = np.min((v / np.abs(dq_inner)) ** 2, axis=1).reshape(-1, VELOCITY_SUBSAMPLES)
-        return frac, np.minimum(xmax, _X_CAP)
+        return frac, np.minimum(xmax, self.x_cap)
 
 
 def _toppra():
@@ -134,10 +140,12 @@ def _toppra():
 
 
 def _constraints(data: _GridData):
+    """toppra constraints on the grid, in r = R sigma units (u_r = R u_sigma, x_r = R^2 x_sigma)."""
     toppra, to_interpolation = _toppra()
     LinearConstraint = toppra.constraint.LinearConstraint
     DiscretizationType = toppra.constraint.DiscretizationType
     n_grid = data.sigma.size
+    R = data.R
 
     class BoxConstraint(LinearConstraint):
         """|a_i u + b_i x + c_i| <= bound on precomputed (N+1, n) coefficients, Interpolation scheme."""
@@ -178,10 +186,10 @@ def _constraints(data: _GridData):
             h = np.diff(data.sigma)
             k = frac.size
             self.a = np.zeros((n_grid, k))
-            self.a[:-1] = 2.0 * h[:, None] * frac
+            self.a[:-1] = 2.0 * R * h[:, None] * frac
             self.b = np.ones((n_grid, k))
             self.c = np.full((n_grid, k), -_X_CAP)
-            self.c[:-1] = -xmax
+            self.c[:-1] = -xmax * R**2
             self.F = np.eye(k)
             self.g = np.zeros(k)
             self.identical = True
@@ -189,24 +197,24 @@ def _constraints(data: _GridData):
         def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
             return self.a, self.b, self.c, self.F, self.g, None, None
 
-    out = [SpeedBound(data.velocity_bound())]
+    out = [SpeedBound(data.velocity_bound() * R**2)]
     inside = data.stage_velocity_bound()
     if inside is not None:
         out.append(StageSpeedBound(*inside))
     if data.limits.acceleration is not None:
-        out.append(BoxConstraint(data.dq, data.ddq, np.zeros_like(data.dq), data.limits.acceleration))
+        out.append(BoxConstraint(data.dq / R, data.ddq / R**2, np.zeros_like(data.dq), data.limits.acceleration))
     if data.limits.torque is not None:
         m, c, g = data.dyn
-        out.append(BoxConstraint(m, c, g, data.limits.torque))
+        out.append(BoxConstraint(m / R, c / R**2, g, data.limits.torque))
     return out
 
 
 class _UnitPath:
-    """The path over sigma in [0, 1], as toppra wants it (only the interval and dof are used)."""
+    """The path over r in [0, R], as toppra wants it (only the interval and dof are used)."""
 
-    def __init__(self, dof: int) -> None:
+    def __init__(self, dof: int, R: float) -> None:
         self.dof = dof
-        self.path_interval = np.array([0.0, 1.0])
+        self.path_interval = np.array([0.0, R])
 
 
 def _solve_on_grid(data: _GridData, sigma: np.ndarray, x_start: float, x_end: float):
@@ -215,8 +223,10 @@ def _solve_on_grid(data: _GridData, sigma: np.ndarray, x_start: float, x_end: fl
 
     data.at(sigma)
     constraints = _constraints(data)
-    x, K = reachability_pass(seidelWrapper(constraints, _UnitPath(data.path.dof), sigma, solve_lp1d=True), x_start, x_end)
-    return x, constraints, K
+    R = data.R
+    solver = seidelWrapper(constraints, _UnitPath(data.path.dof, R), R * sigma, solve_lp1d=True)
+    x, K = reachability_pass(solver, x_start * R**2, x_end * R**2)
+    return (None if x is None else x / R**2), constraints, K / R**2
 
 
 def reachability_pass(solver, x_start: float, x_end: float):
@@ -391,9 +401,10 @@ def time_optimal(
     for name, value in (("start_path_velocity", start_path_velocity), ("end_path_velocity", end_path_velocity)):
         if not (np.isfinite(value) and value >= 0):
             raise InvalidInput(f"{name} must be a finite number >= 0, got {value:g}", field=(name,))
-        if value / L > np.sqrt(_X_CAP):
+        R = float(chord_length_knots(path.waypoints)[-1])
+        if value / L * R > np.sqrt(_X_CAP):
             raise InvalidInput(
-                f"{name} {value:g} is beyond any speed the solver represents ({np.sqrt(_X_CAP) * L:g})",
+                f"{name} {value:g} is beyond any speed the solver represents ({np.sqrt(_X_CAP) * L / R:g})",
                 field=(name,),
             )
     x_start, x_end = (start_path_velocity / L) ** 2, (end_path_velocity / L) ** 2
@@ -446,6 +457,8 @@ def time_optimal(
             sigma = np.union1d(sigma, sigma[:-1][over] + 0.5 * np.diff(sigma)[over])
             x = solve(sigma)
 
+    if converged and x.max() >= 0.5 * data.x_cap:
+        converged = False  # the solver's speed cap, not a limit, decides part of the motion
     timing = PathTiming(path.interval[0] + L * sigma, x * L**2)
     logger.debug("time_optimal: grids and durations %s", iterations)
     return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged)
@@ -600,7 +613,8 @@ def _check_position_range(path: JointPath, limits: Limits, names: tuple[str, ...
 def _diagnose(data: _GridData, constraints, K, sigma, x_start, x_end, sd_start, sd_end) -> Exception:
     """The most specific error we can name for a failed solve."""
     toppra, _ = _toppra()
-    algo = toppra.algorithm.TOPPRA(constraints, _UnitPath(data.path.dof), gridpoints=sigma, solver_wrapper="seidel")
+    R = data.R
+    algo = toppra.algorithm.TOPPRA(constraints, _UnitPath(data.path.dof, R), gridpoints=R * sigma, solver_wrapper="seidel")
     s_of = lambda i: float(data.s0 + data.length * sigma[i])  # noqa: E731
     limits = data.limits
 
@@ -641,7 +655,7 @@ def _diagnose(data: _GridData, constraints, K, sigma, x_start, x_end, sd_start, 
 
     # 2. Boundary speeds above what the limits allow at the ends.
     xmax_v = data.velocity_bound()
-    X = algo.compute_feasible_sets()
+    X = algo.compute_feasible_sets() / R**2
     for name, xb, i, value in (
         ("start_path_velocity", x_start, 0, sd_start),
         ("end_path_velocity", x_end, sigma.size - 1, sd_end),

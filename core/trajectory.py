@@ -154,8 +154,9 @@ class PathTrajectory(Trajectory):
         )
 
     def breakpoints(self) -> np.ndarray:
-        """The grid's times: the path acceleration is constant between two of them."""
-        return self.timing.t
+        """The grid's times, where the path acceleration steps, and the waypoints' times, where
+        the spline's third derivative jumps (a grid given by a caller need not contain them)."""
+        return np.union1d(self.timing.t, self.waypoint_times())
 
     def waypoint_times(self) -> np.ndarray:
         """Times (K,) at which the trajectory passes the path's waypoints."""

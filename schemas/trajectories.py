@@ -149,7 +149,7 @@ class CheckReport(BaseModel):
     feasible: bool
     max_ratio: dict[str, float] = Field(description="largest |value| / limit over the dense samples")
     worst: dict[str, WorstSample]
-    samples: int = Field(description="number of dense samples, uniform in time")
+    samples: int = Field(description="number of dense samples: ten in every piece of the trajectory")
     tolerance: float = Field(description="feasible when every ratio <= 1 + tolerance")
 
 

@@ -27,6 +27,7 @@ ROS_MEDIA_TYPE = "application/x-ros-joint-trajectory+json"
 @dataclass(frozen=True)
 class Caps:
     max_samples: int
+    max_output_values: int = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -112,13 +113,14 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
     # Count before building: a tiny sample_period would otherwise allocate the samples it is refused for.
     ratio = trajectory.duration / req.sample_period
     n_out = len(sample_times(trajectory.duration, req.sample_period)) if ratio < 2 * caps.max_samples else ratio + 1
-    if n_out > caps.max_samples:
+    cap = min(caps.max_samples, caps.max_output_values // dof)
+    if n_out > cap:
         raise BudgetExceeded(
             f"sample_period {req.sample_period:g} s gives {n_out:.3g} samples over {trajectory.duration:.4g} s; "
-            f"the cap is {caps.max_samples}: use sample_period >= {trajectory.duration / (caps.max_samples - 1):.3g}",
+            f"the cap is {cap} for {dof} joints: use sample_period >= {trajectory.duration / (cap - 1):.3g}",
             field=("sample_period",),
             budget="samples",
-            cap=caps.max_samples,
+            cap=cap,
         )
 
     t_verify = time.perf_counter()

@@ -18,4 +18,7 @@ class Settings(BaseSettings):
     max_waypoints: int = Field(2_000, ge=2)
     max_joints: int = Field(32, ge=1)
     max_gridpoints: int = Field(20_001, ge=2)
-    max_samples: int = Field(200_000, ge=2, description="output samples per response")
+    max_samples: int = Field(100_000, ge=2, description="output samples per response")
+    max_output_values: int = Field(
+        1_000_000, ge=2, description="output samples x joints per response (bounds its size, ~25 MB)"
+    )

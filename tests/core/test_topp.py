@@ -554,11 +554,11 @@ def test_reachability_pass_reproduces_toppra(name, x_start, x_end):
     sigma = np.linspace(0.0, 1.0, 401)
     data.at(sigma)
     reference = toppra.algorithm.TOPPRA(
-        topp._constraints(data), topp._UnitPath(path.dof), gridpoints=sigma, solver_wrapper="seidel"
+        topp._constraints(data), topp._UnitPath(path.dof, data.R), gridpoints=data.R * sigma, solver_wrapper="seidel"
     )
     _sdd, sd, _v, K_ref = reference.compute_parameterization(np.sqrt(x_start), np.sqrt(x_end), return_data=True)
     fresh = toppra.algorithm.TOPPRA(
-        topp._constraints(data), topp._UnitPath(path.dof), gridpoints=sigma, solver_wrapper="seidel"
+        topp._constraints(data), topp._UnitPath(path.dof, data.R), gridpoints=data.R * sigma, solver_wrapper="seidel"
     )
     x, K = topp.reachability_pass(fresh.solver_wrapper, x_start, x_end)
     np.testing.assert_allclose(K, K_ref, rtol=1e-12, atol=1e-14)
@@ -617,3 +617,42 @@ def test_dense_waypoints_are_verified_and_reported_honestly():
     report = verify.check(result.trajectory, limits)
     assert report.feasible, report.max_ratio
     assert result.converged == (result.estimated_excess <= 5e-4)
+
+
+def test_a_path_of_a_few_milliradians_is_solved():
+    """The README's Panda path shrunk 1000x: sigma-normalised coefficients of ~1e-3 used to be
+    misread as infeasible by toppra's fixed thresholds; the solver now works in chord length.
+    Rest-to-rest under acceleration limits the time scales as sqrt(size)."""
+    from core.robots import load_builtin
+
+    panda = load_builtin("panda")
+    base = np.array([[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4], [0.8, 0.1, -0.3, -1.6, 0.2, 1.9, 0.9]])
+    limits = Limits.for_robot(panda, 7, panda.joint_names, acceleration=5.0)
+    durations = []
+    for scale in (1.0, 1e-3):
+        result = time_optimal(JointPath(base[0] + (base - base[0]) * scale), limits, panda)
+        assert verify.check(result.trajectory, limits, panda).feasible
+        durations.append(result.trajectory.duration)
+    # Velocity limits do not bind on the small path; on the large one they may: at most sqrt.
+    assert durations[1] == pytest.approx(durations[0] * np.sqrt(1e-3), rel=0.35)
+    assert durations[1] >= durations[0] * np.sqrt(1e-3) * (1 - 1e-3)
+
+
+def test_the_check_samples_around_spline_knots_inside_a_users_coarse_stage():
+    """A caller's coarse grid need not contain the knots, where q''' jumps and joint acceleration
+    kinks; the check splits stages there, so what it reports matches a far denser sampling."""
+    waypoints = [[0.0918, -0.5026, 0.6441], [-0.3430, -0.3371, -0.3668], [0.7841, -0.6241, -0.8711],
+                 [0.7582, 0.1070, 0.7653], [-0.3595, -0.6661, -0.1570], [-0.2910, -0.7277, 0.8517]]
+    path = JointPath(waypoints, [0, 0.14486, 1.04732, 1.19639, 1.92888, 2.59191], "natural")
+    limits = Limits.create(3, velocity=[1.7042, 0.5742, 1.1876], acceleration=[0.8805, 0.7235, 0.5011])
+    result = time_optimal(path, limits, gridpoints=4)
+    report = verify.check(result.trajectory, limits)
+    dense = verify.check(result.trajectory, limits, per_piece=400)
+    assert report.max_ratio["acceleration"] == pytest.approx(dense.max_ratio["acceleration"], rel=2e-3)
+    assert not report.feasible
+
+
+def test_the_speed_cap_is_not_called_convergence():
+    """With no binding limit the internal speed cap sets the duration: not a converged optimum."""
+    result = time_optimal(JointPath([[0.0, 0.0], [1.0, 1.0], [0.0, 2.0]]), Limits.create(2, acceleration=1e12))
+    assert result.converged is False
