@@ -653,8 +653,8 @@ def _diagnose(data: _GridData, constraints, K, sigma, x_start, x_end, sd_start, 
             if i in boundary and i == last and lo >= 0 and lo_j is not None:
                 return _torque_error(data, lo_j, s_of(i), g[i, lo_j], tau[lo_j], "stop at the end of the path")
 
-    # 2. Boundary speeds above what the limits allow at the ends.
-    xmax_v = data.velocity_bound()
+    # 2. Boundary speeds above what acceleration or torque limits allow at the ends (velocity
+    # limits there were checked before solving, by _check_boundary_speeds).
     X = algo.compute_feasible_sets() / R**2
     for name, xb, i, value in (
         ("start_path_velocity", x_start, 0, sd_start),
@@ -662,18 +662,12 @@ def _diagnose(data: _GridData, constraints, K, sigma, x_start, x_end, sd_start, 
     ):
         top = X[i, 1] if np.isfinite(X[i, 1]) else 0.0
         if xb > top * (1 + 1e-6) + 1e-12:
-            limit = "velocity" if xmax_v[i] <= top * (1 + 1e-6) else "acceleration or torque"
-            joint = None
-            if limit == "velocity":
-                joint = int(np.argmin((limits.velocity / np.abs(data.dq[i])) ** 2))
             vmax = np.sqrt(max(top, 0.0)) * data.length
             return Infeasible(
-                f"{name} {value:g} exceeds the largest path speed the {limit} limits allow at "
-                f"s={s_of(i):.4g} ({vmax:.4g})"
-                + (f", set by the velocity limit of {data.names[joint]}" if joint is not None else ""),
+                f"{name} {value:g} exceeds the largest path speed the acceleration or torque limits "
+                f"allow at s={s_of(i):.4g} ({vmax:.4g})",
                 field=(name,),
-                limit=limit,
-                joint=data.names[joint] if joint is not None else None,
+                limit="acceleration or torque",
                 s=s_of(i),
                 value=float(value),
                 bound=float(vmax),
