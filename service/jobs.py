@@ -18,7 +18,7 @@ from core import robots, topp, verify
 from core.errors import BudgetExceeded, InvalidInput, SolverFailed
 from core.limits import Limits
 from core.paths import INTERPOLATIONS, JointPath
-from core.trajectory import Samples, sample_times
+from core.trajectory import Samples, Trajectory, sample_times
 from schemas.trajectories import RobotRef, TrajectoryRequest
 
 ROS_MEDIA_TYPE = "application/x-ros-joint-trajectory+json"
@@ -77,9 +77,31 @@ def build_limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: i
     )
 
 
-def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobResult:
-    """POST /v1/trajectories, objective "time": solve, verify, sample, encode."""
-    t_start = time.perf_counter()
+@dataclass
+class Problem:
+    """The core objects of one request: robot (or None), joint names, path and limits."""
+
+    robot: robots.RobotModel | None
+    names: tuple[str, ...]
+    path: JointPath
+    limits: Limits
+
+    @property
+    def dof(self) -> int:
+        return self.path.dof
+
+
+@dataclass
+class Solved:
+    """What an objective's solver gives back: the trajectory and the objective's response fields."""
+
+    trajectory: Trajectory
+    grid_size: int  # discretisation size, for the limits-not-met message
+    fields: dict  # response fields of this objective ("grid", "solver", ...)
+
+
+def build_problem(req: TrajectoryRequest) -> Problem:
+    """Robot, joint path and limits of a trajectory request (joint waypoints)."""
     robot = build_robot(req.robot)
     waypoints = np.asarray(req.waypoints, dtype=float)
     dof = waypoints.shape[1]
@@ -96,65 +118,94 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
         )
     limits = build_limits(req, robot, dof, names)
     path = JointPath(waypoints, req.knots, req.interpolation)
+    return Problem(robot, tuple(names), path, limits)
 
-    t_solve = time.perf_counter()
+
+def solve_time(req: TrajectoryRequest, problem: Problem) -> Solved:
+    """Objective "time": TOPP-RA on the adaptive grid."""
+    limits = problem.limits
     result = topp.time_optimal(
-        path,
+        problem.path,
         limits,
-        robot if limits.torque is not None else None,
+        problem.robot if limits.torque is not None else None,
         start_path_velocity=req.start_path_velocity,
         end_path_velocity=req.end_path_velocity,
         gridpoints=req.gridpoints,
-        joint_names=names,
+        joint_names=problem.names,
     )
-    solve_ms = (time.perf_counter() - t_solve) * 1e3
-    trajectory = result.trajectory
+    timing = result.trajectory.timing
+    fields = {
+        "grid": {"s": timing.s, "s_dot": timing.s_dot, "s_ddot": timing.s_ddot},
+        "waypoint_times": result.trajectory.waypoint_times(),
+        "solver": {
+            "method": "toppra-seidel-interpolation",
+            "gridpoints": result.grid_size,
+            "estimated_excess": None if np.isnan(result.estimated_excess) else result.estimated_excess,
+            "converged": result.converged,
+            "iterations": [list(it) for it in result.iterations],
+        },
+    }
+    return Solved(result.trajectory, result.grid_size, fields)
 
-    # Count before building: a tiny sample_period would otherwise allocate the samples it is refused for.
-    ratio = trajectory.duration / req.sample_period
-    n_out = len(sample_times(trajectory.duration, req.sample_period)) if ratio < 2 * caps.max_samples else ratio + 1
-    cap = min(caps.max_samples, caps.max_output_values // dof)
-    if n_out > cap:
-        raise BudgetExceeded(
-            f"sample_period {req.sample_period:g} s gives {n_out:.3g} samples over {trajectory.duration:.4g} s; "
-            f"the cap is {cap} for {dof} joints: use sample_period >= {trajectory.duration / (cap - 1):.3g}",
-            field=("sample_period",),
-            budget="samples",
-            cap=cap,
+
+OBJECTIVES = {"time": solve_time}
+
+
+def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobResult:
+    """POST /v1/trajectories: build the problem, solve for the objective, verify, sample, encode."""
+    t_start = time.perf_counter()
+    problem = build_problem(req)
+    solver = OBJECTIVES.get(req.objective)
+    if solver is None:
+        raise InvalidInput(
+            f"objective '{req.objective}' is not available in this version; use one of {list(OBJECTIVES)}",
+            field=("objective",),
         )
+    t_solve = time.perf_counter()
+    solved = solver(req, problem)
+    solve_ms = (time.perf_counter() - t_solve) * 1e3
+    trajectory, names, robot = solved.trajectory, problem.names, problem.robot
+    check_sample_cap(trajectory.duration, req.sample_period, problem.dof, caps)
 
     t_verify = time.perf_counter()
-    report = verify.check(trajectory, limits, robot)
+    report = verify.check(trajectory, problem.limits, robot)
     verify_ms = (time.perf_counter() - t_verify) * 1e3
     if not report.feasible:
-        raise_limits_not_met(report, names, result.grid_size, user_grid=req.gridpoints is not None)
+        raise_limits_not_met(report, names, solved.grid_size, user_grid=req.gridpoints is not None)
     samples = trajectory.sample(req.sample_period, robot)
-    timing = trajectory.timing
 
     if want_ros:
         body = ros_joint_trajectory(names, samples)
         media = ROS_MEDIA_TYPE
     else:
         body = {
-            "objective": "time",
+            "objective": req.objective,
             "duration": trajectory.duration,
             "joint_names": list(names),
             "samples": samples_json(samples),
-            "grid": {"s": timing.s, "s_dot": timing.s_dot, "s_ddot": timing.s_ddot},
-            "waypoint_times": trajectory.waypoint_times(),
+            **solved.fields,
             "check": check_json(report, names),
-            "solver": {
-                "method": "toppra-seidel-interpolation",
-                "gridpoints": result.grid_size,
-                "estimated_excess": None if np.isnan(result.estimated_excess) else result.estimated_excess,
-                "converged": result.converged,
-                "iterations": [list(it) for it in result.iterations],
-            },
         }
         media = "application/json"
     encoded = encode(body)
     total_ms = (time.perf_counter() - t_start) * 1e3
     return JobResult(encoded, media, solve_ms, verify_ms, total_ms)
+
+
+def check_sample_cap(duration: float, sample_period: float, dof: int, caps: Caps) -> None:
+    """Refuse an output over the sample cap before building it (BudgetExceeded on sample_period)."""
+    # Count before building: a tiny sample_period would otherwise allocate the samples it is refused for.
+    ratio = duration / sample_period
+    n_out = len(sample_times(duration, sample_period)) if ratio < 2 * caps.max_samples else ratio + 1
+    cap = min(caps.max_samples, caps.max_output_values // dof)
+    if n_out > cap:
+        raise BudgetExceeded(
+            f"sample_period {sample_period:g} s gives {n_out:.3g} samples over {duration:.4g} s; "
+            f"the cap is {cap} for {dof} joints: use sample_period >= {duration / (cap - 1):.3g}",
+            field=("sample_period",),
+            budget="samples",
+            cap=cap,
+        )
 
 
 def raise_limits_not_met(report: verify.Check, names, grid_size: int, user_grid: bool) -> None:

@@ -7,7 +7,6 @@ import time
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
-from core.errors import InvalidInput
 from schemas.common import Problem
 from schemas.trajectories import TrajectoryRequest, TrajectoryResponse
 
@@ -70,11 +69,6 @@ async def create_trajectory(
 ) -> Response:
     started = time.perf_counter()
     _enforce_caps(body, settings)
-    if body.objective != "time":
-        raise InvalidInput(
-            f"objective '{body.objective}' is not available in this version; use \"time\"",
-            field=("objective",),
-        )
     want_ros = body.format == "ros" or _accepts_ros(request.headers.get("accept", ""))
     caps = jobs.Caps(max_samples=settings.max_samples, max_output_values=settings.max_output_values)
     result = await pool.run(jobs.solve_trajectory, body, caps, want_ros, timeout=settings.solve_timeout_s)
