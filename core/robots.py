@@ -307,3 +307,72 @@ def from_urdf(text: str, joints: tuple[str, ...] | None = None) -> RobotModel:
     _reject_mimic_joints(text)
     _check_inertias(full)
     return _build(full.name or "urdf", full, joints, ("robot", "joints"))
+
+
+# --- Kinematics of a frame (task-space paths, core.cartesian) -------------------------------------
+#
+# Frames are Pinocchio's: every link (BODY), joint and fixed joint of the URDF has one. Poses are
+# in the model's base (world) frame: position (3,) in m, rotation (3, 3). Jacobians are
+# LOCAL_WORLD_ALIGNED: rows 0..2 map joint rates to the linear velocity of the frame's origin (m/s),
+# rows 3..5 to its angular velocity (rad/s), both in base-frame axes; columns follow joint_names.
+
+
+def _kinematics_data(robot: RobotModel) -> pin.Data:
+    data = robot.__dict__.get("_kin_data")
+    if data is None:
+        data = robot.__dict__["_kin_data"] = robot.model.createData()
+    return data
+
+
+def link_names(robot: RobotModel) -> list[str]:
+    """Names of the model's links (BODY frames), in model order."""
+    return [f.name for f in robot.model.frames if f.type == pin.FrameType.BODY]
+
+
+def frame_id(robot: RobotModel, name: str, field_path: tuple = ("cartesian", "frame")) -> int:
+    """Pinocchio id of the frame ``name``; InvalidInput listing the links when there is none."""
+    if not isinstance(name, str) or not robot.model.existFrame(name):
+        links = link_names(robot)
+        shown = links if len(links) <= 20 else links[:10] + ["..."] + links[-5:]
+        raise InvalidInput(
+            f"robot '{robot.name}' has no frame '{name}'; its links are {shown}",
+            field=field_path,
+            frame=name,
+        )
+    return int(robot.model.getFrameId(name))
+
+
+def frame_placements(robot: RobotModel, q: np.ndarray, frame: int) -> tuple[np.ndarray, np.ndarray]:
+    """Forward kinematics of ``frame`` at configurations q (K, n): positions (K, 3), rotations (K, 3, 3)."""
+    config = robot.configurations(q)
+    model, data = robot.model, _kinematics_data(robot)
+    pos = np.empty((config.shape[0], 3))
+    rot = np.empty((config.shape[0], 3, 3))
+    for k, c in enumerate(config):
+        pin.forwardKinematics(model, data, c)
+        placement = pin.updateFramePlacement(model, data, frame)
+        pos[k] = placement.translation
+        rot[k] = placement.rotation
+    return pos, rot
+
+
+def frame_jacobians(robot: RobotModel, q: np.ndarray, frame: int) -> np.ndarray:
+    """Frame Jacobians (K, 6, n) at configurations q (K, n), LOCAL_WORLD_ALIGNED (see above)."""
+    config = robot.configurations(q)
+    model, data = robot.model, _kinematics_data(robot)
+    out = np.empty((config.shape[0], 6, robot.dof))
+    cols = robot._v_index
+    for k, c in enumerate(config):
+        jac = pin.computeFrameJacobian(model, data, c, frame, pin.LOCAL_WORLD_ALIGNED)
+        out[k] = jac[:, cols]
+    return out
+
+
+def frame_speeds(robot: RobotModel, q: np.ndarray, qd: np.ndarray, frame: int) -> np.ndarray:
+    """Linear (m/s) and angular (rad/s) speed of ``frame``, shape (K, 2), at q, qd of shape (K, n).
+
+    With qd = q'(s) (a path tangent) the result is the speed per unit path parameter.
+    """
+    jac = frame_jacobians(robot, q, frame)
+    twist = np.einsum("kij,kj->ki", jac, np.atleast_2d(qd))
+    return np.column_stack((np.linalg.norm(twist[:, :3], axis=1), np.linalg.norm(twist[:, 3:], axis=1)))
