@@ -15,6 +15,9 @@ is refined:
                 stage at interior fractions lambda: x + 2 lambda h u <= min_j (v_j / |q'_j|)^2
 - acceleration: |q'_j u + q''_j x| <= a_j                        (u = s_ddot)
 - torque:       |m_j u + c_j x + g_j| <= tau_j, with m, c, g the path-projected dynamics.
+- frame speed:  with ``limits.cartesian`` (a core.cartesian.FrameSpeedLimit, on CartesianLimits),
+                |J_v(q) q'| sqrt(x) <= v_lin and |J_w(q) q'| sqrt(x) <= w_max: bounds on x of the
+                same kind as the joint velocity limits, at the grid points and inside the stages.
 
 Grid: the result on a uniform grid exceeds the true minimum time by roughly C / N. Instead of a
 large uniform grid, ``time_optimal`` measures C with two coarse pilots, grades a grid by where the
@@ -76,6 +79,24 @@ class _GridData:
         self.dq = np.empty((0, path.dof))
         self.ddq = np.empty((0, path.dof))
         self.dyn = [np.empty((0, path.dof)) for _ in range(3)]
+        # Speed limit of a robot frame (core.cartesian.FrameSpeedLimit) and its x bound per point.
+        self.cartesian = getattr(limits, "cartesian", None)
+        self.x_frame = np.empty(0)
+
+    @property
+    def speed_limited(self) -> bool:
+        return self.limits.velocity is not None or self.cartesian is not None
+
+    def speed_x_bound(self, s: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """x upper bound (K,) from the joint velocity and frame speed limits at path positions s
+        (user units) with dq = dq/dsigma (K, n); inf where nothing limits the speed."""
+        bound = np.full(s.shape, np.inf)
+        if self.limits.velocity is not None:
+            with np.errstate(divide="ignore", over="ignore"):
+                bound = np.min((self.limits.velocity / np.abs(dq)) ** 2, axis=1)
+        if self.cartesian is not None:
+            bound = np.minimum(bound, self.cartesian.x_bound(self.path(s, 0), dq))
+        return bound
 
     def at(self, sigma: np.ndarray) -> None:
         """Make the data match the sorted grid ``sigma``, computing only points not seen before."""
@@ -89,6 +110,9 @@ class _GridData:
                 parts += list(self.robot.path_dynamics(self.path(s, 0), dq, ddq))
             allsig = np.concatenate((self.sigma, new))
             order = np.argsort(allsig, kind="stable")
+            if self.cartesian is not None:
+                x_frame = self.cartesian.x_bound(self.path(s, 0), dq)
+                self.x_frame = np.concatenate((self.x_frame, x_frame))[order]
             self.sigma = allsig[order]
             self.dq = np.concatenate((self.dq, dq))[order]
             self.ddq = np.concatenate((self.ddq, ddq))[order]
@@ -97,17 +121,21 @@ class _GridData:
         if self.sigma.shape != sigma.shape:  # drop points no longer in the grid
             keep = np.isin(self.sigma, sigma)
             self.sigma, self.dq, self.ddq = self.sigma[keep], self.dq[keep], self.ddq[keep]
+            if self.cartesian is not None:
+                self.x_frame = self.x_frame[keep]
             if self.limits.torque is not None:
                 self.dyn = [d[keep] for d in self.dyn]
 
     def velocity_bound(self) -> np.ndarray:
-        """x upper bound (N+1,) at each grid point from the joint velocity limits."""
+        """x upper bound (N+1,) at each grid point from the joint velocity (and frame speed) limits."""
         v = self.limits.velocity
-        if v is None:
-            return np.full(self.sigma.shape, self.x_cap)
-        with np.errstate(divide="ignore"):
-            bound = np.min((v / np.abs(self.dq)) ** 2, axis=1)
-        return np.minimum(bound, self.x_cap)
+        bound = np.full(self.sigma.shape, self.x_cap)
+        if v is not None:
+            with np.errstate(divide="ignore", over="ignore"):
+                bound = np.minimum(bound, np.min((v / np.abs(self.dq)) ** 2, axis=1))
+        if self.cartesian is not None:
+            bound = np.minimum(bound, self.x_frame)
+        return bound
 
     def stage_velocity_bound(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Velocity limits inside the stages: x_i + 2 lambda_k h_i u_i <= x_max(s_i + lambda_k h_i).
@@ -116,17 +144,15 @@ class _GridData:
         fractions lambda_k, bound the joint speeds between grid points as a linear constraint on
         (u_i, x_i); the bound at the grid points alone lets the speed overshoot wherever
         |q'_j| changes fast, e.g. near a joint's turning point, where that bound is unlimited.
-        Returns lambda (k,) and x_max (N, k), or None without velocity limits.
+        Returns lambda (k,) and x_max (N, k), or None without velocity (or frame speed) limits.
         """
-        v = self.limits.velocity
-        if v is None:
+        if not self.speed_limited:
             return None
         sigma = self.sigma
         frac = np.arange(1, VELOCITY_SUBSAMPLES + 1) / (VELOCITY_SUBSAMPLES + 1)
-        inner = (sigma[:-1, None] + np.diff(sigma)[:, None] * frac).ravel()
-        dq_inner = self.path(self.s0 + self.length * inner, 1) * self.length
-        with np.errstate(divide="ignore"):
-            xmax = np.min((v / np.abs(dq_inner)) ** 2, axis=1).reshape(-1, VELOCITY_SUBSAMPLES)
+        inner = self.s0 + self.length * (sigma[:-1, None] + np.diff(sigma)[:, None] * frac).ravel()
+        dq_inner = self.path(inner, 1) * self.length
+        xmax = self.speed_x_bound(inner, dq_inner).reshape(-1, VELOCITY_SUBSAMPLES)
         return frac, np.minimum(xmax, self.x_cap)
 
 
@@ -478,12 +504,15 @@ def stage_excess(data: _GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarra
     h = np.diff(sigma)
     u = np.diff(x) / (2.0 * h)
     worst = np.zeros(h.size)
-    if limits.velocity is not None:
+    if data.speed_limited:
         frac = (np.arange(VELOCITY_SUBSAMPLES + 1) + 0.5) / (VELOCITY_SUBSAMPLES + 1)
         at = data.s0 + data.length * (sigma[:-1, None] + h[:, None] * frac).ravel()
         x_at = (x[:-1, None] + 2.0 * (h * u)[:, None] * frac).ravel()
-        speed = np.abs(data.path(at, 1) * data.length) * np.sqrt(np.maximum(x_at, 0.0))[:, None]
-        worst = np.max(speed / limits.velocity, axis=1).reshape(-1, frac.size).max(axis=1)
+        dq_at = data.path(at, 1) * data.length
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # sqrt(x / x_max) is the largest speed ratio of the joints and the frame
+            ratio = np.sqrt(np.maximum(x_at, 0.0) / data.speed_x_bound(at, dq_at))
+        worst = np.nan_to_num(ratio, nan=0.0).reshape(-1, frac.size).max(axis=1)
     if limits.acceleration is None and limits.torque is None:
         return worst - 1.0
     mid = data.s0 + data.length * (sigma[:-1] + 0.5 * h)
@@ -566,11 +595,26 @@ def _adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.nd
 
 def _check_boundary_speeds(data: _GridData, x_start, x_end, sd_start, sd_end) -> None:
     """A boundary path speed above the velocity limit there (toppra does not check the end)."""
-    if data.limits.velocity is None:
+    if not data.speed_limited:
         return
     data.at(np.array([0.0, 1.0]))
     xmax = data.velocity_bound()
     for name, xb, i, value in (("start_path_velocity", x_start, 0, sd_start), ("end_path_velocity", x_end, 1, sd_end)):
+        x_joints = np.inf
+        if data.limits.velocity is not None:
+            with np.errstate(divide="ignore", over="ignore"):
+                x_joints = float(np.min((data.limits.velocity / np.abs(data.dq[i])) ** 2))
+        if data.cartesian is not None and xb > xmax[i] * (1 + 1e-9) and xb <= x_joints * (1 + 1e-9):
+            vmax = np.sqrt(xmax[i]) * data.length
+            raise Infeasible(
+                f"{name} {value:g} exceeds the largest path speed the speed limits of frame "
+                f"{data.cartesian.frame} allow at s={data.s0 + data.length * i:.4g} ({vmax:.4g})",
+                field=(name,),
+                limit="cartesian",
+                s=float(data.s0 + data.length * i),
+                value=float(value),
+                bound=float(vmax),
+            )
         if xb > xmax[i] * (1 + 1e-9):
             joint = int(np.argmin((data.limits.velocity / np.abs(data.dq[i])) ** 2))
             vmax = np.sqrt(xmax[i]) * data.length

@@ -9,6 +9,11 @@ reports for each limited quantity the largest ratio |value| / limit over all sam
 reported as |q - centre| / half-range, so 1 means on a position bound (``Worst.limit`` is then
 the nearer bound itself).
 
+With a frame speed limit (``limits.cartesian``, a core.cartesian.FrameSpeedLimit on
+CartesianLimits) the linear and angular speeds of the frame, |J_v(q) qd| and |J_w(q) qd| from
+Pinocchio's frame Jacobian at the samples, are reported as ``cartesian_linear_velocity`` and
+``cartesian_angular_velocity``; their ``Worst.joint`` is -1 (not a joint quantity).
+
 A trajectory is ``feasible`` when every ratio is at most 1 + ``TOLERANCE`` (1e-3 relative).
 """
 
@@ -105,6 +110,16 @@ def check(
             w = _worst(data.positions - centre, half, t)
             bound = hi[w.joint] if w.value >= 0 else lo[w.joint]  # report the nearer bound, in rad
             worst["position"] = Worst(w.ratio, w.time, w.joint, w.value + centre[w.joint], float(bound))
+
+    frame_limit = getattr(limits, "cartesian", None)
+    if frame_limit is not None:
+        speeds = frame_limit.speeds(data.positions, data.velocities)
+        for col, (name, bound) in enumerate(
+            (("cartesian_linear_velocity", frame_limit.linear), ("cartesian_angular_velocity", frame_limit.angular))
+        ):
+            if bound is not None:
+                w = _worst(speeds[:, col : col + 1], np.array([bound], float), t)
+                worst[name] = Worst(w.ratio, w.time, -1, w.value, w.limit)
 
     max_ratio = {name: w.ratio for name, w in worst.items()}
     feasible = all(r <= 1.0 + TOLERANCE for r in max_ratio.values())
