@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator, model_validator
 
-from .common import PerJoint, Strict
+from .common import PerJoint, PositiveFinite, Strict
 
 
 class RobotRef(Strict):
@@ -31,6 +31,40 @@ class RobotRef(Strict):
         return self
 
 
+class CartesianSpeedLimits(Strict):
+    linear_velocity: PositiveFinite | None = Field(None, description="m/s; speed of the frame's origin")
+    angular_velocity: PositiveFinite | None = Field(None, description="rad/s; angular speed of the frame")
+
+
+class CartesianPose(Strict):
+    position: list[FiniteFloat] = Field(..., min_length=3, max_length=3, description="[x, y, z] in m, base frame")
+    orientation: list[FiniteFloat] = Field(
+        ..., min_length=4, max_length=4,
+        description="unit quaternion [x, y, z, w] (ROS order), base frame; a norm within 1e-3 of 1 is normalised",
+    )
+
+
+class CartesianTolerance(Strict):
+    position: Annotated[float, Field(ge=1e-6, le=0.1, allow_inf_nan=False)] = Field(
+        1e-4, description="m; largest distance of the executed frame from the commanded position"
+    )
+    orientation: Annotated[float, Field(ge=1e-5, le=0.5, allow_inf_nan=False)] = Field(
+        1e-3, description="rad; largest rotation of the executed frame from the commanded orientation"
+    )
+
+
+class CartesianPath(Strict):
+    """A task-space path of one frame of the robot model, turned into joints by inverse kinematics."""
+
+    frame: str = Field(..., min_length=1, description="frame (link) of the robot model, e.g. panda_hand, tool0")
+    poses: list[CartesianPose] = Field(..., min_length=2, description="two or more poses, in order")
+    interpolation: Literal["screw", "decoupled"] = Field(
+        "decoupled",
+        description="between poses: decoupled (straight line, slerp; the default) or screw (constant twist in SE(3))",
+    )
+    tolerance: CartesianTolerance = Field(default_factory=CartesianTolerance)
+
+
 class TrajectoryLimits(Strict):
     velocity: PerJoint | None = Field(None, description="rad/s; default: the robot model's velocity limits")
     acceleration: PerJoint | None = Field(None, description="rad/s^2")
@@ -38,6 +72,7 @@ class TrajectoryLimits(Strict):
     torque: PerJoint | Literal["model"] | None = Field(
         None, description="N m, or \"model\" for the model's effort limits; needs a robot"
     )
+    cartesian: CartesianSpeedLimits | None = Field(None, description="speed limits of the cartesian path's frame")
 
 
 class TrajectoryRequest(Strict):
@@ -46,8 +81,8 @@ class TrajectoryRequest(Strict):
         description="built-in name, {\"name\", \"joints\"} or {\"urdf\", \"joints\"}; omitted: kinematic limits only",
         examples=["panda"],
     )
-    waypoints: list[list[FiniteFloat]] = Field(
-        ..., min_length=2, description="K x n joint positions (rad or m), K >= 2"
+    waypoints: list[list[FiniteFloat]] | None = Field(
+        None, min_length=2, description="K x n joint positions (rad or m), K >= 2; or give cartesian instead"
     )
     knots: list[FiniteFloat] | None = Field(
         None, description="strictly increasing path parameters of the waypoints; default: cumulative chord length"
@@ -78,8 +113,11 @@ class TrajectoryRequest(Strict):
     format: Literal["json", "ros"] = Field(
         "json", description="\"ros\": trajectory_msgs/JointTrajectory shape (also via the Accept header)"
     )
-    cartesian: Any = Field(None, description="task-space path (not available in this version)")
-    initial_configuration: Any = Field(None, description="with cartesian (not available in this version)")
+    cartesian: CartesianPath | None = Field(None, description="task-space path instead of waypoints; needs robot")
+    initial_configuration: list[FiniteFloat] | None = Field(
+        None, min_length=1,
+        description="with cartesian: joint positions the motion starts from (rad or m); its frame pose must be poses[0]",
+    )
 
     @field_validator("robot", mode="before")
     @classmethod
@@ -96,7 +134,9 @@ class TrajectoryRequest(Strict):
 
     @field_validator("waypoints")
     @classmethod
-    def _rectangular(cls, rows: list[list[float]]) -> list[list[float]]:
+    def _rectangular(cls, rows: list[list[float]] | None) -> list[list[float]] | None:
+        if rows is None:
+            return rows
         width = len(rows[0])
         if width == 0:
             raise ValueError("waypoints[0] is empty: each waypoint needs one position per joint")
@@ -105,12 +145,18 @@ class TrajectoryRequest(Strict):
                 raise ValueError(f"waypoints[{k}] has {len(row)} positions, waypoints[0] has {width}")
         return rows
 
-    @field_validator("cartesian", "initial_configuration")
+    @field_validator("cartesian")
     @classmethod
-    def _not_yet(cls, value: Any) -> Any:
-        if value is not None:
-            raise ValueError("task-space paths are not available in this version; send joint waypoints")
+    def _one_path(cls, value: CartesianPath | None, info: ValidationInfo) -> CartesianPath | None:
+        if value is not None and info.data.get("waypoints") is not None:
+            raise ValueError("give either waypoints (a joint path) or cartesian (a task-space path), not both")
         return value
+
+    @model_validator(mode="after")
+    def _a_path(self) -> "TrajectoryRequest":
+        if self.waypoints is None and self.cartesian is None:
+            raise ValueError("give waypoints (a joint path) or cartesian (a task-space path)")
+        return self
 
     @field_validator("knots")
     @classmethod
@@ -163,6 +209,26 @@ class SolverReport(BaseModel):
     iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve")
 
 
+class CartesianDeviation(BaseModel):
+    position: float = Field(description="m; largest distance of the executed frame from the commanded position")
+    orientation: float = Field(description="rad; largest rotation of the executed frame from the commanded one")
+    position_time: float = Field(description="s; where the position deviation is largest")
+    orientation_time: float = Field(description="s; where the orientation deviation is largest")
+    samples: int = Field(description="dense samples compared (those of check)")
+
+
+class CartesianReport(BaseModel):
+    frame: str
+    interpolation: str
+    positions: list[list[float]] = Field(description="m; the frame's position at each sample time (forward kinematics)")
+    orientations: list[list[float]] = Field(description="quaternion [x, y, z, w] of the frame at each sample time")
+    max_deviation: CartesianDeviation
+    tolerance: dict[str, float] = Field(description="position (m) and orientation (rad) tolerances")
+    ik_points: int = Field(description="inverse-kinematics points of the joint path (its knots)")
+    pose_s: list[float] = Field(description="path position s of each pose (m of pose distance, the knot units)")
+    pose_times: list[float] | None = Field(description="s; when each pose is reached")
+
+
 class TrajectoryResponse(BaseModel):
     model_config = ConfigDict(extra="allow")
 
@@ -174,4 +240,5 @@ class TrajectoryResponse(BaseModel):
     check: CheckReport
     solver: SolverReport
     timing_ms: dict[str, float] = Field(description="solve, verify, worker (in the solver process), total")
-    waypoint_times: list[float] = Field(description="s; when each waypoint is passed")
+    waypoint_times: list[float] = Field(description="s; when each waypoint is passed (cartesian: each IK point)")
+    cartesian: CartesianReport | None = Field(None, description="with a cartesian request: what the frame does")

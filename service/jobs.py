@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import orjson
 
-from core import robots, topp, verify
+from core import cartesian, robots, topp, verify
 from core.errors import BudgetExceeded, InvalidInput, SolverFailed
 from core.limits import Limits
 from core.paths import INTERPOLATIONS, JointPath
@@ -85,6 +85,7 @@ class Problem:
     names: tuple[str, ...]
     path: JointPath
     limits: Limits
+    cartesian: cartesian.CartesianPlan | None = None  # a task-space request: its poses and IK
 
     @property
     def dof(self) -> int:
@@ -101,7 +102,13 @@ class Solved:
 
 
 def build_problem(req: TrajectoryRequest) -> Problem:
-    """Robot, joint path and limits of a trajectory request (joint waypoints)."""
+    """Robot, joint path and limits of a trajectory request (joint waypoints or a cartesian path)."""
+    if req.cartesian is not None:
+        return build_cartesian_problem(req)
+    for name, value in (("initial_configuration", req.initial_configuration), ("limits.cartesian", req.limits.cartesian)):
+        if value is not None:
+            raise InvalidInput(f"{name} belongs to a cartesian path; give cartesian or remove it",
+                               field=tuple(name.split(".")))
     robot = build_robot(req.robot)
     waypoints = np.asarray(req.waypoints, dtype=float)
     dof = waypoints.shape[1]
@@ -119,6 +126,73 @@ def build_problem(req: TrajectoryRequest) -> Problem:
     limits = build_limits(req, robot, dof, names)
     path = JointPath(waypoints, req.knots, req.interpolation)
     return Problem(robot, tuple(names), path, limits)
+
+
+def build_cartesian_problem(req: TrajectoryRequest) -> Problem:
+    """The joint path of a task-space request: poses of a frame, followed by inverse kinematics."""
+    spec = req.cartesian
+    if req.robot is None:
+        raise InvalidInput("a cartesian path needs a robot model: give 'robot'", field=("robot",))
+    if req.initial_configuration is None:
+        raise InvalidInput(
+            "a cartesian path needs initial_configuration, the joint positions the motion starts from "
+            "(it chooses the inverse-kinematics branch)",
+            field=("initial_configuration",),
+        )
+    for name in ("knots", "interpolation"):
+        if name in req.model_fields_set and getattr(req, name) is not None:
+            raise InvalidInput(
+                f"{name} applies to joint waypoints; a cartesian path sets its own (cartesian.interpolation)",
+                field=(name,),
+            )
+    robot = build_robot(req.robot)
+    rotations = np.array(
+        [cartesian.rotation_from_quaternion(p.orientation, ("cartesian", "poses", k, "orientation"))
+         for k, p in enumerate(spec.poses)]
+    )
+    plan = cartesian.plan(
+        robot,
+        spec.frame,
+        np.array([p.position for p in spec.poses], float),
+        rotations,
+        spec.interpolation,
+        np.asarray(req.initial_configuration, float),
+        spec.tolerance.position,
+        spec.tolerance.orientation,
+    )
+    names = robot.joint_names
+    limits = build_limits(req, robot, robot.dof, names)
+    speed = req.limits.cartesian
+    if speed is not None and (speed.linear_velocity is not None or speed.angular_velocity is not None):
+        frame_limit = cartesian.FrameSpeedLimit(
+            robot, spec.frame, plan.frame_id, speed.linear_velocity, speed.angular_velocity
+        )
+        limits = cartesian.CartesianLimits.extend(limits, frame_limit)
+    return Problem(robot, tuple(names), plan.path, limits, plan)
+
+
+def cartesian_json(problem: Problem, trajectory: Trajectory, samples: Samples, deviation) -> dict:
+    """Response field "cartesian": the frame's pose at the sample times, the largest deviation."""
+    plan = problem.cartesian
+    positions, rot = robots.frame_placements(plan.robot, samples.positions, plan.frame_id)
+    pose_times = cartesian.path_times(plan, trajectory, plan.task.knots)
+    return {
+        "frame": plan.frame,
+        "interpolation": plan.task.interpolation,
+        "positions": positions,
+        "orientations": cartesian.quaternions(rot),
+        "max_deviation": {
+            "position": deviation.position,
+            "orientation": deviation.orientation,
+            "position_time": deviation.position_time,
+            "orientation_time": deviation.orientation_time,
+            "samples": deviation.samples,
+        },
+        "tolerance": {"position": plan.position_tolerance, "orientation": plan.orientation_tolerance},
+        "ik_points": int(plan.path.knots.size),
+        "pose_s": plan.task.knots,
+        "pose_times": pose_times,
+    }
 
 
 def solve_time(req: TrajectoryRequest, problem: Problem) -> Solved:
@@ -169,9 +243,15 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
 
     t_verify = time.perf_counter()
     report = verify.check(trajectory, problem.limits, robot)
+    frame = problem.cartesian.frame if problem.cartesian is not None else None
+    deviation = None
+    if problem.cartesian is not None:
+        deviation = cartesian.tracking(problem.cartesian, trajectory, verify.check_times(trajectory))
     verify_ms = (time.perf_counter() - t_verify) * 1e3
     if not report.feasible:
-        raise_limits_not_met(report, names, solved.grid_size, user_grid=req.gridpoints is not None)
+        raise_limits_not_met(report, names, solved.grid_size, user_grid=req.gridpoints is not None, frame=frame)
+    if deviation is not None:
+        cartesian.check_tracking(problem.cartesian, deviation)
     samples = trajectory.sample(req.sample_period, robot)
 
     if want_ros:
@@ -184,8 +264,10 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
             "joint_names": list(names),
             "samples": samples_json(samples),
             **solved.fields,
-            "check": check_json(report, names),
+            "check": check_json(report, names, frame),
         }
+        if problem.cartesian is not None:
+            body["cartesian"] = cartesian_json(problem, trajectory, samples, deviation)
         media = "application/json"
     encoded = encode(body)
     total_ms = (time.perf_counter() - t_start) * 1e3
@@ -208,7 +290,7 @@ def check_sample_cap(duration: float, sample_period: float, dof: int, caps: Caps
         )
 
 
-def raise_limits_not_met(report: verify.Check, names, grid_size: int, user_grid: bool) -> None:
+def raise_limits_not_met(report: verify.Check, names, grid_size: int, user_grid: bool, frame=None) -> None:
     """A trajectory that fails the dense check is never returned: say where and by how much."""
     quantity, worst = max(
         ((q, w) for q, w in report.worst.items() if w.ratio > 1.0 + report.tolerance), key=lambda item: item[1].ratio
@@ -220,12 +302,12 @@ def raise_limits_not_met(report: verify.Check, names, grid_size: int, user_grid:
     )
     raise SolverFailed(
         f"the trajectory found on {grid_size} grid points exceeds the {quantity} limit of "
-        f"{names[worst.joint]} by {100 * (worst.ratio - 1):.3g}% at t={worst.time:.4g} s "
+        f"{_label(names, worst.joint, frame)} by {100 * (worst.ratio - 1):.3g}% at t={worst.time:.4g} s "
         f"(dense check tolerance {100 * report.tolerance:g}%); {hint}",
         field=("gridpoints",) if user_grid else ("waypoints",),
         status="limits-not-met",
         limit=quantity,
-        joint=names[worst.joint],
+        joint=_label(names, worst.joint, frame),
         time=worst.time,
         ratio=worst.ratio,
         gridpoints=grid_size,
@@ -250,12 +332,18 @@ def samples_json(samples: Samples) -> dict:
     return out
 
 
-def check_json(report: verify.Check, names) -> dict:
+def _label(names, joint: int, frame) -> str:
+    """The joint of a Worst sample, or the frame for a frame quantity (joint -1)."""
+    return names[joint] if joint >= 0 else str(frame)
+
+
+def check_json(report: verify.Check, names, frame=None) -> dict:
     return {
         "feasible": report.feasible,
         "max_ratio": report.max_ratio,
         "worst": {
-            q: {"ratio": w.ratio, "time": w.time, "joint": names[w.joint], "value": w.value, "limit": w.limit}
+            q: {"ratio": w.ratio, "time": w.time, "joint": _label(names, w.joint, frame), "value": w.value,
+                "limit": w.limit}
             for q, w in report.worst.items()
         },
         "samples": report.samples,

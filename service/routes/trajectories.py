@@ -28,12 +28,17 @@ PROBLEM_RESPONSES = {
 
 
 def _enforce_caps(req: TrajectoryRequest, settings) -> None:
-    if len(req.waypoints) > settings.max_waypoints:
+    if req.cartesian is not None and len(req.cartesian.poses) > settings.max_waypoints:
+        raise CapExceeded(
+            f"{len(req.cartesian.poses)} poses exceed the cap of {settings.max_waypoints}",
+            pointer="/cartesian/poses", cap=settings.max_waypoints,
+        )
+    if req.waypoints is not None and len(req.waypoints) > settings.max_waypoints:
         raise CapExceeded(
             f"{len(req.waypoints)} waypoints exceed the cap of {settings.max_waypoints}",
             pointer="/waypoints", cap=settings.max_waypoints,
         )
-    if len(req.waypoints[0]) > settings.max_joints:
+    if req.waypoints is not None and len(req.waypoints[0]) > settings.max_joints:
         raise CapExceeded(
             f"{len(req.waypoints[0])} joints exceed the cap of {settings.max_joints}",
             pointer="/waypoints/0", cap=settings.max_joints,

@@ -419,8 +419,9 @@ BAD_INPUTS = [
       422, "/interpolation", "not available", "invalid-input"),
     ("interpolation-unknown", with_(KINEMATIC, interpolation="bezier"),
       422, "/interpolation", "cubic", "invalid-input"),
-    ("cartesian", with_(KINEMATIC, cartesian={"frame": "panda_hand", "poses": []}),
-      422, "/cartesian", "not available", "invalid-input"),
+    ("cartesian-and-waypoints", with_(KINEMATIC, cartesian={"frame": "panda_hand", "poses": [
+        {"position": [0.5, 0, 0.5], "orientation": [1, 0, 0, 0]}, {"position": [0.5, 0.1, 0.5], "orientation": [1, 0, 0, 0]}]}),
+      422, "/cartesian", "not both", "invalid-input"),
     ("negative-sample-period", with_(KINEMATIC, sample_period=-0.01),
       422, "/sample_period", "greater than 0", "invalid-input"),
     ("gridpoints-one", with_(KINEMATIC, gridpoints=1),
