@@ -21,8 +21,9 @@ are refined (interval bisection) until the cubic joint spline through them keeps
 half the tolerance (default 0.1 mm, 1 mrad) of the commanded pose at 1/4, 1/2 and 3/4 of every
 interval, and consecutive IK points differ by at most MAX_JOINT_STEP rad, so the joint path has no
 jump. Unreachable poses, joint limits, singular configurations (smallest singular value of the
-frame Jacobian below SINGULAR_SIGMA) and jumps that do not shrink under bisection are
-``Infeasible`` naming the pose index and path position; too many IK points is ``BudgetExceeded``.
+frame Jacobian below SINGULAR_SIGMA, or joint rates |dq/ds| above MAX_JOINT_RATE near one) and jumps
+that do not shrink under bisection are ``Infeasible`` naming the pose index and path position; too
+many IK points is ``BudgetExceeded``.
 
 ``FrameSpeedLimit`` bounds the frame's linear (m/s) and angular (rad/s) speed; carried on
 ``CartesianLimits`` (a ``Limits``), it is enforced by ``core.topp`` and checked by ``core.verify``.
@@ -56,6 +57,9 @@ REFINE_FRACTIONS = np.array([0.25, 0.5, 0.75])
 MIN_INTERVAL = 1e-7  # m of pose distance: a jump still there at this spacing is a discontinuity
 MAX_POINTS = 2000
 SINGULAR_SIGMA = 1e-3  # smallest singular value of the 6 x n frame Jacobian (m or rad per rad)
+# Largest |dq/ds| (rad per m of pose distance): beyond it the path runs so close to a singularity
+# that a joint at 2 rad/s would move the frame by less than a centimetre per second.
+MAX_JOINT_RATE = 200.0
 IK_TOLERANCE = 1e-9  # m and rad
 IK_ITERATIONS = 100
 IK_DAMPING = 1e-6  # lambda^2 added to J J^T
@@ -494,6 +498,23 @@ def plan(
     # Between the checked points the spline may still overshoot a limit the IK points respect.
     q_all = np.concatenate((q, q_at))
     s_all = np.concatenate((s, at))
+    rate = np.abs(path(s_all, 1))
+    if rate.max() > MAX_JOINT_RATE:
+        k, j = np.unravel_index(int(np.argmax(rate)), rate.shape)
+        place, field, details = task.where(float(s_all[k]))
+        sigma = float(np.linalg.svd(robots.frame_jacobians(robot, q_all[k : k + 1], fid)[0], compute_uv=False)[-1])
+        raise Infeasible(
+            f"the path runs too close to a singular configuration {place}: {names[j]} would turn "
+            f"{rate[k, j]:.4g} rad per m of path (above {MAX_JOINT_RATE:g}; smallest singular value of the "
+            f"frame Jacobian {sigma:.3g}); move the path away from it",
+            field=field,
+            limit="singularity",
+            reason="near-singular",
+            joint=names[j],
+            rate=float(rate[k, j]),
+            sigma_min=sigma,
+            **details,
+        )
     bad = (q_all < lo) | (q_all > hi)
     if bad.any():
         k, j = np.argwhere(bad)[0]

@@ -1,0 +1,313 @@
+"""Task-space paths (core.cartesian) and the frame kinematics they rest on (core.robots).
+
+References are independent of the code under test: pinocchio's own exp3 / exp6 / log3, scipy's
+quaternions, finite differences of forward kinematics, the geometry of a line and of a helix,
+and the Panda's reach.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.spatial.transform import Rotation
+
+from core import cartesian as ca
+from core import robots, topp, verify
+from core.errors import BudgetExceeded, Infeasible, InvalidInput
+from core.limits import Limits
+
+PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785])
+UR5_Q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
+UR5_WRIST_SINGULAR = np.array([0.0, -1.2, 1.5, -1.9, 0.0, 0.0])  # wrist_2 = 0: wrist 1 and 3 axes align
+ARMS = {"panda": ("panda_hand", PANDA_Q0), "ur5": ("tool0", UR5_Q0)}
+
+
+def arm(name):
+    robot = robots.load_builtin(name)
+    frame, q0 = ARMS[name]
+    return robot, frame, robots.frame_id(robot, frame), q0
+
+
+def fk(robot, fid, q):
+    p, R = robots.frame_placements(robot, np.atleast_2d(q), fid)
+    return p, R
+
+
+# --- SE(3) helpers --------------------------------------------------------------------------------
+
+
+def test_exp3_and_exp6_match_pinocchio():
+    rng = np.random.default_rng(0)
+    w = np.vstack((rng.normal(size=(20, 3)), 1e-8 * rng.normal(size=(3, 3)), np.zeros((1, 3))))
+    v = rng.normal(size=w.shape)
+    R = ca.exp3(w)
+    p, R6 = ca.exp6(v, w)
+    for k in range(w.shape[0]):
+        np.testing.assert_allclose(R[k], pin.exp3(w[k]), atol=1e-12)
+        ref = pin.exp6(pin.Motion(v[k], w[k]))
+        np.testing.assert_allclose(R6[k], ref.rotation, atol=1e-12)
+        np.testing.assert_allclose(p[k], ref.translation, atol=1e-12)
+        assert ca.rotation_angle(R[k][None])[0] == pytest.approx(np.linalg.norm(pin.log3(R[k])), abs=1e-12)
+
+
+def test_quaternions_follow_ros_order_and_round_trip():
+    rots = Rotation.random(30, random_state=3)
+    for xyzw in rots.as_quat():
+        np.testing.assert_allclose(ca.rotation_from_quaternion(xyzw, ()), Rotation.from_quat(xyzw).as_matrix(), atol=1e-14)
+    q = ca.quaternions(rots.as_matrix())
+    np.testing.assert_allclose(np.abs(np.einsum("ki,ki->k", q, rots.as_quat())), 1.0, atol=1e-14)
+    assert (np.einsum("ki,ki->k", q[1:], q[:-1]) >= 0).all()  # no sign flips along a sequence
+    # [x, y, z, w]: a quarter turn about z
+    np.testing.assert_allclose(
+        ca.rotation_from_quaternion([0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4)], ()),
+        [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15,
+    )
+
+
+@pytest.mark.parametrize("xyzw", [[0, 0, 0, 0], [0, 0, 0, 2], [1, 1, 0, 0]])
+def test_non_unit_quaternions_are_rejected(xyzw):
+    with pytest.raises(InvalidInput) as err:
+        ca.rotation_from_quaternion(xyzw, ("cartesian", "poses", 1, "orientation"))
+    assert err.value.field == ("cartesian", "poses", 1, "orientation")
+
+
+def test_near_unit_quaternion_is_normalised():
+    R = ca.rotation_from_quaternion([0, 0, 0, 1.0005], ())
+    np.testing.assert_allclose(R, np.eye(3), atol=1e-15)
+
+
+# --- The commanded path ---------------------------------------------------------------------------
+
+
+def _two_poses(angle=1.0):
+    R0 = Rotation.from_rotvec([np.pi, 0, 0]).as_matrix()
+    R1 = R0 @ Rotation.from_rotvec([0, 0, angle]).as_matrix()
+    return np.array([[0.4, -0.1, 0.5], [0.5, 0.2, 0.4]]), np.array([R0, R1])
+
+
+def test_decoupled_is_a_line_and_a_slerp_screw_is_a_helix_with_the_same_rotation():
+    P, R = _two_poses()
+    line, screw = ca.TaskPath(P, R, "decoupled"), ca.TaskPath(P, R, "screw")
+    assert line.length == pytest.approx(np.hypot(np.linalg.norm(P[1] - P[0]), 0.1 * 1.0))
+    s = np.linspace(0, line.length, 101)
+    tau = s / line.length
+    p_l, R_l = line.pose(s)
+    p_s, R_s = screw.pose(s)
+    np.testing.assert_allclose(p_l, P[0] + tau[:, None] * (P[1] - P[0]), atol=1e-14)
+    np.testing.assert_allclose(R_s, R_l, atol=1e-12)  # same rotation, about one fixed axis
+    np.testing.assert_allclose(ca.rotation_angle(np.swapaxes(R[0], 0, 1) @ R_l), tau * 1.0, atol=1e-12)
+    np.testing.assert_allclose(p_s[-1], P[1], atol=1e-12)
+    np.testing.assert_allclose(R_s[-1], R[1], atol=1e-12)
+    # Helix: constant distance from the screw axis, linear advance along it.
+    twist = pin.log6(pin.SE3(R[0], P[0]).actInv(pin.SE3(R[1], P[1])))
+    w, v = twist.angular, twist.linear
+    axis = R[0] @ w / np.linalg.norm(w)
+    centre = P[0] + R[0] @ (np.cross(w, v) / (w @ w))
+    rel = p_s - centre
+    along = rel @ axis
+    radius = np.linalg.norm(rel - along[:, None] * axis, axis=1)
+    np.testing.assert_allclose(radius, radius[0], atol=1e-12)
+    np.testing.assert_allclose(along - along[0], tau * (w @ v) / np.linalg.norm(w), atol=1e-12)
+    off_line = np.linalg.norm(p_s - p_l, axis=1).max()
+    assert off_line > 0.01  # centimetres, not rounding
+
+
+def test_half_turns_and_repeated_poses_are_rejected():
+    P, R = _two_poses(angle=np.pi)
+    with pytest.raises(InvalidInput) as err:
+        ca.TaskPath(P, R, "screw")
+    assert err.value.field == ("cartesian", "poses", 1, "orientation")
+    with pytest.raises(InvalidInput) as err:
+        ca.TaskPath(np.array([P[0], P[0]]), np.array([R[0], R[0]]), "decoupled")
+    assert err.value.field == ("cartesian", "poses", 1)
+
+
+# --- Frame kinematics -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_frame_speeds_match_finite_differences_of_forward_kinematics(name):
+    robot, _frame, fid, q0 = arm(name)
+    rng = np.random.default_rng(1)
+    q = q0 + 0.3 * rng.normal(size=(5, robot.dof))
+    qd = rng.normal(size=q.shape)
+    h = 1e-6
+    p_plus, R_plus = fk(robot, fid, q + h * qd)
+    p_minus, R_minus = fk(robot, fid, q - h * qd)
+    linear = np.linalg.norm(p_plus - p_minus, axis=1) / (2 * h)
+    angular = ca.rotation_angle(np.swapaxes(R_minus, 1, 2) @ R_plus) / (2 * h)
+    speeds = robots.frame_speeds(robot, q, qd, fid)
+    np.testing.assert_allclose(speeds[:, 0], linear, rtol=1e-6)
+    np.testing.assert_allclose(speeds[:, 1], angular, rtol=1e-6)
+
+
+def test_unknown_frame_lists_the_links():
+    robot = robots.load_builtin("panda")
+    with pytest.raises(InvalidInput) as err:
+        robots.frame_id(robot, "gripper")
+    assert err.value.field == ("cartesian", "frame")
+    assert "panda_hand" in str(err.value) and "panda_link8" in str(err.value)
+
+
+# --- Inverse kinematics along the path ------------------------------------------------------------
+
+
+def _line(name, offset, interpolation="decoupled"):
+    robot, frame, fid, q0 = arm(name)
+    p0, R0 = fk(robot, fid, q0)
+    P = np.array([p0[0], p0[0] + offset])
+    plan = ca.plan(robot, frame, P, np.array([R0[0], R0[0]]), interpolation, q0)
+    return robot, fid, plan, P, R0[0]
+
+
+@pytest.mark.parametrize("name, offset", [("panda", [0.0, 0.3, -0.15]), ("ur5", [0.1, 0.2, 0.1])])
+def test_straight_line_stays_on_the_line_with_the_commanded_orientation(name, offset):
+    robot, fid, plan, P, R0 = _line(name, offset)
+    s = np.linspace(*plan.path.interval, 5001)
+    q = plan.path(s)
+    p, R = fk(robot, fid, q)
+    direction = (P[1] - P[0]) / np.linalg.norm(P[1] - P[0])
+    rel = p - P[0]
+    along = rel @ direction
+    assert np.linalg.norm(rel - along[:, None] * direction, axis=1).max() <= 1e-4
+    assert along.min() >= -1e-4 and along.max() <= np.linalg.norm(P[1] - P[0]) + 1e-4
+    assert ca.rotation_angle(R0.T @ R).max() <= 1e-3
+    np.testing.assert_array_equal(q[0], ARMS[name][1])  # starts exactly at the initial configuration
+    np.testing.assert_allclose(p[-1], P[1], atol=1e-8)
+    # continuous: no joint moves more than a smooth path would between close samples
+    assert np.abs(np.diff(q, axis=0)).max() < 20 * np.abs(np.diff(q, axis=0)).mean() + 1e-3
+    assert plan.path.knots.size < 200
+
+
+def test_screw_and_decoupled_both_reach_the_end_pose_but_only_decoupled_is_straight():
+    robot, frame, fid, q0 = arm("panda")
+    p0, R0 = fk(robot, fid, q0)
+    P = np.array([p0[0], p0[0] + [0.0, 0.3, -0.1]])
+    R = np.array([R0[0], R0[0] @ Rotation.from_rotvec([0, 0, 0.8]).as_matrix()])
+    off = {}
+    for interpolation in ("screw", "decoupled"):
+        plan = ca.plan(robot, frame, P, R, interpolation, q0)
+        s = np.linspace(*plan.path.interval, 2001)
+        p, Rs = fk(robot, fid, plan.path(s))
+        np.testing.assert_allclose(p[-1], P[1], atol=1e-8)
+        assert ca.rotation_angle((R[1].T @ Rs[-1])[None])[0] < 1e-8
+        d = (P[1] - P[0]) / np.linalg.norm(P[1] - P[0])
+        rel = p - P[0]
+        off[interpolation] = np.linalg.norm(rel - (rel @ d)[:, None] * d, axis=1).max()
+        p_cmd, R_cmd = plan.task.pose(s)
+        dp, dr = ca.pose_errors(p, Rs, p_cmd, R_cmd)
+        assert dp.max() <= 1e-4 and dr.max() <= 1e-3
+    assert off["decoupled"] <= 1e-4
+    assert off["screw"] > 0.02
+
+
+def test_tighter_tolerance_needs_more_points_and_holds():
+    robot, frame, fid, q0 = arm("ur5")
+    p0, R0 = fk(robot, fid, q0)
+    P = np.array([p0[0], p0[0] + [0.1, 0.2, 0.1], p0[0] + [0.2, 0.1, -0.1]])
+    R = np.array([R0[0]] * 3)
+    loose = ca.plan(robot, frame, P, R, "decoupled", q0, 1e-3, 1e-2)
+    tight = ca.plan(robot, frame, P, R, "decoupled", q0, 1e-6, 1e-5)
+    assert tight.path.knots.size > loose.path.knots.size
+    s = np.linspace(*tight.path.interval, 20001)
+    p, Rs = fk(robot, fid, tight.path(s))
+    dp, dr = ca.pose_errors(p, Rs, *tight.task.pose(s))
+    assert dp.max() <= 1e-6 and dr.max() <= 1e-5  # the corner at poses[1] included
+    with pytest.raises(BudgetExceeded) as err:
+        ca.plan(robot, frame, P, R, "decoupled", q0, 1e-6, 1e-5, max_points=50)
+    assert err.value.field == ("cartesian", "tolerance")
+
+
+def test_pose_outside_the_workspace_is_named_where_the_reach_ends():
+    robot, frame, fid, q0 = arm("panda")
+    p0, R0 = fk(robot, fid, q0)
+    P = np.array([p0[0], [1.4, 0.0, p0[0][2]]])
+    with pytest.raises(Infeasible) as err:
+        ca.plan(robot, frame, P, np.array([R0[0], R0[0]]), "decoupled", q0)
+    e = err.value
+    assert e.field == ("cartesian", "poses", 1)
+    assert e.details["reason"] == "unreachable" and e.details["pose_index"] == 1
+    assert 0 < e.details["fraction"] < 1
+    where = P[0] + e.details["fraction"] * (P[1] - P[0])
+    shoulder = np.array([0.0, 0.0, 0.333])  # panda_joint2's axis; the arm from there is ~0.86 m + hand
+    assert 0.75 < np.linalg.norm(where - shoulder) < 1.1
+
+
+def test_screw_through_the_ur5_wrist_singularity_is_named_halfway():
+    robot, frame, fid, _ = arm("ur5")
+    qa, qb = UR5_WRIST_SINGULAR + [0, 0, 0, 0, 0.3, 0], UR5_WRIST_SINGULAR - [0, 0, 0, 0, 0.3, 0]
+    (pa, Ra), (pb, Rb) = fk(robot, fid, qa), fk(robot, fid, qb)
+    P, R = np.array([pa[0], pb[0]]), np.array([Ra[0], Rb[0]])
+    # A turn of wrist_2 alone is a screw motion: it passes wrist_2 = 0 halfway.
+    with pytest.raises(Infeasible) as err:
+        ca.plan(robot, frame, P, R, "screw", qa)
+    assert err.value.details["reason"] == "singular"
+    assert err.value.details["fraction"] == pytest.approx(0.5, abs=1e-6)
+    assert err.value.field == ("cartesian", "poses", 1)
+    # The straight line between the same poses passes close by: joint rates explode.
+    with pytest.raises(Infeasible) as err:
+        ca.plan(robot, frame, P, R, "decoupled", qa)
+    assert err.value.details["reason"] == "near-singular"
+    assert err.value.details["fraction"] == pytest.approx(0.5, abs=0.02)
+    # A singular pose given as a pose is named by its index.
+    ps, Rs = fk(robot, fid, UR5_WRIST_SINGULAR)
+    qc = UR5_WRIST_SINGULAR + [-0.15, -0.05, 0.05, 0, -0.4, 0]
+    pc, Rc = fk(robot, fid, qc)
+    qa2 = UR5_WRIST_SINGULAR + [0.15, 0.05, -0.05, 0, 0.4, 0]
+    pa2, Ra2 = fk(robot, fid, qa2)
+    with pytest.raises(Infeasible) as err:
+        ca.plan(robot, frame, np.array([pa2[0], ps[0], pc[0]]), np.array([Ra2[0], Rs[0], Rc[0]]), "decoupled", qa2)
+    assert err.value.details["reason"] == "singular" and err.value.details["pose_index"] == 1
+    assert err.value.details["fraction"] == 0.0 and err.value.field == ("cartesian", "poses", 1)
+
+
+def test_initial_configuration_must_hold_the_frame_at_the_first_pose():
+    robot, frame, fid, q0 = arm("panda")
+    p0, R0 = fk(robot, fid, q0)
+    P = np.array([p0[0] + [0.0, 0.0, 0.01], p0[0] + [0.0, 0.2, 0.0]])
+    with pytest.raises(InvalidInput) as err:
+        ca.plan(robot, frame, P, np.array([R0[0], R0[0]]), "decoupled", q0)
+    assert err.value.field == ("initial_configuration",)
+    np.testing.assert_allclose(err.value.details["position"], p0[0], atol=1e-12)
+    assert err.value.details["position_error"] == pytest.approx(0.01)
+
+
+# --- Frame speed limits in the time-optimal solve -------------------------------------------------
+
+
+def test_frame_speed_limit_binds_and_holds_against_finite_differences():
+    robot, fid, plan, P, _ = _line("panda", [0.0, 0.3, -0.15])
+    base = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=5.0)
+    limit = ca.FrameSpeedLimit(robot, "panda_hand", fid, linear=0.1, angular=0.5)
+    limits = ca.CartesianLimits.extend(base, limit)
+    result = topp.time_optimal(plan.path, limits)
+    report = verify.check(result.trajectory, limits, robot)
+    ratio = report.max_ratio["cartesian_linear_velocity"]
+    assert 1 - 1e-3 <= ratio <= 1 + 1e-3
+    assert report.feasible
+    # Independent: the frame's speed from positions by central differences in time.
+    t = np.linspace(0, result.trajectory.duration, 20001)
+    p, _ = fk(robot, fid, result.trajectory.evaluate(t, jerk=False).positions)
+    speed = np.linalg.norm(p[2:] - p[:-2], axis=1) / (t[2:] - t[:-2])
+    assert speed.max() <= 0.1 * (1 + 1e-3)
+    assert speed.max() >= 0.1 * (1 - 2e-3)
+    # A straight line at constant speed: the duration is at least length / speed limit.
+    assert result.trajectory.duration >= np.linalg.norm(P[1] - P[0]) / 0.1
+    # and the limit is what slows it down
+    free = topp.time_optimal(plan.path, base)
+    assert free.trajectory.duration < 0.7 * result.trajectory.duration
+
+
+def test_angular_speed_limit_binds_on_a_pure_rotation():
+    robot, frame, fid, q0 = arm("ur5")
+    p0, R0 = fk(robot, fid, q0)
+    R1 = R0[0] @ Rotation.from_rotvec([0.0, 0.0, 1.0]).as_matrix()
+    plan = ca.plan(robot, frame, np.array([p0[0], p0[0]]), np.array([R0[0], R1]), "screw", q0)
+    base = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=10.0)
+    limits = ca.CartesianLimits.extend(base, ca.FrameSpeedLimit(robot, frame, fid, angular=0.4))
+    result = topp.time_optimal(plan.path, limits)
+    report = verify.check(result.trajectory, limits, robot)
+    assert report.max_ratio["cartesian_angular_velocity"] == pytest.approx(1.0, abs=1e-3)
+    assert "cartesian_linear_velocity" not in report.max_ratio
+    assert result.trajectory.duration >= 1.0 / 0.4
