@@ -56,6 +56,9 @@ REFINE_SHARE = 0.5  # the IK points are refined to this share of the tolerance
 REFINE_FRACTIONS = np.array([0.25, 0.5, 0.75])
 MIN_INTERVAL = 1e-7  # m of pose distance: a jump still there at this spacing is a discontinuity
 MAX_POINTS = 2000
+PINPOINT = 1e-6  # m of pose distance: how closely the place of a failure is found
+MAX_COORDINATE = 1e3  # m: no robot frame goes further from its base
+MIN_SEGMENT = 1e-6  # m of pose distance between consecutive poses
 SINGULAR_SIGMA = 1e-3  # smallest singular value of the 6 x n frame Jacobian (m or rad per rad)
 # Largest |dq/ds| (rad per m of pose distance): beyond it the path runs so close to a singularity
 # that a joint at 2 rad/s would move the frame by less than a centimetre per second.
@@ -161,6 +164,13 @@ class TaskPath:
             )
         if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2 or R.shape != (p.shape[0], 3, 3):
             raise InvalidInput("cartesian.poses needs two or more poses", field=("cartesian", "poses"))
+        far = np.argwhere(np.abs(p) > MAX_COORDINATE)
+        if far.size:
+            k = int(far[0][0])
+            raise InvalidInput(
+                f"poses[{k}].position is beyond {MAX_COORDINATE:g} m from the base",
+                field=("cartesian", "poses", k, "position"),
+            )
         self.positions, self.rotations, self.interpolation = p, R, interpolation
         n = p.shape[0] - 1
         self.twist_v = np.empty((n, 3))  # screw: linear part of log6(X_k^-1 X_k+1), frame k axes
@@ -179,9 +189,10 @@ class TaskPath:
                     angle=theta,
                 )
             lengths[k] = np.hypot(np.linalg.norm(p[k + 1] - p[k]), ROTATION_SCALE * theta)
-            if lengths[k] < 1e-9:
+            if lengths[k] < MIN_SEGMENT:
                 raise InvalidInput(
-                    f"poses[{k + 1}] repeats poses[{k}]; remove consecutive duplicates",
+                    f"poses[{k + 1}] repeats poses[{k}] (closer than {MIN_SEGMENT:g} m of pose distance, "
+                    f"{ROTATION_SCALE:g} m per rad); remove consecutive duplicates",
                     field=("cartesian", "poses", k + 1),
                 )
         self.lengths = lengths
@@ -334,13 +345,13 @@ def _failure(task: TaskPath, ik: _IK, s: float, guess: np.ndarray, p, R, sol: _S
     free = ik.solve(guess, p, R, clamp=False)
     lo, hi = ik.robot.position_lower, ik.robot.position_upper
     if free.converged and free.sigma_min >= SINGULAR_SIGMA:
-        out = np.flatnonzero((free.q < lo) | (free.q > hi))
+        out = np.flatnonzero((free.q < ik.lower) | (free.q > ik.upper))
         if out.size:
             j = int(out[0])
-            bound = lo[j] if free.q[j] < lo[j] else hi[j]
+            bound = lo[j] if free.q[j] < ik.lower[j] else hi[j]
             return Infeasible(
                 f"the pose {place} is reachable from the previous configuration only with {names[j]} at "
-                f"{free.q[j]:.4g}, beyond its position limit {bound:.4g}",
+                f"{free.q[j]:.6g}, at or beyond its position limit {bound:.6g} (IK keeps {LIMIT_MARGIN:g} inside)",
                 field=field,
                 limit="position",
                 reason="joint-limit",
@@ -446,10 +457,34 @@ def plan(
         for a, b, length in zip(task.knots[:-1], task.knots[1:], task.lengths)
     ]
     s = np.concatenate(pieces + [task.knots[-1:]])
+    if s.size > max_points:
+        raise BudgetExceeded(
+            f"the path is {task.length:.4g} m long (pose distance): it needs more than {max_points} "
+            f"inverse-kinematics points at {INITIAL_STEP:g} m; split it into several requests",
+            field=("cartesian", "poses"),
+            budget="ik_points",
+            cap=max_points,
+        )
+    def pinpoint(s_good: float, q_good: np.ndarray, s_bad: float, error: Infeasible) -> Infeasible:
+        """The failure nearest to the last solved point, by bisection (to PINPOINT m of path): a joint
+        limit is met at one place, which the spacing of the IK points would only bracket."""
+        while s_bad - s_good > PINPOINT:
+            mid = 0.5 * (s_good + s_bad)
+            try:
+                q_good, s_good = solve_at(mid, q_good), mid
+            except Infeasible as exc:
+                s_bad, error = mid, exc
+        return error
+
     q = np.empty((s.size, robot.dof))
     q[0] = q0
     for i in range(1, s.size):
-        q[i] = solve_at(float(s[i]), q[i - 1])
+        try:
+            q[i] = solve_at(float(s[i]), q[i - 1])
+        except Infeasible as exc:
+            if exc.details.get("reason") != "joint-limit":
+                raise
+            raise pinpoint(float(s[i - 1]), q[i - 1], float(s[i]), exc) from None
 
     # Refinement: bisect every interval whose joint step or spline deviation is too large.
     tol_p, tol_r = REFINE_SHARE * position_tolerance, REFINE_SHARE * orientation_tolerance
@@ -463,7 +498,14 @@ def plan(
                 budget="ik_points",
                 cap=max_points,
             )
-        path = JointPath(q, s, "cubic")
+        try:
+            path = JointPath(q, s, "cubic")
+        except InvalidInput as exc:  # two IK points that coincide: the frame did not move between them
+            k = int(exc.field[1]) if exc.field is not None and len(exc.field) > 1 else 1
+            place, field, details = task.where(float(s[min(k, s.size - 1)]))
+            raise Infeasible(
+                f"the joint path cannot be built {place}: {exc}", field=field, reason="degenerate", **details
+            ) from None
         h = np.diff(s)
         at = (s[:-1, None] + h[:, None] * REFINE_FRACTIONS).ravel()
         q_at = path(at)
@@ -491,7 +533,14 @@ def plan(
             )
         idx = np.flatnonzero(split)
         mids = s[idx] + 0.5 * h[idx]
-        q_mid = np.array([solve_at(float(m), 0.5 * (q[i] + q[i + 1])) for m, i in zip(mids, idx)])
+        q_mid = np.empty((mids.size, robot.dof))
+        for k, (m, i) in enumerate(zip(mids, idx)):
+            try:
+                q_mid[k] = solve_at(float(m), 0.5 * (q[i] + q[i + 1]))
+            except Infeasible as exc:
+                if exc.details.get("reason") != "joint-limit":
+                    raise
+                raise pinpoint(float(s[i]), q[i], float(m), exc) from None
         s = np.insert(s, idx + 1, mids)
         q = np.insert(q, idx + 1, q_mid, axis=0)
 

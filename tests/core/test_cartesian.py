@@ -215,7 +215,7 @@ def test_tighter_tolerance_needs_more_points_and_holds():
     dp, dr = ca.pose_errors(p, Rs, *tight.task.pose(s))
     assert dp.max() <= 1e-6 and dr.max() <= 1e-5  # the corner at poses[1] included
     with pytest.raises(BudgetExceeded) as err:
-        ca.plan(robot, frame, P, R, "decoupled", q0, 1e-6, 1e-5, max_points=50)
+        ca.plan(robot, frame, P, R, "decoupled", q0, 1e-6, 1e-5, max_points=tight.path.knots.size - 1)
     assert err.value.field == ("cartesian", "tolerance")
 
 
@@ -311,3 +311,26 @@ def test_angular_speed_limit_binds_on_a_pure_rotation():
     assert report.max_ratio["cartesian_angular_velocity"] == pytest.approx(1.0, abs=1e-3)
     assert "cartesian_linear_velocity" not in report.max_ratio
     assert result.trajectory.duration >= 1.0 / 0.4
+
+
+def test_joint_limit_is_named_where_the_joint_reaches_it():
+    robot, frame, fid, _ = arm("ur5")
+    q0 = UR5_Q0.copy()
+    q0[5] = 6.0  # wrist_3, limit 2 pi; tool0's z axis is wrist_3's axis
+    p0, R0 = fk(robot, fid, q0)
+    R1 = R0[0] @ Rotation.from_rotvec([0.0, 0.0, 1.0]).as_matrix()
+    with pytest.raises(Infeasible) as err:
+        ca.plan(robot, frame, np.array([p0[0], p0[0]]), np.array([R0[0], R1]), "screw", q0)
+    d = err.value.details
+    assert d["reason"] == "joint-limit" and d["joint"] == "wrist_3_joint"
+    # a turn of the tool about its own axis is a turn of wrist_3 alone: the limit is met after 2 pi - 6 rad
+    assert d["fraction"] == pytest.approx((2 * np.pi - 6.0) / 1.0, abs=2e-4)
+    assert err.value.field == ("cartesian", "poses", 1)
+
+
+def test_positions_far_away_are_rejected():
+    P, R = _two_poses()
+    P[1, 0] = 1e6
+    with pytest.raises(InvalidInput) as err:
+        ca.TaskPath(P, R, "decoupled")
+    assert err.value.field == ("cartesian", "poses", 1, "position")

@@ -1,0 +1,203 @@
+"""Task-space paths through POST /v1/trajectories: requests with `cartesian`, answers and errors.
+
+Poses are made with forward kinematics of known configurations; what the service returns is
+checked against the geometry of the commanded path (a line, its orientation, the end pose) and
+against limits recomputed here from the returned samples.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from core import robots
+
+PROBLEM = "application/problem+json"
+PANDA_Q0 = [0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785]
+UR5_Q0 = [0.0, -1.2, 1.5, -1.9, -1.57, 0.0]
+UR5_WRIST_SINGULAR = np.array([0.0, -1.2, 1.5, -1.9, 0.0, 0.0])
+
+
+def frame_pose(robot: str, frame: str, q) -> tuple[np.ndarray, np.ndarray]:
+    model = robots.load_builtin(robot)
+    p, R = robots.frame_placements(model, np.array([q], float), robots.frame_id(model, frame))
+    return p[0], R[0]
+
+
+def pose(p, R) -> dict:
+    return {"position": list(map(float, p)), "orientation": list(map(float, Rotation.from_matrix(R).as_quat()))}
+
+
+def line_request(robot="panda", frame="panda_hand", q0=PANDA_Q0, offset=(0.0, 0.3, -0.15), **extra) -> dict:
+    p0, R0 = frame_pose(robot, frame, q0)
+    body = {
+        "robot": robot,
+        "initial_configuration": q0,
+        "cartesian": {"frame": frame, "poses": [pose(p0, R0), pose(p0 + np.array(offset), R0)]},
+        "limits": {"acceleration": 5.0},
+    }
+    body.update(extra)
+    return body
+
+
+def post(client, body, **kw):
+    return client.post("/v1/trajectories", json=body, **kw)
+
+
+def ok(response) -> dict:
+    assert response.status_code == 200, response.text
+    return response.json()
+
+
+def problem(response, status=422) -> dict:
+    assert response.status_code == status, response.text
+    assert response.headers["content-type"].startswith(PROBLEM)
+    return response.json()
+
+
+def quat_angle(q1, q2) -> np.ndarray:
+    dots = np.abs(np.einsum("ki,ki->k", np.atleast_2d(q1), np.atleast_2d(q2)))
+    return 2 * np.arccos(np.clip(dots, -1, 1))
+
+
+@pytest.mark.parametrize(
+    "robot, frame, q0, offset",
+    [("panda", "panda_hand", PANDA_Q0, (0.0, 0.3, -0.15)), ("ur5", "tool0", UR5_Q0, (0.1, 0.2, 0.1))],
+)
+def test_straight_line_with_a_speed_limit(client, robot, frame, q0, offset):
+    body = line_request(robot, frame, q0, offset)
+    body["limits"]["cartesian"] = {"linear_velocity": 0.15}
+    d = ok(post(client, body))
+    start = np.array(body["cartesian"]["poses"][0]["position"])
+    end = np.array(body["cartesian"]["poses"][1]["position"])
+    cart = d["cartesian"]
+    p = np.array(cart["positions"])
+    assert p.shape == (len(d["samples"]["time"]), 3)
+    direction = (end - start) / np.linalg.norm(end - start)
+    rel = p - start
+    assert np.linalg.norm(rel - (rel @ direction)[:, None] * direction, axis=1).max() <= 1e-4
+    q_cmd = np.array(body["cartesian"]["poses"][0]["orientation"])
+    assert quat_angle(np.array(cart["orientations"]), q_cmd[None]).max() <= 1e-3
+    np.testing.assert_allclose(p[-1], end, atol=1e-6)
+    np.testing.assert_array_equal(d["samples"]["positions"][0], q0)
+    assert cart["max_deviation"]["position"] <= 1e-4 and cart["max_deviation"]["orientation"] <= 1e-3
+    assert cart["max_deviation"]["samples"] == d["check"]["samples"]
+    assert cart["tolerance"] == {"position": 1e-4, "orientation": 1e-3}
+    np.testing.assert_allclose(cart["pose_times"], [0.0, d["duration"]], atol=1e-9)
+    # The speed limit binds and holds; the dense check reports it with the frame's name.
+    ratio = d["check"]["max_ratio"]["cartesian_linear_velocity"]
+    assert 1 - 1e-3 <= ratio <= 1 + 1e-3 and d["check"]["feasible"]
+    assert d["check"]["worst"]["cartesian_linear_velocity"]["joint"] == frame
+    t = np.array(d["samples"]["time"])
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t)  # chord speeds <= peak speed
+    assert speed.max() <= 0.15 * (1 + 1e-3)
+    assert d["duration"] >= np.linalg.norm(end - start) / 0.15
+
+
+def test_screw_and_decoupled_reach_the_same_end_by_different_ways(client):
+    p0, R0 = frame_pose("panda", "panda_hand", PANDA_Q0)
+    R1 = R0 @ Rotation.from_rotvec([0, 0, 0.8]).as_matrix()
+    end = p0 + np.array([0.0, 0.3, -0.1])
+    off = {}
+    for interpolation in ("screw", "decoupled"):
+        body = {
+            "robot": "panda",
+            "initial_configuration": PANDA_Q0,
+            "cartesian": {"frame": "panda_hand", "interpolation": interpolation, "poses": [pose(p0, R0), pose(end, R1)]},
+            "limits": {"acceleration": 5.0},
+        }
+        d = ok(post(client, body))
+        p = np.array(d["cartesian"]["positions"])
+        np.testing.assert_allclose(p[-1], end, atol=1e-6)
+        assert quat_angle(d["cartesian"]["orientations"][-1], Rotation.from_matrix(R1).as_quat())[0] < 1e-6
+        direction = (end - p0) / np.linalg.norm(end - p0)
+        rel = p - p0
+        off[interpolation] = np.linalg.norm(rel - (rel @ direction)[:, None] * direction, axis=1).max()
+        assert d["cartesian"]["interpolation"] == interpolation
+    assert off["decoupled"] <= 1e-4
+    assert off["screw"] > 0.02
+
+
+def test_ros_format_with_a_cartesian_path(client):
+    d = ok(post(client, line_request(format="ros")))
+    assert d["points"][0]["positions"] == PANDA_Q0
+
+
+def test_pose_outside_the_workspace(client):
+    body = line_request(offset=(0.9, 0.0, 0.0))
+    pr = problem(post(client, body))
+    assert pr["type"].endswith("infeasible")
+    assert pr["pointer"] == "/cartesian/poses/1"
+    assert pr["details"]["reason"] == "unreachable" and pr["details"]["pose_index"] == 1
+    assert 0 < pr["details"]["fraction"] < 1
+    assert "out of reach" in pr["detail"] and "poses[0] and poses[1]" in pr["detail"]
+
+
+def test_wrist_singularity(client):
+    qa, qb = UR5_WRIST_SINGULAR + [0, 0, 0, 0, 0.3, 0], UR5_WRIST_SINGULAR - [0, 0, 0, 0, 0.3, 0]
+    body = {
+        "robot": "ur5",
+        "initial_configuration": qa.tolist(),
+        "cartesian": {"frame": "tool0", "interpolation": "screw",
+                      "poses": [pose(*frame_pose("ur5", "tool0", qa)), pose(*frame_pose("ur5", "tool0", qb))]},
+    }
+    pr = problem(post(client, body))
+    assert pr["type"].endswith("infeasible") and pr["pointer"] == "/cartesian/poses/1"
+    assert pr["details"]["reason"] == "singular" and pr["details"]["limit"] == "singularity"
+    assert pr["details"]["fraction"] == pytest.approx(0.5, abs=1e-6)
+    assert "singular" in pr["detail"] and "50%" in pr["detail"]
+
+
+def _without(body, *path):
+    out = copy.deepcopy(body)
+    node = out
+    for key in path[:-1]:
+        node = node[key]
+    del node[path[-1]]
+    return out
+
+
+def _with(body, value, *path):
+    out = copy.deepcopy(body)
+    node = out
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    return out
+
+
+LINE = line_request()
+BAD = [
+    ("no-robot", _without(LINE, "robot"), "/robot", "robot model"),
+    ("no-initial-configuration", _without(LINE, "initial_configuration"), "/initial_configuration", "initial_configuration"),
+    ("initial-configuration-elsewhere", _with(LINE, [0.1] + PANDA_Q0[1:], "initial_configuration"),
+     "/initial_configuration", "poses[0]"),
+    ("initial-configuration-length", _with(LINE, PANDA_Q0[:6], "initial_configuration"), "/initial_configuration", "7"),
+    ("unknown-frame", _with(LINE, "gripper", "cartesian", "frame"), "/cartesian/frame", "panda_hand"),
+    ("zero-quaternion", _with(LINE, [0, 0, 0, 0], "cartesian", "poses", 1, "orientation"),
+     "/cartesian/poses/1/orientation", "unit quaternion"),
+    ("short-position", _with(LINE, [0.1, 0.2], "cartesian", "poses", 0, "position"),
+     "/cartesian/poses/0/position", "at least 3"),
+    ("one-pose", _with(LINE, LINE["cartesian"]["poses"][:1], "cartesian", "poses"), "/cartesian/poses", "at least 2"),
+    ("interpolation", _with(LINE, "helix", "cartesian", "interpolation"), "/cartesian/interpolation", "screw"),
+    ("knots-with-cartesian", _with(LINE, [0.0, 1.0], "knots"), "/knots", "joint waypoints"),
+    ("tolerance-zero", _with(LINE, {"position": 0.0}, "cartesian", "tolerance"),
+     "/cartesian/tolerance/position", "greater than or equal"),
+    ("no-path", _without(_without(LINE, "cartesian"), "initial_configuration"), "", "waypoints"),
+    ("cartesian-limit-without-cartesian",
+     {"robot": "panda", "waypoints": [PANDA_Q0, PANDA_Q0[:3] + [-1.8] + PANDA_Q0[4:]],
+      "limits": {"cartesian": {"linear_velocity": 0.1}}}, "/limits/cartesian", "cartesian path"),
+    ("cartesian-limit-not-positive", _with(LINE, {"linear_velocity": 0}, "limits", "cartesian"),
+     "/limits/cartesian/linear_velocity", "greater than 0"),
+]
+
+
+@pytest.mark.parametrize("body, where, says", [b[1:] for b in BAD], ids=[b[0] for b in BAD])
+def test_bad_cartesian_requests(client, body, where, says):
+    pr = problem(post(client, body))
+    assert pr["type"].endswith("invalid-input"), pr
+    assert pr["pointer"] == where, pr
+    assert says in pr["detail"], pr
