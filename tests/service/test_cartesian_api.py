@@ -14,6 +14,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from core import robots
+from schemas.trajectories import TrajectoryResponse
 
 PROBLEM = "application/problem+json"
 PANDA_Q0 = [0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785]
@@ -64,13 +65,17 @@ def quat_angle(q1, q2) -> np.ndarray:
 
 
 @pytest.mark.parametrize(
-    "robot, frame, q0, offset",
-    [("panda", "panda_hand", PANDA_Q0, (0.0, 0.3, -0.15)), ("ur5", "tool0", UR5_Q0, (0.1, 0.2, 0.1))],
+    "robot, frame, q0, offset, torque",
+    [("panda", "panda_hand", PANDA_Q0, (0.0, 0.3, -0.15), None), ("ur5", "tool0", UR5_Q0, (0.1, 0.2, 0.1), "model")],
 )
-def test_straight_line_with_a_speed_limit(client, robot, frame, q0, offset):
+def test_straight_line_with_a_speed_limit(client, robot, frame, q0, offset, torque):
     body = line_request(robot, frame, q0, offset)
     body["limits"]["cartesian"] = {"linear_velocity": 0.15}
+    if torque is not None:
+        body["limits"]["torque"] = torque
     d = ok(post(client, body))
+    TrajectoryResponse.model_validate(d)  # the documented response shape, cartesian included
+    assert ("torques" in d["samples"]) and (("torque" in d["check"]["max_ratio"]) == (torque is not None))
     start = np.array(body["cartesian"]["poses"][0]["position"])
     end = np.array(body["cartesian"]["poses"][1]["position"])
     cart = d["cartesian"]
