@@ -308,7 +308,7 @@ class _IK:
         for iteration in range(IK_ITERATIONS + 1):
             config = self.robot.configurations(q[None])[0]
             pin.computeJointJacobians(self.model, self.data, config)  # also the joint placements
-            jac = pin.getFrameJacobian(self.model, self.data, self.frame, pin.LOCAL)[:, self.cols]
+            jac = np.reshape(pin.getFrameJacobian(self.model, self.data, self.frame, pin.LOCAL), (6, -1))[:, self.cols]
             current = pin.updateFramePlacement(self.model, self.data, self.frame)
             err = pin.log6(current.actInv(target)).vector  # twist to the target, frame axes
             e_p, e_r = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
@@ -493,7 +493,8 @@ def plan(
         if s.size > max_points:
             raise BudgetExceeded(
                 f"following the path within {position_tolerance:g} m and {orientation_tolerance:g} rad needs "
-                f"more than {max_points} inverse-kinematics points; loosen cartesian.tolerance or shorten the path",
+                f"more than {max_points} inverse-kinematics points (sharp corners between poses cost the most); "
+                "loosen cartesian.tolerance, round the corners with intermediate poses, or shorten the path",
                 field=("cartesian", "tolerance"),
                 budget="ik_points",
                 cap=max_points,

@@ -364,7 +364,7 @@ def frame_jacobians(robot: RobotModel, q: np.ndarray, frame: int) -> np.ndarray:
     cols = robot._v_index
     for k, c in enumerate(config):
         jac = pin.computeFrameJacobian(model, data, c, frame, pin.LOCAL_WORLD_ALIGNED)
-        out[k] = jac[:, cols]
+        out[k] = np.reshape(jac, (6, -1))[:, cols]  # (6,) for a one-joint model
     return out
 
 

@@ -16,6 +16,7 @@ from core import cartesian as ca
 from core import robots, topp, verify
 from core.errors import BudgetExceeded, Infeasible, InvalidInput
 from core.limits import Limits
+from core.trajectory import Trajectory
 
 PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785])
 UR5_Q0 = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
@@ -334,3 +335,37 @@ def test_positions_far_away_are_rejected():
     with pytest.raises(InvalidInput) as err:
         ca.TaskPath(P, R, "decoupled")
     assert err.value.field == ("cartesian", "poses", 1, "position")
+
+
+def test_one_joint_model_turns_by_the_commanded_angle(pendulum):
+    # The pendulum's hinge is about y at the origin: a pure turn of its link about y is the joint angle,
+    # and along the path q(s) = s / ROTATION_SCALE (the pose distance of a turn is 0.1 m per rad).
+    R1 = Rotation.from_rotvec([0.0, 0.4, 0.0]).as_matrix()
+    plan = ca.plan(pendulum.robot, "arm", np.zeros((2, 3)), np.array([np.eye(3), R1]), "screw", np.array([0.0]))
+    s = np.linspace(*plan.path.interval, 101)
+    np.testing.assert_allclose(plan.path(s)[:, 0], s / ca.ROTATION_SCALE, atol=1e-9)
+    assert plan.path.interval[1] == pytest.approx(0.4 * ca.ROTATION_SCALE)
+
+
+class _Opaque(Trajectory):
+    """A trajectory that hides its path and timing: only evaluate() is known."""
+
+    def __init__(self, inner):
+        self.inner, self.duration, self.dof = inner, inner.duration, inner.dof
+
+    def evaluate(self, t, jerk=True):
+        return self.inner.evaluate(t, jerk)
+
+
+def test_tracking_recovers_the_path_position_of_any_trajectory():
+    robot, fid, plan, P, _ = _line("panda", [0.0, 0.3, -0.15])
+    base = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=5.0)
+    traj = topp.time_optimal(plan.path, base).trajectory
+    t = verify.check_times(traj)
+    direct = ca.tracking(plan, traj, t)
+    opaque = _Opaque(traj)
+    np.testing.assert_allclose(ca.path_positions(plan, opaque, t), traj.timing.at_time(t)[0], atol=1e-7)
+    recovered = ca.tracking(plan, opaque, t)
+    assert recovered.position == pytest.approx(direct.position, rel=1e-3, abs=1e-9)
+    assert recovered.orientation == pytest.approx(direct.orientation, rel=1e-3, abs=1e-9)
+    assert ca.path_times(plan, opaque, plan.task.knots) is None
