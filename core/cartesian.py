@@ -465,6 +465,7 @@ def plan(
             budget="ik_points",
             cap=max_points,
         )
+
     def pinpoint(s_good: float, q_good: np.ndarray, s_bad: float, error: Infeasible) -> Infeasible:
         """The failure nearest to the last solved point, by bisection (to PINPOINT m of path): a joint
         limit is met at one place, which the spacing of the IK points would only bracket."""
