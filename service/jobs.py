@@ -304,7 +304,7 @@ def raise_limits_not_met(report: verify.Check, names, grid_size: int, user_grid:
         f"the trajectory found on {grid_size} grid points exceeds the {quantity} limit of "
         f"{_label(names, worst.joint, frame)} by {100 * (worst.ratio - 1):.3g}% at t={worst.time:.4g} s "
         f"(dense check tolerance {100 * report.tolerance:g}%); {hint}",
-        field=("gridpoints",) if user_grid else ("waypoints",),
+        field=("gridpoints",) if user_grid else ("waypoints",) if frame is None else ("cartesian",),
         status="limits-not-met",
         limit=quantity,
         joint=_label(names, worst.joint, frame),
