@@ -1,0 +1,125 @@
+"""Piecewise-polynomial joint trajectories: the Trajectory type of every classical profile.
+
+A ``PiecewisePolynomial`` holds breakpoints ``breaks`` (M+1,) in s, strictly increasing from 0 to
+the duration, and ``coefficients`` (M, n_joints, degree+1): on piece i, joint j moves as
+q_j(t) = sum_p coefficients[i, j, p] (t - breaks[i])^p (ascending powers, local time from the
+piece's start; rad or m, s).
+
+Profiles are built one joint at a time (``JointPieces``: each joint's own phase boundaries) and
+merged onto the union of all joints' breakpoints, so one piece is smooth for every joint and
+``breakpoints()`` gives ``core.verify.check`` every phase of every joint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import comb
+
+import numpy as np
+
+from ..trajectory import Samples, Trajectory
+
+
+class PiecewisePolynomial(Trajectory):
+    """q(t) given by polynomial pieces; see the module docstring."""
+
+    def __init__(self, breaks: np.ndarray, coefficients: np.ndarray) -> None:
+        breaks = np.asarray(breaks, float)
+        coefficients = np.asarray(coefficients, float)
+        if coefficients.ndim != 3 or coefficients.shape[0] != breaks.size - 1 or breaks.size < 2:
+            raise ValueError("coefficients must have shape (pieces, joints, degree+1) with pieces = breaks - 1")
+        if np.any(np.diff(breaks) <= 0):
+            raise ValueError("breakpoints must be strictly increasing")
+        self.breaks = breaks
+        self.coefficients = coefficients
+        self.duration = float(breaks[-1] - breaks[0])
+        self.dof = coefficients.shape[1]
+        self.degree = coefficients.shape[2] - 1
+        # coefficients of the derivatives 0..3, each (M, n, degree+1), padded with zeros
+        powers = np.arange(self.degree + 1)
+        derivs = [coefficients]
+        for _ in range(3):
+            c = derivs[-1]
+            d = np.zeros_like(c)
+            d[..., :-1] = c[..., 1:] * powers[1:]
+            derivs.append(d)
+        self._derivatives = derivs
+
+    def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, self.breaks.size - 2)
+        tau = t - self.breaks[i]
+        tau_pow = tau[:, None] ** np.arange(self.degree + 1)  # (K, d+1)
+        values = [np.einsum("kjp,kp->kj", d[i], tau_pow) for d in self._derivatives[: 4 if jerk else 3]]
+        jerks = values[3] if jerk else np.full_like(values[0], np.nan)
+        return Samples(time=t, positions=values[0], velocities=values[1], accelerations=values[2], jerks=jerks)
+
+    def breakpoints(self) -> np.ndarray:
+        return self.breaks
+
+
+def taylor_shift(c: np.ndarray, h: float) -> np.ndarray:
+    """Ascending coefficients (..., d+1) of p(tau + h) given those of p(tau)."""
+    d = c.shape[-1] - 1
+    out = np.zeros_like(c)
+    for m in range(d + 1):
+        for k in range(m, d + 1):
+            out[..., m] += c[..., k] * comb(k, m) * h ** (k - m)
+    return out
+
+
+@dataclass
+class JointPieces:
+    """One joint's own pieces: ``breaks`` (m+1,) from 0 to the duration, ``coefficients`` (m, d+1)."""
+
+    breaks: np.ndarray
+    coefficients: np.ndarray
+
+    @classmethod
+    def from_lists(cls, starts: list[float], coefficients: list[list[float]], end: float) -> "JointPieces":
+        """Pieces starting at ``starts`` (the last one ending at ``end``); zero-length pieces dropped."""
+        starts_ = np.asarray(starts + [end], float)
+        keep = np.diff(starts_) > 1e-14 * max(1.0, end)
+        if not keep.any():
+            keep[-1] = True
+        breaks = np.concatenate((starts_[:-1][keep], [end]))
+        return cls(breaks, np.asarray(coefficients, float)[keep])
+
+
+def merge(joints: list[JointPieces], degree: int) -> PiecewisePolynomial:
+    """One PiecewisePolynomial on the union of the joints' breakpoints (see the module docstring)."""
+    duration = max(float(j.breaks[-1]) for j in joints)
+    scale = max(1.0, duration)
+    union = np.unique(np.concatenate([j.breaks for j in joints]))
+    keep = np.concatenate(([True], np.diff(union) > 1e-12 * scale))  # merge near-equal phase times
+    union = union[keep]
+    union[-1] = duration
+    if union.size < 2:
+        raise ValueError("a trajectory needs a positive duration")
+    starts, mids = union[:-1], 0.5 * (union[:-1] + union[1:])
+    coefficients = np.zeros((starts.size, len(joints), degree + 1))
+    for j, joint in enumerate(joints):
+        c = np.zeros((joint.coefficients.shape[0], degree + 1))
+        c[:, : joint.coefficients.shape[1]] = joint.coefficients
+        own = np.clip(np.searchsorted(joint.breaks, mids, side="right") - 1, 0, joint.breaks.size - 2)
+        for i, (k, t0) in enumerate(zip(own, starts)):
+            coefficients[i, j] = taylor_shift(c[k], t0 - joint.breaks[k])
+    return PiecewisePolynomial(union, coefficients)
+
+
+def hermite(durations: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Ascending coefficients (S, n, 2m) of the polynomials of degree 2m-1 over [0, durations[s]]
+    with the derivatives 0..m-1 ``left`` (S, n, m) at 0 and ``right`` (S, n, m) at the duration."""
+    durations = np.asarray(durations, float)
+    left, right = np.asarray(left, float), np.asarray(right, float)
+    m = left.shape[-1]
+    deg = 2 * m - 1
+    A = np.zeros((durations.size, 2 * m, 2 * m))
+    for r in range(m):  # row r: r-th derivative at 0; row m + r: at the segment's end
+        for p in range(r, deg + 1):
+            f = float(np.prod(np.arange(p - r + 1, p + 1)))  # p! / (p - r)!
+            if p == r:
+                A[:, r, p] = f
+            A[:, m + r, p] = f * durations ** (p - r)
+    b = np.concatenate((left, right), axis=-1).transpose(0, 2, 1)  # (S, 2m, n)
+    return np.linalg.solve(A, b).transpose(0, 2, 1)
