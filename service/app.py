@@ -12,7 +12,7 @@ from fastapi import FastAPI, Request
 from . import errors, jobs
 from .limits_middleware import BodySizeLimit
 from .metrics import Metrics
-from .routes import health, robots, trajectories
+from .routes import health, profiles, robots, trajectories
 from .settings import Settings
 from .workers import WorkerPool
 
@@ -50,7 +50,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.metrics = Metrics()
     errors.install(app)
-    for router in (trajectories.router, robots.router, health.router):
+    for router in (trajectories.router, profiles.router, robots.router, health.router):
         app.include_router(router)
 
     # Added first, so it runs inside count_requests and the bodies it refuses (413) are counted too.

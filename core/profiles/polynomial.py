@@ -58,8 +58,9 @@ class PiecewisePolynomial(Trajectory):
         return self.breaks
 
 
-def taylor_shift(c: np.ndarray, h: float) -> np.ndarray:
-    """Ascending coefficients (..., d+1) of p(tau + h) given those of p(tau)."""
+def taylor_shift(c: np.ndarray, h: np.ndarray | float) -> np.ndarray:
+    """Ascending coefficients (M, d+1) of p(tau + h) given those (M, d+1) of p(tau); h (M,) or scalar."""
+    h = np.asarray(h, float)
     d = c.shape[-1] - 1
     out = np.zeros_like(c)
     for m in range(d + 1):
@@ -102,8 +103,7 @@ def merge(joints: list[JointPieces], degree: int) -> PiecewisePolynomial:
         c = np.zeros((joint.coefficients.shape[0], degree + 1))
         c[:, : joint.coefficients.shape[1]] = joint.coefficients
         own = np.clip(np.searchsorted(joint.breaks, mids, side="right") - 1, 0, joint.breaks.size - 2)
-        for i, (k, t0) in enumerate(zip(own, starts)):
-            coefficients[i, j] = taylor_shift(c[k], t0 - joint.breaks[k])
+        coefficients[:, j] = taylor_shift(c[own], starts - joint.breaks[own])
     return PiecewisePolynomial(union, coefficients)
 
 

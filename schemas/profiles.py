@@ -1,0 +1,174 @@
+"""Wire format of POST /v1/profiles: classical joint-space time scalings (pydantic v2).
+
+Shapes, counts and finiteness are checked here, each error pointing at its field; which fields
+apply to which profile is checked when the request is turned into core objects
+(service/profile_jobs.py). Units: rad (or m), s. A per-joint value is one number for all joints or
+a list with one number per joint.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator
+
+from .common import PerJoint, PositiveFinite, Strict
+
+PROFILES = ("linear", "cubic", "quintic", "trapezoidal", "bang-bang", "s-curve", "via-points")
+METHODS = ("parabolic-blends", "cubic-spline", "cubic-heuristic", "quintic")
+
+JointValues = Annotated[list[FiniteFloat], Field(min_length=1)]
+
+
+class ProfileLimits(Strict):
+    velocity: PerJoint | None = Field(None, description="rad/s; bounds |qd| of every joint")
+    acceleration: PerJoint | None = Field(None, description="rad/s^2; bounds |qdd|")
+    jerk: PerJoint | None = Field(
+        None, description="rad/s^3; bounds |qddd|; the s-curve's jerk. Only for profiles with continuous acceleration"
+    )
+
+
+def _joint_count(info: ValidationInfo) -> int | None:
+    """n from start or waypoints, when they are valid (absent from info.data otherwise)."""
+    if info.data.get("start") is not None:
+        return len(info.data["start"])
+    if info.data.get("waypoints") is not None:
+        return len(info.data["waypoints"][0])
+    return None
+
+
+class ProfileRequest(Strict):
+    profile: Literal[PROFILES] = Field(  # type: ignore[valid-type]
+        ..., description="linear, cubic, quintic, trapezoidal, bang-bang, s-curve (start -> goal), or via-points"
+    )
+    method: Literal[METHODS] | None = Field(  # type: ignore[valid-type]
+        None, description="via-points only: parabolic-blends, cubic-spline, cubic-heuristic or quintic"
+    )
+    start: JointValues | None = Field(None, description="rad; start positions (n,), point-to-point profiles")
+    goal: JointValues | None = Field(None, description="rad; goal positions (n,), point-to-point profiles")
+    waypoints: list[JointValues] | None = Field(
+        None, min_length=3, description="rad; via-points: K x n positions, K >= 3, passed in order"
+    )
+    duration: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = Field(
+        None, description="s; point-to-point duration. Omitted: the minimum duration under limits (slowest joint)"
+    )
+    segment_durations: list[PositiveFinite] | None = Field(
+        None, description="s; via-points: K-1 durations, one per segment between consecutive waypoints"
+    )
+    default_velocity: PerJoint | None = Field(
+        None,
+        description="rad/s; via-points without segment_durations: each segment lasts as long as the slowest joint "
+        "needs at this speed (parabolic-blends: plus v/(2 a) in the first and last segment)",
+    )
+    start_velocity: JointValues | None = Field(None, description="rad/s (n,); cubic, quintic, via cubic/quintic; default 0")
+    goal_velocity: JointValues | None = Field(None, description="rad/s (n,); cubic, quintic, via cubic/quintic; default 0")
+    start_acceleration: JointValues | None = Field(None, description="rad/s^2 (n,); quintic, via quintic; default 0")
+    goal_acceleration: JointValues | None = Field(None, description="rad/s^2 (n,); quintic, via quintic; default 0")
+    blend_acceleration: PerJoint | None = Field(
+        None,
+        description="rad/s^2, magnitude; trapezoidal with a duration (>= 4|D|/T^2), parabolic-blends (default: "
+        "limits.acceleration)",
+    )
+    cruise_velocity: PerJoint | None = Field(
+        None, description="rad/s, magnitude; trapezoidal with a duration, in (|D|/T, 2|D|/T]"
+    )
+    through_points: bool = Field(
+        False, description="parabolic-blends: pass exactly through the interior waypoints (pseudo via points)"
+    )
+    via_velocities: list[JointValues] | None = Field(
+        None,
+        description="rad/s; (K-2) x n velocities at the interior waypoints: cubic-heuristic, quintic, and "
+        "parabolic-blends with through_points. Default: the heuristic (0 where the slope changes sign, else the mean)",
+    )
+    via_accelerations: list[JointValues] | None = Field(
+        None, description="rad/s^2; (K-2) x n accelerations at the interior waypoints, quintic; default 0"
+    )
+    limits: ProfileLimits = Field(default_factory=ProfileLimits)
+    sample_period: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
+        0.01, description="s; output sampling period (the exact final time is always included)"
+    )
+    format: Literal["json", "ros"] = Field(
+        "json", description="\"ros\": trajectory_msgs/JointTrajectory shape (also via the Accept header)"
+    )
+
+    @field_validator("limits", mode="before")
+    @classmethod
+    def _no_limits(cls, value):
+        return {} if value is None else value  # "limits": null as in DESIGN.md's example: no limits
+
+    @field_validator("goal")
+    @classmethod
+    def _goal_matches(cls, goal, info: ValidationInfo):
+        start = info.data.get("start")
+        if goal is not None and start is not None and len(goal) != len(start):
+            raise ValueError(f"goal has {len(goal)} positions, start has {len(start)}")
+        return goal
+
+    @field_validator("waypoints")
+    @classmethod
+    def _rectangular(cls, rows):
+        if rows is not None:
+            for k, row in enumerate(rows):
+                if len(row) != len(rows[0]):
+                    raise ValueError(f"waypoints[{k}] has {len(row)} positions, waypoints[0] has {len(rows[0])}")
+        return rows
+
+    @field_validator("segment_durations")
+    @classmethod
+    def _durations_match(cls, durations, info: ValidationInfo):
+        waypoints = info.data.get("waypoints")
+        if durations is not None and waypoints is not None and len(durations) != len(waypoints) - 1:
+            raise ValueError(
+                f"segment_durations has {len(durations)} entries; {len(waypoints)} waypoints need {len(waypoints) - 1}"
+            )
+        return durations
+
+    @field_validator("start_velocity", "goal_velocity", "start_acceleration", "goal_acceleration")
+    @classmethod
+    def _one_per_joint(cls, values, info: ValidationInfo):
+        n = _joint_count(info)
+        if values is not None and n is not None and len(values) != n:
+            raise ValueError(f"{info.field_name} has {len(values)} values, one per joint ({n}) needed")
+        return values
+
+    @field_validator("via_velocities", "via_accelerations")
+    @classmethod
+    def _one_per_interior_waypoint(cls, rows, info: ValidationInfo):
+        waypoints = info.data.get("waypoints")
+        if rows is None or waypoints is None:
+            return rows
+        if len(rows) != len(waypoints) - 2:
+            raise ValueError(
+                f"{info.field_name} has {len(rows)} rows; {len(waypoints)} waypoints have {len(waypoints) - 2} interior ones"
+            )
+        for k, row in enumerate(rows):
+            if len(row) != len(waypoints[0]):
+                raise ValueError(f"{info.field_name}[{k}] has {len(row)} values, one per joint ({len(waypoints[0])}) needed")
+        return rows
+
+
+class ProfileSegment(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    start: float = Field(description="s")
+    end: float = Field(description="s")
+
+
+class ProfileResponse(BaseModel):
+    """200 answer. Per-joint phase data in ``segments`` is signed (direction of motion)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    profile: str
+    method: str | None = None
+    duration: float = Field(description="s")
+    joint_names: list[str]
+    breakpoints: list[float] = Field(description="s; M+1 times where the polynomial pieces join")
+    coefficients: list[list[list[float]]] = Field(
+        description="M x n x (degree+1): piece i, joint j, ascending powers of the local time t - breakpoints[i]"
+    )
+    segments: list[ProfileSegment]
+    samples: dict
+    check: dict
+    notes: list[str]
+    timing_ms: dict[str, float]
