@@ -78,9 +78,10 @@ class JointPieces:
 
     @classmethod
     def from_lists(cls, starts: list[float], coefficients: list[list[float]], end: float) -> "JointPieces":
-        """Pieces starting at ``starts`` (the last one ending at ``end``); zero-length pieces dropped."""
+        """Pieces starting at ``starts`` (the last one ending at ``end``); empty pieces dropped."""
         starts_ = np.asarray(starts + [end], float)
-        keep = np.diff(starts_) > 1e-14 * max(1.0, end)
+        # only empty pieces go: a piece of 1e-13 s may still change the velocity by a finite amount
+        keep = np.diff(starts_) > 0
         if not keep.any():
             keep[-1] = True
         breaks = np.concatenate((starts_[:-1][keep], [end]))
@@ -90,11 +91,7 @@ class JointPieces:
 def merge(joints: list[JointPieces], degree: int) -> PiecewisePolynomial:
     """One PiecewisePolynomial on the union of the joints' breakpoints (see the module docstring)."""
     duration = max(float(j.breaks[-1]) for j in joints)
-    scale = max(1.0, duration)
-    union = np.unique(np.concatenate([j.breaks for j in joints]))
-    keep = np.concatenate(([True], np.diff(union) > 1e-12 * scale))  # merge near-equal phase times
-    union = union[keep]
-    union[-1] = duration
+    union = np.unique(np.concatenate([j.breaks for j in joints]))  # near-equal times stay: tiny pieces are exact
     if union.size < 2:
         raise ValueError("a trajectory needs a positive duration")
     starts, mids = union[:-1], 0.5 * (union[:-1] + union[1:])

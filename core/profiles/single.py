@@ -11,6 +11,8 @@ Per joint, with D = goal - start and d = |D| (rad, s):
   default). At rest: q = q0 + D (10 s^3 - 15 s^4 + 6 s^5); peak speed 15d/(8T) at T/2; the
   acceleration 60 D s (1-s) (1-2s) / T^2 peaks where 6 s^2 - 6 s + 1 = 0, s = (3 - sqrt 3)/6, at
   10 d / (sqrt(3) T^2). Minimum T = max(15d / (8 v_max), sqrt(10 d / (sqrt(3) a_max))).
+  With a jerk limit (beyond the course table): the cubic's jerk is 12 D / T^3 throughout, the
+  quintic's peaks at 60 D / T^3 at the ends, so T >= (12 d / j_max)^(1/3), resp. (60 d / j_max)^(1/3).
 - ``bang-bang``: constant acceleration 4D/T^2 up to T/2, then -4D/T^2; peak speed 2d/T. Minimum
   T = max(2d / v_max, 2 sqrt(d / a_max)).
 - ``trapezoidal`` (LSPB): blends of constant acceleration a over t_b at both ends, cruise at
@@ -53,8 +55,8 @@ _REL = 1e-12  # relative slack on admissible ranges, for values computed from th
 
 _NEEDS = {  # profile -> limits that can bound its minimum duration (any one suffices, * = required)
     "linear": ("velocity*",),
-    "cubic": ("velocity", "acceleration"),
-    "quintic": ("velocity", "acceleration"),
+    "cubic": ("velocity", "acceleration", "jerk"),
+    "quintic": ("velocity", "acceleration", "jerk"),
     "bang-bang": ("velocity", "acceleration"),
     "trapezoidal": ("acceleration*", "velocity"),
     "s-curve": ("jerk*", "acceleration", "velocity"),
@@ -127,6 +129,8 @@ def minimum_durations(profile: str, distance: np.ndarray, limits: Limits) -> np.
             terms.append(kv * d / v)
         if a is not None:
             terms.append(np.sqrt(ka * d / a))
+        if j is not None and profile != "bang-bang":  # cubic jerk 12 D / T^3, quintic peak 60 D / T^3 at the ends
+            terms.append(np.cbrt({"cubic": 12.0, "quintic": 60.0}[profile] * d / j))
     elif profile == "trapezoidal":
         tri = 2.0 * np.sqrt(d / a)
         if v is None:
