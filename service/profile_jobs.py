@@ -129,10 +129,21 @@ def build_profile(req: ProfileRequest) -> tuple[profiles.Profile, Limits, tuple[
     return profile, limits, names
 
 
+def _raise_out_of_range(req: ProfileRequest) -> None:
+    field = ("duration",) if req.profile != "via-points" else ("segment_durations",)
+    raise InvalidInput(
+        "the profile's values leave the floating-point range: the distances, velocities or durations "
+        "are too large or too small for each other",
+        field=field,
+    )
+
+
 def _raise_limits_exceeded(req: ProfileRequest, report: verify.Check, limits: Limits, names, duration: float) -> None:
     """A profile that breaks a limit is not returned: say which, where, and what duration would do."""
-    quantity, worst = max(((q, w) for q, w in report.worst.items() if w.ratio > 1 + report.tolerance),
-                          key=lambda item: item[1].ratio)
+    over = [(q, w) for q, w in report.worst.items() if w.ratio > 1 + report.tolerance]
+    if not over:  # not a number somewhere: overflow inside the evaluation
+        _raise_out_of_range(req)
+    quantity, worst = max(over, key=lambda item: item[1].ratio)
     details = dict(limit=quantity, joint=names[worst.joint], time=worst.time, value=worst.value,
                    bound=worst.limit, ratio=worst.ratio)
     if req.profile == "via-points":
@@ -159,9 +170,15 @@ def _raise_limits_exceeded(req: ProfileRequest, report: verify.Check, limits: Li
 def solve_profile(req: ProfileRequest, caps: Caps, want_ros: bool) -> JobResult:
     """POST /v1/profiles: build the profile, verify it densely, sample and encode the body."""
     t_start = time.perf_counter()
-    profile, limits, names = build_profile(req)
+    try:
+        profile, limits, names = build_profile(req)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+        # valid numbers whose combination leaves the floating-point range (e.g. 1e300 rad in 1e-6 s)
+        _raise_out_of_range(req)
     solve_ms = (time.perf_counter() - t_start) * 1e3
     trajectory = profile.trajectory
+    if not (np.isfinite(trajectory.coefficients).all() and np.isfinite(trajectory.breaks).all()):
+        _raise_out_of_range(req)
     n_coefficients = trajectory.coefficients.size
     if n_coefficients > caps.max_output_values:
         raise BudgetExceeded(
@@ -177,6 +194,8 @@ def solve_profile(req: ProfileRequest, caps: Caps, want_ros: bool) -> JobResult:
     if not report.feasible:
         _raise_limits_exceeded(req, report, limits, names, trajectory.duration)
     samples = trajectory.sample(req.sample_period)
+    if not all(np.isfinite(getattr(samples, q)).all() for q in ("positions", "velocities", "accelerations", "jerks")):
+        _raise_out_of_range(req)
 
     if want_ros:
         body, media = ros_joint_trajectory(names, samples), ROS_MEDIA_TYPE

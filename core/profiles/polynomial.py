@@ -25,7 +25,7 @@ class PiecewisePolynomial(Trajectory):
 
     def __init__(self, breaks: np.ndarray, coefficients: np.ndarray) -> None:
         breaks = np.asarray(breaks, float)
-        coefficients = np.asarray(coefficients, float)
+        coefficients = np.ascontiguousarray(coefficients, float)  # (also what orjson can encode)
         if coefficients.ndim != 3 or coefficients.shape[0] != breaks.size - 1 or breaks.size < 2:
             raise ValueError("coefficients must have shape (pieces, joints, degree+1) with pieces = breaks - 1")
         if np.any(np.diff(breaks) <= 0):
@@ -106,17 +106,24 @@ def merge(joints: list[JointPieces], degree: int) -> PiecewisePolynomial:
 
 def hermite(durations: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
     """Ascending coefficients (S, n, 2m) of the polynomials of degree 2m-1 over [0, durations[s]]
-    with the derivatives 0..m-1 ``left`` (S, n, m) at 0 and ``right`` (S, n, m) at the duration."""
-    durations = np.asarray(durations, float)
+    with the derivatives 0..m-1 ``left`` (S, n, m) at 0 and ``right`` (S, n, m) at the duration.
+
+    Solved in normalised time u = t / T (the r-th derivative scales by T^r), so the linear system
+    is the same well-conditioned one for every duration.
+    """
+    T = np.asarray(durations, float)[:, None, None]
     left, right = np.asarray(left, float), np.asarray(right, float)
     m = left.shape[-1]
     deg = 2 * m - 1
-    A = np.zeros((durations.size, 2 * m, 2 * m))
-    for r in range(m):  # row r: r-th derivative at 0; row m + r: at the segment's end
+    A = np.zeros((2 * m, 2 * m))
+    for r in range(m):  # row r: r-th derivative at u = 0; row m + r: at u = 1
         for p in range(r, deg + 1):
             f = float(np.prod(np.arange(p - r + 1, p + 1)))  # p! / (p - r)!
             if p == r:
-                A[:, r, p] = f
-            A[:, m + r, p] = f * durations ** (p - r)
-    b = np.concatenate((left, right), axis=-1).transpose(0, 2, 1)  # (S, 2m, n)
-    return np.linalg.solve(A, b).transpose(0, 2, 1)
+                A[r, p] = f
+            A[m + r, p] = f
+    scale = T ** np.arange(m)  # (S, 1, m)
+    b = np.concatenate((left * scale, right * scale), axis=-1)  # (S, n, 2m)
+    unit = np.linalg.solve(A, b.reshape(-1, 2 * m).T).T.reshape(b.shape)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        return np.ascontiguousarray(unit / T ** np.arange(deg + 1))

@@ -299,9 +299,7 @@ def _parabolic_blends(W, durations, blend: JointParam, through, vias, heuristic,
         tb, lin, slope, acc = _blend_plan(theta, T, a)
         plans.append((tb, np.maximum(lin, 0.0), acc))
         pieces.append(_blend_pieces(theta, times, tb, slope, acc))
-    tb = np.array([p[0] for p in plans]).T  # (K', n)
-    lin = np.array([p[1] for p in plans]).T  # (K'-1, n)
-    acc = np.array([p[2] for p in plans]).T
+    tb, lin, acc = (np.ascontiguousarray(np.array([p[k] for p in plans]).T) for k in range(3))  # (K', n), (K'-1, n), (K', n)
     segments = [
         {"start": float(times[i]), "end": float(times[i + 1]), "linear_time": lin[i]} for i in range(T.size)
     ]
