@@ -13,6 +13,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator
 
 from .common import PerJoint, PositiveFinite, Strict
+from .trajectories import CheckReport, Samples
 
 PROFILES = ("linear", "cubic", "quintic", "trapezoidal", "bang-bang", "s-curve", "via-points")
 METHODS = ("parabolic-blends", "cubic-spline", "cubic-heuristic", "quintic")
@@ -24,7 +25,7 @@ class ProfileLimits(Strict):
     velocity: PerJoint | None = Field(None, description="rad/s; bounds |qd| of every joint")
     acceleration: PerJoint | None = Field(None, description="rad/s^2; bounds |qdd|")
     jerk: PerJoint | None = Field(
-        None, description="rad/s^3; bounds |qddd|; the s-curve's jerk. Only for profiles with continuous acceleration"
+        None, description="rad/s^3; bounds |qddd|; the s-curve's jerk. Only quintic, s-curve and via quintic"
     )
 
 
@@ -60,8 +61,12 @@ class ProfileRequest(Strict):
         description="rad/s; via-points without segment_durations: each segment lasts as long as the slowest joint "
         "needs at this speed (parabolic-blends: plus v/(2 a) in the first and last segment)",
     )
-    start_velocity: JointValues | None = Field(None, description="rad/s (n,); cubic, quintic, via cubic/quintic; default 0")
-    goal_velocity: JointValues | None = Field(None, description="rad/s (n,); cubic, quintic, via cubic/quintic; default 0")
+    start_velocity: JointValues | None = Field(
+        None, description="rad/s (n,); cubic, quintic, via-points except parabolic-blends; default 0"
+    )
+    goal_velocity: JointValues | None = Field(
+        None, description="rad/s (n,); cubic, quintic, via-points except parabolic-blends; default 0"
+    )
     start_acceleration: JointValues | None = Field(None, description="rad/s^2 (n,); quintic, via quintic; default 0")
     goal_acceleration: JointValues | None = Field(None, description="rad/s^2 (n,); quintic, via quintic; default 0")
     blend_acceleration: PerJoint | None = Field(
@@ -139,11 +144,14 @@ class ProfileRequest(Strict):
             return rows
         if len(rows) != len(waypoints) - 2:
             raise ValueError(
-                f"{info.field_name} has {len(rows)} rows; {len(waypoints)} waypoints have {len(waypoints) - 2} interior ones"
+                f"{info.field_name} has {len(rows)} rows; {len(waypoints)} waypoints have "
+                f"{len(waypoints) - 2} interior ones"
             )
         for k, row in enumerate(rows):
             if len(row) != len(waypoints[0]):
-                raise ValueError(f"{info.field_name}[{k}] has {len(row)} values, one per joint ({len(waypoints[0])}) needed")
+                raise ValueError(
+                    f"{info.field_name}[{k}] has {len(row)} values, one per joint ({len(waypoints[0])}) needed"
+                )
         return rows
 
 
@@ -168,7 +176,7 @@ class ProfileResponse(BaseModel):
         description="M x n x (degree+1): piece i, joint j, ascending powers of the local time t - breakpoints[i]"
     )
     segments: list[ProfileSegment]
-    samples: dict
-    check: dict
+    samples: Samples
+    check: CheckReport
     notes: list[str]
     timing_ms: dict[str, float]

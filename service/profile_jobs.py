@@ -17,7 +17,9 @@ from core.limits import Limits
 from core.profiles import JointParam
 from schemas.profiles import ProfileRequest
 
-from .jobs import ROS_MEDIA_TYPE, Caps, JobResult, check_json, check_sample_cap, encode, ros_joint_trajectory, samples_json
+from .jobs import (
+    ROS_MEDIA_TYPE, Caps, JobResult, check_json, check_sample_cap, encode, ros_joint_trajectory, samples_json,
+)
 
 OPTIONAL = (
     "method", "start", "goal", "waypoints", "duration", "segment_durations", "default_velocity",
@@ -39,8 +41,9 @@ APPLIES = {
                     "via_velocities", "via_accelerations"},
 }
 _VIA = {"method", "waypoints", "segment_durations", "default_velocity"}
-# Profiles whose acceleration steps inside the motion (impulsive jerk): a jerk limit cannot be met.
-NO_JERK = {"linear", "trapezoidal", "bang-bang", "parabolic-blends", "cubic-heuristic"}
+# The profiles whose acceleration is continuous, from rest to rest: the others step it (inside the
+# motion, or from and to rest at the ends), so their jerk is impulsive and no jerk limit can hold.
+JERK_LIMITED = {"quintic", "s-curve", "quintic-via"}
 
 
 def _kind(req: ProfileRequest) -> str:
@@ -63,7 +66,8 @@ def _check_fields(req: ProfileRequest, kind: str) -> None:
         if req.waypoints is None:
             raise InvalidInput("via-points needs waypoints (K x n, K >= 3)", field=("waypoints",))
         if kind == "parabolic-blends" and req.via_velocities is not None and not req.through_points:
-            raise InvalidInput("via_velocities apply to parabolic-blends only with through_points", field=("via_velocities",))
+            raise InvalidInput("via_velocities apply to parabolic-blends only with through_points",
+                               field=("via_velocities",))
     else:
         for name in ("start", "goal"):
             if getattr(req, name) is None:
@@ -80,9 +84,9 @@ def _check_fields(req: ProfileRequest, kind: str) -> None:
         raise InvalidInput("a linear profile has impulsive acceleration at its ends and cannot respect "
                            "limits.acceleration; use trapezoidal, cubic or quintic, or remove it",
                            field=("limits", "acceleration"))
-    if kind in NO_JERK and lim.jerk is not None:
-        raise InvalidInput(f"the acceleration of {kind} steps inside the motion (impulsive jerk), so it cannot respect "
-                           "limits.jerk; use s-curve, quintic, or remove it", field=("limits", "jerk"))
+    if kind not in JERK_LIMITED and lim.jerk is not None:
+        raise InvalidInput(f"the acceleration of {kind} steps (impulsive jerk), so it cannot respect limits.jerk; "
+                           "use s-curve or quintic, or remove limits.jerk", field=("limits", "jerk"))
 
 
 def _param(value, n: int, name: str) -> JointParam | None:
@@ -91,7 +95,8 @@ def _param(value, n: int, name: str) -> JointParam | None:
         return None
     if isinstance(value, list):
         if len(value) != n:
-            raise InvalidInput(f"{name} must be a number or one number per joint ({n}), got {len(value)}", field=(name,))
+            raise InvalidInput(f"{name} must be a number or one number per joint ({n}), got {len(value)}",
+                               field=(name,))
         return JointParam(np.asarray(value, float), (name,), True)
     return JointParam(np.full(n, float(value)), (name,), False)
 
@@ -154,7 +159,8 @@ def _raise_limits_exceeded(req: ProfileRequest, report: verify.Check, limits: Li
         hint, field = "lengthen the duration, or omit it for the minimum duration under the limits", ("duration",)
         try:
             start, goal = np.asarray(req.start, float), np.asarray(req.goal, float)
-            if not any(getattr(req, f) for f in ("start_velocity", "goal_velocity", "start_acceleration", "goal_acceleration")):
+            ends = ("start_velocity", "goal_velocity", "start_acceleration", "goal_acceleration")
+            if not any(getattr(req, f) for f in ends):
                 minimum = float(profiles.minimum_durations(req.profile, goal - start, limits).max())
                 details["minimum_duration"] = minimum
                 hint = f"the minimum duration of this profile under the limits is {minimum:.6g} s"

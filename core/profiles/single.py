@@ -11,8 +11,8 @@ Per joint, with D = goal - start and d = |D| (rad, s):
   default). At rest: q = q0 + D (10 s^3 - 15 s^4 + 6 s^5); peak speed 15d/(8T) at T/2; the
   acceleration 60 D s (1-s) (1-2s) / T^2 peaks where 6 s^2 - 6 s + 1 = 0, s = (3 - sqrt 3)/6, at
   10 d / (sqrt(3) T^2). Minimum T = max(15d / (8 v_max), sqrt(10 d / (sqrt(3) a_max))).
-  With a jerk limit (beyond the course table): the cubic's jerk is 12 D / T^3 throughout, the
-  quintic's peaks at 60 D / T^3 at the ends, so T >= (12 d / j_max)^(1/3), resp. (60 d / j_max)^(1/3).
+  With a jerk limit (beyond the course table): the quintic's jerk 60 - 360 s + 360 s^2 (times D/T^3)
+  peaks at 60 D / T^3 at the ends, so T >= (60 d / j_max)^(1/3).
 - ``bang-bang``: constant acceleration 4D/T^2 up to T/2, then -4D/T^2; peak speed 2d/T. Minimum
   T = max(2d / v_max, 2 sqrt(d / a_max)).
 - ``trapezoidal`` (LSPB): blends of constant acceleration a over t_b at both ends, cruise at
@@ -55,7 +55,7 @@ _REL = 1e-12  # relative slack on admissible ranges, for values computed from th
 
 _NEEDS = {  # profile -> limits that can bound its minimum duration (any one suffices, * = required)
     "linear": ("velocity*",),
-    "cubic": ("velocity", "acceleration", "jerk"),
+    "cubic": ("velocity", "acceleration"),
     "quintic": ("velocity", "acceleration", "jerk"),
     "bang-bang": ("velocity", "acceleration"),
     "trapezoidal": ("acceleration*", "velocity"),
@@ -129,8 +129,8 @@ def minimum_durations(profile: str, distance: np.ndarray, limits: Limits) -> np.
             terms.append(kv * d / v)
         if a is not None:
             terms.append(np.sqrt(ka * d / a))
-        if j is not None and profile != "bang-bang":  # cubic jerk 12 D / T^3, quintic peak 60 D / T^3 at the ends
-            terms.append(np.cbrt({"cubic": 12.0, "quintic": 60.0}[profile] * d / j))
+        if j is not None and profile == "quintic":  # its jerk peaks at 60 D / T^3 at the ends
+            terms.append(np.cbrt(60.0 * d / j))
     elif profile == "trapezoidal":
         tri = 2.0 * np.sqrt(d / a)
         if v is None:
@@ -264,7 +264,9 @@ def point_to_point(
     elif profile == "bang-bang":
         acc = 4.0 * D / T**2
         pieces = [
-            JointPieces.from_lists([0.0, T / 2], [[q0[j], 0.0, acc[j] / 2], [q0[j] + D[j] / 2, 2 * D[j] / T, -acc[j] / 2]], T)
+            JointPieces.from_lists(
+                [0.0, T / 2], [[q0[j], 0.0, acc[j] / 2], [q0[j] + D[j] / 2, 2 * D[j] / T, -acc[j] / 2]], T
+            )
             for j in range(n)
         ]
         segment.update({"switch_time": T / 2, "peak_velocity": 2 * D / T, "acceleration": acc})
@@ -292,7 +294,8 @@ def point_to_point(
         for j in range(n):
             if D[j] == 0:
                 pieces.append(_still(q0[j], T))
-                infos.append({"phase_durations": [0.0] * 7, "peak_velocity": 0.0, "peak_acceleration": 0.0, "jerk": 0.0})
+                infos.append({"phase_durations": [0.0] * 7, "peak_velocity": 0.0, "peak_acceleration": 0.0,
+                              "jerk": 0.0})
                 continue
             accel = None if limits.acceleration is None else float(limits.acceleration[j])
             p, info = _scurve(q0[j], D[j], T, float(limits.jerk[j]), accel)

@@ -138,13 +138,12 @@ def _pseudo_points(waypoints, durations, velocities):
     return np.array(pts), np.diff(ts), np.array(ts), delta
 
 
-def _blend_margins(theta, T, a, delta):
-    """Linear times (K'-1,) and, with pseudo vias, how far (s) each blend at a pseudo via stays
-    inside its +-delta window (2(K-2),); all >= 0 when the plan is valid."""
-    tb, lin, _, _ = _blend_plan(theta, T, a)
+def _blend_margins(plan, delta) -> np.ndarray:
+    """With pseudo vias, how far (s) each blend at a pseudo via stays inside its +-delta window
+    (2(K-2),); all >= 0 (like the linear times) when the plan is valid."""
     if delta is None:
-        return lin, np.zeros(0)
-    return lin, np.repeat(delta, 2) - tb[1:-1] / 2
+        return np.zeros(0)
+    return np.repeat(delta, 2) - plan[0][1:-1] / 2
 
 
 def _minimum_blend(theta, T, a, delta) -> float:
@@ -152,8 +151,9 @@ def _minimum_blend(theta, T, a, delta) -> float:
     scale = 1e-12 * T.max()
 
     def ok(x):
-        lin, through = _blend_margins(theta, T, x, delta)
-        return lin.min() >= -scale and (through.size == 0 or through.min() >= -scale)
+        plan = _blend_plan(theta, T, x)
+        through = _blend_margins(plan, delta)
+        return plan[1].min() >= -scale and (through.size == 0 or through.min() >= -scale)
 
     lo, hi = a, a
     for _ in range(200):
@@ -268,12 +268,13 @@ def _parabolic_blends(W, durations, blend: JointParam, through, vias, heuristic,
     if through:
         points, T, times, delta = _pseudo_points(W, durations, vias)
         extra["pseudo_points"] = {"times": times, "positions": points}
-        extra["through_times"] = extra["via_times"]
     pieces, plans = [], []
     for j in range(n):
         a = float(blend.values[j])
         theta = points[:, j]
-        lin, margin = _blend_margins(theta, T, a, delta)
+        plan = _blend_plan(theta, T, a)
+        tb, lin, slope, acc = plan
+        margin = _blend_margins(plan, delta)
         scale = 1e-12 * T.max()
         if lin.min() < -scale or (margin.size and margin.min() < -scale):
             amin = _minimum_blend(theta, T, a, delta)
@@ -296,10 +297,10 @@ def _parabolic_blends(W, durations, blend: JointParam, through, vias, heuristic,
                 f"that leaves a linear part everywhere is {amin:.6g} rad/s^2",
                 field=blend.at(j), joint=names[j], value=a, minimum=amin, segment=segment, via=via,
             )
-        tb, lin, slope, acc = _blend_plan(theta, T, a)
         plans.append((tb, np.maximum(lin, 0.0), acc))
         pieces.append(_blend_pieces(theta, times, tb, slope, acc))
-    tb, lin, acc = (np.ascontiguousarray(np.array([p[k] for p in plans]).T) for k in range(3))  # (K', n), (K'-1, n), (K', n)
+    # per point and joint (K', n), per segment and joint (K'-1, n), per point and joint (K', n)
+    tb, lin, acc = (np.ascontiguousarray(np.array([p[k] for p in plans]).T) for k in range(3))
     segments = [
         {"start": float(times[i]), "end": float(times[i + 1]), "linear_time": lin[i]} for i in range(T.size)
     ]

@@ -9,6 +9,7 @@ says how.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -30,6 +31,8 @@ from core.profiles import (
 )
 from core.profiles.polynomial import taylor_shift
 from core.profiles.single import scurve_minimum
+
+EXAMPLES = int(os.environ.get("PROFILE_EXAMPLES", 40))  # hypothesis examples per property test
 
 NAMES3 = ("joint1", "joint2", "joint3")
 Q0 = np.array([0.0, 1.0, 0.5])
@@ -211,6 +214,8 @@ MINIMUM_CASES = [
     ("quintic", 2.0, dict(velocity=0.5, acceleration=100.0), ("velocity",), 15 * 2.0 / (8 * 0.5)),
     ("quintic", 2.0, dict(velocity=100.0, acceleration=0.5), ("acceleration",),
      math.sqrt(10 * 2.0 / (math.sqrt(3) * 0.5))),
+    # jerk 60 D / T^3 at the ends
+    ("quintic", 2.0, dict(velocity=100.0, acceleration=100.0, jerk=0.5), ("jerk",), (60 * 2.0 / 0.5) ** (1 / 3)),
     ("bang-bang", 2.0, dict(velocity=0.5, acceleration=100.0), ("velocity",), 2 * 2.0 / 0.5),
     ("bang-bang", 2.0, dict(velocity=100.0, acceleration=0.5), ("acceleration",), 2 * math.sqrt(2.0 / 0.5)),
     # d >= v^2 / a: cruise, T = d / v + v / a; both limits met
@@ -380,7 +385,8 @@ def test_blend_acceleration_too_small_names_segment_and_minimum():
     amin = e.details["minimum"]
     via_points("parabolic-blends", CRAIG, lim(1), ("j",), CRAIG_T, blend_acceleration=blend_param(amin * (1 + 1e-9)))
     with pytest.raises(Infeasible):
-        via_points("parabolic-blends", CRAIG, lim(1), ("j",), CRAIG_T, blend_acceleration=blend_param(amin * (1 - 1e-6)))
+        via_points("parabolic-blends", CRAIG, lim(1), ("j",), CRAIG_T,
+                   blend_acceleration=blend_param(amin * (1 - 1e-6)))
 
 
 def test_minimum_blend_acceleration_of_an_interior_segment_in_closed_form():
@@ -428,7 +434,8 @@ def test_polynomial_via_methods(method):
     v0, vf = np.array([1.0, 0.0]), np.array([0.0, -2.0])
     kw = dict(start_velocity=v0, goal_velocity=vf)
     if method == "quintic":
-        kw.update(via_velocities=np.array([[1.0, 2.0], [-3.0, 0.0]]), via_accelerations=np.array([[0.5, 0.0], [0.0, -1.0]]),
+        kw.update(via_velocities=np.array([[1.0, 2.0], [-3.0, 0.0]]),
+                  via_accelerations=np.array([[0.5, 0.0], [0.0, -1.0]]),
                   start_acceleration=np.array([0.0, 1.0]))
     p = via_points(method, W, lim(2), ("a", "b"), CRAIG_T, **kw)
     traj = p.trajectory
@@ -490,7 +497,7 @@ positions = st.floats(-3, 3, allow_nan=False)
 positive = st.floats(0.2, 5.0, allow_nan=False)
 
 
-@settings(max_examples=int(__import__("os").environ.get("PROFILE_EXAMPLES", 40)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     profile=st.sampled_from(["linear", "cubic", "quintic", "trapezoidal", "bang-bang", "s-curve"]),
     start=st.lists(positions, min_size=2, max_size=3),
@@ -513,9 +520,8 @@ def test_property_point_to_point_is_feasible_at_and_above_its_minimum(profile, s
     names = tuple(f"j{k}" for k in range(n))
     fastest = point_to_point(profile, q0, qf, limits, names)
     T = fastest.trajectory.duration
-    for p in (fastest, point_to_point(profile, q0, qf, limits, names, T * slower) if profile != "trapezoidal" else None):
-        if p is None:
-            continue
+    # with a duration, trapezoidal takes limits.acceleration as its blend acceleration
+    for p in (fastest, point_to_point(profile, q0, qf, limits, names, T * slower)):
         report = verify.check(p.trajectory, limits)
         assert max(report.max_ratio.values()) <= 1 + 1e-9, report.max_ratio
         end = p.trajectory.evaluate(np.array([0.0, p.trajectory.duration]))
@@ -525,7 +531,7 @@ def test_property_point_to_point_is_feasible_at_and_above_its_minimum(profile, s
     assert max(dense.max_ratio.values()) == pytest.approx(1.0, abs=1e-6)
 
 
-@settings(max_examples=int(__import__("os").environ.get("PROFILE_EXAMPLES", 30)), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     method=st.sampled_from(["parabolic-blends", "cubic-spline", "cubic-heuristic", "quintic"]),
     steps=st.lists(st.lists(st.floats(-2, 2, allow_nan=False), min_size=2, max_size=2), min_size=2, max_size=5),

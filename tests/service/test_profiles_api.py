@@ -63,7 +63,7 @@ def test_readme_has_one_example_per_profile_and_method():
     assert expected <= kinds
 
 
-@pytest.mark.parametrize("body", EXAMPLES, ids=[f"{b['profile']}-{b.get('method', '')}-{k}" for k, b in enumerate(EXAMPLES)])
+@pytest.mark.parametrize("body", EXAMPLES, ids=[f"{k}-{b['profile']}-{b.get('method', '')}" for k, b in enumerate(EXAMPLES)])
 def test_readme_example_answers_with_coefficients_that_reproduce_the_samples(client, body):
     data = ok(post(client, body))
     assert data["profile"] == body["profile"]
@@ -91,7 +91,8 @@ def test_readme_example_answers_with_coefficients_that_reproduce_the_samples(cli
 
 
 def test_minimum_duration_reports_the_limiting_joint(client):
-    body = {"profile": "trapezoidal", "start": [0, 0], "goal": [2.0, 0.5], "limits": {"velocity": 0.5, "acceleration": 1.0}}
+    body = {"profile": "trapezoidal", "start": [0, 0], "goal": [2.0, 0.5],
+            "limits": {"velocity": 0.5, "acceleration": 1.0}}
     data = ok(post(client, body))
     assert data["duration"] == pytest.approx(2.0 / 0.5 + 0.5)  # |D| / v + v / a
     assert data["minimum"]["limiting_joint"] == "joint1"
@@ -125,7 +126,8 @@ BAD_INPUTS = [
     ("nan", '{"profile": "cubic", "start": [0], "goal": [NaN], "duration": 1}', "/goal/0", "finite", "invalid-input"),
     ("infinite-duration", '{"profile": "cubic", "start": [0], "goal": [1], "duration": Infinity}',
      "/duration", "finite", "invalid-input"),
-    ("durations-count", with_(VIA, segment_durations=[2, 1]), "/segment_durations", "4 waypoints need 3", "invalid-input"),
+    ("durations-count", with_(VIA, segment_durations=[2, 1]), "/segment_durations", "4 waypoints need 3",
+     "invalid-input"),
     ("zero-segment-duration", with_(VIA, segment_durations=[2, 0, 3]), "/segment_durations/1", "greater than 0",
      "invalid-input"),
     ("negative-duration", with_(POINT, duration=-1.0), "/duration", "greater than 0", "invalid-input"),
