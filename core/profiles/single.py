@@ -241,7 +241,7 @@ def point_to_point(
         extra["minimum"] = {"duration": duration, "joint_durations": minimum, "limiting_joint": names[k]}
         notes.append(
             f"duration {duration:.6g} s is the minimum of the {profile} profile under the limits, set by "
-            f"{names[k]}; the other joints are slowed to arrive together"
+            f"{names[k]}" + ("; the other joints are slowed to arrive together" if n > 1 else "")
         )
     T = float(duration)
     segment: dict = {"start": 0.0, "end": T}

@@ -295,7 +295,8 @@ def _parabolic_blends(W, durations, blend: JointParam, through, vias, heuristic,
             raise Infeasible(
                 f"blend acceleration {a:g} of {names[j]} {detail}; the smallest blend acceleration of {names[j]} "
                 f"that leaves a linear part everywhere is {amin:.6g} rad/s^2",
-                field=blend.at(j), joint=names[j], value=a, minimum=amin, segment=segment, via=via,
+                field=blend.at(j), joint=names[j], value=a, minimum=amin,
+                **{k: v for k, v in (("segment", segment), ("via", via)) if v is not None},
             )
         plans.append((tb, np.maximum(lin, 0.0), acc))
         pieces.append(_blend_pieces(theta, times, tb, slope, acc))
