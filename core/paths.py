@@ -10,6 +10,13 @@ Interpolations (scipy.interpolate.CubicSpline, C2 cubic pieces between knots):
 - ``natural``: q'' = 0 at both ends;
 - ``clamped``: q' = 0 at both ends.
 q''' of a cubic spline is piecewise constant and jumps at the knots.
+
+- ``quintic``: a C4 quintic spline (scipy.interpolate.make_interp_spline, k = 5) with
+  q'' = q''' = 0 at both ends, so q''' is continuous along the whole path (two waypoints give
+  the straight line). Joint jerk q''' s_dot^3 + 3 q'' s_dot s_ddot + q' s_dddot is then continuous
+  wherever the time scaling's s_dddot is.
+
+``JointPath.bspline()`` gives the same curve as a scipy ``BSpline`` (for CasADi's ``bspline``).
 """
 
 from __future__ import annotations
@@ -17,13 +24,13 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import BSpline, CubicSpline, make_interp_spline, make_lsq_spline
 
 from .errors import InvalidInput
 
-Interpolation = Literal["cubic", "natural", "clamped"]
-INTERPOLATIONS: tuple[str, ...] = ("cubic", "natural", "clamped")
-_BC = {"cubic": "not-a-knot", "natural": "natural", "clamped": "clamped"}
+Interpolation = Literal["cubic", "natural", "clamped", "quintic"]
+INTERPOLATIONS: tuple[str, ...] = ("cubic", "natural", "clamped", "quintic")
+_BC = {"cubic": "not-a-knot", "natural": "natural", "clamped": "clamped", "quintic": None}
 
 # Relative size below which two consecutive waypoints count as the same point.
 DUPLICATE_TOLERANCE = 1e-9
@@ -40,7 +47,7 @@ def chord_length_knots(waypoints: np.ndarray) -> np.ndarray:
 
 
 class JointPath:
-    """A C2 cubic-spline path q(s): R -> R^n through waypoints; see the module docstring."""
+    """A C2 cubic-spline (or C4 quintic) path q(s): R -> R^n through waypoints; see the module docstring."""
 
     def __init__(
         self,
@@ -112,8 +119,25 @@ class JointPath:
         self.waypoints = q
         self.knots = s
         self.interpolation = interpolation
-        self._spline = CubicSpline(s, q, axis=0, bc_type=_BC[interpolation])
+        if interpolation == "quintic":
+            zero = np.zeros(q.shape[1])
+            ends = [(2, zero), (3, zero)]
+            self._spline = make_interp_spline(s, q, k=5, bc_type=(ends, ends), axis=0)
+        else:
+            self._spline = CubicSpline(s, q, axis=0, bc_type=_BC[interpolation])
         self._derivatives = [self._spline] + [self._spline.derivative(k) for k in (1, 2, 3)]
+
+    def bspline(self) -> BSpline:
+        """The path as a scipy BSpline of degree 3 (5 for quintic) over ``interval``: the same
+        piecewise polynomials (a cubic spline is C2, so simple interior knots reproduce it)."""
+        if isinstance(self._spline, BSpline):
+            return self._spline
+        s, k = self.knots, 3
+        t = np.concatenate(([s[0]] * (k + 1), s[1:-1], [s[-1]] * (k + 1)))
+        # Least squares on 5 points per piece: the cubic spline lies in this spline space, so
+        # the fit reproduces it to rounding.
+        x = np.unique(np.concatenate([np.linspace(a, b, 5) for a, b in zip(s[:-1], s[1:])]))
+        return make_lsq_spline(x, self._spline(x), t, k=k, axis=0)
 
     @property
     def dof(self) -> int:

@@ -161,3 +161,74 @@ class PathTrajectory(Trajectory):
     def waypoint_times(self) -> np.ndarray:
         """Times (K,) at which the trajectory passes the path's waypoints."""
         return self.timing.time_at(self.path.knots)
+
+
+class JerkTimedTrajectory(Trajectory):
+    """A JointPath followed with a time scaling s(t) that is a cubic polynomial on each stage.
+
+    Nodes ``t`` (N+1,) in s, strictly increasing from 0; at the nodes the path position ``s``,
+    speed ``s_dot`` and acceleration ``s_ddot`` (each (N+1,), knot units /s^k); ``s_dddot`` (N,)
+    is the constant path jerk of each stage. On stage i, with tau = t - t_i:
+    s = s_i + s_dot_i tau + s_ddot_i tau^2 / 2 + s_dddot_i tau^3 / 6 (continuous s, s_dot, s_ddot
+    when the node values come from integrating the stages). Joint jerk is finite everywhere:
+    qddd = q''' s_dot^3 + 3 q'' s_dot s_ddot + q' s_dddot, which steps where s_dddot or q''' does.
+    """
+
+    def __init__(self, path: JointPath, t, s, s_dot, s_ddot, s_dddot) -> None:
+        self.path = path
+        self.t = np.asarray(t, float)
+        self.s, self.s_dot, self.s_ddot = (np.asarray(a, float) for a in (s, s_dot, s_ddot))
+        self.s_dddot = np.asarray(s_dddot, float)
+        n = self.t.size - 1
+        if n < 1 or any(a.shape != (n + 1,) for a in (self.s, self.s_dot, self.s_ddot)) or self.s_dddot.shape != (n,):
+            raise ValueError("t, s, s_dot, s_ddot need N+1 entries and s_dddot N")
+        if np.any(np.diff(self.t) <= 0):
+            raise ValueError("node times must be strictly increasing")
+        self.duration = float(self.t[-1])
+        self.dof = path.dof
+
+    def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """s, s_dot, s_ddot, s_dddot (each (K,)) at times t."""
+        t = np.clip(np.asarray(t, float), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
+        tau = t - self.t[i]
+        j = self.s_dddot[i]
+        a = self.s_ddot[i] + j * tau
+        v = self.s_dot[i] + self.s_ddot[i] * tau + 0.5 * j * tau**2
+        s = self.s[i] + self.s_dot[i] * tau + 0.5 * self.s_ddot[i] * tau**2 + j * tau**3 / 6.0
+        s0, s1 = self.path.interval
+        return np.clip(s, s0, s1), v, a, j
+
+    def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
+        s, v, a, j = self.path_state(t)
+        d1, d2 = self.path(s, 1), self.path(s, 2)
+        v_, a_, j_ = v[:, None], a[:, None], j[:, None]
+        jerks = (
+            self.path(s, 3) * v_**3 + 3.0 * d2 * v_ * a_ + d1 * j_ if jerk else np.full_like(d1, np.nan)
+        )
+        return Samples(
+            time=t,
+            positions=self.path(s, 0),
+            velocities=d1 * v_,
+            accelerations=d2 * v_**2 + d1 * a_,
+            jerks=jerks,
+        )
+
+    def breakpoints(self) -> np.ndarray:
+        """Every stage's start and end, and the waypoints' times, where the path's q''' may jump."""
+        return np.union1d(self.t, self.waypoint_times())
+
+    def waypoint_times(self) -> np.ndarray:
+        """Times (K,) at which the trajectory passes the path's waypoints (bisection on s(t))."""
+        knots = self.path.knots
+        lo = np.zeros(knots.size)
+        hi = np.full(knots.size, self.duration)
+        for _ in range(60):  # s(t) is non-decreasing; 60 halvings reach rounding of the duration
+            mid = 0.5 * (lo + hi)
+            below = self.path_state(mid)[0] < knots
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        out = 0.5 * (lo + hi)
+        out[0], out[-1] = 0.0, self.duration
+        return out

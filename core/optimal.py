@@ -1,0 +1,474 @@
+"""Alternative objectives along a JointPath with CasADi / IPOPT: least jerk, least energy, and the
+minimum time under jerk limits.
+
+Objectives (``optimise(path, limits, robot, objective, ...)``):
+
+- ``jerk``:   least integrated weighted squared joint jerk  int sum_j w_j qddd_j^2 dt  in a total time T;
+- ``energy``: least integrated weighted squared joint torque int sum_j w_j tau_j^2 dt in T (the
+              copper-loss model; needs a robot model);
+- ``time``:   the least T under velocity, acceleration, torque and jerk limits (``limits.jerk``).
+
+T is ``duration`` if given, else ``time_factor`` (default 1.5) x the TOPP-RA minimum time T_min
+(``core.topp.time_optimal``, which ignores jerk and so is a lower bound on every duration here).
+A T below T_min is ``Infeasible``.
+
+Formulation: time domain, multiple shooting. With r the chord length along the path (the unit
+``core.topp`` solves in: |dq/dr| ~ 1), N stages of equal duration h (h = T / N fixed; free for
+``time``), states (r, v = dr/dt, a = d2r/dt2) at the N+1 nodes and a constant path jerk
+j = d3r/dt3 on each stage, so r(t) is a cubic polynomial in t on every stage and the stage map
+is exact: r' = r + v h + a h^2/2 + j h^3/6, v' = v + a h + j h^2/2, a' = a + j h.
+The path enters as CasADi B-splines (``casadi.bspline``) holding the exact polynomial pieces of the
+JointPath (``JointPath.bspline``), so q'(r), q''(r), q'''(r) at state-dependent r are exact and
+differentiable (IPOPT gets exact Hessians). The path-projected dynamics m(r), c(r), g(r)
+(tau = m a + c v^2 + g, ``RobotModel.path_dynamics``, Pinocchio) are sampled on a dense r-grid
+and interpolated with a cubic B-spline (Pinocchio has no CasADi bindings in the pip ``pin``).
+Joint quantities by the chain rule:
+    qd = q' v,  qdd = q'' v^2 + q' a,  qddd = q''' v^3 + 3 q'' v a + q' j.
+Constraints: every limit at the start, middle and end of every stage, tightened to ``MARGIN``
+of the limit; v >= 0; r(0) = 0, r(T) = R; boundary path speeds; path acceleration 0 at
+rest ends for ``jerk`` and ``time`` (from rest, a jump of acceleration is an infinite jerk).
+Integrals by Simpson's rule on each stage. The solution is read as what it is, a
+``JerkTimedTrajectory`` (s(t) cubic per stage). It is then checked densely by ``core.verify``;
+where a limit is exceeded between the collocation points by more than its tolerance the margins
+of those quantities are tightened by the excess and the problem re-solved from the last solution
+(at most ``MAX_ROUNDS`` solves).
+
+Warm start: the TOPP-RA solution rescaled uniformly in time to T (for ``time``: to 1.1 T_min).
+
+Solver control: IPOPT silent (print_level 0, sb yes, print_time off), at most ``MAX_ITER``
+iterations and ``budget_s`` seconds of CPU time; a return status other than Solve_Succeeded /
+Solved_To_Acceptable_Level raises ``SolverFailed`` with ``details["status"]`` the IPOPT status.
+
+Reported figures (``figures``): the integrated weighted squared jerk (rad^2 / s^5) and energy
+(N^2 m^2 s) by 4-point Gauss-Legendre quadrature on every smooth piece of a trajectory, from its
+own samples (torques by RNEA), for the result and for the TOPP-RA solution stretched to T. The
+TOPP-RA path acceleration steps at every grid point, so its joint jerk has impulses there and its
+integrated squared jerk is infinite (reported as None); the integral inside its stages is
+reported separately.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import make_interp_spline
+
+from . import verify
+from .errors import Infeasible, InvalidInput, SolverFailed
+from .limits import Limits
+from .paths import JointPath, chord_length_knots
+from .topp import time_optimal
+from .trajectory import JerkTimedTrajectory, Trajectory
+
+OBJECTIVES = ("jerk", "energy", "time")
+DEFAULT_TIME_FACTOR = 1.5
+DEFAULT_STAGES = 100
+MIN_STAGES, MAX_STAGES = 4, 2000
+MARGIN = 0.999  # fraction of each limit imposed at the collocation points
+MAX_ROUNDS = 3
+MAX_ITER = 3000
+MIN_PER_PIECE = 3  # stages per path piece at least
+DYNAMICS_DEGREE = 8  # polynomial degree of m, c, g per path piece
+TIME_WARM_FACTOR = 1.1
+ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+_LAMBDAS = (0.0, 0.5, 1.0)  # collocation points of a stage, as fractions of h
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
+
+
+@dataclass
+class OptimalResult:
+    trajectory: JerkTimedTrajectory
+    objective: str
+    minimum_time: float  # s, TOPP-RA (no jerk limits)
+    status: str  # IPOPT return status of the last solve
+    nlp_iterations: int  # IPOPT iterations, all solves
+    nlp_seconds: float  # IPOPT wall time, all solves
+    rounds: list[tuple[int, float]] = field(default_factory=list)  # (grid points, duration) per solve
+    value: dict = field(default_factory=dict)  # figures of the result (see ``figures``)
+    comparison: dict = field(default_factory=dict)  # figures of TOPP-RA stretched to the duration
+
+    @property
+    def grid_size(self) -> int:
+        return self.trajectory.t.size
+
+
+def _casadi():
+    import casadi
+
+    return casadi
+
+
+def weight_vector(weights, dof: int) -> np.ndarray:
+    """Per-joint weights (dof,), finite and >= 0, not all zero; default 1 for every joint."""
+    if weights is None:
+        return np.ones(dof)
+    w = np.asarray(weights, float)
+    per_joint = w.ndim == 1
+    if w.ndim == 0:
+        w = np.full(dof, float(w))
+    if w.shape != (dof,):
+        raise InvalidInput(f"weights must be a number or one number per joint ({dof}), got {w.size}", field=("weights",))
+    for j, v in enumerate(w):
+        if not (np.isfinite(v) and v >= 0):
+            raise InvalidInput(f"weights[{j}] must be finite and >= 0, got {v:g}", field=("weights", j) if per_joint else ("weights",))
+    if not w.any():
+        raise InvalidInput("at least one weight must be positive", field=("weights",))
+    return w
+
+
+def optimise(
+    path: JointPath,
+    limits: Limits,
+    robot=None,
+    objective: str = "jerk",
+    *,
+    duration: float | None = None,
+    time_factor: float | None = None,
+    weights=None,
+    start_path_velocity: float = 0.0,
+    end_path_velocity: float = 0.0,
+    stages: int | None = None,
+    budget_s: float | None = None,
+    joint_names: tuple[str, ...] | None = None,
+) -> OptimalResult:
+    """Solve ``objective`` along ``path``; see the module docstring.
+
+    ``duration`` (s) or ``time_factor`` (x T_min) fix T for ``jerk`` and ``energy``; ``stages`` is
+    N (default 100); ``budget_s`` bounds IPOPT's CPU time (seconds, whole call).
+    """
+    started = time.perf_counter()
+    if objective not in OBJECTIVES:
+        raise InvalidInput(f"objective '{objective}' is not one of {list(OBJECTIVES)}", field=("objective",))
+    if objective == "energy" and robot is None:
+        raise InvalidInput("objective energy needs a robot model: give 'robot'", field=("robot",))
+    if objective == "time" and limits.jerk is None:
+        raise InvalidInput(
+            "the CasADi time objective is for jerk limits; without limits.jerk use core.topp.time_optimal",
+            field=("limits", "jerk"),
+        )
+    N = DEFAULT_STAGES if stages is None else int(stages)
+    if not MIN_STAGES <= N <= MAX_STAGES:
+        raise InvalidInput(f"the number of stages must be in [{MIN_STAGES}, {MAX_STAGES}], got {N}", field=("gridpoints",))
+    w = weight_vector(weights, path.dof)
+    if joint_names is None:
+        joint_names = robot.joint_names if robot is not None else tuple(f"joint {j}" for j in range(path.dof))
+    with_torque = limits.torque is not None
+    topp = time_optimal(
+        path,
+        limits,
+        robot if with_torque else None,
+        start_path_velocity=start_path_velocity,
+        end_path_velocity=end_path_velocity,
+        joint_names=joint_names,
+    ).trajectory
+    t_min = topp.duration
+
+    if objective == "time":
+        T = None
+    else:
+        if duration is not None:
+            T, where = float(duration), ("duration",)
+        else:
+            factor = DEFAULT_TIME_FACTOR if time_factor is None else float(time_factor)
+            T, where = factor * t_min, ("time_factor",)
+        if not (np.isfinite(T) and T >= t_min):
+            raise Infeasible(
+                f"the total time {T:.6g} s is below the minimum time {t_min:.6g} s that the limits allow "
+                f"along this path (TOPP-RA); give duration >= {t_min:.6g} or time_factor >= 1",
+                field=where,
+                limit="duration",
+                duration=T,
+                minimum_time=t_min,
+            )
+
+    ca = _casadi()
+    s0, L = path.interval[0], path.length
+    R = float(chord_length_knots(path.waypoints)[-1])
+    scale = R / L  # r per unit of s
+    v_start, v_end = start_path_velocity * scale, end_path_velocity * scale
+    rest_zero_acc = objective != "energy"
+    need_dyn = objective == "energy" or with_torque
+
+    # One segment of stages per path piece, N_p stages in proportion to TOPP-RA's time in it.
+    T0 = TIME_WARM_FACTOR * t_min if T is None else T
+    k = t_min / T0
+    piece_t = np.diff(topp.waypoint_times()) / k  # warm-start durations of the pieces (s)
+    n_p = np.maximum(MIN_PER_PIECE, np.round(N * piece_t / T0)).astype(int)
+    seg = np.repeat(np.arange(n_p.size), n_p)
+    layout = _Layout(n_p, seg, (path.knots - s0) * scale)
+    point = _point_function(ca, path.dof, need_dyn)
+    coeffs = np.hstack(list(_piece_coefficients(path, scale)[seg]))
+    centres = ((0.5 * (path.knots[:-1] + path.knots[1:]) - s0) * scale)[seg][None, :]
+    half = (0.5 * np.diff(path.knots) * scale)[seg][None, :]
+    dyn = np.zeros((3 * path.dof, (DYNAMICS_DEGREE + 1) * seg.size))
+    if need_dyn:
+        dyn = np.hstack(list(_dynamics_coefficients(path, scale, robot)[seg]))
+    params = [ca.DM(coeffs), ca.DM(centres), ca.DM(dyn), ca.DM(half)]
+
+    # Warm start: TOPP-RA rescaled to T0, sampled at the node times.
+    h0 = (piece_t / n_p)[seg]
+    tk = np.concatenate(([0.0], np.cumsum(h0)))
+    s_w, sd_w, sdd_w = topp.timing.at_time(tk * k)
+    r = np.clip((s_w - s0) * scale, 0.0, R)
+    r[layout.bounds] = layout.knots_r
+    v = sd_w * k * scale
+    a = sdd_w * k**2 * scale
+    v[0], v[-1] = v_start, v_end
+    if rest_zero_acc:
+        a[0] = 0.0 if v_start == 0 else a[0]
+        a[-1] = 0.0 if v_end == 0 else a[-1]
+    x0 = np.concatenate([np.column_stack([r, v, a]).ravel(), np.diff(a) / h0, piece_t])
+
+    margins = {q: MARGIN for q in ("velocity", "acceleration", "jerk", "torque")}
+    check_robot = robot if with_torque else None
+    rounds: list[tuple[int, float]] = []
+    iters, nlp_s, status = 0, 0.0, ""
+    for _ in range(MAX_ROUNDS):
+        budget = None if budget_s is None else max(budget_s - (time.perf_counter() - started), 1e-3)
+        nlp = _build(ca, point, params, layout, limits, w, objective, T, t_min, margins, v_start, v_end, rest_zero_acc)
+        x, status, it, secs = _run(ca, nlp, x0, budget)
+        iters, nlp_s = iters + it, nlp_s + secs
+        traj = _trajectory(path, x, layout, scale, s0)
+        rounds.append((traj.t.size, traj.duration))
+        report = verify.check(traj, limits, check_robot)
+        if report.feasible:
+            break
+        for q, ratio in report.max_ratio.items():
+            if q in margins and ratio > 1.0 + 0.5 * report.tolerance:
+                margins[q] *= (1.0 + 0.5 * report.tolerance) / ratio * 0.9995
+        x0 = x
+
+    value = figures(traj, robot, w)
+    comparison = figures(topp, robot, w, duration=traj.duration if objective != "time" else None)
+    comparison["method"] = (
+        "toppra, stretched uniformly in time to the duration"
+        if objective != "time"
+        else "toppra minimum time (no jerk limits)"
+    )
+    return OptimalResult(traj, objective, t_min, status, iters, nlp_s, rounds, value, comparison)
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Stages per path piece ``n_p`` (P,), the piece of every stage ``seg`` (N,), knots in r (P+1,)."""
+
+    n_p: np.ndarray
+    seg: np.ndarray
+    knots_r: np.ndarray
+
+    @property
+    def stages(self) -> int:
+        return int(self.seg.size)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """Node indices (P+1,) at which the path passes its knots."""
+        return np.concatenate(([0], np.cumsum(self.n_p)))
+
+
+def _piece_coefficients(path: JointPath, scale: float) -> np.ndarray:
+    """Taylor coefficients (P, n, 6) of every path piece about its middle, in r units:
+    q(r) = sum_m C[p, :, m] (r - r_mid)^m on piece p (exact: the pieces are of degree <= 5)."""
+    mids = 0.5 * (path.knots[:-1] + path.knots[1:])
+    b = path.bspline()
+    out = np.zeros((mids.size, path.dof, 6))
+    fact = 1.0
+    for m in range(6):
+        fact *= max(m, 1)
+        if m <= b.k:
+            d = path(mids, m) if m <= 3 else b.derivative(m)(mids)
+            out[:, :, m] = d / fact / scale**m
+    return out
+
+
+def _point_function(ca, n: int, dynamics: bool):
+    """CasADi Function (r, v, a, j, C (n x 6), r_mid, Cd (3n x D+1), half_width) ->
+    (qd, qdd, qddd[, tau]), each n x 1, in r units (SX: polynomials only)."""
+    r, v, a, j, rc, hw = (ca.SX.sym(x) for x in ("r", "v", "a", "j", "rc", "hw"))
+    C = ca.SX.sym("C", n, 6)
+    Cd = ca.SX.sym("Cd", 3 * n, DYNAMICS_DEGREE + 1)
+    d = r - rc
+    q1 = sum(m * C[:, m] * d ** (m - 1) for m in range(1, 6))
+    q2 = sum(m * (m - 1) * C[:, m] * d ** (m - 2) for m in range(2, 6))
+    q3 = sum(m * (m - 1) * (m - 2) * C[:, m] * d ** (m - 3) for m in range(3, 6))
+    outs = [q1 * v, q2 * v**2 + q1 * a, q3 * v**3 + 3 * q2 * v * a + q1 * j]
+    if dynamics:
+        xd = d / hw
+        mcg = sum(Cd[:, i] * xd**i for i in range(DYNAMICS_DEGREE + 1))
+        outs.append(mcg[:n] * a + mcg[n : 2 * n] * v**2 + mcg[2 * n :])
+    return ca.Function("point", [r, v, a, j, C, rc, Cd, hw], outs)
+
+
+def _dynamics_coefficients(path: JointPath, scale: float, robot) -> np.ndarray:
+    """Per path piece, m, c, g (stacked, 3n) as polynomials of degree ``DYNAMICS_DEGREE`` in
+    x = (r - r_mid) / half_width: coefficients (P, 3n, D+1), a least-squares fit to Pinocchio's
+    path dynamics at 2 (D+1) Chebyshev points of the piece (inside a piece the path is one
+    polynomial, so m, c, g are analytic there and the fit converges fast)."""
+    D = DYNAMICS_DEGREE
+    x = np.cos(np.pi * (np.arange(2 * (D + 1)) + 0.5) / (2 * (D + 1)))
+    mids, half = 0.5 * (path.knots[:-1] + path.knots[1:]), 0.5 * np.diff(path.knots)
+    s = (mids[:, None] + half[:, None] * x).ravel()
+    per_r = 1.0 / scale
+    m, c, g = robot.path_dynamics(path(s, 0), path(s, 1) * per_r, path(s, 2) * per_r**2)
+    y = np.hstack([m, c, g]).reshape(mids.size, x.size, -1)
+    V = np.vander(x, D + 1, increasing=True)
+    coef = np.stack([np.linalg.lstsq(V, y[p], rcond=None)[0].T for p in range(mids.size)])
+    return coef
+
+
+def _build(ca, point, params, layout: _Layout, limits: Limits, w, objective, T, t_min, margins, v_start, v_end, rest_zero_acc):
+    """The NLP and its bounds: decision vector [(r, v, a) per node, j per stage, duration per piece]."""
+    N, P = layout.stages, layout.n_p.size
+    X = ca.MX.sym("X", 3, N + 1)
+    U = ca.MX.sym("U", 1, N)
+    Tp = ca.MX.sym("Tp", P)
+    S = np.zeros((P, N))
+    S[layout.seg, np.arange(N)] = 1.0 / layout.n_p[layout.seg]
+    h = ca.mtimes(Tp.T, ca.DM(S))  # 1 x N stage durations
+    r, v, a = X[0, :-1], X[1, :-1], X[2, :-1]
+
+    def state(lam):
+        tau = lam * h
+        return (
+            r + v * tau + a * tau**2 / 2 + U * tau**3 / 6,
+            v + a * tau + U * tau**2 / 2,
+            a + U * tau,
+        )
+
+    r1, v1, a1 = state(1.0)
+    G = [ca.vec(X[0, 1:] - r1), ca.vec(X[1, 1:] - v1), ca.vec(X[2, 1:] - a1)]
+    lbg, ubg = [np.zeros(3 * N)], [np.zeros(3 * N)]
+    mapped = point.map(N)
+    integrand = []
+    wdm = ca.DM(w)
+    for lam in _LAMBDAS:
+        rl, vl, al = state(lam)
+        outs = mapped(rl, vl, al, U, *params)
+        named = dict(zip(("velocity", "acceleration", "jerk", "torque"), outs))
+        for q, values in named.items():
+            lim = getattr(limits, q)
+            if lim is None:
+                continue
+            keep = np.flatnonzero(np.isfinite(lim))
+            if keep.size == 0:
+                continue
+            inv = ca.DM(1.0 / lim[keep])
+            G.append(ca.vec(values[keep.tolist(), :] * ca.repmat(inv, 1, N)))
+            lbg.append(np.full(keep.size * N, -margins[q]))
+            ubg.append(np.full(keep.size * N, margins[q]))
+        if objective == "jerk":
+            integrand.append(ca.mtimes(wdm.T, outs[2] ** 2))
+        elif objective == "energy":
+            integrand.append(ca.mtimes(wdm.T, outs[3] ** 2))
+    if objective == "time":
+        f = ca.sum1(Tp) / t_min
+    else:
+        f = ca.sum2((integrand[0] + 4 * integrand[1] + integrand[2]) * h) / 6
+        G.append(ca.sum1(Tp) - T)
+        lbg.append([0.0])
+        ubg.append([0.0])
+    x = ca.vertcat(ca.vec(X), ca.vec(U), Tp)
+
+    inf = np.inf
+    lo = np.zeros(N + 1)
+    hi = np.zeros(N + 1)
+    nodes_seg = np.concatenate((layout.seg, [P - 1]))
+    lo[:], hi[:] = layout.knots_r[nodes_seg], layout.knots_r[nodes_seg + 1]
+    lo[layout.bounds] = hi[layout.bounds] = layout.knots_r  # the path passes its knots at segment ends
+    lbx = np.column_stack([lo, np.zeros(N + 1), np.full(N + 1, -inf)])
+    ubx = np.column_stack([hi, np.full(N + 1, inf), np.full(N + 1, inf)])
+    lbx[0, 1] = ubx[0, 1] = v_start
+    lbx[-1, 1] = ubx[-1, 1] = v_end
+    if rest_zero_acc and v_start == 0:
+        lbx[0, 2] = ubx[0, 2] = 0.0
+    if rest_zero_acc and v_end == 0:
+        lbx[-1, 2] = ubx[-1, 2] = 0.0
+    return {
+        "x": x,
+        "f": f,
+        "g": ca.vertcat(*G),
+        "lbx": np.concatenate([lbx.ravel(), np.full(N, -inf), np.full(P, 1e-6 * t_min)]),
+        "ubx": np.concatenate([ubx.ravel(), np.full(N, inf), np.full(P, 100.0 * t_min)]),
+        "lbg": np.concatenate(lbg),
+        "ubg": np.concatenate(ubg),
+    }
+
+
+def _run(ca, nlp, x0, budget):
+    """Solve with IPOPT from x0: (solution, return status, iterations, seconds); SolverFailed if not solved."""
+    f0 = float(ca.Function("f0", [nlp["x"]], [nlp["f"]])(x0))
+    f = nlp["f"] / max(abs(f0), 1e-300) if f0 != 0 else nlp["f"]
+    opts = {
+        "print_time": False,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": MAX_ITER,
+        "ipopt.tol": 1e-9,
+        "expand": False,
+    }
+    if budget is not None:
+        opts["ipopt.max_cpu_time"] = float(budget)
+    solver = ca.nlpsol("optimal", "ipopt", {"x": nlp["x"], "f": f, "g": nlp["g"]}, opts)
+    t0 = time.perf_counter()
+    sol = solver(x0=x0, lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"], ubg=nlp["ubg"])
+    secs = time.perf_counter() - t0
+    stats = solver.stats()
+    status = str(stats.get("return_status", "unknown"))
+    iters = int(stats.get("iter_count", 0))
+    if status not in ACCEPTED:
+        raise SolverFailed(
+            f"IPOPT stopped with status {status} after {iters} iterations ({secs:.3g} s): no trajectory "
+            "is returned; a longer duration (or a larger time_factor) or a jerk limit further from "
+            "the path's needs usually helps",
+            field=("objective",),
+            status=status,
+            iterations=iters,
+        )
+    return np.asarray(sol["x"]).ravel(), status, iters, secs
+
+
+def _trajectory(path: JointPath, x, layout: _Layout, scale, s0) -> JerkTimedTrajectory:
+    N = layout.stages
+    X = x[: 3 * (N + 1)].reshape(N + 1, 3)
+    U = x[3 * (N + 1) : 3 * (N + 1) + N]
+    Tp = x[3 * (N + 1) + N :]
+    t = np.concatenate(([0.0], np.cumsum((Tp / layout.n_p)[layout.seg])))
+    return JerkTimedTrajectory(
+        path, t, s0 + X[:, 0] / scale, np.maximum(X[:, 1], 0.0) / scale, X[:, 2] / scale, U / scale
+    )
+
+
+def figures(trajectory: Trajectory, robot, weights: np.ndarray, duration: float | None = None) -> dict:
+    """Integrated weighted squared jerk (rad^2/s^5) and, with a robot, energy (N^2 m^2 s).
+
+    ``duration``: evaluate ``trajectory`` stretched uniformly in time to that duration.
+    4-point Gauss-Legendre on every smooth piece (``breakpoints``). A trajectory whose path
+    acceleration steps (``PathTrajectory``) has impulsive jerk: its ``squared_jerk`` is None
+    and ``squared_jerk_inside_stages`` the integral between the steps.
+    """
+    base = trajectory.duration
+    T = base if duration is None else float(duration)
+    k = base / T  # base time per stretched time
+    pieces = trajectory.breakpoints()
+    if pieces.size < 2:
+        pieces = np.array([0.0, base])
+    a, b = pieces[:-1] / k, pieces[1:] / k
+    keep = b > a
+    a, b = a[keep], b[keep]
+    t = ((a + b)[:, None] + (b - a)[:, None] * _GL_X) / 2
+    wq = ((b - a)[:, None] / 2 * _GL_W).ravel()
+    smp = trajectory.evaluate(t.ravel() * k)
+    qd, qdd, qddd = smp.velocities * k, smp.accelerations * k**2, smp.jerks * k**3
+    sq_jerk = float(wq @ (qddd**2 @ weights))
+    out: dict = {"duration": T}
+    if isinstance(trajectory, JerkTimedTrajectory):
+        out["squared_jerk"] = sq_jerk
+    else:
+        out["squared_jerk"] = None
+        out["squared_jerk_inside_stages"] = sq_jerk
+    if robot is not None:
+        tau = robot.inverse_dynamics(smp.positions, qd, qdd)
+        out["energy"] = float(wq @ (tau**2 @ weights))
+    return out
