@@ -64,7 +64,7 @@ from .trajectory import JerkTimedTrajectory, Trajectory
 
 OBJECTIVES = ("jerk", "energy", "time")
 DEFAULT_TIME_FACTOR = 1.5
-DEFAULT_STAGES = 100
+DEFAULT_STAGES = 60
 MIN_STAGES, MAX_STAGES = 4, 2000
 MARGIN = 0.999  # fraction of each limit imposed at the collocation points
 MAX_ROUNDS = 3
@@ -136,7 +136,7 @@ def optimise(
     """Solve ``objective`` along ``path``; see the module docstring.
 
     ``duration`` (s) or ``time_factor`` (x T_min) fix T for ``jerk`` and ``energy``; ``stages`` is
-    N (default 100); ``budget_s`` bounds IPOPT's CPU time (seconds, whole call).
+    N (default 100); ``budget_s`` bounds the CPU time of each IPOPT solve (s).
     """
     started = time.perf_counter()
     if objective not in OBJECTIVES:
@@ -195,17 +195,16 @@ def optimise(
     T0 = TIME_WARM_FACTOR * t_min if T is None else T
     k = t_min / T0
     piece_t = np.diff(topp.waypoint_times()) / k  # warm-start durations of the pieces (s)
-    n_p = np.maximum(MIN_PER_PIECE, np.round(N * piece_t / T0)).astype(int)
+    n_p = _allocate(N, piece_t)
     seg = np.repeat(np.arange(n_p.size), n_p)
     layout = _Layout(n_p, seg, (path.knots - s0) * scale)
-    point = _point_function(ca, path.dof, need_dyn)
     coeffs = np.hstack(list(_piece_coefficients(path, scale)[seg]))
     centres = ((0.5 * (path.knots[:-1] + path.knots[1:]) - s0) * scale)[seg][None, :]
     half = (0.5 * np.diff(path.knots) * scale)[seg][None, :]
     dyn = np.zeros((3 * path.dof, (DYNAMICS_DEGREE + 1) * seg.size))
     if need_dyn:
         dyn = np.hstack(list(_dynamics_coefficients(path, scale, robot)[seg]))
-    params = [ca.DM(coeffs), ca.DM(centres), ca.DM(dyn), ca.DM(half)]
+    params = [coeffs, centres, dyn, half]
 
     # Warm start: TOPP-RA rescaled to T0, sampled at the node times.
     h0 = (piece_t / n_p)[seg]
@@ -219,16 +218,17 @@ def optimise(
     if rest_zero_acc:
         a[0] = 0.0 if v_start == 0 else a[0]
         a[-1] = 0.0 if v_end == 0 else a[-1]
-    x0 = np.concatenate([np.column_stack([r, v, a]).ravel(), np.diff(a) / h0, piece_t])
+    x0 = np.concatenate([np.column_stack([r, v, a]).ravel(), np.diff(a) / h0, h0])
 
     margins = {q: MARGIN for q in ("velocity", "acceleration", "jerk", "torque")}
     check_robot = robot if with_torque else None
     rounds: list[tuple[int, float]] = []
     iters, nlp_s, status = 0, 0.0, ""
+    limited = tuple(q for q in ("velocity", "acceleration", "jerk", "torque") if getattr(limits, q) is not None)
+    solver, raw = _solver(ca, layout.stages, path.dof, objective, limited, need_dyn, budget_s)
     for _ in range(MAX_ROUNDS):
-        budget = None if budget_s is None else max(budget_s - (time.perf_counter() - started), 1e-3)
-        nlp = _build(ca, point, params, layout, limits, w, objective, T, t_min, margins, v_start, v_end, rest_zero_acc)
-        x, status, it, secs = _run(ca, nlp, x0, budget)
+        data = _problem_data(params, layout, limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc)
+        x, status, it, secs = _run(solver, raw, data, x0)
         iters, nlp_s = iters + it, nlp_s + secs
         traj = _trajectory(path, x, layout, scale, s0)
         rounds.append((traj.t.size, traj.duration))
@@ -248,6 +248,17 @@ def optimise(
         else "toppra minimum time (no jerk limits)"
     )
     return OptimalResult(traj, objective, t_min, status, iters, nlp_s, rounds, value, comparison)
+
+
+def _allocate(N: int, durations: np.ndarray) -> np.ndarray:
+    """Stages per piece (P,): MIN_PER_PIECE each, the rest in proportion to the durations
+    (largest remainders), summing to max(N, MIN_PER_PIECE P) so solvers can be reused across paths."""
+    P = durations.size
+    extra = max(N - MIN_PER_PIECE * P, 0)
+    share = extra * durations / durations.sum()
+    n_p = np.floor(share).astype(int)
+    n_p[np.argsort(share - n_p)[::-1][: extra - n_p.sum()]] += 1
+    return n_p + MIN_PER_PIECE
 
 
 @dataclass(frozen=True)
@@ -318,64 +329,97 @@ def _dynamics_coefficients(path: JointPath, scale: float, robot) -> np.ndarray:
     return coef
 
 
-def _build(ca, point, params, layout: _Layout, limits: Limits, w, objective, T, t_min, margins, v_start, v_end, rest_zero_acc):
-    """The NLP and its bounds: decision vector [(r, v, a) per node, j per stage, duration per piece]."""
-    N, P = layout.stages, layout.n_p.size
-    X = ca.MX.sym("X", 3, N + 1)
-    U = ca.MX.sym("U", 1, N)
-    Tp = ca.MX.sym("Tp", P)
-    S = np.zeros((P, N))
-    S[layout.seg, np.arange(N)] = 1.0 / layout.n_p[layout.seg]
-    h = ca.mtimes(Tp.T, ca.DM(S))  # 1 x N stage durations
-    r, v, a = X[0, :-1], X[1, :-1], X[2, :-1]
-
-    def state(lam):
-        tau = lam * h
-        return (
-            r + v * tau + a * tau**2 / 2 + U * tau**3 / 6,
-            v + a * tau + U * tau**2 / 2,
-            a + U * tau,
-        )
-
-    r1, v1, a1 = state(1.0)
-    G = [ca.vec(X[0, 1:] - r1), ca.vec(X[1, 1:] - v1), ca.vec(X[2, 1:] - a1)]
-    lbg, ubg = [np.zeros(3 * N)], [np.zeros(3 * N)]
-    mapped = point.map(N)
-    integrand = []
-    wdm = ca.DM(w)
+def _stage_function(ca, point, n: int, limited: list[str], objective: str):
+    """One stage as a CasADi Function (SX inside, mapped over the stages by ``_build``):
+    (x_k (3), x_k+1 (3), j, h, C, r_mid, Cd, half_width, inverse limits (n x len(limited)), weights (n)) ->
+    (continuity residual (3), limit ratios at the start, middle and end (3 n len(limited)),
+    Simpson integral of the objective's integrand over the stage)."""
+    xk, xk1 = ca.SX.sym("xk", 3), ca.SX.sym("xk1", 3)
+    j, h, rc, hw = (ca.SX.sym(x) for x in ("j", "h", "rc", "hw"))
+    C = ca.SX.sym("C", n, 6)
+    Cd = ca.SX.sym("Cd", 3 * n, DYNAMICS_DEGREE + 1)
+    inv = ca.SX.sym("inv", n, max(len(limited), 1))
+    wt = ca.SX.sym("w", n)
+    r, v, a = xk[0], xk[1], xk[2]
+    ratios, f = [], []
     for lam in _LAMBDAS:
-        rl, vl, al = state(lam)
-        outs = mapped(rl, vl, al, U, *params)
-        named = dict(zip(("velocity", "acceleration", "jerk", "torque"), outs))
-        for q, values in named.items():
-            lim = getattr(limits, q)
-            if lim is None:
-                continue
-            keep = np.flatnonzero(np.isfinite(lim))
-            if keep.size == 0:
-                continue
-            inv = ca.DM(1.0 / lim[keep])
-            G.append(ca.vec(values[keep.tolist(), :] * ca.repmat(inv, 1, N)))
-            lbg.append(np.full(keep.size * N, -margins[q]))
-            ubg.append(np.full(keep.size * N, margins[q]))
+        tau = lam * h
+        rl = r + v * tau + a * tau**2 / 2 + j * tau**3 / 6
+        vl = v + a * tau + j * tau**2 / 2
+        al = a + j * tau
+        outs = dict(zip(("velocity", "acceleration", "jerk", "torque"), point(rl, vl, al, j, C, rc, Cd, hw)))
+        ratios += [outs[q] * inv[:, i] for i, q in enumerate(limited)]
         if objective == "jerk":
-            integrand.append(ca.mtimes(wdm.T, outs[2] ** 2))
+            f.append(ca.dot(wt, outs["jerk"] ** 2))
         elif objective == "energy":
-            integrand.append(ca.mtimes(wdm.T, outs[3] ** 2))
-    if objective == "time":
-        f = ca.sum1(Tp) / t_min
-    else:
-        f = ca.sum2((integrand[0] + 4 * integrand[1] + integrand[2]) * h) / 6
-        G.append(ca.sum1(Tp) - T)
-        lbg.append([0.0])
-        ubg.append([0.0])
-    x = ca.vertcat(ca.vec(X), ca.vec(U), Tp)
+            f.append(ca.dot(wt, outs["torque"] ** 2))
+        if lam == 1.0:
+            cont = xk1 - ca.vertcat(rl, vl, al)
+    integral = (f[0] + 4 * f[1] + f[2]) * h / 6 if f else ca.SX(0)
+    return ca.Function("stage", [xk, xk1, j, h, C, rc, Cd, hw, inv, wt], [cont, ca.vertcat(*ratios), integral])
+
+
+_SOLVERS: dict[tuple, tuple] = {}  # structure -> (IPOPT solver, raw objective Function); per process
+_SOLVER_CACHE = 8
+
+
+def _solver(ca, N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None):
+    """The IPOPT solver of one problem structure, built once per process (CasADi's Hessian
+    construction costs seconds, a solve a fraction of that); all data enter as parameters.
+
+    Decision vector: (r, v, a) per node (column-major 3 x (N+1)), j per stage, h per stage.
+    Parameters: C (n x 6N), r_mid (N), Cd (3n x (D+1)N), half_width (N), inverse limits
+    (n x L N), weights (n x N), same-piece mask (N-1), objective scale.
+    """
+    key = (N, n, objective, limited, dynamics, budget)
+    if key in _SOLVERS:
+        return _SOLVERS[key]
+    L = max(len(limited), 1)
+    stage = _stage_function(ca, _point_function(ca, n, dynamics), n, list(limited), objective)
+    X = ca.SX.sym("X", 3, N + 1)
+    U = ca.SX.sym("U", 1, N)
+    H = ca.SX.sym("H", 1, N)
+    shapes = [(n, 6 * N), (1, N), (3 * n, (DYNAMICS_DEGREE + 1) * N), (1, N), (n, L * N), (n, N), (1, N - 1), (1, 1)]
+    syms = [ca.SX.sym(f"p{i}", *sh) for i, sh in enumerate(shapes)]
+    C, rc, Cd, hw, inv, wt, mask, fscale = syms
+    cont, ratios, integral = stage.map(N)(X[:, :-1], X[:, 1:], U, H, C, rc, Cd, hw, inv, wt)
+    G = [ca.vec(cont), ca.vec(ratios), ca.vec(mask * (H[1:] - H[:-1])), ca.sum2(H)]
+    raw = ca.sum2(H) if objective == "time" else ca.sum2(integral)
+    x = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(H))
+    p = ca.vertcat(*[ca.vec(q) for q in syms])
+    opts = {
+        "print_time": False,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": MAX_ITER,
+        "ipopt.tol": 1e-9,
+    }
+    if budget is not None:
+        opts["ipopt.max_cpu_time"] = float(budget)
+    solver = ca.nlpsol("optimal", "ipopt", {"x": x, "p": p, "f": fscale * raw, "g": ca.vertcat(*G)}, opts)
+    entry = (solver, ca.Function("raw", [x, p], [raw]))
+    if len(_SOLVERS) >= _SOLVER_CACHE:
+        _SOLVERS.pop(next(iter(_SOLVERS)))
+    _SOLVERS[key] = entry
+    return entry
+
+
+def _problem_data(params, layout: _Layout, limits: Limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc):
+    """Parameter vector (without the objective scale) and bounds of the NLP of ``_solver``."""
+    N = layout.stages
+    n = w.size
+    inv = np.hstack([np.where(np.isfinite(getattr(limits, q)), 1.0 / getattr(limits, q), 0.0)[:, None] for q in limited]) if limited else np.zeros((n, 1))
+    mask = (layout.seg[1:] == layout.seg[:-1]).astype(float)[None, :]
+    p = np.concatenate([np.asarray(a, float).ravel(order="F") for a in (*params, np.tile(inv, (1, N)), np.tile(w[:, None], (1, N)), mask)])
+    bound = np.concatenate([np.full(n, margins[q]) for q in limited] * len(_LAMBDAS)) if limited else np.zeros(0)
+    total = (0.0, np.inf) if T is None else (T, T)
+    lbg = np.concatenate([np.zeros(3 * N), np.tile(-bound, N), np.zeros(N - 1), [total[0]]])
+    ubg = np.concatenate([np.zeros(3 * N), np.tile(bound, N), np.zeros(N - 1), [total[1]]])
 
     inf = np.inf
-    lo = np.zeros(N + 1)
-    hi = np.zeros(N + 1)
+    P = layout.n_p.size
     nodes_seg = np.concatenate((layout.seg, [P - 1]))
-    lo[:], hi[:] = layout.knots_r[nodes_seg], layout.knots_r[nodes_seg + 1]
+    lo, hi = layout.knots_r[nodes_seg].copy(), layout.knots_r[nodes_seg + 1].copy()
     lo[layout.bounds] = hi[layout.bounds] = layout.knots_r  # the path passes its knots at segment ends
     lbx = np.column_stack([lo, np.zeros(N + 1), np.full(N + 1, -inf)])
     ubx = np.column_stack([hi, np.full(N + 1, inf), np.full(N + 1, inf)])
@@ -386,33 +430,20 @@ def _build(ca, point, params, layout: _Layout, limits: Limits, w, objective, T, 
     if rest_zero_acc and v_end == 0:
         lbx[-1, 2] = ubx[-1, 2] = 0.0
     return {
-        "x": x,
-        "f": f,
-        "g": ca.vertcat(*G),
-        "lbx": np.concatenate([lbx.ravel(), np.full(N, -inf), np.full(P, 1e-6 * t_min)]),
-        "ubx": np.concatenate([ubx.ravel(), np.full(N, inf), np.full(P, 100.0 * t_min)]),
-        "lbg": np.concatenate(lbg),
-        "ubg": np.concatenate(ubg),
+        "p": p,
+        "lbx": np.concatenate([lbx.ravel(), np.full(N, -inf), np.full(N, 1e-6 * t_min / N)]),
+        "ubx": np.concatenate([ubx.ravel(), np.full(N, inf), np.full(N, 100.0 * t_min)]),
+        "lbg": lbg,
+        "ubg": ubg,
     }
 
 
-def _run(ca, nlp, x0, budget):
+def _run(solver, raw, data, x0):
     """Solve with IPOPT from x0: (solution, return status, iterations, seconds); SolverFailed if not solved."""
-    f0 = float(ca.Function("f0", [nlp["x"]], [nlp["f"]])(x0))
-    f = nlp["f"] / max(abs(f0), 1e-300) if f0 != 0 else nlp["f"]
-    opts = {
-        "print_time": False,
-        "ipopt.print_level": 0,
-        "ipopt.sb": "yes",
-        "ipopt.max_iter": MAX_ITER,
-        "ipopt.tol": 1e-9,
-        "expand": False,
-    }
-    if budget is not None:
-        opts["ipopt.max_cpu_time"] = float(budget)
-    solver = ca.nlpsol("optimal", "ipopt", {"x": nlp["x"], "f": f, "g": nlp["g"]}, opts)
+    f0 = abs(float(raw(x0, np.append(data["p"], 1.0))))
+    p = np.append(data["p"], 1.0 / f0 if f0 > 0 else 1.0)  # objective ~1 at the warm start
     t0 = time.perf_counter()
-    sol = solver(x0=x0, lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=nlp["lbg"], ubg=nlp["ubg"])
+    sol = solver(x0=x0, p=p, lbx=data["lbx"], ubx=data["ubx"], lbg=data["lbg"], ubg=data["ubg"])
     secs = time.perf_counter() - t0
     stats = solver.stats()
     status = str(stats.get("return_status", "unknown"))
@@ -433,8 +464,7 @@ def _trajectory(path: JointPath, x, layout: _Layout, scale, s0) -> JerkTimedTraj
     N = layout.stages
     X = x[: 3 * (N + 1)].reshape(N + 1, 3)
     U = x[3 * (N + 1) : 3 * (N + 1) + N]
-    Tp = x[3 * (N + 1) + N :]
-    t = np.concatenate(([0.0], np.cumsum((Tp / layout.n_p)[layout.seg])))
+    t = np.concatenate(([0.0], np.cumsum(x[3 * (N + 1) + N :])))
     return JerkTimedTrajectory(
         path, t, s0 + X[:, 0] / scale, np.maximum(X[:, 1], 0.0) / scale, X[:, 2] / scale, U / scale
     )

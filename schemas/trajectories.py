@@ -34,7 +34,9 @@ class RobotRef(Strict):
 class TrajectoryLimits(Strict):
     velocity: PerJoint | None = Field(None, description="rad/s; default: the robot model's velocity limits")
     acceleration: PerJoint | None = Field(None, description="rad/s^2")
-    jerk: PerJoint | None = Field(None, description="rad/s^3 (objectives other than time, later)")
+    jerk: PerJoint | None = Field(
+        None, description="rad/s^3; holds in every objective (solved with CasADi / IPOPT when given)"
+    )
     torque: PerJoint | Literal["model"] | None = Field(
         None, description="N m, or \"model\" for the model's effort limits; needs a robot"
     )
@@ -53,10 +55,19 @@ class TrajectoryRequest(Strict):
         None, description="strictly increasing path parameters of the waypoints; default: cumulative chord length"
     )
     interpolation: Literal["cubic", "natural", "clamped", "quintic", "linear"] = Field(
-        "cubic", description="path through the waypoints: not-a-knot cubic spline (default), natural, clamped"
+        "cubic",
+        description="path through the waypoints: not-a-knot cubic spline (default), natural, clamped; "
+        "quintic: C4 quintic spline with zero q'' and q''' at the ends (continuous q''', for jerk)",
     )
     limits: TrajectoryLimits = Field(default_factory=TrajectoryLimits)
-    objective: Literal["time", "jerk", "energy"] = "time"
+    objective: Literal["time", "jerk", "energy"] = Field(
+        "time",
+        description="time: minimum time (TOPP-RA; CasADi with limits.jerk); jerk: least integrated squared "
+        "joint jerk in the total time; energy: least integrated squared joint torque (needs robot)",
+    )
+    weights: PerJoint | None = Field(
+        None, description="jerk / energy: per-joint weights of the squared jerk or torque (default 1)"
+    )
     duration: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = Field(
         None, description="s; total time for the jerk / energy objectives"
     )
@@ -134,7 +145,21 @@ class Samples(BaseModel):
 class Grid(BaseModel):
     s: list[float] = Field(description="grid of path positions (knot units)")
     s_dot: list[float] = Field(description="path speed at each grid point")
-    s_ddot: list[float] = Field(description="constant path acceleration on each stage (one fewer)")
+    s_ddot: list[float] = Field(
+        description="TOPP-RA: constant path acceleration on each stage (one fewer); "
+        "CasADi objectives: path acceleration at each grid point"
+    )
+    s_dddot: list[float] | None = Field(None, description="CasADi objectives: constant path jerk on each stage")
+    time: list[float] | None = Field(None, description="CasADi objectives: s; time of each grid point")
+
+
+class ObjectiveFigures(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    squared_jerk: float | None = Field(
+        None, description="integral of sum_j w_j qddd_j^2 dt (rad^2/s^5); null when the jerk is impulsive"
+    )
+    energy: float | None = Field(None, description="integral of sum_j w_j tau_j^2 dt (N^2 m^2 s), with a robot")
 
 
 class WorstSample(BaseModel):
@@ -161,6 +186,9 @@ class SolverReport(BaseModel):
     )
     converged: bool = Field(description="estimated_excess is known and within the tolerance (5e-4)")
     iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve")
+    status: str | None = Field(None, description="CasADi objectives: IPOPT return status")
+    nlp_iterations: int | None = Field(None, description="CasADi objectives: IPOPT iterations")
+    nlp_ms: float | None = Field(None, description="CasADi objectives: time in IPOPT")
 
 
 class TrajectoryResponse(BaseModel):
@@ -175,3 +203,10 @@ class TrajectoryResponse(BaseModel):
     solver: SolverReport
     timing_ms: dict[str, float] = Field(description="solve, verify, worker (in the solver process), total")
     waypoint_times: list[float] = Field(description="s; when each waypoint is passed")
+    minimum_time: float | None = Field(None, description="CasADi objectives: s; TOPP-RA minimum time (no jerk limits)")
+    objective_value: ObjectiveFigures | None = Field(None, description="CasADi objectives: figures of this trajectory")
+    comparison: ObjectiveFigures | None = Field(
+        None,
+        description="CasADi objectives: the same figures for the TOPP-RA solution stretched to the same duration "
+        "(squared_jerk null: its jerk is impulsive; squared_jerk_inside_stages is the part between the impulses)",
+    )

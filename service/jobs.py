@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import orjson
 
-from core import robots, topp, verify
+from core import optimal, robots, topp, verify
 from core.errors import BudgetExceeded, InvalidInput, SolverFailed
 from core.limits import Limits
 from core.paths import INTERPOLATIONS, JointPath
@@ -28,6 +28,7 @@ ROS_MEDIA_TYPE = "application/x-ros-joint-trajectory+json"
 class Caps:
     max_samples: int
     max_output_values: int = 1_000_000
+    time_budget_s: float | None = None  # the request's solve budget; bounds IPOPT's CPU time
 
 
 @dataclass(frozen=True)
@@ -60,11 +61,6 @@ def build_robot(ref: RobotRef | None) -> robots.RobotModel | None:
 def build_limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: int, names) -> Limits:
     """The request's limits completed from the model (see ``Limits.for_robot``)."""
     lim = req.limits
-    if lim.jerk is not None:
-        raise InvalidInput(
-            "jerk limits arrive with the jerk-limited objectives; remove limits.jerk for objective time",
-            field=("limits", "jerk"),
-        )
     from_model = lim.torque == "model"
     return Limits.for_robot(
         robot,
@@ -72,6 +68,7 @@ def build_limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: i
         names,
         velocity=lim.velocity,
         acceleration=lim.acceleration,
+        jerk=lim.jerk,
         torque=None if from_model else lim.torque,
         torque_from_model=from_model,
     )
@@ -121,9 +118,11 @@ def build_problem(req: TrajectoryRequest) -> Problem:
     return Problem(robot, tuple(names), path, limits)
 
 
-def solve_time(req: TrajectoryRequest, problem: Problem) -> Solved:
-    """Objective "time": TOPP-RA on the adaptive grid."""
+def solve_time(req: TrajectoryRequest, problem: Problem, budget_s: float | None = None) -> Solved:
+    """Objective "time": TOPP-RA on the adaptive grid; with jerk limits, CasADi (core.optimal)."""
     limits = problem.limits
+    if limits.jerk is not None:
+        return solve_optimal(req, problem, "time", budget_s)
     result = topp.time_optimal(
         problem.path,
         limits,
@@ -148,7 +147,53 @@ def solve_time(req: TrajectoryRequest, problem: Problem) -> Solved:
     return Solved(result.trajectory, result.grid_size, fields)
 
 
-OBJECTIVES = {"time": solve_time}
+def solve_optimal(req: TrajectoryRequest, problem: Problem, objective: str, budget_s: float | None = None) -> Solved:
+    """Objectives "jerk", "energy" and jerk-limited "time": core.optimal (CasADi / IPOPT)."""
+    result = optimal.optimise(
+        problem.path,
+        problem.limits,
+        problem.robot,
+        objective,
+        duration=req.duration,
+        time_factor=req.time_factor,
+        weights=req.weights,
+        start_path_velocity=req.start_path_velocity,
+        end_path_velocity=req.end_path_velocity,
+        stages=None if req.gridpoints is None else req.gridpoints - 1,
+        budget_s=budget_s,
+        joint_names=problem.names,
+    )
+    traj = result.trajectory
+    value = {k: v for k, v in result.value.items() if k != "duration"}
+    fields = {
+        "grid": {"s": traj.s, "s_dot": traj.s_dot, "s_ddot": traj.s_ddot, "s_dddot": traj.s_dddot, "time": traj.t},
+        "waypoint_times": traj.waypoint_times(),
+        "minimum_time": result.minimum_time,
+        "objective_value": value,
+        "comparison": result.comparison,
+        "solver": {
+            "method": "casadi-ipopt-piecewise-constant-path-jerk",
+            "gridpoints": result.grid_size,
+            "estimated_excess": None,
+            "converged": True,
+            "iterations": [list(it) for it in result.rounds],
+            "status": result.status,
+            "nlp_iterations": result.nlp_iterations,
+            "nlp_ms": result.nlp_seconds * 1e3,
+        },
+    }
+    return Solved(traj, result.grid_size, fields)
+
+
+def solve_jerk(req: TrajectoryRequest, problem: Problem, budget_s: float | None = None) -> Solved:
+    return solve_optimal(req, problem, "jerk", budget_s)
+
+
+def solve_energy(req: TrajectoryRequest, problem: Problem, budget_s: float | None = None) -> Solved:
+    return solve_optimal(req, problem, "energy", budget_s)
+
+
+OBJECTIVES = {"time": solve_time, "jerk": solve_jerk, "energy": solve_energy}
 
 
 def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobResult:
@@ -162,7 +207,8 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
             field=("objective",),
         )
     t_solve = time.perf_counter()
-    solved = solver(req, problem)
+    budget = None if caps.time_budget_s is None else caps.time_budget_s - (t_solve - t_start)
+    solved = solver(req, problem, budget)
     solve_ms = (time.perf_counter() - t_solve) * 1e3
     trajectory, names, robot = solved.trajectory, problem.names, problem.robot
     check_sample_cap(trajectory.duration, req.sample_period, problem.dof, caps)

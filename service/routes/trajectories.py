@@ -70,7 +70,11 @@ async def create_trajectory(
     started = time.perf_counter()
     _enforce_caps(body, settings)
     want_ros = body.format == "ros" or _accepts_ros(request.headers.get("accept", ""))
-    caps = jobs.Caps(max_samples=settings.max_samples, max_output_values=settings.max_output_values)
+    caps = jobs.Caps(
+        max_samples=settings.max_samples,
+        max_output_values=settings.max_output_values,
+        time_budget_s=settings.solve_timeout_s,
+    )
     result = await pool.run(jobs.solve_trajectory, body, caps, want_ros, timeout=settings.solve_timeout_s)
     metrics.solve_seconds.labels("/v1/trajectories").observe(result.total_ms / 1e3)
     total_ms = (time.perf_counter() - started) * 1e3
