@@ -371,7 +371,7 @@ def _solver(ca, N: int, n: int, objective: str, limited: tuple[str, ...], dynami
     Parameters: C (n x 6N), r_mid (N), Cd (3n x (D+1)N), half_width (N), inverse limits
     (n x L N), weights (n x N), same-piece mask (N-1), objective scale.
     """
-    key = (N, n, objective, limited, dynamics, budget)
+    key = (N, n, objective, limited, dynamics, budget, MAX_ITER)
     if key in _SOLVERS:
         return _SOLVERS[key]
     L = max(len(limited), 1)

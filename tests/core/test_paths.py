@@ -89,7 +89,7 @@ def _points_away_from_knots(path: JointPath, margin: float, count: int = 40) -> 
     return s[distance > margin]
 
 
-@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+@pytest.mark.parametrize("interpolation", ["cubic", "natural", "clamped"])  # quintic: see below
 def test_derivatives_match_central_finite_differences(interpolation):
     path = JointPath(WAYPOINTS, knots=[0.0, 0.7, 1.5, 2.6, 3.0], interpolation=interpolation)
     # On one cubic piece the central stencils below are exact but for rounding, except the first
@@ -196,3 +196,49 @@ def test_wrong_number_of_knots(count):
 
 def test_unknown_interpolation():
     assert _field_of(waypoints=WAYPOINTS, interpolation="linear") == ("interpolation",)
+
+
+# ----------------------------------------------------------------------------------------------
+# Quintic interpolation (C4, q'' = q''' = 0 at the ends) and the B-spline form of every path.
+
+
+def test_quintic_derivatives_match_finite_differences_of_the_order_below():
+    path = JointPath(WAYPOINTS, knots=[0.0, 0.7, 1.5, 2.6, 3.0], interpolation="quintic")
+    s = np.linspace(*path.interval, 301)[1:-1]
+    h = 1e-5
+    for order in (1, 2, 3):
+        fd = (path(s + h, order - 1) - path(s - h, order - 1)) / (2 * h)
+        scale = np.abs(path(s, order)).max()
+        np.testing.assert_allclose(path(s, order), fd, rtol=0, atol=1e-6 * max(scale, 1.0))
+
+
+def test_quintic_third_derivative_is_continuous_at_knots_and_ends_are_straight():
+    path = JointPath(WAYPOINTS, interpolation="quintic")
+    eps = 1e-7
+    inner = path.knots[1:-1]
+    for order in (1, 2, 3):
+        left, right = path(inner - eps, order), path(inner + eps, order)
+        np.testing.assert_allclose(left, right, rtol=0, atol=1e-4)
+    for order in (2, 3):
+        np.testing.assert_allclose(path(np.array(path.interval), order), 0.0, atol=1e-9)
+    # a cubic spline's q''' jumps at the knots (the reason the quintic exists)
+    cubic = JointPath(WAYPOINTS)
+    assert np.abs(cubic(inner - eps, 3) - cubic(inner + eps, 3)).max() > 1e-2
+
+
+def test_quintic_through_two_waypoints_is_the_straight_line():
+    a, b = np.array([0.1, -0.4, 2.0]), np.array([1.1, 0.2, 1.5])
+    path = JointPath(np.array([a, b]), interpolation="quintic")
+    s = np.linspace(*path.interval, 11)
+    u = (s / path.length)[:, None]
+    np.testing.assert_allclose(path(s), a + u * (b - a), atol=1e-12)
+
+
+@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+def test_bspline_form_is_the_same_curve(interpolation):
+    path = JointPath(WAYPOINTS, knots=[0.0, 0.7, 1.5, 2.6, 3.0], interpolation=interpolation)
+    spline = path.bspline()
+    s = np.linspace(*path.interval, 997)
+    for order in range(4):
+        np.testing.assert_allclose(spline.derivative(order)(s) if order else spline(s), path(s, order),
+                                   rtol=0, atol=1e-9 * max(1.0, np.abs(path(s, order)).max()))

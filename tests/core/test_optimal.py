@@ -1,0 +1,243 @@
+"""core.optimal: the CasADi objectives against closed forms, against each other, and against the
+dense check; JerkTimedTrajectory against finite differences; solver control.
+
+References: the minimum-jerk quintic s = 10 u^3 - 15 u^4 + 6 u^5 (Flash & Hogan 1985) with
+int (d3s/dt3)^2 dt = 720 D^2 / T^5; the minimum-effort cubic 3 u^2 - 2 u^3 of a constant inertia I,
+with int tau^2 dt = 12 I^2 D^2 / T^3 (Euler-Lagrange of int qdd^2 dt with rest-to-rest ends).
+Stage counts are small to keep the suite fast; each new problem structure costs a CasADi build.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from core import optimal, topp, verify
+from core.errors import Infeasible, InvalidInput, SolverFailed
+from core.limits import Limits
+from core.paths import JointPath
+from core.robots import from_urdf, load_builtin
+from core.trajectory import JerkTimedTrajectory
+
+LINE = np.array([[0.0, 0.0], [1.0, 0.5]])
+FAR = Limits.create(2, velocity=50.0, acceleration=500.0)  # never binds in 2 s over ~1.1 rad
+
+# One revolute joint about z, the axis of gravity: no gravity torque, constant inertia
+# I = I_zz + m d^2 about the axis (mass 2 kg at d = 0.3 m, I_zz = 0.01 kg m^2): I = 0.19 kg m^2.
+TURNTABLE_INERTIA = 0.01 + 2.0 * 0.3**2
+TURNTABLE_URDF = """<robot name="turntable">
+  <link name="base"/>
+  <link name="arm">
+    <inertial><origin xyz="0.3 0 0"/><mass value="2.0"/>
+      <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="spin" type="revolute">
+    <parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="100" velocity="20"/>
+  </joint>
+</robot>"""
+
+PANDA_PATH = np.array(
+    [[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4], [0.8, 0.1, -0.3, -1.6, 0.2, 1.9, 0.9]]
+)
+
+
+def test_jerk_objective_reproduces_the_minimum_jerk_quintic():
+    path = JointPath(LINE)
+    T = 2.0
+    res = optimal.optimise(path, FAR, None, "jerk", duration=T, stages=40)
+    assert res.status in optimal.ACCEPTED
+    t = np.linspace(0.0, T, 1001)
+    u = t / T
+    s = res.trajectory.path_state(t)[0]
+    D = path.length
+    assert np.abs(s - D * (10 * u**3 - 15 * u**4 + 6 * u**5)).max() <= 1e-3 * D
+    # rest-to-rest: speed and path acceleration zero at both ends
+    _, sd, sdd, _ = res.trajectory.path_state(np.array([0.0, T]))
+    np.testing.assert_allclose([sd, sdd], 0.0, atol=1e-9)
+    # the reported figure against the closed form 720 D^2 / T^5 (piecewise-constant path jerk
+    # approximates the quadratic one from above)
+    exact = 720 * D**2 / T**5
+    assert exact <= res.value["squared_jerk"] <= 1.01 * exact
+    assert verify.check(res.trajectory, FAR).feasible
+
+
+def test_jerk_objective_on_a_quintic_path_through_the_same_line():
+    path = JointPath(LINE, interpolation="quintic")
+    res = optimal.optimise(path, FAR, None, "jerk", duration=2.0, stages=40)
+    u = np.linspace(0, 1, 201)
+    s = res.trajectory.path_state(2.0 * u)[0]
+    assert np.abs(s - path.length * (10 * u**3 - 15 * u**4 + 6 * u**5)).max() <= 1e-3 * path.length
+
+
+def test_energy_objective_reproduces_the_minimum_effort_cubic():
+    robot = from_urdf(TURNTABLE_URDF)
+    D, T = 1.2, 1.5
+    path = JointPath(np.array([[0.0], [D]]))
+    limits = Limits.for_robot(robot, 1, robot.joint_names, acceleration=100.0)
+    res = optimal.optimise(path, limits, robot, "energy", duration=T, stages=40)
+    t = np.linspace(0.0, T, 1001)
+    u = t / T
+    q = res.trajectory.evaluate(t).positions[:, 0]
+    assert np.abs(q - D * (3 * u**2 - 2 * u**3)).max() <= 1e-3 * D
+    exact = 12 * TURNTABLE_INERTIA**2 * D**2 / T**3
+    assert exact * (1 - 1e-6) <= res.value["energy"] <= 1.01 * exact
+    # the torques of the energy figure are Pinocchio's: no gravity about a vertical axis
+    tau = res.trajectory.evaluate_with_torques(t, robot).torques[:, 0]
+    qdd = res.trajectory.evaluate(t).accelerations[:, 0]
+    np.testing.assert_allclose(tau, TURNTABLE_INERTIA * qdd, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def panda_results():
+    robot = load_builtin("panda")
+    limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque_from_model=True)
+    path = JointPath(PANDA_PATH)
+    out = {obj: optimal.optimise(path, limits, robot, obj, time_factor=1.4, stages=30) for obj in ("jerk", "energy")}
+    return robot, limits, out
+
+
+def test_panda_energy_and_jerk_objectives_beat_each_other_and_stretched_toppra(panda_results):
+    robot, limits, res = panda_results
+    jerk, energy = res["jerk"], res["energy"]
+    for r in (jerk, energy):
+        assert verify.check(r.trajectory, limits, robot).feasible
+        assert r.trajectory.duration == pytest.approx(1.4 * r.minimum_time, rel=1e-9)
+        assert r.comparison["duration"] == pytest.approx(r.trajectory.duration, rel=1e-12)
+    # energy: below the stretched TOPP-RA solution's and the jerk objective's
+    assert energy.value["energy"] < energy.comparison["energy"]
+    assert energy.value["energy"] < jerk.value["energy"]
+    # jerk: below the energy objective's; TOPP-RA's path acceleration steps, so its jerk is
+    # impulsive and its integrated squared jerk infinite (None)
+    assert jerk.value["squared_jerk"] < energy.value["squared_jerk"]
+    assert jerk.comparison["squared_jerk"] is None
+    assert jerk.comparison["squared_jerk_inside_stages"] > 0
+
+
+def test_stretched_toppra_figures_scale_as_uniform_time_scaling(panda_results):
+    """Stretching by k divides the energy's acceleration part, not gravity: check the jerk part,
+    which scales exactly as 1 / k^5 (jerk ~ k^-3, squared, times dt ~ k)."""
+    robot, limits, _ = panda_results
+    traj = topp.time_optimal(JointPath(PANDA_PATH), limits, robot).trajectory
+    w = np.ones(7)
+    base = optimal.figures(traj, robot, w)
+    k = 1.7
+    stretched = optimal.figures(traj, robot, w, duration=k * traj.duration)
+    assert stretched["squared_jerk_inside_stages"] == pytest.approx(base["squared_jerk_inside_stages"] / k**5, rel=1e-9)
+
+
+def test_jerk_limited_minimum_time():
+    path = JointPath(np.array([[0.0, 0.0], [1.0, 0.5], [1.5, -0.5]]))
+    base = Limits.create(2, velocity=1.0, acceleration=2.0)
+    t_min = topp.time_optimal(path, base).trajectory.duration
+    durations = []
+    for jerk in (4.0, 15.0, 80.0):
+        limits = replace(base, jerk=np.full(2, jerk))
+        res = optimal.optimise(path, limits, None, "time", stages=40)
+        report = verify.check(res.trajectory, limits)
+        assert report.feasible
+        assert report.max_ratio["jerk"] <= 1.001
+        assert res.trajectory.duration >= t_min
+        assert res.minimum_time == pytest.approx(t_min, rel=1e-12)
+        durations.append(res.trajectory.duration)
+    assert durations[0] > durations[1] > durations[2]
+    assert durations[2] < 1.1 * t_min  # approaching the jerk-free minimum
+
+
+def test_duration_below_the_minimum_time_is_infeasible_and_states_it():
+    path = JointPath(LINE)
+    t_min = topp.time_optimal(path, FAR).trajectory.duration
+    with pytest.raises(Infeasible) as err:
+        optimal.optimise(path, FAR, None, "jerk", duration=0.9 * t_min, stages=10)
+    assert err.value.field == ("duration",)
+    assert err.value.details["minimum_time"] == pytest.approx(t_min)
+    assert f"{t_min:.6g}" in str(err.value)
+    with pytest.raises(Infeasible) as err:
+        optimal.optimise(path, FAR, None, "jerk", time_factor=0.5, stages=10)
+    assert err.value.field == ("time_factor",)
+
+
+def test_input_errors():
+    path = JointPath(LINE)
+    with pytest.raises(InvalidInput) as err:
+        optimal.optimise(path, FAR, None, "energy", stages=10)
+    assert err.value.field == ("robot",)
+    with pytest.raises(InvalidInput) as err:
+        optimal.optimise(path, FAR, None, "time", stages=10)
+    assert err.value.field == ("limits", "jerk")
+    with pytest.raises(InvalidInput) as err:
+        optimal.optimise(path, FAR, None, "jerk", weights=[1.0, 2.0, 3.0], stages=10)
+    assert err.value.field == ("weights",)
+    with pytest.raises(InvalidInput) as err:
+        optimal.optimise(path, FAR, None, "jerk", weights=[1.0, -2.0], stages=10)
+    assert err.value.field == ("weights", 1)
+    with pytest.raises(InvalidInput):
+        optimal.optimise(path, FAR, None, "jerk", weights=0.0, stages=10)
+
+
+def test_weights_shift_the_jerk_between_joints():
+    """On a two-joint path whose joints move by different amounts, a heavy weight on joint 0
+    lowers joint 0's integrated squared jerk relative to the unweighted solution."""
+    path = JointPath(np.array([[0.0, 0.0], [1.0, 0.2], [1.2, 1.0]]))
+
+    def per_joint(res):
+        t = np.linspace(0, res.trajectory.duration, 4001)
+        return (res.trajectory.evaluate(t).jerks ** 2).mean(axis=0)
+
+    plain = optimal.optimise(path, FAR, None, "jerk", duration=3.0, stages=30)
+    heavy = optimal.optimise(path, FAR, None, "jerk", duration=3.0, stages=30, weights=[100.0, 1.0])
+    assert per_joint(heavy)[0] < per_joint(plain)[0]
+    assert heavy.value["squared_jerk"] > plain.value["squared_jerk"]  # weighted figure
+
+
+def test_non_convergence_names_the_ipopt_status(monkeypatch):
+    monkeypatch.setattr(optimal, "MAX_ITER", 1)
+    with pytest.raises(SolverFailed) as err:
+        optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
+    assert err.value.details["status"] == "Maximum_Iterations_Exceeded"
+    assert "Maximum_Iterations_Exceeded" in str(err.value)
+
+
+def test_cpu_budget_stops_ipopt():
+    with pytest.raises(SolverFailed) as err:
+        optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14, budget_s=1e-6)
+    assert err.value.details["status"] == "Maximum_CpuTime_Exceeded"
+
+
+def test_solver_prints_nothing_on_stdout(capfd):
+    optimal._SOLVERS.clear()  # the build as well as the solve
+    capfd.readouterr()
+    optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=16)
+    out, _ = capfd.readouterr()
+    assert out == ""
+
+
+def test_jerk_timed_trajectory_derivatives_match_finite_differences():
+    path = JointPath(np.array([[0.0, 0.0], [1.0, 0.5], [1.5, -0.5]]), interpolation="quintic")
+    rng = np.random.default_rng(3)
+    N = 7
+    t = np.concatenate(([0.0], np.cumsum(rng.uniform(0.2, 0.4, N))))
+    j = rng.uniform(-1, 1, N)
+    s, v, a = [0.0], [3.0], [0.0]  # fast enough that s(t) keeps increasing
+    for h, jj in zip(np.diff(t), j):  # integrate the stages exactly
+        s.append(s[-1] + v[-1] * h + a[-1] * h**2 / 2 + jj * h**3 / 6)
+        v.append(v[-1] + a[-1] * h + jj * h**2 / 2)
+        a.append(a[-1] + jj * h)
+    assert min(v) > 0
+    scale = 0.9 * path.length / s[-1]  # stay inside the path
+    traj = JerkTimedTrajectory(path, t, np.array(s) * scale, np.array(v) * scale, np.array(a) * scale, j * scale)
+    mids = 0.5 * (t[:-1] + t[1:])
+    h = 1e-5
+    smp = traj.evaluate(np.concatenate([mids - h, mids, mids + h]))
+    k = mids.size
+    for name, lower in (("velocities", "positions"), ("accelerations", "velocities"), ("jerks", "accelerations")):
+        low = getattr(smp, lower)
+        fd = (low[2 * k :] - low[:k]) / (2 * h)
+        np.testing.assert_allclose(getattr(smp, name)[k : 2 * k], fd, rtol=1e-5, atol=1e-6)
+    # the waypoints' times are where s(t) passes the knots
+    wt = traj.waypoint_times()
+    inside = path.knots < traj.s[-1]
+    np.testing.assert_allclose(traj.path_state(wt[inside][1:])[0], path.knots[inside][1:], atol=1e-9)
+    assert np.all(np.isin(traj.t, traj.breakpoints()))
