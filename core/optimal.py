@@ -24,7 +24,7 @@ differentiable (IPOPT gets exact Hessians). The path-projected dynamics m(r), c(
 and interpolated with a cubic B-spline (Pinocchio has no CasADi bindings in the pip ``pin``).
 Joint quantities by the chain rule:
     qd = q' v,  qdd = q'' v^2 + q' a,  qddd = q''' v^3 + 3 q'' v a + q' j.
-Constraints: every limit at the start, middle and end of every stage, tightened to ``MARGIN``
+Constraints: every limit at the start, middle and end of every stage, tightened to ``MARGINS``
 of the limit; v >= 0; r(0) = 0, r(T) = R; boundary path speeds; path acceleration 0 at
 rest ends for ``jerk`` and ``time`` (from rest, a jump of acceleration is an infinite jerk).
 Integrals by Simpson's rule on each stage. The solution is read as what it is, a
@@ -66,7 +66,11 @@ OBJECTIVES = ("jerk", "energy", "time")
 DEFAULT_TIME_FACTOR = 1.5
 DEFAULT_STAGES = 60
 MIN_STAGES, MAX_STAGES = 4, 2000
-MARGIN = 0.999  # fraction of each limit imposed at the collocation points
+# Fraction of each limit imposed at the collocation points: between them a limit can be exceeded
+# by O(h^2) (jerk most, it varies fastest); measured on the benchmark Panda path at 60 stages:
+# jerk 0.3%, acceleration 0.17%, torque 0.04% at margin 0.999. The dense check re-solves with
+# tighter margins where these do not suffice.
+MARGINS = {"velocity": 0.999, "acceleration": 0.997, "jerk": 0.995, "torque": 0.998}
 MAX_ROUNDS = 3
 MAX_ITER = 3000
 MIN_PER_PIECE = 3  # stages per path piece at least
@@ -220,7 +224,7 @@ def optimise(
         a[-1] = 0.0 if v_end == 0 else a[-1]
     x0 = np.concatenate([np.column_stack([r, v, a]).ravel(), np.diff(a) / h0, h0])
 
-    margins = {q: MARGIN for q in ("velocity", "acceleration", "jerk", "torque")}
+    margins = dict(MARGINS)
     check_robot = robot if with_torque else None
     rounds: list[tuple[int, float]] = []
     iters, nlp_s, status = 0, 0.0, ""
