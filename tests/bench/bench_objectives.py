@@ -94,7 +94,7 @@ def main(argv=None) -> int:
           f"{args.stages} stages, median of {args.reps} repeated calls.\n")
     print(f"TOPP-RA solve of the same request (core.topp.time_optimal, median): {t_topp * 1e3:.1f} ms, "
           f"minimum time {base.trajectory.duration:.4f} s.\n")
-    head = ["objective", "first call ms", "x TOPP-RA", "repeated ms (median)", "x TOPP-RA", "IPOPT ms per solve",
+    head = ["objective", "first call ms", "x TOPP-RA", "repeated ms (median)", "x TOPP-RA", "IPOPT ms (last call, per solve)",
             "IPOPT iterations", "solves", "duration s", "objective value", "TOPP-RA stretched", "check feasible (max ratio)"]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
