@@ -113,10 +113,15 @@ def weight_vector(weights, dof: int) -> np.ndarray:
     if w.ndim == 0:
         w = np.full(dof, float(w))
     if w.shape != (dof,):
-        raise InvalidInput(f"weights must be a number or one number per joint ({dof}), got {w.size}", field=("weights",))
+        raise InvalidInput(
+            f"weights must be a number or one number per joint ({dof}), got {w.size}", field=("weights",)
+        )
     for j, v in enumerate(w):
         if not (np.isfinite(v) and v >= 0):
-            raise InvalidInput(f"weights[{j}] must be finite and >= 0, got {v:g}", field=("weights", j) if per_joint else ("weights",))
+            raise InvalidInput(
+                f"weights[{j}] must be finite and >= 0, got {v:g}",
+                field=("weights", j) if per_joint else ("weights",),
+            )
     if not w.any():
         raise InvalidInput("at least one weight must be positive", field=("weights",))
     return w
@@ -140,9 +145,8 @@ def optimise(
     """Solve ``objective`` along ``path``; see the module docstring.
 
     ``duration`` (s) or ``time_factor`` (x T_min) fix T for ``jerk`` and ``energy``; ``stages`` is
-    N (default 100); ``budget_s`` bounds the CPU time of each IPOPT solve (s).
+    N (default ``DEFAULT_STAGES``); ``budget_s`` bounds the CPU time of each IPOPT solve (s).
     """
-    started = time.perf_counter()
     if objective not in OBJECTIVES:
         raise InvalidInput(f"objective '{objective}' is not one of {list(OBJECTIVES)}", field=("objective",))
     if objective == "energy" and robot is None:
@@ -154,7 +158,10 @@ def optimise(
         )
     N = DEFAULT_STAGES if stages is None else int(stages)
     if not MIN_STAGES <= N <= MAX_STAGES:
-        raise InvalidInput(f"the number of stages must be in [{MIN_STAGES}, {MAX_STAGES}], got {N}", field=("gridpoints",))
+        raise InvalidInput(
+            f"the number of stages (gridpoints - 1) must be in [{MIN_STAGES}, {MAX_STAGES}], got {N}",
+            field=("gridpoints",),
+        )
     w = weight_vector(weights, path.dof)
     if joint_names is None:
         joint_names = robot.joint_names if robot is not None else tuple(f"joint {j}" for j in range(path.dof))
@@ -408,13 +415,18 @@ def _solver(ca, N: int, n: int, objective: str, limited: tuple[str, ...], dynami
     return entry
 
 
-def _problem_data(params, layout: _Layout, limits: Limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc):
+def _problem_data(
+    params, layout: _Layout, limits: Limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc
+):
     """Parameter vector (without the objective scale) and bounds of the NLP of ``_solver``."""
     N = layout.stages
     n = w.size
-    inv = np.hstack([np.where(np.isfinite(getattr(limits, q)), 1.0 / getattr(limits, q), 0.0)[:, None] for q in limited]) if limited else np.zeros((n, 1))
-    mask = (layout.seg[1:] == layout.seg[:-1]).astype(float)[None, :]
-    p = np.concatenate([np.asarray(a, float).ravel(order="F") for a in (*params, np.tile(inv, (1, N)), np.tile(w[:, None], (1, N)), mask)])
+    inv = np.zeros((n, 1))  # 1 / limit per joint and limited quantity; 0 where unlimited
+    if limited:
+        inv = np.column_stack([1.0 / getattr(limits, q) for q in limited])
+    mask = (layout.seg[1:] == layout.seg[:-1]).astype(float)[None, :]  # stages of one piece: equal h
+    data = (*params, np.tile(inv, (1, N)), np.tile(w[:, None], (1, N)), mask)
+    p = np.concatenate([np.asarray(a, float).ravel(order="F") for a in data])  # CasADi vec: column-major
     bound = np.concatenate([np.full(n, margins[q]) for q in limited] * len(_LAMBDAS)) if limited else np.zeros(0)
     total = (0.0, np.inf) if T is None else (T, T)
     lbg = np.concatenate([np.zeros(3 * N), np.tile(-bound, N), np.zeros(N - 1), [total[0]]])
@@ -455,8 +467,9 @@ def _run(solver, raw, data, x0):
     if status not in ACCEPTED:
         raise SolverFailed(
             f"IPOPT stopped with status {status} after {iters} iterations ({secs:.3g} s): no trajectory "
-            "is returned; a longer duration (or a larger time_factor) or a jerk limit further from "
-            "the path's needs usually helps",
+            "is returned. Near the minimum time the smooth objectives need more stages than the "
+            "default (gridpoints) or more time (duration, time_factor); a jerk limit far below "
+            "what the path needs has the same effect",
             field=("objective",),
             status=status,
             iterations=iters,

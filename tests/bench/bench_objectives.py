@@ -80,7 +80,7 @@ def main(argv=None) -> int:
         med, res = median_time(solve, args.reps)
         check = verify.check(res.trajectory, lim, robot)
         value = res.value.get("squared_jerk") if objective == "jerk" else res.value.get("energy")
-        cmp = res.comparison.get("squared_jerk_inside_stages") if objective == "jerk" else res.comparison.get("energy")
+        cmp = res.comparison.get("energy")
         rows.append(
             [name, f"{first * 1e3:.0f}", f"{first / t_topp:.0f}", f"{med * 1e3:.0f}", f"**{med / t_topp:.1f}**",
              f"{res.nlp_seconds / len(res.rounds) * 1e3:.0f}", str(res.nlp_iterations), str(len(res.rounds)),
@@ -94,8 +94,9 @@ def main(argv=None) -> int:
           f"{args.stages} stages, median of {args.reps} repeated calls.\n")
     print(f"TOPP-RA solve of the same request (core.topp.time_optimal, median): {t_topp * 1e3:.1f} ms, "
           f"minimum time {base.trajectory.duration:.4f} s.\n")
-    head = ["objective", "first call ms", "x TOPP-RA", "repeated ms (median)", "x TOPP-RA", "IPOPT ms (last call, per solve)",
-            "IPOPT iterations", "solves", "duration s", "objective value", "TOPP-RA stretched", "check feasible (max ratio)"]
+    head = ["objective", "first call ms", "x TOPP-RA", "repeated ms (median)", "x TOPP-RA",
+            "IPOPT ms (last call, per solve)", "IPOPT iterations", "solves", "duration s", "objective value",
+            "TOPP-RA stretched", "check feasible (max ratio)"]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for r in rows:

@@ -241,3 +241,18 @@ def test_jerk_timed_trajectory_derivatives_match_finite_differences():
     inside = path.knots < traj.s[-1]
     np.testing.assert_allclose(traj.path_state(wt[inside][1:])[0], path.knots[inside][1:], atol=1e-9)
     assert np.all(np.isin(traj.t, traj.breakpoints()))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_paths_pass_the_dense_check(seed):
+    """Property: on random 3-joint paths, the jerk objective and the jerk-limited time meet every
+    limit on the dense samples of core.verify (the judge of every returned trajectory)."""
+    rng = np.random.default_rng(seed)
+    waypoints = np.cumsum(rng.uniform(-0.8, 0.8, (4, 3)), axis=0)
+    path = JointPath(waypoints, interpolation="quintic" if seed % 2 else "cubic")
+    limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 30.0, 15.0])
+    for objective in ("jerk", "time"):
+        res = optimal.optimise(path, limits, None, objective, stages=30)
+        report = verify.check(res.trajectory, limits)
+        assert report.feasible, (objective, report.max_ratio)
+        assert res.trajectory.duration >= res.minimum_time
