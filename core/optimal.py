@@ -375,39 +375,78 @@ _SOLVER_CACHE = 8
 
 
 def _solver(ca, N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None):
-    """The IPOPT solver of one problem structure, built once per process (CasADi's Hessian
-    construction costs seconds, a solve a fraction of that); all data enter as parameters.
+    """The IPOPT solver of one problem structure, cached per process; all data enter as parameters.
 
-    Decision vector: (r, v, a) per node (column-major 3 x (N+1)), j per stage, h per stage.
-    Parameters: C (n x 6N), r_mid (N), Cd (3n x (D+1)N), half_width (N), inverse limits
+    Decision vector x: (r, v, a) per node (column-major 3 x (N+1)), j per stage, h per stage.
+    Parameters p: C (n x 6N), r_mid (N), Cd (3n x (D+1)N), half_width (N), inverse limits
     (n x L N), weights (n x N), same-piece mask (N-1), objective scale.
+
+    The NLP is a sum of stages, each depending on its own 8 variables z_k = (x_k, x_k+1, j_k, h_k).
+    So the derivatives IPOPT needs are built per stage (SX, a few thousand operations), mapped
+    over the stages and scattered into place with constant sparse matrices: building them for
+    the whole problem at once instead costs seconds (about a million SX operations at N = 60).
     """
     key = (N, n, objective, limited, dynamics, budget, MAX_ITER)
     if key in _SOLVERS:
         return _SOLVERS[key]
     L = max(len(limited), 1)
     stage = _stage_function(ca, _point_function(ca, n, dynamics), n, list(limited), objective)
-    X = ca.SX.sym("X", 3, N + 1)
-    U = ca.SX.sym("U", 1, N)
-    H = ca.SX.sym("H", 1, N)
+    R = stage.size1_out(1)  # limit ratios per stage
+    pk = [stage.sx_in(i) for i in range(4, stage.n_in())]
+    z = ca.SX.sym("z", 8)
+    cont, ratios, integral = stage(z[0:3], z[3:6], z[6], z[7], *pk)
+    e = ca.vertcat(cont, ratios)
+    lf, le = ca.SX.sym("lf"), ca.SX.sym("le", 3 + R)
+    f_e = ca.Function("stage_jac", [z, *pk], [e, ca.jacobian(e, z)])
+    f_i = ca.Function("stage_grad", [z, *pk], [integral, ca.gradient(integral, z)])
+    f_h = ca.Function("stage_hess", [z, *pk, lf, le], [ca.hessian(lf * integral + ca.dot(le, e), z)[0]])
+
+    nx = 3 * (N + 1) + 2 * N
     shapes = [(n, 6 * N), (1, N), (3 * n, (DYNAMICS_DEGREE + 1) * N), (1, N), (n, L * N), (n, N), (1, N - 1), (1, 1)]
-    syms = [ca.SX.sym(f"p{i}", *sh) for i, sh in enumerate(shapes)]
-    C, rc, Cd, hw, inv, wt, mask, fscale = syms
-    cont, ratios, integral = stage.map(N)(X[:, :-1], X[:, 1:], U, H, C, rc, Cd, hw, inv, wt)
-    G = [ca.vec(cont), ca.vec(ratios), ca.vec(mask * (H[1:] - H[:-1])), ca.sum2(H)]
-    raw = ca.sum2(H) if objective == "time" else ca.sum2(integral)
-    x = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(H))
-    p = ca.vertcat(*[ca.vec(q) for q in syms])
+    x = ca.MX.sym("x", nx)
+    p = ca.MX.sym("p", sum(a * b for a, b in shapes))
+    parts, o = [], 0
+    for a, b in shapes:
+        parts.append(ca.reshape(p[o : o + a * b], a, b))
+        o += a * b
+    data, mask, fscale = parts[:6], parts[6], parts[7]
+    X = ca.reshape(x[: 3 * (N + 1)], 3, N + 1)
+    U, H = x[3 * (N + 1) : 3 * (N + 1) + N].T, x[3 * (N + 1) + N :].T
+    Z = ca.vertcat(X[:, :-1], X[:, 1:], U, H)  # 8 x N
+
+    # Scatter matrices: A (nx x 8N) places z_k; Prow orders the stage rows as g does
+    # (all continuity rows first, then all limit ratios).
+    k = np.arange(N)[:, None]
+    zcols = np.hstack([3 * k + np.arange(6), 3 * (N + 1) + k, 3 * (N + 1) + N + k]).ravel()
+    A = ca.DM(ca.Sparsity.triplet(nx, 8 * N, zcols.tolist(), list(range(8 * N))), 1.0)
+    rows = np.hstack([3 * k + np.arange(3), 3 * N + R * k + np.arange(R)]).ravel()
+    Prow = ca.DM(ca.Sparsity.triplet((3 + R) * N, (3 + R) * N, rows.tolist(), list(range((3 + R) * N))), 1.0)
+
+    E, JE = f_e.map(N)(Z, *data)
+    lin = ca.vertcat(ca.vec(mask * (H[1:] - H[:-1])), ca.sum2(H))  # linear in x
+    g = ca.vertcat(ca.mtimes(Prow, ca.vec(E)), lin)
+    jac_g = ca.vertcat(ca.mtimes(ca.mtimes(Prow, ca.diagcat(*ca.horzsplit(JE, 8))), A.T), ca.jacobian(lin, x))
+    I, GI = f_i.map(N)(Z, *data)
+    raw = ca.sum2(H) if objective == "time" else ca.sum2(I)
+    f = fscale * raw
+    grad_f = ca.gradient(f, x) if objective == "time" else fscale * ca.mtimes(A, ca.vec(GI))
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
+    LE = ca.reshape(ca.mtimes(Prow.T, lam_g[: (3 + R) * N]), 3 + R, N)
+    HZ = f_h.map(N)(Z, *data, lam_f * fscale, LE)
+    hess = ca.mtimes(ca.mtimes(A, ca.diagcat(*ca.horzsplit(HZ, 8))), A.T)
     opts = {
         "print_time": False,
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "ipopt.max_iter": MAX_ITER,
         "ipopt.tol": 1e-9,
+        "jac_g": ca.Function("nlp_jac_g", [x, p], [g, jac_g]),
+        "grad_f": ca.Function("nlp_grad_f", [x, p], [f, grad_f]),
+        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(hess)]),
     }
     if budget is not None:
         opts["ipopt.max_cpu_time"] = float(budget)
-    solver = ca.nlpsol("optimal", "ipopt", {"x": x, "p": p, "f": fscale * raw, "g": ca.vertcat(*G)}, opts)
+    solver = ca.nlpsol("optimal", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
     entry = (solver, ca.Function("raw", [x, p], [raw]))
     if len(_SOLVERS) >= _SOLVER_CACHE:
         _SOLVERS.pop(next(iter(_SOLVERS)))
