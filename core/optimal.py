@@ -34,6 +34,7 @@ of those quantities are tightened by the excess and the problem re-solved from t
 (at most ``MAX_ROUNDS`` solves).
 
 Warm start: the TOPP-RA solution rescaled uniformly in time to T (for ``time``: to 1.1 T_min).
+Derivatives for IPOPT are built per stage and scattered into place (see ``_solver``).
 
 Solver control: IPOPT silent (print_level 0, sb yes, print_time off), at most ``MAX_ITER``
 iterations and ``budget_s`` seconds of CPU time; a return status other than Solve_Succeeded /

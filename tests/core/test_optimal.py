@@ -256,3 +256,32 @@ def test_random_paths_pass_the_dense_check(seed):
         report = verify.check(res.trajectory, limits)
         assert report.feasible, (objective, report.max_ratio)
         assert res.trajectory.duration >= res.minimum_time
+
+
+@pytest.mark.parametrize("objective, limited, dynamics", [
+    ("jerk", ("velocity", "acceleration", "torque"), True),
+    ("energy", ("velocity",), True),
+    ("time", ("velocity", "acceleration", "jerk"), False),
+])
+def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective, limited, dynamics):
+    """The hand-assembled Jacobian, gradient and Hessian given to IPOPT against CasADi's AD of
+    the same NLP (f, g) at a random point."""
+    ca = optimal._casadi()
+    solver, _ = optimal._solver(ca, 8, 3, objective, limited, dynamics, None)
+    oracle = solver.oracle()
+    x, p = ca.MX.sym("x", oracle.size1_in(0)), ca.MX.sym("p", oracle.size1_in(1))
+    out = oracle(x=x, p=p)
+    lam_f, lam_g = ca.MX.sym("lf"), ca.MX.sym("lg", out["g"].shape[0])
+    ref = ca.Function("ref", [x, p, lam_f, lam_g], [
+        ca.jacobian(out["g"], x), ca.gradient(out["f"], x),
+        ca.triu(ca.hessian(lam_f * out["f"] + ca.dot(lam_g, out["g"]), x)[0]),
+    ])
+    rng = np.random.default_rng(1)
+    xv, pv = rng.uniform(0.1, 1.0, x.shape[0]), rng.uniform(0.1, 1.0, p.shape[0])
+    lg = rng.normal(size=lam_g.shape[0])
+    jac, grad, hess = (np.array(v.full()) for v in ref(xv, pv, 0.7, lg))
+    np.testing.assert_allclose(np.array(solver.get_function("nlp_jac_g")(xv, pv)[1].full()), jac, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.array(solver.get_function("nlp_grad_f")(xv, pv)[1].full()).ravel(), grad.ravel(),
+                               rtol=1e-12, atol=1e-12)
+    mine = np.array(solver.get_function("nlp_hess_l")(xv, pv, 0.7, lg).full())
+    np.testing.assert_allclose(mine, hess, rtol=1e-10, atol=1e-10 * np.abs(hess).max())
