@@ -262,6 +262,21 @@ def optimise(
     return OptimalResult(traj, objective, t_min, status, iters, nlp_s, rounds, value, comparison)
 
 
+def min_jerk(path: JointPath, limits: Limits, robot=None, **kw) -> OptimalResult:
+    """``optimise(..., "jerk")``: least integrated squared joint jerk in the total time."""
+    return optimise(path, limits, robot, "jerk", **kw)
+
+
+def min_energy(path: JointPath, limits: Limits, robot, **kw) -> OptimalResult:
+    """``optimise(..., "energy")``: least integrated squared joint torque in the total time."""
+    return optimise(path, limits, robot, "energy", **kw)
+
+
+def min_time_jerk_limited(path: JointPath, limits: Limits, robot=None, **kw) -> OptimalResult:
+    """``optimise(..., "time")``: the minimum time with ``limits.jerk`` (and every other limit)."""
+    return optimise(path, limits, robot, "time", **kw)
+
+
 def _allocate(N: int, durations: np.ndarray) -> np.ndarray:
     """Stages per piece (P,): MIN_PER_PIECE each, the rest in proportion to the durations
     (largest remainders), summing to max(N, MIN_PER_PIECE P) so solvers can be reused across paths."""

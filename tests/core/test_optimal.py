@@ -77,7 +77,7 @@ def test_energy_objective_reproduces_the_minimum_effort_cubic():
     D, T = 1.2, 1.5
     path = JointPath(np.array([[0.0], [D]]))
     limits = Limits.for_robot(robot, 1, robot.joint_names, acceleration=100.0)
-    res = optimal.optimise(path, limits, robot, "energy", duration=T, stages=40)
+    res = optimal.min_energy(path, limits, robot, duration=T, stages=40)
     t = np.linspace(0.0, T, 1001)
     u = t / T
     q = res.trajectory.evaluate(t).positions[:, 0]
