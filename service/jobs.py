@@ -45,6 +45,7 @@ def warm_up() -> None:
     # toppra warns on every infeasible problem; here that is a client's 422, not a server warning.
     logging.getLogger("toppra").setLevel(logging.ERROR)
     topp._toppra()
+    optimal._casadi()
     for name in robots.builtin_names():
         robots.load_builtin(name)
 
@@ -207,8 +208,9 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
             field=("objective",),
         )
     t_solve = time.perf_counter()
-    budget = None if caps.time_budget_s is None else caps.time_budget_s - (t_solve - t_start)
-    solved = solver(req, problem, budget)
+    # IPOPT's CPU limit is the request's whole budget (a constant, so solvers built for it are
+    # reused); the pool's wall-clock timeout, which the CPU time never outruns, answers 504 first.
+    solved = solver(req, problem, caps.time_budget_s)
     solve_ms = (time.perf_counter() - t_solve) * 1e3
     trajectory, names, robot = solved.trajectory, problem.names, problem.robot
     check_sample_cap(trajectory.duration, req.sample_period, problem.dof, caps)
