@@ -123,3 +123,12 @@ def test_over_budget_is_504_and_the_worker_is_replaced(small_pool_client, wait_r
     assert r.json()["type"] == "/problems/solve-timeout"
     wait_ready(small_pool_client)
     assert post(small_pool_client, {"waypoints": [[0.0], [1.0]], "limits": {"velocity": 1.0}}).status_code == 200
+
+
+def test_non_convergence_is_solver_failed_naming_the_ipopt_status(client):
+    """At exactly the minimum time a smooth (zero end acceleration) motion does not exist on a
+    coarse grid: IPOPT proves it infeasible, and no trajectory is returned."""
+    body = problem(post(client, {**KINEMATIC, "objective": "jerk", "time_factor": 1.0}), "/objective", "solver-failed")
+    status = body["details"]["status"]  # Infeasible_Problem_Detected with IPOPT 3.14 / MUMPS
+    assert status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert status in body["detail"]
