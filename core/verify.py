@@ -2,7 +2,8 @@
 
 ``check`` samples the trajectory with its own sampling: ``per_piece`` points in every smooth piece
 (``Trajectory.breakpoints``; for a TOPP-RA solution, every grid stage, however short in time, at
-its start and at equal steps inside it), the final time, and ``MIN_SAMPLES`` uniform in time
+its start and at equal steps inside it, and just before its end, where a derivative that steps
+at the breakpoint has its left value), the final time, and ``MIN_SAMPLES`` uniform in time
 when the pieces give fewer samples than that.
 It recomputes joint torques by inverse dynamics of those samples when a robot is given, and
 reports for each limited quantity the largest ratio |value| / limit over all samples and joints. Position limits are
@@ -71,6 +72,9 @@ def check_times(trajectory: Trajectory, per_piece: int = PER_PIECE, uniform: int
         per_piece = max(1, min(per_piece, MAX_SAMPLES // (pieces.size - 1)))
         steps = np.arange(per_piece) / per_piece
         times.append((pieces[:-1, None] + np.diff(pieces)[:, None] * steps).ravel())
+        # and just before each interior breakpoint: a derivative that steps there (cubic segments'
+        # acceleration, quintic segments' jerk) has its piece's extreme value on that side
+        times.append(np.nextafter(pieces[1:-1], -np.inf))
     return np.unique(np.concatenate(times))
 
 

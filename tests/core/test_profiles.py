@@ -454,6 +454,26 @@ def test_polynomial_via_methods(method):
     assert_finite_differences(traj)
 
 
+@pytest.mark.parametrize("method, quantity, peak", [
+    # segment 1 (0.1 s) from 0 to -2, via velocities -10.25 (mean of slopes -0.5, -20) and 0 (sign
+    # change): a cubic's end acceleration is (-6 (q1 - q0) + 2 h v0 + 4 h v1) / h^2 = 995 at t = 2.1-
+    ("cubic-heuristic", "acceleration", 995.0),
+    # a quintic's jerk at the segment's end, zero end accelerations: 60 (q1 - q0) / h^3
+    # - (24 v0 + 36 v1) / h^2 = -120000 + 24600, magnitude 95400
+    ("quintic", "jerk", 95400.0),
+])
+def test_check_sees_a_derivative_that_peaks_just_before_a_via(method, quantity, peak):
+    """The stepping derivative's extreme is the left limit at a via, where the next segment starts
+    lower; the dense check must report it (it sampled piece starts only and saw 0.85-0.87)."""
+    W = np.array([[1.0], [0.0], [-2.0], [0.0], [0.0]])
+    T = np.array([2.0, 0.1, 3.0, 3.0])
+    traj = via_points(method, W, lim(1), ("j",), T).trajectory
+    report = verify.check(traj, lim(1, **{quantity: peak}))
+    assert report.max_ratio[quantity] == pytest.approx(1.0, abs=1e-9)
+    assert report.worst[quantity].time == pytest.approx(2.1, abs=1e-12)
+    assert not verify.check(traj, lim(1, **{quantity: 0.99 * peak})).feasible
+
+
 def test_cubic_spline_reaches_a_lower_peak_acceleration_than_a_kink_would_allow():
     # second method: with continuous acceleration the spline's per-segment cubics are the clamped
     # spline; compare with the tridiagonal system for the via velocities solved by hand for K = 3,

@@ -172,6 +172,11 @@ BAD_INPUTS = [
     ("limit-exceeded", with_(POINT, duration=0.1, limits={"velocity": 1}), "/duration",
      "minimum duration of this profile under the limits is 1.5 s", "infeasible"),
     ("via-limit-exceeded", with_(VIA, limits={"velocity": 1}), "/segment_durations", "velocity limit", "infeasible"),
+    # its acceleration peaks at 995 just before the via at t = 2.1 s (tests/core/test_profiles.py):
+    # answered 200 "feasible" while the check sampled piece starts only
+    ("via-limit-exceeded-before-a-via", {"profile": "via-points", "method": "cubic-heuristic",
+     "waypoints": [[1], [0], [-2], [0], [0]], "segment_durations": [2, 0.1, 3, 3], "limits": {"acceleration": 950}},
+     "/segment_durations", "acceleration limit of joint1 (995 against 950)", "infeasible"),
     ("repeated-waypoint", {"profile": "via-points", "method": "cubic-spline", "waypoints": [[0], [1], [1]],
      "default_velocity": 1}, "/waypoints/2", "equal", "invalid-input"),
     ("no-durations", with_(VIA, segment_durations=None), "/segment_durations", "default_velocity", "invalid-input"),
