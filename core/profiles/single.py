@@ -112,7 +112,9 @@ def scurve_peak_velocity(d: float, duration: float, jerk: float, accel: float | 
 
     if excess(top) <= 0:  # at the minimum duration itself (rounding)
         return top
-    return brentq(excess, 0.0, top, xtol=1e-15 * top, rtol=4 * np.finfo(float).eps, maxiter=200)
+    # v_p >= d / T (excess <= 0 there); the tolerance is on v_p itself, not on the bracket, which
+    # is J T^2 / 16 wide and for a large jerk stopped the search at v_p ~ 0 (the goal missed)
+    return brentq(excess, d / duration, top, xtol=1e-300, rtol=4 * np.finfo(float).eps, maxiter=200)
 
 
 def minimum_durations(profile: str, distance: np.ndarray, limits: Limits) -> np.ndarray:

@@ -293,6 +293,19 @@ def test_scurve_with_a_given_duration():
     assert err.value.details["minimum"] == pytest.approx(minimum)
 
 
+@pytest.mark.parametrize("jerk, T", [(1e3, 60.0), (1e5, 20.0), (1e12, 20.0)])
+def test_scurve_with_a_given_duration_reaches_the_goal_whatever_the_jerk(jerk, T):
+    """Peak speed v_p solves v_p (T - T_a(v_p)) = d, T_a = 2 sqrt(v_p / J): with a long duration or
+    a large jerk, v_p is a tiny part of its bracket (up to J T^2 / 16) and a bracket-relative
+    tolerance missed the goal (by 2.6e-9 and 7e-10 rad in the first two cases; in the third the
+    joints did not move at all)."""
+    d = np.array([1.0, -2.0])
+    p = point_to_point("s-curve", [0.0, 0.0], d, Limits.create(2, jerk=jerk), ("a", "b"), T)
+    np.testing.assert_allclose(p.trajectory.evaluate(np.array([T])).positions[0], d, rtol=0, atol=1e-12)
+    vp = np.abs(p.segments[0]["peak_velocity"])
+    np.testing.assert_allclose(vp * (T - 2 * np.sqrt(vp / jerk)), np.abs(d), rtol=1e-14)  # the phase equation
+
+
 def test_trapezoid_admissible_ranges():
     T, D = 2.0, 1.0  # 4 D / T^2 = 1, cruise in (0.5, 1]
     acc = lambda a: JointParam(np.array([a, a]), ("blend_acceleration",), per_joint=True)  # noqa: E731
