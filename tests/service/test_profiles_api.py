@@ -177,6 +177,15 @@ BAD_INPUTS = [
     ("via-limit-exceeded-before-a-via", {"profile": "via-points", "method": "cubic-heuristic",
      "waypoints": [[1], [0], [-2], [0], [0]], "segment_durations": [2, 0.1, 3, 3], "limits": {"acceleration": 950}},
      "/segment_durations", "acceleration limit of joint1 (995 against 950)", "infeasible"),
+    # valid numbers whose combination loses the boundary values in floating point: were 200 with
+    # the goal missed (0 instead of 1 rad; 10.7 instead of 1 rad; 1.99999998 instead of 2 rad)
+    ("goal-lost-in-rounding", with_(POINT, start_velocity=[1e300, 0]), "/duration", "floating-point range",
+     "invalid-input"),
+    ("scurve-jerk-beyond-resolution", {"profile": "s-curve", "start": [0, 1], "goal": [1, -1],
+     "limits": {"jerk": 1e300}}, "/duration", "floating-point range", "invalid-input"),
+    ("via-lost-in-rounding", {"profile": "via-points", "method": "cubic-heuristic",
+     "waypoints": [[0, 0], [1, 2], [2, 1]], "segment_durations": [1, 1e-12], "via_velocities": [[1, 1]]},
+     "/segment_durations", "floating-point range", "invalid-input"),
     ("repeated-waypoint", {"profile": "via-points", "method": "cubic-spline", "waypoints": [[0], [1], [1]],
      "default_velocity": 1}, "/waypoints/2", "equal", "invalid-input"),
     ("no-durations", with_(VIA, segment_durations=None), "/segment_durations", "default_velocity", "invalid-input"),
