@@ -15,6 +15,10 @@ CartesianLimits) the linear and angular speeds of the frame, |J_v(q) qd| and |J_
 Pinocchio's frame Jacobian at the samples, are reported as ``cartesian_linear_velocity`` and
 ``cartesian_angular_velocity``; their ``Worst.joint`` is -1 (not a joint quantity).
 
+A trajectory that can locate its derivatives' extremes exactly (``peaks(order)``: times, joints,
+values, as a piecewise polynomial can from its coefficients) has them added to the samples'
+values, so no peak between two samples is missed.
+
 A trajectory is ``feasible`` when every ratio is at most 1 + ``TOLERANCE`` (1e-3 relative).
 """
 
@@ -31,6 +35,7 @@ TOLERANCE = 1e-3
 PER_PIECE = 10
 MIN_SAMPLES = 1000
 MAX_SAMPLES = 400_000
+ORDERS = {"velocity": 1, "acceleration": 2, "jerk": 3}  # derivative order of a limited quantity
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,13 @@ def check(
         limit = getattr(limits, name)
         if limit is not None and values is not None:
             worst[name] = _worst(values, limit, t)
+            if name in ORDERS and hasattr(trajectory, "peaks"):  # exact extremes between the samples
+                peak_t, peak_j, peak_v = trajectory.peaks(ORDERS[name])
+                ratios = np.abs(peak_v) / limit[peak_j]
+                k = int(np.argmax(ratios)) if ratios.size else -1
+                if k >= 0 and ratios[k] > worst[name].ratio:
+                    worst[name] = Worst(float(ratios[k]), float(peak_t[k]), int(peak_j[k]), float(peak_v[k]),
+                                        float(limit[peak_j[k]]))
 
     if limits.position_lower is not None and limits.position_upper is not None:
         lo, hi = limits.position_lower, limits.position_upper

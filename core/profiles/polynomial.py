@@ -57,6 +57,62 @@ class PiecewisePolynomial(Trajectory):
     def breakpoints(self) -> np.ndarray:
         return self.breaks
 
+    def peaks(self, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where the ``order``-th derivative (1..3) can peak, exactly: on every piece and joint, both
+        ends of the piece (the left limit too) and the real roots inside it of the next derivative.
+        Returns times (P,) s, joints (P,) and the derivative's values (P,) there: none where the
+        derivative is linear in every piece (its extremes are the piece ends, which the dense check
+        samples on both sides)."""
+        c = self._derivatives[order]  # (M, n, d+1)
+        M, n, width = c.shape
+        if self.degree - order < 2:
+            return np.zeros(0), np.zeros(0, int), np.zeros(0)
+        h = np.diff(self.breaks)
+        starts = np.broadcast_to(self.breaks[:-1, None], (M, n))
+        joints = np.broadcast_to(np.arange(n), (M, n))
+        at_end = np.einsum("mjp,mp->mj", c, h[:, None] ** np.arange(width))  # left limits
+        times, joint, values = [starts.ravel(), (starts + h[:, None]).ravel()], [joints.ravel()] * 2, [
+            c[..., 0].ravel(), at_end.ravel()]
+        following = c[..., 1:] * np.arange(1, width)  # the next derivative, (M, n, d)
+        if following.any():
+            row, tau = _real_parts_of_roots(following.reshape(M * n, width - 1))
+            piece, j = row // n, row % n
+            inside = (tau > 0) & (tau < h[piece])
+            piece, j, tau = piece[inside], j[inside], tau[inside]
+            times.append(self.breaks[piece] + tau)
+            joint.append(j)
+            values.append(np.einsum("kp,kp->k", c[piece, j], tau[:, None] ** np.arange(width)))
+        return np.concatenate(times), np.concatenate(joint), np.concatenate(values)
+
+
+def _real_parts_of_roots(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices and real parts of the roots of the polynomials ``rows`` (R, w), ascending
+    coefficients, by companion-matrix eigenvalues per degree (complex roots only add candidates)."""
+    nonzero = rows != 0
+    degree = np.where(nonzero.any(axis=1), rows.shape[1] - 1 - np.argmax(nonzero[:, ::-1], axis=1), 0)
+    out_rows, out_roots = [], []
+    for m in range(1, rows.shape[1]):
+        sel = np.flatnonzero(degree == m)
+        if sel.size == 0:
+            continue
+        with np.errstate(all="ignore"):
+            monic = rows[sel, :m] / rows[sel, m : m + 1]  # (S, m): a_0 .. a_{m-1} of x^m + ...
+        finite = np.isfinite(monic).all(axis=1)  # a leading coefficient ~ 1e-300: roots far outside
+        sel, monic = sel[finite], monic[finite]
+        if sel.size == 0:
+            continue
+        companion = np.zeros((sel.size, m, m))
+        companion[:, 1:, :-1] = np.eye(m - 1)
+        companion[:, :, -1] = -monic
+        roots = np.linalg.eigvals(companion).real  # (S, m)
+        out_rows.append(np.repeat(sel, m))
+        out_roots.append(roots.ravel())
+    if not out_rows:
+        return np.zeros(0, int), np.zeros(0)
+    rows_, roots_ = np.concatenate(out_rows), np.concatenate(out_roots)
+    finite = np.isfinite(roots_)
+    return rows_[finite], roots_[finite]
+
 
 def taylor_shift(c: np.ndarray, h: np.ndarray | float) -> np.ndarray:
     """Ascending coefficients (M, d+1) of p(tau + h) given those (M, d+1) of p(tau); h (M,) or scalar."""

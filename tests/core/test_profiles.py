@@ -487,6 +487,22 @@ def test_check_sees_a_derivative_that_peaks_just_before_a_via(method, quantity, 
     assert not verify.check(traj, lim(1, **{quantity: 0.99 * peak})).feasible
 
 
+@pytest.mark.parametrize("method", ["cubic-spline", "cubic-heuristic", "quintic"])
+def test_check_sees_the_peaks_between_its_samples(method):
+    """With 100 pieces or more the check samples each piece 10 times and nowhere else, so a smooth
+    peak between two samples went unseen (up to 3 % below the quintic's peak acceleration): its
+    ratios must match a reference that samples every piece 2000 times."""
+    rng = np.random.default_rng(4)
+    W = np.cumsum(rng.uniform(-1, 1, (160, 2)), axis=0)
+    traj = via_points(method, W, lim(2), ("a", "b"), rng.uniform(0.5, 2, 159)).trajectory
+    t = (traj.breaks[:-1, None] + np.diff(traj.breaks)[:, None] * np.linspace(0, 1, 2000)).ravel()
+    dense = traj.evaluate(t)
+    peak = {"velocity": np.abs(dense.velocities).max(axis=0), "acceleration": np.abs(dense.accelerations).max(axis=0)}
+    report = verify.check(traj, lim(2, **peak))
+    for q in peak:
+        assert report.max_ratio[q] == pytest.approx(1.0, abs=1e-6), q
+
+
 def test_cubic_spline_reaches_a_lower_peak_acceleration_than_a_kink_would_allow():
     # second method: with continuous acceleration the spline's per-segment cubics are the clamped
     # spline; compare with the tridiagonal system for the via velocities solved by hand for K = 3,
