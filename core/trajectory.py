@@ -43,7 +43,7 @@ def sample_times(duration: float, period: float) -> np.ndarray:
         raise InvalidInput(f"sample_period must be positive, got {period:g}", field=("sample_period",))
     n = int(np.floor(duration / period + 1e-9))
     t = np.arange(n + 1) * period
-    if duration - t[-1] > 1e-9 * max(period, 1.0):
+    if duration - t[-1] > 1e-9 * max(period, 1.0) or (t.size == 1 and duration > 0):  # keep t = 0
         t = np.append(t, duration)
     else:
         t[-1] = duration

@@ -128,6 +128,13 @@ def test_sample_times_of_a_whole_number_of_periods_computed_in_floating_point():
         assert np.diff(t).min() > 0.99 * period
 
 
+@pytest.mark.parametrize("duration, period", [(1e-10, 0.01), (1e-21, 0.01), (2.0, 1e300)])
+def test_sample_times_keep_the_start_of_a_motion_far_shorter_than_a_period(duration, period):
+    # the sliver rule (a last step under 1e-9 max(period, 1) s is merged) had dropped t = 0 here,
+    # leaving one sample at the end: a profile's samples then started at its goal
+    np.testing.assert_array_equal(sample_times(duration, period), [0.0, duration])
+
+
 @pytest.mark.parametrize("period", [0.0, -0.1, float("nan"), float("inf")])
 def test_sample_times_rejects_a_bad_period(period):
     with pytest.raises(InvalidInput) as err:

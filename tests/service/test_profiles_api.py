@@ -107,6 +107,13 @@ def test_linear_notes_impulsive_acceleration(client):
     assert data["segments"][0]["velocity"] == [0.5]
 
 
+def test_samples_of_a_motion_shorter_than_a_nanosecond_start_at_the_start(client):
+    # the linear profile at 1e10 rad/s lasts 1e-10 s; its samples were one, at the goal
+    data = ok(post(client, {"profile": "linear", "start": [0], "goal": [1], "limits": {"velocity": 1e10}}))
+    assert data["samples"]["time"] == [0.0, pytest.approx(1e-10, rel=1e-12)]
+    assert data["samples"]["positions"] == [[0.0], [1.0]]
+
+
 def test_ros_format(client):
     body = {"profile": "quintic", "start": [0, 1], "goal": [1, 0], "duration": 1.0, "sample_period": 0.1}
     for kw in ({"json": with_(body, format="ros")}, {"json": body, "headers": {"accept": ROS}}):
