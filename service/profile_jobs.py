@@ -145,24 +145,26 @@ def _raise_out_of_range(req: ProfileRequest) -> None:
 
 def _check_boundaries(req: ProfileRequest, profile: profiles.Profile) -> None:
     """The motion is where the request put it at the via times (start / goal, the waypoints but
-    the interior ones of plain parabolic blends) and has the requested end velocities. Numbers too
-    large or small for each other lose this in floating point, which the limit check cannot see."""
+    the interior ones of plain parabolic blends), to 1e-9 relative, and has the requested end
+    velocities, to 1e-6 of its speed scale (a stiff blend's velocity moves by a ulp of the time
+    times its acceleration). Numbers too large or small for each other lose this in floating
+    point, which the limit check cannot see."""
     trajectory = profile.trajectory
     if req.profile != "via-points":
         times, points = np.array([0.0, trajectory.duration]), np.array([req.start, req.goal], float)
     else:
         times, points = np.asarray(profile.extra["via_times"], float), np.asarray(req.waypoints, float)
-        if req.method == "parabolic-blends" and not req.through_points:  # the blends cut the interior vias
-            times, points = times[[0, -1]], points[[0, -1]]
+    position_scale = max(1.0, float(np.abs(points).max()))
     rest = np.zeros(points.shape[1])
     ends = np.array([req.start_velocity or rest, req.goal_velocity or rest], float)
-    samples = trajectory.evaluate(times, jerk=False)
-    position_scale = max(1.0, float(np.abs(points).max()))
     slopes = np.abs(np.diff(points, axis=0)).max(axis=1) / np.diff(times)
     speed_scale = max(1.0, float(np.abs(ends).max()), float(slopes.max()))
+    if req.method == "parabolic-blends" and not req.through_points:  # the blends cut the interior vias
+        times, points = times[[0, -1]], points[[0, -1]]
+    samples = trajectory.evaluate(times, jerk=False)
     lost = not np.all(np.abs(samples.positions - points) <= 1e-9 * position_scale)
     if req.profile != "linear":  # the linear profile's velocity is D/T up to its ends (impulsive)
-        lost |= not np.all(np.abs(samples.velocities[[0, -1]] - ends) <= 1e-9 * speed_scale)
+        lost |= not np.all(np.abs(samples.velocities[[0, -1]] - ends) <= 1e-6 * speed_scale)
     if lost:
         _raise_out_of_range(req)
 
