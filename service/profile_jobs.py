@@ -146,9 +146,10 @@ def _raise_out_of_range(req: ProfileRequest) -> None:
 def _check_boundaries(req: ProfileRequest, profile: profiles.Profile) -> None:
     """The motion is where the request put it at the via times (start / goal, the waypoints but
     the interior ones of plain parabolic blends), to 1e-9 relative, and has the requested end
-    velocities, to 1e-6 of its speed scale (a stiff blend's velocity moves by a ulp of the time
-    times its acceleration). Numbers too large or small for each other lose this in floating
-    point, which the limit check cannot see."""
+    velocities, to 1e-6 of its speed scale plus the end acceleration times the rounding of a time
+    (a stiff blend's final velocity is off by its acceleration times a ulp of the duration).
+    Numbers too large or small for each other lose this in floating point, which the limit check
+    cannot see."""
     trajectory = profile.trajectory
     if req.profile != "via-points":
         times, points = np.array([0.0, trajectory.duration]), np.array([req.start, req.goal], float)
@@ -164,7 +165,9 @@ def _check_boundaries(req: ProfileRequest, profile: profiles.Profile) -> None:
     samples = trajectory.evaluate(times, jerk=False)
     lost = not np.all(np.abs(samples.positions - points) <= 1e-9 * position_scale)
     if req.profile != "linear":  # the linear profile's velocity is D/T up to its ends (impulsive)
-        lost |= not np.all(np.abs(samples.velocities[[0, -1]] - ends) <= 1e-6 * speed_scale)
+        rounding = 4 * np.finfo(float).eps * trajectory.duration
+        bound = 1e-6 * speed_scale + np.abs(samples.accelerations[[0, -1]]) * rounding
+        lost |= not np.all(np.abs(samples.velocities[[0, -1]] - ends) <= bound)
     if lost:
         _raise_out_of_range(req)
 

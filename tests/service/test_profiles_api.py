@@ -114,6 +114,15 @@ def test_samples_of_a_motion_shorter_than_a_nanosecond_start_at_the_start(client
     assert data["samples"]["positions"] == [[0.0], [1.0]]
 
 
+def test_a_stiff_blend_is_not_taken_for_a_lost_boundary(client):
+    # a blend acceleration of 1e9 rad/s^2 over 180 s: the final velocity is off 0 by about the
+    # acceleration times a ulp of the duration (3e-5 rad/s), which is rounding, not a lost boundary
+    body = {"profile": "via-points", "method": "parabolic-blends", "waypoints": [[0], [1], [0], [2]],
+            "segment_durations": [50, 60, 70], "blend_acceleration": 1e9, "sample_period": 0.5}
+    data = ok(post(client, body))
+    assert data["samples"]["positions"][-1] == [pytest.approx(2.0, abs=1e-9)]
+
+
 def test_ros_format(client):
     body = {"profile": "quintic", "start": [0, 1], "goal": [1, 0], "duration": 1.0, "sample_period": 0.1}
     for kw in ({"json": with_(body, format="ros")}, {"json": body, "headers": {"accept": ROS}}):
