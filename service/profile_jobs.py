@@ -155,11 +155,11 @@ def _check_boundaries(req: ProfileRequest, profile: profiles.Profile) -> None:
         times, points = np.array([0.0, trajectory.duration]), np.array([req.start, req.goal], float)
     else:
         times, points = np.asarray(profile.extra["via_times"], float), np.asarray(req.waypoints, float)
-    position_scale = max(1.0, float(np.abs(points).max()))
+    position_scale = np.maximum(1.0, np.abs(points).max(axis=0))  # per joint (n,)
     rest = np.zeros(points.shape[1])
     ends = np.array([req.start_velocity or rest, req.goal_velocity or rest], float)
-    slopes = np.abs(np.diff(points, axis=0)).max(axis=1) / np.diff(times)
-    speed_scale = max(1.0, float(np.abs(ends).max()), float(slopes.max()))
+    slopes = np.abs(np.diff(points, axis=0)) / np.diff(times)[:, None]
+    speed_scale = np.maximum(1.0, np.maximum(np.abs(ends).max(axis=0), slopes.max(axis=0)))  # per joint (n,)
     if req.method == "parabolic-blends" and not req.through_points:  # the blends cut the interior vias
         times, points = times[[0, -1]], points[[0, -1]]
     samples = trajectory.evaluate(times, jerk=False)
