@@ -167,6 +167,23 @@ def test_scurve_minimum_hand_computed(d, jerk, accel, speed, expected):
     assert scurve_minimum(d, jerk, accel, speed) == pytest.approx(expected, rel=1e-12)
 
 
+def test_scurve_minimum_agrees_with_ruckig():
+    """A second method: ruckig (a jerk-limited online trajectory generator) computes the time-optimal
+    rest-to-rest motion under the same velocity / acceleration / jerk limits, over all regimes (cruise
+    or not, a_max reached or not), distances from 1e-6 to 1e3."""
+    ruckig = pytest.importorskip("ruckig")
+    rng = np.random.default_rng(8)
+    for _ in range(500):
+        d, v = 10 ** rng.uniform(-6, 3), 10 ** rng.uniform(-1, 1)
+        a, j = 10 ** rng.uniform(-1, 1.5), 10 ** rng.uniform(-1, 3)
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [d]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+        reference = ruckig.Trajectory(1)
+        ruckig.Ruckig(1).calculate(inp, reference)
+        assert scurve_minimum(d, j, a, v) == pytest.approx(reference.duration, rel=1e-8), (d, v, a, j)
+
+
 # ---------------------------------------------------------------- point to point: promises
 
 
