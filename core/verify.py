@@ -2,7 +2,8 @@
 
 ``check`` samples the trajectory with its own sampling: ``per_piece`` points in every smooth piece
 (``Trajectory.breakpoints``; for a TOPP-RA solution, every grid stage, however short in time, at
-its start and at equal steps inside it), the final time, and ``MIN_SAMPLES`` uniform in time
+its start and at equal steps inside it, and just before its end, where a derivative that steps
+at the breakpoint has its left value), the final time, and ``MIN_SAMPLES`` uniform in time
 when the pieces give fewer samples than that.
 It recomputes joint torques by inverse dynamics of those samples when a robot is given, and
 reports for each limited quantity the largest ratio |value| / limit over all samples and joints. Position limits are
@@ -13,6 +14,10 @@ With a frame speed limit (``limits.cartesian``, a core.cartesian.FrameSpeedLimit
 CartesianLimits) the linear and angular speeds of the frame, |J_v(q) qd| and |J_w(q) qd| from
 Pinocchio's frame Jacobian at the samples, are reported as ``cartesian_linear_velocity`` and
 ``cartesian_angular_velocity``; their ``Worst.joint`` is -1 (not a joint quantity).
+
+A trajectory that can locate its derivatives' extremes exactly (``peaks(order)``: times, joints,
+values, as a piecewise polynomial can from its coefficients) has them added to the samples'
+values, so no peak between two samples is missed.
 
 A trajectory is ``feasible`` when every ratio is at most 1 + ``TOLERANCE`` (1e-3 relative).
 """
@@ -30,6 +35,7 @@ TOLERANCE = 1e-3
 PER_PIECE = 10
 MIN_SAMPLES = 1000
 MAX_SAMPLES = 400_000
+ORDERS = {"velocity": 1, "acceleration": 2, "jerk": 3}  # derivative order of a limited quantity
 
 
 @dataclass(frozen=True)
@@ -71,6 +77,9 @@ def check_times(trajectory: Trajectory, per_piece: int = PER_PIECE, uniform: int
         per_piece = max(1, min(per_piece, MAX_SAMPLES // (pieces.size - 1)))
         steps = np.arange(per_piece) / per_piece
         times.append((pieces[:-1, None] + np.diff(pieces)[:, None] * steps).ravel())
+        # and just before each interior breakpoint: a derivative that steps there (cubic segments'
+        # acceleration, quintic segments' jerk) has its piece's extreme value on that side
+        times.append(np.nextafter(pieces[1:-1], -np.inf))
     return np.unique(np.concatenate(times))
 
 
@@ -98,6 +107,13 @@ def check(
         limit = getattr(limits, name)
         if limit is not None and values is not None:
             worst[name] = _worst(values, limit, t)
+            if name in ORDERS and hasattr(trajectory, "peaks"):  # exact extremes between the samples
+                peak_t, peak_j, peak_v = trajectory.peaks(ORDERS[name])
+                ratios = np.abs(peak_v) / limit[peak_j]
+                k = int(np.argmax(ratios)) if ratios.size else -1
+                if k >= 0 and ratios[k] > worst[name].ratio:
+                    worst[name] = Worst(float(ratios[k]), float(peak_t[k]), int(peak_j[k]), float(peak_v[k]),
+                                        float(limit[peak_j[k]]))
 
     if limits.position_lower is not None and limits.position_upper is not None:
         lo, hi = limits.position_lower, limits.position_upper

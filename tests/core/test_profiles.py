@@ -167,6 +167,23 @@ def test_scurve_minimum_hand_computed(d, jerk, accel, speed, expected):
     assert scurve_minimum(d, jerk, accel, speed) == pytest.approx(expected, rel=1e-12)
 
 
+def test_scurve_minimum_agrees_with_ruckig():
+    """A second method: ruckig (a jerk-limited online trajectory generator) computes the time-optimal
+    rest-to-rest motion under the same velocity / acceleration / jerk limits, over all regimes (cruise
+    or not, a_max reached or not), distances from 1e-6 to 1e3."""
+    ruckig = pytest.importorskip("ruckig")
+    rng = np.random.default_rng(8)
+    for _ in range(500):
+        d, v = 10 ** rng.uniform(-6, 3), 10 ** rng.uniform(-1, 1)
+        a, j = 10 ** rng.uniform(-1, 1.5), 10 ** rng.uniform(-1, 3)
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [d]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+        reference = ruckig.Trajectory(1)
+        ruckig.Ruckig(1).calculate(inp, reference)
+        assert scurve_minimum(d, j, a, v) == pytest.approx(reference.duration, rel=1e-8), (d, v, a, j)
+
+
 # ---------------------------------------------------------------- point to point: promises
 
 
@@ -291,6 +308,19 @@ def test_scurve_with_a_given_duration():
     minimum = 4 * (1 / 20) ** (1 / 3)
     assert err.value.field == ("duration",)
     assert err.value.details["minimum"] == pytest.approx(minimum)
+
+
+@pytest.mark.parametrize("jerk, T", [(1e3, 60.0), (1e5, 20.0), (1e12, 20.0)])
+def test_scurve_with_a_given_duration_reaches_the_goal_whatever_the_jerk(jerk, T):
+    """Peak speed v_p solves v_p (T - T_a(v_p)) = d, T_a = 2 sqrt(v_p / J): with a long duration or
+    a large jerk, v_p is a tiny part of its bracket (up to J T^2 / 16) and a bracket-relative
+    tolerance missed the goal (by 2.6e-9 and 7e-10 rad in the first two cases; in the third the
+    joints did not move at all)."""
+    d = np.array([1.0, -2.0])
+    p = point_to_point("s-curve", [0.0, 0.0], d, Limits.create(2, jerk=jerk), ("a", "b"), T)
+    np.testing.assert_allclose(p.trajectory.evaluate(np.array([T])).positions[0], d, rtol=0, atol=1e-12)
+    vp = np.abs(p.segments[0]["peak_velocity"])
+    np.testing.assert_allclose(vp * (T - 2 * np.sqrt(vp / jerk)), np.abs(d), rtol=1e-14)  # the phase equation
 
 
 def test_trapezoid_admissible_ranges():
@@ -452,6 +482,42 @@ def test_polynomial_via_methods(method):
         np.testing.assert_allclose(s.accelerations[[0, -1]], [[0, 1], [0, 0]], atol=1e-9)
     assert_continuous(traj, (0, 1) if method == "cubic-heuristic" else (0, 1, 2))
     assert_finite_differences(traj)
+
+
+@pytest.mark.parametrize("method, quantity, peak", [
+    # segment 1 (0.1 s) from 0 to -2, via velocities -10.25 (mean of slopes -0.5, -20) and 0 (sign
+    # change): a cubic's end acceleration is (-6 (q1 - q0) + 2 h v0 + 4 h v1) / h^2 = 995 at t = 2.1-
+    ("cubic-heuristic", "acceleration", 995.0),
+    # a quintic's jerk at the segment's end, zero end accelerations: 60 (q1 - q0) / h^3
+    # - (24 v0 + 36 v1) / h^2 = -120000 + 24600, magnitude 95400
+    ("quintic", "jerk", 95400.0),
+])
+def test_check_sees_a_derivative_that_peaks_just_before_a_via(method, quantity, peak):
+    """The stepping derivative's extreme is the left limit at a via, where the next segment starts
+    lower; the dense check must report it (it sampled piece starts only and saw 0.85-0.87)."""
+    W = np.array([[1.0], [0.0], [-2.0], [0.0], [0.0]])
+    T = np.array([2.0, 0.1, 3.0, 3.0])
+    traj = via_points(method, W, lim(1), ("j",), T).trajectory
+    report = verify.check(traj, lim(1, **{quantity: peak}))
+    assert report.max_ratio[quantity] == pytest.approx(1.0, abs=1e-9)
+    assert report.worst[quantity].time == pytest.approx(2.1, abs=1e-12)
+    assert not verify.check(traj, lim(1, **{quantity: 0.99 * peak})).feasible
+
+
+@pytest.mark.parametrize("method", ["cubic-spline", "cubic-heuristic", "quintic"])
+def test_check_sees_the_peaks_between_its_samples(method):
+    """With 100 pieces or more the check samples each piece 10 times and nowhere else, so a smooth
+    peak between two samples went unseen (up to 3 % below the quintic's peak acceleration): its
+    ratios must match a reference that samples every piece 2000 times."""
+    rng = np.random.default_rng(4)
+    W = np.cumsum(rng.uniform(-1, 1, (160, 2)), axis=0)
+    traj = via_points(method, W, lim(2), ("a", "b"), rng.uniform(0.5, 2, 159)).trajectory
+    t = (traj.breaks[:-1, None] + np.diff(traj.breaks)[:, None] * np.linspace(0, 1, 2000)).ravel()
+    dense = traj.evaluate(t)
+    peak = {"velocity": np.abs(dense.velocities).max(axis=0), "acceleration": np.abs(dense.accelerations).max(axis=0)}
+    report = verify.check(traj, lim(2, **peak))
+    for q in peak:
+        assert report.max_ratio[q] == pytest.approx(1.0, abs=1e-6), q
 
 
 def test_cubic_spline_reaches_a_lower_peak_acceleration_than_a_kink_would_allow():

@@ -107,6 +107,22 @@ def test_linear_notes_impulsive_acceleration(client):
     assert data["segments"][0]["velocity"] == [0.5]
 
 
+def test_samples_of_a_motion_shorter_than_a_nanosecond_start_at_the_start(client):
+    # the linear profile at 1e10 rad/s lasts 1e-10 s; its samples were one, at the goal
+    data = ok(post(client, {"profile": "linear", "start": [0], "goal": [1], "limits": {"velocity": 1e10}}))
+    assert data["samples"]["time"] == [0.0, pytest.approx(1e-10, rel=1e-12)]
+    assert data["samples"]["positions"] == [[0.0], [1.0]]
+
+
+def test_a_stiff_blend_is_not_taken_for_a_lost_boundary(client):
+    # a blend acceleration of 1e9 rad/s^2 over 180 s: the final velocity is off 0 by about the
+    # acceleration times a ulp of the duration (3e-5 rad/s), which is rounding, not a lost boundary
+    body = {"profile": "via-points", "method": "parabolic-blends", "waypoints": [[0], [1], [0], [2]],
+            "segment_durations": [50, 60, 70], "blend_acceleration": 1e9, "sample_period": 0.5}
+    data = ok(post(client, body))
+    assert data["samples"]["positions"][-1] == [pytest.approx(2.0, abs=1e-9)]
+
+
 def test_ros_format(client):
     body = {"profile": "quintic", "start": [0, 1], "goal": [1, 0], "duration": 1.0, "sample_period": 0.1}
     for kw in ({"json": with_(body, format="ros")}, {"json": body, "headers": {"accept": ROS}}):
@@ -172,6 +188,20 @@ BAD_INPUTS = [
     ("limit-exceeded", with_(POINT, duration=0.1, limits={"velocity": 1}), "/duration",
      "minimum duration of this profile under the limits is 1.5 s", "infeasible"),
     ("via-limit-exceeded", with_(VIA, limits={"velocity": 1}), "/segment_durations", "velocity limit", "infeasible"),
+    # its acceleration peaks at 995 just before the via at t = 2.1 s (tests/core/test_profiles.py):
+    # answered 200 "feasible" while the check sampled piece starts only
+    ("via-limit-exceeded-before-a-via", {"profile": "via-points", "method": "cubic-heuristic",
+     "waypoints": [[1], [0], [-2], [0], [0]], "segment_durations": [2, 0.1, 3, 3], "limits": {"acceleration": 950}},
+     "/segment_durations", "acceleration limit of joint1 (995 against 950)", "infeasible"),
+    # valid numbers whose combination loses the boundary values in floating point: were 200 with
+    # the goal missed (0 instead of 1 rad; 10.7 instead of 1 rad; 1.99999998 instead of 2 rad)
+    ("goal-lost-in-rounding", with_(POINT, start_velocity=[1e300, 0]), "/duration", "floating-point range",
+     "invalid-input"),
+    ("scurve-jerk-beyond-resolution", {"profile": "s-curve", "start": [0, 1], "goal": [1, -1],
+     "limits": {"jerk": 1e300}}, "/duration", "floating-point range", "invalid-input"),
+    ("via-lost-in-rounding", {"profile": "via-points", "method": "cubic-heuristic",
+     "waypoints": [[0, 0], [1, 2], [2, 1]], "segment_durations": [1, 1e-12], "via_velocities": [[1, 1]]},
+     "/segment_durations", "floating-point range", "invalid-input"),
     ("repeated-waypoint", {"profile": "via-points", "method": "cubic-spline", "waypoints": [[0], [1], [1]],
      "default_velocity": 1}, "/waypoints/2", "equal", "invalid-input"),
     ("no-durations", with_(VIA, segment_durations=None), "/segment_durations", "default_velocity", "invalid-input"),
