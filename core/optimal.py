@@ -71,7 +71,9 @@ MIN_STAGES, MAX_STAGES = 4, 2000
 # by O(h^2) (jerk most, it varies fastest); measured on the benchmark Panda path at 60 stages:
 # jerk 0.3%, acceleration 0.17%, torque 0.04% at margin 0.999. The dense check re-solves with
 # tighter margins where these do not suffice.
-MARGINS = {"velocity": 0.999, "acceleration": 0.997, "jerk": 0.995, "torque": 0.998}
+MARGINS = {"velocity": 0.999, "acceleration": 0.997, "jerk": 0.995, "torque": 0.998,
+           "cartesian_linear_velocity": 0.999, "cartesian_angular_velocity": 0.999}
+FRAME_SPEEDS = ("cartesian_linear_velocity", "cartesian_angular_velocity")  # names as in core.verify
 MAX_ROUNDS = 3
 MAX_ITER = 3000
 MIN_PER_PIECE = 3  # stages per path piece at least
@@ -202,6 +204,7 @@ def optimise(
     v_start, v_end = start_path_velocity * scale, end_path_velocity * scale
     rest_zero_acc = objective != "energy"
     need_dyn = objective == "energy" or with_torque
+    frame_limit = getattr(limits, "cartesian", None)  # core.cartesian.FrameSpeedLimit or None
 
     # One segment of stages per path piece, N_p stages in proportion to TOPP-RA's time in it.
     T0 = TIME_WARM_FACTOR * t_min if T is None else T
@@ -216,7 +219,10 @@ def optimise(
     dyn = np.zeros((3 * path.dof, (DYNAMICS_DEGREE + 1) * seg.size))
     if need_dyn:
         dyn = np.hstack(list(_dynamics_coefficients(path, scale, robot)[seg]))
-    params = [coeffs, centres, dyn, half]
+    fcoef = np.zeros((2, (DYNAMICS_DEGREE + 1) * seg.size))
+    if frame_limit is not None:
+        fcoef = np.hstack(list(_frame_coefficients(path, scale, frame_limit)[seg]))
+    params = [coeffs, centres, dyn, half, fcoef]
 
     # Warm start: TOPP-RA rescaled to T0, sampled at the node times.
     h0 = (piece_t / n_p)[seg]
@@ -237,9 +243,12 @@ def optimise(
     rounds: list[tuple[int, float]] = []
     iters, nlp_s, status = 0, 0.0, ""
     limited = tuple(q for q in ("velocity", "acceleration", "jerk", "torque") if getattr(limits, q) is not None)
-    solver, raw = _solver(ca, layout.stages, path.dof, objective, limited, need_dyn, budget_s)
+    frame = frame_limit is not None
+    solver, raw = _solver(ca, layout.stages, path.dof, objective, limited, need_dyn, budget_s, frame)
     for _ in range(MAX_ROUNDS):
-        data = _problem_data(params, layout, limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc)
+        data = _problem_data(
+            params, layout, limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc, frame_limit
+        )
         x, status, it, secs = _run(solver, raw, data, x0)
         iters, nlp_s = iters + it, nlp_s + secs
         traj = _trajectory(path, x, layout, scale, s0)
@@ -344,29 +353,45 @@ def _dynamics_coefficients(path: JointPath, scale: float, robot) -> np.ndarray:
     x = (r - r_mid) / half_width: coefficients (P, 3n, D+1), a least-squares fit to Pinocchio's
     path dynamics at 2 (D+1) Chebyshev points of the piece (inside a piece the path is one
     polynomial, so m, c, g are analytic there and the fit converges fast)."""
+    return _piece_fit(path, scale, lambda q, d1, d2: np.hstack(robot.path_dynamics(q, d1, d2)))
+
+
+def _frame_coefficients(path: JointPath, scale: float, frame_limit) -> np.ndarray:
+    """Per path piece, the squared linear and angular speed of the limited frame per unit of
+    r-speed, |J_v(q) q'(r)|^2 and |J_w(q) q'(r)|^2 (Pinocchio), fitted like ``_dynamics_coefficients``:
+    (P, 2, D+1). Squared, so the fit is of an analytic function even where a speed passes zero;
+    the frame speeds are then sqrt(rate2) |r_dot|, an upper bound on r_dot that depends on r only."""
+    return _piece_fit(path, scale, lambda q, d1, d2: frame_limit.speeds(q, d1) ** 2)
+
+
+def _piece_fit(path: JointPath, scale: float, fn) -> np.ndarray:
+    """Least-squares polynomial fit (P, m, D+1) in x = (r - r_mid) / half_width per path piece of
+    ``fn(q, q'(r), q''(r)) -> (K, m)`` sampled at 2 (D+1) Chebyshev points of every piece."""
     D = DYNAMICS_DEGREE
     x = np.cos(np.pi * (np.arange(2 * (D + 1)) + 0.5) / (2 * (D + 1)))
     mids, half = 0.5 * (path.knots[:-1] + path.knots[1:]), 0.5 * np.diff(path.knots)
     s = (mids[:, None] + half[:, None] * x).ravel()
     per_r = 1.0 / scale
-    m, c, g = robot.path_dynamics(path(s, 0), path(s, 1) * per_r, path(s, 2) * per_r**2)
-    y = np.hstack([m, c, g]).reshape(mids.size, x.size, -1)
+    y = np.asarray(fn(path(s, 0), path(s, 1) * per_r, path(s, 2) * per_r**2)).reshape(mids.size, x.size, -1)
     V = np.vander(x, D + 1, increasing=True)
-    coef = np.stack([np.linalg.lstsq(V, y[p], rcond=None)[0].T for p in range(mids.size)])
-    return coef
+    return np.stack([np.linalg.lstsq(V, y[p], rcond=None)[0].T for p in range(mids.size)])
 
 
-def _stage_function(ca, point, n: int, limited: list[str], objective: str):
+def _stage_function(ca, point, n: int, limited: list[str], objective: str, frame: bool = False):
     """One stage as a CasADi Function (SX inside, mapped over the stages by ``_build``):
-    (x_k (3), x_k+1 (3), j, h, C, r_mid, Cd, half_width, inverse limits (n x len(limited)), weights (n)) ->
-    (continuity residual (3), limit ratios at the start, middle and end (3 n len(limited)),
-    Simpson integral of the objective's integrand over the stage)."""
+    (x_k (3), x_k+1 (3), j, h, C, r_mid, Cd, half_width, Cf (2 x D+1), inverse limits (n x len(limited)),
+    weights (n), inverse squared frame speed limits (2)) ->
+    (continuity residual (3), limit ratios at the start, middle and end (3 (n len(limited) [+ 2])),
+    Simpson integral of the objective's integrand over the stage). With ``frame`` the ratios of a
+    point end with the squared frame speed ratios rate2(r) r_dot^2 / limit^2 (Cf: ``_frame_coefficients``)."""
     xk, xk1 = ca.SX.sym("xk", 3), ca.SX.sym("xk1", 3)
     j, h, rc, hw = (ca.SX.sym(x) for x in ("j", "h", "rc", "hw"))
     C = ca.SX.sym("C", n, 6)
     Cd = ca.SX.sym("Cd", 3 * n, DYNAMICS_DEGREE + 1)
+    Cf = ca.SX.sym("Cf", 2, DYNAMICS_DEGREE + 1)
     inv = ca.SX.sym("inv", n, max(len(limited), 1))
     wt = ca.SX.sym("w", n)
+    invf = ca.SX.sym("invf", 2)
     r, v, a = xk[0], xk[1], xk[2]
     ratios, f = [], []
     for lam in _LAMBDAS:
@@ -376,6 +401,10 @@ def _stage_function(ca, point, n: int, limited: list[str], objective: str):
         al = a + j * tau
         outs = dict(zip(("velocity", "acceleration", "jerk", "torque"), point(rl, vl, al, j, C, rc, Cd, hw)))
         ratios += [outs[q] * inv[:, i] for i, q in enumerate(limited)]
+        if frame:
+            xf = (rl - rc) / hw
+            rate2 = sum(Cf[:, i] * xf**i for i in range(DYNAMICS_DEGREE + 1))
+            ratios.append(rate2 * vl**2 * invf)
         if objective == "jerk":
             f.append(ca.dot(wt, outs["jerk"] ** 2))
         elif objective == "energy":
@@ -383,30 +412,35 @@ def _stage_function(ca, point, n: int, limited: list[str], objective: str):
         if lam == 1.0:
             cont = xk1 - ca.vertcat(rl, vl, al)
     integral = (f[0] + 4 * f[1] + f[2]) * h / 6 if f else ca.SX(0)
-    return ca.Function("stage", [xk, xk1, j, h, C, rc, Cd, hw, inv, wt], [cont, ca.vertcat(*ratios), integral])
+    ins = [xk, xk1, j, h, C, rc, Cd, hw, Cf, inv, wt, invf]
+    return ca.Function("stage", ins, [cont, ca.vertcat(*ratios), integral])
 
 
 _SOLVERS: dict[tuple, tuple] = {}  # structure -> (IPOPT solver, raw objective Function); per process
 _SOLVER_CACHE = 8
 
 
-def _solver(ca, N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None):
+def _solver(
+    ca, N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None,
+    frame: bool = False,
+):
     """The IPOPT solver of one problem structure, cached per process; all data enter as parameters.
 
     Decision vector x: (r, v, a) per node (column-major 3 x (N+1)), j per stage, h per stage.
-    Parameters p: C (n x 6N), r_mid (N), Cd (3n x (D+1)N), half_width (N), inverse limits
-    (n x L N), weights (n x N), same-piece mask (N-1), objective scale.
+    Parameters p: C (n x 6N), r_mid (N), Cd (3n x (D+1)N), half_width (N), Cf (2 x (D+1)N),
+    inverse limits (n x L N), weights (n x N), inverse squared frame speed limits (2 x N),
+    same-piece mask (N-1), objective scale. ``frame``: the frame speed ratios are constrained.
 
     The NLP is a sum of stages, each depending on its own 8 variables z_k = (x_k, x_k+1, j_k, h_k).
     So the derivatives IPOPT needs are built per stage (SX, a few thousand operations), mapped
     over the stages and scattered into place with constant sparse matrices: building them for
     the whole problem at once instead costs seconds (about a million SX operations at N = 60).
     """
-    key = (N, n, objective, limited, dynamics, budget, MAX_ITER)
+    key = (N, n, objective, limited, dynamics, budget, MAX_ITER, frame)
     if key in _SOLVERS:
         return _SOLVERS[key]
     L = max(len(limited), 1)
-    stage = _stage_function(ca, _point_function(ca, n, dynamics), n, list(limited), objective)
+    stage = _stage_function(ca, _point_function(ca, n, dynamics), n, list(limited), objective, frame)
     R = stage.size1_out(1)  # limit ratios per stage
     pk = [stage.sx_in(i) for i in range(4, stage.n_in())]
     z = ca.SX.sym("z", 8)
@@ -418,14 +452,15 @@ def _solver(ca, N: int, n: int, objective: str, limited: tuple[str, ...], dynami
     f_h = ca.Function("stage_hess", [z, *pk, lf, le], [ca.hessian(lf * integral + ca.dot(le, e), z)[0]])
 
     nx = 3 * (N + 1) + 2 * N
-    shapes = [(n, 6 * N), (1, N), (3 * n, (DYNAMICS_DEGREE + 1) * N), (1, N), (n, L * N), (n, N), (1, N - 1), (1, 1)]
+    D1 = DYNAMICS_DEGREE + 1
+    shapes = [(n, 6 * N), (1, N), (3 * n, D1 * N), (1, N), (2, D1 * N), (n, L * N), (n, N), (2, N), (1, N - 1), (1, 1)]
     x = ca.MX.sym("x", nx)
     p = ca.MX.sym("p", sum(a * b for a, b in shapes))
     parts, o = [], 0
     for a, b in shapes:
         parts.append(ca.reshape(p[o : o + a * b], a, b))
         o += a * b
-    data, mask, fscale = parts[:6], parts[6], parts[7]
+    data, mask, fscale = parts[:8], parts[8], parts[9]
     X = ca.reshape(x[: 3 * (N + 1)], 3, N + 1)
     U, H = x[3 * (N + 1) : 3 * (N + 1) + N].T, x[3 * (N + 1) + N :].T
     Z = ca.vertcat(X[:, :-1], X[:, 1:], U, H)  # 8 x N
@@ -471,7 +506,8 @@ def _solver(ca, N: int, n: int, objective: str, limited: tuple[str, ...], dynami
 
 
 def _problem_data(
-    params, layout: _Layout, limits: Limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc
+    params, layout: _Layout, limits: Limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc,
+    frame_limit=None,
 ):
     """Parameter vector (without the objective scale) and bounds of the NLP of ``_solver``."""
     N = layout.stages
@@ -480,9 +516,14 @@ def _problem_data(
     if limited:
         inv = np.column_stack([1.0 / getattr(limits, q) for q in limited])
     mask = (layout.seg[1:] == layout.seg[:-1]).astype(float)[None, :]  # stages of one piece: equal h
-    data = (*params, np.tile(inv, (1, N)), np.tile(w[:, None], (1, N)), mask)
+    invf = np.zeros((2, 1))  # 1 / frame speed limit^2 (linear, angular); 0 where unlimited
+    bound = [np.full(n, margins[q]) for q in limited]
+    if frame_limit is not None:
+        invf = (1.0 / frame_limit.bounds**2)[:, None]
+        bound.append(np.array([margins[q] ** 2 for q in FRAME_SPEEDS]))  # the ratios are squared
+    data = (*params, np.tile(inv, (1, N)), np.tile(w[:, None], (1, N)), np.tile(invf, (1, N)), mask)
     p = np.concatenate([np.asarray(a, float).ravel(order="F") for a in data])  # CasADi vec: column-major
-    bound = np.concatenate([np.full(n, margins[q]) for q in limited] * len(_LAMBDAS)) if limited else np.zeros(0)
+    bound = np.concatenate(bound * len(_LAMBDAS)) if bound else np.zeros(0)
     total = (0.0, np.inf) if T is None else (T, T)
     lbg = np.concatenate([np.zeros(3 * N), np.tile(-bound, N), np.zeros(N - 1), [total[0]]])
     ubg = np.concatenate([np.zeros(3 * N), np.tile(bound, N), np.zeros(N - 1), [total[1]]])
@@ -503,7 +544,8 @@ def _problem_data(
     return {
         "p": p,
         "lbx": np.concatenate([lbx.ravel(), np.full(N, -inf), np.full(N, 1e-6 * t_min / N)]),
-        "ubx": np.concatenate([ubx.ravel(), np.full(N, inf), np.full(N, 100.0 * t_min)]),
+        # a stage may last up to the whole fixed T (duration = 1e4 s is a valid request)
+        "ubx": np.concatenate([ubx.ravel(), np.full(N, inf), np.full(N, max(100.0 * t_min, T or 0.0))]),
         "lbg": lbg,
         "ubg": ubg,
     }

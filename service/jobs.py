@@ -97,6 +97,7 @@ class Solved:
     trajectory: Trajectory
     grid_size: int  # discretisation size, for the limits-not-met message
     fields: dict  # response fields of this objective ("grid", "solver", ...)
+    hint: str | None = None  # what to change when the dense check fails (None: the TOPP-RA grid's hint)
 
 
 def build_problem(req: TrajectoryRequest) -> Problem:
@@ -257,7 +258,12 @@ def solve_optimal(req: TrajectoryRequest, problem: Problem, objective: str, budg
             "nlp_ms": result.nlp_seconds * 1e3,
         },
     }
-    return Solved(traj, result.grid_size, fields)
+    # The CasADi grid is a stage count and its margins were already tightened: more stages (or
+    # more time, which moves every limit away) is what helps, not a smoother path.
+    hint = f"use more gridpoints than {result.grid_size}" + (
+        ", or a larger time_factor or duration" if objective != "time" else ", or looser limits.jerk"
+    )
+    return Solved(traj, result.grid_size, fields, hint)
 
 
 def solve_jerk(req: TrajectoryRequest, problem: Problem, budget_s: float | None = None) -> Solved:
@@ -297,7 +303,9 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
         deviation = cartesian.tracking(problem.cartesian, trajectory, verify.check_times(trajectory))
     verify_ms = (time.perf_counter() - t_verify) * 1e3
     if not report.feasible:
-        raise_limits_not_met(report, names, solved.grid_size, user_grid=req.gridpoints is not None, frame=frame)
+        raise_limits_not_met(
+            report, names, solved.grid_size, user_grid=req.gridpoints is not None, frame=frame, hint=solved.hint
+        )
     if deviation is not None:
         cartesian.check_tracking(problem.cartesian, deviation)
     samples = trajectory.sample(req.sample_period, robot)
@@ -338,21 +346,26 @@ def check_sample_cap(duration: float, sample_period: float, dof: int, caps: Caps
         )
 
 
-def raise_limits_not_met(report: verify.Check, names, grid_size: int, user_grid: bool, frame=None) -> None:
-    """A trajectory that fails the dense check is never returned: say where and by how much."""
+def raise_limits_not_met(
+    report: verify.Check, names, grid_size: int, user_grid: bool, frame=None, hint: str | None = None
+) -> None:
+    """A trajectory that fails the dense check is never returned: say where and by how much.
+    ``hint``: the solver's advice (CasADi objectives: more stages or more time), pointing at gridpoints."""
     quantity, worst = max(
         ((q, w) for q, w in report.worst.items() if w.ratio > 1.0 + report.tolerance), key=lambda item: item[1].ratio
     )
-    hint = (
-        "use more gridpoints, or omit gridpoints for the automatic grid"
-        if user_grid
-        else "the path bends too sharply for the grid budget: smooth it or use fewer waypoints"
-    )
+    field = ("gridpoints",) if user_grid else ("waypoints",) if frame is None else ("cartesian",)
+    if hint is not None:
+        field = ("gridpoints",)
+    elif user_grid:
+        hint = "use more gridpoints, or omit gridpoints for the automatic grid"
+    else:
+        hint = "the path bends too sharply for the grid budget: smooth it or use fewer waypoints"
     raise SolverFailed(
         f"the trajectory found on {grid_size} grid points exceeds the {quantity} limit of "
         f"{_label(names, worst.joint, frame)} by {100 * (worst.ratio - 1):.3g}% at t={worst.time:.4g} s "
         f"(dense check tolerance {100 * report.tolerance:g}%); {hint}",
-        field=("gridpoints",) if user_grid else ("waypoints",) if frame is None else ("cartesian",),
+        field=field,
         status="limits-not-met",
         limit=quantity,
         joint=_label(names, worst.joint, frame),

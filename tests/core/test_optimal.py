@@ -64,6 +64,19 @@ def test_jerk_objective_reproduces_the_minimum_jerk_quintic():
     assert verify.check(res.trajectory, FAR).feasible
 
 
+def test_a_long_duration_is_solved_not_refused():
+    """duration = 1e4 s (about 1e5 x the minimum time): every stage is longer than the former cap
+    of 100 x T_min on a stage's duration, which made IPOPT report Infeasible_Problem_Detected.
+    The answer is the same minimum-jerk quintic, slower."""
+    path = JointPath(LINE)
+    T = 1e4
+    res = optimal.optimise(path, FAR, None, "jerk", duration=T, stages=20)
+    assert res.trajectory.duration == pytest.approx(T, rel=1e-12)
+    u = np.linspace(0.0, 1.0, 501)
+    s = res.trajectory.path_state(T * u)[0]
+    assert np.abs(s - path.length * (10 * u**3 - 15 * u**4 + 6 * u**5)).max() <= 1e-3 * path.length
+
+
 def test_jerk_objective_on_a_quintic_path_through_the_same_line():
     path = JointPath(LINE, interpolation="quintic")
     res = optimal.optimise(path, FAR, None, "jerk", duration=2.0, stages=40)
@@ -258,16 +271,17 @@ def test_random_paths_pass_the_dense_check(seed):
         assert res.trajectory.duration >= res.minimum_time
 
 
-@pytest.mark.parametrize("objective, limited, dynamics", [
-    ("jerk", ("velocity", "acceleration", "torque"), True),
-    ("energy", ("velocity",), True),
-    ("time", ("velocity", "acceleration", "jerk"), False),
+@pytest.mark.parametrize("objective, limited, dynamics, frame", [
+    ("jerk", ("velocity", "acceleration", "torque"), True, False),
+    ("energy", ("velocity",), True, False),
+    ("time", ("velocity", "acceleration", "jerk"), False, False),
+    ("time", ("velocity", "jerk"), False, True),  # with the frame speed constraint
 ])
-def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective, limited, dynamics):
+def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective, limited, dynamics, frame):
     """The hand-assembled Jacobian, gradient and Hessian given to IPOPT against CasADi's AD of
     the same NLP (f, g) at a random point."""
     ca = optimal._casadi()
-    solver, _ = optimal._solver(ca, 8, 3, objective, limited, dynamics, None)
+    solver, _ = optimal._solver(ca, 8, 3, objective, limited, dynamics, None, frame)
     oracle = solver.oracle()
     x, p = ca.MX.sym("x", oracle.size1_in(0)), ca.MX.sym("p", oracle.size1_in(1))
     out = oracle(x=x, p=p)

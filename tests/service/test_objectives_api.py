@@ -8,8 +8,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
+from test_cartesian_api import PANDA_Q0, frame_pose, pose
 
+from core import robots
 from schemas.trajectories import TrajectoryResponse
 
 PROBLEM = "application/problem+json"
@@ -132,3 +136,62 @@ def test_non_convergence_is_solver_failed_naming_the_ipopt_status(client):
     status = body["details"]["status"]  # Infeasible_Problem_Detected with IPOPT 3.14 / MUMPS
     assert status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     assert status in body["detail"]
+
+
+def _frame_speeds_by_finite_differences(robot: str, frame: str, times, positions) -> tuple[np.ndarray, np.ndarray]:
+    """Linear (m/s) and angular (rad/s) speed of ``frame`` from forward kinematics of the joint
+    samples, by second-order finite differences in time (independent of the service's Jacobians)."""
+    model = robots.load_builtin(robot)
+    p, R = robots.frame_placements(model, np.asarray(positions, float), robots.frame_id(model, frame))
+    t = np.asarray(times, float)
+    linear = np.linalg.norm(np.gradient(p, t, axis=0), axis=1)
+    # angular speed: the rotation between neighbours, over their time step (central)
+    rel = Rotation.from_matrix(np.einsum("kji,kjl->kil", R[:-2], R[2:]))
+    angular = np.linalg.norm(rel.as_rotvec(), axis=1) / (t[2:] - t[:-2])
+    return linear[1:-1], angular
+
+
+@pytest.mark.parametrize("bound, turn", [("linear_velocity", 0.0), ("angular_velocity", 0.8)])
+def test_frame_speed_limit_binds_in_the_jerk_limited_minimum_time(client, bound, turn):
+    """limits.cartesian is a constraint of the CasADi NLP too: on a Panda line (turning the hand
+    about z by ``turn`` rad for the angular case) the jerk-limited minimum time drives the frame
+    speed to its limit and not beyond, by finite differences of forward kinematics."""
+    p0, R0 = frame_pose("panda", "panda_hand", PANDA_Q0)
+    R1 = R0 @ Rotation.from_rotvec([0.0, 0.0, turn]).as_matrix()
+    limit = 0.15 if bound == "linear_velocity" else 0.3
+    body = {
+        "robot": "panda", "initial_configuration": PANDA_Q0,
+        "cartesian": {"frame": "panda_hand", "poses": [pose(p0, R0), pose(p0 + np.array([0.0, 0.3, -0.15]), R1)]},
+        "limits": {"acceleration": 5.0, "jerk": 50.0, "cartesian": {bound: limit}},
+        "sample_period": 0.002,
+    }
+    data = ok(post(client, body))
+    name = f"cartesian_{bound}"
+    assert abs(data["check"]["max_ratio"][name] - 1.0) <= 1e-3
+    assert data["check"]["max_ratio"]["jerk"] <= 1.001
+    s = data["samples"]
+    linear, angular = _frame_speeds_by_finite_differences("panda", "panda_hand", s["time"], s["positions"])
+    fd = linear if bound == "linear_velocity" else angular
+    assert limit * (1 - 2e-3) <= fd.max() <= limit * (1 + 1e-3)
+
+
+def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkeypatch):
+    """When the CasADi result still exceeds a limit between its collocation points, the 422
+    points at gridpoints and says what helps there (more stages, more time), not "smooth the
+    path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1."""
+    from core import optimal
+    from service import jobs
+    from service.jobs import Caps, solve_trajectory
+    from schemas.trajectories import TrajectoryRequest
+
+    monkeypatch.setattr(optimal, "MAX_ROUNDS", 1)
+    monkeypatch.setattr(optimal, "MARGINS", {q: 1.05 for q in optimal.MARGINS})
+    body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}}
+    del body["gridpoints"]  # the default stage count: the TOPP-RA hint would blame the path
+    req = TrajectoryRequest.model_validate(body)
+    with pytest.raises(jobs.SolverFailed) as err:
+        solve_trajectory(req, Caps(max_samples=10_000), want_ros=False)
+    assert err.value.details["status"] == "limits-not-met"
+    assert err.value.field == ("gridpoints",)
+    message = str(err.value)
+    assert "more gridpoints" in message and "smooth" not in message
