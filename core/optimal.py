@@ -13,20 +13,24 @@ T is ``duration`` if given, else ``time_factor`` (default 1.5) x the TOPP-RA min
 A T below T_min is ``Infeasible``.
 
 Formulation: time domain, multiple shooting. With r the chord length along the path (the unit
-``core.topp`` solves in: |dq/dr| ~ 1), N stages of equal duration h (h = T / N fixed; free for
-``time``), states (r, v = dr/dt, a = d2r/dt2) at the N+1 nodes and a constant path jerk
+``core.topp`` solves in: |dq/dr| ~ 1), N stages, of equal duration within each path piece (the
+durations are variables; their sum is T for ``jerk`` and ``energy``, minimised for ``time``), states (r, v = dr/dt, a = d2r/dt2) at the N+1 nodes and a constant path jerk
 j = d3r/dt3 on each stage, so r(t) is a cubic polynomial in t on every stage and the stage map
 is exact: r' = r + v h + a h^2/2 + j h^3/6, v' = v + a h + j h^2/2, a' = a + j h.
-The path enters as CasADi B-splines (``casadi.bspline``) holding the exact polynomial pieces of the
-JointPath (``JointPath.bspline``), so q'(r), q''(r), q'''(r) at state-dependent r are exact and
-differentiable (IPOPT gets exact Hessians). The path-projected dynamics m(r), c(r), g(r)
-(tau = m a + c v^2 + g, ``RobotModel.path_dynamics``, Pinocchio) are sampled on a dense r-grid
-and interpolated with a cubic B-spline (Pinocchio has no CasADi bindings in the pip ``pin``).
+One segment of stages per path piece: every stage's points lie on a known piece, whose exact
+polynomial (Taylor coefficients about its middle, from ``JointPath.bspline``) gives q'(r), q''(r),
+q'''(r) at state-dependent r, exact and differentiable (IPOPT gets exact Hessians). The
+path-projected dynamics m(r), c(r), g(r) (tau = m a + c v^2 + g, ``RobotModel.path_dynamics``,
+Pinocchio, which has no CasADi bindings in the pip ``pin``) are fitted per piece by a polynomial
+of degree ``DYNAMICS_DEGREE`` at Chebyshev points; so are, with a frame speed limit
+(``limits.cartesian``, core.cartesian.FrameSpeedLimit), the squared frame speeds per unit of
+r-speed |J_v(q) q'(r)|^2 and |J_w(q) q'(r)|^2, which make the frame speeds an upper bound on v
+that depends on r only.
 Joint quantities by the chain rule:
     qd = q' v,  qdd = q'' v^2 + q' a,  qddd = q''' v^3 + 3 q'' v a + q' j.
-Constraints: every limit at the start, middle and end of every stage, tightened to ``MARGINS``
-of the limit; v >= 0; r(0) = 0, r(T) = R; boundary path speeds; path acceleration 0 at
-rest ends for ``jerk`` and ``time`` (from rest, a jump of acceleration is an infinite jerk).
+Constraints: every limit (joint velocity, acceleration, jerk, torque; frame speeds, as squared
+ratios) at the start, middle and end of every stage, tightened to ``MARGINS`` of the limit;
+v >= 0 at the nodes; r(0) = 0, r(T) = R; boundary path speeds; path acceleration 0 at rest ends for ``jerk`` and ``time`` (from rest, a jump of acceleration is an infinite jerk).
 Integrals by Simpson's rule on each stage. The solution is read as what it is, a
 ``JerkTimedTrajectory`` (s(t) cubic per stage). It is then checked densely by ``core.verify``;
 where a limit is exceeded between the collocation points by more than its tolerance the margins

@@ -195,3 +195,77 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
     assert err.value.field == ("gridpoints",)
     message = str(err.value)
     assert "more gridpoints" in message and "smooth" not in message
+
+
+def _random_request(rng) -> dict:
+    """A random objective request: kinematic, Panda (torque limits sometimes) or a Panda cartesian
+    line with frame speed limits; random interpolation, jerk limits, T, grid and start speed.
+    Jerk limits with jerk / energy come with a time_factor >= 2, where the solves stay short."""
+    kind = rng.choice(["kinematic", "panda", "cartesian"], p=[0.4, 0.35, 0.25])
+    objective = str(rng.choice(["jerk", "energy", "time"] if kind != "kinematic" else ["jerk", "time"]))
+    if kind == "kinematic":
+        n, k = int(rng.integers(1, 4)), int(rng.integers(2, 6))
+        body = {"waypoints": np.cumsum(rng.uniform(-1, 1, (k, n)), axis=0).tolist(),
+                "limits": {"velocity": rng.uniform(0.5, 3, n).tolist(), "acceleration": rng.uniform(1, 10, n).tolist()}}
+    elif kind == "panda":
+        k = int(rng.integers(2, 6))
+        body = {"robot": "panda", "waypoints": (np.array(P0) + np.cumsum(rng.uniform(-0.3, 0.3, (k, 7)), axis=0)).tolist(),
+                "limits": {"acceleration": float(rng.uniform(2, 10))}}
+        if rng.random() < 0.6:
+            body["limits"]["torque"] = "model"
+    else:
+        p0, R0 = frame_pose("panda", "panda_hand", PANDA_Q0)
+        R1 = R0 @ Rotation.from_rotvec(rng.uniform(-0.3, 0.3, 3)).as_matrix()
+        body = {"robot": "panda", "initial_configuration": PANDA_Q0,
+                "cartesian": {"frame": "panda_hand", "poses": [pose(p0, R0), pose(p0 + rng.uniform(-0.12, 0.12, 3), R1)]},
+                "limits": {"acceleration": 5.0, "cartesian": {"linear_velocity": float(rng.uniform(0.05, 0.4))}}}
+        if rng.random() < 0.5:
+            body["limits"]["cartesian"]["angular_velocity"] = float(rng.uniform(0.1, 1.0))
+    if kind != "cartesian" and rng.random() < 0.5:
+        body["interpolation"] = str(rng.choice(["quintic", "natural", "clamped"]))
+    if objective == "time" or rng.random() < 0.3:
+        body["limits"]["jerk"] = float(rng.uniform(5, 200))
+    if objective != "time":
+        body["objective"] = objective
+        low = 2.0 if "jerk" in body["limits"] else 1.0
+        u = rng.random()
+        if u < 0.3:
+            body["duration"] = float(10 ** rng.uniform(-1, 3))
+        elif u < 0.7:
+            body["time_factor"] = float(rng.uniform(low, 4))
+        elif low > 1:
+            body["time_factor"] = low
+    if rng.random() < 0.4:
+        body["gridpoints"] = int(rng.integers(21, 61))
+    if rng.random() < 0.2:
+        body["start_path_velocity"] = float(rng.uniform(0, 0.3))
+    body["sample_period"] = max(0.02, body.get("duration", 1.0) / 500)
+    return body
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_objective_requests_are_feasible_or_a_clear_422(client, seed):
+    """Property over random paths, limits and objectives: a 200 carries a feasible dense check,
+    the requested boundary speeds and a duration >= the TOPP-RA minimum, and its samples meet the
+    joint velocity limits (recomputed here); anything else is a 422 problem naming a field. Never 500."""
+    body = _random_request(np.random.default_rng(seed))
+    r = post(client, body)
+    assert r.status_code in (200, 422), (r.status_code, r.text, body)
+    if r.status_code == 422:
+        assert r.headers["content-type"].startswith(PROBLEM)
+        assert r.json()["pointer"], r.text
+        return
+    data = ok(r)
+    assert data["duration"] >= data["minimum_time"] * (1 - 1e-9)
+    if "duration" in body:
+        assert data["duration"] == pytest.approx(body["duration"], rel=1e-9)
+    grid = data["grid"]
+    assert grid["s_dot"][0] == pytest.approx(body.get("start_path_velocity", 0.0), abs=1e-9)
+    assert grid["s_dot"][-1] == pytest.approx(0.0, abs=1e-9)
+    if data["objective"] != "energy":  # rest ends of jerk and time: no acceleration step
+        assert grid["s_ddot"][-1] == pytest.approx(0.0, abs=1e-9)
+        if "start_path_velocity" not in body:
+            assert grid["s_ddot"][0] == pytest.approx(0.0, abs=1e-9)
+    velocity = body["limits"].get("velocity")
+    if velocity is not None:
+        assert (np.abs(data["samples"]["velocities"]) <= np.asarray(velocity) * (1 + 1e-3)).all()
