@@ -30,7 +30,8 @@ Joint quantities by the chain rule:
     qd = q' v,  qdd = q'' v^2 + q' a,  qddd = q''' v^3 + 3 q'' v a + q' j.
 Constraints: every limit (joint velocity, acceleration, jerk, torque; frame speeds, as squared
 ratios) at the start, middle and end of every stage, tightened to ``MARGINS`` of the limit;
-v >= 0 at the nodes; r(0) = 0, r(T) = R; boundary path speeds; path acceleration 0 at rest ends for ``jerk`` and ``time`` (from rest, a jump of acceleration is an infinite jerk).
+v >= 0 at the nodes; r(0) = 0, r(T) = R; boundary path speeds; path acceleration 0 at rest ends
+for ``jerk`` and ``time`` (from rest, a jump of acceleration is an infinite jerk).
 Integrals by Simpson's rule on each stage. The solution is read as what it is, a
 ``JerkTimedTrajectory`` (s(t) cubic per stage). It is then checked densely by ``core.verify``;
 where a limit is exceeded between the collocation points by more than its tolerance the margins
