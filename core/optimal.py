@@ -31,7 +31,8 @@ Joint quantities by the chain rule:
 Constraints: every limit (joint velocity, acceleration, jerk, torque; frame speeds, as squared
 ratios) at the start, middle and end of every stage, tightened to ``MARGINS`` of the limit;
 v >= 0 at the nodes; r(0) = 0, r(T) = R; boundary path speeds; path acceleration 0 at rest ends
-for ``jerk`` and ``time`` (from rest, a jump of acceleration is an infinite jerk).
+for ``jerk`` and ``time``, and for ``energy`` with ``limits.jerk`` (from rest, a jump of
+acceleration is an infinite jerk).
 Integrals by Simpson's rule on each stage. The solution is read as what it is, a
 ``JerkTimedTrajectory`` (s(t) cubic per stage). It is then checked densely by ``core.verify``;
 where a limit is exceeded between the collocation points by more than its tolerance the margins
@@ -207,7 +208,9 @@ def optimise(
     R = float(chord_length_knots(path.waypoints)[-1])
     scale = R / L  # r per unit of s
     v_start, v_end = start_path_velocity * scale, end_path_velocity * scale
-    rest_zero_acc = objective != "energy"
+    # From rest, a step of path acceleration is an infinite jerk: jerk and time always, energy
+    # when limits.jerk is given (its minimum-effort cubic otherwise starts with a step).
+    rest_zero_acc = objective != "energy" or limits.jerk is not None
     need_dyn = objective == "energy" or with_torque
     frame_limit = getattr(limits, "cartesian", None)  # core.cartesian.FrameSpeedLimit or None
 

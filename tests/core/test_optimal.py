@@ -103,6 +103,21 @@ def test_energy_objective_reproduces_the_minimum_effort_cubic():
     np.testing.assert_allclose(tau, TURNTABLE_INERTIA * qdd, atol=1e-9)
 
 
+def test_energy_objective_with_a_jerk_limit_starts_and_ends_without_an_acceleration_step():
+    """The minimum-effort cubic starts from rest with qdd = 6 D / T^2: a step of acceleration, an
+    infinite jerk at t = 0 that the dense check (inside the trajectory) cannot see. With
+    limits.jerk the energy objective, like jerk and time, starts and ends with zero acceleration."""
+    robot = from_urdf(TURNTABLE_URDF)
+    path = JointPath(np.array([[0.0], [1.2]]))
+    limits = Limits.for_robot(robot, 1, robot.joint_names, acceleration=100.0, jerk=20.0)
+    res = optimal.min_energy(path, limits, robot, duration=1.5, stages=40)
+    ends = res.trajectory.evaluate(np.array([0.0, 1.5]))
+    np.testing.assert_allclose(ends.accelerations, 0.0, atol=1e-9)
+    np.testing.assert_allclose(ends.velocities, 0.0, atol=1e-9)
+    report = verify.check(res.trajectory, limits, robot)
+    assert report.feasible and report.max_ratio["jerk"] <= 1.001
+
+
 @pytest.fixture(scope="module")
 def panda_results():
     robot = load_builtin("panda")
