@@ -221,14 +221,28 @@ class JerkTimedTrajectory(Trajectory):
 
     def waypoint_times(self) -> np.ndarray:
         """Times (K,) at which the trajectory passes the path's waypoints (bisection on s(t))."""
-        knots = self.path.knots
-        lo = np.zeros(knots.size)
-        hi = np.full(knots.size, self.duration)
-        for _ in range(60):  # s(t) is non-decreasing; 60 halvings reach rounding of the duration
-            mid = 0.5 * (lo + hi)
-            below = self.path_state(mid)[0] < knots
-            lo = np.where(below, mid, lo)
-            hi = np.where(below, hi, mid)
-        out = 0.5 * (lo + hi)
+        out = self.time_at(self.path.knots)
         out[0], out[-1] = 0.0, self.duration
         return out
+
+    def time_at(self, s: np.ndarray) -> np.ndarray:
+        """Times (K,) at which the path positions s (K,) are first reached (bisection on s(t))."""
+        s = np.atleast_1d(np.asarray(s, float))
+        lo = np.zeros(s.size)
+        hi = np.full(s.size, self.duration)
+        for _ in range(60):  # s(t) is non-decreasing; 60 halvings reach rounding of the duration
+            mid = 0.5 * (lo + hi)
+            below = self.path_state(mid)[0] < s
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        return 0.5 * (lo + hi)
+
+    def at_time(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """s, s_dot, s_ddot (each (K,)) at times t, as ``PathTiming.at_time``."""
+        return self.path_state(t)[:3]
+
+    @property
+    def timing(self) -> "JerkTimedTrajectory":
+        """The time scaling in PathTiming's interface (``at_time``, ``time_at``), which core.cartesian
+        uses to know the path position at a time exactly (rather than recover it from q(t))."""
+        return self

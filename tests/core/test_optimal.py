@@ -314,3 +314,29 @@ def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective
                                rtol=1e-12, atol=1e-12)
     mine = np.array(solver.get_function("nlp_hess_l")(xv, pv, 0.7, lg).full())
     np.testing.assert_allclose(mine, hess, rtol=1e-10, atol=1e-10 * np.abs(hess).max())
+
+
+def test_a_jerk_timed_trajectory_on_a_cartesian_path_is_tracked_at_its_own_path_position():
+    """core.cartesian measures the frame's deviation at the path position the trajectory is at.
+    A JerkTimedTrajectory knows it exactly (``timing``); recovering it from q(t) by nearest path
+    samples picked a wrong place on this six-pose zig-zag and reported 8 cm off the commanded path
+    (a false 422 off-path for every CasADi objective) though q(t) is on the joint path exactly."""
+    from scipy.spatial.transform import Rotation
+
+    from core import cartesian, robots
+
+    robot = load_builtin("panda")
+    q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785])
+    p, R = robots.frame_placements(robot, q0[None], robots.frame_id(robot, "panda_hand"))
+    k = np.arange(6)
+    poses = p[0] + np.column_stack([np.zeros(6), 0.06 * k, 0.05 * (k % 2)])
+    rotations = np.array([R[0] @ Rotation.from_rotvec([0, 0, 0.1 * (i % 2)]).as_matrix() for i in k])
+    plan = cartesian.plan(robot, "panda_hand", poses, rotations, "decoupled", q0, 1e-4, 1e-3)
+    path, T = plan.path, 2.0
+    t = np.linspace(0.0, T, 5)
+    v = path.length / T  # constant path speed: s(t) = s0 + v t, exactly
+    traj = JerkTimedTrajectory(path, t, path.knots[0] + v * t, np.full(5, v), np.zeros(5), np.zeros(4))
+    deviation = cartesian.tracking(plan, traj, verify.check_times(traj))
+    assert deviation.position <= 1e-4 and deviation.orientation <= 1e-3
+    pose_times = cartesian.path_times(plan, traj, plan.task.knots)
+    np.testing.assert_allclose(pose_times, (plan.task.knots - path.knots[0]) / v, atol=1e-9)
