@@ -259,6 +259,7 @@ def optimise(
         )
         x, status, it, secs = _run(solver, raw, data, x0)
         iters, nlp_s = iters + it, nlp_s + secs
+        _check_continuity(x, layout, status, iters)
         traj = _trajectory(path, x, layout, scale, s0)
         rounds.append((traj.t.size, traj.duration))
         report = verify.check(traj, limits, check_robot)
@@ -580,6 +581,32 @@ def _run(solver, raw, data, x0):
             iterations=iters,
         )
     return np.asarray(sol["x"]).ravel(), status, iters, secs
+
+
+CONTINUITY_TOLERANCE = 1e-7  # relative to each state's largest magnitude (and 1)
+
+
+def _check_continuity(x, layout: _Layout, status: str, iterations: int) -> None:
+    """SolverFailed when the stages do not join: IPOPT accepts (Solved_To_Acceptable_Level) with a
+    constraint violation up to 1e-2, and the dense check, which looks at limits, would not see the
+    jump of position, speed or acceleration at a node that such a violation means."""
+    N = layout.stages
+    X = x[: 3 * (N + 1)].reshape(N + 1, 3)
+    j = x[3 * (N + 1) : 3 * (N + 1) + N]
+    h = x[3 * (N + 1) + N :]
+    r, v, a = X[:-1].T
+    end = np.column_stack([r + v * h + a * h**2 / 2 + j * h**3 / 6, v + a * h + j * h**2 / 2, a + j * h])
+    jump = np.abs(end - X[1:]).max(axis=0) / (1.0 + np.abs(X).max(axis=0))
+    if jump.max() > CONTINUITY_TOLERANCE:
+        raise SolverFailed(
+            f"IPOPT stopped with status {status} after {iterations} iterations, but its stages do not "
+            f"join (relative jump {jump.max():.2g} of {('position', 'speed', 'acceleration')[int(np.argmax(jump))]} "
+            "at a node): no trajectory is returned; more gridpoints or more time may help",
+            field=("objective",),
+            status="discontinuous",
+            ipopt_status=status,
+            jump=float(jump.max()),
+        )
 
 
 def _trajectory(path: JointPath, x, layout: _Layout, scale, s0) -> JerkTimedTrajectory:

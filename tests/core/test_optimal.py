@@ -228,6 +228,25 @@ def test_non_convergence_names_the_ipopt_status(monkeypatch):
     assert "Maximum_Iterations_Exceeded" in str(err.value)
 
 
+def test_stages_that_do_not_join_are_never_returned(monkeypatch):
+    """An accepted IPOPT point may violate the continuity constraints (Solved_To_Acceptable_Level
+    allows 1e-2): the trajectory would jump at a node, which the dense check of limits does not
+    see. Simulated by moving one interior node of the real solution by 1e-4 rad."""
+    real = optimal._run
+
+    def shaken(*args):
+        x, status, it, secs = real(*args)
+        x = x.copy()
+        x[3 * 5] += 1e-4  # r of node 5
+        return x, "Solved_To_Acceptable_Level", it, secs
+
+    monkeypatch.setattr(optimal, "_run", shaken)
+    with pytest.raises(SolverFailed) as err:
+        optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
+    assert err.value.details["status"] == "discontinuous"
+    assert err.value.details["ipopt_status"] == "Solved_To_Acceptable_Level"
+
+
 def test_cpu_budget_stops_ipopt():
     with pytest.raises(SolverFailed) as err:
         optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14, budget_s=1e-6)
