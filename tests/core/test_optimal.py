@@ -64,6 +64,19 @@ def test_jerk_objective_reproduces_the_minimum_jerk_quintic():
     assert verify.check(res.trajectory, FAR).feasible
 
 
+def test_a_long_duration_is_solved_not_refused():
+    """duration = 1e4 s (about 1e5 x the minimum time): every stage is longer than the former cap
+    of 100 x T_min on a stage's duration, which made IPOPT report Infeasible_Problem_Detected.
+    The answer is the same minimum-jerk quintic, slower."""
+    path = JointPath(LINE)
+    T = 1e4
+    res = optimal.optimise(path, FAR, None, "jerk", duration=T, stages=20)
+    assert res.trajectory.duration == pytest.approx(T, rel=1e-12)
+    u = np.linspace(0.0, 1.0, 501)
+    s = res.trajectory.path_state(T * u)[0]
+    assert np.abs(s - path.length * (10 * u**3 - 15 * u**4 + 6 * u**5)).max() <= 1e-3 * path.length
+
+
 def test_jerk_objective_on_a_quintic_path_through_the_same_line():
     path = JointPath(LINE, interpolation="quintic")
     res = optimal.optimise(path, FAR, None, "jerk", duration=2.0, stages=40)
@@ -88,6 +101,21 @@ def test_energy_objective_reproduces_the_minimum_effort_cubic():
     tau = res.trajectory.evaluate_with_torques(t, robot).torques[:, 0]
     qdd = res.trajectory.evaluate(t).accelerations[:, 0]
     np.testing.assert_allclose(tau, TURNTABLE_INERTIA * qdd, atol=1e-9)
+
+
+def test_energy_objective_with_a_jerk_limit_starts_and_ends_without_an_acceleration_step():
+    """The minimum-effort cubic starts from rest with qdd = 6 D / T^2: a step of acceleration, an
+    infinite jerk at t = 0 that the dense check (inside the trajectory) cannot see. With
+    limits.jerk the energy objective, like jerk and time, starts and ends with zero acceleration."""
+    robot = from_urdf(TURNTABLE_URDF)
+    path = JointPath(np.array([[0.0], [1.2]]))
+    limits = Limits.for_robot(robot, 1, robot.joint_names, acceleration=100.0, jerk=20.0)
+    res = optimal.min_energy(path, limits, robot, duration=1.5, stages=40)
+    ends = res.trajectory.evaluate(np.array([0.0, 1.5]))
+    np.testing.assert_allclose(ends.accelerations, 0.0, atol=1e-9)
+    np.testing.assert_allclose(ends.velocities, 0.0, atol=1e-9)
+    report = verify.check(res.trajectory, limits, robot)
+    assert report.feasible and report.max_ratio["jerk"] <= 1.001
 
 
 @pytest.fixture(scope="module")
@@ -200,6 +228,25 @@ def test_non_convergence_names_the_ipopt_status(monkeypatch):
     assert "Maximum_Iterations_Exceeded" in str(err.value)
 
 
+def test_stages_that_do_not_join_are_never_returned(monkeypatch):
+    """An accepted IPOPT point may violate the continuity constraints (Solved_To_Acceptable_Level
+    allows 1e-2): the trajectory would jump at a node, which the dense check of limits does not
+    see. Simulated by moving one interior node of the real solution by 1e-4 rad."""
+    real = optimal._run
+
+    def shaken(*args):
+        x, status, it, secs = real(*args)
+        x = x.copy()
+        x[3 * 5] += 1e-4  # r of node 5
+        return x, "Solved_To_Acceptable_Level", it, secs
+
+    monkeypatch.setattr(optimal, "_run", shaken)
+    with pytest.raises(SolverFailed) as err:
+        optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
+    assert err.value.details["status"] == "discontinuous"
+    assert err.value.details["ipopt_status"] == "Solved_To_Acceptable_Level"
+
+
 def test_cpu_budget_stops_ipopt():
     with pytest.raises(SolverFailed) as err:
         optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14, budget_s=1e-6)
@@ -258,16 +305,17 @@ def test_random_paths_pass_the_dense_check(seed):
         assert res.trajectory.duration >= res.minimum_time
 
 
-@pytest.mark.parametrize("objective, limited, dynamics", [
-    ("jerk", ("velocity", "acceleration", "torque"), True),
-    ("energy", ("velocity",), True),
-    ("time", ("velocity", "acceleration", "jerk"), False),
+@pytest.mark.parametrize("objective, limited, dynamics, frame", [
+    ("jerk", ("velocity", "acceleration", "torque"), True, False),
+    ("energy", ("velocity",), True, False),
+    ("time", ("velocity", "acceleration", "jerk"), False, False),
+    ("time", ("velocity", "jerk"), False, True),  # with the frame speed constraint
 ])
-def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective, limited, dynamics):
+def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective, limited, dynamics, frame):
     """The hand-assembled Jacobian, gradient and Hessian given to IPOPT against CasADi's AD of
     the same NLP (f, g) at a random point."""
     ca = optimal._casadi()
-    solver, _ = optimal._solver(ca, 8, 3, objective, limited, dynamics, None)
+    solver, _ = optimal._solver(ca, 8, 3, objective, limited, dynamics, None, frame)
     oracle = solver.oracle()
     x, p = ca.MX.sym("x", oracle.size1_in(0)), ca.MX.sym("p", oracle.size1_in(1))
     out = oracle(x=x, p=p)
@@ -285,3 +333,29 @@ def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective
                                rtol=1e-12, atol=1e-12)
     mine = np.array(solver.get_function("nlp_hess_l")(xv, pv, 0.7, lg).full())
     np.testing.assert_allclose(mine, hess, rtol=1e-10, atol=1e-10 * np.abs(hess).max())
+
+
+def test_a_jerk_timed_trajectory_on_a_cartesian_path_is_tracked_at_its_own_path_position():
+    """core.cartesian measures the frame's deviation at the path position the trajectory is at.
+    A JerkTimedTrajectory knows it exactly (``timing``); recovering it from q(t) by nearest path
+    samples picked a wrong place on this six-pose zig-zag and reported 8 cm off the commanded path
+    (a false 422 off-path for every CasADi objective) though q(t) is on the joint path exactly."""
+    from scipy.spatial.transform import Rotation
+
+    from core import cartesian, robots
+
+    robot = load_builtin("panda")
+    q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785])
+    p, R = robots.frame_placements(robot, q0[None], robots.frame_id(robot, "panda_hand"))
+    k = np.arange(6)
+    poses = p[0] + np.column_stack([np.zeros(6), 0.06 * k, 0.05 * (k % 2)])
+    rotations = np.array([R[0] @ Rotation.from_rotvec([0, 0, 0.1 * (i % 2)]).as_matrix() for i in k])
+    plan = cartesian.plan(robot, "panda_hand", poses, rotations, "decoupled", q0, 1e-4, 1e-3)
+    path, T = plan.path, 2.0
+    t = np.linspace(0.0, T, 5)
+    v = path.length / T  # constant path speed: s(t) = s0 + v t, exactly
+    traj = JerkTimedTrajectory(path, t, path.knots[0] + v * t, np.full(5, v), np.zeros(5), np.zeros(4))
+    deviation = cartesian.tracking(plan, traj, verify.check_times(traj))
+    assert deviation.position <= 1e-4 and deviation.orientation <= 1e-3
+    pose_times = cartesian.path_times(plan, traj, plan.task.knots)
+    np.testing.assert_allclose(pose_times, (plan.task.knots - path.knots[0]) / v, atol=1e-9)
