@@ -453,14 +453,16 @@ def plan(
 
     # First pass: continuation along the path, every point from the previous solution.
     pieces = [
-        np.linspace(a, b, max(2, int(np.ceil(length / INITIAL_STEP))), endpoint=False)
+        # every pose, and points at most INITIAL_STEP apart: refinement adds what a segment needs
+        np.linspace(a, b, max(1, int(np.ceil(length / INITIAL_STEP))), endpoint=False)
         for a, b, length in zip(task.knots[:-1], task.knots[1:], task.lengths)
     ]
     s = np.concatenate(pieces + [task.knots[-1:]])
     if s.size > max_points:
         raise BudgetExceeded(
-            f"the path is {task.length:.4g} m long (pose distance): it needs more than {max_points} "
-            f"inverse-kinematics points at {INITIAL_STEP:g} m; split it into several requests",
+            f"the path of {task.positions.shape[0]} poses, {task.length:.4g} m long (pose distance), needs "
+            f"{s.size} inverse-kinematics points (one per pose, and at least one per {INITIAL_STEP:g} m), "
+            f"more than the cap of {max_points}; split it into several requests",
             field=("cartesian", "poses"),
             budget="ik_points",
             cap=max_points,

@@ -369,3 +369,25 @@ def test_tracking_recovers_the_path_position_of_any_trajectory():
     assert recovered.position == pytest.approx(direct.position, rel=1e-3, abs=1e-9)
     assert recovered.orientation == pytest.approx(direct.orientation, rel=1e-3, abs=1e-9)
     assert ca.path_times(plan, opaque, plan.task.knots) is None
+
+
+def test_a_line_given_as_many_close_poses_is_followed_and_the_cap_names_the_poses():
+    # 1500 poses 0.2 mm apart on a 0.3 m line: one IK point per pose fits the 2000-point cap (two
+    # per segment did not: 2999 points, refused as if the path were too long).
+    robot, frame, fid, q0 = arm("panda")
+    p0, R0 = fk(robot, fid, q0)
+    tau = np.linspace(0.0, 1.0, 1500)[:, None]
+    P = p0[0] + tau * np.array([0.0, 0.3, -0.15])
+    plan = ca.plan(robot, frame, P, np.repeat(R0, 1500, axis=0), "decoupled", q0)
+    assert plan.path.knots.size <= ca.MAX_POINTS
+    s = np.linspace(*plan.path.interval, 20001)
+    p, R = fk(robot, fid, plan.path(s))
+    direction = (P[-1] - P[0]) / np.linalg.norm(P[-1] - P[0])
+    rel = p - P[0]
+    assert np.linalg.norm(rel - (rel @ direction)[:, None] * direction, axis=1).max() <= 1e-4
+    assert ca.rotation_angle(R0[0].T @ R).max() <= 1e-3
+    np.testing.assert_allclose(p[-1], P[-1], atol=1e-8)
+    with pytest.raises(BudgetExceeded) as err:
+        ca.plan(robot, frame, P, np.repeat(R0, 1500, axis=0), "decoupled", q0, max_points=1000)
+    assert err.value.field == ("cartesian", "poses")
+    assert "1500 poses" in str(err.value) and "1500 inverse-kinematics points" in str(err.value)
