@@ -263,7 +263,7 @@ class FrameSpeedLimit:
     def x_bound(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """(K,): the largest s_dot^2 with both speeds within their limits along a path with q' = dq."""
         rates = self.speeds(q, dq)
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):  # inf: not limited here (or beyond any float)
             return np.min((self.bounds / rates) ** 2, axis=1)
 
 

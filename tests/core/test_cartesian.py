@@ -391,3 +391,20 @@ def test_a_line_given_as_many_close_poses_is_followed_and_the_cap_names_the_pose
         ca.plan(robot, frame, P, np.repeat(R0, 1500, axis=0), "decoupled", q0, max_points=1000)
     assert err.value.field == ("cartesian", "poses")
     assert "1500 poses" in str(err.value) and "1500 inverse-kinematics points" in str(err.value)
+
+
+def test_frame_speed_bound_of_a_huge_limit_is_unlimited_without_warnings():
+    # A client may send 1e300 m/s; (1e300 / rate)^2 overflows to inf, the bound of no limit, and
+    # must not warn (a RuntimeWarning per solve, or an error where warnings are errors).
+    robot, frame, fid, q0 = arm("panda")
+    limit = ca.FrameSpeedLimit(robot, frame, fid, linear=1e300, angular=0.5)
+    qd = np.zeros((2, robot.dof))
+    qd[0, 0] = 1.0  # a turn of joint 1 moves and turns the hand; none does nothing
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        x = limit.x_bound(np.array([q0, q0]), qd)
+    w = robots.frame_speeds(robot, q0[None], qd[:1], fid)[0, 1]
+    assert x[0] == pytest.approx((0.5 / w) ** 2, rel=1e-12)
+    assert x[1] == np.inf
