@@ -497,8 +497,10 @@ def stage_excess(data: _GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarra
     and the solve bounds joint speeds at three interior points; in between, the values follow the
     path's curvature, and on stages where that changes fast (dense or noisy waypoints, a joint
     turning) they overshoot. Measured here with x(s) = x_i + 2 (s - s_i) u_i, exact on the
-    stage: acceleration and torque (one RNEA of the joint state) at the middle, where a
-    quadratic error peaks, and speed halfway between the points the solve bounds it at.
+    stage: acceleration and torque (one RNEA of the joint state) at 1/4, 1/2 and 3/4 of the stage
+    (the acceleration is quadratic in s there, but its peak need not be in the middle: a sharp
+    bend of a task-space path's joint spline put it 0.7% over with the middle 10% under), and
+    speed halfway between the points the solve bounds it at.
     """
     limits = data.limits
     h = np.diff(sigma)
@@ -515,17 +517,21 @@ def stage_excess(data: _GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarra
         worst = np.nan_to_num(ratio, nan=0.0).reshape(-1, frac.size).max(axis=1)
     if limits.acceleration is None and limits.torque is None:
         return worst - 1.0
-    mid = data.s0 + data.length * (sigma[:-1] + 0.5 * h)
-    x_mid = x[:-1] + h * u
-    dq = data.path(mid, 1) * data.length
-    ddq = data.path(mid, 2) * data.length**2
-    qdd = dq * u[:, None] + ddq * x_mid[:, None]
+    frac = np.array([0.25, 0.5, 0.75])
+    inner = data.s0 + data.length * (sigma[:-1, None] + h[:, None] * frac).ravel()
+    x_in = (x[:-1, None] + 2.0 * (h * u)[:, None] * frac).ravel()
+    u_in = np.repeat(u, frac.size)
+    dq = data.path(inner, 1) * data.length
+    ddq = data.path(inner, 2) * data.length**2
+    qdd = dq * u_in[:, None] + ddq * x_in[:, None]
     if limits.acceleration is not None:
-        worst = np.maximum(worst, np.max(np.abs(qdd) / limits.acceleration, axis=1))
+        ratio = np.max(np.abs(qdd) / limits.acceleration, axis=1)
+        worst = np.maximum(worst, ratio.reshape(-1, frac.size).max(axis=1))
     if limits.torque is not None:
-        qd = dq * np.sqrt(np.maximum(x_mid, 0.0))[:, None]
-        tau = data.robot.inverse_dynamics(data.path(mid, 0), qd, qdd)
-        worst = np.maximum(worst, np.max(np.abs(tau) / limits.torque, axis=1))
+        qd = dq * np.sqrt(np.maximum(x_in, 0.0))[:, None]
+        tau = data.robot.inverse_dynamics(data.path(inner, 0), qd, qdd)
+        ratio = np.max(np.abs(tau) / limits.torque, axis=1)
+        worst = np.maximum(worst, ratio.reshape(-1, frac.size).max(axis=1))
     return worst - 1.0
 
 

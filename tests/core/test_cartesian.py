@@ -408,3 +408,45 @@ def test_frame_speed_bound_of_a_huge_limit_is_unlimited_without_warnings():
     w = robots.frame_speeds(robot, q0[None], qd[:1], fid)[0, 1]
     assert x[0] == pytest.approx((0.5 / w) ** 2, rel=1e-12)
     assert x[1] == np.inf
+
+
+# Two task-space paths with sharp bends (found by a seeded fuzz of the API): the time-optimal
+# solve's repair of stages used to sample acceleration and torque only at the middle of a stage,
+# where the bend's peak is not; the dense check then refused the trajectory (torque 3.7% over,
+# acceleration 0.19% over). Poses 1.. as sent; pose 0 is the UR5's tool0 at UR5_Q0.
+BENDS = {
+    "torque": (
+        "screw",
+        [[0.5907832012548913, 0.2892029248382423, 0.6180969721150085],
+         [0.4919676950399242, 0.43385495214132586, 0.17884563250840438]],
+        [[0.7236245659069611, -0.6298836386516826, 0.272047718725189, -0.07486072475803764],
+         [0.7767910729174619, -0.6143792793120013, -0.1331194660404041, 0.03758906688017542]],
+        (1.497253138103728e-06, 0.03008393821563539), dict(torque_from_model=True), 0.41755480254798355,
+    ),
+    "acceleration": (
+        "screw",
+        [[0.5180994237530858, 0.1255622139912531, 0.21042902842163644],
+         [0.6432918541738757, 0.12871701745726666, 0.31354844515224684],
+         [0.6187370452434022, 0.022686421097312753, 0.26701827162791586],
+         [0.4772841412859932, -0.23807877551074663, 0.7636879121349981]],
+        [[-0.6006678403927089, 0.7723686560917123, 0.1799357542729067, 0.10133078969040715],
+         [0.7265677534321983, -0.681991960622814, 0.064105342070944, -0.038179957636795894],
+         [0.7190282541576598, -0.6928753892721214, 0.03699145989118573, -0.039416957760746954],
+         [0.7150041638383546, -0.5823291011505016, 0.23371758411900576, -0.308282264362775]],
+        (0.00019101091801768984, 3.661014056944368e-05), dict(acceleration=11.672463864124714), 0.2676111072745358,
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(BENDS))
+def test_time_optimal_motion_through_sharp_bends_passes_the_dense_check(case):
+    interpolation, positions, quats, tol, limit, start_speed = BENDS[case]
+    robot, frame, fid, q0 = arm("ur5")
+    p0, R0 = fk(robot, fid, q0)
+    P = np.vstack((p0, positions))
+    R = np.concatenate((R0, Rotation.from_quat(quats).as_matrix()))
+    plan = ca.plan(robot, frame, P, R, interpolation, q0, *tol)
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, **limit)
+    result = topp.time_optimal(plan.path, limits, robot, start_path_velocity=start_speed)
+    report = verify.check(result.trajectory, limits, robot)
+    assert report.feasible, report.max_ratio
