@@ -206,3 +206,56 @@ def test_bad_cartesian_requests(client, body, where, says):
     assert pr["type"].endswith("invalid-input"), pr
     assert pr["pointer"] == where, pr
     assert says in pr["detail"], pr
+
+
+def _mutations(body, rng):
+    """Every leaf path of a request body, and values a careless or hostile client might put there."""
+    def leaves(node, at=()):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                yield from leaves(v, at + (k,))
+        elif isinstance(node, list) and node and not isinstance(node[0], (int, float)):
+            for i, v in enumerate(node):
+                yield from leaves(v, at + (i,))
+        else:
+            yield at
+    paths = list(leaves(body))
+    junk = [0, -1, 1e-300, 1e300, -1e300, "x", None, [], {}, [0.0, 0.0, 0.0], [0, 0, 0, 1], [0, 0, 0, 0],
+            [1.0] * 7, True, "panda_link0", "panda_joint7", "universe", 2.5e-7]
+    out = copy.deepcopy(body)
+    for _ in range(int(rng.integers(1, 4))):
+        path = paths[int(rng.integers(len(paths)))]
+        node = out
+        for key in path[:-1]:
+            node = node[key] if not isinstance(node, list) or key < len(node) else node[-1]
+        key = path[-1]
+        if isinstance(node, dict) and rng.random() < 0.15:
+            node.pop(key, None)
+            continue
+        old = node[key] if (isinstance(node, dict) and key in node) or (isinstance(node, list) and key < len(node)) else None
+        if isinstance(old, list) and old and isinstance(old[0], (int, float)) and rng.random() < 0.6:
+            i = int(rng.integers(len(old)))
+            old[i] = float(old[i]) * float(rng.choice([0.0, -1.0, 1e3, 1e-6])) + float(rng.normal(scale=0.05))
+        else:
+            node[key] = junk[int(rng.integers(len(junk)))]
+    return out
+
+
+def test_seeded_fuzz_of_cartesian_requests_never_answers_5xx(client):
+    # Mutated valid bodies (a line, a screw with a corner and speed limits, the UR5): every answer
+    # is a 200 or a 4xx problem+json, never a server error.
+    screw = line_request()
+    screw["cartesian"]["interpolation"] = "screw"
+    screw["cartesian"]["poses"].append(copy.deepcopy(screw["cartesian"]["poses"][0]))
+    screw["limits"]["cartesian"] = {"linear_velocity": 0.1, "angular_velocity": 0.5}
+    bases = [line_request(), screw, line_request("ur5", "tool0", UR5_Q0, (0.1, 0.2, 0.1))]
+    rng = np.random.default_rng(7)
+    seen = set()
+    for _ in range(60):
+        body = _mutations(bases[int(rng.integers(len(bases)))], rng)
+        r = post(client, body)
+        assert r.status_code < 500, (body, r.text)
+        if r.status_code != 200:
+            assert r.headers["content-type"].startswith(PROBLEM), r.text
+        seen.add(r.status_code)
+    assert 200 in seen and 422 in seen  # the mutations reach the solver, not only the schema
