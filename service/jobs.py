@@ -299,6 +299,9 @@ def raise_limits_not_met(report: verify.Check, names, grid_size: int, user_grid:
         "use more gridpoints, or omit gridpoints for the automatic grid"
         if user_grid
         else "the path bends too sharply for the grid budget: smooth it or use fewer waypoints"
+        if frame is None
+        else "the joint path that follows the poses bends too sharply for the grid budget (corners between "
+        "poses, or close to a singularity): round the corners with intermediate poses"
     )
     raise SolverFailed(
         f"the trajectory found on {grid_size} grid points exceeds the {quantity} limit of "

@@ -259,3 +259,19 @@ def test_seeded_fuzz_of_cartesian_requests_never_answers_5xx(client):
             assert r.headers["content-type"].startswith(PROBLEM), r.text
         seen.add(r.status_code)
     assert 200 in seen and 422 in seen  # the mutations reach the solver, not only the schema
+
+
+def test_limits_not_met_on_a_cartesian_path_advises_poses_not_waypoints():
+    from core import verify
+    from core.errors import SolverFailed
+    from service import jobs
+
+    over = verify.Check(False, {"acceleration": 1.007}, {"acceleration": verify.Worst(1.007, 1.4, 3, -1.06, 1.05)})
+    names = ("j1", "j2", "j3", "j4")
+    with pytest.raises(SolverFailed) as err:
+        jobs.raise_limits_not_met(over, names, 339, user_grid=False, frame="tool0")
+    assert err.value.field == ("cartesian",) and err.value.details["joint"] == "j4"
+    assert "intermediate poses" in str(err.value) and "waypoints" not in str(err.value)
+    with pytest.raises(SolverFailed) as err:
+        jobs.raise_limits_not_met(over, names, 339, user_grid=False)
+    assert err.value.field == ("waypoints",) and "fewer waypoints" in str(err.value)
