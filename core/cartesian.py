@@ -321,8 +321,20 @@ class _IK:
             q = q + dq
             if clamp:
                 q = np.clip(q, self.lower, self.upper)
-        sigma = float(np.linalg.svd(jac, compute_uv=False)[-1])
+        sigma = _sigma_min(jac)
         return _Solution(q, e_p < IK_TOLERANCE and e_r < IK_TOLERANCE, e_p, e_r, sigma)
+
+
+def _sigma_min(jac: np.ndarray) -> float:
+    """Smallest singular value of a frame Jacobian (6, n) over the joints that move the frame.
+
+    A joint that does not support the frame has an exactly zero column (a supporting joint's
+    column holds its unit axis); counting those would make a link moved by fewer than six joints,
+    e.g. panda_link2, singular everywhere, while the same link of a model reduced to those joints
+    is not. 0 for a frame no joint moves.
+    """
+    moving = jac[:, np.abs(jac).max(axis=0) > 0]
+    return float(np.linalg.svd(moving, compute_uv=False)[-1]) if moving.size else 0.0
 
 
 @dataclass
@@ -555,7 +567,7 @@ def plan(
     if rate.max() > MAX_JOINT_RATE:
         k, j = np.unravel_index(int(np.argmax(rate)), rate.shape)
         place, field, details = task.where(float(s_all[k]))
-        sigma = float(np.linalg.svd(robots.frame_jacobians(robot, q_all[k : k + 1], fid)[0], compute_uv=False)[-1])
+        sigma = _sigma_min(robots.frame_jacobians(robot, q_all[k : k + 1], fid)[0])
         raise Infeasible(
             f"the path runs too close to a singular configuration {place}: {names[j]} would turn "
             f"{rate[k, j]:.4g} rad per m of path (above {MAX_JOINT_RATE:g}; smallest singular value of the "

@@ -450,3 +450,28 @@ def test_time_optimal_motion_through_sharp_bends_passes_the_dense_check(case):
     result = topp.time_optimal(plan.path, limits, robot, start_path_velocity=start_speed)
     report = verify.check(result.trajectory, limits, robot)
     assert report.feasible, report.max_ratio
+
+
+@pytest.mark.parametrize("frame", ["panda_link2", "panda_link4"])
+def test_a_link_moved_by_fewer_than_six_joints_is_not_singular_everywhere(frame):
+    # A turn of joint 1 carries panda_link2 (moved by joints 1-2) or panda_link4 (1-4) about the
+    # base z axis: a screw motion that joint 1 alone follows, q1 linear in the path, the other joints
+    # still. It used to be refused as "singular": the Jacobian's columns of the joints beyond the
+    # link are zero, so its sixth singular value is 0 whatever the configuration.
+    robot = robots.load_builtin("panda")
+    fid = robots.frame_id(robot, frame)
+    q0 = PANDA_Q0
+    q1 = q0 + np.array([0.5, 0, 0, 0, 0, 0, 0])
+    P, R = fk(robot, fid, np.array([q0, q1]))
+    plan = ca.plan(robot, frame, P, R, "screw", q0)
+    s = np.linspace(*plan.path.interval, 501)
+    q = plan.path(s)
+    np.testing.assert_allclose(q[:, 0], q0[0] + 0.5 * s / plan.path.interval[1], atol=1e-6)
+    np.testing.assert_allclose(q[:, 1:], np.broadcast_to(q0[1:], (s.size, 6)), atol=1e-9)
+    # A frame no joint moves is still singular (it cannot follow any motion).
+    base = robots.frame_id(robot, "panda_link0")
+    p_base, R_base = fk(robot, base, q0)
+    with pytest.raises(Infeasible) as err:
+        ca.plan(robot, "panda_link0", np.array([p_base[0], p_base[0] + [0, 0, 0.1]]), np.repeat(R_base, 2, axis=0),
+                "decoupled", q0)
+    assert err.value.details["reason"] == "singular"
