@@ -359,8 +359,13 @@ def raise_limits_not_met(
         field = ("gridpoints",)
     elif user_grid:
         hint = "use more gridpoints, or omit gridpoints for the automatic grid"
-    else:
+    elif frame is None:
         hint = "the path bends too sharply for the grid budget: smooth it or use fewer waypoints"
+    else:
+        hint = (
+            "the joint path that follows the poses bends too sharply for the grid budget (corners between "
+            "poses, or close to a singularity): round the corners with intermediate poses"
+        )
     raise SolverFailed(
         f"the trajectory found on {grid_size} grid points exceeds the {quantity} limit of "
         f"{_label(names, worst.joint, frame)} by {100 * (worst.ratio - 1):.3g}% at t={worst.time:.4g} s "

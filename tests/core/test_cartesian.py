@@ -369,3 +369,109 @@ def test_tracking_recovers_the_path_position_of_any_trajectory():
     assert recovered.position == pytest.approx(direct.position, rel=1e-3, abs=1e-9)
     assert recovered.orientation == pytest.approx(direct.orientation, rel=1e-3, abs=1e-9)
     assert ca.path_times(plan, opaque, plan.task.knots) is None
+
+
+def test_a_line_given_as_many_close_poses_is_followed_and_the_cap_names_the_poses():
+    # 1500 poses 0.2 mm apart on a 0.3 m line: one IK point per pose fits the 2000-point cap (two
+    # per segment did not: 2999 points, refused as if the path were too long).
+    robot, frame, fid, q0 = arm("panda")
+    p0, R0 = fk(robot, fid, q0)
+    tau = np.linspace(0.0, 1.0, 1500)[:, None]
+    P = p0[0] + tau * np.array([0.0, 0.3, -0.15])
+    plan = ca.plan(robot, frame, P, np.repeat(R0, 1500, axis=0), "decoupled", q0)
+    assert plan.path.knots.size <= ca.MAX_POINTS
+    s = np.linspace(*plan.path.interval, 20001)
+    p, R = fk(robot, fid, plan.path(s))
+    direction = (P[-1] - P[0]) / np.linalg.norm(P[-1] - P[0])
+    rel = p - P[0]
+    assert np.linalg.norm(rel - (rel @ direction)[:, None] * direction, axis=1).max() <= 1e-4
+    assert ca.rotation_angle(R0[0].T @ R).max() <= 1e-3
+    np.testing.assert_allclose(p[-1], P[-1], atol=1e-8)
+    with pytest.raises(BudgetExceeded) as err:
+        ca.plan(robot, frame, P, np.repeat(R0, 1500, axis=0), "decoupled", q0, max_points=1000)
+    assert err.value.field == ("cartesian", "poses")
+    assert "1500 poses" in str(err.value) and "1500 inverse-kinematics points" in str(err.value)
+
+
+def test_frame_speed_bound_of_a_huge_limit_is_unlimited_without_warnings():
+    # A client may send 1e300 m/s; (1e300 / rate)^2 overflows to inf, the bound of no limit, and
+    # must not warn (a RuntimeWarning per solve, or an error where warnings are errors).
+    robot, frame, fid, q0 = arm("panda")
+    limit = ca.FrameSpeedLimit(robot, frame, fid, linear=1e300, angular=0.5)
+    qd = np.zeros((2, robot.dof))
+    qd[0, 0] = 1.0  # a turn of joint 1 moves and turns the hand; none does nothing
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        x = limit.x_bound(np.array([q0, q0]), qd)
+    w = robots.frame_speeds(robot, q0[None], qd[:1], fid)[0, 1]
+    assert x[0] == pytest.approx((0.5 / w) ** 2, rel=1e-12)
+    assert x[1] == np.inf
+
+
+# Two task-space paths with sharp bends (found by a seeded fuzz of the API): the time-optimal
+# solve's repair of stages used to sample acceleration and torque only at the middle of a stage,
+# where the bend's peak is not; the dense check then refused the trajectory (torque 3.7% over,
+# acceleration 0.19% over). Poses 1.. as sent; pose 0 is the UR5's tool0 at UR5_Q0.
+BENDS = {
+    "torque": (
+        "screw",
+        [[0.5907832012548913, 0.2892029248382423, 0.6180969721150085],
+         [0.4919676950399242, 0.43385495214132586, 0.17884563250840438]],
+        [[0.7236245659069611, -0.6298836386516826, 0.272047718725189, -0.07486072475803764],
+         [0.7767910729174619, -0.6143792793120013, -0.1331194660404041, 0.03758906688017542]],
+        (1.497253138103728e-06, 0.03008393821563539), dict(torque_from_model=True), 0.41755480254798355,
+    ),
+    "acceleration": (
+        "screw",
+        [[0.5180994237530858, 0.1255622139912531, 0.21042902842163644],
+         [0.6432918541738757, 0.12871701745726666, 0.31354844515224684],
+         [0.6187370452434022, 0.022686421097312753, 0.26701827162791586],
+         [0.4772841412859932, -0.23807877551074663, 0.7636879121349981]],
+        [[-0.6006678403927089, 0.7723686560917123, 0.1799357542729067, 0.10133078969040715],
+         [0.7265677534321983, -0.681991960622814, 0.064105342070944, -0.038179957636795894],
+         [0.7190282541576598, -0.6928753892721214, 0.03699145989118573, -0.039416957760746954],
+         [0.7150041638383546, -0.5823291011505016, 0.23371758411900576, -0.308282264362775]],
+        (0.00019101091801768984, 3.661014056944368e-05), dict(acceleration=11.672463864124714), 0.2676111072745358,
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(BENDS))
+def test_time_optimal_motion_through_sharp_bends_passes_the_dense_check(case):
+    interpolation, positions, quats, tol, limit, start_speed = BENDS[case]
+    robot, frame, fid, q0 = arm("ur5")
+    p0, R0 = fk(robot, fid, q0)
+    P = np.vstack((p0, positions))
+    R = np.concatenate((R0, Rotation.from_quat(quats).as_matrix()))
+    plan = ca.plan(robot, frame, P, R, interpolation, q0, *tol)
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, **limit)
+    result = topp.time_optimal(plan.path, limits, robot, start_path_velocity=start_speed)
+    report = verify.check(result.trajectory, limits, robot)
+    assert report.feasible, report.max_ratio
+
+
+@pytest.mark.parametrize("frame", ["panda_link2", "panda_link4"])
+def test_a_link_moved_by_fewer_than_six_joints_is_not_singular_everywhere(frame):
+    # A turn of joint 1 carries panda_link2 (moved by joints 1-2) or panda_link4 (1-4) about the
+    # base z axis: a screw motion that joint 1 alone follows, q1 linear in the path, the other joints
+    # still. It used to be refused as "singular": the Jacobian's columns of the joints beyond the
+    # link are zero, so its sixth singular value is 0 whatever the configuration.
+    robot = robots.load_builtin("panda")
+    fid = robots.frame_id(robot, frame)
+    q0 = PANDA_Q0
+    q1 = q0 + np.array([0.5, 0, 0, 0, 0, 0, 0])
+    P, R = fk(robot, fid, np.array([q0, q1]))
+    plan = ca.plan(robot, frame, P, R, "screw", q0)
+    s = np.linspace(*plan.path.interval, 501)
+    q = plan.path(s)
+    np.testing.assert_allclose(q[:, 0], q0[0] + 0.5 * s / plan.path.interval[1], atol=1e-6)
+    np.testing.assert_allclose(q[:, 1:], np.broadcast_to(q0[1:], (s.size, 6)), atol=1e-9)
+    # A frame no joint moves is still singular (it cannot follow any motion).
+    base = robots.frame_id(robot, "panda_link0")
+    p_base, R_base = fk(robot, base, q0)
+    with pytest.raises(Infeasible) as err:
+        ca.plan(robot, "panda_link0", np.array([p_base[0], p_base[0] + [0, 0, 0.1]]), np.repeat(R_base, 2, axis=0),
+                "decoupled", q0)
+    assert err.value.details["reason"] == "singular"
