@@ -293,7 +293,7 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
     solved = solver(req, problem, caps.time_budget_s)
     solve_ms = (time.perf_counter() - t_solve) * 1e3
     trajectory, names, robot = solved.trajectory, problem.names, problem.robot
-    check_sample_cap(trajectory.duration, req.sample_period, problem.dof, caps)
+    check_sample_cap(trajectory.duration, req.sample_period, problem.dof, caps, frame=problem.cartesian is not None)
 
     t_verify = time.perf_counter()
     report = verify.check(trajectory, problem.limits, robot)
@@ -330,16 +330,23 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
     return JobResult(encoded, media, solve_ms, verify_ms, total_ms)
 
 
-def check_sample_cap(duration: float, sample_period: float, dof: int, caps: Caps) -> None:
-    """Refuse an output over the sample cap before building it (BudgetExceeded on sample_period)."""
+# Per sample, a joint carries 5 values (position ... torque); a frame pose carries 7 (xyz, quaternion).
+FRAME_POSE_JOINTS = 2  # joint-equivalents a cartesian response adds per sample, rounded up
+
+
+def check_sample_cap(duration: float, sample_period: float, dof: int, caps: Caps, frame: bool = False) -> None:
+    """Refuse an output over the sample cap before building it (BudgetExceeded on sample_period).
+
+    The output cap counts samples x joints, plus FRAME_POSE_JOINTS per sample for a frame's poses."""
     # Count before building: a tiny sample_period would otherwise allocate the samples it is refused for.
     ratio = duration / sample_period
     n_out = len(sample_times(duration, sample_period)) if ratio < 2 * caps.max_samples else ratio + 1
-    cap = min(caps.max_samples, caps.max_output_values // dof)
+    width = dof + (FRAME_POSE_JOINTS if frame else 0)
+    cap = min(caps.max_samples, caps.max_output_values // width)
     if n_out > cap:
         raise BudgetExceeded(
             f"sample_period {sample_period:g} s gives {n_out:.3g} samples over {duration:.4g} s; "
-            f"the cap is {cap} for {dof} joints: use sample_period >= {duration / (cap - 1):.3g}",
+            f"the cap is {cap} for {dof} joints{' and a frame pose' if frame else ''}: use sample_period >= {duration / (cap - 1):.3g}",
             field=("sample_period",),
             budget="samples",
             cap=cap,

@@ -275,3 +275,16 @@ def test_limits_not_met_on_a_cartesian_path_advises_poses_not_waypoints():
     with pytest.raises(SolverFailed) as err:
         jobs.raise_limits_not_met(over, names, 339, user_grid=False)
     assert err.value.field == ("waypoints",) and "fewer waypoints" in str(err.value)
+
+
+def test_output_cap_counts_the_frame_poses():
+    """A cartesian answer adds 7 values per sample (position, quaternion): the output cap counts them."""
+    from core.errors import BudgetExceeded
+    from service.jobs import Caps, check_sample_cap
+
+    caps = Caps(max_samples=10_000, max_output_values=7_000)  # 1000 samples of 7 joints
+    check_sample_cap(9.0, 0.01, 7, caps)  # 901 samples x 7 joints: within the cap
+    with pytest.raises(BudgetExceeded) as err:
+        check_sample_cap(9.0, 0.01, 7, caps, frame=True)  # 901 x (7 + 2) > 7000
+    assert err.value.details["cap"] == 7_000 // 9
+    assert "frame pose" in str(err.value)
