@@ -19,7 +19,7 @@ class Strict(BaseModel):
 
 class FieldError(BaseModel):
     pointer: str = Field(description="JSON pointer into the request body, e.g. /waypoints/1/0")
-    detail: str
+    detail: str = Field(description="what is wrong with that field")
 
 
 class Problem(BaseModel):
@@ -28,10 +28,12 @@ class Problem(BaseModel):
     model_config = ConfigDict(extra="allow")
 
     type: str = Field(description="URI of the problem type, e.g. /problems/infeasible")
-    title: str
-    status: int
-    detail: str
-    instance: str | None = None
+    title: str = Field(description="short summary of the problem type")
+    status: int = Field(description="HTTP status code")
+    detail: str = Field(description="what went wrong in this request, with the numbers")
+    instance: str | None = Field(None, description="the request path")
     pointer: str | None = Field(None, description="JSON pointer of the offending field")
-    errors: list[FieldError] | None = None
-    details: dict[str, Any] | None = Field(None, description="structured fields: joint, limit, s, value, bound")
+    errors: list[FieldError] | None = Field(None, description="invalid-input: every field error of the request")
+    details: dict[str, Any] | None = Field(
+        None, description="structured fields: limit, joint, s, value, bound, status, reason, cap, minimum_time, ..."
+    )

@@ -78,7 +78,7 @@ class ProfileRequest(Strict):
         None, description="rad/s, magnitude; trapezoidal with a duration, in (|D|/T, 2|D|/T]"
     )
     through_points: bool = Field(
-        False, description="parabolic-blends: pass exactly through the interior waypoints (pseudo via points)"
+        False, description="true / false; parabolic-blends: pass exactly through the interior waypoints (pseudo via points)"
     )
     via_velocities: list[JointValues] | None = Field(
         None,
@@ -88,7 +88,11 @@ class ProfileRequest(Strict):
     via_accelerations: list[JointValues] | None = Field(
         None, description="rad/s^2; (K-2) x n accelerations at the interior waypoints, quintic; default 0"
     )
-    limits: ProfileLimits = Field(default_factory=ProfileLimits)
+    limits: ProfileLimits = Field(
+        default_factory=ProfileLimits,
+        description="velocity rad/s, acceleration rad/s^2, jerk rad/s^3 (per joint): bound the motion, and set "
+        "the minimum duration when duration is omitted",
+    )
     sample_period: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
         0.01, description="s; output sampling period (the exact final time is always included)"
     )
@@ -167,16 +171,16 @@ class ProfileResponse(BaseModel):
 
     model_config = ConfigDict(extra="allow")
 
-    profile: str
-    method: str | None = None
+    profile: str = Field(description="the requested profile")
+    method: str | None = Field(None, description="via-points: the requested method")
     duration: float = Field(description="s")
-    joint_names: list[str]
+    joint_names: list[str] = Field(description="joint1, joint2, ...: column order of the samples")
     breakpoints: list[float] = Field(description="s; M+1 times where the polynomial pieces join")
     coefficients: list[list[list[float]]] = Field(
         description="M x n x (degree+1): piece i, joint j, ascending powers of the local time t - breakpoints[i]"
     )
-    segments: list[ProfileSegment]
-    samples: Samples
-    check: CheckReport
-    notes: list[str]
-    timing_ms: dict[str, float]
+    segments: list[ProfileSegment] = Field(description="start and end (s) of each segment, with its phase data")
+    samples: Samples = Field(description="the profile every sample_period s")
+    check: CheckReport = Field(description="dense verification against the limits")
+    notes: list[str] = Field(description="remarks, e.g. the linear profile's impulsive acceleration")
+    timing_ms: dict[str, float] = Field(description="ms: solve, verify, worker, total")

@@ -62,7 +62,11 @@ class CartesianPath(Strict):
         "decoupled",
         description="between poses: decoupled (straight line, slerp; the default) or screw (constant twist in SE(3))",
     )
-    tolerance: CartesianTolerance = Field(default_factory=CartesianTolerance)
+    tolerance: CartesianTolerance = Field(
+        default_factory=CartesianTolerance,
+        description="how far the executed frame may be from the commanded path: position m (default 1e-4), "
+        "orientation rad (default 1e-3)",
+    )
 
 
 class TrajectoryLimits(Strict):
@@ -74,7 +78,9 @@ class TrajectoryLimits(Strict):
     torque: PerJoint | Literal["model"] | None = Field(
         None, description="N m, or \"model\" for the model's effort limits; needs a robot"
     )
-    cartesian: CartesianSpeedLimits | None = Field(None, description="speed limits of the cartesian path's frame")
+    cartesian: CartesianSpeedLimits | None = Field(
+        None, description="with cartesian only: speed limits of its frame, linear_velocity m/s, angular_velocity rad/s"
+    )
 
 
 class TrajectoryRequest(Strict):
@@ -84,39 +90,55 @@ class TrajectoryRequest(Strict):
         examples=["panda"],
     )
     waypoints: list[list[FiniteFloat]] | None = Field(
-        None, min_length=2, description="K x n joint positions (rad or m), K >= 2; or give cartesian instead"
+        None, min_length=2,
+        description="K x n joint positions (rad or m), K >= 2, no two consecutive equal; or give cartesian instead",
     )
     knots: list[FiniteFloat] | None = Field(
-        None, description="strictly increasing path parameters of the waypoints; default: cumulative chord length"
+        None,
+        description="path units; strictly increasing path parameters of the waypoints; default: cumulative chord "
+        "length (rad)",
     )
     interpolation: Literal["cubic", "natural", "clamped", "quintic", "linear"] = Field(
         "cubic",
         description="path through the waypoints: not-a-knot cubic spline (default), natural, clamped; "
         "quintic: C4 quintic spline with zero q'' and q''' at the ends (continuous q''', for jerk)",
     )
-    limits: TrajectoryLimits = Field(default_factory=TrajectoryLimits)
+    limits: TrajectoryLimits = Field(
+        default_factory=TrajectoryLimits,
+        description="velocity rad/s, acceleration rad/s^2, jerk rad/s^3, torque N m (per joint), cartesian (frame speeds)",
+    )
     objective: Literal["time", "jerk", "energy"] = Field(
         "time",
         description="time: minimum time (TOPP-RA; CasADi with limits.jerk); jerk: least integrated squared "
         "joint jerk in the total time; energy: least integrated squared joint torque (needs robot)",
     )
     weights: PerJoint | None = Field(
-        None, description="jerk / energy: per-joint weights of the squared jerk or torque (default 1)"
+        None,
+        description="dimensionless, >= 0; jerk / energy: per-joint weights of the squared jerk or torque (default 1); "
+        "not used by time",
     )
     duration: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = Field(
-        None, description="s; total time for the jerk / energy objectives"
+        None, description="s; jerk / energy: the total time (used over time_factor); not used by time"
     )
     time_factor: Annotated[float, Field(ge=1, allow_inf_nan=False)] | None = Field(
-        None, description="jerk / energy: total time as a multiple of the minimum time (default 1.5)"
+        None,
+        description="dimensionless, >= 1; jerk / energy: total time as a multiple of the TOPP-RA minimum time "
+        "(default 1.5); not used by time",
     )
     start_path_velocity: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
-        0.0, description="ds/dt at the start, in knot units per second (0: start at rest)"
+        0.0,
+        description="path units/s (knot units per s; cartesian: m of pose distance per s); ds/dt at the start "
+        "(0: at rest)",
     )
     end_path_velocity: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
-        0.0, description="ds/dt at the end, in knot units per second (0: end at rest)"
+        0.0,
+        description="path units/s (knot units per s; cartesian: m of pose distance per s); ds/dt at the end "
+        "(0: at rest)",
     )
     gridpoints: Annotated[int, Field(ge=2)] | None = Field(
-        None, description="uniform discretisation size; default: graded grid within 5e-4 of the optimum"
+        None,
+        description="count; TOPP-RA: a uniform grid of this many points (default: a graded grid within 5e-4 of the "
+        "optimum); CasADi objectives: stages + 1, stages in [4, 2000] (default 61)",
     )
     sample_period: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
         0.01, description="s; output sampling period (the exact final time is always included)"
@@ -124,7 +146,9 @@ class TrajectoryRequest(Strict):
     format: Literal["json", "ros"] = Field(
         "json", description="\"ros\": trajectory_msgs/JointTrajectory shape (also via the Accept header)"
     )
-    cartesian: CartesianPath | None = Field(None, description="task-space path instead of waypoints; needs robot")
+    cartesian: CartesianPath | None = Field(
+        None, description="task-space path of a frame instead of waypoints (m, unit quaternions); needs robot"
+    )
     initial_configuration: list[FiniteFloat] | None = Field(
         None, min_length=1,
         description="with cartesian: joint positions the motion starts from (rad or m); its frame pose must be poses[0]",
@@ -180,17 +204,17 @@ class TrajectoryRequest(Strict):
 
 
 class Samples(BaseModel):
-    time: list[float]
-    positions: list[list[float]]
-    velocities: list[list[float]]
-    accelerations: list[list[float]]
-    jerks: list[list[float]]
-    torques: list[list[float]] | None = None
+    time: list[float] = Field(description="s; every sample_period, the exact final time last")
+    positions: list[list[float]] = Field(description="rad (or m); samples x joints")
+    velocities: list[list[float]] = Field(description="rad/s; samples x joints")
+    accelerations: list[list[float]] = Field(description="rad/s^2; samples x joints")
+    jerks: list[list[float]] = Field(description="rad/s^3; samples x joints")
+    torques: list[list[float]] | None = Field(None, description="N m; samples x joints, with a robot model (RNEA)")
 
 
 class Grid(BaseModel):
     s: list[float] = Field(description="grid of path positions (knot units)")
-    s_dot: list[float] = Field(description="path speed at each grid point")
+    s_dot: list[float] = Field(description="path units/s; path speed at each grid point")
     s_ddot: list[float] = Field(
         description="TOPP-RA: constant path acceleration on each stage (one fewer); "
         "CasADi objectives: path acceleration at each grid point"
@@ -209,24 +233,24 @@ class ObjectiveFigures(BaseModel):
 
 
 class WorstSample(BaseModel):
-    ratio: float
-    time: float
-    joint: str
-    value: float
-    limit: float
+    ratio: float = Field(description="|value| / limit")
+    time: float = Field(description="s")
+    joint: str = Field(description="joint name (cartesian speeds: the frame)")
+    value: float = Field(description="the sampled value, in the quantity's unit")
+    limit: float = Field(description="the limit, in the quantity's unit")
 
 
 class CheckReport(BaseModel):
-    feasible: bool
-    max_ratio: dict[str, float] = Field(description="largest |value| / limit over the dense samples")
-    worst: dict[str, WorstSample]
+    feasible: bool = Field(description="every ratio within the tolerance; always true in a 200")
+    max_ratio: dict[str, float] = Field(description="largest |value| / limit over the dense samples, per quantity")
+    worst: dict[str, WorstSample] = Field(description="the worst sample of each quantity")
     samples: int = Field(description="number of dense samples: ten in every piece of the trajectory")
     tolerance: float = Field(description="feasible when every ratio <= 1 + tolerance")
 
 
 class SolverReport(BaseModel):
-    method: str
-    gridpoints: int
+    method: str = Field(description="toppra-seidel-interpolation or casadi-ipopt-piecewise-constant-path-jerk")
+    gridpoints: int = Field(description="grid points (TOPP-RA) or nodes, stages + 1 (CasADi) of the answer")
     estimated_excess: float | None = Field(
         description="predicted relative excess of the duration over the true minimum time"
     )
@@ -234,7 +258,7 @@ class SolverReport(BaseModel):
     iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve")
     status: str | None = Field(None, description="CasADi objectives: IPOPT return status")
     nlp_iterations: int | None = Field(None, description="CasADi objectives: IPOPT iterations")
-    nlp_ms: float | None = Field(None, description="CasADi objectives: time in IPOPT")
+    nlp_ms: float | None = Field(None, description="CasADi objectives: ms in IPOPT")
 
 
 class CartesianDeviation(BaseModel):
@@ -246,11 +270,11 @@ class CartesianDeviation(BaseModel):
 
 
 class CartesianReport(BaseModel):
-    frame: str
-    interpolation: str
+    frame: str = Field(description="the frame of the request")
+    interpolation: str = Field(description="decoupled or screw")
     positions: list[list[float]] = Field(description="m; the frame's position at each sample time (forward kinematics)")
     orientations: list[list[float]] = Field(description="quaternion [x, y, z, w] of the frame at each sample time")
-    max_deviation: CartesianDeviation
+    max_deviation: CartesianDeviation = Field(description="largest distance from the commanded path over the dense check")
     tolerance: dict[str, float] = Field(description="position (m) and orientation (rad) tolerances")
     ik_points: int = Field(description="inverse-kinematics points of the joint path (its knots)")
     pose_s: list[float] = Field(description="path position s of each pose (m of pose distance, the knot units)")
@@ -260,13 +284,13 @@ class CartesianReport(BaseModel):
 class TrajectoryResponse(BaseModel):
     model_config = ConfigDict(extra="allow")
 
-    objective: str
-    duration: float
-    joint_names: list[str]
-    samples: Samples
-    grid: Grid
-    check: CheckReport
-    solver: SolverReport
+    objective: str = Field(description="time, jerk or energy")
+    duration: float = Field(description="s")
+    joint_names: list[str] = Field(description="column order of the samples")
+    samples: Samples = Field(description="the trajectory every sample_period s")
+    grid: Grid = Field(description="the solver's discretisation, read exactly")
+    check: CheckReport = Field(description="dense verification, independent of the solver")
+    solver: SolverReport = Field(description="how the solver got there")
     timing_ms: dict[str, float] = Field(description="solve, verify, worker (in the solver process), total")
     waypoint_times: list[float] = Field(description="s; when each waypoint is passed (cartesian: each IK point)")
     cartesian: CartesianReport | None = Field(None, description="with a cartesian request: what the frame does")

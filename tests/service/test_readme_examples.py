@@ -293,3 +293,95 @@ def test_parse_pairs_answers_with_requests_in_order():
     assert doc.examples[1].answer == {"status": 422}
     with pytest.raises(AssertionError, match="1 quoted answers for 2 requests"):
         parse_readme(text.replace('{"status": 422}\n', ""))
+
+
+# The machine-readable contract: GET /openapi.json
+
+UNIT = re.compile(r"(?<![\w/^])(rad|m|s|ms|N m)(?![\w^])|rad/s|m/s|quaternion|dimensionless|count|path units")
+
+
+def _resolve(spec: dict, schema: dict) -> dict:
+    while "$ref" in schema:
+        schema = spec["components"]["schemas"][schema["$ref"].rsplit("/", 1)[1]]
+    return schema
+
+
+def _members(spec: dict, schema: dict) -> list[dict]:
+    """The alternatives of a property schema (anyOf / oneOf / allOf / items), resolved."""
+    schema = _resolve(spec, schema)
+    out = [schema]
+    for key in ("anyOf", "oneOf", "allOf"):
+        for member in schema.get(key, []):
+            out += _members(spec, member)
+    if "items" in schema:
+        out += _members(spec, schema["items"])
+    return out
+
+
+def _request_fields(spec: dict, schema: dict, prefix: str, seen: set) -> list[tuple[str, dict, list[dict]]]:
+    """(name, property schema, its resolved members) of every field of a request body, nested ones too."""
+    out = []
+    for name, prop in _resolve(spec, schema).get("properties", {}).items():
+        members = _members(spec, prop)
+        out.append((prefix + name, prop, members))
+        for member in members:
+            if "properties" in member and member.get("title") not in seen:
+                out += _request_fields(spec, member, prefix + name + ".", seen | {member.get("title")})
+    return out
+
+
+def test_openapi_lists_every_route_of_the_readme(client):
+    spec = client.get("/openapi.json").json()
+    routes = README_DOC.section("The API").split("\n\n")
+    listed = set(re.findall(r"`(GET|POST) (/[^`]*)`", "\n\n".join(routes)))
+    assert {("POST", "/v1/trajectories"), ("POST", "/v1/profiles"), ("GET", "/v1/robots/{name}")} <= listed
+    for method, path in listed:
+        if path in ("/docs", "/openapi.json"):
+            assert client.get(path).status_code == 200
+        else:
+            assert method.lower() in spec["paths"].get(path, {}), f"{method} {path} not in /openapi.json"
+    documented = {(m.upper(), p) for p, ops in spec["paths"].items() for m in ops}
+    assert documented <= listed, f"routes missing from the README: {documented - listed}"
+
+
+@pytest.mark.parametrize("route", ["/v1/trajectories", "/v1/profiles"])
+def test_openapi_every_request_field_is_described_with_its_unit(client, route):
+    spec = client.get("/openapi.json").json()
+    body = spec["paths"][route]["post"]["requestBody"]["content"]["application/json"]["schema"]
+    fields = _request_fields(spec, body, "", set())
+    assert len(fields) >= 15
+    for name, prop, members in fields:
+        description = prop.get("description") or next((m.get("description") for m in members if "description" in m), None)
+        assert description, f"{route} {name} has no description"
+        if any(m.get("type") in ("number", "integer") for m in members):
+            assert UNIT.search(description), f"{route} {name}: no unit in {description!r}"
+    names = {name for name, _, _ in fields}
+    if route == "/v1/trajectories":
+        assert {"cartesian", "cartesian.poses", "cartesian.tolerance.position", "initial_configuration",
+                "limits.cartesian", "limits.cartesian.linear_velocity", "weights", "gridpoints"} <= names
+
+
+def _table_fields(section: str, header: str) -> set[str]:
+    """The backticked names in the first column of the table whose header row starts with ``header``."""
+    text = section.split(header, 1)[1].split("\n\n", 1)[0]
+    names = set()
+    for row in text.splitlines()[1:]:
+        first = row.strip().strip("|").split("|")[0]
+        names |= set(re.findall(r"`([\w.]+)`", first))
+    return names
+
+
+def test_readme_tables_list_every_request_field(client):
+    spec = client.get("/openapi.json").json()
+    schemas = {route: spec["paths"][route]["post"]["requestBody"]["content"]["application/json"]["schema"]
+               for route in ("/v1/trajectories", "/v1/profiles")}
+    trajectory_fields = {n for n, _, _ in _request_fields(spec, schemas["/v1/trajectories"], "", set())}
+    api = _table_fields(README_DOC.section("The API"), "| field | unit | meaning |")
+    task_space = _table_fields(README_DOC.section("Task-space paths"), "| field | meaning |")
+    top = {n for n in trajectory_fields if n.count(".") == 0 or n.startswith("limits.") and n.count(".") == 1}
+    assert top - {"limits"} <= api, f"missing from the request table: {top - {'limits'} - api}"
+    nested = {n for n in trajectory_fields if n.startswith("cartesian.") and n.count(".") == 1}
+    assert nested <= task_space, f"missing from the task-space table: {nested - task_space}"
+    profiles = README_DOC.section("Profiles")
+    for name, _, _ in _request_fields(spec, schemas["/v1/profiles"], "", set()):
+        assert f"`{name.rsplit('.', 1)[-1]}`" in profiles or f"`{name}`" in profiles, f"profiles field {name} undocumented"
