@@ -44,7 +44,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(
         title="topp-service",
         version="0.1.0",
-        summary="Time-optimal robot trajectories along a path (TOPP-RA + Pinocchio), verified densely.",
+        summary="Robot trajectories along a joint or task-space path (TOPP-RA, CasADi objectives) and classical "
+        "time scalings, verified densely.",
         lifespan=lifespan,
     )
     app.state.settings = settings

@@ -1,4 +1,4 @@
-"""POST /v1/trajectories: a trajectory along a joint path (objective "time" in this version)."""
+"""POST /v1/trajectories: a trajectory along a joint or task-space path (objectives time, jerk, energy)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ PROBLEM_RESPONSES = {
     status: {"model": Problem, "content": {"application/problem+json": {}}, "description": text}
     for status, text in (
         (413, "request body over the cap"),
-        (422, "invalid input, or infeasible (type ends with 'infeasible')"),
+        (422, "invalid input, infeasible, solver failed or a cap exceeded (see the problem type)"),
         (503, "all workers busy; retry after Retry-After seconds"),
         (504, "the solve exceeded its time budget"),
     )
@@ -67,7 +67,8 @@ def _accepts_ros(accept: str) -> bool:
     "/trajectories",
     response_model=TrajectoryResponse,
     responses={200: {"content": {jobs.ROS_MEDIA_TYPE: {}}}, **PROBLEM_RESPONSES},
-    summary="Minimum-time trajectory along a joint path, verified on dense samples",
+    summary="Trajectory along a joint or task-space path (minimum time, least jerk or energy, jerk-limited "
+    "minimum time), verified on dense samples",
 )
 async def create_trajectory(
     body: TrajectoryRequest, request: Request, pool: PoolDep, settings: SettingsDep, metrics: MetricsDep
