@@ -7,7 +7,8 @@ are cut, numbers rounded). Each answer is compared with the live response: the s
 ``status``, else 200), strings, booleans and nulls exactly, numbers to the precision they are
 quoted with (half a unit in the last quoted digit), list prefixes and suffixes around ``"..."``.
 Requests without a quoted answer must answer 200. Every 200 must carry ``check.feasible: true``.
-Timing figures (``timing_ms``, ``solver.nlp_ms``) depend on the machine and are not compared.
+Timing figures (``timing_ms``, ``solver.nlp_ms``) depend on the machine and are not compared;
+solver counts (samples, IPOPT iterations, grid sizes) are compared to 5%.
 
 The measured screw-vs-decoupled table of "Task-space paths" is recomputed from its own request.
 """
@@ -27,6 +28,10 @@ README = Path(__file__).resolve().parents[2] / "README.md"
 PROBLEM = "application/problem+json"
 ELLIPSIS = "..."
 MACHINE_DEPENDENT = {"timing_ms", "nlp_ms"}  # present in answers, never compared
+# Counts a solver arrives at (IPOPT iterations, grid and sample sizes): a library release may move
+# them by a few without the README being wrong; compared to COUNT_TOLERANCE (relative).
+SOLVER_COUNTS = {"samples", "nlp_iterations", "gridpoints", "ik_points"}
+COUNT_TOLERANCE = 0.05
 
 
 class Quoted(float):
@@ -128,6 +133,9 @@ def mismatches(quoted, actual, where: str = "") -> list[str]:
                 continue
             if key not in actual:
                 out.append(f"{where}/{key}: missing from the answer")
+            elif key in SOLVER_COUNTS and isinstance(value, int) and isinstance(actual[key], int):
+                if abs(actual[key] - value) > COUNT_TOLERANCE * abs(value):
+                    out.append(f"{where}/{key}: quoted {value}, got {actual[key]} (beyond {COUNT_TOLERANCE:.0%})")
             elif key not in MACHINE_DEPENDENT:
                 out += mismatches(value, actual[key], f"{where}/{key}")
         return out
@@ -270,6 +278,9 @@ def test_mismatches_detects_a_stale_number_and_respects_quoted_precision():
     assert mismatches(quoted, {"n": 4411, "x": [0.5], "ok": True}) == ["/duration: missing from the answer"]
     assert mismatches(parse_json_values('{"v": 2.8e-06}')[0], {"v": 2.84e-6}) == []
     assert mismatches(parse_json_values('{"v": 2.8e-06}')[0], {"v": 2.86e-6}) != []
+    # solver counts to 5%: 4411 samples read as 4500 is fine, as 4011 is stale
+    assert mismatches({"samples": 4411}, {"samples": 4500}) == []
+    assert mismatches({"samples": 4411}, {"samples": 4011}) == ["/samples: quoted 4411, got 4011 (beyond 5%)"]
 
 
 def test_mismatches_abridged_lists_and_objects():
