@@ -196,6 +196,15 @@ def cartesian_json(problem: Problem, trajectory: Trajectory, samples: Samples, d
 
 def solve_time(req: TrajectoryRequest, problem: Problem, budget_s: float | None = None) -> Solved:
     """Objective "time": TOPP-RA on the adaptive grid; with jerk limits, CasADi (core.optimal)."""
+    # A duration or weights sent with "time" would be silently dropped: the caller meant another
+    # objective. time_factor is let through unused (DESIGN.md's example sends it with "time").
+    for name in ("duration", "weights"):
+        if getattr(req, name) is not None:
+            raise InvalidInput(
+                f"{name} applies to the objectives jerk and energy; objective time finds the minimum "
+                f"duration itself: remove {name}, or choose objective jerk or energy",
+                field=(name,),
+            )
     limits = problem.limits
     if limits.jerk is not None:
         return solve_optimal(req, problem, "time", budget_s)

@@ -415,6 +415,8 @@ BAD_INPUTS = [
       422, "/limits/speed", "not permitted", "invalid-input"),
     ("objective-energy-without-robot", with_(KINEMATIC, objective="energy"), 422, "/robot", "robot", "invalid-input"),
     ("objective-unknown", with_(KINEMATIC, objective="fastest"), 422, "/objective", "time", "invalid-input"),
+    ("duration-with-time", with_(KINEMATIC, duration=5.0), 422, "/duration", "objective time", "invalid-input"),
+    ("weights-with-time", with_(KINEMATIC, weights=[1.0, 2.0]), 422, "/weights", "jerk and energy", "invalid-input"),
     ("interpolation-linear", with_(KINEMATIC, interpolation="linear"),
       422, "/interpolation", "not available", "invalid-input"),
     ("interpolation-unknown", with_(KINEMATIC, interpolation="bezier"),
