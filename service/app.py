@@ -51,6 +51,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.metrics = Metrics()
     errors.install(app)
+    _document_problems(app)
     for router in (trajectories.router, profiles.router, robots.router, health.router):
         app.include_router(router)
 
@@ -65,3 +66,30 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return response
 
     return app
+
+
+def _document_problems(app: FastAPI) -> None:
+    """OpenAPI as the service answers: every error response is application/problem+json with the
+    Problem schema (FastAPI would list the schema under application/json, and its own validation
+    error shape for 422, which this service never sends)."""
+    build = app.openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            spec = build()
+            problem = {"$ref": "#/components/schemas/Problem"}
+            for operation in (op for item in spec.get("paths", {}).values() for op in item.values()):
+                responses = operation.get("responses", {})
+                for status, response in responses.items():
+                    if status.isdigit() and int(status) >= 400:
+                        response["content"] = {errors.PROBLEM_MEDIA_TYPE: {"schema": problem}}
+                if "422" in responses and "requestBody" not in operation and operation.get("parameters"):
+                    responses["422"]["description"] = "invalid path or query parameter"
+            schemas = spec.get("components", {}).get("schemas", {})
+            if "Problem" in schemas:
+                for unused in ("HTTPValidationError", "ValidationError"):
+                    schemas.pop(unused, None)
+            app.openapi_schema = spec
+        return app.openapi_schema
+
+    app.openapi = openapi

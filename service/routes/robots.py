@@ -7,6 +7,7 @@ import functools
 from fastapi import APIRouter, HTTPException
 
 from core import robots
+from schemas.common import Problem
 
 router = APIRouter(prefix="/v1/robots", tags=["robots"])
 
@@ -26,7 +27,11 @@ async def list_robots() -> dict:
     return {"robots": describe_all()}
 
 
-@router.get("/{name}", summary="One built-in robot: joints, dof, position / velocity / effort limits")
+@router.get(
+    "/{name}",
+    summary="One built-in robot: joints, dof, position / velocity / effort limits",
+    responses={404: {"model": Problem, "description": "no built-in robot of that name"}},
+)
 async def get_robot(name: str) -> dict:
     if name not in robots.BUILTIN_ROBOTS:
         raise HTTPException(404, f"unknown robot '{name}'; built-in robots are {robots.builtin_names()}")

@@ -224,6 +224,12 @@ def test_openapi(client):
     assert "/v1/trajectories" in spec["paths"]
     assert "post" in spec["paths"]["/v1/trajectories"]
     assert "/v1/robots" in spec["paths"]
+    # errors are documented as the service answers them: problem+json with the Problem schema
+    for path, method, status in (("/v1/trajectories", "post", "422"), ("/v1/profiles", "post", "504"),
+                                 ("/v1/robots/{name}", "get", "404")):
+        content = spec["paths"][path][method]["responses"][status]["content"]
+        assert content == {PROBLEM: {"schema": {"$ref": "#/components/schemas/Problem"}}}
+    assert "HTTPValidationError" not in spec["components"]["schemas"]
 
 
 def test_docs(client):

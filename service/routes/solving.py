@@ -1,0 +1,58 @@
+"""What the solving routes share: their documented error responses, content negotiation, and
+running a job in the worker pool and answering with its bytes plus the request's timing."""
+
+from __future__ import annotations
+
+import time
+
+from fastapi import Request
+from fastapi.responses import Response
+
+from schemas.common import Problem
+
+from .. import jobs
+
+PROBLEM_RESPONSES = {
+    status: {"model": Problem, "content": {"application/problem+json": {}}, "description": text}
+    for status, text in (
+        (413, "request body over the cap"),
+        (422, "invalid input, infeasible, solver failed or a cap exceeded (see the problem type)"),
+        (503, "all workers busy; retry after Retry-After seconds"),
+        (504, "the solve exceeded its time budget"),
+    )
+}
+SOLVE_RESPONSES = {200: {"content": {jobs.ROS_MEDIA_TYPE: {}}}, **PROBLEM_RESPONSES}
+
+
+def accepts_ros(accept: str) -> bool:
+    """Whether an Accept header asks for the ROS shape (a media range with q > 0)."""
+    for media_range in accept.split(","):
+        media, *params = (part.strip() for part in media_range.split(";"))
+        if media.lower() == jobs.ROS_MEDIA_TYPE:
+            q = next((p[2:] for p in params if p.lower().startswith("q=")), "1")
+            try:
+                return float(q) > 0
+            except ValueError:
+                return False
+    return False
+
+
+def wants_ros(body, request: Request) -> bool:
+    return body.format == "ros" or accepts_ros(request.headers.get("accept", ""))
+
+
+async def run_job(route: str, job, body, want_ros: bool, caps: jobs.Caps, pool, settings, metrics) -> Response:
+    """Run ``job(body, caps, want_ros)`` in the pool within the solve budget; answer its bytes."""
+    started = time.perf_counter()
+    result = await pool.run(job, body, caps, want_ros, timeout=settings.solve_timeout_s)
+    metrics.solve_seconds.labels(route).observe(result.total_ms / 1e3)
+    total_ms = (time.perf_counter() - started) * 1e3
+    content = result.body
+    if not want_ros:  # the request's total time is only known here: append it to the object
+        timing = {"solve": result.solve_ms, "verify": result.verify_ms, "worker": result.total_ms, "total": total_ms}
+        content = content[:-1] + b',"timing_ms":' + jobs.encode(timing) + b"}"
+    return Response(
+        content=content,
+        media_type=result.media_type,
+        headers={"Server-Timing": f"solve;dur={result.solve_ms:.2f}, worker;dur={result.total_ms:.2f}, total;dur={total_ms:.2f}"},
+    )
