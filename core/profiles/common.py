@@ -26,6 +26,11 @@ class Profile:
     extra: dict = field(default_factory=dict)
 
 
+def uniform(values: np.ndarray) -> bool:
+    """Whether every joint has the same value."""
+    return bool(np.all(values == values[0]))
+
+
 @dataclass(frozen=True)
 class JointParam:
     """A per-joint value (n,) and the request field it came from (for error pointers).
@@ -37,6 +42,12 @@ class JointParam:
     values: np.ndarray
     field: FieldPath
     per_joint: bool = True
+
+    @classmethod
+    def from_limit(cls, values: np.ndarray, field: FieldPath) -> "JointParam":
+        """A limit's values: one number for all joints may have been sent as a scalar, so errors
+        then point at the field itself (a list of equal numbers is pointed at as a whole too)."""
+        return cls(values, field, not uniform(values))
 
     def at(self, j: int) -> FieldPath:
         return self.field + (j,) if self.per_joint else self.field

@@ -46,7 +46,7 @@ from scipy.optimize import brentq
 
 from ..errors import Infeasible, InvalidInput
 from ..limits import Limits
-from .common import JointParam, Profile
+from .common import JointParam, Profile, uniform
 from .polynomial import JointPieces, hermite, merge
 
 POINT_TO_POINT = ("linear", "cubic", "quintic", "trapezoidal", "bang-bang", "s-curve")
@@ -324,9 +324,10 @@ def _trapezoid_blend_times(
         return tb
     if blend_acceleration is None and cruise_velocity is None:
         if limits.acceleration is not None:
-            blend_acceleration = JointParam(limits.acceleration, ("limits", "acceleration"))
+            blend_acceleration = JointParam.from_limit(limits.acceleration, ("limits", "acceleration"))
         elif limits.velocity is not None:  # a limit, not a set point: cruise at min(v_max, 2d/T)
-            cruise_velocity = JointParam(np.minimum(limits.velocity, 2 * d / T), ("limits", "velocity"))
+            cruise_velocity = JointParam(np.minimum(limits.velocity, 2 * d / T), ("limits", "velocity"),
+                                        per_joint=not uniform(limits.velocity))
         else:
             raise InvalidInput(
                 "a trapezoidal profile with a duration needs blend_acceleration or cruise_velocity "

@@ -206,7 +206,7 @@ def via_points(
             if limits.acceleration is None:
                 raise InvalidInput("parabolic-blends needs blend_acceleration (or limits.acceleration to use)",
                                    field=("blend_acceleration",))
-            blend_acceleration = JointParam(limits.acceleration, ("limits", "acceleration"))
+            blend_acceleration = JointParam.from_limit(limits.acceleration, ("limits", "acceleration"))
         blend = blend_acceleration.values
     if segment_durations is None:
         if default_velocity is None:

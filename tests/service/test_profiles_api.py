@@ -171,6 +171,11 @@ BAD_INPUTS = [
      "acceleration": 1}}, "/limits/acceleration", "impulsive", "invalid-input"),
     ("jerk-limit-trapezoid", {"profile": "trapezoidal", "start": [0], "goal": [1], "limits": {"acceleration": 1,
      "jerk": 1}}, "/limits/jerk", "impulsive jerk", "invalid-input"),
+    # a blend acceleration taken from limits.acceleration: a scalar is pointed at as the field, a list by element
+    ("blend-from-scalar-limit", {"profile": "trapezoidal", "start": [0, 0], "goal": [1, 1], "duration": 2,
+     "limits": {"acceleration": 0.5}}, "/limits/acceleration", "4|D|/T^2", "infeasible"),
+    ("blend-from-limit-list", {"profile": "trapezoidal", "start": [0, 0], "goal": [1, 1], "duration": 2,
+     "limits": {"acceleration": [3, 0.5]}}, "/limits/acceleration/1", "4|D|/T^2", "infeasible"),
     ("scurve-without-jerk", {"profile": "s-curve", "start": [0], "goal": [1], "duration": 2}, "/limits/jerk",
      "limits.jerk", "invalid-input"),
     ("scurve-too-short", {"profile": "s-curve", "start": [0], "goal": [1], "duration": 0.5, "limits": {"jerk": 10}},
