@@ -25,6 +25,15 @@ frame Jacobian below SINGULAR_SIGMA, or joint rates |dq/ds| above MAX_JOINT_RATE
 that do not shrink under bisection are ``Infeasible`` naming the pose index and path position; too
 many IK points is ``BudgetExceeded``.
 
+Corners: at pose k (0 < k < P-1) the frame's velocity along the path, the body twist per unit of
+s (linear part, and angular part times ROTATION_SCALE, as 6-vectors), changes direction by
+``TaskPath.turn_angles`` between segment k-1's end and segment k's start. Above CORNER_ANGLE the
+pose is a corner: following the commanded path exactly needs a stop there (the direction of the
+frame's motion cannot change at a finite speed), so the joint path is made C0 there, one cubic
+spline per corner-free run (``JointPath(..., corners=...)``), and core.topp stops at the corner.
+Where consecutive segments are tangent (collinear poses, one screw continued) the spline runs
+through the pose without a stop.
+
 ``FrameSpeedLimit`` bounds the frame's linear (m/s) and angular (rad/s) speed; carried on
 ``CartesianLimits`` (a ``Limits``), it is enforced by ``core.topp`` and checked by ``core.verify``.
 """
@@ -59,6 +68,10 @@ MAX_POINTS = 2000
 PINPOINT = 1e-6  # m of pose distance: how closely the place of a failure is found
 MAX_COORDINATE = 1e3  # m: no robot frame goes further from its base
 MIN_SEGMENT = 1e-6  # m of pose distance between consecutive poses
+# Turn (rad) of the frame's unit twist at a pose above which the pose is a corner where the motion
+# stops. Below it a C2 spline through the pose stays within the tolerance over IK intervals of
+# about tolerance / angle, which stays well resolved (0.1 m at the default 0.1 mm for 1e-3 rad).
+CORNER_ANGLE = 1e-3
 SINGULAR_SIGMA = 1e-3  # smallest singular value of the 6 x n frame Jacobian (m or rad per rad)
 # Largest |dq/ds| (rad per m of pose distance): beyond it the path runs so close to a singularity
 # that a joint at 2 rad/s would move the frame by less than a centimetre per second.
@@ -201,6 +214,27 @@ class TaskPath:
     @property
     def length(self) -> float:
         return float(self.knots[-1])
+
+    def turn_angles(self) -> np.ndarray:
+        """Angles (P-2,) in rad between the unit twists (body frame, angular part times
+        ROTATION_SCALE) at the end of segment k-1 and the start of segment k, at poses 1 .. P-2."""
+        n = len(self.lengths)
+        if self.interpolation == "screw":  # constant body twist along each segment
+            lin = self.twist_v
+        else:  # straight line: the origin's velocity, in the axes of the pose it reaches or leaves
+            dp = np.diff(self.positions, axis=0)
+            lin = np.einsum("kji,kj->ki", self.rotations[1:], dp)  # R_{k+1}^T dp_k: end of segment k
+            start = np.einsum("kji,kj->ki", self.rotations[:-1], dp)  # R_k^T dp_k: start of segment k
+        ang = ROTATION_SCALE * self.omega  # body angular velocity, constant along a segment
+        end_twist = np.hstack((lin, ang))[: n - 1]
+        start_twist = np.hstack((lin if self.interpolation == "screw" else start, ang))[1:]
+        a = end_twist / np.linalg.norm(end_twist, axis=1, keepdims=True)
+        b = start_twist / np.linalg.norm(start_twist, axis=1, keepdims=True)
+        return 2.0 * np.arcsin(np.clip(0.5 * np.linalg.norm(a - b, axis=1), 0.0, 1.0))
+
+    def corners(self) -> np.ndarray:
+        """Pose indices (C,) where the path turns by more than CORNER_ANGLE: the motion stops there."""
+        return 1 + np.flatnonzero(self.turn_angles() > CORNER_ANGLE)
 
     def locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Segment index (K,) and local parameter tau in [0, 1] (K,) of path positions s (K,)."""
@@ -502,6 +536,7 @@ def plan(
             raise pinpoint(float(s[i - 1]), q[i - 1], float(s[i]), exc) from None
 
     # Refinement: bisect every interval whose joint step or spline deviation is too large.
+    corner_poses = task.corners()  # the IK points include every pose, so these are knots of the path
     tol_p, tol_r = REFINE_SHARE * position_tolerance, REFINE_SHARE * orientation_tolerance
     start_p, start_r = e_p, e_r  # the first IK point may sit off poses[0] by this much
     while True:
@@ -515,7 +550,7 @@ def plan(
                 cap=max_points,
             )
         try:
-            path = JointPath(q, s, "cubic")
+            path = JointPath(q, s, "cubic", corners=np.searchsorted(s, task.knots[corner_poses]))
         except InvalidInput as exc:  # two IK points that coincide: the frame did not move between them
             k = int(exc.field[1]) if exc.field is not None and len(exc.field) > 1 else 1
             place, field, details = task.where(float(s[min(k, s.size - 1)]))

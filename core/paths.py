@@ -17,6 +17,12 @@ q''' of a cubic spline is piecewise constant and jumps at the knots.
   wherever the time scaling's s_dddot is.
 
 ``JointPath.bspline()`` gives the same curve as a scipy ``BSpline`` (for CasADi's ``bspline``).
+
+Corners: ``corners`` names interior waypoints (indices) where the path is only C0. The path is then
+one spline per corner-free run (each with the chosen end conditions), joined into one piecewise
+polynomial; at a corner q' and q'' jump, so a motion along the path must stop there (path speed
+zero at ``corner_knots``). Evaluated exactly at a corner, derivatives are the right-hand side's
+(the next run's). ``runs()`` gives the runs as smooth JointPaths. Without corners nothing changes.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from scipy.interpolate import BSpline, CubicSpline, make_interp_spline, make_lsq_spline
+from scipy.interpolate import BSpline, CubicSpline, PPoly, make_interp_spline, make_lsq_spline
 
 from .errors import InvalidInput
 
@@ -54,6 +60,7 @@ class JointPath:
         waypoints: np.ndarray,
         knots: np.ndarray | None = None,
         interpolation: Interpolation = "cubic",
+        corners=None,
     ) -> None:
         q = np.asarray(waypoints, dtype=float)
         if q.ndim != 2 or q.shape[0] < 2 or q.shape[1] < 1:
@@ -119,7 +126,22 @@ class JointPath:
         self.waypoints = q
         self.knots = s
         self.interpolation = interpolation
-        if interpolation == "quintic":
+        c = np.unique(np.asarray([] if corners is None else corners, dtype=int))
+        if c.size and (c[0] < 1 or c[-1] > q.shape[0] - 2):
+            raise InvalidInput(
+                f"corners must be indices of interior waypoints (1 .. {q.shape[0] - 2}), got {c.tolist()}",
+                field=("corners",),
+            )
+        if c.size and interpolation == "quintic":
+            raise InvalidInput("corners are supported for cubic interpolations only", field=("corners",))
+        self.corners = c
+        if c.size:
+            bounds = np.concatenate(([0], c, [q.shape[0] - 1]))
+            self._runs = [JointPath(q[a : b + 1], s[a : b + 1], interpolation) for a, b in zip(bounds[:-1], bounds[1:])]
+            # One PPoly of the runs' pieces: the breakpoints are the knots, each corner once.
+            coeffs = np.concatenate([r._spline.c for r in self._runs], axis=1)
+            self._spline = PPoly(coeffs, s, extrapolate=True)
+        elif interpolation == "quintic":
             zero = np.zeros(q.shape[1])
             ends = [(2, zero), (3, zero)]
             self._spline = make_interp_spline(s, q, k=5, bc_type=(ends, ends), axis=0)
@@ -127,13 +149,24 @@ class JointPath:
             self._spline = CubicSpline(s, q, axis=0, bc_type=_BC[interpolation])
         self._derivatives = [self._spline] + [self._spline.derivative(k) for k in (1, 2, 3)]
 
+    @property
+    def corner_knots(self) -> np.ndarray:
+        """Path positions (C,) of the corners, where the path speed must be zero; empty if none."""
+        return self.knots[self.corners]
+
+    def runs(self) -> list["JointPath"]:
+        """The corner-free runs as smooth JointPaths (the path itself when it has no corners)."""
+        return list(self._runs) if self.corners.size else [self]
+
     def bspline(self) -> BSpline:
         """The path as a scipy BSpline of degree 3 (5 for quintic) over ``interval``: the same
-        piecewise polynomials (a cubic spline is C2, so simple interior knots reproduce it)."""
+        piecewise polynomials (a cubic spline is C2, so simple interior knots reproduce it; a
+        corner, where the path is C0, is a knot of multiplicity 3)."""
         if isinstance(self._spline, BSpline):
             return self._spline
         s, k = self.knots, 3
-        t = np.concatenate(([s[0]] * (k + 1), s[1:-1], [s[-1]] * (k + 1)))
+        inner = np.sort(np.concatenate((s[1:-1], np.repeat(self.corner_knots, k - 1))))
+        t = np.concatenate(([s[0]] * (k + 1), inner, [s[-1]] * (k + 1)))
         # Least squares on 5 points per piece: the cubic spline lies in this spline space, so
         # the fit reproduces it to rounding.
         x = np.unique(np.concatenate([np.linspace(a, b, 5) for a, b in zip(s[:-1], s[1:])]))

@@ -82,6 +82,8 @@ class _GridData:
         # Speed limit of a robot frame (core.cartesian.FrameSpeedLimit) and its x bound per point.
         self.cartesian = getattr(limits, "cartesian", None)
         self.x_frame = np.empty(0)
+        # At the end of a run that stops at a corner: q', q'' (per sigma) of the next run there.
+        self.end_other: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def speed_limited(self) -> bool:
@@ -227,11 +229,25 @@ def _constraints(data: _GridData):
     inside = data.stage_velocity_bound()
     if inside is not None:
         out.append(StageSpeedBound(*inside))
+    # A run ending at a corner stops there (x = 0), where a trajectory evaluated exactly at the
+    # corner reads the next run's q' (core.paths): its last node must hold both sides, |q'_j u| <= a_j
+    # for each (the q'' x term is zero), and |m_j u + g_j| <= tau_j with m of each side.
+    other = data.end_other
     if data.limits.acceleration is not None:
-        out.append(BoxConstraint(data.dq / R, data.ddq / R**2, np.zeros_like(data.dq), data.limits.acceleration))
+        a = data.dq / R
+        if other is not None:
+            a = a.copy()
+            a[-1] = np.where(a[-1] >= 0, 1.0, -1.0) * np.maximum(np.abs(a[-1]), np.abs(other[0] / R))
+        out.append(BoxConstraint(a, data.ddq / R**2, np.zeros_like(data.dq), data.limits.acceleration))
     if data.limits.torque is not None:
         m, c, g = data.dyn
         out.append(BoxConstraint(m / R, c / R**2, g, data.limits.torque))
+        if other is not None:
+            m2, c2, g2 = (np.zeros_like(m) for _ in range(3))
+            q_end = data.path(np.array([data.s0 + data.length]), 0)
+            dyn = data.robot.path_dynamics(q_end, other[0][None], other[1][None])
+            m2[-1], c2[-1], g2[-1] = (d[0] for d in dyn)
+            out.append(BoxConstraint(m2 / R, c2 / R**2, g2, data.limits.torque))
     return out
 
 
@@ -406,7 +422,96 @@ def time_optimal(
     ``gridpoints``: a number of uniform grid points, or explicit path positions; by default
     the grid is chosen adaptively to ``tolerance``. Raises ``Infeasible`` when no trajectory
     satisfies the limits, with the limit, joint and path position where it fails.
+
+    A path with corners (``path.corner_knots``, where q' jumps) stops at each of them: the
+    corner-free runs are solved one after the other, each from rest at its starting corner to rest
+    at its ending corner (the boundary speeds apply at the path's ends), which is the minimum time
+    of the whole path since its speed is zero at the corners anyway. The grid contains every
+    corner (a grid given by the caller gets them added); ``iterations`` lists the runs' solves one
+    after the other, ``estimated_excess`` is the largest of the runs'.
     """
+    if path.corners.size:
+        return _time_optimal_corners(
+            path, limits, robot, start_path_velocity, end_path_velocity, gridpoints, tolerance, max_stages, joint_names
+        )
+    return _time_optimal_smooth(
+        path,
+        limits,
+        robot,
+        start_path_velocity=start_path_velocity,
+        end_path_velocity=end_path_velocity,
+        gridpoints=gridpoints,
+        tolerance=tolerance,
+        max_stages=max_stages,
+        joint_names=joint_names,
+    )
+
+
+def _time_optimal_corners(
+    path: JointPath, limits, robot, sd_start, sd_end, gridpoints, tolerance, max_stages, joint_names
+) -> TimeOptimalResult:
+    """``time_optimal`` of a path with corners: one solve per run, at rest at the corners."""
+    runs = path.runs()
+    corners = path.corner_knots
+    s0, s1 = path.interval
+    grid = None
+    if gridpoints is not None:
+        fixed = _grid_from_request(path, gridpoints)
+        grid = np.union1d(s0 + path.length * fixed, corners)
+        grid[0], grid[-1] = s0, s1
+    per_run = max(max_stages // len(runs), 4 * PILOT_STAGES)
+    results = []
+    for k, run in enumerate(runs):
+        a, b = run.interval
+        sub = None
+        if grid is not None:
+            sub = grid[(grid >= a) & (grid <= b)]
+            sub[0], sub[-1] = a, b
+        results.append(
+            _time_optimal_smooth(
+                run,
+                limits,
+                robot,
+                start_path_velocity=sd_start if k == 0 else 0.0,
+                end_path_velocity=sd_end if k == len(runs) - 1 else 0.0,
+                gridpoints=sub,
+                tolerance=tolerance,
+                max_stages=per_run,
+                joint_names=joint_names,
+                end_other=None if k == len(runs) - 1 else (path(b, 1), path(b, 2)),
+            )
+        )
+    timings = [r.trajectory.timing for r in results]
+    s = np.concatenate([timings[0].s] + [tm.s[1:] for tm in timings[1:]])
+    x = np.concatenate([timings[0].x] + [tm.x[1:] for tm in timings[1:]])
+    at_corner = np.searchsorted(s, corners)
+    s[at_corner], x[at_corner] = corners, 0.0  # exactly the knot, exactly at rest
+    s[0], s[-1] = s0, s1
+    excess = [r.estimated_excess for r in results]
+    iterations = [it for r in results for it in r.iterations]
+    return TimeOptimalResult(
+        PathTrajectory(path, PathTiming(s, x)),
+        iterations,
+        float("nan") if np.isnan(excess).any() else float(max(excess)),
+        all(r.converged for r in results),
+    )
+
+
+def _time_optimal_smooth(
+    path: JointPath,
+    limits: Limits,
+    robot=None,
+    *,
+    start_path_velocity: float = 0.0,
+    end_path_velocity: float = 0.0,
+    gridpoints: int | np.ndarray | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_stages: int = MAX_STAGES,
+    joint_names: tuple[str, ...] | None = None,
+    end_other: tuple[np.ndarray, np.ndarray] | None = None,
+) -> TimeOptimalResult:
+    """``time_optimal`` of a path without corners. ``end_other``: q', q'' (user s units) of the
+    next run at this run's end, where it stops at a corner (see ``_constraints``)."""
     if limits.torque is not None and robot is None:
         raise InvalidInput("torque limits need a robot model", field=("limits", "torque"))
     if limits.velocity is None and limits.acceleration is None and limits.torque is None:
@@ -439,6 +544,8 @@ def time_optimal(
         joint_names = robot.joint_names if robot is not None else tuple(f"joint {j}" for j in range(path.dof))
     _check_position_range(path, limits, joint_names)
     data = _GridData(path, limits, robot, joint_names)
+    if end_other is not None:
+        data.end_other = (end_other[0] * L, end_other[1] * L**2)
     _check_boundary_speeds(data, x_start, x_end, start_path_velocity, end_path_velocity)
 
     def solve(sigma: np.ndarray) -> np.ndarray:

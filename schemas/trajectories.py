@@ -279,6 +279,10 @@ class CartesianReport(BaseModel):
     ik_points: int = Field(description="inverse-kinematics points of the joint path (its knots)")
     pose_s: list[float] = Field(description="path position s of each pose (m of pose distance, the knot units)")
     pose_times: list[float] | None = Field(description="s; when each pose is reached")
+    corners: list[int] = Field(
+        default_factory=list,
+        description="indices of the poses where the path turns (a corner): the frame stops there",
+    )
 
 
 class TrajectoryResponse(BaseModel):
