@@ -19,6 +19,9 @@ is refined:
                 |J_v(q) q'| sqrt(x) <= v_lin and |J_w(q) q'| sqrt(x) <= w_max: bounds on x of the
                 same kind as the joint velocity limits, at the grid points and inside the stages.
 
+Corners: a path with corners (``JointPath.corner_knots``, where q' jumps) is solved one
+corner-free run at a time, at rest at the corners; see ``time_optimal``.
+
 Grid: the result on a uniform grid exceeds the true minimum time by roughly C / N. Instead of a
 large uniform grid, ``time_optimal`` measures C with two coarse pilots, grades a grid by where the
 pilot's error is made (``error_density``, ``graded_grid``) and confirms the accuracy by solving

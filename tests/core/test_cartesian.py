@@ -475,3 +475,116 @@ def test_a_link_moved_by_fewer_than_six_joints_is_not_singular_everywhere(frame)
         ca.plan(robot, "panda_link0", np.array([p_base[0], p_base[0] + [0, 0, 0.1]]), np.repeat(R_base, 2, axis=0),
                 "decoupled", q0)
     assert err.value.details["reason"] == "singular"
+
+
+# --- Corners between segments -----------------------------------------------------------------------
+
+
+def test_turn_angles_of_unit_twists_match_the_geometry():
+    robot, frame, fid, q0 = arm("panda")
+    p0, R0 = fk(robot, fid, q0)
+    p, R = p0[0], R0[0]
+    d = np.array([0.0, 0.1, -0.05])
+    # collinear poses (unequal steps): tangent, no corner
+    line = ca.TaskPath(np.array([p, p + d, p + 2.5 * d]), np.array([R, R, R]), "decoupled")
+    assert line.turn_angles()[0] == pytest.approx(0.0, abs=1e-12)
+    assert line.corners().size == 0
+    # an L: the direction of travel turns by a right angle
+    ell = ca.TaskPath(np.array([p, p + [0, 0.2, 0], p + [0, 0.2, -0.1]]), np.array([R, R, R]), "decoupled")
+    assert ell.turn_angles()[0] == pytest.approx(np.pi / 2, abs=1e-12)
+    np.testing.assert_array_equal(ell.corners(), [1])
+    # straight on, but the second segment also turns the hand by 0.3 rad: the unit twist (in m and
+    # 0.1 m per rad) goes from (d, 0) / |d| to (d, 0.03 axis) / sqrt(|d|^2 + 0.03^2)
+    R2 = R @ Rotation.from_rotvec([0.0, 0.0, 0.3]).as_matrix()
+    turn = ca.TaskPath(np.array([p, p + d, p + 2 * d]), np.array([R, R, R2]), "decoupled")
+    assert turn.turn_angles()[0] == pytest.approx(np.arctan2(0.03, np.linalg.norm(d)), rel=1e-9)
+    # one screw motion continued (poses X0 exp(k xi) with steps 1 and 2): tangent, no corner
+    xi = pin.Motion(np.array([0.05, 0.02, 0.0]), np.array([0.0, 0.0, 0.4]))
+    X = [pin.SE3(R, p) * pin.exp6(xi * k) for k in (0.0, 1.0, 3.0)]
+    screw = ca.TaskPath(np.array([x.translation for x in X]), np.array([x.rotation for x in X]), "screw")
+    assert screw.turn_angles()[0] == pytest.approx(0.0, abs=1e-9)
+    assert screw.corners().size == 0
+
+
+def _dense_times(trajectory, around, width=1e-3):
+    return np.union1d(np.linspace(0.0, trajectory.duration, 20001), around + np.linspace(-width, width, 201))
+
+
+@pytest.mark.parametrize(
+    "name, legs, turn, interpolation",
+    [
+        ("panda", ([0.0, 0.2, 0.0], [0.0, 0.0, -0.2]), 0.0, "decoupled"),  # an L, hand fixed
+        ("ur5", ([0.0, 0.1, 0.0], [0.05, 0.05, 0.0]), 0.5, "screw"),  # 40 degrees, turning the tool
+    ],
+)
+def test_a_corner_is_followed_by_stopping_there(name, legs, turn, interpolation):
+    robot, frame, fid, q0 = arm(name)
+    p0, R0 = fk(robot, fid, q0)
+    P = np.array([p0[0], p0[0] + legs[0], p0[0] + legs[0] + legs[1]])
+    R = np.array([R0[0], R0[0] @ Rotation.from_rotvec([0.0, 0.0, turn]).as_matrix(), R0[0]])
+    plan = ca.plan(robot, frame, P, R, interpolation, q0)
+    np.testing.assert_array_equal(plan.task.corners(), [1])
+    assert plan.path.corner_knots.tolist() == [plan.task.knots[1]]
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=2.0)
+    limits = ca.CartesianLimits.extend(limits, ca.FrameSpeedLimit(robot, frame, fid, 0.3, 0.5))
+    result = topp.time_optimal(plan.path, limits, robot)
+    traj = result.trajectory
+    report = verify.check(traj, limits, robot)
+    assert report.feasible, report.max_ratio
+    assert max(report.max_ratio["acceleration"], report.max_ratio["cartesian_linear_velocity"]) > 0.999  # binds
+    # the grid holds the corner, at rest
+    assert plan.task.knots[1] in traj.timing.s
+    assert traj.timing.x[traj.timing.s == plan.task.knots[1]][0] == 0.0
+    t_c = traj.timing.time_at(plan.task.knots[1:2])[0]
+    t = _dense_times(traj, t_c)
+    samples = traj.evaluate(t, jerk=False)
+    p, Rk = fk(robot, fid, samples.positions)
+    # forward kinematics against the commanded path, both legs (independent of core.cartesian:
+    # distance to the polyline, and the slerp's rotation angle at most the commanded turn)
+    dist = np.full(t.size, np.inf)
+    for a, b in zip(P[:-1], P[1:]):
+        w = np.clip((p - a) @ (b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+        dist = np.minimum(dist, np.linalg.norm(p - (a + w[:, None] * (b - a)), axis=1))
+    if interpolation == "decoupled":
+        assert dist.max() <= plan.position_tolerance
+    deviation = ca.tracking(plan, traj, t)
+    assert deviation.position <= plan.position_tolerance and deviation.orientation <= plan.orientation_tolerance
+    np.testing.assert_allclose(p[-1], P[-1], atol=plan.position_tolerance)
+    # the frame stops at the corner and its speed grows from zero on both sides
+    speed = robots.frame_speeds(robot, samples.positions, samples.velocities, fid)
+    at = samples.positions[t == t_c], samples.velocities[t == t_c]
+    assert np.abs(at[1]).max() == 0.0
+    near = np.abs(t - t_c) <= 1e-4
+    assert speed[near].max() <= 1e-3 * speed.max(axis=0).max()
+    assert speed.max(axis=0)[0] > 0.1  # and it does move: this is not a stalled solve
+    # the joint velocity is continuous: no step between consecutive dense samples near the corner
+    qd = samples.velocities[np.abs(t - t_c) <= 1e-3]
+    assert np.abs(np.diff(qd, axis=0)).max() <= 1e-3
+
+
+def test_collinear_poses_are_passed_without_stopping():
+    robot, frame, fid, q0 = arm("panda")
+    p0, R0 = fk(robot, fid, q0)
+    d = np.array([0.0, 0.1, -0.05])
+    P = np.array([p0[0], p0[0] + d, p0[0] + 2.5 * d])
+    plan = ca.plan(robot, frame, P, np.repeat(R0, 3, axis=0), "decoupled", q0)
+    assert plan.path.corners.size == 0
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=2.0)
+    limits = ca.CartesianLimits.extend(limits, ca.FrameSpeedLimit(robot, frame, fid, 0.2, None))
+    traj = topp.time_optimal(plan.path, limits).trajectory
+    assert verify.check(traj, limits, robot).feasible
+    t_mid = traj.timing.time_at(plan.task.knots[1:2])
+    samples = traj.evaluate(t_mid)
+    speed = robots.frame_speeds(robot, samples.positions, samples.velocities, fid)[0, 0]
+    assert speed == pytest.approx(0.2, rel=1e-3)  # cruising at the speed limit through the pose
+
+
+def test_a_corner_below_the_threshold_is_not_a_stop():
+    robot, frame, fid, q0 = arm("panda")
+    p0, R0 = fk(robot, fid, q0)
+    d = np.array([0.0, 0.1, 0.0])
+    kink = 0.5 * ca.CORNER_ANGLE  # the second leg turns by half the threshold
+    d2 = 0.1 * np.array([0.0, np.cos(kink), -np.sin(kink)])
+    task = ca.TaskPath(np.array([p0[0], p0[0] + d, p0[0] + d + d2]), np.repeat(R0, 3, axis=0), "decoupled")
+    assert task.turn_angles()[0] == pytest.approx(kink, rel=1e-6)
+    assert task.corners().size == 0

@@ -656,3 +656,94 @@ def test_the_speed_cap_is_not_called_convergence():
     """With no binding limit the internal speed cap sets the duration: not a converged optimum."""
     result = time_optimal(JointPath([[0.0, 0.0], [1.0, 1.0], [0.0, 2.0]]), Limits.create(2, acceleration=1e12))
     assert result.converged is False
+
+
+# -- paths with corners: a stop at each -----------------------------------------------------------
+
+
+def _ell(scale: float = 1.0) -> JointPath:
+    """Joint 0 moves 1 on s in [0, 1], then joint 1 moves ``scale`` on s in [1, 2]: q' jumps from
+    (1, 0) to (0, scale) at the corner s = 1."""
+    return JointPath([[0.0, 0.0], [1.0, 0.0], [1.0, scale]], [0.0, 1.0, 2.0], corners=[1])
+
+
+def test_a_corner_path_is_c0_with_each_runs_own_spline():
+    from scipy.interpolate import CubicSpline
+
+    q = np.array([[0.0, 0.0], [0.4, 0.1], [1.0, 0.0], [1.2, 0.7], [0.9, 1.0], [1.1, 1.6]])
+    s = np.array([0.0, 0.5, 1.0, 1.6, 2.1, 3.0])
+    path = JointPath(q, s, corners=[2])
+    left, right = CubicSpline(s[:3], q[:3]), CubicSpline(s[2:], q[2:])  # the references
+    x_left, x_right = np.linspace(0.0, 1.0, 101)[:-1], np.linspace(1.0, 3.0, 201)
+    for order in range(4):
+        np.testing.assert_allclose(path(x_left, order), left(x_left, order), atol=1e-12)
+        np.testing.assert_allclose(path(x_right, order), right(x_right, order), atol=1e-12)
+    np.testing.assert_allclose(path(np.nextafter(1.0, 0.0)), path(1.0), atol=1e-12)  # C0 ...
+    assert np.abs(left(1.0, 1) - right(1.0, 1)).max() > 0.1  # ... and not C1
+    assert path.corner_knots.tolist() == [1.0] and [r.interval for r in path.runs()] == [(0.0, 1.0), (1.0, 3.0)]
+    b = path.bspline()  # triple knot at the corner: the same curve
+    x = np.linspace(0.0, 3.0, 3001)
+    np.testing.assert_allclose(b(x), path(x), atol=1e-10)
+    np.testing.assert_allclose(b.derivative(1)(x[x != 1.0]), path(x[x != 1.0], 1), atol=1e-8)
+    with pytest.raises(InvalidInput):
+        JointPath(q, s, corners=[0])
+
+
+@pytest.mark.parametrize("scale", [1.0, 3.0])
+def test_corner_path_stops_at_the_corner_in_the_closed_form_time(scale):
+    # Two straight legs from rest to rest, one joint each: 2 sqrt(1 / a) + 2 sqrt(scale / a).
+    # With scale 3 the second leg's q' is 3 times the first's: the first leg's last stage must
+    # also respect it, since a sample exactly at the corner reads the second leg's q'.
+    a, v = 2.0, 10.0
+    limits = Limits(velocity=np.array([v, v]), acceleration=np.array([a, a]))
+    path = _ell(scale)
+    result = time_optimal(path, limits)
+    traj = result.trajectory
+    reference = rest_to_rest_time(1.0, v, a) + rest_to_rest_time(scale, v, a)
+    assert traj.duration >= reference * (1 - 1e-9)
+    assert rel(traj.duration, reference) < 2 * DEFAULT_TOLERANCE
+    assert 1.0 in traj.timing.s and traj.timing.x[traj.timing.s == 1.0][0] == 0.0
+    # the stage that brakes into the corner within the limit with either side's q' (1 and scale)
+    i = int(np.flatnonzero(traj.timing.s == 1.0)[0])
+    assert abs(traj.timing.s_ddot[i - 1]) * max(1.0, scale) <= a * (1 + 1e-6)
+    report = verify.check(traj, limits)
+    assert report.feasible, report.max_ratio
+    assert report.max_ratio["acceleration"] == pytest.approx(1.0, abs=1e-3)
+    # the motion does not stop elsewhere: the path speed is positive between the ends and the corner
+    inner = (traj.timing.s > 0) & (traj.timing.s < 2) & (traj.timing.s != 1.0)
+    assert traj.timing.x[inner].min() > 0
+
+
+def test_corner_path_without_the_stop_would_jump_and_the_smooth_path_does_not_stop():
+    limits = Limits(velocity=np.array([10.0, 10.0]), acceleration=np.array([2.0, 2.0]))
+    smooth = JointPath([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], [0.0, 1.0, 2.0])
+    traj = time_optimal(smooth, limits).trajectory
+    assert traj.timing.x[np.argmin(np.abs(traj.timing.s - 1.0))] > 0.01  # a C2 path rounds the corner
+
+
+def test_corner_path_with_a_user_grid_gets_the_corner_and_the_boundary_speeds():
+    limits = Limits(velocity=np.array([1.0, 1.0]), acceleration=np.array([2.0, 2.0]))
+    result = time_optimal(_ell(), limits, gridpoints=40, start_path_velocity=0.5, end_path_velocity=0.25)
+    timing = result.trajectory.timing
+    assert 1.0 in timing.s and timing.x[timing.s == 1.0][0] == 0.0
+    assert timing.s_dot[0] == pytest.approx(0.5) and timing.s_dot[-1] == pytest.approx(0.25)
+    assert np.isnan(result.estimated_excess)
+    assert verify.check(result.trajectory, limits).feasible
+
+
+def test_corner_path_with_torque_limits_holds_both_sides_of_the_corner():
+    # Panda, a joint-space L whose second leg moves the heavy shoulder joint: torque limited.
+    robot = load_builtin("panda")
+    q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785])
+    q1, q2 = q0.copy(), q0.copy()
+    q1[0] += 0.5
+    q2[0] += 0.5
+    q2[1] += 0.6
+    path = JointPath(np.array([q0, q1, q2]), [0.0, 0.5, 0.8], corners=[1])
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=50.0, torque_from_model=True)
+    limits = Limits(**{**limits.__dict__, "torque": 0.6 * limits.torque})
+    traj = time_optimal(path, limits, robot).trajectory
+    report = verify.check(traj, limits, robot)
+    assert report.feasible, report.max_ratio
+    assert report.max_ratio["torque"] > 0.999
+    assert traj.timing.x[traj.timing.s == 0.5][0] == 0.0

@@ -8,6 +8,8 @@ against limits recomputed here from the returned samples.
 from __future__ import annotations
 
 import copy
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -288,3 +290,91 @@ def test_output_cap_counts_the_frame_poses():
         check_sample_cap(9.0, 0.01, 7, caps, frame=True)  # 901 x (7 + 2) > 7000
     assert err.value.details["cap"] == 7_000 // 9
     assert "frame pose" in str(err.value)
+
+
+# --- Corners between segments -----------------------------------------------------------------------
+
+# Multi-pose requests of a seeded fuzz (random reachable poses, see the README's "Task-space
+# paths") that were refused with 422 limits-not-met: the C2 joint spline through a corner bent on
+# a ~1e-6 m scale. Now the frame stops at each corner.
+CORNER_CASES = json.loads((Path(__file__).parent / "corner_cases.json").read_text())
+
+
+def _polyline_distance(p: np.ndarray, P: np.ndarray) -> np.ndarray:
+    dist = np.full(len(p), np.inf)
+    for a, b in zip(P[:-1], P[1:]):
+        w = np.clip((p - a) @ (b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+        dist = np.minimum(dist, np.linalg.norm(p - (a + w[:, None] * (b - a)), axis=1))
+    return dist
+
+
+@pytest.mark.parametrize("case", sorted(CORNER_CASES))
+def test_fuzzed_paths_with_corners_stop_there_and_pass_the_check(client, case):
+    body = CORNER_CASES[case]
+    d = ok(post(client, body))
+    TrajectoryResponse.model_validate(d)
+    assert d["check"]["feasible"] and max(d["check"]["max_ratio"].values()) <= 1 + 1e-3, d["check"]["max_ratio"]
+    cart = d["cartesian"]
+    tol = cart["tolerance"]
+    assert cart["max_deviation"]["position"] <= tol["position"]
+    assert cart["max_deviation"]["orientation"] <= tol["orientation"]
+    assert cart["corners"], "these paths turn at their poses"
+    grid_s, grid_sd = np.array(d["grid"]["s"]), np.array(d["grid"]["s_dot"])
+    for k in cart["corners"]:
+        at = grid_s == cart["pose_s"][k]
+        assert at.sum() == 1 and grid_sd[at][0] == 0.0  # the grid holds the corner, at rest
+    # forward kinematics of the returned samples (here, not the service's): on the commanded
+    # polyline for decoupled paths, at the last pose at the end
+    model = robots.load_builtin(body["robot"])
+    p, _ = robots.frame_placements(model, np.array(d["samples"]["positions"]), robots.frame_id(model, cart["frame"]))
+    P = np.array([ps["position"] for ps in body["cartesian"]["poses"]])
+    if body["cartesian"]["interpolation"] == "decoupled":
+        assert _polyline_distance(p, P).max() <= tol["position"]
+    assert np.linalg.norm(p[-1] - P[-1]) <= tol["position"]
+
+
+def _ell_request() -> dict:
+    p0, R0 = frame_pose("panda", "panda_hand", PANDA_Q0)
+    poses = [pose(p0, R0), pose(p0 + [0.0, 0.2, 0.0], R0), pose(p0 + [0.0, 0.2, -0.15], R0)]
+    return {
+        "robot": "panda",
+        "initial_configuration": PANDA_Q0,
+        "cartesian": {"frame": "panda_hand", "poses": poses},
+        "limits": {"acceleration": 5.0, "cartesian": {"linear_velocity": 0.15}},
+        "sample_period": 0.01,
+    }
+
+
+def test_an_ell_stops_at_its_corner_and_collinear_poses_do_not(client):
+    d = ok(post(client, _ell_request()))
+    cart = d["cartesian"]
+    assert cart["corners"] == [1]
+    model = robots.load_builtin("panda")
+    fid = robots.frame_id(model, "panda_hand")
+    q, qd = np.array(d["samples"]["positions"]), np.array(d["samples"]["velocities"])
+    speed = robots.frame_speeds(model, q, qd, fid)[:, 0]
+    t = np.array(d["samples"]["time"])
+    t_c = cart["pose_times"][1]
+    assert speed.max() == pytest.approx(0.15, rel=2e-3)
+    assert speed[np.abs(t - t_c) <= 0.011].max() < 0.15 * 0.2  # slow on both sides of the corner
+    # the same poses in a straight line (the second leg continues the first): no stop
+    line = _ell_request()
+    p0 = np.array(line["cartesian"]["poses"][0]["position"])
+    line["cartesian"]["poses"][2]["position"] = list(p0 + [0.0, 0.35, 0.0])
+    d = ok(post(client, line))
+    assert d["cartesian"]["corners"] == []
+    t = np.array(d["samples"]["time"])
+    q, qd = np.array(d["samples"]["positions"]), np.array(d["samples"]["velocities"])
+    speed = robots.frame_speeds(model, q, qd, fid)[:, 0]
+    near = np.abs(t - d["cartesian"]["pose_times"][1]) <= 0.011
+    assert speed[near].min() == pytest.approx(0.15, rel=2e-3)  # cruising through the middle pose
+
+
+@pytest.mark.parametrize("objective, extra", [("jerk", {}), ("time", {"jerk": 50.0})])
+def test_objectives_that_cannot_stop_at_a_corner_refuse_it(client, objective, extra):
+    body = _ell_request()
+    body["objective"] = objective
+    body["limits"].update(extra)
+    p = problem(post(client, body))
+    assert p["pointer"] == "/objective" and p["details"]["corners"] == [1]
+    assert "stop" in p["detail"]
