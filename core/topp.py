@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import Infeasible, InvalidInput, SolverFailed
+from .errors import Infeasible, InvalidInput, SolverFailed, ToppError
 from .limits import Limits
 from .paths import JointPath, chord_length_knots
 from .trajectory import PathTiming, PathTrajectory
@@ -470,20 +470,43 @@ def _time_optimal_corners(
         if grid is not None:
             sub = grid[(grid >= a) & (grid <= b)]
             sub[0], sub[-1] = a, b
-        results.append(
-            _time_optimal_smooth(
-                run,
-                limits,
-                robot,
-                start_path_velocity=sd_start if k == 0 else 0.0,
-                end_path_velocity=sd_end if k == len(runs) - 1 else 0.0,
-                gridpoints=sub,
-                tolerance=tolerance,
-                max_stages=per_run,
-                joint_names=joint_names,
-                end_other=None if k == len(runs) - 1 else (path(b, 1), path(b, 2)),
+            if sub.size < 3:  # one stage cannot start and end at rest
+                sub = np.array([a, 0.5 * (a + b), b])
+        try:
+            results.append(
+                _time_optimal_smooth(
+                    run,
+                    limits,
+                    robot,
+                    start_path_velocity=sd_start if k == 0 else 0.0,
+                    end_path_velocity=sd_end if k == len(runs) - 1 else 0.0,
+                    gridpoints=sub,
+                    tolerance=tolerance,
+                    max_stages=per_run,
+                    joint_names=joint_names,
+                    end_other=None if k == len(runs) - 1 else (path(b, 1), path(b, 2)),
+                )
             )
-        )
+        except ToppError as exc:
+            # An end of this run that is a corner is a stop the path needs, not a boundary speed
+            # the caller chose: say so, and point at the limits rather than at a path speed.
+            s_err = exc.details.get("s")
+            near = lambda c: s_err is not None and abs(s_err - c) <= 1e-9 * max(1.0, abs(c))  # noqa: E731
+            corner = None
+            if k > 0 and (exc.field == ("start_path_velocity",) or near(a)):
+                corner = a
+            elif k < len(runs) - 1 and (exc.field == ("end_path_velocity",) or near(b)):
+                corner = b
+            if corner is None:
+                raise
+            boundary = exc.field in (("start_path_velocity",), ("end_path_velocity",))
+            raise type(exc)(
+                f"{exc.message} (there the path has a corner, at s={corner:.6g}, where it must stop: "
+                "its direction of motion changes)",
+                field=("limits",) if boundary else exc.field,
+                corner_s=float(corner),
+                **exc.details,
+            ) from None
     timings = [r.trajectory.timing for r in results]
     s = np.concatenate([timings[0].s] + [tm.s[1:] for tm in timings[1:]])
     x = np.concatenate([timings[0].x] + [tm.x[1:] for tm in timings[1:]])

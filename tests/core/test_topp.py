@@ -747,3 +747,23 @@ def test_corner_path_with_torque_limits_holds_both_sides_of_the_corner():
     assert report.feasible, report.max_ratio
     assert report.max_ratio["torque"] > 0.999
     assert traj.timing.x[traj.timing.s == 0.5][0] == 0.0
+
+
+def test_corner_path_with_a_tiny_user_grid_still_stops_and_moves():
+    limits = Limits(velocity=np.array([10.0, 10.0]), acceleration=np.array([2.0, 2.0]))
+    path = JointPath([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.0]], [0.0, 1.0, 2.0, 3.0], corners=[1, 2])
+    timing = time_optimal(path, limits, gridpoints=3).trajectory.timing  # 3 points for 3 runs
+    assert {1.0, 2.0} <= set(timing.s.tolist()) and (timing.x[1:-1] > 0).sum() == 3  # one inside each run
+    assert timing.x[np.isin(timing.s, [1.0, 2.0])].tolist() == [0.0, 0.0]
+
+
+def test_a_corner_where_gravity_cannot_be_held_is_named_as_the_corner(pendulum):
+    # The pendulum swings up to horizontal (q = 0, the largest gravity load m g l) and back: a
+    # corner (q' turns from +1 to -1). With a torque limit of 0.8 m g l it can start and end at rest
+    # (loads 0.54 and 0.36 m g l) but not stop at the corner.
+    path = JointPath([[-1.0], [0.0], [-1.2]], corners=[1])
+    limits = Limits(velocity=np.array([5.0]), torque=np.array([0.8 * pendulum.mgl]))
+    with pytest.raises(Infeasible) as err:
+        time_optimal(path, limits, pendulum.robot)
+    assert err.value.details["corner_s"] == pytest.approx(1.0)
+    assert "corner" in str(err.value) and err.value.field == ("limits", "torque")
