@@ -19,6 +19,11 @@ A trajectory that can locate its derivatives' extremes exactly (``peaks(order)``
 values, as a piecewise polynomial can from its coefficients) has them added to the samples'
 values, so no peak between two samples is missed.
 
+Continuity, which a controller needs and no limit above can see: at every interior breakpoint
+the samples just before and at it give the step of each joint's position and velocity, reported
+as ``position_jump`` (ratio to ``POSITION_JUMP``) and ``velocity_jump`` (ratio to ``TOLERANCE``
+x the velocity limit, or x the joint's peak speed where velocity is not limited).
+
 A trajectory is ``feasible`` when every ratio is at most 1 + ``TOLERANCE`` (1e-3 relative).
 """
 
@@ -35,6 +40,8 @@ TOLERANCE = 1e-3
 PER_PIECE = 10
 MIN_SAMPLES = 1000
 MAX_SAMPLES = 400_000
+POSITION_JUMP = 1e-6  # rad or m: a step of position this large at a breakpoint is a defect, not rounding
+JUMPS = ("position_jump", "velocity_jump")
 ORDERS = {"velocity": 1, "acceleration": 2, "jerk": 3}  # derivative order of a limited quantity
 
 
@@ -81,6 +88,32 @@ def check_times(trajectory: Trajectory, per_piece: int = PER_PIECE, uniform: int
         # acceleration, quintic segments' jerk) has its piece's extreme value on that side
         times.append(np.nextafter(pieces[1:-1], -np.inf))
     return np.unique(np.concatenate(times))
+
+
+def _jumps(trajectory: Trajectory, t: np.ndarray, data, limits: Limits) -> dict[str, Worst]:
+    """Steps of position and velocity across interior breakpoints: the samples just before and at
+    each (both are among the check's times), as ratios to POSITION_JUMP and to TOLERANCE x the
+    velocity limit (or x the peak speed of that joint where velocity is not limited)."""
+    pieces = trajectory.breakpoints()
+    inner = pieces[1:-1] if pieces.size >= 2 else pieces[:0]
+    right = np.searchsorted(t, inner)
+    left = np.searchsorted(t, np.nextafter(inner, -np.inf))
+    keep = (right < t.size) & (left < t.size) & (left < right)
+    right, left = right[keep], left[keep]
+    keep = (t[right] == inner[keep]) & (t[left] == np.nextafter(inner[keep], -np.inf))
+    right, left = right[keep], left[keep]
+    if right.size == 0:
+        return {}
+    speed = limits.velocity if limits.velocity is not None else np.max(np.abs(data.velocities), axis=0)
+    scales = {
+        "position_jump": np.full(data.positions.shape[1], POSITION_JUMP),
+        "velocity_jump": TOLERANCE * np.maximum(speed, 1e-12),
+    }
+    out = {}
+    for name, values in (("position_jump", data.positions), ("velocity_jump", data.velocities)):
+        w = _worst(values[right] - values[left], scales[name], t[right])
+        out[name] = w
+    return out
 
 
 def check(
@@ -137,6 +170,7 @@ def check(
                 w = _worst(speeds[:, col : col + 1], np.array([bound], float), t)
                 worst[name] = Worst(w.ratio, w.time, -1, w.value, w.limit)
 
+    worst.update(_jumps(trajectory, t, data, limits))
     max_ratio = {name: w.ratio for name, w in worst.items()}
     feasible = all(r <= 1.0 + TOLERANCE for r in max_ratio.values())
     return Check(feasible=feasible, max_ratio=max_ratio, worst=worst, samples=n)

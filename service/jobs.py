@@ -375,11 +375,31 @@ def check_sample_cap(duration: float, sample_period: float, dof: int, caps: Caps
         )
 
 
+def raise_if_discontinuous(report: verify.Check, names) -> None:
+    """A step of position or velocity at a breakpoint is a solver defect, not a limit to relax:
+    refused as solver-failed with status discontinuous, naming the joint and the time."""
+    steps = [(q, w) for q, w in report.worst.items() if q in verify.JUMPS and w.ratio > 1.0 + report.tolerance]
+    if not steps:
+        return
+    quantity, worst = max(steps, key=lambda item: item[1].ratio)
+    what = quantity.removesuffix("_jump")
+    raise SolverFailed(
+        f"the computed motion is discontinuous: the {what} of {names[worst.joint]} steps by {worst.value:.3g} "
+        f"at t={worst.time:.6g} s (allowed {worst.limit:.3g}); this is a defect of the solver, please report it",
+        status="discontinuous",
+        limit=quantity,
+        joint=names[worst.joint],
+        time=worst.time,
+        value=worst.value,
+    )
+
+
 def raise_limits_not_met(
     report: verify.Check, names, grid_size: int, user_grid: bool, frame=None, hint: str | None = None
 ) -> None:
     """A trajectory that fails the dense check is never returned: say where and by how much.
     ``hint``: the solver's advice (CasADi objectives: more stages or more time), pointing at gridpoints."""
+    raise_if_discontinuous(report, names)
     quantity, worst = max(
         ((q, w) for q, w in report.worst.items() if w.ratio > 1.0 + report.tolerance), key=lambda item: item[1].ratio
     )

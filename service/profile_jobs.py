@@ -18,7 +18,8 @@ from core.profiles import JointParam
 from schemas.profiles import ProfileRequest
 
 from .jobs import (
-    ROS_MEDIA_TYPE, Caps, JobResult, check_json, check_sample_cap, encode, ros_joint_trajectory, samples_json,
+    ROS_MEDIA_TYPE, Caps, JobResult, check_json, check_sample_cap, encode, raise_if_discontinuous,
+    ros_joint_trajectory, samples_json,
 )
 
 OPTIONAL = (
@@ -174,6 +175,7 @@ def _check_boundaries(req: ProfileRequest, profile: profiles.Profile) -> None:
 
 def _raise_limits_exceeded(req: ProfileRequest, report: verify.Check, limits: Limits, names, duration: float) -> None:
     """A profile that breaks a limit is not returned: say which, where, and what duration would do."""
+    raise_if_discontinuous(report, names)
     over = [(q, w) for q, w in report.worst.items() if w.ratio > 1 + report.tolerance]
     if not over:  # not a number somewhere: overflow inside the evaluation
         _raise_out_of_range(req)

@@ -416,7 +416,8 @@ def test_random_problems_are_feasible_time_optimal_and_pass_waypoints(problem):
 
     report = verify.check(trajectory, limits)
     assert report.feasible, report.max_ratio
-    assert set(report.max_ratio) == {"velocity", "acceleration"}
+    assert set(report.max_ratio) == {"velocity", "acceleration", "position_jump", "velocity_jump"}
+    assert report.max_ratio["position_jump"] < 1e-3 and report.max_ratio["velocity_jump"] < 1e-3
     assert all(r <= 1.001 for r in report.max_ratio.values()), report.max_ratio
     assert max(report.max_ratio.values()) >= 0.99, report.max_ratio  # some limit is active
 

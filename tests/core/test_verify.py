@@ -185,3 +185,48 @@ def test_check_sees_a_violation_inside_a_fast_stage():
     report = verify.check(result.trajectory, limits)
     reference = verify.check(result.trajectory, limits, per_piece=100)
     assert report.max_ratio["velocity"] == pytest.approx(reference.max_ratio["velocity"], rel=0.02)
+
+
+class TwoRamps(Trajectory):
+    """q(t) = v1 t on [0, 1], then q(1) + jump + v2 (t - 1) on (1, 2]: a breakpoint at t = 1 where
+    the position steps by ``jump`` and the velocity from v1 to v2."""
+
+    def __init__(self, v1: float, v2: float, jump: float = 0.0) -> None:
+        self.v1, self.v2, self.jump = v1, v2, jump
+        self.duration, self.dof = 2.0, 1
+
+    def evaluate(self, t, jerk=True):
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
+        second = t >= 1.0
+        q = np.where(second, self.v1 + self.jump + self.v2 * (t - 1.0), self.v1 * t)
+        v = np.where(second, self.v2, self.v1)
+        zero = np.zeros_like(t)[:, None]
+        return Samples(time=t, positions=q[:, None], velocities=v[:, None], accelerations=zero, jerks=zero)
+
+    def breakpoints(self):
+        return np.array([0.0, 1.0, 2.0])
+
+
+def test_continuous_velocity_at_a_breakpoint_passes():
+    report = verify.check(TwoRamps(0.5, 0.5), Limits.create(1, velocity=1.0))
+    assert report.feasible
+    assert report.max_ratio["velocity_jump"] == 0.0 and report.max_ratio["position_jump"] < 1e-3
+
+
+def test_a_velocity_step_at_a_breakpoint_is_infeasible_though_within_the_limit():
+    # both speeds are within the limit: only the continuity check can see the step
+    report = verify.check(TwoRamps(0.2, 0.9), Limits.create(1, velocity=1.0))
+    assert not report.feasible
+    worst = report.worst["velocity_jump"]
+    assert worst.time == 1.0 and worst.value == pytest.approx(0.7)
+    assert worst.ratio == pytest.approx(0.7 / (verify.TOLERANCE * 1.0))
+    assert report.max_ratio["velocity"] == pytest.approx(0.9)
+
+
+def test_a_position_step_is_infeasible_and_unlimited_velocity_is_scaled_by_the_peak_speed():
+    report = verify.check(TwoRamps(0.5, 0.5, jump=1e-3), Limits.create(1, acceleration=1.0))
+    assert not report.feasible
+    assert report.worst["position_jump"].ratio == pytest.approx(1e-3 / verify.POSITION_JUMP, rel=1e-6)
+    report = verify.check(TwoRamps(0.5, 0.5 + 1e-5), Limits.create(1, acceleration=1.0))
+    # a step of 1e-5 against 1e-3 x the peak speed 0.50001
+    assert report.max_ratio["velocity_jump"] == pytest.approx(1e-5 / (1e-3 * 0.50001), rel=1e-6)

@@ -276,7 +276,7 @@ def test_kinematic_only_has_no_torques(client):
     assert_valid_trajectory(data, KINEMATIC["waypoints"], 0.01)
     assert data["joint_names"] == ["joint1", "joint2"]
     assert "torques" not in data["samples"]
-    assert set(data["check"]["max_ratio"]) == {"velocity", "acceleration"}
+    assert set(data["check"]["max_ratio"]) == {"velocity", "acceleration", "position_jump", "velocity_jump"}
     assert np.abs(np.array(data["samples"]["velocities"])).max() <= 1.0 * 1.001
 
 

@@ -269,3 +269,22 @@ def test_random_objective_requests_are_feasible_or_a_clear_422(client, seed):
     velocity = body["limits"].get("velocity")
     if velocity is not None:
         assert (np.abs(data["samples"]["velocities"]) <= np.asarray(velocity) * (1 + 1e-3)).all()
+
+
+def test_a_discontinuous_motion_is_refused_as_a_solver_defect():
+    """Whatever made it, a trajectory whose velocity steps at a breakpoint is never returned."""
+    from core import verify
+    from core.errors import SolverFailed
+    from service.jobs import raise_if_discontinuous, raise_limits_not_met
+
+    def report(step: float) -> verify.Check:
+        jump = verify.Worst(step / 1e-3, 1.0, 0, step, 1e-3)  # velocity limit 1: a step of 1e-3 is ratio 1
+        speed = verify.Worst(0.9, 1.5, 0, 0.9, 1.0)
+        worst = {"velocity": speed, "velocity_jump": jump}
+        return verify.Check(False, {k: w.ratio for k, w in worst.items()}, worst)
+
+    with pytest.raises(SolverFailed) as err:
+        raise_limits_not_met(report(0.7), ["joint1"], 10, user_grid=False)
+    assert err.value.details["status"] == "discontinuous" and err.value.details["joint"] == "joint1"
+    assert "velocity of joint1 steps by 0.7" in str(err.value)
+    raise_if_discontinuous(report(1e-6), ["joint1"])  # within the allowance: no error
