@@ -80,13 +80,21 @@ MIN_STAGES, MAX_STAGES = 4, 2000
 MARGINS = {"velocity": 0.999, "acceleration": 0.997, "jerk": 0.995, "torque": 0.998,
            "cartesian_linear_velocity": 0.999, "cartesian_angular_velocity": 0.999}
 FRAME_SPEEDS = ("cartesian_linear_velocity", "cartesian_angular_velocity")  # names as in core.verify
-MAX_ROUNDS = 3
+MAX_ROUNDS = 6  # solves with tightened margins, grouped layout (warm-started: cheap)
+MAX_ROUNDS_EXACT = 3  # the same, one segment per piece
 MAX_ITER = 3000
-MIN_PER_PIECE = 3  # stages per path piece at least
+MIN_PER_SEGMENT = 3  # stages per segment at least
+MAX_REASSIGN = 3  # re-solves per round for collocation points that moved to another path piece
+ASSIGN_TOLERANCE = 0.02  # of a piece's length: a point this close outside its piece stays on it
 DYNAMICS_DEGREE = 8  # polynomial degree of m, c, g per path piece
 TIME_WARM_FACTOR = 1.1
+WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+                "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_bound_frac": 1e-6,
+                "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6}
 ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-_LAMBDAS = (0.0, 0.5, 1.0)  # collocation points of a stage, as fractions of h
+POINTS_PER_PIECE = 1  # collocation points per path piece at least, on average, in grouped segments
+MAX_POINTS = 5  # collocation points per stage at most (beyond it, grouped segments get more stages)
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
 
 
@@ -214,61 +222,96 @@ def optimise(
     need_dyn = objective == "energy" or with_torque
     frame_limit = getattr(limits, "cartesian", None)  # core.cartesian.FrameSpeedLimit or None
 
-    # One segment of stages per path piece, N_p stages in proportion to TOPP-RA's time in it.
-    T0 = TIME_WARM_FACTOR * t_min if T is None else T
-    k = t_min / T0
-    piece_t = np.diff(topp.waypoint_times()) / k  # warm-start durations of the pieces (s)
-    n_p = _allocate(N, piece_t)
-    seg = np.repeat(np.arange(n_p.size), n_p)
-    layout = _Layout(n_p, seg, (path.knots - s0) * scale)
-    coeffs = np.hstack(list(_piece_coefficients(path, scale)[seg]))
-    centres = ((0.5 * (path.knots[:-1] + path.knots[1:]) - s0) * scale)[seg][None, :]
-    half = (0.5 * np.diff(path.knots) * scale)[seg][None, :]
-    dyn = np.zeros((3 * path.dof, (DYNAMICS_DEGREE + 1) * seg.size))
-    if need_dyn:
-        dyn = np.hstack(list(_dynamics_coefficients(path, scale, robot)[seg]))
-    fcoef = np.zeros((2, (DYNAMICS_DEGREE + 1) * seg.size))
-    if frame_limit is not None:
-        fcoef = np.hstack(list(_frame_coefficients(path, scale, frame_limit)[seg]))
-    params = [coeffs, centres, dyn, half, fcoef]
-
-    # Warm start: TOPP-RA rescaled to T0, sampled at the node times.
-    h0 = (piece_t / n_p)[seg]
-    tk = np.concatenate(([0.0], np.cumsum(h0)))
-    s_w, sd_w, sdd_w = topp.timing.at_time(tk * k)
-    r = np.clip((s_w - s0) * scale, 0.0, R)
-    r[layout.bounds] = layout.knots_r
-    v = sd_w * k * scale
-    a = sdd_w * k**2 * scale
-    v[0], v[-1] = v_start, v_end
-    if rest_zero_acc:
-        a[0] = 0.0 if v_start == 0 else a[0]
-        a[-1] = 0.0 if v_end == 0 else a[-1]
-    x0 = np.concatenate([np.column_stack([r, v, a]).ravel(), np.diff(a) / h0, h0])
-
-    margins = dict(MARGINS)
     check_robot = robot if with_torque else None
-    rounds: list[tuple[int, float]] = []
-    iters, nlp_s, status = 0, 0.0, ""
     limited = tuple(q for q in ("velocity", "acceleration", "jerk", "torque") if getattr(limits, q) is not None)
     frame = frame_limit is not None
-    solver, raw = _solver(ca, layout.stages, path.dof, objective, limited, need_dyn, budget_s, frame)
-    for _ in range(MAX_ROUNDS):
-        data = _problem_data(
-            params, layout, limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc, frame_limit
-        )
-        x, status, it, secs = _run(solver, raw, data, x0)
-        iters, nlp_s = iters + it, nlp_s + secs
-        _check_continuity(x, layout, status, iters)
-        traj = _trajectory(path, x, layout, scale, s0)
-        rounds.append((traj.t.size, traj.duration))
-        report = verify.check(traj, limits, check_robot)
-        if report.feasible:
-            break
-        for q, ratio in report.max_ratio.items():
-            if q in margins and ratio > 1.0 + 0.5 * report.tolerance:
-                margins[q] *= (1.0 + 0.5 * report.tolerance) / ratio * 0.9995
-        x0 = x
+    rounds: list[tuple[int, float]] = []
+    tally = [0, 0.0]  # IPOPT iterations and seconds, all solves
+
+    per_piece = _PieceData(
+        _piece_coefficients(path, scale),
+        (0.5 * (path.knots[:-1] + path.knots[1:]) - s0) * scale,
+        0.5 * np.diff(path.knots) * scale,
+        _dynamics_coefficients(path, scale, robot) if need_dyn else None,
+        _frame_coefficients(path, scale, frame_limit) if frame_limit is not None else None,
+    )
+
+    def attempt(group: bool):
+        # Segments of stages: a path piece long enough for MIN_PER_SEGMENT stages is a segment of its
+        # own; consecutive short pieces are grouped into one. N_g stages per segment, in proportion
+        # to TOPP-RA's time in it.
+        T0 = TIME_WARM_FACTOR * t_min if T is None else T
+        k = t_min / T0
+        piece_t = np.diff(topp.waypoint_times()) / k  # warm-start durations of the pieces (s)
+        first = _group(piece_t, N) if group else np.arange(piece_t.size + 1)
+        seg_t = np.add.reduceat(piece_t, first[:-1])
+        n_g = _allocate(N, seg_t)
+        # Jerk limits need q''' of every piece (it steps at each knot of a cubic path): more
+        # collocation points per stage there; otherwise the start, middle and end of each stage.
+        n_g, K = _points(n_g, np.diff(first)) if limits.jerk is not None else (n_g, 3)
+        seg = np.repeat(np.arange(n_g.size), n_g)
+        layout = _Layout(n_g, seg, (path.knots - s0) * scale, first, K)
+
+        # Warm start: TOPP-RA rescaled to T0, sampled at the node times.
+        h0 = (seg_t / n_g)[seg]
+        tk = np.concatenate(([0.0], np.cumsum(h0)))
+        s_w, sd_w, sdd_w = topp.timing.at_time(tk * k)
+        r = np.clip((s_w - s0) * scale, 0.0, R)
+        r[layout.bounds] = layout.knots_r[first]
+        v = sd_w * k * scale
+        a = sdd_w * k**2 * scale
+        v[0], v[-1] = v_start, v_end
+        if rest_zero_acc:
+            a[0] = 0.0 if v_start == 0 else a[0]
+            a[-1] = 0.0 if v_end == 0 else a[-1]
+        x0 = np.concatenate([np.column_stack([r, v, a]).ravel(), np.diff(a) / h0, h0])
+        pieces = layout.assign(_point_positions(x0, layout))
+
+        Ns = layout.stages
+        margins = {q: np.full(Ns, m) for q, m in MARGINS.items()}  # per stage
+        solver, raw, warm_solver = _solver(ca, Ns, path.dof, objective, limited, need_dyn, budget_s, frame, layout.points)
+        warm = {"solver": warm_solver}
+        for _ in range(MAX_ROUNDS if layout.grouped else MAX_ROUNDS_EXACT):
+            # Every collocation point is evaluated on the piece assigned to it; where the solution
+            # moves a point to another piece (only inside a segment of several pieces), re-solve.
+            for _ in range(MAX_REASSIGN + 1):
+                data = _problem_data(
+                    per_piece.parameters(pieces), layout, limits, w, limited, T, t_min, margins, v_start, v_end,
+                    rest_zero_acc, frame_limit,
+                )
+                x, status, it, secs = _run(solver, raw, data, x0, warm)
+                tally[0], tally[1] = tally[0] + it, tally[1] + secs
+                _check_continuity(x, layout, status, tally[0])
+                x0 = x
+                moved = layout.assign(_point_positions(x, layout), pieces)
+                if moved is pieces:
+                    break
+                rounds.append((Ns + 1, float(x[3 * (Ns + 1) + Ns :].sum())))
+                pieces = moved
+            traj = _trajectory(path, x, layout, scale, s0)
+            rounds.append((traj.t.size, traj.duration))
+            report = verify.check(traj, limits, check_robot)
+            if report.feasible:
+                break
+            # Tighten the margins of the stages where a quantity exceeds its limit, by the excess.
+            target = 1.0 + 0.5 * report.tolerance
+            for q, ratio in _stage_ratios(traj, limits, check_robot, frame_limit).items():
+                over = ratio > target
+                margins[q][over] *= target / ratio[over] * 0.9995
+        return traj, report, status
+
+    # Grouped segments first; where they do not give a feasible trajectory, the exact layout
+    # (a segment per piece) as before.
+    group = bool(np.any(np.diff(_group(np.diff(topp.waypoint_times()), N)) > 1))
+    try:
+        traj, report, status = attempt(group)
+    except SolverFailed:
+        if not group:
+            raise
+        report = None
+    if group and (report is None or not report.feasible):
+        traj, report, status = attempt(False)
+    iters, nlp_s = tally
 
     value = figures(traj, robot, w)
     comparison = figures(topp, robot, w, duration=traj.duration if objective != "time" else None)
@@ -295,24 +338,79 @@ def min_time_jerk_limited(path: JointPath, limits: Limits, robot=None, **kw) -> 
     return optimise(path, limits, robot, "time", **kw)
 
 
-def _allocate(N: int, durations: np.ndarray) -> np.ndarray:
-    """Stages per piece (P,): MIN_PER_PIECE each, the rest in proportion to the durations
-    (largest remainders), summing to max(N, MIN_PER_PIECE P) so solvers can be reused across paths."""
+def _group(durations: np.ndarray, N: int) -> np.ndarray:
+    """Segments of consecutive path pieces: the first piece of every segment and P at the end
+    ((G+1,) indices). With warm-start piece durations (P,) and N stages of about equal duration h,
+    a piece lasting at least MIN_PER_SEGMENT h is a segment alone; shorter neighbours are grouped
+    until the group lasts that long (a short rest joins the last group)."""
     P = durations.size
-    extra = max(N - MIN_PER_PIECE * P, 0)
+    need = MIN_PER_SEGMENT * durations.sum() / N
+    first, acc = [0], 0.0
+    for p, d in enumerate(durations):
+        if acc > 0 and d >= need:  # a long piece stays alone: close the open group before it
+            first.append(p)
+            acc = 0.0
+        acc += d
+        if acc >= need and p + 1 < P:
+            first.append(p + 1)
+            acc = 0.0
+    if len(first) > 1 and acc < need and durations[first[-1]:].max() < need:
+        if durations[first[-2]:first[-1]].max() < need:  # do not add the rest to a long piece
+            first.pop()
+    return np.array(first + [P])
+
+
+def _allocate(N: int, durations: np.ndarray) -> np.ndarray:
+    """Stages per segment (G,): MIN_PER_SEGMENT each, the rest in proportion to the durations
+    (largest remainders), summing to max(N, MIN_PER_SEGMENT G) so solvers can be reused across paths."""
+    G = durations.size
+    extra = max(N - MIN_PER_SEGMENT * G, 0)
     share = extra * durations / durations.sum()
-    n_p = np.floor(share).astype(int)
-    n_p[np.argsort(share - n_p)[::-1][: extra - n_p.sum()]] += 1
-    return n_p + MIN_PER_PIECE
+    n_g = np.floor(share).astype(int)
+    n_g[np.argsort(share - n_g)[::-1][: extra - n_g.sum()]] += 1
+    return n_g + MIN_PER_SEGMENT
+
+
+def _points(n_g: np.ndarray, pieces: np.ndarray) -> tuple[np.ndarray, int]:
+    """Collocation points per stage K (odd, 3 .. MAX_POINTS) so that every segment of several
+    pieces has about POINTS_PER_PIECE points per piece, and the stages per segment, raised
+    where even MAX_POINTS would give fewer: (n_g (G,), K). Segments of one piece: K = 3."""
+    multi = pieces > 1
+    if not multi.any():
+        return n_g, 3
+    need = POINTS_PER_PIECE * pieces[multi] / n_g[multi]  # intervals per stage
+    K = int(max(min(2 * np.ceil(need.max() / 2) + 1, MAX_POINTS), 3))
+    n_g = n_g.copy()
+    n_g[multi] = np.maximum(n_g[multi], np.ceil(POINTS_PER_PIECE * pieces[multi] / (K - 1)).astype(int))
+    return n_g, K
+
+
+def _lambdas(K: int) -> np.ndarray:
+    """K equally spaced collocation points of a stage, as fractions of its duration."""
+    return np.linspace(0.0, 1.0, K)
+
+
+def _simpson(K: int) -> np.ndarray:
+    """Composite Simpson weights (K,) on K (odd) equally spaced points of [0, 1]."""
+    w = np.ones(K)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    return w / (3.0 * (K - 1))
 
 
 @dataclass(frozen=True)
 class _Layout:
-    """Stages per path piece ``n_p`` (P,), the piece of every stage ``seg`` (N,), knots in r (P+1,)."""
+    """Stages per segment ``n_g`` (G,), the segment of every stage ``seg`` (N,), knots in r
+    (P+1,), the first path piece of every segment and P at the end ``first`` (G+1,)."""
 
-    n_p: np.ndarray
+    n_g: np.ndarray
     seg: np.ndarray
     knots_r: np.ndarray
+    first: np.ndarray
+    points: int = 3  # collocation points per stage (odd)
+
+    @property
+    def grouped(self) -> bool:
+        return bool(np.any(np.diff(self.first) > 1))
 
     @property
     def stages(self) -> int:
@@ -320,8 +418,94 @@ class _Layout:
 
     @property
     def bounds(self) -> np.ndarray:
-        """Node indices (P+1,) at which the path passes its knots."""
-        return np.concatenate(([0], np.cumsum(self.n_p)))
+        """Node indices (G+1,) at which the path passes the knots that end segments."""
+        return np.concatenate(([0], np.cumsum(self.n_g)))
+
+    def assign(self, r: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
+        """The path piece (N, K) of every collocation point at r (N, K), within its stage's
+        segment. With ``current``: ``current`` itself when no point lies beyond its piece by more
+        than ``ASSIGN_TOLERANCE`` of the piece's length (there the piece's polynomial still gives
+        the path's one-sided values at the knot to that accuracy), else the new assignment."""
+        lo = self.first[self.seg][:, None]
+        hi = self.first[self.seg + 1][:, None] - 1
+        p = np.clip(np.searchsorted(self.knots_r, r, side="right") - 1, lo, hi)
+        if current is None:
+            return p
+        length = np.diff(self.knots_r)[current]
+        out = np.maximum(self.knots_r[current] - r, r - self.knots_r[current + 1])
+        return current if (out <= ASSIGN_TOLERANCE * length).all() else p
+
+
+@dataclass(frozen=True)
+class _PieceData:
+    """Per path piece: Taylor coefficients (P, n, 6), centres and half widths in r (P,), fits of
+    m, c, g (P, 3n, D+1) and of the squared frame speeds (P, 2, D+1) (None when not needed)."""
+
+    coeffs: np.ndarray
+    centres: np.ndarray
+    half: np.ndarray
+    dyn: np.ndarray | None
+    frame: np.ndarray | None
+
+    def parameters(self, pieces: np.ndarray) -> list[np.ndarray]:
+        """The stage parameters of ``_stage_function`` for the point pieces (N, K), each as a
+        matrix whose columns are the N stages' blocks (how a mapped CasADi Function takes them)."""
+        N, K = pieces.shape
+        n, D1 = self.coeffs.shape[1], DYNAMICS_DEGREE + 1
+
+        def blocks(per_piece, rows, cols):
+            if per_piece is None:
+                return np.zeros((rows, K * cols * N))
+            return per_piece[pieces].transpose(2, 0, 1, 3).reshape(rows, K * cols * N)
+
+        return [
+            blocks(self.coeffs, n, 6),
+            self.centres[pieces].T,
+            blocks(self.dyn, 3 * n, D1),
+            self.half[pieces].T,
+            blocks(self.frame, 2, D1),
+        ]
+
+
+def _stage_ratios(traj: JerkTimedTrajectory, limits: Limits, robot, frame_limit) -> dict[str, np.ndarray]:
+    """Per stage (N,), the largest ratio |value| / limit of every limited quantity on the dense
+    samples of ``core.verify`` (and, where the trajectory has them, its exact extremes)."""
+    t = verify.check_times(traj)
+    data = traj.evaluate_with_torques(t, robot if limits.torque is not None else None, jerk=limits.jerk is not None)
+    N = traj.t.size - 1
+    out = {}
+
+    def per_stage(times, ratios):
+        k = np.clip(np.searchsorted(traj.t, times, side="right") - 1, 0, N - 1)
+        r = np.zeros(N)
+        np.maximum.at(r, k, ratios)
+        return r
+
+    for q, values in (("velocity", data.velocities), ("acceleration", data.accelerations),
+                      ("jerk", data.jerks), ("torque", data.torques)):
+        limit = getattr(limits, q)
+        if limit is None or values is None:
+            continue
+        out[q] = per_stage(t, (np.abs(values) / limit).max(axis=1))
+        if q in verify.ORDERS and hasattr(traj, "peaks"):
+            peak_t, peak_j, peak_v = traj.peaks(verify.ORDERS[q])
+            if peak_t.size:
+                out[q] = np.maximum(out[q], per_stage(peak_t, np.abs(peak_v) / limit[peak_j]))
+    if frame_limit is not None:
+        speeds = frame_limit.speeds(data.positions, data.velocities) / frame_limit.bounds
+        for col, q in enumerate(FRAME_SPEEDS):
+            out[q] = per_stage(t, speeds[:, col])
+    return out
+
+
+def _point_positions(x: np.ndarray, layout: _Layout) -> np.ndarray:
+    """r (N, K) at the collocation points ``_lambdas`` of every stage, from the decision vector."""
+    N = layout.stages
+    X = x[: 3 * (N + 1)].reshape(N + 1, 3)
+    j = x[3 * (N + 1) : 3 * (N + 1) + N, None]
+    tau = x[3 * (N + 1) + N :, None] * _lambdas(layout.points)
+    r, v, a = X[:-1, 0:1], X[:-1, 1:2], X[:-1, 2:3]
+    return r + v * tau + a * tau**2 / 2 + j * tau**3 / 6
 
 
 def _piece_coefficients(path: JointPath, scale: float) -> np.ndarray:
@@ -386,7 +570,7 @@ def _piece_fit(path: JointPath, scale: float, fn) -> np.ndarray:
     return np.stack([np.linalg.lstsq(V, y[p], rcond=None)[0].T for p in range(mids.size)])
 
 
-def _stage_function(ca, point, n: int, limited: list[str], objective: str, frame: bool = False):
+def _stage_function(ca, point, n: int, limited: list[str], objective: str, frame: bool = False, K: int = 3):
     """One stage as a CasADi Function (SX inside, mapped over the stages by ``_build``):
     (x_k (3), x_k+1 (3), j, h, C, r_mid, Cd, half_width, Cf (2 x D+1), inverse limits (n x len(limited)),
     weights (n), inverse squared frame speed limits (2)) ->
@@ -394,34 +578,38 @@ def _stage_function(ca, point, n: int, limited: list[str], objective: str, frame
     Simpson integral of the objective's integrand over the stage). With ``frame`` the ratios of a
     point end with the squared frame speed ratios rate2(r) r_dot^2 / limit^2 (Cf: ``_frame_coefficients``)."""
     xk, xk1 = ca.SX.sym("xk", 3), ca.SX.sym("xk1", 3)
-    j, h, rc, hw = (ca.SX.sym(x) for x in ("j", "h", "rc", "hw"))
-    C = ca.SX.sym("C", n, 6)
-    Cd = ca.SX.sym("Cd", 3 * n, DYNAMICS_DEGREE + 1)
-    Cf = ca.SX.sym("Cf", 2, DYNAMICS_DEGREE + 1)
+    j, h = ca.SX.sym("j"), ca.SX.sym("h")
+    D1 = DYNAMICS_DEGREE + 1
+    C = ca.SX.sym("C", n, 6 * K)
+    Cd = ca.SX.sym("Cd", 3 * n, D1 * K)
+    Cf = ca.SX.sym("Cf", 2, D1 * K)
+    rcs, hws = ca.SX.sym("rc", K), ca.SX.sym("hw", K)
     inv = ca.SX.sym("inv", n, max(len(limited), 1))
     wt = ca.SX.sym("w", n)
     invf = ca.SX.sym("invf", 2)
     r, v, a = xk[0], xk[1], xk[2]
     ratios, f = [], []
-    for lam in _LAMBDAS:
+    for i_pt, lam in enumerate(_lambdas(K)):
         tau = lam * h
+        Ci, Cdi = C[:, 6 * i_pt : 6 * i_pt + 6], Cd[:, D1 * i_pt : D1 * (i_pt + 1)]
+        Cfi, rc, hw = Cf[:, D1 * i_pt : D1 * (i_pt + 1)], rcs[i_pt], hws[i_pt]
         rl = r + v * tau + a * tau**2 / 2 + j * tau**3 / 6
         vl = v + a * tau + j * tau**2 / 2
         al = a + j * tau
-        outs = dict(zip(("velocity", "acceleration", "jerk", "torque"), point(rl, vl, al, j, C, rc, Cd, hw)))
+        outs = dict(zip(("velocity", "acceleration", "jerk", "torque"), point(rl, vl, al, j, Ci, rc, Cdi, hw)))
         ratios += [outs[q] * inv[:, i] for i, q in enumerate(limited)]
         if frame:
             xf = (rl - rc) / hw
-            rate2 = sum(Cf[:, i] * xf**i for i in range(DYNAMICS_DEGREE + 1))
+            rate2 = sum(Cfi[:, i] * xf**i for i in range(D1))
             ratios.append(rate2 * vl**2 * invf)
         if objective == "jerk":
             f.append(ca.dot(wt, outs["jerk"] ** 2))
         elif objective == "energy":
             f.append(ca.dot(wt, outs["torque"] ** 2))
-        if lam == 1.0:
+        if i_pt == K - 1:
             cont = xk1 - ca.vertcat(rl, vl, al)
-    integral = (f[0] + 4 * f[1] + f[2]) * h / 6 if f else ca.SX(0)
-    ins = [xk, xk1, j, h, C, rc, Cd, hw, Cf, inv, wt, invf]
+    integral = h * sum(float(c) * fi for c, fi in zip(_simpson(K), f)) if f else ca.SX(0)
+    ins = [xk, xk1, j, h, C, rcs, Cd, hws, Cf, inv, wt, invf]
     return ca.Function("stage", ins, [cont, ca.vertcat(*ratios), integral])
 
 
@@ -431,7 +619,7 @@ _SOLVER_CACHE = 8
 
 def _solver(
     ca, N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None,
-    frame: bool = False,
+    frame: bool = False, K: int = 3,
 ):
     """The IPOPT solver of one problem structure, cached per process; all data enter as parameters.
 
@@ -445,11 +633,11 @@ def _solver(
     over the stages and scattered into place with constant sparse matrices: building them for
     the whole problem at once instead costs seconds (about a million SX operations at N = 60).
     """
-    key = (N, n, objective, limited, dynamics, budget, MAX_ITER, frame)
+    key = (N, n, objective, limited, dynamics, budget, MAX_ITER, frame, K)
     if key in _SOLVERS:
         return _SOLVERS[key]
     L = max(len(limited), 1)
-    stage = _stage_function(ca, _point_function(ca, n, dynamics), n, list(limited), objective, frame)
+    stage = _stage_function(ca, _point_function(ca, n, dynamics), n, list(limited), objective, frame, K)
     R = stage.size1_out(1)  # limit ratios per stage
     pk = [stage.sx_in(i) for i in range(4, stage.n_in())]
     z = ca.SX.sym("z", 8)
@@ -462,7 +650,8 @@ def _solver(
 
     nx = 3 * (N + 1) + 2 * N
     D1 = DYNAMICS_DEGREE + 1
-    shapes = [(n, 6 * N), (1, N), (3 * n, D1 * N), (1, N), (2, D1 * N), (n, L * N), (n, N), (2, N), (1, N - 1), (1, 1)]
+    shapes = [(n, 6 * K * N), (K, N), (3 * n, D1 * K * N), (K, N), (2, D1 * K * N), (n, L * N), (n, N), (2, N),
+              (1, N - 1), (1, 1)]
     x = ca.MX.sym("x", nx)
     p = ca.MX.sym("p", sum(a * b for a, b in shapes))
     parts, o = [], 0
@@ -506,8 +695,12 @@ def _solver(
     }
     if budget is not None:
         opts["ipopt.max_cpu_time"] = float(budget)
-    solver = ca.nlpsol("optimal", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
-    entry = (solver, ca.Function("raw", [x, p], [raw]))
+    nlp = {"x": x, "p": p, "f": f, "g": g}
+    solver = ca.nlpsol("optimal", "ipopt", nlp, opts)
+    # Re-solves (points moved to another piece, tightened margins) start from the last solution
+    # and its multipliers, close to the barrier's end: a small initial barrier parameter.
+    warm = ca.nlpsol("optimal_warm", "ipopt", nlp, {**opts, **WARM_OPTIONS})
+    entry = (solver, ca.Function("raw", [x, p], [raw]), warm)
     if len(_SOLVERS) >= _SOLVER_CACHE:
         _SOLVERS.pop(next(iter(_SOLVERS)))
     _SOLVERS[key] = entry
@@ -524,24 +717,25 @@ def _problem_data(
     inv = np.zeros((n, 1))  # 1 / limit per joint and limited quantity; 0 where unlimited
     if limited:
         inv = np.column_stack([1.0 / getattr(limits, q) for q in limited])
-    mask = (layout.seg[1:] == layout.seg[:-1]).astype(float)[None, :]  # stages of one piece: equal h
+    mask = (layout.seg[1:] == layout.seg[:-1]).astype(float)[None, :]  # stages of one segment: equal h
     invf = np.zeros((2, 1))  # 1 / frame speed limit^2 (linear, angular); 0 where unlimited
-    bound = [np.full(n, margins[q]) for q in limited]
+    bound = [np.repeat(margins[q][:, None], n, axis=1) for q in limited]  # (N, n) each: per stage
     if frame_limit is not None:
         invf = (1.0 / frame_limit.bounds**2)[:, None]
-        bound.append(np.array([margins[q] ** 2 for q in FRAME_SPEEDS]))  # the ratios are squared
+        bound += [margins[q][:, None] ** 2 for q in FRAME_SPEEDS]  # the ratios are squared
     data = (*params, np.tile(inv, (1, N)), np.tile(w[:, None], (1, N)), np.tile(invf, (1, N)), mask)
     p = np.concatenate([np.asarray(a, float).ravel(order="F") for a in data])  # CasADi vec: column-major
-    bound = np.concatenate(bound * len(_LAMBDAS)) if bound else np.zeros(0)
+    bound = np.tile(np.hstack(bound), (1, layout.points)).ravel() if bound else np.zeros(0)
     total = (0.0, np.inf) if T is None else (T, T)
-    lbg = np.concatenate([np.zeros(3 * N), np.tile(-bound, N), np.zeros(N - 1), [total[0]]])
-    ubg = np.concatenate([np.zeros(3 * N), np.tile(bound, N), np.zeros(N - 1), [total[1]]])
+    lbg = np.concatenate([np.zeros(3 * N), -bound, np.zeros(N - 1), [total[0]]])
+    ubg = np.concatenate([np.zeros(3 * N), bound, np.zeros(N - 1), [total[1]]])
 
     inf = np.inf
-    P = layout.n_p.size
-    nodes_seg = np.concatenate((layout.seg, [P - 1]))
-    lo, hi = layout.knots_r[nodes_seg].copy(), layout.knots_r[nodes_seg + 1].copy()
-    lo[layout.bounds] = hi[layout.bounds] = layout.knots_r  # the path passes its knots at segment ends
+    G = layout.n_g.size
+    nodes_seg = np.concatenate((layout.seg, [G - 1]))
+    lo = layout.knots_r[layout.first[nodes_seg]].copy()
+    hi = layout.knots_r[layout.first[nodes_seg + 1]].copy()
+    lo[layout.bounds] = hi[layout.bounds] = layout.knots_r[layout.first]  # pinned at segment ends
     lbx = np.column_stack([lo, np.zeros(N + 1), np.full(N + 1, -inf)])
     ubx = np.column_stack([hi, np.full(N + 1, inf), np.full(N + 1, inf)])
     lbx[0, 1] = ubx[0, 1] = v_start
@@ -560,12 +754,26 @@ def _problem_data(
     }
 
 
-def _run(solver, raw, data, x0):
-    """Solve with IPOPT from x0: (solution, return status, iterations, seconds); SolverFailed if not solved."""
-    f0 = abs(float(raw(x0, np.append(data["p"], 1.0))))
-    p = np.append(data["p"], 1.0 / f0 if f0 > 0 else 1.0)  # objective ~1 at the warm start
-    t0 = time.perf_counter()
-    sol = solver(x0=x0, p=p, lbx=data["lbx"], ubx=data["ubx"], lbg=data["lbg"], ubg=data["ubg"])
+def _run(solver, raw, data, x0, warm=None):
+    """Solve with IPOPT from x0: (solution, return status, iterations, seconds); SolverFailed if not solved.
+
+    ``warm``: a dict carried from solve to solve of one problem: empty at first; then the
+    multipliers and objective scale of the last solve, and the next solve starts from them
+    with the warm-start solver ``warm["solver"]``."""
+    warm = {} if warm is None else warm
+    if "lam_g" in warm:
+        fscale = warm["fscale"]
+        p = np.append(data["p"], fscale)
+        t0 = time.perf_counter()
+        solver = warm["solver"]
+        sol = solver(x0=x0, p=p, lbx=data["lbx"], ubx=data["ubx"], lbg=data["lbg"], ubg=data["ubg"],
+                     lam_x0=warm["lam_x"], lam_g0=warm["lam_g"])
+    else:
+        f0 = abs(float(raw(x0, np.append(data["p"], 1.0))))
+        fscale = 1.0 / f0 if f0 > 0 else 1.0  # objective ~1 at the warm start
+        p = np.append(data["p"], fscale)
+        t0 = time.perf_counter()
+        sol = solver(x0=x0, p=p, lbx=data["lbx"], ubx=data["ubx"], lbg=data["lbg"], ubg=data["ubg"])
     secs = time.perf_counter() - t0
     stats = solver.stats()
     status = str(stats.get("return_status", "unknown"))
@@ -580,6 +788,8 @@ def _run(solver, raw, data, x0):
             status=status,
             iterations=iters,
         )
+    if "solver" in warm:
+        warm.update(fscale=fscale, lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel())
     return np.asarray(sol["x"]).ravel(), status, iters, secs
 
 

@@ -315,7 +315,7 @@ def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective
     """The hand-assembled Jacobian, gradient and Hessian given to IPOPT against CasADi's AD of
     the same NLP (f, g) at a random point."""
     ca = optimal._casadi()
-    solver, _ = optimal._solver(ca, 8, 3, objective, limited, dynamics, None, frame)
+    solver = optimal._solver(ca, 8, 3, objective, limited, dynamics, None, frame)[0]
     oracle = solver.oracle()
     x, p = ca.MX.sym("x", oracle.size1_in(0)), ca.MX.sym("p", oracle.size1_in(1))
     out = oracle(x=x, p=p)
@@ -359,3 +359,62 @@ def test_a_jerk_timed_trajectory_on_a_cartesian_path_is_tracked_at_its_own_path_
     assert deviation.position <= 1e-4 and deviation.orientation <= 1e-3
     pose_times = cartesian.path_times(plan, traj, plan.task.knots)
     np.testing.assert_allclose(pose_times, (plan.task.knots - path.knots[0]) / v, atol=1e-9)
+
+
+def _many_waypoints(K: int) -> np.ndarray:
+    """K Panda waypoints on a smooth curve (K - 1 short spline pieces)."""
+    p0, p1 = PANDA_PATH[0], PANDA_PATH[2]
+    u = np.linspace(0.0, 1.0, K)[:, None]
+    return p0 + (p1 - p0) * u + 0.15 * np.sin(2 * np.pi * u * np.arange(1, 8) / 3)
+
+
+def test_grouping_keeps_long_pieces_alone_and_groups_short_ones():
+    """Segments of ``_group``: every piece lasting 3 stages or more alone, short ones together
+    until they last that long; the segments cover all pieces in order."""
+    d = np.array([5.0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 4.0, 0.2, 0.2])  # 10 s, N = 10: 3 stages = 3 s
+    first = optimal._group(d, 10)
+    assert first[0] == 0 and first[-1] == d.size and np.all(np.diff(first) > 0)
+    assert list(first) == [0, 1, 7, 8, 10]  # 5 s alone; six 0.1 s together; 4 s alone; the rest
+    assert list(optimal._group(np.full(6, 1.0), 60)) == list(range(7))  # the standard case: unchanged
+
+
+@pytest.fixture(scope="module")
+def many_piece_results():
+    """A 60-waypoint Panda path (59 pieces) with torque and jerk limits, each objective at the
+    default 60 stages: grouped segments (about 20 of 3 pieces)."""
+    robot = load_builtin("panda")
+    limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque_from_model=True)
+    path = JointPath(_many_waypoints(60))
+    out = {obj: optimal.optimise(path, limits, robot, obj) for obj in ("jerk", "energy")}
+    jerk_limits = replace(limits, jerk=np.full(7, 50.0))
+    out["time"] = optimal.optimise(path, jerk_limits, robot, "time")
+    return robot, limits, jerk_limits, path, out
+
+
+def test_a_many_piece_path_solves_every_objective_on_grouped_stages(many_piece_results):
+    """Each objective answers a trajectory that the dense check accepts, on about the default
+    number of stages (not 3 per piece), with its boundary conditions."""
+    robot, limits, jerk_limits, path, out = many_piece_results
+    for objective, res in out.items():
+        lim = jerk_limits if objective == "time" else limits
+        report = verify.check(res.trajectory, lim, robot)
+        assert report.feasible, (objective, report.max_ratio)
+        assert res.grid_size <= 2 * optimal.DEFAULT_STAGES < 3 * (path.knots.size - 1), objective
+        traj = res.trajectory
+        assert traj.s[0] == path.interval[0] and traj.s[-1] == pytest.approx(path.interval[1], abs=1e-9)
+        assert traj.s_dot[0] == 0.0 and traj.s_dot[-1] == pytest.approx(0.0, abs=1e-12)
+        assert res.trajectory.duration >= res.minimum_time * (1 - 1e-9)
+    assert out["time"].value["duration"] == out["time"].trajectory.duration
+    assert verify.check(out["time"].trajectory, jerk_limits, robot).max_ratio["jerk"] <= 1.001
+
+
+def test_grouped_stages_match_one_segment_per_piece(many_piece_results, monkeypatch):
+    """Second method: the exact layout (one segment of 3 stages per piece, as before grouping)
+    on the same path. The grouped jerk objective is within 2% of its integrated squared jerk and
+    its energy objective within 1% of its energy (both measured on the returned trajectories)."""
+    robot, limits, _, path, out = many_piece_results
+    monkeypatch.setattr(optimal, "_group", lambda durations, N: np.arange(durations.size + 1))
+    for objective, key, rel in (("jerk", "squared_jerk", 0.02), ("energy", "energy", 0.01)):
+        exact = optimal.optimise(path, limits, robot, objective)
+        assert exact.grid_size >= 3 * (path.knots.size - 1)
+        assert out[objective].value[key] == pytest.approx(exact.value[key], rel=rel), objective
