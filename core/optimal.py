@@ -269,6 +269,7 @@ def optimise(
 
         Ns = layout.stages
         margins = {q: np.full(Ns, m) for q, m in MARGINS.items()}  # per stage
+        last: dict[str, float] = {}  # largest ratio per quantity, last round
         solver, raw, warm_solver = _solver(ca, Ns, path.dof, objective, limited, need_dyn, budget_s, frame, layout.points)
         warm = {"solver": warm_solver}
         for _ in range(MAX_ROUNDS if layout.grouped else MAX_ROUNDS_EXACT):
@@ -293,11 +294,17 @@ def optimise(
             report = verify.check(traj, limits, check_robot)
             if report.feasible:
                 break
-            # Tighten the margins of the stages where a quantity exceeds its limit, by the excess.
+            # Tighten the margins of the stages where a quantity exceeds its limit, by the excess;
+            # where that did not reduce the excess (it lies between points that do not see it,
+            # e.g. on a piece no point of a grouped stage is on), all stages of that quantity.
             target = 1.0 + 0.5 * report.tolerance
             for q, ratio in _stage_ratios(traj, limits, check_robot, frame_limit).items():
                 over = ratio > target
-                margins[q][over] *= target / ratio[over] * 0.9995
+                if over.any() and ratio.max() > 0.999 * last.get(q, np.inf):
+                    margins[q] *= target / ratio.max() * 0.9995
+                else:
+                    margins[q][over] *= target / ratio[over] * 0.9995
+                last[q] = ratio.max()
         return traj, report, status
 
     # Grouped segments first; where they do not give a feasible trajectory, the exact layout

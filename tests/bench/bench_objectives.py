@@ -10,6 +10,13 @@ Standard case of bench_topp.py (Panda, 6 waypoints, model velocity limits, datas
 the median of R repeated calls (the solver object reused, as in a long-lived worker), each as a
 ratio to the median ``core.topp.time_optimal`` solve of the same request (target <= 20x). Jerk
 and energy at the default time_factor 1.5; jerk-limited time with jerk 200 rad/s^3 per joint.
+
+Many-piece table (``--many``, default on): paths with many spline pieces through
+``service.jobs.solve_trajectory`` in process (problem build, solve, dense check, sampling,
+encoding; IPOPT's CPU time bounded by the default 10 s budget): a 200-waypoint Panda joint path
+(199 pieces) and a Panda task-space path through 4 poses (3 straight lines with corners, ~120 IK
+points), each objective once (after one warm-up request per case). ``--exact`` adds the same
+requests with one segment of stages per path piece (the layout before grouping) for comparison.
 Not collected by pytest.
 """
 
@@ -41,6 +48,65 @@ from core import optimal, topp, verify  # noqa: E402
 from core.paths import JointPath  # noqa: E402
 
 JERK_LIMIT = 200.0
+MANY_JERK_LIMIT = 50.0  # rad/s^3, jerk-limited time on the many-piece paths
+BUDGET_S = 10.0  # the service's default solve budget
+
+
+def many_piece_requests() -> dict[str, dict]:
+    """Request bodies (POST /v1/trajectories) of the many-piece cases, jerk objective."""
+    p0 = np.array([0, 0, 0, -1.5, 0, 1.5, 0.0])
+    p1 = np.array([0.8, 0.1, -0.3, -1.6, 0.2, 1.9, 0.9])
+    u = np.linspace(0, 1, 200)[:, None]
+    joints = p0 + (p1 - p0) * u + 0.15 * np.sin(2 * np.pi * u * np.arange(1, 8) / 3)
+    corners = [[0.46486, 0.0, 0.5846], [0.46486, 0.3, 0.45], [0.36, 0.3, 0.45], [0.36, -0.1, 0.58]]
+    return {
+        "joint path, 200 waypoints": {
+            "robot": "panda", "waypoints": joints.tolist(), "limits": {"acceleration": 5.0, "torque": "model"},
+            "sample_period": 0.05,
+        },
+        "task-space path, 4 poses": {
+            "robot": "panda", "initial_configuration": [0, -0.3, 0, -2.0, 0, 1.7, 0.7853981634],
+            "cartesian": {"frame": "panda_hand", "poses": [{"position": p, "orientation": [1, 0, 0, 0]} for p in corners]},
+            "limits": {"acceleration": 5.0, "torque": "model"}, "sample_period": 0.05,
+        },
+    }
+
+
+def many_piece_rows(exact: bool) -> list[list[str]]:
+    import json
+
+    from schemas.trajectories import TrajectoryRequest
+    from service.jobs import Caps, solve_trajectory
+
+    caps = Caps(max_samples=1_000_000, time_budget_s=BUDGET_S)
+    rows = []
+    layouts = [("grouped", optimal._group)] + ([("exact", lambda d, N: np.arange(d.size + 1))] if exact else [])
+    for case, base in many_piece_requests().items():
+        for layout, group in layouts:
+            optimal._group = group
+            for objective in ("jerk", "energy", "time"):
+                body = dict(base, objective=objective)
+                if objective == "time":
+                    body["limits"] = dict(base["limits"], jerk=MANY_JERK_LIMIT)
+                req = TrajectoryRequest.model_validate(body)
+                t0 = time.perf_counter()
+                try:
+                    d = json.loads(solve_trajectory(req, caps, want_ros=False).body)
+                    wall = time.perf_counter() - t0
+                    solver = d["solver"]
+                    pieces = (d["cartesian"]["ik_points"] if "cartesian" in d else len(body["waypoints"])) - 1
+                    over = wall > BUDGET_S
+                    rows.append([case, layout, objective, str(pieces), str(solver["gridpoints"] - 1),
+                                 str(len(solver["iterations"])), str(solver["nlp_iterations"]), f"{wall:.2f}",
+                                 "504 (over budget)" if over else "200", f"{d['duration']:.4f}",
+                                 f"{d['check']['feasible']} ({max(d['check']['max_ratio'].values()):.4f})"])
+                except Exception as err:  # noqa: BLE001 - reported in the table
+                    wall = time.perf_counter() - t0
+                    status = getattr(err, "details", {}).get("status", type(err).__name__)
+                    rows.append([case, layout, objective, "", "", "", "", f"{wall:.2f}",
+                                 f"422 ({status})" if wall <= BUDGET_S else "504 (over budget)", "", ""])
+    optimal._group = layouts[0][1]
+    return rows
 
 
 def median_time(fn, reps: int):
@@ -56,6 +122,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--stages", type=int, default=optimal.DEFAULT_STAGES)
+    ap.add_argument("--no-many", dest="many", action="store_false", help="skip the many-piece table")
+    ap.add_argument("--exact", action="store_true", help="many-piece table: also one segment per piece")
     args = ap.parse_args(argv)
     robot, limits, _ = problem()
     path = JointPath(WAYPOINTS)
@@ -101,6 +169,25 @@ def main(argv=None) -> int:
     print("|" + "---|" * len(head))
     for r in rows:
         print("| " + " | ".join(r) + " |")
+    if args.many:
+        from service.jobs import warm_up
+
+        warm_up()
+        for body in many_piece_requests().values():  # warm-up: the IK, the solver builds
+            from schemas.trajectories import TrajectoryRequest
+            from service.jobs import Caps, solve_trajectory
+
+            solve_trajectory(TrajectoryRequest.model_validate(dict(body, objective="jerk")),
+                             Caps(max_samples=1_000_000, time_budget_s=BUDGET_S), want_ros=False)
+        many = many_piece_rows(args.exact)
+        print(f"\nMany-piece paths, service.jobs.solve_trajectory in process, budget {BUDGET_S:g} s "
+              f"(wall time over it: the service answers 504); jerk-limited time with {MANY_JERK_LIMIT:g} rad/s^3.\n")
+        head = ["case", "layout", "objective", "pieces", "stages", "solves", "IPOPT iterations", "wall s", "answer",
+                "duration s", "check feasible (max ratio)"]
+        print("| " + " | ".join(head) + " |")
+        print("|" + "---|" * len(head))
+        for r in many:
+            print("| " + " | ".join(r) + " |")
     return 0
 
 

@@ -185,6 +185,7 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
     from schemas.trajectories import TrajectoryRequest
 
     monkeypatch.setattr(optimal, "MAX_ROUNDS", 1)
+    monkeypatch.setattr(optimal, "MAX_ROUNDS_EXACT", 1)
     monkeypatch.setattr(optimal, "MARGINS", {q: 1.05 for q in optimal.MARGINS})
     body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}}
     del body["gridpoints"]  # the default stage count: the TOPP-RA hint would blame the path
@@ -269,3 +270,28 @@ def test_random_objective_requests_are_feasible_or_a_clear_422(client, seed):
     velocity = body["limits"].get("velocity")
     if velocity is not None:
         assert (np.abs(data["samples"]["velocities"]) <= np.asarray(velocity) * (1 + 1e-3)).all()
+
+
+@pytest.mark.parametrize("objective", ["jerk", "energy", "time"])
+def test_a_task_space_line_of_many_ik_points_answers_every_objective(client, objective):
+    """A Panda line of 0.34 m has ~35 IK points (34 joint spline pieces): the CasADi objectives
+    group the short pieces into segments of stages, so the default grid stays at ~60 stages
+    (not 3 per piece), and each objective answers a feasible 200 (jerk-limited time: jerk ratio
+    <= 1.001 on the dense check)."""
+    p0, R0 = frame_pose("panda", "panda_hand", PANDA_Q0)
+    body = {"robot": "panda", "initial_configuration": PANDA_Q0,
+            "cartesian": {"frame": "panda_hand", "poses": [pose(p0, R0), pose(p0 + np.array([0.0, 0.3, -0.15]), R0)]},
+            "limits": {"acceleration": 5.0, "torque": "model"}, "sample_period": 0.05}
+    if objective == "time":
+        body["limits"]["jerk"] = 50.0
+    else:
+        body["objective"] = objective
+    data = ok(post(client, body))
+    pieces = data["cartesian"]["ik_points"] - 1
+    assert pieces >= 30
+    assert data["solver"]["gridpoints"] - 1 < 3 * pieces
+    assert data["duration"] >= data["minimum_time"] * (1 - 1e-9)
+    if objective == "time":
+        assert data["check"]["max_ratio"]["jerk"] <= 1.001
+    else:
+        assert data["duration"] == pytest.approx(1.5 * data["minimum_time"], rel=1e-9)
