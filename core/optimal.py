@@ -25,8 +25,8 @@ and whose stages are of equal duration. A path piece that lasts at least MIN_PER
 pieces are grouped into one segment until it lasts that long (``_group``). N_g stages per
 segment, in proportion to its time: the stage count stays about N however many pieces the path
 has (a task-space path has one per IK point).
-Collocation points: K per stage, equally spaced from its start to its end (K = 3; with
-``limits.jerk`` on grouped segments up to MAX_POINTS, so that each piece has about
+Collocation points: K per stage, equally spaced from its start to its end (K = 3; for the jerk
+objective or ``limits.jerk`` on grouped segments up to MAX_POINTS, so that each piece has about
 POINTS_PER_PIECE of them: q''' steps at every knot of a cubic path). Every point is assigned a
 path piece of its segment (first from the warm start); its q'(r), q''(r), q'''(r) are that
 piece's exact polynomial (Taylor coefficients about its middle, from ``JointPath.bspline``) at the
@@ -262,9 +262,10 @@ def optimise(
         first = _group(piece_t, N) if group else np.arange(piece_t.size + 1)
         seg_t = np.add.reduceat(piece_t, first[:-1])
         n_g = _allocate(N, seg_t)
-        # Jerk limits need q''' of every piece (it steps at each knot of a cubic path): more
-        # collocation points per stage there; otherwise the start, middle and end of each stage.
-        n_g, K = _points(n_g, np.diff(first)) if limits.jerk is not None else (n_g, 3)
+        # Jerk (limited, or the objective) needs q''' of every piece, which steps at each knot of
+        # a cubic path: more collocation points per stage there; else start, middle and end.
+        jerky = objective == "jerk" or limits.jerk is not None
+        n_g, K = _points(n_g, np.diff(first)) if jerky else (n_g, 3)
         seg = np.repeat(np.arange(n_g.size), n_g)
         layout = _Layout(n_g, seg, (path.knots - s0) * scale, first, K)
 
