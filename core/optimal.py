@@ -316,6 +316,8 @@ def optimise(
             # e.g. on a piece no point of a grouped stage is on), all stages of that quantity.
             target = 1.0 + 0.5 * report.tolerance
             for q, ratio in _stage_ratios(traj, limits, check_robot, frame_limit).items():
+                if layout.grouped:  # an excess between coarse points spreads: neighbours too
+                    ratio = np.maximum(ratio, np.maximum(np.r_[ratio[1:], 0.0], np.r_[0.0, ratio[:-1]]))
                 over = ratio > target
                 if over.any() and ratio.max() > 0.999 * last.get(q, np.inf):
                     margins[q] *= target / ratio.max() * 0.9995
