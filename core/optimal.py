@@ -725,8 +725,14 @@ def _solver(
     solver = ca.nlpsol("optimal", "ipopt", nlp, opts)
     # Re-solves (points moved to another piece, tightened margins) start from the last solution
     # and its multipliers, close to the barrier's end: a small initial barrier parameter.
-    warm = ca.nlpsol("optimal_warm", "ipopt", nlp, {**opts, **WARM_OPTIONS})
-    entry = (solver, ca.Function("raw", [x, p], [raw]), warm)
+    warm: list = []  # built on the first re-solve (a one-solve problem never needs it)
+
+    def warm_solver():
+        if not warm:
+            warm.append(ca.nlpsol("optimal_warm", "ipopt", nlp, {**opts, **WARM_OPTIONS}))
+        return warm[0]
+
+    entry = (solver, ca.Function("raw", [x, p], [raw]), warm_solver)
     if len(_SOLVERS) >= _SOLVER_CACHE:
         _SOLVERS.pop(next(iter(_SOLVERS)))
     _SOLVERS[key] = entry
@@ -785,13 +791,13 @@ def _run(solver, raw, data, x0, warm=None):
 
     ``warm``: a dict carried from solve to solve of one problem: empty at first; then the
     multipliers and objective scale of the last solve, and the next solve starts from them
-    with the warm-start solver ``warm["solver"]``."""
+    with the warm-start solver ``warm["solver"]()``."""
     warm = {} if warm is None else warm
     if "lam_g" in warm:
         fscale = warm["fscale"]
         p = np.append(data["p"], fscale)
         t0 = time.perf_counter()
-        solver = warm["solver"]
+        solver = warm["solver"]()
         sol = solver(x0=x0, p=p, lbx=data["lbx"], ubx=data["ubx"], lbg=data["lbg"], ubg=data["ubg"],
                      lam_x0=warm["lam_x"], lam_g0=warm["lam_g"])
     else:
