@@ -239,6 +239,9 @@ def optimise(
     rest_zero_acc = objective != "energy" or limits.jerk is not None
     need_dyn = objective == "energy" or with_torque
     frame_limit = getattr(limits, "cartesian", None)  # core.cartesian.FrameSpeedLimit or None
+    # Corners (interior waypoints where the path is only C0): a node on each, with path speed and
+    # acceleration zero there (see _problem_data); segments never span one.
+    corners = np.asarray(getattr(path, "corners", ()), dtype=int)
 
     check_robot = robot if with_torque else None
     limited = tuple(q for q in ("velocity", "acceleration", "jerk", "torque") if getattr(limits, q) is not None)
@@ -261,7 +264,7 @@ def optimise(
         T0 = TIME_WARM_FACTOR * t_min if T is None else T
         k = t_min / T0
         piece_t = np.diff(topp.waypoint_times()) / k  # warm-start durations of the pieces (s)
-        first = _group(piece_t, N) if group else np.arange(piece_t.size + 1)
+        first = _group(piece_t, N, corners) if group else np.arange(piece_t.size + 1)
         seg_t = np.add.reduceat(piece_t, first[:-1])
         n_g = _allocate(N, seg_t)
         # Jerk (limited, or the objective) needs q''' of every piece, which steps at each knot of
@@ -270,6 +273,7 @@ def optimise(
         n_g, K = _points(n_g, np.diff(first)) if jerky else (n_g, 3)
         seg = np.repeat(np.arange(n_g.size), n_g)
         layout = _Layout(n_g, seg, (path.knots - s0) * scale, first, K)
+        stops = layout.bounds[np.isin(first, corners)]  # nodes at the corners: the motion stops there
 
         # Warm start: TOPP-RA rescaled to T0, sampled at the node times.
         h0 = (seg_t / n_g)[seg]
@@ -283,6 +287,7 @@ def optimise(
         if rest_zero_acc:
             a[0] = 0.0 if v_start == 0 else a[0]
             a[-1] = 0.0 if v_end == 0 else a[-1]
+        v[stops] = a[stops] = 0.0
         x0 = np.concatenate([np.column_stack([r, v, a]).ravel(), np.diff(a) / h0, h0])
         pieces = layout.assign(_point_positions(x0, layout))
 
@@ -297,7 +302,7 @@ def optimise(
             for _ in range(MAX_REASSIGN + 1):
                 data = _problem_data(
                     per_piece.parameters(pieces), layout, limits, w, limited, T, t_min, margins, v_start, v_end,
-                    rest_zero_acc, frame_limit,
+                    rest_zero_acc, frame_limit, stops,
                 )
                 x, status, it, secs = _run(solver, raw, data, x0, warm)
                 tally[0], tally[1] = tally[0] + it, tally[1] + secs
@@ -330,7 +335,7 @@ def optimise(
 
     # Grouped segments first; where they do not give a feasible trajectory, the exact layout
     # (a segment per piece) as before.
-    group = bool(np.any(np.diff(_group(np.diff(topp.waypoint_times()), N)) > 1))
+    group = bool(np.any(np.diff(_group(np.diff(topp.waypoint_times()), N, corners)) > 1))
     try:
         traj, report, status = attempt(group)
     except SolverFailed:
@@ -366,23 +371,25 @@ def min_time_jerk_limited(path: JointPath, limits: Limits, robot=None, **kw) -> 
     return optimise(path, limits, robot, "time", **kw)
 
 
-def _group(durations: np.ndarray, N: int) -> np.ndarray:
+def _group(durations: np.ndarray, N: int, breaks=()) -> np.ndarray:
     """Segments of consecutive path pieces: the first piece of every segment and P at the end
     ((G+1,) indices). With warm-start piece durations (P,) and N stages of about equal duration h,
     a piece lasting at least MIN_PER_SEGMENT h is a segment alone; shorter neighbours are grouped
-    until the group lasts that long (a short rest joins the last group)."""
+    until the group lasts that long (a short rest joins the last group). A segment always starts
+    at each piece index in ``breaks`` (the path's corners, where the motion stops)."""
     P = durations.size
+    breaks = set(int(b) for b in breaks)
     need = MIN_PER_SEGMENT * durations.sum() / N
     first, acc = [0], 0.0
     for p, d in enumerate(durations):
-        if acc > 0 and d >= need:  # a long piece stays alone: close the open group before it
+        if acc > 0 and (d >= need or p in breaks):  # a long piece stays alone; a corner ends a group
             first.append(p)
             acc = 0.0
         acc += d
         if acc >= need and p + 1 < P:
             first.append(p + 1)
             acc = 0.0
-    if len(first) > 1 and acc < need and durations[first[-1]:].max() < need:
+    if len(first) > 1 and acc < need and durations[first[-1]:].max() < need and first[-1] not in breaks:
         if durations[first[-2]:first[-1]].max() < need:  # do not add the rest to a long piece
             first.pop()
     return np.array(first + [P])
@@ -743,7 +750,7 @@ def _solver(
 
 def _problem_data(
     params, layout: _Layout, limits: Limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc,
-    frame_limit=None,
+    frame_limit=None, stops=(),
 ):
     """Parameter vector (without the objective scale) and bounds of the NLP of ``_solver``."""
     N = layout.stages
@@ -778,6 +785,11 @@ def _problem_data(
         lbx[0, 2] = ubx[0, 2] = 0.0
     if rest_zero_acc and v_end == 0:
         lbx[-1, 2] = ubx[-1, 2] = 0.0
+    # At a corner the path acceleration is 0 too, whatever the objective: the node's acceleration is
+    # shared by the stage arriving (it must brake, a <= 0) and the one leaving (a >= 0); any other
+    # value makes s_dot negative inside one of them, and the motion overshoots the corner.
+    stops = np.asarray(stops, dtype=int)
+    lbx[stops, 1:] = ubx[stops, 1:] = 0.0
     return {
         "p": p,
         "lbx": np.concatenate([lbx.ravel(), np.full(N, -inf), np.full(N, 1e-6 * t_min / N)]),

@@ -18,6 +18,10 @@ q''' of a cubic spline is piecewise constant and jumps at the knots.
 
 ``JointPath.bspline()`` gives the same curve as a scipy ``BSpline`` (for CasADi's ``bspline``).
 
+- ``linear``: straight segments between the waypoints. Every interior waypoint where q' changes
+  (direction, or length when the knots are not the chord lengths) is a corner (below); collinear
+  waypoints at chord-length knots are passed without one.
+
 Corners: ``corners`` names interior waypoints (indices) where the path is only C0. The path is then
 one spline per corner-free run (each with the chosen end conditions), joined into one piecewise
 polynomial; at a corner q' and q'' jump, so a motion along the path must stop there (path speed
@@ -34,9 +38,11 @@ from scipy.interpolate import BSpline, CubicSpline, PPoly, make_interp_spline, m
 
 from .errors import InvalidInput
 
-Interpolation = Literal["cubic", "natural", "clamped", "quintic"]
-INTERPOLATIONS: tuple[str, ...] = ("cubic", "natural", "clamped", "quintic")
-_BC = {"cubic": "not-a-knot", "natural": "natural", "clamped": "clamped", "quintic": None}
+Interpolation = Literal["cubic", "natural", "clamped", "quintic", "linear"]
+INTERPOLATIONS: tuple[str, ...] = ("cubic", "natural", "clamped", "quintic", "linear")
+_BC = {"cubic": "not-a-knot", "natural": "natural", "clamped": "clamped", "quintic": None, "linear": None}
+# Relative difference of q' on the two sides of a waypoint of a linear path above which it is a corner.
+LINEAR_CORNER_TOLERANCE = 1e-9
 
 # Relative size below which two consecutive waypoints count as the same point.
 DUPLICATE_TOLERANCE = 1e-9
@@ -127,6 +133,11 @@ class JointPath:
         self.knots = s
         self.interpolation = interpolation
         c = np.unique(np.asarray([] if corners is None else corners, dtype=int))
+        if interpolation == "linear":
+            slopes = np.diff(q, axis=0) / np.diff(s)[:, None]
+            change = np.linalg.norm(np.diff(slopes, axis=0), axis=1)
+            size = np.maximum(np.linalg.norm(slopes[:-1], axis=1), np.linalg.norm(slopes[1:], axis=1))
+            c = np.union1d(c, 1 + np.flatnonzero(change > LINEAR_CORNER_TOLERANCE * size)).astype(int)
         if c.size and (c[0] < 1 or c[-1] > q.shape[0] - 2):
             raise InvalidInput(
                 f"corners must be indices of interior waypoints (1 .. {q.shape[0] - 2}), got {c.tolist()}",
@@ -140,6 +151,11 @@ class JointPath:
             self._runs = [JointPath(q[a : b + 1], s[a : b + 1], interpolation) for a, b in zip(bounds[:-1], bounds[1:])]
             # One PPoly of the runs' pieces: the breakpoints are the knots, each corner once.
             coeffs = np.concatenate([r._spline.c for r in self._runs], axis=1)
+            self._spline = PPoly(coeffs, s, extrapolate=True)
+        elif interpolation == "linear":  # one straight run: cubic pieces of zero curvature
+            coeffs = np.zeros((4, q.shape[0] - 1, q.shape[1]))
+            coeffs[2] = np.diff(q, axis=0) / np.diff(s)[:, None]
+            coeffs[3] = q[:-1]
             self._spline = PPoly(coeffs, s, extrapolate=True)
         elif interpolation == "quintic":
             zero = np.zeros(q.shape[1])

@@ -235,18 +235,6 @@ def solve_time(req: TrajectoryRequest, problem: Problem, budget_s: float | None 
 
 def solve_optimal(req: TrajectoryRequest, problem: Problem, objective: str, budget_s: float | None = None) -> Solved:
     """Objectives "jerk", "energy" and jerk-limited "time": core.optimal (CasADi / IPOPT)."""
-    corners = problem.path.corner_knots
-    if corners.size:  # core.optimal does not stop at corners yet: the joint velocity would jump there
-        poses = problem.cartesian.task.corners().tolist() if problem.cartesian is not None else []
-        raise InvalidInput(
-            f"the task-space path turns at poses {poses}, where the frame must stop; objective {objective}"
-            f"{' with limits.jerk' if objective == 'time' else ''} cannot stop inside a path yet: use objective "
-            "time without limits.jerk, make consecutive segments tangent (round the corners with intermediate "
-            "poses), or send one request per corner-free part",
-            field=("objective",),
-            corners=poses,
-            corner_s=corners.tolist(),
-        )
     result = optimal.optimise(
         problem.path,
         problem.limits,

@@ -77,6 +77,35 @@ def test_a_long_duration_is_solved_not_refused():
     assert np.abs(s - path.length * (10 * u**3 - 15 * u**4 + 6 * u**5)).max() <= 1e-3 * path.length
 
 
+def test_jerk_objective_on_an_ell_with_a_corner_is_two_minimum_jerk_quintics():
+    """Joint path (0,0) -> (1,0) -> (1,1) with a corner at the middle waypoint: the motion stops
+    there (speed and path acceleration 0), so each leg is a rest-to-rest line; least total jerk
+    720 (D1^2/T1^5 + D2^2/T2^5) with T1 + T2 = T and D1 = D2 splits T in halves, and each leg is
+    the minimum-jerk quintic in its half."""
+    path = JointPath(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), corners=[1])
+    T = 4.0
+    res = optimal.optimise(path, FAR, None, "jerk", duration=T, stages=40)
+    traj = res.trajectory
+    t = np.linspace(0.0, T, 2001)
+    q = traj.evaluate(t).positions
+    u = np.clip(np.where(t <= T / 2, t / (T / 2), t / (T / 2) - 1.0), 0.0, 1.0)
+    quintic = 10 * u**3 - 15 * u**4 + 6 * u**5
+    expected = np.where((t <= T / 2)[:, None], np.column_stack([quintic, 0 * u]), np.column_stack([1 + 0 * u, quintic]))
+    assert np.abs(q - expected).max() <= 1e-3
+    _, sd, sdd, _ = traj.path_state(np.array([T / 2]))
+    assert abs(traj.waypoint_times()[1] - T / 2) <= 1e-3 * T
+    np.testing.assert_allclose([sd[0], sdd[0]], 0.0, atol=1e-6)
+    report = verify.check(traj, FAR)
+    assert report.feasible and report.max_ratio["velocity_jump"] < 1e-3
+
+
+def test_group_starts_a_segment_at_every_corner():
+    d = np.full(12, 0.1)  # twelve short pieces: grouped, but never across a corner
+    first = optimal._group(d, 10, breaks=[5, 11])
+    assert 5 in first and 11 in first and first[0] == 0 and first[-1] == 12
+    assert len(optimal._group(d, 10)) < len(d) + 1  # without breaks: still grouped
+
+
 def test_jerk_objective_on_a_quintic_path_through_the_same_line():
     path = JointPath(LINE, interpolation="quintic")
     res = optimal.optimise(path, FAR, None, "jerk", duration=2.0, stages=40)
@@ -414,7 +443,7 @@ def test_grouped_stages_match_one_segment_per_piece(many_piece_results, monkeypa
     its energy objective within 1% of its energy (both measured on the returned trajectories): the
     grouped grid is coarser (60 stages against 177), which costs a little optimality, not limits."""
     robot, limits, _, path, out = many_piece_results
-    monkeypatch.setattr(optimal, "_group", lambda durations, N: np.arange(durations.size + 1))
+    monkeypatch.setattr(optimal, "_group", lambda durations, N, breaks=(): np.arange(durations.size + 1))
     for objective, key, rel in (("jerk", "squared_jerk", 0.05), ("energy", "energy", 0.01)):
         exact = optimal.optimise(path, limits, robot, objective)
         assert exact.grid_size >= 3 * (path.knots.size - 1)

@@ -195,7 +195,20 @@ def test_wrong_number_of_knots(count):
 
 
 def test_unknown_interpolation():
-    assert _field_of(waypoints=WAYPOINTS, interpolation="linear") == ("interpolation",)
+    assert _field_of(waypoints=WAYPOINTS, interpolation="bezier") == ("interpolation",)
+
+
+def test_linear_path_is_straight_segments_with_corners_where_the_slope_changes():
+    q = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0]])
+    path = JointPath(q, interpolation="linear")
+    assert path.corners.tolist() == [2]  # (1, 0) is collinear and at chord-length knots: no corner
+    s = np.linspace(0.0, 3.0, 301)
+    expected = np.where((s <= 2)[:, None], np.column_stack([s, 0 * s]), np.column_stack([2 + 0 * s, s - 2]))
+    np.testing.assert_allclose(path(s), expected, atol=1e-12)
+    np.testing.assert_allclose(path(s, 2), 0.0, atol=1e-12)
+    np.testing.assert_allclose(path(np.array([1.9, 2.1]), 1), [[1.0, 0.0], [0.0, 1.0]])
+    # knots that are not the chord lengths change |q'| at the middle waypoint: a corner there too
+    assert JointPath(q[:3], knots=[0.0, 1.0, 3.0], interpolation="linear").corners.tolist() == [1]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -239,6 +252,7 @@ def test_bspline_form_is_the_same_curve(interpolation):
     path = JointPath(WAYPOINTS, knots=[0.0, 0.7, 1.5, 2.6, 3.0], interpolation=interpolation)
     spline = path.bspline()
     s = np.linspace(*path.interval, 997)
-    for order in range(4):
+    # scipy's BSpline.derivative refuses more than one derivative at the triple knots of corners
+    for order in range(2 if path.corners.size else 4):
         np.testing.assert_allclose(spline.derivative(order)(s) if order else spline(s), path(s, order),
                                    rtol=0, atol=1e-9 * max(1.0, np.abs(path(s, order)).max()))

@@ -271,6 +271,23 @@ def test_design_example(client):
     assert "solve;dur=" in r.headers["server-timing"]
 
 
+def test_linear_interpolation_stops_at_every_corner(client):
+    """Straight joint-space segments: the motion stops at each interior waypoint (q' steps there),
+    positions stay on the segments, velocities are continuous, and the limits hold."""
+    data = ok(post(client, with_(KINEMATIC, interpolation="linear")))
+    assert data["check"]["feasible"] and data["check"]["max_ratio"]["velocity_jump"] < 1e-3
+    s, s_dot = np.array(data["grid"]["s"]), np.array(data["grid"]["s_dot"])
+    corner = float(np.hypot(1.0, 0.5))  # chord length to the middle waypoint
+    at = np.flatnonzero(np.isclose(s, corner, rtol=0, atol=1e-12))
+    assert at.size == 1 and s_dot[at[0]] == 0.0
+    q = np.array(data["samples"]["positions"])
+    a, b, c = (np.array(w) for w in KINEMATIC["waypoints"])
+    def distance(p, u, v):  # to the segment u-v
+        w = np.clip((p - u) @ (v - u) / np.dot(v - u, v - u), 0.0, 1.0)
+        return np.linalg.norm(p - (u + w[:, None] * (v - u)), axis=1)
+    assert np.minimum(distance(q, a, b), distance(q, b, c)).max() <= 1e-9
+
+
 def test_kinematic_only_has_no_torques(client):
     data = ok(post(client, KINEMATIC))
     assert_valid_trajectory(data, KINEMATIC["waypoints"], 0.01)
@@ -423,8 +440,6 @@ BAD_INPUTS = [
     ("objective-unknown", with_(KINEMATIC, objective="fastest"), 422, "/objective", "time", "invalid-input"),
     ("duration-with-time", with_(KINEMATIC, duration=5.0), 422, "/duration", "objective time", "invalid-input"),
     ("weights-with-time", with_(KINEMATIC, weights=[1.0, 2.0]), 422, "/weights", "jerk and energy", "invalid-input"),
-    ("interpolation-linear", with_(KINEMATIC, interpolation="linear"),
-      422, "/interpolation", "not available", "invalid-input"),
     ("interpolation-unknown", with_(KINEMATIC, interpolation="bezier"),
       422, "/interpolation", "cubic", "invalid-input"),
     ("cartesian-and-waypoints", with_(KINEMATIC, cartesian={"frame": "panda_hand", "poses": [

@@ -370,11 +370,25 @@ def test_an_ell_stops_at_its_corner_and_collinear_poses_do_not(client):
     assert speed[near].min() == pytest.approx(0.15, rel=2e-3)  # cruising through the middle pose
 
 
-@pytest.mark.parametrize("objective, extra", [("jerk", {}), ("time", {"jerk": 50.0})])
-def test_objectives_that_cannot_stop_at_a_corner_refuse_it(client, objective, extra):
+@pytest.mark.parametrize("objective, extra", [("jerk", {}), ("energy", {"torque": "model"}), ("time", {"jerk": 50.0})])
+def test_casadi_objectives_stop_at_a_corner(client, objective, extra):
+    """The CasADi objectives put a node on each corner with path speed and acceleration 0 (energy
+    too: any other acceleration there overshoots the corner inside a stage): joint velocities are continuous (0) there, the frame speed limit holds,
+    and the executed tool path stays on the commanded polyline."""
     body = _ell_request()
-    body["objective"] = objective
+    if objective != "time":
+        body["objective"] = objective
     body["limits"].update(extra)
-    p = problem(post(client, body))
-    assert p["pointer"] == "/objective" and p["details"]["corners"] == [1]
-    assert "stop" in p["detail"]
+    d = ok(post(client, body))
+    cart = d["cartesian"]
+    assert cart["corners"] == [1] and d["check"]["feasible"]
+    assert d["check"]["max_ratio"]["velocity_jump"] < 1e-3
+    assert d["check"]["max_ratio"]["cartesian_linear_velocity"] <= 1 + 1e-3
+    grid = d["grid"]
+    at = np.flatnonzero(np.isclose(grid["s"], cart["pose_s"][1], rtol=0, atol=1e-12))
+    assert at.size == 1 and grid["s_dot"][at[0]] == 0.0 and grid["s_ddot"][at[0]] == 0.0
+    assert np.all(np.diff(grid["s"]) > 0)  # never past the corner and back
+    model = robots.load_builtin("panda")
+    p, _ = robots.frame_placements(model, np.array(d["samples"]["positions"]), robots.frame_id(model, "panda_hand"))
+    P = np.array([ps["position"] for ps in body["cartesian"]["poses"]])
+    assert _polyline_distance(p, P).max() <= cart["tolerance"]["position"]
