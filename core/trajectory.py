@@ -50,6 +50,17 @@ def sample_times(duration: float, period: float) -> np.ndarray:
     return t
 
 
+def _along_path(path: JointPath, t, s, sd, sdd, sddd, jerk: bool) -> Samples:
+    """Joint samples of q(s(t)) by the chain rule from the path state at times t (each (K,);
+    ``sddd`` may be a scalar): qd = q' sd, qdd = q'' sd^2 + q' sdd, qddd = q3 sd^3 + 3 q'' sd sdd + q' sddd
+    (q3 the path's third derivative)."""
+    d1, d2 = path(s, 1), path(s, 2)
+    v, a = sd[:, None], sdd[:, None]
+    j = np.asarray(sddd, float)[:, None] if np.ndim(sddd) else float(sddd)
+    jerks = path(s, 3) * v**3 + 3.0 * d2 * v * a + d1 * j if jerk else np.full_like(d1, np.nan)
+    return Samples(time=t, positions=path(s, 0), velocities=d1 * v, accelerations=d2 * v**2 + d1 * a, jerks=jerks)
+
+
 class Trajectory(ABC):
     """A motion of ``dof`` joints over [0, ``duration``] seconds."""
 
@@ -142,16 +153,7 @@ class PathTrajectory(Trajectory):
     def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
         s, sd, sdd = self.timing.at_time(t)
-        d1, d2 = self.path(s, 1), self.path(s, 2)
-        sd_, sdd_ = sd[:, None], sdd[:, None]
-        jerks = self.path(s, 3) * sd_**3 + 3.0 * d2 * sd_ * sdd_ if jerk else np.full_like(d1, np.nan)
-        return Samples(
-            time=t,
-            positions=self.path(s, 0),
-            velocities=d1 * sd_,
-            accelerations=d2 * sd_**2 + d1 * sdd_,
-            jerks=jerks,
-        )
+        return _along_path(self.path, t, s, sd, sdd, 0.0, jerk)  # s_dddot = 0 inside a stage
 
     def breakpoints(self) -> np.ndarray:
         """The grid's times, where the path acceleration steps, and the waypoints' times, where
@@ -202,18 +204,7 @@ class JerkTimedTrajectory(Trajectory):
     def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
         s, v, a, j = self.path_state(t)
-        d1, d2 = self.path(s, 1), self.path(s, 2)
-        v_, a_, j_ = v[:, None], a[:, None], j[:, None]
-        jerks = (
-            self.path(s, 3) * v_**3 + 3.0 * d2 * v_ * a_ + d1 * j_ if jerk else np.full_like(d1, np.nan)
-        )
-        return Samples(
-            time=t,
-            positions=self.path(s, 0),
-            velocities=d1 * v_,
-            accelerations=d2 * v_**2 + d1 * a_,
-            jerks=jerks,
-        )
+        return _along_path(self.path, t, s, v, a, j, jerk)
 
     def breakpoints(self) -> np.ndarray:
         """Every stage's start and end, and the waypoints' times, where the path's q''' may jump."""
