@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 PositiveFinite = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 PerJoint = PositiveFinite | list[PositiveFinite]
+# Output fields of every solving route.
+SamplePeriod = Annotated[
+    float,
+    Field(gt=0, allow_inf_nan=False, description="s; output sampling period (the exact final time is always included)"),
+]
+OutputFormat = Annotated[
+    Literal["json", "ros"],
+    Field(description="\"ros\": trajectory_msgs/JointTrajectory shape (also via the Accept header)"),
+]
 
 
 class Strict(BaseModel):

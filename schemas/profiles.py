@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator
 
-from .common import PerJoint, PositiveFinite, Strict
+from .common import OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
 from .trajectories import CheckReport, Samples
 
 PROFILES = ("linear", "cubic", "quintic", "trapezoidal", "bang-bang", "s-curve", "via-points")
@@ -93,12 +93,8 @@ class ProfileRequest(Strict):
         description="velocity rad/s, acceleration rad/s^2, jerk rad/s^3 (per joint): bound the motion, and set "
         "the minimum duration when duration is omitted",
     )
-    sample_period: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
-        0.01, description="s; output sampling period (the exact final time is always included)"
-    )
-    format: Literal["json", "ros"] = Field(
-        "json", description="\"ros\": trajectory_msgs/JointTrajectory shape (also via the Accept header)"
-    )
+    sample_period: SamplePeriod = 0.01
+    format: OutputFormat = "json"
 
     @field_validator("limits", mode="before")
     @classmethod

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator, model_validator
 
-from .common import PerJoint, PositiveFinite, Strict
+from .common import OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
 
 
 class RobotRef(Strict):
@@ -140,12 +140,8 @@ class TrajectoryRequest(Strict):
         description="count; TOPP-RA: a uniform grid of this many points (default: a graded grid within 5e-4 of the "
         "optimum); CasADi objectives: stages + 1, stages in [4, 2000] (default 61)",
     )
-    sample_period: Annotated[float, Field(gt=0, allow_inf_nan=False)] = Field(
-        0.01, description="s; output sampling period (the exact final time is always included)"
-    )
-    format: Literal["json", "ros"] = Field(
-        "json", description="\"ros\": trajectory_msgs/JointTrajectory shape (also via the Accept header)"
-    )
+    sample_period: SamplePeriod = 0.01
+    format: OutputFormat = "json"
     cartesian: CartesianPath | None = Field(
         None, description="task-space path of a frame instead of waypoints (m, unit quaternions); needs robot"
     )
