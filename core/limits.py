@@ -8,13 +8,36 @@ m/s^2), ``jerk`` (rad/s^3 or m/s^3), ``torque`` (N m or N). A scalar applies to 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from .errors import InvalidInput
 
 QUANTITIES = ("velocity", "acceleration", "jerk", "torque")
+MODEL = "model"  # a limit read from the robot model
+
+
+def _is_model(value) -> bool:
+    return isinstance(value, str) and value == MODEL
+
+
+def _listed(values: np.ndarray) -> list[float | None]:
+    return [float(v) if np.isfinite(v) else None for v in values]
+
+
+def _from_model(values: np.ndarray, name: str, joint_names, robot: str) -> np.ndarray:
+    """The model's ``name`` limits, which every joint must have (InvalidInput naming those that do not)."""
+    missing = [n for n, v in zip(joint_names, values) if not np.isfinite(v)]
+    if missing:
+        word = "effort" if name == "torque" else name
+        where = "in its URDF" if name in ("velocity", "torque") else "published"
+        raise InvalidInput(
+            f"robot '{robot}' has no {word} limit for {missing} ({where}); give limits.{name} as numbers",
+            field=("limits", name),
+            joints=missing,
+        )
+    return values.copy()
 
 
 def joint_vector(value, dof: int, name: str, joint_names=None) -> np.ndarray | None:
@@ -53,6 +76,9 @@ class Limits:
     torque: np.ndarray | None = None
     position_lower: np.ndarray | None = None
     position_upper: np.ndarray | None = None
+    # Where each limit came from (see ``for_robot``) and the scaling factors applied to it.
+    sources: dict[str, tuple[str, ...]] = field(default_factory=dict, compare=False)
+    scales: dict[str, float] = field(default_factory=dict, compare=False)
 
     @classmethod
     def create(cls, dof: int, joint_names=None, **values) -> "Limits":
@@ -76,34 +102,74 @@ class Limits:
         acceleration=None,
         jerk=None,
         torque=None,
-        torque_from_model: bool = False,
+        velocity_scale: float = 1.0,
+        acceleration_scale: float = 1.0,
     ) -> "Limits":
-        """Given limits completed from the robot model (None: kinematic limits only).
+        """The request's limits completed from the robot model (``robot`` None: kinematic limits only).
 
-        Velocity defaults to the model's URDF limits (unlimited for joints that declare none);
-        ``torque_from_model`` takes the URDF effort limits, which every joint must declare;
-        position limits always come from the model. Raises InvalidInput when a joint would be
-        bounded by nothing, or torque limits are given without a model.
+        Each of ``velocity``, ``acceleration``, ``jerk``, ``torque`` is None (not given), a number or
+        one number per joint, or ``MODEL`` (the model's value, which every joint must have).
+        Defaults, so that a robot never gets a motion it cannot make called feasible:
+        - velocity: the model's URDF limits (unlimited for joints that declare none);
+        - with a robot and neither acceleration nor torque given: the model's published
+          acceleration limits where it has them and its URDF effort limits as torque limits;
+          a joint with neither is an InvalidInput at ``limits`` naming it.
+        ``velocity_scale`` multiplies the velocity limits, ``acceleration_scale`` the acceleration
+        limits (MoveIt's scaling factors, in (0, 1]); jerk and torque limits are not scaled.
+        Position limits always come from the model. ``sources`` records, per quantity and joint,
+        whether a limit was given ("request"), asked of the model ("model") or taken from it
+        because the request said nothing ("default").
         """
-        given = cls.create(dof, joint_names, velocity=velocity, acceleration=acceleration, jerk=jerk, torque=torque)
-        if (torque is not None or torque_from_model) and robot is None:
-            raise InvalidInput(
-                "torque limits need a robot model: give 'robot' (a built-in name or URDF)",
-                field=("limits", "torque"),
-            )
-        velocity_, torque_ = given.velocity, given.torque
-        if velocity_ is None and robot is not None and np.isfinite(robot.velocity_limit).any():
-            velocity_ = np.where(np.isfinite(robot.velocity_limit), robot.velocity_limit, np.inf)
-        if torque_from_model:
-            missing = [n for n, e in zip(joint_names, robot.effort_limit) if not np.isfinite(e)]
-            if missing:
-                raise InvalidInput(
-                    f"the model declares no effort limit for {missing}; give limits.torque as numbers",
-                    field=("limits", "torque"),
-                )
-            torque_ = robot.effort_limit.copy()
-        if given.acceleration is None and torque_ is None:
-            speeds = velocity_ if velocity_ is not None else np.full(dof, np.inf)
+        requested = {"velocity": velocity, "acceleration": acceleration, "jerk": jerk, "torque": torque}
+        if robot is None:
+            for name, value in requested.items():
+                if name == "torque" and value is not None:
+                    raise InvalidInput(
+                        "torque limits need a robot model: give 'robot' (a built-in name or URDF)",
+                        field=("limits", "torque"),
+                    )
+                if _is_model(value):
+                    raise InvalidInput(
+                        f'limits.{name} "model" reads the robot model\'s limits: give \'robot\' (a built-in name '
+                        "or URDF), or limits as numbers",
+                        field=("limits", name),
+                    )
+        given = cls.create(dof, joint_names, **{q: None if _is_model(v) else v for q, v in requested.items()})
+        values = {q: getattr(given, q) for q in QUANTITIES}
+        sources = {q: ("request",) * dof for q in QUANTITIES if values[q] is not None}
+        if robot is not None:
+            model = {
+                "velocity": robot.velocity_limit,
+                "acceleration": robot.acceleration_limit,
+                "jerk": robot.jerk_limit,
+                "torque": robot.effort_limit,
+            }
+            for q, value in requested.items():
+                if _is_model(value):
+                    values[q] = _from_model(model[q], q, joint_names, robot.name)
+                    sources[q] = ("model",) * dof
+            if values["velocity"] is None and np.isfinite(robot.velocity_limit).any():
+                values["velocity"] = np.where(np.isfinite(robot.velocity_limit), robot.velocity_limit, np.inf)
+                sources["velocity"] = ("default",) * dof
+            if acceleration is None and torque is None:
+                # All joints or none: a partly infinite bound would reach the solvers.
+                if np.isfinite(model["acceleration"]).all():
+                    values["acceleration"] = model["acceleration"].copy()
+                    sources["acceleration"] = ("default",) * dof
+                if np.isfinite(model["torque"]).all():
+                    values["torque"] = model["torque"].copy()
+                    sources["torque"] = ("default",) * dof
+                if values["acceleration"] is None and values["torque"] is None:
+                    bare = [n for n, e in zip(joint_names, model["torque"]) if not np.isfinite(e)]
+                    raise InvalidInput(
+                        f"robot '{robot.name}' has no effort limit for {bare} and no published acceleration "
+                        "limits, so nothing bounds how hard the joints are driven: give limits.acceleration "
+                        "or limits.torque",
+                        field=("limits",),
+                        joints=bare,
+                    )
+        if values["acceleration"] is None and values["torque"] is None:
+            speeds = values["velocity"] if values["velocity"] is not None else np.full(dof, np.inf)
             unbounded = [n for n, v in zip(joint_names, speeds) if not np.isfinite(v)]
             if unbounded:
                 raise InvalidInput(
@@ -112,14 +178,41 @@ class Limits:
                     + "; give limits.velocity or limits.acceleration",
                     field=("limits",),
                 )
+        if acceleration_scale != 1.0 and values["acceleration"] is None:
+            raise InvalidInput(
+                "max_acceleration_scaling_factor scales acceleration limits, and none applies: give "
+                "limits.acceleration (or use a robot that publishes them), or remove the factor",
+                field=("max_acceleration_scaling_factor",),
+            )
+        scales = {"velocity": float(velocity_scale), "acceleration": float(acceleration_scale)}
+        for q, f in scales.items():
+            if values[q] is not None:
+                values[q] = values[q] * f
         return cls(
-            velocity_,
-            given.acceleration,
-            given.jerk,
-            torque_,
-            robot.position_lower if robot is not None else None,
-            robot.position_upper if robot is not None else None,
+            **values,
+            position_lower=robot.position_lower if robot is not None else None,
+            position_upper=robot.position_upper if robot is not None else None,
+            sources=sources,
+            scales=scales,
         )
+
+    def applied(self) -> dict:
+        """Every limit in force, per quantity: ``value`` (after scaling; None where a joint is
+        unlimited), ``source`` per joint and, for velocity and acceleration, ``scale``; position
+        as ``lower`` / ``upper``. Arrays in joint order; a quantity not limited is absent."""
+        out = {}
+        for q, value in self.limited().items():
+            entry = {"value": _listed(value), "source": list(self.sources.get(q, ("request",) * value.size))}
+            if q in self.scales:
+                entry["scale"] = self.scales[q]
+            out[q] = entry
+        if self.position_lower is not None and self.position_upper is not None:
+            out["position"] = {
+                "lower": _listed(self.position_lower),
+                "upper": _listed(self.position_upper),
+                "source": ["model"] * self.position_lower.size,
+            }
+        return out
 
     def limited(self) -> dict[str, np.ndarray]:
         """The limited rate quantities (velocity, acceleration, jerk, torque) and their arrays."""

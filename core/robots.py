@@ -6,7 +6,9 @@ continuous joints, which Pinocchio stores as (cos, sin); the conversion happens 
 
 Limits come from the URDF: ``position_lower`` / ``position_upper`` (rad or m), ``velocity_limit``
 (rad/s or m/s), ``effort_limit`` (N m or N), each of shape (n_joints,), NaN where the model declares
-none (URDF writes 0 for "not given"; an unbounded joint has infinite position limits).
+none (URDF writes 0 for "not given"; an unbounded joint has infinite position limits). URDF has no
+acceleration or jerk limits: ``acceleration_limit`` (rad/s^2) and ``jerk_limit`` (rad/s^3) are the
+manufacturer's published values for built-in robots that have them, NaN elsewhere.
 
 Dynamics, all batched over K configurations, arrays of shape (K, n_joints):
 - ``inverse_dynamics(q, qd, qdd)``: tau = M(q) qdd + C(q, qd) qd + g(q).
@@ -36,7 +38,12 @@ class BuiltinRobot:
     urdf: str  # relative to example-robot-data's robots/ folder
     joints: tuple[str, ...] | None  # None: every joint of the model
     description: str
+    # Published joint limits the URDF cannot carry, by joint name (rad/s^2, rad/s^3).
+    acceleration: dict[str, float] = field(default_factory=dict)
+    jerk: dict[str, float] = field(default_factory=dict)
 
+
+PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 
 BUILTIN_ROBOTS: dict[str, BuiltinRobot] = {
     r.name: r
@@ -44,8 +51,11 @@ BUILTIN_ROBOTS: dict[str, BuiltinRobot] = {
         BuiltinRobot(
             "panda",
             "panda_description/urdf/panda.urdf",
-            tuple(f"panda_joint{i}" for i in range(1, 8)),
+            PANDA_JOINTS,
             "Franka Emika Panda, 7 arm joints (fingers locked)",
+            # Franka's "Robot and interface specifications" (joint space limits).
+            acceleration=dict(zip(PANDA_JOINTS, (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0))),
+            jerk=dict(zip(PANDA_JOINTS, (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0))),
         ),
         BuiltinRobot("ur5", "ur_description/urdf/ur5_robot.urdf", None, "Universal Robots UR5"),
         BuiltinRobot("ur10", "ur_description/urdf/ur10_robot.urdf", None, "Universal Robots UR10"),
@@ -88,6 +98,8 @@ class RobotModel:
     position_upper: np.ndarray
     velocity_limit: np.ndarray
     effort_limit: np.ndarray
+    acceleration_limit: np.ndarray
+    jerk_limit: np.ndarray
     _q_index: np.ndarray = field(repr=False)  # first index in Pinocchio's q of each joint
     _v_index: np.ndarray = field(repr=False)  # index in Pinocchio's v of each joint
     _continuous: np.ndarray = field(repr=False)  # True where q stores (cos, sin)
@@ -169,11 +181,19 @@ class RobotModel:
             "position_lower": listed(self.position_lower),
             "position_upper": listed(self.position_upper),
             "velocity_limit": listed(self.velocity_limit),
+            "acceleration_limit": listed(self.acceleration_limit),
+            "jerk_limit": listed(self.jerk_limit),
             "effort_limit": listed(self.effort_limit),
         }
 
 
-def _build(name: str, full: pin.Model, joints: tuple[str, ...] | None, field_path: tuple) -> RobotModel:
+def _build(
+    name: str,
+    full: pin.Model,
+    joints: tuple[str, ...] | None,
+    field_path: tuple,
+    published: BuiltinRobot | None = None,
+) -> RobotModel:
     names = list(full.names)[1:]
     if joints is None:
         joints = tuple(names)
@@ -224,6 +244,8 @@ def _build(name: str, full: pin.Model, joints: tuple[str, ...] | None, field_pat
     lo_a, hi_a = np.array(lo, float), np.array(hi, float)
     undeclared = ~(hi_a > lo_a)  # URDF without position limits gives 0..0
     lo_a[undeclared], hi_a[undeclared] = -np.inf, np.inf
+    acc = published.acceleration if published is not None else {}
+    jerk = published.jerk if published is not None else {}
     return RobotModel(
         name=name,
         model=model,
@@ -232,6 +254,8 @@ def _build(name: str, full: pin.Model, joints: tuple[str, ...] | None, field_pat
         position_upper=hi_a,
         velocity_limit=np.array(vel, float),
         effort_limit=np.array(eff, float),
+        acceleration_limit=np.array([acc.get(j, np.nan) for j in joints], float),
+        jerk_limit=np.array([jerk.get(j, np.nan) for j in joints], float),
         _q_index=np.array(q_index, int),
         _v_index=np.array(v_index, int),
         _continuous=np.array(continuous, bool),
@@ -290,7 +314,7 @@ def load_builtin(name: str, joints: tuple[str, ...] | None = None) -> RobotModel
         )
     entry = BUILTIN_ROBOTS[name]
     field_path = ("robot", "joints") if joints is not None else ("robot",)
-    return _build(name, _builtin_full(name), joints if joints is not None else entry.joints, field_path)
+    return _build(name, _builtin_full(name), joints if joints is not None else entry.joints, field_path, entry)
 
 
 @functools.lru_cache(maxsize=16)

@@ -70,10 +70,18 @@ class CartesianPath(Strict):
 
 
 class TrajectoryLimits(Strict):
-    velocity: PerJoint | None = Field(None, description="rad/s; default: the robot model's velocity limits")
-    acceleration: PerJoint | None = Field(None, description="rad/s^2")
-    jerk: PerJoint | None = Field(
-        None, description="rad/s^3; holds in every objective (solved with CasADi / IPOPT when given)"
+    velocity: PerJoint | Literal["model"] | None = Field(
+        None, description="rad/s, or \"model\" (the URDF velocity limits); default: the model's velocity limits"
+    )
+    acceleration: PerJoint | Literal["model"] | None = Field(
+        None,
+        description="rad/s^2, or \"model\" (the manufacturer's published limits, GET /v1/robots/{name}); with a "
+        "robot and neither acceleration nor torque given, the model's acceleration and effort limits apply",
+    )
+    jerk: PerJoint | Literal["model"] | None = Field(
+        None,
+        description="rad/s^3, or \"model\" (published limits); holds in every objective (solved with CasADi / "
+        "IPOPT when given)",
     )
     torque: PerJoint | Literal["model"] | None = Field(
         None, description="N m, or \"model\" for the model's effort limits; needs a robot"
@@ -81,6 +89,9 @@ class TrajectoryLimits(Strict):
     cartesian: CartesianSpeedLimits | None = Field(
         None, description="with cartesian only: speed limits of its frame, linear_velocity m/s, angular_velocity rad/s"
     )
+
+
+ScalingFactor = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
 
 
 class TrajectoryRequest(Strict):
@@ -106,6 +117,16 @@ class TrajectoryRequest(Strict):
     limits: TrajectoryLimits = Field(
         default_factory=TrajectoryLimits,
         description="velocity rad/s, acceleration rad/s^2, jerk rad/s^3, torque N m (per joint), cartesian (frame speeds)",
+    )
+    max_velocity_scaling_factor: ScalingFactor = Field(
+        1.0,
+        description="dimensionless, in (0, 1]; MoveIt's meaning: multiplies the velocity limits (given or from the "
+        "model) and the frame speed limits",
+    )
+    max_acceleration_scaling_factor: ScalingFactor = Field(
+        1.0,
+        description="dimensionless, in (0, 1]; MoveIt's meaning: multiplies the acceleration limits (given or from "
+        "the model); jerk and torque limits are not scaled",
     )
     objective: Literal["time", "jerk", "energy"] = Field(
         "time",
@@ -281,6 +302,40 @@ class CartesianReport(BaseModel):
     )
 
 
+class AppliedLimit(BaseModel):
+    value: list[float | None] = Field(description="the limit of each joint after scaling (null: not limited)")
+    source: list[Literal["request", "model", "default"]] = Field(
+        description="per joint: given in the request, asked of the model (\"model\"), or the model's value applied "
+        "because the request gave none (default)"
+    )
+    scale: float | None = Field(None, description="velocity and acceleration: the scaling factor applied")
+
+
+class AppliedPositionLimit(BaseModel):
+    lower: list[float | None] = Field(description="rad (or m); null: unbounded")
+    upper: list[float | None] = Field(description="rad (or m); null: unbounded")
+    source: list[Literal["model"]] = Field(description="position limits always come from the model")
+
+
+class AppliedFrameLimit(BaseModel):
+    value: float = Field(description="m/s or rad/s, after scaling")
+    source: Literal["request"] = Field(description="frame speed limits are given in the request")
+    scale: float = Field(description="max_velocity_scaling_factor")
+
+
+class LimitsApplied(BaseModel):
+    """Every limit the dense check holds the answer to; check.feasible means all of them hold."""
+
+    velocity: AppliedLimit | None = Field(None, description="rad/s")
+    acceleration: AppliedLimit | None = Field(None, description="rad/s^2")
+    jerk: AppliedLimit | None = Field(None, description="rad/s^3")
+    torque: AppliedLimit | None = Field(None, description="N m")
+    position: AppliedPositionLimit | None = Field(None, description="rad (or m)")
+    cartesian: dict[Literal["linear_velocity", "angular_velocity"], AppliedFrameLimit] | None = Field(
+        None, description="frame speed limits of a task-space path"
+    )
+
+
 class TrajectoryResponse(BaseModel):
     model_config = ConfigDict(extra="allow")
 
@@ -289,6 +344,9 @@ class TrajectoryResponse(BaseModel):
     joint_names: list[str] = Field(description="column order of the samples")
     samples: Samples = Field(description="the trajectory every sample_period s")
     grid: Grid = Field(description="the solver's discretisation, read exactly")
+    limits_applied: LimitsApplied = Field(
+        description="every limit in force, in joint_names order, with its source; a quantity not limited is absent"
+    )
     check: CheckReport = Field(description="dense verification, independent of the solver")
     solver: SolverReport = Field(description="how the solver got there")
     timing_ms: dict[str, float] = Field(description="solve, verify, worker (in the solver process), total")

@@ -62,7 +62,6 @@ def build_robot(ref: RobotRef | None) -> robots.RobotModel | None:
 def build_limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: int, names) -> Limits:
     """The request's limits completed from the model (see ``Limits.for_robot``)."""
     lim = req.limits
-    from_model = lim.torque == "model"
     return Limits.for_robot(
         robot,
         dof,
@@ -70,8 +69,9 @@ def build_limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: i
         velocity=lim.velocity,
         acceleration=lim.acceleration,
         jerk=lim.jerk,
-        torque=None if from_model else lim.torque,
-        torque_from_model=from_model,
+        torque=lim.torque,
+        velocity_scale=req.max_velocity_scaling_factor,
+        acceleration_scale=req.max_acceleration_scaling_factor,
     )
 
 
@@ -163,8 +163,13 @@ def build_cartesian_problem(req: TrajectoryRequest) -> Problem:
     limits = build_limits(req, robot, robot.dof, names)
     speed = req.limits.cartesian
     if speed is not None and (speed.linear_velocity is not None or speed.angular_velocity is not None):
+        scale = req.max_velocity_scaling_factor
         frame_limit = cartesian.FrameSpeedLimit(
-            robot, spec.frame, plan.frame_id, speed.linear_velocity, speed.angular_velocity
+            robot,
+            spec.frame,
+            plan.frame_id,
+            None if speed.linear_velocity is None else scale * speed.linear_velocity,
+            None if speed.angular_velocity is None else scale * speed.angular_velocity,
         )
         limits = cartesian.CartesianLimits.extend(limits, frame_limit)
     return Problem(robot, tuple(names), plan.path, limits, plan)
@@ -330,6 +335,7 @@ def solve_trajectory(req: TrajectoryRequest, caps: Caps, want_ros: bool) -> JobR
             "joint_names": list(names),
             "samples": samples_json(samples),
             **solved.fields,
+            "limits_applied": limits_applied(problem.limits, req),
             "check": check_json(report, names, frame),
         }
         if problem.cartesian is not None:
@@ -415,6 +421,19 @@ def raise_limits_not_met(
         ratio=worst.ratio,
         gridpoints=grid_size,
     )
+
+
+def limits_applied(limits: Limits, req: TrajectoryRequest) -> dict:
+    """Response field "limits_applied": every limit the dense check held the answer to."""
+    out = limits.applied()
+    frame = getattr(limits, "cartesian", None)
+    if frame is not None:
+        out["cartesian"] = {
+            name: {"value": value, "source": "request", "scale": req.max_velocity_scaling_factor}
+            for name, value in (("linear_velocity", frame.linear), ("angular_velocity", frame.angular))
+            if value is not None
+        }
+    return out
 
 
 def encode(body: dict) -> bytes:

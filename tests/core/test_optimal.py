@@ -150,7 +150,7 @@ def test_energy_objective_with_a_jerk_limit_starts_and_ends_without_an_accelerat
 @pytest.fixture(scope="module")
 def panda_results():
     robot = load_builtin("panda")
-    limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque_from_model=True)
+    limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque="model")
     path = JointPath(PANDA_PATH)
     out = {obj: optimal.optimise(path, limits, robot, obj, time_factor=1.4, stages=30) for obj in ("jerk", "energy")}
     return robot, limits, out
@@ -412,7 +412,7 @@ def many_piece_results():
     """A 60-waypoint Panda path (59 pieces) with torque and jerk limits, each objective at the
     default 60 stages: grouped segments (about 20 of 3 pieces)."""
     robot = load_builtin("panda")
-    limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque_from_model=True)
+    limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque="model")
     path = JointPath(_many_waypoints(60))
     out = {obj: optimal.optimise(path, limits, robot, obj) for obj in ("jerk", "energy")}
     jerk_limits = replace(limits, jerk=np.full(7, 50.0))

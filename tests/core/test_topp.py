@@ -741,7 +741,7 @@ def test_corner_path_with_torque_limits_holds_both_sides_of_the_corner():
     q2[0] += 0.5
     q2[1] += 0.6
     path = JointPath(np.array([q0, q1, q2]), [0.0, 0.5, 0.8], corners=[1])
-    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=50.0, torque_from_model=True)
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=50.0, torque="model")
     limits = Limits(**{**limits.__dict__, "torque": 0.6 * limits.torque})
     traj = time_optimal(path, limits, robot).trajectory
     report = verify.check(traj, limits, robot)

@@ -458,7 +458,7 @@ BAD_INPUTS = [
       422, "/waypoints", "cap of 50", "cap-exceeded"),
     ("no-limits", with_(KINEMATIC, limits={}), 422, "/limits", "no limit bounds the motion", "invalid-input"),
     ("no-limits-model-without-any", with_(KINEMATIC, robot="double_pendulum", limits={}),
-      422, "/limits", "no limit bounds the motion", "invalid-input"),
+      422, "/limits", "nothing bounds how hard the joints are driven", "invalid-input"),
     ("too-many-samples", with_(SMALL, sample_period=1e-5), 422, "/sample_period", "cap is 20000", "cap-exceeded"),
     ("absurd-sample-period", with_(SMALL, sample_period=1e-300),
       422, "/sample_period", "cap is 20000", "cap-exceeded"),
