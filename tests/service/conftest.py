@@ -7,6 +7,7 @@ built-in robots), so the main app is shared by the whole session and the special
 
 from __future__ import annotations
 
+import json
 import time
 
 import pytest
@@ -67,3 +68,22 @@ def client(api_settings: Settings):
 def small_pool_client():
     with TestClient(create_app(Settings(**SMALL_POOL_SETTINGS)), raise_server_exceptions=False) as c:
         yield c
+
+
+class Answers:
+    """Responses of the shared app, posted once per session for tests that read the same requests
+    (the README examples and corner cases are read by their own tests and by the golden test)."""
+
+    def __init__(self, client: TestClient) -> None:
+        self.client, self._seen = client, {}
+
+    def get(self, route: str, body: dict | None):
+        key = (route, json.dumps(body, sort_keys=True))
+        if key not in self._seen:
+            self._seen[key] = self.client.get(route) if body is None else self.client.post(route, json=body)
+        return self._seen[key]
+
+
+@pytest.fixture(scope="session")
+def answers(client) -> Answers:
+    return Answers(client)

@@ -309,9 +309,9 @@ def _polyline_distance(p: np.ndarray, P: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("case", sorted(CORNER_CASES))
-def test_fuzzed_paths_with_corners_stop_there_and_pass_the_check(client, case):
+def test_fuzzed_paths_with_corners_stop_there_and_pass_the_check(answers, case):
     body = CORNER_CASES[case]
-    d = ok(post(client, body))
+    d = ok(answers.get("/v1/trajectories", body))
     TrajectoryResponse.model_validate(d)
     assert d["check"]["feasible"] and max(d["check"]["max_ratio"].values()) <= 1 + 1e-3, d["check"]["max_ratio"]
     cart = d["cartesian"]

@@ -198,11 +198,8 @@ def test_the_readme_examples_are_found():
 
 
 @pytest.mark.parametrize("example", EXAMPLES, ids=[e.id for e in EXAMPLES])
-def test_readme_example_answers_as_documented(client, example):
-    if example.body is None:
-        response = client.get(example.route)
-    else:
-        response = client.post(example.route, json=example.body)
+def test_readme_example_answers_as_documented(answers, example):
+    response = answers.get(example.route, example.body)
     expected_status = example.answer.get("status", 200) if example.has_answer else 200
     assert response.status_code == expected_status, response.text[:2000]
     data = response.json()

@@ -1,0 +1,97 @@
+"""Answers recorded before a restructure, so that it provably changes no behaviour.
+
+Every README example and every request of corner_cases.json is posted and its status, problem
+type, pointer and whole body compared with ``golden.json.gz``: equal except timing figures
+(``timing_ms``, ``solver.nlp_ms``) and key order. A change that means to alter an answer
+re-records it (``python -m tests.service.test_golden``, reviewed in the diff of the decoded file)
+and says why in its commit.
+"""
+
+from __future__ import annotations
+
+import gzip
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from tests.service.test_cartesian_api import CORNER_CASES
+from tests.service.test_readme_examples import EXAMPLES
+
+GOLDEN = Path(__file__).with_name("golden.json.gz")
+MACHINE_DEPENDENT = {"timing_ms", "nlp_ms"}
+REL = 1e-9  # the last bits of a float are not behaviour: a library's rounding may move them
+
+
+def cases() -> dict[str, tuple[str, dict | None]]:
+    out = {f"readme:{e.section}:{digest(e.route, e.body)}": (e.route, e.body) for e in EXAMPLES}
+    out.update({f"corner:{name}": ("/v1/trajectories", body) for name, body in sorted(CORNER_CASES.items())})
+    return out
+
+
+def digest(route: str, body: dict | None) -> str:
+    return hashlib.sha1(json.dumps([route, body], sort_keys=True).encode()).hexdigest()[:10]
+
+
+def record(response) -> dict:
+    body = response.json()
+    entry = {"status": response.status_code, "body": strip(body)}
+    if response.status_code >= 400:
+        entry["type"], entry["pointer"] = body.get("type"), body.get("pointer")
+    return entry
+
+
+def strip(value):
+    if isinstance(value, dict):
+        return {k: strip(v) for k, v in value.items() if k not in MACHINE_DEPENDENT}
+    if isinstance(value, list):
+        return [strip(v) for v in value]
+    return value
+
+
+def differences(golden, actual, where: str = "") -> list[str]:
+    if isinstance(golden, dict) and isinstance(actual, dict):
+        out = [f"{where}/{k}: missing" for k in golden.keys() - actual.keys()]
+        out += [f"{where}/{k}: new" for k in actual.keys() - golden.keys()]
+        for k in golden.keys() & actual.keys():
+            out += differences(golden[k], actual[k], f"{where}/{k}")
+        return out
+    if isinstance(golden, list) and isinstance(actual, list):
+        if len(golden) != len(actual):
+            return [f"{where}: {len(actual)} entries, golden {len(golden)}"]
+        return [d for k, (g, a) in enumerate(zip(golden, actual)) for d in differences(g, a, f"{where}/{k}")]
+    if isinstance(golden, float) and isinstance(actual, (int, float)) and not isinstance(actual, bool):
+        return [] if math.isclose(golden, actual, rel_tol=REL, abs_tol=1e-12) else [f"{where}: {actual!r}, golden {golden!r}"]
+    return [] if golden == actual and type(golden) is type(actual) else [f"{where}: {actual!r:.80}, golden {golden!r:.80}"]
+
+
+GOLDEN_ANSWERS = json.loads(gzip.decompress(GOLDEN.read_bytes())) if GOLDEN.exists() else {}
+
+
+@pytest.mark.parametrize("name", sorted(cases()))
+def test_answers_equal_the_recorded_ones(answers, name):
+    assert name in GOLDEN_ANSWERS, f"{name} has no recorded answer: re-record (see the module docstring)"
+    route, body = cases()[name]
+    wrong = differences(GOLDEN_ANSWERS[name], record(answers.get(route, body)))
+    assert not wrong, f"{len(wrong)} differences from the recorded answer:\n" + "\n".join(wrong[:20])
+
+
+def main() -> None:  # pragma: no cover - run by hand to re-record
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+    from service.settings import Settings
+    from tests.service.conftest import MAIN_SETTINGS
+
+    with TestClient(create_app(Settings(**MAIN_SETTINGS)), raise_server_exceptions=False) as client:
+        recorded = {}
+        for name, (route, body) in cases().items():
+            recorded[name] = record(client.get(route) if body is None else client.post(route, json=body))
+    GOLDEN.write_bytes(gzip.compress(json.dumps(recorded, sort_keys=True).encode(), mtime=0))
+    print(f"recorded {len(recorded)} answers in {GOLDEN} ({GOLDEN.stat().st_size} bytes)")
+
+
+if __name__ == "__main__":
+    main()
