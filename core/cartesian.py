@@ -35,12 +35,12 @@ Where consecutive segments are tangent (collinear poses, one screw continued) th
 through the pose without a stop.
 
 ``FrameSpeedLimit`` bounds the frame's linear (m/s) and angular (rad/s) speed; carried on
-``CartesianLimits`` (a ``Limits``), it is enforced by ``core.topp`` and checked by ``core.verify``.
+``Limits.cartesian``, it is enforced by ``core.topp`` and checked by ``core.verify``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -48,7 +48,6 @@ import pinocchio as pin
 
 from . import robots
 from .errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed
-from .limits import Limits
 from .paths import JointPath
 
 Interpolation = Literal["screw", "decoupled"]
@@ -301,17 +300,6 @@ class FrameSpeedLimit:
             return np.min((self.bounds / rates) ** 2, axis=1)
 
 
-@dataclass(frozen=True)
-class CartesianLimits(Limits):
-    """Joint limits plus a speed limit of a frame (``cartesian``), see core.topp and core.verify."""
-
-    cartesian: FrameSpeedLimit | None = None
-
-    @classmethod
-    def extend(cls, limits: Limits, cartesian: FrameSpeedLimit | None) -> "CartesianLimits":
-        return cls(**{f.name: getattr(limits, f.name) for f in fields(Limits)}, cartesian=cartesian)
-
-
 # --- Inverse kinematics ---------------------------------------------------------------------------
 
 
@@ -330,7 +318,7 @@ class _IK:
     def __init__(self, robot: robots.RobotModel, frame: int) -> None:
         self.robot, self.frame = robot, frame
         self.model, self.data = robot.model, robot.model.createData()
-        self.cols = robot._v_index
+        self.cols = robot.velocity_columns
         lo, hi = robot.position_lower, robot.position_upper
         self.lower = np.where(np.isfinite(lo), lo + LIMIT_MARGIN, -np.inf)
         self.upper = np.where(np.isfinite(hi), hi - LIMIT_MARGIN, np.inf)

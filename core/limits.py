@@ -4,15 +4,21 @@
 ``None`` when the quantity is not limited: ``velocity`` (rad/s or m/s), ``acceleration`` (rad/s^2 or
 m/s^2), ``jerk`` (rad/s^3 or m/s^3), ``torque`` (N m or N). A scalar applies to every joint.
 ``position_lower`` / ``position_upper`` (rad or m) are checked, not optimised: the path is fixed.
+``cartesian``: a speed limit of a robot frame on a task-space path (a ``core.cartesian.FrameSpeedLimit``,
+linear m/s and angular rad/s), or None.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import InvalidInput
+
+if TYPE_CHECKING:
+    from .cartesian import FrameSpeedLimit
 
 QUANTITIES = ("velocity", "acceleration", "jerk", "torque")
 MODEL = "model"  # a limit read from the robot model
@@ -76,6 +82,7 @@ class Limits:
     torque: np.ndarray | None = None
     position_lower: np.ndarray | None = None
     position_upper: np.ndarray | None = None
+    cartesian: FrameSpeedLimit | None = None
     # Where each limit came from (see ``for_robot``) and the scaling factors applied to it.
     sources: dict[str, tuple[str, ...]] = field(default_factory=dict, compare=False)
     scales: dict[str, float] = field(default_factory=dict, compare=False)
@@ -199,7 +206,8 @@ class Limits:
     def applied(self) -> dict:
         """Every limit in force, per quantity: ``value`` (after scaling; None where a joint is
         unlimited), ``source`` per joint and, for velocity and acceleration, ``scale``; position
-        as ``lower`` / ``upper``. Arrays in joint order; a quantity not limited is absent."""
+        as ``lower`` / ``upper``; ``cartesian``, the frame speed limits. Arrays in joint order; a
+        quantity not limited is absent."""
         out = {}
         for q, value in self.limited().items():
             entry = {"value": _listed(value), "source": list(self.sources.get(q, ("request",) * value.size))}
@@ -212,7 +220,18 @@ class Limits:
                 "upper": _listed(self.position_upper),
                 "source": ["model"] * self.position_lower.size,
             }
+        if self.cartesian is not None:
+            scale = self.scales.get("velocity", 1.0)  # frame speed limits scale with joint velocity ones
+            out["cartesian"] = {
+                name: {"value": value, "source": "request", "scale": scale}
+                for name, value in (("linear_velocity", self.cartesian.linear), ("angular_velocity", self.cartesian.angular))
+                if value is not None
+            }
         return out
+
+    def with_frame_speed(self, frame_speed: FrameSpeedLimit | None) -> "Limits":
+        """These limits and a speed limit of a robot frame (None: no frame limit)."""
+        return replace(self, cartesian=frame_speed)
 
     def limited(self) -> dict[str, np.ndarray]:
         """The limited rate quantities (velocity, acceleration, jerk, torque) and their arrays."""

@@ -129,6 +129,16 @@ class RobotModel:
     def dof(self) -> int:
         return len(self.joint_names)
 
+    @property
+    def velocity_columns(self) -> np.ndarray:
+        """(n_joints,): the column of each joint in Pinocchio's velocity vector and Jacobians."""
+        return self._v_index
+
+    @functools.cached_property
+    def kinematics_data(self) -> pin.Data:
+        """Pinocchio Data for forward kinematics and Jacobians (one per model: a worker is single-threaded)."""
+        return self.model.createData()
+
     def configurations(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio configuration vectors (K, nq) of joint coordinates q (K, n_joints)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
@@ -296,6 +306,11 @@ def _check_inertias(model: pin.Model) -> None:
             )
 
 
+def default_joint_names(n: int) -> tuple[str, ...]:
+    """Names of n joints of a path without a robot model: joint1 ... joint<n>."""
+    return tuple(f"joint{j + 1}" for j in range(n))
+
+
 def builtin_names() -> list[str]:
     return sorted(BUILTIN_ROBOTS)
 
@@ -341,13 +356,6 @@ def from_urdf(text: str, joints: tuple[str, ...] | None = None) -> RobotModel:
 # rows 3..5 to its angular velocity (rad/s), both in base-frame axes; columns follow joint_names.
 
 
-def _kinematics_data(robot: RobotModel) -> pin.Data:
-    data = robot.__dict__.get("_kin_data")
-    if data is None:
-        data = robot.__dict__["_kin_data"] = robot.model.createData()
-    return data
-
-
 def link_names(robot: RobotModel) -> list[str]:
     """Names of the model's links (BODY frames), in model order."""
     return [f.name for f in robot.model.frames if f.type == pin.FrameType.BODY]
@@ -369,7 +377,7 @@ def frame_id(robot: RobotModel, name: str, field_path: tuple = ("cartesian", "fr
 def frame_placements(robot: RobotModel, q: np.ndarray, frame: int) -> tuple[np.ndarray, np.ndarray]:
     """Forward kinematics of ``frame`` at configurations q (K, n): positions (K, 3), rotations (K, 3, 3)."""
     config = robot.configurations(q)
-    model, data = robot.model, _kinematics_data(robot)
+    model, data = robot.model, robot.kinematics_data
     pos = np.empty((config.shape[0], 3))
     rot = np.empty((config.shape[0], 3, 3))
     for k, c in enumerate(config):
@@ -383,9 +391,9 @@ def frame_placements(robot: RobotModel, q: np.ndarray, frame: int) -> tuple[np.n
 def frame_jacobians(robot: RobotModel, q: np.ndarray, frame: int) -> np.ndarray:
     """Frame Jacobians (K, 6, n) at configurations q (K, n), LOCAL_WORLD_ALIGNED (see above)."""
     config = robot.configurations(q)
-    model, data = robot.model, _kinematics_data(robot)
+    model, data = robot.model, robot.kinematics_data
     out = np.empty((config.shape[0], 6, robot.dof))
-    cols = robot._v_index
+    cols = robot.velocity_columns
     for k, c in enumerate(config):
         jac = pin.computeFrameJacobian(model, data, c, frame, pin.LOCAL_WORLD_ALIGNED)
         out[k] = np.reshape(jac, (6, -1))[:, cols]  # (6,) for a one-joint model

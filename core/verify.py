@@ -10,8 +10,7 @@ reports for each limited quantity the largest ratio |value| / limit over all sam
 reported as |q - centre| / half-range, so 1 means on a position bound (``Worst.limit`` is then
 the nearer bound itself).
 
-With a frame speed limit (``limits.cartesian``, a core.cartesian.FrameSpeedLimit on
-CartesianLimits) the linear and angular speeds of the frame, |J_v(q) qd| and |J_w(q) qd| from
+With a frame speed limit (``limits.cartesian``, a core.cartesian.FrameSpeedLimit) the linear and angular speeds of the frame, |J_v(q) qd| and |J_w(q) qd| from
 Pinocchio's frame Jacobian at the samples, are reported as ``cartesian_linear_velocity`` and
 ``cartesian_angular_velocity``; their ``Worst.joint`` is -1 (not a joint quantity).
 
@@ -65,8 +64,18 @@ class Check:
     tolerance: float = TOLERANCE
 
 
+def ratio_to_limit(values: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """|value| / limit, elementwise (limits broadcast over the last axis, joints): 1 is on the limit."""
+    return np.abs(values) / limit
+
+
+def label(names, joint: int, frame=None) -> str:
+    """The name of a ``Worst`` sample's joint, or the frame for a frame quantity (joint -1)."""
+    return names[joint] if joint >= 0 else str(frame)
+
+
 def _worst(values: np.ndarray, limit: np.ndarray, time: np.ndarray) -> Worst:
-    ratios = np.abs(values) / limit
+    ratios = ratio_to_limit(values, limit)
     k, j = np.unravel_index(int(np.argmax(ratios)), ratios.shape)
     return Worst(float(ratios[k, j]), float(time[k]), int(j), float(values[k, j]), float(limit[j]))
 
@@ -142,7 +151,7 @@ def check(
             worst[name] = _worst(values, limit, t)
             if name in ORDERS and hasattr(trajectory, "peaks"):  # exact extremes between the samples
                 peak_t, peak_j, peak_v = trajectory.peaks(ORDERS[name])
-                ratios = np.abs(peak_v) / limit[peak_j]
+                ratios = ratio_to_limit(peak_v, limit[peak_j])
                 k = int(np.argmax(ratios)) if ratios.size else -1
                 if k >= 0 and ratios[k] > worst[name].ratio:
                     worst[name] = Worst(float(ratios[k]), float(peak_t[k]), int(peak_j[k]), float(peak_v[k]),
@@ -160,7 +169,7 @@ def check(
             bound = hi[w.joint] if w.value >= 0 else lo[w.joint]  # report the nearer bound, in rad
             worst["position"] = Worst(w.ratio, w.time, w.joint, w.value + centre[w.joint], float(bound))
 
-    frame_limit = getattr(limits, "cartesian", None)
+    frame_limit = limits.cartesian
     if frame_limit is not None:
         speeds = frame_limit.speeds(data.positions, data.velocities)
         for col, (name, bound) in enumerate(

@@ -1,8 +1,7 @@
 """Wire format of POST /v1/profiles: classical joint-space time scalings (pydantic v2).
 
 Shapes, counts and finiteness are checked here, each error pointing at its field; which fields
-apply to which profile is checked when the request is turned into core objects
-(service/profile_jobs.py). Units: rad (or m), s. A per-joint value is one number for all joints or
+apply to which profile is core's (core.profiles.catalogue). Units: rad (or m), s. A per-joint value is one number for all joints or
 a list with one number per joint.
 """
 
@@ -12,11 +11,10 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator
 
+from core.profiles import METHODS, PROFILES
+
 from .common import OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
 from .trajectories import CheckReport, Samples
-
-PROFILES = ("linear", "cubic", "quintic", "trapezoidal", "bang-bang", "s-curve", "via-points")
-METHODS = ("parabolic-blends", "cubic-spline", "cubic-heuristic", "quintic")
 
 JointValues = Annotated[list[FiniteFloat], Field(min_length=1)]
 

@@ -41,14 +41,6 @@ PROBLEMS: list[tuple[type[Exception], int, str, str]] = [
 ]
 
 
-class CapExceeded(Exception):
-    """A request is larger than a configured cap (status 413 for the body, 422 for counts)."""
-
-    def __init__(self, detail: str, status: int = 422, pointer: str | None = None, cap: int | None = None):
-        super().__init__(detail)
-        self.detail, self.status, self.pointer, self.cap = detail, status, pointer, cap
-
-
 def pointer(path) -> str:
     """JSON pointer (RFC 6901) of a path of keys and indices."""
     return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in path)
@@ -150,12 +142,6 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(PoolError)
     async def _pool(request: Request, exc: PoolError) -> JSONResponse:
         return domain_problem(exc, request)
-
-    @app.exception_handler(CapExceeded)
-    async def _cap(request: Request, exc: CapExceeded) -> JSONResponse:
-        kind = "request-too-large" if exc.status == 413 else "cap-exceeded"
-        return problem(exc.status, kind, "Request exceeds a service cap", exc.detail, request,
-                       pointer=exc.pointer, details={"cap": exc.cap} if exc.cap is not None else None)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:

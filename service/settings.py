@@ -7,6 +7,8 @@ import os
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from core.budget import Budget
+
 
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="TOPP_", extra="ignore")
@@ -22,3 +24,14 @@ class Settings(BaseSettings):
     max_output_values: int = Field(
         1_000_000, ge=2, description="output samples x joints per response (bounds its size, ~25 MB)"
     )
+
+    def budget(self) -> Budget:
+        """What one request may cost (core.budget.Budget): the caps and the solve time."""
+        return Budget(
+            max_samples=self.max_samples,
+            max_output_values=self.max_output_values,
+            time_s=self.solve_timeout_s,
+            max_waypoints=self.max_waypoints,
+            max_joints=self.max_joints,
+            max_gridpoints=self.max_gridpoints,
+        )

@@ -8,6 +8,7 @@ import time
 from fastapi import Request
 from fastapi.responses import Response
 
+from core.budget import Budget
 from schemas.common import Problem
 
 from .. import jobs
@@ -41,10 +42,10 @@ def wants_ros(body, request: Request) -> bool:
     return body.format == "ros" or accepts_ros(request.headers.get("accept", ""))
 
 
-async def run_job(route: str, job, body, want_ros: bool, caps: jobs.Caps, pool, settings, metrics) -> Response:
-    """Run ``job(body, caps, want_ros)`` in the pool within the solve budget; answer its bytes."""
+async def run_job(route: str, job, body, want_ros: bool, budget: Budget, pool, settings, metrics) -> Response:
+    """Run ``job(body, budget, want_ros)`` in the pool within the solve budget; answer its bytes."""
     started = time.perf_counter()
-    result = await pool.run(job, body, caps, want_ros, timeout=settings.solve_timeout_s)
+    result = await pool.run(job, body, budget, want_ros, timeout=settings.solve_timeout_s)
     metrics.solve_seconds.labels(route).observe(result.total_ms / 1e3)
     total_ms = (time.perf_counter() - started) * 1e3
     content = result.body

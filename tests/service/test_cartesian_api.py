@@ -264,30 +264,29 @@ def test_seeded_fuzz_of_cartesian_requests_never_answers_5xx(client):
 
 
 def test_limits_not_met_on_a_cartesian_path_advises_poses_not_waypoints():
-    from core import verify
+    from core import refusal, verify
     from core.errors import SolverFailed
-    from service import jobs
 
     over = verify.Check(False, {"acceleration": 1.007}, {"acceleration": verify.Worst(1.007, 1.4, 3, -1.06, 1.05)})
     names = ("j1", "j2", "j3", "j4")
     with pytest.raises(SolverFailed) as err:
-        jobs.raise_limits_not_met(over, names, 339, user_grid=False, frame="tool0")
+        refusal.raise_limits_not_met(over, names, 339, user_grid=False, frame="tool0")
     assert err.value.field == ("cartesian",) and err.value.details["joint"] == "j4"
     assert "intermediate poses" in str(err.value) and "waypoints" not in str(err.value)
     with pytest.raises(SolverFailed) as err:
-        jobs.raise_limits_not_met(over, names, 339, user_grid=False)
+        refusal.raise_limits_not_met(over, names, 339, user_grid=False)
     assert err.value.field == ("waypoints",) and "fewer waypoints" in str(err.value)
 
 
 def test_output_cap_counts_the_frame_poses():
     """A cartesian answer adds 7 values per sample (position, quaternion): the output cap counts them."""
+    from core.budget import Budget
     from core.errors import BudgetExceeded
-    from service.jobs import Caps, check_sample_cap
 
-    caps = Caps(max_samples=10_000, max_output_values=7_000)  # 1000 samples of 7 joints
-    check_sample_cap(9.0, 0.01, 7, caps)  # 901 samples x 7 joints: within the cap
+    budget = Budget(max_samples=10_000, max_output_values=7_000)  # 1000 samples of 7 joints
+    budget.check_samples(9.0, 0.01, 7)  # 901 samples x 7 joints: within the cap
     with pytest.raises(BudgetExceeded) as err:
-        check_sample_cap(9.0, 0.01, 7, caps, frame=True)  # 901 x (7 + 2) > 7000
+        budget.check_samples(9.0, 0.01, 7, frame=True)  # 901 x (7 + 2) > 7000
     assert err.value.details["cap"] == 7_000 // 9
     assert "frame pose" in str(err.value)
 

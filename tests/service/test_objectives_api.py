@@ -179,9 +179,10 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
     """When the CasADi result still exceeds a limit between its collocation points, the 422
     points at gridpoints and says what helps there (more stages, more time), not "smooth the
     path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1."""
-    from core import optimal
-    from service import jobs
-    from service.jobs import Caps, solve_trajectory
+    from core import optimal, pipeline
+    from core.budget import Budget
+    from core.errors import SolverFailed
+    from schemas.convert import trajectory_problem
     from schemas.trajectories import TrajectoryRequest
 
     monkeypatch.setattr(optimal, "MAX_ROUNDS", 1)
@@ -190,8 +191,8 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
     body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}}
     del body["gridpoints"]  # the default stage count: the TOPP-RA hint would blame the path
     req = TrajectoryRequest.model_validate(body)
-    with pytest.raises(jobs.SolverFailed) as err:
-        solve_trajectory(req, Caps(max_samples=10_000), want_ros=False)
+    with pytest.raises(SolverFailed) as err:
+        pipeline.solve(trajectory_problem(req), Budget(max_samples=10_000))
     assert err.value.details["status"] == "limits-not-met"
     assert err.value.field == ("gridpoints",)
     message = str(err.value)
@@ -276,7 +277,7 @@ def test_a_discontinuous_motion_is_refused_as_a_solver_defect():
     """Whatever made it, a trajectory whose velocity steps at a breakpoint is never returned."""
     from core import verify
     from core.errors import SolverFailed
-    from service.jobs import raise_if_discontinuous, raise_limits_not_met
+    from core.refusal import raise_if_discontinuous, raise_limits_not_met
 
     def report(step: float) -> verify.Check:
         jump = verify.Worst(step / 1e-3, 1.0, 0, step, 1e-3)  # velocity limit 1: a step of 1e-3 is ratio 1

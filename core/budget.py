@@ -1,0 +1,55 @@
+"""What one request may cost: its sizes (waypoints, joints, grid), its output and its time.
+
+Counts are waypoints (or poses), joints, grid points, samples (one per output time) and samples x
+joints; time in s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .errors import BudgetExceeded
+from .trajectory import sample_times
+
+# Per sample a joint carries 5 values (position ... torque); a frame pose 7 (xyz, quaternion).
+FRAME_POSE_JOINTS = 2  # joint-equivalents a task-space answer adds per sample, rounded up
+
+
+@dataclass(frozen=True)
+class Budget:
+    """What one request may cost: sizes, output (samples; samples x joints) and time (s, None: unbounded)."""
+
+    max_samples: int = 100_000
+    max_output_values: int = 1_000_000
+    time_s: float | None = None
+    max_waypoints: int = 2_000  # also poses of a task-space path
+    max_joints: int = 32
+    max_gridpoints: int = 20_001
+
+    def check_count(self, what: str, count: int, field: tuple) -> None:
+        """Refuse ``count`` of ``what`` ("waypoints", "poses", "joints", "gridpoints") over its cap."""
+        cap = {"waypoints": self.max_waypoints, "poses": self.max_waypoints, "joints": self.max_joints,
+               "gridpoints": self.max_gridpoints}[what]
+        if count > cap:
+            message = (f"gridpoints {count} exceeds the cap of {cap}" if what == "gridpoints"
+                       else f"{count} {what} exceed the cap of {cap}")
+            raise BudgetExceeded(message, field=field, cap=cap)
+
+    def check_samples(self, duration: float, sample_period: float, dof: int, frame: bool = False) -> None:
+        """Refuse an output over the cap before building it (BudgetExceeded on sample_period).
+
+        Counts samples x joints, plus FRAME_POSE_JOINTS per sample for a frame's poses."""
+        # Count before building: a tiny sample_period would otherwise allocate what it is refused for.
+        ratio = duration / sample_period
+        n_out = len(sample_times(duration, sample_period)) if ratio < 2 * self.max_samples else ratio + 1
+        width = dof + (FRAME_POSE_JOINTS if frame else 0)
+        cap = min(self.max_samples, self.max_output_values // width)
+        if n_out > cap:
+            raise BudgetExceeded(
+                f"sample_period {sample_period:g} s gives {n_out:.3g} samples over {duration:.4g} s; the cap is "
+                f"{cap} for {dof} joints{' and a frame pose' if frame else ''}: use sample_period >= "
+                f"{duration / (cap - 1):.3g}",
+                field=("sample_period",),
+                budget="samples",
+                cap=cap,
+            )

@@ -1,0 +1,269 @@
+"""The whole solve of one trajectory request: problem -> solver -> dense check -> refusal -> samples.
+
+``solve(problem, budget)`` takes a ``TrajectoryProblem`` (a joint path, or the joint path that
+follows a task-space plan, with its limits, objective and output sampling) and returns a
+``Solution``: the trajectory, its output samples, the dense check (``core.verify``) and what the
+solver reports. It owns the refusal policy: a trajectory that fails the dense check, steps in
+position or velocity, leaves a task-space path's tolerance or would need more output samples than
+the budget allows is never returned; each is raised as one of core's typed errors, naming the
+field to change. Profiles (``core.profiles.solve``) follow the same shape.
+
+Units: SI (rad or m, s, N m); arrays of samples are (K, n_joints).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import cartesian, optimal, robots, topp, verify
+from .budget import Budget
+from .errors import InvalidInput
+from .limits import Limits
+from .paths import JointPath
+from .refusal import raise_limits_not_met
+from .trajectory import Samples, Trajectory
+
+OBJECTIVES = ("time", "jerk", "energy")
+
+
+@dataclass
+class TrajectoryProblem:
+    """One trajectory to compute: the path, its limits, the objective and how to sample the answer.
+
+    ``path`` is in joint space; for a task-space request it is ``plan.path`` (the IK points of
+    ``plan``, a ``core.cartesian.CartesianPlan``). ``start_path_velocity`` / ``end_path_velocity``
+    are ds/dt in the path's units; ``gridpoints`` the caller's grid size (None: automatic);
+    ``duration`` (s), ``time_factor`` and ``weights`` (n_joints,) belong to ``jerk`` / ``energy``.
+    """
+
+    path: JointPath
+    limits: Limits
+    joint_names: tuple[str, ...]
+    robot: robots.RobotModel | None = None
+    objective: str = "time"
+    duration: float | None = None
+    time_factor: float | None = None
+    weights: float | list[float] | None = None
+    start_path_velocity: float = 0.0
+    end_path_velocity: float = 0.0
+    gridpoints: int | None = None
+    sample_period: float = 0.01
+    plan: cartesian.CartesianPlan | None = None
+
+    @property
+    def dof(self) -> int:
+        return self.path.dof
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The solver's discretisation: path positions ``s``, path speeds ``s_dot`` at them, path
+    accelerations ``s_ddot`` (TOPP-RA: constant per stage, one fewer; CasADi: per node), and for
+    the CasADi objectives the path jerk per stage ``s_dddot`` and the node times ``time`` (s)."""
+
+    s: np.ndarray
+    s_dot: np.ndarray
+    s_ddot: np.ndarray
+    s_dddot: np.ndarray | None = None
+    time: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class SolverReport:
+    """How the solver got there: ``iterations`` are (grid points, duration) of each solve."""
+
+    method: str
+    gridpoints: int
+    estimated_excess: float | None
+    converged: bool
+    iterations: list[tuple[int, float]]
+    status: str | None = None  # CasADi objectives: IPOPT's return status
+    nlp_iterations: int | None = None
+    nlp_ms: float | None = None
+
+
+@dataclass(frozen=True)
+class ObjectiveFigures:
+    """CasADi objectives: the TOPP-RA minimum time (s), the objective figures of the answer and of
+    the TOPP-RA solution stretched to the same duration (see core.optimal)."""
+
+    minimum_time: float
+    value: dict
+    comparison: dict
+
+
+@dataclass(frozen=True)
+class FrameTrack:
+    """A task-space answer: the frame's poses at the sample times and its deviation from the plan."""
+
+    plan: cartesian.CartesianPlan
+    positions: np.ndarray  # (K, 3) m
+    orientations: np.ndarray  # (K, 4) quaternions [x, y, z, w]
+    deviation: cartesian.Tracking
+    pose_times: np.ndarray | None  # s, when each pose is reached
+
+
+@dataclass
+class Solution:
+    """A verified answer: ``check`` passed, so every limit of ``limits`` holds on dense samples."""
+
+    objective: str
+    joint_names: tuple[str, ...]
+    trajectory: Trajectory
+    samples: Samples
+    check: verify.Check
+    limits: Limits
+    grid: Grid
+    solver: SolverReport
+    waypoint_times: np.ndarray
+    figures: ObjectiveFigures | None = None
+    frame: FrameTrack | None = None
+    timing_ms: dict[str, float] = field(default_factory=dict)  # solve, verify
+
+    @property
+    def duration(self) -> float:
+        return self.trajectory.duration
+
+
+@dataclass
+class _Solved:
+    """What an objective's solver gives back, before the dense check."""
+
+    trajectory: Trajectory
+    grid: Grid
+    solver: SolverReport
+    figures: ObjectiveFigures | None = None
+    hint: str | None = None  # what to change when the dense check fails (None: the TOPP-RA grid's hint)
+
+
+def solve(problem: TrajectoryProblem, budget: Budget = Budget()) -> Solution:
+    """Solve, verify densely and sample ``problem``; see the module docstring for the refusals."""
+    if problem.objective not in OBJECTIVES:
+        raise InvalidInput(
+            f"objective '{problem.objective}' is not available in this version; use one of {list(OBJECTIVES)}",
+            field=("objective",),
+        )
+    t_solve = time.perf_counter()
+    # IPOPT's CPU limit is the whole budget (a constant, so solvers built for it are reused); the
+    # pool's wall-clock timeout, which the CPU time never outruns, answers first.
+    solved = _solve_time(problem, budget) if problem.objective == "time" else _solve_optimal(problem, budget)
+    solve_ms = (time.perf_counter() - t_solve) * 1e3
+    trajectory, names = solved.trajectory, problem.joint_names
+    plan = problem.plan
+    budget.check_samples(trajectory.duration, problem.sample_period, problem.dof, frame=plan is not None)
+
+    t_verify = time.perf_counter()
+    report = verify.check(trajectory, problem.limits, problem.robot)
+    deviation = cartesian.tracking(plan, trajectory, verify.check_times(trajectory)) if plan is not None else None
+    verify_ms = (time.perf_counter() - t_verify) * 1e3
+    if not report.feasible:
+        raise_limits_not_met(
+            report, names, solved.solver.gridpoints, user_grid=problem.gridpoints is not None,
+            frame=plan.frame if plan is not None else None, hint=solved.hint,
+        )
+    if deviation is not None:
+        cartesian.check_tracking(plan, deviation)
+    samples = trajectory.sample(problem.sample_period, problem.robot)
+    frame = None
+    if plan is not None:
+        positions, rotations = robots.frame_placements(plan.robot, samples.positions, plan.frame_id)
+        frame = FrameTrack(
+            plan, positions, cartesian.quaternions(rotations), deviation,
+            cartesian.path_times(plan, trajectory, plan.task.knots),
+        )
+    return Solution(
+        objective=problem.objective,
+        joint_names=names,
+        trajectory=trajectory,
+        samples=samples,
+        check=report,
+        limits=problem.limits,
+        grid=solved.grid,
+        solver=solved.solver,
+        waypoint_times=trajectory.waypoint_times(),
+        figures=solved.figures,
+        frame=frame,
+        timing_ms={"solve": solve_ms, "verify": verify_ms},
+    )
+
+
+def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
+    """Objective "time": TOPP-RA on the adaptive grid; with jerk limits, CasADi (core.optimal)."""
+    # A duration or weights sent with "time" would be silently dropped: the caller meant another
+    # objective. time_factor is let through unused (DESIGN.md's example sends it with "time").
+    for name in ("duration", "weights"):
+        if getattr(problem, name) is not None:
+            raise InvalidInput(
+                f"{name} applies to the objectives jerk and energy; objective time finds the minimum "
+                f"duration itself: remove {name}, or choose objective jerk or energy",
+                field=(name,),
+            )
+    limits = problem.limits
+    if limits.jerk is not None:
+        return _solve_optimal(problem, budget)
+    result = topp.time_optimal(
+        problem.path,
+        limits,
+        problem.robot if limits.torque is not None else None,
+        start_path_velocity=problem.start_path_velocity,
+        end_path_velocity=problem.end_path_velocity,
+        gridpoints=problem.gridpoints,
+        joint_names=problem.joint_names,
+    )
+    timing = result.trajectory.timing
+    return _Solved(
+        result.trajectory,
+        Grid(timing.s, timing.s_dot, timing.s_ddot),
+        SolverReport(
+            method="toppra-seidel-interpolation",
+            gridpoints=result.grid_size,
+            estimated_excess=None if np.isnan(result.estimated_excess) else result.estimated_excess,
+            converged=result.converged,
+            iterations=[tuple(it) for it in result.iterations],
+        ),
+    )
+
+
+def _solve_optimal(problem: TrajectoryProblem, budget: Budget) -> _Solved:
+    """Objectives "jerk", "energy" and jerk-limited "time": core.optimal (CasADi / IPOPT)."""
+    result = optimal.optimise(
+        problem.path,
+        problem.limits,
+        problem.robot,
+        problem.objective,
+        duration=problem.duration,
+        time_factor=problem.time_factor,
+        weights=problem.weights,
+        start_path_velocity=problem.start_path_velocity,
+        end_path_velocity=problem.end_path_velocity,
+        stages=None if problem.gridpoints is None else problem.gridpoints - 1,
+        budget_s=budget.time_s,
+        joint_names=problem.joint_names,
+    )
+    traj = result.trajectory
+    # The CasADi grid is a stage count and its margins were already tightened: more stages (or
+    # more time, which moves every limit away) is what helps, not a smoother path.
+    hint = f"use more gridpoints than {result.grid_size}" + (
+        ", or a larger time_factor or duration" if problem.objective != "time" else ", or looser limits.jerk"
+    )
+    return _Solved(
+        traj,
+        Grid(traj.s, traj.s_dot, traj.s_ddot, traj.s_dddot, traj.t),
+        SolverReport(
+            method="casadi-ipopt-piecewise-constant-path-jerk",
+            gridpoints=result.grid_size,
+            estimated_excess=None,
+            converged=True,
+            iterations=[tuple(it) for it in result.rounds],
+            status=result.status,
+            nlp_iterations=result.nlp_iterations,
+            nlp_ms=result.nlp_seconds * 1e3,
+        ),
+        ObjectiveFigures(
+            result.minimum_time, {k: v for k, v in result.value.items() if k != "duration"}, result.comparison
+        ),
+        hint,
+    )

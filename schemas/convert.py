@@ -1,0 +1,272 @@
+"""Between the wire and the core: request models -> core problems, core solutions -> wire bodies.
+
+Requests: ``trajectory_problem`` builds a ``core.pipeline.TrajectoryProblem`` (robot, joint path or
+task-space plan, limits completed from the model) and ``profile_problem`` a
+``core.profiles.ProfileProblem``. Answers: ``trajectory_body``, ``profile_body`` and ``ros_body``
+return plain dicts with numpy arrays, holding exactly the fields of the response models in
+schemas.trajectories / schemas.profiles (a test validates encoded bodies against them with unknown
+keys forbidden), so the encoder writes them with orjson and no per-request pydantic pass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core import cartesian, robots, verify
+from core.errors import InvalidInput
+from core.limits import Limits
+from core.paths import INTERPOLATIONS, JointPath
+from core.pipeline import Solution, TrajectoryProblem
+from core.profiles import ProfileProblem, ProfileSolution
+from core.trajectory import Samples
+
+from .profiles import ProfileRequest
+from .trajectories import RobotRef, TrajectoryRequest
+
+ROS_MEDIA_TYPE = "application/x-ros-joint-trajectory+json"
+
+
+# --- Requests ------------------------------------------------------------------------------------
+
+
+def robot_model(ref: RobotRef | None) -> robots.RobotModel | None:
+    if ref is None:
+        return None
+    joints = tuple(ref.joints) if ref.joints is not None else None
+    if ref.urdf is not None:
+        return robots.from_urdf(ref.urdf, joints)
+    return robots.load_builtin(ref.name, joints)
+
+
+def limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: int, names) -> Limits:
+    """The request's limits completed from the model (see ``Limits.for_robot``)."""
+    lim = req.limits
+    return Limits.for_robot(
+        robot,
+        dof,
+        names,
+        velocity=lim.velocity,
+        acceleration=lim.acceleration,
+        jerk=lim.jerk,
+        torque=lim.torque,
+        velocity_scale=req.max_velocity_scaling_factor,
+        acceleration_scale=req.max_acceleration_scaling_factor,
+    )
+
+
+def trajectory_problem(req: TrajectoryRequest) -> TrajectoryProblem:
+    """The core problem of POST /v1/trajectories: joint waypoints or a task-space path."""
+    if req.cartesian is not None:
+        return _cartesian_problem(req)
+    for name, value in (("initial_configuration", req.initial_configuration), ("limits.cartesian", req.limits.cartesian)):
+        if value is not None:
+            raise InvalidInput(f"{name} belongs to a cartesian path; give cartesian or remove it",
+                               field=tuple(name.split(".")))
+    robot = robot_model(req.robot)
+    waypoints = np.asarray(req.waypoints, dtype=float)
+    dof = waypoints.shape[1]
+    if robot is not None and dof != robot.dof:
+        raise InvalidInput(
+            f"each waypoint needs {robot.dof} positions, one per joint {list(robot.joint_names)}; got {dof}",
+            field=("waypoints", 0),
+        )
+    names = robot.joint_names if robot is not None else robots.default_joint_names(dof)
+    if req.interpolation not in INTERPOLATIONS:
+        raise InvalidInput(
+            f"interpolation '{req.interpolation}' is not available yet; use one of {list(INTERPOLATIONS)}",
+            field=("interpolation",),
+        )
+    limits_ = limits(req, robot, dof, names)
+    path = JointPath(waypoints, req.knots, req.interpolation)
+    return _problem(req, path, limits_, tuple(names), robot)
+
+
+def _cartesian_problem(req: TrajectoryRequest) -> TrajectoryProblem:
+    """A task-space request: poses of a frame, followed by inverse kinematics (core.cartesian.plan)."""
+    spec = req.cartesian
+    if req.robot is None:
+        raise InvalidInput("a cartesian path needs a robot model: give 'robot'", field=("robot",))
+    if req.initial_configuration is None:
+        raise InvalidInput(
+            "a cartesian path needs initial_configuration, the joint positions the motion starts from "
+            "(it chooses the inverse-kinematics branch)",
+            field=("initial_configuration",),
+        )
+    for name in ("knots", "interpolation"):
+        if name in req.model_fields_set and getattr(req, name) is not None:
+            raise InvalidInput(
+                f"{name} applies to joint waypoints; a cartesian path sets its own (cartesian.interpolation)",
+                field=(name,),
+            )
+    robot = robot_model(req.robot)
+    rotations = np.array(
+        [cartesian.rotation_from_quaternion(p.orientation, ("cartesian", "poses", k, "orientation"))
+         for k, p in enumerate(spec.poses)]
+    )
+    plan = cartesian.plan(
+        robot,
+        spec.frame,
+        np.array([p.position for p in spec.poses], float),
+        rotations,
+        spec.interpolation,
+        np.asarray(req.initial_configuration, float),
+        spec.tolerance.position,
+        spec.tolerance.orientation,
+    )
+    limits_ = limits(req, robot, robot.dof, robot.joint_names)
+    speed = req.limits.cartesian
+    if speed is not None and (speed.linear_velocity is not None or speed.angular_velocity is not None):
+        scale = req.max_velocity_scaling_factor
+        limits_ = limits_.with_frame_speed(cartesian.FrameSpeedLimit(
+            robot,
+            spec.frame,
+            plan.frame_id,
+            None if speed.linear_velocity is None else scale * speed.linear_velocity,
+            None if speed.angular_velocity is None else scale * speed.angular_velocity,
+        ))
+    return _problem(req, plan.path, limits_, robot.joint_names, robot, plan)
+
+
+def _problem(req: TrajectoryRequest, path, limits_, names, robot, plan=None) -> TrajectoryProblem:
+    return TrajectoryProblem(
+        path=path,
+        limits=limits_,
+        joint_names=tuple(names),
+        robot=robot,
+        objective=req.objective,
+        duration=req.duration,
+        time_factor=req.time_factor,
+        weights=req.weights,
+        start_path_velocity=req.start_path_velocity,
+        end_path_velocity=req.end_path_velocity,
+        gridpoints=req.gridpoints,
+        sample_period=req.sample_period,
+        plan=plan,
+    )
+
+
+def profile_problem(req: ProfileRequest) -> ProfileProblem:
+    """The core problem of POST /v1/profiles: the request's values as they were given."""
+    values = req.model_dump(exclude={"limits", "sample_period", "format"})
+    return ProfileProblem(**values, limits=req.limits.model_dump(), sample_period=req.sample_period)
+
+
+# --- Answers -------------------------------------------------------------------------------------
+
+
+def samples_body(samples: Samples) -> dict:
+    out = {
+        "time": samples.time,
+        "positions": samples.positions,
+        "velocities": samples.velocities,
+        "accelerations": samples.accelerations,
+        "jerks": samples.jerks,
+    }
+    if samples.torques is not None:
+        out["torques"] = samples.torques
+    return out
+
+
+def check_body(report: verify.Check, names, frame=None) -> dict:
+    return {
+        "feasible": report.feasible,
+        "max_ratio": report.max_ratio,
+        "worst": {
+            q: {"ratio": w.ratio, "time": w.time, "joint": verify.label(names, w.joint, frame), "value": w.value,
+                "limit": w.limit}
+            for q, w in report.worst.items()
+        },
+        "samples": report.samples,
+        "tolerance": report.tolerance,
+    }
+
+
+def trajectory_body(solution: Solution) -> dict:
+    """The JSON answer of POST /v1/trajectories (schemas.trajectories.TrajectoryResponse, without
+    ``timing_ms``, which the service adds)."""
+    grid, solver = solution.grid, solution.solver
+    names, frame = solution.joint_names, solution.frame
+    body = {
+        "objective": solution.objective,
+        "duration": solution.duration,
+        "joint_names": list(names),
+        "samples": samples_body(solution.samples),
+        "grid": {k: v for k, v in (("s", grid.s), ("s_dot", grid.s_dot), ("s_ddot", grid.s_ddot),
+                                   ("s_dddot", grid.s_dddot), ("time", grid.time)) if v is not None},
+        "waypoint_times": solution.waypoint_times,
+        "solver": {
+            "method": solver.method,
+            "gridpoints": solver.gridpoints,
+            "estimated_excess": solver.estimated_excess,
+            "converged": solver.converged,
+            "iterations": [list(it) for it in solver.iterations],
+            **{k: v for k, v in (("status", solver.status), ("nlp_iterations", solver.nlp_iterations),
+                                 ("nlp_ms", solver.nlp_ms)) if v is not None},
+        },
+        "limits_applied": solution.limits.applied(),
+        "check": check_body(solution.check, names, frame.plan.frame if frame is not None else None),
+    }
+    if solution.figures is not None:
+        body["minimum_time"] = solution.figures.minimum_time
+        body["objective_value"] = solution.figures.value
+        body["comparison"] = solution.figures.comparison
+    if frame is not None:
+        body["cartesian"] = _frame_body(frame)
+    return body
+
+
+def _frame_body(frame) -> dict:
+    """Response field "cartesian": the frame's pose at the sample times, the largest deviation."""
+    plan, deviation = frame.plan, frame.deviation
+    return {
+        "frame": plan.frame,
+        "interpolation": plan.task.interpolation,
+        "positions": frame.positions,
+        "orientations": frame.orientations,
+        "max_deviation": {
+            "position": deviation.position,
+            "orientation": deviation.orientation,
+            "position_time": deviation.position_time,
+            "orientation_time": deviation.orientation_time,
+            "samples": deviation.samples,
+        },
+        "tolerance": {"position": plan.position_tolerance, "orientation": plan.orientation_tolerance},
+        "ik_points": int(plan.path.knots.size),
+        "pose_s": plan.task.knots,
+        "pose_times": frame.pose_times,
+        "corners": plan.task.corners(),
+    }
+
+
+def profile_body(solution: ProfileSolution) -> dict:
+    """The JSON answer of POST /v1/profiles (schemas.profiles.ProfileResponse, without ``timing_ms``)."""
+    profile, trajectory, problem = solution.profile, solution.profile.trajectory, solution.problem
+    return {
+        "profile": problem.profile,
+        **({"method": problem.method} if problem.method else {}),
+        "duration": trajectory.duration,
+        "joint_names": list(solution.joint_names),
+        "breakpoints": trajectory.breaks,
+        "coefficients": trajectory.coefficients,
+        "segments": profile.segments,
+        **profile.extra,
+        "samples": samples_body(solution.samples),
+        "check": check_body(solution.check, solution.joint_names),
+        "notes": profile.notes,
+    }
+
+
+def ros_body(names, samples: Samples) -> dict:
+    """trajectory_msgs/JointTrajectory as JSON: joint_names and points with time_from_start."""
+    nanos = np.round(samples.time * 1e9).astype(np.int64)
+    points = []
+    for k in range(len(samples)):
+        point = {
+            "positions": samples.positions[k].tolist(),
+            "velocities": samples.velocities[k].tolist(),
+            "accelerations": samples.accelerations[k].tolist(),
+            "effort": samples.torques[k].tolist() if samples.torques is not None else [],
+            "time_from_start": {"sec": int(nanos[k] // 1_000_000_000), "nanosec": int(nanos[k] % 1_000_000_000)},
+        }
+        points.append(point)
+    return {"header": {"frame_id": ""}, "joint_names": list(names), "points": points}
