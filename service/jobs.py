@@ -44,7 +44,7 @@ def warm_up() -> None:
     """Worker initializer: import the solver stack and load the built-in models once."""
     # toppra warns on every infeasible problem; here that is a client's 422, not a server warning.
     logging.getLogger("toppra").setLevel(logging.ERROR)
-    topp._toppra()
+    topp.load_backend()
     optimal._casadi()
     for name in robots.builtin_names():
         robots.load_builtin(name)

@@ -551,15 +551,15 @@ def test_reachability_pass_reproduces_toppra(name, x_start, x_end):
     limits = Limits.create(
         robot.dof, velocity=robot.velocity_limit, acceleration=4.0, torque=robot.effort_limit * 0.8
     )
-    data = topp._GridData(path, limits, robot, robot.joint_names)
+    data = topp.GridData(path, limits, robot, robot.joint_names)
     sigma = np.linspace(0.0, 1.0, 401)
     data.at(sigma)
     reference = toppra.algorithm.TOPPRA(
-        topp._constraints(data), topp._UnitPath(path.dof, data.R), gridpoints=data.R * sigma, solver_wrapper="seidel"
+        topp.path_constraints(data), topp.UnitPath(path.dof, data.R), gridpoints=data.R * sigma, solver_wrapper="seidel"
     )
     _sdd, sd, _v, K_ref = reference.compute_parameterization(np.sqrt(x_start), np.sqrt(x_end), return_data=True)
     fresh = toppra.algorithm.TOPPRA(
-        topp._constraints(data), topp._UnitPath(path.dof, data.R), gridpoints=data.R * sigma, solver_wrapper="seidel"
+        topp.path_constraints(data), topp.UnitPath(path.dof, data.R), gridpoints=data.R * sigma, solver_wrapper="seidel"
     )
     x, K = topp.reachability_pass(fresh.solver_wrapper, x_start, x_end)
     np.testing.assert_allclose(K, K_ref, rtol=1e-12, atol=1e-14)
@@ -584,8 +584,8 @@ def test_pilot_grids_subdivide_every_knot_interval():
     from core import topp
 
     knots = np.concatenate(([0.0], np.sort(np.random.default_rng(1).uniform(0, 1, 500)), [1.0]))
-    coarse = topp._pilot_grid(knots, 100)
-    fine = topp._bisect(coarse)
+    coarse = topp.pilot_grid(knots, 100)
+    fine = topp.bisect(coarse)
     assert np.isin(knots, coarse).all()
     assert np.histogram(coarse, bins=knots)[0].min() >= 1  # at least one stage per interval
     assert fine.size - 1 == 2 * (coarse.size - 1) and np.isin(coarse, fine).all()
@@ -598,13 +598,13 @@ def test_pilot_grids_subdivide_every_knot_interval():
 def test_first_order_error_estimate(t_coarse, n_coarse, t_fine, n_fine, expected):
     from core import topp
 
-    assert topp._first_order_error(t_coarse, n_coarse, t_fine, n_fine) == pytest.approx(expected)
+    assert topp.first_order_error(t_coarse, n_coarse, t_fine, n_fine) == pytest.approx(expected)
 
 
 def test_a_finer_grid_that_is_slower_gives_no_estimate():
     from core import topp
 
-    assert np.isnan(topp._first_order_error(1.0, 100, 1.001, 200))
+    assert np.isnan(topp.first_order_error(1.0, 100, 1.001, 200))
 
 
 def test_dense_waypoints_are_verified_and_reported_honestly():

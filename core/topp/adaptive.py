@@ -1,0 +1,79 @@
+"""The adaptive grid: how many stages, and where, for a duration within a tolerance of the optimum.
+
+The duration on a uniform grid of N stages exceeds the true minimum time by roughly C / N (first
+order). ``adaptive`` measures C with two coarse pilots, grades a grid by where the pilot's error is
+made (core.topp.grid.error_density, graded_grid) and confirms the accuracy by solving that grid
+with a quarter and all of its stages; ``first_order_error`` is the estimate from two solves.
+Tolerances are relative excesses of the duration (dimensionless); grids are sigma in [0, 1].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .grid import bisect, error_density, graded_grid, pilot_grid, with_knots
+
+DEFAULT_TOLERANCE = 5e-4  # target relative excess of the duration over the true minimum
+PILOT_STAGES = 200
+AIM = 0.5  # the graded grid is sized for AIM x tolerance ...
+ACCEPT = 0.9  # ... and accepted when the measured estimate is below ACCEPT x tolerance
+CHECK_RATIO = 4  # the accuracy check solves the graded grid with 1 / CHECK_RATIO of its stages
+MAX_STAGES = 20_000
+MAX_REPAIRS = 6  # rounds of splitting stages whose interior breaks a limit ...
+REPAIR_TOLERANCE = 5e-4  # ... by more than this (half of core.verify's tolerance)
+
+
+def first_order_error(t_coarse: float, n_coarse: int, t_fine: float, n_fine: int) -> float:
+    """Relative excess of the finer of two solves, if T(N) = T* + C / N; NaN if T grew with N.
+
+    ``t_coarse`` / ``t_fine``: durations (s) of solves on ``n_coarse`` < ``n_fine`` stages.
+    """
+    drop = (t_coarse - t_fine) / t_fine
+    if drop < -1e-7:  # finer and slower beyond rounding: not in the first-order regime, no estimate
+        return float("nan")
+    return max(drop, 0.0) / (n_fine / n_coarse - 1.0)
+
+
+def adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.ndarray):
+    """Pilot solves, then graded grids refined until their measured error is below ``tolerance``.
+
+    Two pilots, uniform within each knot interval with N/2 and N stages (the finer bisects the
+    coarser), measure the first-order discretisation error e(N) ~ C / N by their difference;
+    ``error_density`` of the finer pilot says where that error is made. The graded grid follows
+    that density with the number of stages predicted to reach ``tolerance``; it is solved with a
+    quarter and with all of its stages, and their difference, the same first-order estimate, must
+    confirm the prediction. Otherwise the stages grow as the measured error says and the estimate
+    is repeated against the previous grid; a pair of solves whose duration grew with the number of
+    stages gives no estimate and doubles the stages. Every grid contains the path's knots, where
+    the third derivative of the spline jumps. Returns (grid, squared speeds, estimated relative
+    excess of the duration over the optimum, whether that estimate is within ``tolerance``).
+    """
+    accept = ACCEPT * tolerance
+    coarse = pilot_grid(knots, PILOT_STAGES // 2)
+    pilot = bisect(coarse)
+    solve(coarse)
+    x_pilot = solve(pilot)
+    error = first_order_error(iterations[-2][1], coarse.size - 1, iterations[-1][1], pilot.size - 1)
+    while not np.isfinite(error) and 2 * (pilot.size - 1) <= max_stages:
+        coarse, pilot = pilot, bisect(pilot)
+        x_pilot = solve(pilot)
+        error = first_order_error(iterations[-2][1], coarse.size - 1, iterations[-1][1], pilot.size - 1)
+    if error <= accept or not np.isfinite(error):
+        return pilot, x_pilot, error, bool(error <= accept)
+    n_pilot = pilot.size - 1
+    k = error_density(pilot, x_pilot)
+    k *= error * n_pilot / max(float((k * np.diff(pilot)).sum()), 1e-300)  # uniform gives C / N
+    _, factor = graded_grid(pilot, k, n_pilot)
+    stages = int(np.clip(np.ceil(factor / (AIM * tolerance)), n_pilot, max_stages))
+    stages += -stages % CHECK_RATIO  # so the check grid is a subset and its dynamics are reused
+    previous = with_knots(graded_grid(pilot, k, stages // CHECK_RATIO)[0], knots)
+    solve(previous)
+    while True:
+        grid = with_knots(graded_grid(pilot, k, stages)[0], knots)
+        x = solve(grid)
+        error = first_order_error(iterations[-2][1], previous.size - 1, iterations[-1][1], grid.size - 1)
+        if error <= accept or grid.size - 1 >= max_stages:
+            return grid, x, error, bool(error <= accept)
+        wanted = stages * error / (AIM * tolerance) if np.isfinite(error) else 2 * stages
+        grown = int(min(max_stages, max(1.25 * stages, np.ceil(wanted))))
+        previous, stages = grid, grown + (-grown % CHECK_RATIO)

@@ -1,0 +1,181 @@
+"""The limits along the path, per grid point: ``GridData`` and the toppra constraints built from it.
+
+Grids are sorted arrays of sigma = (s - s_0) / L in [0, 1], N+1 points for N stages. The solver
+works in r = R sigma, R the joint-space chord length of the waypoints (rad or m), with
+u = r_ddot and x = r_dot^2 ((rad/s)^2): u_r = R u_sigma, x_r = R^2 x_sigma.
+
+- velocity:     x <= min_j (v_j / |q'_j|)^2 at the grid points, and inside each stage at interior
+                fractions lambda: x + 2 lambda h u <= min_j (v_j / |q'_j|)^2
+- acceleration: |q'_j u + q''_j x| <= a_j
+- torque:       |m_j u + c_j x + g_j| <= tau_j, with m, c, g the path-projected dynamics.
+- frame speed:  with ``limits.cartesian`` (a core.cartesian.FrameSpeedLimit, on CartesianLimits),
+                |J_v(q) q'| sqrt(x) <= v_lin and |J_w(q) q'| sqrt(x) <= w_max: bounds on x of the
+                same kind as the joint velocity limits, at the grid points and inside the stages.
+
+``GridData`` computes the coefficients once per grid point, vectorised, and keeps them when the grid
+is refined; ``path_constraints`` hands them to toppra (core.topp.linear) in r units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..limits import Limits
+from ..paths import JointPath, chord_length_knots
+
+VELOCITY_SUBSAMPLES = 3  # interior points per stage at which the velocity bound is sampled
+X_CAP = 1e8  # bound on (dr/dt)^2, r the chord length along the path, where no limit binds
+
+
+class GridData:
+    """Path derivatives and constraint coefficients on a growing grid of sigma in [0, 1].
+
+    After ``at(sigma)``, for the N+1 grid points: ``sigma`` (N+1,), ``dq`` = dq/dsigma and
+    ``ddq`` = d2q/dsigma2 (N+1, n); with torque limits ``dyn`` = [m, c, g], (N+1, n) each, with
+    tau = m sigma_ddot + c sigma_dot^2 + g (N m); with a frame speed limit ``x_frame`` (N+1,), its
+    bound on x = sigma_dot^2.
+    ``end_other``: q', q'' (user s units) of the next run at this run's end, where it stops at a
+    corner; kept in sigma units.
+    """
+
+    def __init__(
+        self,
+        path: JointPath,
+        limits: Limits,
+        robot,
+        joint_names: tuple[str, ...],
+        end_other: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        self.path, self.limits, self.robot, self.names = path, limits, robot, joint_names
+        self.s0, self.length = path.interval[0], path.length
+        # The solver works in r = R sigma, R the joint-space chord length of the waypoints, so that
+        # |dq/dr| ~ 1 and (dr/dt)^2 ~ joint speed^2 whatever the path's size or knot units;
+        # in sigma in [0, 1] a path of a few mrad had coefficients ~1e-3 that toppra's fixed
+        # thresholds misread as infeasible.
+        self.R = float(chord_length_knots(path.waypoints)[-1])
+        self.x_cap = X_CAP / self.R**2  # in sigma units
+        self.sigma = np.empty(0)
+        self.dq = np.empty((0, path.dof))
+        self.ddq = np.empty((0, path.dof))
+        self.dyn = [np.empty((0, path.dof)) for _ in range(3)]
+        # Speed limit of a robot frame (core.cartesian.FrameSpeedLimit) and its x bound per point.
+        self.cartesian = getattr(limits, "cartesian", None)
+        self.x_frame = np.empty(0)
+        # At the end of a run that stops at a corner: q', q'' (per sigma) of the next run there.
+        self.end_other: tuple[np.ndarray, np.ndarray] | None = None
+        if end_other is not None:
+            self.end_other = (end_other[0] * self.length, end_other[1] * self.length**2)
+
+    @property
+    def speed_limited(self) -> bool:
+        return self.limits.velocity is not None or self.cartesian is not None
+
+    def speed_x_bound(self, s: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """x upper bound (K,) from the joint velocity and frame speed limits at path positions s
+        (user units) with dq = dq/dsigma (K, n); inf where nothing limits the speed."""
+        bound = np.full(s.shape, np.inf)
+        if self.limits.velocity is not None:
+            with np.errstate(divide="ignore", over="ignore"):
+                bound = np.min((self.limits.velocity / np.abs(dq)) ** 2, axis=1)
+        if self.cartesian is not None:
+            bound = np.minimum(bound, self.cartesian.x_bound(self.path(s, 0), dq))
+        return bound
+
+    def at(self, sigma: np.ndarray) -> None:
+        """Make the data match the sorted grid ``sigma``, computing only points not seen before."""
+        new = np.setdiff1d(sigma, self.sigma, assume_unique=True)
+        if new.size:
+            s = self.s0 + self.length * new
+            dq = self.path(s, 1) * self.length
+            ddq = self.path(s, 2) * self.length**2
+            parts = [dq, ddq]
+            if self.limits.torque is not None:
+                parts += list(self.robot.path_dynamics(self.path(s, 0), dq, ddq))
+            allsig = np.concatenate((self.sigma, new))
+            order = np.argsort(allsig, kind="stable")
+            if self.cartesian is not None:
+                x_frame = self.cartesian.x_bound(self.path(s, 0), dq)
+                self.x_frame = np.concatenate((self.x_frame, x_frame))[order]
+            self.sigma = allsig[order]
+            self.dq = np.concatenate((self.dq, dq))[order]
+            self.ddq = np.concatenate((self.ddq, ddq))[order]
+            if self.limits.torque is not None:
+                self.dyn = [np.concatenate((old, p))[order] for old, p in zip(self.dyn, parts[2:], strict=True)]
+        if self.sigma.shape != sigma.shape:  # drop points no longer in the grid
+            keep = np.isin(self.sigma, sigma)
+            self.sigma, self.dq, self.ddq = self.sigma[keep], self.dq[keep], self.ddq[keep]
+            if self.cartesian is not None:
+                self.x_frame = self.x_frame[keep]
+            if self.limits.torque is not None:
+                self.dyn = [d[keep] for d in self.dyn]
+
+    def velocity_bound(self) -> np.ndarray:
+        """x upper bound (N+1,) at each grid point from the joint velocity (and frame speed) limits."""
+        v = self.limits.velocity
+        bound = np.full(self.sigma.shape, self.x_cap)
+        if v is not None:
+            with np.errstate(divide="ignore", over="ignore"):
+                bound = np.minimum(bound, np.min((v / np.abs(self.dq)) ** 2, axis=1))
+        if self.cartesian is not None:
+            bound = np.minimum(bound, self.x_frame)
+        return bound
+
+    def stage_velocity_bound(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Velocity limits inside the stages: x_i + 2 lambda_k h_i u_i <= x_max(s_i + lambda_k h_i).
+
+        On a stage x is linear in s (constant path acceleration), so these rows, at the interior
+        fractions lambda_k, bound the joint speeds between grid points as a linear constraint on
+        (u_i, x_i); the bound at the grid points alone lets the speed overshoot wherever
+        |q'_j| changes fast, e.g. near a joint's turning point, where that bound is unlimited.
+        Returns lambda (k,) and x_max (N, k), or None without velocity (or frame speed) limits.
+        """
+        if not self.speed_limited:
+            return None
+        sigma = self.sigma
+        frac = np.arange(1, VELOCITY_SUBSAMPLES + 1) / (VELOCITY_SUBSAMPLES + 1)
+        inner = self.s0 + self.length * (sigma[:-1, None] + np.diff(sigma)[:, None] * frac).ravel()
+        dq_inner = self.path(inner, 1) * self.length
+        xmax = self.speed_x_bound(inner, dq_inner).reshape(-1, VELOCITY_SUBSAMPLES)
+        return frac, np.minimum(xmax, self.x_cap)
+
+
+class UnitPath:
+    """The path over r in [0, R], as toppra wants it (only the interval and dof are used)."""
+
+    def __init__(self, dof: int, R: float) -> None:
+        self.dof = dof
+        self.path_interval = np.array([0.0, R])
+
+
+def path_constraints(data: GridData) -> list:
+    """toppra constraints on the grid of ``data``, in r = R sigma units (u_r = R u_sigma,
+    x_r = R^2 x_sigma): the speed bound at the grid points, inside the stages, and the
+    acceleration and torque boxes (Interpolation scheme). Give them with ``UnitPath`` and the
+    gridpoints R * sigma to a toppra solver wrapper or algorithm."""
+    from .linear import BoxConstraint, SpeedBound, StageSpeedBound  # imports toppra
+
+    R = data.R
+    out = [SpeedBound(data.velocity_bound() * R**2)]
+    inside = data.stage_velocity_bound()
+    if inside is not None:
+        out.append(StageSpeedBound(*inside, np.diff(data.sigma), R))
+    # A run ending at a corner stops there (x = 0), where a trajectory evaluated exactly at the
+    # corner reads the next run's q' (core.paths): its last node must hold both sides, |q'_j u| <= a_j
+    # for each (the q'' x term is zero), and |m_j u + g_j| <= tau_j with m of each side.
+    other = data.end_other
+    if data.limits.acceleration is not None:
+        a = data.dq / R
+        if other is not None:
+            a = a.copy()
+            a[-1] = np.where(a[-1] >= 0, 1.0, -1.0) * np.maximum(np.abs(a[-1]), np.abs(other[0] / R))
+        out.append(BoxConstraint(a, data.ddq / R**2, np.zeros_like(data.dq), data.limits.acceleration))
+    if data.limits.torque is not None:
+        m, c, g = data.dyn
+        out.append(BoxConstraint(m / R, c / R**2, g, data.limits.torque))
+        if other is not None:
+            m2, c2, g2 = (np.zeros_like(m) for _ in range(3))
+            q_end = data.path(np.array([data.s0 + data.length]), 0)
+            dyn = data.robot.path_dynamics(q_end, other[0][None], other[1][None])
+            m2[-1], c2[-1], g2[-1] = (d[0] for d in dyn)
+            out.append(BoxConstraint(m2 / R, c2 / R**2, g2, data.limits.torque))
+    return out

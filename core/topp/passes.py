@@ -1,0 +1,131 @@
+"""TOPP-RA's passes on a given grid, and what a solution on that grid does between its points.
+
+``reachability_pass``: the backward pass (controllable sets K (N+1, 2) of x) and the greedy forward
+pass (x (N+1,)) on toppra's seidel solver wrapper. ``solve_on_grid`` runs it on a grid of sigma
+(N+1,) for a ``GridData``. ``stage_excess`` measures how far a solution breaks a limit inside its
+stages. x = sigma_dot^2 in sigma units
+((1/s)^2) unless said otherwise; toppra sees r = R sigma units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .constraints import VELOCITY_SUBSAMPLES, GridData, UnitPath, path_constraints
+
+
+def solve_on_grid(data: GridData, sigma: np.ndarray, x_start: float, x_end: float):
+    """Squared speeds x (N+1,) in sigma units on grid ``sigma``, or None with K if it fails.
+
+    Returns (x or None, the toppra constraints used, K (N+1, 2) in sigma units).
+    """
+    from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
+
+    data.at(sigma)
+    constraints = path_constraints(data)
+    R = data.R
+    solver = seidelWrapper(constraints, UnitPath(data.path.dof, R), R * sigma, solve_lp1d=True)
+    x, K = reachability_pass(solver, x_start * R**2, x_end * R**2)
+    return (None if x is None else x / R**2), constraints, K / R**2
+
+
+def reachability_pass(solver, x_start: float, x_end: float):
+    """TOPP-RA's two passes on toppra's stage-wise LP solver: controllable sets, then greedy forward.
+
+    The same steps, constants and safeguards as toppra's
+    ``ReachabilityAlgorithm.compute_parameterization`` with ``TOPPRA._forward_step`` (the result
+    agrees to rounding, see tests/core/test_topp.py), without its per-stage Python overhead
+    (array allocations, logging checks), which is about three quarters of its run time: the
+    seidel LPs themselves take ~4 us per stage. Returns (x (N+1,), K (N+1, 2)), or (None, K).
+    """
+    from toppra.constants import MAX_TRIES, SMALL, TINY
+
+    n_stages = solver.get_no_stages()
+    deltas = solver.get_deltas()
+    n_vars = solver.get_no_vars()
+    solve = solver.solve_stagewise_optim
+    nan = np.nan
+    g_upper = np.zeros(n_vars)
+    g_upper[0], g_upper[1] = 1e-9, -1.0
+    g_lower = -g_upper
+    K = np.zeros((n_stages + 1, 2))
+    K[n_stages] = x_end, x_end
+    solver.setup_solver()
+    try:
+        for i in range(n_stages - 1, -1, -1):
+            k_min, k_max = K[i + 1, 0], K[i + 1, 1]
+            x_max = solve(i, None, g_upper, nan, nan, k_min, k_max)[1]
+            x_min = solve(i, None, g_lower, nan, nan, k_min, k_max)[1]
+            if x_max != x_max or x_min != x_min:  # NaN: not controllable from here
+                K[i] = nan
+                return None, K
+            K[i, 0], K[i, 1] = (x_min if x_min > 0 else 0.0), x_max
+        if x_start + SMALL < K[0, 0] or K[0, 1] + SMALL < x_start:
+            return None, K
+        xs = np.empty(n_stages + 1)
+        xs[0] = x_start
+        g_forward = np.zeros(n_vars)
+        g_forward[1] = -1.0
+        tries, i = 0, 0
+        while i < n_stages:
+            g_forward[0] = -2.0 * deltas[i]
+            u = solve(i, None, g_forward, xs[i], xs[i], K[i + 1, 0], K[i + 1, 1])[0]
+            if u != u:  # slightly infeasible by rounding: retry from a slightly lower speed
+                if tries < MAX_TRIES:
+                    xs[i] = max(xs[i] - TINY, 0.999 * xs[i])
+                    tries += 1
+                    continue
+                return None, K
+            tries = 0
+            x_next = xs[i] + 2.0 * deltas[i] * u
+            x_next = max(x_next - TINY, 0.9999 * x_next)
+            xs[i + 1] = min(K[i + 1, 1], max(K[i + 1, 0], x_next))
+            i += 1
+    finally:
+        solver.close_solver()
+    return xs, K
+
+
+def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Largest |value| / limit - 1 (N,) inside each stage of a solution x (N+1,) on ``sigma``.
+
+    The Interpolation scheme holds acceleration and torque limits at both ends of every stage,
+    and the solve bounds joint speeds at three interior points; in between, the values follow the
+    path's curvature, and on stages where that changes fast (dense or noisy waypoints, a joint
+    turning) they overshoot. Measured here with x(s) = x_i + 2 (s - s_i) u_i, exact on the
+    stage: acceleration and torque (one RNEA of the joint state) at 1/4, 1/2 and 3/4 of the stage
+    (the acceleration is quadratic in s there, but its peak need not be in the middle: a sharp
+    bend of a task-space path's joint spline put it 0.7% over with the middle 10% under), and
+    speed halfway between the points the solve bounds it at.
+    """
+    limits = data.limits
+    h = np.diff(sigma)
+    u = np.diff(x) / (2.0 * h)
+    worst = np.zeros(h.size)
+    if data.speed_limited:
+        frac = (np.arange(VELOCITY_SUBSAMPLES + 1) + 0.5) / (VELOCITY_SUBSAMPLES + 1)
+        at = data.s0 + data.length * (sigma[:-1, None] + h[:, None] * frac).ravel()
+        x_at = (x[:-1, None] + 2.0 * (h * u)[:, None] * frac).ravel()
+        dq_at = data.path(at, 1) * data.length
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # sqrt(x / x_max) is the largest speed ratio of the joints and the frame
+            ratio = np.sqrt(np.maximum(x_at, 0.0) / data.speed_x_bound(at, dq_at))
+        worst = np.nan_to_num(ratio, nan=0.0).reshape(-1, frac.size).max(axis=1)
+    if limits.acceleration is None and limits.torque is None:
+        return worst - 1.0
+    frac = np.array([0.25, 0.5, 0.75])
+    inner = data.s0 + data.length * (sigma[:-1, None] + h[:, None] * frac).ravel()
+    x_in = (x[:-1, None] + 2.0 * (h * u)[:, None] * frac).ravel()
+    u_in = np.repeat(u, frac.size)
+    dq = data.path(inner, 1) * data.length
+    ddq = data.path(inner, 2) * data.length**2
+    qdd = dq * u_in[:, None] + ddq * x_in[:, None]
+    if limits.acceleration is not None:
+        ratio = np.max(np.abs(qdd) / limits.acceleration, axis=1)
+        worst = np.maximum(worst, ratio.reshape(-1, frac.size).max(axis=1))
+    if limits.torque is not None:
+        qd = dq * np.sqrt(np.maximum(x_in, 0.0))[:, None]
+        tau = data.robot.inverse_dynamics(data.path(inner, 0), qd, qdd)
+        ratio = np.max(np.abs(tau) / limits.torque, axis=1)
+        worst = np.maximum(worst, ratio.reshape(-1, frac.size).max(axis=1))
+    return worst - 1.0

@@ -1,0 +1,260 @@
+"""``time_optimal``: the minimum-time trajectory along a path, one corner-free run at a time.
+
+Checks the request (limits for the path's joints, finite boundary path speeds ds/dt in the user's s
+units per second, a torque limit only with a robot), stops at every corner of the path and solves
+each corner-free run on the adaptive grid (core.topp.adaptive) or the caller's grid, then splits
+the stages that break a limit inside (``stage_excess``). The result, ``TimeOptimalResult``, holds a
+``PathTrajectory`` (s in user units, x = s_dot^2) and the solves it took.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import Infeasible, InvalidInput, ToppError
+from ..limits import Limits
+from ..paths import JointPath, chord_length_knots
+from ..trajectory import PathTiming, PathTrajectory
+from .adaptive import DEFAULT_TOLERANCE, MAX_REPAIRS, MAX_STAGES, PILOT_STAGES, REPAIR_TOLERANCE, adaptive
+from .constraints import X_CAP, GridData
+from .diagnose import check_boundary_speeds, check_position_range, diagnose
+from .grid import grid_from_request
+from .passes import solve_on_grid, stage_excess
+
+logger = logging.getLogger(__package__)  # "core.topp", as before the split
+
+
+@dataclass
+class TimeOptimalResult:
+    """What ``time_optimal`` returns: the trajectory and how its grid was found."""
+
+    trajectory: PathTrajectory
+    iterations: list[tuple[int, float]] = field(default_factory=list)  # (grid points, duration)
+    estimated_excess: float = 0.0  # relative, first-order estimate; NaN for a grid given by the caller
+    converged: bool = False  # estimated_excess is known and within the tolerance
+
+    @property
+    def grid_size(self) -> int:
+        return len(self.trajectory.timing.s)
+
+
+def time_optimal(
+    path: JointPath,
+    limits: Limits,
+    robot=None,
+    *,
+    start_path_velocity: float = 0.0,
+    end_path_velocity: float = 0.0,
+    gridpoints: int | np.ndarray | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_stages: int = MAX_STAGES,
+    joint_names: tuple[str, ...] | None = None,
+) -> TimeOptimalResult:
+    """The minimum-time trajectory along ``path``; see core.topp.
+
+    ``start_path_velocity`` / ``end_path_velocity``: ds/dt at the ends, in the path's s units per
+    second. ``joint_names`` name the joints in error messages (default: the robot's, else indices).
+    ``gridpoints``: a number of uniform grid points, or explicit path positions; by default
+    the grid is chosen adaptively to ``tolerance``. Raises ``Infeasible`` when no trajectory
+    satisfies the limits, with the limit, joint and path position where it fails.
+
+    A path with corners (``path.corner_knots``, where q' jumps) stops at each of them: the
+    corner-free runs are solved one after the other, each from rest at its starting corner to rest
+    at its ending corner (the boundary speeds apply at the path's ends), which is the minimum time
+    of the whole path since its speed is zero at the corners anyway. The grid contains every
+    corner (a grid given by the caller gets them added); ``iterations`` lists the runs' solves one
+    after the other, ``estimated_excess`` is the largest of the runs'.
+    """
+    if path.corners.size:
+        return _time_optimal_corners(
+            path, limits, robot, start_path_velocity, end_path_velocity, gridpoints, tolerance, max_stages, joint_names
+        )
+    return _time_optimal_smooth(
+        path,
+        limits,
+        robot,
+        start_path_velocity=start_path_velocity,
+        end_path_velocity=end_path_velocity,
+        gridpoints=gridpoints,
+        tolerance=tolerance,
+        max_stages=max_stages,
+        joint_names=joint_names,
+    )
+
+
+def _time_optimal_corners(
+    path: JointPath, limits, robot, sd_start, sd_end, gridpoints, tolerance, max_stages, joint_names
+) -> TimeOptimalResult:
+    """``time_optimal`` of a path with corners: one solve per run, at rest at the corners."""
+    runs = path.runs()
+    corners = path.corner_knots
+    s0, s1 = path.interval
+    grid = None
+    if gridpoints is not None:
+        fixed = grid_from_request(path, gridpoints)
+        grid = np.union1d(s0 + path.length * fixed, corners)
+        grid[0], grid[-1] = s0, s1
+    per_run = max(max_stages // len(runs), 4 * PILOT_STAGES)
+    results = []
+    for k, run in enumerate(runs):
+        a, b = run.interval
+        sub = None
+        if grid is not None:
+            sub = grid[(grid >= a) & (grid <= b)]
+            sub[0], sub[-1] = a, b
+            if sub.size < 3:  # one stage cannot start and end at rest
+                sub = np.array([a, 0.5 * (a + b), b])
+        try:
+            results.append(
+                _time_optimal_smooth(
+                    run,
+                    limits,
+                    robot,
+                    start_path_velocity=sd_start if k == 0 else 0.0,
+                    end_path_velocity=sd_end if k == len(runs) - 1 else 0.0,
+                    gridpoints=sub,
+                    tolerance=tolerance,
+                    max_stages=per_run,
+                    joint_names=joint_names,
+                    end_other=None if k == len(runs) - 1 else (path(b, 1), path(b, 2)),
+                )
+            )
+        except ToppError as exc:
+            # An end of this run that is a corner is a stop the path needs, not a boundary speed
+            # the caller chose: say so, and point at the limits rather than at a path speed.
+            s_err = exc.details.get("s")
+            corner = None
+            if k > 0 and (exc.field == ("start_path_velocity",) or _at(s_err, a)):
+                corner = a
+            elif k < len(runs) - 1 and (exc.field == ("end_path_velocity",) or _at(s_err, b)):
+                corner = b
+            if corner is None:
+                raise
+            boundary = exc.field in (("start_path_velocity",), ("end_path_velocity",))
+            raise type(exc)(
+                f"{exc.message} (there the path has a corner, at s={corner:.6g}, where it must stop: "
+                "its direction of motion changes)",
+                field=("limits",) if boundary else exc.field,
+                corner_s=float(corner),
+                **exc.details,
+            ) from None
+    timings = [r.trajectory.timing for r in results]
+    s = np.concatenate([timings[0].s] + [tm.s[1:] for tm in timings[1:]])
+    x = np.concatenate([timings[0].x] + [tm.x[1:] for tm in timings[1:]])
+    at_corner = np.searchsorted(s, corners)
+    s[at_corner], x[at_corner] = corners, 0.0  # exactly the knot, exactly at rest
+    s[0], s[-1] = s0, s1
+    excess = [r.estimated_excess for r in results]
+    iterations = [it for r in results for it in r.iterations]
+    return TimeOptimalResult(
+        PathTrajectory(path, PathTiming(s, x)),
+        iterations,
+        float("nan") if np.isnan(excess).any() else float(max(excess)),
+        all(r.converged for r in results),
+    )
+
+
+def _at(s: float | None, corner: float) -> bool:
+    """Whether an error's path position ``s`` (None if it has none) is ``corner``, to rounding."""
+    return s is not None and abs(s - corner) <= 1e-9 * max(1.0, abs(corner))
+
+
+def _time_optimal_smooth(
+    path: JointPath,
+    limits: Limits,
+    robot=None,
+    *,
+    start_path_velocity: float = 0.0,
+    end_path_velocity: float = 0.0,
+    gridpoints: int | np.ndarray | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_stages: int = MAX_STAGES,
+    joint_names: tuple[str, ...] | None = None,
+    end_other: tuple[np.ndarray, np.ndarray] | None = None,
+) -> TimeOptimalResult:
+    """``time_optimal`` of a path without corners. ``end_other``: q', q'' (user s units) of the
+    next run at this run's end, where it stops at a corner (see ``path_constraints``)."""
+    if limits.torque is not None and robot is None:
+        raise InvalidInput("torque limits need a robot model", field=("limits", "torque"))
+    if limits.velocity is None and limits.acceleration is None and limits.torque is None:
+        raise InvalidInput(
+            "no limit bounds the motion: give limits.velocity, limits.acceleration or limits.torque",
+            field=("limits",),
+        )
+    for name, value in limits.limited().items():
+        if value.shape != (path.dof,):
+            raise InvalidInput(
+                f"limits.{name} has {value.size} entries for a path of {path.dof} joints", field=("limits", name)
+            )
+    if robot is not None and robot.dof != path.dof:
+        raise InvalidInput(
+            f"the robot has {robot.dof} joints but the waypoints have {path.dof} columns", field=("waypoints",)
+        )
+    L = path.length
+    for name, value in (("start_path_velocity", start_path_velocity), ("end_path_velocity", end_path_velocity)):
+        if not (np.isfinite(value) and value >= 0):
+            raise InvalidInput(f"{name} must be a finite number >= 0, got {value:g}", field=(name,))
+        R = float(chord_length_knots(path.waypoints)[-1])
+        if value / L * R > np.sqrt(X_CAP):
+            raise InvalidInput(
+                f"{name} {value:g} is beyond any speed the solver represents ({np.sqrt(X_CAP) * L / R:g})",
+                field=(name,),
+            )
+    x_start, x_end = (start_path_velocity / L) ** 2, (end_path_velocity / L) ** 2
+
+    if joint_names is None:
+        joint_names = robot.joint_names if robot is not None else tuple(f"joint {j}" for j in range(path.dof))
+    check_position_range(path, limits, joint_names)
+    data = GridData(path, limits, robot, joint_names, end_other)
+    check_boundary_speeds(data, x_start, x_end, start_path_velocity, end_path_velocity)
+
+    def solve(sigma: np.ndarray) -> np.ndarray:
+        x, constraints, K = solve_on_grid(data, sigma, x_start, x_end)
+        if x is None:
+            raise diagnose(data, constraints, K, sigma, x_start, x_end, start_path_velocity, end_path_velocity)
+        stalled = np.flatnonzero((x[:-1] <= 0) & (x[1:] <= 0))
+        if stalled.size:
+            i = int(stalled[0])
+            s_a, s_b = path.interval[0] + L * sigma[i], path.interval[0] + L * sigma[i + 1]
+            if sigma.size == 2:
+                raise InvalidInput(
+                    "a grid of 2 points cannot start and end at rest (its one stage has zero speed "
+                    "at both ends); use gridpoints >= 3",
+                    field=("gridpoints",),
+                )
+            raise Infeasible(
+                f"the limits allow no motion between s={s_a:.4g} and s={s_b:.4g} (the path speed is "
+                "zero there); they are too small to move along this path",
+                field=("limits",),
+                limit="all",
+                s=float(s_a),
+            )
+        iterations.append((sigma.size, PathTiming(sigma, x).duration))
+        return x
+
+    iterations: list[tuple[int, float]] = []
+    fixed = grid_from_request(path, gridpoints)
+    if fixed is not None:
+        sigma, x, excess, converged = fixed, solve(fixed), float("nan"), False
+    else:
+        knots = (path.knots - path.knots[0]) / L
+        # Half the stage budget for accuracy, the rest to repair stages that break a limit inside.
+        sigma, x, excess, converged = adaptive(solve, iterations, tolerance, max_stages // 2, knots)
+        for _ in range(MAX_REPAIRS):
+            over = stage_excess(data, sigma, x) > REPAIR_TOLERANCE
+            if not over.any() or sigma.size - 1 + over.sum() > max_stages:
+                break
+            # Bisect the stages that break a limit inside, and their neighbours.
+            over[1:] |= over[:-1].copy()
+            over[:-1] |= over[1:].copy()
+            sigma = np.union1d(sigma, sigma[:-1][over] + 0.5 * np.diff(sigma)[over])
+            x = solve(sigma)
+
+    if converged and x.max() >= 0.5 * data.x_cap:
+        converged = False  # the solver's speed cap, not a limit, decides part of the motion
+    timing = PathTiming(path.interval[0] + L * sigma, x * L**2)
+    logger.debug("time_optimal: grids and durations %s", iterations)
+    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged)
