@@ -24,8 +24,9 @@ Modules, after toppra's split (interpolator / constraint / algorithm / parametri
 - ``grid``:        pilot, bisected, graded grids; error density; knots added; a request's grid.
 - ``constraints``: ``GridData`` (per grid point data) and ``path_constraints`` (toppra's, in r
                    units), ``UnitPath`` (the path as toppra sees it); ``linear``: their types.
-- ``passes``:      ``reachability_pass`` and ``solve_on_grid``; ``stage_excess`` inside stages.
-- ``adaptive``:    the adaptive grid refinement and its first-order accuracy estimate.
+- ``passes``:      ``reachability_pass``, ``solve_on_grid``, ``GridSolver`` (one run's solves and
+                   their record); ``stage_excess`` inside stages.
+- ``adaptive``:    the adaptive grid refinement, its first-order accuracy estimate, the repairs.
 - ``diagnose``:    typed errors: checks before solving, and what made a solve fail.
 - ``backend``:     ``load_backend``, toppra imported on first use.
 """

@@ -4,7 +4,9 @@ The duration on a uniform grid of N stages exceeds the true minimum time by roug
 order). ``adaptive`` measures C with two coarse pilots, grades a grid by where the pilot's error is
 made (core.topp.grid.error_density, graded_grid) and confirms the accuracy by solving that grid
 with a quarter and all of its stages; ``first_order_error`` is the estimate from two solves.
-Tolerances are relative excesses of the duration (dimensionless); grids are sigma in [0, 1].
+``repair_stages`` then bisects the stages whose interior breaks a limit. Both solve through one
+``GridSolver`` (core.topp.passes), whose record of solves the estimates are read from. Tolerances
+are relative excesses of the duration (dimensionless); grids are sigma in [0, 1], x = sigma_dot^2.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .grid import bisect, error_density, graded_grid, pilot_grid, with_knots
+from .passes import GridSolver, stage_excess
 
 DEFAULT_TOLERANCE = 5e-4  # target relative excess of the duration over the true minimum
 PILOT_STAGES = 200
@@ -34,7 +37,13 @@ def first_order_error(t_coarse: float, n_coarse: int, t_fine: float, n_fine: int
     return max(drop, 0.0) / (n_fine / n_coarse - 1.0)
 
 
-def adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.ndarray):
+def _last_error(solver: GridSolver) -> float:
+    """``first_order_error`` of the solver's last solve against the one before it."""
+    (n_coarse, t_coarse), (n_fine, t_fine) = solver.iterations[-2:]
+    return first_order_error(t_coarse, n_coarse - 1, t_fine, n_fine - 1)
+
+
+def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.ndarray):
     """Pilot solves, then graded grids refined until their measured error is below ``tolerance``.
 
     Two pilots, uniform within each knot interval with N/2 and N stages (the finer bisects the
@@ -51,13 +60,13 @@ def adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.nda
     accept = ACCEPT * tolerance
     coarse = pilot_grid(knots, PILOT_STAGES // 2)
     pilot = bisect(coarse)
-    solve(coarse)
-    x_pilot = solve(pilot)
-    error = first_order_error(iterations[-2][1], coarse.size - 1, iterations[-1][1], pilot.size - 1)
+    solver.solve(coarse)
+    x_pilot = solver.solve(pilot)
+    error = _last_error(solver)
     while not np.isfinite(error) and 2 * (pilot.size - 1) <= max_stages:
         coarse, pilot = pilot, bisect(pilot)
-        x_pilot = solve(pilot)
-        error = first_order_error(iterations[-2][1], coarse.size - 1, iterations[-1][1], pilot.size - 1)
+        x_pilot = solver.solve(pilot)
+        error = _last_error(solver)
     if error <= accept or not np.isfinite(error):
         return pilot, x_pilot, error, bool(error <= accept)
     n_pilot = pilot.size - 1
@@ -67,13 +76,29 @@ def adaptive(solve, iterations, tolerance: float, max_stages: int, knots: np.nda
     stages = int(np.clip(np.ceil(factor / (AIM * tolerance)), n_pilot, max_stages))
     stages += -stages % CHECK_RATIO  # so the check grid is a subset and its dynamics are reused
     previous = with_knots(graded_grid(pilot, k, stages // CHECK_RATIO)[0], knots)
-    solve(previous)
+    solver.solve(previous)
     while True:
         grid = with_knots(graded_grid(pilot, k, stages)[0], knots)
-        x = solve(grid)
-        error = first_order_error(iterations[-2][1], previous.size - 1, iterations[-1][1], grid.size - 1)
+        x = solver.solve(grid)
+        error = _last_error(solver)
         if error <= accept or grid.size - 1 >= max_stages:
             return grid, x, error, bool(error <= accept)
         wanted = stages * error / (AIM * tolerance) if np.isfinite(error) else 2 * stages
         grown = int(min(max_stages, max(1.25 * stages, np.ceil(wanted))))
         previous, stages = grid, grown + (-grown % CHECK_RATIO)
+
+
+def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, max_stages: int):
+    """Bisect the stages of a solution x (N+1,) on ``sigma`` whose interior breaks a limit by more
+    than ``REPAIR_TOLERANCE`` (``stage_excess``), and their neighbours, and solve again; at most
+    ``MAX_REPAIRS`` rounds, and none that would exceed ``max_stages``. Returns (grid, x)."""
+    for _ in range(MAX_REPAIRS):
+        over = stage_excess(solver.data, sigma, x) > REPAIR_TOLERANCE
+        if not over.any() or sigma.size - 1 + over.sum() > max_stages:
+            break
+        # Bisect the stages that break a limit inside, and their neighbours.
+        over[1:] |= over[:-1].copy()
+        over[:-1] |= over[1:].copy()
+        sigma = np.union1d(sigma, sigma[:-1][over] + 0.5 * np.diff(sigma)[over])
+        x = solver.solve(sigma)
+    return sigma, x

@@ -1,18 +1,18 @@
 """core's typed errors for a time-optimal problem that has no solution, naming limit, joint and s.
 
 Before solving: the path leaving the position range, a boundary path speed above what the speed
-limits allow there. After a failed solve, ``diagnose`` turns toppra's failure (no x on the grid)
-into the most specific ``Infeasible`` it can name: torque too small to hold, start or stop the path
-at rest; a boundary speed above what the acceleration or torque limits allow; limits that cannot
-reach the end speed. Path positions s are in the user's units, path speeds ds/dt in s units per
-second, torques in N m.
+limits allow there. After a solve: a solution that does not move (``check_moving``). After a
+failed solve, ``diagnose`` turns toppra's failure (no x on the grid) into the most specific
+``Infeasible`` it can name: torque too small to hold, start or stop the path at rest; a boundary
+speed above what the acceleration or torque limits allow; limits that cannot reach the end speed.
+Path positions s are in the user's units, path speeds ds/dt in s units per second, torques in N m.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..errors import Infeasible, SolverFailed
+from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..limits import Limits
 from ..paths import JointPath
 from .backend import load_backend
@@ -84,6 +84,28 @@ def check_boundary_speeds(data: GridData, x_start, x_end, sd_start, sd_end) -> N
                 value=float(value),
                 bound=float(vmax),
             )
+
+
+def check_moving(data: GridData, sigma: np.ndarray, x: np.ndarray) -> None:
+    """Raise if a solution x (N+1,) on grid ``sigma`` has zero speed at both ends of a stage: it
+    never gets past that stage (``InvalidInput`` for a 2-point grid, ``Infeasible`` otherwise)."""
+    stalled = np.flatnonzero((x[:-1] <= 0) & (x[1:] <= 0))
+    if stalled.size:
+        i = int(stalled[0])
+        s_a, s_b = data.s0 + data.length * sigma[i], data.s0 + data.length * sigma[i + 1]
+        if sigma.size == 2:
+            raise InvalidInput(
+                "a grid of 2 points cannot start and end at rest (its one stage has zero speed "
+                "at both ends); use gridpoints >= 3",
+                field=("gridpoints",),
+            )
+        raise Infeasible(
+            f"the limits allow no motion between s={s_a:.4g} and s={s_b:.4g} (the path speed is "
+            "zero there); they are too small to move along this path",
+            field=("limits",),
+            limit="all",
+            s=float(s_a),
+        )
 
 
 def diagnose(data: GridData, constraints, K, sigma, x_start, x_end, sd_start, sd_end) -> Exception:

@@ -2,8 +2,9 @@
 
 ``reachability_pass``: the backward pass (controllable sets K (N+1, 2) of x) and the greedy forward
 pass (x (N+1,)) on toppra's seidel solver wrapper. ``solve_on_grid`` runs it on a grid of sigma
-(N+1,) for a ``GridData``. ``stage_excess`` measures how far a solution breaks a limit inside its
-stages. x = sigma_dot^2 in sigma units
+(N+1,) for a ``GridData``; ``GridSolver`` does so for one corner-free run with its boundary speeds,
+raises core's typed errors when there is no solution, and records each solve. ``stage_excess``
+measures how far a solution breaks a limit inside its stages. x = sigma_dot^2 in sigma units
 ((1/s)^2) unless said otherwise; toppra sees r = R sigma units.
 """
 
@@ -11,7 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..trajectory import PathTiming
 from .constraints import VELOCITY_SUBSAMPLES, GridData, UnitPath, path_constraints
+from .diagnose import check_moving, diagnose
 
 
 def solve_on_grid(data: GridData, sigma: np.ndarray, x_start: float, x_end: float):
@@ -84,6 +87,40 @@ def reachability_pass(solver, x_start: float, x_end: float):
     finally:
         solver.close_solver()
     return xs, K
+
+
+class GridSolver:
+    """Solves one corner-free run on any grid, and records every solve.
+
+    Holds the run's ``GridData`` (reused across grids) and its boundary speeds: ``sd_start`` /
+    ``sd_end`` as the caller gave them (ds/dt, user s units per second), ``x_start`` / ``x_end``
+    their squares in sigma units. ``iterations`` lists (grid points, duration in s) of every
+    successful ``solve``, in order; the adaptive refinement reads its accuracy off the last two.
+    """
+
+    def __init__(self, data: GridData, x_start: float, x_end: float, sd_start: float, sd_end: float) -> None:
+        self.data = data
+        self.x_start, self.x_end = x_start, x_end
+        self.sd_start, self.sd_end = sd_start, sd_end
+        self._iterations: list[tuple[int, float]] = []
+
+    @property
+    def iterations(self) -> list[tuple[int, float]]:
+        return list(self._iterations)
+
+    def solve(self, sigma: np.ndarray) -> np.ndarray:
+        """Squared speeds x (N+1,) in sigma units on grid ``sigma`` (N+1,).
+
+        Raises the most specific ``Infeasible`` (or ``InvalidInput`` for a grid that cannot move)
+        there is, or ``SolverFailed``, when toppra finds no solution.
+        """
+        data = self.data
+        x, constraints, K = solve_on_grid(data, sigma, self.x_start, self.x_end)
+        if x is None:
+            raise diagnose(data, constraints, K, sigma, self.x_start, self.x_end, self.sd_start, self.sd_end)
+        check_moving(data, sigma, x)
+        self._iterations.append((sigma.size, PathTiming(sigma, x).duration))
+        return x
 
 
 def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarray:

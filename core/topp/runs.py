@@ -2,8 +2,8 @@
 
 Checks the request (limits for the path's joints, finite boundary path speeds ds/dt in the user's s
 units per second, a torque limit only with a robot), stops at every corner of the path and solves
-each corner-free run on the adaptive grid (core.topp.adaptive) or the caller's grid, then splits
-the stages that break a limit inside (``stage_excess``). The result, ``TimeOptimalResult``, holds a
+each corner-free run through one ``GridSolver`` on the adaptive grid (core.topp.adaptive, which
+then splits the stages that break a limit inside) or on the caller's grid. The result, ``TimeOptimalResult``, holds a
 ``PathTrajectory`` (s in user units, x = s_dot^2) and the solves it took.
 """
 
@@ -14,15 +14,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import Infeasible, InvalidInput, ToppError
+from ..errors import InvalidInput, ToppError
 from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
 from ..trajectory import PathTiming, PathTrajectory
-from .adaptive import DEFAULT_TOLERANCE, MAX_REPAIRS, MAX_STAGES, PILOT_STAGES, REPAIR_TOLERANCE, adaptive
+from .adaptive import DEFAULT_TOLERANCE, MAX_STAGES, PILOT_STAGES, adaptive, repair_stages
 from .constraints import X_CAP, GridData
-from .diagnose import check_boundary_speeds, check_position_range, diagnose
+from .diagnose import check_boundary_speeds, check_position_range
 from .grid import grid_from_request
-from .passes import solve_on_grid, stage_excess
+from .passes import GridSolver
 
 logger = logging.getLogger(__package__)  # "core.topp", as before the split
 
@@ -211,50 +211,19 @@ def _time_optimal_smooth(
     data = GridData(path, limits, robot, joint_names, end_other)
     check_boundary_speeds(data, x_start, x_end, start_path_velocity, end_path_velocity)
 
-    def solve(sigma: np.ndarray) -> np.ndarray:
-        x, constraints, K = solve_on_grid(data, sigma, x_start, x_end)
-        if x is None:
-            raise diagnose(data, constraints, K, sigma, x_start, x_end, start_path_velocity, end_path_velocity)
-        stalled = np.flatnonzero((x[:-1] <= 0) & (x[1:] <= 0))
-        if stalled.size:
-            i = int(stalled[0])
-            s_a, s_b = path.interval[0] + L * sigma[i], path.interval[0] + L * sigma[i + 1]
-            if sigma.size == 2:
-                raise InvalidInput(
-                    "a grid of 2 points cannot start and end at rest (its one stage has zero speed "
-                    "at both ends); use gridpoints >= 3",
-                    field=("gridpoints",),
-                )
-            raise Infeasible(
-                f"the limits allow no motion between s={s_a:.4g} and s={s_b:.4g} (the path speed is "
-                "zero there); they are too small to move along this path",
-                field=("limits",),
-                limit="all",
-                s=float(s_a),
-            )
-        iterations.append((sigma.size, PathTiming(sigma, x).duration))
-        return x
-
-    iterations: list[tuple[int, float]] = []
+    solver = GridSolver(data, x_start, x_end, start_path_velocity, end_path_velocity)
     fixed = grid_from_request(path, gridpoints)
     if fixed is not None:
-        sigma, x, excess, converged = fixed, solve(fixed), float("nan"), False
+        sigma, x, excess, converged = fixed, solver.solve(fixed), float("nan"), False
     else:
         knots = (path.knots - path.knots[0]) / L
         # Half the stage budget for accuracy, the rest to repair stages that break a limit inside.
-        sigma, x, excess, converged = adaptive(solve, iterations, tolerance, max_stages // 2, knots)
-        for _ in range(MAX_REPAIRS):
-            over = stage_excess(data, sigma, x) > REPAIR_TOLERANCE
-            if not over.any() or sigma.size - 1 + over.sum() > max_stages:
-                break
-            # Bisect the stages that break a limit inside, and their neighbours.
-            over[1:] |= over[:-1].copy()
-            over[:-1] |= over[1:].copy()
-            sigma = np.union1d(sigma, sigma[:-1][over] + 0.5 * np.diff(sigma)[over])
-            x = solve(sigma)
+        sigma, x, excess, converged = adaptive(solver, tolerance, max_stages // 2, knots)
+        sigma, x = repair_stages(solver, sigma, x, max_stages)
 
     if converged and x.max() >= 0.5 * data.x_cap:
         converged = False  # the solver's speed cap, not a limit, decides part of the motion
     timing = PathTiming(path.interval[0] + L * sigma, x * L**2)
+    iterations = solver.iterations
     logger.debug("time_optimal: grids and durations %s", iterations)
     return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged)
