@@ -145,6 +145,7 @@ def diagnose(data: GridData, constraints, K, sigma, x_start, x_end, sd_start, sd
                     hi, hi_j = b, j
             return lo, hi, lo_j, hi_j
 
+        # A finite lo or hi has its joint lo_j or hi_j: hi <= 0 and lo >= 0 below always name one.
         boundary = ([0] if x_start == 0 else []) + ([last] if x_end == 0 else [])
         for i in boundary + list(range(sigma.size)):
             lo, hi, lo_j, hi_j = rest_interval(i)
@@ -153,9 +154,9 @@ def diagnose(data: GridData, constraints, K, sigma, x_start, x_end, sd_start, sd
             if lo > hi:  # cannot even hold still: name the joint most loaded by gravity
                 j = lo_j if abs(g[i, lo_j]) / tau[lo_j] >= abs(g[i, hi_j]) / tau[hi_j] else hi_j
                 return torque_error(data, j, s_of(i), g[i, j], tau[j])
-            if i in boundary and i == 0 and hi <= 0 and hi_j is not None:
+            if i in boundary and i == 0 and hi <= 0:
                 return torque_error(data, hi_j, s_of(i), g[i, hi_j], tau[hi_j], "start moving along the path")
-            if i in boundary and i == last and lo >= 0 and lo_j is not None:
+            if i in boundary and i == last and lo >= 0:
                 return torque_error(data, lo_j, s_of(i), g[i, lo_j], tau[lo_j], "stop at the end of the path")
 
     # 2. Boundary speeds above what acceleration or torque limits allow at the ends (velocity
@@ -179,7 +180,7 @@ def diagnose(data: GridData, constraints, K, sigma, x_start, x_end, sd_start, sd
             )
 
     # 3. Feasible at every point, but not controllable: cannot brake or reach in time.
-    if K is not None and np.isnan(K).any():
+    if np.isnan(K).any():
         i = int(np.flatnonzero(np.isnan(K).any(axis=1)).max())
         return Infeasible(
             f"the limits cannot bring the path to end_path_velocity {sd_end:g}: "
@@ -188,7 +189,7 @@ def diagnose(data: GridData, constraints, K, sigma, x_start, x_end, sd_start, sd
             limit="controllability",
             s=s_of(i),
         )
-    if K is not None and x_start < K[0, 0]:
+    if x_start < K[0, 0]:
         vmin = np.sqrt(max(K[0, 0], 0.0)) * data.length
         return Infeasible(
             f"start_path_velocity {sd_start:g} is too slow: the limits can only follow the path from "
@@ -198,7 +199,7 @@ def diagnose(data: GridData, constraints, K, sigma, x_start, x_end, sd_start, sd
             s=s_of(0),
             bound=float(vmin),
         )
-    if K is not None and x_start > K[0, 1]:
+    if x_start > K[0, 1]:
         vmax = np.sqrt(max(K[0, 1], 0.0)) * data.length
         return Infeasible(
             f"start_path_velocity {sd_start:g} is too fast to stop or follow the path within the "
