@@ -54,8 +54,10 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     confirm the prediction. Otherwise the stages grow as the measured error says and the estimate
     is repeated against the previous grid; a pair of solves whose duration grew with the number of
     stages gives no estimate and doubles the stages. Every grid contains the path's knots, where
-    the third derivative of the spline jumps. Returns (grid, squared speeds, estimated relative
-    excess of the duration over the optimum, whether that estimate is within ``tolerance``).
+    the third derivative of the spline jumps. ``solver`` solves the run and records the solves,
+    ``max_stages`` caps the stages, ``knots`` (K,) are the path's knots in sigma. Returns (grid
+    (N+1,), squared speeds x (N+1,), estimated relative excess of the duration over the optimum,
+    whether that estimate is within ``tolerance``).
     """
     accept = ACCEPT * tolerance
     coarse = pilot_grid(knots, PILOT_STAGES // 2)
