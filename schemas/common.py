@@ -26,6 +26,13 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
 
 
+class Answer(BaseModel):
+    """Response models describe the wire exactly: a key the encoder writes that a model does not
+    declare fails the test that validates encoded bodies against them (tests/schemas)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
 class FieldError(BaseModel):
     pointer: str = Field(description="JSON pointer into the request body, e.g. /waypoints/1/0")
     detail: str = Field(description="what is wrong with that field")

@@ -13,7 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, 
 
 from core.profiles import METHODS, PROFILES
 
-from .common import OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
+from .common import Answer, OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
 from .trajectories import CheckReport, Samples
 
 JointValues = Annotated[list[FiniteFloat], Field(min_length=1)]
@@ -153,17 +153,46 @@ class ProfileRequest(Strict):
         return rows
 
 
-class ProfileSegment(BaseModel):
-    model_config = ConfigDict(extra="allow")
+PerJointOut = list[float]
+
+
+class ProfileSegment(Answer):
+    """One segment of the motion; the phase data that applies to its profile, per joint (signed)."""
 
     start: float = Field(description="s")
     end: float = Field(description="s")
+    velocity: PerJointOut | None = Field(None, description="linear: rad/s, D/T")
+    switch_time: float | None = Field(None, description="bang-bang: s, T/2")
+    peak_velocity: PerJointOut | None = Field(None, description="bang-bang, s-curve: rad/s")
+    acceleration: PerJointOut | None = Field(None, description="bang-bang: rad/s^2")
+    blend_time: PerJointOut | None = Field(None, description="trapezoidal: s")
+    linear_time: PerJointOut | None = Field(None, description="trapezoidal, parabolic-blends: s")
+    cruise_velocity: PerJointOut | None = Field(None, description="trapezoidal: rad/s")
+    blend_acceleration: PerJointOut | None = Field(None, description="trapezoidal: rad/s^2")
+    phase_durations: list[list[float]] | None = Field(None, description="s-curve: s, the seven phases per joint")
+    peak_acceleration: PerJointOut | None = Field(None, description="s-curve: rad/s^2")
+    jerk: PerJointOut | None = Field(None, description="s-curve: rad/s^3")
 
 
-class ProfileResponse(BaseModel):
+class MinimumDuration(Answer):
+    duration: float = Field(description="s; the minimum duration under the limits (slowest joint)")
+    joint_durations: list[float] = Field(description="s; each joint's own minimum")
+    limiting_joint: str = Field(description="the joint that sets it")
+
+
+class Blend(Answer):
+    time: float = Field(description="s; centre of the blend (a via point or pseudo via point)")
+    duration: list[float] = Field(description="s, per joint")
+    acceleration: list[float] = Field(description="rad/s^2, per joint (signed)")
+
+
+class PseudoPoints(Answer):
+    times: list[float] = Field(description="s")
+    positions: list[list[float]] = Field(description="rad; points x joints")
+
+
+class ProfileResponse(Answer):
     """200 answer. Per-joint phase data in ``segments`` is signed (direction of motion)."""
-
-    model_config = ConfigDict(extra="allow")
 
     profile: str = Field(description="the requested profile")
     method: str | None = Field(None, description="via-points: the requested method")
@@ -174,6 +203,12 @@ class ProfileResponse(BaseModel):
         description="M x n x (degree+1): piece i, joint j, ascending powers of the local time t - breakpoints[i]"
     )
     segments: list[ProfileSegment] = Field(description="start and end (s) of each segment, with its phase data")
+    minimum: MinimumDuration | None = Field(None, description="without a duration: how the minimum was found")
+    via_times: list[float] | None = Field(None, description="via-points: s; when each waypoint is passed")
+    via_velocities: list[list[float]] | None = Field(None, description="via-points: rad/s at each waypoint")
+    via_accelerations: list[list[float]] | None = Field(None, description="via-points: rad/s^2 at each waypoint")
+    blends: list[Blend] | None = Field(None, description="parabolic-blends: each blend")
+    pseudo_points: PseudoPoints | None = Field(None, description="parabolic-blends with through_points")
     samples: Samples = Field(description="the profile every sample_period s")
     check: CheckReport = Field(description="dense verification against the limits")
     notes: list[str] = Field(description="remarks, e.g. the linear profile's impulsive acceleration")

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator, model_validator
+from pydantic import Field, FiniteFloat, ValidationInfo, field_validator, model_validator
 
-from .common import OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
+from .common import Answer, OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
 
 
 class RobotRef(Strict):
@@ -220,7 +220,7 @@ class TrajectoryRequest(Strict):
         return knots
 
 
-class Samples(BaseModel):
+class Samples(Answer):
     time: list[float] = Field(description="s; every sample_period, the exact final time last")
     positions: list[list[float]] = Field(description="rad (or m); samples x joints")
     velocities: list[list[float]] = Field(description="rad/s; samples x joints")
@@ -229,7 +229,7 @@ class Samples(BaseModel):
     torques: list[list[float]] | None = Field(None, description="N m; samples x joints, with a robot model (RNEA)")
 
 
-class Grid(BaseModel):
+class Grid(Answer):
     s: list[float] = Field(description="grid of path positions (knot units)")
     s_dot: list[float] = Field(description="path units/s; path speed at each grid point")
     s_ddot: list[float] = Field(
@@ -240,16 +240,19 @@ class Grid(BaseModel):
     time: list[float] | None = Field(None, description="CasADi objectives: s; time of each grid point")
 
 
-class ObjectiveFigures(BaseModel):
-    model_config = ConfigDict(extra="allow")
-
+class ObjectiveFigures(Answer):
     squared_jerk: float | None = Field(
         None, description="integral of sum_j w_j qddd_j^2 dt (rad^2/s^5); null when the jerk is impulsive"
     )
     energy: float | None = Field(None, description="integral of sum_j w_j tau_j^2 dt (N^2 m^2 s), with a robot")
+    squared_jerk_inside_stages: float | None = Field(
+        None, description="comparison: the TOPP-RA solution's integrated squared jerk between its impulses"
+    )
+    method: str | None = Field(None, description="comparison: the method compared with")
+    duration: float | None = Field(None, description="comparison: s; the duration it was stretched to")
 
 
-class WorstSample(BaseModel):
+class WorstSample(Answer):
     ratio: float = Field(description="|value| / limit")
     time: float = Field(description="s")
     joint: str = Field(description="joint name (cartesian speeds: the frame)")
@@ -257,7 +260,7 @@ class WorstSample(BaseModel):
     limit: float = Field(description="the limit, in the quantity's unit")
 
 
-class CheckReport(BaseModel):
+class CheckReport(Answer):
     feasible: bool = Field(description="every ratio within the tolerance; always true in a 200")
     max_ratio: dict[str, float] = Field(description="largest |value| / limit over the dense samples, per quantity")
     worst: dict[str, WorstSample] = Field(description="the worst sample of each quantity")
@@ -265,7 +268,7 @@ class CheckReport(BaseModel):
     tolerance: float = Field(description="feasible when every ratio <= 1 + tolerance")
 
 
-class SolverReport(BaseModel):
+class SolverReport(Answer):
     method: str = Field(description="toppra-seidel-interpolation or casadi-ipopt-piecewise-constant-path-jerk")
     gridpoints: int = Field(description="grid points (TOPP-RA) or nodes, stages + 1 (CasADi) of the answer")
     estimated_excess: float | None = Field(
@@ -278,7 +281,7 @@ class SolverReport(BaseModel):
     nlp_ms: float | None = Field(None, description="CasADi objectives: ms in IPOPT")
 
 
-class CartesianDeviation(BaseModel):
+class CartesianDeviation(Answer):
     position: float = Field(description="m; largest distance of the executed frame from the commanded position")
     orientation: float = Field(description="rad; largest rotation of the executed frame from the commanded one")
     position_time: float = Field(description="s; where the position deviation is largest")
@@ -286,7 +289,7 @@ class CartesianDeviation(BaseModel):
     samples: int = Field(description="dense samples compared (those of check)")
 
 
-class CartesianReport(BaseModel):
+class CartesianReport(Answer):
     frame: str = Field(description="the frame of the request")
     interpolation: str = Field(description="decoupled or screw")
     positions: list[list[float]] = Field(description="m; the frame's position at each sample time (forward kinematics)")
@@ -302,7 +305,7 @@ class CartesianReport(BaseModel):
     )
 
 
-class AppliedLimit(BaseModel):
+class AppliedLimit(Answer):
     value: list[float | None] = Field(description="the limit of each joint after scaling (null: not limited)")
     source: list[Literal["request", "model", "default"]] = Field(
         description="per joint: given in the request, asked of the model (\"model\"), or the model's value applied "
@@ -311,19 +314,19 @@ class AppliedLimit(BaseModel):
     scale: float | None = Field(None, description="velocity and acceleration: the scaling factor applied")
 
 
-class AppliedPositionLimit(BaseModel):
+class AppliedPositionLimit(Answer):
     lower: list[float | None] = Field(description="rad (or m); null: unbounded")
     upper: list[float | None] = Field(description="rad (or m); null: unbounded")
     source: list[Literal["model"]] = Field(description="position limits always come from the model")
 
 
-class AppliedFrameLimit(BaseModel):
+class AppliedFrameLimit(Answer):
     value: float = Field(description="m/s or rad/s, after scaling")
     source: Literal["request"] = Field(description="frame speed limits are given in the request")
     scale: float = Field(description="max_velocity_scaling_factor")
 
 
-class LimitsApplied(BaseModel):
+class LimitsApplied(Answer):
     """Every limit the dense check holds the answer to; check.feasible means all of them hold."""
 
     velocity: AppliedLimit | None = Field(None, description="rad/s")
@@ -336,9 +339,7 @@ class LimitsApplied(BaseModel):
     )
 
 
-class TrajectoryResponse(BaseModel):
-    model_config = ConfigDict(extra="allow")
-
+class TrajectoryResponse(Answer):
     objective: str = Field(description="time, jerk or energy")
     duration: float = Field(description="s")
     joint_names: list[str] = Field(description="column order of the samples")

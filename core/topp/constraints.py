@@ -59,7 +59,7 @@ class GridData:
         self.ddq = np.empty((0, path.dof))
         self.dyn = [np.empty((0, path.dof)) for _ in range(3)]
         # Speed limit of a robot frame (core.cartesian.FrameSpeedLimit) and its x bound per point.
-        self.cartesian = getattr(limits, "cartesian", None)
+        self.cartesian = limits.cartesian
         self.x_frame = np.empty(0)
         # At the end of a run that stops at a corner: q', q'' (per sigma) of the next run there.
         self.end_other: tuple[np.ndarray, np.ndarray] | None = None

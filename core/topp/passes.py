@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..trajectory import PathTiming
+from ..verify import ratio_to_limit
 from .constraints import VELOCITY_SUBSAMPLES, GridData, UnitPath, path_constraints
 from .diagnose import check_moving, diagnose
 
@@ -158,11 +159,11 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarray
     ddq = data.path(inner, 2) * data.length**2
     qdd = dq * u_in[:, None] + ddq * x_in[:, None]
     if limits.acceleration is not None:
-        ratio = np.max(np.abs(qdd) / limits.acceleration, axis=1)
+        ratio = np.max(ratio_to_limit(qdd, limits.acceleration), axis=1)
         worst = np.maximum(worst, ratio.reshape(-1, frac.size).max(axis=1))
     if limits.torque is not None:
         qd = dq * np.sqrt(np.maximum(x_in, 0.0))[:, None]
         tau = data.robot.inverse_dynamics(data.path(inner, 0), qd, qdd)
-        ratio = np.max(np.abs(tau) / limits.torque, axis=1)
+        ratio = np.max(ratio_to_limit(tau, limits.torque), axis=1)
         worst = np.maximum(worst, ratio.reshape(-1, frac.size).max(axis=1))
     return worst - 1.0

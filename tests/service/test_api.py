@@ -17,6 +17,8 @@ import time
 import numpy as np
 import pytest
 
+from schemas.trajectories import TrajectoryResponse
+
 PROBLEM = "application/problem+json"
 ROS = "application/x-ros-joint-trajectory+json"
 ROBOTS = {"panda": 7, "ur5": 6, "ur10": 6, "kinova": 6, "double_pendulum": 2}
@@ -75,7 +77,10 @@ def post_raw(client, text: str | bytes, content_type: str = "application/json"):
 def ok(response) -> dict:
     assert response.status_code == 200, response.text
     assert response.headers["content-type"].startswith("application/json")
-    return response.json()
+    body = response.json()
+    if "objective" in body:  # exactly the documented fields (unknown keys forbidden)
+        TrajectoryResponse.model_validate(body)
+    return body
 
 
 def assert_problem(response, status: int | None = None) -> dict:

@@ -16,6 +16,10 @@ import math
 from pathlib import Path
 
 import pytest
+from pydantic import ValidationError
+
+from schemas.profiles import ProfileResponse
+from schemas.trajectories import TrajectoryResponse
 
 from tests.service.test_cartesian_api import CORNER_CASES
 from tests.service.test_readme_examples import EXAMPLES
@@ -95,3 +99,18 @@ def main() -> None:  # pragma: no cover - run by hand to re-record
 
 if __name__ == "__main__":
     main()
+
+
+@pytest.mark.parametrize("name", sorted(cases()))
+def test_answers_match_the_response_models(answers, name):
+    """The encoder writes numpy arrays without pydantic: its bodies must be exactly what the models
+    (and so OpenAPI) describe, unknown keys forbidden."""
+    route, body = cases()[name]
+    response = answers.get(route, body)
+    if response.status_code != 200 or body is None:
+        return
+    model = TrajectoryResponse if route == "/v1/trajectories" else ProfileResponse
+    data = response.json()
+    model.model_validate(data)
+    with pytest.raises(ValidationError, match="extra_forbidden|Extra inputs"):
+        model.model_validate({**data, "undocumented": 1})

@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from schemas.profiles import ProfileResponse
+
 PROBLEM = "application/problem+json"
 ROS = "application/x-ros-joint-trajectory+json"
 README = Path(__file__).resolve().parents[2] / "README.md"
@@ -34,7 +36,9 @@ def post(client, body, **kw):
 def ok(response) -> dict:
     assert response.status_code == 200, response.text
     assert response.headers["content-type"].startswith("application/json")
-    return response.json()
+    body = response.json()
+    ProfileResponse.model_validate(body)  # exactly the documented fields (unknown keys forbidden)
+    return body
 
 
 def with_(base: dict, **changes) -> dict:
