@@ -15,7 +15,7 @@ import numpy as np
 from core import cartesian, robots, verify
 from core.errors import InvalidInput
 from core.limits import Limits
-from core.paths import INTERPOLATIONS, JointPath
+from core.paths import JointPath
 from core.pipeline import Solution, TrajectoryProblem
 from core.profiles import ProfileProblem, ProfileSolution
 from core.trajectory import Samples
@@ -71,11 +71,6 @@ def trajectory_problem(req: TrajectoryRequest) -> TrajectoryProblem:
             field=("waypoints", 0),
         )
     names = robot.joint_names if robot is not None else robots.default_joint_names(dof)
-    if req.interpolation not in INTERPOLATIONS:
-        raise InvalidInput(
-            f"interpolation '{req.interpolation}' is not available yet; use one of {list(INTERPOLATIONS)}",
-            field=("interpolation",),
-        )
     limits_ = limits(req, robot, dof, names)
     path = JointPath(waypoints, req.knots, req.interpolation)
     return _problem(req, path, limits_, tuple(names), robot)

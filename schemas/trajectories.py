@@ -12,6 +12,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, FiniteFloat, ValidationInfo, field_validator, model_validator
 
+from core.paths import INTERPOLATIONS
+from core.pipeline import OBJECTIVES
+
 from .common import Answer, OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
 
 
@@ -109,7 +112,7 @@ class TrajectoryRequest(Strict):
         description="path units; strictly increasing path parameters of the waypoints; default: cumulative chord "
         "length (rad)",
     )
-    interpolation: Literal["cubic", "natural", "clamped", "quintic", "linear"] = Field(
+    interpolation: Literal[INTERPOLATIONS] = Field(  # type: ignore[valid-type]
         "cubic",
         description="path through the waypoints: not-a-knot cubic spline (default), natural, clamped; "
         "quintic: C4 quintic spline with zero q'' and q''' at the ends (continuous q''', for jerk)",
@@ -128,7 +131,7 @@ class TrajectoryRequest(Strict):
         description="dimensionless, in (0, 1]; MoveIt's meaning: multiplies the acceleration limits (given or from "
         "the model); jerk and torque limits are not scaled",
     )
-    objective: Literal["time", "jerk", "energy"] = Field(
+    objective: Literal[OBJECTIVES] = Field(  # type: ignore[valid-type]
         "time",
         description="time: minimum time (TOPP-RA; CasADi with limits.jerk); jerk: least integrated squared "
         "joint jerk in the total time; energy: least integrated squared joint torque (needs robot)",
