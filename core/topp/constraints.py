@@ -8,7 +8,7 @@ u = r_ddot and x = r_dot^2 ((rad/s)^2): u_r = R u_sigma, x_r = R^2 x_sigma.
                 fractions lambda: x + 2 lambda h u <= min_j (v_j / |q'_j|)^2
 - acceleration: |q'_j u + q''_j x| <= a_j
 - torque:       |m_j u + c_j x + g_j| <= tau_j, with m, c, g the path-projected dynamics.
-- frame speed:  with ``limits.cartesian`` (a core.cartesian.FrameSpeedLimit, on CartesianLimits),
+- frame speed:  with ``limits.cartesian`` (a core.cartesian.FrameSpeedLimit),
                 |J_v(q) q'| sqrt(x) <= v_lin and |J_w(q) q'| sqrt(x) <= w_max: bounds on x of the
                 same kind as the joint velocity limits, at the grid points and inside the stages.
 

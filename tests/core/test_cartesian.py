@@ -281,7 +281,7 @@ def test_frame_speed_limit_binds_and_holds_against_finite_differences():
     robot, fid, plan, P, _ = _line("panda", [0.0, 0.3, -0.15])
     base = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=5.0)
     limit = ca.FrameSpeedLimit(robot, "panda_hand", fid, linear=0.1, angular=0.5)
-    limits = ca.CartesianLimits.extend(base, limit)
+    limits = base.with_frame_speed(limit)
     result = topp.time_optimal(plan.path, limits)
     report = verify.check(result.trajectory, limits, robot)
     ratio = report.max_ratio["cartesian_linear_velocity"]
@@ -306,7 +306,7 @@ def test_angular_speed_limit_binds_on_a_pure_rotation():
     R1 = R0[0] @ Rotation.from_rotvec([0.0, 0.0, 1.0]).as_matrix()
     plan = ca.plan(robot, frame, np.array([p0[0], p0[0]]), np.array([R0[0], R1]), "screw", q0)
     base = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=10.0)
-    limits = ca.CartesianLimits.extend(base, ca.FrameSpeedLimit(robot, frame, fid, angular=0.4))
+    limits = base.with_frame_speed(ca.FrameSpeedLimit(robot, frame, fid, angular=0.4))
     result = topp.time_optimal(plan.path, limits)
     report = verify.check(result.trajectory, limits, robot)
     assert report.max_ratio["cartesian_angular_velocity"] == pytest.approx(1.0, abs=1e-3)
@@ -526,7 +526,7 @@ def test_a_corner_is_followed_by_stopping_there(name, legs, turn, interpolation)
     np.testing.assert_array_equal(plan.task.corners(), [1])
     assert plan.path.corner_knots.tolist() == [plan.task.knots[1]]
     limits = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=2.0)
-    limits = ca.CartesianLimits.extend(limits, ca.FrameSpeedLimit(robot, frame, fid, 0.3, 0.5))
+    limits = limits.with_frame_speed(ca.FrameSpeedLimit(robot, frame, fid, 0.3, 0.5))
     result = topp.time_optimal(plan.path, limits, robot)
     traj = result.trajectory
     report = verify.check(traj, limits, robot)
@@ -570,7 +570,7 @@ def test_collinear_poses_are_passed_without_stopping():
     plan = ca.plan(robot, frame, P, np.repeat(R0, 3, axis=0), "decoupled", q0)
     assert plan.path.corners.size == 0
     limits = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=2.0)
-    limits = ca.CartesianLimits.extend(limits, ca.FrameSpeedLimit(robot, frame, fid, 0.2, None))
+    limits = limits.with_frame_speed(ca.FrameSpeedLimit(robot, frame, fid, 0.2, None))
     traj = topp.time_optimal(plan.path, limits).trajectory
     assert verify.check(traj, limits, robot).feasible
     t_mid = traj.timing.time_at(plan.task.knots[1:2])
