@@ -53,3 +53,6 @@ class Budget:
                 budget="samples",
                 cap=cap,
             )
+
+
+DEFAULT_BUDGET = Budget()  # the default of core's solve functions (frozen: one shared instance is safe)

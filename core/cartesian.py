@@ -489,7 +489,7 @@ def plan(
     pieces = [
         # every pose, and points at most INITIAL_STEP apart: refinement adds what a segment needs
         np.linspace(a, b, max(1, int(np.ceil(length / INITIAL_STEP))), endpoint=False)
-        for a, b, length in zip(task.knots[:-1], task.knots[1:], task.lengths)
+        for a, b, length in zip(task.knots[:-1], task.knots[1:], task.lengths, strict=True)
     ]
     s = np.concatenate(pieces + [task.knots[-1:]])
     if s.size > max_points:
@@ -573,7 +573,7 @@ def plan(
         idx = np.flatnonzero(split)
         mids = s[idx] + 0.5 * h[idx]
         q_mid = np.empty((mids.size, robot.dof))
-        for k, (m, i) in enumerate(zip(mids, idx)):
+        for k, (m, i) in enumerate(zip(mids, idx, strict=True)):
             try:
                 q_mid[k] = solve_at(float(m), 0.5 * (q[i] + q[i + 1]))
             except Infeasible as exc:

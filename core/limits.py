@@ -34,7 +34,7 @@ def _listed(values: np.ndarray) -> list[float | None]:
 
 def _from_model(values: np.ndarray, name: str, joint_names, robot: str) -> np.ndarray:
     """The model's ``name`` limits, which every joint must have (InvalidInput naming those that do not)."""
-    missing = [n for n, v in zip(joint_names, values) if not np.isfinite(v)]
+    missing = [n for n, v in zip(joint_names, values, strict=False) if not np.isfinite(v)]
     if missing:
         word = "effort" if name == "torque" else name
         where = "in its URDF" if name in ("velocity", "torque") else "published"
@@ -88,7 +88,7 @@ class Limits:
     scales: dict[str, float] = field(default_factory=dict, compare=False)
 
     @classmethod
-    def create(cls, dof: int, joint_names=None, **values) -> "Limits":
+    def create(cls, dof: int, joint_names=None, **values) -> Limits:
         """Validated limits for ``dof`` joints; keyword values are scalars or per-joint sequences."""
         kinematic = {q: joint_vector(values.get(q), dof, q, joint_names) for q in QUANTITIES}
         lo, hi = values.get("position_lower"), values.get("position_upper")
@@ -111,7 +111,7 @@ class Limits:
         torque=None,
         velocity_scale: float = 1.0,
         acceleration_scale: float = 1.0,
-    ) -> "Limits":
+    ) -> Limits:
         """The request's limits completed from the robot model (``robot`` None: kinematic limits only).
 
         Each of ``velocity``, ``acceleration``, ``jerk``, ``torque`` is None (not given), a number or
@@ -167,7 +167,7 @@ class Limits:
                     values["torque"] = model["torque"].copy()
                     sources["torque"] = ("default",) * dof
                 if values["acceleration"] is None and values["torque"] is None:
-                    bare = [n for n, e in zip(joint_names, model["torque"]) if not np.isfinite(e)]
+                    bare = [n for n, e in zip(joint_names, model["torque"], strict=False) if not np.isfinite(e)]
                     raise InvalidInput(
                         f"robot '{robot.name}' has no effort limit for {bare} and no published acceleration "
                         "limits, so nothing bounds how hard the joints are driven: give limits.acceleration "
@@ -177,7 +177,7 @@ class Limits:
                     )
         if values["acceleration"] is None and values["torque"] is None:
             speeds = values["velocity"] if values["velocity"] is not None else np.full(dof, np.inf)
-            unbounded = [n for n, v in zip(joint_names, speeds) if not np.isfinite(v)]
+            unbounded = [n for n, v in zip(joint_names, speeds, strict=False) if not np.isfinite(v)]
             if unbounded:
                 raise InvalidInput(
                     f"no limit bounds the motion of {unbounded}"
@@ -224,15 +224,22 @@ class Limits:
             scale = self.scales.get("velocity", 1.0)  # frame speed limits scale with joint velocity ones
             out["cartesian"] = {
                 name: {"value": value, "source": "request", "scale": scale}
-                for name, value in (("linear_velocity", self.cartesian.linear), ("angular_velocity", self.cartesian.angular))
+                for name, value in (
+                    ("linear_velocity", self.cartesian.linear),
+                    ("angular_velocity", self.cartesian.angular),
+                )
                 if value is not None
             }
         return out
 
-    def with_frame_speed(self, frame_speed: FrameSpeedLimit | None) -> "Limits":
+    def with_frame_speed(self, frame_speed: FrameSpeedLimit | None) -> Limits:
         """These limits and a speed limit of a robot frame (None: no frame limit)."""
         return replace(self, cartesian=frame_speed)
 
     def limited(self) -> dict[str, np.ndarray]:
         """The limited rate quantities (velocity, acceleration, jerk, torque) and their arrays."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name in QUANTITIES and getattr(self, f.name) is not None}
+        return {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if f.name in QUANTITIES and getattr(self, f.name) is not None
+        }

@@ -148,7 +148,10 @@ class JointPath:
         self.corners = c
         if c.size:
             bounds = np.concatenate(([0], c, [q.shape[0] - 1]))
-            self._runs = [JointPath(q[a : b + 1], s[a : b + 1], interpolation) for a, b in zip(bounds[:-1], bounds[1:])]
+            self._runs = [
+                JointPath(q[a : b + 1], s[a : b + 1], interpolation)
+                for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+            ]
             # One PPoly of the runs' pieces: the breakpoints are the knots, each corner once.
             coeffs = np.concatenate([r._spline.c for r in self._runs], axis=1)
             self._spline = PPoly(coeffs, s, extrapolate=True)
@@ -170,7 +173,7 @@ class JointPath:
         """Path positions (C,) of the corners, where the path speed must be zero; empty if none."""
         return self.knots[self.corners]
 
-    def runs(self) -> list["JointPath"]:
+    def runs(self) -> list[JointPath]:
         """The corner-free runs as smooth JointPaths (the path itself when it has no corners)."""
         return list(self._runs) if self.corners.size else [self]
 
@@ -185,7 +188,7 @@ class JointPath:
         t = np.concatenate(([s[0]] * (k + 1), inner, [s[-1]] * (k + 1)))
         # Least squares on 5 points per piece: the cubic spline lies in this spline space, so
         # the fit reproduces it to rounding.
-        x = np.unique(np.concatenate([np.linspace(a, b, 5) for a, b in zip(s[:-1], s[1:])]))
+        x = np.unique(np.concatenate([np.linspace(a, b, 5) for a, b in zip(s[:-1], s[1:], strict=True)]))
         return make_lsq_spline(x, self._spline(x), t, k=k, axis=0)
 
     @property

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import cartesian, optimal, robots, topp, verify
-from .budget import Budget
+from .budget import DEFAULT_BUDGET, Budget
 from .errors import InvalidInput
 from .limits import Limits
 from .paths import JointPath
@@ -139,7 +139,7 @@ class _Solved:
     hint: str | None = None  # what to change when the dense check fails (None: the TOPP-RA grid's hint)
 
 
-def solve(problem: TrajectoryProblem, budget: Budget = Budget()) -> Solution:
+def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Solution:
     """Solve, verify densely and sample ``problem``; see the module docstring for the refusals."""
     if problem.objective not in OBJECTIVES:
         raise InvalidInput(

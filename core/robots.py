@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import functools
 import pathlib
-from xml.etree import ElementTree
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, distribution
+from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
@@ -54,8 +54,8 @@ BUILTIN_ROBOTS: dict[str, BuiltinRobot] = {
             PANDA_JOINTS,
             "Franka Emika Panda, 7 arm joints (fingers locked)",
             # Franka's "Robot and interface specifications" (joint space limits).
-            acceleration=dict(zip(PANDA_JOINTS, (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0))),
-            jerk=dict(zip(PANDA_JOINTS, (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0))),
+            acceleration=dict(zip(PANDA_JOINTS, (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0), strict=True)),
+            jerk=dict(zip(PANDA_JOINTS, (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0), strict=True)),
         ),
         BuiltinRobot("ur5", "ur_description/urdf/ur5_robot.urdf", None, "Universal Robots UR5"),
         BuiltinRobot("ur10", "ur_description/urdf/ur10_robot.urdf", None, "Universal Robots UR10"),
@@ -291,7 +291,7 @@ def _reject_mimic_joints(text: str) -> None:
 
 def _check_inertias(model: pin.Model) -> None:
     """Masses must be finite and >= 0 and rotational inertias positive semi-definite."""
-    for name, inertia in zip(list(model.names)[1:], list(model.inertias)[1:]):
+    for name, inertia in zip(list(model.names)[1:], list(model.inertias)[1:], strict=True):
         rotational = np.asarray(inertia.inertia)
         ok = np.isfinite(inertia.mass) and inertia.mass >= 0 and np.isfinite(rotational).all()
         if ok:
@@ -315,7 +315,7 @@ def builtin_names() -> list[str]:
     return sorted(BUILTIN_ROBOTS)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _builtin_full(name: str) -> pin.Model:
     return pin.buildModelFromXML((_robots_folder() / BUILTIN_ROBOTS[name].urdf).read_text())
 

@@ -233,7 +233,7 @@ class JerkTimedTrajectory(Trajectory):
         return self.path_state(t)[:3]
 
     @property
-    def timing(self) -> "JerkTimedTrajectory":
+    def timing(self) -> JerkTimedTrajectory:
         """The time scaling in PathTiming's interface (``at_time``, ``time_at``), which core.cartesian
         uses to know the path position at a time exactly (rather than recover it from q(t))."""
         return self

@@ -10,8 +10,9 @@ reports for each limited quantity the largest ratio |value| / limit over all sam
 reported as |q - centre| / half-range, so 1 means on a position bound (``Worst.limit`` is then
 the nearer bound itself).
 
-With a frame speed limit (``limits.cartesian``, a core.cartesian.FrameSpeedLimit) the linear and angular speeds of the frame, |J_v(q) qd| and |J_w(q) qd| from
-Pinocchio's frame Jacobian at the samples, are reported as ``cartesian_linear_velocity`` and
+With a frame speed limit (``limits.cartesian``, a core.cartesian.FrameSpeedLimit) the linear and
+angular speeds of the frame, |J_v(q) qd| and |J_w(q) qd| from Pinocchio's frame Jacobian at the
+samples, are reported as ``cartesian_linear_velocity`` and
 ``cartesian_angular_velocity``; their ``Worst.joint`` is -1 (not a joint quantity).
 
 A trajectory that can locate its derivatives' extremes exactly (``peaks(order)``: times, joints,

@@ -58,7 +58,10 @@ def trajectory_problem(req: TrajectoryRequest) -> TrajectoryProblem:
     """The core problem of POST /v1/trajectories: joint waypoints or a task-space path."""
     if req.cartesian is not None:
         return _cartesian_problem(req)
-    for name, value in (("initial_configuration", req.initial_configuration), ("limits.cartesian", req.limits.cartesian)):
+    for name, value in (
+        ("initial_configuration", req.initial_configuration),
+        ("limits.cartesian", req.limits.cartesian),
+    ):
         if value is not None:
             raise InvalidInput(f"{name} belongs to a cartesian path; give cartesian or remove it",
                                field=tuple(name.split(".")))

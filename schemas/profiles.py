@@ -1,15 +1,15 @@
 """Wire format of POST /v1/profiles: classical joint-space time scalings (pydantic v2).
 
 Shapes, counts and finiteness are checked here, each error pointing at its field; which fields
-apply to which profile is core's (core.profiles.catalogue). Units: rad (or m), s. A per-joint value is one number for all joints or
-a list with one number per joint.
+apply to which profile is core's (core.profiles.catalogue). Units: rad (or m), s. A per-joint value
+is one number for all joints or a list with one number per joint.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator
+from pydantic import Field, FiniteFloat, ValidationInfo, field_validator
 
 from core.profiles import METHODS, PROFILES
 
@@ -76,7 +76,9 @@ class ProfileRequest(Strict):
         None, description="rad/s, magnitude; trapezoidal with a duration, in (|D|/T, 2|D|/T]"
     )
     through_points: bool = Field(
-        False, description="true / false; parabolic-blends: pass exactly through the interior waypoints (pseudo via points)"
+        False,
+        description="true / false; parabolic-blends: pass exactly through the interior waypoints "
+        "(pseudo via points)",
     )
     via_velocities: list[JointValues] | None = Field(
         None,

@@ -25,7 +25,7 @@ class RobotRef(Strict):
     )
 
     @model_validator(mode="after")
-    def _one_source(self) -> "RobotRef":
+    def _one_source(self) -> RobotRef:
         if (self.name is None) == (self.urdf is None):
             raise ValueError("give exactly one of 'name' (a built-in robot) or 'urdf' (URDF text)")
         return self
@@ -116,7 +116,8 @@ class TrajectoryRequest(Strict):
     )
     limits: TrajectoryLimits = Field(
         default_factory=TrajectoryLimits,
-        description="velocity rad/s, acceleration rad/s^2, jerk rad/s^3, torque N m (per joint), cartesian (frame speeds)",
+        description="velocity rad/s, acceleration rad/s^2, jerk rad/s^3, torque N m (per joint), "
+        "cartesian (frame speeds)",
     )
     max_velocity_scaling_factor: ScalingFactor = Field(
         1.0,
@@ -168,7 +169,8 @@ class TrajectoryRequest(Strict):
     )
     initial_configuration: list[FiniteFloat] | None = Field(
         None, min_length=1,
-        description="with cartesian: joint positions the motion starts from (rad or m); its frame pose must be poses[0]",
+        description="with cartesian: joint positions the motion starts from (rad or m); "
+        "its frame pose must be poses[0]",
     )
 
     @field_validator("robot", mode="before")
@@ -205,7 +207,7 @@ class TrajectoryRequest(Strict):
         return value
 
     @model_validator(mode="after")
-    def _a_path(self) -> "TrajectoryRequest":
+    def _a_path(self) -> TrajectoryRequest:
         if self.waypoints is None and self.cartesian is None:
             raise ValueError("give waypoints (a joint path) or cartesian (a task-space path)")
         return self
@@ -294,7 +296,9 @@ class CartesianReport(Answer):
     interpolation: str = Field(description="decoupled or screw")
     positions: list[list[float]] = Field(description="m; the frame's position at each sample time (forward kinematics)")
     orientations: list[list[float]] = Field(description="quaternion [x, y, z, w] of the frame at each sample time")
-    max_deviation: CartesianDeviation = Field(description="largest distance from the commanded path over the dense check")
+    max_deviation: CartesianDeviation = Field(
+        description="largest distance from the commanded path over the dense check"
+    )
     tolerance: dict[str, float] = Field(description="position (m) and orientation (rad) tolerances")
     ik_points: int = Field(description="inverse-kinematics points of the joint path (its knots)")
     pose_s: list[float] = Field(description="path position s of each pose (m of pose distance, the knot units)")

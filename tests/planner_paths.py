@@ -37,7 +37,7 @@ def polyline(
     centre, half = (lower + upper) / 2, (upper - lower) / 4
     n = centre.size
     points = [centre + rng.uniform(-0.5, 0.5, n) * half]
-    direction = None
+    direction, left = None, 0
     while len(points) < waypoints:
         if direction is None or left == 0:
             direction = rng.normal(size=n)

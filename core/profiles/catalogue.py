@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import verify
-from ..budget import Budget
+from ..budget import DEFAULT_BUDGET, Budget
 from ..errors import BudgetExceeded, Infeasible, InvalidInput
 from ..limits import Limits
 from ..refusal import raise_if_discontinuous
@@ -263,7 +263,7 @@ def _limits_exceeded(problem: ProfileProblem, report: verify.Check, limits: Limi
     )
 
 
-def solve(problem: ProfileProblem, budget: Budget = Budget()) -> ProfileSolution:
+def solve(problem: ProfileProblem, budget: Budget = DEFAULT_BUDGET) -> ProfileSolution:
     """Build, verify densely and sample a profile; see the module docstring for the refusals."""
     t_start = time.perf_counter()
     try:

@@ -44,7 +44,7 @@ class JointParam:
     per_joint: bool = True
 
     @classmethod
-    def from_limit(cls, values: np.ndarray, field: FieldPath) -> "JointParam":
+    def from_limit(cls, values: np.ndarray, field: FieldPath) -> JointParam:
         """A limit's values: one number for all joints may have been sent as a scalar, so errors
         then point at the field itself (a list of equal numbers is pointed at as a whole too)."""
         return cls(values, field, not uniform(values))

@@ -133,7 +133,7 @@ class JointPieces:
     coefficients: np.ndarray
 
     @classmethod
-    def from_lists(cls, starts: list[float], coefficients: list[list[float]], end: float) -> "JointPieces":
+    def from_lists(cls, starts: list[float], coefficients: list[list[float]], end: float) -> JointPieces:
         """Pieces starting at ``starts`` (the last one ending at ``end``); empty pieces dropped."""
         starts_ = np.asarray(starts + [end], float)
         # only empty pieces go: a piece of 1e-13 s may still change the velocity by a finite amount
@@ -146,7 +146,6 @@ class JointPieces:
 
 def merge(joints: list[JointPieces], degree: int) -> PiecewisePolynomial:
     """One PiecewisePolynomial on the union of the joints' breakpoints (see the module docstring)."""
-    duration = max(float(j.breaks[-1]) for j in joints)
     union = np.unique(np.concatenate([j.breaks for j in joints]))  # near-equal times stay: tiny pieces are exact
     if union.size < 2:
         raise ValueError("a trajectory needs a positive duration")

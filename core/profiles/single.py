@@ -177,7 +177,7 @@ def _scurve(q0: float, D: float, duration: float, jerk: float, accel: float | No
     jerks = [sign * jerk * s for s in (1, 0, -1, 0, -1, 0, 1)]
     starts, coeffs = [], []
     t, q, qd, qdd = 0.0, q0, 0.0, 0.0
-    for h, jk in zip(phases, jerks):
+    for h, jk in zip(phases, jerks, strict=True):
         starts.append(t)
         coeffs.append([q, qd, qdd / 2, jk / 6])
         q, qd, qdd = q + qd * h + qdd * h**2 / 2 + jk * h**3 / 6, qd + qdd * h + jk * h**2 / 2, qdd + jk * h

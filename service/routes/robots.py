@@ -12,7 +12,7 @@ from schemas.common import Problem
 router = APIRouter(prefix="/v1/robots", tags=["robots"])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _describe(name: str) -> dict:
     model = robots.load_builtin(name)
     return {**model.summary(), "description": robots.BUILTIN_ROBOTS[name].description}

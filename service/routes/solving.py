@@ -55,5 +55,8 @@ async def run_job(route: str, job, body, want_ros: bool, budget: Budget, pool, s
     return Response(
         content=content,
         media_type=result.media_type,
-        headers={"Server-Timing": f"solve;dur={result.solve_ms:.2f}, worker;dur={result.total_ms:.2f}, total;dur={total_ms:.2f}"},
+        headers={
+            "Server-Timing": f"solve;dur={result.solve_ms:.2f}, worker;dur={result.total_ms:.2f}, "
+            f"total;dur={total_ms:.2f}"
+        },
     )

@@ -430,7 +430,7 @@ def table2_measure(robot, limits, plain, L, dur_adaptive, http_call, reps, warmu
     )
     t_eq, t_eq_min, dur_eq, t_eq_all = pair["plain"]
     t_c2, t_c2_min, _, t_c2_all = pair["http"]
-    pair_ratio = statistics.median(h / p for h, p in zip(t_c2_all, t_eq_all))
+    pair_ratio = statistics.median(h / p for h, p in zip(t_c2_all, t_eq_all, strict=True))
     return (t_ref, t_star, excess_adaptive, uniform, n_eq_est, n_eq, dur_eq, t_eq, t_eq_min, t_c2, t_c2_min,
             pair_ratio)
 
@@ -532,7 +532,8 @@ def main(argv=None) -> int:
         ("a) plain toppra in process (spline, 3 constraints, seidel, ConstAccel, 100 Hz samples)",
          ms(t_a), "1.00", f"{dur_a:.6f}", grid_n),
         ("b) core.topp.time_optimal, adaptive default (solve only)",
-         ms(t_b_solve), f"{t_b_solve / t_a:.2f}", f"{dur_b:.6f}", f"{grid_n} (solves on {', '.join(str(n) for n, _ in res.iterations)})"),
+         ms(t_b_solve), f"{t_b_solve / t_a:.2f}", f"{dur_b:.6f}",
+         f"{grid_n} (solves on {', '.join(str(n) for n, _ in res.iterations)})"),
         ("b) core solve + verify.check + sample(0.01, robot)",
          ms(t_b_full), f"{t_b_full / t_a:.2f}", f"{res_full.trajectory.duration:.6f}", grid_n),
         (f"b) of which verify.check ({report.samples} samples, torques by RNEA)",
@@ -576,7 +577,8 @@ def main(argv=None) -> int:
     print(
         f"Reference T* = 2 T(N={n2}) - T(N={n1}) = 2 x {t_ref[n2]:.9f} - {t_ref[n1]:.9f} = {t_star:.9f} s "
         f"(Richardson extrapolation of core.topp.time_optimal on uniform grids of N={n1} and {n2} stages; "
-        f"the same from N={n1 // 2} and {n1} differs by {abs(2 * t_ref[n1] - t_ref[n1 // 2] - t_star) / t_star:.1e} relative)."
+        f"the same from N={n1 // 2} and {n1} differs by "
+        f"{abs(2 * t_ref[n1] - t_ref[n1 // 2] - t_star) / t_star:.1e} relative)."
     )
     print()
     rows = [

@@ -47,14 +47,14 @@ PENDULUM_URDF = f"""<?xml version="1.0"?>
 class Pendulum:
     robot: RobotModel
     m: float
-    l: float
+    length: float
     inertia: float  # about the joint axis: I_c + m l^2
     g: float
     urdf: str
 
     @property
     def mgl(self) -> float:
-        return self.m * self.g * self.l
+        return self.m * self.g * self.length
 
     def torque(self, q, qdd) -> np.ndarray:
         """Closed-form inverse dynamics (see the comment on PENDULUM_URDF)."""
@@ -66,7 +66,7 @@ def pendulum() -> Pendulum:
     return Pendulum(
         robot=from_urdf(PENDULUM_URDF),
         m=PENDULUM_MASS,
-        l=PENDULUM_LENGTH,
+        length=PENDULUM_LENGTH,
         inertia=PENDULUM_IC + PENDULUM_MASS * PENDULUM_LENGTH**2,
         g=GRAVITY,
         urdf=PENDULUM_URDF,

@@ -55,7 +55,9 @@ def test_exp3_and_exp6_match_pinocchio():
 def test_quaternions_follow_ros_order_and_round_trip():
     rots = Rotation.random(30, random_state=3)
     for xyzw in rots.as_quat():
-        np.testing.assert_allclose(ca.rotation_from_quaternion(xyzw, ()), Rotation.from_quat(xyzw).as_matrix(), atol=1e-14)
+        np.testing.assert_allclose(
+            ca.rotation_from_quaternion(xyzw, ()), Rotation.from_quat(xyzw).as_matrix(), atol=1e-14
+        )
     q = ca.quaternions(rots.as_matrix())
     np.testing.assert_allclose(np.abs(np.einsum("ki,ki->k", q, rots.as_quat())), 1.0, atol=1e-14)
     assert (np.einsum("ki,ki->k", q[1:], q[:-1]) >= 0).all()  # no sign flips along a sequence
@@ -542,7 +544,7 @@ def test_a_corner_is_followed_by_stopping_there(name, legs, turn, interpolation)
     # forward kinematics against the commanded path, both legs (independent of core.cartesian:
     # distance to the polyline, and the slerp's rotation angle at most the commanded turn)
     dist = np.full(t.size, np.inf)
-    for a, b in zip(P[:-1], P[1:]):
+    for a, b in zip(P[:-1], P[1:], strict=True):
         w = np.clip((p - a) @ (b - a) / np.dot(b - a, b - a), 0.0, 1.0)
         dist = np.minimum(dist, np.linalg.norm(p - (a + w[:, None] * (b - a)), axis=1))
     if interpolation == "decoupled":

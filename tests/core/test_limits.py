@@ -114,7 +114,8 @@ def test_a_joint_bounded_by_nothing_is_refused():
 
 
 @pytest.mark.parametrize("bad, where", [(0.0, ("limits", "velocity")), ([1.0, -2.0], ("limits", "velocity", 1)),
-                                        ([1.0, 2.0, 3.0], ("limits", "velocity")), (float("nan"), ("limits", "velocity"))])
+                                        ([1.0, 2.0, 3.0], ("limits", "velocity")),
+                                        (float("nan"), ("limits", "velocity"))])
 def test_limits_must_be_positive_and_one_per_joint(bad, where):
     with pytest.raises(InvalidInput) as err:
         Limits.create(2, ("a", "b"), velocity=bad)

@@ -23,7 +23,7 @@ WAYPOINTS = np.array(
 
 def test_chord_length_knots_are_cumulative_euclidean_distances():
     expected = [0.0]
-    for a, b in zip(WAYPOINTS[:-1], WAYPOINTS[1:]):
+    for a, b in zip(WAYPOINTS[:-1], WAYPOINTS[1:], strict=True):
         expected.append(expected[-1] + math.dist(a, b))
     np.testing.assert_allclose(chord_length_knots(WAYPOINTS), expected, rtol=1e-14)
     path = JointPath(WAYPOINTS)

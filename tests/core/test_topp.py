@@ -209,13 +209,13 @@ def pendulum_reference(p, torque: float, q0: float = Q0, q1: float = Q1) -> floa
         x_f = 2 a s,   x_b(s) = 2 / I * (tau_max r - mgl (sin q1 - sin(q1 - r))),  r = L - s,
     and the duration is sqrt(2 s_c / a) + int_{s_c}^{L} ds / sqrt(x_b), s_c where x_f = x_b.
     """
-    I, mgl, L = p.inertia, p.mgl, q1 - q0
+    inertia, mgl, L = p.inertia, p.mgl, q1 - q0
     q = np.linspace(q0, q1, 2001)
-    assert np.all((torque + mgl * np.cos(q)) / I >= A_GEN)  # accelerating: the a limit binds
-    assert np.all((torque - mgl * np.cos(q)) / I <= A_GEN)  # braking: the torque limit binds
+    assert np.all((torque + mgl * np.cos(q)) / inertia >= A_GEN)  # accelerating: the a limit binds
+    assert np.all((torque - mgl * np.cos(q)) / inertia <= A_GEN)  # braking: the torque limit binds
 
     def k(r):  # x_b / r, written to stay accurate as r -> 0
-        return 2.0 / I * (torque - mgl * np.cos(q1 - r / 2) * np.sinc(r / (2 * np.pi)))
+        return 2.0 / inertia * (torque - mgl * np.cos(q1 - r / 2) * np.sinc(r / (2 * np.pi)))
 
     def x_b(s):
         return (L - s) * k(L - s)
@@ -627,7 +627,9 @@ def test_a_path_of_a_few_milliradians_is_solved():
     from core.robots import load_builtin
 
     panda = load_builtin("panda")
-    base = np.array([[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4], [0.8, 0.1, -0.3, -1.6, 0.2, 1.9, 0.9]])
+    base = np.array(
+        [[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4], [0.8, 0.1, -0.3, -1.6, 0.2, 1.9, 0.9]]
+    )
     limits = Limits.for_robot(panda, 7, panda.joint_names, acceleration=5.0)
     durations = []
     for scale in (1.0, 1e-3):

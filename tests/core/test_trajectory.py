@@ -160,7 +160,7 @@ WAYPOINTS = np.array(
 def trajectory() -> PathTrajectory:
     """A hand-built timing, rest to rest, whose grid contains the knots of the path."""
     path = JointPath(WAYPOINTS, knots=KNOTS)
-    s = np.unique(np.concatenate([np.linspace(a, b, 7) for a, b in zip(KNOTS[:-1], KNOTS[1:])]))
+    s = np.unique(np.concatenate([np.linspace(a, b, 7) for a, b in zip(KNOTS[:-1], KNOTS[1:], strict=True)]))
     assert np.isin(KNOTS, s).all() and np.diff(s).min() > 0.05
     x = 1.5 * np.sin(np.pi * s / KNOTS[-1]) ** 0.8  # smooth inside, rest at both ends
     x[[0, -1]] = 0.0

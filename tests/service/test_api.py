@@ -199,7 +199,7 @@ def test_robot_panda(client):
     assert panda["joint_names"] == PANDA_JOINTS
     assert panda["effort_limit"] == [87, 87, 87, 87, 12, 12, 12]
     assert all(v > 0 for v in panda["velocity_limit"])
-    assert all(lo < hi for lo, hi in zip(panda["position_lower"], panda["position_upper"]))
+    assert all(lo < hi for lo, hi in zip(panda["position_lower"], panda["position_upper"], strict=True))
 
 
 def test_robot_double_pendulum_declares_no_limits(client):
@@ -357,7 +357,7 @@ def test_ros_format(client):
         np.testing.assert_allclose(points[-1]["positions"], P1, atol=1e-9)
         np.testing.assert_allclose(points[10]["positions"], data["samples"]["positions"][10], atol=1e-12)
         stamps = [p["time_from_start"]["sec"] * 10**9 + p["time_from_start"]["nanosec"] for p in points]
-        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
 
 
 def test_single_joint_closed_form(client):
@@ -448,7 +448,8 @@ BAD_INPUTS = [
     ("interpolation-unknown", with_(KINEMATIC, interpolation="bezier"),
       422, "/interpolation", "cubic", "invalid-input"),
     ("cartesian-and-waypoints", with_(KINEMATIC, cartesian={"frame": "panda_hand", "poses": [
-        {"position": [0.5, 0, 0.5], "orientation": [1, 0, 0, 0]}, {"position": [0.5, 0.1, 0.5], "orientation": [1, 0, 0, 0]}]}),
+        {"position": [0.5, 0, 0.5], "orientation": [1, 0, 0, 0]},
+        {"position": [0.5, 0.1, 0.5], "orientation": [1, 0, 0, 0]}]}),
       422, "/cartesian", "not both", "invalid-input"),
     ("negative-sample-period", with_(KINEMATIC, sample_period=-0.01),
       422, "/sample_period", "greater than 0", "invalid-input"),

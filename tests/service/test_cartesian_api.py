@@ -113,7 +113,9 @@ def test_screw_and_decoupled_reach_the_same_end_by_different_ways(client):
         body = {
             "robot": "panda",
             "initial_configuration": PANDA_Q0,
-            "cartesian": {"frame": "panda_hand", "interpolation": interpolation, "poses": [pose(p0, R0), pose(end, R1)]},
+            "cartesian": {
+                "frame": "panda_hand", "interpolation": interpolation, "poses": [pose(p0, R0), pose(end, R1)]
+            },
             "limits": {"acceleration": 5.0},
         }
         d = ok(post(client, body))
@@ -179,7 +181,8 @@ def _with(body, value, *path):
 LINE = line_request()
 BAD = [
     ("no-robot", _without(LINE, "robot"), "/robot", "robot model"),
-    ("no-initial-configuration", _without(LINE, "initial_configuration"), "/initial_configuration", "initial_configuration"),
+    ("no-initial-configuration", _without(LINE, "initial_configuration"), "/initial_configuration",
+     "initial_configuration"),
     ("initial-configuration-elsewhere", _with(LINE, [0.1] + PANDA_Q0[1:], "initial_configuration"),
      "/initial_configuration", "poses[0]"),
     ("initial-configuration-length", _with(LINE, PANDA_Q0[:6], "initial_configuration"), "/initial_configuration", "7"),
@@ -234,7 +237,8 @@ def _mutations(body, rng):
         if isinstance(node, dict) and rng.random() < 0.15:
             node.pop(key, None)
             continue
-        old = node[key] if (isinstance(node, dict) and key in node) or (isinstance(node, list) and key < len(node)) else None
+        present = (isinstance(node, dict) and key in node) or (isinstance(node, list) and key < len(node))
+        old = node[key] if present else None
         if isinstance(old, list) and old and isinstance(old[0], (int, float)) and rng.random() < 0.6:
             i = int(rng.integers(len(old)))
             old[i] = float(old[i]) * float(rng.choice([0.0, -1.0, 1e3, 1e-6])) + float(rng.normal(scale=0.05))
@@ -301,7 +305,7 @@ CORNER_CASES = json.loads((Path(__file__).parent / "corner_cases.json").read_tex
 
 def _polyline_distance(p: np.ndarray, P: np.ndarray) -> np.ndarray:
     dist = np.full(len(p), np.inf)
-    for a, b in zip(P[:-1], P[1:]):
+    for a, b in zip(P[:-1], P[1:], strict=True):
         w = np.clip((p - a) @ (b - a) / np.dot(b - a, b - a), 0.0, 1.0)
         dist = np.minimum(dist, np.linalg.norm(p - (a + w[:, None] * (b - a)), axis=1))
     return dist
@@ -372,8 +376,9 @@ def test_an_ell_stops_at_its_corner_and_collinear_poses_do_not(client):
 @pytest.mark.parametrize("objective, extra", [("jerk", {}), ("energy", {"torque": "model"}), ("time", {"jerk": 50.0})])
 def test_casadi_objectives_stop_at_a_corner(client, objective, extra):
     """The CasADi objectives put a node on each corner with path speed and acceleration 0 (energy
-    too: any other acceleration there overshoots the corner inside a stage): joint velocities are continuous (0) there, the frame speed limit holds,
-    and the executed tool path stays on the commanded polyline."""
+    too: any other acceleration there overshoots the corner inside a stage): joint velocities are
+    continuous (0) there, the frame speed limit holds, and the executed tool path stays on the
+    commanded polyline."""
     body = _ell_request()
     if objective != "time":
         body["objective"] = objective

@@ -20,7 +20,6 @@ from pydantic import ValidationError
 
 from schemas.profiles import ProfileResponse
 from schemas.trajectories import TrajectoryResponse
-
 from tests.service.test_cartesian_api import CORNER_CASES
 from tests.service.test_readme_examples import EXAMPLES
 
@@ -65,10 +64,16 @@ def differences(golden, actual, where: str = "") -> list[str]:
     if isinstance(golden, list) and isinstance(actual, list):
         if len(golden) != len(actual):
             return [f"{where}: {len(actual)} entries, golden {len(golden)}"]
-        return [d for k, (g, a) in enumerate(zip(golden, actual)) for d in differences(g, a, f"{where}/{k}")]
+        return [
+            d for k, (g, a) in enumerate(zip(golden, actual, strict=True)) for d in differences(g, a, f"{where}/{k}")
+        ]
     if isinstance(golden, float) and isinstance(actual, (int, float)) and not isinstance(actual, bool):
-        return [] if math.isclose(golden, actual, rel_tol=REL, abs_tol=1e-12) else [f"{where}: {actual!r}, golden {golden!r}"]
-    return [] if golden == actual and type(golden) is type(actual) else [f"{where}: {actual!r:.80}, golden {golden!r:.80}"]
+        if math.isclose(golden, actual, rel_tol=REL, abs_tol=1e-12):
+            return []
+        return [f"{where}: {actual!r}, golden {golden!r}"]
+    if golden == actual and type(golden) is type(actual):
+        return []
+    return [f"{where}: {actual!r:.80}, golden {golden!r:.80}"]
 
 
 GOLDEN_ANSWERS = json.loads(gzip.decompress(GOLDEN.read_bytes())) if GOLDEN.exists() else {}

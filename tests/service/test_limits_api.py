@@ -86,7 +86,8 @@ def test_published_limits_are_served_and_read_with_model(client):
     robot = client.get("/v1/robots/panda").json()
     assert robot["acceleration_limit"] == PANDA_ACCELERATION and robot["jerk_limit"] == PANDA_JERK
     assert client.get("/v1/robots/ur5").json()["acceleration_limit"] == [None] * 6
-    body = ok(post(client, {"robot": "panda", "waypoints": [[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4]],
+    body = ok(post(client, {"robot": "panda",
+                            "waypoints": [[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4]],
                             "limits": {"acceleration": "model", "torque": "model"}}))
     assert body["limits_applied"]["acceleration"]["source"] == ["model"] * 7
     detail = problem(post(client, {"robot": "ur5", "waypoints": [[0] * 6, [0.5] * 6],

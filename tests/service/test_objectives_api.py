@@ -211,7 +211,8 @@ def _random_request(rng) -> dict:
                 "limits": {"velocity": rng.uniform(0.5, 3, n).tolist(), "acceleration": rng.uniform(1, 10, n).tolist()}}
     elif kind == "panda":
         k = int(rng.integers(2, 6))
-        body = {"robot": "panda", "waypoints": (np.array(P0) + np.cumsum(rng.uniform(-0.3, 0.3, (k, 7)), axis=0)).tolist(),
+        body = {"robot": "panda",
+                "waypoints": (np.array(P0) + np.cumsum(rng.uniform(-0.3, 0.3, (k, 7)), axis=0)).tolist(),
                 "limits": {"acceleration": float(rng.uniform(2, 10))}}
         if rng.random() < 0.6:
             body["limits"]["torque"] = "model"
@@ -219,7 +220,8 @@ def _random_request(rng) -> dict:
         p0, R0 = frame_pose("panda", "panda_hand", PANDA_Q0)
         R1 = R0 @ Rotation.from_rotvec(rng.uniform(-0.3, 0.3, 3)).as_matrix()
         body = {"robot": "panda", "initial_configuration": PANDA_Q0,
-                "cartesian": {"frame": "panda_hand", "poses": [pose(p0, R0), pose(p0 + rng.uniform(-0.12, 0.12, 3), R1)]},
+                "cartesian": {"frame": "panda_hand",
+                              "poses": [pose(p0, R0), pose(p0 + rng.uniform(-0.12, 0.12, 3), R1)]},
                 "limits": {"acceleration": 5.0, "cartesian": {"linear_velocity": float(rng.uniform(0.05, 0.4))}}}
         if rng.random() < 0.5:
             body["limits"]["cartesian"]["angular_velocity"] = float(rng.uniform(0.1, 1.0))

@@ -67,7 +67,9 @@ def test_readme_has_one_example_per_profile_and_method():
     assert expected <= kinds
 
 
-@pytest.mark.parametrize("body", EXAMPLES, ids=[f"{k}-{b['profile']}-{b.get('method', '')}" for k, b in enumerate(EXAMPLES)])
+@pytest.mark.parametrize(
+    "body", EXAMPLES, ids=[f"{k}-{b['profile']}-{b.get('method', '')}" for k, b in enumerate(EXAMPLES)]
+)
 def test_readme_example_answers_with_coefficients_that_reproduce_the_samples(client, body):
     data = ok(post(client, body))
     assert data["profile"] == body["profile"]

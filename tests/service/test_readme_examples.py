@@ -112,7 +112,7 @@ def parse_readme(text: str) -> Readme:
             answers = parse_json_values(block)
             assert len(answers) == len(last_requests), (
                 f"'{section}': {len(answers)} quoted answers for {len(last_requests)} requests")
-            for example, answer in zip(last_requests, answers):
+            for example, answer in zip(last_requests, answers, strict=True):
                 example.answer, example.has_answer = answer, True
             last_requests = None
         else:
@@ -149,18 +149,23 @@ def mismatches(quoted, actual, where: str = "") -> list[str]:
                 return [f"{where}: two '...' in one list"]
             if len(actual) < len(head) + len(tail):
                 return [f"{where}: {len(actual)} entries, fewer than quoted"]
-            pairs = list(zip(head, actual)) + list(zip(tail, actual[len(actual) - len(tail):]))
+            # head: a prefix of actual (zip stops at the end of head); tail: its last len(tail) entries
+            pairs = list(zip(head, actual, strict=False)) + list(
+                zip(tail, actual[len(actual) - len(tail):], strict=True)
+            )
             offsets = list(range(len(head))) + list(range(len(actual) - len(tail), len(actual)))
         else:
             if len(actual) != len(quoted):
                 return [f"{where}: {len(actual)} entries, quoted {len(quoted)}"]
-            pairs, offsets = list(zip(quoted, actual)), list(range(len(quoted)))
+            pairs, offsets = list(zip(quoted, actual, strict=True)), list(range(len(quoted)))
         out = []
-        for k, (q, a) in zip(offsets, pairs):
+        for k, (q, a) in zip(offsets, pairs, strict=True):
             out += mismatches(q, a, f"{where}/{k}")
         return out
     if isinstance(quoted, bool) or quoted is None or isinstance(quoted, str):
-        return [] if quoted == actual and type(quoted) is type(actual) else [f"{where}: quoted {quoted!r}, got {actual!r}"]
+        if quoted == actual and type(quoted) is type(actual):
+            return []
+        return [f"{where}: quoted {quoted!r}, got {actual!r}"]
     if isinstance(quoted, (int, float)):
         if isinstance(actual, bool) or not isinstance(actual, (int, float)):
             return [f"{where}: quoted {quoted!r}, got {actual!r}"]
@@ -268,9 +273,13 @@ def test_readme_screw_vs_decoupled_table(client):
 def test_mismatches_detects_a_stale_number_and_respects_quoted_precision():
     quoted = parse_json_values('{"duration": 1.0763, "n": 4411, "x": [0.5, "..."], "ok": true}')[0]
     assert mismatches(quoted, {"duration": 1.07626, "n": 4411, "x": [0.50004, 9], "ok": True}) == []
-    assert mismatches(quoted, {"duration": 1.07636, "n": 4411, "x": [0.5], "ok": True}) == ["/duration: quoted 1.0763, got 1.07636"]
+    assert mismatches(quoted, {"duration": 1.07636, "n": 4411, "x": [0.5], "ok": True}) == [
+        "/duration: quoted 1.0763, got 1.07636"
+    ]
     assert mismatches(quoted, {"duration": 1.0763, "n": 4011, "x": [0.5], "ok": True}) == ["/n: quoted 4411, got 4011"]
-    assert mismatches(quoted, {"duration": 1.0763, "n": 4411, "x": [0.56], "ok": True}) == ["/x/0: quoted 0.5, got 0.56"]
+    assert mismatches(quoted, {"duration": 1.0763, "n": 4411, "x": [0.56], "ok": True}) == [
+        "/x/0: quoted 0.5, got 0.56"
+    ]
     assert mismatches(quoted, {"duration": 1.0763, "n": 4411, "x": [0.5], "ok": 1}) == ["/ok: quoted True, got 1"]
     assert mismatches(quoted, {"n": 4411, "x": [0.5], "ok": True}) == ["/duration: missing from the answer"]
     assert mismatches(parse_json_values('{"v": 2.8e-06}')[0], {"v": 2.84e-6}) == []
@@ -293,7 +302,8 @@ def test_parse_pairs_answers_with_requests_in_order():
     text = (
         "## A\n\n```sh\ncurl -s localhost:8000/v1/x -H 'content-type: application/json' -d '{\"a\": 1}'\n"
         "# a comment with curl -d '{\"b\": 2}'\ncurl -s localhost:8000/v1/y \\\n  -d '{\"c\": 3}'\n```\n\n"
-        "Answers:\n\n```json\n{\"d\": 1.5}\n{\"status\": 422}\n```\n\n## B\n\n```sh\ncurl -s localhost:8000/v1/z -d '{}'\n```\n"
+        "Answers:\n\n```json\n{\"d\": 1.5}\n{\"status\": 422}\n```\n\n"
+        "## B\n\n```sh\ncurl -s localhost:8000/v1/z -d '{}'\n```\n"
     )
     doc = parse_readme(text)
     assert [(e.section, e.route, e.body, e.has_answer) for e in doc.examples] == [
@@ -359,7 +369,9 @@ def test_openapi_every_request_field_is_described_with_its_unit(client, route):
     fields = _request_fields(spec, body, "", set())
     assert len(fields) >= 15
     for name, prop, members in fields:
-        description = prop.get("description") or next((m.get("description") for m in members if "description" in m), None)
+        description = prop.get("description") or next(
+            (m.get("description") for m in members if "description" in m), None
+        )
         assert description, f"{route} {name} has no description"
         if any(m.get("type") in ("number", "integer") for m in members):
             assert UNIT.search(description), f"{route} {name}: no unit in {description!r}"
@@ -392,4 +404,5 @@ def test_readme_tables_list_every_request_field(client):
     assert nested <= task_space, f"missing from the task-space table: {nested - task_space}"
     profiles = README_DOC.section("Profiles")
     for name, _, _ in _request_fields(spec, schemas["/v1/profiles"], "", set()):
-        assert f"`{name.rsplit('.', 1)[-1]}`" in profiles or f"`{name}`" in profiles, f"profiles field {name} undocumented"
+        short = name.rsplit(".", 1)[-1]
+        assert f"`{short}`" in profiles or f"`{name}`" in profiles, f"profiles field {name} undocumented"
