@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .errors import BudgetExceeded
-from .trajectory import sample_times
+from .trajectory import Sampling, sample_times
 
 # Per sample a joint carries 5 values (position ... torque); a frame pose 7 (xyz, quaternion).
 FRAME_POSE_JOINTS = 2  # joint-equivalents a task-space answer adds per sample, rounded up
@@ -35,20 +35,30 @@ class Budget:
                        else f"{count} {what} exceed the cap of {cap}")
             raise BudgetExceeded(message, field=field, cap=cap)
 
-    def check_samples(self, duration: float, sample_period: float, dof: int, frame: bool = False) -> None:
-        """Refuse an output over the cap before building it (BudgetExceeded on sample_period).
+    def check_samples(
+        self, duration: float, sampling: Sampling, dof: int, frame: bool = False, waypoints: int = 0
+    ) -> None:
+        """Refuse an output over the cap before building it (BudgetExceeded on the sampling field).
 
         Counts samples x joints, plus FRAME_POSE_JOINTS per sample for a frame's poses."""
-        # Count before building: a tiny sample_period would otherwise allocate what it is refused for.
-        ratio = duration / sample_period
-        n_out = len(sample_times(duration, sample_period)) if ratio < 2 * self.max_samples else ratio + 1
         width = dof + (FRAME_POSE_JOINTS if frame else 0)
         cap = min(self.max_samples, self.max_output_values // width)
+        where = f"the cap is {cap} for {dof} joints{' and a frame pose' if frame else ''}"
+        if sampling.count is not None or sampling.at_waypoints:
+            n_out, name = (sampling.count, "sample_count") if sampling.count is not None else (
+                waypoints, "sample_at_waypoints")
+            if n_out > cap:
+                raise BudgetExceeded(f"{name} gives {n_out} samples; {where}", field=(name,), budget="samples",
+                                     cap=cap)
+            return
+        period = sampling.step
+        # Count before building: a tiny sample_period would otherwise allocate what it is refused for.
+        ratio = duration / period
+        n_out = len(sample_times(duration, period)) if ratio < 2 * self.max_samples else ratio + 1
         if n_out > cap:
             raise BudgetExceeded(
-                f"sample_period {sample_period:g} s gives {n_out:.3g} samples over {duration:.4g} s; the cap is "
-                f"{cap} for {dof} joints{' and a frame pose' if frame else ''}: use sample_period >= "
-                f"{duration / (cap - 1):.3g}",
+                f"sample_period {period:g} s gives {n_out:.3g} samples over {duration:.4g} s; {where}: use "
+                f"sample_period >= {duration / (cap - 1):.3g}",
                 field=("sample_period",),
                 budget="samples",
                 cap=cap,

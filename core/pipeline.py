@@ -19,12 +19,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import cartesian, optimal, robots, topp, verify
+from . import waypoints as waypoints_
 from .budget import DEFAULT_BUDGET, Budget
-from .errors import InvalidInput
+from .errors import Infeasible, InvalidInput
 from .limits import Limits
 from .paths import JointPath
 from .refusal import raise_limits_not_met
-from .trajectory import Samples, Trajectory
+from .trajectory import Samples, Sampling, Trajectory
+
 
 OBJECTIVES = ("time", "jerk", "energy")
 
@@ -37,6 +39,8 @@ class TrajectoryProblem:
     ``plan``, a ``core.cartesian.CartesianPlan``). ``start_path_velocity`` / ``end_path_velocity``
     are ds/dt in the path's units; ``gridpoints`` the caller's grid size (None: automatic);
     ``duration`` (s), ``time_factor`` and ``weights`` (n_joints,) belong to ``jerk`` / ``energy``.
+    ``polyline`` (K, n): the waypoints as the planner gave them (repeats dropped), a straight
+    segment between each two; ``waypoint_index`` (K_given,): the path waypoint of each given one.
     """
 
     path: JointPath
@@ -50,8 +54,15 @@ class TrajectoryProblem:
     start_path_velocity: float = 0.0
     end_path_velocity: float = 0.0
     gridpoints: int | None = None
-    sample_period: float = 0.01
+    sampling: Sampling = Sampling()
     plan: cartesian.CartesianPlan | None = None
+    # Joint waypoints: the polyline the planner checked (its deviation is reported, and refused
+    # beyond path_tolerance), the given waypoints' indices into the path's (repeats dropped).
+    polyline: np.ndarray | None = None
+    path_tolerance: float | None = None
+    waypoint_index: np.ndarray | None = None
+    dropped_waypoints: list[int] = field(default_factory=list)
+    unwound: list[waypoints_.Unwound] = field(default_factory=list)
 
     @property
     def dof(self) -> int:
@@ -106,6 +117,18 @@ class FrameTrack:
     pose_times: np.ndarray | None  # s, when each pose is reached
 
 
+@dataclass(frozen=True)
+class PathDeviation:
+    """The largest Euclidean joint-space distance (rad) of the motion, on the dense check's samples,
+    from the polyline through the waypoints: the segment (waypoints k -> k + 1) nearest the worst
+    point, and its path position s and time (s)."""
+
+    max: float
+    segment: int
+    s: float
+    time: float
+
+
 @dataclass
 class Solution:
     """A verified answer: ``check`` passed, so every limit of ``limits`` holds on dense samples."""
@@ -121,6 +144,9 @@ class Solution:
     waypoint_times: np.ndarray
     figures: ObjectiveFigures | None = None
     frame: FrameTrack | None = None
+    path_deviation: PathDeviation | None = None
+    dropped_waypoints: list[int] = field(default_factory=list)
+    unwound: list[waypoints_.Unwound] = field(default_factory=list)
     timing_ms: dict[str, float] = field(default_factory=dict)  # solve, verify
 
     @property
@@ -153,11 +179,17 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
     solve_ms = (time.perf_counter() - t_solve) * 1e3
     trajectory, names = solved.trajectory, problem.joint_names
     plan = problem.plan
-    budget.check_samples(trajectory.duration, problem.sample_period, problem.dof, frame=plan is not None)
+    waypoint_times = trajectory.waypoint_times()
+    if problem.waypoint_index is not None:  # a dropped repeat is passed at its twin's time
+        waypoint_times = waypoint_times[problem.waypoint_index]
+    budget.check_samples(trajectory.duration, problem.sampling, problem.dof, frame=plan is not None,
+                         waypoints=waypoint_times.size)
 
     t_verify = time.perf_counter()
     report = verify.check(trajectory, problem.limits, problem.robot)
-    deviation = cartesian.tracking(plan, trajectory, verify.check_times(trajectory)) if plan is not None else None
+    check_times = verify.check_times(trajectory)
+    deviation = cartesian.tracking(plan, trajectory, check_times) if plan is not None else None
+    path_deviation = _path_deviation(problem, trajectory, check_times) if problem.polyline is not None else None
     verify_ms = (time.perf_counter() - t_verify) * 1e3
     if not report.feasible:
         raise_limits_not_met(
@@ -166,7 +198,11 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
         )
     if deviation is not None:
         cartesian.check_tracking(plan, deviation)
-    samples = trajectory.sample(problem.sample_period, problem.robot)
+    if path_deviation is not None and problem.path_tolerance is not None:
+        _check_path_tolerance(path_deviation, problem.path_tolerance)
+    samples = trajectory.evaluate_with_torques(
+        problem.sampling.times(trajectory.duration, waypoint_times), problem.robot
+    )
     frame = None
     if plan is not None:
         positions, rotations = robots.frame_placements(plan.robot, samples.positions, plan.frame_id)
@@ -183,11 +219,40 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
         limits=problem.limits,
         grid=solved.grid,
         solver=solved.solver,
-        waypoint_times=trajectory.waypoint_times(),
+        waypoint_times=waypoint_times,
         figures=solved.figures,
         frame=frame,
+        path_deviation=path_deviation,
+        dropped_waypoints=problem.dropped_waypoints,
+        unwound=problem.unwound,
         timing_ms={"solve": solve_ms, "verify": verify_ms},
     )
+
+
+def _path_deviation(problem: TrajectoryProblem, trajectory: Trajectory, times: np.ndarray) -> PathDeviation:
+    q = trajectory.evaluate(times, jerk=False).positions
+    distance, segment, k = waypoints_.polyline_deviation(problem.polyline, q)
+    if problem.waypoint_index is not None:  # in the given waypoints' numbering: the last copy of its start
+        segment = int(np.searchsorted(problem.waypoint_index, segment + 1)) - 1
+    s = trajectory.timing.at_time(times[k : k + 1])[0]
+    return PathDeviation(float(distance), int(segment), float(s[0]), float(times[k]))
+
+
+def _check_path_tolerance(deviation: PathDeviation, tolerance: float) -> None:
+    """The planner checked the straight segments: a motion that leaves them by more is refused."""
+    if deviation.max > tolerance:
+        k = deviation.segment
+        raise Infeasible(
+            f"the path leaves the straight segment from waypoint {k} to {k + 1} by {deviation.max:.3g} rad at "
+            f"t={deviation.time:.4g} s, beyond path_tolerance {tolerance:g} rad: use interpolation blended or "
+            "linear (which stay on the segments within the tolerance), or a larger path_tolerance",
+            field=("path_tolerance",),
+            limit="path_tolerance",
+            segment=k,
+            value=deviation.max,
+            bound=tolerance,
+            time=deviation.time,
+        )
 
 
 def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:

@@ -130,6 +130,11 @@ class RobotModel:
         return len(self.joint_names)
 
     @property
+    def continuous(self) -> np.ndarray:
+        """(n_joints,) bool: URDF continuous joints (no position limits; unwound between waypoints)."""
+        return self._continuous
+
+    @property
     def velocity_columns(self) -> np.ndarray:
         """(n_joints,): the column of each joint in Pinocchio's velocity vector and Jacobians."""
         return self._v_index
@@ -321,19 +326,20 @@ def _builtin_full(name: str) -> pin.Model:
 
 
 @functools.lru_cache(maxsize=64)
-def load_builtin(name: str, joints: tuple[str, ...] | None = None) -> RobotModel:
-    """A built-in model by name; ``joints`` selects a subset (default: the registry's selection)."""
+def load_builtin(name: str, joints: tuple[str, ...] | None = None, joints_field: tuple = ("robot", "joints")) -> RobotModel:
+    """A built-in model by name; ``joints`` selects a subset (default: the registry's selection),
+    ``joints_field`` is the request field that lists them (for errors)."""
     if name not in BUILTIN_ROBOTS:
         raise InvalidInput(
             f"unknown robot '{name}'; built-in robots are {builtin_names()}", field=("robot",), robot=name
         )
     entry = BUILTIN_ROBOTS[name]
-    field_path = ("robot", "joints") if joints is not None else ("robot",)
+    field_path = joints_field if joints is not None else ("robot",)
     return _build(name, _builtin_full(name), joints if joints is not None else entry.joints, field_path, entry)
 
 
 @functools.lru_cache(maxsize=16)
-def from_urdf(text: str, joints: tuple[str, ...] | None = None) -> RobotModel:
+def from_urdf(text: str, joints: tuple[str, ...] | None = None, joints_field: tuple = ("robot", "joints")) -> RobotModel:
     """A model parsed from URDF text (kinematics and inertias only: no meshes, files or network)."""
     try:
         full = pin.buildModelFromXML(text)
@@ -345,7 +351,7 @@ def from_urdf(text: str, joints: tuple[str, ...] | None = None) -> RobotModel:
         raise InvalidInput("URDF defines no movable joint", field=("robot", "urdf"))
     _reject_mimic_joints(text)
     _check_inertias(full)
-    return _build(full.name or "urdf", full, joints, ("robot", "joints"))
+    return _build(full.name or "urdf", full, joints, joints_field)
 
 
 # --- Kinematics of a frame (task-space paths, core.cartesian) -------------------------------------

@@ -50,6 +50,36 @@ def sample_times(duration: float, period: float) -> np.ndarray:
     return t
 
 
+@dataclass(frozen=True)
+class Sampling:
+    """How an answer is sampled, one rule: every ``period`` s (the exact final time last),
+    ``count`` samples evenly spaced in time (both ends), or one sample at each waypoint's time."""
+
+    period: float | None = None
+    count: int | None = None
+    at_waypoints: bool = False
+
+    def __post_init__(self) -> None:
+        if (self.period is not None) + (self.count is not None) + self.at_waypoints > 1:
+            raise InvalidInput("give one sampling rule: sample_period, sample_count or sample_at_waypoints",
+                               field=("sample_count",) if self.count is not None else ("sample_at_waypoints",))
+
+    @property
+    def step(self) -> float:
+        """The period of the period rule (the default when no rule is given)."""
+        return self.period if self.period is not None else DEFAULT_SAMPLE_PERIOD
+
+    def times(self, duration: float, waypoint_times: np.ndarray) -> np.ndarray:
+        if self.count is not None:
+            return np.linspace(0.0, duration, self.count)
+        if self.at_waypoints:
+            return np.asarray(waypoint_times, float)
+        return sample_times(duration, self.step)
+
+
+DEFAULT_SAMPLE_PERIOD = 0.01  # s, when no sampling rule is given
+
+
 def _along_path(path: JointPath, t, s, sd, sdd, sddd, jerk: bool) -> Samples:
     """Joint samples of q(s(t)) by the chain rule from the path state at times t (each (K,);
     ``sddd`` may be a scalar): qd = q' sd, qdd = q'' sd^2 + q' sdd, qddd = q3 sd^3 + 3 q'' sd sdd + q' sddd

@@ -13,12 +13,13 @@ from __future__ import annotations
 import numpy as np
 
 from core import cartesian, robots, verify
+from core import waypoints as waypoints_
 from core.errors import InvalidInput
 from core.limits import Limits
 from core.paths import JointPath
 from core.pipeline import Solution, TrajectoryProblem
 from core.profiles import ProfileProblem, ProfileSolution
-from core.trajectory import Samples
+from core.trajectory import Samples, Sampling
 
 from .profiles import ProfileRequest
 from .trajectories import RobotRef, TrajectoryRequest
@@ -29,13 +30,35 @@ ROS_MEDIA_TYPE = "application/x-ros-joint-trajectory+json"
 # --- Requests ------------------------------------------------------------------------------------
 
 
-def robot_model(ref: RobotRef | None) -> robots.RobotModel | None:
+BLENDED_TOLERANCE = 0.01  # rad: path_tolerance of interpolation blended when none is given
+
+
+def robot_model(ref: RobotRef | None, joints=None, joints_field=("robot", "joints")) -> robots.RobotModel | None:
+    """The model of ``ref``; ``joints`` (the names of a ROS JointTrajectory) select its joints."""
     if ref is None:
         return None
-    joints = tuple(ref.joints) if ref.joints is not None else None
+    if joints is not None and ref.joints is not None:
+        raise InvalidInput("joint_trajectory.joint_names choose the robot's joints: remove robot.joints",
+                           field=("robot", "joints"))
+    if joints is None:
+        joints, joints_field = (tuple(ref.joints) if ref.joints is not None else None), ("robot", "joints")
     if ref.urdf is not None:
-        return robots.from_urdf(ref.urdf, joints)
-    return robots.load_builtin(ref.name, joints)
+        return robots.from_urdf(ref.urdf, joints, joints_field)
+    return robots.load_builtin(ref.name, joints, joints_field)
+
+
+def ignored_fields(req: TrajectoryRequest) -> list[str]:
+    """The fields of a ROS JointTrajectory that the service accepts and does not use."""
+    jt = req.joint_trajectory
+    if jt is None:
+        return []
+    out = ["joint_trajectory.header"] if jt.header is not None else []
+    given = set().union(*(p.model_fields_set for p in jt.points)) - {"positions"}
+    return out + [f"joint_trajectory.points[].{name}" for name in sorted(given)]
+
+
+def sampling(req: TrajectoryRequest) -> Sampling:
+    return Sampling(req.sample_period, req.sample_count, req.sample_at_waypoints)
 
 
 def limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: int, names) -> Limits:
@@ -65,18 +88,45 @@ def trajectory_problem(req: TrajectoryRequest) -> TrajectoryProblem:
         if value is not None:
             raise InvalidInput(f"{name} belongs to a cartesian path; give cartesian or remove it",
                                field=tuple(name.split(".")))
-    robot = robot_model(req.robot)
-    waypoints = np.asarray(req.waypoints, dtype=float)
+    jt = req.joint_trajectory
+    if jt is not None:
+        robot = robot_model(req.robot, tuple(jt.joint_names), ("joint_trajectory", "joint_names"))
+        waypoints = np.array([p.positions for p in jt.points], float)
+
+        def field_of(k, j):
+            return ("joint_trajectory", "points", k, "positions", j)
+    else:
+        robot = robot_model(req.robot)
+        waypoints = np.asarray(req.waypoints, dtype=float)
+
+        def field_of(k, j):
+            return ("waypoints", k, j)
     dof = waypoints.shape[1]
     if robot is not None and dof != robot.dof:
         raise InvalidInput(
             f"each waypoint needs {robot.dof} positions, one per joint {list(robot.joint_names)}; got {dof}",
-            field=("waypoints", 0),
+            field=field_of(0, 0)[:-1],
         )
-    names = robot.joint_names if robot is not None else robots.default_joint_names(dof)
+    if robot is not None:
+        names = robot.joint_names
+    else:
+        names = tuple(jt.joint_names) if jt is not None else robots.default_joint_names(dof)
+    unwound = []
+    if robot is not None:
+        waypoints, unwound = waypoints_.unwind(waypoints, robot.continuous, names)
+        waypoints_.check_units(waypoints, robot.position_lower, robot.position_upper, names, field_of)
+    kept = waypoints_.drop_repeats(waypoints, req.knots)
     limits_ = limits(req, robot, dof, names)
-    path = JointPath(waypoints, req.knots, req.interpolation)
-    return _problem(req, path, limits_, tuple(names), robot)
+    tolerance = req.path_tolerance
+    if tolerance is None and req.interpolation == "blended":
+        tolerance = BLENDED_TOLERANCE
+    if req.interpolation == "blended" and req.knots is not None:
+        raise InvalidInput("interpolation blended sets its own path parameter: remove knots", field=("knots",))
+    path = JointPath(kept.waypoints, kept.knots, req.interpolation)
+    problem = _problem(req, path, limits_, tuple(names), robot)
+    problem.polyline, problem.path_tolerance = kept.waypoints, tolerance
+    problem.waypoint_index, problem.dropped_waypoints, problem.unwound = kept.index, kept.dropped, unwound
+    return problem
 
 
 def _cartesian_problem(req: TrajectoryRequest) -> TrajectoryProblem:
@@ -89,6 +139,11 @@ def _cartesian_problem(req: TrajectoryRequest) -> TrajectoryProblem:
             "a cartesian path needs initial_configuration, the joint positions the motion starts from "
             "(it chooses the inverse-kinematics branch)",
             field=("initial_configuration",),
+        )
+    if req.path_tolerance is not None:
+        raise InvalidInput(
+            "path_tolerance applies to joint waypoints; a cartesian path has its own (cartesian.tolerance)",
+            field=("path_tolerance",),
         )
     for name in ("knots", "interpolation"):
         if name in req.model_fields_set and getattr(req, name) is not None:
@@ -138,7 +193,7 @@ def _problem(req: TrajectoryRequest, path, limits_, names, robot, plan=None) -> 
         start_path_velocity=req.start_path_velocity,
         end_path_velocity=req.end_path_velocity,
         gridpoints=req.gridpoints,
-        sample_period=req.sample_period,
+        sampling=sampling(req),
         plan=plan,
     )
 
@@ -179,7 +234,7 @@ def check_body(report: verify.Check, names, frame=None) -> dict:
     }
 
 
-def trajectory_body(solution: Solution) -> dict:
+def trajectory_body(solution: Solution, req: TrajectoryRequest) -> dict:
     """The JSON answer of POST /v1/trajectories (schemas.trajectories.TrajectoryResponse, without
     ``timing_ms``, which the service adds)."""
     grid, solver = solution.grid, solution.solver
@@ -189,8 +244,6 @@ def trajectory_body(solution: Solution) -> dict:
         "duration": solution.duration,
         "joint_names": list(names),
         "samples": samples_body(solution.samples),
-        "grid": {k: v for k, v in (("s", grid.s), ("s_dot", grid.s_dot), ("s_ddot", grid.s_ddot),
-                                   ("s_dddot", grid.s_dddot), ("time", grid.time)) if v is not None},
         "waypoint_times": solution.waypoint_times,
         "solver": {
             "method": solver.method,
@@ -204,6 +257,17 @@ def trajectory_body(solution: Solution) -> dict:
         "limits_applied": solution.limits.applied(),
         "check": check_body(solution.check, names, frame.plan.frame if frame is not None else None),
     }
+    if req.include_grid:
+        body["grid"] = {k: v for k, v in (("s", grid.s), ("s_dot", grid.s_dot), ("s_ddot", grid.s_ddot),
+                                          ("s_dddot", grid.s_dddot), ("time", grid.time)) if v is not None}
+    if solution.path_deviation is not None:
+        d = solution.path_deviation
+        body["path_deviation"] = {"max": d.max, "segment": d.segment, "s": d.s, "time": d.time}
+        body["dropped_waypoints"] = solution.dropped_waypoints
+    if req.joint_trajectory is not None:
+        body["ignored_fields"] = ignored_fields(req)
+    if solution.unwound:
+        body["unwound"] = [{"waypoint": u.waypoint, "joint": u.joint, "shift": u.shift} for u in solution.unwound]
     if solution.figures is not None:
         body["minimum_time"] = solution.figures.minimum_time
         body["objective_value"] = solution.figures.value
@@ -254,8 +318,10 @@ def profile_body(solution: ProfileSolution) -> dict:
     }
 
 
-def ros_body(names, samples: Samples) -> dict:
-    """trajectory_msgs/JointTrajectory as JSON: joint_names and points with time_from_start."""
+def ros_body(names, samples: Samples, effort: bool = True) -> dict:
+    """trajectory_msgs/JointTrajectory as JSON: header, joint_names and points with time_from_start;
+    ``effort`` the torques (when known), else empty (a joint_trajectory_controller refuses a
+    trajectory with effort unless it commands effort)."""
     nanos = np.round(samples.time * 1e9).astype(np.int64)
     points = []
     for k in range(len(samples)):
@@ -263,8 +329,9 @@ def ros_body(names, samples: Samples) -> dict:
             "positions": samples.positions[k].tolist(),
             "velocities": samples.velocities[k].tolist(),
             "accelerations": samples.accelerations[k].tolist(),
-            "effort": samples.torques[k].tolist() if samples.torques is not None else [],
+            "effort": samples.torques[k].tolist() if effort and samples.torques is not None else [],
             "time_from_start": {"sec": int(nanos[k] // 1_000_000_000), "nanosec": int(nanos[k] % 1_000_000_000)},
         }
         points.append(point)
-    return {"header": {"frame_id": ""}, "joint_names": list(names), "points": points}
+    return {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}, "joint_names": list(names),
+            "points": points}

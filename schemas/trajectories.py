@@ -72,6 +72,53 @@ class CartesianPath(Strict):
     )
 
 
+class RosDuration(Strict):
+    sec: int = Field(..., description="s")
+    nanosec: int = Field(..., ge=0, lt=1_000_000_000, description="ns")
+
+
+class JointTrajectoryPoint(Strict):
+    """A point of a ROS trajectory_msgs/JointTrajectory; only ``positions`` are read (the path), the
+    other fields are accepted and listed in the answer's ignored_fields."""
+
+    positions: list[FiniteFloat] = Field(..., min_length=1, description="rad (or m), one per joint_names entry")
+    velocities: list[float] | None = Field(None, description="ignored: the service computes the timing")
+    accelerations: list[float] | None = Field(None, description="ignored")
+    effort: list[float] | None = Field(None, description="ignored")
+    time_from_start: RosDuration | None = Field(None, description="ignored")
+
+
+class JointTrajectory(Strict):
+    """A ROS trajectory_msgs/JointTrajectory as the path: its points' positions are the waypoints."""
+
+    header: dict[str, Any] | None = Field(None, description="ignored (stamp, frame_id)")
+    joint_names: list[str] = Field(
+        ..., min_length=1,
+        description="unique; with a robot they choose its joints, in any order (the answer keeps this order)",
+    )
+    points: list[JointTrajectoryPoint] = Field(..., min_length=2, description="two or more points, in order")
+
+    @field_validator("joint_names")
+    @classmethod
+    def _unique(cls, names: list[str]) -> list[str]:
+        dup = next((n for k, n in enumerate(names) if n in names[:k]), None)
+        if dup is not None:
+            raise ValueError(f"joint '{dup}' is listed twice")
+        return names
+
+    @field_validator("points")
+    @classmethod
+    def _widths(cls, points: list[JointTrajectoryPoint], info: ValidationInfo) -> list[JointTrajectoryPoint]:
+        names = info.data.get("joint_names")
+        if names is not None:
+            for k, point in enumerate(points):
+                if len(point.positions) != len(names):
+                    raise ValueError(
+                        f"points[{k}].positions has {len(point.positions)} entries, joint_names has {len(names)}"
+                    )
+        return points
+
+
 class TrajectoryLimits(Strict):
     velocity: PerJoint | Literal["model"] | None = Field(
         None, description="rad/s, or \"model\" (the URDF velocity limits); default: the model's velocity limits"
@@ -165,8 +212,32 @@ class TrajectoryRequest(Strict):
         description="count; TOPP-RA: a uniform grid of this many points (default: a graded grid within 5e-4 of the "
         "optimum); CasADi objectives: stages + 1, stages in [4, 2000] (default 61)",
     )
-    sample_period: SamplePeriod = 0.01
+    sample_period: SamplePeriod | None = Field(
+        None, description="s; output sampling period (default 0.01 when no other sampling rule is given)"
+    )
+    sample_count: Annotated[int, Field(ge=2)] | None = Field(
+        None, description="count >= 2; samples evenly spaced in time, both ends included (instead of sample_period)"
+    )
+    sample_at_waypoints: bool = Field(
+        False,
+        description="true: one sample per given waypoint, at its time (MoveIt's RobotTrajectory shape), instead of "
+        "sample_period",
+    )
     format: OutputFormat = "json"
+    ros_effort: bool = Field(
+        False,
+        description="format ros: fill effort with the torques (joint_trajectory_controller refuses effort unless it "
+        "commands effort; default: empty)",
+    )
+    include_grid: bool = Field(False, description="true: add the solver's grid to the answer")
+    path_tolerance: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] | None = Field(
+        None,
+        description="rad; joint waypoints: refuse a path that leaves the polyline through the waypoints by more "
+        "(Euclidean joint-space distance); default: reported only",
+    )
+    joint_trajectory: JointTrajectory | None = Field(
+        None, description="a ROS JointTrajectory as the path, instead of waypoints (its positions; other fields ignored)"
+    )
     cartesian: CartesianPath | None = Field(
         None, description="task-space path of a frame instead of waypoints (m, unit quaternions); needs robot"
     )
@@ -207,12 +278,31 @@ class TrajectoryRequest(Strict):
     def _one_path(cls, value: CartesianPath | None, info: ValidationInfo) -> CartesianPath | None:
         if value is not None and info.data.get("waypoints") is not None:
             raise ValueError("give either waypoints (a joint path) or cartesian (a task-space path), not both")
+        if value is not None and info.data.get("joint_trajectory") is not None:
+            raise ValueError("give either joint_trajectory (a joint path) or cartesian (a task-space path), not both")
+        return value
+
+    @field_validator("joint_trajectory")
+    @classmethod
+    def _one_joint_path(cls, value: JointTrajectory | None, info: ValidationInfo) -> JointTrajectory | None:
+        if value is not None and info.data.get("waypoints") is not None:
+            raise ValueError("give one path: waypoints or joint_trajectory, not both")
+        return value
+
+    @field_validator("sample_count", "sample_at_waypoints")
+    @classmethod
+    def _one_sampling_rule(cls, value, info: ValidationInfo):
+        earlier = [n for n in ("sample_period", "sample_count") if n != info.field_name and info.data.get(n) is not None]
+        if value not in (None, False) and earlier:
+            raise ValueError(f"give one sampling rule: {earlier[0]} or {info.field_name}, not both")
         return value
 
     @model_validator(mode="after")
     def _a_path(self) -> TrajectoryRequest:
-        if self.waypoints is None and self.cartesian is None:
-            raise ValueError("give waypoints (a joint path) or cartesian (a task-space path)")
+        if self.waypoints is None and self.cartesian is None and self.joint_trajectory is None:
+            raise ValueError(
+                "give waypoints (a joint path), joint_trajectory (a ROS one) or cartesian (a task-space path)"
+            )
         return self
 
     @field_validator("knots")

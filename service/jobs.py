@@ -51,9 +51,9 @@ def solve_trajectory(req: TrajectoryRequest, budget: Budget, want_ros: bool) -> 
     started = time.perf_counter()
     solution = pipeline.solve(convert.trajectory_problem(req), budget)
     if want_ros:
-        body, media = convert.ros_body(solution.joint_names, solution.samples), ROS_MEDIA_TYPE
+        body, media = convert.ros_body(solution.joint_names, solution.samples, req.ros_effort), ROS_MEDIA_TYPE
     else:
-        body, media = convert.trajectory_body(solution), "application/json"
+        body, media = convert.trajectory_body(solution, req), "application/json"
     return _result(body, media, solution.timing_ms, started)
 
 

@@ -24,7 +24,7 @@ from ..errors import BudgetExceeded, Infeasible, InvalidInput
 from ..limits import Limits
 from ..refusal import raise_if_discontinuous
 from ..robots import default_joint_names
-from ..trajectory import Samples
+from ..trajectory import Samples, Sampling
 from .common import JointParam, Profile
 from .single import POINT_TO_POINT, minimum_durations, point_to_point
 from .via import VIA_METHODS, via_points
@@ -283,7 +283,7 @@ def solve(problem: ProfileProblem, budget: Budget = DEFAULT_BUDGET) -> ProfileSo
             f"({n_coefficients} coefficients); the cap is {budget.max_output_values}: use fewer waypoints",
             field=("waypoints",), budget="coefficients", cap=budget.max_output_values,
         )
-    budget.check_samples(trajectory.duration, problem.sample_period, trajectory.dof)
+    budget.check_samples(trajectory.duration, Sampling(period=problem.sample_period), trajectory.dof)
 
     t_verify = time.perf_counter()
     report = verify.check(trajectory, limits)

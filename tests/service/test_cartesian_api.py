@@ -286,11 +286,12 @@ def test_output_cap_counts_the_frame_poses():
     """A cartesian answer adds 7 values per sample (position, quaternion): the output cap counts them."""
     from core.budget import Budget
     from core.errors import BudgetExceeded
+    from core.trajectory import Sampling
 
     budget = Budget(max_samples=10_000, max_output_values=7_000)  # 1000 samples of 7 joints
-    budget.check_samples(9.0, 0.01, 7)  # 901 samples x 7 joints: within the cap
+    budget.check_samples(9.0, Sampling(0.01), 7)  # 901 samples x 7 joints: within the cap
     with pytest.raises(BudgetExceeded) as err:
-        budget.check_samples(9.0, 0.01, 7, frame=True)  # 901 x (7 + 2) > 7000
+        budget.check_samples(9.0, Sampling(0.01), 7, frame=True)  # 901 x (7 + 2) > 7000
     assert err.value.details["cap"] == 7_000 // 9
     assert "frame pose" in str(err.value)
 

@@ -1,0 +1,116 @@
+"""What a planner's joint waypoints need before they are a path.
+
+A sampling planner's output (MoveIt-like: 20-200 waypoints, some repeated exactly or to within
+rounding) and a robot model's conventions meet here, on arrays of shape (K, n_joints) in rad (or m):
+
+- ``drop_repeats``: a waypoint within ``REPEAT_TOLERANCE`` (Euclidean; relative to the largest
+  coordinate where that exceeds 1) of the last kept one is dropped, not refused; the answer then
+  lists the dropped indices and gives a dropped waypoint its twin's time.
+- ``unwind``: continuous joints (URDF type continuous, no position limits) take the short way
+  between consecutive waypoints, as MoveIt does: each step is wrapped into (-pi, pi].
+- ``check_units``: waypoints outside a joint's position range that would fit if read as degrees
+  are refused with that hint (positions are in rad).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InvalidInput
+from .paths import DUPLICATE_TOLERANCE
+
+REPEAT_TOLERANCE = DUPLICATE_TOLERANCE  # rad; JointPath refuses what is closer, so it is dropped first
+
+
+@dataclass(frozen=True)
+class Kept:
+    """Waypoints after dropping repeats: ``waypoints`` (M, n) and ``knots`` (M,) or None, the
+    ``dropped`` indices of the given ones, and ``index`` (K,): for each given waypoint, the kept
+    waypoint it is (a dropped one: its twin)."""
+
+    waypoints: np.ndarray
+    knots: np.ndarray | None
+    dropped: list[int] = field(default_factory=list)
+    index: np.ndarray | None = None
+
+
+def drop_repeats(waypoints: np.ndarray, knots: np.ndarray | None = None) -> Kept:
+    """Drop every waypoint within REPEAT_TOLERANCE of the last kept one (and its knot)."""
+    q = np.asarray(waypoints, float)
+    tolerance = REPEAT_TOLERANCE * max(float(np.abs(q).max()), 1.0)
+    keep, index, dropped = [0], np.zeros(q.shape[0], int), []
+    for k in range(1, q.shape[0]):
+        if np.linalg.norm(q[k] - q[keep[-1]]) <= tolerance:
+            dropped.append(k)
+        else:
+            keep.append(k)
+        index[k] = len(keep) - 1
+    if len(keep) < 2:  # all one point: JointPath says so
+        return Kept(q, None if knots is None else np.asarray(knots, float), [], np.arange(q.shape[0]))
+    kept_knots = None if knots is None else np.asarray(knots, float)[keep]
+    return Kept(q[keep], kept_knots, dropped, index)
+
+
+@dataclass(frozen=True)
+class Unwound:
+    """Where a continuous joint's step was wrapped: waypoint index, joint name and the shift (rad)."""
+
+    waypoint: int
+    joint: str
+    shift: float
+
+
+def unwind(waypoints: np.ndarray, continuous: np.ndarray, names) -> tuple[np.ndarray, list[Unwound]]:
+    """Waypoints (K, n) with each step of a continuous joint (``continuous``, (n,) bool) the short way."""
+    q = np.array(waypoints, float)
+    shifts = []
+    for j in np.flatnonzero(continuous):
+        for k in range(1, q.shape[0]):
+            step = q[k, j] - q[k - 1, j]
+            short = (step + np.pi) % (2 * np.pi) - np.pi
+            if short == -np.pi and step > 0:  # a half turn either way: keep the caller's direction
+                short = np.pi
+            if abs(short - step) > 1e-12:
+                shifts.append(Unwound(k, names[j], float(short - step)))
+                q[k, j] = q[k - 1, j] + short
+    shifts.sort(key=lambda u: (u.waypoint, u.joint))
+    return q, shifts
+
+
+def check_units(waypoints: np.ndarray, lower: np.ndarray, upper: np.ndarray, names, field_of) -> None:
+    """Refuse waypoints outside the position range that would all fit if they were degrees;
+    ``field_of(k, j)`` is the request field of waypoint k, joint j."""
+    q = np.asarray(waypoints, float)
+    outside = (q < lower) | (q > upper)
+    if not outside.any():
+        return
+    radians = np.deg2rad(q)
+    if np.all((radians >= lower) & (radians <= upper)):
+        k, j = (int(i) for i in np.argwhere(outside)[0])
+        raise InvalidInput(
+            f"waypoints[{k}][{j}] = {q[k, j]:g} is outside the range [{lower[j]:.4g}, {upper[j]:.4g}] of "
+            f"{names[j]}; these look like degrees; positions are in rad",
+            field=field_of(k, j),
+            joint=names[j],
+            value=float(q[k, j]),
+        )
+
+
+def polyline_deviation(waypoints: np.ndarray, q: np.ndarray) -> tuple[float, int, int]:
+    """The largest Euclidean distance of points q (M, n) from the polyline through waypoints (K, n):
+    (distance, segment k of the worst point's nearest segment (waypoints k -> k + 1), index in q)."""
+    a, b = waypoints[:-1], waypoints[1:]
+    chunk = max(1, 4_000_000 // a.size)  # points per pass: temporaries of (chunk, K - 1, n) stay ~32 MB
+    d = b - a
+    length2 = np.maximum(np.einsum("kn,kn->k", d, d), np.finfo(float).tiny)
+    best, segment = np.empty(q.shape[0]), np.empty(q.shape[0], int)
+    for lo in range(0, q.shape[0], chunk):
+        p = q[lo : lo + chunk, None, :] - a[None]  # (m, K-1, n)
+        w = np.clip(np.einsum("mkn,kn->mk", p, d) / length2, 0.0, 1.0)
+        dist2 = np.einsum("mkn,mkn->mk", p - w[..., None] * d, p - w[..., None] * d)
+        segment[lo : lo + chunk] = np.argmin(dist2, axis=1)
+        best[lo : lo + chunk] = np.sqrt(dist2[np.arange(dist2.shape[0]), segment[lo : lo + chunk]])
+    k = int(np.argmax(best))
+    return float(best[k]), int(segment[k]), k
