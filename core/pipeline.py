@@ -27,7 +27,6 @@ from .paths import JointPath
 from .refusal import raise_limits_not_met
 from .trajectory import Samples, Sampling, Trajectory
 
-
 OBJECTIVES = ("time", "jerk", "energy")
 
 

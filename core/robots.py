@@ -326,7 +326,9 @@ def _builtin_full(name: str) -> pin.Model:
 
 
 @functools.lru_cache(maxsize=64)
-def load_builtin(name: str, joints: tuple[str, ...] | None = None, joints_field: tuple = ("robot", "joints")) -> RobotModel:
+def load_builtin(
+    name: str, joints: tuple[str, ...] | None = None, joints_field: tuple = ("robot", "joints")
+) -> RobotModel:
     """A built-in model by name; ``joints`` selects a subset (default: the registry's selection),
     ``joints_field`` is the request field that lists them (for errors)."""
     if name not in BUILTIN_ROBOTS:
@@ -339,7 +341,9 @@ def load_builtin(name: str, joints: tuple[str, ...] | None = None, joints_field:
 
 
 @functools.lru_cache(maxsize=16)
-def from_urdf(text: str, joints: tuple[str, ...] | None = None, joints_field: tuple = ("robot", "joints")) -> RobotModel:
+def from_urdf(
+    text: str, joints: tuple[str, ...] | None = None, joints_field: tuple = ("robot", "joints")
+) -> RobotModel:
     """A model parsed from URDF text (kinematics and inertias only: no meshes, files or network)."""
     try:
         full = pin.buildModelFromXML(text)

@@ -236,7 +236,8 @@ class TrajectoryRequest(Strict):
         "(Euclidean joint-space distance); default: reported only",
     )
     joint_trajectory: JointTrajectory | None = Field(
-        None, description="a ROS JointTrajectory as the path, instead of waypoints (its positions; other fields ignored)"
+        None,
+        description="a ROS JointTrajectory as the path, instead of waypoints (its positions; other fields ignored)",
     )
     cartesian: CartesianPath | None = Field(
         None, description="task-space path of a frame instead of waypoints (m, unit quaternions); needs robot"
@@ -292,7 +293,8 @@ class TrajectoryRequest(Strict):
     @field_validator("sample_count", "sample_at_waypoints")
     @classmethod
     def _one_sampling_rule(cls, value, info: ValidationInfo):
-        earlier = [n for n in ("sample_period", "sample_count") if n != info.field_name and info.data.get(n) is not None]
+        rules = ("sample_period", "sample_count")
+        earlier = [n for n in rules if n != info.field_name and info.data.get(n) is not None]
         if value not in (None, False) and earlier:
             raise ValueError(f"give one sampling rule: {earlier[0]} or {info.field_name}, not both")
         return value
