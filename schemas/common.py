@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+import difflib
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -53,3 +54,25 @@ class Problem(BaseModel):
     details: dict[str, Any] | None = Field(
         None, description="structured fields: limit, joint, s, value, bound, status, reason, cap, minimum_time, ..."
     )
+
+
+def _models_in(annotation) -> list[type[BaseModel]]:
+    """The pydantic models an annotation can hold (through Optional, unions, lists, Annotated)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in get_args(annotation) for m in _models_in(arg)]
+
+
+def did_you_mean(model: type[BaseModel], loc: tuple) -> str | None:
+    """For an unknown field at ``loc`` (keys and indices under ``model``), the closest field name
+    of its siblings, when one is close (difflib), else None."""
+    *parents, name = loc
+    models = [model]
+    for part in parents:
+        if isinstance(part, int):
+            continue
+        models = [m for parent in models if part in parent.model_fields
+                  for m in _models_in(parent.model_fields[part].annotation)]
+    siblings = [field for m in models for field in m.model_fields]
+    close = difflib.get_close_matches(str(name), siblings, n=1, cutoff=0.7)
+    return close[0] if close else None

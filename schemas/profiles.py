@@ -93,6 +93,9 @@ class ProfileRequest(Strict):
         description="velocity rad/s, acceleration rad/s^2, jerk rad/s^3 (per joint): bound the motion, and set "
         "the minimum duration when duration is omitted",
     )
+    joint_names: list[str] | None = Field(
+        None, min_length=1, description="names of the joints, unique, in column order (default joint1, joint2, ...)"
+    )
     sample_period: SamplePeriod = 0.01
     format: OutputFormat = "json"
 
@@ -100,6 +103,14 @@ class ProfileRequest(Strict):
     @classmethod
     def _no_limits(cls, value):
         return {} if value is None else value  # "limits": null as in DESIGN.md's example: no limits
+
+    @field_validator("joint_names")
+    @classmethod
+    def _unique_names(cls, names):
+        dup = next((n for k, n in enumerate(names or ()) if n in names[:k]), None)
+        if dup is not None:
+            raise ValueError(f"joint '{dup}' is listed twice")
+        return names
 
     @field_validator("goal")
     @classmethod

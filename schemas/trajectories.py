@@ -73,8 +73,8 @@ class CartesianPath(Strict):
 
 
 class RosDuration(Strict):
-    sec: int = Field(..., description="s")
-    nanosec: int = Field(..., ge=0, lt=1_000_000_000, description="ns")
+    sec: int = Field(..., description="s, whole seconds")
+    nanosec: int = Field(..., ge=0, lt=1_000_000_000, description="ns (count), the rest of the time")
 
 
 class JointTrajectoryPoint(Strict):
@@ -82,9 +82,9 @@ class JointTrajectoryPoint(Strict):
     other fields are accepted and listed in the answer's ignored_fields."""
 
     positions: list[FiniteFloat] = Field(..., min_length=1, description="rad (or m), one per joint_names entry")
-    velocities: list[float] | None = Field(None, description="ignored: the service computes the timing")
-    accelerations: list[float] | None = Field(None, description="ignored")
-    effort: list[float] | None = Field(None, description="ignored")
+    velocities: list[float] | None = Field(None, description="rad/s; ignored: the service computes the timing")
+    accelerations: list[float] | None = Field(None, description="rad/s^2; ignored")
+    effort: list[float] | None = Field(None, description="N m; ignored")
     time_from_start: RosDuration | None = Field(None, description="ignored")
 
 
@@ -438,12 +438,25 @@ class LimitsApplied(Answer):
     )
 
 
+class PathDeviationReport(Answer):
+    max: float = Field(description="rad; largest Euclidean joint-space distance from the polyline of the waypoints")
+    segment: int = Field(description="k: the segment from waypoint k to k + 1 nearest the worst point")
+    s: float = Field(description="path position of the worst point (path units)")
+    time: float = Field(description="s; when the motion is there")
+
+
+class UnwoundStep(Answer):
+    waypoint: int = Field(description="index of the waypoint moved by whole turns")
+    joint: str = Field(description="the continuous joint")
+    shift: float = Field(description="rad; added to the given position (a multiple of 2 pi)")
+
+
 class TrajectoryResponse(Answer):
     objective: str = Field(description="time, jerk or energy")
     duration: float = Field(description="s")
     joint_names: list[str] = Field(description="column order of the samples")
     samples: Samples = Field(description="the trajectory every sample_period s")
-    grid: Grid = Field(description="the solver's discretisation, read exactly")
+    grid: Grid | None = Field(None, description="with include_grid: the solver's discretisation, read exactly")
     limits_applied: LimitsApplied = Field(
         description="every limit in force, in joint_names order, with its source; a quantity not limited is absent"
     )
@@ -452,6 +465,18 @@ class TrajectoryResponse(Answer):
     timing_ms: dict[str, float] = Field(description="solve, verify, worker (in the solver process), total")
     waypoint_times: list[float] = Field(description="s; when each waypoint is passed (cartesian: each IK point)")
     cartesian: CartesianReport | None = Field(None, description="with a cartesian request: what the frame does")
+    path_deviation: PathDeviationReport | None = Field(
+        None, description="joint waypoints: how far the motion leaves the straight segments between them"
+    )
+    dropped_waypoints: list[int] | None = Field(
+        None, description="joint waypoints: indices of waypoints dropped as repeats of the one before (within 1e-9 rad)"
+    )
+    ignored_fields: list[str] | None = Field(
+        None, description="joint_trajectory: the ROS fields accepted and not used (the service computes the timing)"
+    )
+    unwound: list[UnwoundStep] | None = Field(
+        None, description="continuous joints moved by whole turns so that each step takes the short way"
+    )
     minimum_time: float | None = Field(None, description="CasADi objectives: s; TOPP-RA minimum time (no jerk limits)")
     objective_value: ObjectiveFigures | None = Field(None, description="CasADi objectives: figures of this trajectory")
     comparison: ObjectiveFigures | None = Field(

@@ -8,6 +8,7 @@ import os
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
+from starlette.middleware.gzip import GZipMiddleware
 
 from . import errors, jobs
 from .limits_middleware import BodySizeLimit
@@ -19,6 +20,7 @@ from .workers import WorkerPool
 logger = logging.getLogger(__name__)
 
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+GZIP_MINIMUM_BYTES = 1000
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -57,6 +59,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     # Added first, so it runs inside count_requests and the bodies it refuses (413) are counted too.
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    # Answers are mostly float text (~5x smaller gzipped); level 5, as level 9 costs ~8 MB/s of CPU.
+    app.add_middleware(GZipMiddleware, minimum_size=GZIP_MINIMUM_BYTES, compresslevel=5)
 
     @app.middleware("http")
     async def count_requests(request: Request, call_next):

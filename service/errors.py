@@ -19,6 +19,9 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed, ToppError
+from schemas.common import did_you_mean
+from schemas.profiles import ProfileRequest
+from schemas.trajectories import TrajectoryRequest
 
 from .workers import PoolError, PoolSaturated, SolveTimeout, WorkerCrashed
 
@@ -134,6 +137,17 @@ def _telling_errors(errs: list[dict]) -> list[dict]:
     return kept
 
 
+# The body model of each route, for "did you mean" on an unknown field.
+BODY_MODELS = {"/v1/trajectories": TrajectoryRequest, "/v1/profiles": ProfileRequest}
+
+
+def _suggestion(path: str, loc) -> str:
+    model = BODY_MODELS.get(path)
+    parts = tuple(p for p in list(loc)[1:] if not _is_union_tag(p))  # without "body"
+    close = did_you_mean(model, parts) if model is not None and parts else None
+    return f"; did you mean '{close}'?" if close else ""
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(ToppError)
     async def _domain(request: Request, exc: ToppError) -> JSONResponse:
@@ -156,6 +170,8 @@ def install(app: FastAPI) -> None:
                 msg = f"not valid JSON ({(err.get('ctx') or {}).get('error', msg)} at character {offset})"
             else:
                 where = _validation_pointer(err.get("loc", ()))
+                if err.get("type") == "extra_forbidden":
+                    msg += _suggestion(request.url.path, err.get("loc", ()))
             if where not in seen:  # one message per field: the first union member's is the telling one
                 seen.add(where)
                 errors.append({"pointer": where, "detail": msg})

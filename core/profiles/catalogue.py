@@ -81,6 +81,7 @@ class ProfileProblem:
     via_velocities: list[list[float]] | None = None
     via_accelerations: list[list[float]] | None = None
     limits: dict = field(default_factory=dict)
+    joint_names: list[str] | None = None
     sample_period: float = 0.01
 
     @property
@@ -168,7 +169,9 @@ def build(problem: ProfileProblem) -> tuple[Profile, Limits, tuple[str, ...]]:
     kind = problem.kind
     check_fields(problem, kind)
     n = problem.dof
-    names = default_joint_names(n)
+    names = default_joint_names(n) if problem.joint_names is None else tuple(problem.joint_names)
+    if len(names) != n:
+        raise InvalidInput(f"joint_names has {len(names)} names for {n} joints", field=("joint_names",))
     lim = problem.limits
     limits = Limits.create(n, names, velocity=lim.get("velocity"), acceleration=lim.get("acceleration"),
                            jerk=lim.get("jerk"))

@@ -99,6 +99,7 @@ def problem():
         "waypoints": WAYPOINTS.tolist(),
         "limits": {"acceleration": ACCELERATION.tolist(), "torque": torque.tolist()},  # velocity: model
         "sample_period": SAMPLE_PERIOD,
+        "include_grid": True,  # compared with the in-process grid below
     }
     return robot, limits, request
 

@@ -67,7 +67,9 @@ PENDULUM_URDF = """<robot name="pendulum">
 
 
 def post(client, body, **kw):
-    return client.post("/v1/trajectories", json=body, **kw)
+    """POST a trajectory request; the solver's grid is asked for (include_grid), as most tests here
+    check it (test_the_grid_is_in_the_answer_only_when_asked checks the default)."""
+    return client.post("/v1/trajectories", json={"include_grid": True, **body}, **kw)
 
 
 def post_raw(client, text: str | bytes, content_type: str = "application/json"):
@@ -341,12 +343,15 @@ def test_ros_format(client):
         assert r.headers["content-type"].startswith(ROS)
         msg = r.json()
         assert msg["joint_names"] == PANDA_JOINTS
+        assert msg["header"] == {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}
         points = msg["points"]
         assert len(points) == len(data["samples"]["time"])
         for point in (points[0], points[len(points) // 2], points[-1]):
             assert set(point) >= {"positions", "velocities", "accelerations", "effort", "time_from_start"}
-            for key in ("positions", "velocities", "accelerations", "effort"):
+            for key in ("positions", "velocities", "accelerations"):
                 assert len(point[key]) == 7, key
+            # a joint_trajectory_controller refuses effort unless it commands effort
+            assert point["effort"] == []
             stamp = point["time_from_start"]
             assert set(stamp) == {"sec", "nanosec"}
             assert isinstance(stamp["sec"], int) and isinstance(stamp["nanosec"], int)
@@ -358,6 +363,12 @@ def test_ros_format(client):
         np.testing.assert_allclose(points[10]["positions"], data["samples"]["positions"][10], atol=1e-12)
         stamps = [p["time_from_start"]["sec"] * 10**9 + p["time_from_start"]["nanosec"] for p in points]
         assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+
+
+def test_ros_effort_only_when_asked(client):
+    data = ok(post(client, DESIGN_EXAMPLE))
+    msg = post(client, with_(DESIGN_EXAMPLE, format="ros", ros_effort=True)).json()
+    np.testing.assert_allclose([p["effort"] for p in msg["points"]], data["samples"]["torques"], atol=1e-9)
 
 
 def test_single_joint_closed_form(client):
@@ -398,8 +409,13 @@ BAD_INPUTS = [
     ("waypoints-not-a-list", with_(KINEMATIC, waypoints="0 0 1 1"), 422, "/waypoints", "list", "invalid-input"),
     ("wrong-joint-count", with_(DESIGN_EXAMPLE, waypoints=[[0, 0], [1, 1]]),
       422, "/waypoints/0", "7 positions", "invalid-input"),
-    ("duplicate-waypoints", with_(KINEMATIC, waypoints=[[0, 0], [1, 1], [1, 1], [2, 0]]),
-      422, "/waypoints/2", "repeats", "invalid-input"),
+    ("two-sampling-rules", with_(KINEMATIC, sample_period=0.1, sample_count=10),
+      422, "/sample_count", "one sampling rule", "invalid-input"),
+    ("path-tolerance-with-cartesian", with_(KINEMATIC, path_tolerance=0.01, waypoints=None,
+                                            cartesian={"frame": "x", "poses": [{"position": [0, 0, 0],
+                                                       "orientation": [0, 0, 0, 1]}] * 2}, robot="panda",
+                                            initial_configuration=[0] * 7),
+      422, "/path_tolerance", "cartesian.tolerance", "invalid-input"),
     ("zero-length-path", with_(KINEMATIC, waypoints=[[1, 1], [1, 1], [1, 1]]),
       422, "/waypoints", "zero length", "invalid-input"),
     ("knots-not-increasing", with_(KINEMATIC, knots=[0.0, 0.0, 1.0]),
@@ -803,3 +819,11 @@ def test_responses_match_the_documented_schema(client):
 
     for body in (DESIGN_EXAMPLE, KINEMATIC):
         TrajectoryResponse.model_validate(ok(post(client, body)))
+
+
+def test_the_grid_is_in_the_answer_only_when_asked(client):
+    """The grid was 87% of a planner path's answer: it comes with include_grid only."""
+    plain = client.post("/v1/trajectories", json=KINEMATIC)
+    assert plain.status_code == 200 and "grid" not in plain.json()
+    asked = client.post("/v1/trajectories", json={**KINEMATIC, "include_grid": True}).json()
+    assert len(asked["grid"]["s_dot"]) == len(asked["grid"]["s"]) == asked["solver"]["gridpoints"]

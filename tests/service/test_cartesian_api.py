@@ -47,7 +47,8 @@ def line_request(robot="panda", frame="panda_hand", q0=PANDA_Q0, offset=(0.0, 0.
 
 
 def post(client, body, **kw):
-    return client.post("/v1/trajectories", json=body, **kw)
+    """POST a trajectory request with its grid asked for (the corner tests check the grid)."""
+    return client.post("/v1/trajectories", json={"include_grid": True, **body}, **kw)
 
 
 def ok(response) -> dict:

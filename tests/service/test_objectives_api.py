@@ -27,7 +27,8 @@ KINEMATIC = {"waypoints": [[0.0, 0.0], [1.0, 0.5], [1.5, -0.5]], "limits": {"vel
 
 
 def post(client, body):
-    return client.post("/v1/trajectories", json=body)
+    """POST a trajectory request with its grid asked for (these tests check the CasADi grid)."""
+    return client.post("/v1/trajectories", json={"include_grid": True, **body})
 
 
 def ok(r) -> dict:

@@ -1,0 +1,162 @@
+"""What the two main callers send and need: a sampling planner's polylines and a ros2_control
+joint_trajectory_controller. Planner-like paths come from tests/planner_paths.py (seeded corners,
+irregular spacing, near-duplicate and exact-duplicate waypoints)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core import robots
+from tests.planner_paths import polyline
+
+PANDA = robots.load_builtin("panda")
+LIMITS = {"velocity": 2.0, "acceleration": 5.0}
+
+
+def post(client, body, route="/v1/trajectories", **kw):
+    return client.post(route, json=body, **kw)
+
+
+def ok(response) -> dict:
+    assert response.status_code == 200, response.text
+    return response.json()
+
+
+def problem(response, pointer: str) -> dict:
+    assert response.status_code == 422, response.text
+    body = response.json()
+    assert body["pointer"] == pointer, body
+    return body
+
+
+def distance_to_polyline(points: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
+    """Brute force, one segment at a time (independent of core.waypoints.polyline_deviation)."""
+    best = np.full(len(points), np.inf)
+    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
+        d = b - a
+        w = np.clip((points - a) @ d / max(d @ d, 1e-300), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(points - (a + w[:, None] * d), axis=1))
+    return best
+
+
+@pytest.fixture(scope="module")
+def planner_path() -> np.ndarray:
+    """40 waypoints with a near-duplicate (20 -> 21) and an exact duplicate (17 -> 18)."""
+    return polyline(40, PANDA.position_lower, PANDA.position_upper, seed=3, near_duplicate=True, exact_duplicate=True)
+
+
+def test_repeated_waypoints_are_dropped_and_keep_their_twins_time(client, planner_path):
+    body = ok(post(client, {"robot": "panda", "waypoints": planner_path.tolist(), "limits": LIMITS}))
+    assert body["dropped_waypoints"] == [18, 21]
+    times = body["waypoint_times"]
+    assert len(times) == len(planner_path) and np.all(np.diff(times) >= 0)
+    assert times[18] == times[17] and times[21] == times[20]
+    assert body["check"]["feasible"]
+
+
+@pytest.mark.parametrize("interpolation", ["cubic", "linear"])
+def test_path_deviation_is_reported_against_the_polyline(client, planner_path, interpolation):
+    body = ok(post(client, {"waypoints": planner_path.tolist(), "limits": LIMITS, "interpolation": interpolation,
+                            "sample_period": 0.002}))
+    deviation = body["path_deviation"]
+    q = np.array(body["samples"]["positions"])
+    sampled = distance_to_polyline(q, planner_path)
+    assert sampled.max() <= deviation["max"] + 1e-9  # the dense check's samples are the denser ones
+    if interpolation == "linear":
+        assert deviation["max"] < 1e-9  # straight segments: on the polyline
+    else:
+        assert deviation["max"] > 1e-4  # a cubic spline leaves the segments the planner checked
+        assert 0 <= deviation["segment"] < len(planner_path) - 1
+        assert 0 <= deviation["time"] <= body["duration"]
+        # the segment named is the one nearest the worst point
+        at = np.array(body["samples"]["positions"])[np.argmin(np.abs(np.array(body["samples"]["time"]) -
+                                                                      deviation["time"]))]
+        k = deviation["segment"]
+        near = distance_to_polyline(at[None], planner_path[k : k + 2])[0]
+        assert near == pytest.approx(distance_to_polyline(at[None], planner_path)[0], abs=1e-3)
+
+
+def test_a_path_beyond_path_tolerance_is_refused_naming_the_segment(client, planner_path):
+    body = {"waypoints": planner_path.tolist(), "limits": LIMITS, "path_tolerance": 1e-4}
+    refused = problem(post(client, body), "/path_tolerance")
+    k = refused["details"]["segment"]
+    assert f"from waypoint {k} to {k + 1}" in refused["detail"] and refused["details"]["value"] > 1e-4
+    ok(post(client, {**body, "interpolation": "linear"}))  # on the segments: within any tolerance
+
+
+def test_sample_count_and_sample_at_waypoints(client, planner_path):
+    base = {"waypoints": planner_path.tolist(), "limits": LIMITS, "interpolation": "linear"}
+    counted = ok(post(client, {**base, "sample_count": 7}))
+    t = np.array(counted["samples"]["time"])
+    assert t.size == 7 and t[0] == 0.0 and t[-1] == counted["duration"]
+    np.testing.assert_allclose(np.diff(t), counted["duration"] / 6, rtol=1e-12)
+    at_waypoints = ok(post(client, {**base, "sample_at_waypoints": True}))
+    samples = at_waypoints["samples"]
+    assert samples["time"] == at_waypoints["waypoint_times"]
+    np.testing.assert_allclose(samples["positions"], planner_path, atol=1e-9)  # dropped twins included
+    problem(post(client, {**base, "sample_count": 7, "sample_at_waypoints": True}), "/sample_at_waypoints")
+
+
+def test_a_ros_joint_trajectory_is_a_path_in_its_own_joint_order(client, planner_path):
+    names = list(PANDA.joint_names[::-1])
+    points = [{"positions": w[::-1].tolist(), "velocities": [0.0] * 7, "time_from_start": {"sec": k, "nanosec": 0}}
+              for k, w in enumerate(planner_path[:6])]
+    message = {"header": {"frame_id": "world"}, "joint_names": names, "points": points}
+    body = ok(post(client, {"robot": "panda", "joint_trajectory": message, "sample_at_waypoints": True}))
+    assert body["joint_names"] == names
+    np.testing.assert_allclose(body["samples"]["positions"], planner_path[:6, ::-1], atol=1e-9)
+    assert body["ignored_fields"] == ["joint_trajectory.header", "joint_trajectory.points[].time_from_start",
+                                      "joint_trajectory.points[].velocities"]
+    wrong = {"robot": "panda", "joint_trajectory": {**message, "joint_names": names[:-1] + ["elbow"]}}
+    assert "elbow" in problem(post(client, wrong), "/joint_trajectory/joint_names/6")["detail"]
+    twice = {"robot": "panda", "joint_trajectory": {**message, "joint_names": names[:-1] + [names[0]]}}
+    problem(post(client, twice), "/joint_trajectory/joint_names")
+    extra = {**message, "points": [{**points[0], "speed": 1}] + points[1:]}
+    problem(post(client, {"robot": "panda", "joint_trajectory": extra}), "/joint_trajectory/points/0/speed")
+    both = {"robot": {"name": "panda", "joints": names}, "joint_trajectory": message}
+    problem(post(client, both), "/robot/joints")
+
+
+def test_continuous_joints_take_the_short_way(client):
+    """Kinova's joints 1, 4 and 6 are continuous: 0 -> 6.0 rad is a 0.28 rad turn the other way."""
+    waypoints = [[0, 1.5, 1.0, 0, 3, 0], [6.0, 1.6, 1.1, 0.1, 3.1, 0.1]]
+    body = ok(post(client, {"robot": "kinova", "waypoints": waypoints, "sample_count": 3}))
+    assert body["unwound"] == [{"waypoint": 1, "joint": "j2s6s200_joint_1", "shift": pytest.approx(-2 * np.pi)}]
+    assert body["samples"]["positions"][-1][0] == pytest.approx(6.0 - 2 * np.pi, abs=1e-9)
+
+
+def test_positions_that_look_like_degrees_are_refused_with_that_hint(client):
+    waypoints = [[0, 0, 0, -90, 0, 90, 0], [10, 10, 0, -80, 0, 100, 0]]
+    detail = problem(post(client, {"robot": "panda", "waypoints": waypoints}), "/waypoints/0/3")["detail"]
+    assert "look like degrees" in detail and "rad" in detail
+
+
+@pytest.mark.parametrize("body, pointer, suggestion", [
+    ({"waypoints": [[0], [1]], "limits": {"velocity": 1, "accelaration": 2}}, "/limits/accelaration", "acceleration"),
+    ({"waypionts": [[0], [1]], "limits": {"velocity": 1}}, "/waypionts", "waypoints"),
+])
+def test_an_unknown_field_says_which_was_meant(client, body, pointer, suggestion):
+    assert problem(post(client, body), pointer)["detail"].endswith(f"did you mean '{suggestion}'?")
+
+
+def test_an_unknown_field_with_no_close_sibling_gets_no_guess(client):
+    detail = problem(post(client, {"waypoints": [[0], [1]], "zzz": 1}), "/zzz")["detail"]
+    assert "did you mean" not in detail
+
+
+def test_answers_are_gzipped_when_the_client_accepts_it(client, planner_path):
+    body = {"waypoints": planner_path.tolist(), "limits": LIMITS}
+    r = client.post("/v1/trajectories", json=body, headers={"accept-encoding": "gzip"})
+    assert r.status_code == 200 and r.headers["content-encoding"] == "gzip"
+    plain = client.post("/v1/trajectories", json=body, headers={"accept-encoding": "identity"})
+    assert "content-encoding" not in plain.headers
+    assert int(r.headers["content-length"]) < len(plain.content) / 2
+    assert r.json()["duration"] == plain.json()["duration"]
+
+
+def test_profiles_take_joint_names(client):
+    body = {"profile": "quintic", "start": [0, 0], "goal": [1, 2], "duration": 2, "joint_names": ["a", "b"]}
+    assert ok(post(client, body, "/v1/profiles"))["joint_names"] == ["a", "b"]
+    problem(post(client, {**body, "joint_names": ["a"]}, "/v1/profiles"), "/joint_names")
+    problem(post(client, {**body, "joint_names": ["a", "a"]}, "/v1/profiles"), "/joint_names")
