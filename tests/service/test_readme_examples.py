@@ -210,8 +210,8 @@ def test_readme_example_answers_as_documented(answers, example):
     data = response.json()
     if expected_status >= 400:
         assert response.headers["content-type"].startswith(PROBLEM)
-    elif example.route in ("/v1/trajectories", "/v1/profiles"):
-        assert data["check"]["feasible"] is True
+    elif example.route in ("/v1/trajectories", "/v1/profiles") and example.body.get("format") != "ros":
+        assert data["check"]["feasible"] is True  # (the ROS shape has no check: a 200 passed it)
     if example.has_answer:
         wrong = mismatches(example.answer, data)
         assert not wrong, "README answer is stale:\n" + "\n".join(wrong)
