@@ -14,6 +14,9 @@ from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, 
 
 from .common import OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
 
+MAX_DURATION_S = 1e4  # s; bound of duration
+MAX_TIME_FACTOR = 1e3  # bound of time_factor
+
 
 class RobotRef(Strict):
     """A built-in model by ``name`` or a model from ``urdf`` text, optionally reduced to ``joints``."""
@@ -117,13 +120,16 @@ class TrajectoryRequest(Strict):
         description="dimensionless, >= 0; jerk / energy: per-joint weights of the squared jerk or torque (default 1); "
         "not used by time",
     )
-    duration: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = Field(
-        None, description="s; jerk / energy: the total time (used over time_factor); not used by time"
-    )
-    time_factor: Annotated[float, Field(ge=1, allow_inf_nan=False)] | None = Field(
+    # Upper bounds keep the NLP's stage arithmetic finite (1.7e308 s overflowed into a 500).
+    duration: Annotated[float, Field(gt=0, le=MAX_DURATION_S, allow_inf_nan=False)] | None = Field(
         None,
-        description="dimensionless, >= 1; jerk / energy: total time as a multiple of the TOPP-RA minimum time "
-        "(default 1.5); not used by time",
+        description=f"s, at most {MAX_DURATION_S:g}; jerk / energy: the total time (used over time_factor); "
+        "not used by time",
+    )
+    time_factor: Annotated[float, Field(ge=1, le=MAX_TIME_FACTOR, allow_inf_nan=False)] | None = Field(
+        None,
+        description=f"dimensionless, in [1, {MAX_TIME_FACTOR:g}]; jerk / energy: total time as a multiple of the "
+        "TOPP-RA minimum time (default 1.5); not used by time",
     )
     start_path_velocity: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
         0.0,
