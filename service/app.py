@@ -31,7 +31,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # slower whenever another worker was busy (tests/bench).
         for name in BLAS_THREAD_VARIABLES:
             os.environ.setdefault(name, "1")
-        pool = WorkerPool(settings.workers, settings.max_queue, initializer=jobs.warm_up)
+        pool = WorkerPool(
+            settings.workers, settings.max_queue, initializer=jobs.warm_up,
+            crash_retries=1,  # a worker killed from outside (OOM killer, operator) is not the request's fault
+            memory_limit_mb=settings.worker_memory_mb or None,
+        )
         app.state.pool = pool
         await pool.start()
         await asyncio.to_thread(robots.describe_all)  # GET /v1/robots then answers from memory
@@ -39,6 +43,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            app.state.shutting_down = True
             await pool.close()
 
     app = FastAPI(
@@ -50,6 +55,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.metrics = Metrics()
+    app.state.shutting_down = False  # /readyz answers 503 once set
     errors.install(app)
     _document_problems(app)
     for router in (trajectories.router, profiles.router, robots.router, health.router):

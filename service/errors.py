@@ -20,7 +20,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed, ToppError
 
-from .workers import PoolError, PoolSaturated, SolveTimeout, WorkerCrashed
+from .workers import MemoryLimitExceeded, PoolError, PoolSaturated, SolveTimeout, WorkerCrashed, WorkerLost
 
 logger = logging.getLogger(__name__)
 
@@ -37,6 +37,10 @@ PROBLEMS: list[tuple[type[Exception], int, str, str]] = [
     # A native crash on this input: the worker is replaced; answering 5xx would invite a retry
     # that crashes again, so it is reported against the request (and logged as an error).
     (WorkerCrashed, 422, "solver-crashed", "The solver process crashed on this input"),
+    # Under the worker's RLIMIT_AS, a request too big for memory fails with MemoryError, not an OOM kill.
+    (MemoryLimitExceeded, 422, "cap-exceeded", "Request exceeds a service cap"),
+    # The worker was killed from outside and the retry found no worker within the budget: try again later.
+    (WorkerLost, 503, "worker-lost", "The solver worker was lost and no other was free in time"),
     (PoolError, 503, "unavailable", "No solver worker is available"),
 ]
 
@@ -80,11 +84,10 @@ def _jsonable(value: Any) -> Any:
 
 
 def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
-    for cls, status, kind, title in PROBLEMS:
-        if isinstance(exc, cls):
-            break
-    else:
+    row = next(((status, kind, title) for cls, status, kind, title in PROBLEMS if isinstance(exc, cls)), None)
+    if row is None:
         raise TypeError(f"no problem mapping for {type(exc).__name__}")
+    status, kind, title = row
     extra: dict[str, Any] = {}
     if isinstance(exc, ToppError):
         if exc.field is not None:
@@ -92,14 +95,20 @@ def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
         if exc.details:
             extra["details"] = exc.details
     headers = None
-    if isinstance(exc, PoolSaturated):
+    detail = str(exc)
+    if isinstance(exc, (PoolSaturated, WorkerLost)):
         headers = {"Retry-After": str(exc.retry_after)}
     elif type(exc) is PoolError:
         headers = {"Retry-After": "5"}
     if isinstance(exc, WorkerCrashed):
         extra["pointer"] = ""  # the request as a whole
         logger.error("solver worker crashed on %s: %s", request.url.path if request else "?", exc)
-    return problem(status, kind, title, str(exc), request, headers=headers, **extra)
+    if isinstance(exc, MemoryLimitExceeded):
+        extra["pointer"] = ""
+        extra["details"] = {"budget": "memory_mb", "cap": exc.limit_mb}
+        detail += ("; a smaller request fits: fewer waypoints or gridpoints, a larger sample_period "
+                   "(the limit is TOPP_WORKER_MEMORY_MB)")
+    return problem(status, kind, title, detail, request, headers=headers, **extra)
 
 
 # pydantic puts the member of a union that failed into the location ("constrained-float",

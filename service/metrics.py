@@ -19,4 +19,9 @@ class Metrics:
         )
         self.pool_busy = Gauge("topp_pool_busy_workers", "Workers running a job", registry=self.registry)
         self.pool_waiting = Gauge("topp_pool_waiting_requests", "Requests waiting for a worker", registry=self.registry)
-        self.pool_restarts = Gauge("topp_pool_worker_restarts", "Workers replaced after timeout or crash", registry=self.registry)
+        self.pool_restarts = Gauge(
+            "topp_pool_worker_restarts", "Workers replaced after timeout or crash", registry=self.registry
+        )
+        self.pool_retries = Gauge(
+            "topp_pool_crash_retries", "Jobs run again on another worker after theirs died", registry=self.registry
+        )

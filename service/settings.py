@@ -22,3 +22,8 @@ class Settings(BaseSettings):
     max_output_values: int = Field(
         1_000_000, ge=2, description="output samples x joints per response (bounds its size, ~25 MB)"
     )
+    # Measured: a warmed worker maps ~380 MB (RSS ~180 MB); the largest in-cap requests tried peaked at
+    # ~960 MB mapped (RSS ~660 MB). 2048 leaves room for those and refuses what would swap or OOM.
+    worker_memory_mb: int = Field(
+        2048, ge=0, description="address-space limit (RLIMIT_AS) of each solver worker in MB; past it 422; 0: none"
+    )

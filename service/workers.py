@@ -5,8 +5,12 @@ method (the server has threads, so fork is unsafe), running an optional
 initializer once per worker to import heavy libraries and warm caches,
 dispatching one job at a time to each worker over a ``multiprocessing.Pipe``,
 waiting for replies without blocking the event loop, bounding the wait queue,
-and killing and replacing workers that time out, crash or are abandoned by a
-cancelled caller, so that capacity recovers on its own.
+and killing and replacing workers that time out, crash, die while idle (noticed
+at once through the process sentinel) or are abandoned by a cancelled caller,
+so that capacity recovers on its own. Optionally each worker runs under an
+address-space limit (RLIMIT_AS), so that a job that exhausts memory fails with
+``MemoryLimitExceeded`` instead of drawing the kernel's OOM killer, and a job
+whose worker died is retried on another worker within what is left of its budget.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import math
 import multiprocessing
 import os
 import pickle
+import resource
 import signal
 import threading
 import time
@@ -32,10 +37,12 @@ from types import TracebackType
 from typing import Any, TypeVar
 
 __all__ = [
+    "MemoryLimitExceeded",
     "PoolError",
     "PoolSaturated",
     "SolveTimeout",
     "WorkerCrashed",
+    "WorkerLost",
     "WorkerPool",
 ]
 
@@ -94,6 +101,32 @@ class WorkerCrashed(PoolError):
         return f"worker process died during the job (exitcode {self.exitcode})"
 
 
+class WorkerLost(PoolError):
+    """The worker died during the job and no other worker was free within the job's remaining budget."""
+
+    def __init__(self, exitcode: int | None, retry_after: int) -> None:
+        super().__init__(exitcode, retry_after)
+        self.exitcode = exitcode
+        self.retry_after = retry_after
+
+    def __str__(self) -> str:
+        return (f"the solver worker died during the job (exitcode {self.exitcode}) and no other worker was free "
+                f"within the remaining time budget; retry after {self.retry_after} s")
+
+
+class MemoryLimitExceeded(PoolError):
+    """The job needed more memory than a worker may use (its RLIMIT_AS); the worker was replaced."""
+
+    def __init__(self, limit_mb: int, reason: str) -> None:
+        super().__init__(limit_mb, reason)
+        self.limit_mb = limit_mb
+        self.reason = reason
+
+    def __str__(self) -> str:
+        why = f" ({self.reason})" if self.reason else ""
+        return f"the job needed more memory than the worker limit of {self.limit_mb} MB{why}"
+
+
 # --------------------------------------------------------------------------
 # Worker side
 # --------------------------------------------------------------------------
@@ -104,6 +137,8 @@ def _encode(status: str, value: Any) -> bytes:
     if status == "ok":
         try:
             return _dumps(("ok", value))
+        except MemoryError:
+            raise  # reported as such by _worker_main, not as an unpicklable result
         except Exception as exc:
             status = "error"
             value = RuntimeError(f"job result could not be pickled: {exc!r}")
@@ -128,11 +163,16 @@ def _encode(status: str, value: Any) -> bytes:
         return _dumps((status, fallback))
 
 
-def _worker_main(conn: Connection, initializer: Callable[[], None] | None) -> None:
+def _worker_main(
+    conn: Connection, initializer: Callable[[], None] | None, memory_limit_mb: int | None = None
+) -> None:
     """Entry point of a worker process."""
     # Ctrl-C hits the whole process group; let the parent shut us down
     # gracefully instead of dying mid-job.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if memory_limit_mb:
+        limit = memory_limit_mb * 2**20
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     try:
         if initializer is not None:
             initializer()
@@ -153,11 +193,16 @@ def _worker_main(conn: Connection, initializer: Callable[[], None] | None) -> No
         if msg is None:
             return
         fn, args, kwargs = msg
+        out_of_memory = None
         try:
             reply = _encode("ok", fn(*args, **kwargs))
+        except MemoryError as exc:
+            out_of_memory = str(exc)  # the reply is built after the except block has freed the job's frames
         except Exception as exc:
             reply = _encode("error", exc)
         del msg, fn, args, kwargs
+        if out_of_memory is not None:
+            reply = _dumps(("oom", MemoryLimitExceeded(memory_limit_mb or 0, out_of_memory)))
         try:
             conn.send_bytes(reply)
         except OSError:
@@ -175,6 +220,7 @@ class _Worker:
     process: BaseProcess
     conn: Connection
     pid: int  # cached: BaseProcess.pid raises once the process is closed
+    sentinel: int  # readable once the process has exited
 
     def is_alive(self) -> bool:
         try:
@@ -254,7 +300,11 @@ class WorkerPool:
         *,
         start_timeout: float = 120.0,
         grace: float = 1.0,
+        crash_retries: int = 0,
+        memory_limit_mb: int | None = None,
     ) -> None:
+        """``crash_retries``: how often a job whose worker died is run again on another worker, within
+        its remaining timeout. ``memory_limit_mb``: address-space limit of each worker (None: none)."""
         if size < 1:
             raise ValueError("size must be >= 1")
         if max_queue < 0:
@@ -264,6 +314,8 @@ class WorkerPool:
         self._initializer = initializer
         self._start_timeout = start_timeout
         self._grace = grace
+        self._crash_retries = crash_retries
+        self._memory_limit_mb = memory_limit_mb
         self._ctx = multiprocessing.get_context("spawn")
         self._loop: asyncio.AbstractEventLoop | None = None
         self._started = False
@@ -274,6 +326,7 @@ class WorkerPool:
         self._busy = 0
         self._pending = 0  # replacements in flight
         self._restarts = 0
+        self._retries = 0
         self._avg_job = 1.0  # EWMA of job seconds, for retry_after
         self._tasks: set[asyncio.Task[None]] = set()
         self._spawning: set[BaseProcess] = set()  # touched from threads
@@ -298,13 +351,25 @@ class WorkerPool:
         return self._restarts
 
     @property
+    def retries(self) -> int:
+        """Jobs run again after their worker died."""
+        return self._retries
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def live(self) -> int:
+        """Workers up (idle or busy); 0 before start and after close."""
+        if not self._started or self._closed:
+            return 0
+        return sum(w.is_alive() for w in self._workers)
+
+    @property
     def ready(self) -> bool:
-        return (
-            self._started
-            and not self._closed
-            and len(self._workers) == self._size
-            and all(w.is_alive() for w in self._workers)
-        )
+        """At full strength: every worker is up."""
+        return self.live == self._size
 
     # -- lifecycle --------------------------------------------------------
 
@@ -320,6 +385,8 @@ class WorkerPool:
             return
         self._workers.update(workers)
         self._idle.extend(workers)
+        for w in workers:
+            self._watch(w)
         self._started = True
         logger.info("worker pool started with %d workers", self._size)
 
@@ -330,6 +397,8 @@ class WorkerPool:
         self._fail_waiters(PoolError("worker pool is closed"))
         idle = list(self._idle)
         everyone = list(self._workers)
+        for w in everyone:
+            self._unwatch(w)
         self._idle.clear()
         self._workers.clear()
         with self._spawning_lock:
@@ -360,16 +429,50 @@ class WorkerPool:
     # -- running jobs -----------------------------------------------------
 
     async def run(self, fn: Callable[..., T], *args: Any, timeout: float, **kwargs: Any) -> T:
-        """Run ``fn(*args, **kwargs)`` in a worker; ``timeout`` bounds the computation."""
+        """Run ``fn(*args, **kwargs)`` in a worker; ``timeout`` bounds the computation.
+
+        The budget starts when a worker takes the job. If that worker dies during the job (killed
+        from outside, a native crash), the job runs again on another worker, up to ``crash_retries``
+        times, within what is left of the budget: ``WorkerLost`` when none is free in time,
+        ``WorkerCrashed`` when the last attempt crashed too.
+        """
         if timeout <= 0:
             raise ValueError("timeout must be > 0")
         loop = self._check_loop()
         worker = await self._acquire()
-        self._busy += 1
+        deadline = loop.time() + timeout
+        retries_left = self._crash_retries
+        while True:
+            self._busy += 1
+            try:
+                return await self._execute(loop, worker, fn, args, kwargs, deadline - loop.time(), timeout)
+            except WorkerCrashed as crash:
+                if retries_left <= 0:
+                    raise
+                retries_left -= 1
+                exitcode = crash.exitcode
+            finally:
+                self._busy -= 1
+            self._retries += 1
+            logger.warning("worker pid %s died during job %s (exitcode %s); running it again on another worker",
+                           worker.pid, getattr(fn, "__qualname__", fn), exitcode)
+            worker = await self._acquire_within(deadline, exitcode)
+
+    async def _acquire_within(self, deadline: float, exitcode: int | None) -> _Worker:
+        """A worker for a job's retry, ahead of the queue, before ``deadline`` (loop time)."""
+        assert self._loop is not None
+        remaining = deadline - self._loop.time()
         try:
-            return await self._execute(loop, worker, fn, args, kwargs, timeout)
-        finally:
-            self._busy -= 1
+            if remaining <= 0:
+                raise TimeoutError
+            async with asyncio.timeout(remaining):
+                worker = await self._acquire(retry=True)
+        except TimeoutError:
+            raise WorkerLost(exitcode, self._retry_after()) from None
+        if deadline - self._loop.time() <= 0:
+            self._release(worker)
+            raise WorkerLost(exitcode, self._retry_after())
+        return worker
 
     def _check_loop(self) -> asyncio.AbstractEventLoop:
         if not self._started or self._closed:
@@ -387,7 +490,9 @@ class WorkerPool:
         args: tuple[Any, ...],
         kwargs: dict[str, Any],
         timeout: float,
+        budget: float,
     ) -> T:
+        """One attempt: ``timeout`` is what is left of the job's ``budget`` (both s)."""
         keep = False  # whether the worker is known clean and can be reused
         try:
             try:
@@ -412,8 +517,8 @@ class WorkerPool:
             except TimeoutError:
                 self._record(timeout)
                 logger.warning("job %s timed out after %g s; killing worker pid %s",
-                               getattr(fn, "__qualname__", fn), timeout, worker.pid)
-                raise SolveTimeout(timeout) from None
+                               getattr(fn, "__qualname__", fn), budget, worker.pid)
+                raise SolveTimeout(budget) from None
             except asyncio.CancelledError:
                 # Kill and replace (keep=False) so the stale reply can never reach another job.
                 logger.info("job %s cancelled; replacing worker pid %s",
@@ -441,6 +546,11 @@ class WorkerPool:
                 raise RuntimeError(f"could not unpickle worker reply: {exc!r}") from exc
             if status == "ok":
                 return value  # type: ignore[no-any-return]
+            if status == "oom":
+                # A failed allocation may leave native state half-built: replace the worker.
+                keep = False
+                logger.warning("job %s ran out of memory in worker pid %s (limit %s MB); replacing it",
+                               getattr(fn, "__qualname__", fn), worker.pid, self._memory_limit_mb)
             raise value
         finally:
             if keep:
@@ -461,7 +571,9 @@ class WorkerPool:
 
     # -- worker bookkeeping (event loop thread only) ----------------------
 
-    async def _acquire(self) -> _Worker:
+    async def _acquire(self, retry: bool = False) -> _Worker:
+        """An idle worker, else a place in the queue; a retry waits ahead of the queue and beyond its cap
+        (its request was admitted already)."""
         while True:
             while self._idle:
                 worker = self._idle.popleft()
@@ -470,11 +582,14 @@ class WorkerPool:
                 self._retire_dead(worker)
             if not self._workers and self._pending == 0:
                 raise PoolError("worker pool has no live workers")
-            if len(self._waiters) >= self._max_queue:
+            if not retry and len(self._waiters) >= self._max_queue:
                 raise PoolSaturated(self._retry_after())
             assert self._loop is not None
             fut: asyncio.Future[_Worker] = self._loop.create_future()
-            self._waiters.append(fut)
+            if retry:
+                self._waiters.appendleft(fut)
+            else:
+                self._waiters.append(fut)
             try:
                 worker = await fut
             except asyncio.CancelledError:
@@ -501,12 +616,29 @@ class WorkerPool:
                 return
         self._idle.append(worker)
 
+    def _watch(self, worker: _Worker) -> None:
+        assert self._loop is not None
+        self._loop.add_reader(worker.sentinel, self._on_exit, worker)
+
+    def _unwatch(self, worker: _Worker) -> None:
+        if self._loop is not None:
+            self._loop.remove_reader(worker.sentinel)
+
+    def _on_exit(self, worker: _Worker) -> None:
+        """The worker's process ended. Idle: replace it now, so capacity and /readyz recover without
+        waiting for a job to find it. Busy: its job sees EOF on the pipe and retires it."""
+        self._unwatch(worker)
+        if worker in self._idle:
+            self._idle.remove(worker)
+            self._retire_dead(worker)
+
     def _retire_dead(self, worker: _Worker) -> None:
         logger.warning("worker pid %s found dead while idle", worker.pid)
         self._retire(worker)
 
     def _retire(self, worker: _Worker) -> None:
         """Drop a worker that may be mid-job; reap and replace it in the background."""
+        self._unwatch(worker)  # before _reap closes the sentinel
         self._workers.discard(worker)
         if self._closed:
             worker.close_conn()  # close() already stops every process it knew about
@@ -539,6 +671,7 @@ class WorkerPool:
                     await asyncio.to_thread(_reap, new, 0.5)
                     return
                 self._workers.add(new)
+                self._watch(new)
                 self._release(new)
                 logger.info("replacement worker pid %s ready", new.pid)
                 return
@@ -579,7 +712,7 @@ class WorkerPool:
         parent_conn, child_conn = self._ctx.Pipe(duplex=True)
         process = self._ctx.Process(
             target=_worker_main,
-            args=(child_conn, self._initializer),
+            args=(child_conn, self._initializer, self._memory_limit_mb),
             name="topp-worker",
             daemon=True,  # multiprocessing kills daemonic children at interpreter exit
         )
@@ -595,7 +728,7 @@ class WorkerPool:
         with self._spawning_lock:
             self._spawning.add(process)
         assert process.pid is not None
-        return _Worker(process, parent_conn, process.pid)
+        return _Worker(process, parent_conn, process.pid, process.sentinel)
 
     def _handshake(self, worker: _Worker, deadline: float) -> None:
         conn = worker.conn

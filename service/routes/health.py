@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from typing import Literal
+
+from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+from pydantic import BaseModel, Field
 
 from ..deps import MetricsDep, PoolDep
 
 router = APIRouter(tags=["operations"])
+
+
+class Readiness(BaseModel):
+    status: Literal["ready", "degraded", "starting", "stopping"] = Field(
+        description="ready: every worker up; degraded: some up (still 200); starting: none up yet (or all being "
+        "replaced); stopping: the server is shutting down"
+    )
+    workers: int = Field(description="solver workers up")
+    busy: int = Field(description="workers running a job")
 
 
 @router.get("/healthz", summary="The process answers")
@@ -16,11 +28,21 @@ async def healthz() -> dict:
     return {"status": "ok"}
 
 
-@router.get("/readyz", summary="Every solver worker is up and warmed")
-async def readyz(pool: PoolDep) -> JSONResponse:
-    ready = pool.ready
-    body = {"status": "ready" if ready else "starting", "workers": pool.size, "busy": pool.busy}
-    return JSONResponse(body, status_code=200 if ready else 503)
+@router.get(
+    "/readyz",
+    summary="At least one solver worker is up and the server is not shutting down",
+    response_model=Readiness,
+)
+async def readyz(request: Request, pool: PoolDep) -> JSONResponse:
+    live = pool.live
+    if getattr(request.app.state, "shutting_down", False) or pool.closed:
+        status = "stopping"
+    elif live == 0:
+        status = "starting"
+    else:
+        status = "ready" if live == pool.size else "degraded"
+    body = {"status": status, "workers": live, "busy": pool.busy}
+    return JSONResponse(body, status_code=200 if status in ("ready", "degraded") else 503)
 
 
 @router.get("/metrics", summary="Prometheus metrics")
@@ -28,4 +50,5 @@ async def metrics(pool: PoolDep, m: MetricsDep) -> Response:
     m.pool_busy.set(pool.busy)
     m.pool_waiting.set(pool.waiting)
     m.pool_restarts.set(pool.restarts)
+    m.pool_retries.set(pool.retries)
     return Response(generate_latest(m.registry), media_type=CONTENT_TYPE_LATEST)

@@ -6,7 +6,26 @@ on 127.0.0.1 where the connection itself matters), real spawned workers, real si
 
 from __future__ import annotations
 
+import asyncio
+import functools
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
 import pytest
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.settings import Settings
+from service.workers import WorkerCrashed, WorkerLost, WorkerPool
+
+# Job functions must be importable by name in spawned workers (see test_workers.py).
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _worker_jobs as pool_jobs  # noqa: E402
 
 PROBLEM = "application/problem+json"
 
@@ -17,6 +36,102 @@ PANDA = {
     "limits": {"acceleration": 5.0, "torque": "model"},
     "sample_period": 0.1,
 }
+# About 0.5 s of solving (5 000 grid points with the Panda's torque model): long enough to be
+# killed in the middle.
+HEAVY = {**PANDA, "gridpoints": 5_000}
+
+# Two workers, a generous budget, a worker memory limit well above a warmed worker (~400 MB mapped)
+# and output caps far above it, so that a request can run out of memory before it hits a cap.
+FLEET_SETTINGS = dict(workers=2, max_queue=4, solve_timeout_s=60.0, worker_memory_mb=1024,
+                      max_samples=10**9, max_output_values=10**10)
+
+
+def worker_pids(parent: int) -> set[int]:
+    """Live worker processes spawned by ``parent`` (not multiprocessing's resource tracker)."""
+    pids = set()
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{entry.name}/cmdline", "rb") as f:
+                cmdline = f.read()
+        except OSError:
+            continue
+        if int(fields[1]) == parent and fields[0] != "Z" and b"spawn_main" in cmdline:
+            pids.add(int(entry.name))
+    return pids
+
+
+def running(pid: int) -> bool:
+    """The process is on a CPU or waiting for one (a worker computing), not asleep on its pipe."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "R"
+    except OSError:
+        return False
+
+
+def wait_for(predicate, timeout: float = 60.0, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while not (value := predicate()):
+        assert time.monotonic() < deadline, f"{what} not reached within {timeout} s"
+        time.sleep(0.005)
+    return value
+
+
+def metric(client, name: str) -> float:
+    for line in client.get("/metrics").text.splitlines():
+        if line.startswith(name + " "):
+            return float(line.split()[1])
+    raise AssertionError(f"no {name} in /metrics")
+
+
+class Fleet:
+    """The app of this module and the pids of its workers (children of this process that were not
+    there before it started: the session's shared app has workers too)."""
+
+    def __init__(self, client: TestClient, foreign: set[int]) -> None:
+        self.client, self.foreign = client, foreign
+
+    def workers(self) -> set[int]:
+        return worker_pids(os.getpid()) - self.foreign
+
+    def idle(self, full: bool = False) -> dict:
+        """A worker up (``full``: every worker) and none busy, whatever the last test did. Not waiting
+        for full strength lets a replacement start while the next test runs."""
+        def check():
+            r = self.client.get("/readyz")
+            body = r.json()
+            return (r.status_code == 200 and body["busy"] == 0 and (body["status"] == "ready" or not full)
+                    and body)
+        return wait_for(check, what="full strength" if full else "an idle worker")
+
+    def busy_worker(self, among: set[int]) -> int:
+        """The worker of ``among`` computing a job (a replacement warming up computes too: it is not
+        among the workers up when the test began)."""
+        return wait_for(lambda: next((p for p in among if running(p)), None), timeout=30.0, what="a busy worker")
+
+
+@pytest.fixture(scope="module")
+def fleet():
+    foreign = worker_pids(os.getpid())
+    with TestClient(create_app(Settings(**FLEET_SETTINGS)), raise_server_exceptions=False) as c:
+        yield Fleet(c, foreign)
+
+
+class InThread:
+    """A request in a background thread; ``response()`` joins it."""
+
+    def __init__(self, client, body) -> None:
+        self.result: dict = {}
+        self.thread = threading.Thread(target=lambda: self.result.setdefault("r", post(client, body)))
+        self.thread.start()
+
+    def response(self):
+        self.thread.join(120.0)
+        return self.result["r"]
 
 
 def post(client, body, **kw):
@@ -47,13 +162,14 @@ def problem_of(response, status: int) -> dict:
     ],
     ids=["jerk-duration", "jerk-time_factor", "energy-time_factor", "duration-just-over", "time_factor-just-over"],
 )
-def test_overflowing_duration_or_time_factor_is_422_naming_the_field(client, body, field):
-    problem = problem_of(post(client, body), 422)
+def test_overflowing_duration_or_time_factor_is_422_naming_the_field(fleet, body, field):
+    problem = problem_of(post(fleet.client, body), 422)
     assert problem["pointer"] == f"/{field}"
     assert problem["detail"].startswith(f"/{field}: ")
 
 
-def test_duration_and_time_factor_bounds_are_in_openapi_and_solvable(client):
+def test_duration_and_time_factor_bounds_are_in_openapi_and_solvable(fleet):
+    client = fleet.client
     props = client.get("/openapi.json").json()["components"]["schemas"]["TrajectoryRequest"]["properties"]
     duration = next(s for s in props["duration"]["anyOf"] if s.get("type") == "number")
     time_factor = next(s for s in props["time_factor"]["anyOf"] if s.get("type") == "number")
@@ -62,3 +178,91 @@ def test_duration_and_time_factor_bounds_are_in_openapi_and_solvable(client):
     for extra in ({"duration": 1e4}, {"time_factor": 1e3}):
         r = post(client, {**TINY, "objective": "jerk", "sample_period": 1.0, **extra})
         assert r.status_code == 200, r.text
+
+
+# --------------------------------------------------------------------------------------------------
+# Workers that die: noticed while idle, retried once when killed during a solve, memory-limited
+# --------------------------------------------------------------------------------------------------
+
+
+def test_worker_killed_during_a_solve_is_retried_on_a_fresh_worker(fleet):
+    c = fleet.client
+    fleet.idle(full=True)
+    up = fleet.workers()
+    retries = metric(c, "topp_pool_crash_retries")
+    request = InThread(c, HEAVY)
+    os.kill(fleet.busy_worker(up), signal.SIGKILL)
+    r = request.response()
+    assert r.status_code == 200, r.text
+    assert r.json()["check"]["feasible"] is True
+    assert metric(c, "topp_pool_crash_retries") == retries + 1
+
+
+def test_request_that_exhausts_worker_memory_is_422_naming_the_limit(fleet):
+    c = fleet.client
+    fleet.idle()
+    restarts = metric(c, "topp_pool_worker_restarts")
+    # 2e8 samples of a 2 s motion: gigabytes of arrays, within the (raised) output caps.
+    problem = problem_of(post(c, {**TINY, "sample_period": 1e-8}), 422)
+    assert problem["type"].endswith("cap-exceeded")
+    assert "1024 MB" in problem["detail"] and "sample_period" in problem["detail"]
+    assert problem["details"] == {"budget": "memory_mb", "cap": 1024}
+    # The worker is replaced (a failed allocation may leave native state half-built), not left broken.
+    assert metric(c, "topp_pool_worker_restarts") == restarts + 1
+
+
+def test_pool_retries_a_crashed_job_once_then_reports_the_crash():
+    async def scenario():
+        async with WorkerPool(2, 0, crash_retries=1) as pool:
+            with pytest.raises(WorkerCrashed) as info:
+                await pool.run(pool_jobs.exit_hard, 3, timeout=30)
+            assert info.value.exitcode == 3
+            assert pool.retries == 1 and pool.restarts == 2
+
+    asyncio.run(scenario())
+
+
+def test_pool_retry_without_a_worker_in_the_remaining_budget_is_worker_lost():
+    async def scenario():
+        # A replacement needs 1 s to start; the job's budget is 0.3 s.
+        async with WorkerPool(1, 0, initializer=functools.partial(time.sleep, 1.0), crash_retries=1) as pool:
+            with pytest.raises(WorkerLost) as info:
+                await pool.run(pool_jobs.exit_hard, 3, timeout=0.3)
+            assert info.value.exitcode == 3 and info.value.retry_after >= 1
+            assert "retry after" in str(info.value)
+
+    asyncio.run(scenario())
+
+
+def test_second_crash_of_the_same_request_is_422_solver_crashed(fleet):
+    c = fleet.client
+    fleet.idle(full=True)
+    up = fleet.workers()
+    request = InThread(c, HEAVY)
+    first = fleet.busy_worker(up)
+    os.kill(first, signal.SIGKILL)
+    os.kill(fleet.busy_worker(up - {first}), signal.SIGKILL)  # the retry's worker
+    problem = problem_of(request.response(), 422)
+    assert problem["type"].endswith("solver-crashed")
+    assert problem["pointer"] == ""
+
+
+def test_idle_worker_death_is_noticed_within_1s_and_replaced_while_readyz_stays_200(fleet):
+    c = fleet.client
+    fleet.idle(full=True)
+    restarts = metric(c, "topp_pool_worker_restarts")
+    victim, survivor = sorted(fleet.workers())
+    os.kill(victim, signal.SIGKILL)
+    killed = time.monotonic()
+    statuses = []
+    # No solve request from here on: the pool finds the dead worker by itself.
+    while metric(c, "topp_pool_worker_restarts") == restarts:
+        statuses.append(c.get("/readyz").status_code)
+        assert time.monotonic() - killed < 1.0, "the dead worker was not noticed within 1 s"
+    while (r := c.get("/readyz")).json()["status"] != "ready":
+        statuses.append(r.status_code)
+        assert time.monotonic() - killed < 60.0, r.json()
+    assert set(statuses) <= {200}, statuses  # one worker was up all along
+    assert r.json()["workers"] == 2
+    workers = fleet.workers()
+    assert victim not in workers and survivor in workers and len(workers) == 2
