@@ -4,8 +4,22 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
+
+def _whole_number(value: Any) -> Any:
+    """97.0 is 97: JSON Schema's "integer" admits a float with no fractional part, so validation does too
+    (the models are strict otherwise). 97.5 is refused by name."""
+    if isinstance(value, float):
+        if not value.is_integer():
+            raise ValueError(f"must be a whole number (an integer), got {value!r}")
+        return int(value)
+    return value
+
+
+# After the int's constraints in an Annotated (Annotated[int, Field(ge=2), IntegralFloatAsInt]), so that
+# OpenAPI still shows them as "minimum" etc.
+IntegralFloatAsInt = BeforeValidator(_whole_number)
 PositiveFinite = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 PerJoint = PositiveFinite | list[PositiveFinite]
 # Output fields of every solving route.

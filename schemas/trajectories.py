@@ -12,10 +12,13 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationInfo, field_validator, model_validator
 
-from .common import OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
+from .common import IntegralFloatAsInt, OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
 
 MAX_DURATION_S = 1e4  # s; bound of duration
 MAX_TIME_FACTOR = 1e3  # bound of time_factor
+
+
+RobotName = Annotated[str, Field(min_length=1, description="built-in robot name, see GET /v1/robots")]
 
 
 class RobotRef(Strict):
@@ -28,7 +31,7 @@ class RobotRef(Strict):
     )
 
     @model_validator(mode="after")
-    def _one_source(self) -> "RobotRef":
+    def _one_source(self) -> RobotRef:
         if (self.name is None) == (self.urdf is None):
             raise ValueError("give exactly one of 'name' (a built-in robot) or 'urdf' (URDF text)")
         return self
@@ -87,7 +90,9 @@ class TrajectoryLimits(Strict):
 
 
 class TrajectoryRequest(Strict):
-    robot: Any = Field(
+    # The wire type (a name or a RobotRef, as OpenAPI shows it); _robot turns a name into a RobotRef,
+    # so a validated request always holds a RobotRef or None.
+    robot: RobotName | RobotRef | None = Field(
         None,
         description="built-in name, {\"name\", \"joints\"} or {\"urdf\", \"joints\"}; omitted: kinematic limits only",
         examples=["panda"],
@@ -108,7 +113,8 @@ class TrajectoryRequest(Strict):
     )
     limits: TrajectoryLimits = Field(
         default_factory=TrajectoryLimits,
-        description="velocity rad/s, acceleration rad/s^2, jerk rad/s^3, torque N m (per joint), cartesian (frame speeds)",
+        description="velocity rad/s, acceleration rad/s^2, jerk rad/s^3, torque N m (per joint), "
+        "cartesian (frame speeds)",
     )
     objective: Literal["time", "jerk", "energy"] = Field(
         "time",
@@ -141,7 +147,7 @@ class TrajectoryRequest(Strict):
         description="path units/s (knot units per s; cartesian: m of pose distance per s); ds/dt at the end "
         "(0: at rest)",
     )
-    gridpoints: Annotated[int, Field(ge=2)] | None = Field(
+    gridpoints: Annotated[int, Field(ge=2), IntegralFloatAsInt] | None = Field(
         None,
         description="count; TOPP-RA: a uniform grid of this many points (default: a graded grid within 5e-4 of the "
         "optimum); CasADi objectives: stages + 1, stages in [4, 2000] (default 61)",
@@ -153,7 +159,8 @@ class TrajectoryRequest(Strict):
     )
     initial_configuration: list[FiniteFloat] | None = Field(
         None, min_length=1,
-        description="with cartesian: joint positions the motion starts from (rad or m); its frame pose must be poses[0]",
+        description="with cartesian: joint positions the motion starts from (rad or m); "
+        "its frame pose must be poses[0]",
     )
 
     @field_validator("robot", mode="before")
@@ -190,7 +197,7 @@ class TrajectoryRequest(Strict):
         return value
 
     @model_validator(mode="after")
-    def _a_path(self) -> "TrajectoryRequest":
+    def _a_path(self) -> TrajectoryRequest:
         if self.waypoints is None and self.cartesian is None:
             raise ValueError("give waypoints (a joint path) or cartesian (a task-space path)")
         return self
@@ -276,7 +283,9 @@ class CartesianReport(BaseModel):
     interpolation: str = Field(description="decoupled or screw")
     positions: list[list[float]] = Field(description="m; the frame's position at each sample time (forward kinematics)")
     orientations: list[list[float]] = Field(description="quaternion [x, y, z, w] of the frame at each sample time")
-    max_deviation: CartesianDeviation = Field(description="largest distance from the commanded path over the dense check")
+    max_deviation: CartesianDeviation = Field(
+        description="largest distance from the commanded path over the dense check"
+    )
     tolerance: dict[str, float] = Field(description="position (m) and orientation (rad) tolerances")
     ik_points: int = Field(description="inverse-kinematics points of the joint path (its knots)")
     pose_s: list[float] = Field(description="path position s of each pose (m of pose distance, the knot units)")

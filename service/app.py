@@ -77,7 +77,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 def _document_problems(app: FastAPI) -> None:
     """OpenAPI as the service answers: every error response is application/problem+json with the
     Problem schema (FastAPI would list the schema under application/json, and its own validation
-    error shape for 422, which this service never sends)."""
+    error shape for 422, which this service never sends). A response documented with a model of its
+    own (/readyz's 503) stays as it is."""
     build = app.openapi
 
     def openapi() -> dict:
@@ -87,7 +88,7 @@ def _document_problems(app: FastAPI) -> None:
             for operation in (op for item in spec.get("paths", {}).values() for op in item.values()):
                 responses = operation.get("responses", {})
                 for status, response in responses.items():
-                    if status.isdigit() and int(status) >= 400:
+                    if status.isdigit() and int(status) >= 400 and not _own_model(response):
                         response["content"] = {errors.PROBLEM_MEDIA_TYPE: {"schema": problem}}
                 if "422" in responses and "requestBody" not in operation and operation.get("parameters"):
                     responses["422"]["description"] = "invalid path or query parameter"
@@ -99,3 +100,9 @@ def _document_problems(app: FastAPI) -> None:
         return app.openapi_schema
 
     app.openapi = openapi
+
+
+def _own_model(response: dict) -> bool:
+    refs = [media.get("schema", {}).get("$ref", "") for media in response.get("content", {}).values()]
+    generic = ("#/components/schemas/Problem", "#/components/schemas/HTTPValidationError", "")
+    return any(ref not in generic for ref in refs)

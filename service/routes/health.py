@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Literal
 
 from fastapi import APIRouter, Request
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import JSONResponse, PlainTextResponse
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from pydantic import BaseModel, Field
 
@@ -32,6 +32,8 @@ async def healthz() -> dict:
     "/readyz",
     summary="At least one solver worker is up and the server is not shutting down",
     response_model=Readiness,
+    responses={200: {"description": "at least one worker up (status ready or degraded)"},
+               503: {"model": Readiness, "description": "no worker up yet, or the server is shutting down"}},
 )
 async def readyz(request: Request, pool: PoolDep) -> JSONResponse:
     live = pool.live
@@ -45,10 +47,16 @@ async def readyz(request: Request, pool: PoolDep) -> JSONResponse:
     return JSONResponse(body, status_code=200 if status in ("ready", "degraded") else 503)
 
 
-@router.get("/metrics", summary="Prometheus metrics")
-async def metrics(pool: PoolDep, m: MetricsDep) -> Response:
+@router.get(
+    "/metrics",
+    summary="Prometheus metrics",
+    response_class=PlainTextResponse,
+    responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}},
+                     "description": "Prometheus text exposition format"}},
+)
+async def metrics(pool: PoolDep, m: MetricsDep) -> PlainTextResponse:
     m.pool_busy.set(pool.busy)
     m.pool_waiting.set(pool.waiting)
     m.pool_restarts.set(pool.restarts)
     m.pool_retries.set(pool.retries)
-    return Response(generate_latest(m.registry), media_type=CONTENT_TYPE_LATEST)
+    return PlainTextResponse(generate_latest(m.registry), media_type=CONTENT_TYPE_LATEST)

@@ -181,6 +181,92 @@ def test_duration_and_time_factor_bounds_are_in_openapi_and_solvable(fleet):
 
 
 # --------------------------------------------------------------------------------------------------
+# OpenAPI says what the service does: media types, statuses, and the request shapes it accepts
+# --------------------------------------------------------------------------------------------------
+
+PENDULUM_URDF = """<robot name="pendulum"><link name="base"/><link name="arm">
+  <inertial><origin xyz="0 0 -0.5"/><mass value="2.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0"
+  izz="0.01"/></inertial></link>
+  <joint name="hinge" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 1 0"/>
+  <limit lower="-3" upper="3" effort="15" velocity="3"/></joint></robot>"""
+
+
+def openapi(client) -> dict:
+    return client.get("/openapi.json").json()
+
+
+def resolve(spec: dict, schema: dict) -> dict:
+    ref = schema.get("$ref")
+    return spec["components"]["schemas"][ref.rsplit("/", 1)[1]] if ref else schema
+
+
+def test_metrics_and_readyz_are_documented_as_served(fleet):
+    c = fleet.client
+    paths = openapi(c)["paths"]
+    metrics = paths["/metrics"]["get"]["responses"]["200"]["content"]
+    assert list(metrics) == ["text/plain"]
+    assert c.get("/metrics").headers["content-type"].startswith("text/plain")
+    readyz = paths["/readyz"]["get"]["responses"]
+    assert set(readyz) == {"200", "503"}
+    for status in ("200", "503"):  # the same body, not a problem
+        assert readyz[status]["content"]["application/json"]["schema"]["$ref"].endswith("/Readiness")
+
+
+def documented_robots(spec: dict) -> list:
+    """One value for each shape the OpenAPI schema of ``robot`` admits: a name, each source of a
+    RobotRef (name or urdf, with and without joints), and null."""
+    values = []
+    for member in spec["components"]["schemas"]["TrajectoryRequest"]["properties"]["robot"]["anyOf"]:
+        member = resolve(spec, member)
+        if member.get("type") == "string":
+            values.append("double_pendulum")
+        elif member.get("type") == "null":
+            values.append(None)
+        else:
+            assert set(member["properties"]) == {"name", "urdf", "joints"}, member
+            values += [{"name": "double_pendulum"}, {"name": "ur5", "joints": ["shoulder_pan_joint", "elbow_joint"]},
+                       {"urdf": PENDULUM_URDF}, {"urdf": PENDULUM_URDF, "joints": ["hinge"]}]
+    return values
+
+
+def test_every_documented_shape_of_robot_and_gridpoints_is_accepted(fleet):
+    c = fleet.client
+    spec = openapi(c)
+    robots = documented_robots(spec)
+    assert "double_pendulum" in robots and None in robots and {"urdf": PENDULUM_URDF} in robots
+    for robot in robots:
+        dof = 1 if robot and "urdf" in robot else 2
+        body = {"waypoints": [[0.0] * dof, [0.5] * dof], "limits": {"velocity": 1.0, "acceleration": 2.0},
+                "sample_period": 0.1}
+        r = post(c, body if robot is None else {**body, "robot": robot})
+        assert r.status_code == 200, (robot, r.text)
+    gridpoints = next(m for m in spec["components"]["schemas"]["TrajectoryRequest"]["properties"]["gridpoints"]["anyOf"]
+                      if m.get("type") == "integer")
+    # JSON Schema's "integer" admits 97.0: so does the service.
+    for value in (97, 97.0, float(gridpoints["minimum"] + 1)):
+        r = post(c, {**TINY, "gridpoints": value})
+        assert r.status_code == 200, (value, r.text)
+        assert r.json()["solver"]["gridpoints"] == int(value)
+
+
+@pytest.mark.parametrize(
+    ("robot", "message"),
+    [(5, "robot must be a built-in name"), ("", "robot name must not be empty"),
+     ({"name": "panda", "urdf": "<robot/>"}, "give exactly one of 'name'"), ({"nme": "panda"}, "Extra inputs")],
+)
+def test_robot_validation_messages_are_kept(fleet, robot, message):
+    problem = problem_of(post(fleet.client, {**TINY, "robot": robot}), 422)
+    assert problem["pointer"].startswith("/robot") and message in problem["detail"], problem
+
+
+@pytest.mark.parametrize("value", [97.5, 2.5])
+def test_fractional_gridpoints_is_422_naming_the_field(fleet, value):
+    problem = problem_of(post(fleet.client, {**TINY, "gridpoints": value}), 422)
+    assert problem["pointer"] == "/gridpoints"
+    assert problem["detail"] == f"/gridpoints: must be a whole number (an integer), got {value!r}"
+
+
+# --------------------------------------------------------------------------------------------------
 # Workers that die: noticed while idle, retried once when killed during a solve, memory-limited
 # --------------------------------------------------------------------------------------------------
 
