@@ -7,11 +7,11 @@ import logging
 import os
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI
 
 from . import errors, jobs
-from .limits_middleware import BodySizeLimit
-from .metrics import Metrics
+from .limits_middleware import BodyLimits
+from .metrics import CountRequests, Metrics
 from .routes import health, profiles, robots, trajectories
 from .settings import Settings
 from .workers import WorkerPool
@@ -55,21 +55,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.metrics = Metrics()
-    app.state.shutting_down = False  # /readyz answers 503 once set
+    app.state.shutting_down = False  # /readyz answers 503 once set (by the lifespan, or cli on SIGTERM)
     errors.install(app)
     _document_problems(app)
     for router in (trajectories.router, profiles.router, robots.router, health.router):
         app.include_router(router)
 
-    # Added first, so it runs inside count_requests and the bodies it refuses (413) are counted too.
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
-
-    @app.middleware("http")
-    async def count_requests(request: Request, call_next):
-        response = await call_next(request)
-        route = request.scope.get("route")
-        app.state.metrics.requests.labels(getattr(route, "path", "unmatched"), str(response.status_code)).inc()
-        return response
+    # Added first, so it runs inside CountRequests and the bodies it refuses (413, 408) are counted too.
+    app.add_middleware(BodyLimits, max_bytes=settings.max_body_bytes,
+                       idle_timeout=settings.body_idle_timeout_s, total_timeout=settings.body_timeout_s)
+    app.add_middleware(CountRequests, metrics=app.state.metrics)
 
     return app
 

@@ -5,6 +5,11 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import time
+
+import uvicorn
+
+logger = logging.getLogger(__name__)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -17,16 +22,49 @@ def main(argv: list[str] | None = None) -> None:
     serve.add_argument("--log-level", default=os.environ.get("TOPP_LOG_LEVEL", "info"))
     args = parser.parse_args(argv)
 
-    import uvicorn
-
     from .app import create_app
+    from .limits_middleware import protocol_class
     from .settings import Settings
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     logging.getLogger("toppra").setLevel(logging.WARNING)
     overrides = {"workers": args.workers} if args.workers else {}
-    app = create_app(Settings(**overrides))
-    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level.lower(), log_config=None)
+    settings = Settings(**overrides)
+    app = create_app(settings)
+    config = uvicorn.Config(
+        app, host=args.host, port=args.port, log_level=args.log_level.lower(), log_config=None,
+        http=protocol_class(settings.header_timeout_s, settings.max_connections),
+    )
+    DrainingServer(config, app, settings.shutdown_drain_s).run()
+
+
+class DrainingServer(uvicorn.Server):
+    """uvicorn's server, telling the app when shutdown begins (/readyz then answers 503) and, with a
+    drain period, serving on for that long first, so that a load balancer polling readiness stops
+    sending before the listener closes. A second signal stops at once (gracefully, as uvicorn does)."""
+
+    def __init__(self, config: uvicorn.Config, app, drain_s: float) -> None:
+        super().__init__(config)
+        self.app, self.drain_s = app, drain_s
+        self.drain_until: float | None = None
+        self.drain_logged = False
+
+    def handle_exit(self, sig, frame) -> None:
+        # A signal handler: no logging here (its lock may be held by the interrupted code).
+        self.app.state.shutting_down = True
+        if self.drain_s > 0 and self.drain_until is None:
+            self.drain_until = time.monotonic() + self.drain_s
+            return
+        super().handle_exit(sig, frame)
+
+    async def on_tick(self, counter: int) -> bool:
+        if self.drain_until is not None:
+            if not self.drain_logged:
+                self.drain_logged = True
+                logger.info("shutting down: /readyz answers 503, serving on for %g s", self.drain_s)
+            if time.monotonic() >= self.drain_until:
+                self.should_exit = True
+        return await super().on_tick(counter)
 
 
 if __name__ == "__main__":

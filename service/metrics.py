@@ -1,4 +1,4 @@
-"""Prometheus metrics of the service (served at GET /metrics)."""
+"""Prometheus metrics of the service (served at GET /metrics) and the ASGI middleware that counts requests."""
 
 from __future__ import annotations
 
@@ -25,3 +25,33 @@ class Metrics:
         self.pool_retries = Gauge(
             "topp_pool_crash_retries", "Jobs run again on another worker after theirs died", registry=self.registry
         )
+
+
+class CountRequests:
+    """ASGI middleware: ``topp_requests`` by route template and status. Plain ASGI, not Starlette's
+    BaseHTTPMiddleware: that one raised "No response returned" (an ERROR with a traceback) whenever a
+    client left before its answer. Such a request is counted with status 499 (nginx's "client closed
+    request")."""
+
+    def __init__(self, app, metrics: Metrics) -> None:
+        self.app, self.metrics = app, metrics
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        status = "499"
+
+        async def send_counted(message):
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = str(message["status"])
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_counted)
+        except Exception:
+            status = "500"  # Starlette's outermost middleware answers it
+            raise
+        finally:
+            route = getattr(scope.get("route"), "path", "unmatched")
+            self.metrics.requests.labels(route, status).inc()

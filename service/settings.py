@@ -22,6 +22,15 @@ class Settings(BaseSettings):
     max_output_values: int = Field(
         1_000_000, ge=2, description="output samples x joints per response (bounds its size, ~25 MB)"
     )
+    # A client may hold a connection only so long: uvicorn bounds neither the request head nor the body.
+    header_timeout_s: float = Field(10.0, gt=0, description="time to send the request line and headers; past it 408")
+    body_idle_timeout_s: float = Field(10.0, gt=0, description="longest pause within a request body; past it 408")
+    body_timeout_s: float = Field(30.0, gt=0, description="time to send the whole request body; past it 408")
+    max_connections: int = Field(512, ge=1, description="open connections; a request on one more is answered 503")
+    shutdown_drain_s: float = Field(
+        0.0, ge=0, description="on SIGTERM, seconds /readyz answers 503 while requests are still served, before "
+        "the server stops (for a load balancer that polls readiness)"
+    )
     # Measured: a warmed worker maps ~380 MB (RSS ~180 MB); the largest in-cap requests tried peaked at
     # ~960 MB mapped (RSS ~660 MB). 2048 leaves room for those and refuses what would swap or OOM.
     worker_memory_mb: int = Field(

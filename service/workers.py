@@ -454,8 +454,7 @@ class WorkerPool:
             finally:
                 self._busy -= 1
             self._retries += 1
-            logger.warning("worker pid %s died during job %s (exitcode %s); running it again on another worker",
-                           worker.pid, getattr(fn, "__qualname__", fn), exitcode)
+            logger.warning("retrying job %s on another worker", getattr(fn, "__qualname__", fn))
             worker = await self._acquire_within(deadline, exitcode)
 
     async def _acquire_within(self, deadline: float, exitcode: int | None) -> _Worker:
