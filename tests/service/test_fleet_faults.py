@@ -352,3 +352,44 @@ def test_idle_worker_death_is_noticed_within_1s_and_replaced_while_readyz_stays_
     assert r.json()["workers"] == 2
     workers = fleet.workers()
     assert victim not in workers and survivor in workers and len(workers) == 2
+
+
+# --------------------------------------------------------------------------------------------------
+# The image (no Docker engine here: the Dockerfile is read for its essentials)
+# --------------------------------------------------------------------------------------------------
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def dockerfile_instructions() -> list[tuple[str, str]]:
+    text = (ROOT / "Dockerfile").read_text().replace("\\\n", " ")
+    lines = [line.strip() for line in text.splitlines()]
+    return [tuple(line.split(None, 1)) for line in lines if line and not line.startswith("#")]
+
+
+def test_dockerfile_has_libgomp_a_numeric_user_and_caches_in_tmp():
+    instructions = dockerfile_instructions()
+    runs = " ".join(arg for op, arg in instructions if op == "RUN")
+    assert "apt-get install" in runs and "libgomp1" in runs  # Pinocchio's wheel links libgomp.so.1
+    users = [arg for op, arg in instructions if op == "USER"]
+    assert users and users[-1].split(":")[0] == "10001"  # numeric: runAsNonRoot can check it
+    env = " ".join(arg for op, arg in instructions if op == "ENV")
+    for variable in ("MPLCONFIGDIR", "XDG_CACHE_HOME", "HOME"):
+        assert f"{variable}=/tmp" in env, variable
+    # Meshes go, the URDFs of the built-in robots stay.
+    from core.robots import BUILTIN_ROBOTS
+
+    assert "! -name '*.urdf'" in runs and all(r.urdf.endswith(".urdf") for r in BUILTIN_ROBOTS.values())
+
+
+def test_dockerignore_keeps_the_context_to_what_the_image_copies():
+    patterns = [line.strip() for line in (ROOT / ".dockerignore").read_text().splitlines()
+                if line.strip() and not line.startswith("#")]
+    assert patterns[0] == "*"  # everything out (.venv, .git, caches, tests) ...
+    back_in = {p[1:].rstrip("/") for p in patterns if p.startswith("!")}
+    copied = set()
+    for op, arg in dockerfile_instructions():
+        if op == "COPY":
+            copied.update(arg.split()[:-1])
+    assert copied and copied <= back_in, (copied, back_in)  # ... but what the Dockerfile copies
+    assert not any(p.startswith((".venv", ".git", "tests")) for p in back_in)
