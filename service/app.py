@@ -8,6 +8,7 @@ import os
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 
 from . import errors, jobs
 from .limits_middleware import BodyLimits
@@ -46,7 +47,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.shutting_down = True
             await pool.close()
 
-    app = FastAPI(
+    # /docs and /redoc with Swagger UI's and ReDoc's assets served from the package fastapi-offline
+    # (FastAPI's pages load them from a CDN: blank without internet). Without a validator Swagger UI
+    # fetches no badge from validator.swagger.io.
+    app = FastAPIOffline(
+        swagger_ui_parameters={"validatorUrl": None},
         title="topp-service",
         version="0.1.0",
         summary="Robot trajectories along a joint or task-space path (TOPP-RA, CasADi objectives) and classical "

@@ -266,6 +266,24 @@ def test_fractional_gridpoints_is_422_naming_the_field(fleet, value):
     assert problem["detail"] == f"/gridpoints: must be a whole number (an integer), got {value!r}"
 
 
+@pytest.mark.parametrize("page", ["/docs", "/redoc"])
+def test_docs_pages_reference_only_assets_the_service_serves(fleet, page):
+    """/docs and /redoc were blank without internet (their assets came from a CDN)."""
+    import re
+
+    c = fleet.client
+    r = c.get(page)
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    assert "http://" not in r.text and "https://" not in r.text
+    urls = re.findall(r"""(?:src|href|spec-url)=["']([^"']+)["']|url: *'([^']+)'""", r.text)
+    urls = [a or b for a, b in urls]
+    assert "/openapi.json" in urls and len(urls) >= 3, urls
+    for url in urls:
+        assert url.startswith("/") and not url.startswith("//"), url  # on this host
+        asset = c.get(url)
+        assert asset.status_code == 200 and len(asset.content) > 100, url
+
+
 # --------------------------------------------------------------------------------------------------
 # Workers that die: noticed while idle, retried once when killed during a solve, memory-limited
 # --------------------------------------------------------------------------------------------------
