@@ -124,6 +124,8 @@ class MemoryLimitExceeded(PoolError):
 
     def __str__(self) -> str:
         why = f" ({self.reason})" if self.reason else ""
+        if not self.limit_mb:  # no limit set: the machine's memory ran out
+            return f"the job ran out of memory{why}"
         return f"the job needed more memory than the worker limit of {self.limit_mb} MB{why}"
 
 
