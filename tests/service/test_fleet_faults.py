@@ -289,6 +289,27 @@ def test_docs_pages_reference_only_assets_the_service_serves(fleet, page):
 # --------------------------------------------------------------------------------------------------
 
 
+def test_idle_worker_death_is_noticed_within_1s_and_replaced_while_readyz_stays_200(fleet):
+    c = fleet.client
+    fleet.idle(full=True)
+    restarts = metric(c, "topp_pool_worker_restarts")
+    victim, survivor = sorted(fleet.workers())
+    os.kill(victim, signal.SIGKILL)
+    killed = time.monotonic()
+    statuses = []
+    # No solve request from here on: the pool finds the dead worker by itself.
+    while metric(c, "topp_pool_worker_restarts") == restarts:
+        statuses.append(c.get("/readyz").status_code)
+        assert time.monotonic() - killed < 1.0, "the dead worker was not noticed within 1 s"
+    while (r := c.get("/readyz")).json()["status"] != "ready":
+        statuses.append(r.status_code)
+        assert time.monotonic() - killed < 60.0, r.json()
+    assert set(statuses) <= {200}, statuses  # one worker was up all along
+    assert r.json()["workers"] == 2
+    workers = fleet.workers()
+    assert victim not in workers and survivor in workers and len(workers) == 2
+
+
 def test_worker_killed_during_a_solve_is_retried_on_a_fresh_worker(fleet):
     c = fleet.client
     fleet.idle(full=True)
@@ -349,27 +370,6 @@ def test_second_crash_of_the_same_request_is_422_solver_crashed(fleet):
     problem = problem_of(request.response(), 422)
     assert problem["type"].endswith("solver-crashed")
     assert problem["pointer"] == ""
-
-
-def test_idle_worker_death_is_noticed_within_1s_and_replaced_while_readyz_stays_200(fleet):
-    c = fleet.client
-    fleet.idle(full=True)
-    restarts = metric(c, "topp_pool_worker_restarts")
-    victim, survivor = sorted(fleet.workers())
-    os.kill(victim, signal.SIGKILL)
-    killed = time.monotonic()
-    statuses = []
-    # No solve request from here on: the pool finds the dead worker by itself.
-    while metric(c, "topp_pool_worker_restarts") == restarts:
-        statuses.append(c.get("/readyz").status_code)
-        assert time.monotonic() - killed < 1.0, "the dead worker was not noticed within 1 s"
-    while (r := c.get("/readyz")).json()["status"] != "ready":
-        statuses.append(r.status_code)
-        assert time.monotonic() - killed < 60.0, r.json()
-    assert set(statuses) <= {200}, statuses  # one worker was up all along
-    assert r.json()["workers"] == 2
-    workers = fleet.workers()
-    assert victim not in workers and survivor in workers and len(workers) == 2
 
 
 # --------------------------------------------------------------------------------------------------
