@@ -15,7 +15,13 @@ from pydantic import Field, FiniteFloat, ValidationInfo, field_validator, model_
 from core.paths import INTERPOLATIONS
 from core.pipeline import OBJECTIVES
 
-from .common import Answer, OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
+from .common import Answer, IntegralFloatAsInt, OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
+
+MAX_DURATION_S = 1e4  # s; bound of duration
+MAX_TIME_FACTOR = 1e3  # bound of time_factor
+
+
+RobotName = Annotated[str, Field(min_length=1, description="built-in robot name, see GET /v1/robots")]
 
 
 class RobotRef(Strict):
@@ -98,7 +104,9 @@ ScalingFactor = Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]
 
 
 class TrajectoryRequest(Strict):
-    robot: Any = Field(
+    # The wire type (a name or a RobotRef, as OpenAPI shows it); _robot turns a name into a RobotRef,
+    # so a validated request always holds a RobotRef or None.
+    robot: RobotName | RobotRef | None = Field(
         None,
         description="built-in name, {\"name\", \"joints\"} or {\"urdf\", \"joints\"}; omitted: kinematic limits only",
         examples=["panda"],
@@ -142,13 +150,16 @@ class TrajectoryRequest(Strict):
         description="dimensionless, >= 0; jerk / energy: per-joint weights of the squared jerk or torque (default 1); "
         "not used by time",
     )
-    duration: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = Field(
-        None, description="s; jerk / energy: the total time (used over time_factor); not used by time"
-    )
-    time_factor: Annotated[float, Field(ge=1, allow_inf_nan=False)] | None = Field(
+    # Upper bounds keep the NLP's stage arithmetic finite (1.7e308 s overflowed into a 500).
+    duration: Annotated[float, Field(gt=0, le=MAX_DURATION_S, allow_inf_nan=False)] | None = Field(
         None,
-        description="dimensionless, >= 1; jerk / energy: total time as a multiple of the TOPP-RA minimum time "
-        "(default 1.5); not used by time",
+        description=f"s, at most {MAX_DURATION_S:g}; jerk / energy: the total time (used over time_factor); "
+        "not used by time",
+    )
+    time_factor: Annotated[float, Field(ge=1, le=MAX_TIME_FACTOR, allow_inf_nan=False)] | None = Field(
+        None,
+        description=f"dimensionless, in [1, {MAX_TIME_FACTOR:g}]; jerk / energy: total time as a multiple of the "
+        "TOPP-RA minimum time (default 1.5); not used by time",
     )
     start_path_velocity: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
         0.0,
@@ -160,7 +171,7 @@ class TrajectoryRequest(Strict):
         description="path units/s (knot units per s; cartesian: m of pose distance per s); ds/dt at the end "
         "(0: at rest)",
     )
-    gridpoints: Annotated[int, Field(ge=2)] | None = Field(
+    gridpoints: Annotated[int, Field(ge=2), IntegralFloatAsInt] | None = Field(
         None,
         description="count; TOPP-RA: a uniform grid of this many points (default: a graded grid within 5e-4 of the "
         "optimum); CasADi objectives: stages + 1, stages in [4, 2000] (default 61)",
