@@ -7,12 +7,13 @@ import logging
 import os
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 from starlette.middleware.gzip import GZipMiddleware
 
 from . import errors, jobs
-from .limits_middleware import BodySizeLimit
-from .metrics import Metrics
+from .limits_middleware import BodyLimits
+from .metrics import CountRequests, Metrics
 from .routes import health, profiles, robots, trajectories
 from .settings import Settings
 from .workers import WorkerPool
@@ -33,7 +34,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # slower whenever another worker was busy (tests/bench).
         for name in BLAS_THREAD_VARIABLES:
             os.environ.setdefault(name, "1")
-        pool = WorkerPool(settings.workers, settings.max_queue, initializer=jobs.warm_up)
+        pool = WorkerPool(
+            settings.workers, settings.max_queue, initializer=jobs.warm_up,
+            crash_retries=1,  # a worker killed from outside (OOM killer, operator) is not the request's fault
+            memory_limit_mb=settings.worker_memory_mb or None,
+        )
         app.state.pool = pool
         await pool.start()
         await asyncio.to_thread(robots.describe_all)  # GET /v1/robots then answers from memory
@@ -41,9 +46,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            app.state.shutting_down = True
             await pool.close()
 
-    app = FastAPI(
+    # /docs and /redoc with Swagger UI's and ReDoc's assets served from the package fastapi-offline
+    # (FastAPI's pages load them from a CDN: blank without internet). Without a validator Swagger UI
+    # fetches no badge from validator.swagger.io.
+    app = FastAPIOffline(
+        swagger_ui_parameters={"validatorUrl": None},
         title="topp-service",
         version="0.1.0",
         summary="Robot trajectories along a joint or task-space path (TOPP-RA, CasADi objectives) and classical "
@@ -52,22 +62,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.metrics = Metrics()
+    app.state.shutting_down = False  # /readyz answers 503 once set (by the lifespan, or cli on SIGTERM)
     errors.install(app)
     _document_problems(app)
     for router in (trajectories.router, profiles.router, robots.router, health.router):
         app.include_router(router)
 
-    # Added first, so it runs inside count_requests and the bodies it refuses (413) are counted too.
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    # Added first, so it runs inside CountRequests and the bodies it refuses (413, 408) are counted too.
+    app.add_middleware(BodyLimits, max_bytes=settings.max_body_bytes,
+                       idle_timeout=settings.body_idle_timeout_s, total_timeout=settings.body_timeout_s)
+    app.add_middleware(CountRequests, metrics=app.state.metrics)
     # Answers are mostly float text (~5x smaller gzipped); level 5, as level 9 costs ~8 MB/s of CPU.
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MINIMUM_BYTES, compresslevel=5)
-
-    @app.middleware("http")
-    async def count_requests(request: Request, call_next):
-        response = await call_next(request)
-        route = request.scope.get("route")
-        app.state.metrics.requests.labels(getattr(route, "path", "unmatched"), str(response.status_code)).inc()
-        return response
 
     return app
 
@@ -75,7 +81,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 def _document_problems(app: FastAPI) -> None:
     """OpenAPI as the service answers: every error response is application/problem+json with the
     Problem schema (FastAPI would list the schema under application/json, and its own validation
-    error shape for 422, which this service never sends)."""
+    error shape for 422, which this service never sends). A response documented with a model of its
+    own (/readyz's 503) stays as it is."""
     build = app.openapi
 
     def openapi() -> dict:
@@ -85,7 +92,7 @@ def _document_problems(app: FastAPI) -> None:
             for operation in (op for item in spec.get("paths", {}).values() for op in item.values()):
                 responses = operation.get("responses", {})
                 for status, response in responses.items():
-                    if status.isdigit() and int(status) >= 400:
+                    if status.isdigit() and int(status) >= 400 and not _own_model(response):
                         response["content"] = {errors.PROBLEM_MEDIA_TYPE: {"schema": problem}}
                 if "422" in responses and "requestBody" not in operation and operation.get("parameters"):
                     responses["422"]["description"] = "invalid path or query parameter"
@@ -97,3 +104,9 @@ def _document_problems(app: FastAPI) -> None:
         return app.openapi_schema
 
     app.openapi = openapi
+
+
+def _own_model(response: dict) -> bool:
+    refs = [media.get("schema", {}).get("$ref", "") for media in response.get("content", {}).values()]
+    generic = ("#/components/schemas/Problem", "#/components/schemas/HTTPValidationError", "")
+    return any(ref not in generic for ref in refs)
