@@ -251,7 +251,10 @@ def _stop_process(process: BaseProcess, grace: float) -> None:
     if process.exitcode is None:
         logger.error("worker pid %s did not die after SIGKILL", process.pid)
         return
-    process.close()
+    try:
+        process.close()
+    except (ValueError, AttributeError):  # closed meanwhile by another reaper (close() is not idempotent)
+        pass
 
 
 def _reap(worker: _Worker, grace: float) -> None:
