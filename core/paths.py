@@ -27,11 +27,14 @@ one spline per corner-free run (each with the chosen end conditions), joined int
 polynomial; at a corner q' and q'' jump, so a motion along the path must stop there (path speed
 zero at ``corner_knots``). Evaluated exactly at a corner, derivatives are the right-hand side's
 (the next run's). ``runs()`` gives the runs as smooth JointPaths. Without corners nothing changes.
+
+``polyline_deviation`` (``JointPath.deviation_from_polyline``) measures how far points (a path's,
+or a trajectory's samples) are from the polyline through the waypoints, for any interpolation.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from scipy.interpolate import BSpline, CubicSpline, PPoly, make_interp_spline, make_lsq_spline
@@ -56,6 +59,69 @@ def chord_length_knots(waypoints: np.ndarray) -> np.ndarray:
     """Cumulative Euclidean distance along the waypoints, starting at 0; shape (K,)."""
     steps = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
     return np.concatenate(([0.0], np.cumsum(steps)))
+
+
+class PolylineDeviation(NamedTuple):
+    """The point farthest from a polyline: its ``distance`` (joint units, Euclidean), the
+    ``segment`` k (waypoints k -> k+1) nearest to it, and its index ``sample`` among the points."""
+
+    distance: float
+    segment: int
+    sample: int
+
+
+def polyline_deviation(waypoints: np.ndarray, q: np.ndarray, block: int = 200_000) -> PolylineDeviation:
+    """The largest distance of points q (M, n) from the polyline through ``waypoints`` (K, n): each
+    point's distance to the nearest point of any segment, the largest over the points.
+
+    Vectorised over points and segments, in chunks of points of at most ``block`` point x segment x
+    joint products: products that small stay on one thread in OpenBLAS, where more threads on a
+    busy machine cost several times what they give (10^4 points x 200 segments of 7 joints: about
+    0.1 s on a shared 2-core machine). The expanded |p - a - t v|^2 (about the waypoints' mean, so
+    its squares are small) picks each point's two nearest segments, whose distances are then
+    recomputed from the coordinates: a point on the polyline is at distance 0 to the rounding of
+    its coordinates.
+    """
+    W = np.asarray(waypoints, dtype=float)
+    P = np.atleast_2d(np.asarray(q, dtype=float))
+    if W.ndim != 2 or W.shape[0] < 1 or P.ndim != 2 or P.shape[1] != W.shape[1] or P.shape[0] < 1:
+        raise ValueError(f"need waypoints (K, n) and points (M, n) of the same n, got {W.shape} and {P.shape}")
+    centre = W.mean(axis=0)
+    W, P = W - centre, P - centre
+    if W.shape[0] == 1:
+        W = np.vstack((W, W))
+    A, V = W[:-1], np.diff(W, axis=0)  # segment k: A[k] + t V[k], t in [0, 1]
+    S, n = V.shape
+    vv = np.einsum("ij,ij->i", V, V)
+    av, aa = np.einsum("ij,ij->i", A, V), np.einsum("ij,ij->i", A, A)
+    inv = np.divide(1.0, vv, out=np.zeros_like(vv), where=vv > 0)  # a zero-length segment is its point
+    chunk = max(1, block // (S * n))
+    best = PolylineDeviation(-1.0, 0, 0)
+    for start in range(0, P.shape[0], chunk):
+        p = P[start : start + chunk]
+        rows = np.arange(p.shape[0])
+        pv = p @ V.T
+        pv -= av  # (p - a) . v, (chunk, S)
+        t = np.clip(pv * inv, 0.0, 1.0)
+        d2 = p @ A.T  # |p - a - t v|^2 = |p|^2 - 2 p . a + |a|^2 - t (2 (p - a) . v - t |v|^2)
+        d2 *= -2.0
+        d2 += aa
+        d2 += np.einsum("ij,ij->i", p, p)[:, None]
+        pv *= 2.0
+        pv -= t * vv
+        pv *= t
+        d2 -= pv
+        near = [np.argmin(d2, axis=1)]
+        if S > 1:  # and the second nearest
+            d2[rows, near[0]] = np.inf
+            near.append(np.argmin(d2, axis=1))
+        exact = np.stack([np.linalg.norm(p - A[k] - t[rows, k][:, None] * V[k], axis=1) for k in near], axis=1)
+        pick = np.argmin(exact, axis=1)
+        dist = exact[rows, pick]
+        i = int(np.argmax(dist))
+        if dist[i] > best.distance:
+            best = PolylineDeviation(float(dist[i]), int(near[pick[i]][i]), start + i)
+    return best
 
 
 class JointPath:
@@ -148,7 +214,10 @@ class JointPath:
         self.corners = c
         if c.size:
             bounds = np.concatenate(([0], c, [q.shape[0] - 1]))
-            self._runs = [JointPath(q[a : b + 1], s[a : b + 1], interpolation) for a, b in zip(bounds[:-1], bounds[1:])]
+            self._runs = [
+                JointPath(q[a : b + 1], s[a : b + 1], interpolation)
+                for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+            ]
             # One PPoly of the runs' pieces: the breakpoints are the knots, each corner once.
             coeffs = np.concatenate([r._spline.c for r in self._runs], axis=1)
             self._spline = PPoly(coeffs, s, extrapolate=True)
@@ -165,12 +234,17 @@ class JointPath:
             self._spline = CubicSpline(s, q, axis=0, bc_type=_BC[interpolation])
         self._derivatives = [self._spline] + [self._spline.derivative(k) for k in (1, 2, 3)]
 
+    def deviation_from_polyline(self, q: np.ndarray) -> PolylineDeviation:
+        """The largest distance of points q (M, n) (the path's, or a trajectory's samples) from the
+        polyline through this path's waypoints; see ``polyline_deviation``."""
+        return polyline_deviation(self.waypoints, q)
+
     @property
     def corner_knots(self) -> np.ndarray:
         """Path positions (C,) of the corners, where the path speed must be zero; empty if none."""
         return self.knots[self.corners]
 
-    def runs(self) -> list["JointPath"]:
+    def runs(self) -> list[JointPath]:
         """The corner-free runs as smooth JointPaths (the path itself when it has no corners)."""
         return list(self._runs) if self.corners.size else [self]
 
@@ -185,7 +259,7 @@ class JointPath:
         t = np.concatenate(([s[0]] * (k + 1), inner, [s[-1]] * (k + 1)))
         # Least squares on 5 points per piece: the cubic spline lies in this spline space, so
         # the fit reproduces it to rounding.
-        x = np.unique(np.concatenate([np.linspace(a, b, 5) for a, b in zip(s[:-1], s[1:])]))
+        x = np.unique(np.concatenate([np.linspace(a, b, 5) for a, b in zip(s[:-1], s[1:], strict=True)]))
         return make_lsq_spline(x, self._spline(x), t, k=k, axis=0)
 
     @property

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from core.errors import InvalidInput
-from core.paths import INTERPOLATIONS, JointPath, chord_length_knots
+from core.paths import INTERPOLATIONS, JointPath, chord_length_knots, polyline_deviation
+from tests.planner_paths import polyline
 
 WAYPOINTS = np.array(
     [
@@ -23,7 +24,7 @@ WAYPOINTS = np.array(
 
 def test_chord_length_knots_are_cumulative_euclidean_distances():
     expected = [0.0]
-    for a, b in zip(WAYPOINTS[:-1], WAYPOINTS[1:]):
+    for a, b in zip(WAYPOINTS[:-1], WAYPOINTS[1:], strict=True):
         expected.append(expected[-1] + math.dist(a, b))
     np.testing.assert_allclose(chord_length_knots(WAYPOINTS), expected, rtol=1e-14)
     path = JointPath(WAYPOINTS)
@@ -256,3 +257,61 @@ def test_bspline_form_is_the_same_curve(interpolation):
     for order in range(2 if path.corners.size else 4):
         np.testing.assert_allclose(spline.derivative(order)(s) if order else spline(s), path(s, order),
                                    rtol=0, atol=1e-9 * max(1.0, np.abs(path(s, order)).max()))
+
+
+# ----------------------------------------------------------------------------------------------
+# polyline_deviation, on seeded planner-like polylines (tests/planner_paths.py) inside the Panda's
+# position limits.
+
+PANDA_LOWER = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])  # rad, published
+PANDA_UPPER = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
+
+
+def _planner(seed: int, count: int = 40) -> np.ndarray:
+    return polyline(count, PANDA_LOWER, PANDA_UPPER, seed=seed)
+
+
+def _brute_force_distances(waypoints: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(M,) distance of each point to the polyline: every segment's nearest point, one segment at
+    a time, straight from the coordinates (no expanded squares)."""
+    best = np.full(q.shape[0], np.inf)
+    for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
+        v = b - a
+        t = np.clip((q - a) @ v / (v @ v), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(q - (a + t[:, None] * v), axis=1))
+    return best
+
+
+# -- polyline_deviation ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_polyline_deviation_against_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    waypoints = _planner(seed, 120)
+    q = np.concatenate((
+        waypoints[rng.integers(0, 120, 50)] + rng.normal(scale=0.02, size=(50, 7)),  # near the path
+        rng.uniform(PANDA_LOWER, PANDA_UPPER, (50, 7)),  # anywhere
+        waypoints[:-1] + rng.uniform(0, 1, (119, 1)) * np.diff(waypoints, axis=0),  # on it
+    ))
+    brute = _brute_force_distances(waypoints, q)
+    dev = polyline_deviation(waypoints, q, block=5000)  # several chunks
+    assert dev.distance == pytest.approx(brute.max(), rel=1e-12) and dev.sample == int(np.argmax(brute))
+    worst = q[dev.sample]
+    a, b = waypoints[dev.segment], waypoints[dev.segment + 1]
+    t = np.clip((worst - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
+    assert np.linalg.norm(worst - a - t * (b - a)) == pytest.approx(dev.distance, rel=1e-12)  # the nearest segment
+    on = polyline_deviation(waypoints, q[-119:])
+    assert on.distance <= 1e-15 * 3 * np.abs(waypoints).max()  # on the polyline: 0 to coordinate rounding
+
+
+def test_polyline_deviation_of_a_cubic_path_and_of_a_single_point():
+    path = JointPath(WAYPOINTS)  # a cubic spline bulges beyond its polyline
+    q = path(np.linspace(*path.interval, 3001))
+    dev = path.deviation_from_polyline(q)
+    assert dev.distance == pytest.approx(_brute_force_distances(WAYPOINTS, q).max(), rel=1e-12)
+    assert dev.distance > 0.01
+    single = polyline_deviation(WAYPOINTS[:2], WAYPOINTS[1] + [0.0, 0.3, 0.4])
+    assert single == (pytest.approx(0.5), 0, 0)
+    with pytest.raises(ValueError):
+        polyline_deviation(WAYPOINTS, np.zeros((3, 2)))
