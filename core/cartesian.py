@@ -645,7 +645,7 @@ def path_positions(plan_: CartesianPlan, trajectory, times: np.ndarray) -> np.nd
         return timing.at_time(times)[0]
     path = plan_.path
     q = trajectory.evaluate(times, jerk=False).positions
-    table = np.linspace(*path.interval, 20 * path.knots.size)
+    table = np.linspace(*path.interval, 20 * path.breaks.size)
     q_table = path(table)
     from scipy.spatial import cKDTree
 

@@ -251,8 +251,8 @@ def optimise(
 
     per_piece = _PieceData(
         _piece_coefficients(path, scale),
-        (0.5 * (path.knots[:-1] + path.knots[1:]) - s0) * scale,
-        0.5 * np.diff(path.knots) * scale,
+        (0.5 * (path.breaks[:-1] + path.breaks[1:]) - s0) * scale,
+        0.5 * np.diff(path.breaks) * scale,
         _dynamics_coefficients(path, scale, robot) if need_dyn else None,
         _frame_coefficients(path, scale, frame_limit) if frame_limit is not None else None,
     )
@@ -263,7 +263,7 @@ def optimise(
         # to TOPP-RA's time in it.
         T0 = TIME_WARM_FACTOR * t_min if T is None else T
         k = t_min / T0
-        piece_t = np.diff(topp.waypoint_times()) / k  # warm-start durations of the pieces (s)
+        piece_t = np.diff(topp.break_times()) / k  # warm-start durations of the pieces (s)
         first = _group(piece_t, N, corners) if group else np.arange(piece_t.size + 1)
         seg_t = np.add.reduceat(piece_t, first[:-1])
         n_g = _allocate(N, seg_t)
@@ -272,7 +272,7 @@ def optimise(
         jerky = objective == "jerk" or limits.jerk is not None
         n_g, K = _points(n_g, np.diff(first)) if jerky else (n_g, 3)
         seg = np.repeat(np.arange(n_g.size), n_g)
-        layout = _Layout(n_g, seg, (path.knots - s0) * scale, first, K)
+        layout = _Layout(n_g, seg, (path.breaks - s0) * scale, first, K)
         stops = layout.bounds[np.isin(first, corners)]  # nodes at the corners: the motion stops there
 
         # Warm start: TOPP-RA rescaled to T0, sampled at the node times.
@@ -335,7 +335,7 @@ def optimise(
 
     # Grouped segments first; where they do not give a feasible trajectory, the exact layout
     # (a segment per piece) as before.
-    group = bool(np.any(np.diff(_group(np.diff(topp.waypoint_times()), N, corners)) > 1))
+    group = bool(np.any(np.diff(_group(np.diff(topp.break_times()), N, corners)) > 1))
     try:
         traj, report, status = attempt(group)
     except SolverFailed:
@@ -546,7 +546,7 @@ def _point_positions(x: np.ndarray, layout: _Layout) -> np.ndarray:
 def _piece_coefficients(path: JointPath, scale: float) -> np.ndarray:
     """Taylor coefficients (P, n, 6) of every path piece about its middle, in r units:
     q(r) = sum_m C[p, :, m] (r - r_mid)^m on piece p (exact: the pieces are of degree <= 5)."""
-    mids = 0.5 * (path.knots[:-1] + path.knots[1:])
+    mids = 0.5 * (path.breaks[:-1] + path.breaks[1:])
     b = path.bspline()
     out = np.zeros((mids.size, path.dof, 6))
     fact = 1.0
@@ -597,7 +597,7 @@ def _piece_fit(path: JointPath, scale: float, fn) -> np.ndarray:
     ``fn(q, q'(r), q''(r)) -> (K, m)`` sampled at 2 (D+1) Chebyshev points of every piece."""
     D = DYNAMICS_DEGREE
     x = np.cos(np.pi * (np.arange(2 * (D + 1)) + 0.5) / (2 * (D + 1)))
-    mids, half = 0.5 * (path.knots[:-1] + path.knots[1:]), 0.5 * np.diff(path.knots)
+    mids, half = 0.5 * (path.breaks[:-1] + path.breaks[1:]), 0.5 * np.diff(path.breaks)
     s = (mids[:, None] + half[:, None] * x).ravel()
     per_r = 1.0 / scale
     y = np.asarray(fn(path(s, 0), path(s, 1) * per_r, path(s, 2) * per_r**2)).reshape(mids.size, x.size, -1)

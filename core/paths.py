@@ -28,6 +28,10 @@ polynomial; at a corner q' and q'' jump, so a motion along the path must stop th
 zero at ``corner_knots``). Evaluated exactly at a corner, derivatives are the right-hand side's
 (the next run's). ``runs()`` gives the runs as smooth JointPaths. Without corners nothing changes.
 
+Pieces and waypoints: ``breaks`` (P+1,) are the path positions where its polynomial pieces join
+(where q''' may jump, and q' at a corner); ``waypoint_s`` (K,) the path positions nearest the
+waypoints. Both are ``knots`` for every interpolation; consumers use the one they mean.
+
 ``polyline_deviation`` (``JointPath.deviation_from_polyline``) measures how far points (a path's,
 or a trajectory's samples) are from the polyline through the waypoints, for any interpolation.
 """
@@ -232,7 +236,13 @@ class JointPath:
             self._spline = make_interp_spline(s, q, k=5, bc_type=(ends, ends), axis=0)
         else:
             self._spline = CubicSpline(s, q, axis=0, bc_type=_BC[interpolation])
+        self.breaks = s
         self._derivatives = [self._spline] + [self._spline.derivative(k) for k in (1, 2, 3)]
+
+    @property
+    def waypoint_s(self) -> np.ndarray:
+        """Path positions (K,) nearest the waypoints: where the path passes them (``knots``)."""
+        return self.knots
 
     def deviation_from_polyline(self, q: np.ndarray) -> PolylineDeviation:
         """The largest distance of points q (M, n) (the path's, or a trajectory's samples) from the
@@ -254,7 +264,7 @@ class JointPath:
         corner, where the path is C0, is a knot of multiplicity 3)."""
         if isinstance(self._spline, BSpline):
             return self._spline
-        s, k = self.knots, 3
+        s, k = self.breaks, 3
         inner = np.sort(np.concatenate((s[1:-1], np.repeat(self.corner_knots, k - 1))))
         t = np.concatenate(([s[0]] * (k + 1), inner, [s[-1]] * (k + 1)))
         # Least squares on 5 points per piece: the cubic spline lies in this spline space, so

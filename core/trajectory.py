@@ -156,13 +156,18 @@ class PathTrajectory(Trajectory):
         return _along_path(self.path, t, s, sd, sdd, 0.0, jerk)  # s_dddot = 0 inside a stage
 
     def breakpoints(self) -> np.ndarray:
-        """The grid's times, where the path acceleration steps, and the waypoints' times, where
-        the spline's third derivative jumps (a grid given by a caller need not contain them)."""
-        return np.union1d(self.timing.t, self.waypoint_times())
+        """The grid's times, where the path acceleration steps, and the times of the path's
+        ``breaks``, where its pieces join and its third derivative jumps (a grid given by a caller
+        need not contain them)."""
+        return np.union1d(self.timing.t, self.break_times())
+
+    def break_times(self) -> np.ndarray:
+        """Times (P+1,) at which the trajectory passes the path's ``breaks`` (its pieces' ends)."""
+        return self.timing.time_at(self.path.breaks)
 
     def waypoint_times(self) -> np.ndarray:
-        """Times (K,) at which the trajectory passes the path's waypoints."""
-        return self.timing.time_at(self.path.knots)
+        """Times (K,) at which the trajectory passes the path's waypoints (``waypoint_s``)."""
+        return self.timing.time_at(self.path.waypoint_s)
 
 
 class JerkTimedTrajectory(Trajectory):
@@ -207,12 +212,20 @@ class JerkTimedTrajectory(Trajectory):
         return _along_path(self.path, t, s, v, a, j, jerk)
 
     def breakpoints(self) -> np.ndarray:
-        """Every stage's start and end, and the waypoints' times, where the path's q''' may jump."""
-        return np.union1d(self.t, self.waypoint_times())
+        """Every stage's start and end, and the times of the path's ``breaks``, where its q''' may jump."""
+        return np.union1d(self.t, self.break_times())
+
+    def break_times(self) -> np.ndarray:
+        """Times (P+1,) at which the trajectory passes the path's ``breaks`` (bisection on s(t))."""
+        return self._pass_times(self.path.breaks)
 
     def waypoint_times(self) -> np.ndarray:
-        """Times (K,) at which the trajectory passes the path's waypoints (bisection on s(t))."""
-        out = self.time_at(self.path.knots)
+        """Times (K,) at which the trajectory passes the path's waypoints (``waypoint_s``)."""
+        return self._pass_times(self.path.waypoint_s)
+
+    def _pass_times(self, s: np.ndarray) -> np.ndarray:
+        """``time_at`` of path positions (M,) from the path's start to its end, those two exact."""
+        out = self.time_at(s)
         out[0], out[-1] = 0.0, self.duration
         return out
 

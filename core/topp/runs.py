@@ -216,7 +216,7 @@ def _time_optimal_smooth(
     if fixed is not None:
         sigma, x, excess, converged = fixed, solver.solve(fixed), float("nan"), False
     else:
-        knots = (path.knots - path.knots[0]) / L
+        knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points
         # Half the stage budget for accuracy, the rest to repair stages that break a limit inside.
         sigma, x, excess, converged = adaptive(solver, tolerance, max_stages // 2, knots)
         sigma, x = repair_stages(solver, sigma, x, max_stages)

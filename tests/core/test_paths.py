@@ -315,3 +315,10 @@ def test_polyline_deviation_of_a_cubic_path_and_of_a_single_point():
     assert single == (pytest.approx(0.5), 0, 0)
     with pytest.raises(ValueError):
         polyline_deviation(WAYPOINTS, np.zeros((3, 2)))
+
+
+def test_breaks_and_waypoint_s_are_the_knots():
+    for interpolation in INTERPOLATIONS:
+        path = JointPath(WAYPOINTS, knots=[0.0, 0.7, 1.5, 2.6, 3.0], interpolation=interpolation)
+        np.testing.assert_array_equal(path.breaks, path.knots)
+        np.testing.assert_array_equal(path.waypoint_s, path.knots)
