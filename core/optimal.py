@@ -553,7 +553,7 @@ def _piece_coefficients(path: JointPath, scale: float) -> np.ndarray:
     for m in range(6):
         fact *= max(m, 1)
         if m <= b.k:
-            d = path(mids, m) if m <= 3 else b.derivative(m)(mids)
+            d = path(mids, m)  # orders 0..5 (scipy gives no 4th derivative of a C2 BSpline)
             out[:, :, m] = d / fact / scale**m
     return out
 

@@ -22,6 +22,11 @@ q''' of a cubic spline is piecewise constant and jumps at the knots.
   (direction, or length when the knots are not the chord lengths) is a corner (below); collinear
   waypoints at chord-length knots are passed without one.
 
+- ``blended``: straight segments between the waypoints, with a C2 blend at every corner (a turn of
+  the polyline above ``BLEND_TURN`` rad) that stays within ``path_tolerance`` (rad, Euclidean
+  joint-space distance) of the polyline; see "Blends" below. ``knots`` are refused: the path
+  parameter is the polyline's chord length. No corners: the path is C2 everywhere.
+
 Corners: ``corners`` names interior waypoints (indices) where the path is only C0. The path is then
 one spline per corner-free run (each with the chosen end conditions), joined into one piecewise
 polynomial; at a corner q' and q'' jump, so a motion along the path must stop there (path speed
@@ -30,7 +35,32 @@ zero at ``corner_knots``). Evaluated exactly at a corner, derivatives are the ri
 
 Pieces and waypoints: ``breaks`` (P+1,) are the path positions where its polynomial pieces join
 (where q''' may jump, and q' at a corner); ``waypoint_s`` (K,) the path positions nearest the
-waypoints. Both are ``knots`` for every interpolation; consumers use the one they mean.
+waypoints. Both are ``knots`` for every interpolation but ``blended``, whose pieces are lines and
+blends and whose blended waypoints are not on the path (``waypoint_s`` is still ``knots`` there).
+
+Blends: s is the chord length of the polyline, s_k = ``knots[k]``; u_in and u_out are the unit
+directions of the segments into and out of waypoint W_k, which turn by theta_k. The blend replaces
+the polyline on [s_k - d_k, s_k + d_k] by the quartic (a quintic whose degree-5 term vanishes)
+
+    q(sigma) = W_k - d_k u_in + sigma u_in + (u_out - u_in) 2 d_k (tau^3 - tau^4 / 2),
+    sigma = s - s_k + d_k in [0, 2 d_k], tau = sigma / (2 d_k),
+
+the one polynomial of degree <= 5 that matches q, q' and q'' = 0 of the lines at both ends: the path
+is C2, q''' is finite (it steps at the blend's ends, to +-1.5 (u_out - u_in) / d_k^2), |q'| = 1 on
+the lines and >= cos(theta_k / 2) in a blend. q'' = 6 tau (1 - tau) (u_out - u_in) / (2 d_k) rises
+from and returns to 0 (a circular arc, TOTG's blend, steps q'' at its ends: infinite joint jerk).
+The blend is symmetric about its middle q(d_k), at s_k, which is the path point nearest W_k (so
+``waypoint_s`` = ``knots``). Its distance from the incoming segment is 2 d_k g(tau) sin(theta_k),
+g = tau^3 - tau^4 / 2, increasing up to the middle, and mirrored from the outgoing one: the blend is
+at most ``BLEND_DEVIATION`` d_k sin(theta_k) = (3/16) d_k sin(theta_k) from the polyline, at its
+middle, linear in d_k for a given turn. So
+
+    d_k = min(path_tolerance / (BLEND_DEVIATION sin theta_k), |W_k - W_k-1| / 2, |W_k+1 - W_k| / 2):
+
+as long as the tolerance allows, using at most half of each adjacent segment (so blends never
+overlap). ``blend_extent`` gives d_k (K,), 0 where the waypoint is passed exactly: the ends and the
+collinear waypoints (theta_k <= ``BLEND_TURN``). A reversal (theta_k = pi) deviates by 0: its blend
+takes half of the shorter segment and turns back on the polyline, short of W_k.
 
 ``polyline_deviation`` (``JointPath.deviation_from_polyline``) measures how far points (a path's,
 or a trajectory's samples) are from the polyline through the waypoints, for any interpolation.
@@ -45,9 +75,10 @@ from scipy.interpolate import BSpline, CubicSpline, PPoly, make_interp_spline, m
 
 from .errors import InvalidInput
 
-Interpolation = Literal["cubic", "natural", "clamped", "quintic", "linear"]
-INTERPOLATIONS: tuple[str, ...] = ("cubic", "natural", "clamped", "quintic", "linear")
-_BC = {"cubic": "not-a-knot", "natural": "natural", "clamped": "clamped", "quintic": None, "linear": None}
+Interpolation = Literal["cubic", "natural", "clamped", "quintic", "linear", "blended"]
+INTERPOLATIONS: tuple[str, ...] = ("cubic", "natural", "clamped", "quintic", "linear", "blended")
+_BC = {"cubic": "not-a-knot", "natural": "natural", "clamped": "clamped", "quintic": None, "linear": None,
+       "blended": None}
 # Relative difference of q' on the two sides of a waypoint of a linear path above which it is a corner.
 LINEAR_CORNER_TOLERANCE = 1e-9
 
@@ -57,6 +88,10 @@ DUPLICATE_TOLERANCE = 1e-9
 # coefficients, squared speeds) far from floating-point overflow.
 MAX_COORDINATE = 1e6
 MIN_KNOT_STEP = 1e-9  # relative to the knots' span (or 1); closer knots make q' overflow
+
+DEFAULT_PATH_TOLERANCE = 0.01  # rad: a blended path's largest distance from its polyline
+BLEND_TURN = 1e-9  # rad: a waypoint where the polyline turns by at most this is passed without a blend
+BLEND_DEVIATION = 3.0 / 16.0  # largest distance of a blend from the polyline, per unit d_k and sin(turn)
 
 
 def chord_length_knots(waypoints: np.ndarray) -> np.ndarray:
@@ -128,8 +163,82 @@ def polyline_deviation(waypoints: np.ndarray, q: np.ndarray, block: int = 200_00
     return best
 
 
+def _blend_extents(q: np.ndarray, s: np.ndarray, tolerance: float) -> np.ndarray:
+    """d_k (K,) of the module docstring's blends; 0 at the ends and at collinear waypoints."""
+    lengths = np.diff(s)
+    u = np.diff(q, axis=0) / lengths[:, None]
+    u_in, u_out = u[:-1], u[1:]
+    # 2 atan2(|u_out - u_in|, |u_out + u_in|): accurate for small turns and near reversals alike
+    turn = 2.0 * np.arctan2(np.linalg.norm(u_out - u_in, axis=1), np.linalg.norm(u_out + u_in, axis=1))
+    per_unit = BLEND_DEVIATION * np.sin(turn)  # the blend's deviation per unit of d_k
+    by_tolerance = np.divide(tolerance, per_unit, out=np.full_like(per_unit, np.inf), where=per_unit > 0)
+    d = np.minimum(by_tolerance, 0.5 * np.minimum(lengths[:-1], lengths[1:]))
+    d[turn <= BLEND_TURN] = 0.0
+    return np.concatenate(([0.0], d, [0.0]))
+
+
+def _blended_pieces(q: np.ndarray, s: np.ndarray, d: np.ndarray) -> PPoly:
+    """One PPoly (degree 4) of the lines and blends (module docstring) of waypoints q (K, n) at
+    chord lengths s (K,) with blend extents d (K,). A line that two blends leave empty (each took
+    half of its segment) is left out; the next blend then starts where the last one ends."""
+    K, n = q.shape
+    u = np.diff(q, axis=0) / np.diff(s)[:, None]
+    starts: list[float] = []
+    coeffs: list[np.ndarray] = []  # (5, n) each, highest power first
+    for k in range(K - 1):  # the line of segment k, then the blend at waypoint k + 1
+        a, b = s[k] + d[k], s[k + 1] - d[k + 1]
+        if b - a > MIN_KNOT_STEP * (s[k + 1] - s[k]):
+            c = np.zeros((5, n))
+            c[3], c[4] = u[k], q[k] + d[k] * u[k]
+            starts.append(a)
+            coeffs.append(c)
+        else:
+            b = a  # to rounding: no line between the blends
+        if d[k + 1] > 0:
+            dk, delta = d[k + 1], u[k + 1] - u[k]
+            c = np.zeros((5, n))
+            c[0], c[1] = -delta / (16.0 * dk**3), delta / (4.0 * dk**2)
+            c[3], c[4] = u[k], q[k + 1] - dk * u[k]
+            starts.append(b)
+            coeffs.append(c)
+    return PPoly(np.stack(coeffs, axis=1), np.array(starts + [s[-1]]), extrapolate=True)
+
+
+def _blend_tolerance(interpolation: str, knots, corners, path_tolerance: float | None) -> float | None:
+    """The path tolerance (rad) of a blended path, None for another interpolation; refuses what
+    blended sets itself (knots, corners) and a tolerance given to another interpolation."""
+    if interpolation != "blended":
+        if path_tolerance is not None:
+            raise InvalidInput(
+                f"path_tolerance applies to interpolation blended, not {interpolation}", field=("path_tolerance",)
+            )
+        return None
+    if knots is not None:
+        raise InvalidInput(
+            "knots cannot be given with interpolation blended: it sets its own (the chord length along the "
+            "waypoints)",
+            field=("knots",),
+        )
+    if corners is not None and np.size(corners):
+        raise InvalidInput("corners cannot be given with interpolation blended: it blends every corner",
+                           field=("corners",))
+    tolerance = DEFAULT_PATH_TOLERANCE if path_tolerance is None else float(path_tolerance)
+    if not (np.isfinite(tolerance) and tolerance > 0):
+        raise InvalidInput(
+            f"path_tolerance must be a finite number > 0 (rad), got {tolerance:g}; "
+            "interpolation linear passes every waypoint exactly",
+            field=("path_tolerance",),
+        )
+    return tolerance
+
+
 class JointPath:
-    """A C2 cubic-spline (or C4 quintic) path q(s): R -> R^n through waypoints; see the module docstring."""
+    """A path q(s): R -> R^n through (or, blended, near) waypoints; see the module docstring.
+
+    Attributes: ``waypoints`` (K, n), ``knots`` (K,), ``interpolation``, ``corners`` (C,) waypoint
+    indices, ``breaks`` (P+1,) piece boundaries, ``blend_extent`` (K,) d_k of each blend (0 where
+    none), ``path_tolerance`` (rad, blended; else None).
+    """
 
     def __init__(
         self,
@@ -137,7 +246,9 @@ class JointPath:
         knots: np.ndarray | None = None,
         interpolation: Interpolation = "cubic",
         corners=None,
+        path_tolerance: float | None = None,
     ) -> None:
+        """``path_tolerance`` (rad, default ``DEFAULT_PATH_TOLERANCE``) is for ``blended`` only."""
         q = np.asarray(waypoints, dtype=float)
         if q.ndim != 2 or q.shape[0] < 2 or q.shape[1] < 1:
             raise InvalidInput(
@@ -172,6 +283,7 @@ class JointPath:
                 "(a stop at a waypoint is expressed by the time scaling, not by repeating it)",
                 field=("waypoints", k),
             )
+        tolerance = _blend_tolerance(interpolation, knots, corners, path_tolerance)
         if knots is None:
             s = chord_length_knots(q)
         else:
@@ -202,6 +314,8 @@ class JointPath:
         self.waypoints = q
         self.knots = s
         self.interpolation = interpolation
+        self.path_tolerance = tolerance
+        self.blend_extent = np.zeros(q.shape[0])
         c = np.unique(np.asarray([] if corners is None else corners, dtype=int))
         if interpolation == "linear":
             slopes = np.diff(q, axis=0) / np.diff(s)[:, None]
@@ -225,6 +339,9 @@ class JointPath:
             # One PPoly of the runs' pieces: the breakpoints are the knots, each corner once.
             coeffs = np.concatenate([r._spline.c for r in self._runs], axis=1)
             self._spline = PPoly(coeffs, s, extrapolate=True)
+        elif interpolation == "blended":
+            self.blend_extent = _blend_extents(q, s, tolerance)
+            self._spline = _blended_pieces(q, s, self.blend_extent)
         elif interpolation == "linear":  # one straight run: cubic pieces of zero curvature
             coeffs = np.zeros((4, q.shape[0] - 1, q.shape[1]))
             coeffs[2] = np.diff(q, axis=0) / np.diff(s)[:, None]
@@ -236,12 +353,13 @@ class JointPath:
             self._spline = make_interp_spline(s, q, k=5, bc_type=(ends, ends), axis=0)
         else:
             self._spline = CubicSpline(s, q, axis=0, bc_type=_BC[interpolation])
-        self.breaks = s
-        self._derivatives = [self._spline] + [self._spline.derivative(k) for k in (1, 2, 3)]
+        self.breaks = self._spline.x.copy() if interpolation == "blended" else s
+        self._derivatives = [self._spline] + [self._spline.derivative(k) for k in (1, 2, 3, 4, 5)]
 
     @property
     def waypoint_s(self) -> np.ndarray:
-        """Path positions (K,) nearest the waypoints: where the path passes them (``knots``)."""
+        """Path positions (K,) nearest the waypoints: where the path passes them, or for a blended
+        corner the blend's middle; ``knots`` for every interpolation (see the module docstring)."""
         return self.knots
 
     def deviation_from_polyline(self, q: np.ndarray) -> PolylineDeviation:
@@ -259,17 +377,17 @@ class JointPath:
         return list(self._runs) if self.corners.size else [self]
 
     def bspline(self) -> BSpline:
-        """The path as a scipy BSpline of degree 3 (5 for quintic) over ``interval``: the same
-        piecewise polynomials (a cubic spline is C2, so simple interior knots reproduce it; a
-        corner, where the path is C0, is a knot of multiplicity 3)."""
+        """The path as a scipy BSpline of degree 3 (4 for blended, 5 for quintic) over ``interval``:
+        the same piecewise polynomials. The pieces join with C2 at ``breaks`` (a knot of
+        multiplicity degree - 2 reproduces that) and C0 at a corner (multiplicity = degree)."""
         if isinstance(self._spline, BSpline):
             return self._spline
-        s, k = self.breaks, 3
-        inner = np.sort(np.concatenate((s[1:-1], np.repeat(self.corner_knots, k - 1))))
+        s, k = self.breaks, 4 if self.interpolation == "blended" else 3
+        inner = np.sort(np.concatenate((np.repeat(s[1:-1], k - 2), np.repeat(self.corner_knots, 2))))
         t = np.concatenate(([s[0]] * (k + 1), inner, [s[-1]] * (k + 1)))
-        # Least squares on 5 points per piece: the cubic spline lies in this spline space, so
-        # the fit reproduces it to rounding.
-        x = np.unique(np.concatenate([np.linspace(a, b, 5) for a, b in zip(s[:-1], s[1:], strict=True)]))
+        # Least squares on k + 2 points per piece: the path lies in this spline space, so the fit
+        # reproduces it to rounding.
+        x = np.unique(np.concatenate([np.linspace(a, b, k + 2) for a, b in zip(s[:-1], s[1:], strict=True)]))
         return make_lsq_spline(x, self._spline(x), t, k=k, axis=0)
 
     @property
@@ -285,8 +403,10 @@ class JointPath:
         return float(self.knots[-1] - self.knots[0])
 
     def __call__(self, s: np.ndarray | float, order: int = 0) -> np.ndarray:
-        """d^order q / ds^order at s: shape (len(s), n) for an array, (n,) for a scalar."""
-        if not 0 <= order <= 3:
-            raise ValueError("order must be 0..3")
+        """d^order q / ds^order at s: shape (len(s), n) for an array, (n,) for a scalar. Orders
+        0..5: the pieces are of degree <= 5 (at a break, a derivative that steps is the right-hand
+        piece's; orders 4 and 5 give core.optimal each piece's exact Taylor coefficients)."""
+        if not 0 <= order <= 5:
+            raise ValueError("order must be 0..5")
         s0, s1 = self.interval
         return self._derivatives[order](np.clip(s, s0, s1))

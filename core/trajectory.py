@@ -166,7 +166,8 @@ class PathTrajectory(Trajectory):
         return self.timing.time_at(self.path.breaks)
 
     def waypoint_times(self) -> np.ndarray:
-        """Times (K,) at which the trajectory passes the path's waypoints (``waypoint_s``)."""
+        """Times (K,) at which the trajectory passes the path's waypoints (``waypoint_s``: for a
+        blended corner, the path point nearest the waypoint)."""
         return self.timing.time_at(self.path.waypoint_s)
 
 

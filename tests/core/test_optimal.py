@@ -448,3 +448,20 @@ def test_grouped_stages_match_one_segment_per_piece(many_piece_results, monkeypa
         exact = optimal.optimise(path, limits, robot, objective)
         assert exact.grid_size >= 3 * (path.knots.size - 1)
         assert out[objective].value[key] == pytest.approx(exact.value[key], rel=rel), objective
+
+
+def test_the_jerk_objectives_apply_to_a_blended_path():
+    """A blended path is C2 (q''' finite, stepping at the blends' ends): the jerk objective and the
+    jerk-limited time meet every limit on the dense check, with a finite integrated squared jerk,
+    on the path's pieces (lines and quartic blends, ``path.breaks``)."""
+    waypoints = np.array([[0.0, 0.0, 0.0], [0.5, 0.1, 0.0], [0.7, 0.6, 0.2], [1.2, 0.7, 0.1], [1.3, 1.2, 0.5]])
+    path = JointPath(waypoints, interpolation="blended", path_tolerance=0.02)
+    assert path.breaks.size == 2 * 3 + 2  # three blends between four lines
+    limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 30.0, 15.0])
+    for objective in ("jerk", "time"):
+        res = optimal.optimise(path, limits, None, objective, stages=30)
+        report = verify.check(res.trajectory, limits)
+        assert report.feasible, (objective, report.max_ratio)
+        assert np.isfinite(res.value["squared_jerk"]), objective
+        assert np.isin(res.trajectory.break_times(), res.trajectory.breakpoints()).all()
+        assert res.trajectory.duration >= res.minimum_time

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core.errors import InvalidInput
-from core.paths import INTERPOLATIONS, JointPath, chord_length_knots, polyline_deviation
+from core.paths import DEFAULT_PATH_TOLERANCE, INTERPOLATIONS, JointPath, chord_length_knots, polyline_deviation
 from tests.planner_paths import polyline
 
 WAYPOINTS = np.array(
@@ -42,7 +42,7 @@ def test_user_knots_are_kept():
     assert path.length == pytest.approx(5.0)
 
 
-@pytest.mark.parametrize("interpolation", INTERPOLATIONS)
+@pytest.mark.parametrize("interpolation", [i for i in INTERPOLATIONS if i != "blended"])  # blended: below
 def test_spline_passes_through_waypoints(interpolation):
     path = JointPath(WAYPOINTS, interpolation=interpolation)
     np.testing.assert_allclose(path(path.knots), WAYPOINTS, atol=1e-12)
@@ -118,7 +118,7 @@ def test_derivatives_of_order_one_and_two_are_continuous_at_knots():
 def test_order_out_of_range_is_rejected():
     path = JointPath(WAYPOINTS)
     with pytest.raises(ValueError):
-        path(0.5, 4)
+        path(0.5, 6)
 
 
 # -- invalid input ---------------------------------------------------------------------------------
@@ -250,7 +250,8 @@ def test_quintic_through_two_waypoints_is_the_straight_line():
 
 @pytest.mark.parametrize("interpolation", INTERPOLATIONS)
 def test_bspline_form_is_the_same_curve(interpolation):
-    path = JointPath(WAYPOINTS, knots=[0.0, 0.7, 1.5, 2.6, 3.0], interpolation=interpolation)
+    knots = None if interpolation == "blended" else [0.0, 0.7, 1.5, 2.6, 3.0]  # blended sets its own
+    path = JointPath(WAYPOINTS, knots=knots, interpolation=interpolation)
     spline = path.bspline()
     s = np.linspace(*path.interval, 997)
     # scipy's BSpline.derivative refuses more than one derivative at the triple knots of corners
@@ -260,8 +261,8 @@ def test_bspline_form_is_the_same_curve(interpolation):
 
 
 # ----------------------------------------------------------------------------------------------
-# polyline_deviation, on seeded planner-like polylines (tests/planner_paths.py) inside the Panda's
-# position limits.
+# polyline_deviation and the blended interpolation (straight segments, a C2 blend at every corner),
+# on seeded planner-like polylines (tests/planner_paths.py) inside the Panda's position limits.
 
 PANDA_LOWER = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])  # rad, published
 PANDA_UPPER = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
@@ -280,6 +281,15 @@ def _brute_force_distances(waypoints: np.ndarray, q: np.ndarray) -> np.ndarray:
         t = np.clip((q - a) @ v / (v @ v), 0.0, 1.0)
         best = np.minimum(best, np.linalg.norm(q - (a + t[:, None] * v), axis=1))
     return best
+
+
+def _dense_s(path: JointPath, count: int = 20001) -> np.ndarray:
+    """Uniform samples with every break and waypoint position (where the blends peak) among them."""
+    return np.unique(np.concatenate((np.linspace(*path.interval, count), path.breaks, path.waypoint_s)))
+
+
+def _corners(path: JointPath) -> np.ndarray:
+    return np.flatnonzero(path.blend_extent > 0)
 
 
 # -- polyline_deviation ----------------------------------------------------------------------------
@@ -317,8 +327,140 @@ def test_polyline_deviation_of_a_cubic_path_and_of_a_single_point():
         polyline_deviation(WAYPOINTS, np.zeros((3, 2)))
 
 
-def test_breaks_and_waypoint_s_are_the_knots():
+# -- blended ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_blended_path_is_c2_at_every_blend_boundary_with_finite_third_derivative(seed):
+    path = JointPath(_planner(seed), interpolation="blended")
+    assert _corners(path).size >= 3 and path.corners.size == 0
+    inner = path.breaks[1:-1]
+    eps = 1e-9
+    for order in (0, 1, 2):
+        scale = max(1.0, float(np.abs(path(_dense_s(path), order)).max()))
+        right = path(inner, order)  # at a break, the piece that starts there
+        left = path(inner - eps, order) + eps * path(inner - eps, order + 1)  # the one ending there, to O(eps^2)
+        np.testing.assert_allclose(left, right, rtol=0, atol=1e-9 * scale, err_msg=f"order {order}")
+    third = path(_dense_s(path), 3)
+    d_min = path.blend_extent[_corners(path)].min()
+    # |q'''| <= 1.5 |u_out - u_in| / d_k^2 <= 3 / d_k^2: finite, and as the module docstring says
+    assert np.isfinite(third).all() and np.linalg.norm(third, axis=1).max() <= 3.0 / d_min**2 * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("seed, tolerance", [(0, 0.01), (1, 0.01), (2, 1e-3), (3, 2e-4)])
+def test_blended_path_stays_within_the_tolerance_of_its_polyline(seed, tolerance):
+    waypoints = _planner(seed)
+    path = JointPath(waypoints, interpolation="blended", path_tolerance=tolerance)
+    s = _dense_s(path)
+    q = path(s)
+    dev = path.deviation_from_polyline(q)
+    brute = _brute_force_distances(waypoints, q)
+    assert dev.distance == pytest.approx(brute.max(), rel=0, abs=1e-12)
+    assert brute[dev.sample] == pytest.approx(dev.distance, rel=0, abs=1e-12)
+    assert dev.distance <= tolerance * (1 + 1e-9)
+    # each blend is as long as allowed: at the tolerance, or at half of a segment
+    lengths = np.diff(path.knots)
+    half = 0.5 * np.minimum(lengths[:-1], lengths[1:])
+    k = _corners(path)
+    peak = _brute_force_distances(waypoints, path(path.waypoint_s[k]))
+    at_half = np.isclose(path.blend_extent[k], half[k - 1], rtol=1e-12)
+    assert np.all(at_half | np.isclose(peak, tolerance, rtol=1e-9)), (peak, tolerance)
+    if tolerance < 0.005:
+        assert not at_half.all()  # the tolerance binds somewhere
+    # the rest is the polyline itself
+    in_blend = np.zeros(s.size, bool)
+    for c in k:
+        in_blend |= np.abs(s - path.knots[c]) < path.blend_extent[c]
+    assert brute[~in_blend].max() <= 1e-12
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_each_blend_uses_at_most_half_of_each_adjacent_segment(seed):
+    path = JointPath(_planner(seed), interpolation="blended", path_tolerance=1.0)  # the segments bind
+    lengths = np.diff(path.knots)
+    d = path.blend_extent
+    assert d[0] == d[-1] == 0.0
+    assert np.all(d[1:-1] <= 0.5 * lengths[:-1] * (1 + 1e-12)) and np.all(d[1:-1] <= 0.5 * lengths[1:] * (1 + 1e-12))
+    k = _corners(path)
+    for edge in (path.knots[k] - d[k], path.knots[k] + d[k]):  # every blend is one piece, its ends breaks
+        assert np.abs(path.breaks[:, None] - edge[None, :]).min(axis=0).max() <= 1e-12
+    assert path.breaks.size <= 2 * k.size + (path.knots.size - 1) + 1
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_blended_ends_and_collinear_waypoints_are_passed_exactly(seed):
+    waypoints = _planner(seed)
+    path = JointPath(waypoints, interpolation="blended")
+    ends = path(np.array(path.interval))
+    np.testing.assert_allclose(ends, waypoints[[0, -1]], rtol=0, atol=1e-15)
+    collinear = np.flatnonzero(path.blend_extent[1:-1] == 0) + 1
+    assert collinear.size >= 5  # the planner's straight runs
+    np.testing.assert_allclose(path(path.knots[collinear]), waypoints[collinear], rtol=0, atol=1e-14)
+
+
+def test_a_collinear_waypoint_gets_no_blend_and_a_tiny_turn_does():
+    w = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 1.0]])
+    path = JointPath(w, interpolation="blended")
+    assert path.blend_extent[1] == 0.0 and path.blend_extent[2] > 0.0
+    np.testing.assert_array_equal(path(1.0), [1.0, 0.0])
+    np.testing.assert_array_equal(path(np.array([0.5, 1.0, 1.5]), 1), [[1.0, 0.0]] * 3)  # straight through it
+    for turn, blended in ((5e-10, False), (2e-9, True)):  # BLEND_TURN = 1e-9 rad
+        tilted = np.array([[0.0, 0.0], [1.0, 0.0], [1.0 + np.cos(turn), np.sin(turn)]])
+        assert (JointPath(tilted, interpolation="blended").blend_extent[1] > 0) == blended, turn
+
+
+def test_the_blend_is_the_quartic_of_the_module_docstring():
+    """A right angle in the plane, blend extent d: q(d) = W + (3/16) d (u_out - u_in) (its middle),
+    q'' there 0.75 (u_out - u_in) / d, q''' steps to 1.5 (u_out - u_in) / d^2 at its start."""
+    tol = 0.01
+    path = JointPath([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], interpolation="blended", path_tolerance=tol)
+    d = path.blend_extent[1]
+    assert d == pytest.approx(tol / (3 / 16))  # sin(pi/2) = 1
+    delta = np.array([-1.0, 1.0])
+    np.testing.assert_allclose(path(1.0), [1.0, 0.0] + 3 / 16 * d * delta, atol=1e-15)
+    np.testing.assert_allclose(path(1.0, 2), 0.75 * delta / d, rtol=1e-12)
+    np.testing.assert_allclose(path(1.0 - d, 3), 1.5 * delta / d**2, rtol=1e-12)
+    np.testing.assert_allclose(path(1.0, 1), [0.5, 0.5], atol=1e-15)  # |q'| = cos(pi/4) at the middle
+
+
+def test_a_reversal_blends_on_the_polyline():
+    """Turning by pi, the blend runs back on the incoming segment: deviation 0, C2, stopping 3/8 d
+    short of the waypoint (d: half the shorter segment)."""
+    path = JointPath([[0.0, 0.0], [1.0, 0.0], [0.5, 0.0]], interpolation="blended")
+    d = path.blend_extent[1]
+    assert d == pytest.approx(0.25)
+    s = _dense_s(path, 2001)
+    assert np.abs(path(s)[:, 1]).max() == 0.0
+    assert path(s)[:, 0].max() == pytest.approx(1.0 - 3 / 8 * d)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_waypoint_s_is_the_path_point_nearest_each_waypoint(seed):
+    waypoints = _planner(seed)
+    path = JointPath(waypoints, interpolation="blended")
+    ws = path.waypoint_s
+    assert np.all(np.diff(ws) > 0) and ws[0] == path.interval[0] and ws[-1] == path.interval[1]
+    s = _dense_s(path, 40001)
+    q = path(s)
+    for k in range(1, waypoints.shape[0] - 1):  # nearest among the path points between the neighbours
+        near = (s >= ws[k - 1]) & (s <= ws[k + 1])
+        nearest = np.linalg.norm(q[near] - waypoints[k], axis=1).min()
+        assert np.linalg.norm(path(ws[k]) - waypoints[k]) <= nearest + 1e-15, k
+
+
+def test_other_interpolations_have_breaks_and_waypoint_s_at_their_knots():
     for interpolation in INTERPOLATIONS:
-        path = JointPath(WAYPOINTS, knots=[0.0, 0.7, 1.5, 2.6, 3.0], interpolation=interpolation)
-        np.testing.assert_array_equal(path.breaks, path.knots)
-        np.testing.assert_array_equal(path.waypoint_s, path.knots)
+        if interpolation != "blended":
+            path = JointPath(WAYPOINTS, knots=[0.0, 0.7, 1.5, 2.6, 3.0], interpolation=interpolation)
+            np.testing.assert_array_equal(path.breaks, path.knots)
+            np.testing.assert_array_equal(path.waypoint_s, path.knots)
+            assert path.path_tolerance is None and not path.blend_extent.any()
+
+
+def test_blended_input_errors():
+    assert _field_of(waypoints=WAYPOINTS, knots=[0.0, 1.0, 2.0, 3.0, 4.0], interpolation="blended") == ("knots",)
+    assert _field_of(waypoints=WAYPOINTS, interpolation="blended", corners=[2]) == ("corners",)
+    for bad in (0.0, -0.1, float("nan"), float("inf")):
+        assert _field_of(waypoints=WAYPOINTS, interpolation="blended", path_tolerance=bad) == ("path_tolerance",)
+    assert _field_of(waypoints=WAYPOINTS, interpolation="cubic", path_tolerance=0.01) == ("path_tolerance",)
+    assert JointPath(WAYPOINTS, interpolation="blended").path_tolerance == DEFAULT_PATH_TOLERANCE

@@ -22,6 +22,7 @@ from core.limits import Limits
 from core.paths import JointPath
 from core.robots import load_builtin
 from core.topp import DEFAULT_TOLERANCE, time_optimal
+from tests.planner_paths import polyline
 
 
 def rest_to_rest_time(distance: float, v: float, a: float) -> float:
@@ -768,3 +769,32 @@ def test_a_corner_where_gravity_cannot_be_held_is_named_as_the_corner(pendulum):
         time_optimal(path, limits, pendulum.robot)
     assert err.value.details["corner_s"] == pytest.approx(1.0)
     assert "corner" in str(err.value) and err.value.field == ("limits", "torque")
+
+
+# -- blended paths: a planner's polyline without the stops ----------------------------------------
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_blended_planner_path_is_feasible_and_faster_than_stopping_at_every_corner(seed):
+    """The same 40-waypoint planner polyline, blended (within 0.01 rad of it) and linear (a stop at
+    every corner), at 2 rad/s and 5 rad/s^2: both pass the dense check, blended is faster (measured:
+    by 7-9%), and it passes the waypoints in order at its points nearest them."""
+    panda = load_builtin("panda")
+    waypoints = polyline(40, panda.position_lower, panda.position_upper, seed=seed)
+    limits = Limits.create(7, velocity=2.0, acceleration=5.0)
+    blended = JointPath(waypoints, interpolation="blended", path_tolerance=0.01)
+    linear = JointPath(waypoints, interpolation="linear")
+    assert linear.corners.size >= 3 and blended.corners.size == 0
+    fast = time_optimal(blended, limits).trajectory
+    stopping = time_optimal(linear, limits).trajectory
+    for trajectory in (fast, stopping):
+        report = verify.check(trajectory, limits)
+        assert report.feasible, report.max_ratio
+    assert fast.duration < 0.97 * stopping.duration, (fast.duration, stopping.duration)
+
+    times = fast.waypoint_times()
+    assert times[0] == 0.0 and times[-1] == pytest.approx(fast.duration, rel=1e-12) and np.all(np.diff(times) > 0)
+    np.testing.assert_allclose(fast.evaluate(times).positions, blended(blended.waypoint_s), atol=1e-6, rtol=0)
+    assert np.isin(fast.break_times(), fast.breakpoints()).all()
+    samples = fast.evaluate(np.linspace(0.0, fast.duration, 4001))
+    assert blended.deviation_from_polyline(samples.positions).distance <= 0.01 * (1 + 1e-9)
