@@ -778,7 +778,8 @@ def test_a_corner_where_gravity_cannot_be_held_is_named_as_the_corner(pendulum):
 def test_a_blended_planner_path_is_feasible_and_faster_than_stopping_at_every_corner(seed):
     """The same 40-waypoint planner polyline, blended (within 0.01 rad of it) and linear (a stop at
     every corner), at 2 rad/s and 5 rad/s^2: both pass the dense check, blended is faster (measured:
-    by 7-9%), and it passes the waypoints in order at its points nearest them."""
+    by 8-10%: 1.577 s against 1.757 s, 1.619 s against 1.768 s), and it passes the waypoints in
+    order at its points nearest them."""
     panda = load_builtin("panda")
     waypoints = polyline(40, panda.position_lower, panda.position_upper, seed=seed)
     limits = Limits.create(7, velocity=2.0, acceleration=5.0)
