@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import cartesian, optimal, robots, topp, verify
+from . import cartesian, optimal, paths, robots, topp, verify
 from . import waypoints as waypoints_
 from .budget import DEFAULT_BUDGET, Budget
 from .errors import Infeasible, InvalidInput
@@ -230,7 +230,7 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
 
 def _path_deviation(problem: TrajectoryProblem, trajectory: Trajectory, times: np.ndarray) -> PathDeviation:
     q = trajectory.evaluate(times, jerk=False).positions
-    distance, segment, k = waypoints_.polyline_deviation(problem.polyline, q)
+    distance, segment, k = paths.polyline_deviation(problem.polyline, q)
     if problem.waypoint_index is not None:  # in the given waypoints' numbering: the last copy of its start
         segment = int(np.searchsorted(problem.waypoint_index, segment + 1)) - 1
     s = trajectory.timing.at_time(times[k : k + 1])[0]

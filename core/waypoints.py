@@ -97,20 +97,3 @@ def check_units(waypoints: np.ndarray, lower: np.ndarray, upper: np.ndarray, nam
             value=float(q[k, j]),
         )
 
-
-def polyline_deviation(waypoints: np.ndarray, q: np.ndarray) -> tuple[float, int, int]:
-    """The largest Euclidean distance of points q (M, n) from the polyline through waypoints (K, n):
-    (distance, segment k of the worst point's nearest segment (waypoints k -> k + 1), index in q)."""
-    a, b = waypoints[:-1], waypoints[1:]
-    chunk = max(1, 4_000_000 // a.size)  # points per pass: temporaries of (chunk, K - 1, n) stay ~32 MB
-    d = b - a
-    length2 = np.maximum(np.einsum("kn,kn->k", d, d), np.finfo(float).tiny)
-    best, segment = np.empty(q.shape[0]), np.empty(q.shape[0], int)
-    for lo in range(0, q.shape[0], chunk):
-        p = q[lo : lo + chunk, None, :] - a[None]  # (m, K-1, n)
-        w = np.clip(np.einsum("mkn,kn->mk", p, d) / length2, 0.0, 1.0)
-        dist2 = np.einsum("mkn,mkn->mk", p - w[..., None] * d, p - w[..., None] * d)
-        segment[lo : lo + chunk] = np.argmin(dist2, axis=1)
-        best[lo : lo + chunk] = np.sqrt(dist2[np.arange(dist2.shape[0]), segment[lo : lo + chunk]])
-    k = int(np.argmax(best))
-    return float(best[k]), int(segment[k]), k

@@ -16,7 +16,7 @@ from core import cartesian, robots, verify
 from core import waypoints as waypoints_
 from core.errors import InvalidInput
 from core.limits import Limits
-from core.paths import JointPath
+from core.paths import DEFAULT_PATH_TOLERANCE, JointPath
 from core.pipeline import Solution, TrajectoryProblem
 from core.profiles import ProfileProblem, ProfileSolution
 from core.trajectory import Samples, Sampling
@@ -28,9 +28,6 @@ ROS_MEDIA_TYPE = "application/x-ros-joint-trajectory+json"
 
 
 # --- Requests ------------------------------------------------------------------------------------
-
-
-BLENDED_TOLERANCE = 0.01  # rad: path_tolerance of interpolation blended when none is given
 
 
 def robot_model(ref: RobotRef | None, joints=None, joints_field=("robot", "joints")) -> robots.RobotModel | None:
@@ -119,10 +116,9 @@ def trajectory_problem(req: TrajectoryRequest) -> TrajectoryProblem:
     limits_ = limits(req, robot, dof, names)
     tolerance = req.path_tolerance
     if tolerance is None and req.interpolation == "blended":
-        tolerance = BLENDED_TOLERANCE
-    if req.interpolation == "blended" and req.knots is not None:
-        raise InvalidInput("interpolation blended sets its own path parameter: remove knots", field=("knots",))
-    path = JointPath(kept.waypoints, kept.knots, req.interpolation)
+        tolerance = DEFAULT_PATH_TOLERANCE
+    path = JointPath(kept.waypoints, kept.knots, req.interpolation,
+                     path_tolerance=tolerance if req.interpolation == "blended" else None)
     problem = _problem(req, path, limits_, tuple(names), robot)
     problem.polyline, problem.path_tolerance = kept.waypoints, tolerance
     problem.waypoint_index, problem.dropped_waypoints, problem.unwound = kept.index, kept.dropped, unwound

@@ -160,3 +160,24 @@ def test_profiles_take_joint_names(client):
     assert ok(post(client, body, "/v1/profiles"))["joint_names"] == ["a", "b"]
     problem(post(client, {**body, "joint_names": ["a"]}, "/v1/profiles"), "/joint_names")
     problem(post(client, {**body, "joint_names": ["a", "a"]}, "/v1/profiles"), "/joint_names")
+
+
+def test_blended_paths_stay_within_path_tolerance_and_beat_stopping_at_corners(client, planner_path):
+    """Straight segments joined by C2 blends: within path_tolerance of the polyline the planner
+    checked (measured here on the samples, independently), no stop at the corners, finite jerk."""
+    base = {"robot": "panda", "waypoints": planner_path.tolist(), "limits": LIMITS, "sample_period": 0.002}
+    blended = ok(post(client, {**base, "interpolation": "blended", "path_tolerance": 0.005}))
+    linear = ok(post(client, {**base, "interpolation": "linear"}))
+    q = np.array(blended["samples"]["positions"])
+    assert distance_to_polyline(q, planner_path).max() <= 0.005 * (1 + 1e-6)
+    assert blended["path_deviation"]["max"] <= 0.005 * (1 + 1e-6)
+    assert blended["duration"] < 0.97 * linear["duration"]
+    assert np.isfinite(np.array(blended["samples"]["jerks"])).all()
+    np.testing.assert_allclose(q[[0, -1]], planner_path[[0, -1]], atol=1e-9)
+    problem(post(client, {**base, "interpolation": "blended", "knots": list(range(40))}), "/knots")
+
+
+def test_jerk_objective_on_a_blended_planner_path(client, planner_path):
+    body = ok(post(client, {"waypoints": planner_path[:12].tolist(), "limits": LIMITS, "interpolation": "blended",
+                            "objective": "jerk"}))
+    assert body["check"]["feasible"] and body["objective_value"]["squared_jerk"] > 0
