@@ -45,7 +45,7 @@ def warm_up() -> None:
     # toppra warns on every infeasible problem; here that is a client's 422, not a server warning.
     logging.getLogger("toppra").setLevel(logging.ERROR)
     topp._toppra()
-    optimal._casadi()
+    optimal.load_backend()
     for name in robots.builtin_names():
         robots.load_builtin(name)
 

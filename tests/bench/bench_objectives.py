@@ -45,6 +45,7 @@ for p in (REPO, HERE):
 from bench_topp import WAYPOINTS, problem  # noqa: E402
 
 from core import optimal, topp, verify  # noqa: E402
+from core.optimal import objectives  # noqa: E402
 from core.paths import JointPath  # noqa: E402
 
 JERK_LIMIT = 200.0
@@ -80,10 +81,10 @@ def many_piece_rows(exact: bool) -> list[list[str]]:
 
     caps = Caps(max_samples=1_000_000, time_budget_s=BUDGET_S)
     rows = []
-    layouts = [("grouped", optimal._group)] + ([("exact", lambda d, N: np.arange(d.size + 1))] if exact else [])
+    layouts = [("grouped", objectives.group_pieces)] + ([("exact", lambda d, N: np.arange(d.size + 1))] if exact else [])
     for case, base in many_piece_requests().items():
         for layout, group in layouts:
-            optimal._group = group
+            objectives.group_pieces = group
             for objective in ("jerk", "energy", "time"):
                 body = dict(base, objective=objective)
                 if objective == "time":
@@ -105,7 +106,7 @@ def many_piece_rows(exact: bool) -> list[list[str]]:
                     status = getattr(err, "details", {}).get("status", type(err).__name__)
                     rows.append([case, layout, objective, "", "", "", "", f"{wall:.2f}",
                                  f"422 ({status})" if wall <= BUDGET_S else "504 (over budget)", "", ""])
-    optimal._group = layouts[0][1]
+    objectives.group_pieces = layouts[0][1]
     return rows
 
 

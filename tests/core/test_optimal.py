@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from core import optimal, topp, verify
+from core.optimal import build, objectives
 from core.errors import Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
 from core.paths import JointPath
@@ -101,9 +102,9 @@ def test_jerk_objective_on_an_ell_with_a_corner_is_two_minimum_jerk_quintics():
 
 def test_group_starts_a_segment_at_every_corner():
     d = np.full(12, 0.1)  # twelve short pieces: grouped, but never across a corner
-    first = optimal._group(d, 10, breaks=[5, 11])
+    first = optimal.group_pieces(d, 10, breaks=[5, 11])
     assert 5 in first and 11 in first and first[0] == 0 and first[-1] == 12
-    assert len(optimal._group(d, 10)) < len(d) + 1  # without breaks: still grouped
+    assert len(optimal.group_pieces(d, 10)) < len(d) + 1  # without breaks: still grouped
 
 
 def test_jerk_objective_on_a_quintic_path_through_the_same_line():
@@ -250,7 +251,7 @@ def test_weights_shift_the_jerk_between_joints():
 
 
 def test_non_convergence_names_the_ipopt_status(monkeypatch):
-    monkeypatch.setattr(optimal, "MAX_ITER", 1)
+    monkeypatch.setattr(build, "MAX_ITER", 1)
     with pytest.raises(SolverFailed) as err:
         optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
     assert err.value.details["status"] == "Maximum_Iterations_Exceeded"
@@ -261,7 +262,7 @@ def test_stages_that_do_not_join_are_never_returned(monkeypatch):
     """An accepted IPOPT point may violate the continuity constraints (Solved_To_Acceptable_Level
     allows 1e-2): the trajectory would jump at a node, which the dense check of limits does not
     see. Simulated by moving one interior node of the real solution by 1e-4 rad."""
-    real = optimal._run
+    real = objectives.run
 
     def shaken(*args):
         x, status, it, secs = real(*args)
@@ -269,7 +270,7 @@ def test_stages_that_do_not_join_are_never_returned(monkeypatch):
         x[3 * 5] += 1e-4  # r of node 5
         return x, "Solved_To_Acceptable_Level", it, secs
 
-    monkeypatch.setattr(optimal, "_run", shaken)
+    monkeypatch.setattr(objectives, "run", shaken)
     with pytest.raises(SolverFailed) as err:
         optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
     assert err.value.details["status"] == "discontinuous"
@@ -283,7 +284,7 @@ def test_cpu_budget_stops_ipopt():
 
 
 def test_solver_prints_nothing_on_stdout(capfd):
-    optimal._SOLVERS.clear()  # the build as well as the solve
+    build.clear_cache()  # the build as well as the solve
     capfd.readouterr()
     optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=16)
     out, _ = capfd.readouterr()
@@ -343,8 +344,8 @@ def test_random_paths_pass_the_dense_check(seed):
 def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective, limited, dynamics, frame):
     """The hand-assembled Jacobian, gradient and Hessian given to IPOPT against CasADi's AD of
     the same NLP (f, g) at a random point."""
-    ca = optimal._casadi()
-    solver = optimal._solver(ca, 8, 3, objective, limited, dynamics, None, frame)[0]
+    ca = optimal.load_backend()
+    solver = build.solver(8, 3, objective, limited, dynamics, None, frame)[0]
     oracle = solver.oracle()
     x, p = ca.MX.sym("x", oracle.size1_in(0)), ca.MX.sym("p", oracle.size1_in(1))
     out = oracle(x=x, p=p)
@@ -398,13 +399,13 @@ def _many_waypoints(K: int) -> np.ndarray:
 
 
 def test_grouping_keeps_long_pieces_alone_and_groups_short_ones():
-    """Segments of ``_group``: every piece lasting 3 stages or more alone, short ones together
+    """Segments of ``group_pieces``: every piece lasting 3 stages or more alone, short ones together
     until they last that long; the segments cover all pieces in order."""
     d = np.array([5.0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 4.0, 0.2, 0.2])  # 10 s, N = 10: 3 stages = 3 s
-    first = optimal._group(d, 10)
+    first = optimal.group_pieces(d, 10)
     assert first[0] == 0 and first[-1] == d.size and np.all(np.diff(first) > 0)
     assert list(first) == [0, 1, 7, 8, 10]  # 5 s alone; six 0.1 s together; 4 s alone; the rest
-    assert list(optimal._group(np.full(6, 1.0), 60)) == list(range(7))  # the standard case: unchanged
+    assert list(optimal.group_pieces(np.full(6, 1.0), 60)) == list(range(7))  # the standard case: unchanged
 
 
 @pytest.fixture(scope="module")
@@ -443,7 +444,7 @@ def test_grouped_stages_match_one_segment_per_piece(many_piece_results, monkeypa
     its energy objective within 1% of its energy (both measured on the returned trajectories): the
     grouped grid is coarser (60 stages against 177), which costs a little optimality, not limits."""
     robot, limits, _, path, out = many_piece_results
-    monkeypatch.setattr(optimal, "_group", lambda durations, N, breaks=(): np.arange(durations.size + 1))
+    monkeypatch.setattr(objectives, "group_pieces", lambda durations, N, breaks=(): np.arange(durations.size + 1))
     for objective, key, rel in (("jerk", "squared_jerk", 0.05), ("energy", "energy", 0.01)):
         exact = optimal.optimise(path, limits, robot, objective)
         assert exact.grid_size >= 3 * (path.knots.size - 1)

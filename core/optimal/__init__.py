@@ -1,0 +1,107 @@
+"""Alternative objectives along a JointPath with CasADi / IPOPT: least jerk, least energy, and the
+minimum time under jerk limits.
+
+Objectives (``optimise(path, limits, robot, objective, ...)``):
+
+- ``jerk``:   least integrated weighted squared joint jerk  int sum_j w_j qddd_j^2 dt  in a total time T;
+- ``energy``: least integrated weighted squared joint torque int sum_j w_j tau_j^2 dt in T (the
+              copper-loss model; needs a robot model);
+- ``time``:   the least T under velocity, acceleration, torque and jerk limits (``limits.jerk``).
+
+T is ``duration`` if given, else ``time_factor`` (default 1.5) x the TOPP-RA minimum time T_min
+(``core.topp.time_optimal``, which ignores jerk and so is a lower bound on every duration here).
+A T below T_min is ``Infeasible``.
+
+Formulation: time domain, multiple shooting. With r the chord length along the path (the unit
+``core.topp`` solves in: |dq/dr| ~ 1), N stages (variables: their durations; their sum is T for
+``jerk`` and ``energy``, minimised for ``time``), states (r, v = dr/dt, a = d2r/dt2) at the N+1
+nodes and a constant path jerk j = d3r/dt3 on each stage, so r(t) is a cubic polynomial in t on
+every stage and the stage map is exact: r' = r + v h + a h^2/2 + j h^3/6, v' = v + a h + j h^2/2,
+a' = a + j h.
+
+Segments: the stages are grouped into segments whose end nodes are pinned to knots of the path
+and whose stages are of equal duration. A path piece that lasts at least MIN_PER_SEGMENT stages
+(of TOPP-RA's time rescaled to T, at N stages in T) is a segment of its own; consecutive shorter
+pieces are grouped into one segment until it lasts that long (``_group``). N_g stages per
+segment, in proportion to its time: the stage count stays about N however many pieces the path
+has (a task-space path has one per IK point).
+Collocation points: K per stage, equally spaced from its start to its end (K = 3; for the jerk
+objective or ``limits.jerk`` on grouped segments up to MAX_POINTS, so that each piece has about
+POINTS_PER_PIECE of them: q''' steps at every knot of a cubic path). Every point is assigned a
+path piece of its segment (first from the warm start); its q'(r), q''(r), q'''(r) are that
+piece's exact polynomial (Taylor coefficients about its middle, from ``JointPath.bspline``) at the
+state-dependent r, exact and differentiable (IPOPT gets exact Hessians). Where a solution moves a
+point beyond its piece by more than ASSIGN_TOLERANCE of the piece's length, the point is
+re-assigned and the problem re-solved (at most MAX_REASSIGN times per round); a segment of one
+piece never needs that. The path-projected dynamics m(r), c(r), g(r) (tau = m a + c v^2 + g,
+``RobotModel.path_dynamics``, Pinocchio, which has no CasADi bindings in the pip ``pin``) are
+fitted per piece by a polynomial of degree ``DYNAMICS_DEGREE`` at Chebyshev points; so are, with
+a frame speed limit (``limits.cartesian``, core.cartesian.FrameSpeedLimit), the squared frame
+speeds per unit of r-speed |J_v(q) q'(r)|^2 and |J_w(q) q'(r)|^2, which make the frame speeds an
+upper bound on v that depends on r only.
+Joint quantities by the chain rule:
+    qd = q' v,  qdd = q'' v^2 + q' a,  qddd = q''' v^3 + 3 q'' v a + q' j.
+Constraints: every limit (joint velocity, acceleration, jerk, torque; frame speeds, as squared
+ratios) at every collocation point, tightened to ``MARGINS`` of the limit (per stage);
+v >= 0 at the nodes; r(0) = 0, r(T) = R; boundary path speeds; path acceleration 0 at rest ends
+for ``jerk`` and ``time``, and for ``energy`` with ``limits.jerk`` (from rest, a jump of
+acceleration is an infinite jerk).
+Integrals by composite Simpson's rule on each stage. The solution is read as what it is, a
+``JerkTimedTrajectory`` (s(t) cubic per stage). It is then checked densely by ``core.verify``;
+where a limit is exceeded between the collocation points by more than its tolerance, the margins
+of that quantity in the stages where it is exceeded are tightened by the excess (in all stages
+when the last tightening did not reduce it) and the problem re-solved (at most ``MAX_ROUNDS``
+rounds; ``MAX_ROUNDS_EXACT`` when every segment is one piece). If grouped segments give no
+feasible trajectory, the problem is solved again with one segment per piece.
+
+Warm start: the TOPP-RA solution rescaled uniformly in time to T (for ``time``: to 1.1 T_min);
+re-solves start from the last solution and its multipliers (IPOPT warm start, ``WARM_OPTIONS``).
+Derivatives for IPOPT are built per stage and scattered into place (see ``_solver``).
+
+Solver control: IPOPT silent (print_level 0, sb yes, print_time off), at most ``MAX_ITER``
+iterations and ``budget_s`` seconds of CPU time; a return status other than Solve_Succeeded /
+Solved_To_Acceptable_Level raises ``SolverFailed`` with ``details["status"]`` the IPOPT status.
+
+Reported figures (``figures``): the integrated weighted squared jerk (rad^2 / s^5) and energy
+(N^2 m^2 s) by 4-point Gauss-Legendre quadrature on every smooth piece of a trajectory, from its
+own samples (torques by RNEA), for the result and for the TOPP-RA solution stretched to T. The
+TOPP-RA path acceleration steps at every grid point, so its joint jerk has impulses there and its
+integrated squared jerk is infinite (reported as None); the integral inside its stages is
+reported separately.
+"""
+
+from .build import load_backend
+from .figures import figures
+from .objectives import (
+    DEFAULT_STAGES,
+    DEFAULT_TIME_FACTOR,
+    MAX_STAGES,
+    MIN_STAGES,
+    OBJECTIVES,
+    OptimalResult,
+    min_energy,
+    min_jerk,
+    min_time_jerk_limited,
+    optimise,
+    weight_vector,
+)
+from .segments import group_pieces
+from .solve import ACCEPTED
+
+__all__ = [
+    "ACCEPTED",
+    "DEFAULT_STAGES",
+    "DEFAULT_TIME_FACTOR",
+    "MAX_STAGES",
+    "MIN_STAGES",
+    "OBJECTIVES",
+    "OptimalResult",
+    "figures",
+    "group_pieces",
+    "load_backend",
+    "min_energy",
+    "min_jerk",
+    "min_time_jerk_limited",
+    "optimise",
+    "weight_vector",
+]

@@ -1,0 +1,194 @@
+"""The CasADi side: the NLP of one problem structure as IPOPT solvers, built once and cached per process.
+
+CasADi is imported on first use (``load_backend``), not when core.optimal is imported.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .layout import collocation_fractions, simpson_weights
+from .pieces import DYNAMICS_DEGREE
+
+MAX_ITER = 3000
+# Re-solves from the last solution and its multipliers; the adaptive barrier update halves their
+# IPOPT iterations (measured: 200-waypoint jerk-limited time 118 -> 65 in all, energy 90 -> 57).
+WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_strategy": "adaptive", "ipopt.mu_init": 1e-5,
+                "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_bound_frac": 1e-6,
+                "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6}
+CACHE_SIZE = 8  # problem structures kept per process
+
+
+def load_backend():
+    """The ``casadi`` module, imported on first call (a worker calls it once to warm up)."""
+    import casadi
+
+    return casadi
+
+
+def point_function(ca, n: int, dynamics: bool):
+    """CasADi Function (r, v, a, j, C (n x 6), r_mid, Cd (3n x D+1), half_width) ->
+    (qd, qdd, qddd[, tau]), each n x 1, in r units (SX: polynomials only)."""
+    r, v, a, j, rc, hw = (ca.SX.sym(x) for x in ("r", "v", "a", "j", "rc", "hw"))
+    C = ca.SX.sym("C", n, 6)
+    Cd = ca.SX.sym("Cd", 3 * n, DYNAMICS_DEGREE + 1)
+    d = r - rc
+    q1 = sum(m * C[:, m] * d ** (m - 1) for m in range(1, 6))
+    q2 = sum(m * (m - 1) * C[:, m] * d ** (m - 2) for m in range(2, 6))
+    q3 = sum(m * (m - 1) * (m - 2) * C[:, m] * d ** (m - 3) for m in range(3, 6))
+    outs = [q1 * v, q2 * v**2 + q1 * a, q3 * v**3 + 3 * q2 * v * a + q1 * j]
+    if dynamics:
+        xd = d / hw
+        mcg = sum(Cd[:, i] * xd**i for i in range(DYNAMICS_DEGREE + 1))
+        outs.append(mcg[:n] * a + mcg[n : 2 * n] * v**2 + mcg[2 * n :])
+    return ca.Function("point", [r, v, a, j, C, rc, Cd, hw], outs)
+
+
+def stage_function(ca, point, n: int, limited: list[str], objective: str, frame: bool = False, K: int = 3):
+    """One stage as a CasADi Function (SX inside, mapped over the stages by ``solver``):
+    (x_k (3), x_k+1 (3), j, h, C, r_mid, Cd, half_width, Cf (2 x D+1), inverse limits (n x len(limited)),
+    weights (n), inverse squared frame speed limits (2)) ->
+    (continuity residual (3), limit ratios at the start, middle and end (3 (n len(limited) [+ 2])),
+    Simpson integral of the objective's integrand over the stage). With ``frame`` the ratios of a
+    point end with the squared frame speed ratios rate2(r) r_dot^2 / limit^2 (Cf: ``frame_coefficients``)."""
+    xk, xk1 = ca.SX.sym("xk", 3), ca.SX.sym("xk1", 3)
+    j, h = ca.SX.sym("j"), ca.SX.sym("h")
+    D1 = DYNAMICS_DEGREE + 1
+    C = ca.SX.sym("C", n, 6 * K)
+    Cd = ca.SX.sym("Cd", 3 * n, D1 * K)
+    Cf = ca.SX.sym("Cf", 2, D1 * K)
+    rcs, hws = ca.SX.sym("rc", K), ca.SX.sym("hw", K)
+    inv = ca.SX.sym("inv", n, max(len(limited), 1))
+    wt = ca.SX.sym("w", n)
+    invf = ca.SX.sym("invf", 2)
+    r, v, a = xk[0], xk[1], xk[2]
+    ratios, f = [], []
+    for i_pt, lam in enumerate(collocation_fractions(K)):
+        tau = lam * h
+        Ci, Cdi = C[:, 6 * i_pt : 6 * i_pt + 6], Cd[:, D1 * i_pt : D1 * (i_pt + 1)]
+        Cfi, rc, hw = Cf[:, D1 * i_pt : D1 * (i_pt + 1)], rcs[i_pt], hws[i_pt]
+        rl = r + v * tau + a * tau**2 / 2 + j * tau**3 / 6
+        vl = v + a * tau + j * tau**2 / 2
+        al = a + j * tau
+        values = point(rl, vl, al, j, Ci, rc, Cdi, hw)  # torque only with dynamics
+        outs = dict(zip(("velocity", "acceleration", "jerk", "torque"), values, strict=False))
+        ratios += [outs[q] * inv[:, i] for i, q in enumerate(limited)]
+        if frame:
+            xf = (rl - rc) / hw
+            rate2 = sum(Cfi[:, i] * xf**i for i in range(D1))
+            ratios.append(rate2 * vl**2 * invf)
+        if objective == "jerk":
+            f.append(ca.dot(wt, outs["jerk"] ** 2))
+        elif objective == "energy":
+            f.append(ca.dot(wt, outs["torque"] ** 2))
+        if i_pt == K - 1:
+            cont = xk1 - ca.vertcat(rl, vl, al)
+    integral = h * sum(float(c) * fi for c, fi in zip(simpson_weights(K), f, strict=True)) if f else ca.SX(0)
+    ins = [xk, xk1, j, h, C, rcs, Cd, hws, Cf, inv, wt, invf]
+    return ca.Function("stage", ins, [cont, ca.vertcat(*ratios), integral])
+
+
+_SOLVERS: dict[tuple, tuple] = {}  # structure -> (IPOPT solver, raw objective Function, warm solver); per process
+
+
+def clear_cache() -> None:
+    """Forget the solvers built so far in this process (the next solve builds its own)."""
+    _SOLVERS.clear()
+
+
+def solver(
+    N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None,
+    frame: bool = False, K: int = 3,
+):
+    """The IPOPT solver of one problem structure, cached per process; all data enter as parameters.
+
+    Decision vector x: (r, v, a) per node (column-major 3 x (N+1)), j per stage, h per stage.
+    Parameters p: C (n x 6N), r_mid (N), Cd (3n x (D+1)N), half_width (N), Cf (2 x (D+1)N),
+    inverse limits (n x L N), weights (n x N), inverse squared frame speed limits (2 x N),
+    same-piece mask (N-1), objective scale. ``frame``: the frame speed ratios are constrained.
+
+    The NLP is a sum of stages, each depending on its own 8 variables z_k = (x_k, x_k+1, j_k, h_k).
+    So the derivatives IPOPT needs are built per stage (SX, a few thousand operations), mapped
+    over the stages and scattered into place with constant sparse matrices: building them for
+    the whole problem at once instead costs seconds (about a million SX operations at N = 60).
+    """
+    key = (N, n, objective, limited, dynamics, budget, MAX_ITER, frame, K)
+    if key in _SOLVERS:
+        return _SOLVERS[key]
+    ca = load_backend()
+    L = max(len(limited), 1)
+    stage = stage_function(ca, point_function(ca, n, dynamics), n, list(limited), objective, frame, K)
+    R = stage.size1_out(1)  # limit ratios per stage
+    pk = [stage.sx_in(i) for i in range(4, stage.n_in())]
+    z = ca.SX.sym("z", 8)
+    cont, ratios, integral = stage(z[0:3], z[3:6], z[6], z[7], *pk)
+    e = ca.vertcat(cont, ratios)
+    lf, le = ca.SX.sym("lf"), ca.SX.sym("le", 3 + R)
+    f_e = ca.Function("stage_jac", [z, *pk], [e, ca.jacobian(e, z)])
+    f_i = ca.Function("stage_grad", [z, *pk], [integral, ca.gradient(integral, z)])
+    f_h = ca.Function("stage_hess", [z, *pk, lf, le], [ca.hessian(lf * integral + ca.dot(le, e), z)[0]])
+
+    nx = 3 * (N + 1) + 2 * N
+    D1 = DYNAMICS_DEGREE + 1
+    shapes = [(n, 6 * K * N), (K, N), (3 * n, D1 * K * N), (K, N), (2, D1 * K * N), (n, L * N), (n, N), (2, N),
+              (1, N - 1), (1, 1)]
+    x = ca.MX.sym("x", nx)
+    p = ca.MX.sym("p", sum(a * b for a, b in shapes))
+    parts, o = [], 0
+    for a, b in shapes:
+        parts.append(ca.reshape(p[o : o + a * b], a, b))
+        o += a * b
+    data, mask, fscale = parts[:8], parts[8], parts[9]
+    X = ca.reshape(x[: 3 * (N + 1)], 3, N + 1)
+    U, H = x[3 * (N + 1) : 3 * (N + 1) + N].T, x[3 * (N + 1) + N :].T
+    Z = ca.vertcat(X[:, :-1], X[:, 1:], U, H)  # 8 x N
+
+    # Scatter matrices: A (nx x 8N) places z_k; Prow orders the stage rows as g does
+    # (all continuity rows first, then all limit ratios).
+    k = np.arange(N)[:, None]
+    zcols = np.hstack([3 * k + np.arange(6), 3 * (N + 1) + k, 3 * (N + 1) + N + k]).ravel()
+    A = ca.DM(ca.Sparsity.triplet(nx, 8 * N, zcols.tolist(), list(range(8 * N))), 1.0)
+    rows = np.hstack([3 * k + np.arange(3), 3 * N + R * k + np.arange(R)]).ravel()
+    Prow = ca.DM(ca.Sparsity.triplet((3 + R) * N, (3 + R) * N, rows.tolist(), list(range((3 + R) * N))), 1.0)
+
+    E, JE = f_e.map(N)(Z, *data)
+    lin = ca.vertcat(ca.vec(mask * (H[1:] - H[:-1])), ca.sum2(H))  # linear in x
+    g = ca.vertcat(ca.mtimes(Prow, ca.vec(E)), lin)
+    jac_g = ca.vertcat(ca.mtimes(ca.mtimes(Prow, ca.diagcat(*ca.horzsplit(JE, 8))), A.T), ca.jacobian(lin, x))
+    integrals, GI = f_i.map(N)(Z, *data)
+    raw = ca.sum2(H) if objective == "time" else ca.sum2(integrals)
+    f = fscale * raw
+    grad_f = ca.gradient(f, x) if objective == "time" else fscale * ca.mtimes(A, ca.vec(GI))
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
+    LE = ca.reshape(ca.mtimes(Prow.T, lam_g[: (3 + R) * N]), 3 + R, N)
+    HZ = f_h.map(N)(Z, *data, lam_f * fscale, LE)
+    hess = ca.mtimes(ca.mtimes(A, ca.diagcat(*ca.horzsplit(HZ, 8))), A.T)
+    opts = {
+        "print_time": False,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": MAX_ITER,
+        "ipopt.tol": 1e-9,
+        "jac_g": ca.Function("nlp_jac_g", [x, p], [g, jac_g]),
+        "grad_f": ca.Function("nlp_grad_f", [x, p], [f, grad_f]),
+        "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(hess)]),
+    }
+    if budget is not None:
+        opts["ipopt.max_cpu_time"] = float(budget)
+    nlp = {"x": x, "p": p, "f": f, "g": g}
+    ipopt = ca.nlpsol("optimal", "ipopt", nlp, opts)
+    # Re-solves (points moved to another piece, tightened margins) start from the last solution
+    # and its multipliers, close to the barrier's end (``WARM_OPTIONS``).
+    warm: list = []  # built on the first re-solve (a one-solve problem never needs it)
+
+    def warm_solver():
+        if not warm:
+            warm.append(ca.nlpsol("optimal_warm", "ipopt", nlp, {**opts, **WARM_OPTIONS}))
+        return warm[0]
+
+    entry = (ipopt, ca.Function("raw", [x, p], [raw]), warm_solver)
+    if len(_SOLVERS) >= CACHE_SIZE:
+        _SOLVERS.pop(next(iter(_SOLVERS)))
+    _SOLVERS[key] = entry
+    return entry

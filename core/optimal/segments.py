@@ -1,0 +1,112 @@
+"""Segments of stages along the path's pieces: which pieces form a segment, how many stages and
+collocation points it gets, and which piece each collocation point is evaluated on.
+
+P path pieces, G segments, N stages, K collocation points per stage; r the chord length along the
+path (core.topp's unit). A segment's end nodes are pinned to knots of the path and its stages are
+of equal duration. A piece that lasts at least ``MIN_PER_SEGMENT`` stages (of TOPP-RA's time
+rescaled to the total time T, at N stages in T) is a segment of its own; consecutive shorter pieces
+are grouped into one segment until it lasts that long (``group_pieces``). N_g stages per segment,
+in proportion to its time (``allocate_stages``): the stage count stays about N however many
+pieces the path has (a task-space path has one per IK point). In a segment of several pieces
+q''' steps at every knot of a cubic path, so where jerk matters the stages get more collocation
+points (``collocation_points``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+MIN_PER_SEGMENT = 3  # stages per segment at least
+ASSIGN_TOLERANCE = 0.02  # of a piece's length: a point this close outside its piece stays on it
+POINTS_PER_PIECE = 1  # collocation points per path piece at least, on average, in grouped segments
+MAX_POINTS = 5  # collocation points per stage at most (beyond it, grouped segments get more stages)
+
+
+def group_pieces(durations: np.ndarray, N: int, breaks=()) -> np.ndarray:
+    """Segments of consecutive path pieces: the first piece of every segment and P at the end
+    ((G+1,) indices). With warm-start piece durations (P,) and N stages of about equal duration h,
+    a piece lasting at least MIN_PER_SEGMENT h is a segment alone; shorter neighbours are grouped
+    until the group lasts that long (a short rest joins the last group). A segment always starts
+    at each piece index in ``breaks`` (the path's corners, where the motion stops)."""
+    P = durations.size
+    breaks = set(int(b) for b in breaks)
+    need = MIN_PER_SEGMENT * durations.sum() / N
+    first, acc = [0], 0.0
+    for p, d in enumerate(durations):
+        if acc > 0 and (d >= need or p in breaks):  # a long piece stays alone; a corner ends a group
+            first.append(p)
+            acc = 0.0
+        acc += d
+        if acc >= need and p + 1 < P:
+            first.append(p + 1)
+            acc = 0.0
+    if len(first) > 1 and acc < need and durations[first[-1]:].max() < need and first[-1] not in breaks:
+        if durations[first[-2]:first[-1]].max() < need:  # do not add the rest to a long piece
+            first.pop()
+    return np.array(first + [P])
+
+
+def allocate_stages(N: int, durations: np.ndarray) -> np.ndarray:
+    """Stages per segment (G,): MIN_PER_SEGMENT each, the rest in proportion to the durations
+    (largest remainders), summing to max(N, MIN_PER_SEGMENT G) so solvers can be reused across paths."""
+    G = durations.size
+    extra = max(N - MIN_PER_SEGMENT * G, 0)
+    share = extra * durations / durations.sum()
+    n_g = np.floor(share).astype(int)
+    n_g[np.argsort(share - n_g)[::-1][: extra - n_g.sum()]] += 1
+    return n_g + MIN_PER_SEGMENT
+
+
+def collocation_points(n_g: np.ndarray, pieces: np.ndarray) -> tuple[np.ndarray, int]:
+    """Collocation points per stage K (odd, 3 .. MAX_POINTS) so that every segment of several
+    pieces has about POINTS_PER_PIECE points per piece, and the stages per segment, raised
+    where even MAX_POINTS would give fewer: (n_g (G,), K). Segments of one piece: K = 3."""
+    multi = pieces > 1
+    if not multi.any():
+        return n_g, 3
+    need = POINTS_PER_PIECE * pieces[multi] / n_g[multi]  # intervals per stage
+    K = int(max(min(2 * np.ceil(need.max() / 2) + 1, MAX_POINTS), 3))
+    n_g = n_g.copy()
+    n_g[multi] = np.maximum(n_g[multi], np.ceil(POINTS_PER_PIECE * pieces[multi] / (K - 1)).astype(int))
+    return n_g, K
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Stages per segment ``n_g`` (G,), the segment of every stage ``seg`` (N,), knots in r
+    (P+1,), the first path piece of every segment and P at the end ``first`` (G+1,)."""
+
+    n_g: np.ndarray
+    seg: np.ndarray
+    knots_r: np.ndarray
+    first: np.ndarray
+    points: int = 3  # collocation points per stage (odd)
+
+    @property
+    def grouped(self) -> bool:
+        return bool(np.any(np.diff(self.first) > 1))
+
+    @property
+    def stages(self) -> int:
+        return int(self.seg.size)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """Node indices (G+1,) at which the path passes the knots that end segments."""
+        return np.concatenate(([0], np.cumsum(self.n_g)))
+
+    def assign(self, r: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
+        """The path piece (N, K) of every collocation point at r (N, K), within its stage's
+        segment. With ``current``: ``current`` itself when no point lies beyond its piece by more
+        than ``ASSIGN_TOLERANCE`` of the piece's length (there the piece's polynomial still gives
+        the path's one-sided values at the knot to that accuracy), else the new assignment."""
+        lo = self.first[self.seg][:, None]
+        hi = self.first[self.seg + 1][:, None] - 1
+        p = np.clip(np.searchsorted(self.knots_r, r, side="right") - 1, lo, hi)
+        if current is None:
+            return p
+        length = np.diff(self.knots_r)[current]
+        out = np.maximum(self.knots_r[current] - r, r - self.knots_r[current + 1])
+        return current if (out <= ASSIGN_TOLERANCE * length).all() else p
