@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .layout import collocation_fractions, simpson_weights
+from .layout import STAGE_BLOCKS, STAGE_INPUTS, Parameters, Variables, advance, collocation_fractions, simpson_weights
 from .pieces import DYNAMICS_DEGREE
 
 MAX_ITER = 3000
@@ -45,32 +45,27 @@ def point_function(ca, n: int, dynamics: bool):
     return ca.Function("point", [r, v, a, j, C, rc, Cd, hw], outs)
 
 
-def stage_function(ca, point, n: int, limited: list[str], objective: str, frame: bool = False, K: int = 3):
+def stage_function(ca, point, params: Parameters, limited: list[str], objective: str, frame: bool = False):
     """One stage as a CasADi Function (SX inside, mapped over the stages by ``solver``):
-    (x_k (3), x_k+1 (3), j, h, C, r_mid, Cd, half_width, Cf (2 x D+1), inverse limits (n x len(limited)),
-    weights (n), inverse squared frame speed limits (2)) ->
-    (continuity residual (3), limit ratios at the start, middle and end (3 (n len(limited) [+ 2])),
+    (x_k (3), x_k+1 (3), j, h, then one stage's blocks of ``params`` (``layout.STAGE_BLOCKS``)) ->
+    (continuity residual (3), limit ratios at the K collocation points (K (n len(limited) [+ 2])),
     Simpson integral of the objective's integrand over the stage). With ``frame`` the ratios of a
-    point end with the squared frame speed ratios rate2(r) r_dot^2 / limit^2 (Cf: ``frame_coefficients``)."""
+    point end with the squared frame speed ratios rate2(r) r_dot^2 / limit^2 (``frame_coefficients``)."""
+    K = params.points
     xk, xk1 = ca.SX.sym("xk", 3), ca.SX.sym("xk1", 3)
     j, h = ca.SX.sym("j"), ca.SX.sym("h")
+    blocks = {name: ca.SX.sym(name, *shape) for name, shape in params.stage_shapes().items()}
+    C, Cd, Cf = blocks["coefficients"], blocks["dynamics"], blocks["frame"]
+    rcs, hws = blocks["centres"], blocks["half_widths"]
+    inv, wt, invf = blocks["inverse_limits"], blocks["weights"], blocks["inverse_frame_limits"]
     D1 = DYNAMICS_DEGREE + 1
-    C = ca.SX.sym("C", n, 6 * K)
-    Cd = ca.SX.sym("Cd", 3 * n, D1 * K)
-    Cf = ca.SX.sym("Cf", 2, D1 * K)
-    rcs, hws = ca.SX.sym("rc", K), ca.SX.sym("hw", K)
-    inv = ca.SX.sym("inv", n, max(len(limited), 1))
-    wt = ca.SX.sym("w", n)
-    invf = ca.SX.sym("invf", 2)
     r, v, a = xk[0], xk[1], xk[2]
     ratios, f = [], []
     for i_pt, lam in enumerate(collocation_fractions(K)):
         tau = lam * h
         Ci, Cdi = C[:, 6 * i_pt : 6 * i_pt + 6], Cd[:, D1 * i_pt : D1 * (i_pt + 1)]
         Cfi, rc, hw = Cf[:, D1 * i_pt : D1 * (i_pt + 1)], rcs[i_pt], hws[i_pt]
-        rl = r + v * tau + a * tau**2 / 2 + j * tau**3 / 6
-        vl = v + a * tau + j * tau**2 / 2
-        al = a + j * tau
+        rl, vl, al = advance(r, v, a, j, tau)
         values = point(rl, vl, al, j, Ci, rc, Cdi, hw)  # torque only with dynamics
         outs = dict(zip(("velocity", "acceleration", "jerk", "torque"), values, strict=False))
         ratios += [outs[q] * inv[:, i] for i, q in enumerate(limited)]
@@ -85,7 +80,7 @@ def stage_function(ca, point, n: int, limited: list[str], objective: str, frame:
         if i_pt == K - 1:
             cont = xk1 - ca.vertcat(rl, vl, al)
     integral = h * sum(float(c) * fi for c, fi in zip(simpson_weights(K), f, strict=True)) if f else ca.SX(0)
-    ins = [xk, xk1, j, h, C, rcs, Cd, hws, Cf, inv, wt, invf]
+    ins = [xk, xk1, j, h, *(blocks[name] for name in STAGE_BLOCKS)]
     return ca.Function("stage", ins, [cont, ca.vertcat(*ratios), integral])
 
 
@@ -103,10 +98,8 @@ def solver(
 ):
     """The IPOPT solver of one problem structure, cached per process; all data enter as parameters.
 
-    Decision vector x: (r, v, a) per node (column-major 3 x (N+1)), j per stage, h per stage.
-    Parameters p: C (n x 6N), r_mid (N), Cd (3n x (D+1)N), half_width (N), Cf (2 x (D+1)N),
-    inverse limits (n x L N), weights (n x N), inverse squared frame speed limits (2 x N),
-    same-piece mask (N-1), objective scale. ``frame``: the frame speed ratios are constrained.
+    N stages, n joints, K collocation points per stage; x and p as ``layout.Variables`` and
+    ``layout.Parameters`` lay them out. ``frame``: the frame speed ratios are constrained.
 
     The NLP is a sum of stages, each depending on its own 8 variables z_k = (x_k, x_k+1, j_k, h_k).
     So the derivatives IPOPT needs are built per stage (SX, a few thousand operations), mapped
@@ -117,10 +110,10 @@ def solver(
     if key in _SOLVERS:
         return _SOLVERS[key]
     ca = load_backend()
-    L = max(len(limited), 1)
-    stage = stage_function(ca, point_function(ca, n, dynamics), n, list(limited), objective, frame, K)
+    variables, params = Variables(N), Parameters(N, n, K, max(len(limited), 1))
+    stage = stage_function(ca, point_function(ca, n, dynamics), params, list(limited), objective, frame)
     R = stage.size1_out(1)  # limit ratios per stage
-    pk = [stage.sx_in(i) for i in range(4, stage.n_in())]
+    pk = [stage.sx_in(i) for i in range(STAGE_INPUTS, stage.n_in())]
     z = ca.SX.sym("z", 8)
     cont, ratios, integral = stage(z[0:3], z[3:6], z[6], z[7], *pk)
     e = ca.vertcat(cont, ratios)
@@ -129,25 +122,18 @@ def solver(
     f_i = ca.Function("stage_grad", [z, *pk], [integral, ca.gradient(integral, z)])
     f_h = ca.Function("stage_hess", [z, *pk, lf, le], [ca.hessian(lf * integral + ca.dot(le, e), z)[0]])
 
-    nx = 3 * (N + 1) + 2 * N
-    D1 = DYNAMICS_DEGREE + 1
-    shapes = [(n, 6 * K * N), (K, N), (3 * n, D1 * K * N), (K, N), (2, D1 * K * N), (n, L * N), (n, N), (2, N),
-              (1, N - 1), (1, 1)]
+    nx = variables.size
     x = ca.MX.sym("x", nx)
-    p = ca.MX.sym("p", sum(a * b for a, b in shapes))
-    parts, o = [], 0
-    for a, b in shapes:
-        parts.append(ca.reshape(p[o : o + a * b], a, b))
-        o += a * b
-    data, mask, fscale = parts[:8], parts[8], parts[9]
-    X = ca.reshape(x[: 3 * (N + 1)], 3, N + 1)
-    U, H = x[3 * (N + 1) : 3 * (N + 1) + N].T, x[3 * (N + 1) + N :].T
+    p = ca.MX.sym("p", params.size)
+    parts = params.split(ca, p)
+    data, mask, fscale = [parts[name] for name in STAGE_BLOCKS], parts["same_segment"], parts["scale"]
+    X, U, H = variables.symbolic(ca, x)
     Z = ca.vertcat(X[:, :-1], X[:, 1:], U, H)  # 8 x N
 
     # Scatter matrices: A (nx x 8N) places z_k; Prow orders the stage rows as g does
     # (all continuity rows first, then all limit ratios).
+    zcols = variables.stage_columns().ravel()
     k = np.arange(N)[:, None]
-    zcols = np.hstack([3 * k + np.arange(6), 3 * (N + 1) + k, 3 * (N + 1) + N + k]).ravel()
     A = ca.DM(ca.Sparsity.triplet(nx, 8 * N, zcols.tolist(), list(range(8 * N))), 1.0)
     rows = np.hstack([3 * k + np.arange(3), 3 * N + R * k + np.arange(R)]).ravel()
     Prow = ca.DM(ca.Sparsity.triplet((3 + R) * N, (3 + R) * N, rows.tolist(), list(range((3 + R) * N))), 1.0)

@@ -201,7 +201,7 @@ def optimise(
             a[0] = 0.0 if v_start == 0 else a[0]
             a[-1] = 0.0 if v_end == 0 else a[-1]
         v[stops] = a[stops] = 0.0
-        x0 = np.concatenate([np.column_stack([r, v, a]).ravel(), np.diff(a) / h0, h0])
+        x0 = layout.variables.pack(np.column_stack([r, v, a]), np.diff(a) / h0, h0)
         pieces = layout.assign(point_positions(x0, layout))
 
         Ns = layout.stages
@@ -224,7 +224,7 @@ def optimise(
                 moved = layout.assign(point_positions(x, layout), pieces)
                 if moved is pieces:
                     break
-                rounds.append((Ns + 1, float(x[3 * (Ns + 1) + Ns :].sum())))
+                rounds.append((Ns + 1, float(layout.variables.durations(x).sum())))
                 pieces = moved
             traj = trajectory(path, x, layout, scale, s0)
             rounds.append((traj.t.size, traj.duration))

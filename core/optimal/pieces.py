@@ -39,9 +39,9 @@ class PieceData:
     dyn: np.ndarray | None
     frame: np.ndarray | None
 
-    def parameters(self, pieces: np.ndarray) -> list[np.ndarray]:
-        """The stage parameters of ``stage_function`` for the point pieces (N, K), each as a
-        matrix whose columns are the N stages' blocks (how a mapped CasADi Function takes them)."""
+    def parameters(self, pieces: np.ndarray) -> dict[str, np.ndarray]:
+        """The blocks of the parameter vector (``layout.Parameters``) that describe the pieces, for
+        the piece (N, K) of every collocation point: each a matrix of the N stages' blocks side by side."""
         N, K = pieces.shape
         n, D1 = self.coeffs.shape[1], DYNAMICS_DEGREE + 1
 
@@ -50,13 +50,13 @@ class PieceData:
                 return np.zeros((rows, K * cols * N))
             return per_piece[pieces].transpose(2, 0, 1, 3).reshape(rows, K * cols * N)
 
-        return [
-            blocks(self.coeffs, n, 6),
-            self.centres[pieces].T,
-            blocks(self.dyn, 3 * n, D1),
-            self.half[pieces].T,
-            blocks(self.frame, 2, D1),
-        ]
+        return {
+            "coefficients": blocks(self.coeffs, n, 6),
+            "centres": self.centres[pieces].T,
+            "dynamics": blocks(self.dyn, 3 * n, D1),
+            "half_widths": self.half[pieces].T,
+            "frame": blocks(self.frame, 2, D1),
+        }
 
 
 def piece_coefficients(path: JointPath, scale: float) -> np.ndarray:

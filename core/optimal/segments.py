@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .layout import Variables
+
 MIN_PER_SEGMENT = 3  # stages per segment at least
 ASSIGN_TOLERANCE = 0.02  # of a piece's length: a point this close outside its piece stays on it
 POINTS_PER_PIECE = 1  # collocation points per path piece at least, on average, in grouped segments
@@ -91,6 +93,11 @@ class Segments:
     @property
     def stages(self) -> int:
         return int(self.seg.size)
+
+    @property
+    def variables(self) -> Variables:
+        """The layout of the NLP's decision vector on these stages."""
+        return Variables(self.stages)
 
     @property
     def bounds(self) -> np.ndarray:

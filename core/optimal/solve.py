@@ -11,7 +11,7 @@ from ..errors import SolverFailed
 from ..limits import Limits
 from ..paths import JointPath
 from ..trajectory import JerkTimedTrajectory
-from .layout import collocation_fractions
+from .layout import Parameters, collocation_fractions
 from .segments import Segments
 
 ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -23,7 +23,8 @@ def nlp_data(
     params, layout: Segments, limits: Limits, w, limited, T, t_min, margins, v_start, v_end, rest_zero_acc,
     frame_limit=None, stops=(),
 ):
-    """Parameter vector (without the objective scale) and bounds of the NLP of ``build.solver``."""
+    """Parameter vector (without the objective scale, ``Parameters.pack``) and bounds of the NLP of
+    ``build.solver``; ``params``: the blocks of ``PieceData.parameters``."""
     N = layout.stages
     n = w.size
     inv = np.zeros((n, 1))  # 1 / limit per joint and limited quantity; 0 where unlimited
@@ -35,8 +36,9 @@ def nlp_data(
     if frame_limit is not None:
         invf = (1.0 / frame_limit.bounds**2)[:, None]
         bound += [margins[q][:, None] ** 2 for q in FRAME_SPEEDS]  # the ratios are squared
-    data = (*params, np.tile(inv, (1, N)), np.tile(w[:, None], (1, N)), np.tile(invf, (1, N)), mask)
-    p = np.concatenate([np.asarray(a, float).ravel(order="F") for a in data])  # CasADi vec: column-major
+    blocks = {**params, "inverse_limits": np.tile(inv, (1, N)), "weights": np.tile(w[:, None], (1, N)),
+              "inverse_frame_limits": np.tile(invf, (1, N)), "same_segment": mask}
+    p = Parameters(N, n, layout.points, inv.shape[1]).pack(blocks)
     bound = np.tile(np.hstack(bound), (1, layout.points)).ravel() if bound else np.zeros(0)
     total = (0.0, np.inf) if T is None else (T, T)
     lbg = np.concatenate([np.zeros(3 * N), -bound, np.zeros(N - 1), [total[0]]])
@@ -61,11 +63,12 @@ def nlp_data(
     # value makes s_dot negative inside one of them, and the motion overshoots the corner.
     stops = np.asarray(stops, dtype=int)
     lbx[stops, 1:] = ubx[stops, 1:] = 0.0
+    variables = layout.variables
     return {
         "p": p,
-        "lbx": np.concatenate([lbx.ravel(), np.full(N, -inf), np.full(N, 1e-6 * t_min / N)]),
+        "lbx": variables.pack(lbx, np.full(N, -inf), np.full(N, 1e-6 * t_min / N)),
         # a stage may last up to the whole fixed T (duration = 1e4 s is a valid request)
-        "ubx": np.concatenate([ubx.ravel(), np.full(N, inf), np.full(N, max(100.0 * t_min, T or 0.0))]),
+        "ubx": variables.pack(ubx, np.full(N, inf), np.full(N, max(100.0 * t_min, T or 0.0))),
         "lbg": lbg,
         "ubg": ubg,
     }
@@ -80,15 +83,15 @@ def run(solver, raw, data, x0, warm=None):
     warm = {} if warm is None else warm
     if "lam_g" in warm:
         fscale = warm["fscale"]
-        p = np.append(data["p"], fscale)
+        p = Parameters.scaled(data["p"], fscale)
         t0 = time.perf_counter()
         solver = warm["solver"]()
         sol = solver(x0=x0, p=p, lbx=data["lbx"], ubx=data["ubx"], lbg=data["lbg"], ubg=data["ubg"],
                      lam_x0=warm["lam_x"], lam_g0=warm["lam_g"])
     else:
-        f0 = abs(float(raw(x0, np.append(data["p"], 1.0))))
+        f0 = abs(float(raw(x0, Parameters.scaled(data["p"], 1.0))))
         fscale = 1.0 / f0 if f0 > 0 else 1.0  # objective ~1 at the warm start
-        p = np.append(data["p"], fscale)
+        p = Parameters.scaled(data["p"], fscale)
         t0 = time.perf_counter()
         sol = solver(x0=x0, p=p, lbx=data["lbx"], ubx=data["ubx"], lbg=data["lbg"], ubg=data["ubg"])
     secs = time.perf_counter() - t0
@@ -114,13 +117,7 @@ def check_continuity(x, layout: Segments, status: str, iterations: int) -> None:
     """SolverFailed when the stages do not join: IPOPT accepts (Solved_To_Acceptable_Level) with a
     constraint violation up to 1e-2, and the dense check, which looks at limits, would not see the
     jump of position, speed or acceleration at a node that such a violation means."""
-    N = layout.stages
-    X = x[: 3 * (N + 1)].reshape(N + 1, 3)
-    j = x[3 * (N + 1) : 3 * (N + 1) + N]
-    h = x[3 * (N + 1) + N :]
-    r, v, a = X[:-1].T
-    end = np.column_stack([r + v * h + a * h**2 / 2 + j * h**3 / 6, v + a * h + j * h**2 / 2, a + j * h])
-    jump = np.abs(end - X[1:]).max(axis=0) / (1.0 + np.abs(X).max(axis=0))
+    jump = layout.variables.jumps(x)
     if jump.max() > CONTINUITY_TOLERANCE:
         raise SolverFailed(
             f"IPOPT stopped with status {status} after {iterations} iterations, but its stages do not "
@@ -134,20 +131,15 @@ def check_continuity(x, layout: Segments, status: str, iterations: int) -> None:
 
 
 def trajectory(path: JointPath, x, layout: Segments, scale, s0) -> JerkTimedTrajectory:
-    N = layout.stages
-    X = x[: 3 * (N + 1)].reshape(N + 1, 3)
-    U = x[3 * (N + 1) : 3 * (N + 1) + N]
-    t = np.concatenate(([0.0], np.cumsum(x[3 * (N + 1) + N :])))
+    """The solution x as what it is, s(t) cubic per stage (s = s0 + r / scale)."""
+    variables = layout.variables
+    X = variables.states(x)
+    t = np.concatenate(([0.0], np.cumsum(variables.durations(x))))
     return JerkTimedTrajectory(
-        path, t, s0 + X[:, 0] / scale, np.maximum(X[:, 1], 0.0) / scale, X[:, 2] / scale, U / scale
+        path, t, s0 + X[:, 0] / scale, np.maximum(X[:, 1], 0.0) / scale, X[:, 2] / scale, variables.jerks(x) / scale
     )
 
 
 def point_positions(x: np.ndarray, layout: Segments) -> np.ndarray:
     """r (N, K) at the collocation points ``collocation_fractions`` of every stage, from the decision vector."""
-    N = layout.stages
-    X = x[: 3 * (N + 1)].reshape(N + 1, 3)
-    j = x[3 * (N + 1) : 3 * (N + 1) + N, None]
-    tau = x[3 * (N + 1) + N :, None] * collocation_fractions(layout.points)
-    r, v, a = X[:-1, 0:1], X[:-1, 1:2], X[:-1, 2:3]
-    return r + v * tau + a * tau**2 / 2 + j * tau**3 / 6
+    return layout.variables.positions(x, collocation_fractions(layout.points))
