@@ -20,19 +20,19 @@ every stage and the stage map is exact: r' = r + v h + a h^2/2 + j h^3/6, v' = v
 a' = a + j h.
 
 Segments: the stages are grouped into segments whose end nodes are pinned to knots of the path
-and whose stages are of equal duration. A path piece that lasts at least MIN_PER_SEGMENT stages
+and whose stages are of equal duration. A path piece that lasts at least ``MIN_PER_SEGMENT`` stages
 (of TOPP-RA's time rescaled to T, at N stages in T) is a segment of its own; consecutive shorter
-pieces are grouped into one segment until it lasts that long (``_group``). N_g stages per
+pieces are grouped into one segment until it lasts that long (``segments.group_pieces``). N_g stages per
 segment, in proportion to its time: the stage count stays about N however many pieces the path
 has (a task-space path has one per IK point).
 Collocation points: K per stage, equally spaced from its start to its end (K = 3; for the jerk
-objective or ``limits.jerk`` on grouped segments up to MAX_POINTS, so that each piece has about
-POINTS_PER_PIECE of them: q''' steps at every knot of a cubic path). Every point is assigned a
+objective or ``limits.jerk`` on grouped segments up to ``MAX_POINTS``, so that each piece has about
+``POINTS_PER_PIECE`` of them: q''' steps at every knot of a cubic path). Every point is assigned a
 path piece of its segment (first from the warm start); its q'(r), q''(r), q'''(r) are that
 piece's exact polynomial (Taylor coefficients about its middle, from ``JointPath.bspline``) at the
 state-dependent r, exact and differentiable (IPOPT gets exact Hessians). Where a solution moves a
-point beyond its piece by more than ASSIGN_TOLERANCE of the piece's length, the point is
-re-assigned and the problem re-solved (at most MAX_REASSIGN times per round); a segment of one
+point beyond its piece by more than ``ASSIGN_TOLERANCE`` of the piece's length, the point is
+re-assigned and the problem re-solved (at most ``MAX_REASSIGN`` times per round); a segment of one
 piece never needs that. The path-projected dynamics m(r), c(r), g(r) (tau = m a + c v^2 + g,
 ``RobotModel.path_dynamics``, Pinocchio, which has no CasADi bindings in the pip ``pin``) are
 fitted per piece by a polynomial of degree ``DYNAMICS_DEGREE`` at Chebyshev points; so are, with
@@ -56,7 +56,7 @@ feasible trajectory, the problem is solved again with one segment per piece.
 
 Warm start: the TOPP-RA solution rescaled uniformly in time to T (for ``time``: to 1.1 T_min);
 re-solves start from the last solution and its multipliers (IPOPT warm start, ``WARM_OPTIONS``).
-Derivatives for IPOPT are built per stage and scattered into place (see ``_solver``).
+Derivatives for IPOPT are built per stage and scattered into place (see ``build.nlp``).
 
 Solver control: IPOPT silent (print_level 0, sb yes, print_time off), at most ``MAX_ITER``
 iterations and ``budget_s`` seconds of CPU time; a return status other than Solve_Succeeded /
@@ -68,6 +68,14 @@ own samples (torques by RNEA), for the result and for the TOPP-RA solution stret
 TOPP-RA path acceleration steps at every grid point, so its joint jerk has impulses there and its
 integrated squared jerk is infinite (reported as None); the integral inside its stages is
 reported separately.
+
+Modules, each owning one part: ``objectives`` (``optimise``, its checks and result), ``rounds``
+(the problem, its attempts on grouped and exact layouts, their rounds; ``MARGINS``,
+``MAX_ROUNDS``, ``MAX_REASSIGN``), ``segments`` (pieces into segments of stages; ``MIN_PER_SEGMENT``,
+``MAX_POINTS``, ``ASSIGN_TOLERANCE``), ``layout`` (the decision and parameter vectors, the stage
+map), ``pieces`` (the path's pieces as polynomials; ``DYNAMICS_DEGREE``), ``build`` (CasADi, the
+IPOPT solvers and their cache; ``MAX_ITER``, ``WARM_OPTIONS``), ``solve`` (IPOPT runs, warm starts,
+what is accepted), ``figures``. Tuning constants live in their module; set them there.
 """
 
 from .build import load_backend

@@ -84,19 +84,42 @@ def stage_function(ca, point, params: Parameters, limited: list[str], objective:
     return ca.Function("stage", ins, [cont, ca.vertcat(*ratios), integral])
 
 
-_SOLVERS: dict[tuple, tuple] = {}  # structure -> (IPOPT solver, raw objective Function, warm solver); per process
+class Nlp:
+    """IPOPT on the NLP of one problem structure; every datum of a problem enters through p.
+
+    ``variables``, ``parameters``: the layouts of x and p (``layout``). ``objective``: CasADi
+    Function (x, p) -> the objective before its scale (p's last entry). ``cold``: IPOPT from x0
+    alone. ``warm()``: IPOPT from x0 and the last solve's multipliers, close to the barrier's end
+    (``WARM_OPTIONS``), for re-solves (points moved to another piece, tightened margins); built
+    on first use, a one-solve problem never needs it.
+    """
+
+    def __init__(self, ca, definition: dict, options: dict, objective, variables: Variables, parameters: Parameters):
+        self.variables, self.parameters = variables, parameters
+        self.cold = ca.nlpsol("optimal", "ipopt", definition, options)
+        self.objective = objective
+        self._ca, self._definition, self._options = ca, definition, options
+        self._warm = None
+
+    def warm(self):
+        if self._warm is None:
+            self._warm = self._ca.nlpsol("optimal_warm", "ipopt", self._definition, {**self._options, **WARM_OPTIONS})
+        return self._warm
+
+
+_CACHE: dict[tuple, Nlp] = {}  # problem structure -> Nlp, per process
 
 
 def clear_cache() -> None:
-    """Forget the solvers built so far in this process (the next solve builds its own)."""
-    _SOLVERS.clear()
+    """Forget the NLPs built so far in this process (the next solve builds its own)."""
+    _CACHE.clear()
 
 
-def solver(
+def nlp(
     N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None,
     frame: bool = False, K: int = 3,
 ):
-    """The IPOPT solver of one problem structure, cached per process; all data enter as parameters.
+    """The ``Nlp`` of one problem structure, built on first use and cached per process (``CACHE_SIZE``).
 
     N stages, n joints, K collocation points per stage; x and p as ``layout.Variables`` and
     ``layout.Parameters`` lay them out. ``frame``: the frame speed ratios are constrained.
@@ -107,8 +130,8 @@ def solver(
     the whole problem at once instead costs seconds (about a million SX operations at N = 60).
     """
     key = (N, n, objective, limited, dynamics, budget, MAX_ITER, frame, K)
-    if key in _SOLVERS:
-        return _SOLVERS[key]
+    if key in _CACHE:
+        return _CACHE[key]
     ca = load_backend()
     variables, params = Variables(N), Parameters(N, n, K, max(len(limited), 1))
     stage = stage_function(ca, point_function(ca, n, dynamics), params, list(limited), objective, frame)
@@ -162,19 +185,9 @@ def solver(
     }
     if budget is not None:
         opts["ipopt.max_cpu_time"] = float(budget)
-    nlp = {"x": x, "p": p, "f": f, "g": g}
-    ipopt = ca.nlpsol("optimal", "ipopt", nlp, opts)
-    # Re-solves (points moved to another piece, tightened margins) start from the last solution
-    # and its multipliers, close to the barrier's end (``WARM_OPTIONS``).
-    warm: list = []  # built on the first re-solve (a one-solve problem never needs it)
-
-    def warm_solver():
-        if not warm:
-            warm.append(ca.nlpsol("optimal_warm", "ipopt", nlp, {**opts, **WARM_OPTIONS}))
-        return warm[0]
-
-    entry = (ipopt, ca.Function("raw", [x, p], [raw]), warm_solver)
-    if len(_SOLVERS) >= CACHE_SIZE:
-        _SOLVERS.pop(next(iter(_SOLVERS)))
-    _SOLVERS[key] = entry
+    definition = {"x": x, "p": p, "f": f, "g": g}
+    entry = Nlp(ca, definition, opts, ca.Function("raw", [x, p], [raw]), variables, params)
+    if len(_CACHE) >= CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = entry
     return entry

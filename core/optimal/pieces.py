@@ -39,6 +39,19 @@ class PieceData:
     dyn: np.ndarray | None
     frame: np.ndarray | None
 
+    @classmethod
+    def along(cls, path: JointPath, scale: float, robot=None, frame_limit=None) -> PieceData:
+        """The data of every piece of ``path``: m, c, g with a ``robot``, the frame speeds with a
+        ``frame_limit`` (core.cartesian.FrameSpeedLimit)."""
+        s0 = path.interval[0]
+        return cls(
+            piece_coefficients(path, scale),
+            (0.5 * (path.knots[:-1] + path.knots[1:]) - s0) * scale,
+            0.5 * np.diff(path.knots) * scale,
+            dynamics_coefficients(path, scale, robot) if robot is not None else None,
+            frame_coefficients(path, scale, frame_limit) if frame_limit is not None else None,
+        )
+
     def parameters(self, pieces: np.ndarray) -> dict[str, np.ndarray]:
         """The blocks of the parameter vector (``layout.Parameters``) that describe the pieces, for
         the piece (N, K) of every collocation point: each a matrix of the N stages' blocks side by side."""

@@ -1,14 +1,271 @@
-"""The dense check's verdict per stage, which tightens the margins of the next round.
+"""The rounds of a solve: one problem (``Problem``), tried on grouped segments first and, where
+they give no feasible trajectory, on one segment per path piece (``Problem.solve``); each try an
+``Attempt``.
+
+An attempt starts from TOPP-RA's solution rescaled uniformly in time to T (for ``time``: to
+``TIME_WARM_FACTOR`` T_min), sampled at the node times. Each round solves at the current margins
+(fractions of every limit imposed at the collocation points, per stage: ``MARGINS`` at first);
+where the solution moves collocation points to another path piece beyond ``ASSIGN_TOLERANCE``
+(only inside a segment of several pieces), it re-assigns them and re-solves (at most
+``MAX_REASSIGN`` times). The solution is read as a ``JerkTimedTrajectory`` and checked densely by
+``core.verify``; where a limit is exceeded between the collocation points by more than its
+tolerance, the margins of that quantity in the stages where it is exceeded are tightened by the
+excess (in all stages when the last tightening did not reduce it), and the next round solves again
+(at most ``MAX_ROUNDS`` rounds; ``MAX_ROUNDS_EXACT`` when every segment is one piece).
+
+Units: r the chord length along the path (core.topp's unit), ``scale`` = R / L r per unit of the
+path parameter s, v = dr/dt, t and T in s.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import verify
+from ..errors import SolverFailed
 from ..limits import Limits
-from ..trajectory import JerkTimedTrajectory
-from .solve import FRAME_SPEEDS
+from ..paths import JointPath, chord_length_knots
+from ..trajectory import JerkTimedTrajectory, PathTrajectory
+from .build import nlp
+from .layout import Variables
+from .pieces import PieceData
+from .segments import Segments, group_pieces
+from .solve import NlpData, Solver, Tally
+
+# Fraction of each limit imposed at the collocation points: between them a limit can be exceeded
+# by O(h^2) (jerk most, it varies fastest); measured on the benchmark Panda path at 60 stages:
+# jerk 0.3%, acceleration 0.17%, torque 0.04% at margin 0.999. The dense check re-solves with
+# tighter margins where these do not suffice.
+MARGINS = {"velocity": 0.999, "acceleration": 0.997, "jerk": 0.995, "torque": 0.998,
+           "cartesian_linear_velocity": 0.999, "cartesian_angular_velocity": 0.999}
+FRAME_SPEEDS = ("cartesian_linear_velocity", "cartesian_angular_velocity")  # names as in core.verify
+MAX_ROUNDS = 6  # solves with tightened margins, grouped layout (warm-started: cheap)
+MAX_ROUNDS_EXACT = 3  # the same, one segment per piece
+MAX_REASSIGN = 3  # re-solves per round for collocation points that moved to another path piece
+TIME_WARM_FACTOR = 1.1
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One optimise call in the NLP's units: what its attempts share."""
+
+    path: JointPath
+    limits: Limits
+    objective: str
+    weights: np.ndarray  # (n,)
+    T: float | None  # total time (s); None: minimised (objective "time")
+    topp: PathTrajectory  # TOPP-RA's minimum-time solution, the warm start
+    stages: int  # N asked for
+    budget_s: float | None  # CPU seconds per IPOPT solve
+    scale: float  # r per unit of s
+    R: float  # r at the path's end
+    v_start: float  # path speeds at the ends, r/s
+    v_end: float
+    rest_zero_acc: bool  # path acceleration 0 at the ends at rest
+    dynamics: bool  # torques in the NLP (energy objective or torque limits)
+    limited: tuple[str, ...]  # the limited joint quantities
+    check_robot: object  # the robot of the dense check (None without torque limits)
+    frame_limit: object  # core.cartesian.FrameSpeedLimit or None
+    corners: np.ndarray  # waypoint indices where the path is only C0, and the motion stops
+    pieces: PieceData
+
+    @classmethod
+    def create(cls, path: JointPath, limits: Limits, robot, objective: str, T: float | None,
+               topp: PathTrajectory, weights: np.ndarray, start_path_velocity: float, end_path_velocity: float,
+               stages: int, budget_s: float | None) -> Problem:
+        R = float(chord_length_knots(path.waypoints)[-1])
+        scale = R / path.length
+        with_torque = limits.torque is not None
+        dynamics = objective == "energy" or with_torque
+        frame_limit = getattr(limits, "cartesian", None)
+        return cls(
+            path, limits, objective, weights, T, topp, stages, budget_s, scale, R,
+            start_path_velocity * scale, end_path_velocity * scale,
+            # From rest, a step of path acceleration is an infinite jerk: jerk and time always, energy
+            # when limits.jerk is given (its minimum-effort cubic otherwise starts with a step).
+            objective != "energy" or limits.jerk is not None,
+            dynamics,
+            tuple(q for q in ("velocity", "acceleration", "jerk", "torque") if getattr(limits, q) is not None),
+            robot if with_torque else None,
+            frame_limit,
+            # Corners: a node on each, with path speed and acceleration zero there
+            # (``Attempt.data``); segments never span one.
+            np.asarray(getattr(path, "corners", ()), dtype=int),
+            PieceData.along(path, scale, robot if dynamics else None, frame_limit),
+        )
+
+    @property
+    def t_min(self) -> float:
+        return self.topp.duration
+
+    @property
+    def s0(self) -> float:
+        return self.path.interval[0]
+
+    def knots_r(self) -> np.ndarray:
+        return (self.path.knots - self.s0) * self.scale
+
+    def piece_durations(self) -> np.ndarray:
+        """(P,) TOPP-RA's time on every path piece (s)."""
+        return np.diff(self.topp.waypoint_times())
+
+    def trajectory(self, variables: Variables, x: np.ndarray) -> JerkTimedTrajectory:
+        """The solution x as what it is, s(t) cubic per stage (s = s0 + r / scale)."""
+        X = variables.states(x)
+        t = np.concatenate(([0.0], np.cumsum(variables.durations(x))))
+        return JerkTimedTrajectory(
+            self.path, t, self.s0 + X[:, 0] / self.scale, np.maximum(X[:, 1], 0.0) / self.scale,
+            X[:, 2] / self.scale, variables.jerks(x) / self.scale,
+        )
+
+    def solve(self, tally: Tally) -> tuple[JerkTimedTrajectory, str]:
+        """The trajectory and IPOPT's last status: grouped segments first; where they do not give a
+        feasible trajectory, one segment per piece."""
+        group = bool(np.any(np.diff(group_pieces(self.piece_durations(), self.stages, self.corners)) > 1))
+        try:
+            traj, report, status = Attempt(self, group, tally).run()
+        except SolverFailed:
+            if not group:
+                raise
+            report = None
+        if group and (report is None or not report.feasible):
+            traj, report, status = Attempt(self, False, tally).run()
+        return traj, status
+
+
+class Attempt:
+    """The rounds of one problem on one layout of segments (grouped, or one per piece).
+
+    State: the segments, the current solution ``x`` and the path piece of every collocation point
+    (``pieces``, (N, K)), the margins per quantity and stage, the largest ratio per quantity of the
+    last round, and the IPOPT ``solver`` with its warm start."""
+
+    def __init__(self, problem: Problem, group: bool, tally: Tally):
+        self.problem, self.tally = problem, tally
+        pb = problem
+        T0 = TIME_WARM_FACTOR * pb.t_min if pb.T is None else pb.T
+        self.k = pb.t_min / T0  # TOPP-RA time per warm-start time
+        piece_t = pb.piece_durations() / self.k  # warm-start durations of the pieces (s)
+        jerky = pb.objective == "jerk" or pb.limits.jerk is not None
+        self.segments = Segments.create(piece_t, pb.stages, pb.knots_r(), pb.corners, group, jerky)
+        self.stops = self.segments.nodes_starting(pb.corners)  # nodes at the corners: the motion stops there
+        self.x = self.warm_start(self.segments.stage_durations(piece_t))
+        self.pieces = self.segments.assign(self.segments.point_positions(self.x))
+        N = self.segments.stages
+        self.margins = {q: np.full(N, m) for q, m in MARGINS.items()}  # per stage
+        self.last: dict[str, float] = {}  # largest ratio per quantity, last round
+        self.solver = Solver(
+            nlp(N, pb.path.dof, pb.objective, pb.limited, pb.dynamics, pb.budget_s, pb.frame_limit is not None,
+                self.segments.points),
+            tally,
+        )
+
+    def warm_start(self, h0: np.ndarray) -> np.ndarray:
+        """x0: TOPP-RA rescaled to T0, sampled at the node times of stages lasting h0 (N,)."""
+        pb, seg, k = self.problem, self.segments, self.k
+        tk = np.concatenate(([0.0], np.cumsum(h0)))
+        s_w, sd_w, sdd_w = pb.topp.timing.at_time(tk * k)
+        r = np.clip((s_w - pb.s0) * pb.scale, 0.0, pb.R)
+        r[seg.bounds] = seg.knots_r[seg.first]
+        v = sd_w * k * pb.scale
+        a = sdd_w * k**2 * pb.scale
+        v[0], v[-1] = pb.v_start, pb.v_end
+        if pb.rest_zero_acc:
+            a[0] = 0.0 if pb.v_start == 0 else a[0]
+            a[-1] = 0.0 if pb.v_end == 0 else a[-1]
+        v[self.stops] = a[self.stops] = 0.0
+        return seg.variables.pack(np.column_stack([r, v, a]), np.diff(a) / h0, h0)
+
+    def run(self) -> tuple[JerkTimedTrajectory, verify.Check, str]:
+        """Rounds until the dense check accepts or the rounds run out: the last trajectory, its
+        check and IPOPT's last status."""
+        pb = self.problem
+        for _ in range(MAX_ROUNDS if self.segments.grouped else MAX_ROUNDS_EXACT):
+            status = self.solve()
+            traj = pb.trajectory(self.segments.variables, self.x)
+            self.tally.rounds.append((traj.t.size, traj.duration))
+            report = verify.check(traj, pb.limits, pb.check_robot)
+            if report.feasible:
+                break
+            self.tighten(traj, report)
+        return traj, report, status
+
+    def solve(self) -> str:
+        """Solve at the current margins; every collocation point is evaluated on the piece assigned
+        to it, and where the solution moves a point to another piece, re-assign and re-solve."""
+        seg = self.segments
+        for _ in range(MAX_REASSIGN + 1):
+            x, status = self.solver.solve(self.data(), self.x)
+            self.x = x
+            moved = seg.assign(seg.point_positions(x), self.pieces)
+            if moved is self.pieces:
+                break
+            self.tally.rounds.append((seg.stages + 1, float(seg.variables.durations(x).sum())))
+            self.pieces = moved
+        return status
+
+    def tighten(self, traj: JerkTimedTrajectory, report: verify.Check) -> None:
+        """Tighten the margins of the stages where a quantity exceeds its limit, by the excess;
+        where that did not reduce the excess (it lies between points that do not see it, e.g. on a
+        piece no point of a grouped stage is on), all stages of that quantity."""
+        pb = self.problem
+        target = 1.0 + 0.5 * report.tolerance
+        for q, ratio in stage_ratios(traj, pb.limits, pb.check_robot, pb.frame_limit).items():
+            if self.segments.grouped:  # an excess between coarse points spreads: neighbours too
+                ratio = np.maximum(ratio, np.maximum(np.r_[ratio[1:], 0.0], np.r_[0.0, ratio[:-1]]))
+            over = ratio > target
+            if over.any() and ratio.max() > 0.999 * self.last.get(q, np.inf):
+                self.margins[q] *= target / ratio.max() * 0.9995
+            else:
+                self.margins[q][over] *= target / ratio[over] * 0.9995
+            self.last[q] = ratio.max()
+
+    def data(self) -> NlpData:
+        """The numbers of the next solve: p (but the objective scale) and the bounds."""
+        pb, seg = self.problem, self.segments
+        N, n, limits = seg.stages, pb.weights.size, pb.limits
+        inv = np.zeros((n, 1))  # 1 / limit per joint and limited quantity; 0 where unlimited
+        if pb.limited:
+            inv = np.column_stack([1.0 / getattr(limits, q) for q in pb.limited])
+        invf = np.zeros((2, 1))  # 1 / frame speed limit^2 (linear, angular); 0 where unlimited
+        bound = [np.repeat(self.margins[q][:, None], n, axis=1) for q in pb.limited]  # (N, n) each: per stage
+        if pb.frame_limit is not None:
+            invf = (1.0 / pb.frame_limit.bounds**2)[:, None]
+            bound += [self.margins[q][:, None] ** 2 for q in FRAME_SPEEDS]  # the ratios are squared
+        blocks = {**pb.pieces.parameters(self.pieces), "inverse_limits": np.tile(inv, (1, N)),
+                  "weights": np.tile(pb.weights[:, None], (1, N)), "inverse_frame_limits": np.tile(invf, (1, N)),
+                  "same_segment": seg.same_segment()[None, :]}
+        p = self.solver.nlp.parameters.pack(blocks)
+        bound = np.tile(np.hstack(bound), (1, seg.points)).ravel() if bound else np.zeros(0)
+        total = (0.0, np.inf) if pb.T is None else (pb.T, pb.T)
+        lbg = np.concatenate([np.zeros(3 * N), -bound, np.zeros(N - 1), [total[0]]])
+        ubg = np.concatenate([np.zeros(3 * N), bound, np.zeros(N - 1), [total[1]]])
+
+        inf = np.inf
+        lo, hi = seg.node_ranges()
+        lbx = np.column_stack([lo, np.zeros(N + 1), np.full(N + 1, -inf)])
+        ubx = np.column_stack([hi, np.full(N + 1, inf), np.full(N + 1, inf)])
+        lbx[0, 1] = ubx[0, 1] = pb.v_start
+        lbx[-1, 1] = ubx[-1, 1] = pb.v_end
+        if pb.rest_zero_acc and pb.v_start == 0:
+            lbx[0, 2] = ubx[0, 2] = 0.0
+        if pb.rest_zero_acc and pb.v_end == 0:
+            lbx[-1, 2] = ubx[-1, 2] = 0.0
+        # At a corner the path acceleration is 0 too, whatever the objective: the node's acceleration is
+        # shared by the stage arriving (it must brake, a <= 0) and the one leaving (a >= 0); any other
+        # value makes s_dot negative inside one of them, and the motion overshoots the corner.
+        lbx[self.stops, 1:] = ubx[self.stops, 1:] = 0.0
+        variables, t_min = seg.variables, pb.t_min
+        return NlpData(
+            p,
+            variables.pack(lbx, np.full(N, -inf), np.full(N, 1e-6 * t_min / N)),
+            # a stage may last up to the whole fixed T (duration = 1e4 s is a valid request)
+            variables.pack(ubx, np.full(N, inf), np.full(N, max(100.0 * t_min, pb.T or 0.0))),
+            lbg,
+            ubg,
+        )
 
 
 def stage_ratios(traj: JerkTimedTrajectory, limits: Limits, robot, frame_limit) -> dict[str, np.ndarray]:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .layout import Variables
+from .layout import Variables, collocation_fractions
 
 MIN_PER_SEGMENT = 3  # stages per segment at least
 ASSIGN_TOLERANCE = 0.02  # of a piece's length: a point this close outside its piece stays on it
@@ -86,6 +86,19 @@ class Segments:
     first: np.ndarray
     points: int = 3  # collocation points per stage (odd)
 
+    @classmethod
+    def create(cls, durations: np.ndarray, N: int, knots_r: np.ndarray, breaks=(), group: bool = True,
+               jerky: bool = False) -> Segments:
+        """The segments of pieces of (warm-start) durations (P,) at about N stages: grouped
+        (``group_pieces``, a segment starting at every piece in ``breaks``) or one per piece.
+        ``jerky`` (the jerk objective or a jerk limit): q''' of every piece matters, and steps at
+        each knot of a cubic path: more collocation points per stage where a segment has several
+        pieces; else start, middle and end."""
+        first = group_pieces(durations, N, breaks) if group else np.arange(durations.size + 1)
+        n_g = allocate_stages(N, np.add.reduceat(durations, first[:-1]))
+        n_g, K = collocation_points(n_g, np.diff(first)) if jerky else (n_g, 3)
+        return cls(n_g, np.repeat(np.arange(n_g.size), n_g), knots_r, first, K)
+
     @property
     def grouped(self) -> bool:
         return bool(np.any(np.diff(self.first) > 1))
@@ -103,6 +116,33 @@ class Segments:
     def bounds(self) -> np.ndarray:
         """Node indices (G+1,) at which the path passes the knots that end segments."""
         return np.concatenate(([0], np.cumsum(self.n_g)))
+
+    def stage_durations(self, durations: np.ndarray) -> np.ndarray:
+        """(N,) every stage's duration when the pieces last ``durations`` (P,): a segment's time in
+        equal parts."""
+        return (np.add.reduceat(durations, self.first[:-1]) / self.n_g)[self.seg]
+
+    def nodes_starting(self, pieces) -> np.ndarray:
+        """The nodes at which a segment starts with one of ``pieces`` (piece indices, e.g. the corners)."""
+        return self.bounds[np.isin(self.first, pieces)]
+
+    def same_segment(self) -> np.ndarray:
+        """(N-1,) 1.0 where stages k and k+1 are of one segment (their durations are equal), else 0."""
+        return (self.seg[1:] == self.seg[:-1]).astype(float)
+
+    def node_ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds (N+1,) each of r at the nodes: a node inside a segment stays in
+        it, a node that ends segments is pinned to its knot."""
+        G = self.n_g.size
+        nodes_seg = np.concatenate((self.seg, [G - 1]))
+        lo = self.knots_r[self.first[nodes_seg]].copy()
+        hi = self.knots_r[self.first[nodes_seg + 1]].copy()
+        lo[self.bounds] = hi[self.bounds] = self.knots_r[self.first]
+        return lo, hi
+
+    def point_positions(self, x: np.ndarray) -> np.ndarray:
+        """r (N, K) at every stage's collocation points, from the decision vector x."""
+        return self.variables.positions(x, collocation_fractions(self.points))
 
     def assign(self, r: np.ndarray, current: np.ndarray | None = None) -> np.ndarray:
         """The path piece (N, K) of every collocation point at r (N, K), within its stage's

@@ -45,7 +45,7 @@ for p in (REPO, HERE):
 from bench_topp import WAYPOINTS, problem  # noqa: E402
 
 from core import optimal, topp, verify  # noqa: E402
-from core.optimal import objectives  # noqa: E402
+from core.optimal import rounds  # noqa: E402
 from core.paths import JointPath  # noqa: E402
 
 JERK_LIMIT = 200.0
@@ -81,10 +81,10 @@ def many_piece_rows(exact: bool) -> list[list[str]]:
 
     caps = Caps(max_samples=1_000_000, time_budget_s=BUDGET_S)
     rows = []
-    layouts = [("grouped", objectives.group_pieces)] + ([("exact", lambda d, N: np.arange(d.size + 1))] if exact else [])
+    layouts = [("grouped", rounds.group_pieces)] + ([("exact", lambda d, N: np.arange(d.size + 1))] if exact else [])
     for case, base in many_piece_requests().items():
         for layout, group in layouts:
-            objectives.group_pieces = group
+            rounds.group_pieces = group
             for objective in ("jerk", "energy", "time"):
                 body = dict(base, objective=objective)
                 if objective == "time":
@@ -106,7 +106,7 @@ def many_piece_rows(exact: bool) -> list[list[str]]:
                     status = getattr(err, "details", {}).get("status", type(err).__name__)
                     rows.append([case, layout, objective, "", "", "", "", f"{wall:.2f}",
                                  f"422 ({status})" if wall <= BUDGET_S else "504 (over budget)", "", ""])
-    objectives.group_pieces = layouts[0][1]
+    rounds.group_pieces = layouts[0][1]
     return rows
 
 

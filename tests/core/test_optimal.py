@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from core import optimal, topp, verify
-from core.optimal import build, objectives
+from core.optimal import build, rounds, solve
+from core.optimal.layout import Variables
 from core.errors import Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
 from core.paths import JointPath
@@ -258,21 +259,19 @@ def test_non_convergence_names_the_ipopt_status(monkeypatch):
     assert "Maximum_Iterations_Exceeded" in str(err.value)
 
 
-def test_stages_that_do_not_join_are_never_returned(monkeypatch):
+def test_stages_that_do_not_join_are_never_returned():
     """An accepted IPOPT point may violate the continuity constraints (Solved_To_Acceptable_Level
     allows 1e-2): the trajectory would jump at a node, which the dense check of limits does not
-    see. Simulated by moving one interior node of the real solution by 1e-4 rad."""
-    real = objectives.run
-
-    def shaken(*args):
-        x, status, it, secs = real(*args)
-        x = x.copy()
-        x[3 * 5] += 1e-4  # r of node 5
-        return x, "Solved_To_Acceptable_Level", it, secs
-
-    monkeypatch.setattr(objectives, "run", shaken)
+    see. Every accepted solve passes ``solve.check_continuity``: here the real solution's decision
+    vector (r = s on this line) passes, and the same with one interior node moved by 1e-4 rad is refused."""
+    res = optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
+    traj = res.trajectory
+    variables = Variables(12)
+    x = variables.pack(np.column_stack([traj.s - traj.s[0], traj.s_dot, traj.s_ddot]), traj.s_dddot, np.diff(traj.t))
+    solve.check_continuity(variables, x, res.status, res.nlp_iterations)
+    variables.states(x)[5, 0] += 1e-4  # r of node 5
     with pytest.raises(SolverFailed) as err:
-        optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
+        solve.check_continuity(variables, x, "Solved_To_Acceptable_Level", res.nlp_iterations)
     assert err.value.details["status"] == "discontinuous"
     assert err.value.details["ipopt_status"] == "Solved_To_Acceptable_Level"
 
@@ -345,7 +344,7 @@ def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective
     """The hand-assembled Jacobian, gradient and Hessian given to IPOPT against CasADi's AD of
     the same NLP (f, g) at a random point."""
     ca = optimal.load_backend()
-    solver = build.solver(8, 3, objective, limited, dynamics, None, frame)[0]
+    solver = build.nlp(8, 3, objective, limited, dynamics, None, frame).cold
     oracle = solver.oracle()
     x, p = ca.MX.sym("x", oracle.size1_in(0)), ca.MX.sym("p", oracle.size1_in(1))
     out = oracle(x=x, p=p)
@@ -444,7 +443,7 @@ def test_grouped_stages_match_one_segment_per_piece(many_piece_results, monkeypa
     its energy objective within 1% of its energy (both measured on the returned trajectories): the
     grouped grid is coarser (60 stages against 177), which costs a little optimality, not limits."""
     robot, limits, _, path, out = many_piece_results
-    monkeypatch.setattr(objectives, "group_pieces", lambda durations, N, breaks=(): np.arange(durations.size + 1))
+    monkeypatch.setattr(rounds, "group_pieces", lambda durations, N, breaks=(): np.arange(durations.size + 1))
     for objective, key, rel in (("jerk", "squared_jerk", 0.05), ("energy", "energy", 0.01)):
         exact = optimal.optimise(path, limits, robot, objective)
         assert exact.grid_size >= 3 * (path.knots.size - 1)

@@ -179,14 +179,14 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
     """When the CasADi result still exceeds a limit between its collocation points, the 422
     points at gridpoints and says what helps there (more stages, more time), not "smooth the
     path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1."""
-    from core.optimal import objectives
+    from core.optimal import rounds
     from service import jobs
     from service.jobs import Caps, solve_trajectory
     from schemas.trajectories import TrajectoryRequest
 
-    monkeypatch.setattr(objectives, "MAX_ROUNDS", 1)
-    monkeypatch.setattr(objectives, "MAX_ROUNDS_EXACT", 1)
-    monkeypatch.setattr(objectives, "MARGINS", {q: 1.05 for q in objectives.MARGINS})
+    monkeypatch.setattr(rounds, "MAX_ROUNDS", 1)
+    monkeypatch.setattr(rounds, "MAX_ROUNDS_EXACT", 1)
+    monkeypatch.setattr(rounds, "MARGINS", {q: 1.05 for q in rounds.MARGINS})
     body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}}
     del body["gridpoints"]  # the default stage count: the TOPP-RA hint would blame the path
     req = TrajectoryRequest.model_validate(body)
