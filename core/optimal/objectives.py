@@ -76,11 +76,15 @@ def optimise(
     stages: int | None = None,
     budget_s: float | None = None,
     joint_names: tuple[str, ...] | None = None,
+    group: bool = True,
 ) -> OptimalResult:
     """Solve ``objective`` along ``path``; see the package docstring.
 
     ``duration`` (s) or ``time_factor`` (x T_min) fix T for ``jerk`` and ``energy``; ``stages`` is
     N (default ``DEFAULT_STAGES``); ``budget_s`` bounds the CPU time of each IPOPT solve (s).
+    ``group``: short path pieces are grouped into segments (``group_pieces``), with one segment
+    per piece where that gives no feasible trajectory; False: one segment per piece only (the
+    exact layout, about 3 stages per piece; for comparisons).
     """
     N = _checked_stages(objective, limits, robot, stages)
     w = weight_vector(weights, path.dof)
@@ -96,7 +100,7 @@ def optimise(
     ).trajectory
     T = _total_time(objective, duration, time_factor, topp.duration)
     problem = Problem.create(
-        path, limits, robot, objective, T, topp, w, start_path_velocity, end_path_velocity, N, budget_s
+        path, limits, robot, objective, T, topp, w, start_path_velocity, end_path_velocity, N, budget_s, group
     )
     tally = Tally()
     traj, status = problem.solve(tally)

@@ -70,11 +70,12 @@ class Problem:
     frame_limit: object  # core.cartesian.FrameSpeedLimit or None
     corners: np.ndarray  # waypoint indices where the path is only C0, and the motion stops
     pieces: PieceData
+    group: bool = True  # try grouped segments first
 
     @classmethod
     def create(cls, path: JointPath, limits: Limits, robot, objective: str, T: float | None,
                topp: PathTrajectory, weights: np.ndarray, start_path_velocity: float, end_path_velocity: float,
-               stages: int, budget_s: float | None) -> Problem:
+               stages: int, budget_s: float | None, group: bool = True) -> Problem:
         R = float(chord_length_knots(path.waypoints)[-1])
         scale = R / path.length
         with_torque = limits.torque is not None
@@ -94,6 +95,7 @@ class Problem:
             # (``Attempt.data``); segments never span one.
             np.asarray(getattr(path, "corners", ()), dtype=int),
             PieceData.along(path, scale, robot if dynamics else None, frame_limit),
+            group,
         )
 
     @property
@@ -121,9 +123,10 @@ class Problem:
         )
 
     def solve(self, tally: Tally) -> tuple[JerkTimedTrajectory, str]:
-        """The trajectory and IPOPT's last status: grouped segments first; where they do not give a
-        feasible trajectory, one segment per piece."""
-        group = bool(np.any(np.diff(group_pieces(self.piece_durations(), self.stages, self.corners)) > 1))
+        """The trajectory and IPOPT's last status: grouped segments first (with ``group``, where
+        grouping joins pieces at all); where they do not give a feasible trajectory, one segment per piece."""
+        first = group_pieces(self.piece_durations(), self.stages, self.corners)
+        group = self.group and bool(np.any(np.diff(first) > 1))
         try:
             traj, report, status = Attempt(self, group, tally).run()
         except SolverFailed:

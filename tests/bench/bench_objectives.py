@@ -16,7 +16,8 @@ Many-piece table (``--many``, default on): paths with many spline pieces through
 encoding; IPOPT's CPU time bounded by the default 10 s budget): a 200-waypoint Panda joint path
 (199 pieces) and a Panda task-space path through 4 poses (3 straight lines with corners, ~120 IK
 points), each objective once (after one warm-up request per case). ``--exact`` adds the same
-requests with one segment of stages per path piece (the layout before grouping) for comparison.
+requests with one segment of stages per path piece (the layout before grouping,
+``optimise(..., group=False)``, called in core directly: problem build, solve, dense check) for comparison.
 Not collected by pytest.
 """
 
@@ -45,7 +46,6 @@ for p in (REPO, HERE):
 from bench_topp import WAYPOINTS, problem  # noqa: E402
 
 from core import optimal, topp, verify  # noqa: E402
-from core.optimal import rounds  # noqa: E402
 from core.paths import JointPath  # noqa: E402
 
 JERK_LIMIT = 200.0
@@ -73,18 +73,51 @@ def many_piece_requests() -> dict[str, dict]:
     }
 
 
-def many_piece_rows(exact: bool) -> list[list[str]]:
+def solve_exact(req, caps) -> dict:
+    """The fields of the table for ``req`` solved with one segment per path piece
+    (``optimise(..., group=False)``): core directly, as service.jobs.solve_optimal calls it (the
+    service has no such option), from the problem build to the dense check."""
+    from core.errors import SolverFailed
+    from service.jobs import build_problem
+
+    problem = build_problem(req)
+    res = optimal.optimise(
+        problem.path, problem.limits, problem.robot, req.objective, duration=req.duration,
+        time_factor=req.time_factor, weights=req.weights, start_path_velocity=req.start_path_velocity,
+        end_path_velocity=req.end_path_velocity, stages=None if req.gridpoints is None else req.gridpoints - 1,
+        budget_s=caps.time_budget_s, joint_names=problem.names, group=False,
+    )
+    check = verify.check(res.trajectory, problem.limits, problem.robot)
+    if not check.feasible:  # where the service answers 422
+        raise SolverFailed("limits not met", status="limits-not-met")
+    return {"pieces": problem.path.knots.size - 1, "stages": res.grid_size - 1, "solves": len(res.rounds),
+            "nlp_iterations": res.nlp_iterations, "duration": res.trajectory.duration,
+            "feasible": check.feasible, "max_ratio": max(check.max_ratio.values())}
+
+
+def solve_service(req, caps) -> dict:
+    """The fields of the table for ``req`` through service.jobs.solve_trajectory (grouped segments)."""
     import json
 
+    from service.jobs import solve_trajectory
+
+    d = json.loads(solve_trajectory(req, caps, want_ros=False).body)
+    solver = d["solver"]
+    pieces = (d["cartesian"]["ik_points"] if "cartesian" in d else len(req.waypoints)) - 1
+    return {"pieces": pieces, "stages": solver["gridpoints"] - 1, "solves": len(solver["iterations"]),
+            "nlp_iterations": solver["nlp_iterations"], "duration": d["duration"],
+            "feasible": d["check"]["feasible"], "max_ratio": max(d["check"]["max_ratio"].values())}
+
+
+def many_piece_rows(exact: bool) -> list[list[str]]:
     from schemas.trajectories import TrajectoryRequest
-    from service.jobs import Caps, solve_trajectory
+    from service.jobs import Caps
 
     caps = Caps(max_samples=1_000_000, time_budget_s=BUDGET_S)
     rows = []
-    layouts = [("grouped", rounds.group_pieces)] + ([("exact", lambda d, N: np.arange(d.size + 1))] if exact else [])
+    layouts = [("grouped", solve_service)] + ([("exact", solve_exact)] if exact else [])
     for case, base in many_piece_requests().items():
-        for layout, group in layouts:
-            rounds.group_pieces = group
+        for layout, solve in layouts:
             for objective in ("jerk", "energy", "time"):
                 body = dict(base, objective=objective)
                 if objective == "time":
@@ -92,21 +125,17 @@ def many_piece_rows(exact: bool) -> list[list[str]]:
                 req = TrajectoryRequest.model_validate(body)
                 t0 = time.perf_counter()
                 try:
-                    d = json.loads(solve_trajectory(req, caps, want_ros=False).body)
+                    d = solve(req, caps)
                     wall = time.perf_counter() - t0
-                    solver = d["solver"]
-                    pieces = (d["cartesian"]["ik_points"] if "cartesian" in d else len(body["waypoints"])) - 1
                     over = wall > BUDGET_S
-                    rows.append([case, layout, objective, str(pieces), str(solver["gridpoints"] - 1),
-                                 str(len(solver["iterations"])), str(solver["nlp_iterations"]), f"{wall:.2f}",
-                                 "504 (over budget)" if over else "200", f"{d['duration']:.4f}",
-                                 f"{d['check']['feasible']} ({max(d['check']['max_ratio'].values()):.4f})"])
+                    rows.append([case, layout, objective, str(d["pieces"]), str(d["stages"]), str(d["solves"]),
+                                 str(d["nlp_iterations"]), f"{wall:.2f}", "504 (over budget)" if over else "200",
+                                 f"{d['duration']:.4f}", f"{d['feasible']} ({d['max_ratio']:.4f})"])
                 except Exception as err:  # noqa: BLE001 - reported in the table
                     wall = time.perf_counter() - t0
                     status = getattr(err, "details", {}).get("status", type(err).__name__)
                     rows.append([case, layout, objective, "", "", "", "", f"{wall:.2f}",
                                  f"422 ({status})" if wall <= BUDGET_S else "504 (over budget)", "", ""])
-    rounds.group_pieces = layouts[0][1]
     return rows
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from core import optimal, topp, verify
-from core.optimal import build, rounds, solve
+from core.optimal import build, solve
 from core.optimal.layout import Variables
 from core.errors import Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
@@ -437,14 +437,13 @@ def test_a_many_piece_path_solves_every_objective_on_grouped_stages(many_piece_r
     assert verify.check(out["time"].trajectory, jerk_limits, robot).max_ratio["jerk"] <= 1.001
 
 
-def test_grouped_stages_match_one_segment_per_piece(many_piece_results, monkeypatch):
+def test_grouped_stages_match_one_segment_per_piece(many_piece_results):
     """Second method: the exact layout (one segment of 3 stages per piece, as before grouping)
     on the same path. The grouped jerk objective is within 5% of its integrated squared jerk and
     its energy objective within 1% of its energy (both measured on the returned trajectories): the
     grouped grid is coarser (60 stages against 177), which costs a little optimality, not limits."""
     robot, limits, _, path, out = many_piece_results
-    monkeypatch.setattr(rounds, "group_pieces", lambda durations, N, breaks=(): np.arange(durations.size + 1))
     for objective, key, rel in (("jerk", "squared_jerk", 0.05), ("energy", "energy", 0.01)):
-        exact = optimal.optimise(path, limits, robot, objective)
+        exact = optimal.optimise(path, limits, robot, objective, group=False)
         assert exact.grid_size >= 3 * (path.knots.size - 1)
         assert out[objective].value[key] == pytest.approx(exact.value[key], rel=rel), objective
