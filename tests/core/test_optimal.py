@@ -390,11 +390,11 @@ def test_a_jerk_timed_trajectory_on_a_cartesian_path_is_tracked_at_its_own_path_
     np.testing.assert_allclose(pose_times, (plan.task.knots - path.knots[0]) / v, atol=1e-9)
 
 
-def _many_waypoints(K: int) -> np.ndarray:
-    """K Panda waypoints on a smooth curve (K - 1 short spline pieces)."""
+def _many_waypoints(K: int, amplitude: float = 0.15) -> np.ndarray:
+    """K Panda waypoints on a smooth curve (K - 1 short spline pieces), waving by ``amplitude`` rad."""
     p0, p1 = PANDA_PATH[0], PANDA_PATH[2]
     u = np.linspace(0.0, 1.0, K)[:, None]
-    return p0 + (p1 - p0) * u + 0.15 * np.sin(2 * np.pi * u * np.arange(1, 8) / 3)
+    return p0 + (p1 - p0) * u + amplitude * np.sin(2 * np.pi * u * np.arange(1, 8) / 3)
 
 
 def test_grouping_keeps_long_pieces_alone_and_groups_short_ones():
@@ -407,28 +407,33 @@ def test_grouping_keeps_long_pieces_alone_and_groups_short_ones():
     assert list(optimal.group_pieces(np.full(6, 1.0), 60)) == list(range(7))  # the standard case: unchanged
 
 
+MANY_STAGES = 20  # with 19 pieces a piece lasts about one stage, as 59 pieces do at the default 60
+
+
 @pytest.fixture(scope="module")
 def many_piece_results():
-    """A 60-waypoint Panda path (59 pieces) with torque and jerk limits, each objective at the
-    default 60 stages: grouped segments (about 20 of 3 pieces)."""
+    """A 20-waypoint Panda path (19 pieces) with torque and jerk limits, each objective at 20
+    stages: grouped segments (6, of 4 pieces mostly). Small, so that the exact layout's solves in
+    the comparison stay short; the curve waves gently (0.02 rad), so that, as on a 60-waypoint
+    path, q''' steps little at the knots inside grouped stages."""
     robot = load_builtin("panda")
     limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque_from_model=True)
-    path = JointPath(_many_waypoints(60))
-    out = {obj: optimal.optimise(path, limits, robot, obj) for obj in ("jerk", "energy")}
+    path = JointPath(_many_waypoints(20, amplitude=0.02))
+    out = {obj: optimal.optimise(path, limits, robot, obj, stages=MANY_STAGES) for obj in ("jerk", "energy")}
     jerk_limits = replace(limits, jerk=np.full(7, 50.0))
-    out["time"] = optimal.optimise(path, jerk_limits, robot, "time")
+    out["time"] = optimal.optimise(path, jerk_limits, robot, "time", stages=MANY_STAGES)
     return robot, limits, jerk_limits, path, out
 
 
 def test_a_many_piece_path_solves_every_objective_on_grouped_stages(many_piece_results):
-    """Each objective answers a trajectory that the dense check accepts, on about the default
-    number of stages (not 3 per piece), with its boundary conditions."""
+    """Each objective answers a trajectory that the dense check accepts, on about the number of
+    stages asked for (not 3 per piece), with its boundary conditions."""
     robot, limits, jerk_limits, path, out = many_piece_results
     for objective, res in out.items():
         lim = jerk_limits if objective == "time" else limits
         report = verify.check(res.trajectory, lim, robot)
         assert report.feasible, (objective, report.max_ratio)
-        assert res.grid_size <= 2 * optimal.DEFAULT_STAGES < 3 * (path.knots.size - 1), objective
+        assert res.grid_size <= 2 * MANY_STAGES < 3 * (path.knots.size - 1), objective
         traj = res.trajectory
         assert traj.s[0] == path.interval[0] and traj.s[-1] == pytest.approx(path.interval[1], abs=1e-9)
         assert traj.s_dot[0] == 0.0 and traj.s_dot[-1] == pytest.approx(0.0, abs=1e-12)
@@ -441,9 +446,9 @@ def test_grouped_stages_match_one_segment_per_piece(many_piece_results):
     """Second method: the exact layout (one segment of 3 stages per piece, as before grouping)
     on the same path. The grouped jerk objective is within 5% of its integrated squared jerk and
     its energy objective within 1% of its energy (both measured on the returned trajectories): the
-    grouped grid is coarser (60 stages against 177), which costs a little optimality, not limits."""
+    grouped grid is coarser (20 stages against 57), which costs a little optimality, not limits."""
     robot, limits, _, path, out = many_piece_results
     for objective, key, rel in (("jerk", "squared_jerk", 0.05), ("energy", "energy", 0.01)):
-        exact = optimal.optimise(path, limits, robot, objective, group=False)
+        exact = optimal.optimise(path, limits, robot, objective, stages=MANY_STAGES, group=False)
         assert exact.grid_size >= 3 * (path.knots.size - 1)
         assert out[objective].value[key] == pytest.approx(exact.value[key], rel=rel), objective
