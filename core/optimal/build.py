@@ -121,8 +121,9 @@ def nlp(
 ):
     """The ``Nlp`` of one problem structure, built on first use and cached per process (``CACHE_SIZE``).
 
-    N stages, n joints, K collocation points per stage; x and p as ``layout.Variables`` and
-    ``layout.Parameters`` lay them out. ``frame``: the frame speed ratios are constrained.
+    N stages, n joints, K collocation points per stage, ``limited`` the limited joint quantities
+    (one at least); x and p as ``layout.Variables`` and ``layout.Parameters`` lay them out.
+    ``frame``: the frame speed ratios are constrained.
 
     The NLP is a sum of stages, each depending on its own 8 variables z_k = (x_k, x_k+1, j_k, h_k).
     So the derivatives IPOPT needs are built per stage (SX, a few thousand operations), mapped
@@ -133,7 +134,7 @@ def nlp(
     if key in _CACHE:
         return _CACHE[key]
     ca = load_backend()
-    variables, params = Variables(N), Parameters(N, n, K, max(len(limited), 1))
+    variables, params = Variables(N), Parameters(N, n, K, len(limited))
     stage = stage_function(ca, point_function(ca, n, dynamics), params, list(limited), objective, frame)
     R = stage.size1_out(1)  # limit ratios per stage
     pk = [stage.sx_in(i) for i in range(STAGE_INPUTS, stage.n_in())]

@@ -151,13 +151,11 @@ class Parameters:
         """p but its last block, the objective scale (``scaled``), from every other block by name."""
         shapes = self.shapes()
         del shapes["scale"]
-        if set(blocks) != set(shapes):
-            raise ValueError(f"parameter blocks {sorted(blocks)} are not {sorted(shapes)}")
+        assert set(blocks) == set(shapes), sorted(blocks)
         out = []
         for name, shape in shapes.items():
             block = np.asarray(blocks[name], float)
-            if block.shape != shape:
-                raise ValueError(f"parameter block {name} has shape {block.shape}, not {shape}")
+            assert block.shape == shape, (name, block.shape, shape)
             out.append(block.ravel(order="F"))
         return np.concatenate(out)
 

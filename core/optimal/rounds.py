@@ -65,7 +65,7 @@ class Problem:
     v_end: float
     rest_zero_acc: bool  # path acceleration 0 at the ends at rest
     dynamics: bool  # torques in the NLP (energy objective or torque limits)
-    limited: tuple[str, ...]  # the limited joint quantities
+    limited: tuple[str, ...]  # the limited joint quantities (never none: core.topp refuses that)
     check_robot: object  # the robot of the dense check (None without torque limits)
     frame_limit: object  # core.cartesian.FrameSpeedLimit or None
     corners: np.ndarray  # waypoint indices where the path is only C0, and the motion stops
@@ -93,7 +93,7 @@ class Problem:
             frame_limit,
             # Corners: a node on each, with path speed and acceleration zero there
             # (``Attempt.data``); segments never span one.
-            np.asarray(getattr(path, "corners", ()), dtype=int),
+            np.asarray(path.corners, dtype=int),
             PieceData.along(path, scale, robot if dynamics else None, frame_limit),
             group,
         )
@@ -229,9 +229,7 @@ class Attempt:
         """The numbers of the next solve: p (but the objective scale) and the bounds."""
         pb, seg = self.problem, self.segments
         N, n, limits = seg.stages, pb.weights.size, pb.limits
-        inv = np.zeros((n, 1))  # 1 / limit per joint and limited quantity; 0 where unlimited
-        if pb.limited:
-            inv = np.column_stack([1.0 / getattr(limits, q) for q in pb.limited])
+        inv = np.column_stack([1.0 / getattr(limits, q) for q in pb.limited])  # per joint and limited quantity
         invf = np.zeros((2, 1))  # 1 / frame speed limit^2 (linear, angular); 0 where unlimited
         bound = [np.repeat(self.margins[q][:, None], n, axis=1) for q in pb.limited]  # (N, n) each: per stage
         if pb.frame_limit is not None:
@@ -241,7 +239,7 @@ class Attempt:
                   "weights": np.tile(pb.weights[:, None], (1, N)), "inverse_frame_limits": np.tile(invf, (1, N)),
                   "same_segment": seg.same_segment()[None, :]}
         p = self.solver.nlp.parameters.pack(blocks)
-        bound = np.tile(np.hstack(bound), (1, seg.points)).ravel() if bound else np.zeros(0)
+        bound = np.tile(np.hstack(bound), (1, seg.points)).ravel()
         total = (0.0, np.inf) if pb.T is None else (pb.T, pb.T)
         lbg = np.concatenate([np.zeros(3 * N), -bound, np.zeros(N - 1), [total[0]]])
         ubg = np.concatenate([np.zeros(3 * N), bound, np.zeros(N - 1), [total[1]]])
@@ -273,9 +271,9 @@ class Attempt:
 
 def stage_ratios(traj: JerkTimedTrajectory, limits: Limits, robot, frame_limit) -> dict[str, np.ndarray]:
     """Per stage (N,), the largest ratio |value| / limit of every limited quantity on the dense
-    samples of ``core.verify`` (and, where the trajectory has them, its exact extremes)."""
+    samples of ``core.verify``. ``robot``: the dense check's (None without torque limits)."""
     t = verify.check_times(traj)
-    data = traj.evaluate_with_torques(t, robot if limits.torque is not None else None, jerk=limits.jerk is not None)
+    data = traj.evaluate_with_torques(t, robot, jerk=limits.jerk is not None)
     N = traj.t.size - 1
     out = {}
 
@@ -288,13 +286,9 @@ def stage_ratios(traj: JerkTimedTrajectory, limits: Limits, robot, frame_limit) 
     for q, values in (("velocity", data.velocities), ("acceleration", data.accelerations),
                       ("jerk", data.jerks), ("torque", data.torques)):
         limit = getattr(limits, q)
-        if limit is None or values is None:
+        if limit is None:
             continue
         out[q] = per_stage(t, (np.abs(values) / limit).max(axis=1))
-        if q in verify.ORDERS and hasattr(traj, "peaks"):
-            peak_t, peak_j, peak_v = traj.peaks(verify.ORDERS[q])
-            if peak_t.size:
-                out[q] = np.maximum(out[q], per_stage(peak_t, np.abs(peak_v) / limit[peak_j]))
     if frame_limit is not None:
         speeds = frame_limit.speeds(data.positions, data.velocities) / frame_limit.bounds
         for col, q in enumerate(FRAME_SPEEDS):
