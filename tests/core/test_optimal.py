@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from core import optimal, topp, verify
-from core.optimal import build, solve
-from core.optimal.layout import Variables
 from core.errors import Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
+from core.optimal import build, rounds, solve
+from core.optimal.layout import Variables
 from core.paths import JointPath
 from core.robots import from_urdf, load_builtin
 from core.trajectory import JerkTimedTrajectory
@@ -332,6 +332,21 @@ def test_random_paths_pass_the_dense_check(seed):
         report = verify.check(res.trajectory, limits)
         assert report.feasible, (objective, report.max_ratio)
         assert res.trajectory.duration >= res.minimum_time
+
+
+def test_a_random_many_piece_path_passes_the_dense_check_on_grouped_stages():
+    """12 random waypoints (11 short pieces) at 12 stages, the jerk objective: on grouped
+    segments the solution moves collocation points to other pieces (re-assigned and re-solved,
+    up to MAX_REASSIGN times a round) and exceeds limits between them (margins tightened, in all
+    stages where once did not reduce the excess), round after round; the answer passes the
+    dense check, still on the grouped grid."""
+    rng = np.random.default_rng(1)
+    path = JointPath(np.cumsum(rng.uniform(-0.3, 0.3, (12, 3)), axis=0))
+    limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 30.0, 15.0])
+    res = optimal.optimise(path, limits, None, "jerk", stages=12)
+    assert verify.check(res.trajectory, limits).feasible
+    assert res.grid_size == 13 < 3 * (path.knots.size - 1)
+    assert len(res.rounds) > 1 + rounds.MAX_REASSIGN
 
 
 @pytest.mark.parametrize("objective, limited, dynamics, frame", [
