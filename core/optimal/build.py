@@ -1,6 +1,17 @@
-"""The CasADi side: the NLP of one problem structure as IPOPT solvers, built once and cached per process.
+"""The CasADi side: the NLP of one problem structure as IPOPT solvers (``Nlp``), built once and
+cached per process (``nlp``); CasADi is imported on first use (``load_backend``).
 
-CasADi is imported on first use (``load_backend``), not when core.optimal is imported.
+A problem structure is (N stages, n joints, objective, the limited quantities, dynamics or not,
+the CPU budget, frame speed limit or not, K collocation points per stage): every number of a
+particular problem (path pieces, limits, weights, bounds) enters through p, so one Nlp serves
+every path of that structure. x and p are laid out as ``layout.Variables`` and
+``layout.Parameters`` say; r-units as there (r the chord length along the path, t in s). The NLP:
+
+    min  scale * (sum_k h_k for ``time``, else sum_k Simpson integral of the stage's integrand:
+                  sum_j w_j qddd_j^2 (``jerk``, rad^2/s^5 s) or sum_j w_j tau_j^2 (``energy``))
+    s.t. continuity of (r, v, a) from stage to stage (3 N), limit ratios at every collocation
+         point (K per stage, n per limited quantity [+ 2 squared frame speed ratios]), equal
+         durations inside a segment (N - 1), the total time (1).
 """
 
 from __future__ import annotations
@@ -46,7 +57,7 @@ def point_function(ca, n: int, dynamics: bool):
 
 
 def stage_function(ca, point, params: Parameters, limited: list[str], objective: str, frame: bool = False):
-    """One stage as a CasADi Function (SX inside, mapped over the stages by ``solver``):
+    """One stage as a CasADi Function (SX inside, mapped over the stages by ``nlp``):
     (x_k (3), x_k+1 (3), j, h, then one stage's blocks of ``params`` (``layout.STAGE_BLOCKS``)) ->
     (continuity residual (3), limit ratios at the K collocation points (K (n len(limited) [+ 2])),
     Simpson integral of the objective's integrand over the stage). With ``frame`` the ratios of a

@@ -1,5 +1,8 @@
 """The entry point: ``optimise(path, limits, robot, objective, ...)``, its checks of the request,
-its total time T (s) and its result; the solve itself is ``rounds.Problem.solve``.
+its total time T (s), per-joint weights (n,), and its result ``OptimalResult`` (the trajectory,
+T_min in s, IPOPT's status, iterations and seconds, (grid points, duration in s) per solve, and
+the ``figures`` of the result and of TOPP-RA stretched to its duration). The solve itself is
+``rounds.Problem.solve``.
 """
 
 from __future__ import annotations
@@ -22,8 +25,11 @@ DEFAULT_TIME_FACTOR = 1.5
 DEFAULT_STAGES = 60
 MIN_STAGES, MAX_STAGES = 4, 2000
 
+
 @dataclass
 class OptimalResult:
+    """What ``optimise`` answers: the trajectory (N+1 nodes, s(t) cubic per stage) and its report."""
+
     trajectory: JerkTimedTrajectory
     objective: str
     minimum_time: float  # s, TOPP-RA (no jerk limits)
@@ -176,4 +182,3 @@ def min_energy(path: JointPath, limits: Limits, robot, **kw) -> OptimalResult:
 def min_time_jerk_limited(path: JointPath, limits: Limits, robot=None, **kw) -> OptimalResult:
     """``optimise(..., "time")``: the minimum time with ``limits.jerk`` (and every other limit)."""
     return optimise(path, limits, robot, "time", **kw)
-

@@ -82,20 +82,21 @@ class Problem:
         dynamics = objective == "energy" or with_torque
         frame_limit = getattr(limits, "cartesian", None)
         return cls(
-            path, limits, objective, weights, T, topp, stages, budget_s, scale, R,
-            start_path_velocity * scale, end_path_velocity * scale,
+            path=path, limits=limits, objective=objective, weights=weights, T=T, topp=topp, stages=stages,
+            budget_s=budget_s, scale=scale, R=R,
+            v_start=start_path_velocity * scale, v_end=end_path_velocity * scale,
             # From rest, a step of path acceleration is an infinite jerk: jerk and time always, energy
             # when limits.jerk is given (its minimum-effort cubic otherwise starts with a step).
-            objective != "energy" or limits.jerk is not None,
-            dynamics,
-            tuple(q for q in ("velocity", "acceleration", "jerk", "torque") if getattr(limits, q) is not None),
-            robot if with_torque else None,
-            frame_limit,
+            rest_zero_acc=objective != "energy" or limits.jerk is not None,
+            dynamics=dynamics,
+            limited=tuple(q for q in ("velocity", "acceleration", "jerk", "torque") if getattr(limits, q) is not None),
+            check_robot=robot if with_torque else None,
+            frame_limit=frame_limit,
             # Corners: a node on each, with path speed and acceleration zero there
             # (``Attempt.data``); segments never span one.
-            np.asarray(path.corners, dtype=int),
-            PieceData.along(path, scale, robot if dynamics else None, frame_limit),
-            group,
+            corners=np.asarray(path.corners, dtype=int),
+            pieces=PieceData.along(path, scale, robot if dynamics else None, frame_limit),
+            group=group,
         )
 
     @property
