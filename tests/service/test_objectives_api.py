@@ -179,15 +179,16 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
     """When the CasADi result still exceeds a limit between its collocation points, the 422
     points at gridpoints and says what helps there (more stages, more time), not "smooth the
     path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1."""
-    from core import optimal, pipeline
+    from core import pipeline
     from core.budget import Budget
     from core.errors import SolverFailed
+    from core.optimal import rounds
     from schemas.convert import trajectory_problem
     from schemas.trajectories import TrajectoryRequest
 
-    monkeypatch.setattr(optimal, "MAX_ROUNDS", 1)
-    monkeypatch.setattr(optimal, "MAX_ROUNDS_EXACT", 1)
-    monkeypatch.setattr(optimal, "MARGINS", {q: 1.05 for q in optimal.MARGINS})
+    monkeypatch.setattr(rounds, "MAX_ROUNDS", 1)
+    monkeypatch.setattr(rounds, "MAX_ROUNDS_EXACT", 1)
+    monkeypatch.setattr(rounds, "MARGINS", {q: 1.05 for q in rounds.MARGINS})
     body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}}
     del body["gridpoints"]  # the default stage count: the TOPP-RA hint would blame the path
     req = TrajectoryRequest.model_validate(body)

@@ -1,0 +1,184 @@
+"""The entry point: ``optimise(path, limits, robot, objective, ...)``, its checks of the request,
+its total time T (s), per-joint weights (n,), and its result ``OptimalResult`` (the trajectory,
+T_min in s, IPOPT's status, iterations and seconds, (grid points, duration in s) per solve, and
+the ``figures`` of the result and of TOPP-RA stretched to its duration). The solve itself is
+``rounds.Problem.solve``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import Infeasible, InvalidInput
+from ..limits import Limits
+from ..paths import JointPath
+from ..topp import time_optimal
+from ..trajectory import JerkTimedTrajectory
+from .figures import figures
+from .rounds import Problem
+from .solve import Tally
+
+OBJECTIVES = ("jerk", "energy", "time")
+DEFAULT_TIME_FACTOR = 1.5
+DEFAULT_STAGES = 60
+MIN_STAGES, MAX_STAGES = 4, 2000
+
+
+@dataclass
+class OptimalResult:
+    """What ``optimise`` answers: the trajectory (N+1 nodes, s(t) cubic per stage) and its report."""
+
+    trajectory: JerkTimedTrajectory
+    objective: str
+    minimum_time: float  # s, TOPP-RA (no jerk limits)
+    status: str  # IPOPT return status of the last solve
+    nlp_iterations: int  # IPOPT iterations, all solves
+    nlp_seconds: float  # IPOPT wall time, all solves
+    rounds: list[tuple[int, float]] = field(default_factory=list)  # (grid points, duration) per solve
+    value: dict = field(default_factory=dict)  # figures of the result (see ``figures``)
+    comparison: dict = field(default_factory=dict)  # figures of TOPP-RA stretched to the duration
+
+    @property
+    def grid_size(self) -> int:
+        return self.trajectory.t.size
+
+
+def weight_vector(weights, dof: int) -> np.ndarray:
+    """Per-joint weights (dof,), finite and >= 0, not all zero; default 1 for every joint."""
+    if weights is None:
+        return np.ones(dof)
+    w = np.asarray(weights, float)
+    per_joint = w.ndim == 1
+    if w.ndim == 0:
+        w = np.full(dof, float(w))
+    if w.shape != (dof,):
+        raise InvalidInput(
+            f"weights must be a number or one number per joint ({dof}), got {w.size}", field=("weights",)
+        )
+    for j, v in enumerate(w):
+        if not (np.isfinite(v) and v >= 0):
+            raise InvalidInput(
+                f"weights[{j}] must be finite and >= 0, got {v:g}",
+                field=("weights", j) if per_joint else ("weights",),
+            )
+    if not w.any():
+        raise InvalidInput("at least one weight must be positive", field=("weights",))
+    return w
+
+
+def optimise(
+    path: JointPath,
+    limits: Limits,
+    robot=None,
+    objective: str = "jerk",
+    *,
+    duration: float | None = None,
+    time_factor: float | None = None,
+    weights=None,
+    start_path_velocity: float = 0.0,
+    end_path_velocity: float = 0.0,
+    stages: int | None = None,
+    budget_s: float | None = None,
+    joint_names: tuple[str, ...] | None = None,
+    group: bool = True,
+) -> OptimalResult:
+    """Solve ``objective`` along ``path``; see the package docstring.
+
+    ``duration`` (s) or ``time_factor`` (x T_min) fix T for ``jerk`` and ``energy``; ``stages`` is
+    N (default ``DEFAULT_STAGES``); ``budget_s`` bounds the CPU time of each IPOPT solve (s).
+    ``group``: short path pieces are grouped into segments (``group_pieces``), with one segment
+    per piece where that gives no feasible trajectory; False: one segment per piece only (the
+    exact layout, about 3 stages per piece; for comparisons).
+    """
+    N = _checked_stages(objective, limits, robot, stages)
+    w = weight_vector(weights, path.dof)
+    if joint_names is None:
+        joint_names = robot.joint_names if robot is not None else tuple(f"joint {j}" for j in range(path.dof))
+    topp = time_optimal(
+        path,
+        limits,
+        robot if limits.torque is not None else None,
+        start_path_velocity=start_path_velocity,
+        end_path_velocity=end_path_velocity,
+        joint_names=joint_names,
+    ).trajectory
+    T = _total_time(objective, duration, time_factor, topp.duration)
+    problem = Problem.create(
+        path, limits, robot, objective, T, topp, w, start_path_velocity, end_path_velocity, N, budget_s, group
+    )
+    tally = Tally()
+    traj, status = problem.solve(tally)
+    return _result(problem, robot, traj, status, tally)
+
+
+def _checked_stages(objective: str, limits: Limits, robot, stages: int | None) -> int:
+    """N, once the objective, its robot and limits, and the stage count are valid (else InvalidInput)."""
+    if objective not in OBJECTIVES:
+        raise InvalidInput(f"objective '{objective}' is not one of {list(OBJECTIVES)}", field=("objective",))
+    if objective == "energy" and robot is None:
+        raise InvalidInput("objective energy needs a robot model: give 'robot'", field=("robot",))
+    if objective == "time" and limits.jerk is None:
+        raise InvalidInput(
+            "the CasADi time objective is for jerk limits; without limits.jerk use core.topp.time_optimal",
+            field=("limits", "jerk"),
+        )
+    N = DEFAULT_STAGES if stages is None else int(stages)
+    if not MIN_STAGES <= N <= MAX_STAGES:
+        raise InvalidInput(
+            f"the number of stages (gridpoints - 1) must be in [{MIN_STAGES}, {MAX_STAGES}], got {N}",
+            field=("gridpoints",),
+        )
+    return N
+
+
+def _total_time(objective: str, duration: float | None, time_factor: float | None, t_min: float) -> float | None:
+    """T (s): ``duration``, else ``time_factor`` x t_min; None for ``time`` (minimised). Infeasible below t_min."""
+    if objective == "time":
+        return None
+    if duration is not None:
+        T, where = float(duration), ("duration",)
+    else:
+        factor = DEFAULT_TIME_FACTOR if time_factor is None else float(time_factor)
+        T, where = factor * t_min, ("time_factor",)
+    if not (np.isfinite(T) and T >= t_min):
+        raise Infeasible(
+            f"the total time {T:.6g} s is below the minimum time {t_min:.6g} s that the limits allow "
+            f"along this path (TOPP-RA); give duration >= {t_min:.6g} or time_factor >= 1",
+            field=where,
+            limit="duration",
+            duration=T,
+            minimum_time=t_min,
+        )
+    return T
+
+
+def _result(problem: Problem, robot, traj: JerkTimedTrajectory, status: str, tally: Tally) -> OptimalResult:
+    """The result with its figures and those of TOPP-RA stretched to its duration."""
+    objective, w = problem.objective, problem.weights
+    value = figures(traj, robot, w)
+    comparison = figures(problem.topp, robot, w, duration=traj.duration if objective != "time" else None)
+    comparison["method"] = (
+        "toppra, stretched uniformly in time to the duration"
+        if objective != "time"
+        else "toppra minimum time (no jerk limits)"
+    )
+    return OptimalResult(
+        traj, objective, problem.t_min, status, tally.iterations, tally.seconds, tally.rounds, value, comparison
+    )
+
+
+def min_jerk(path: JointPath, limits: Limits, robot=None, **kw) -> OptimalResult:
+    """``optimise(..., "jerk")``: least integrated squared joint jerk in the total time."""
+    return optimise(path, limits, robot, "jerk", **kw)
+
+
+def min_energy(path: JointPath, limits: Limits, robot, **kw) -> OptimalResult:
+    """``optimise(..., "energy")``: least integrated squared joint torque in the total time."""
+    return optimise(path, limits, robot, "energy", **kw)
+
+
+def min_time_jerk_limited(path: JointPath, limits: Limits, robot=None, **kw) -> OptimalResult:
+    """``optimise(..., "time")``: the minimum time with ``limits.jerk`` (and every other limit)."""
+    return optimise(path, limits, robot, "time", **kw)

@@ -1,0 +1,110 @@
+"""Running IPOPT: one solve after another on one NLP, each from the last, and what is accepted.
+
+The first solve of an ``Nlp`` (``build.nlp``) starts from x0 alone, its objective scaled to about
+1 at x0; every later one from x0 and the last solve's multipliers (``Nlp.warm``), at the same
+scale. A solve is accepted when IPOPT's return status is one of ``ACCEPTED`` and its stages join
+(``check_continuity``); anything else raises ``SolverFailed`` with ``details["status"]``. IPOPT
+iterations and seconds, and (grid points, duration) of every solve, are tallied over all solves of
+one optimise call (``Tally``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import SolverFailed
+from .build import Nlp
+from .layout import Parameters, Variables
+
+ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+CONTINUITY_TOLERANCE = 1e-7  # relative to each state's largest magnitude (and 1)
+
+
+@dataclass(frozen=True)
+class NlpData:
+    """The numbers of one solve: p without its objective scale (``Parameters.pack``), bounds of x
+    (``Variables.pack``) and of the constraints g."""
+
+    p: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+
+
+@dataclass
+class Tally:
+    """What the solves of one optimise call add up to: (grid points, duration in s) per solve,
+    IPOPT iterations and wall seconds in all."""
+
+    rounds: list[tuple[int, float]] = field(default_factory=list)
+    iterations: int = 0
+    seconds: float = 0.0
+
+
+class Solver:
+    """The solves of one ``Nlp``, each warm-started from the last; counted in ``tally``."""
+
+    def __init__(self, nlp: Nlp, tally: Tally):
+        self.nlp, self.tally = nlp, tally
+        self.scale: float | None = None  # of the objective, fixed by the first solve
+        self.lam_x: np.ndarray | None = None  # multipliers of the last solve
+        self.lam_g: np.ndarray | None = None
+
+    def solve(self, data: NlpData, x0: np.ndarray) -> tuple[np.ndarray, str]:
+        """The solution x from x0 and IPOPT's return status; SolverFailed if it is not accepted."""
+        bounds = {"lbx": data.lbx, "ubx": data.ubx, "lbg": data.lbg, "ubg": data.ubg}
+        if self.lam_g is not None:
+            scale = self.scale
+            p = Parameters.scaled(data.p, scale)
+            t0 = time.perf_counter()
+            solver = self.nlp.warm()
+            sol = solver(x0=x0, p=p, **bounds, lam_x0=self.lam_x, lam_g0=self.lam_g)
+        else:
+            f0 = abs(float(self.nlp.objective(x0, Parameters.scaled(data.p, 1.0))))
+            scale = 1.0 / f0 if f0 > 0 else 1.0  # objective ~1 at the warm start
+            p = Parameters.scaled(data.p, scale)
+            t0 = time.perf_counter()
+            solver = self.nlp.cold
+            sol = solver(x0=x0, p=p, **bounds)
+        secs = time.perf_counter() - t0
+        stats = solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        iters = int(stats.get("iter_count", 0))
+        if status not in ACCEPTED:
+            raise SolverFailed(
+                f"IPOPT stopped with status {status} after {iters} iterations ({secs:.3g} s): no trajectory "
+                "is returned. Near the minimum time the smooth objectives need more stages than the "
+                "default (gridpoints) or more time (duration, time_factor); a jerk limit far below "
+                "what the path needs has the same effect",
+                field=("objective",),
+                status=status,
+                iterations=iters,
+            )
+        self.scale, self.lam_x, self.lam_g = scale, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
+        x = np.asarray(sol["x"]).ravel()
+        self.tally.iterations += iters
+        self.tally.seconds += secs
+        check_continuity(self.nlp.variables, x, status, self.tally.iterations)
+        return x, status
+
+
+def check_continuity(variables: Variables, x: np.ndarray, status: str, iterations: int) -> None:
+    """SolverFailed when the stages of x do not join: IPOPT accepts (Solved_To_Acceptable_Level) with a
+    constraint violation up to 1e-2, and the dense check, which looks at limits, would not see the
+    jump of position, speed or acceleration at a node that such a violation means. ``status`` and
+    ``iterations``: IPOPT's, for the message."""
+    jump = variables.jumps(x)
+    if jump.max() > CONTINUITY_TOLERANCE:
+        raise SolverFailed(
+            f"IPOPT stopped with status {status} after {iterations} iterations, but its stages do not "
+            f"join (relative jump {jump.max():.2g} of {('position', 'speed', 'acceleration')[int(np.argmax(jump))]} "
+            "at a node): no trajectory is returned; more gridpoints or more time may help",
+            field=("objective",),
+            status="discontinuous",
+            ipopt_status=status,
+            jump=float(jump.max()),
+        )
