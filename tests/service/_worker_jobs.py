@@ -12,20 +12,20 @@ import threading
 import time
 from typing import Any
 
-_init_calls = 0
+init_calls = 0
 
 
 def record_init(log_path: str) -> None:
     """Initializer: count calls in this process and log our pid to a file."""
-    global _init_calls
-    _init_calls += 1
+    global init_calls
+    init_calls += 1
     with open(log_path, "a", encoding="utf-8") as f:
         f.write(f"{os.getpid()}\n")
 
 
 def init_info(seconds: float = 0.0) -> tuple[int, int]:
     time.sleep(seconds)
-    return os.getpid(), _init_calls
+    return os.getpid(), init_calls
 
 
 def failing_init() -> None:

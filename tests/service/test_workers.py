@@ -124,7 +124,7 @@ def test_initializer_runs_once_per_worker(
         for pid in pids:
             assert logged.count(str(pid)) == 1
         # Ran in the workers, never in the server process.
-        assert jobs._init_calls == 0
+        assert jobs.init_calls == 0
 
     run(scenario())
 
