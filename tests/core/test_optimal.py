@@ -17,6 +17,8 @@ import pytest
 from core import optimal, topp, verify
 from core.errors import Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
+from core.optimal import build, rounds, solve
+from core.optimal.layout import Variables
 from core.paths import JointPath
 from core.robots import from_urdf, load_builtin
 from core.trajectory import JerkTimedTrajectory
@@ -101,9 +103,9 @@ def test_jerk_objective_on_an_ell_with_a_corner_is_two_minimum_jerk_quintics():
 
 def test_group_starts_a_segment_at_every_corner():
     d = np.full(12, 0.1)  # twelve short pieces: grouped, but never across a corner
-    first = optimal._group(d, 10, breaks=[5, 11])
+    first = optimal.group_pieces(d, 10, breaks=[5, 11])
     assert 5 in first and 11 in first and first[0] == 0 and first[-1] == 12
-    assert len(optimal._group(d, 10)) < len(d) + 1  # without breaks: still grouped
+    assert len(optimal.group_pieces(d, 10)) < len(d) + 1  # without breaks: still grouped
 
 
 def test_jerk_objective_on_a_quintic_path_through_the_same_line():
@@ -250,28 +252,26 @@ def test_weights_shift_the_jerk_between_joints():
 
 
 def test_non_convergence_names_the_ipopt_status(monkeypatch):
-    monkeypatch.setattr(optimal, "MAX_ITER", 1)
+    monkeypatch.setattr(build, "MAX_ITER", 1)
     with pytest.raises(SolverFailed) as err:
         optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
     assert err.value.details["status"] == "Maximum_Iterations_Exceeded"
     assert "Maximum_Iterations_Exceeded" in str(err.value)
 
 
-def test_stages_that_do_not_join_are_never_returned(monkeypatch):
+def test_stages_that_do_not_join_are_never_returned():
     """An accepted IPOPT point may violate the continuity constraints (Solved_To_Acceptable_Level
     allows 1e-2): the trajectory would jump at a node, which the dense check of limits does not
-    see. Simulated by moving one interior node of the real solution by 1e-4 rad."""
-    real = optimal._run
-
-    def shaken(*args):
-        x, status, it, secs = real(*args)
-        x = x.copy()
-        x[3 * 5] += 1e-4  # r of node 5
-        return x, "Solved_To_Acceptable_Level", it, secs
-
-    monkeypatch.setattr(optimal, "_run", shaken)
+    see. Every accepted solve passes ``solve.check_continuity``: here the real solution's decision
+    vector (r = s on this line) passes, and the same with one interior node moved by 1e-4 rad is refused."""
+    res = optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
+    traj = res.trajectory
+    variables = Variables(12)
+    x = variables.pack(np.column_stack([traj.s - traj.s[0], traj.s_dot, traj.s_ddot]), traj.s_dddot, np.diff(traj.t))
+    solve.check_continuity(variables, x, res.status, res.nlp_iterations)
+    variables.states(x)[5, 0] += 1e-4  # r of node 5
     with pytest.raises(SolverFailed) as err:
-        optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=12)
+        solve.check_continuity(variables, x, "Solved_To_Acceptable_Level", res.nlp_iterations)
     assert err.value.details["status"] == "discontinuous"
     assert err.value.details["ipopt_status"] == "Solved_To_Acceptable_Level"
 
@@ -283,7 +283,7 @@ def test_cpu_budget_stops_ipopt():
 
 
 def test_solver_prints_nothing_on_stdout(capfd):
-    optimal._SOLVERS.clear()  # the build as well as the solve
+    build.clear_cache()  # the build as well as the solve
     capfd.readouterr()
     optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=16)
     out, _ = capfd.readouterr()
@@ -297,7 +297,7 @@ def test_jerk_timed_trajectory_derivatives_match_finite_differences():
     t = np.concatenate(([0.0], np.cumsum(rng.uniform(0.2, 0.4, N))))
     j = rng.uniform(-1, 1, N)
     s, v, a = [0.0], [3.0], [0.0]  # fast enough that s(t) keeps increasing
-    for h, jj in zip(np.diff(t), j):  # integrate the stages exactly
+    for h, jj in zip(np.diff(t), j, strict=True):  # integrate the stages exactly
         s.append(s[-1] + v[-1] * h + a[-1] * h**2 / 2 + jj * h**3 / 6)
         v.append(v[-1] + a[-1] * h + jj * h**2 / 2)
         a.append(a[-1] + jj * h)
@@ -334,6 +334,21 @@ def test_random_paths_pass_the_dense_check(seed):
         assert res.trajectory.duration >= res.minimum_time
 
 
+def test_a_random_many_piece_path_passes_the_dense_check_on_grouped_stages():
+    """12 random waypoints (11 short pieces) at 12 stages, the jerk objective: on grouped
+    segments the solution moves collocation points to other pieces (re-assigned and re-solved,
+    up to MAX_REASSIGN times a round) and exceeds limits between them (margins tightened, in all
+    stages where once did not reduce the excess), round after round; the answer passes the
+    dense check, still on the grouped grid."""
+    rng = np.random.default_rng(1)
+    path = JointPath(np.cumsum(rng.uniform(-0.3, 0.3, (12, 3)), axis=0))
+    limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 30.0, 15.0])
+    res = optimal.optimise(path, limits, None, "jerk", stages=12)
+    assert verify.check(res.trajectory, limits).feasible
+    assert res.grid_size == 13 < 3 * (path.knots.size - 1)
+    assert len(res.rounds) > 1 + rounds.MAX_REASSIGN
+
+
 @pytest.mark.parametrize("objective, limited, dynamics, frame", [
     ("jerk", ("velocity", "acceleration", "torque"), True, False),
     ("energy", ("velocity",), True, False),
@@ -343,8 +358,8 @@ def test_random_paths_pass_the_dense_check(seed):
 def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective, limited, dynamics, frame):
     """The hand-assembled Jacobian, gradient and Hessian given to IPOPT against CasADi's AD of
     the same NLP (f, g) at a random point."""
-    ca = optimal._casadi()
-    solver = optimal._solver(ca, 8, 3, objective, limited, dynamics, None, frame)[0]
+    ca = optimal.load_backend()
+    solver = build.nlp(8, 3, objective, limited, dynamics, None, frame).cold
     oracle = solver.oracle()
     x, p = ca.MX.sym("x", oracle.size1_in(0)), ca.MX.sym("p", oracle.size1_in(1))
     out = oracle(x=x, p=p)
@@ -357,7 +372,8 @@ def test_stage_wise_derivatives_equal_casadi_automatic_differentiation(objective
     xv, pv = rng.uniform(0.1, 1.0, x.shape[0]), rng.uniform(0.1, 1.0, p.shape[0])
     lg = rng.normal(size=lam_g.shape[0])
     jac, grad, hess = (np.array(v.full()) for v in ref(xv, pv, 0.7, lg))
-    np.testing.assert_allclose(np.array(solver.get_function("nlp_jac_g")(xv, pv)[1].full()), jac, rtol=1e-12, atol=1e-12)
+    jac_g = np.array(solver.get_function("nlp_jac_g")(xv, pv)[1].full())
+    np.testing.assert_allclose(jac_g, jac, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(np.array(solver.get_function("nlp_grad_f")(xv, pv)[1].full()).ravel(), grad.ravel(),
                                rtol=1e-12, atol=1e-12)
     mine = np.array(solver.get_function("nlp_hess_l")(xv, pv, 0.7, lg).full())
@@ -390,45 +406,50 @@ def test_a_jerk_timed_trajectory_on_a_cartesian_path_is_tracked_at_its_own_path_
     np.testing.assert_allclose(pose_times, (plan.task.knots - path.knots[0]) / v, atol=1e-9)
 
 
-def _many_waypoints(K: int) -> np.ndarray:
-    """K Panda waypoints on a smooth curve (K - 1 short spline pieces)."""
+def _many_waypoints(K: int, amplitude: float = 0.15) -> np.ndarray:
+    """K Panda waypoints on a smooth curve (K - 1 short spline pieces), waving by ``amplitude`` rad."""
     p0, p1 = PANDA_PATH[0], PANDA_PATH[2]
     u = np.linspace(0.0, 1.0, K)[:, None]
-    return p0 + (p1 - p0) * u + 0.15 * np.sin(2 * np.pi * u * np.arange(1, 8) / 3)
+    return p0 + (p1 - p0) * u + amplitude * np.sin(2 * np.pi * u * np.arange(1, 8) / 3)
 
 
 def test_grouping_keeps_long_pieces_alone_and_groups_short_ones():
-    """Segments of ``_group``: every piece lasting 3 stages or more alone, short ones together
+    """Segments of ``group_pieces``: every piece lasting 3 stages or more alone, short ones together
     until they last that long; the segments cover all pieces in order."""
     d = np.array([5.0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 4.0, 0.2, 0.2])  # 10 s, N = 10: 3 stages = 3 s
-    first = optimal._group(d, 10)
+    first = optimal.group_pieces(d, 10)
     assert first[0] == 0 and first[-1] == d.size and np.all(np.diff(first) > 0)
     assert list(first) == [0, 1, 7, 8, 10]  # 5 s alone; six 0.1 s together; 4 s alone; the rest
-    assert list(optimal._group(np.full(6, 1.0), 60)) == list(range(7))  # the standard case: unchanged
+    assert list(optimal.group_pieces(np.full(6, 1.0), 60)) == list(range(7))  # the standard case: unchanged
+
+
+MANY_STAGES = 20  # with 19 pieces a piece lasts about one stage, as 59 pieces do at the default 60
 
 
 @pytest.fixture(scope="module")
 def many_piece_results():
-    """A 60-waypoint Panda path (59 pieces) with torque and jerk limits, each objective at the
-    default 60 stages: grouped segments (about 20 of 3 pieces)."""
+    """A 20-waypoint Panda path (19 pieces) with torque and jerk limits, each objective at 20
+    stages: grouped segments (6, of 4 pieces mostly). Small, so that the exact layout's solves in
+    the comparison stay short; the curve waves gently (0.02 rad), so that, as on a 60-waypoint
+    path, q''' steps little at the knots inside grouped stages."""
     robot = load_builtin("panda")
     limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque="model")
-    path = JointPath(_many_waypoints(60))
-    out = {obj: optimal.optimise(path, limits, robot, obj) for obj in ("jerk", "energy")}
+    path = JointPath(_many_waypoints(20, amplitude=0.02))
+    out = {obj: optimal.optimise(path, limits, robot, obj, stages=MANY_STAGES) for obj in ("jerk", "energy")}
     jerk_limits = replace(limits, jerk=np.full(7, 50.0))
-    out["time"] = optimal.optimise(path, jerk_limits, robot, "time")
+    out["time"] = optimal.optimise(path, jerk_limits, robot, "time", stages=MANY_STAGES)
     return robot, limits, jerk_limits, path, out
 
 
 def test_a_many_piece_path_solves_every_objective_on_grouped_stages(many_piece_results):
-    """Each objective answers a trajectory that the dense check accepts, on about the default
-    number of stages (not 3 per piece), with its boundary conditions."""
+    """Each objective answers a trajectory that the dense check accepts, on about the number of
+    stages asked for (not 3 per piece), with its boundary conditions."""
     robot, limits, jerk_limits, path, out = many_piece_results
     for objective, res in out.items():
         lim = jerk_limits if objective == "time" else limits
         report = verify.check(res.trajectory, lim, robot)
         assert report.feasible, (objective, report.max_ratio)
-        assert res.grid_size <= 2 * optimal.DEFAULT_STAGES < 3 * (path.knots.size - 1), objective
+        assert res.grid_size <= 2 * MANY_STAGES < 3 * (path.knots.size - 1), objective
         traj = res.trajectory
         assert traj.s[0] == path.interval[0] and traj.s[-1] == pytest.approx(path.interval[1], abs=1e-9)
         assert traj.s_dot[0] == 0.0 and traj.s_dot[-1] == pytest.approx(0.0, abs=1e-12)
@@ -437,15 +458,14 @@ def test_a_many_piece_path_solves_every_objective_on_grouped_stages(many_piece_r
     assert verify.check(out["time"].trajectory, jerk_limits, robot).max_ratio["jerk"] <= 1.001
 
 
-def test_grouped_stages_match_one_segment_per_piece(many_piece_results, monkeypatch):
+def test_grouped_stages_match_one_segment_per_piece(many_piece_results):
     """Second method: the exact layout (one segment of 3 stages per piece, as before grouping)
     on the same path. The grouped jerk objective is within 5% of its integrated squared jerk and
     its energy objective within 1% of its energy (both measured on the returned trajectories): the
-    grouped grid is coarser (60 stages against 177), which costs a little optimality, not limits."""
+    grouped grid is coarser (20 stages against 57), which costs a little optimality, not limits."""
     robot, limits, _, path, out = many_piece_results
-    monkeypatch.setattr(optimal, "_group", lambda durations, N, breaks=(): np.arange(durations.size + 1))
     for objective, key, rel in (("jerk", "squared_jerk", 0.05), ("energy", "energy", 0.01)):
-        exact = optimal.optimise(path, limits, robot, objective)
+        exact = optimal.optimise(path, limits, robot, objective, stages=MANY_STAGES, group=False)
         assert exact.grid_size >= 3 * (path.knots.size - 1)
         assert out[objective].value[key] == pytest.approx(exact.value[key], rel=rel), objective
 
