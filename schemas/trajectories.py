@@ -497,3 +497,29 @@ class TrajectoryResponse(Answer):
         description="CasADi objectives: the same figures for the TOPP-RA solution stretched to the same duration "
         "(squared_jerk null: its jerk is impulsive; squared_jerk_inside_stages is the part between the impulses)",
     )
+
+
+class RosTime(Answer):
+    sec: int = Field(description="s, whole seconds")
+    nanosec: int = Field(description="ns (count), the rest")
+
+
+class RosHeader(Answer):
+    stamp: RosTime = Field(description="zero: the trajectory starts when the controller receives it")
+    frame_id: str = Field(description="empty")
+
+
+class RosPoint(Answer):
+    positions: list[float] = Field(description="rad (or m), in joint_names order")
+    velocities: list[float] = Field(description="rad/s")
+    accelerations: list[float] = Field(description="rad/s^2")
+    effort: list[float] = Field(description="N m with ros_effort (and a robot model), else empty")
+    time_from_start: RosTime = Field(description="when the point is reached")
+
+
+class RosJointTrajectory(Answer):
+    """The answer as ROS trajectory_msgs/JointTrajectory (format ros, or the Accept header)."""
+
+    header: RosHeader
+    joint_names: list[str] = Field(description="column order of the points")
+    points: list[RosPoint] = Field(description="one per sample")

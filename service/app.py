@@ -14,7 +14,7 @@ from starlette.middleware.gzip import GZipMiddleware
 from . import errors, jobs
 from .limits_middleware import BodyLimits
 from .metrics import CountRequests, Metrics
-from .routes import health, profiles, robots, trajectories
+from .routes import health, profiles, robots, solving, trajectories
 from .settings import Settings
 from .workers import WorkerPool
 
@@ -96,7 +96,8 @@ def _document_problems(app: FastAPI) -> None:
                         response["content"] = {errors.PROBLEM_MEDIA_TYPE: {"schema": problem}}
                 if "422" in responses and "requestBody" not in operation and operation.get("parameters"):
                     responses["422"]["description"] = "invalid path or query parameter"
-            schemas = spec.get("components", {}).get("schemas", {})
+            schemas = spec.setdefault("components", {}).setdefault("schemas", {})
+            schemas.update(solving.ros_components())
             if "Problem" in schemas:
                 for unused in ("HTTPValidationError", "ValidationError"):
                     schemas.pop(unused, None)

@@ -10,6 +10,7 @@ from fastapi.responses import Response
 
 from core.budget import Budget
 from schemas.common import Problem
+from schemas.trajectories import RosJointTrajectory
 
 from .. import jobs
 
@@ -22,7 +23,16 @@ PROBLEM_RESPONSES = {
         (504, "the solve exceeded its time budget"),
     )
 }
-SOLVE_RESPONSES = {200: {"content": {jobs.ROS_MEDIA_TYPE: {}}}, **PROBLEM_RESPONSES}
+SOLVE_RESPONSES = {
+    200: {"content": {jobs.ROS_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/RosJointTrajectory"}}}},
+    **PROBLEM_RESPONSES,
+}
+
+
+def ros_components() -> dict:
+    """OpenAPI component schemas of the ROS answer (FastAPI only collects response_model's)."""
+    schema = RosJointTrajectory.model_json_schema(ref_template="#/components/schemas/{model}")
+    return {**schema.pop("$defs", {}), "RosJointTrajectory": schema}
 
 
 def accepts_ros(accept: str) -> bool:

@@ -11,6 +11,7 @@ import copy
 import json
 import math
 import random
+import re
 import threading
 import time
 
@@ -827,3 +828,11 @@ def test_the_grid_is_in_the_answer_only_when_asked(client):
     assert plain.status_code == 200 and "grid" not in plain.json()
     asked = client.post("/v1/trajectories", json={**KINEMATIC, "include_grid": True}).json()
     assert len(asked["grid"]["s_dot"]) == len(asked["grid"]["s"]) == asked["solver"]["gridpoints"]
+
+
+def test_every_schema_reference_in_openapi_resolves(client):
+    spec = client.get("/openapi.json").json()
+    refs = set(re.findall(r'"#/components/schemas/([^"]+)"', json.dumps(spec)))
+    assert refs and refs <= set(spec["components"]["schemas"]), refs - set(spec["components"]["schemas"])
+    ros = spec["paths"]["/v1/trajectories"]["post"]["responses"]["200"]["content"][ROS]
+    assert ros["schema"] == {"$ref": "#/components/schemas/RosJointTrajectory"}

@@ -19,7 +19,7 @@ import pytest
 from pydantic import ValidationError
 
 from schemas.profiles import ProfileResponse
-from schemas.trajectories import TrajectoryResponse
+from schemas.trajectories import RosJointTrajectory, TrajectoryResponse
 from tests.service.test_cartesian_api import CORNER_CASES
 from tests.service.test_readme_examples import EXAMPLES
 
@@ -115,6 +115,8 @@ def test_answers_match_the_response_models(answers, name):
     if response.status_code != 200 or body is None:
         return
     model = TrajectoryResponse if route == "/v1/trajectories" else ProfileResponse
+    if body.get("format") == "ros":
+        model = RosJointTrajectory
     data = response.json()
     model.model_validate(data)
     with pytest.raises(ValidationError, match="extra_forbidden|Extra inputs"):
