@@ -3,6 +3,7 @@
 import pytest
 from pydantic import ValidationError
 
+from schemas import convert
 from schemas.trajectories import RobotRef, TrajectoryRequest
 
 BASE = {"waypoints": [[0.0, 1.0], [1.0, 0.5]]}
@@ -11,8 +12,12 @@ BASE = {"waypoints": [[0.0, 1.0], [1.0, 0.5]]}
 def test_defaults_follow_the_contract():
     req = TrajectoryRequest.model_validate(BASE)
     assert (req.interpolation, req.objective, req.format) == ("cubic", "time", "json")
-    assert (req.start_path_velocity, req.end_path_velocity, req.sample_period) == (0.0, 0.0, 0.01)
+    assert (req.start_path_velocity, req.end_path_velocity) == (0.0, 0.0)
     assert req.robot is None and req.knots is None and req.gridpoints is None
+    # no sampling rule given: the contract's 0.01 s period
+    assert (req.sample_period, req.sample_count, req.sample_at_waypoints) == (None, None, False)
+    assert convert.sampling(req).times(0.05, []).tolist() == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
+    assert not (req.include_grid or req.ros_effort) and req.path_tolerance is None
 
 
 @pytest.mark.parametrize(
