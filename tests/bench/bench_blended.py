@@ -9,7 +9,7 @@ timed by ``core.topp.time_optimal`` at 2 rad/s and 5 rad/s^2 (every joint) along
 - ``totg-arcs``: TOTG's geometry (Kunz & Stilman 2012, MoveIt's default time parameterisation):
   the polyline with circular arcs, the arc's distance from the waypoint at most the tolerance (TOTG's
   max_deviation) and each arc within half of each adjacent segment, timed by the same TOPP-RA (so
-  only the geometry differs; TOTG's own integrator is not here);
+  only the geometry differs; the real TOTG is in the second table);
 - ``arcs-polyline``: the same arcs, as long as a distance from the polyline (blended's measure, less
   strict at sharp turns) of at most the tolerance allows.
 
@@ -18,7 +18,34 @@ little (acceleration up to ~0.1-0.5% over), so their durations are, if anything,
 
 Columns: duration (s), dense-check verdict, largest distance of the path from the polyline (rad,
 ``polyline_deviation`` of 20001 path samples plus its breaks), largest distance of the path from
-an interior waypoint (rad), solve time (s). Run from the repository root:
+an interior waypoint (rad), solve time (s).
+
+A second table compares ``blended`` with the real TOTG, tesseract-robotics 0.5.1's
+``TimeOptimalTrajectoryGeneration`` (tesseract_planning 0.28.1, the bench extra; without it the
+table is replaced by one line saying how to install it), at the same limits and with its
+``path_tolerance`` equal to blended's. That TOTG does not resample: it writes a time, velocity and
+acceleration onto each input waypoint (those of the moment its path passes the middle of the
+waypoint's arc) and leaves the positions as they are, so its points' deviation from the polyline is
+0 by construction and its limits can be checked only at those points. Its path is not the emulated
+arcs: it appends a dummy joint 1, 2, 3, ... to the waypoints (a workaround in tesseract for an old
+TOTG failure; unlimited velocity and acceleration) and blends in that (n+1)-dimensional space,
+where the joint-space steps of 3-40 mrad are nearly parallel, so most arcs run from segment
+middle to segment middle and it also curves at waypoints where the joint-space polyline goes
+straight on. The table reconstructs that path (``totg_geometry``), checks it against TOTG's output
+(the angle between TOTG's velocity at each waypoint and the reconstructed tangent there) and gives
+its largest distance from the polyline. As a cross-check of the emulation, TOTG also solves the
+problem scaled up by SCALE (positions, limits and tolerance; same durations in seconds), where the
+dummy joint no longer matters and its arcs are those of ``totg-arcs``.
+
+Columns: blended's duration (s) and dense-check verdict (from the first table), TOTG's duration
+(s, or "failed"; its messages are listed below the table), their ratio, the emulated arcs' duration
+(s, first table), TOTG's duration on the scaled problem (s), solve times (ours:
+one ``time_optimal`` call in-process, as in the first table; TOTG: the fastest of three
+``compute`` calls, each on a fresh copy of the waypoints) and their ratio, the largest |qd_j|/v_j
+and |qdd_j|/a_j over TOTG's output points (its acceleration there is a difference quotient over
+its last 1 ms integration step), the largest distance of those points and of its
+reconstructed path from the polyline (rad), and the reconstruction's mismatch (rad). Run from the
+repository root:
 
     PYTHONPATH=. .venv/bin/python tests/bench/bench_blended.py [--seeds 5] [--tolerance 0.01]
 
@@ -28,7 +55,11 @@ About 20 s per seed on 2 cores. Not collected by pytest.
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
 import time
+from contextlib import contextmanager
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -110,6 +141,156 @@ class CircularBlendPath:
         return out[0] if scalar else out
 
 
+TOTG_MISSING = (
+    "TOTG: tesseract-robotics not installed; pip install 'topp-service[bench]' (or tesseract-robotics==0.5.1)"
+)
+SCALE = 1000.0  # the cross-check: TOTG on positions, limits and tolerance x SCALE, where its dummy joint is negligible
+MIN_ANGLE_CHANGE = 1e-3  # rad, tesseract's default: TOTG drops a waypoint this close to the last kept one (all joints)
+
+
+@contextmanager
+def captured_stderr(lines: list[str]):
+    """Collect what C++ code writes to file descriptor 2 (console_bridge's messages) into ``lines``."""
+    with tempfile.TemporaryFile(mode="w+") as sink:
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            lines.extend(line.strip() for line in sink if line.strip())
+
+
+@dataclass
+class TotgAnswer:
+    """One TOTG solve: ``duration`` (s; None when it failed, with its ``error``), wall time of its
+    ``compute`` (s), and its output at the K input waypoints: ``positions``, ``velocities``,
+    ``accelerations`` (K, n), ``times`` (K,)."""
+
+    duration: float | None
+    error: str
+    seconds: float
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    times: np.ndarray
+
+
+class Totg:
+    """tesseract-robotics' TimeOptimalTrajectoryGeneration, kinematic only (no environment): the
+    waypoints as a CompositeInstruction of StateWaypoint moves, the limits as (n, 2) [min, max]
+    arrays (TOTG uses max only, and ignores jerk), one scaling factor of 1 each."""
+
+    def __init__(self) -> None:
+        from tesseract_robotics import tesseract_command_language as commands
+        from tesseract_robotics import tesseract_common
+        from tesseract_robotics import tesseract_time_parameterization as parameterization
+
+        tesseract_common.setLogLevel(tesseract_common.CONSOLE_BRIDGE_LOG_ERROR)
+        self.commands, self.parameterization = commands, parameterization
+
+    @classmethod
+    def load(cls) -> Totg | None:
+        try:
+            return cls()
+        except ImportError:
+            return None
+
+    def program(self, waypoints: np.ndarray):
+        cl = self.commands
+        names = [f"joint_{j + 1}" for j in range(waypoints.shape[1])]
+        program = cl.CompositeInstruction()
+        for q in waypoints:
+            state = cl.StateWaypointPoly_wrap_StateWaypoint(cl.StateWaypoint(names, np.array(q, float)))
+            move = cl.MoveInstruction(state, cl.MoveInstructionType_FREESPACE)
+            program.appendMoveInstruction(cl.MoveInstructionPoly_wrap_MoveInstruction(move))
+        return program
+
+    def read(self, program) -> tuple[np.ndarray, ...]:
+        cl, rows = self.commands, []
+        for i in range(len(program)):
+            # One name per SWIG object: a chained call frees a temporary still referenced (segfault).
+            instruction = program[i]
+            move = cl.InstructionPoly_as_MoveInstructionPoly(instruction)
+            waypoint = move.getWaypoint()
+            state = cl.WaypointPoly_as_StateWaypointPoly(waypoint)
+            rows.append((state.getPosition(), state.getVelocity(), state.getAcceleration(), state.getTime()))
+        q, qd, qdd, t = zip(*rows, strict=True)
+        n = len(rows[0][0])
+        return (*(np.array(x, float).reshape(-1, n) for x in (q, qd, qdd)), np.array(t, float))
+
+    def solve(self, waypoints: np.ndarray, limits: Limits, tolerance: float, repeats: int = 3) -> TotgAnswer:
+        jerk = np.full(limits.acceleration.shape, np.inf)  # ignored by TOTG
+        bounds = [np.column_stack((-x, x)) for x in (limits.velocity, limits.acceleration, jerk)]
+        totg = self.parameterization.TimeOptimalTrajectoryGeneration(tolerance, MIN_ANGLE_CHANGE)
+        seconds, messages = np.inf, []
+        for _ in range(repeats):
+            program = self.program(waypoints)
+            trajectory = self.parameterization.InstructionsTrajectory(program)
+            with captured_stderr(messages):
+                t0 = time.perf_counter()
+                ok = totg.compute(trajectory, *bounds, np.ones(1), np.ones(1), np.ones(1))
+                seconds = min(seconds, time.perf_counter() - t0)
+            if not ok:
+                break
+        q, qd, qdd, t = self.read(program)
+        error = "; ".join(dict.fromkeys(m.removeprefix("Error:").strip() for m in messages if "at line" not in m))
+        return TotgAnswer(float(t[-1]) if ok else None, error, seconds, q, qd, qdd, t)
+
+
+def totg_kept(waypoints: np.ndarray) -> np.ndarray:
+    """Indices of the waypoints TOTG keeps: each differs from the last kept one by more than
+    MIN_ANGLE_CHANGE in some joint."""
+    kept = [0]
+    for k in range(1, len(waypoints)):
+        if np.any(np.abs(waypoints[k] - waypoints[kept[-1]]) > MIN_ANGLE_CHANGE):
+            kept.append(k)
+    return np.array(kept)
+
+
+def totg_geometry(waypoints: np.ndarray, tolerance: float) -> CircularBlendPath:
+    """TOTG's path as tesseract_planning 0.28 builds it, in n + 1 coordinates (evaluate, then keep
+    the first n): the kept waypoints with a dummy coordinate 1, 2, 3, ... appended, blended at each
+    corner by a circular arc that stays within ``tolerance`` of the corner and within half of each
+    adjacent segment (the same rule as ``CircularBlendPath``)."""
+    kept = waypoints[totg_kept(waypoints)]
+    return CircularBlendPath(np.column_stack((kept, np.arange(1.0, len(kept) + 1))), tolerance)
+
+
+def measure_totg(totg: Totg, waypoints: np.ndarray, limits: Limits, tolerance: float) -> dict:
+    answer = totg.solve(waypoints, limits, tolerance)
+    n = waypoints.shape[1]
+    big = Limits.create(n, velocity=SCALE * limits.velocity, acceleration=SCALE * limits.acceleration)
+    scaled = totg.solve(SCALE * waypoints, big, SCALE * tolerance, repeats=1)
+    path = totg_geometry(waypoints, tolerance)
+    q = path(np.union1d(np.linspace(*path.interval, 20001), path.breaks))[:, :n]
+    m = {
+        "duration": answer.duration,
+        "error": answer.error,
+        "seconds": answer.seconds,
+        "scaled": scaled.duration,
+        "velocity_ratio": np.nan,
+        "acceleration_ratio": np.nan,
+        "points_deviation": polyline_deviation(waypoints, answer.positions).distance,
+        "path_deviation": polyline_deviation(waypoints, q).distance,
+        "mismatch": np.nan,
+    }
+    if answer.duration is None:  # no velocities or accelerations written
+        return m
+    # The angle between TOTG's velocity at each interior waypoint and the reconstructed tangent there.
+    tangent = path(path.waypoint_s, 1)[1:-1, :n]
+    qd = answer.velocities[totg_kept(waypoints)][1:-1]
+    chord = np.linalg.norm(
+        tangent / np.linalg.norm(tangent, axis=1)[:, None] - qd / np.linalg.norm(qd, axis=1)[:, None], axis=1
+    )
+    m["velocity_ratio"] = float(np.max(np.abs(answer.velocities) / limits.velocity))
+    m["acceleration_ratio"] = float(np.max(np.abs(answer.accelerations) / limits.acceleration))
+    m["mismatch"] = float(np.max(2 * np.arcsin(np.minimum(chord / 2, 1.0)), initial=0.0))
+    return m
+
+
 def measure(path, waypoints: np.ndarray, limits: Limits) -> dict:
     t0 = time.perf_counter()
     trajectory = time_optimal(path, limits).trajectory
@@ -139,8 +320,11 @@ def main() -> None:
           "| max waypoint gap (rad) | solve (s) |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     ratios: dict[tuple[str, float], list[float]] = {}
+    results: dict[tuple[int, str, float | None], dict] = {}
+    paths = []
     for seed in range(args.seeds):
         waypoints = polyline(args.waypoints, panda.position_lower, panda.position_upper, seed=seed)
+        paths.append(waypoints)
         rows = [("linear", None, JointPath(waypoints, interpolation="linear")), ("cubic", None, JointPath(waypoints))]
         for tol in args.tolerance:
             rows.append(("blended", tol, JointPath(waypoints, interpolation="blended", path_tolerance=tol)))
@@ -148,7 +332,7 @@ def main() -> None:
             rows.append(("arcs-polyline", tol, CircularBlendPath(waypoints, tol, "polyline")))
         base = None
         for name, tol, path in rows:
-            m = measure(path, waypoints, limits)
+            m = results[seed, name, tol] = measure(path, waypoints, limits)
             base = base or m["duration"]
             ratios.setdefault((name, tol), []).append(m["duration"] / base)
             print(f"| {seed} | {'-' if tol is None else f'{tol:g}'} | {name} | {m['duration']:.4f} | "
@@ -158,6 +342,50 @@ def main() -> None:
     for (name, tol), r in ratios.items():
         where = "" if tol is None else f" at {tol:g} rad"
         print(f"- {name}{where}: {np.mean(r):.3f} (range {min(r):.3f}-{max(r):.3f})")
+    print()
+    totg_table(results, paths, args.tolerance, limits)
+
+
+def totg_table(results: dict, paths: list[np.ndarray], tolerances: list[float], limits: Limits) -> None:
+    totg = Totg.load()
+    if totg is None:
+        print(TOTG_MISSING)
+        return
+    print("Blended against TOTG (tesseract-robotics 0.5.1) at the same path tolerance:\n")
+    print("| seed | tolerance (rad) | blended (s) | feasible | TOTG (s) | blended / TOTG | arcs emulated (s) "
+          f"| TOTG x{SCALE:g} (s) | ours solve (s) | TOTG solve (s) | solve ours / TOTG | TOTG max qd/v "
+          "| TOTG max qdd/a | TOTG points' deviation (rad) | TOTG path deviation (rad) | mismatch (rad) |")
+    print("| --- " * 16 + "|")
+    slower, failed, ratio, speed = [], [], {tol: [] for tol in tolerances}, []
+    for seed, waypoints in enumerate(paths):
+        for tol in tolerances:
+            ours, arcs = results[seed, "blended", tol], results[seed, "totg-arcs", tol]
+            t = measure_totg(totg, waypoints, limits, tol)
+            if t["duration"] is None:
+                failed.append(f"seed {seed} at {tol:g} rad ({t['error'] or 'no message'})")
+                verdict, pace = "failed | -", "-"
+            else:
+                r = ours["duration"] / t["duration"]
+                ratio[tol].append(r)
+                speed.append(ours["seconds"] / t["seconds"])
+                if r > 1.0:
+                    slower.append(f"seed {seed} at {tol:g} rad ({r:.3f})")
+                verdict, pace = f"{t['duration']:.4f} | {r:.3f}", f"{speed[-1]:.0f}"
+            scaled = "failed" if t["scaled"] is None else f"{t['scaled']:.4f}"
+            print(f"| {seed} | {tol:g} | {ours['duration']:.4f} | {'yes' if ours['feasible'] else 'NO'} | {verdict} "
+                  f"| {arcs['duration']:.4f} | {scaled} | {ours['seconds']:.2f} | {t['seconds']:.4f} | {pace} "
+                  f"| {t['velocity_ratio']:.3f} | {t['acceleration_ratio']:.3f} | {t['points_deviation']:.4f} "
+                  f"| {t['path_deviation']:.4f} | {t['mismatch']:.1e} |")
+    answered = sum(len(r) for r in ratio.values())
+    print(f"\nBlended no slower than TOTG on {answered - len(slower)} of the {answered} rows TOTG answered.")
+    print(f"- blended slower: {', '.join(slower) or 'none'}")
+    print(f"- TOTG failed: {', '.join(failed) or 'none'}")
+    for tol, r in ratio.items():
+        if r:
+            print(f"- blended / TOTG at {tol:g} rad: mean {np.mean(r):.3f} (range {min(r):.3f}-{max(r):.3f})")
+    if speed:
+        print(f"- solve time ours / TOTG where it answered: median {np.median(speed):.0f} "
+              f"(range {min(speed):.0f}-{max(speed):.0f})")
 
 
 if __name__ == "__main__":
