@@ -62,6 +62,8 @@ class TrajectoryProblem:
     waypoint_index: np.ndarray | None = None
     dropped_waypoints: list[int] = field(default_factory=list)
     unwound: list[waypoints_.Unwound] = field(default_factory=list)
+    # TOPP-RA: also compute the maximum velocity curve (Grid.s_dot_max), for a caller that shows the grid.
+    max_velocity_curve: bool = False
 
     @property
     def dof(self) -> int:
@@ -72,13 +74,17 @@ class TrajectoryProblem:
 class Grid:
     """The solver's discretisation: path positions ``s``, path speeds ``s_dot`` at them, path
     accelerations ``s_ddot`` (TOPP-RA: constant per stage, one fewer; CasADi: per node), and for
-    the CasADi objectives the path jerk per stage ``s_dddot`` and the node times ``time`` (s)."""
+    the CasADi objectives the path jerk per stage ``s_dddot`` and the node times ``time`` (s).
+    TOPP-RA, when the problem asks for it: ``s_dot_max``, the maximum velocity curve, the largest
+    path speed at each grid point that its limits admit with some path acceleration (so
+    s_dot <= s_dot_max), 0 at corners."""
 
     s: np.ndarray
     s_dot: np.ndarray
     s_ddot: np.ndarray
     s_dddot: np.ndarray | None = None
     time: np.ndarray | None = None
+    s_dot_max: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -276,11 +282,12 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
         end_path_velocity=problem.end_path_velocity,
         gridpoints=problem.gridpoints,
         joint_names=problem.joint_names,
+        max_velocity_curve=problem.max_velocity_curve,
     )
     timing = result.trajectory.timing
     return _Solved(
         result.trajectory,
-        Grid(timing.s, timing.s_dot, timing.s_ddot),
+        Grid(timing.s, timing.s_dot, timing.s_ddot, s_dot_max=result.s_dot_max),
         SolverReport(
             method="toppra-seidel-interpolation",
             gridpoints=result.grid_size,

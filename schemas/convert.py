@@ -195,6 +195,7 @@ def _problem(req: TrajectoryRequest, path, limits_, names, robot, plan=None) -> 
         gridpoints=req.gridpoints,
         sampling=sampling(req),
         plan=plan,
+        max_velocity_curve=req.include_grid,
     )
 
 
@@ -259,7 +260,8 @@ def trajectory_body(solution: Solution, req: TrajectoryRequest) -> dict:
     }
     if req.include_grid:
         body["grid"] = {k: v for k, v in (("s", grid.s), ("s_dot", grid.s_dot), ("s_ddot", grid.s_ddot),
-                                          ("s_dddot", grid.s_dddot), ("time", grid.time)) if v is not None}
+                                          ("s_dddot", grid.s_dddot), ("time", grid.time),
+                                          ("s_dot_max", grid.s_dot_max)) if v is not None}
     if solution.path_deviation is not None:
         d = solution.path_deviation
         body["path_deviation"] = {"max": d.max, "segment": d.segment, "s": d.s, "time": d.time}

@@ -335,6 +335,11 @@ class Grid(Answer):
     )
     s_dddot: list[float] | None = Field(None, description="CasADi objectives: constant path jerk on each stage")
     time: list[float] | None = Field(None, description="CasADi objectives: s; time of each grid point")
+    s_dot_max: list[float] | None = Field(
+        None,
+        description="TOPP-RA: path units/s; the maximum velocity curve, the largest path speed at each grid point "
+        "for which the limits admit some path acceleration (s_dot <= s_dot_max; 0 at a corner, where the path stops)",
+    )
 
 
 class ObjectiveFigures(Answer):

@@ -23,7 +23,8 @@ Modules, after toppra's split (interpolator / constraint / algorithm / parametri
 - ``runs``:        ``time_optimal`` and ``TimeOptimalResult``; input checks, corners, one run.
 - ``grid``:        pilot, bisected, graded grids; error density; knots added; a request's grid.
 - ``constraints``: ``GridData`` (per grid point data) and ``path_constraints`` (toppra's, in r
-                   units), ``UnitPath`` (the path as toppra sees it); ``linear``: their types.
+                   units), ``UnitPath`` (the path as toppra sees it), ``max_velocity_curve``
+                   (the largest admissible speed per point); ``linear``: their types.
 - ``passes``:      ``reachability_pass``, ``solve_on_grid``, ``GridSolver`` (one run's solves and
                    their record); ``stage_excess`` inside stages.
 - ``adaptive``:    the adaptive grid refinement, its first-order accuracy estimate, the repairs.
@@ -33,7 +34,7 @@ Modules, after toppra's split (interpolator / constraint / algorithm / parametri
 
 from .adaptive import DEFAULT_TOLERANCE, MAX_STAGES, first_order_error
 from .backend import load_backend
-from .constraints import GridData, UnitPath, path_constraints
+from .constraints import GridData, UnitPath, max_velocity_curve, path_constraints
 from .grid import bisect, error_density, graded_grid, pilot_grid, with_knots
 from .passes import reachability_pass, stage_excess
 from .runs import TimeOptimalResult, time_optimal
@@ -49,6 +50,7 @@ __all__ = [
     "first_order_error",
     "graded_grid",
     "load_backend",
+    "max_velocity_curve",
     "path_constraints",
     "pilot_grid",
     "reachability_pass",

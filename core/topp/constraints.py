@@ -179,3 +179,65 @@ def path_constraints(data: GridData) -> list:
             m2[-1], c2[-1], g2[-1] = (d[0] for d in dyn)
             out.append(BoxConstraint(m2 / R, c2 / R**2, g2, data.limits.torque))
     return out
+
+
+MVC_MAX_STEPS = 64  # Newton steps of max_velocity_curve; it takes about as many as active rows change
+MVC_BLOCK = 256  # grid points at a time: small arrays are reused by the allocator, fresh large ones page-fault
+
+
+def max_velocity_curve(data: GridData) -> np.ndarray:
+    """The maximum velocity curve on the grid of ``data``: at each grid point the largest x
+    (N+1,) (sigma units) for which the point's own constraints admit some path acceleration u:
+    x <= the speed bound, and |a_j u + b_j x + c_j| <= bound_j for every acceleration and torque
+    row j (the rows of ``path_constraints`` at that point, without the coupling of a stage).
+
+    Without an LP: with each row flipped so that a_j >= 0, row j allows u in [L_j(x), U_j(x)],
+    L_j = (-bound_j - c_j - b_j x) / a_j and U_j = (bound_j - c_j - b_j x) / a_j, lines in x.
+    Some u exists while h(x) = min_k U_k(x) - max_j L_j(x) >= 0; h is concave and piecewise
+    linear, so Newton's method from the speed bound down reaches its root exactly, in about as
+    many steps as the active rows change. A row with a_j = 0 bounds x directly.
+    """
+    x_max = data.velocity_bound()
+    lim = data.limits
+    parts = []
+    if lim.acceleration is not None:
+        parts.append((data.dq, data.ddq, np.zeros_like(data.dq), np.broadcast_to(lim.acceleration, data.dq.shape)))
+    if lim.torque is not None:
+        m, c, g = data.dyn
+        parts.append((m, c, g, np.broadcast_to(lim.torque, m.shape)))
+    if not parts:
+        return x_max
+    a, b, c, bound = (np.concatenate([p[i] for p in parts], axis=1) for i in range(4))
+    for start in range(0, x_max.size, MVC_BLOCK):
+        block = slice(start, start + MVC_BLOCK)
+        x_max[block] = _highest_admissible(a[block], b[block], c[block], bound[block], x_max[block])
+    return x_max
+
+
+def _highest_admissible(a, b, c, bound, x_cap):
+    """max_velocity_curve on a block of grid points: rows (K, M), x_cap (K,) the bound to start from."""
+    live = np.isfinite(bound)  # an unlimited joint's row bounds nothing
+    sign = np.where(a < 0, -1.0, 1.0)
+    a, b, c = np.abs(a), b * sign, c * sign
+    lower, upper = -bound - c, bound - c  # of a u + b x
+    flat = live & (a == 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        direct = np.where(flat & (b > 0), upper / b, np.where(flat & (b < 0), lower / b, np.inf))
+        x = np.minimum(x_cap, direct.min(axis=1))
+        slanted = live & (a > 0)
+        slope = np.where(slanted, b / a, 0.0)  # L_j = P_j - slope_j x, U_j = Q_j - slope_j x
+        P = np.where(slanted, lower / a, -np.inf)
+        Q = np.where(slanted, upper / a, np.inf)
+    rows = np.arange(x.size)
+    for _ in range(MVC_MAX_STEPS):
+        L, U = P - slope * x[:, None], Q - slope * x[:, None]
+        j, k = np.argmax(L, axis=1), np.argmin(U, axis=1)
+        lo, hi = L[rows, j], U[rows, k]
+        h = hi - lo
+        short = np.isfinite(h) & (h < -1e-12 * (np.abs(hi) + np.abs(lo)))
+        if not short.any():
+            break
+        dh = slope[rows, j] - slope[rows, k]  # h's slope on the active pieces
+        # dh >= 0 with h < 0: the admissible speeds, if any, lie above the bound; none below it
+        x = np.where(short, np.where(dh < 0, x - h / np.where(dh < 0, dh, -1.0), 0.0), x)
+    return np.maximum(x, 0.0)

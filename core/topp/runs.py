@@ -20,6 +20,7 @@ from ..paths import JointPath, chord_length_knots
 from ..trajectory import PathTiming, PathTrajectory
 from .adaptive import DEFAULT_TOLERANCE, MAX_STAGES, PILOT_STAGES, adaptive, repair_stages
 from .constraints import X_CAP, GridData
+from .constraints import max_velocity_curve as max_velocity_curve_of
 from .diagnose import check_boundary_speeds, check_position_range
 from .grid import grid_from_request
 from .passes import GridSolver
@@ -35,6 +36,9 @@ class TimeOptimalResult:
     iterations: list[tuple[int, float]] = field(default_factory=list)  # (grid points, duration)
     estimated_excess: float = 0.0  # relative, first-order estimate; NaN for a grid given by the caller
     converged: bool = False  # estimated_excess is known and within the tolerance
+    # With max_velocity_curve=True: the largest path speed (user s units per s) at each grid point
+    # that the point's limits admit with some path acceleration; 0 at corners, where the path stops.
+    s_dot_max: np.ndarray | None = None
 
     @property
     def grid_size(self) -> int:
@@ -52,6 +56,7 @@ def time_optimal(
     tolerance: float = DEFAULT_TOLERANCE,
     max_stages: int = MAX_STAGES,
     joint_names: tuple[str, ...] | None = None,
+    max_velocity_curve: bool = False,
 ) -> TimeOptimalResult:
     """The minimum-time trajectory along ``path``; see core.topp.
 
@@ -60,6 +65,7 @@ def time_optimal(
     ``gridpoints``: a number of uniform grid points, or explicit path positions; by default
     the grid is chosen adaptively to ``tolerance``. Raises ``Infeasible`` when no trajectory
     satisfies the limits, with the limit, joint and path position where it fails.
+    ``max_velocity_curve``: also compute ``TimeOptimalResult.s_dot_max`` on the final grid.
 
     A path with corners (``path.corner_knots``, where q' jumps) stops at each of them: the
     corner-free runs are solved one after the other, each from rest at its starting corner to rest
@@ -70,7 +76,8 @@ def time_optimal(
     """
     if path.corners.size:
         return _time_optimal_corners(
-            path, limits, robot, start_path_velocity, end_path_velocity, gridpoints, tolerance, max_stages, joint_names
+            path, limits, robot, start_path_velocity, end_path_velocity, gridpoints, tolerance, max_stages, joint_names,
+            max_velocity_curve,
         )
     return _time_optimal_smooth(
         path,
@@ -82,11 +89,13 @@ def time_optimal(
         tolerance=tolerance,
         max_stages=max_stages,
         joint_names=joint_names,
+        max_velocity_curve=max_velocity_curve,
     )
 
 
 def _time_optimal_corners(
-    path: JointPath, limits, robot, sd_start, sd_end, gridpoints, tolerance, max_stages, joint_names
+    path: JointPath, limits, robot, sd_start, sd_end, gridpoints, tolerance, max_stages, joint_names,
+    max_velocity_curve=False,
 ) -> TimeOptimalResult:
     """``time_optimal`` of a path with corners: one solve per run, at rest at the corners."""
     runs = path.runs()
@@ -120,6 +129,7 @@ def _time_optimal_corners(
                     max_stages=per_run,
                     joint_names=joint_names,
                     end_other=None if k == len(runs) - 1 else (path(b, 1), path(b, 2)),
+                    max_velocity_curve=max_velocity_curve,
                 )
             )
         except ToppError as exc:
@@ -147,6 +157,10 @@ def _time_optimal_corners(
     at_corner = np.searchsorted(s, corners)
     s[at_corner], x[at_corner] = corners, 0.0  # exactly the knot, exactly at rest
     s[0], s[-1] = s0, s1
+    s_dot_max = None
+    if max_velocity_curve:
+        s_dot_max = np.concatenate([results[0].s_dot_max] + [r.s_dot_max[1:] for r in results[1:]])
+        s_dot_max[at_corner] = 0.0
     excess = [r.estimated_excess for r in results]
     iterations = [it for r in results for it in r.iterations]
     return TimeOptimalResult(
@@ -154,6 +168,7 @@ def _time_optimal_corners(
         iterations,
         float("nan") if np.isnan(excess).any() else float(max(excess)),
         all(r.converged for r in results),
+        s_dot_max,
     )
 
 
@@ -174,6 +189,7 @@ def _time_optimal_smooth(
     max_stages: int = MAX_STAGES,
     joint_names: tuple[str, ...] | None = None,
     end_other: tuple[np.ndarray, np.ndarray] | None = None,
+    max_velocity_curve: bool = False,
 ) -> TimeOptimalResult:
     """``time_optimal`` of a path without corners. ``end_other``: q', q'' (user s units) of the
     next run at this run's end, where it stops at a corner (see ``path_constraints``)."""
@@ -226,4 +242,8 @@ def _time_optimal_smooth(
     timing = PathTiming(path.interval[0] + L * sigma, x * L**2)
     iterations = solver.iterations
     logger.debug("time_optimal: grids and durations %s", iterations)
-    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged)
+    s_dot_max = None
+    if max_velocity_curve:
+        data.at(sigma)  # the last solve may have been on another grid
+        s_dot_max = L * np.sqrt(max_velocity_curve_of(data))
+    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged, s_dot_max)

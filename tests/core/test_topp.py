@@ -21,7 +21,7 @@ from core.errors import Infeasible, InvalidInput, ToppError
 from core.limits import Limits
 from core.paths import JointPath
 from core.robots import load_builtin
-from core.topp import DEFAULT_TOLERANCE, time_optimal
+from core.topp import DEFAULT_TOLERANCE, GridData, time_optimal
 
 
 def rest_to_rest_time(distance: float, v: float, a: float) -> float:
@@ -770,3 +770,64 @@ def test_a_corner_where_gravity_cannot_be_held_is_named_as_the_corner(pendulum):
         time_optimal(path, limits, pendulum.robot)
     assert err.value.details["corner_s"] == pytest.approx(1.0)
     assert "corner" in str(err.value) and err.value.field == ("limits", "torque")
+
+
+# -- the maximum velocity curve (TimeOptimalResult.s_dot_max) ---------------------------------------
+
+
+def test_max_velocity_curve_of_a_line_with_only_a_velocity_limit_is_that_limit():
+    # one joint, chord-length knots: |q'| = 1, so the path speed bound is the joint's v
+    v = 0.7
+    result = time_optimal(JointPath([[0.0], [1.0]]), Limits.create(1, velocity=v), max_velocity_curve=True)
+    timing = result.trajectory.timing
+    assert result.s_dot_max.shape == timing.s.shape
+    np.testing.assert_allclose(result.s_dot_max, v, rtol=1e-12)
+    assert np.all(timing.s_dot <= result.s_dot_max * (1 + 1e-9))
+
+
+def _admits_some_acceleration(data: GridData, i: int, x: float) -> bool:
+    """Whether grid point i of ``data`` admits some path acceleration u at squared speed x (sigma
+    units): the velocity bound, and the intersection of the u-intervals of every row."""
+    if x > data.velocity_bound()[i]:
+        return False
+    lim, rows = data.limits, []
+    if lim.acceleration is not None:
+        rows += zip(data.dq[i], data.ddq[i], np.zeros(data.dq.shape[1]), lim.acceleration, strict=True)
+    if lim.torque is not None:
+        rows += zip(*(d[i] for d in data.dyn), lim.torque, strict=True)
+    lo, hi = -np.inf, np.inf
+    for a, b, c, bound in rows:
+        if a == 0:
+            if abs(b * x + c) > bound:
+                return False
+            continue
+        ends = sorted(((-bound - c - b * x) / a, (bound - c - b * x) / a))
+        lo, hi = max(lo, ends[0]), min(hi, ends[1])
+    return lo <= hi
+
+
+def test_max_velocity_curve_is_the_largest_admissible_speed_and_bounds_the_solution():
+    robot = load_builtin("panda")
+    path = JointPath([[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4],
+                      [0.8, 0.1, -0.3, -1.6, 0.2, 1.9, 0.9]])
+    limits = Limits.for_robot(robot, 7, robot.joint_names, velocity=None, acceleration=5.0, jerk=None,
+                              torque="model")
+    result = time_optimal(path, limits, robot, max_velocity_curve=True)
+    timing = result.trajectory.timing
+    assert np.all(timing.s_dot <= result.s_dot_max * (1 + 1e-9))
+    data = GridData(path, limits, robot, robot.joint_names)
+    sigma = (timing.s - path.interval[0]) / path.length
+    data.at(sigma)
+    x_max = (result.s_dot_max / path.length) ** 2
+    for i in range(0, sigma.size, 13):
+        assert _admits_some_acceleration(data, i, x_max[i] * (1 - 1e-9)), i
+        assert not _admits_some_acceleration(data, i, x_max[i] * (1 + 1e-6)), i
+
+
+def test_max_velocity_curve_is_zero_at_a_corner():
+    path = JointPath([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], interpolation="linear")
+    result = time_optimal(path, Limits.create(2, velocity=1.0, acceleration=2.0), max_velocity_curve=True)
+    s = result.trajectory.timing.s
+    corner = np.flatnonzero(np.isclose(s, path.corner_knots[0]))
+    assert corner.size == 1 and result.s_dot_max[corner[0]] == 0.0
+    assert result.s_dot_max.max() == pytest.approx(1.0)
