@@ -13,7 +13,7 @@ from starlette.middleware.gzip import GZipMiddleware
 from . import errors, jobs
 from .limits_middleware import BodySizeLimit
 from .metrics import Metrics
-from .routes import health, profiles, robots, trajectories
+from .routes import health, profiles, robots, trajectories, viewer
 from .settings import Settings
 from .workers import WorkerPool
 
@@ -54,7 +54,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.metrics = Metrics()
     errors.install(app)
     _document_problems(app)
-    for router in (trajectories.router, profiles.router, robots.router, health.router):
+    for router in (trajectories.router, profiles.router, robots.router, health.router, viewer.router):
         app.include_router(router)
 
     # Added first, so it runs inside count_requests and the bodies it refuses (413) are counted too.
