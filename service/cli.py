@@ -1,22 +1,61 @@
-"""Command line: `topp-service serve --host 0.0.0.0 --port 8000 --workers 2`."""
+"""Command line of topp-service.
+
+  topp-service serve [--host H] [--port P] [--workers N]   the HTTP service
+  topp-service solve REQUEST.json [-o RESPONSE.json]        one request, no server
+  topp-service plot RESPONSE.json -o PLOT.png               an answer's panels (.png, .svg, .pdf)
+
+solve answers as POST /v1/trajectories or /v1/profiles would (chosen by the request's shape), under
+the same caps and time budget (TOPP_* settings); '-' reads stdin, and without -o the answer goes to
+stdout. Exit status: 0 answered; 1 a problem (its problem+json on stderr, nothing written); 2 a
+usage error.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import os
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_PROBLEM, EXIT_USAGE = 0, 1, 2
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="topp-service", description=__doc__)
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="topp-service", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     serve = sub.add_parser("serve", help="start the HTTP service")
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)
     serve.add_argument("--workers", type=int, default=None, help="solver worker processes (default: CPU count)")
     serve.add_argument("--log-level", default=os.environ.get("TOPP_LOG_LEVEL", "info"))
+    solve = sub.add_parser("solve", help="answer one request file as the service would, without a server")
+    solve.add_argument("request", help="request JSON file ('-': stdin)")
+    solve.add_argument("-o", "--output", help="answer file (default: stdout); not written for a problem")
+    plot = sub.add_parser("plot", help="draw an answer's panels (q, qd, qdd, jerk, torque, phase plane)")
+    plot.add_argument("response", help="answer JSON file of POST /v1/trajectories or /v1/profiles ('-': stdin)")
+    plot.add_argument("-o", "--output", required=True, help="image file; the format by its extension: .png, .svg, .pdf")
     args = parser.parse_args(argv)
+    if args.command == "serve":
+        return _serve(args)
+    if args.command == "solve":
+        return _solve(args)
+    return _plot(args)
 
+
+def _usage(message: str) -> int:
+    print(f"topp-service: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _read(name: str) -> bytes:
+    return sys.stdin.buffer.read() if name == "-" else Path(name).read_bytes()
+
+
+def _serve(args) -> int:
     import uvicorn
 
     from .app import create_app
@@ -27,7 +66,60 @@ def main(argv: list[str] | None = None) -> None:
     overrides = {"workers": args.workers} if args.workers else {}
     app = create_app(Settings(**overrides))
     uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level.lower(), log_config=None)
+    return EXIT_OK
+
+
+def _solve(args) -> int:
+    try:
+        raw = _read(args.request)
+    except OSError as exc:
+        return _usage(f"cannot read the request {args.request}: {exc.strerror or exc}")
+    from . import offline
+
+    try:
+        answer = offline.solve(raw)
+    except offline.UsageError as exc:
+        return _usage(str(exc))
+    if not answer.ok:
+        sys.stderr.buffer.write(answer.content + b"\n")
+        return EXIT_PROBLEM
+    if args.output is None:
+        sys.stdout.buffer.write(answer.content + b"\n")
+        sys.stdout.flush()
+        return EXIT_OK
+    try:
+        Path(args.output).write_bytes(answer.content)
+    except OSError as exc:
+        return _usage(f"cannot write {args.output}: {exc.strerror or exc}")
+    return EXIT_OK
+
+
+def _plot(args) -> int:
+    from . import plot
+
+    output = Path(args.output)
+    if output.suffix.lower().lstrip(".") not in plot.FORMATS:
+        return _usage(f"unknown image format '{output.suffix}' of {output}: use .png, .svg or .pdf")
+    try:
+        answer = json.loads(_read(args.response))
+    except OSError as exc:
+        return _usage(f"cannot read the answer {args.response}: {exc.strerror or exc}")
+    except ValueError as exc:
+        return _usage(f"{args.response} is not JSON: {exc}")
+    if not isinstance(answer, dict):
+        return _usage(f"{args.response} is not an answer of the service (a JSON object)")
+    try:
+        figure = plot.draw(answer, output)
+    except plot.NotAnAnswer as exc:
+        return _usage(f"{args.response}: {exc}")
+    except (KeyError, TypeError, IndexError, ValueError) as exc:
+        return _usage(f"{args.response} is not an answer of the service: {type(exc).__name__} {exc}")
+    except OSError as exc:
+        return _usage(f"cannot write {output}: {exc.strerror or exc}")
+    for note in figure.notes:
+        print(f"topp-service plot: left out: {note}", file=sys.stderr)
+    return EXIT_OK
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

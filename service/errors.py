@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 import re
+from dataclasses import dataclass
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -49,15 +50,42 @@ def pointer(path) -> str:
     return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in path)
 
 
+@dataclass(frozen=True)
+class ProblemAnswer:
+    """A problem as answered: status, the problem+json body (JSON-ready) and headers (Retry-After)."""
+
+    status: int
+    body: dict[str, Any]
+    headers: dict[str, str] | None = None
+
+    def response(self) -> JSONResponse:
+        return JSONResponse(self.body, status_code=self.status, media_type=PROBLEM_MEDIA_TYPE, headers=self.headers)
+
+
+def problem_answer(
+    status: int, kind: str, title: str, detail: str, instance: str | None,
+    headers: dict[str, str] | None = None, **extra: Any,
+) -> ProblemAnswer:
+    """The problem+json answer of ``kind`` (its type is /problems/KIND); ``instance`` the request path."""
+    body = {"type": f"/problems/{kind}", "title": title, "status": status, "detail": detail}
+    if instance is not None:
+        body["instance"] = instance
+    body.update({k: v for k, v in extra.items() if v is not None})
+    return ProblemAnswer(status, _jsonable(body), headers)
+
+
 def problem(
     status: int, kind: str, title: str, detail: str, request: Request | None,
     headers: dict[str, str] | None = None, **extra: Any,
 ) -> JSONResponse:
-    body = {"type": f"/problems/{kind}", "title": title, "status": status, "detail": detail}
-    if request is not None:
-        body["instance"] = request.url.path
-    body.update({k: v for k, v in extra.items() if v is not None})
-    return JSONResponse(_jsonable(body), status_code=status, media_type=PROBLEM_MEDIA_TYPE, headers=headers)
+    path = request.url.path if request is not None else None
+    return problem_answer(status, kind, title, detail, path, headers, **extra).response()
+
+
+def internal_problem(instance: str | None) -> ProblemAnswer:
+    """The answer to an unexpected error (a bug: nothing a client sends is meant to cause one)."""
+    return problem_answer(500, "internal", "Internal error", "an unexpected error occurred; it has been logged",
+                          instance)
 
 
 def _jsonable(value: Any) -> Any:
@@ -75,6 +103,11 @@ def _jsonable(value: Any) -> Any:
 
 
 def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
+    return domain_answer(exc, request.url.path if request is not None else None).response()
+
+
+def domain_answer(exc: Exception, instance: str | None) -> ProblemAnswer:
+    """The answer to a domain error (core.errors) or a worker pool error, by the table PROBLEMS."""
     for cls, status, kind, title in PROBLEMS:
         if isinstance(exc, cls):
             break
@@ -93,8 +126,8 @@ def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
         headers = {"Retry-After": "5"}
     if isinstance(exc, WorkerCrashed):
         extra["pointer"] = ""  # the request as a whole
-        logger.error("solver worker crashed on %s: %s", request.url.path if request else "?", exc)
-    return problem(status, kind, title, str(exc), request, headers=headers, **extra)
+        logger.error("solver worker crashed on %s: %s", instance or "?", exc)
+    return problem_answer(status, kind, title, str(exc), instance, headers=headers, **extra)
 
 
 # pydantic puts the member of a union that failed into the location ("constrained-float",
@@ -148,6 +181,31 @@ def _suggestion(path: str, loc) -> str:
     return f"; did you mean '{close}'?" if close else ""
 
 
+def validation_answer(errs: list[dict], path: str) -> ProblemAnswer:
+    """The 422 answer to pydantic errors of a request to ``path``: their locations start with
+    "body" (or "query", ...) as FastAPI gives them, and ``errors`` lists one message per field."""
+    errors, seen = [], set()
+    for err in _telling_errors(errs):
+        msg = err.get("msg", "invalid")
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        if err.get("type") == "json_invalid":  # loc is ("body", character offset): not a field
+            where = ""
+            offset = err.get("loc", ("body", "?"))[-1]
+            msg = f"not valid JSON ({(err.get('ctx') or {}).get('error', msg)} at character {offset})"
+        else:
+            where = _validation_pointer(err.get("loc", ()))
+            if err.get("type") == "extra_forbidden":
+                msg += _suggestion(path, err.get("loc", ()))
+        if where not in seen:  # one message per field: the first union member's is the telling one
+            seen.add(where)
+            errors.append({"pointer": where, "detail": msg})
+    first = errors[0] if errors else {"pointer": "", "detail": "invalid request"}
+    where = first["pointer"] or "the request body"
+    return problem_answer(422, "invalid-input", "Invalid input", f"{where}: {first['detail']}", path,
+                          pointer=first["pointer"], errors=errors)
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(ToppError)
     async def _domain(request: Request, exc: ToppError) -> JSONResponse:
@@ -159,26 +217,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors, seen = [], set()
-        for err in _telling_errors(list(exc.errors())):
-            msg = err.get("msg", "invalid")
-            if msg.startswith("Value error, "):
-                msg = msg[len("Value error, "):]
-            if err.get("type") == "json_invalid":  # loc is ("body", character offset): not a field
-                where = ""
-                offset = err.get("loc", ("body", "?"))[-1]
-                msg = f"not valid JSON ({(err.get('ctx') or {}).get('error', msg)} at character {offset})"
-            else:
-                where = _validation_pointer(err.get("loc", ()))
-                if err.get("type") == "extra_forbidden":
-                    msg += _suggestion(request.url.path, err.get("loc", ()))
-            if where not in seen:  # one message per field: the first union member's is the telling one
-                seen.add(where)
-                errors.append({"pointer": where, "detail": msg})
-        first = errors[0] if errors else {"pointer": "", "detail": "invalid request"}
-        where = first["pointer"] or "the request body"
-        return problem(422, "invalid-input", "Invalid input", f"{where}: {first['detail']}", request,
-                       pointer=first["pointer"], errors=errors)
+        return validation_answer(list(exc.errors()), request.url.path).response()
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
@@ -195,4 +234,4 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
         logger.exception("unhandled error on %s", request.url.path)
-        return problem(500, "internal", "Internal error", "an unexpected error occurred; it has been logged", request)
+        return internal_problem(request.url.path).response()

@@ -15,7 +15,7 @@ from .solving import SOLVE_RESPONSES, run_job, wants_ros
 router = APIRouter(prefix="/v1", tags=["profiles"])
 
 
-def _check_sizes(req: ProfileRequest, budget: Budget) -> None:
+def check_sizes(req: ProfileRequest, budget: Budget) -> None:
     """The request's counts against the caps, before it takes a worker."""
     if req.waypoints is not None:
         budget.check_count("waypoints", len(req.waypoints), ("waypoints",))
@@ -35,7 +35,7 @@ async def create_profile(
     body: ProfileRequest, request: Request, pool: PoolDep, settings: SettingsDep, metrics: MetricsDep
 ) -> Response:
     budget = settings.budget()
-    _check_sizes(body, budget)
+    check_sizes(body, budget)
     return await run_job(
         "/v1/profiles", jobs.solve_profile, body, wants_ros(body, request), budget, pool, settings, metrics
     )

@@ -42,18 +42,23 @@ def wants_ros(body, request: Request) -> bool:
     return body.format == "ros" or accepts_ros(request.headers.get("accept", ""))
 
 
+def answer_content(result: jobs.JobResult, want_ros: bool, total_ms: float) -> bytes:
+    """The answer's bytes: the job's body, a JSON one with ``timing_ms`` appended (the request's
+    total time, ``total_ms``, is only known to the caller)."""
+    if want_ros:
+        return result.body
+    timing = {"solve": result.solve_ms, "verify": result.verify_ms, "worker": result.total_ms, "total": total_ms}
+    return result.body[:-1] + b',"timing_ms":' + jobs.encode(timing) + b"}"
+
+
 async def run_job(route: str, job, body, want_ros: bool, budget: Budget, pool, settings, metrics) -> Response:
     """Run ``job(body, budget, want_ros)`` in the pool within the solve budget; answer its bytes."""
     started = time.perf_counter()
     result = await pool.run(job, body, budget, want_ros, timeout=settings.solve_timeout_s)
     metrics.solve_seconds.labels(route).observe(result.total_ms / 1e3)
     total_ms = (time.perf_counter() - started) * 1e3
-    content = result.body
-    if not want_ros:  # the request's total time is only known here: append it to the object
-        timing = {"solve": result.solve_ms, "verify": result.verify_ms, "worker": result.total_ms, "total": total_ms}
-        content = content[:-1] + b',"timing_ms":' + jobs.encode(timing) + b"}"
     return Response(
-        content=content,
+        content=answer_content(result, want_ros, total_ms),
         media_type=result.media_type,
         headers={
             "Server-Timing": f"solve;dur={result.solve_ms:.2f}, worker;dur={result.total_ms:.2f}, "

@@ -1,0 +1,142 @@
+"""``topp-service solve`` and ``topp-service plot``, through ``service.cli.main`` in this process
+(solve still runs its job in a worker process of its own)."""
+
+from __future__ import annotations
+
+import io
+import json
+import sys
+
+import pytest
+
+from service.cli import EXIT_OK, EXIT_PROBLEM, EXIT_USAGE, main
+from tests.service.test_readme_examples import EXAMPLES
+
+PANDA = next(e.body for e in EXAMPLES if e.section == "Example: a Panda through three waypoints")
+INFEASIBLE = next(e.body for e in EXAMPLES if e.section == "Errors")
+QUINTIC = {"profile": "quintic", "start": [0.26], "goal": [1.31], "duration": 3.0, "sample_period": 0.5}
+
+
+def without_timing(body: dict) -> dict:
+    return {k: v for k, v in body.items() if k != "timing_ms"}
+
+
+def stdin(monkeypatch, data: bytes) -> None:
+    monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
+
+
+def test_solve_writes_the_answer_the_service_gives(answers, tmp_path, capsysbinary):
+    request, response = tmp_path / "request.json", tmp_path / "response.json"
+    request.write_text(json.dumps(PANDA))
+    assert main(["solve", str(request), "-o", str(response)]) == EXIT_OK
+    served = answers.get("/v1/trajectories", PANDA).json()
+    written = json.loads(response.read_bytes())
+    assert without_timing(written) == without_timing(served)
+    assert set(written["timing_ms"]) == {"solve", "verify", "worker", "total"}
+    assert capsysbinary.readouterr() == (b"", b"")
+
+
+def test_solve_reads_stdin_and_chooses_profiles_by_shape(answers, monkeypatch, capsysbinary):
+    stdin(monkeypatch, json.dumps(QUINTIC).encode())
+    assert main(["solve", "-"]) == EXIT_OK
+    out, err = capsysbinary.readouterr()
+    assert err == b""
+    assert without_timing(json.loads(out)) == without_timing(answers.get("/v1/profiles", QUINTIC).json())
+
+
+@pytest.mark.parametrize("body", [
+    {"waypoints": [[0, 0], [1, 0.5]], "limit": {"velocity": 1}},  # validation: "did you mean 'limits'?"
+    {"profile": "quintic", "start": [0.26], "goal": [1.31], "duration": -3.0},
+    INFEASIBLE,  # a domain error, from the worker
+])
+def test_a_problem_goes_to_stderr_and_nothing_is_written(answers, body, tmp_path, capsysbinary):
+    request, response = tmp_path / "request.json", tmp_path / "response.json"
+    request.write_text(json.dumps(body))
+    assert main(["solve", str(request), "-o", str(response)]) == EXIT_PROBLEM
+    assert not response.exists()
+    out, err = capsysbinary.readouterr()
+    assert out == b""
+    route = "/v1/profiles" if "profile" in body else "/v1/trajectories"
+    assert json.loads(err) == answers.get(route, body).json()  # the service's problem, from the same table
+
+
+def test_invalid_json_is_the_services_problem(client, monkeypatch, capsysbinary):
+    stdin(monkeypatch, b'{"waypoints": ')
+    assert main(["solve", "-"]) == EXIT_PROBLEM
+    served = client.post("/v1/trajectories", content=b'{"waypoints": ', headers={"content-type": "application/json"})
+    assert json.loads(capsysbinary.readouterr().err) == served.json()
+
+
+def test_the_time_budget_holds(monkeypatch, capsysbinary):
+    monkeypatch.setenv("TOPP_SOLVE_TIMEOUT_S", "0.01")  # the Panda solve takes ~0.1 s
+    stdin(monkeypatch, json.dumps(PANDA).encode())
+    assert main(["solve", "-"]) == EXIT_PROBLEM
+    problem = json.loads(capsysbinary.readouterr().err)
+    assert (problem["status"], problem["type"]) == (504, "/problems/solve-timeout")
+
+
+def test_the_caps_hold(monkeypatch, capsysbinary):
+    monkeypatch.setenv("TOPP_MAX_WAYPOINTS", "2")
+    stdin(monkeypatch, json.dumps(PANDA).encode())  # three waypoints: refused before any worker starts
+    assert main(["solve", "-"]) == EXIT_PROBLEM
+    problem = json.loads(capsysbinary.readouterr().err)
+    assert (problem["type"], problem["pointer"], problem["details"]) == ("/problems/cap-exceeded", "/waypoints",
+                                                                         {"cap": 2})
+
+
+def test_usage_errors_exit_2(tmp_path, monkeypatch, capsys):
+    assert main(["solve", str(tmp_path / "missing.json")]) == EXIT_USAGE
+    assert "cannot read the request" in capsys.readouterr().err
+    stdin(monkeypatch, b'{"requests": [{"waypoints": [[0], [1]]}]}')
+    assert main(["solve", "-"]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert "batch" in err and "not available" in err
+    with pytest.raises(SystemExit) as exited:
+        main(["solve"])  # argparse: the request is missing
+    assert exited.value.code == EXIT_USAGE
+
+
+ANSWER = {  # a small answer as the service gives it (abridged to what plot reads)
+    "objective": "time", "duration": 1.0, "joint_names": ["a", "b"],
+    "samples": {"time": [0.0, 0.5, 1.0], "positions": [[0, 0], [0.5, 0.2], [1, 0.4]],
+                "velocities": [[0, 0], [1, 0.4], [0, 0]], "accelerations": [[2, 0.8], [0, 0], [-2, -0.8]],
+                "jerks": [[0, 0], [0, 0], [0, 0]]},
+    "waypoint_times": [0.0, 1.0],
+    "limits_applied": {"velocity": {"value": [1.0, 1.0], "source": ["request", "request"]}},
+    "check": {"feasible": True, "max_ratio": {"velocity": 1.0},
+              "worst": {"velocity": {"ratio": 1.0, "time": 0.5, "joint": "a", "value": 1.0, "limit": 1.0}}},
+    "grid": {"s": [0, 0.5, 1.1], "s_dot": [0, 1, 0], "s_ddot": [1, -1], "s_dot_max": [1, 1, 1]},
+}
+
+
+# positions only: no limits, check, waypoint times, grid or other samples
+LEAN = {"joint_names": ANSWER["joint_names"], "samples": {k: ANSWER["samples"][k] for k in ("time", "positions")}}
+
+
+def test_plot_draws_the_panels(tmp_path, capsys):
+    answer, image = tmp_path / "answer.json", tmp_path / "plot.png"
+    answer.write_text(json.dumps(ANSWER))
+    assert main(["plot", str(answer), "-o", str(image)]) == EXIT_OK
+    assert image.read_bytes().startswith(b"\x89PNG")
+    assert capsys.readouterr().err == "topp-service plot: left out: no torque samples in the answer (no robot model)\n"
+
+
+@pytest.mark.parametrize("suffix, magic", [(".svg", b"<?xml"), (".pdf", b"%PDF")])
+def test_plot_format_by_extension_and_says_what_it_leaves_out(tmp_path, capsys, suffix, magic):
+    answer, image = tmp_path / "answer.json", tmp_path / f"plot{suffix.upper()}"
+    answer.write_text(json.dumps(LEAN))
+    assert main(["plot", str(answer), "-o", str(image)]) == EXIT_OK
+    assert image.read_bytes().startswith(magic)
+    err = capsys.readouterr().err
+    for lacking in ("no phase plane", "no limits", "no worst samples", "no waypoint_times", "no velocity samples"):
+        assert lacking in err
+
+
+def test_plot_usage_errors(tmp_path, capsys):
+    answer = tmp_path / "answer.json"
+    answer.write_text(json.dumps(ANSWER))
+    assert main(["plot", str(answer), "-o", str(tmp_path / "plot.gif")]) == EXIT_USAGE
+    problem = tmp_path / "problem.json"
+    problem.write_text(json.dumps({"type": "/problems/infeasible", "detail": "no"}))
+    assert main(["plot", str(problem), "-o", str(tmp_path / "plot.png")]) == EXIT_USAGE
+    assert "nothing to plot" in capsys.readouterr().err
