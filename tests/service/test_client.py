@@ -4,6 +4,7 @@ answers (httpx.MockTransport) for what this server does not do: batch, 503, newe
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -11,8 +12,9 @@ from pathlib import Path
 import httpx
 import pytest
 
+import service.client
 from service.client import Client, Problem, Profile, Robot, RosTrajectory, Trajectory
-from tests.service.test_readme_examples import EXAMPLES
+from tests.service.test_readme_examples import EXAMPLES, README_DOC
 
 ROOT = Path(__file__).resolve().parents[2]
 PLANNER = {"waypoints": [[0, 0], [0.5, 0.2], [1.0, 0.0]], "limits": {"velocity": 1.0, "acceleration": 2.0},
@@ -120,3 +122,15 @@ def test_a_non_problem_error_body_still_raises_a_problem():
     with pytest.raises(Problem) as failed:
         topp.robots()
     assert failed.value.status == 502 and "bad gateway" in failed.value.detail
+
+
+def test_the_readme_example_runs(client, monkeypatch, capsys):
+    code = re.search(r"```python\n(.*?)```", README_DOC.section("Python client"), re.S).group(1)
+    assert 'Client("http://localhost:8000"' in code
+    real = service.client.Client
+    monkeypatch.setattr(service.client, "Client", lambda url, **kw: real(http=client, **kw))  # the shared app
+    exec(compile(code, "README.md", "exec"), {})
+    out = capsys.readouterr().out.splitlines()
+    assert re.match(r"\d+\.\d{4} s 1\.0", out[0]), out[0]  # duration, acceleration on its limit
+    assert out[1].startswith("panda_joint1 {'sec': 0")
+    assert out[2] == "422 /problems/infeasible /limits/torque panda_joint4"

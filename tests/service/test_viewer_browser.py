@@ -159,7 +159,10 @@ def main() -> None:  # pragma: no cover - run by hand to retake the README's scr
         server.wait_ready()
         browser.get(server.url + "/viewer?example=1")
         assert wait_done(browser) == "plotted"
-        height = browser.execute_script("return document.documentElement.scrollHeight")
+        # the whole page: its content's height plus what the window has around the viewport
+        height = browser.execute_script(
+            "return Math.ceil(document.getElementById('results').getBoundingClientRect().bottom + window.scrollY)"
+            " + 16 + (window.outerHeight - window.innerHeight)")
         browser.set_window_size(1400, height)
         time.sleep(1.0)  # the panels follow the new size
         browser.save_screenshot(str(SCREENSHOT))
