@@ -133,7 +133,8 @@ def test_a_422_is_shown_next_to_the_field_it_names(page):
     from selenium.webdriver.support.ui import Select
 
     browser, url = page
-    browser.get(url + "/viewer")
+    if not browser.current_url.startswith(url + "/viewer"):  # else the page of the test before serves
+        browser.get(url + "/viewer")
     box = browser.find_element("id", "request")
     box.clear()
     box.send_keys('{"waypoints": [[0, 0], [1, 0.5]], "limits": {"velocity": [1, -1], "acceleration": 2}}')
