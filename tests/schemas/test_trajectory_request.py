@@ -3,6 +3,7 @@
 import pytest
 from pydantic import ValidationError
 
+from schemas import convert
 from schemas.trajectories import RobotRef, TrajectoryRequest
 
 BASE = {"waypoints": [[0.0, 1.0], [1.0, 0.5]]}
@@ -11,7 +12,9 @@ BASE = {"waypoints": [[0.0, 1.0], [1.0, 0.5]]}
 def test_defaults_follow_the_contract():
     req = TrajectoryRequest.model_validate(BASE)
     assert (req.interpolation, req.objective, req.format) == ("cubic", "time", "json")
-    assert (req.start_path_velocity, req.end_path_velocity, req.sample_period) == (0.0, 0.0, 0.01)
+    assert (req.start_path_velocity, req.end_path_velocity) == (0.0, 0.0)
+    # no sampling rule given: the period rule at 0.01 s (the field stays None so that a rule can be chosen)
+    assert req.sample_period is None and convert.sampling(req).step == 0.01
     assert req.robot is None and req.knots is None and req.gridpoints is None
 
 

@@ -112,8 +112,8 @@ def test_answers_match_the_response_models(answers, name):
     (and so OpenAPI) describe, unknown keys forbidden."""
     route, body = cases()[name]
     response = answers.get(route, body)
-    if response.status_code != 200 or body is None:
-        return
+    if response.status_code != 200 or body is None or body.get("format") == "ros":
+        return  # (the ROS JointTrajectory shape has no response model)
     model = TrajectoryResponse if route == "/v1/trajectories" else ProfileResponse
     data = response.json()
     model.model_validate(data)
