@@ -14,7 +14,7 @@ from starlette.middleware.gzip import GZipMiddleware
 from . import errors, jobs
 from .limits_middleware import BodyLimits
 from .metrics import CountRequests, Metrics
-from .routes import health, profiles, robots, solving, trajectories
+from .routes import health, profiles, robots, solving, trajectories, viewer
 from .settings import Settings
 from .workers import WorkerPool
 
@@ -65,7 +65,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.shutting_down = False  # /readyz answers 503 once set (by the lifespan, or cli on SIGTERM)
     errors.install(app)
     _document_problems(app)
-    for router in (trajectories.router, profiles.router, robots.router, health.router):
+    for router in (trajectories.router, profiles.router, robots.router, health.router, viewer.router):
         app.include_router(router)
 
     # Added first, so it runs inside CountRequests and the bodies it refuses (413, 408) are counted too.
