@@ -187,8 +187,9 @@ class Limits:
                 )
         if acceleration_scale != 1.0 and values["acceleration"] is None:
             raise InvalidInput(
-                "max_acceleration_scaling_factor scales acceleration limits, and none applies: give "
-                "limits.acceleration (or use a robot that publishes them), or remove the factor",
+                "max_acceleration_scaling_factor scales acceleration limits, and none applies (a model's "
+                "published ones apply only when neither limits.acceleration nor limits.torque is given): give "
+                "limits.acceleration (numbers or \"model\"), or remove the factor",
                 field=("max_acceleration_scaling_factor",),
             )
         scales = {"velocity": float(velocity_scale), "acceleration": float(acceleration_scale)}

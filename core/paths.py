@@ -410,3 +410,37 @@ class JointPath:
             raise ValueError("order must be 0..5")
         s0, s1 = self.interval
         return self._derivatives[order](np.clip(s, s0, s1))
+
+
+def polyline_deviation_along(
+    waypoints: np.ndarray, knots: np.ndarray, q: np.ndarray, s: np.ndarray
+) -> PolylineDeviation:
+    """``polyline_deviation`` of points q (M, n) of a path through ``waypoints`` (K, n) at path
+    positions s (M,) (``knots`` (K,): the waypoints' positions): the same answer, found faster.
+
+    A point between knots k and k + 1 is first measured against segments k - 1 .. k + 1 only: an
+    upper bound of its distance to the whole polyline. Points are then measured against every
+    segment in descending order of that bound, until the bound of the next is below the largest
+    exact distance found: the result is exact, at a cost near M x 3 segments when the path stays
+    close to its own segments (a blended or cubic path does)."""
+    W, P = np.asarray(waypoints, float), np.atleast_2d(np.asarray(q, float))
+    K = W.shape[0]
+    k = np.clip(np.searchsorted(knots, s, side="right") - 1, 0, K - 2)
+    bound = np.full(P.shape[0], np.inf)
+    for offset in (-1, 0, 1):
+        seg = np.clip(k + offset, 0, K - 2)
+        a, v = W[seg], W[seg + 1] - W[seg]
+        vv = np.einsum("ij,ij->i", v, v)
+        t = np.clip(np.einsum("ij,ij->i", P - a, v) / np.where(vv > 0, vv, 1.0), 0.0, 1.0)
+        bound = np.minimum(bound, np.linalg.norm(P - a - t[:, None] * v, axis=1))
+    order = np.argsort(-bound)
+    best = PolylineDeviation(-1.0, 0, 0)
+    chunk = 64
+    for start in range(0, order.size, chunk):
+        idx = order[start : start + chunk]
+        if bound[idx[0]] <= best.distance:
+            break
+        found = polyline_deviation(W, P[idx])
+        if found.distance > best.distance:
+            best = PolylineDeviation(found.distance, found.segment, int(idx[found.sample]))
+    return best

@@ -177,36 +177,41 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
             f"objective '{problem.objective}' is not available in this version; use one of {list(OBJECTIVES)}",
             field=("objective",),
         )
+    if problem.sampling.count is not None:  # known before the solve: refused before it
+        budget.check_samples(0.0, problem.sampling, problem.dof, frame=problem.plan is not None)
+    if problem.sampling.at_waypoints and problem.plan is not None:
+        raise InvalidInput("sample_at_waypoints samples joint waypoints; a cartesian path has poses: use "
+                           "sample_count or sample_period (pose_times says when each pose is reached)",
+                           field=("sample_at_waypoints",))
     t_solve = time.perf_counter()
-    # IPOPT's CPU limit is the whole budget (a constant, so solvers built for it are reused); the
-    # pool's wall-clock timeout, which the CPU time never outruns, answers first.
     solved = _solve_time(problem, budget) if problem.objective == "time" else _solve_optimal(problem, budget)
     solve_ms = (time.perf_counter() - t_solve) * 1e3
     trajectory, names = solved.trajectory, problem.joint_names
     plan = problem.plan
-    waypoint_times = trajectory.waypoint_times()
-    if problem.waypoint_index is not None:  # a dropped repeat is passed at its twin's time
-        waypoint_times = waypoint_times[problem.waypoint_index]
+    path_times = trajectory.waypoint_times()  # of the path's waypoints (repeats dropped)
+    waypoint_times = path_times if problem.waypoint_index is None else path_times[problem.waypoint_index]
     budget.check_samples(trajectory.duration, problem.sampling, problem.dof, frame=plan is not None,
-                         waypoints=waypoint_times.size)
+                         waypoints=path_times.size)
 
     t_verify = time.perf_counter()
     report = verify.check(trajectory, problem.limits, problem.robot)
-    check_times = verify.check_times(trajectory)
-    deviation = cartesian.tracking(plan, trajectory, check_times) if plan is not None else None
-    path_deviation = _path_deviation(problem, trajectory, check_times) if problem.polyline is not None else None
-    verify_ms = (time.perf_counter() - t_verify) * 1e3
     if not report.feasible:
         raise_limits_not_met(
             report, names, solved.solver.gridpoints, user_grid=problem.gridpoints is not None,
             frame=plan.frame if plan is not None else None, hint=solved.hint,
         )
+    check_times = verify.check_times(trajectory)
+    deviation = cartesian.tracking(plan, trajectory, check_times) if plan is not None else None
+    path_deviation = _path_deviation(problem, trajectory, check_times) if problem.polyline is not None else None
+    verify_ms = (time.perf_counter() - t_verify) * 1e3
     if deviation is not None:
         cartesian.check_tracking(plan, deviation)
     if path_deviation is not None and problem.path_tolerance is not None:
-        _check_path_tolerance(path_deviation, problem.path_tolerance)
+        _check_path_tolerance(path_deviation, problem.path_tolerance, problem.path.interpolation)
+    # At waypoints: one sample per path waypoint, so that times increase strictly (a controller
+    # refuses a repeated time_from_start); a dropped repeat is its twin's sample.
     samples = trajectory.evaluate_with_torques(
-        problem.sampling.times(trajectory.duration, waypoint_times), problem.robot
+        problem.sampling.times(trajectory.duration, path_times), problem.robot
     )
     frame = None
     if plan is not None:
@@ -234,23 +239,30 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
     )
 
 
+DEVIATION_FLOOR = 1e-12  # rad: below it a path is on its polyline (where the largest is, is rounding)
+
+
 def _path_deviation(problem: TrajectoryProblem, trajectory: Trajectory, times: np.ndarray) -> PathDeviation:
     q = trajectory.evaluate(times, jerk=False).positions
-    distance, segment, k = paths.polyline_deviation(problem.polyline, q)
+    s = trajectory.timing.at_time(times)[0]
+    distance, segment, k = paths.polyline_deviation_along(problem.polyline, problem.path.knots, q, s)
+    if distance <= DEVIATION_FLOOR:
+        return PathDeviation(0.0, 0, float(s[0]), float(times[0]))
     if problem.waypoint_index is not None:  # in the given waypoints' numbering: the last copy of its start
         segment = int(np.searchsorted(problem.waypoint_index, segment + 1)) - 1
-    s = trajectory.timing.at_time(times[k : k + 1])[0]
-    return PathDeviation(float(distance), int(segment), float(s[0]), float(times[k]))
+    return PathDeviation(float(distance), int(segment), float(s[k]), float(times[k]))
 
 
-def _check_path_tolerance(deviation: PathDeviation, tolerance: float) -> None:
-    """The planner checked the straight segments: a motion that leaves them by more is refused."""
-    if deviation.max > tolerance:
+def _check_path_tolerance(deviation: PathDeviation, tolerance: float, interpolation: str) -> None:
+    """The planner checked the straight segments: a motion that leaves them by more is refused (a
+    blend's middle sits on its tolerance, so rounding above it is not a breach)."""
+    if deviation.max > tolerance * (1 + 1e-9):
         k = deviation.segment
+        advice = ("a larger path_tolerance" if interpolation == "blended" else
+                  "interpolation blended or linear (which stay within it), or a larger path_tolerance")
         raise Infeasible(
             f"the path leaves the straight segment from waypoint {k} to {k + 1} by {deviation.max:.3g} rad at "
-            f"t={deviation.time:.4g} s, beyond path_tolerance {tolerance:g} rad: use interpolation blended or "
-            "linear (which stay on the segments within the tolerance), or a larger path_tolerance",
+            f"t={deviation.time:.4g} s, beyond path_tolerance {tolerance:g} rad: use {advice}",
             field=("path_tolerance",),
             limit="path_tolerance",
             segment=k,

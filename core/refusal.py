@@ -35,9 +35,15 @@ def raise_limits_not_met(
     """A trajectory that fails the dense check is never returned: say where and by how much.
     ``hint``: the solver's advice (CasADi objectives: more stages or more time), pointing at gridpoints."""
     raise_if_discontinuous(report, names)
-    quantity, worst = max(
-        ((q, w) for q, w in report.worst.items() if w.ratio > 1.0 + report.tolerance), key=lambda item: item[1].ratio
-    )
+    over = [(q, w) for q, w in report.worst.items() if w.ratio > 1.0 + report.tolerance]
+    if not over:  # infeasible with no ratio over the tolerance: a ratio is not a number
+        raise SolverFailed(
+            f"the trajectory found on {grid_size} grid points has values that are not numbers "
+            f"({', '.join(q for q, w in report.worst.items() if w.ratio != w.ratio)}); this is a defect of the "
+            "solver, please report it",
+            status="not-finite",
+        )
+    quantity, worst = max(over, key=lambda item: item[1].ratio)
     field = ("gridpoints",) if user_grid else ("waypoints",) if frame is None else ("cartesian",)
     if hint is not None:
         field = ("gridpoints",)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InvalidInput
-from .paths import DUPLICATE_TOLERANCE
+from .paths import DEFAULT_PATH_TOLERANCE, DUPLICATE_TOLERANCE, JointPath
 
 REPEAT_TOLERANCE = DUPLICATE_TOLERANCE  # rad; JointPath refuses what is closer, so it is dropped first
 
@@ -80,11 +80,12 @@ def unwind(waypoints: np.ndarray, continuous: np.ndarray, names) -> tuple[np.nda
 
 
 def check_units(waypoints: np.ndarray, lower: np.ndarray, upper: np.ndarray, names, field_of) -> None:
-    """Refuse waypoints outside the position range that would all fit if they were degrees;
+    """Refuse waypoints outside the position range that would all fit if they were degrees, when
+    one of them is beyond a full turn (a value just past a limit is a radian off by a little);
     ``field_of(k, j)`` is the request field of waypoint k, joint j."""
     q = np.asarray(waypoints, float)
     outside = (q < lower) | (q > upper)
-    if not outside.any():
+    if not outside.any() or np.abs(q[outside]).max() <= 2 * np.pi:
         return
     radians = np.deg2rad(q)
     if np.all((radians >= lower) & (radians <= upper)):
@@ -97,3 +98,44 @@ def check_units(waypoints: np.ndarray, lower: np.ndarray, upper: np.ndarray, nam
             value=float(q[k, j]),
         )
 
+
+
+@dataclass(frozen=True)
+class PlannerPath:
+    """A joint path made from a planner's waypoints: ``path``, the ``polyline`` (M, n) it follows
+    (unwound, repeats dropped), the ``path_tolerance`` it must keep to it (rad, or None: reported
+    only), and for the answer ``index`` (K,) of each given waypoint into the path's, the
+    ``dropped`` repeats and where continuous joints were ``unwound``."""
+
+    path: JointPath
+    polyline: np.ndarray
+    path_tolerance: float | None
+    index: np.ndarray
+    dropped: list[int]
+    unwound: list[Unwound]
+
+
+def planner_path(
+    waypoints: np.ndarray,
+    knots,
+    interpolation: str,
+    path_tolerance: float | None,
+    names,
+    robot=None,
+    field_of=lambda k, j: ("waypoints", k, j),
+) -> PlannerPath:
+    """Unwind continuous joints, catch degrees, drop repeats and build the path (see the module
+    docstring); ``blended`` keeps to ``path_tolerance`` (default ``DEFAULT_PATH_TOLERANCE``)."""
+    q = np.asarray(waypoints, float)
+    if knots is not None and len(knots) != q.shape[0]:
+        raise InvalidInput(f"knots has {len(knots)} entries but there are {q.shape[0]} waypoints", field=("knots",))
+    unwound = []
+    if robot is not None:
+        q, unwound = unwind(q, robot.continuous, names)
+        check_units(q, robot.position_lower, robot.position_upper, names, field_of)
+    kept = drop_repeats(q, knots)
+    blended = interpolation == "blended"
+    if blended and path_tolerance is None:
+        path_tolerance = DEFAULT_PATH_TOLERANCE
+    path = JointPath(kept.waypoints, kept.knots, interpolation, path_tolerance=path_tolerance if blended else None)
+    return PlannerPath(path, kept.waypoints, path_tolerance, kept.index, kept.dropped, unwound)

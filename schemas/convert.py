@@ -16,7 +16,6 @@ from core import cartesian, robots, verify
 from core import waypoints as waypoints_
 from core.errors import InvalidInput
 from core.limits import Limits
-from core.paths import DEFAULT_PATH_TOLERANCE, JointPath
 from core.pipeline import Solution, TrajectoryProblem
 from core.profiles import ProfileProblem, ProfileSolution
 from core.trajectory import Samples, Sampling
@@ -108,21 +107,10 @@ def trajectory_problem(req: TrajectoryRequest) -> TrajectoryProblem:
         names = robot.joint_names
     else:
         names = tuple(jt.joint_names) if jt is not None else robots.default_joint_names(dof)
-    unwound = []
-    if robot is not None:
-        waypoints, unwound = waypoints_.unwind(waypoints, robot.continuous, names)
-        waypoints_.check_units(waypoints, robot.position_lower, robot.position_upper, names, field_of)
-    kept = waypoints_.drop_repeats(waypoints, req.knots)
-    limits_ = limits(req, robot, dof, names)
-    tolerance = req.path_tolerance
-    if tolerance is None and req.interpolation == "blended":
-        tolerance = DEFAULT_PATH_TOLERANCE
-    path = JointPath(kept.waypoints, kept.knots, req.interpolation,
-                     path_tolerance=tolerance if req.interpolation == "blended" else None)
-    problem = _problem(req, path, limits_, tuple(names), robot)
-    problem.polyline, problem.path_tolerance = kept.waypoints, tolerance
-    problem.waypoint_index, problem.dropped_waypoints, problem.unwound = kept.index, kept.dropped, unwound
-    return problem
+    planned = waypoints_.planner_path(
+        waypoints, req.knots, req.interpolation, req.path_tolerance, names, robot, field_of
+    )
+    return _problem(req, planned.path, limits(req, robot, dof, names), tuple(names), robot, planned=planned)
 
 
 def _cartesian_problem(req: TrajectoryRequest) -> TrajectoryProblem:
@@ -176,7 +164,11 @@ def _cartesian_problem(req: TrajectoryRequest) -> TrajectoryProblem:
     return _problem(req, plan.path, limits_, robot.joint_names, robot, plan)
 
 
-def _problem(req: TrajectoryRequest, path, limits_, names, robot, plan=None) -> TrajectoryProblem:
+def _problem(req: TrajectoryRequest, path, limits_, names, robot, plan=None, planned=None) -> TrajectoryProblem:
+    joint_path = {} if planned is None else dict(
+        polyline=planned.polyline, path_tolerance=planned.path_tolerance, waypoint_index=planned.index,
+        dropped_waypoints=planned.dropped, unwound=planned.unwound,
+    )
     return TrajectoryProblem(
         path=path,
         limits=limits_,
@@ -192,6 +184,7 @@ def _problem(req: TrajectoryRequest, path, limits_, names, robot, plan=None) -> 
         sampling=sampling(req),
         plan=plan,
         max_velocity_curve=req.include_grid,
+        **joint_path,
     )
 
 

@@ -160,7 +160,8 @@ class TrajectoryRequest(Strict):
     )
     waypoints: list[list[FiniteFloat]] | None = Field(
         None, min_length=2,
-        description="K x n joint positions (rad or m), K >= 2, no two consecutive equal; or give cartesian instead",
+        description="K x n joint positions (rad or m), K >= 2 (a repeat of the one before, within 1e-9 rad, is "
+        "dropped); or give joint_trajectory or cartesian instead",
     )
     knots: list[FiniteFloat] | None = Field(
         None,
@@ -228,7 +229,7 @@ class TrajectoryRequest(Strict):
     sample_period: SamplePeriod | None = Field(
         None, description="s; output sampling period (default 0.01 when no other sampling rule is given)"
     )
-    sample_count: Annotated[int, Field(ge=2)] | None = Field(
+    sample_count: Annotated[int, Field(ge=2), IntegralFloatAsInt] | None = Field(
         None, description="count >= 2; samples evenly spaced in time, both ends included (instead of sample_period)"
     )
     sample_at_waypoints: bool = Field(

@@ -22,6 +22,9 @@ def check_sizes(req: TrajectoryRequest, budget: Budget) -> None:
     if req.waypoints is not None:
         budget.check_count("waypoints", len(req.waypoints), ("waypoints",))
         budget.check_count("joints", len(req.waypoints[0]), ("waypoints", 0))
+    if req.joint_trajectory is not None:
+        budget.check_count("waypoints", len(req.joint_trajectory.points), ("joint_trajectory", "points"))
+        budget.check_count("joints", len(req.joint_trajectory.joint_names), ("joint_trajectory", "joint_names"))
     if req.gridpoints is not None:
         budget.check_count("gridpoints", req.gridpoints, ("gridpoints",))
 

@@ -162,7 +162,7 @@ def test_continuous_joints_are_periodic():
     robot = load_builtin("kinova")
     rng = np.random.default_rng(6)
     q = rng.uniform(-1, 1, (4, 6))
-    shift = np.where(robot._continuous, 2 * np.pi, 0.0)  # only continuous joints are periodic
+    shift = np.where(robot.continuous, 2 * np.pi, 0.0)  # only continuous joints are periodic
     qd, qdd = rng.uniform(-1, 1, (4, 6)), rng.uniform(-1, 1, (4, 6))
     np.testing.assert_allclose(
         robot.inverse_dynamics(q + shift, qd, qdd), robot.inverse_dynamics(q, qd, qdd), atol=1e-9

@@ -31,7 +31,7 @@ def problem(response, pointer: str) -> dict:
 
 
 def distance_to_polyline(points: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
-    """Brute force, one segment at a time (independent of core.waypoints.polyline_deviation)."""
+    """Brute force, one segment at a time (independent of core.paths.polyline_deviation)."""
     best = np.full(len(points), np.inf)
     for a, b in zip(waypoints[:-1], waypoints[1:], strict=True):
         d = b - a
@@ -92,9 +92,12 @@ def test_sample_count_and_sample_at_waypoints(client, planner_path):
     assert t.size == 7 and t[0] == 0.0 and t[-1] == counted["duration"]
     np.testing.assert_allclose(np.diff(t), counted["duration"] / 6, rtol=1e-12)
     at_waypoints = ok(post(client, {**base, "sample_at_waypoints": True}))
-    samples = at_waypoints["samples"]
-    assert samples["time"] == at_waypoints["waypoint_times"]
-    np.testing.assert_allclose(samples["positions"], planner_path, atol=1e-9)  # dropped twins included
+    samples, dropped = at_waypoints["samples"], at_waypoints["dropped_waypoints"]
+    kept = [k for k in range(len(planner_path)) if k not in dropped]
+    # one sample per waypoint of the path: a controller refuses a repeated time_from_start
+    assert samples["time"] == [at_waypoints["waypoint_times"][k] for k in kept]
+    assert np.all(np.diff(samples["time"]) > 0)
+    np.testing.assert_allclose(samples["positions"], planner_path[kept], atol=1e-9)
     problem(post(client, {**base, "sample_count": 7, "sample_at_waypoints": True}), "/sample_at_waypoints")
 
 
@@ -181,3 +184,51 @@ def test_jerk_objective_on_a_blended_planner_path(client, planner_path):
     body = ok(post(client, {"waypoints": planner_path[:12].tolist(), "limits": LIMITS, "interpolation": "blended",
                             "objective": "jerk"}))
     assert body["check"]["feasible"] and body["objective_value"]["squared_jerk"] > 0
+
+
+def test_path_deviation_names_the_segment_in_the_given_numbering(client):
+    """A square corner: the cubic spline bulges most on the long second segment (waypoints 2 -> 3
+    once the repeat at index 1 is counted); and a blend exactly on its tolerance is not refused."""
+    waypoints = [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [1.0, 3.0]]
+    body = ok(post(client, {"waypoints": waypoints, "limits": LIMITS, "sample_period": 0.001}))
+    assert body["dropped_waypoints"] == [1]
+    q = np.array(body["samples"]["positions"])
+    distances = [distance_to_polyline(q, np.array(waypoints[k : k + 2])) for k in (1, 2)]
+    worst = int(np.argmax(distance_to_polyline(q, np.array(waypoints))))
+    assert body["path_deviation"]["segment"] == 1 + int(np.argmin([d[worst] for d in distances]))
+    blended = {"waypoints": [[0, 0], [1, 0], [1, 1]], "interpolation": "blended", "path_tolerance": 0.01,
+               "limits": LIMITS}
+    assert ok(post(client, blended))["path_deviation"]["max"] == pytest.approx(0.01, rel=1e-5)
+
+
+def test_a_joint_trajectory_is_held_to_the_size_caps_and_its_knots_to_its_points(client, api_settings):
+    points = [{"positions": [k * 1e-3]} for k in range(api_settings.max_waypoints + 1)]
+    problem(post(client, {"joint_trajectory": {"joint_names": ["a"], "points": points}, "limits": LIMITS}),
+            "/joint_trajectory/points")
+    short = {"joint_trajectory": {"joint_names": ["a"], "points": [{"positions": [0]}, {"positions": [1]},
+                                                                     {"positions": [2]}]},
+             "knots": [0, 1], "limits": LIMITS}
+    problem(post(client, short), "/knots")
+
+
+def test_sample_count_over_the_cap_is_refused_before_the_solve(client, api_settings):
+    problem(post(client, {"waypoints": [[0], [1]], "limits": LIMITS, "sample_count": api_settings.max_samples + 1}),
+            "/sample_count")
+    assert ok(post(client, {"waypoints": [[0], [1]], "limits": LIMITS, "sample_count": 5.0}))["samples"]["time"]
+
+
+def test_sample_at_waypoints_is_refused_with_a_task_space_path(client):
+    body = {"robot": "panda", "initial_configuration": [0, -0.3, 0, -2.0, 0, 1.7, 0.7853981634],
+            "cartesian": {"frame": "panda_hand", "poses": [
+                {"position": [0.46486, 0.0, 0.5846], "orientation": [1, 0, 0, 0]},
+                {"position": [0.46486, 0.1, 0.5846], "orientation": [1, 0, 0, 0]}]},
+            "limits": {"acceleration": 5.0}, "sample_at_waypoints": True}
+    problem(post(client, body), "/sample_at_waypoints")
+
+
+def test_a_value_just_past_a_limit_is_not_taken_for_degrees(client):
+    """UR5's elbow is limited to +-pi: 3.2 rad is out of range, not a degree."""
+    waypoints = [[0, -1.57, 3.2, 0, 0, 0], [0.1, -1.5, 1.0, 0, 0, 0]]
+    detail = problem(post(client, {"robot": "ur5", "waypoints": waypoints, "limits": {"acceleration": 3.0}}),
+                     "/waypoints")["detail"]
+    assert "degrees" not in detail

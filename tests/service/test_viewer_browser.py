@@ -21,6 +21,7 @@ import uvicorn
 
 from service.app import create_app
 from service.settings import Settings
+from tests.service.test_readme_examples import EXAMPLES
 
 CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 pytestmark = pytest.mark.skipif(
@@ -145,7 +146,8 @@ def test_a_422_is_shown_next_to_the_field_it_names(page):
     line = note.find_element("xpath", "preceding-sibling::span[contains(@class, 'json-line')][1]")
     assert '"velocity": [1, -1]' in line.text  # right after the field's line
 
-    Select(browser.find_element("id", "example")).select_by_value("23")  # README "Errors": infeasible
+    errors = next(k + 1 for k, e in enumerate(EXAMPLES) if e.section == "Errors")  # README "Errors": infeasible
+    Select(browser.find_element("id", "example")).select_by_value(str(errors))
     assert wait_done(browser) == "problem"
     note = browser.find_element("css selector", '.field-error[data-pointer="/limits/torque"]')
     assert "too small to hold the path" in note.text
