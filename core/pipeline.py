@@ -38,7 +38,7 @@ class TrajectoryProblem:
     ``plan``, a ``core.cartesian.CartesianPlan``). ``start_path_velocity`` / ``end_path_velocity``
     are ds/dt in the path's units; ``gridpoints`` the caller's grid size (None: automatic);
     ``duration`` (s), ``time_factor`` and ``weights`` (n_joints,) belong to ``jerk`` / ``energy``.
-    ``polyline`` (K, n): the waypoints as the planner gave them (repeats dropped), a straight
+    ``polyline`` (K, n): the planner's waypoints (continuous joints unwound, repeats dropped), a straight
     segment between each two; ``waypoint_index`` (K_given,): the path waypoint of each given one.
     """
 

@@ -332,7 +332,7 @@ class TrajectoryRequest(Strict):
 
 
 class Samples(Answer):
-    time: list[float] = Field(description="s; every sample_period, the exact final time last")
+    time: list[float] = Field(description="s; by the sampling rule (sample_period: the exact final time last)")
     positions: list[list[float]] = Field(description="rad (or m); samples x joints")
     velocities: list[list[float]] = Field(description="rad/s; samples x joints")
     accelerations: list[list[float]] = Field(description="rad/s^2; samples x joints")
@@ -474,7 +474,7 @@ class TrajectoryResponse(Answer):
     objective: str = Field(description="time, jerk or energy")
     duration: float = Field(description="s")
     joint_names: list[str] = Field(description="column order of the samples")
-    samples: Samples = Field(description="the trajectory every sample_period s")
+    samples: Samples = Field(description="the trajectory at the times of the sampling rule")
     grid: Grid | None = Field(None, description="with include_grid: the solver's discretisation, read exactly")
     limits_applied: LimitsApplied = Field(
         description="every limit in force, in joint_names order, with its source; a quantity not limited is absent"
