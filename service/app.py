@@ -13,7 +13,8 @@ from starlette.middleware.gzip import GZipMiddleware
 
 from . import errors, jobs
 from .limits_middleware import BodyLimits
-from .metrics import CountRequests, Metrics
+from .metrics import Metrics
+from .observe import Observe, RouteNames
 from .routes import health, profiles, robots, solving, trajectories
 from .settings import Settings
 from .workers import WorkerPool
@@ -41,6 +42,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         app.state.pool = pool
         await pool.start()
+        app.state.metrics.watch_pool(pool, settings.max_queue)
         await asyncio.to_thread(robots.describe_all)  # GET /v1/robots then answers from memory
         logger.info("topp-service ready with %d solver workers", settings.workers)
         try:
@@ -55,7 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPIOffline(
         swagger_ui_parameters={"validatorUrl": None},
         title="topp-service",
-        version="0.1.0",
+        version=health.SERVICE_VERSION,
         summary="Robot trajectories along a joint or task-space path (TOPP-RA, CasADi objectives) and classical "
         "time scalings, verified densely.",
         lifespan=lifespan,
@@ -68,12 +70,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (trajectories.router, profiles.router, robots.router, health.router):
         app.include_router(router)
 
-    # Added first, so it runs inside CountRequests and the bodies it refuses (413, 408) are counted too.
+    # The last added runs first. Innermost, so that what it refuses (413, 408) is logged and counted
+    # like any answer.
     app.add_middleware(BodyLimits, max_bytes=settings.max_body_bytes,
                        idle_timeout=settings.body_idle_timeout_s, total_timeout=settings.body_timeout_s)
-    app.add_middleware(CountRequests, metrics=app.state.metrics)
     # Answers are mostly float text (~5x smaller gzipped); level 5, as level 9 costs ~8 MB/s of CPU.
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MINIMUM_BYTES, compresslevel=5)
+    # Outermost: its duration is the whole answer's, and every request gets an id and a log line.
+    app.add_middleware(Observe, metrics=app.state.metrics, route_names=RouteNames(app))
 
     return app
 

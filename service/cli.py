@@ -22,17 +22,17 @@ def main(argv: list[str] | None = None) -> None:
     serve.add_argument("--log-level", default=os.environ.get("TOPP_LOG_LEVEL", "info"))
     args = parser.parse_args(argv)
 
+    from . import observe
     from .app import create_app
     from .limits_middleware import protocol_class
     from .settings import Settings
 
-    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    logging.getLogger("toppra").setLevel(logging.WARNING)
+    observe.configure(args.log_level)  # JSON lines; one per request from service.access
     overrides = {"workers": args.workers} if args.workers else {}
     settings = Settings(**overrides)
     app = create_app(settings)
     config = uvicorn.Config(
-        app, host=args.host, port=args.port, log_level=args.log_level.lower(), log_config=None,
+        app, host=args.host, port=args.port, log_level=args.log_level.lower(), log_config=None, access_log=False,
         http=protocol_class(settings.header_timeout_s, settings.max_connections),
     )
     DrainingServer(config, app, settings.shutdown_drain_s).run()

@@ -3,7 +3,9 @@
 Every error the service returns is RFC 9457 problem details (application/problem+json) with
 ``type``, ``title``, ``status``, ``detail``, ``instance``, a JSON ``pointer`` to the offending
 field where there is one, ``errors`` (all field errors of a validation failure) and ``details``
-(structured fields of domain errors: joint, limit, s, value, bound).
+(structured fields of domain errors: joint, limit, s, value, bound), and the ``request_id`` of the
+request (its log line's). ``problem_of_error`` and ``problem_of_validation`` build a problem without
+answering it, for a batch's items.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import logging
 import math
 import re
+from dataclasses import dataclass
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -23,11 +26,13 @@ from schemas.common import did_you_mean
 from schemas.profiles import ProfileRequest
 from schemas.trajectories import TrajectoryRequest
 
+from . import observe
 from .workers import MemoryLimitExceeded, PoolError, PoolSaturated, SolveTimeout, WorkerCrashed, WorkerLost
 
 logger = logging.getLogger(__name__)
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
+
 
 # error class -> (status, problem type, title); the first matching class in order wins.
 PROBLEMS: list[tuple[type[Exception], int, str, str]] = [
@@ -53,15 +58,48 @@ def pointer(path) -> str:
     return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in path)
 
 
+@dataclass(frozen=True)
+class ProblemAnswer:
+    """A problem+json answer before it is sent: its body and headers. A route answers it as a response
+    (``respond``); a batch puts the body into the item's result."""
+
+    body: dict[str, Any]
+    headers: dict[str, str] | None = None
+
+    @property
+    def status(self) -> int:
+        return self.body["status"]
+
+
+def problem_body(status: int, kind: str, title: str, detail: str, instance: str | None, **extra: Any) -> dict:
+    """The body of a problem of type ``/problems/{kind}``; extra members that are None are left out."""
+    body = {"type": f"/problems/{kind}", "title": title, "status": status, "detail": detail}
+    if instance is not None:
+        body["instance"] = instance
+    body.update({k: v for k, v in extra.items() if v is not None})
+    return _jsonable(body)
+
+
+def stamp(body: dict, request: Request | None) -> dict:
+    """``body`` with the request's id, its problem type recorded for the request's log line and metrics."""
+    if request is None:
+        return body
+    record = observe.record_of(request.scope)
+    record.problems.append(body["type"].rsplit("/", 1)[-1])
+    return {**body, "request_id": record.request_id}
+
+
+def respond(answer: ProblemAnswer, request: Request | None) -> JSONResponse:
+    return JSONResponse(stamp(answer.body, request), status_code=answer.status, media_type=PROBLEM_MEDIA_TYPE,
+                        headers=answer.headers)
+
+
 def problem(
     status: int, kind: str, title: str, detail: str, request: Request | None,
     headers: dict[str, str] | None = None, **extra: Any,
 ) -> JSONResponse:
-    body = {"type": f"/problems/{kind}", "title": title, "status": status, "detail": detail}
-    if request is not None:
-        body["instance"] = request.url.path
-    body.update({k: v for k, v in extra.items() if v is not None})
-    return JSONResponse(_jsonable(body), status_code=status, media_type=PROBLEM_MEDIA_TYPE, headers=headers)
+    instance = request.url.path if request is not None else None
+    return respond(ProblemAnswer(problem_body(status, kind, title, detail, instance, **extra), headers), request)
 
 
 def _jsonable(value: Any) -> Any:
@@ -78,7 +116,8 @@ def _jsonable(value: Any) -> Any:
     return str(value)
 
 
-def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
+def problem_of_error(exc: Exception, instance: str | None) -> ProblemAnswer:
+    """The problem of a domain or pool error, from the table (TypeError for an unmapped class)."""
     row = next(((status, kind, title) for cls, status, kind, title in PROBLEMS if isinstance(exc, cls)), None)
     if row is None:
         raise TypeError(f"no problem mapping for {type(exc).__name__}")
@@ -97,13 +136,17 @@ def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
         headers = {"Retry-After": "5"}
     if isinstance(exc, WorkerCrashed):
         extra["pointer"] = ""  # the request as a whole
-        logger.error("solver worker crashed on %s: %s", request.url.path if request else "?", exc)
+        logger.error("solver worker crashed on %s: %s", instance or "?", exc)
     if isinstance(exc, MemoryLimitExceeded):
         extra["pointer"] = ""
         extra["details"] = {"budget": "memory_mb", "cap": exc.limit_mb}
         detail += ("; a smaller request fits: fewer waypoints or gridpoints, a larger sample_period "
                    "(the limit is TOPP_WORKER_MEMORY_MB)")
-    return problem(status, kind, title, detail, request, headers=headers, **extra)
+    return ProblemAnswer(problem_body(status, kind, title, detail, instance, **extra), headers)
+
+
+def domain_problem(exc: Exception, request: Request | None) -> JSONResponse:
+    return respond(problem_of_error(exc, request.url.path if request is not None else None), request)
 
 
 # pydantic puts the member of a union that failed into the location ("constrained-float",
@@ -113,13 +156,6 @@ _UNION_TAG = re.compile(r"[\[\-]|^(str|int|float|bool|list|dict|none|function-.*
 
 def _is_union_tag(part) -> bool:
     return isinstance(part, str) and bool(_UNION_TAG.search(part))
-
-
-def _validation_pointer(loc) -> str:
-    parts = list(loc)
-    if parts and parts[0] in ("body", "query", "path", "header"):
-        parts = parts[1:]
-    return pointer(p for p in parts if not _is_union_tag(p))
 
 
 def _first_union_tag(loc: tuple) -> int | None:
@@ -150,11 +186,43 @@ def _telling_errors(errs: list[dict]) -> list[dict]:
 BODY_MODELS = {"/v1/trajectories": TrajectoryRequest, "/v1/profiles": ProfileRequest}
 
 
-def _suggestion(path: str, loc) -> str:
-    model = BODY_MODELS.get(path)
-    parts = tuple(p for p in list(loc)[1:] if not _is_union_tag(p))  # without "body"
+def _suggestion(model, loc) -> str:
+    parts = tuple(p for p in loc if not _is_union_tag(p))
     close = did_you_mean(model, parts) if model is not None and parts else None
     return f"; did you mean '{close}'?" if close else ""
+
+
+def problem_of_validation(errs: list[dict], instance: str | None, model=None) -> ProblemAnswer:
+    """The 422 invalid-input problem of pydantic's errors, whose locations are relative to the body
+    (``model``, the body's model, names the field meant by an unknown one)."""
+    errors, seen = [], set()
+    for err in _telling_errors(errs):
+        msg = err.get("msg", "invalid")
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        if err.get("type") == "json_invalid":  # loc is the character offset: not a field
+            where = ""
+            offset = (err.get("loc") or ("?",))[-1]
+            msg = f"not valid JSON ({(err.get('ctx') or {}).get('error', msg)} at character {offset})"
+        else:
+            where = pointer(p for p in err.get("loc", ()) if not _is_union_tag(p))
+            if err.get("type") == "extra_forbidden":
+                msg += _suggestion(model, err.get("loc", ()))
+        if where not in seen:  # one message per field: the first union member's is the telling one
+            seen.add(where)
+            errors.append({"pointer": where, "detail": msg})
+    first = errors[0] if errors else {"pointer": "", "detail": "invalid request"}
+    where = first["pointer"] or "the request body"
+    body = problem_body(422, "invalid-input", "Invalid input", f"{where}: {first['detail']}", instance,
+                        pointer=first["pointer"], errors=errors)
+    return ProblemAnswer(body)
+
+
+def _relative_to_body(err: dict) -> dict:
+    loc = tuple(err.get("loc", ()))
+    if loc and loc[0] in ("body", "query", "path", "header"):
+        loc = loc[1:]
+    return {**err, "loc": loc}
 
 
 def install(app: FastAPI) -> None:
@@ -168,26 +236,9 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors, seen = [], set()
-        for err in _telling_errors(list(exc.errors())):
-            msg = err.get("msg", "invalid")
-            if msg.startswith("Value error, "):
-                msg = msg[len("Value error, "):]
-            if err.get("type") == "json_invalid":  # loc is ("body", character offset): not a field
-                where = ""
-                offset = err.get("loc", ("body", "?"))[-1]
-                msg = f"not valid JSON ({(err.get('ctx') or {}).get('error', msg)} at character {offset})"
-            else:
-                where = _validation_pointer(err.get("loc", ()))
-                if err.get("type") == "extra_forbidden":
-                    msg += _suggestion(request.url.path, err.get("loc", ()))
-            if where not in seen:  # one message per field: the first union member's is the telling one
-                seen.add(where)
-                errors.append({"pointer": where, "detail": msg})
-        first = errors[0] if errors else {"pointer": "", "detail": "invalid request"}
-        where = first["pointer"] or "the request body"
-        return problem(422, "invalid-input", "Invalid input", f"{where}: {first['detail']}", request,
-                       pointer=first["pointer"], errors=errors)
+        errs = [_relative_to_body(err) for err in exc.errors()]
+        path = request.url.path
+        return respond(problem_of_validation(errs, path, BODY_MODELS.get(path)), request)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
@@ -204,4 +255,7 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
         logger.exception("unhandled error on %s", request.url.path)
-        return problem(500, "internal", "Internal error", "an unexpected error occurred; it has been logged", request)
+        # Sent by Starlette's outermost middleware, past the one that adds the request id header.
+        headers = {observe.REQUEST_ID_HEADER: observe.record_of(request.scope).request_id}
+        return problem(500, "internal", "Internal error", "an unexpected error occurred; it has been logged", request,
+                       headers=headers)

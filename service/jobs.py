@@ -8,6 +8,7 @@ plain functions of picklable arguments.
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass
 
@@ -29,6 +30,7 @@ class JobResult:
     solve_ms: float
     verify_ms: float
     total_ms: float  # in the worker
+    worker_pid: int  # for the request's log line
 
 
 def warm_up() -> None:
@@ -70,4 +72,5 @@ def solve_profile(req: ProfileRequest, budget: Budget, want_ros: bool) -> JobRes
 
 def _result(body: dict, media: str, timing_ms: dict, started: float) -> JobResult:
     encoded = encode(body)
-    return JobResult(encoded, media, timing_ms["solve"], timing_ms["verify"], (time.perf_counter() - started) * 1e3)
+    return JobResult(encoded, media, timing_ms["solve"], timing_ms["verify"], (time.perf_counter() - started) * 1e3,
+                     os.getpid())

@@ -22,17 +22,20 @@ import logging
 
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
-from .errors import PROBLEM_MEDIA_TYPE
+from . import observe
+from .errors import PROBLEM_MEDIA_TYPE, problem_body
 
 logger = logging.getLogger(__name__)
 
 
-def _problem(status: int, kind: str, title: str, detail: str, instance: str | None, **extra) -> bytes:
-    body = {"type": f"/problems/{kind}", "title": title, "status": status, "detail": detail}
-    if instance is not None:
-        body["instance"] = instance
-    body.update(extra)
-    return json.dumps(body).encode()
+def _problem(status: int, kind: str, title: str, detail: str, scope, **extra) -> bytes:
+    """The problem's bytes; with the request's ``scope``, its instance and request id, and its type recorded."""
+    if scope is None:
+        return json.dumps(problem_body(status, kind, title, detail, None, **extra)).encode()
+    body = problem_body(status, kind, title, detail, scope.get("path"), **extra)
+    record = observe.record_of(scope)
+    record.problems.append(kind)
+    return json.dumps({**body, "request_id": record.request_id}).encode()
 
 
 async def _send_and_close(send, status: int, body: bytes, headers: tuple = ()) -> None:
@@ -86,7 +89,7 @@ class BodyLimits:
 
     async def _too_large(self, scope, send) -> None:
         body = _problem(413, "request-too-large", "Request body too large",
-                        f"the request body exceeds the cap of {self.max_bytes} bytes", scope.get("path"),
+                        f"the request body exceeds the cap of {self.max_bytes} bytes", scope,
                         pointer="", details={"cap": self.max_bytes})  # pointer "": the whole body
         await _send_and_close(send, 413, body)
 
@@ -96,7 +99,7 @@ class BodyLimits:
         else:
             detail = f"no byte of the request body arrived for {self.idle_timeout:g} s (TOPP_BODY_IDLE_TIMEOUT_S)"
         logger.info("%s %s: %s", scope.get("method"), scope.get("path"), detail)
-        body = _problem(408, "request-timeout", "Request body timed out", detail, scope.get("path"), pointer="")
+        body = _problem(408, "request-timeout", "Request body timed out", detail, scope, pointer="")
         await _send_and_close(send, 408, body)
 
 
@@ -106,7 +109,7 @@ def protocol_class(header_timeout: float, max_connections: int) -> type[H11Proto
     async def too_many_connections(scope, receive, send) -> None:
         body = _problem(503, "too-many-connections", "Too many connections",
                         f"the server holds its cap of {max_connections} connections (TOPP_MAX_CONNECTIONS); "
-                        "retry after 1 s", scope.get("path"), details={"cap": max_connections})
+                        "retry after 1 s", scope, details={"cap": max_connections})
         await _send_and_close(send, 503, body, ((b"retry-after", b"1"),))
 
     class BoundedH11Protocol(H11Protocol):

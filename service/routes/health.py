@@ -1,7 +1,8 @@
-"""Liveness, readiness and Prometheus metrics."""
+"""Liveness (with the versions running), readiness and Prometheus metrics."""
 
 from __future__ import annotations
 
+from importlib import metadata
 from typing import Literal
 
 from fastapi import APIRouter, Request
@@ -13,6 +14,30 @@ from ..deps import MetricsDep, PoolDep
 
 router = APIRouter(tags=["operations"])
 
+# The solver libraries an answer depends on, by the name of their distribution (Pinocchio's is "pin").
+LIBRARIES = {"toppra": "toppra", "pinocchio": "pin", "casadi": "casadi", "numpy": "numpy"}
+
+
+def distribution_version(name: str) -> str | None:
+    """The installed version of a distribution, read from its metadata (nothing is imported)."""
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+SERVICE_VERSION = distribution_version("topp-service") or "unknown"
+VERSIONS = {"version": SERVICE_VERSION,
+            "libraries": {name: distribution_version(dist) for name, dist in LIBRARIES.items()}}
+
+
+class Health(BaseModel):
+    status: Literal["ok"] = Field(description="the process answers")
+    version: str = Field(description="version of topp-service")
+    libraries: dict[str, str | None] = Field(
+        description="versions of the solver libraries: toppra, pinocchio, casadi, numpy (null: not installed)"
+    )
+
 
 class Readiness(BaseModel):
     status: Literal["ready", "degraded", "starting", "stopping"] = Field(
@@ -23,9 +48,10 @@ class Readiness(BaseModel):
     busy: int = Field(description="workers running a job")
 
 
-@router.get("/healthz", summary="The process answers")
+@router.get("/healthz", summary="The process answers; the versions of the service and its solver libraries",
+            response_model=Health)
 async def healthz() -> dict:
-    return {"status": "ok"}
+    return {"status": "ok", **VERSIONS}
 
 
 @router.get(
@@ -54,9 +80,5 @@ async def readyz(request: Request, pool: PoolDep) -> JSONResponse:
     responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}},
                      "description": "Prometheus text exposition format"}},
 )
-async def metrics(pool: PoolDep, m: MetricsDep) -> PlainTextResponse:
-    m.pool_busy.set(pool.busy)
-    m.pool_waiting.set(pool.waiting)
-    m.pool_restarts.set(pool.restarts)
-    m.pool_retries.set(pool.retries)
+async def metrics(m: MetricsDep) -> PlainTextResponse:
     return PlainTextResponse(generate_latest(m.registry), media_type=CONTENT_TYPE_LATEST)

@@ -37,5 +37,5 @@ async def create_profile(
     budget = settings.budget()
     _check_sizes(body, budget)
     return await run_job(
-        "/v1/profiles", jobs.solve_profile, body, wants_ros(body, request), budget, pool, settings, metrics
+        request, "/v1/profiles", jobs.solve_profile, body, wants_ros(body, request), budget, pool, settings, metrics
     )

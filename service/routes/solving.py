@@ -12,7 +12,8 @@ from core.budget import Budget
 from schemas.common import Problem
 from schemas.trajectories import RosJointTrajectory
 
-from .. import jobs
+from .. import jobs, observe
+from ..jobs import JobResult
 
 PROBLEM_RESPONSES = {
     status: {"model": Problem, "content": {"application/problem+json": {}}, "description": text}
@@ -52,16 +53,27 @@ def wants_ros(body, request: Request) -> bool:
     return body.format == "ros" or accepts_ros(request.headers.get("accept", ""))
 
 
-async def run_job(route: str, job, body, want_ros: bool, budget: Budget, pool, settings, metrics) -> Response:
-    """Run ``job(body, budget, want_ros)`` in the pool within the solve budget; answer its bytes."""
+async def solve(job, body, want_ros: bool, budget: Budget, pool, timeout: float) -> tuple[JobResult, bytes, float]:
+    """Run ``job(body, budget, want_ros)`` in the pool within ``timeout`` s: its result, its answer's bytes
+    (JSON answers with ``timing_ms`` appended) and the time from the call to the answer (ms)."""
     started = time.perf_counter()
-    result = await pool.run(job, body, budget, want_ros, timeout=settings.solve_timeout_s)
-    metrics.solve_seconds.labels(route).observe(result.total_ms / 1e3)
+    result = await pool.run(job, body, budget, want_ros, timeout=timeout)
     total_ms = (time.perf_counter() - started) * 1e3
     content = result.body
     if not want_ros:  # the request's total time is only known here: append it to the object
         timing = {"solve": result.solve_ms, "verify": result.verify_ms, "worker": result.total_ms, "total": total_ms}
         content = content[:-1] + b',"timing_ms":' + jobs.encode(timing) + b"}"
+    return result, content, total_ms
+
+
+async def run_job(
+    request: Request, route: str, job, body, want_ros: bool, budget: Budget, pool, settings, metrics
+) -> Response:
+    """Run ``job(body, budget, want_ros)`` in the pool within the solve budget; answer its bytes."""
+    result, content, total_ms = await solve(job, body, want_ros, budget, pool, settings.solve_timeout_s)
+    metrics.solve_seconds.labels(route).observe(result.total_ms / 1e3)
+    record = observe.record_of(request.scope)
+    record.solve_ms, record.worker_pid = result.solve_ms, result.worker_pid
     return Response(
         content=content,
         media_type=result.media_type,

@@ -8,7 +8,7 @@ from fastapi.responses import Response
 from core.budget import Budget
 from schemas.trajectories import TrajectoryRequest, TrajectoryResponse
 
-from .. import jobs
+from .. import jobs, observe
 from ..deps import MetricsDep, PoolDep, SettingsDep
 from .solving import SOLVE_RESPONSES, run_job, wants_ros
 
@@ -36,8 +36,8 @@ def _check_sizes(req: TrajectoryRequest, budget: Budget) -> None:
 async def create_trajectory(
     body: TrajectoryRequest, request: Request, pool: PoolDep, settings: SettingsDep, metrics: MetricsDep
 ) -> Response:
+    observe.record_of(request.scope).objective = body.objective
     budget = settings.budget()
     _check_sizes(body, budget)
-    return await run_job(
-        "/v1/trajectories", jobs.solve_trajectory, body, wants_ros(body, request), budget, pool, settings, metrics
-    )
+    return await run_job(request, "/v1/trajectories", jobs.solve_trajectory, body, wants_ros(body, request), budget,
+                         pool, settings, metrics)

@@ -169,7 +169,7 @@ def assert_valid_trajectory(data: dict, waypoints, sample_period: float) -> None
 def test_healthz(client):
     r = client.get("/healthz")
     assert r.status_code == 200
-    assert r.json() == {"status": "ok"}
+    assert r.json()["status"] == "ok"  # and the versions (test_operations)
 
 
 def test_readyz(client, api_settings):
@@ -556,7 +556,7 @@ def test_server_still_answers_after_bad_inputs(client, api_settings):
     assert post_raw(client, b"[" * (api_settings.max_body_bytes + 1)).status_code == 413
     metrics = client.get("/metrics").text
     assert 'route="/v1/trajectories",status="422"' in metrics
-    assert 'route="unmatched",status="413"' in metrics  # refused before routing, still counted
+    assert 'route="/v1/trajectories",status="413"' in metrics  # refused before routing, counted by its route
     assert_valid_trajectory(ok(post(client, DESIGN_EXAMPLE)), DESIGN_EXAMPLE["waypoints"], 0.01)
     assert client.get("/readyz").json() == {"status": "ready", "workers": api_settings.workers, "busy": 0}
     assert "topp_pool_worker_restarts 0.0" in client.get("/metrics").text  # no worker died

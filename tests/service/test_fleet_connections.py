@@ -4,7 +4,7 @@ connection bounds, a lone worker that dies, SIGTERM.
 One `topp-service serve` subprocess on 127.0.0.1 (one worker, timeouts of a second or two) serves
 the whole module; every request opens its own connection and closes it, so that the tests' own
 connections never count against the server's connection cap. The last test stops the server and
-reads its log.
+reads its log (JSON lines).
 """
 
 from __future__ import annotations
@@ -283,4 +283,10 @@ def test_sigterm_turns_readyz_503_drains_and_exits_cleanly(server):
     assert server.request("GET", "/healthz")[0] == 200  # still serving while it drains
     assert server.process.wait(60) == 0
     log = server.log.read_text()
-    assert "Traceback" not in log and " ERROR " not in log, log
+    assert "Traceback" not in log, log
+    # The server logs JSON lines (uvicorn's access log off): one per request from service.access.
+    lines = [json.loads(line) for line in log.splitlines()]
+    assert not [line for line in lines if line["level"] in ("error", "critical")], log
+    access = [line for line in lines if line["logger"] == "service.access"]
+    assert len(access) >= 10 and all({"request_id", "route", "status", "duration_ms"} <= set(line) for line in access)
+    assert {line["status"] for line in access} >= {200, 408, 499, 503}
