@@ -9,12 +9,13 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
+from starlette.middleware.cors import CORSMiddleware
 from starlette.middleware.gzip import GZipMiddleware
 
 from . import errors, jobs
 from .limits_middleware import BodyLimits
 from .metrics import Metrics
-from .observe import Observe, RouteNames
+from .observe import REQUEST_ID_HEADER, Observe, RouteNames
 from .routes import health, profiles, robots, solving, trajectories
 from .settings import Settings
 from .workers import WorkerPool
@@ -23,6 +24,8 @@ logger = logging.getLogger(__name__)
 
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 GZIP_MINIMUM_BYTES = 1000
+# What a browser's script may read of an answer beyond the CORS-safelisted headers.
+CORS_EXPOSED_HEADERS = ("Server-Timing", REQUEST_ID_HEADER, "Retry-After")
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -70,12 +73,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (trajectories.router, profiles.router, robots.router, health.router):
         app.include_router(router)
 
-    # The last added runs first. Innermost, so that what it refuses (413, 408) is logged and counted
-    # like any answer.
+    # The last added runs first. Innermost, so that what it refuses (413, 408) is logged, counted and
+    # given CORS headers like any answer.
     app.add_middleware(BodyLimits, max_bytes=settings.max_body_bytes,
                        idle_timeout=settings.body_idle_timeout_s, total_timeout=settings.body_timeout_s)
     # Answers are mostly float text (~5x smaller gzipped); level 5, as level 9 costs ~8 MB/s of CPU.
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MINIMUM_BYTES, compresslevel=5)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
+            allow_headers=["Content-Type", "Accept", REQUEST_ID_HEADER], expose_headers=list(CORS_EXPOSED_HEADERS),
+        )
     # Outermost: its duration is the whole answer's, and every request gets an id and a log line.
     app.add_middleware(Observe, metrics=app.state.metrics, route_names=RouteNames(app))
 

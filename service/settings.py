@@ -39,6 +39,9 @@ class Settings(BaseSettings):
         2048, ge=0, description="address-space limit (RLIMIT_AS) of each solver worker in MB; past it 422; 0: none"
     )
 
+    # Browsers on these origins may call the API (a JSON list, e.g. ["https://app.example.com"]; ["*"]: any).
+    cors_origins: list[str] = Field(default_factory=list, description="origins allowed by CORS; empty: CORS off")
+
     def budget(self) -> Budget:
         """What one request may cost (core.budget.Budget): the caps and the solve time."""
         return Budget(

@@ -1,7 +1,8 @@
 """What an operator of a fleet reads and sets (issue 13): one JSON log line per request with its id,
-the metrics, /healthz's versions, answers that do not depend on the worker.
+the metrics, /healthz's versions, answers that do not depend on the worker, CORS by setting.
 
-Through the shared two-worker app (TestClient).
+Through the shared two-worker app (TestClient), except the CORS app, which never starts its
+workers: preflights and GET /healthz need none.
 """
 
 from __future__ import annotations
@@ -13,8 +14,11 @@ import re
 from importlib import metadata
 
 import pytest
+from fastapi.testclient import TestClient
 
+from service.app import create_app
 from service.observe import JsonFormatter
+from service.settings import Settings
 
 PROBLEM = "application/problem+json"
 TINY = {"waypoints": [[0], [1]], "limits": {"velocity": 1, "acceleration": 1}}
@@ -182,3 +186,50 @@ def test_two_workers_give_identical_answers_to_the_same_request(client, access_l
     assert len(answers) == 2, f"only worker(s) {sorted(answers)} answered"
     first, second = answers.values()
     assert first == second  # to the last bit: floats compared exactly
+
+
+# --------------------------------------------------------------------------------------------------
+# CORS
+# --------------------------------------------------------------------------------------------------
+
+ORIGIN = "https://planner.example.com"
+PREFLIGHT = {"Origin": ORIGIN, "Access-Control-Request-Method": "POST",
+             "Access-Control-Request-Headers": "content-type, x-request-id"}
+
+
+@pytest.fixture(scope="module")
+def cors_client():
+    # Not entered as a context: no lifespan, so no workers (none of these requests needs one).
+    return TestClient(create_app(Settings(workers=1, cors_origins=[ORIGIN])), raise_server_exceptions=False)
+
+
+def test_cors_preflight_and_simple_request_with_the_setting(cors_client):
+    r = cors_client.options("/v1/trajectories", headers=PREFLIGHT)
+    assert r.status_code == 200
+    assert r.headers["access-control-allow-origin"] == ORIGIN
+    assert "POST" in r.headers["access-control-allow-methods"]
+    assert {"content-type", "x-request-id"} <= {h.strip().lower()
+                                                for h in r.headers["access-control-allow-headers"].split(",")}
+    r = cors_client.get("/healthz", headers={"Origin": ORIGIN})
+    assert r.status_code == 200 and r.headers["access-control-allow-origin"] == ORIGIN
+    exposed = {h.strip().lower() for h in r.headers["access-control-expose-headers"].split(",")}
+    assert exposed == {"server-timing", "x-request-id", "retry-after"}
+    # another origin is not allowed
+    assert "access-control-allow-origin" not in cors_client.get("/healthz", headers={"Origin": "https://evil.example"}
+                                                                ).headers
+    assert cors_client.options("/v1/trajectories", headers={**PREFLIGHT, "Origin": "https://evil.example"}
+                               ).status_code == 400
+
+
+def test_cors_is_off_without_the_setting(client):
+    r = client.get("/healthz", headers={"Origin": ORIGIN})
+    assert r.status_code == 200
+    assert not any(h.startswith("access-control-") for h in r.headers)
+    r = client.options("/v1/trajectories", headers=PREFLIGHT)
+    assert r.status_code == 405 and "access-control-allow-origin" not in r.headers
+
+
+def test_cors_origins_setting_is_a_json_list(monkeypatch):
+    assert Settings().cors_origins == []
+    monkeypatch.setenv("TOPP_CORS_ORIGINS", '["https://a.example", "https://b.example"]')
+    assert Settings().cors_origins == ["https://a.example", "https://b.example"]
