@@ -16,7 +16,7 @@ from . import errors, jobs
 from .limits_middleware import BodyLimits
 from .metrics import Metrics
 from .observe import REQUEST_ID_HEADER, Observe, RouteNames
-from .routes import health, profiles, robots, solving, trajectories
+from .routes import batch, health, profiles, robots, solving, trajectories
 from .settings import Settings
 from .workers import WorkerPool
 
@@ -70,7 +70,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.shutting_down = False  # /readyz answers 503 once set (by the lifespan, or cli on SIGTERM)
     errors.install(app)
     _document_problems(app)
-    for router in (trajectories.router, profiles.router, robots.router, health.router):
+    for router in (trajectories.router, batch.router, profiles.router, robots.router, health.router):
         app.include_router(router)
 
     # The last added runs first. Innermost, so that what it refuses (413, 408) is logged, counted and

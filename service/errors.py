@@ -22,6 +22,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed, ToppError
+from schemas.batch import BatchRequest
 from schemas.common import did_you_mean
 from schemas.profiles import ProfileRequest
 from schemas.trajectories import TrajectoryRequest
@@ -34,6 +35,18 @@ logger = logging.getLogger(__name__)
 PROBLEM_MEDIA_TYPE = "application/problem+json"
 
 
+class BatchTimeout(Exception):
+    """A batch item had not finished when the batch's own time bound (TOPP_BATCH_TIMEOUT_S) ran out."""
+
+    def __init__(self, timeout: float) -> None:
+        super().__init__(timeout)
+        self.timeout = timeout
+
+    def __str__(self) -> str:
+        return (f"the batch exceeded its bound of {self.timeout:g} s (TOPP_BATCH_TIMEOUT_S) before this item was "
+                "answered; send it again, alone or in a smaller batch")
+
+
 # error class -> (status, problem type, title); the first matching class in order wins.
 PROBLEMS: list[tuple[type[Exception], int, str, str]] = [
     (Infeasible, 422, "infeasible", "No trajectory satisfies the limits"),
@@ -42,6 +55,7 @@ PROBLEMS: list[tuple[type[Exception], int, str, str]] = [
     (BudgetExceeded, 422, "cap-exceeded", "Request exceeds a service cap"),
     (PoolSaturated, 503, "saturated", "All solver workers are busy"),
     (SolveTimeout, 504, "solve-timeout", "The solve exceeded its time budget"),
+    (BatchTimeout, 504, "batch-timeout", "The batch exceeded its time bound"),
     # A native crash on this input: the worker is replaced; answering 5xx would invite a retry
     # that crashes again, so it is reported against the request (and logged as an error).
     (WorkerCrashed, 422, "solver-crashed", "The solver process crashed on this input"),
@@ -142,6 +156,8 @@ def problem_of_error(exc: Exception, instance: str | None) -> ProblemAnswer:
         extra["details"] = {"budget": "memory_mb", "cap": exc.limit_mb}
         detail += ("; a smaller request fits: fewer waypoints or gridpoints, a larger sample_period "
                    "(the limit is TOPP_WORKER_MEMORY_MB)")
+    if isinstance(exc, BatchTimeout):
+        extra["pointer"] = ""
     return ProblemAnswer(problem_body(status, kind, title, detail, instance, **extra), headers)
 
 
@@ -183,7 +199,8 @@ def _telling_errors(errs: list[dict]) -> list[dict]:
 
 
 # The body model of each route, for "did you mean" on an unknown field.
-BODY_MODELS = {"/v1/trajectories": TrajectoryRequest, "/v1/profiles": ProfileRequest}
+BODY_MODELS = {"/v1/trajectories": TrajectoryRequest, "/v1/profiles": ProfileRequest,
+               "/v1/trajectories/batch": BatchRequest}
 
 
 def _suggestion(model, loc) -> str:

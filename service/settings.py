@@ -39,6 +39,15 @@ class Settings(BaseSettings):
         2048, ge=0, description="address-space limit (RLIMIT_AS) of each solver worker in MB; past it 422; 0: none"
     )
 
+    # POST /v1/trajectories/batch: each item has the solve budget; these bound the batch as a whole.
+    max_batch: int = Field(32, ge=1, description="requests in one batch; more is a 422")
+    max_batch_bytes: int = Field(
+        25_000_000, gt=0, description="bytes of a batch's answers, uncompressed; the items past it are answered "
+        "422 cap-exceeded"
+    )
+    batch_timeout_s: float = Field(
+        60.0, gt=0, description="time bound of one batch; an item not answered by then is answered 504 batch-timeout"
+    )
     # Browsers on these origins may call the API (a JSON list, e.g. ["https://app.example.com"]; ["*"]: any).
     cors_origins: list[str] = Field(default_factory=list, description="origins allowed by CORS; empty: CORS off")
 

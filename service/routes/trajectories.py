@@ -15,7 +15,7 @@ from .solving import SOLVE_RESPONSES, run_job, wants_ros
 router = APIRouter(prefix="/v1", tags=["trajectories"])
 
 
-def _check_sizes(req: TrajectoryRequest, budget: Budget) -> None:
+def check_sizes(req: TrajectoryRequest, budget: Budget) -> None:
     """The request's counts against the caps, before it takes a worker."""
     if req.cartesian is not None:
         budget.check_count("poses", len(req.cartesian.poses), ("cartesian", "poses"))
@@ -38,6 +38,6 @@ async def create_trajectory(
 ) -> Response:
     observe.record_of(request.scope).objective = body.objective
     budget = settings.budget()
-    _check_sizes(body, budget)
+    check_sizes(body, budget)
     return await run_job(request, "/v1/trajectories", jobs.solve_trajectory, body, wants_ros(body, request), budget,
                          pool, settings, metrics)

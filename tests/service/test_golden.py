@@ -2,7 +2,7 @@
 
 Every README example and every request of corner_cases.json is posted and its status, problem
 type, pointer and whole body compared with ``golden.json.gz``: equal except timing figures
-(``timing_ms``, ``solver.nlp_ms``) and key order. A change that means to alter an answer
+(``timing_ms``, ``solver.nlp_ms``), problems' ``request_id`` and key order. A change that means to alter an answer
 re-records it (``python -m tests.service.test_golden``, reviewed in the diff of the decoded file)
 and says why in its commit.
 """
@@ -18,13 +18,14 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
+from schemas.batch import BatchResponse
 from schemas.profiles import ProfileResponse
 from schemas.trajectories import RosJointTrajectory, TrajectoryResponse
 from tests.service.test_cartesian_api import CORNER_CASES
 from tests.service.test_readme_examples import EXAMPLES
 
 GOLDEN = Path(__file__).with_name("golden.json.gz")
-MACHINE_DEPENDENT = {"timing_ms", "nlp_ms"}
+MACHINE_DEPENDENT = {"timing_ms", "nlp_ms", "request_id"}  # request_id: made per request
 REL = 1e-9  # the last bits of a float are not behaviour: a library's rounding may move them
 
 
@@ -114,7 +115,8 @@ def test_answers_match_the_response_models(answers, name):
     response = answers.get(route, body)
     if response.status_code != 200 or body is None:
         return
-    model = TrajectoryResponse if route == "/v1/trajectories" else ProfileResponse
+    model = {"/v1/trajectories": TrajectoryResponse, "/v1/profiles": ProfileResponse,
+             "/v1/trajectories/batch": BatchResponse}[route]
     if body.get("format") == "ros":
         model = RosJointTrajectory
     data = response.json()

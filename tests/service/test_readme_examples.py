@@ -27,7 +27,7 @@ import pytest
 README = Path(__file__).resolve().parents[2] / "README.md"
 PROBLEM = "application/problem+json"
 ELLIPSIS = "..."
-MACHINE_DEPENDENT = {"timing_ms", "nlp_ms"}  # present in answers, never compared
+MACHINE_DEPENDENT = {"timing_ms", "nlp_ms", "request_id"}  # present in answers, never compared
 # Counts a solver arrives at (IPOPT iterations, grid and sample sizes): a library release may move
 # them by a few without the README being wrong; compared to COUNT_TOLERANCE (relative).
 SOLVER_COUNTS = {"samples", "nlp_iterations", "gridpoints", "ik_points"}
@@ -189,9 +189,9 @@ def test_the_readme_examples_are_found():
     assert PARSE_ERROR is None, PARSE_ERROR
     sections = {e.section for e in EXAMPLES}
     assert {"Example: a Panda through three waypoints", "Task-space paths", "Profiles", "Objectives",
-            "Errors"} <= sections
+            "Batches", "Errors"} <= sections
     routes = {e.route for e in EXAMPLES}
-    assert routes == {"/v1/trajectories", "/v1/profiles"}
+    assert routes == {"/v1/trajectories", "/v1/profiles", "/v1/trajectories/batch"}
     objectives = {e.body.get("objective", "time") for e in EXAMPLES if e.route == "/v1/trajectories"}
     assert objectives == {"time", "jerk", "energy"}
     # issue 4: one example each of jerk, energy and jerk-limited time
@@ -354,7 +354,7 @@ def test_openapi_lists_every_route_of_the_readme(client):
     listed = set(re.findall(r"`(GET|POST) (/[^`]*)`", "\n\n".join(routes)))
     assert {("POST", "/v1/trajectories"), ("POST", "/v1/profiles"), ("GET", "/v1/robots/{name}")} <= listed
     for method, path in listed:
-        if path in ("/docs", "/openapi.json"):
+        if path in ("/docs", "/redoc", "/openapi.json"):
             assert client.get(path).status_code == 200
         else:
             assert method.lower() in spec["paths"].get(path, {}), f"{method} {path} not in /openapi.json"
