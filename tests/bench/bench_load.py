@@ -16,11 +16,13 @@ arrival, so a late send counts against the server, no coordinated omission) to t
 its answer.
 
 The model: M/D/c, Poisson arrivals at rate lambda, c = workers servers, a deterministic service time
-D = c / X_sat (X_sat: the highest closed-loop throughput measured with c workers, so that the
-offered load rho = lambda D / c is the 80% asked for). Its sojourn-time percentiles come from a
-simulation (FIFO, 400 000 customers, seeded; exact up to sampling error); its mean wait is also given
-by the Cosmetatos approximation (Cosmetatos 1976, "Some approximate equilibrium results for the
-multi-server queue (M/G/r)", Operational Research Quarterly 27(3), 615-620):
+D: the mean time in the worker (Server-Timing ``worker``) of the open-loop requests themselves, so
+that it includes what the two workers, the server and this client cost each other on shared cores;
+rho = lambda D / c. The time a request spends outside the worker pool (HTTP, validation, encoding,
+the transfer) is added as a constant, its median in the same run. The sojourn-time percentiles of
+M/D/c come from a simulation (FIFO, 400 000 customers, seeded; exact up to sampling error); its mean
+wait is also given by the Cosmetatos approximation (Cosmetatos 1976, "Some approximate equilibrium
+results for the multi-server queue (M/G/r)", Operational Research Quarterly 27(3), 615-620):
 W_q(M/D/c) ~ 1/2 W_q(M/M/c) [1 + (1 - rho)(c - 1)(sqrt(4 + 5c) - 2) / (16 rho c)].
 """
 
@@ -147,23 +149,29 @@ class Connection:
         reader, writer = await asyncio.open_connection(HOST, port)
         return cls(reader, writer, port)
 
-    async def get(self, path: str) -> tuple[int, bytes]:
+    async def get(self, path: str) -> tuple[int, dict[str, float]]:
         return await self._exchange(f"GET {path} HTTP/1.1\r\nhost: {HOST}\r\n\r\n".encode())
 
-    async def post(self, path: str, body: bytes) -> tuple[int, bytes]:
+    async def post(self, path: str, body: bytes) -> tuple[int, dict[str, float]]:
         head = (f"POST {path} HTTP/1.1\r\nhost: {HOST}\r\ncontent-type: application/json\r\n"
                 f"content-length: {len(body)}\r\n\r\n").encode()
         return await self._exchange(head + body)
 
-    async def _exchange(self, data: bytes) -> tuple[int, bytes]:
+    async def _exchange(self, data: bytes) -> tuple[int, dict[str, float]]:
+        """The status and the Server-Timing durations (s) of the answer, read to its last byte."""
         self.writer.write(data)
         await self.writer.drain()
         head = await self.reader.readuntil(b"\r\n\r\n")
         lines = head.decode("latin-1").split("\r\n")
         status = int(lines[0].split()[1])
         headers = dict(line.lower().split(": ", 1) for line in lines[1:] if ": " in line)
-        body = await self.reader.readexactly(int(headers.get("content-length", "0")))
-        return status, body
+        await self.reader.readexactly(int(headers.get("content-length", "0")))
+        timing = {}
+        for part in headers.get("server-timing", "").split(","):
+            name, _, dur = part.strip().partition(";dur=")
+            if dur:
+                timing[name] = float(dur) / 1e3
+        return status, timing
 
     def close(self) -> None:
         self.writer.close()
@@ -174,6 +182,8 @@ class Run:
     latencies_s: list[float]
     wall_s: float
     errors: int
+    worker_s: list[float]  # each answer's time in its worker (Server-Timing worker): the service time
+    outside_s: list[float]  # each answer's latency outside the server's pool call (parse, encode, transfer)
 
     @property
     def throughput(self) -> float:
@@ -193,7 +203,7 @@ def percentile(values: list[float], q: float) -> float:
 async def closed_loop(port: int, concurrency: int, requests: int, deadline: float) -> Run:
     """``concurrency`` clients, each sending its next request when its answer arrived."""
     conns = [await Connection.open(port) for _ in range(concurrency)]
-    latencies, errors, left = [], 0, requests
+    latencies, worker, outside, errors, left = [], [], [], 0, requests
 
     async def client(index: int) -> None:
         nonlocal errors, left
@@ -201,7 +211,8 @@ async def closed_loop(port: int, concurrency: int, requests: int, deadline: floa
             left -= 1
             t0 = time.perf_counter()
             try:
-                status, _ = await asyncio.wait_for(conns[index].post("/v1/trajectories", BODY), REQUEST_TIMEOUT_S)
+                status, timing = await asyncio.wait_for(conns[index].post("/v1/trajectories", BODY),
+                                                        REQUEST_TIMEOUT_S)
             except (TimeoutError, OSError, asyncio.IncompleteReadError):
                 errors += 1
                 conns[index].close()
@@ -209,6 +220,8 @@ async def closed_loop(port: int, concurrency: int, requests: int, deadline: floa
                 continue
             if status == 200:
                 latencies.append(time.perf_counter() - t0)
+                worker.append(timing["worker"])
+                outside.append(latencies[-1] - timing["total"])
             else:
                 errors += 1
 
@@ -217,7 +230,7 @@ async def closed_loop(port: int, concurrency: int, requests: int, deadline: floa
     wall = time.perf_counter() - started
     for c in conns:
         c.close()
-    return Run(latencies, wall, errors)
+    return Run(latencies, wall, errors, worker, outside)
 
 
 async def open_loop(port: int, rate: float, requests: int, deadline: float, seed: int) -> Run:
@@ -225,7 +238,7 @@ async def open_loop(port: int, rate: float, requests: int, deadline: float, seed
     if none is idle), and timed from when it was due."""
     rng = random.Random(seed)
     idle: list[tuple[Connection, float]] = []  # with when each was last used
-    latencies, errors = [], 0
+    latencies, worker, outside, errors = [], [], [], 0
 
     async def connection() -> Connection:
         while idle:
@@ -239,13 +252,15 @@ async def open_loop(port: int, rate: float, requests: int, deadline: float, seed
         nonlocal errors
         conn = await connection()
         try:
-            status, _ = await asyncio.wait_for(conn.post("/v1/trajectories", BODY), REQUEST_TIMEOUT_S)
+            status, timing = await asyncio.wait_for(conn.post("/v1/trajectories", BODY), REQUEST_TIMEOUT_S)
         except (TimeoutError, OSError, asyncio.IncompleteReadError):
             errors += 1
             conn.close()
             return
         if status == 200:
             latencies.append(time.perf_counter() - due)
+            worker.append(timing["worker"])
+            outside.append(latencies[-1] - timing["total"])
         else:
             errors += 1
         idle.append((conn, time.monotonic()))
@@ -264,7 +279,7 @@ async def open_loop(port: int, rate: float, requests: int, deadline: float, seed
     wall = time.perf_counter() - started
     for c, _ in idle:
         c.close()
-    return Run(latencies, wall, errors)
+    return Run(latencies, wall, errors, worker, outside)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -356,6 +371,10 @@ def wait_idle(limit: float, window: float = 3.0) -> None:
         print(f"still busy after waiting {limit:.0f} s; measuring anyway", file=sys.stderr)
 
 
+def mean(values: list[float]) -> float:
+    return sum(values) / len(values) if values else math.nan
+
+
 def ms(seconds: float) -> str:
     return f"{seconds * 1e3:.1f}"
 
@@ -397,33 +416,39 @@ def report(results: list[dict], args, others: tuple[float, float]) -> str:
         for c, run in r["closed"].items():
             lat = run.latencies_s
             rows.append([r["workers"], c, len(lat), f"{run.throughput:.1f}", ms(percentile(lat, 0.5)),
-                         ms(percentile(lat, 0.95)), ms(percentile(lat, 0.99)), run.errors])
+                         ms(percentile(lat, 0.95)), ms(percentile(lat, 0.99)), ms(mean(run.worker_s)), run.errors])
     out += ["", "Closed loop (each client sends its next request when its answer arrives):", "",
-            table(["workers", "concurrency", "requests", "req/s", "p50 ms", "p95 ms", "p99 ms", "errors"], rows)]
+            table(["workers", "concurrency", "requests", "req/s", "p50 ms", "p95 ms", "p99 ms", "worker ms (mean)",
+                   "errors"], rows)]
     by_workers = {r["workers"]: r for r in results}
     if 1 in by_workers and 2 in by_workers:
         ratio = by_workers[2]["saturation"] / by_workers[1]["saturation"]
-        out += ["", f"Saturation throughput: {by_workers[1]['saturation']:.1f} req/s with 1 worker, "
-                f"{by_workers[2]['saturation']:.1f} with 2: **{ratio:.2f}x** (kept >= 1.7)."]
+        out += ["", f"Saturation throughput (the highest of the closed-loop rows): {by_workers[1]['saturation']:.1f} "
+                f"req/s with 1 worker, {by_workers[2]['saturation']:.1f} with 2: **{ratio:.2f}x** (kept >= 1.7)."]
     rows = []
     for r in results:
-        c, lat = r["workers"], r["poisson"].latencies_s
-        service = c / r["saturation"]
-        model = simulate_mdc(r["rate"], service, c)
-        mean_model = sum(model) / len(model)
-        cosmetatos = service + cosmetatos_mean_wait(r["rate"], service, c)
+        c, run = r["workers"], r["poisson"]
+        lat = run.latencies_s
+        service, outside = mean(run.worker_s), percentile(run.outside_s, 0.5)
+        rho = r["rate"] * service / c
+        measured = f"{ms(percentile(lat, 0.5))} / {ms(percentile(lat, 0.95))} / {ms(percentile(lat, 0.99))}"
+        if rho >= 1:
+            rows.append([c, f"{r['rate']:.1f}", ms(service), f"{rho:.2f}", len(lat), measured, "unstable", "", ""])
+            continue
+        model = [t + outside for t in simulate_mdc(r["rate"], service, c)]
         p99, p99_model = percentile(lat, 0.99), percentile(model, 0.99)
         rows.append([
-            c, f"{r['rate']:.1f}", ms(service), f"{len(lat)} ({r['poisson'].errors} errors)",
-            f"{ms(percentile(lat, 0.5))} / {ms(percentile(lat, 0.95))} / {ms(p99)} / {ms(sum(lat) / len(lat))}",
-            f"{ms(percentile(model, 0.5))} / {ms(percentile(model, 0.95))} / {ms(p99_model)} / {ms(mean_model)}",
-            ms(cosmetatos), f"{p99 / p99_model:.2f}", f"{p99_model / percentile(model, 0.5):.2f}",
+            c, f"{r['rate']:.1f}", ms(service), f"{rho:.2f}", f"{len(lat)} ({run.errors} errors)",
+            f"{measured} / {ms(mean(lat))}",
+            f"{ms(percentile(model, 0.5))} / {ms(percentile(model, 0.95))} / {ms(p99_model)} / {ms(mean(model))}",
+            ms(service + cosmetatos_mean_wait(r["rate"], service, c) + outside), f"**{p99 / p99_model:.2f}**",
         ])
-    out += ["", f"Open loop, Poisson arrivals at {args.load:.0%} of the saturation throughput, against M/D/c "
-            "(c = workers, D = c / saturation throughput; percentiles simulated, mean also by Cosmetatos):", "",
-            table(["workers", "lambda req/s", "D ms", "answers", "measured p50 / p95 / p99 / mean ms",
-                   "M/D/c p50 / p95 / p99 / mean ms", "Cosmetatos mean ms", "p99 measured / M/D/c",
-                   "M/D/c p99 / p50"], rows)]
+    out += ["", f"Open loop, Poisson arrivals at {args.load:.0%} of the saturation throughput, against M/D/c: c = "
+            "workers, D = the mean time in the worker of these very requests (Server-Timing), plus the median time "
+            "outside the worker pool (HTTP, validation, encoding) as a constant; percentiles simulated, the mean "
+            "also by Cosmetatos:", "",
+            table(["workers", "lambda req/s", "D ms", "rho", "answers", "measured p50 / p95 / p99 / mean ms",
+                   "M/D/c p50 / p95 / p99 / mean ms", "Cosmetatos mean ms", "p99 measured / M/D/c"], rows)]
     wall, foreign = others
     memory = "; ".join(
         f"{r['workers']} worker(s): server " + ", ".join(
