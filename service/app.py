@@ -47,6 +47,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await pool.start()
         app.state.metrics.watch_pool(pool, settings.max_queue)
         await asyncio.to_thread(robots.describe_all)  # GET /v1/robots then answers from memory
+        # The route templates come from the OpenAPI document, ~0.5 s to build: not on the event loop.
+        await asyncio.to_thread(app.state.route_names.patterns)
         logger.info("topp-service ready with %d solver workers", settings.workers)
         try:
             yield
@@ -85,7 +87,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["Content-Type", "Accept", REQUEST_ID_HEADER], expose_headers=list(CORS_EXPOSED_HEADERS),
         )
     # Outermost: its duration is the whole answer's, and every request gets an id and a log line.
-    app.add_middleware(Observe, metrics=app.state.metrics, route_names=RouteNames(app))
+    app.state.route_names = RouteNames(app)
+    app.add_middleware(Observe, metrics=app.state.metrics, route_names=app.state.route_names)
 
     return app
 

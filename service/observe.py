@@ -92,6 +92,7 @@ class RouteNames:
         return UNMATCHED
 
     def patterns(self) -> list[tuple[re.Pattern, str]]:
+        """(regex, template) of every route; built once (the app's lifespan builds it off the event loop)."""
         if self._patterns is None:
             templates = list(self.app.openapi().get("paths", {}))
             for route in self.app.routes:
