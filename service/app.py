@@ -9,12 +9,14 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
+from starlette.middleware.cors import CORSMiddleware
 from starlette.middleware.gzip import GZipMiddleware
 
 from . import errors, jobs
 from .limits_middleware import BodyLimits
-from .metrics import CountRequests, Metrics
-from .routes import health, profiles, robots, solving, trajectories, viewer
+from .metrics import Metrics
+from .observe import REQUEST_ID_HEADER, Observe, RouteNames
+from .routes import batch, health, profiles, robots, solving, trajectories, viewer
 from .settings import Settings
 from .workers import WorkerPool
 
@@ -22,6 +24,8 @@ logger = logging.getLogger(__name__)
 
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 GZIP_MINIMUM_BYTES = 1000
+# What a browser's script may read of an answer beyond the CORS-safelisted headers.
+CORS_EXPOSED_HEADERS = ("Server-Timing", REQUEST_ID_HEADER, "Retry-After")
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -41,7 +45,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         app.state.pool = pool
         await pool.start()
+        app.state.metrics.watch_pool(pool, settings.max_queue)
         await asyncio.to_thread(robots.describe_all)  # GET /v1/robots then answers from memory
+        # The route templates come from the OpenAPI document, ~0.5 s to build: not on the event loop.
+        await asyncio.to_thread(app.state.route_names.patterns)
         logger.info("topp-service ready with %d solver workers", settings.workers)
         try:
             yield
@@ -55,7 +62,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPIOffline(
         swagger_ui_parameters={"validatorUrl": None},
         title="topp-service",
-        version="0.1.0",
+        version=health.SERVICE_VERSION,
         summary="Robot trajectories along a joint or task-space path (TOPP-RA, CasADi objectives) and classical "
         "time scalings, verified densely.",
         lifespan=lifespan,
@@ -65,15 +72,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.shutting_down = False  # /readyz answers 503 once set (by the lifespan, or cli on SIGTERM)
     errors.install(app)
     _document_problems(app)
-    for router in (trajectories.router, profiles.router, robots.router, health.router, viewer.router):
+    for router in (trajectories.router, batch.router, profiles.router, robots.router, health.router, viewer.router):
         app.include_router(router)
 
-    # Added first, so it runs inside CountRequests and the bodies it refuses (413, 408) are counted too.
+    # The last added runs first. Innermost, so that what it refuses (413, 408) is logged, counted and
+    # given CORS headers like any answer.
     app.add_middleware(BodyLimits, max_bytes=settings.max_body_bytes,
                        idle_timeout=settings.body_idle_timeout_s, total_timeout=settings.body_timeout_s)
-    app.add_middleware(CountRequests, metrics=app.state.metrics)
     # Answers are mostly float text (~5x smaller gzipped); level 5, as level 9 costs ~8 MB/s of CPU.
     app.add_middleware(GZipMiddleware, minimum_size=GZIP_MINIMUM_BYTES, compresslevel=5)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
+            allow_headers=["Content-Type", "Accept", REQUEST_ID_HEADER], expose_headers=list(CORS_EXPOSED_HEADERS),
+        )
+    # Outermost: its duration is the whole answer's, and every request gets an id and a log line.
+    app.state.route_names = RouteNames(app)
+    app.add_middleware(Observe, metrics=app.state.metrics, route_names=app.state.route_names)
 
     return app
 

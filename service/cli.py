@@ -3,6 +3,7 @@
   topp-service serve [--host H] [--port P] [--workers N]   the HTTP service
   topp-service solve REQUEST.json [-o RESPONSE.json]        one request, no server
   topp-service plot RESPONSE.json -o PLOT.png               an answer's panels (.png, .svg, .pdf)
+  topp-service kubernetes --image IMAGE [--replicas N] [--workers W]   manifests of a fleet (YAML)
 
 solve answers as POST /v1/trajectories or /v1/profiles would (chosen by the request's shape), under
 the same caps and time budget (TOPP_* settings); '-' reads stdin, and without -o the answer goes to
@@ -42,7 +43,10 @@ def main(argv: list[str] | None = None) -> int:
     plot = sub.add_parser("plot", help="draw an answer's panels (q, qd, qdd, jerk, torque, phase plane)")
     plot.add_argument("response", help="answer JSON file of POST /v1/trajectories or /v1/profiles ('-': stdin)")
     plot.add_argument("-o", "--output", required=True, help="image file; the format by its extension: .png, .svg, .pdf")
+    add_kubernetes_command(sub)
     args = parser.parse_args(argv)
+    if args.command == "kubernetes":
+        return kubernetes(args)
     if args.command == "serve":
         return _serve(args)
     if args.command == "solve":
@@ -60,17 +64,17 @@ def _read(name: str) -> bytes:
 
 
 def _serve(args) -> int:
+    from . import observe
     from .app import create_app
     from .limits_middleware import protocol_class
     from .settings import Settings
 
-    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    logging.getLogger("toppra").setLevel(logging.WARNING)
+    observe.configure(args.log_level)  # JSON lines; one per request from service.access
     overrides = {"workers": args.workers} if args.workers else {}
     settings = Settings(**overrides)
     app = create_app(settings)
     config = uvicorn.Config(
-        app, host=args.host, port=args.port, log_level=args.log_level.lower(), log_config=None,
+        app, host=args.host, port=args.port, log_level=args.log_level.lower(), log_config=None, access_log=False,
         http=protocol_class(settings.header_timeout_s, settings.max_connections),
     )
     DrainingServer(config, app, settings.shutdown_drain_s).run()
@@ -126,6 +130,48 @@ def _plot(args) -> int:
         return _usage(f"cannot write {output}: {exc.strerror or exc}")
     for note in figure.notes:
         print(f"topp-service plot: left out: {note}", file=sys.stderr)
+    return EXIT_OK
+
+
+def _count(low: int, high: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{value} is outside [{low}, {high}]")
+        return value
+
+    return parse
+
+
+def _image(text: str) -> str:
+    if not text or any(c.isspace() for c in text):
+        raise argparse.ArgumentTypeError(f"not a container image reference: {text!r}")
+    return text
+
+
+def add_kubernetes_command(sub) -> None:
+    k8s = sub.add_parser(
+        "kubernetes", help="print Kubernetes manifests of a fleet (YAML on stdout)",
+        description="Deployment (probes, resources per worker, non-root, read-only root filesystem, graceful "
+        "shutdown), Service, HorizontalPodAutoscaler (CPU 70%%, N to 4N replicas) and PodDisruptionBudget.",
+    )
+    k8s.add_argument("--image", required=True, type=_image,
+                     help="the service's image, e.g. registry.example.com/topp-service:0.1.0")
+    k8s.add_argument("--replicas", type=_count(1, 1000), default=2, metavar="N",
+                     help="replicas, the autoscaler's minimum; its maximum is 4N (default 2)")
+    k8s.add_argument("--workers", type=_count(1, 64), default=2, metavar="W",
+                     help="solver workers per replica, and its CPU request in cores (default 2)")
+
+
+def kubernetes(args: argparse.Namespace) -> int:
+    from . import kubernetes as k8s
+
+    comment = (f"topp-service kubernetes --image {args.image} --replicas {args.replicas} --workers {args.workers}\n"
+               f"apply with: kubectl apply -f FILE")
+    print(k8s.to_yaml(k8s.manifests(args.image, args.replicas, args.workers), comment), end="")
     return EXIT_OK
 
 

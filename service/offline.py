@@ -89,23 +89,22 @@ def solve(raw: bytes, settings: Settings | None = None) -> Answer:
         body = json.loads(raw)
     except ValueError as exc:  # JSONDecodeError, or bytes that are not UTF-8
         where = getattr(exc, "pos", 0)
-        error = {"type": "json_invalid", "loc": ("body", where), "msg": "JSON decode error",
+        error = {"type": "json_invalid", "loc": (where,), "msg": "JSON decode error",
                  "ctx": {"error": getattr(exc, "msg", str(exc))}}
-        return _problem(errors.validation_answer([error], TRAJECTORIES))
+        return _problem(errors.problem_of_validation([error], TRAJECTORIES))
     route = route_for(body)
     model, check_sizes, job = ROUTES[route]
     try:
         req = model.model_validate(body)
     except ValidationError as exc:
-        located = [{**err, "loc": ("body", *err["loc"])} for err in exc.errors()]
-        return _problem(errors.validation_answer(located, route))
+        return _problem(errors.problem_of_validation(list(exc.errors()), route, model))
     budget = settings.budget()
     want_ros = req.format == "ros"
     try:
         check_sizes(req, budget)
         result = run_in_child(job, (req, budget, want_ros), settings.solve_timeout_s)
     except (ToppError, PoolError) as exc:
-        return _problem(errors.domain_answer(exc, route))
+        return _problem(errors.problem_of_error(exc, route))
     except Exception:
         logger.exception("unexpected error solving a %s request", route)
         return _problem(errors.internal_problem(route))
