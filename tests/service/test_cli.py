@@ -57,14 +57,18 @@ def test_a_problem_goes_to_stderr_and_nothing_is_written(answers, body, tmp_path
     out, err = capsysbinary.readouterr()
     assert out == b""
     route = "/v1/profiles" if "profile" in body else "/v1/trajectories"
-    assert json.loads(err) == answers.get(route, body).json()  # the service's problem, from the same table
+    served = answers.get(route, body).json()
+    served.pop("request_id")  # the server's own request id; the command line has no request
+    assert json.loads(err) == served  # the service's problem, from the same table
 
 
 def test_invalid_json_is_the_services_problem(client, monkeypatch, capsysbinary):
     stdin(monkeypatch, b'{"waypoints": ')
     assert main(["solve", "-"]) == EXIT_PROBLEM
     served = client.post("/v1/trajectories", content=b'{"waypoints": ', headers={"content-type": "application/json"})
-    assert json.loads(capsysbinary.readouterr().err) == served.json()
+    served = served.json()
+    served.pop("request_id")  # the server's own request id
+    assert json.loads(capsysbinary.readouterr().err) == served
 
 
 def test_the_time_budget_holds(monkeypatch, capsysbinary):

@@ -60,9 +60,9 @@ def test_a_problem_carries_type_detail_pointer_and_status(client):
     with pytest.raises(Problem) as unknown:
         topp.robot("no such robot")
     assert (unknown.value.status, unknown.value.type) == (404, "/problems/not-found")
-    with pytest.raises(Problem) as batch:  # this server has no batch route yet
-        topp.batch([PLANNER])
-    assert batch.value.status == 404
+    answered, refused = topp.batch([PLANNER, {**PLANNER, "limits": {"velocity": [1.0, -1.0]}}])
+    assert answered.duration > 0
+    assert isinstance(refused, Problem) and (refused.status, refused.pointer) == (422, "/limits/velocity/1")
 
 
 def canned(*answers: httpx.Response) -> tuple[Client, list[httpx.Request]]:
