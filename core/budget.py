@@ -13,6 +13,9 @@ from .trajectory import Sampling, sample_times
 
 # Per sample a joint carries 5 values (position ... torque); a frame pose 7 (xyz, quaternion).
 FRAME_POSE_JOINTS = 2  # joint-equivalents a task-space answer adds per sample, rounded up
+# Bytes of one sampled value in the JSON answer at most: 17 significant digits, sign, point,
+# exponent and separator (orjson writes the shortest round-trip form, usually fewer).
+BYTES_PER_VALUE = 24
 
 
 @dataclass(frozen=True)
@@ -25,6 +28,7 @@ class Budget:
     max_waypoints: int = 2_000  # also poses of a task-space path
     max_joints: int = 32
     max_gridpoints: int = 20_001
+    max_response_bytes: int = 25_000_000  # the uncompressed answer, estimated from its samples
 
     def check_count(self, what: str, count: int, field: tuple) -> None:
         """Refuse ``count`` of ``what`` ("waypoints", "poses", "joints", "gridpoints") over its cap."""
@@ -42,8 +46,11 @@ class Budget:
 
         Counts samples x joints, plus FRAME_POSE_JOINTS per sample for a frame's poses."""
         width = dof + (FRAME_POSE_JOINTS if frame else 0)
-        cap = min(self.max_samples, self.max_output_values // width)
+        per_sample = BYTES_PER_VALUE * (1 + 5 * dof + (7 if frame else 0))  # time, joints, frame pose
+        cap = min(self.max_samples, self.max_output_values // width, self.max_response_bytes // per_sample)
         where = f"the cap is {cap} for {dof} joints{' and a frame pose' if frame else ''}"
+        if cap == self.max_response_bytes // per_sample:
+            where += f" (an answer of at most {self.max_response_bytes} bytes)"
         if sampling.count is not None or sampling.at_waypoints:
             n_out, name = (sampling.count, "sample_count") if sampling.count is not None else (
                 waypoints, "sample_at_waypoints")

@@ -21,6 +21,9 @@ class Settings(BaseSettings):
     max_joints: int = Field(32, ge=1)
     max_gridpoints: int = Field(20_001, ge=2)
     max_samples: int = Field(100_000, ge=2, description="output samples per response")
+    max_response_bytes: int = Field(
+        25_000_000, ge=10_000, description="bytes of an answer, uncompressed, estimated before encoding; past it 422"
+    )
     max_output_values: int = Field(
         1_000_000, ge=2, description="output samples x joints per response (bounds its size, ~25 MB)"
     )
@@ -60,4 +63,5 @@ class Settings(BaseSettings):
             max_waypoints=self.max_waypoints,
             max_joints=self.max_joints,
             max_gridpoints=self.max_gridpoints,
+            max_response_bytes=self.max_response_bytes,
         )
