@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.service.test_fleet_faults import worker_pids
+
 ROOT = Path(__file__).resolve().parents[2]
 PROBLEM = "application/problem+json"
 ENV = {
@@ -71,20 +73,7 @@ class Server:
         return socket.create_connection(("127.0.0.1", self.port), timeout=10.0)
 
     def workers(self) -> set[int]:
-        pids = set()
-        for entry in os.scandir("/proc"):
-            if not entry.name.isdigit():
-                continue
-            try:
-                with open(f"/proc/{entry.name}/stat") as f:
-                    fields = f.read().rsplit(")", 1)[1].split()
-                with open(f"/proc/{entry.name}/cmdline", "rb") as f:
-                    cmdline = f.read()
-            except OSError:
-                continue
-            if int(fields[1]) == self.process.pid and fields[0] != "Z" and b"spawn_main" in cmdline:
-                pids.add(int(entry.name))
-        return pids
+        return worker_pids(self.process.pid)
 
 
 def wait_for(predicate, timeout: float = 60.0, what: str = "condition"):
