@@ -5,9 +5,9 @@
   topp-service plot RESPONSE.json -o PLOT.png               an answer's panels (.png, .svg, .pdf)
   topp-service kubernetes --image IMAGE [--replicas N] [--workers W]   manifests of a fleet (YAML)
 
-solve answers as POST /v1/trajectories or /v1/profiles would (chosen by the request's shape), under
-the same caps and time budget (TOPP_* settings); '-' reads stdin, and without -o the answer goes to
-stdout. Exit status: 0 answered; 1 a problem (its problem+json on stderr, nothing written); 2 a
+solve answers as POST /v1/trajectories, /v1/profiles or /v1/trajectories/batch would (chosen by the
+request's shape), under the same caps and time budget (TOPP_* settings); '-' reads stdin, and without
+-o the answer goes to stdout. Exit status: 0 answered; 1 a problem (its problem+json on stderr, nothing written); 2 a
 usage error.
 """
 

@@ -1,10 +1,12 @@
 """One request answered without a server, as the service would answer it (``topp-service solve``).
 
-The route is chosen by the request's shape (a "profile" key: POST /v1/profiles; else POST
-/v1/trajectories). The request is validated by the same models, checked against the same caps
-(``Settings().budget()``) by the routes' own checks, solved by the same job in a child process
-under the same time budget (killed past it), and answered with the same body; a problem is the
-same problem+json, from service.errors' table.
+The route is chosen by the request's shape (a "requests" key: POST /v1/trajectories/batch; a
+"profile" key: POST /v1/profiles; else POST /v1/trajectories). The request is validated by the
+same models, checked against the same caps (``Settings().budget()``) by the routes' own checks,
+solved by the same job in a child process under the same time budget (killed past it), and
+answered with the same body; a problem is the same problem+json, from service.errors' table. A
+batch's items are solved one after the other, each in its own child, under the batch's bounds
+(TOPP_MAX_BATCH, TOPP_BATCH_TIMEOUT_S, TOPP_MAX_BATCH_BYTES) and answered with the route's results.
 
 The child is forked where the platform can (spawned elsewhere), after the solver stack is imported
 here: a spawned worker would import it a second time, 2-5 s of a command that often solves in
@@ -22,11 +24,13 @@ from dataclasses import dataclass
 from pydantic import ValidationError
 
 from core import topp
-from core.errors import ToppError
+from core.errors import BudgetExceeded, ToppError
+from schemas.batch import BatchRequest
 from schemas.profiles import ProfileRequest
 from schemas.trajectories import TrajectoryRequest
 
 from . import errors, jobs
+from .routes import batch as batch_route
 from .routes import profiles as profile_routes
 from .routes import trajectories as trajectory_routes
 from .routes.solving import answer_content
@@ -35,7 +39,7 @@ from .workers import PoolError, SolveTimeout, WorkerCrashed
 
 logger = logging.getLogger(__name__)
 
-TRAJECTORIES, PROFILES = "/v1/trajectories", "/v1/profiles"
+TRAJECTORIES, PROFILES, BATCH = "/v1/trajectories", "/v1/profiles", batch_route.ROUTE
 # Per route: the request model, the routes' size checks (before a worker is taken), the job.
 ROUTES = {
     TRAJECTORIES: (TrajectoryRequest, trajectory_routes.check_sizes, jobs.solve_trajectory),
@@ -64,10 +68,7 @@ def route_for(body) -> str:
     """The route a request body is for, by its shape."""
     if isinstance(body, dict):
         if "requests" in body:
-            raise UsageError(
-                "a batch request ('requests'): POST /v1/trajectories/batch is not available in this version; "
-                "solve each request on its own"
-            )
+            return BATCH
         if "profile" in body:
             return PROFILES
     return TRAJECTORIES
@@ -82,7 +83,7 @@ def warm_up() -> None:
 
 
 def solve(raw: bytes, settings: Settings | None = None) -> Answer:
-    """Answer the request ``raw`` (JSON bytes) as the service would; raises ``UsageError`` for a batch."""
+    """Answer the request ``raw`` (JSON bytes) as the service would."""
     started = time.perf_counter()
     settings = settings or Settings()
     try:
@@ -93,6 +94,8 @@ def solve(raw: bytes, settings: Settings | None = None) -> Answer:
                  "ctx": {"error": getattr(exc, "msg", str(exc))}}
         return _problem(errors.problem_of_validation([error], TRAJECTORIES))
     route = route_for(body)
+    if route == BATCH:
+        return solve_batch(body, settings, started)
     model, check_sizes, job = ROUTES[route]
     try:
         req = model.model_validate(body)
@@ -110,6 +113,63 @@ def solve(raw: bytes, settings: Settings | None = None) -> Answer:
         return _problem(errors.internal_problem(route))
     total_ms = (time.perf_counter() - started) * 1e3
     return Answer(200, answer_content(result, want_ros, total_ms), result.media_type)
+
+
+def solve_batch(body: dict, settings: Settings, started: float) -> Answer:
+    """A batch's answer as POST /v1/trajectories/batch gives it, its items solved one at a time."""
+    try:
+        batch = BatchRequest.model_validate(body)
+    except ValidationError as exc:
+        return _problem(errors.problem_of_validation(list(exc.errors()), BATCH, BatchRequest))
+    count = len(batch.requests)
+    if count > settings.max_batch:
+        exc = BudgetExceeded(f"{count} requests exceed the cap of {settings.max_batch} (TOPP_MAX_BATCH)",
+                             field=("requests",), budget="batch", cap=settings.max_batch)
+        return _problem(errors.problem_of_error(exc, BATCH))
+    deadline = time.monotonic() + settings.batch_timeout_s
+    cap = batch_route.ByteCap(count, settings.max_batch_bytes)
+    past_cap = batch_route.ItemResult(422, problem=errors.problem_of_error(cap.exceeded(), TRAJECTORIES))
+    results = []
+    for index, raw_item in enumerate(batch.requests):
+        # past the byte cap an item is not solved, as the route leaves it unstarted
+        result = past_cap if cap.past(index) else _batch_item(raw_item, settings, deadline)
+        cap.add(index, result.size)
+        results.append(result)
+    final = [past_cap if cap.past(i) else r for i, r in enumerate(results)]
+    content = b'{"results":[' + b",".join(r.encode(None) for r in final) + b"]}"
+    logger.debug("batch of %d answered in %.1f ms", count, (time.perf_counter() - started) * 1e3)
+    return Answer(200, content, "application/json")
+
+
+def _batch_item(raw_item, settings: Settings, deadline: float):
+    """One item of a batch, as the batch route answers it (``batch_route.ItemResult``)."""
+    try:
+        req = TrajectoryRequest.model_validate(raw_item, from_attributes=True)
+    except ValidationError as exc:
+        answer = errors.problem_of_validation(exc.errors(), TRAJECTORIES, TrajectoryRequest)
+        return batch_route.ItemResult(answer.status, problem=answer)
+    want_ros = req.format == "ros"
+    try:
+        budget = settings.budget()
+        trajectory_routes.check_sizes(req, budget)
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise errors.BatchTimeout(settings.batch_timeout_s)
+        try:
+            result = run_in_child(jobs.solve_trajectory, (req, budget, want_ros),
+                                  min(settings.solve_timeout_s, remaining))
+        except SolveTimeout:
+            if time.monotonic() >= deadline:
+                raise errors.BatchTimeout(settings.batch_timeout_s) from None
+            raise
+    except (ToppError, PoolError, errors.BatchTimeout) as exc:
+        answer = errors.problem_of_error(exc, TRAJECTORIES)
+        return batch_route.ItemResult(answer.status, problem=answer)
+    except Exception:
+        logger.exception("unexpected error solving a batch item")
+        answer = errors.internal_problem(TRAJECTORIES)
+        return batch_route.ItemResult(answer.status, problem=answer)
+    return batch_route.ItemResult(200, body=answer_content(result, want_ros, result.total_ms))
 
 
 def run_in_child(job, args: tuple, timeout: float):

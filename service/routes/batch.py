@@ -51,8 +51,9 @@ class ItemResult:
         """Bytes of the item's answer (its body or its problem), uncompressed."""
         return len(self.body) if self.body is not None else len(orjson.dumps(self.problem.body))
 
-    def encode(self, request: Request) -> bytes:
-        """The item's result; a problem gets the request's id and is counted (once) in its log line and metrics."""
+    def encode(self, request: Request | None) -> bytes:
+        """The item's result; a problem gets the request's id and is counted (once) in its log line and metrics
+        (``request`` None: neither, as ``topp-service solve`` answers)."""
         if self.body is not None:
             return b'{"status":200,"body":' + self.body + b"}"
         result = {"status": self.status, "problem": errors.stamp(self.problem.body, request)}

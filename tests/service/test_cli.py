@@ -88,13 +88,49 @@ def test_the_caps_hold(monkeypatch, capsysbinary):
                                                                          {"cap": 2})
 
 
-def test_usage_errors_exit_2(tmp_path, monkeypatch, capsys):
+def without_item_timing(batch: dict) -> list[dict]:
+    return [{**r, "body": without_timing(r["body"])} if "body" in r else r for r in batch["results"]]
+
+
+BATCH = {"requests": [PANDA, {"waypoints": [[0], [1]], "limits": {"velocity": [1, 2]}}, INFEASIBLE, QUINTIC]}
+
+
+def test_a_batch_is_answered_as_the_batch_route_answers_it(client, monkeypatch, capsysbinary):
+    stdin(monkeypatch, json.dumps(BATCH).encode())
+    assert main(["solve", "-"]) == EXIT_OK  # a batch is answered even when items are problems, as over HTTP
+    out, err = capsysbinary.readouterr()
+    assert err == b""
+    written = json.loads(out)
+    served = client.post("/v1/trajectories/batch", json=BATCH).json()
+    for result in served["results"]:
+        if "problem" in result:
+            result["problem"].pop("request_id")  # the server's own; the command line has no request
+    assert [r["status"] for r in written["results"]] == [200, 422, 422, 422]
+    assert without_item_timing(written) == without_item_timing(served)
+    assert set(written["results"][0]["body"]["timing_ms"]) == {"solve", "verify", "worker", "total"}
+
+
+def test_a_batch_keeps_its_bounds(monkeypatch, capsysbinary):
+    monkeypatch.setenv("TOPP_MAX_BATCH", "1")
+    stdin(monkeypatch, json.dumps({"requests": [PANDA, PANDA]}).encode())
+    assert main(["solve", "-"]) == EXIT_PROBLEM
+    problem = json.loads(capsysbinary.readouterr().err)
+    assert (problem["status"], problem["type"], problem["pointer"]) == (422, "/problems/cap-exceeded", "/requests")
+    monkeypatch.setenv("TOPP_MAX_BATCH", "4")
+    monkeypatch.setenv("TOPP_MAX_BATCH_BYTES", "100")  # the first answer alone is past it: both refused
+    stdin(monkeypatch, json.dumps({"requests": [PANDA, PANDA]}).encode())
+    assert main(["solve", "-"]) == EXIT_OK
+    results = json.loads(capsysbinary.readouterr().out)["results"]
+    assert [(r["status"], r["problem"]["type"]) for r in results] == [(422, "/problems/cap-exceeded")] * 2
+    monkeypatch.setenv("TOPP_MAX_BATCH_BYTES", "25000000")
+    stdin(monkeypatch, b'{"requests": []}')
+    assert main(["solve", "-"]) == EXIT_PROBLEM
+    assert json.loads(capsysbinary.readouterr().err)["pointer"] == "/requests"
+
+
+def test_usage_errors_exit_2(tmp_path, capsys):
     assert main(["solve", str(tmp_path / "missing.json")]) == EXIT_USAGE
     assert "cannot read the request" in capsys.readouterr().err
-    stdin(monkeypatch, b'{"requests": [{"waypoints": [[0], [1]]}]}')
-    assert main(["solve", "-"]) == EXIT_USAGE
-    err = capsys.readouterr().err
-    assert "batch" in err and "not available" in err
     with pytest.raises(SystemExit) as exited:
         main(["solve"])  # argparse: the request is missing
     assert exited.value.code == EXIT_USAGE
