@@ -111,6 +111,7 @@ class Limits:
         torque=None,
         velocity_scale: float = 1.0,
         acceleration_scale: float = 1.0,
+        frame_speed: bool = False,
     ) -> Limits:
         """The request's limits completed from the robot model (``robot`` None: kinematic limits only).
 
@@ -122,7 +123,9 @@ class Limits:
           acceleration limits where it has them and its URDF effort limits as torque limits;
           a joint with neither is an InvalidInput at ``limits`` naming it.
         ``velocity_scale`` multiplies the velocity limits, ``acceleration_scale`` the acceleration
-        limits (MoveIt's scaling factors, in (0, 1]); jerk and torque limits are not scaled.
+        limits (MoveIt's scaling factors, in (0, 1]); jerk and torque limits are not scaled. A factor
+        with nothing to scale is an InvalidInput naming it; ``frame_speed``: a frame speed limit,
+        which the velocity factor also scales, is to be added (``with_frame_speed``).
         Position limits always come from the model. ``sources`` records, per quantity and joint,
         whether a limit was given ("request"), asked of the model ("model") or taken from it
         because the request said nothing ("default").
@@ -191,6 +194,14 @@ class Limits:
                 "published ones apply only when neither limits.acceleration nor limits.torque is given): give "
                 "limits.acceleration (numbers or \"model\"), or remove the factor",
                 field=("max_acceleration_scaling_factor",),
+            )
+        joint_speeds = values["velocity"] is not None and np.isfinite(values["velocity"]).any()
+        if velocity_scale != 1.0 and not (joint_speeds or frame_speed):
+            raise InvalidInput(
+                "max_velocity_scaling_factor scales velocity limits, and none applies"
+                + (" (the model declares none)" if robot is not None else "")
+                + ": give limits.velocity, or remove the factor",
+                field=("max_velocity_scaling_factor",),
             )
         scales = {"velocity": float(velocity_scale), "acceleration": float(acceleration_scale)}
         for q, f in scales.items():

@@ -60,6 +60,7 @@ def sampling(req: TrajectoryRequest) -> Sampling:
 def limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: int, names) -> Limits:
     """The request's limits completed from the model (see ``Limits.for_robot``)."""
     lim = req.limits
+    frame = lim.cartesian
     return Limits.for_robot(
         robot,
         dof,
@@ -70,6 +71,7 @@ def limits(req: TrajectoryRequest, robot: robots.RobotModel | None, dof: int, na
         torque=lim.torque,
         velocity_scale=req.max_velocity_scaling_factor,
         acceleration_scale=req.max_acceleration_scaling_factor,
+        frame_speed=frame is not None and (frame.linear_velocity is not None or frame.angular_velocity is not None),
     )
 
 

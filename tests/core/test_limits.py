@@ -94,6 +94,9 @@ def test_scaling_factors_scale_velocity_and_acceleration_only():
     with pytest.raises(InvalidInput, match="max_acceleration_scaling_factor") as err:
         Limits.for_robot(ur5, 6, ur5.joint_names, acceleration_scale=0.5)
     assert err.value.field == ("max_acceleration_scaling_factor",)
+    with pytest.raises(InvalidInput, match="max_velocity_scaling_factor") as err:
+        Limits.for_robot(None, 1, ("j",), acceleration=1.0, velocity_scale=0.5)  # no velocity limit to scale
+    assert err.value.field == ("max_velocity_scaling_factor",)
 
 
 def test_applied_lists_every_limit_in_force_with_none_for_unbounded_joints():

@@ -120,6 +120,12 @@ def test_a_scaling_factor_outside_zero_one_is_refused(client, name, value):
                           name: value}), f"/{name}")
 
 
+def test_a_velocity_factor_with_no_velocity_limit_is_refused(client):
+    detail = problem(post(client, {"waypoints": [[0.0], [1.0]], "limits": {"acceleration": 2.0},
+                                   "max_velocity_scaling_factor": 0.5}), "/max_velocity_scaling_factor")
+    assert "limits.velocity" in detail["detail"]
+
+
 def test_an_acceleration_factor_with_no_acceleration_limit_is_refused(client):
     detail = problem(post(client, {"robot": "ur5", "waypoints": [[0] * 6, [0.5] * 6],
                                    "max_acceleration_scaling_factor": 0.5}), "/max_acceleration_scaling_factor")
