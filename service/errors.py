@@ -116,6 +116,13 @@ def problem(
     return respond(ProblemAnswer(problem_body(status, kind, title, detail, instance, **extra), headers), request)
 
 
+def request_too_large(cap: int, instance: str | None) -> dict:
+    """The problem body of a request body over ``cap`` bytes (TOPP_MAX_BODY_BYTES)."""
+    return problem_body(413, "request-too-large", "Request body too large",
+                        f"the request body exceeds the cap of {cap} bytes (TOPP_MAX_BODY_BYTES)", instance,
+                        pointer="", details={"cap": cap})  # pointer "": the whole body
+
+
 def internal_problem(instance: str | None) -> ProblemAnswer:
     """The answer to an unexpected error (a bug: nothing a client sends is meant to cause one)."""
     return ProblemAnswer(problem_body(500, "internal", "Internal error",

@@ -23,7 +23,7 @@ import logging
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from . import observe
-from .errors import PROBLEM_MEDIA_TYPE, problem_body
+from .errors import PROBLEM_MEDIA_TYPE, problem_body, request_too_large
 
 logger = logging.getLogger(__name__)
 
@@ -32,9 +32,13 @@ def _problem(status: int, kind: str, title: str, detail: str, scope, **extra) ->
     """The problem's bytes; with the request's ``scope``, its instance and request id, and its type recorded."""
     if scope is None:
         return json.dumps(problem_body(status, kind, title, detail, None, **extra)).encode()
-    body = problem_body(status, kind, title, detail, scope.get("path"), **extra)
+    return _stamped(problem_body(status, kind, title, detail, scope.get("path"), **extra), scope)
+
+
+def _stamped(body: dict, scope) -> bytes:
+    """A problem body's bytes with the request's id, its type recorded for the request's log line."""
     record = observe.record_of(scope)
-    record.problems.append(kind)
+    record.problems.append(body["type"].rsplit("/", 1)[-1])
     return json.dumps({**body, "request_id": record.request_id}).encode()
 
 
@@ -88,9 +92,7 @@ class BodyLimits:
         await self.app(scope, replay, send)
 
     async def _too_large(self, scope, send) -> None:
-        body = _problem(413, "request-too-large", "Request body too large",
-                        f"the request body exceeds the cap of {self.max_bytes} bytes", scope,
-                        pointer="", details={"cap": self.max_bytes})  # pointer "": the whole body
+        body = _stamped(request_too_large(self.max_bytes, scope.get("path")), scope)
         await _send_and_close(send, 413, body)
 
     async def _timed_out(self, scope, send, total: bool) -> None:

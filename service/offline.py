@@ -1,12 +1,13 @@
 """One request answered without a server, as the service would answer it (``topp-service solve``).
 
-The route is chosen by the request's shape (a "requests" key: POST /v1/trajectories/batch; a
-"profile" key: POST /v1/profiles; else POST /v1/trajectories). The request is validated by the
-same models, checked against the same caps (``Settings().budget()``) by the routes' own checks,
-solved by the same job in a child process under the same time budget (killed past it), and
-answered with the same body; a problem is the same problem+json, from service.errors' table. A
-batch's items are solved one after the other, each in its own child, under the batch's bounds
-(TOPP_MAX_BATCH, TOPP_BATCH_TIMEOUT_S, TOPP_MAX_BATCH_BYTES) and answered with the route's results.
+A body over TOPP_MAX_BODY_BYTES is the service's 413. The route is chosen by the request's shape (a
+"requests" key: POST /v1/trajectories/batch; a "profile" key: POST /v1/profiles; else POST
+/v1/trajectories). The request is validated by the same models, checked against the same caps
+(``Settings().budget()``) by the routes' own checks, solved by the same job in a child process under
+the same time budget (killed past it), and answered with the same body; a problem is the same
+problem+json, from service.errors' table. A batch's items are solved one after the other, each in
+its own child, under the batch's bounds (TOPP_MAX_BATCH, TOPP_BATCH_TIMEOUT_S, TOPP_MAX_BATCH_BYTES)
+and answered with the route's results.
 
 The child is forked where the platform can (spawned elsewhere), after the solver stack is imported
 here: a spawned worker would import it a second time, 2-5 s of a command that often solves in
@@ -86,6 +87,8 @@ def solve(raw: bytes, settings: Settings | None = None) -> Answer:
     """Answer the request ``raw`` (JSON bytes) as the service would."""
     started = time.perf_counter()
     settings = settings or Settings()
+    if len(raw) > settings.max_body_bytes:
+        return _problem(errors.ProblemAnswer(errors.request_too_large(settings.max_body_bytes, None)))
     try:
         body = json.loads(raw)
     except ValueError as exc:  # JSONDecodeError, or bytes that are not UTF-8

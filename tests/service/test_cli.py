@@ -88,6 +88,19 @@ def test_the_caps_hold(monkeypatch, capsysbinary):
                                                                          {"cap": 2})
 
 
+def test_a_body_over_the_cap_is_the_services_413(client, api_settings, monkeypatch, capsysbinary):
+    raw = json.dumps({**PANDA, "name": " " * api_settings.max_body_bytes}).encode()
+    monkeypatch.setenv("TOPP_MAX_BODY_BYTES", str(api_settings.max_body_bytes))
+    stdin(monkeypatch, raw)
+    assert main(["solve", "-"]) == EXIT_PROBLEM
+    problem = json.loads(capsysbinary.readouterr().err)
+    served = client.post("/v1/trajectories", content=raw, headers={"content-type": "application/json"}).json()
+    for body in (problem, served):
+        body.pop("instance", None)  # the server's route; the command line reads the shape only below the cap
+    served.pop("request_id")
+    assert problem == served and problem["status"] == 413 and problem["details"] == {"cap": api_settings.max_body_bytes}
+
+
 def without_item_timing(batch: dict) -> list[dict]:
     return [{**r, "body": without_timing(r["body"])} if "body" in r else r for r in batch["results"]]
 
