@@ -56,6 +56,11 @@ feasible trajectory, the problem is solved again with one segment per piece.
 
 Warm start: the TOPP-RA solution rescaled uniformly in time to T (for ``time``: to 1.1 T_min);
 re-solves start from the last solution and its multipliers (IPOPT warm start, ``WARM_OPTIONS``).
+Scaling: IPOPT sees every variable in units of the motion (``layout.Units``: r in R, times in the
+warm start's T and its stage duration), so a 1e-5 rad move is the same NLP as a 1 rad one; the
+objective is scaled to 1 at a smooth motion through the warm start's nodes (``rounds.Attempt.reference``:
+the quintic time scaling), not at the warm start, whose stages carry no jerk where TOPP-RA's speed
+steps (velocity limits alone).
 Derivatives for IPOPT are built per stage and scattered into place (see ``build.nlp``).
 
 Solver control: IPOPT silent (print_level 0, sb yes, print_time off), at most ``MAX_ITER``

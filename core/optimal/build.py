@@ -5,13 +5,15 @@ A problem structure is (N stages, n joints, objective, the limited quantities, d
 the CPU budget, frame speed limit or not, K collocation points per stage): every number of a
 particular problem (path pieces, limits, weights, bounds) enters through p, so one Nlp serves
 every path of that structure. x and p are laid out as ``layout.Variables`` and
-``layout.Parameters`` say; r-units as there (r the chord length along the path, t in s). The NLP:
+``layout.Parameters`` say; r-units as there (r the chord length along the path, t in s). IPOPT
+sees x in ``layout.Units`` (every variable O(1)), the continuity residuals in the units of r, v, a
+and the total time in tau; the units enter through p like every other datum. The NLP:
 
     min  scale * (sum_k h_k for ``time``, else sum_k Simpson integral of the stage's integrand:
                   sum_j w_j qddd_j^2 (``jerk``, rad^2/s^5 s) or sum_j w_j tau_j^2 (``energy``))
     s.t. continuity of (r, v, a) from stage to stage (3 N), limit ratios at every collocation
          point (K per stage, n per limited quantity [+ 2 squared frame speed ratios]), equal
-         durations inside a segment (N - 1), the total time (1).
+         durations inside a segment (N - 1), the total time over tau (1).
 """
 
 from __future__ import annotations
@@ -58,14 +60,18 @@ def point_function(ca, n: int, dynamics: bool):
 
 def stage_function(ca, point, params: Parameters, limited: list[str], objective: str, frame: bool = False):
     """One stage as a CasADi Function (SX inside, mapped over the stages by ``nlp``):
-    (x_k (3), x_k+1 (3), j, h, then one stage's blocks of ``params`` (``layout.STAGE_BLOCKS``)) ->
-    (continuity residual (3), limit ratios at the K collocation points (K (n len(limited) [+ 2])),
-    Simpson integral of the objective's integrand over the stage). With ``frame`` the ratios of a
-    point end with the squared frame speed ratios rate2(r) r_dot^2 / limit^2 (``frame_coefficients``)."""
+    (x_k (3), x_k+1 (3), j, h, all in ``layout.Units``, then one stage's blocks of ``params``
+    (``layout.STAGE_BLOCKS``)) -> (continuity residual (3, in the units of r, v, a), limit ratios
+    at the K collocation points (K (n len(limited) [+ 2])), Simpson integral of the objective's
+    integrand over the stage). With ``frame`` the ratios of a point end with the squared frame
+    speed ratios rate2(r) r_dot^2 / limit^2 (``frame_coefficients``)."""
     K = params.points
-    xk, xk1 = ca.SX.sym("xk", 3), ca.SX.sym("xk1", 3)
-    j, h = ca.SX.sym("j"), ca.SX.sym("h")
+    xs, xs1 = ca.SX.sym("xk", 3), ca.SX.sym("xk1", 3)
+    js, hs = ca.SX.sym("j"), ca.SX.sym("h")
     blocks = {name: ca.SX.sym(name, *shape) for name, shape in params.stage_shapes().items()}
+    length, tau, tau_h = (blocks["units"][i] for i in range(3))
+    state_unit = ca.vertcat(length, length / tau, length / tau**2)
+    xk, xk1, j, h = xs * state_unit, xs1 * state_unit, js * length / tau**3, hs * tau_h
     C, Cd, Cf = blocks["coefficients"], blocks["dynamics"], blocks["frame"]
     rcs, hws = blocks["centres"], blocks["half_widths"]
     inv, wt, invf = blocks["inverse_limits"], blocks["weights"], blocks["inverse_frame_limits"]
@@ -89,9 +95,9 @@ def stage_function(ca, point, params: Parameters, limited: list[str], objective:
         elif objective == "energy":
             f.append(ca.dot(wt, outs["torque"] ** 2))
         if i_pt == K - 1:
-            cont = xk1 - ca.vertcat(rl, vl, al)
+            cont = (xk1 - ca.vertcat(rl, vl, al)) / state_unit
     integral = h * sum(float(c) * fi for c, fi in zip(simpson_weights(K), f, strict=True)) if f else ca.SX(0)
-    ins = [xk, xk1, j, h, *(blocks[name] for name in STAGE_BLOCKS)]
+    ins = [xs, xs1, js, hs, *(blocks[name] for name in STAGE_BLOCKS)]
     return ca.Function("stage", ins, [cont, ca.vertcat(*ratios), integral])
 
 
@@ -99,7 +105,7 @@ class Nlp:
     """IPOPT on the NLP of one problem structure; every datum of a problem enters through p.
 
     ``variables``, ``parameters``: the layouts of x and p (``layout``). ``objective``: CasADi
-    Function (x, p) -> the objective before its scale (p's last entry). ``cold``: IPOPT from x0
+    Function (x in units, p) -> the objective before its scale (p's last entry). ``cold``: IPOPT from x0
     alone. ``warm()``: IPOPT from x0 and the last solve's multipliers, close to the barrier's end
     (``WARM_OPTIONS``), for re-solves (points moved to another piece, tightened margins); built
     on first use, a one-solve problem never needs it.
@@ -174,11 +180,12 @@ def nlp(
     Prow = ca.DM(ca.Sparsity.triplet((3 + R) * N, (3 + R) * N, rows.tolist(), list(range((3 + R) * N))), 1.0)
 
     E, JE = f_e.map(N)(Z, *data)
-    lin = ca.vertcat(ca.vec(mask * (H[1:] - H[:-1])), ca.sum2(H))  # linear in x
+    tau, tau_h = parts["units"][1, 0], parts["units"][2, 0]
+    lin = ca.vertcat(ca.vec(mask * (H[1:] - H[:-1])), ca.sum2(H) * (tau_h / tau))  # linear in x
     g = ca.vertcat(ca.mtimes(Prow, ca.vec(E)), lin)
     jac_g = ca.vertcat(ca.mtimes(ca.mtimes(Prow, ca.diagcat(*ca.horzsplit(JE, 8))), A.T), ca.jacobian(lin, x))
     integrals, GI = f_i.map(N)(Z, *data)
-    raw = ca.sum2(H) if objective == "time" else ca.sum2(integrals)
+    raw = ca.sum2(H) * tau_h if objective == "time" else ca.sum2(integrals)  # s, or the integral
     f = fscale * raw
     grad_f = ca.gradient(f, x) if objective == "time" else fscale * ca.mtimes(A, ca.vec(GI))
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])

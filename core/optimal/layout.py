@@ -10,6 +10,11 @@ x, ``Variables(N)``, (3 (N+1) + 2 N,):
     states     (N+1, 3)  (r, v = dr/dt, a = d2r/dt2) at every node, node after node
     jerks      (N,)      the constant path jerk j = d3r/dt3 of every stage
     durations  (N,)      every stage's duration h (s)
+  IPOPT sees x in ``Units``: x / ``Units.of(variables)``, r in L, v in L/tau, a in L/tau^2, j in
+  L/tau^3 and h in tau_h (L the path's chord length R, tau the total time of the warm start, tau_h
+  its stage duration), so that every variable is O(1) whatever the size of the motion: in SI
+  units a 0.01 rad UR5 motion has r ~ 1e-2, h ~ 1e-3 and j ~ 1e4, and IPOPT, which does not scale
+  variables, crawled through 70 iterations (137 for 1 mrad, out of its CPU budget at 1e-5 rad).
 
 p, ``Parameters(N, n, K, L)``, blocks in this order, each column-major (CasADi's ``vec``); the
 stage blocks are N per-stage matrices side by side (how a mapped CasADi Function takes them):
@@ -21,6 +26,7 @@ stage blocks are N per-stage matrices side by side (how a mapped CasADi Function
     inverse_limits        (n, L)        1 / limit per joint and limited quantity
     weights               (n, 1)        objective weights w
     inverse_frame_limits  (2, 1)        1 / frame speed limit^2, linear and angular (0: unlimited)
+    units                 (3, 1)        L (r), tau (s), tau_h (s): ``Units.block``
   and then
     same_segment          (1, N-1)      1 where stages k and k+1 are of one segment (equal durations)
     scale                 (1, 1)        objective scale (the objective is about 1 at the warm start)
@@ -38,7 +44,7 @@ import numpy as np
 from .pieces import DYNAMICS_DEGREE
 
 STAGE_BLOCKS = ("coefficients", "centres", "dynamics", "half_widths", "frame", "inverse_limits", "weights",
-                "inverse_frame_limits")
+                "inverse_frame_limits", "units")
 STAGE_INPUTS = 4  # a stage Function's inputs before its parameter blocks: x_k, x_k+1, j_k, h_k
 
 
@@ -58,6 +64,31 @@ def simpson_weights(K: int) -> np.ndarray:
     w = np.ones(K)
     w[1:-1:2], w[2:-1:2] = 4.0, 2.0
     return w / (3.0 * (K - 1))
+
+
+@dataclass(frozen=True)
+class Units:
+    """The units IPOPT sees x in: ``length`` L of r, ``time`` tau of v, a and j (s), ``stage_time``
+    tau_h of the durations (s); each variable is its value over its unit (see the module docstring)."""
+
+    length: float
+    time: float
+    stage_time: float
+
+    def block(self) -> np.ndarray:
+        """(3, 1): the ``units`` block of one stage in p."""
+        return np.array([[self.length], [self.time], [self.stage_time]])
+
+    def states(self) -> np.ndarray:
+        """(3,) the units of r, v, a."""
+        L, tau = self.length, self.time
+        return np.array([L, L / tau, L / tau**2])
+
+    def of(self, variables: Variables) -> np.ndarray:
+        """(size,) the unit of every entry of x: x / units.of(variables) is what IPOPT sees."""
+        N = variables.stages
+        return variables.pack(np.tile(self.states(), (N + 1, 1)), np.full(N, self.length / self.time**3),
+                              np.full(N, self.stage_time))
 
 
 @dataclass(frozen=True)
@@ -110,13 +141,15 @@ class Variables:
         tau = self.durations(x)[:, None] * fractions
         return advance(X[:-1, 0:1], X[:-1, 1:2], X[:-1, 2:3], self.jerks(x)[:, None], tau)[0]
 
-    def jumps(self, x: np.ndarray) -> np.ndarray:
+    def jumps(self, x: np.ndarray, units: Units | None = None) -> np.ndarray:
         """(3,) the largest jump of r, v, a at a node between the end of the stage arriving (by the
-        stage map) and the node, relative to that state's largest magnitude (and 1)."""
+        stage map) and the node, relative to that state's largest magnitude (and its unit in
+        ``units``, default 1: a state that stays near zero is measured in its unit)."""
         X = self.states(x)
         r, v, a = X[:-1].T
         end = np.column_stack(advance(r, v, a, self.jerks(x), self.durations(x)))
-        return np.abs(end - X[1:]).max(axis=0) / (1.0 + np.abs(X).max(axis=0))
+        unit = np.ones(3) if units is None else units.states()
+        return np.abs(end - X[1:]).max(axis=0) / np.maximum(np.abs(X).max(axis=0), unit)
 
 
 @dataclass(frozen=True)
@@ -132,7 +165,8 @@ class Parameters:
     def stage_shapes(self) -> dict[str, tuple[int, int]]:
         """(rows, columns) of every stage block of one stage, in order."""
         n, K, D1 = self.joints, self.points, DYNAMICS_DEGREE + 1
-        shapes = ((n, 6 * K), (K, 1), (3 * n, D1 * K), (K, 1), (2, D1 * K), (n, self.limited), (n, 1), (2, 1))
+        shapes = ((n, 6 * K), (K, 1), (3 * n, D1 * K), (K, 1), (2, D1 * K), (n, self.limited), (n, 1), (2, 1),
+                  (3, 1))
         return dict(zip(STAGE_BLOCKS, shapes, strict=True))
 
     def shapes(self) -> dict[str, tuple[int, int]]:

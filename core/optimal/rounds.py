@@ -30,7 +30,7 @@ from ..paths import JointPath, chord_length_knots
 from ..trajectory import JerkTimedTrajectory, PathTrajectory
 from ..verify import ratio_to_limit
 from .build import nlp
-from .layout import Variables
+from .layout import Units, Variables
 from .pieces import PieceData
 from .segments import Segments, group_pieces
 from .solve import NlpData, Solver, Tally
@@ -43,7 +43,12 @@ MARGINS = {"velocity": 0.999, "acceleration": 0.997, "jerk": 0.995, "torque": 0.
            "cartesian_linear_velocity": 0.999, "cartesian_angular_velocity": 0.999}
 FRAME_SPEEDS = ("cartesian_linear_velocity", "cartesian_angular_velocity")  # names as in core.verify
 MAX_ROUNDS = 6  # solves with tightened margins, grouped layout (warm-started: cheap)
-MAX_ROUNDS_EXACT = 3  # the same, one segment per piece
+# The same, one segment per piece. The margins do not always tame a jerk peak between the collocation
+# points: on the blended path of tests/core/test_optimal.py (jerk-limited time, 30 stages) rounds 1-4 exceed
+# the jerk limit by 23-40% (3.427 .. 3.448 s) with the variables in units (layout.Units), round 5 is feasible
+# at 3.742 s; before, round 3 was at 3.694 s (and at 60 stages all 3 rounds failed, 1.52). Issue 12's
+# jerk-limited solver replaces this path.
+MAX_ROUNDS_EXACT = 5
 MAX_REASSIGN = 3  # re-solves per round for collocation points that moved to another path piece
 TIME_WARM_FACTOR = 1.1
 
@@ -157,7 +162,9 @@ class Attempt:
         jerky = pb.objective == "jerk" or pb.limits.jerk is not None
         self.segments = Segments.create(piece_t, pb.stages, pb.knots_r(), pb.corners, group, jerky)
         self.stops = self.segments.nodes_starting(pb.corners)  # nodes at the corners: the motion stops there
-        self.x = self.warm_start(self.segments.stage_durations(piece_t))
+        h0 = self.segments.stage_durations(piece_t)
+        self.units = Units(pb.R, float(h0.sum()), float(h0.mean()))
+        self.x = self.warm_start(h0)
         self.pieces = self.segments.assign(self.segments.point_positions(self.x))
         N = self.segments.stages
         self.margins = {q: np.full(N, m) for q, m in MARGINS.items()}  # per stage
@@ -184,6 +191,33 @@ class Attempt:
         v[self.stops] = a[self.stops] = 0.0
         return seg.variables.pack(np.column_stack([r, v, a]), np.diff(a) / h0, h0)
 
+    def reference(self) -> np.ndarray | None:
+        """For ``jerk`` and ``energy``, the point the objective is scaled to 1 at (``Solver.solve``):
+        the nodes of the warm start, timed by the smooth time scaling r(t) = R u(t / T) of the
+        total time T, u the quintic with u(0) = 0, u(1) = 1, the path speeds of the ends and zero
+        path acceleration there (10 u^3 - 15 u^4 + 6 u^5 from rest to rest); None for ``time``.
+        Not the warm start itself: where TOPP-RA's speed steps (velocity limits alone) its
+        stages carry no jerk. At the same node positions, so that every collocation point stays
+        on the path piece assigned to it."""
+        pb = self.problem
+        if pb.T is None:
+            return None
+        T, R = pb.T, pb.R
+        v0, v1 = pb.v_start * T / R, pb.v_end * T / R  # du/dtheta at the ends, theta = t / T
+        # u(theta) = sum c_m theta^m: u(0) = 0, u'(0) = v0, u''(0) = 0, u(1) = 1, u'(1) = v1, u''(1) = 0
+        c3, c4, c5 = np.linalg.solve([[1, 1, 1], [3, 4, 5], [6, 12, 20]], [1 - v0, v1 - v0, 0.0])
+        u = np.polynomial.Polynomial([0.0, v0, 0.0, c3, c4, c5])
+        theta = np.linspace(0.0, 1.0, 4001)
+        table = np.maximum.accumulate(u(theta))  # where u is not monotone (fast ends), its hull
+        variables = self.segments.variables
+        r = variables.states(self.x)[:, 0]
+        tk = T * np.interp(r / R, table, theta)
+        tk = np.maximum.accumulate(tk)
+        h = np.maximum(np.diff(tk), 1e-9 * T)
+        tk = np.concatenate(([0.0], np.cumsum(h)))
+        v, a = R / T * u.deriv(1)(tk / T), R / T**2 * u.deriv(2)(tk / T)
+        return variables.pack(np.column_stack([r, v, a]), np.diff(a) / h, h)
+
     def run(self) -> tuple[JerkTimedTrajectory, verify.Check, str]:
         """Rounds until the dense check accepts or the rounds run out: the last trajectory, its
         check and IPOPT's last status."""
@@ -203,7 +237,7 @@ class Attempt:
         to it, and where the solution moves a point to another piece, re-assign and re-solve."""
         seg = self.segments
         for _ in range(MAX_REASSIGN + 1):
-            x, status = self.solver.solve(self.data(), self.x)
+            x, status = self.solver.solve(self.data(), self.x, self.reference())
             self.x = x
             moved = seg.assign(seg.point_positions(x), self.pieces)
             if moved is self.pieces:
@@ -240,7 +274,7 @@ class Attempt:
             bound += [self.margins[q][:, None] ** 2 for q in FRAME_SPEEDS]  # the ratios are squared
         blocks = {**pb.pieces.parameters(self.pieces), "inverse_limits": np.tile(inv, (1, N)),
                   "weights": np.tile(pb.weights[:, None], (1, N)), "inverse_frame_limits": np.tile(invf, (1, N)),
-                  "same_segment": seg.same_segment()[None, :]}
+                  "units": np.tile(self.units.block(), (1, N)), "same_segment": seg.same_segment()[None, :]}
         p = self.solver.nlp.parameters.pack(blocks)
         bound = np.tile(np.hstack(bound), (1, seg.points)).ravel()
         total = (0.0, np.inf) if pb.T is None else (pb.T, pb.T)
@@ -269,6 +303,7 @@ class Attempt:
             variables.pack(ubx, np.full(N, inf), np.full(N, max(100.0 * t_min, pb.T or 0.0))),
             lbg,
             ubg,
+            self.units,
         )
 
 

@@ -1,8 +1,13 @@
 """Running IPOPT: one solve after another on one NLP, each from the last, and what is accepted.
 
 The first solve of an ``Nlp`` (``build.nlp``) starts from x0 alone, its objective scaled to about
-1 at x0; every later one from x0 and the last solve's multipliers (``Nlp.warm``), at the same
-scale. A solve is accepted when IPOPT's return status is one of ``ACCEPTED`` and its stages join
+1 at a reference point (a smooth motion of the same total time, ``rounds.Attempt.reference``; x0
+where there is none); every later one from x0 and the last solve's multipliers (``Nlp.warm``), at
+the same scale. Not at x0 for jerk and energy: a TOPP-RA warm start under velocity limits alone
+has its speed steps in the continuity residuals and no jerk in its stages, so the objective at x0
+was 7e-28 and its scale 1.5e27 (IPOPT: Error_In_Step_Computation). IPOPT sees x, its bounds and the
+total time in ``NlpData.units`` (``layout.Units``); a solve takes and gives x in SI units. A solve
+is accepted when IPOPT's return status is one of ``ACCEPTED`` and its stages join
 (``check_continuity``); anything else raises ``SolverFailed`` with ``details["status"]``. IPOPT
 iterations and seconds, and (grid points, duration) of every solve, are tallied over all solves of
 one optimise call (``Tally``).
@@ -17,7 +22,7 @@ import numpy as np
 
 from ..errors import SolverFailed
 from .build import Nlp
-from .layout import Parameters, Variables
+from .layout import Parameters, Units, Variables
 
 ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 CONTINUITY_TOLERANCE = 1e-7  # relative to each state's largest magnitude (and 1)
@@ -25,14 +30,16 @@ CONTINUITY_TOLERANCE = 1e-7  # relative to each state's largest magnitude (and 1
 
 @dataclass(frozen=True)
 class NlpData:
-    """The numbers of one solve: p without its objective scale (``Parameters.pack``), bounds of x
-    (``Variables.pack``) and of the constraints g."""
+    """The numbers of one solve: p without its objective scale (``Parameters.pack``, its ``units``
+    block those of ``units``), bounds of x (``Variables.pack``, SI units) and of the constraints g
+    (the last, the total time, in s)."""
 
     p: np.ndarray
     lbx: np.ndarray
     ubx: np.ndarray
     lbg: np.ndarray
     ubg: np.ndarray
+    units: Units
 
 
 @dataclass
@@ -54,9 +61,14 @@ class Solver:
         self.lam_x: np.ndarray | None = None  # multipliers of the last solve
         self.lam_g: np.ndarray | None = None
 
-    def solve(self, data: NlpData, x0: np.ndarray) -> tuple[np.ndarray, str]:
-        """The solution x from x0 and IPOPT's return status; SolverFailed if it is not accepted."""
-        bounds = {"lbx": data.lbx, "ubx": data.ubx, "lbg": data.lbg, "ubg": data.ubg}
+    def solve(self, data: NlpData, x0: np.ndarray, reference: np.ndarray | None = None) -> tuple[np.ndarray, str]:
+        """The solution x from x0 (SI units both) and IPOPT's return status; SolverFailed if it is
+        not accepted. ``reference``: the point (SI units) the first solve scales the objective to 1 at."""
+        unit = data.units.of(self.nlp.variables)
+        lbg, ubg = data.lbg.copy(), data.ubg.copy()
+        lbg[-1], ubg[-1] = lbg[-1] / data.units.time, ubg[-1] / data.units.time  # the total time, in tau
+        bounds = {"lbx": data.lbx / unit, "ubx": data.ubx / unit, "lbg": lbg, "ubg": ubg}
+        x0 = x0 / unit
         if self.lam_g is not None:
             scale = self.scale
             p = Parameters.scaled(data.p, scale)
@@ -64,8 +76,11 @@ class Solver:
             solver = self.nlp.warm()
             sol = solver(x0=x0, p=p, **bounds, lam_x0=self.lam_x, lam_g0=self.lam_g)
         else:
-            f0 = abs(float(self.nlp.objective(x0, Parameters.scaled(data.p, 1.0))))
-            scale = 1.0 / f0 if f0 > 0 else 1.0  # objective ~1 at the warm start
+            at = x0 if reference is None else reference / unit
+            f0 = abs(float(self.nlp.objective(at, Parameters.scaled(data.p, 1.0))))
+            if not f0 > 0:
+                f0 = abs(float(self.nlp.objective(x0, Parameters.scaled(data.p, 1.0))))
+            scale = 1.0 / f0 if f0 > 0 else 1.0  # objective ~1 at the reference
             p = Parameters.scaled(data.p, scale)
             t0 = time.perf_counter()
             solver = self.nlp.cold
@@ -85,19 +100,20 @@ class Solver:
                 iterations=iters,
             )
         self.scale, self.lam_x, self.lam_g = scale, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel()
-        x = np.asarray(sol["x"]).ravel()
+        x = np.asarray(sol["x"]).ravel() * unit
         self.tally.iterations += iters
         self.tally.seconds += secs
-        check_continuity(self.nlp.variables, x, status, self.tally.iterations)
+        check_continuity(self.nlp.variables, x, status, self.tally.iterations, data.units)
         return x, status
 
 
-def check_continuity(variables: Variables, x: np.ndarray, status: str, iterations: int) -> None:
+def check_continuity(variables: Variables, x: np.ndarray, status: str, iterations: int,
+                     units: Units | None = None) -> None:
     """SolverFailed when the stages of x do not join: IPOPT accepts (Solved_To_Acceptable_Level) with a
     constraint violation up to 1e-2, and the dense check, which looks at limits, would not see the
     jump of position, speed or acceleration at a node that such a violation means. ``status`` and
-    ``iterations``: IPOPT's, for the message."""
-    jump = variables.jumps(x)
+    ``iterations``: IPOPT's, for the message; ``units``: those of the solve (``Variables.jumps``)."""
+    jump = variables.jumps(x, units)
     if jump.max() > CONTINUITY_TOLERANCE:
         raise SolverFailed(
             f"IPOPT stopped with status {status} after {iterations} iterations, but its stages do not "

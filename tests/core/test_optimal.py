@@ -79,6 +79,62 @@ def test_a_long_duration_is_solved_not_refused():
     assert np.abs(s - path.length * (10 * u**3 - 15 * u**4 + 6 * u**5)).max() <= 1e-3 * path.length
 
 
+def min_jerk_speed_limited(D: float, V: float, T: float, M: int = 60) -> float:
+    """The least int j^2 dt of a rest-to-rest motion over D in T with speed <= V at M - 1 instants:
+    an independent reference (SLSQP over M equal steps of constant jerk, the states linear in the
+    jerks). Converges from above as O(1/M^2): 157.63, 157.15, 157.03 at M = 60, 120, 240 for
+    D = V = 1, T = 1.5003."""
+    from scipy.optimize import minimize
+
+    dt = T / M
+    A = np.array([[1, dt, dt**2 / 2], [0, 1, dt], [0, 0, 1]])
+    b = np.array([dt**3 / 6, dt**2 / 2, dt])
+    S = np.zeros((M + 1, 3, M))  # states (r, v, a) after k steps = S[k] @ jerks
+    for k in range(M):
+        S[k + 1] = A @ S[k]
+        S[k + 1][:, k] += b
+    cons = [{"type": "eq", "fun": lambda j: S[M] @ j - [D, 0, 0], "jac": lambda j: S[M]},
+            {"type": "ineq", "fun": lambda j: V - S[1:M, 1] @ j, "jac": lambda j: -S[1:M, 1]}]
+    u = (np.arange(M) + 0.5) / M
+    res = minimize(lambda j: dt * j @ j, D / T**3 * (60 - 360 * u + 360 * u**2), jac=lambda j: 2 * dt * j,
+                   constraints=cons, method="SLSQP", options={"maxiter": 500, "ftol": 1e-12})
+    assert res.success, res.message
+    return float(res.fun)
+
+
+def test_jerk_objective_with_velocity_limits_only():
+    """Issue 12: one joint over 1 rad, velocity 1 rad/s and no other limit, time factor 1.5. Well
+    posed (the quintic would peak at 1.25 rad/s, so the limit binds), yet IPOPT stopped with
+    Error_In_Step_Computation: TOPP-RA's warm start steps in speed and has no jerk in its stages,
+    and the objective was scaled by 1 / 7e-28. Against an independent solve of the same problem
+    (``min_jerk_speed_limited``) and the unconstrained quintic's 720 D^2 / T^5 below it."""
+    path = JointPath(np.array([[0.0], [1.0]]))
+    limits = Limits.create(1, velocity=1.0)
+    res = optimal.optimise(path, limits, None, "jerk")
+    T = res.trajectory.duration
+    assert T == pytest.approx(1.5 * res.minimum_time, rel=1e-12) and res.minimum_time == pytest.approx(1.0, rel=1e-3)
+    report = verify.check(res.trajectory, limits)
+    assert report.feasible and report.max_ratio["velocity"] > 0.99  # the limit binds
+    reference = min_jerk_speed_limited(1.0, 1.0, T)
+    assert 720 / T**5 < reference
+    assert 0.995 * reference <= res.value["squared_jerk"] <= 1.02 * reference
+
+
+@pytest.mark.parametrize("size", [1e-2, 1e-5])
+def test_a_motion_and_its_scaled_copy_have_one_solution(size):
+    """The problem scaled in length (waypoints and limits x ``size``) is the same problem: the
+    same duration, the objective x size^2, and about as many IPOPT iterations (the NLP's variables
+    are O(1) in its units, layout.Units). Before, 1e-5 rad with a velocity limit returned a
+    squared jerk of 188 size^2 instead of 159 size^2, and the UR5's 0.01 rad motions took 70 to
+    137 iterations where 1 rad took 19."""
+    line = np.array([[0.0], [1.0]])
+    base = optimal.optimise(JointPath(line), Limits.create(1, velocity=1.0), None, "jerk", duration=1.5, stages=30)
+    small = optimal.optimise(JointPath(size * line), Limits.create(1, velocity=size), None, "jerk", duration=1.5,
+                             stages=30)
+    assert small.value["squared_jerk"] == pytest.approx(base.value["squared_jerk"] * size**2, rel=1e-4)
+    assert small.nlp_iterations <= base.nlp_iterations + 5
+
+
 def test_jerk_objective_on_an_ell_with_a_corner_is_two_minimum_jerk_quintics():
     """Joint path (0,0) -> (1,0) -> (1,1) with a corner at the middle waypoint: the motion stops
     there (speed and path acceleration 0), so each leg is a rest-to-rest line; least total jerk

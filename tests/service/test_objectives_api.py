@@ -120,6 +120,22 @@ def test_below_minimum_time_states_the_minimum(client):
     assert f"{minimum:.6g}" in body["detail"]
 
 
+@pytest.mark.parametrize("objective", ["jerk", "energy"])
+@pytest.mark.parametrize("step", [1e-2, 1e-5])
+def test_ur5_short_moves_without_acceleration_limits(client, objective, step):
+    """Issue 12: UR5, two waypoints, no acceleration limit (so its velocity and effort limits
+    apply): a 504 after 10 s. The NLP was badly scaled for short moves (SI units: r ~ 1e-2, stage
+    durations ~ 1e-3 s, path jerks ~ 1e4 for 0.01 rad): 70 IPOPT iterations at 0.01 rad, 137 at
+    1 mrad, out of the CPU budget at 1e-5 rad. In units of the motion (core.optimal.layout.Units)
+    the same problem takes as many iterations as a long move."""
+    start = [0.0, -1.2, 1.5, -1.9, -1.57, 0.0]
+    goal = [start[0] + step, *start[1:]]
+    data = ok(post(client, {"robot": "ur5", "waypoints": [start, goal], "objective": objective, "gridpoints": 31}))
+    assert data["limits_applied"]["torque"]["source"] == ["default"] * 6
+    assert data["solver"]["nlp_iterations"] <= 40
+    assert data["duration"] == pytest.approx(1.5 * data["minimum_time"], rel=1e-9)
+
+
 def test_over_budget_is_504_and_the_worker_is_replaced(small_pool_client, wait_ready):
     """The small pool's budget is 0.1 s: building and solving a 200-stage Panda problem takes
     seconds. IPOPT's own CPU limit is the same budget, so the pool's timeout answers first."""
