@@ -338,8 +338,8 @@ def _solve_optimal(problem: TrajectoryProblem, budget: Budget) -> _Solved:
         SolverReport(
             method="casadi-ipopt-piecewise-constant-path-jerk",
             gridpoints=result.grid_size,
-            estimated_excess=None,
-            converged=True,
+            estimated_excess=result.estimated_excess,
+            converged=result.converged,
             iterations=[tuple(it) for it in result.rounds],
             status=result.status,
             nlp_iterations=result.nlp_iterations,

@@ -388,9 +388,16 @@ class SolverReport(Answer):
     method: str = Field(description="toppra-seidel-interpolation or casadi-ipopt-piecewise-constant-path-jerk")
     gridpoints: int = Field(description="grid points (TOPP-RA) or nodes, stages + 1 (CasADi) of the answer")
     estimated_excess: float | None = Field(
-        description="predicted relative excess of the duration over the true minimum time"
+        description="estimated relative excess over the optimum. TOPP-RA: of the duration over the true minimum "
+        "time. CasADi objectives: of objective_value (jerk: squared_jerk, energy: energy; jerk-limited time: the "
+        "duration) over the optimum of the same problem, measured on the answer: a second solve on about half the "
+        "stages (discretisation error of order 2: |J(N/2) - J(N)| / 3) plus the first-order cost of the limit "
+        "margins (IPOPT's multipliers); null when that second solve could not be run (it failed, the stages "
+        "cannot be halved, or no time was left)"
     )
-    converged: bool = Field(description="estimated_excess is known and within the tolerance (5e-4)")
+    converged: bool = Field(
+        description="estimated_excess is known and within the tolerance (TOPP-RA 5e-4, CasADi objectives 1e-2)"
+    )
     iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve")
     status: str | None = Field(None, description="CasADi objectives: IPOPT return status")
     nlp_iterations: int | None = Field(None, description="CasADi objectives: IPOPT iterations")

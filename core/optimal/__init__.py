@@ -64,8 +64,15 @@ steps (velocity limits alone).
 Derivatives for IPOPT are built per stage and scattered into place (see ``build.nlp``).
 
 Solver control: IPOPT silent (print_level 0, sb yes, print_time off), at most ``MAX_ITER``
-iterations and ``budget_s`` seconds of CPU time; a return status other than Solve_Succeeded /
-Solved_To_Acceptable_Level raises ``SolverFailed`` with ``details["status"]`` the IPOPT status.
+iterations, ``budget_s`` seconds of CPU time and ``build.WALL_SHARE`` of it in wall time; a return
+status other than Solve_Succeeded / Solved_To_Acceptable_Level raises ``SolverFailed`` with
+``details["status"]`` the IPOPT status. Before any solve the cost is predicted (``cost``): over
+half of ``budget_s`` it is ``BudgetExceeded`` at gridpoints, naming the prediction and what fits.
+
+Accuracy (``accuracy``): every answer is solved again on about half its stages; with the order 2
+of the discretisation error (measured) and the margins' first-order cost (IPOPT's multipliers),
+``OptimalResult.estimated_excess`` is the relative excess of the objective (for ``time``: of the
+duration) over the optimum of the problem; ``converged`` when it is <= 1e-2.
 
 Reported figures (``figures``): the integrated weighted squared jerk (rad^2 / s^5) and energy
 (N^2 m^2 s) by 4-point Gauss-Legendre quadrature on every smooth piece of a trajectory, from its
@@ -80,7 +87,8 @@ Modules, each owning one part: ``objectives`` (``optimise``, its checks and resu
 ``MAX_POINTS``, ``ASSIGN_TOLERANCE``), ``layout`` (the decision and parameter vectors, the stage
 map), ``pieces`` (the path's pieces as polynomials; ``DYNAMICS_DEGREE``), ``build`` (CasADi, the
 IPOPT solvers and their cache; ``MAX_ITER``, ``WARM_OPTIONS``), ``solve`` (IPOPT runs, warm starts,
-what is accepted), ``figures``. Tuning constants live in their module; set them there.
+what is accepted), ``figures``, ``cost`` (the predicted time of a solve), ``accuracy`` (the
+estimated excess). Tuning constants live in their module; set them there.
 """
 
 from .build import load_backend

@@ -31,6 +31,7 @@ WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_strategy": "adap
                 "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6,
                 "ipopt.warm_start_mult_bound_push": 1e-6}
 CACHE_SIZE = 8  # problem structures kept per process
+WALL_SHARE = 0.8  # of the time budget one IPOPT solve may take (wall time)
 
 
 def load_backend():
@@ -132,6 +133,12 @@ def clear_cache() -> None:
     _CACHE.clear()
 
 
+def cached(N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None,
+           frame: bool = False, K: int = 3) -> bool:
+    """Whether ``nlp`` of these arguments is built already in this process."""
+    return (N, n, objective, limited, dynamics, budget, MAX_ITER, frame, K) in _CACHE
+
+
 def nlp(
     N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None,
     frame: bool = False, K: int = 3,
@@ -203,7 +210,9 @@ def nlp(
         "hess_lag": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(hess)]),
     }
     if budget is not None:
+        # IPOPT stops itself (a 422 naming its status) before the pool's timeout (a 504) would kill it.
         opts["ipopt.max_cpu_time"] = float(budget)
+        opts["ipopt.max_wall_time"] = WALL_SHARE * float(budget)
     definition = {"x": x, "p": p, "f": f, "g": g}
     entry = Nlp(ca, definition, opts, ca.Function("raw", [x, p], [raw]), variables, params)
     if len(_CACHE) >= CACHE_SIZE:

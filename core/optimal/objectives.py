@@ -1,12 +1,14 @@
 """The entry point: ``optimise(path, limits, robot, objective, ...)``, its checks of the request,
 its total time T (s), per-joint weights (n,), and its result ``OptimalResult`` (the trajectory,
-T_min in s, IPOPT's status, iterations and seconds, (grid points, duration in s) per solve, and
-the ``figures`` of the result and of TOPP-RA stretched to its duration). The solve itself is
-``rounds.Problem.solve``.
+T_min in s, IPOPT's status, iterations and seconds, (grid points, duration in s) per solve, the
+``figures`` of the result and of TOPP-RA stretched to its duration, and its ``accuracy``). Before
+any solve its predicted cost is checked against the time budget (``cost.check``). The solve
+itself is ``rounds.Problem.solve``; the accuracy estimate ``accuracy.estimate``.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,8 +18,10 @@ from ..limits import Limits
 from ..paths import JointPath
 from ..topp import time_optimal
 from ..trajectory import JerkTimedTrajectory
+from . import accuracy, cost
+from .accuracy import Accuracy
 from .figures import figures
-from .rounds import Problem
+from .rounds import Problem, Solved
 from .solve import Tally
 
 OBJECTIVES = ("jerk", "energy", "time")
@@ -36,9 +40,21 @@ class OptimalResult:
     status: str  # IPOPT return status of the last solve
     nlp_iterations: int  # IPOPT iterations, all solves
     nlp_seconds: float  # IPOPT wall time, all solves
+    nlp_cpu_seconds: float  # IPOPT process CPU time, all solves
     rounds: list[tuple[int, float]] = field(default_factory=list)  # (grid points, duration) per solve
     value: dict = field(default_factory=dict)  # figures of the result (see ``figures``)
     comparison: dict = field(default_factory=dict)  # figures of TOPP-RA stretched to the duration
+    accuracy: Accuracy = field(default_factory=lambda: Accuracy(None))  # estimated excess (``accuracy``)
+    predicted_seconds: float | None = None  # the cost predicted before solving (``cost.Prediction``)
+
+    @property
+    def estimated_excess(self) -> float | None:
+        """Relative excess of the objective over its optimum (``accuracy``); None: unknown."""
+        return self.accuracy.excess
+
+    @property
+    def converged(self) -> bool:
+        return self.accuracy.converged
 
     @property
     def grid_size(self) -> int:
@@ -83,6 +99,7 @@ def optimise(
     budget_s: float | None = None,
     joint_names: tuple[str, ...] | None = None,
     group: bool = True,
+    estimate: bool = True,
 ) -> OptimalResult:
     """Solve ``objective`` along ``path``; see the package docstring.
 
@@ -90,8 +107,16 @@ def optimise(
     N (default ``DEFAULT_STAGES``); ``budget_s`` bounds the CPU time of each IPOPT solve (s).
     ``group``: short path pieces are grouped into segments (``group_pieces``), with one segment
     per piece where that gives no feasible trajectory; False: one segment per piece only (the
-    exact layout, about 3 stages per piece; for comparisons).
+    exact layout, about 3 stages per piece; for comparisons). ``estimate``: measure the answer's
+    accuracy (``accuracy.estimate``: a second solve on half the stages); False: ``accuracy`` unknown.
+
+    With ``budget_s`` (the time budget of the request, s, from this call on), a problem whose
+    predicted cost (``cost.Prediction``: its solve and the estimate's) exceeds it is refused before
+    any IPOPT solve (BudgetExceeded at gridpoints), and the steps that come after the first solve
+    (the one-segment-per-piece fallback, the estimate's solve) are skipped where they would pass it.
     """
+    started = time.perf_counter()
+    deadline = None if budget_s is None else started + float(budget_s)
     N = _checked_stages(objective, limits, robot, stages)
     w = weight_vector(weights, path.dof)
     if joint_names is None:
@@ -108,9 +133,19 @@ def optimise(
     problem = Problem.create(
         path, limits, robot, objective, T, topp, w, start_path_velocity, end_path_velocity, N, budget_s, group
     )
+    solves = [problem.prediction()]
+    if estimate:
+        solves.append(accuracy.half_problem(problem).prediction())
+    prediction = cost.Prediction(tuple(solves))
+    cost.check(prediction, budget_s, objective, problem.stages, spent=time.perf_counter() - started)
     tally = Tally()
-    traj, status = problem.solve(tally)
-    return _result(problem, robot, traj, status, tally)
+    solved = problem.solve(tally, deadline)
+    value = figures(solved.trajectory, robot, w)
+    acc = (accuracy.estimate(problem, solved, value, robot, tally, deadline) if estimate
+           else accuracy.Accuracy(None, reason="not asked"))
+    result = _result(problem, robot, solved, value, acc, tally)
+    result.predicted_seconds = prediction.seconds
+    return result
 
 
 def _checked_stages(objective: str, limits: Limits, robot, stages: int | None) -> int:
@@ -154,10 +189,11 @@ def _total_time(objective: str, duration: float | None, time_factor: float | Non
     return T
 
 
-def _result(problem: Problem, robot, traj: JerkTimedTrajectory, status: str, tally: Tally) -> OptimalResult:
+def _result(problem: Problem, robot, solved: Solved, value: dict, acc: accuracy.Accuracy,
+            tally: Tally) -> OptimalResult:
     """The result with its figures and those of TOPP-RA stretched to its duration."""
     objective, w = problem.objective, problem.weights
-    value = figures(traj, robot, w)
+    traj, status = solved.trajectory, solved.status
     comparison = figures(problem.topp, robot, w, duration=traj.duration if objective != "time" else None)
     comparison["method"] = (
         "toppra, stretched uniformly in time to the duration"
@@ -165,7 +201,8 @@ def _result(problem: Problem, robot, traj: JerkTimedTrajectory, status: str, tal
         else "toppra minimum time (no jerk limits)"
     )
     return OptimalResult(
-        traj, objective, problem.t_min, status, tally.iterations, tally.seconds, tally.rounds, value, comparison
+        traj, objective, problem.t_min, status, tally.iterations, tally.seconds, tally.cpu_seconds, tally.rounds,
+        value, comparison, acc,
     )
 
 

@@ -19,6 +19,7 @@ path parameter s, v = dr/dt, t and T in s.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,8 @@ from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
 from ..trajectory import JerkTimedTrajectory, PathTrajectory
 from ..verify import ratio_to_limit
-from .build import nlp
+from . import cost
+from .build import cached, nlp
 from .layout import Units, Variables
 from .pieces import PieceData
 from .segments import Segments, group_pieces
@@ -130,20 +132,73 @@ class Problem:
             X[:, 2] / self.scale, variables.jerks(x) / self.scale,
         )
 
-    def solve(self, tally: Tally) -> tuple[JerkTimedTrajectory, str]:
-        """The trajectory and IPOPT's last status: grouped segments first (with ``group``, where
-        grouping joins pieces at all); where they do not give a feasible trajectory, one segment per piece."""
+    @property
+    def warm_time(self) -> float:
+        """T0 (s): the total time of the warm start (T, or for ``time`` TIME_WARM_FACTOR T_min)."""
+        return TIME_WARM_FACTOR * self.t_min if self.T is None else self.T
+
+    def grouped(self) -> bool:
+        """Whether the first attempt is on grouped segments (``group``, and grouping joins pieces)."""
         first = group_pieces(self.piece_durations(), self.stages, self.corners)
-        group = self.group and bool(np.any(np.diff(first) > 1))
+        return self.group and bool(np.any(np.diff(first) > 1))
+
+    def layout(self, group: bool) -> Segments:
+        """The segments of stages of an attempt, grouped or one per piece, at TOPP-RA's piece times
+        rescaled to T0."""
+        piece_t = self.piece_durations() * self.warm_time / self.t_min
+        jerky = self.objective == "jerk" or self.limits.jerk is not None
+        return Segments.create(piece_t, self.stages, self.knots_r(), self.corners, group, jerky)
+
+    def nlp_key(self, segments: Segments) -> tuple:
+        """The arguments of ``build.nlp`` for the NLP of ``segments``."""
+        return (segments.stages, self.path.dof, self.objective, self.limited, self.dynamics, self.budget_s,
+                self.frame_limit is not None, segments.points)
+
+    def structure(self, segments: Segments) -> cost.Structure:
+        """What a solve on ``segments`` costs depends on (``core.optimal.cost``)."""
+        frame = 2 if self.frame_limit is not None else 0
+        return cost.Structure(segments.stages, segments.points, self.path.dof, len(self.limited) + frame,
+                              self.dynamics)
+
+    def prediction(self, group: bool | None = None) -> tuple[cost.Structure, bool]:
+        """The structure of the first attempt (or of the layout ``group``) and whether its NLP is cached."""
+        segments = self.layout(self.grouped() if group is None else group)
+        return self.structure(segments), cached(*self.nlp_key(segments))
+
+    def solve(self, tally: Tally, deadline: float | None = None) -> Solved:
+        """The trajectory and what its solve reports (``Solved``): grouped segments first (with ``group``, where
+        grouping joins pieces at all); where they do not give a feasible trajectory, one segment per
+        piece, unless its predicted cost (``cost.solve_seconds``) would pass ``deadline``
+        (``time.perf_counter()`` s): then the grouped answer (SolverFailed if there is none)."""
+        group = self.grouped()
+        failure = None
         try:
-            traj, report, status = Attempt(self, group, tally).run()
-        except SolverFailed:
+            attempt = Attempt(self, group, tally)
+            traj, report, status = attempt.run()
+        except SolverFailed as err:
             if not group:
                 raise
-            report = None
+            report, failure = None, err
         if group and (report is None or not report.feasible):
-            traj, report, status = Attempt(self, False, tally).run()
-        return traj, status
+            exact, is_cached = self.prediction(False)
+            pace = cost.speed(tally.seconds, tally.iterations, self.prediction(group)[0])
+            if deadline is not None and time.perf_counter() + cost.solve_seconds(exact, is_cached, pace) > deadline:
+                if failure is not None:
+                    raise failure
+                return Solved(traj, status, attempt.margin_excess())  # the dense check refuses it, with its hint
+            attempt = Attempt(self, False, tally)
+            traj, report, status = attempt.run()
+        return Solved(traj, status, attempt.margin_excess())
+
+
+@dataclass(frozen=True)
+class Solved:
+    """What ``Problem.solve`` answers: the trajectory, IPOPT's last status and the objective the
+    margins cost (``Attempt.margin_excess``, in the objective's units)."""
+
+    trajectory: JerkTimedTrajectory
+    status: str
+    margin_excess: float
 
 
 class Attempt:
@@ -156,11 +211,9 @@ class Attempt:
     def __init__(self, problem: Problem, group: bool, tally: Tally):
         self.problem, self.tally = problem, tally
         pb = problem
-        T0 = TIME_WARM_FACTOR * pb.t_min if pb.T is None else pb.T
-        self.k = pb.t_min / T0  # TOPP-RA time per warm-start time
+        self.k = pb.t_min / pb.warm_time  # TOPP-RA time per warm-start time
         piece_t = pb.piece_durations() / self.k  # warm-start durations of the pieces (s)
-        jerky = pb.objective == "jerk" or pb.limits.jerk is not None
-        self.segments = Segments.create(piece_t, pb.stages, pb.knots_r(), pb.corners, group, jerky)
+        self.segments = pb.layout(group)
         self.stops = self.segments.nodes_starting(pb.corners)  # nodes at the corners: the motion stops there
         h0 = self.segments.stage_durations(piece_t)
         self.units = Units(pb.R, float(h0.sum()), float(h0.mean()))
@@ -169,11 +222,7 @@ class Attempt:
         N = self.segments.stages
         self.margins = {q: np.full(N, m) for q, m in MARGINS.items()}  # per stage
         self.last: dict[str, float] = {}  # largest ratio per quantity, last round
-        self.solver = Solver(
-            nlp(N, pb.path.dof, pb.objective, pb.limited, pb.dynamics, pb.budget_s, pb.frame_limit is not None,
-                self.segments.points),
-            tally,
-        )
+        self.solver = Solver(nlp(*pb.nlp_key(self.segments)), tally)
 
     def warm_start(self, h0: np.ndarray) -> np.ndarray:
         """x0: TOPP-RA rescaled to T0, sampled at the node times of stages lasting h0 (N,)."""
@@ -237,7 +286,8 @@ class Attempt:
         to it, and where the solution moves a point to another piece, re-assign and re-solve."""
         seg = self.segments
         for _ in range(MAX_REASSIGN + 1):
-            x, status = self.solver.solve(self.data(), self.x, self.reference())
+            self.last_data = self.data()
+            x, status = self.solver.solve(self.last_data, self.x, self.reference())
             self.x = x
             moved = seg.assign(seg.point_positions(x), self.pieces)
             if moved is self.pieces:
@@ -245,6 +295,15 @@ class Attempt:
             self.tally.rounds.append((seg.stages + 1, float(seg.variables.durations(x).sum())))
             self.pieces = moved
         return status
+
+    def margin_excess(self) -> float:
+        """The objective (its own units: s for ``time``) the margins cost the last solve, to first
+        order: sum_i |lambda_i| (1 - b_i) over the limit rows, b_i the row's bound (a margin; the
+        limit is 1) and lambda_i its IPOPT multiplier (d objective / d b_i = -lambda_i / scale)."""
+        data, lam = self.last_data, self.solver.lam_g
+        N = self.segments.stages
+        rows = slice(3 * N, data.ubg.size - N)  # the limit ratios: after continuity, before the linear rows
+        return float(np.abs(lam[rows]) @ (1.0 - data.ubg[rows])) / self.solver.scale
 
     def tighten(self, traj: JerkTimedTrajectory, report: verify.Check) -> None:
         """Tighten the margins of the stages where a quantity exceeds its limit, by the excess;

@@ -25,6 +25,7 @@ from .build import Nlp
 from .layout import Parameters, Units, Variables
 
 ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+OUT_OF_TIME = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded")
 CONTINUITY_TOLERANCE = 1e-7  # relative to each state's largest magnitude (and 1)
 
 
@@ -45,11 +46,12 @@ class NlpData:
 @dataclass
 class Tally:
     """What the solves of one optimise call add up to: (grid points, duration in s) per solve,
-    IPOPT iterations and wall seconds in all."""
+    IPOPT iterations, wall and CPU seconds in all."""
 
     rounds: list[tuple[int, float]] = field(default_factory=list)
     iterations: int = 0
     seconds: float = 0.0
+    cpu_seconds: float = 0.0  # process CPU time in IPOPT (what core.optimal.cost is measured in)
 
 
 class Solver:
@@ -72,7 +74,7 @@ class Solver:
         if self.lam_g is not None:
             scale = self.scale
             p = Parameters.scaled(data.p, scale)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             solver = self.nlp.warm()
             sol = solver(x0=x0, p=p, **bounds, lam_x0=self.lam_x, lam_g0=self.lam_g)
         else:
@@ -82,19 +84,22 @@ class Solver:
                 f0 = abs(float(self.nlp.objective(x0, Parameters.scaled(data.p, 1.0))))
             scale = 1.0 / f0 if f0 > 0 else 1.0  # objective ~1 at the reference
             p = Parameters.scaled(data.p, scale)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             solver = self.nlp.cold
             sol = solver(x0=x0, p=p, **bounds)
-        secs = time.perf_counter() - t0
+        secs, cpu = time.perf_counter() - t0, time.process_time() - c0
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
         iters = int(stats.get("iter_count", 0))
         if status not in ACCEPTED:
+            advice = ("IPOPT ran out of the time budget: fewer gridpoints or waypoints, or a larger time budget "
+                      "(TOPP_SOLVE_TIMEOUT_S)" if status in OUT_OF_TIME else
+                      "Near the minimum time the smooth objectives need more stages than the default (gridpoints) "
+                      "or more time (duration, time_factor); a jerk limit far below what the path needs has the "
+                      "same effect")
             raise SolverFailed(
                 f"IPOPT stopped with status {status} after {iters} iterations ({secs:.3g} s): no trajectory "
-                "is returned. Near the minimum time the smooth objectives need more stages than the "
-                "default (gridpoints) or more time (duration, time_factor); a jerk limit far below "
-                "what the path needs has the same effect",
+                f"is returned. {advice}",
                 field=("objective",),
                 status=status,
                 iterations=iters,
@@ -103,6 +108,7 @@ class Solver:
         x = np.asarray(sol["x"]).ravel() * unit
         self.tally.iterations += iters
         self.tally.seconds += secs
+        self.tally.cpu_seconds += cpu
         check_continuity(self.nlp.variables, x, status, self.tally.iterations, data.units)
         return x, status
 

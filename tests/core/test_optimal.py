@@ -9,15 +9,16 @@ Stage counts are small to keep the suite fast; each new problem structure costs 
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from core import optimal, topp, verify
-from core.errors import Infeasible, InvalidInput, SolverFailed
+from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
-from core.optimal import build, rounds, solve
+from core.optimal import build, cost, rounds, solve
 from core.optimal.layout import Variables
 from core.paths import JointPath
 from core.robots import from_urdf, load_builtin
@@ -133,6 +134,110 @@ def test_a_motion_and_its_scaled_copy_have_one_solution(size):
                              stages=30)
     assert small.value["squared_jerk"] == pytest.approx(base.value["squared_jerk"] * size**2, rel=1e-4)
     assert small.nlp_iterations <= base.nlp_iterations + 5
+
+
+@pytest.mark.parametrize("stages", [10, 20, 40])
+def test_estimated_excess_of_the_jerk_objective_against_the_quintic(stages):
+    """solver.estimated_excess is measured (a second solve on half the stages, order 2, and the
+    margins' cost by IPOPT's multipliers), never a constant: on the minimum-jerk line its estimate
+    follows the true excess over 720 D^2 / T^5 (0.052, 0.0126, 0.0031 at 10, 20, 40 stages) within
+    20%, and the order 2 it assumes shows: the true excess falls 4x per doubling."""
+    path = JointPath(LINE)
+    res = optimal.optimise(path, FAR, None, "jerk", duration=2.0, stages=stages)
+    true = res.value["squared_jerk"] / (720 * path.length**2 / 2.0**5) - 1
+    assert res.accuracy.half_stages == stages // 2
+    assert 0.8 * true <= res.estimated_excess <= 1.2 * true
+    assert res.converged == (res.estimated_excess <= 1e-2)
+    assert true * stages**2 == pytest.approx(5.0, rel=0.05)  # C / N^2: 5.2, 5.1, 5.0
+
+
+def test_estimated_excess_under_a_binding_velocity_limit():
+    """The velocity-limited line of ``test_jerk_objective_with_velocity_limits_only`` in 1.5 s: the
+    optimum, Richardson-extrapolated (order 2) from the independent solve at 60 and 120 steps, is
+    156.99; at 30 and 60 stages the answer exceeds it by 2.2% and 1.0%, of which the velocity
+    margin (0.1%) costs 0.4% at every stage count. The estimate sees both parts."""
+    path = JointPath(np.array([[0.0], [1.0]]))
+    limits = Limits.create(1, velocity=1.0)
+    coarse, fine = (min_jerk_speed_limited(1.0, 1.0, 1.5, M) for M in (60, 120))
+    optimum = fine - (coarse - fine) / 3
+    for stages in (30, 60):
+        res = optimal.optimise(path, limits, None, "jerk", duration=1.5, stages=stages)
+        true = res.value["squared_jerk"] / optimum - 1
+        assert 0.7 * true <= res.estimated_excess <= 1.3 * true, stages
+        assert res.accuracy.margins / res.value["squared_jerk"] == pytest.approx(0.004, rel=0.25)
+    assert res.converged  # 60 stages: 0.8% estimated
+
+
+def test_estimated_excess_of_the_energy_objective_against_the_cubic():
+    """The turntable's least effort 12 I^2 D^2 / T^3: the minimum-effort cubic has a constant
+    jerk, so every stage count represents it exactly. The true excess is 0 and so is the estimate;
+    with a velocity limit that binds (the cubic peaks at 1.5 D / T = 1.2 rad/s), it is not."""
+    robot = from_urdf(TURNTABLE_URDF)
+    path = JointPath(np.array([[0.0], [1.2]]))
+    limits = Limits.for_robot(robot, 1, robot.joint_names, acceleration=100.0)
+    res = optimal.min_energy(path, limits, robot, duration=1.5, stages=20)
+    assert res.value["energy"] == pytest.approx(12 * TURNTABLE_INERTIA**2 * 1.2**2 / 1.5**3, rel=1e-9)
+    assert res.estimated_excess < 1e-6 and res.converged
+    bound = replace(limits, velocity=np.array([1.0]))
+    res = optimal.min_energy(path, bound, robot, duration=1.5, stages=20)
+    assert 1e-4 < res.estimated_excess < 0.05
+
+
+def test_estimated_excess_of_the_jerk_limited_time_against_the_s_curve():
+    """Straight line, joint 0 moving 1 rad (joint 1 half of it) at velocity 1, acceleration 2,
+    jerk 10: the exact minimum time is the S-curve's, 2 (v/a + a/j) + (D - v (v/a + a/j)) / v = 1.7 s.
+    The relative excess of the duration and its estimate agree within a factor 2 (the margins
+    and the rounds' tightening make the true excess move less regularly with the stage count)."""
+    path = JointPath(LINE)
+    limits = Limits.create(2, velocity=1.0, acceleration=2.0, jerk=10.0)
+    for stages in (30, 60):
+        res = optimal.optimise(path, limits, None, "time", stages=stages)
+        true = res.trajectory.duration / 1.7 - 1
+        assert 0 < true < 5e-3
+        assert 0.5 * true <= res.estimated_excess <= 2 * true, stages
+        assert res.converged
+
+
+def test_a_request_predicted_over_its_time_budget_is_refused_before_solving():
+    """core.optimal.cost: 1000 stages of the Panda with torque limits are predicted at more than
+    half a 10 s budget: BudgetExceeded at gridpoints before any IPOPT solve or build (within the
+    TOPP-RA solve's time), naming the prediction and gridpoints that fit; the same at the default
+    60 stages is admitted and answers."""
+    robot = load_builtin("panda")
+    limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque="model")
+    path = JointPath(PANDA_PATH[:2])
+    build.clear_cache()
+    t0 = time.perf_counter()
+    with pytest.raises(BudgetExceeded) as err:
+        optimal.optimise(path, limits, robot, "jerk", stages=1000, budget_s=10.0)
+    assert time.perf_counter() - t0 < 2.0
+    assert err.value.field == ("gridpoints",)
+    d = err.value.details
+    assert d["budget"] == "time" and d["predicted_s"] > 5.0 and d["time_budget_s"] == 10.0
+    assert 5 <= d["suggested_gridpoints"] < 1000
+    assert f"gridpoints <= {d['suggested_gridpoints']}" in str(err.value)
+    assert "TOPP_SOLVE_TIMEOUT_S" in str(err.value)
+    res = optimal.optimise(path, limits, robot, "jerk", budget_s=10.0)
+    assert verify.check(res.trajectory, limits, robot).feasible
+
+
+@pytest.mark.parametrize("case", ["one joint", "panda torque"])
+def test_the_cost_prediction_is_not_above_twice_what_a_solve_costs(case):
+    """Refusals must not turn away what finishes: the prediction of an optimise call (its build,
+    solve and estimate) is at most twice its measured CPU time (a loaded machine only makes the
+    measurement larger)."""
+    if case == "one joint":
+        path, limits, robot = JointPath(np.array([[0.0], [1.0]])), Limits.create(1, velocity=1.0), None
+    else:
+        robot = load_builtin("panda")
+        limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque="model")
+        path = JointPath(PANDA_PATH[:2])
+    build.clear_cache()
+    c0 = time.process_time()
+    res = optimal.optimise(path, limits, robot, "jerk", stages=60, budget_s=100.0)
+    spent = time.process_time() - c0
+    assert res.nlp_iterations >= 2 * cost.TYPICAL_ITERATIONS / 3  # two solves, as predicted
+    assert res.predicted_seconds <= 2 * spent, (res.predicted_seconds, spent)
 
 
 def test_jerk_objective_on_an_ell_with_a_corner_is_two_minimum_jerk_quintics():
@@ -332,10 +437,17 @@ def test_stages_that_do_not_join_are_never_returned():
     assert err.value.details["ipopt_status"] == "Solved_To_Acceptable_Level"
 
 
-def test_cpu_budget_stops_ipopt():
+def test_cpu_budget_stops_ipopt(monkeypatch):
+    """A budget far below the predicted cost is refused before solving; where the prediction
+    admits it (here made to admit anything), IPOPT stops itself at the budget."""
+    with pytest.raises(BudgetExceeded) as err:
+        optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14, budget_s=1e-6)
+    assert err.value.details["budget"] == "time"
+    monkeypatch.setattr(cost, "SHARE", 1e12)
     with pytest.raises(SolverFailed) as err:
         optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14, budget_s=1e-6)
-    assert err.value.details["status"] == "Maximum_CpuTime_Exceeded"
+    assert err.value.details["status"] in ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded")
+    assert "time budget" in str(err.value)
 
 
 def test_solver_prints_nothing_on_stdout(capfd):

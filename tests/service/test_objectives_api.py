@@ -7,6 +7,7 @@ each solve well under a second; every 200 must carry a feasible dense check.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -136,14 +137,45 @@ def test_ur5_short_moves_without_acceleration_limits(client, objective, step):
     assert data["duration"] == pytest.approx(1.5 * data["minimum_time"], rel=1e-9)
 
 
-def test_over_budget_is_504_and_the_worker_is_replaced(small_pool_client, wait_ready):
+def test_a_solve_predicted_over_the_budget_is_a_422_before_it_runs(small_pool_client):
     """The small pool's budget is 0.1 s: building and solving a 200-stage Panda problem takes
-    seconds. IPOPT's own CPU limit is the same budget, so the pool's timeout answers first."""
-    r = post(small_pool_client, {**PANDA, "objective": "jerk", "gridpoints": 201})
-    assert r.status_code == 504, r.text
-    assert r.json()["type"] == "/problems/solve-timeout"
-    wait_ready(small_pool_client)
+    seconds. Before, the pool's timeout answered 504 after the whole budget and replaced the worker;
+    now core.optimal.cost predicts it before any solve: a 422 cap-exceeded at /gridpoints with the
+    predicted time and what to change, and the same worker answers the next request at once."""
+    t0 = time.perf_counter()
+    body = problem(post(small_pool_client, {**PANDA, "objective": "jerk", "gridpoints": 201}), "/gridpoints",
+                   "cap-exceeded")
+    assert time.perf_counter() - t0 < 2.0
+    details = body["details"]
+    assert details["budget"] == "time" and details["time_budget_s"] == 0.1 and details["predicted_s"] > 0.05
+    assert "predicted to take" in body["detail"] and "TOPP_SOLVE_TIMEOUT_S" in body["detail"]
     assert post(small_pool_client, {"waypoints": [[0.0], [1.0]], "limits": {"velocity": 1.0}}).status_code == 200
+
+
+@pytest.mark.parametrize("objective", ["jerk", "energy"])
+def test_every_two_waypoint_grid_answers_or_is_refused_within_the_budget(client, objective):
+    """Issue 12: no request valid per the schema holds a worker for the whole budget on two
+    waypoints. The stage count is what makes such a request costly: at the largest grid (2000
+    stages) the UR5's request is refused before it runs, at 200 stages it answers well within the
+    budget of the shared app (60 s)."""
+    ur5 = {"robot": "ur5", "waypoints": [[0.0, -1.2, 1.5, -1.9, -1.57, 0.0], [0.5, -1.0, 1.2, -1.5, -1.2, 0.4]],
+           "objective": objective}
+    body = problem(post(client, {**ur5, "gridpoints": 2001}), "/gridpoints", "cap-exceeded")
+    assert body["details"]["stages"] == 2000 and body["details"]["suggested_gridpoints"] < 2001
+    t0 = time.perf_counter()
+    ok(post(client, {**ur5, "gridpoints": 201}))
+    assert time.perf_counter() - t0 < 30.0
+
+
+def test_objectives_report_a_measured_estimated_excess(client):
+    """solver.estimated_excess of the CasADi objectives: measured (a second solve on half the
+    stages, and the margins' cost), so it falls with the stage count (order 2: about 4x per
+    doubling, here with the margins' constant part), and converged is whether it is <= 1e-2."""
+    line = {"waypoints": [[0.0], [1.0]], "limits": {"velocity": 1.0}, "objective": "jerk", "duration": 1.5}
+    coarse = ok(post(client, {**line, "gridpoints": 16}))["solver"]
+    fine = ok(post(client, {**line, "gridpoints": 61}))["solver"]
+    assert coarse["estimated_excess"] > 2 * fine["estimated_excess"] > 0
+    assert coarse["converged"] is (coarse["estimated_excess"] <= 1e-2) and fine["converged"] is True
 
 
 def test_non_convergence_is_solver_failed_naming_the_ipopt_status(client):
