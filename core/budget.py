@@ -20,7 +20,11 @@ BYTES_PER_VALUE = 24
 
 @dataclass(frozen=True)
 class Budget:
-    """What one request may cost: sizes, output (samples; samples x joints) and time (s, None: unbounded)."""
+    """What one request may cost: sizes, output (samples; samples x joints) and time (s, None: unbounded).
+
+    ``time_s`` bounds the solve (the service's pool kills a worker past it: a 504). The CasADi
+    objectives predict their cost before solving and refuse a request predicted over half of it
+    (BudgetExceeded at gridpoints, ``core.optimal.cost``); IPOPT stops itself at 80% of it."""
 
     max_samples: int = 100_000
     max_output_values: int = 1_000_000
