@@ -21,7 +21,7 @@ the speed measured on its first solve.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..errors import BudgetExceeded
 
@@ -98,6 +98,20 @@ class Prediction:
     def seconds(self) -> float:
         return sum(solve_seconds(s, cached) for s, cached in self.solves)
 
+    def scaled(self, fraction: float) -> Prediction:
+        """The same solves on ``fraction`` of their stages (3 at least)."""
+        return Prediction(tuple((replace(s, stages=max(int(s.stages * fraction), 3)), cached)
+                                for s, cached in self.solves))
+
+    def fitting(self, asked: int, seconds: float) -> int:
+        """The largest stage count (of ``asked``, this prediction's) whose prediction, every solve
+        scaled alike, is within ``seconds``; 0 if none from 4 up."""
+        lo, hi = 3, asked  # prediction(lo) fits or lo = 3 (none found yet), prediction(hi) does not
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (mid, hi) if self.scaled(mid / asked).seconds <= seconds else (lo, mid)
+        return lo if lo >= 4 and self.scaled(lo / asked).seconds <= seconds else 0
+
 
 def check(prediction: Prediction, budget_s: float | None, objective: str, asked: int, spent: float = 0.0) -> None:
     """BudgetExceeded (at gridpoints) when the prediction exceeds ``SHARE`` of what is left of
@@ -110,8 +124,7 @@ def check(prediction: Prediction, budget_s: float | None, objective: str, asked:
     if seconds <= left:
         return
     main = prediction.solves[0][0]
-    # The prediction is about linear in N: the largest N that fits, scaled from this one.
-    fit = int(asked * max(left, 0.0) / seconds)
+    fit = prediction.fitting(asked, left)
     advice = f"gridpoints <= {fit + 1}, " if fit >= 4 else ""
     raise BudgetExceeded(
         f"objective {objective} on {main.stages} stages x {main.points} points, {main.joints} joints is predicted "

@@ -221,6 +221,16 @@ def test_a_request_predicted_over_its_time_budget_is_refused_before_solving():
     assert verify.check(res.trajectory, limits, robot).feasible
 
 
+def test_the_suggested_stage_count_is_the_largest_that_fits():
+    """cost.Prediction.fitting: the prediction grows faster than N with dynamics (the per-iteration
+    cost per stage grows with N, measured), so the stage count that fits is searched, not scaled."""
+    pred = cost.Prediction(((cost.Structure(2000, 3, 6, 2, True), False), (cost.Structure(1000, 3, 6, 2, True), False)))
+    fit = pred.fitting(2000, 5.0)
+    assert pred.scaled(fit / 2000).seconds <= 5.0 < pred.scaled((fit + 1) / 2000).seconds
+    assert fit > int(2000 * 5.0 / pred.seconds)  # more than linear scaling would allow
+    assert pred.fitting(2000, 1e-6) == 0
+
+
 @pytest.mark.parametrize("case", ["one joint", "panda torque"])
 def test_the_cost_prediction_is_not_above_twice_what_a_solve_costs(case):
     """Refusals must not turn away what finishes: the prediction of an optimise call (its build,
