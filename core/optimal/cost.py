@@ -7,7 +7,8 @@ quantities (+ 2 with a frame speed limit), with or without dynamics. Its cost, i
     build (once per structure and worker process, ``build.nlp``)   BUILD_S + BUILD_STAGE_S N
     one IPOPT iteration     N K (POINT_S + n (JOINT_S + QUANTITY_S (L + 2 dynamics))) (1 + N / DYNAMICS_STAGES)
 
-(the last factor with dynamics only) and a cold solve ``TYPICAL_ITERATIONS`` iterations.
+(the last factor with dynamics only) and a cold solve ``TYPICAL_ITERATIONS`` iterations, for the
+energy objective x (1 + N / ENERGY_ITERATION_STAGES).
 ``Prediction`` adds what one optimise call runs: its solve at N and the solve at about N / 2
 stages of the accuracy estimate (``accuracy``), each with its build where its structure is not
 cached yet. The constants are a typical cost on the idle 2-core VM the service is benchmarked on,
@@ -41,7 +42,10 @@ DYNAMICS_STAGES = 300.0
 # NLP build (CPU s): 0.09-0.16 s at 30 stages, 0.17-0.59 s at 120, 0.5-2 s at 240-600.
 BUILD_S = 0.05
 BUILD_STAGE_S = 1.0e-3
-TYPICAL_ITERATIONS = 15  # IPOPT iterations of a cold solve: 11-19 on the bench (75: energy at 300 stages)
+TYPICAL_ITERATIONS = 15  # IPOPT iterations of a cold solve: 11-19 on the bench
+# The energy objective is flat near its optimum (gravity dominates the torques) and its iterations
+# grow with N: 15-17 at 30-60 stages, 35-75 at 300 (Panda, two waypoints).
+ENERGY_ITERATION_STAGES = 300.0
 SHARE = 0.5  # of the time budget the prediction may reach
 
 
@@ -49,13 +53,18 @@ SHARE = 0.5  # of the time budget the prediction may reach
 class Structure:
     """What a solve's cost depends on: N ``stages``, K ``points`` per stage, n ``joints``, L
     ``limited`` constrained quantities per point and joint (a frame speed limit counts 2), and
-    ``dynamics`` (torques in the NLP)."""
+    ``dynamics`` (torques in the NLP), ``energy`` (its objective)."""
 
     stages: int
     points: int
     joints: int
     limited: int
     dynamics: bool
+    energy: bool = False  # the energy objective
+
+    def iterations(self) -> float:
+        """IPOPT iterations of a typical cold solve."""
+        return TYPICAL_ITERATIONS * (1.0 + self.stages / ENERGY_ITERATION_STAGES if self.energy else 1.0)
 
     def iteration_seconds(self) -> float:
         """s of one IPOPT iteration."""
@@ -77,7 +86,7 @@ def solve_seconds(structure: Structure, cached: bool, speed: float = 1.0) -> flo
     """The typical s of one cold solve of ``structure``, with its build unless ``cached``; ``speed``:
     the measured time per predicted time of an earlier solve (1: as predicted)."""
     build = 0.0 if cached else structure.build_seconds()
-    return speed * (build + TYPICAL_ITERATIONS * structure.iteration_seconds())
+    return speed * (build + structure.iterations() * structure.iteration_seconds())
 
 
 def speed(seconds: float, iterations: int, structure: Structure) -> float:

@@ -158,7 +158,7 @@ class Problem:
         """What a solve on ``segments`` costs depends on (``core.optimal.cost``)."""
         frame = 2 if self.frame_limit is not None else 0
         return cost.Structure(segments.stages, segments.points, self.path.dof, len(self.limited) + frame,
-                              self.dynamics)
+                              self.dynamics, self.objective == "energy")
 
     def prediction(self, group: bool | None = None) -> tuple[cost.Structure, bool]:
         """The structure of the first attempt (or of the layout ``group``) and whether its NLP is cached."""
