@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from core import optimal, topp, verify
+from core.budget import DEFAULT_BUDGET
 from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
 from core.optimal import build, cost, rounds, solve
@@ -232,22 +233,20 @@ def test_the_suggested_stage_count_is_the_largest_that_fits():
 
 
 @pytest.mark.parametrize("case", ["one joint", "panda torque"])
-def test_the_cost_prediction_is_not_above_twice_what_a_solve_costs(case):
-    """Refusals must not turn away what finishes: the prediction of an optimise call (its build,
-    solve and estimate) is at most twice its measured CPU time (a loaded machine only makes the
-    measurement larger)."""
+def test_the_cost_prediction_admits_requests_at_the_default_stages(case):
+    """Refusals must not turn away what finishes: at the default stages these requests are predicted
+    well inside the refusal threshold (half the default budget), and the prediction counts the two
+    solves the call makes. Its calibration against measured CPU time is a benchmark
+    (tests/bench/bench_optimal_cost.py), not a timed test."""
     if case == "one joint":
         path, limits, robot = JointPath(np.array([[0.0], [1.0]])), Limits.create(1, velocity=1.0), None
     else:
         robot = load_builtin("panda")
         limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque="model")
         path = JointPath(PANDA_PATH[:2])
-    build.clear_cache()
-    c0 = time.process_time()
     res = optimal.optimise(path, limits, robot, "jerk", stages=60, budget_s=100.0)
-    spent = time.process_time() - c0
     assert res.nlp_iterations >= 2 * cost.TYPICAL_ITERATIONS / 3  # two solves, as predicted
-    assert res.predicted_seconds <= 2 * spent, (res.predicted_seconds, spent)
+    assert 0 < res.predicted_seconds < 0.25 * DEFAULT_BUDGET.time_s, res.predicted_seconds
 
 
 def test_jerk_objective_on_an_ell_with_a_corner_is_two_minimum_jerk_quintics():
