@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from core import optimal, topp, verify
-from core.budget import DEFAULT_BUDGET
 from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
 from core.optimal import build, cost, rounds, solve
@@ -235,7 +234,7 @@ def test_the_suggested_stage_count_is_the_largest_that_fits():
 @pytest.mark.parametrize("case", ["one joint", "panda torque"])
 def test_the_cost_prediction_admits_requests_at_the_default_stages(case):
     """Refusals must not turn away what finishes: at the default stages these requests are predicted
-    well inside the refusal threshold (half the default budget), and the prediction counts the two
+    well inside the refusal threshold (half the service's default budget), and the prediction counts the two
     solves the call makes. Its calibration against measured CPU time is a benchmark
     (tests/bench/bench_optimal_cost.py), not a timed test."""
     if case == "one joint":
@@ -246,7 +245,7 @@ def test_the_cost_prediction_admits_requests_at_the_default_stages(case):
         path = JointPath(PANDA_PATH[:2])
     res = optimal.optimise(path, limits, robot, "jerk", stages=60, budget_s=100.0)
     assert res.nlp_iterations >= 2 * cost.TYPICAL_ITERATIONS / 3  # two solves, as predicted
-    assert 0 < res.predicted_seconds < 0.25 * DEFAULT_BUDGET.time_s, res.predicted_seconds
+    assert 0 < res.predicted_seconds < 0.25 * 10.0, res.predicted_seconds  # 10 s: TOPP_SOLVE_TIMEOUT_S default
 
 
 def test_jerk_objective_on_an_ell_with_a_corner_is_two_minimum_jerk_quintics():
