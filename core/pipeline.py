@@ -36,7 +36,9 @@ class TrajectoryProblem:
 
     ``path`` is in joint space; for a task-space request it is ``plan.path`` (the IK points of
     ``plan``, a ``core.cartesian.CartesianPlan``). ``start_path_velocity`` / ``end_path_velocity``
-    are ds/dt in the path's units; ``gridpoints`` the caller's grid size (None: automatic);
+    are ds/dt in the path's units; ``gridpoints`` the caller's grid size (None: automatic), a minimum
+    for TOPP-RA; ``tolerance`` the relative excess over the minimum time TOPP-RA may leave (None:
+    ``core.topp.DEFAULT_TOLERANCE``; the CasADi objectives refuse it);
     ``duration`` (s), ``time_factor`` and ``weights`` (n_joints,) belong to ``jerk`` / ``energy``.
     ``polyline`` (K, n): the planner's waypoints (continuous joints unwound, repeats dropped), a straight
     segment between each two; ``waypoint_index`` (K_given,): the path waypoint of each given one.
@@ -53,6 +55,7 @@ class TrajectoryProblem:
     start_path_velocity: float = 0.0
     end_path_velocity: float = 0.0
     gridpoints: int | None = None
+    tolerance: float | None = None
     sampling: Sampling = Sampling()
     plan: cartesian.CartesianPlan | None = None
     # Joint waypoints: the polyline the planner checked (its deviation is reported, and refused
@@ -89,13 +92,15 @@ class Grid:
 
 @dataclass(frozen=True)
 class SolverReport:
-    """How the solver got there: ``iterations`` are (grid points, duration) of each solve."""
+    """How the solver got there: ``iterations`` are (grid points, duration) of each solve;
+    ``converged``: ``estimated_excess`` is known and within ``tolerance`` (TOPP-RA; None for CasADi)."""
 
     method: str
     gridpoints: int
     estimated_excess: float | None
     converged: bool
     iterations: list[tuple[int, float]]
+    tolerance: float | None = None
     status: str | None = None  # CasADi objectives: IPOPT's return status
     nlp_iterations: int | None = None
     nlp_ms: float | None = None
@@ -286,6 +291,7 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
     limits = problem.limits
     if limits.jerk is not None:
         return _solve_optimal(problem, budget)
+    tolerance = topp.DEFAULT_TOLERANCE if problem.tolerance is None else problem.tolerance
     result = topp.time_optimal(
         problem.path,
         limits,
@@ -293,6 +299,7 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
         start_path_velocity=problem.start_path_velocity,
         end_path_velocity=problem.end_path_velocity,
         gridpoints=problem.gridpoints,
+        tolerance=tolerance,
         joint_names=problem.joint_names,
         max_velocity_curve=problem.max_velocity_curve,
     )
@@ -306,12 +313,20 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
             estimated_excess=None if np.isnan(result.estimated_excess) else result.estimated_excess,
             converged=result.converged,
             iterations=[tuple(it) for it in result.iterations],
+            tolerance=tolerance,
         ),
     )
 
 
 def _solve_optimal(problem: TrajectoryProblem, budget: Budget) -> _Solved:
     """Objectives "jerk", "energy" and jerk-limited "time": core.optimal (CasADi / IPOPT)."""
+    if problem.tolerance is not None:  # it would be silently dropped: refused as duration is with "time"
+        raise InvalidInput(
+            "tolerance applies to the TOPP-RA minimum-time solve (objective time without limits.jerk); the "
+            f"CasADi objectives ({'jerk-limited time' if problem.objective == 'time' else problem.objective}) "
+            "have a fixed grid: remove tolerance, or set gridpoints",
+            field=("tolerance",),
+        )
     result = optimal.optimise(
         problem.path,
         problem.limits,

@@ -14,11 +14,13 @@ from pydantic import Field, FiniteFloat, ValidationInfo, field_validator, model_
 
 from core.paths import INTERPOLATIONS
 from core.pipeline import OBJECTIVES
+from core.topp import DEFAULT_TOLERANCE
 
 from .common import Answer, IntegralFloatAsInt, OutputFormat, PerJoint, PositiveFinite, SamplePeriod, Strict
 
 MAX_DURATION_S = 1e4  # s; bound of duration
 MAX_TIME_FACTOR = 1e3  # bound of time_factor
+MIN_TOLERANCE, MAX_TOLERANCE = 1e-5, 0.1  # bounds of tolerance (relative excess over the minimum time)
 
 
 RobotName = Annotated[str, Field(min_length=1, description="built-in robot name, see GET /v1/robots")]
@@ -226,6 +228,13 @@ class TrajectoryRequest(Strict):
         description="count; TOPP-RA: a uniform grid of this many points (default: a graded grid within 5e-4 of the "
         "optimum); CasADi objectives: stages + 1, stages in [4, 2000] (default 61)",
     )
+    tolerance: Annotated[float, Field(ge=MIN_TOLERANCE, le=MAX_TOLERANCE, allow_inf_nan=False)] | None = Field(
+        None,
+        description=f"dimensionless, in [{MIN_TOLERANCE:g}, {MAX_TOLERANCE:g}]; objective time without limits.jerk "
+        f"(TOPP-RA): the relative excess of the duration over the true minimum time the caller accepts (default "
+        f"{DEFAULT_TOLERANCE:g}); the automatic grid is refined until its estimated excess is within it "
+        "(solver.converged); a larger tolerance answers faster",
+    )
     sample_period: SamplePeriod | None = Field(
         None, description="s; output sampling period (default 0.01 when no other sampling rule is given)"
     )
@@ -390,7 +399,11 @@ class SolverReport(Answer):
     estimated_excess: float | None = Field(
         description="predicted relative excess of the duration over the true minimum time"
     )
-    converged: bool = Field(description="estimated_excess is known and within the tolerance (5e-4)")
+    converged: bool = Field(description="estimated_excess is known and within tolerance")
+    tolerance: float | None = Field(
+        description="TOPP-RA: the relative excess over the minimum time accepted (the request's tolerance, default "
+        f"{DEFAULT_TOLERANCE:g}); null for the CasADi objectives"
+    )
     iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve")
     status: str | None = Field(None, description="CasADi objectives: IPOPT return status")
     nlp_iterations: int | None = Field(None, description="CasADi objectives: IPOPT iterations")

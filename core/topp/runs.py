@@ -63,7 +63,8 @@ def time_optimal(
     ``start_path_velocity`` / ``end_path_velocity``: ds/dt at the ends, in the path's s units per
     second. ``joint_names`` name the joints in error messages (default: the robot's, else indices).
     ``gridpoints``: a number of uniform grid points, or explicit path positions; by default
-    the grid is chosen adaptively to ``tolerance``. Raises ``Infeasible`` when no trajectory
+    the grid is chosen adaptively so that the duration is within ``tolerance`` (relative, > 0) of
+    the minimum time, and ``converged`` says whether the estimate confirmed it. Raises ``Infeasible`` when no trajectory
     satisfies the limits, with the limit, joint and path position where it fails.
     ``max_velocity_curve``: also compute ``TimeOptimalResult.s_dot_max`` on the final grid.
 
@@ -74,6 +75,8 @@ def time_optimal(
     corner (a grid given by the caller gets them added); ``iterations`` lists the runs' solves one
     after the other, ``estimated_excess`` is the largest of the runs'.
     """
+    if not (np.isfinite(tolerance) and tolerance > 0):
+        raise InvalidInput(f"tolerance must be a finite number > 0, got {tolerance:g}", field=("tolerance",))
     if path.corners.size:
         return _time_optimal_corners(
             path, limits, robot, start_path_velocity, end_path_velocity, gridpoints, tolerance, max_stages, joint_names,

@@ -9,6 +9,8 @@ References used here, none of them produced by the code under test:
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -361,19 +363,47 @@ def panda_problem(seed: int):
     return JointPath(waypoints), limits, robot
 
 
-def test_adaptive_grid_is_within_tolerance_of_converged_reference_on_panda():
-    path, limits, robot = panda_problem(seed=0)
-    result = time_optimal(path, limits, robot)
-    # Uniform grids converge at first order, T(N) ~ T* + C / N: T* = 2 T(2N) - T(N).
+@functools.cache
+def panda_reference(seed: int = 0) -> float:
+    """T* of ``panda_problem(seed)``: uniform grids converge at first order, T(N) ~ T* + C / N,
+    so T* = 2 T(2N) - T(N) (Richardson extrapolation)."""
+    path, limits, robot = panda_problem(seed)
     t_n, t_2n = (
         time_optimal(path, limits, robot, gridpoints=n).trajectory.duration for n in (6401, 12801)
     )
-    reference = 2 * t_2n - t_n
-    excess = rel(result.trajectory.duration, reference)
+    return 2 * t_2n - t_n
+
+
+def test_adaptive_grid_is_within_tolerance_of_converged_reference_on_panda():
+    path, limits, robot = panda_problem(seed=0)
+    result = time_optimal(path, limits, robot)
+    excess = rel(result.trajectory.duration, panda_reference(0))
     assert excess <= DEFAULT_TOLERANCE
     assert excess >= -1e-4
     report = verify.check(result.trajectory, limits, robot)
     assert report.feasible, report.max_ratio
+
+
+@pytest.mark.parametrize("tolerance", [2e-4, 2e-3, 1e-2])
+def test_a_callers_tolerance_is_met_against_the_reference(tolerance):
+    """``tolerance`` is the excess the caller accepts: converged means within it (against T*), and a
+    looser one is reached with fewer stages than the default."""
+    path, limits, robot = panda_problem(seed=0)
+    result = time_optimal(path, limits, robot, tolerance=tolerance)
+    excess = rel(result.trajectory.duration, panda_reference(0))
+    assert result.converged and result.estimated_excess <= tolerance
+    assert -1e-4 <= excess <= tolerance
+    default = time_optimal(path, limits, robot)
+    assert (result.grid_size > default.grid_size) if tolerance < DEFAULT_TOLERANCE else (
+        result.grid_size < default.grid_size)
+    assert verify.check(result.trajectory, limits, robot).feasible
+
+
+@pytest.mark.parametrize("tolerance", [0.0, -1e-3, float("nan"), float("inf")])
+def test_invalid_tolerance(tolerance):
+    with pytest.raises(InvalidInput) as err:
+        time_optimal(JointPath(GRID_PATH), Limits.create(2, **GRID_LIMITS), tolerance=tolerance)
+    assert err.value.field == ("tolerance",)
 
 
 # -- property test: random feasible problems ------------------------------------------------------

@@ -17,7 +17,7 @@ def test_defaults_follow_the_contract():
     # no sampling rule given: the contract's 0.01 s period
     assert (req.sample_period, req.sample_count, req.sample_at_waypoints) == (None, None, False)
     assert convert.sampling(req).times(0.05, []).tolist() == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
-    assert not (req.include_grid or req.ros_effort) and req.path_tolerance is None
+    assert not (req.include_grid or req.ros_effort) and req.path_tolerance is None and req.tolerance is None
 
 
 @pytest.mark.parametrize(
@@ -54,6 +54,9 @@ def test_robot_must_name_exactly_one_model(robot):
         ({"limits": {"speed": 1.0}}, ("limits", "speed")),
         ({"sample_period": 0.0}, ("sample_period",)),
         ({"gridpoints": 2.5}, ("gridpoints",)),
+        ({"tolerance": 0.0}, ("tolerance",)),
+        ({"tolerance": 1.0}, ("tolerance",)),
+        ({"tolerance": float("nan")}, ("tolerance",)),
         ({"start_path_velocity": -1.0}, ("start_path_velocity",)),
         ({"objective": "fast"}, ("objective",)),
         ({"cartesian": {"frame": "panda_hand"}}, ("cartesian",)),

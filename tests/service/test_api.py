@@ -470,6 +470,12 @@ BAD_INPUTS = [
       422, "/cartesian", "not both", "invalid-input"),
     ("negative-sample-period", with_(KINEMATIC, sample_period=-0.01),
       422, "/sample_period", "greater than 0", "invalid-input"),
+    ("tolerance-too-small", with_(KINEMATIC, tolerance=1e-6),
+      422, "/tolerance", "greater than or equal to 0.00001", "invalid-input"),
+    ("tolerance-too-large", with_(KINEMATIC, tolerance=0.5),
+      422, "/tolerance", "less than or equal to 0.1", "invalid-input"),
+    ("tolerance-with-jerk", with_(KINEMATIC, objective="jerk", tolerance=1e-3),
+      422, "/tolerance", "TOPP-RA", "invalid-input"),
     ("gridpoints-one", with_(KINEMATIC, gridpoints=1),
       422, "/gridpoints", "greater than or equal to 2", "invalid-input"),
     ("gridpoints-over-cap", with_(KINEMATIC, gridpoints=10**6), 422, "/gridpoints", "cap of 20001", "cap-exceeded"),
@@ -768,6 +774,20 @@ def test_a_grid_too_coarse_for_the_limits_is_refused(client):
 def test_the_default_grid_reports_convergence(client):
     solver = ok(post(client, KINEMATIC))["solver"]
     assert solver["converged"] is True and solver["estimated_excess"] <= 5e-4
+    assert solver["tolerance"] == 5e-4
+
+
+def test_a_looser_tolerance_is_met_on_a_smaller_grid(client):
+    """tolerance reaches the adaptive grid: converged means within it, and a caller who accepts more
+    excess gets fewer stages; the duration moves by no more than the tolerances allow."""
+    body = with_(DESIGN_EXAMPLE, waypoints=[P0, P1, P2])  # two waypoints: the pilots are exact already
+    tight, loose = (ok(post(client, with_(body, tolerance=t))) for t in (1e-4, 1e-2))
+    for data, t in ((tight, 1e-4), (loose, 1e-2)):
+        assert data["solver"]["tolerance"] == t
+        assert data["solver"]["converged"] is True and data["solver"]["estimated_excess"] <= t
+        assert data["check"]["feasible"] is True
+    assert loose["solver"]["gridpoints"] < tight["solver"]["gridpoints"]
+    assert tight["duration"] <= loose["duration"] <= tight["duration"] * (1 + 1e-2 + 1e-4)
 
 
 MIMIC_URDF = PENDULUM_URDF.replace("</robot>", """  <link name="arm2">
