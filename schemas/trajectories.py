@@ -225,8 +225,9 @@ class TrajectoryRequest(Strict):
     )
     gridpoints: Annotated[int, Field(ge=2), IntegralFloatAsInt] | None = Field(
         None,
-        description="count; TOPP-RA: a uniform grid of this many points (default: a graded grid within 5e-4 of the "
-        "optimum); CasADi objectives: stages + 1, stages in [4, 2000] (default 61)",
+        description="count; TOPP-RA: a uniform grid of at least this many points, its stages that break a limit "
+        "inside split (default: a graded grid within tolerance of the optimum); CasADi objectives: stages + 1, "
+        "stages in [4, 2000] (default 61)",
     )
     tolerance: Annotated[float, Field(ge=MIN_TOLERANCE, le=MAX_TOLERANCE, allow_inf_nan=False)] | None = Field(
         None,
@@ -395,7 +396,10 @@ class CheckReport(Answer):
 
 class SolverReport(Answer):
     method: str = Field(description="toppra-seidel-interpolation or casadi-ipopt-piecewise-constant-path-jerk")
-    gridpoints: int = Field(description="grid points (TOPP-RA) or nodes, stages + 1 (CasADi) of the answer")
+    gridpoints: int = Field(
+        description="grid points (TOPP-RA: the final grid, a caller's gridpoints and its repairs) or nodes, stages + 1 "
+        "(CasADi) of the answer"
+    )
     estimated_excess: float | None = Field(
         description="predicted relative excess of the duration over the true minimum time"
     )

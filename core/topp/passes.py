@@ -133,8 +133,11 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarray
     turning) they overshoot. Measured here with x(s) = x_i + 2 (s - s_i) u_i, exact on the
     stage: acceleration and torque (one RNEA of the joint state) at 1/4, 1/2 and 3/4 of the stage
     (the acceleration is quadratic in s there, but its peak need not be in the middle: a sharp
-    bend of a task-space path's joint spline put it 0.7% over with the middle 10% under), and
-    speed halfway between the points the solve bounds it at.
+    bend of a task-space path's joint spline put it 0.7% over with the middle 10% under) and at
+    every path knot inside a stage (a caller's grid need not contain them; there the third
+    derivative of the spline jumps and the torque has a kink, its peak: 0.11% over on a UR10
+    planner path where the quarters read 0.047%), and speed halfway between the points the solve
+    bounds it at.
     """
     limits = data.limits
     h = np.diff(sigma)
@@ -151,19 +154,23 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarray
         worst = np.nan_to_num(ratio, nan=0.0).reshape(-1, frac.size).max(axis=1)
     if limits.acceleration is None and limits.torque is None:
         return worst - 1.0
+    # Evaluation points (stage, sigma): the quarters of every stage, then the knots inside stages.
     frac = np.array([0.25, 0.5, 0.75])
-    inner = data.s0 + data.length * (sigma[:-1, None] + h[:, None] * frac).ravel()
-    x_in = (x[:-1, None] + 2.0 * (h * u)[:, None] * frac).ravel()
-    u_in = np.repeat(u, frac.size)
+    stage = np.repeat(np.arange(h.size), frac.size)
+    at = (sigma[:-1, None] + h[:, None] * frac).ravel()
+    knots = (data.path.breaks[1:-1] - data.s0) / data.length
+    k_stage = np.clip(np.searchsorted(sigma, knots, side="right") - 1, 0, h.size - 1)
+    inside = (knots > sigma[k_stage]) & (knots < sigma[k_stage + 1])
+    stage, at = np.concatenate((stage, k_stage[inside])), np.concatenate((at, knots[inside]))
+    inner = data.s0 + data.length * at
+    x_in = x[stage] + 2.0 * u[stage] * (at - sigma[stage])
     dq = data.path(inner, 1) * data.length
     ddq = data.path(inner, 2) * data.length**2
-    qdd = dq * u_in[:, None] + ddq * x_in[:, None]
+    qdd = dq * u[stage][:, None] + ddq * x_in[:, None]
     if limits.acceleration is not None:
-        ratio = np.max(ratio_to_limit(qdd, limits.acceleration), axis=1)
-        worst = np.maximum(worst, ratio.reshape(-1, frac.size).max(axis=1))
+        np.maximum.at(worst, stage, np.max(ratio_to_limit(qdd, limits.acceleration), axis=1))
     if limits.torque is not None:
         qd = dq * np.sqrt(np.maximum(x_in, 0.0))[:, None]
         tau = data.robot.inverse_dynamics(data.path(inner, 0), qd, qdd)
-        ratio = np.max(ratio_to_limit(tau, limits.torque), axis=1)
-        worst = np.maximum(worst, ratio.reshape(-1, frac.size).max(axis=1))
+        np.maximum.at(worst, stage, np.max(ratio_to_limit(tau, limits.torque), axis=1))
     return worst - 1.0

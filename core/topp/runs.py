@@ -233,7 +233,11 @@ def _time_optimal_smooth(
     solver = GridSolver(data, x_start, x_end, start_path_velocity, end_path_velocity)
     fixed = grid_from_request(path, gridpoints)
     if fixed is not None:
-        sigma, x, excess, converged = fixed, solver.solve(fixed), float("nan"), False
+        # The caller's grid is a minimum: its stages that break a limit inside are split like the
+        # automatic grid's, with room to split each of its stages once more than the stage budget.
+        room = max(max_stages, 2 * (fixed.size - 1))
+        sigma, x = repair_stages(solver, fixed, solver.solve(fixed), room)
+        excess, converged = float("nan"), False
     else:
         knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points
         # Half the stage budget for accuracy, the rest to repair stages that break a limit inside.

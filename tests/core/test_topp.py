@@ -24,6 +24,8 @@ from core.limits import Limits
 from core.paths import JointPath
 from core.robots import load_builtin
 from core.topp import DEFAULT_TOLERANCE, GridData, time_optimal
+from core.topp.passes import solve_on_grid
+from core.trajectory import PathTiming, PathTrajectory
 from tests.planner_paths import polyline
 
 
@@ -507,20 +509,33 @@ GRID_PATH = [[0.0, 1.0], [0.5, 0.2], [1.0, 1.0], [1.4, 0.6]]
 GRID_LIMITS = dict(velocity=1.0, acceleration=2.0)
 
 
+def contains(grid: np.ndarray, points: np.ndarray) -> bool:
+    """Every one of ``points`` is in ``grid`` (to rounding)."""
+    k = np.clip(np.searchsorted(grid, points), 1, grid.size - 1)
+    return bool(np.all(np.minimum(np.abs(grid[k] - points), np.abs(grid[k - 1] - points)) <= 1e-12))
+
+
 @pytest.mark.parametrize("n", [3, 7, 50, 401])
-def test_gridpoints_as_a_number_is_honoured(n):
+def test_gridpoints_as_a_number_is_a_minimum(n):
+    """The caller's uniform grid is kept, and split where a stage breaks a limit inside (as the
+    automatic grid is): the answer passes the dense check and its size is the final grid's."""
     path = JointPath(GRID_PATH)
-    result = time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=n)
-    assert result.grid_size == n
-    np.testing.assert_allclose(result.trajectory.timing.s, np.linspace(*path.interval, n), rtol=0, atol=1e-12)
+    limits = Limits.create(2, **GRID_LIMITS)
+    result = time_optimal(path, limits, gridpoints=n)
+    assert result.grid_size >= n and result.grid_size == result.iterations[-1][0]
+    assert contains(result.trajectory.timing.s, np.linspace(*path.interval, n))
+    assert verify.check(result.trajectory, limits).feasible
+    if n >= 401:  # fine enough already: nothing to split
+        assert result.grid_size == n
 
 
-def test_gridpoints_as_positions_are_honoured():
+def test_gridpoints_as_positions_are_a_minimum():
     path = JointPath(GRID_PATH, knots=[1.0, 2.0, 4.0, 5.0])
     s = 1.0 + 4.0 * np.linspace(0.0, 1.0, 41) ** 1.5  # non-uniform, from 1 to 5
-    result = time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=s)
-    assert result.grid_size == s.size
-    np.testing.assert_allclose(result.trajectory.timing.s, s, rtol=0, atol=1e-12)
+    limits = Limits.create(2, **GRID_LIMITS)
+    result = time_optimal(path, limits, gridpoints=s)
+    assert result.grid_size >= s.size and contains(result.trajectory.timing.s, s)
+    assert verify.check(result.trajectory, limits).feasible
     # A finer uniform grid can only be as fast or faster (first-order convergence from above).
     fine = time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=2001)
     assert fine.trajectory.duration <= result.trajectory.duration * (1 + 1e-9)
@@ -679,11 +694,30 @@ def test_the_check_samples_around_spline_knots_inside_a_users_coarse_stage():
                  [0.7582, 0.1070, 0.7653], [-0.3595, -0.6661, -0.1570], [-0.2910, -0.7277, 0.8517]]
     path = JointPath(waypoints, [0, 0.14486, 1.04732, 1.19639, 1.92888, 2.59191], "natural")
     limits = Limits.create(3, velocity=[1.7042, 0.5742, 1.1876], acceleration=[0.8805, 0.7235, 0.5011])
-    result = time_optimal(path, limits, gridpoints=4)
-    report = verify.check(result.trajectory, limits)
-    dense = verify.check(result.trajectory, limits, per_piece=400)
+    # The solve on that grid as it is (time_optimal would split the stages the check fails).
+    sigma = np.linspace(0.0, 1.0, 4)
+    x = solve_on_grid(GridData(path, limits, None, ("a", "b", "c")), sigma, 0.0, 0.0)[0]
+    trajectory = PathTrajectory(path, PathTiming(path.interval[0] + path.length * sigma, x * path.length**2))
+    report = verify.check(trajectory, limits)
+    dense = verify.check(trajectory, limits, per_piece=400)
     assert report.max_ratio["acceleration"] == pytest.approx(dense.max_ratio["acceleration"], rel=2e-3)
     assert not report.feasible
+    assert verify.check(time_optimal(path, limits, gridpoints=4).trajectory, limits).feasible
+
+
+def test_a_callers_grid_on_a_torque_limited_planner_path_is_repaired():
+    """A UR10 planner path (40 waypoints, model effort limits) on a caller's uniform grid: its
+    stages over a knot broke the torque limit there by 0.1-0.7% and every such request was refused;
+    the grid is now split where a stage breaks a limit inside, the knots included."""
+    robot = load_builtin("ur10")
+    waypoints = polyline(40, np.maximum(robot.position_lower, -3.0), np.minimum(robot.position_upper, 3.0), seed=0)
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, torque="model")
+    path = JointPath(waypoints)
+    result = time_optimal(path, limits, robot, gridpoints=4001)
+    assert result.grid_size > 4001 and contains(result.trajectory.timing.s, np.linspace(*path.interval, 4001))
+    report = verify.check(result.trajectory, limits, robot)
+    assert report.feasible, report.max_ratio
+    assert report.max_ratio["torque"] > 0.999  # torque binds: the case is the one meant
 
 
 def test_the_speed_cap_is_not_called_convergence():

@@ -386,7 +386,8 @@ def test_explicit_knots_and_grid(client):
     body = with_(KINEMATIC, knots=[0.0, 2.0, 3.0], gridpoints=101, interpolation="natural")
     data = ok(post(client, body))
     s = np.array(data["grid"]["s"])
-    assert len(s) == 101
+    assert len(s) == data["solver"]["gridpoints"] >= 101
+    assert np.abs(s[:, None] - np.linspace(0.0, 3.0, 101)).min(axis=0).max() < 1e-12  # the caller's grid, kept
     assert s[0] == 0.0 and s[-1] == pytest.approx(3.0)  # grid in the units of the knots
     assert data["check"]["feasible"] is True
 
@@ -763,12 +764,14 @@ def test_robot_subset_in_another_order_keeps_its_columns(client):
                                rtol=1e-6, atol=1e-6)
 
 
-def test_a_grid_too_coarse_for_the_limits_is_refused(client):
-    """A trajectory that fails the dense check is never returned as a 200."""
-    problem = assert_problem(post(client, with_(KINEMATIC, gridpoints=4)), 422)
-    assert problem["type"].endswith("solver-failed") and problem["pointer"] == "/gridpoints"
-    assert problem["details"]["status"] == "limits-not-met"
-    assert problem["details"]["ratio"] > 1.001 and problem["details"]["limit"] in ("velocity", "acceleration")
+def test_a_grid_too_coarse_for_the_limits_is_a_minimum_and_repaired(client):
+    """gridpoints is a minimum: 4 points break the limits between them (a 422 before), so the
+    stages that do are split, and solver.gridpoints is the final size of the grid."""
+    data = ok(post(client, with_(KINEMATIC, gridpoints=4)))
+    s = np.asarray(data["grid"]["s"])
+    assert data["solver"]["gridpoints"] == s.size > 4
+    assert np.abs(s[:, None] - np.linspace(s[0], s[-1], 4)).min(axis=0).max() < 1e-12  # the caller's 4, kept
+    assert data["check"]["feasible"] is True and data["solver"]["converged"] is False
 
 
 def test_the_default_grid_reports_convergence(client):
