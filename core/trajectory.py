@@ -168,7 +168,8 @@ class PathTiming:
         disc = np.maximum(self.x[i] + 2.0 * self.s_ddot[i] * d, 0.0)
         denom = self.s_dot[i] + np.sqrt(disc)
         tau = np.divide(2.0 * d, denom, out=np.zeros_like(d), where=denom > 0)
-        return self.t[i] + tau
+        # At a grid point exactly, its own time (the formula's rounding near rest was 1e-10 relative).
+        return np.where(s == self.s[i + 1], self.t[i + 1], self.t[i] + tau)
 
 
 class PathTrajectory(Trajectory):

@@ -27,6 +27,8 @@ Modules, after toppra's split (interpolator / constraint / algorithm / parametri
                    (the largest admissible speed per point); ``linear``: their types.
 - ``passes``:      ``reachability_pass``, ``solve_on_grid``, ``GridSolver`` (one run's solves and
                    their record); ``stage_excess`` inside stages.
+- ``stagewise``:   the same two passes compiled (``_stagewise.c``, by ctypes) on the stage rows of
+                   ``constraints.stage_rows``; solve_on_grid uses them where they are built.
 - ``adaptive``:    the adaptive grid refinement, its first-order accuracy estimate, the repairs.
 - ``diagnose``:    typed errors: checks before solving, and what made a solve fail.
 - ``backend``:     ``load_backend``, toppra imported on first use.

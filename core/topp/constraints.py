@@ -147,18 +147,12 @@ class UnitPath:
         self.path_interval = np.array([0.0, R])
 
 
-def path_constraints(data: GridData) -> list:
-    """toppra constraints on the grid of ``data``, in r = R sigma units (u_r = R u_sigma,
-    x_r = R^2 x_sigma): the speed bound at the grid points, inside the stages, and the
-    acceleration and torque boxes (Interpolation scheme). Give them with ``UnitPath`` and the
-    gridpoints R * sigma to a toppra solver wrapper or algorithm."""
-    from .linear import BoxConstraint, SpeedBound, StageSpeedBound  # imports toppra
-
+def boxes(data: GridData) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """The acceleration and torque limits on the grid of ``data`` as boxes |a u + b x + c| <= bound,
+    in r = R sigma units (u_r = R u_sigma, x_r = R^2 x_sigma): (a, b, c) (N+1, n) per grid point and
+    bound (n,) per box; each holds at both ends of every stage (Interpolation scheme)."""
     R = data.R
-    out = [SpeedBound(data.velocity_bound() * R**2)]
-    inside = data.stage_velocity_bound()
-    if inside is not None:
-        out.append(StageSpeedBound(*inside, np.diff(data.sigma), R))
+    out = []
     # A run ending at a corner stops there (x = 0), where a trajectory evaluated exactly at the
     # corner reads the next run's q' (core.paths): its last node must hold both sides, |q'_j u| <= a_j
     # for each (the q'' x term is zero), and |m_j u + g_j| <= tau_j with m of each side.
@@ -168,17 +162,58 @@ def path_constraints(data: GridData) -> list:
         if other is not None:
             a = a.copy()
             a[-1] = np.where(a[-1] >= 0, 1.0, -1.0) * np.maximum(np.abs(a[-1]), np.abs(other[0] / R))
-        out.append(BoxConstraint(a, data.ddq / R**2, np.zeros_like(data.dq), data.limits.acceleration))
+        out.append((a, data.ddq / R**2, np.zeros_like(data.dq), data.limits.acceleration))
     if data.limits.torque is not None:
         m, c, g = data.dyn
-        out.append(BoxConstraint(m / R, c / R**2, g, data.limits.torque))
+        out.append((m / R, c / R**2, g, data.limits.torque))
         if other is not None:
             m2, c2, g2 = (np.zeros_like(m) for _ in range(3))
             q_end = data.path(np.array([data.s0 + data.length]), 0)
             dyn = data.robot.path_dynamics(q_end, other[0][None], other[1][None])
             m2[-1], c2[-1], g2[-1] = (d[0] for d in dyn)
-            out.append(BoxConstraint(m2 / R, c2 / R**2, g2, data.limits.torque))
+            out.append((m2 / R, c2 / R**2, g2, data.limits.torque))
     return out
+
+
+def path_constraints(data: GridData) -> list:
+    """toppra constraints on the grid of ``data``, in r = R sigma units (u_r = R u_sigma,
+    x_r = R^2 x_sigma): the speed bound at the grid points, inside the stages, and the
+    acceleration and torque ``boxes`` (Interpolation scheme). Give them with ``UnitPath`` and the
+    gridpoints R * sigma to a toppra solver wrapper or algorithm."""
+    from .linear import BoxConstraint, SpeedBound, StageSpeedBound  # imports toppra
+
+    R = data.R
+    out = [SpeedBound(data.velocity_bound() * R**2)]
+    inside = data.stage_velocity_bound()
+    if inside is not None:
+        out.append(StageSpeedBound(*inside, np.diff(data.sigma), R))
+    out += [BoxConstraint(*box) for box in boxes(data)]
+    return out
+
+
+def stage_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The constraints of ``path_constraints`` as the rows of each stage's LP, in r units: A, B, C
+    (N, M) with A u + B x + C <= 0 on stage i for (u, x) = (u_i, x_i), and the speed bound x_max
+    (N+1,) at the grid points (0 <= x_i <= x_max_i). A box's rows at the stage's end hold
+    a_{i+1} u + b_{i+1} (x + 2 h_i u) + c_{i+1}, as toppra's Interpolation scheme writes them;
+    joints whose bound is infinite give no rows."""
+    R = data.R
+    h = np.diff(data.sigma)
+    d2 = (2.0 * R * h)[:, None]  # 2 delta_i, delta the stage length in r
+    cols = []
+    for a, b, c, bound in boxes(data):
+        live = np.isfinite(bound)
+        a, b, c, bound = a[:, live], b[:, live], c[:, live], np.asarray(bound, float)[live]
+        for ai, bi, ci in ((a[:-1], b[:-1], c[:-1]), (a[1:] + d2 * b[1:], b[1:], c[1:])):
+            cols += [(ai, bi, ci - bound), (-ai, -bi, -ci - bound)]
+    inside = data.stage_velocity_bound()
+    if inside is not None:
+        frac, xmax = inside
+        cols.append((d2 * frac, np.ones_like(xmax), -xmax * R**2))
+    n = h.size
+    A, B, C = (np.ascontiguousarray(np.hstack([col[k] for col in cols])) if cols else np.zeros((n, 0))
+               for k in range(3))
+    return A, B, C, data.velocity_bound() * R**2
 
 
 MVC_MAX_STEPS = 64  # Newton steps of max_velocity_curve; it takes about as many as active rows change

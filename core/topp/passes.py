@@ -14,23 +14,27 @@ import numpy as np
 
 from ..trajectory import PathTiming
 from ..verify import ratio_to_limit
+from . import stagewise
 from .constraints import VELOCITY_SUBSAMPLES, GridData, UnitPath, path_constraints
 from .diagnose import check_moving, diagnose
 
 
-def solve_on_grid(data: GridData, sigma: np.ndarray, x_start: float, x_end: float):
-    """Squared speeds x (N+1,) in sigma units on grid ``sigma``, or None with K if it fails.
+def solve_on_grid(data: GridData, sigma: np.ndarray, x_start: float, x_end: float, compiled: bool = True):
+    """Squared speeds x (N+1,) in sigma units on grid ``sigma``, or None if it fails, and the
+    controllable sets K (N+1, 2) in sigma units (NaN from the stage where the backward pass failed).
 
-    Returns (x or None, the toppra constraints used, K (N+1, 2) in sigma units).
+    The compiled passes (core.topp.stagewise) where they are built and ``compiled``, else toppra's
+    seidel wrapper on ``path_constraints`` with ``reachability_pass``: the same steps on the same LPs.
     """
+    if compiled and stagewise.available():
+        return stagewise.compiled_pass(data, sigma, x_start, x_end)
     from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
 
     data.at(sigma)
-    constraints = path_constraints(data)
     R = data.R
-    solver = seidelWrapper(constraints, UnitPath(data.path.dof, R), R * sigma, solve_lp1d=True)
+    solver = seidelWrapper(path_constraints(data), UnitPath(data.path.dof, R), R * sigma, solve_lp1d=True)
     x, K = reachability_pass(solver, x_start * R**2, x_end * R**2)
-    return (None if x is None else x / R**2), constraints, K / R**2
+    return (None if x is None else x / R**2), K / R**2
 
 
 def reachability_pass(solver, x_start: float, x_end: float):
@@ -116,8 +120,9 @@ class GridSolver:
         there is, or ``SolverFailed``, when toppra finds no solution.
         """
         data = self.data
-        x, constraints, K = solve_on_grid(data, sigma, self.x_start, self.x_end)
+        x, K = solve_on_grid(data, sigma, self.x_start, self.x_end)
         if x is None:
+            constraints = path_constraints(data)
             raise diagnose(data, constraints, K, sigma, self.x_start, self.x_end, self.sd_start, self.sd_end)
         check_moving(data, sigma, x)
         self._iterations.append((sigma.size, PathTiming(sigma, x).duration))

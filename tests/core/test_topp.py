@@ -23,7 +23,7 @@ from core.errors import Infeasible, InvalidInput, ToppError
 from core.limits import Limits
 from core.paths import JointPath
 from core.robots import load_builtin
-from core.topp import DEFAULT_TOLERANCE, GridData, time_optimal
+from core.topp import DEFAULT_TOLERANCE, GridData, stagewise, time_optimal
 from core.topp.passes import solve_on_grid
 from core.trajectory import PathTiming, PathTrajectory
 from tests.planner_paths import polyline
@@ -610,6 +610,39 @@ def test_reachability_pass_reproduces_toppra(name, x_start, x_end):
     x, K = topp.reachability_pass(fresh.solver_wrapper, x_start, x_end)
     np.testing.assert_allclose(K, K_ref, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(x, np.asarray(sd) ** 2, rtol=1e-12, atol=1e-14)
+    # The compiled passes solve each stage's LP exactly where toppra's seidel LP has its own
+    # rounding: the same answer to 1e-7 relative (measured: 4e-8 to 9e-8 on Panda, UR5, UR10 and
+    # Kinova paths of 50-3000 stages), far below the 5e-4 the grid aims at.
+    if stagewise.available():
+        R = data.R
+        x_c, K_c = stagewise.compiled_pass(data, sigma, x_start / R**2, x_end / R**2)
+        np.testing.assert_allclose(K_c * R**2, K_ref, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(x_c * R**2, np.asarray(sd) ** 2, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.skipif(not stagewise.available(), reason="the compiled passes are not built (no C compiler at install)")
+@pytest.mark.parametrize("name, seed", [("kinova", 5), ("panda", 7), ("ur5", 6)])
+def test_compiled_passes_fail_where_toppra_fails_and_agree_elsewhere(name, seed):
+    """On tight torque limits some random paths have no solution: the compiled passes must fail on
+    the same problems (an answer where toppra has none would skip core.topp.diagnose), and agree
+    with toppra's passes on the others, on coarse and fine grids."""
+    robot = load_builtin(name)
+    rng = np.random.default_rng(seed)
+    lo = np.where(np.isfinite(robot.position_lower), robot.position_lower, -3.0)
+    hi = np.where(np.isfinite(robot.position_upper), robot.position_upper, 3.0)
+    waypoints = [lo + (hi - lo) * rng.uniform(0.35, 0.65, robot.dof)]
+    for _ in range(5):
+        waypoints.append(np.clip(waypoints[-1] + rng.uniform(-0.4, 0.4, robot.dof), lo + 0.05, hi - 0.05))
+    limits = Limits.create(robot.dof, velocity=robot.velocity_limit, acceleration=4.0, torque=robot.effort_limit * 0.5)
+    data = GridData(JointPath(np.array(waypoints)), limits, robot, robot.joint_names)
+    for n in (51, 401, 3001):
+        sigma = np.linspace(0.0, 1.0, n)
+        x_ref, K_ref = solve_on_grid(data, sigma, 0.0, 0.0, compiled=False)
+        x, K = solve_on_grid(data, sigma, 0.0, 0.0)
+        assert (x is None) == (x_ref is None)
+        if x is not None:
+            np.testing.assert_allclose(x, x_ref, rtol=1e-6, atol=1e-12)
+            np.testing.assert_allclose(K, K_ref, rtol=1e-6, atol=1e-12)
 
 
 # -- review findings: speeds inside stages, pilots on dense knots, estimates -----------------------
