@@ -205,9 +205,11 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
             report, names, solved.solver.gridpoints, user_grid=problem.gridpoints is not None,
             frame=plan.frame if plan is not None else None, hint=solved.hint,
         )
-    check_times = verify.check_times(trajectory)
+    check_times = report.times  # the dense check's samples: measured on, not evaluated again
     deviation = cartesian.tracking(plan, trajectory, check_times) if plan is not None else None
-    path_deviation = _path_deviation(problem, trajectory, check_times) if problem.polyline is not None else None
+    path_deviation = (
+        _path_deviation(problem, trajectory, check_times, report.positions) if problem.polyline is not None else None
+    )
     verify_ms = (time.perf_counter() - t_verify) * 1e3
     if deviation is not None:
         cartesian.check_tracking(plan, deviation)
@@ -247,8 +249,10 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
 DEVIATION_FLOOR = 1e-12  # rad: below it a path is on its polyline (where the largest is, is rounding)
 
 
-def _path_deviation(problem: TrajectoryProblem, trajectory: Trajectory, times: np.ndarray) -> PathDeviation:
-    q = trajectory.evaluate(times, jerk=False).positions
+def _path_deviation(
+    problem: TrajectoryProblem, trajectory: Trajectory, times: np.ndarray, q: np.ndarray
+) -> PathDeviation:
+    """``PathDeviation`` of the positions q (K, n) of ``trajectory`` at times (K,)."""
     s = trajectory.timing.at_time(times)[0]
     distance, segment, k = paths.polyline_deviation_along(problem.polyline, problem.path.knots, q, s)
     if distance <= DEVIATION_FLOOR:

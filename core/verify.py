@@ -58,11 +58,16 @@ class Worst:
 
 @dataclass(frozen=True)
 class Check:
+    """The dense check's verdict; ``times`` (K,) and ``positions`` (K, n) are its samples, for a
+    caller that measures more on them (core.pipeline's path deviation) without evaluating again."""
+
     feasible: bool
     max_ratio: dict[str, float]
     worst: dict[str, Worst] = field(default_factory=dict)
     samples: int = 0
     tolerance: float = TOLERANCE
+    times: np.ndarray | None = field(default=None, repr=False, compare=False)
+    positions: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
 def ratio_to_limit(values: np.ndarray, limit: np.ndarray) -> np.ndarray:
@@ -183,4 +188,4 @@ def check(
     worst.update(_jumps(trajectory, t, data, limits))
     max_ratio = {name: w.ratio for name, w in worst.items()}
     feasible = all(r <= 1.0 + TOLERANCE for r in max_ratio.values())
-    return Check(feasible=feasible, max_ratio=max_ratio, worst=worst, samples=n)
+    return Check(feasible=feasible, max_ratio=max_ratio, worst=worst, samples=n, times=t, positions=data.positions)
