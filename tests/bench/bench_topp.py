@@ -13,6 +13,13 @@ Prints Markdown tables (machine, date, and every number measured in this run):
 2. Accuracy at equal cost: excess of the durations over a Richardson-extrapolated reference T*,
    adaptive default vs plain toppra on uniform grids, and the uniform size of equal accuracy.
 3. Cost of ``core.topp.time_optimal`` vs the number of grid stages.
+4. Drake's Toppra (pydrake, the optional ``bench`` extra; skipped with a message without it) on
+   the same path and limits at two torque limits, its default grid, against the HTTP round trip
+   at the default tolerance and at one as tight as Drake's excess over T*.
+5. Scaling of the HTTP round trip: Panda paths of 5-400 waypoints (one random walk), generated
+   chains of 3-30 joints (60 waypoints), with each answer's grid size and converged status.
+
+HTTP requests send ``Accept-Encoding: identity`` (no gzip on either side).
 
 Timings: ``time.perf_counter``, warm-up runs first, median of R repetitions (R = 15, 3 with
 ``--quick``). Not collected by pytest (the file name does not start with ``test_``).
@@ -384,6 +391,9 @@ def machine_table(workers: int, reps: int, warmup: int) -> str:
         ("python", platform.python_version()),
         ("toppra", pkg_version("toppra")),
         ("pinocchio", pin.__version__),
+        ("drake", drake_version() or "not installed (table 4 skipped)"),
+        ("core.topp passes", "compiled (core/topp/_stagewise.c)" if topp.stagewise.available()
+         else "toppra's seidel wrapper (the C passes are not built)"),
         ("numpy / scipy", f"{np.__version__} / {pkg_version('scipy')}"),
         ("BLAS threads", ", ".join(f"{v}={os.environ[v]}" for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
                                    if v in os.environ) or "not limited (OpenBLAS default: one per core)"),
@@ -434,6 +444,229 @@ def table2_measure(robot, limits, plain, L, dur_adaptive, http_call, reps, warmu
     pair_ratio = statistics.median(h / p for h, p in zip(t_c2_all, t_eq_all, strict=True))
     return (t_ref, t_star, excess_adaptive, uniform, n_eq_est, n_eq, dur_eq, t_eq, t_eq_min, t_c2, t_c2_min,
             pair_ratio)
+
+
+# --------------------------------------------------------------------------------------------
+# Drake's Toppra (the optional bench extra): the same Panda path and limits, its default grid.
+
+DRAKE_TORQUE_SCALES = (1.0, TORQUE_SCALE)
+
+
+def drake_version() -> str | None:
+    try:
+        return version("drake")
+    except PackageNotFoundError:
+        return None
+
+
+class DrakeToppra:
+    """pydrake.multibody.optimization.Toppra on the Panda of example-robot-data (fingers welded,
+    base welded to the world, meshes dropped), the same not-a-knot cubic spline through WAYPOINTS
+    at chord-length knots (PiecewisePolynomial.CubicWithContinuousSecondDerivatives: equal to
+    core.paths.JointPath to 1e-15), velocity / acceleration / torque limits with the Interpolation
+    discretization, Drake's default grid (Toppra.CalcGridPoints)."""
+
+    def __init__(self, robot, limits: Limits) -> None:
+        import re
+
+        from pydrake.multibody.optimization import CalcGridPointsOptions, Toppra, ToppraDiscretization
+        from pydrake.multibody.parsing import Parser
+        from pydrake.multibody.plant import MultibodyPlant
+        from pydrake.trajectories import PiecewisePolynomial
+
+        logging.getLogger("drake").setLevel(logging.ERROR)
+        from core.robots import BUILTIN_ROBOTS, _robots_folder
+
+        text = (_robots_folder() / BUILTIN_ROBOTS["panda"].urdf).read_text()
+        for tag in ("visual", "collision"):
+            text = re.sub(rf"<{tag}[ >].*?</{tag}>", "", text, flags=re.S)
+        text = re.sub(r"<(safety_controller|mimic)[^>]*/>", "", text)
+        text = re.sub(r'(<joint name="panda_finger_joint\d"[^>]*type=")prismatic(")', r"\1fixed\2", text)
+        self.plant = MultibodyPlant(0.0)
+        Parser(self.plant).AddModelsFromString(text, "urdf")
+        self.plant.WeldFrames(self.plant.world_frame(), self.plant.GetFrameByName("panda_link0"))
+        self.plant.Finalize()
+        assert self.plant.num_positions() == 7
+        knots = chord_length_knots(WAYPOINTS)
+        self.path = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            knots, [w.reshape(-1, 1) for w in WAYPOINTS], periodic_end=False
+        )
+        self.Toppra, self.options, self.kind = Toppra, CalcGridPointsOptions, ToppraDiscretization.kInterpolation
+        self.robot, self.limits = robot, limits
+
+    def solve(self, torque: np.ndarray):
+        """(s(t) as Drake's PiecewisePolynomial, grid points): the whole solve, from the grid on."""
+        grid = self.Toppra.CalcGridPoints(self.path, self.options())
+        problem = self.Toppra(self.path, self.plant, grid)
+        problem.AddJointVelocityLimit(-self.limits.velocity, self.limits.velocity)
+        problem.AddJointAccelerationLimit(-self.limits.acceleration, self.limits.acceleration, self.kind)
+        problem.AddJointTorqueLimit(-torque, torque, self.kind)
+        s_of_t = problem.SolvePathParameterization()
+        if s_of_t is None:
+            raise RuntimeError("Drake's Toppra found no solution")
+        return s_of_t, grid.size
+
+    def ratios(self, s_of_t, limits: Limits, samples: int = 20001) -> dict[str, float]:
+        """Largest |value| / limit of Drake's answer on ``samples`` uniform times (velocity,
+        acceleration, torque by RNEA), from its s(t) and the same path."""
+        t = np.linspace(s_of_t.start_time(), s_of_t.end_time(), samples)
+        s = s_of_t.vector_values(t).ravel()
+        sd = s_of_t.MakeDerivative(1).vector_values(t).ravel()
+        sdd = s_of_t.MakeDerivative(2).vector_values(t).ravel()
+        path = JointPath(WAYPOINTS)
+        d1, d2 = path(s, 1), path(s, 2)
+        qd, qdd = d1 * sd[:, None], d2 * sd[:, None] ** 2 + d1 * sdd[:, None]
+        tau = self.robot.inverse_dynamics(path(s, 0), qd, qdd)
+        return {
+            "velocity": float(np.max(np.abs(qd) / limits.velocity)),
+            "acceleration": float(np.max(np.abs(qdd) / limits.acceleration)),
+            "torque": float(np.max(np.abs(tau) / limits.torque)),
+        }
+
+
+def reference_time(robot, limits: Limits) -> float:
+    """T* of the standard path with ``limits``: 2 T(12800) - T(6400) on uniform grids."""
+    n1, n2 = REFERENCE_N
+    t1, t2 = (core_solve(robot, limits, gridpoints=n + 1).trajectory.duration for n in (n1, n2))
+    return 2 * t2 - t1
+
+
+def drake_section(robot, limits, client, url, reps, warmup):
+    """Table 4 rows: per torque scale, Drake's solve against the HTTP round trip at the default
+    tolerance and at a tolerance as tight as Drake's excess, interleaved."""
+    drake = DrakeToppra(robot, limits)
+    rows, notes = [], []
+    for scale in DRAKE_TORQUE_SCALES:
+        torque = scale * robot.effort_limit
+        lim = Limits(**{**limits.__dict__, "torque": torque})
+        t_star = reference_time(robot, lim)
+        s_of_t, n_drake = drake.solve(torque)
+        drake_excess = (s_of_t.end_time() - t_star) / t_star
+        tight = float(np.clip(0.9 * drake_excess, 1e-5, 0.1)) if drake_excess > 0 else 1e-5
+        body = {**problem()[2], "limits": {"acceleration": ACCELERATION.tolist(), "torque": torque.tolist()}}
+        body.pop("include_grid")
+        calls = {"drake": lambda t=torque: drake.solve(t)}
+        for name, tol in (("http default", None), ("http tight", tight)):
+            req = body if tol is None else {**body, "tolerance": tol}
+            calls[name] = lambda req=req: http_post(client, url, req)
+        measured = timed_interleaved(calls, reps, warmup)
+        t_drake = measured["drake"][0]
+        ratios = drake.ratios(s_of_t, lim)
+        rows.append((f"Drake {drake_version()} Toppra, default grid", f"{scale:g}", n_drake,
+                     f"{s_of_t.end_time():.6f}", f"{drake_excess:.2e}",
+                     f"acc {ratios['acceleration']:.4f}, torque {ratios['torque']:.4f}, vel {ratios['velocity']:.4f}",
+                     ms(t_drake), "1.00"))
+        for name, tol in (("http default", None), ("http tight", tight)):
+            t_http, _, body_out, all_ms = measured[name]
+            pair = statistics.median(h / d for h, d in zip(all_ms, measured["drake"][3], strict=True))
+            solver = body_out["solver"]
+            excess = (body_out["duration"] - t_star) / t_star
+            mr = body_out["check"]["max_ratio"]
+            label = f"HTTP round trip, tolerance {solver['tolerance']:g}"
+            label += "" if tol is None else " (0.9 x Drake's excess)"
+            rows.append((label,
+                         f"{scale:g}", solver["gridpoints"], f"{body_out['duration']:.6f}", f"{excess:.2e}",
+                         f"acc {mr.get('acceleration', 0):.4f}, torque {mr.get('torque', 0):.4f}, vel "
+                         f"{mr.get('velocity', 0):.4f} (dense check, {body_out['check']['samples']} samples)",
+                         ms(t_http), f"{t_http / t_drake:.2f} (pairs {pair:.2f})"))
+        notes.append(f"torque {scale:g}: T* = {t_star:.9f} s")
+    return rows, notes
+
+
+# --------------------------------------------------------------------------------------------
+# Scaling: waypoints 5-400 (Panda, torque-limited), joints 3-30 (a generated chain).
+
+SCALING_WAYPOINTS = (5, 10, 20, 40, 100, 200, 400)
+SCALING_JOINTS = (3, 7, 15, 30)
+CHAIN_WAYPOINTS = 60
+WALK_STEP = 0.25  # rad between consecutive waypoints (Euclidean, all joints)
+
+
+def random_walk(start: np.ndarray, lower: np.ndarray, upper: np.ndarray, count: int, seed: int = 11) -> np.ndarray:
+    """``count`` waypoints, WALK_STEP apart, from ``start`` in random directions that stay within
+    the middle of [lower, upper] (a step that would leave it is drawn again). One family: the
+    first K of the same walk for every K."""
+    rng = np.random.default_rng(seed)
+    centre, half = (lower + upper) / 2, (upper - lower) / 2 * 0.7
+    points = [np.asarray(start, float)]
+    while len(points) < count:
+        d = rng.normal(size=start.size)
+        step = points[-1] + WALK_STEP * d / np.linalg.norm(d)
+        if np.all(np.abs(step - centre) <= half):
+            points.append(step)
+    return np.array(points)
+
+
+def chain_urdf(joints: int, velocity: float = 2.0) -> str:
+    """A serial chain of ``joints`` revolute joints, links of 0.1 m and 1 kg (a rod along z, its
+    inertia m l^2 / 12 across), axes alternating y and x, limits +-2.5 rad and ``velocity`` rad/s
+    per joint; joint k's effort limit is 1.5 x the largest gravity load it can carry (the chain
+    beyond it held out straight, 9.81 x 0.05 (n - k)^2 N m) + 5 N m."""
+    inertia = 1.0 * 0.1**2 / 12
+    parts = ['<robot name="chain">', '<link name="base"/>']
+    for k in range(joints):
+        axis = "0 1 0" if k % 2 == 0 else "1 0 0"
+        effort = 1.5 * 9.81 * 0.05 * (joints - k) ** 2 + 5.0
+        origin = "0 0 0" if k == 0 else "0 0 0.1"
+        parent = "base" if k == 0 else f"link{k - 1}"
+        parts.append(
+            f'<link name="link{k}"><inertial><origin xyz="0 0 0.05"/><mass value="1.0"/>'
+            f'<inertia ixx="{inertia:.6g}" ixy="0" ixz="0" iyy="{inertia:.6g}" iyz="0" izz="1e-5"/></inertial></link>'
+        )
+        parts.append(
+            f'<joint name="j{k}" type="revolute"><parent link="{parent}"/><child link="link{k}"/>'
+            f'<origin xyz="{origin}"/><axis xyz="{axis}"/>'
+            f'<limit lower="-2.5" upper="2.5" effort="{effort:.4g}" velocity="{velocity:g}"/></joint>'
+        )
+    parts.append("</robot>")
+    return "".join(parts)
+
+
+def scaling_requests() -> list[tuple[str, int, int, dict]]:
+    """(family, waypoints, joints, request body) of the scaling table."""
+    panda = load_builtin("panda")
+    start = WAYPOINTS[0]
+    walk = random_walk(start, panda.position_lower, panda.position_upper, max(SCALING_WAYPOINTS))
+    out = []
+    for k in SCALING_WAYPOINTS:  # 0.42 x model cannot hold the walk's later poses against gravity
+        out.append(("Panda, model torque", k, 7, {
+            "robot": "panda", "waypoints": walk[:k].tolist(),
+            "limits": {"acceleration": ACCELERATION.tolist(), "torque": "model"}, "sample_period": SAMPLE_PERIOD,
+        }))
+    for n in SCALING_JOINTS:
+        lower, upper = np.full(n, -2.5), np.full(n, 2.5)
+        wp = random_walk(np.zeros(n), lower, upper, CHAIN_WAYPOINTS, seed=13)
+        out.append((f"chain of {n} (0.1 m, 1 kg links)", CHAIN_WAYPOINTS, n, {
+            "robot": {"urdf": chain_urdf(n)}, "waypoints": wp.tolist(),
+            "limits": {"acceleration": 5.0, "torque": "model"}, "sample_period": SAMPLE_PERIOD,
+        }))
+    return out
+
+
+def scaling_section(client, url, reps, warmup):
+    cases = scaling_requests()
+    calls = {i: (lambda body=body: http_post(client, url, body)) for i, (_, _, _, body) in enumerate(cases)}
+    measured = timed_interleaved(calls, reps, warmup)
+    rows, by_k = [], {}
+    for i, (family, k, n, _) in enumerate(cases):
+        t_http, t_min, body, _ = measured[i]
+        solver = body["solver"]
+        excess = solver["estimated_excess"]
+        rows.append((family, k, n, solver["gridpoints"], f"{body['duration']:.5f}",
+                     "n/a" if excess is None else f"{excess:.2e}", solver["converged"],
+                     f"{max(v for q, v in body['check']['max_ratio'].items() if not q.endswith('_jump')):.4f}",
+                     ms(body["timing_ms"].get("solve", float("nan"))), ms(t_http), ms(t_min)))
+        if family.startswith("Panda"):
+            by_k[k] = t_http
+    return rows, by_k
+
+
+def http_post(client, url, body):
+    r = client.post(url, json=body, headers={"Accept-Encoding": "identity"})
+    out = r.json()
+    if r.status_code != 200:
+        raise RuntimeError(f"HTTP {r.status_code}: {str(out)[:400]}")
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -488,7 +721,7 @@ def main(argv=None) -> int:
         worker_ms, solve_ms = [], []
 
         def http_call():
-            r = client.post(url, json=request)
+            r = client.post(url, json=request, headers={"Accept-Encoding": "identity"})
             body = r.json()
             if r.status_code != 200:
                 raise RuntimeError(f"HTTP {r.status_code}: {body}")
@@ -517,7 +750,11 @@ def main(argv=None) -> int:
         t_c, t_c_min, body, _ = t1["c"]
         other1, mark = cpu.since(mark), cpu.snapshot()
         t2 = table2_measure(robot, limits, plain, L, dur_b, http_call, reps, warmup)
-        other2 = cpu.since(mark)
+        other2, mark = cpu.since(mark), cpu.snapshot()
+        t4 = drake_section(robot, limits, client, url, reps, warmup) if drake_version() else None
+        other4, mark = cpu.since(mark), cpu.snapshot()
+        t5 = scaling_section(client, url, reps, warmup)
+        other5 = cpu.since(mark)
     finally:
         client.close()
         server.stop()
@@ -627,6 +864,54 @@ def main(argv=None) -> int:
     print(disturbance(other3))
     print()
 
+    # ---------------- Table 4 ----------------
+    print("## Table 4 - Drake's Toppra on the same problem")
+    print()
+    drake_ratio = float("nan")
+    if t4 is None:
+        print("Drake is not installed: this table is skipped (`pip install '.[bench]'`: drake 1.51, the wheel "
+              "for Python 3.11 on Linux x86_64 and macOS).")
+    else:
+        rows4, notes4 = t4
+        print(
+            f"Drake {drake_version()}: `Toppra(path, plant, Toppra.CalcGridPoints(path, CalcGridPointsOptions()))` "
+            "with AddJointVelocityLimit, AddJointAccelerationLimit and AddJointTorqueLimit (kInterpolation), "
+            "then SolvePathParameterization, in process, timed from the grid on; the service's HTTP round "
+            "trip (solve, dense check, 100 Hz samples, JSON) at its default tolerance and at 0.9 x "
+            "Drake's excess over T*, interleaved with it. Excess over T* (Richardson, as in Table 2) for each torque "
+            "limit; Drake's max ratios from 20001 uniform samples of its s(t) (torque by RNEA), ours from the "
+            "dense check. " + "; ".join(notes4) + "."
+        )
+        print()
+        print(table(("row", "torque x model", "grid points", "duration (s)", "excess over T*", "max |value| / limit",
+                     "ms (median)", "ratio to Drake"), rows4))
+        drake_ratio = max(float(r[-1].split()[0]) for r in rows4 if r[0].startswith("HTTP"))
+        print()
+        print(disturbance(other4))
+    print()
+
+    # ---------------- Table 5 ----------------
+    rows5, by_k = t5
+    print("## Table 5 - scaling (HTTP round trip, default tolerance)")
+    print()
+    print(
+        f"Panda: the first K waypoints of one random walk ({WALK_STEP} rad steps from the standard path's first "
+        f"waypoint, seed 11), limits as the standard case; chain: a generated URDF of n revolute joints (0.1 m, "
+        f"1 kg links, axes alternating y / x, 2 rad/s, effort limits 1.5 x the largest gravity load), "
+        f"{CHAIN_WAYPOINTS} waypoints of a random walk, "
+        f"5 rad/s^2 and the model's effort limits. Median of R={reps} interleaved round trips, Accept-Encoding: "
+        "identity; `converged` is the service's own estimate (no independent T* here)."
+    )
+    print()
+    print(table(("path", "waypoints", "joints", "grid points", "duration (s)", "estimated excess", "converged",
+                 "max ratio", "solve ms (worker)", "ms (median)", "ms (min)"), rows5))
+    print()
+    k_lo, k_hi = 40, max(SCALING_WAYPOINTS)
+    cost_ratio = by_k[k_hi] / by_k[k_lo] if k_lo in by_k else float("nan")
+    print(f"Panda {k_lo} -> {k_hi} waypoints: round trip x{cost_ratio:.1f} (target <= 11 at the same accuracy).")
+    print(disturbance(other5))
+    print()
+
     wall = time.perf_counter() - wall0
     other = cpu.since()
     if other is not None:
@@ -642,8 +927,9 @@ def main(argv=None) -> int:
         f"**Summary:** same grid ({grid_n} pts): core solve / plain toppra = {t_b_solve / t_a:.2f}, "
         f"core solve+verify+sample / plain = {t_b_full / t_a:.2f}, HTTP / plain = {t_c / t_a:.2f}; "
         f"adaptive excess {excess_adaptive:.1e} vs T*, equal-accuracy uniform N = {n_eq}: "
-        f"HTTP / plain toppra = {ratio_eq:.2f} (target <= 1.0); core cost {slope * 1e3:.0f} us/stage. "
-        f"Bench wall time {wall:.0f} s."
+        f"HTTP / plain toppra = {ratio_eq:.2f} (target <= 1.0); core cost {slope * 1e3:.0f} us/stage; "
+        f"HTTP / Drake's Toppra (worst row) {drake_ratio:.2f} (target <= 1.0); Panda 40 -> 400 waypoints "
+        f"x{cost_ratio:.1f}. Bench wall time {wall:.0f} s."
     )
     return 0
 
