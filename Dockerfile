@@ -20,7 +20,10 @@ COPY service ./service
 # One layer: install, then drop what the service never loads (C++ headers, CMake files, static
 # libraries, example-robot-data's meshes; its URDFs stay) and hard-link the identical copies of each
 # shared library that wheels carry (libfoo.so, libfoo.so.3, libfoo.so.3.7). site-packages 1.5 GB -> 0.62 GB.
-RUN python3 -m venv /opt/venv && /opt/venv/bin/pip install --no-cache-dir . \
+# gcc builds core/topp/_stagewise.c (TOPP-RA's compiled passes) and leaves with its dependencies in
+# the same layer; without it the install goes on and the service uses toppra's slower solver wrapper.
+RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
+ && python3 -m venv /opt/venv && /opt/venv/bin/pip install --no-cache-dir . \
  && SP="$(/opt/venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
  && rm -rf "$SP/cmeel.prefix/include" "$SP/casadi/include" "$SP/cmeel.prefix/share/cmake" \
            "$SP/cmeel.prefix/lib/cmake" "$SP/cmeel.prefix/share/doc" "$SP/cmeel.prefix/share/man" \
@@ -31,7 +34,9 @@ RUN python3 -m venv /opt/venv && /opt/venv/bin/pip install --no-cache-dir . \
  && find "$SP" -type f -name '*.so*' -exec sha256sum {} + | sort \
     | awk '$1 == prev { print keep, $2; next } { prev = $1; keep = $2 }' \
     | while read -r keep copy; do ln -f "$keep" "$copy"; done \
- && cd / && /opt/venv/bin/python -c "from core import robots; [robots.load_builtin(n) for n in robots.builtin_names()]"
+ && apt-get purge -y --auto-remove gcc libc6-dev && rm -rf /var/lib/apt/lists/* \
+ && cd / && /opt/venv/bin/python -c "from core import robots; [robots.load_builtin(n) for n in robots.builtin_names()]" \
+ && /opt/venv/bin/python -c "from core.topp import stagewise; assert stagewise.available(), 'passes not built'"
 
 USER 10001:10001
 EXPOSE 8000
