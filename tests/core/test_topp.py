@@ -9,6 +9,9 @@ References used here, none of them produced by the code under test:
 
 from __future__ import annotations
 
+import functools
+import shutil
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -21,7 +24,9 @@ from core.errors import Infeasible, InvalidInput, ToppError
 from core.limits import Limits
 from core.paths import JointPath
 from core.robots import load_builtin
-from core.topp import DEFAULT_TOLERANCE, GridData, time_optimal
+from core.topp import DEFAULT_TOLERANCE, GridData, stagewise, time_optimal
+from core.topp.passes import solve_on_grid
+from core.trajectory import PathTiming, PathTrajectory
 from tests.planner_paths import polyline
 
 
@@ -361,19 +366,47 @@ def panda_problem(seed: int):
     return JointPath(waypoints), limits, robot
 
 
-def test_adaptive_grid_is_within_tolerance_of_converged_reference_on_panda():
-    path, limits, robot = panda_problem(seed=0)
-    result = time_optimal(path, limits, robot)
-    # Uniform grids converge at first order, T(N) ~ T* + C / N: T* = 2 T(2N) - T(N).
+@functools.cache
+def panda_reference(seed: int = 0) -> float:
+    """T* of ``panda_problem(seed)``: uniform grids converge at first order, T(N) ~ T* + C / N,
+    so T* = 2 T(2N) - T(N) (Richardson extrapolation)."""
+    path, limits, robot = panda_problem(seed)
     t_n, t_2n = (
         time_optimal(path, limits, robot, gridpoints=n).trajectory.duration for n in (6401, 12801)
     )
-    reference = 2 * t_2n - t_n
-    excess = rel(result.trajectory.duration, reference)
+    return 2 * t_2n - t_n
+
+
+def test_adaptive_grid_is_within_tolerance_of_converged_reference_on_panda():
+    path, limits, robot = panda_problem(seed=0)
+    result = time_optimal(path, limits, robot)
+    excess = rel(result.trajectory.duration, panda_reference(0))
     assert excess <= DEFAULT_TOLERANCE
     assert excess >= -1e-4
     report = verify.check(result.trajectory, limits, robot)
     assert report.feasible, report.max_ratio
+
+
+@pytest.mark.parametrize("tolerance", [2e-4, 2e-3, 1e-2])
+def test_a_callers_tolerance_is_met_against_the_reference(tolerance):
+    """``tolerance`` is the excess the caller accepts: converged means within it (against T*), and a
+    looser one is reached with fewer stages than the default."""
+    path, limits, robot = panda_problem(seed=0)
+    result = time_optimal(path, limits, robot, tolerance=tolerance)
+    excess = rel(result.trajectory.duration, panda_reference(0))
+    assert result.converged and result.estimated_excess <= tolerance
+    assert -1e-4 <= excess <= tolerance
+    default = time_optimal(path, limits, robot)
+    assert (result.grid_size > default.grid_size) if tolerance < DEFAULT_TOLERANCE else (
+        result.grid_size < default.grid_size)
+    assert verify.check(result.trajectory, limits, robot).feasible
+
+
+@pytest.mark.parametrize("tolerance", [0.0, -1e-3, float("nan"), float("inf")])
+def test_invalid_tolerance(tolerance):
+    with pytest.raises(InvalidInput) as err:
+        time_optimal(JointPath(GRID_PATH), Limits.create(2, **GRID_LIMITS), tolerance=tolerance)
+    assert err.value.field == ("tolerance",)
 
 
 # -- property test: random feasible problems ------------------------------------------------------
@@ -477,20 +510,33 @@ GRID_PATH = [[0.0, 1.0], [0.5, 0.2], [1.0, 1.0], [1.4, 0.6]]
 GRID_LIMITS = dict(velocity=1.0, acceleration=2.0)
 
 
+def contains(grid: np.ndarray, points: np.ndarray) -> bool:
+    """Every one of ``points`` is in ``grid`` (to rounding)."""
+    k = np.clip(np.searchsorted(grid, points), 1, grid.size - 1)
+    return bool(np.all(np.minimum(np.abs(grid[k] - points), np.abs(grid[k - 1] - points)) <= 1e-12))
+
+
 @pytest.mark.parametrize("n", [3, 7, 50, 401])
-def test_gridpoints_as_a_number_is_honoured(n):
+def test_gridpoints_as_a_number_is_a_minimum(n):
+    """The caller's uniform grid is kept, and split where a stage breaks a limit inside (as the
+    automatic grid is): the answer passes the dense check and its size is the final grid's."""
     path = JointPath(GRID_PATH)
-    result = time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=n)
-    assert result.grid_size == n
-    np.testing.assert_allclose(result.trajectory.timing.s, np.linspace(*path.interval, n), rtol=0, atol=1e-12)
+    limits = Limits.create(2, **GRID_LIMITS)
+    result = time_optimal(path, limits, gridpoints=n)
+    assert result.grid_size >= n and result.grid_size == result.iterations[-1][0]
+    assert contains(result.trajectory.timing.s, np.linspace(*path.interval, n))
+    assert verify.check(result.trajectory, limits).feasible
+    if n >= 401:  # fine enough already: nothing to split
+        assert result.grid_size == n
 
 
-def test_gridpoints_as_positions_are_honoured():
+def test_gridpoints_as_positions_are_a_minimum():
     path = JointPath(GRID_PATH, knots=[1.0, 2.0, 4.0, 5.0])
     s = 1.0 + 4.0 * np.linspace(0.0, 1.0, 41) ** 1.5  # non-uniform, from 1 to 5
-    result = time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=s)
-    assert result.grid_size == s.size
-    np.testing.assert_allclose(result.trajectory.timing.s, s, rtol=0, atol=1e-12)
+    limits = Limits.create(2, **GRID_LIMITS)
+    result = time_optimal(path, limits, gridpoints=s)
+    assert result.grid_size >= s.size and contains(result.trajectory.timing.s, s)
+    assert verify.check(result.trajectory, limits).feasible
     # A finer uniform grid can only be as fast or faster (first-order convergence from above).
     fine = time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=2001)
     assert fine.trajectory.duration <= result.trajectory.duration * (1 + 1e-9)
@@ -565,6 +611,48 @@ def test_reachability_pass_reproduces_toppra(name, x_start, x_end):
     x, K = topp.reachability_pass(fresh.solver_wrapper, x_start, x_end)
     np.testing.assert_allclose(K, K_ref, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(x, np.asarray(sd) ** 2, rtol=1e-12, atol=1e-14)
+    # The compiled passes solve each stage's LP exactly where toppra's seidel LP has its own
+    # rounding: the same answer to 1e-7 relative (measured: 4e-8 to 9e-8 on Panda, UR5, UR10 and
+    # Kinova paths of 50-3000 stages), far below the 5e-4 the grid aims at.
+    if stagewise.available():
+        R = data.R
+        x_c, K_c = stagewise.compiled_pass(data, sigma, x_start / R**2, x_end / R**2)
+        np.testing.assert_allclose(K_c * R**2, K_ref, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(x_c * R**2, np.asarray(sd) ** 2, rtol=1e-6, atol=1e-9)
+
+
+def test_the_compiled_passes_are_built_where_there_is_a_c_compiler():
+    """The README's test command builds them in the source tree the tests import; where a compiler
+    is installed and they did not load, every other test would silently run toppra's fallback."""
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler: the compiled passes cannot be built here; toppra's fallback is tested")
+    assert stagewise.available(), "a C compiler is installed but core/topp/_stagewise.c is not built: run " \
+        "`pip install --no-deps -e .` (the README's test command does)"
+
+
+@pytest.mark.skipif(not stagewise.available(), reason="the compiled passes are not built (no C compiler at install)")
+@pytest.mark.parametrize("name, seed", [("kinova", 5), ("panda", 7), ("ur5", 6)])
+def test_compiled_passes_fail_where_toppra_fails_and_agree_elsewhere(name, seed):
+    """On tight torque limits some random paths have no solution: the compiled passes must fail on
+    the same problems (an answer where toppra has none would skip core.topp.diagnose), and agree
+    with toppra's passes on the others, on coarse and fine grids."""
+    robot = load_builtin(name)
+    rng = np.random.default_rng(seed)
+    lo = np.where(np.isfinite(robot.position_lower), robot.position_lower, -3.0)
+    hi = np.where(np.isfinite(robot.position_upper), robot.position_upper, 3.0)
+    waypoints = [lo + (hi - lo) * rng.uniform(0.35, 0.65, robot.dof)]
+    for _ in range(5):
+        waypoints.append(np.clip(waypoints[-1] + rng.uniform(-0.4, 0.4, robot.dof), lo + 0.05, hi - 0.05))
+    limits = Limits.create(robot.dof, velocity=robot.velocity_limit, acceleration=4.0, torque=robot.effort_limit * 0.5)
+    data = GridData(JointPath(np.array(waypoints)), limits, robot, robot.joint_names)
+    for n in (51, 401, 3001):
+        sigma = np.linspace(0.0, 1.0, n)
+        x_ref, K_ref = solve_on_grid(data, sigma, 0.0, 0.0, compiled=False)
+        x, K = solve_on_grid(data, sigma, 0.0, 0.0)
+        assert (x is None) == (x_ref is None)
+        if x is not None:
+            np.testing.assert_allclose(x, x_ref, rtol=1e-6, atol=1e-12)
+            np.testing.assert_allclose(K, K_ref, rtol=1e-6, atol=1e-12)
 
 
 # -- review findings: speeds inside stages, pilots on dense knots, estimates -----------------------
@@ -649,11 +737,30 @@ def test_the_check_samples_around_spline_knots_inside_a_users_coarse_stage():
                  [0.7582, 0.1070, 0.7653], [-0.3595, -0.6661, -0.1570], [-0.2910, -0.7277, 0.8517]]
     path = JointPath(waypoints, [0, 0.14486, 1.04732, 1.19639, 1.92888, 2.59191], "natural")
     limits = Limits.create(3, velocity=[1.7042, 0.5742, 1.1876], acceleration=[0.8805, 0.7235, 0.5011])
-    result = time_optimal(path, limits, gridpoints=4)
-    report = verify.check(result.trajectory, limits)
-    dense = verify.check(result.trajectory, limits, per_piece=400)
+    # The solve on that grid as it is (time_optimal would split the stages the check fails).
+    sigma = np.linspace(0.0, 1.0, 4)
+    x = solve_on_grid(GridData(path, limits, None, ("a", "b", "c")), sigma, 0.0, 0.0)[0]
+    trajectory = PathTrajectory(path, PathTiming(path.interval[0] + path.length * sigma, x * path.length**2))
+    report = verify.check(trajectory, limits)
+    dense = verify.check(trajectory, limits, per_piece=400)
     assert report.max_ratio["acceleration"] == pytest.approx(dense.max_ratio["acceleration"], rel=2e-3)
     assert not report.feasible
+    assert verify.check(time_optimal(path, limits, gridpoints=4).trajectory, limits).feasible
+
+
+def test_a_callers_grid_on_a_torque_limited_planner_path_is_repaired():
+    """A UR10 planner path (40 waypoints, model effort limits) on a caller's uniform grid: its
+    stages over a knot broke the torque limit there by 0.1-0.7% and every such request was refused;
+    the grid is now split where a stage breaks a limit inside, the knots included."""
+    robot = load_builtin("ur10")
+    waypoints = polyline(40, np.maximum(robot.position_lower, -3.0), np.minimum(robot.position_upper, 3.0), seed=0)
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, torque="model")
+    path = JointPath(waypoints)
+    result = time_optimal(path, limits, robot, gridpoints=4001)
+    assert result.grid_size > 4001 and contains(result.trajectory.timing.s, np.linspace(*path.interval, 4001))
+    report = verify.check(result.trajectory, limits, robot)
+    assert report.feasible, report.max_ratio
+    assert report.max_ratio["torque"] > 0.999  # torque binds: the case is the one meant
 
 
 def test_the_speed_cap_is_not_called_convergence():

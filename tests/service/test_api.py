@@ -386,7 +386,8 @@ def test_explicit_knots_and_grid(client):
     body = with_(KINEMATIC, knots=[0.0, 2.0, 3.0], gridpoints=101, interpolation="natural")
     data = ok(post(client, body))
     s = np.array(data["grid"]["s"])
-    assert len(s) == 101
+    assert len(s) == data["solver"]["gridpoints"] >= 101
+    assert np.abs(s[:, None] - np.linspace(0.0, 3.0, 101)).min(axis=0).max() < 1e-12  # the caller's grid, kept
     assert s[0] == 0.0 and s[-1] == pytest.approx(3.0)  # grid in the units of the knots
     assert data["check"]["feasible"] is True
 
@@ -470,6 +471,12 @@ BAD_INPUTS = [
       422, "/cartesian", "not both", "invalid-input"),
     ("negative-sample-period", with_(KINEMATIC, sample_period=-0.01),
       422, "/sample_period", "greater than 0", "invalid-input"),
+    ("tolerance-too-small", with_(KINEMATIC, tolerance=1e-6),
+      422, "/tolerance", "greater than or equal to 0.00001", "invalid-input"),
+    ("tolerance-too-large", with_(KINEMATIC, tolerance=0.5),
+      422, "/tolerance", "less than or equal to 0.1", "invalid-input"),
+    ("tolerance-with-jerk", with_(KINEMATIC, objective="jerk", tolerance=1e-3),
+      422, "/tolerance", "TOPP-RA", "invalid-input"),
     ("gridpoints-one", with_(KINEMATIC, gridpoints=1),
       422, "/gridpoints", "greater than or equal to 2", "invalid-input"),
     ("gridpoints-over-cap", with_(KINEMATIC, gridpoints=10**6), 422, "/gridpoints", "cap of 20001", "cap-exceeded"),
@@ -757,17 +764,33 @@ def test_robot_subset_in_another_order_keeps_its_columns(client):
                                rtol=1e-6, atol=1e-6)
 
 
-def test_a_grid_too_coarse_for_the_limits_is_refused(client):
-    """A trajectory that fails the dense check is never returned as a 200."""
-    problem = assert_problem(post(client, with_(KINEMATIC, gridpoints=4)), 422)
-    assert problem["type"].endswith("solver-failed") and problem["pointer"] == "/gridpoints"
-    assert problem["details"]["status"] == "limits-not-met"
-    assert problem["details"]["ratio"] > 1.001 and problem["details"]["limit"] in ("velocity", "acceleration")
+def test_a_grid_too_coarse_for_the_limits_is_a_minimum_and_repaired(client):
+    """gridpoints is a minimum: 4 points break the limits between them (a 422 before), so the
+    stages that do are split, and solver.gridpoints is the final size of the grid."""
+    data = ok(post(client, with_(KINEMATIC, gridpoints=4)))
+    s = np.asarray(data["grid"]["s"])
+    assert data["solver"]["gridpoints"] == s.size > 4
+    assert np.abs(s[:, None] - np.linspace(s[0], s[-1], 4)).min(axis=0).max() < 1e-12  # the caller's 4, kept
+    assert data["check"]["feasible"] is True and data["solver"]["converged"] is False
 
 
 def test_the_default_grid_reports_convergence(client):
     solver = ok(post(client, KINEMATIC))["solver"]
     assert solver["converged"] is True and solver["estimated_excess"] <= 5e-4
+    assert solver["tolerance"] == 5e-4
+
+
+def test_a_looser_tolerance_is_met_on_a_smaller_grid(client):
+    """tolerance reaches the adaptive grid: converged means within it, and a caller who accepts more
+    excess gets fewer stages; the duration moves by no more than the tolerances allow."""
+    body = with_(DESIGN_EXAMPLE, waypoints=[P0, P1, P2])  # two waypoints: the pilots are exact already
+    tight, loose = (ok(post(client, with_(body, tolerance=t))) for t in (1e-4, 1e-2))
+    for data, t in ((tight, 1e-4), (loose, 1e-2)):
+        assert data["solver"]["tolerance"] == t
+        assert data["solver"]["converged"] is True and data["solver"]["estimated_excess"] <= t
+        assert data["check"]["feasible"] is True
+    assert loose["solver"]["gridpoints"] < tight["solver"]["gridpoints"]
+    assert tight["duration"] <= loose["duration"] <= tight["duration"] * (1 + 1e-2 + 1e-4)
 
 
 MIMIC_URDF = PENDULUM_URDF.replace("</robot>", """  <link name="arm2">
