@@ -22,10 +22,11 @@ P0, P1 = [0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4]
 PANDA = {"robot": "panda", "waypoints": [P0, P1, [0.8, 0.1, -0.3, -1.6, 0.2, 1.9, 0.9]],
          "limits": {"acceleration": 5.0, "torque": "model"}, "sample_period": 0.1}
 SMALL = {"waypoints": [[0, 0], [1, 0.5]], "limits": {"velocity": 1.0, "acceleration": 2.0}, "sample_period": 0.1}
-# Jerk-limited minimum time on 40 waypoints: ~9 s here, far beyond the bounds of the small app.
+# TOPP-RA on 150 waypoints to a tolerance of 1e-5: ~8 s here, far beyond the bounds of the small app
+# (a CasADi request that slow is refused before solving, by its predicted cost).
 _rng = np.random.default_rng(0)
-SLOW = {"robot": "panda", "waypoints": (np.array(P0) + np.cumsum(_rng.uniform(-0.1, 0.1, (40, 7)), axis=0)
-                                        ).round(4).tolist(), "limits": {"acceleration": 5.0, "jerk": 50.0}}
+SLOW = {"robot": "panda", "waypoints": (np.array(P0) + np.cumsum(_rng.uniform(-0.05, 0.05, (150, 7)), axis=0)
+                                        ).round(4).tolist(), "tolerance": 1e-5}
 
 ITEMS = {
     "panda": PANDA,
