@@ -1,0 +1,26 @@
+"""The jerk-limited minimum time along a path: sequential linear programming on a graded grid of
+the path parameter, from TOPP-RA's solution, read as a quintic-in-time trajectory.
+
+Given a ``JointPath`` without corners, ``Limits`` with ``jerk`` (and any of velocity, acceleration,
+torque with a ``RobotModel``, frame speeds) and boundary path speeds, ``time_optimal_jerk`` returns
+a ``JerkResult``: a ``QuinticTimedTrajectory`` checked densely by ``core.verify``, TOPP-RA's
+minimum time, the solves it took and ``estimated_excess``, the estimated relative excess of its
+duration over the optimum.
+
+Modules, one concept each:
+
+- ``model``: the path-parameter model on a grid (x = r_dot^2 and the path acceleration at the
+  nodes, acceleration linear in r on a stage, exact constant-jerk stages at rest ends), its
+  duration and gradient, and every limit as a linear row (the jerk's sqrt(x) frozen at an upper
+  bound).
+- ``scp``: sequential LP on one grid, each LP's trust region the bound the jerk rows are frozen at.
+- ``lp``: HiGHS warm-started from the previous basis.
+- ``grid``: grids equally spaced in a reference time, with the path's breaks and a geometric
+  refinement at rest ends; their coarse halves.
+- ``solve``: ``time_optimal_jerk``: TOPP-RA, pilot, coarse and fine grids, the dense check and
+  its rounds of tightened margins, the estimate.
+"""
+
+from .solve import METHOD, JerkResult, time_optimal_jerk
+
+__all__ = ["METHOD", "JerkResult", "time_optimal_jerk"]

@@ -1,0 +1,80 @@
+"""Grids in r (the chord length along the path, 0..R) for the jerk-limited minimum time.
+
+A grid follows a reference timing t(r) (TOPP-RA's, then a coarser solve's): its nodes are
+equally spaced in that time, so stages last about equally long wherever the motion is slow or
+fast (``timed_grid``). Every break of the path (where q''' jumps) is a node, and nodes closer to a
+break than a third of their stage are dropped. Where the motion starts or ends at rest, the first
+stage is the constant-jerk start of the model (core.jerk.model), so it must be short against the
+jerk ramp: the stages there grow geometrically (ratio ``END_GROWTH``) from ``END_FRACTION`` of the
+ramp's length, r_ramp = a^3 / (6 j^2), a and j the largest path acceleration and jerk the limits
+allow at the end (min_j limit_j / |q'_j|), up to the grid's spacing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+END_GROWTH = 1.25
+END_FRACTION = 0.1
+CLOSENESS = 1.0 / 3.0
+
+
+def timed_grid(r_ref: np.ndarray, t_ref: np.ndarray, stages: int, breaks: np.ndarray,
+               ramps: tuple[float | None, float | None]) -> np.ndarray:
+    """About ``stages`` stages equally spaced in the reference time t_ref at r_ref (both (M,),
+    increasing), with the ``breaks`` (r, both ends included) and, at an end at rest (``ramps``:
+    the ramp length r_ramp at the start and at the end, None where the end moves), geometric
+    refinement. Returns the grid (N+1,) from 0 to R."""
+    R = float(breaks[-1])
+    t = np.linspace(t_ref[0], t_ref[-1], stages + 1)
+    grid = np.interp(t, t_ref, r_ref)
+    grid[0], grid[-1] = 0.0, R
+    grid = np.unique(grid)
+    extra = []
+    for side, ramp in enumerate(ramps):
+        if ramp is None:
+            continue
+        step = grid[1] - grid[0] if side == 0 else grid[-1] - grid[-2]
+        d, pos, out = END_FRACTION * min(ramp, step), 0.0, []
+        while pos + d < 0.5 * step:
+            pos += d
+            out.append(pos)
+            d *= END_GROWTH
+        extra.append(np.array(out) if side == 0 else R - np.array(out))
+    grid = np.union1d(grid, np.concatenate(extra)) if extra else grid
+    return with_breaks(grid, breaks)
+
+
+def with_breaks(grid: np.ndarray, breaks: np.ndarray) -> np.ndarray:
+    """``grid`` with the ``breaks`` added, dropping nodes closer to a break than ``CLOSENESS`` of
+    their stage (a sliver stage is a needless stage)."""
+    j = np.clip(np.searchsorted(grid, breaks), 1, grid.size - 1)
+    spacing = grid[j] - grid[j - 1]
+    drop = np.zeros(grid.size, bool)
+    drop[j - 1] |= (breaks - grid[j - 1]) < CLOSENESS * spacing
+    drop[j] |= (grid[j] - breaks) < CLOSENESS * spacing
+    drop[0] = drop[-1] = False
+    keep = grid[~drop]
+    # the geometric end refinement is finer than any stage: keep it
+    return np.union1d(keep, breaks)
+
+
+def coarse(grid: np.ndarray, breaks: np.ndarray) -> np.ndarray:
+    """Every other node of ``grid``, the breaks and both ends kept: about half the stages, a
+    subset of the same grid family (the coarse solve of the accuracy estimate)."""
+    keep = np.zeros(grid.size, bool)
+    keep[::2] = True
+    keep[-1] = True
+    keep |= np.isin(grid, breaks)
+    return grid[keep]
+
+
+def ramp_length(dq: np.ndarray, acceleration, jerk) -> float:
+    """r_ramp = a^3 / (6 j^2) at a rest end with q' = dq (n,) per unit r: the distance a jerk
+    ramp to the largest path acceleration covers (a = min_j A_j / |q'_j|, j likewise)."""
+    with np.errstate(divide="ignore"):
+        a = np.min(acceleration / np.abs(dq)) if acceleration is not None else np.inf
+        j = np.min(jerk / np.abs(dq))
+    if not np.isfinite(a):
+        a = j ** (2 / 3)  # no acceleration limit: the scale of a unit-length jerk motion
+    return float(a**3 / (6 * j**2))

@@ -1,0 +1,231 @@
+"""``time_optimal_jerk``: the jerk-limited minimum time along a path, its grids, rounds and estimate.
+
+1. TOPP-RA (``core.topp.time_optimal``, no jerk limits) gives an upper bound on x = r_dot^2 that
+   every jerk-feasible motion is below, and a first timing.
+2. A pilot grid of ``PILOT_STAGES`` stages equally spaced in TOPP-RA's time (core.jerk.grid) is
+   solved by sequential LP (core.jerk.scp) from that bound.
+3. The fine grid: equally spaced in the pilot's time, ``stages`` stages (default: ``STAGES_PER_PIECE``
+   per path piece, within [``MIN_STAGES``, ``MAX_STAGES``]); its coarse half (every other node,
+   the breaks kept) is solved first, from the pilot, and the fine grid from the coarse solution.
+4. The fine solution becomes a ``QuinticTimedTrajectory`` (s(t) the quintic Hermite interpolant
+   of s, s_dot, s_ddot at the nodes, the nodes' times those of the model) and is checked densely
+   (``core.verify``); where a limit is exceeded, that quantity's margins in the stages where it is
+   exceeded (and their neighbours) are tightened by the excess and the fine grid solved again from
+   its last solution (at most ``MAX_ROUNDS`` rounds).
+5. ``estimated_excess``: with T_c, T_f the model durations of the coarse and fine solves and
+   ``ORDER`` p the convergence order (measured: T(N) - T* ~ N^-2 on the test paths, see
+   tests/core/test_jerk.py), the Richardson estimate (T_c - T_f) / ((N_f / N_c)^p - 1) / T_f of the
+   fine solve's excess over the optimum of the model, plus the relative cost of the margins
+   (T_final / T_f - 1). ``converged`` when it is at most ``CONVERGED`` (1e-2).
+
+Units: r the chord length along the path (core.topp's unit), s the path's own parameter, t in s.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import verify
+from ..errors import InvalidInput
+from ..limits import Limits
+from ..paths import JointPath
+from ..topp import time_optimal
+from ..trajectory import PathTrajectory, QuinticTimedTrajectory
+from . import grid as grids
+from . import scp
+from .model import FRACTIONS, Model
+
+logger = logging.getLogger(__package__)
+
+METHOD = "scp-lp-path-parameter-quintic"  # solver.method in the answer
+PILOT_STAGES = 60
+PILOT_ITERATIONS = 8  # the pilot only times the fine grid
+STAGES_PER_PIECE = 3
+MIN_STAGES, MAX_STAGES = 120, 1200
+MAX_ROUNDS = 4
+ORDER = 2.0
+CONVERGED = 1e-2
+MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
+CARRY = 0.25  # a solve started from another grid's solution: its x there, widened by this, is the first bound
+JERK_SCALE = 2.0  # the pilot's first bound: at most this times Model.jerk_speed_bound
+
+
+@dataclass
+class JerkResult:
+    """The trajectory and how it was found: TOPP-RA's minimum time (s), the (grid points, duration)
+    of every solve (pilot, coarse, fine, rounds), the estimate and its verdict, LP time (s)."""
+
+    trajectory: QuinticTimedTrajectory
+    minimum_time: float
+    topp: PathTrajectory
+    estimated_excess: float
+    converged: bool
+    iterations: list[tuple[int, float]] = field(default_factory=list)
+    lp_iterations: int = 0
+    lp_seconds: float = 0.0
+    check: verify.Check | None = None
+
+    @property
+    def grid_size(self) -> int:
+        return self.trajectory.t.size
+
+
+class Run:
+    """One path's problem in r units: limits, boundary speeds, TOPP-RA's solution, and the solves."""
+
+    def __init__(self, path: JointPath, limits: Limits, robot, topp: PathTrajectory, sd_start: float, sd_end: float):
+        self.path, self.limits, self.robot, self.topp = path, limits, robot, topp
+        probe = Model(path, limits, robot, np.array([0.0, 1.0]), 0.0, 0.0)
+        self.R, self.scale, self.s0 = probe.R, probe.scale, probe.s0
+        self.x_start, self.x_end = (sd_start * self.scale) ** 2, (sd_end * self.scale) ** 2
+        self.breaks = (path.breaks - self.s0) * self.scale
+        self.breaks[0], self.breaks[-1] = 0.0, self.R
+        # nodes every grid has: the breaks, and the middle of every piece (a blend's q'' peaks
+        # there, and one stage over a whole blend reads its motion too coarsely)
+        self.nodes = np.union1d(self.breaks, 0.5 * (self.breaks[:-1] + self.breaks[1:]))
+        ends = ((0.0, self.x_start), (self.R, self.x_end))
+        self.ramps = tuple(
+            grids.ramp_length(path(self.s0 + r / self.scale, 1) / self.scale, limits.acceleration, limits.jerk)
+            if x == 0 else None for r, x in ends)
+        self.solves: list[tuple[int, float]] = []
+        self.lp_seconds = 0.0
+        self.lp_iterations = 0
+
+    def model(self, r: np.ndarray) -> Model:
+        return Model(self.path, self.limits, self.robot, r, self.x_start, self.x_end)
+
+    def topp_bound(self, m: Model) -> tuple[np.ndarray, np.ndarray]:
+        """TOPP-RA's x at the evaluation points (N, F) (exact: x is linear in s on its stages) and
+        a z from it (x at the nodes, a = 0)."""
+        tm = self.topp.timing
+        s = m.s_of((m.r[:-1, None] + m.d[:, None] * FRACTIONS).ravel())
+        i = np.clip(np.searchsorted(tm.s, s, side="right") - 1, 0, tm.s.size - 2)
+        x = np.maximum(tm.x[i] + 2 * tm.s_ddot[i] * (s - tm.s[i]), 0.0) * self.scale**2
+        xn = np.interp(m.s_of(m.r), tm.s, tm.x) * self.scale**2
+        return x.reshape(m.N, -1), np.concatenate([xn, np.zeros_like(xn)])
+
+    def topp_times(self) -> tuple[np.ndarray, np.ndarray]:
+        tm = self.topp.timing
+        return (tm.s - self.s0) * self.scale, tm.t
+
+    @staticmethod
+    def carried(old: Model, z: np.ndarray, new: Model, widen: float) -> tuple[np.ndarray, np.ndarray]:
+        """Another grid's solution z on ``old`` as a bound on x at ``new``'s points (linear
+        interpolation of x between ``old``'s points, widened by ``widen``) and a z."""
+        r_old = (old.r[:-1, None] + old.d[:, None] * FRACTIONS).ravel()
+        x_old = old.point_x(z).ravel()
+        order = np.argsort(r_old, kind="stable")
+        r_new = (new.r[:-1, None] + new.d[:, None] * FRACTIONS).ravel()
+        x = np.interp(r_new, r_old[order], x_old[order]).reshape(new.N, -1) * (1 + widen)
+        xn = np.interp(new.r, old.r, old.node_x(z))
+        an = np.interp(new.r, old.r, old.node_a(z))
+        return x, np.concatenate([xn, an])
+
+    def solve(self, m: Model, bound: np.ndarray, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS):
+        margins = margins or {q: np.full(m.N, v) for q, v in MARGINS.items()}
+        out = scp.solve(m, bound, z0, margins, iterations)
+        self.solves.append((m.N + 1, out.duration))
+        self.lp_seconds += out.lp_seconds
+        self.lp_iterations += len(out.durations)
+        return out
+
+    def trajectory(self, m: Model, z: np.ndarray) -> QuinticTimedTrajectory:
+        x, a = m.node_x(z), m.node_a(z)
+        t = np.concatenate(([0.0], np.cumsum(m.stage_times(z))))
+        v = np.sqrt(np.maximum(x, 0.0)) / self.scale
+        return QuinticTimedTrajectory(self.path, t, m.s_of(m.r), v, a / self.scale)
+
+
+def time_optimal_jerk(
+    path: JointPath,
+    limits: Limits,
+    robot=None,
+    *,
+    start_path_velocity: float = 0.0,
+    end_path_velocity: float = 0.0,
+    stages: int | None = None,
+    joint_names: tuple[str, ...] | None = None,
+) -> JerkResult:
+    """The jerk-limited minimum-time trajectory along ``path`` (see the module docstring).
+
+    ``stages``: the fine grid's stage count (default from the path). Raises ``InvalidInput`` for a
+    path with corners (core.optimal handles those) or without ``limits.jerk``, and core.topp's
+    errors where even the jerk-free problem has no solution."""
+    if limits.jerk is None:
+        raise InvalidInput("the jerk-limited minimum time needs limits.jerk", field=("limits", "jerk"))
+    if path.corners.size:
+        raise InvalidInput("core.jerk solves paths without corners", field=("waypoints",))
+    topp = time_optimal(
+        path, limits, robot if limits.torque is not None else None, start_path_velocity=start_path_velocity,
+        end_path_velocity=end_path_velocity, joint_names=joint_names,
+    ).trajectory
+    run = Run(path, limits, robot, topp, start_path_velocity, end_path_velocity)
+    pieces = path.breaks.size - 1
+    N = int(np.clip(STAGES_PER_PIECE * pieces, MIN_STAGES, MAX_STAGES)) if stages is None else int(stages)
+
+    r_ref, t_ref = run.topp_times()
+    pilot = run.model(grids.timed_grid(r_ref, t_ref, PILOT_STAGES, run.nodes, run.ramps))
+    bound, z0 = run.topp_bound(pilot)
+    bound = np.minimum(bound, JERK_SCALE * pilot.jerk_speed_bound())
+    z0[: pilot.N + 1] = np.minimum(z0[: pilot.N + 1], pilot._node_bound(bound))
+    sol = run.solve(pilot, bound, z0, iterations=PILOT_ITERATIONS)
+
+    t_pilot = np.concatenate(([0.0], np.cumsum(pilot.stage_times(sol.z))))
+    fine_r = grids.timed_grid(pilot.r, t_pilot, N, run.nodes, run.ramps)
+    fine = run.model(fine_r)
+    bound, z0 = run.carried(pilot, sol.z, fine, CARRY)
+    sol_f = run.solve(fine, bound, z0)
+    coarse = run.model(grids.coarse(fine_r, run.breaks))
+    bound, z0 = run.carried(fine, sol_f.z, coarse, CARRY)
+    sol_c = run.solve(coarse, bound, z0)
+    ratio = fine.N / coarse.N
+    model_excess = max(sol_c.duration - sol_f.duration, 0.0) / (ratio**ORDER - 1) / sol_f.duration
+
+    check_robot = robot if limits.torque is not None else None
+    margins = {q: np.full(fine.N, v) for q, v in MARGINS.items()}
+    z = sol_f.z
+    traj = run.trajectory(fine, z)
+    report = verify.check(traj, limits, check_robot)
+    for _ in range(MAX_ROUNDS):
+        logger.debug("jerk: dense check %s", report.max_ratio)
+        if report.feasible:
+            break
+        tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance)
+        bound, _ = run.carried(fine, z, fine, 0.0)
+        z = run.solve(fine, bound, z, margins).z
+        traj = run.trajectory(fine, z)
+        report = verify.check(traj, limits, check_robot)
+    excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
+    return JerkResult(traj, topp.duration, topp, float(excess), bool(excess <= CONVERGED), run.solves,
+                      run.lp_iterations, run.lp_seconds, report)
+
+
+def stage_ratios(traj: QuinticTimedTrajectory, limits: Limits, robot) -> dict[str, np.ndarray]:
+    """Per stage (N,), the largest |value| / limit of every limited quantity on the dense check's samples."""
+    t = verify.check_times(traj)
+    data = traj.evaluate_with_torques(t, robot, jerk=limits.jerk is not None)
+    N = traj.t.size - 1
+    k = np.clip(np.searchsorted(traj.t, t, side="right") - 1, 0, N - 1)
+    out = {}
+    for q, values in (("velocity", data.velocities), ("acceleration", data.accelerations),
+                      ("jerk", data.jerks), ("torque", data.torques)):
+        limit = getattr(limits, q)
+        if limit is None:
+            continue
+        r = np.zeros(N)
+        np.maximum.at(r, k, verify.ratio_to_limit(values, limit).max(axis=1))
+        out[q] = r
+    return out
+
+
+def tighten(margins: dict[str, np.ndarray], ratios: dict[str, np.ndarray], tolerance: float) -> None:
+    """Divide the margins of the stages (and their neighbours) where a quantity exceeds
+    1 + tolerance / 2 by the excess."""
+    target = 1.0 + 0.5 * tolerance
+    for q, ratio in ratios.items():
+        ratio = np.maximum(ratio, np.maximum(np.r_[ratio[1:], 0.0], np.r_[0.0, ratio[:-1]]))
+        over = ratio > target
+        margins[q][over] *= target / ratio[over] * 0.9995
