@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import cartesian, optimal, paths, robots, topp, verify
+from . import cartesian, jerk, optimal, paths, robots, topp, verify
 from . import waypoints as waypoints_
 from .budget import DEFAULT_BUDGET, Budget
 from .errors import Infeasible, InvalidInput
@@ -273,7 +273,8 @@ def _check_path_tolerance(deviation: PathDeviation, tolerance: float, interpolat
 
 
 def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
-    """Objective "time": TOPP-RA on the adaptive grid; with jerk limits, CasADi (core.optimal)."""
+    """Objective "time": TOPP-RA on the adaptive grid; with jerk limits, sequential LP (core.jerk),
+    or CasADi (core.optimal) on a path with corners."""
     # A duration or weights sent with "time" would be silently dropped: the caller meant another
     # objective. time_factor is let through unused (DESIGN.md's example sends it with "time").
     for name in ("duration", "weights"):
@@ -285,7 +286,9 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
             )
     limits = problem.limits
     if limits.jerk is not None:
-        return _solve_optimal(problem, budget)
+        if problem.path.corners.size:  # stops at corners: the CasADi formulation has them
+            return _solve_optimal(problem, budget)
+        return _solve_jerk_limited(problem)
     result = topp.time_optimal(
         problem.path,
         limits,
@@ -307,6 +310,40 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
             converged=result.converged,
             iterations=[tuple(it) for it in result.iterations],
         ),
+    )
+
+
+def _solve_jerk_limited(problem: TrajectoryProblem) -> _Solved:
+    """Objective "time" with limits.jerk on a path without corners: core.jerk (sequential LP)."""
+    result = jerk.time_optimal_jerk(
+        problem.path,
+        problem.limits,
+        problem.robot,
+        start_path_velocity=problem.start_path_velocity,
+        end_path_velocity=problem.end_path_velocity,
+        stages=None if problem.gridpoints is None else problem.gridpoints - 1,
+        joint_names=problem.joint_names,
+    )
+    traj, robot = result.trajectory, problem.robot
+    weights = np.ones(problem.dof)
+    value = optimal.figures(traj, robot, weights)
+    comparison = optimal.figures(result.topp, robot, weights)
+    comparison["method"] = "toppra minimum time (no jerk limits)"
+    return _Solved(
+        traj,
+        Grid(traj.s, traj.s_dot, traj.s_ddot, None, traj.t),
+        SolverReport(
+            method=jerk.METHOD,
+            gridpoints=result.grid_size,
+            estimated_excess=result.estimated_excess,
+            converged=result.converged,
+            iterations=[tuple(it) for it in result.iterations],
+            status="converged" if result.converged else "not-converged",
+            nlp_iterations=result.lp_iterations,
+            nlp_ms=result.lp_seconds * 1e3,
+        ),
+        ObjectiveFigures(result.minimum_time, {k: v for k, v in value.items() if k != "duration"}, comparison),
+        f"use more gridpoints than {result.grid_size}, or looser limits.jerk",
     )
 
 

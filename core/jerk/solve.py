@@ -5,18 +5,20 @@
 2. A pilot grid of ``PILOT_STAGES`` stages equally spaced in TOPP-RA's time (core.jerk.grid) is
    solved by sequential LP (core.jerk.scp) from that bound.
 3. The fine grid: equally spaced in the pilot's time, ``stages`` stages (default: ``STAGES_PER_PIECE``
-   per path piece, within [``MIN_STAGES``, ``MAX_STAGES``]); its coarse half (every other node,
-   the breaks kept) is solved first, from the pilot, and the fine grid from the coarse solution.
+   per path piece, within [``MIN_STAGES``, ``MAX_STAGES``]), every break and the middle of every
+   piece a node; solved from the pilot's solution. Then its coarse half (every other node, the
+   breaks and middles kept), from the fine solution.
 4. The fine solution becomes a ``QuinticTimedTrajectory`` (s(t) the quintic Hermite interpolant
-   of s, s_dot, s_ddot at the nodes, the nodes' times those of the model) and is checked densely
-   (``core.verify``); where a limit is exceeded, that quantity's margins in the stages where it is
-   exceeded (and their neighbours) are tightened by the excess and the fine grid solved again from
-   its last solution (at most ``MAX_ROUNDS`` rounds).
+   of s, s_dot, s_ddot at the nodes, at the model's node times: the cubic of every stage where the
+   model's relations hold) and is checked densely (``core.verify``); where a limit is exceeded,
+   that quantity's margins in the stages where it is exceeded (and their neighbours) are tightened
+   by the excess and the fine grid solved again from its last solution (at most ``MAX_ROUNDS``).
 5. ``estimated_excess``: with T_c, T_f the model durations of the coarse and fine solves and
-   ``ORDER`` p the convergence order (measured: T(N) - T* ~ N^-2 on the test paths, see
-   tests/core/test_jerk.py), the Richardson estimate (T_c - T_f) / ((N_f / N_c)^p - 1) / T_f of the
-   fine solve's excess over the optimum of the model, plus the relative cost of the margins
-   (T_final / T_f - 1). ``converged`` when it is at most ``CONVERGED`` (1e-2).
+   ``ORDER`` p the convergence order, the Richardson estimate (T_c - T_f) / ((N_f / N_c)^p - 1) / T_f
+   of the fine solve's excess over the model's optimum, plus what the rounds' margins cost
+   (T_final / T_f - 1). p measured on a 20-waypoint blended Panda path at jerk 50 (fine grids of
+   101, 184, 341 nodes: differences 5.5e-3, 1.8e-3 s, p ~ 1.8); 1.5 is used, which overstates the
+   excess a little. ``converged`` when it is at most ``CONVERGED`` (1e-2).
 
 Units: r the chord length along the path (core.topp's unit), s the path's own parameter, t in s.
 """
@@ -46,7 +48,7 @@ PILOT_ITERATIONS = 8  # the pilot only times the fine grid
 STAGES_PER_PIECE = 3
 MIN_STAGES, MAX_STAGES = 120, 1200
 MAX_ROUNDS = 4
-ORDER = 2.0
+ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
 CONVERGED = 1e-2
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
 CARRY = 0.25  # a solve started from another grid's solution: its x there, widened by this, is the first bound
@@ -56,7 +58,7 @@ JERK_SCALE = 2.0  # the pilot's first bound: at most this times Model.jerk_speed
 @dataclass
 class JerkResult:
     """The trajectory and how it was found: TOPP-RA's minimum time (s), the (grid points, duration)
-    of every solve (pilot, coarse, fine, rounds), the estimate and its verdict, LP time (s)."""
+    of every solve (pilot, fine, coarse, rounds), the estimate and its verdict, LP time (s)."""
 
     trajectory: QuinticTimedTrajectory
     minimum_time: float

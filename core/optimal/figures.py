@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..trajectory import JerkTimedTrajectory, Trajectory
+from ..trajectory import PathTrajectory, Trajectory
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
 
@@ -40,7 +40,7 @@ def figures(trajectory: Trajectory, robot, weights: np.ndarray, duration: float 
     qd, qdd, qddd = smp.velocities * k, smp.accelerations * k**2, smp.jerks * k**3
     sq_jerk = float(wq @ (qddd**2 @ weights))
     out: dict = {"duration": T}
-    if isinstance(trajectory, JerkTimedTrajectory):
+    if not isinstance(trajectory, PathTrajectory):  # finite jerk everywhere
         out["squared_jerk"] = sq_jerk
     else:
         out["squared_jerk"] = None

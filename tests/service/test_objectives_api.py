@@ -36,7 +36,11 @@ def ok(r) -> dict:
     data = r.json()
     TrajectoryResponse.model_validate(data)
     assert data["check"]["feasible"] is True
-    assert data["solver"]["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    if data["solver"]["method"] == "scp-lp-path-parameter-quintic":  # jerk-limited time: core.jerk's LPs
+        assert data["solver"]["converged"] is (data["solver"]["estimated_excess"] <= 1e-2)
+        assert data["solver"]["status"] == ("converged" if data["solver"]["converged"] else "not-converged")
+    else:
+        assert data["solver"]["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     assert data["solver"]["nlp_iterations"] >= 1
     return data
 

@@ -1,0 +1,132 @@
+"""core.jerk: the jerk-limited minimum time by sequential LP, against independent references.
+
+References: Ruckig (Berscheid & Kroeger 2021), the exact one-dimensional jerk-limited time-optimal
+motion, for a straight line from rest to rest with the path parameter's limits
+min_j(limit_j / |q'_j|); finite differences of the returned samples for the velocity, acceleration
+and jerk they claim; core.verify's dense check, and a four times denser sampling of it, for the
+limits; TOPP-RA (no jerk limit) as a lower bound on the duration.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import ruckig
+
+from core import pipeline, robots, topp, verify
+from core.jerk import time_optimal_jerk
+from core.limits import Limits
+from core.paths import JointPath
+from core.trajectory import QuinticTimedTrajectory
+from tests.planner_paths import polyline
+
+LINE = np.array([[0.0, 0.0], [1.0, 0.5]])
+KINEMATIC = {"velocity": [1.0, 2.0], "acceleration": [2.0, 3.0]}
+
+
+def ruckig_duration(distance: float, v: float, a: float, j: float) -> float:
+    """The exact minimum time of a rest-to-rest motion over ``distance`` with |v|, |a|, |j| bounds."""
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [distance]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+    out = ruckig.Trajectory(1)
+    assert ruckig.Ruckig(1).calculate(inp, out) == ruckig.Result.Working
+    return out.duration
+
+
+def line_optimum(limits: Limits) -> float:
+    """T* of the straight line LINE: the path parameter's limits are min_j limit_j / |q'_j|."""
+    step = LINE[1] - LINE[0]
+    unit = np.abs(step) / np.linalg.norm(step)
+    return ruckig_duration(float(np.linalg.norm(step)), *(float(np.min(getattr(limits, q) / unit))
+                                                         for q in ("velocity", "acceleration", "jerk")))
+
+
+def solve(path: JointPath, limits: Limits, robot=None) -> pipeline.Solution:
+    """Through the service's own solve (dispatch, dense check, refusal), objective time with limits.jerk."""
+    names = robot.joint_names if robot is not None else tuple(f"j{k}" for k in range(path.dof))
+    return pipeline.solve(pipeline.TrajectoryProblem(path, limits, names, robot))
+
+
+@pytest.mark.parametrize("jerk", [5.0, 50.0, 500.0])
+@pytest.mark.parametrize("waypoints", [2, 10], ids=["two-waypoints", "ten-collinear-waypoints"])
+def test_straight_line_matches_ruckig(waypoints, jerk):
+    """T* <= T <= 1.001 T* (goal 1.0005) on the line from rest to rest, with kinematic limits only,
+    through the general solver: the 10-waypoint line is 9 spline pieces of the same segment."""
+    path = JointPath(np.linspace(LINE[0], LINE[1], waypoints))
+    limits = Limits.create(2, jerk=jerk, **KINEMATIC)
+    t_star = line_optimum(limits)
+    solution = solve(path, limits)
+    assert solution.solver.method == "scp-lp-path-parameter-quintic"
+    assert solution.check.feasible
+    assert t_star <= solution.duration <= 1.001 * t_star, solution.duration / t_star
+    assert solution.solver.converged and solution.solver.estimated_excess <= 1e-2
+
+
+def test_samples_agree_with_their_finite_differences():
+    """The reported velocities, accelerations and jerks are the derivatives of the positions:
+    central differences of the samples (every 0.1 ms) agree, and the differenced jerk is within
+    the limit as the dense check says."""
+    limits = Limits.create(2, jerk=50.0, **KINEMATIC)
+    traj = time_optimal_jerk(JointPath(LINE), limits).trajectory
+    dt = 1e-4
+    t = np.arange(2 * dt, traj.duration - 2 * dt, dt)
+    smp = traj.evaluate(t)
+    # central differences err by dt^2 / 6 times the third derivative: tiny for q and qd, and for
+    # qdd at most ~0.3% of the limit on the shortest stages (the geometric refinement at rest);
+    # compared where the jerk does not step between the three samples (at nodes it does)
+    step = np.abs(np.diff(smp.jerks, axis=0)).max(axis=1)
+    smooth = (step[:-1] < 0.01 * limits.jerk.min()) & (step[1:] < 0.01 * limits.jerk.min())
+    assert smooth.mean() > 0.95
+    for lower, higher, tol in ((smp.positions, smp.velocities, 1e-6), (smp.velocities, smp.accelerations, 1e-5),
+                               (smp.accelerations, smp.jerks, 5e-3)):
+        fd = (lower[2:] - lower[:-2]) / (2 * dt)
+        assert np.abs(fd - higher[1:-1]).max(axis=1)[smooth].max() <= tol * np.abs(higher).max()
+    fd_jerk = (smp.accelerations[2:] - smp.accelerations[:-2]) / (2 * dt)
+    assert np.max(np.abs(fd_jerk) / limits.jerk) <= 1.0 + verify.TOLERANCE
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return robots.load_builtin("panda")
+
+
+@pytest.fixture(scope="module")
+def planner_solutions(panda):
+    """A 20-waypoint planner polyline, blended and as a cubic spline, at jerk 50 rad/s^3."""
+    waypoints = polyline(20, panda.position_lower, panda.position_upper, seed=1)
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    out = {}
+    for interpolation in ("blended", "cubic"):
+        path = JointPath(waypoints, interpolation=interpolation)
+        out[interpolation] = (path, limits, solve(path, limits, panda))
+    return out
+
+
+@pytest.mark.parametrize("interpolation", ["blended", "cubic"])
+def test_planner_path_is_feasible_on_a_denser_check_and_slower_than_toppra(planner_solutions, panda, interpolation):
+    path, limits, solution = planner_solutions[interpolation]
+    assert solution.check.feasible
+    assert isinstance(solution.trajectory, QuinticTimedTrajectory)
+    denser = verify.check(solution.trajectory, limits, panda, per_piece=4 * verify.PER_PIECE, uniform=20_000)
+    assert denser.feasible, denser.max_ratio
+    assert solution.check.max_ratio["jerk"] >= 0.99  # the jerk limit is what decides
+    jerk_free = Limits(velocity=limits.velocity, acceleration=limits.acceleration)
+    t_topp = topp.time_optimal(path, jerk_free).trajectory.duration
+    assert solution.duration > t_topp
+    assert solution.figures.minimum_time == pytest.approx(t_topp, rel=1e-9)
+    report = solution.solver
+    assert report.converged == (report.estimated_excess <= 1e-2)
+    assert 0 <= report.estimated_excess < 0.05
+    # the grid grows with the path: at least two stages per piece
+    assert report.gridpoints - 1 >= 2 * (path.breaks.size - 1)
+
+
+def test_higher_jerk_limits_approach_the_jerk_free_minimum():
+    path = JointPath(LINE)
+    base = Limits.create(2, **KINEMATIC)
+    t_topp = topp.time_optimal(path, base).trajectory.duration
+    durations = [time_optimal_jerk(path, Limits.create(2, jerk=j, **KINEMATIC)).trajectory.duration
+                 for j in (5.0, 50.0, 5000.0)]
+    assert durations[0] > durations[1] > durations[2] > t_topp
+    assert durations[2] < 1.01 * t_topp
