@@ -331,7 +331,7 @@ def _solve_jerk_limited(problem: TrajectoryProblem) -> _Solved:
     comparison["method"] = "toppra minimum time (no jerk limits)"
     return _Solved(
         traj,
-        Grid(traj.s, traj.s_dot, traj.s_ddot, None, traj.t),
+        Grid(traj.s, traj.s_dot, traj.s_ddot, traj.s_dddot, traj.t),
         SolverReport(
             method=jerk.METHOD,
             gridpoints=result.grid_size,

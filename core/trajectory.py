@@ -283,85 +283,28 @@ class JerkTimedTrajectory(Trajectory):
         return self
 
 
-class QuinticTimedTrajectory(Trajectory):
-    """A JointPath followed with a time scaling s(t) that is a quintic polynomial on each stage:
-    the Hermite interpolant of the path position ``s``, speed ``s_dot`` and acceleration ``s_ddot``
-    at the nodes ``t`` (each (N+1,), knot units /s^k; ``t`` strictly increasing from 0). So s,
-    s_dot and s_ddot are continuous, and the path jerk s_dddot (a quadratic in t on each stage)
-    is finite everywhere; joint jerk qddd = q''' s_dot^3 + 3 q'' s_dot s_ddot + q' s_dddot steps
-    only where s_dddot or q''' does (at the nodes and the path's breaks).
+class StageJerkTrajectory(JerkTimedTrajectory):
+    """A ``JerkTimedTrajectory`` whose node states come from a model of its stages (core.jerk)
+    rather than from integrating them: stage i starts from its node's s, s_dot, s_ddot and runs
+    with the constant path jerk ``s_dddot[i]``; the stages join as well as the model's relations
+    hold (core.jerk: ~1e-9 in s; the dense check's jump checks see any step of q or qd). s is kept inside
+    its stage, [s_i, s_i+1) before the stage's end time, so that a node on a break of the path is
+    reached at its time and the path is read on the stage's own side of the break (a rounding of
+    s onto the next piece would pair that piece's third derivative with this stage's path jerk).
     """
 
-    def __init__(self, path: JointPath, t, s, s_dot, s_ddot) -> None:
-        from scipy.interpolate import BPoly
-
-        self.path = path
-        self.t = np.asarray(t, float)
-        self.s, self.s_dot, self.s_ddot = (np.asarray(a, float) for a in (s, s_dot, s_ddot))
-        n = self.t.size - 1
-        if n < 1 or any(a.shape != (n + 1,) for a in (self.s, self.s_dot, self.s_ddot)):
-            raise ValueError("t, s, s_dot and s_ddot need N+1 entries each")
-        if np.any(np.diff(self.t) <= 0):
-            raise ValueError("node times must be strictly increasing")
-        self._s = BPoly.from_derivatives(self.t, np.column_stack([self.s, self.s_dot, self.s_ddot]))
-        self._d = [self._s.derivative(k) for k in (1, 2, 3)]
-        self.duration = float(self.t[-1])
-        self.dof = path.dof
-
     def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """s, s_dot, s_ddot, s_dddot (each (K,)) at times t; s within its stage, [s_i, s_i+1) before
-        the stage's end time (so a node on a break of the path is reached at its time, and the path
-        is read on the stage's own side of the break, not on the next piece by a rounding of s)."""
         t = np.clip(np.asarray(t, float), 0.0, self.duration)
+        s, v, a, j = super().path_state(t)
         i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
         end = np.where(t < self.t[i + 1], np.nextafter(self.s[i + 1], -np.inf), self.s[i + 1])
-        s = np.clip(self._s(t), self.s[i], end)
-        return (s, *(d(t) for d in self._d))
-
-    def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
-        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
-        s, v, a, j = self.path_state(t)
-        return _along_path(self.path, t, s, v, a, j, jerk)
-
-    def breakpoints(self) -> np.ndarray:
-        """Every stage's start and end, and the times of the path's ``breaks``, where its q''' may jump."""
-        return np.union1d(self.t, self.break_times())
-
-    def break_times(self) -> np.ndarray:
-        """Times (P+1,) at which the trajectory passes the path's ``breaks`` (bisection on s(t))."""
-        return self._pass_times(self.path.breaks)
-
-    def waypoint_times(self) -> np.ndarray:
-        """Times (K,) at which the trajectory passes the path's waypoints (``waypoint_s``)."""
-        return self._pass_times(self.path.waypoint_s)
-
-    def _pass_times(self, s: np.ndarray) -> np.ndarray:
-        out = self.time_at(s)
-        out[0], out[-1] = 0.0, self.duration
-        return out
+        return np.clip(s, self.s[i], end), v, a, j
 
     def time_at(self, s: np.ndarray) -> np.ndarray:
-        """Times (K,) at which the path positions s (K,) are first reached: a node's time where s
-        is a node's position, else bisection on s(t) inside the stage whose nodes bracket s."""
+        """As ``JerkTimedTrajectory.time_at``, a node's time exactly where s is a node's position."""
         s = np.atleast_1d(np.asarray(s, float))
-        i = np.clip(np.searchsorted(self.s, s, side="left") - 1, 0, self.t.size - 2)
-        lo, hi = self.t[i].copy(), self.t[i + 1].copy()
-        for _ in range(60):  # s(t) is non-decreasing; 60 halvings reach rounding of the stage
-            mid = 0.5 * (lo + hi)
-            below = self._s(mid) < s
-            lo = np.where(below, mid, lo)
-            hi = np.where(below, hi, mid)
-        out = 0.5 * (lo + hi)
+        out = super().time_at(s)
         k = np.clip(np.searchsorted(self.s, s), 0, self.s.size - 1)
         on_node = np.abs(self.s[k] - s) <= 1e-12 * max(1.0, float(np.abs(self.s).max()))
         out[on_node] = self.t[k[on_node]]
         return out
-
-    def at_time(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """s, s_dot, s_ddot (each (K,)) at times t, as ``PathTiming.at_time``."""
-        return self.path_state(t)[:3]
-
-    @property
-    def timing(self) -> QuinticTimedTrajectory:
-        """The time scaling in PathTiming's interface (``at_time``, ``time_at``)."""
-        return self

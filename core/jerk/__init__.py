@@ -1,9 +1,9 @@
 """The jerk-limited minimum time along a path: sequential linear programming on a graded grid of
-the path parameter, from TOPP-RA's solution, read as a quintic-in-time trajectory.
+the path parameter, from TOPP-RA's solution, read as a constant path jerk per stage.
 
 Given a ``JointPath`` without corners, ``Limits`` with ``jerk`` (and any of velocity, acceleration,
 torque with a ``RobotModel``, frame speeds) and boundary path speeds, ``time_optimal_jerk`` returns
-a ``JerkResult``: a ``QuinticTimedTrajectory`` checked densely by ``core.verify``, TOPP-RA's
+a ``JerkResult``: a ``StageJerkTrajectory`` (core.trajectory) checked densely by ``core.verify``, TOPP-RA's
 minimum time, the solves it took and ``estimated_excess``, the estimated relative excess of its
 duration over the optimum.
 

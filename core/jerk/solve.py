@@ -8,11 +8,14 @@
    per path piece, within [``MIN_STAGES``, ``MAX_STAGES``]), every break and the middle of every
    piece a node; solved from the pilot's solution. Then its coarse half (every other node, the
    breaks and middles kept), from the fine solution.
-4. The fine solution becomes a ``QuinticTimedTrajectory`` (s(t) the quintic Hermite interpolant
-   of s, s_dot, s_ddot at the nodes, at the model's node times: the cubic of every stage where the
-   model's relations hold) and is checked densely (``core.verify``); where a limit is exceeded,
-   that quantity's margins in the stages where it is exceeded (and their neighbours) are tightened
-   by the excess and the fine grid solved again from its last solution (at most ``MAX_ROUNDS``).
+4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
+   s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
+   is checked densely (``core.verify``); where a limit is exceeded, that quantity's margins in the
+   stages where it is exceeded (and their neighbours) are tightened by the excess (in every stage
+   when the last tightening did not reduce it) and the fine grid solved again from its last
+   solution (at most ``MAX_ROUNDS``). (A quintic Hermite through the nodes was tried: on stages of
+   a few microseconds, at tiny pieces of a blended path, its jerk is the rounding of the node
+   positions over h^3, 3x the limit on a 200-waypoint path.)
 5. ``estimated_excess``: with T_c, T_f the model durations of the coarse and fine solves and
    ``ORDER`` p the convergence order, the Richardson estimate (T_c - T_f) / ((N_f / N_c)^p - 1) / T_f
    of the fine solve's excess over the model's optimum, plus what the rounds' margins cost
@@ -35,19 +38,21 @@ from ..errors import InvalidInput
 from ..limits import Limits
 from ..paths import JointPath
 from ..topp import time_optimal
-from ..trajectory import PathTrajectory, QuinticTimedTrajectory
+from ..trajectory import PathTrajectory, StageJerkTrajectory
 from . import grid as grids
 from . import scp
 from .model import FRACTIONS, Model
 
 logger = logging.getLogger(__package__)
 
-METHOD = "scp-lp-path-parameter-quintic"  # solver.method in the answer
+METHOD = "scp-lp-path-parameter-constant-jerk"  # solver.method in the answer
 PILOT_STAGES = 60
-PILOT_ITERATIONS = 8  # the pilot only times the fine grid
+PILOT_ITERATIONS = 16  # the pilot only times the fine grid
+COARSE_ITERATIONS = 10  # the coarse grid starts from the fine solution
+ROUND_ITERATIONS = 6  # a round starts from the last solution, with tighter margins
 STAGES_PER_PIECE = 3
 MIN_STAGES, MAX_STAGES = 120, 1200
-MAX_ROUNDS = 4
+MAX_ROUNDS = 6
 ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
 CONVERGED = 1e-2
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
@@ -60,7 +65,7 @@ class JerkResult:
     """The trajectory and how it was found: TOPP-RA's minimum time (s), the (grid points, duration)
     of every solve (pilot, fine, coarse, rounds), the estimate and its verdict, LP time (s)."""
 
-    trajectory: QuinticTimedTrajectory
+    trajectory: StageJerkTrajectory
     minimum_time: float
     topp: PathTrajectory
     estimated_excess: float
@@ -134,11 +139,24 @@ class Run:
         self.lp_iterations += len(out.durations)
         return out
 
-    def trajectory(self, m: Model, z: np.ndarray) -> QuinticTimedTrajectory:
+    def trajectory(self, m: Model, z: np.ndarray) -> StageJerkTrajectory:
         x, a = m.node_x(z), m.node_a(z)
-        t = np.concatenate(([0.0], np.cumsum(m.stage_times(z))))
+        h = m.stage_times(z)
+        t = np.concatenate(([0.0], np.cumsum(h)))
         v = np.sqrt(np.maximum(x, 0.0)) / self.scale
-        return QuinticTimedTrajectory(self.path, t, m.s_of(m.r), v, a / self.scale)
+        return StageJerkTrajectory(self.path, t, self.node_s(m.r), v, a / self.scale, np.diff(a) / h / self.scale)
+
+    def node_s(self, r: np.ndarray) -> np.ndarray:
+        """The nodes' path positions s (N+1,), those on a break exactly the break (r -> s rounds
+        by an ulp, and a node an ulp before a break would read the next piece's third derivative
+        with the previous stage's path jerk at that instant)."""
+        s = self.s0 + np.asarray(r, float) / self.scale
+        b = self.path.breaks
+        k = np.clip(np.searchsorted(b, s), 1, b.size - 1)
+        near = np.where(np.abs(b[k] - s) < np.abs(b[k - 1] - s), k, k - 1)
+        on = np.abs(b[near] - s) <= 1e-9 * (1.0 + np.abs(b[near]))
+        s[on] = b[near[on]]
+        return s
 
 
 def time_optimal_jerk(
@@ -182,7 +200,7 @@ def time_optimal_jerk(
     sol_f = run.solve(fine, bound, z0)
     coarse = run.model(grids.coarse(fine_r, run.breaks))
     bound, z0 = run.carried(fine, sol_f.z, coarse, CARRY)
-    sol_c = run.solve(coarse, bound, z0)
+    sol_c = run.solve(coarse, bound, z0, iterations=COARSE_ITERATIONS)
     ratio = fine.N / coarse.N
     model_excess = max(sol_c.duration - sol_f.duration, 0.0) / (ratio**ORDER - 1) / sol_f.duration
 
@@ -191,13 +209,14 @@ def time_optimal_jerk(
     z = sol_f.z
     traj = run.trajectory(fine, z)
     report = verify.check(traj, limits, check_robot)
+    last: dict[str, float] = {}
     for _ in range(MAX_ROUNDS):
         logger.debug("jerk: dense check %s", report.max_ratio)
         if report.feasible:
             break
-        tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance)
+        tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)
         bound, _ = run.carried(fine, z, fine, 0.0)
-        z = run.solve(fine, bound, z, margins).z
+        z = run.solve(fine, bound, z, margins, iterations=ROUND_ITERATIONS).z
         traj = run.trajectory(fine, z)
         report = verify.check(traj, limits, check_robot)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
@@ -205,7 +224,7 @@ def time_optimal_jerk(
                       run.lp_iterations, run.lp_seconds, report)
 
 
-def stage_ratios(traj: QuinticTimedTrajectory, limits: Limits, robot) -> dict[str, np.ndarray]:
+def stage_ratios(traj: StageJerkTrajectory, limits: Limits, robot) -> dict[str, np.ndarray]:
     """Per stage (N,), the largest |value| / limit of every limited quantity on the dense check's samples."""
     t = verify.check_times(traj)
     data = traj.evaluate_with_torques(t, robot, jerk=limits.jerk is not None)
@@ -223,11 +242,17 @@ def stage_ratios(traj: QuinticTimedTrajectory, limits: Limits, robot) -> dict[st
     return out
 
 
-def tighten(margins: dict[str, np.ndarray], ratios: dict[str, np.ndarray], tolerance: float) -> None:
+def tighten(margins: dict[str, np.ndarray], ratios: dict[str, np.ndarray], tolerance: float,
+            last: dict[str, float]) -> None:
     """Divide the margins of the stages (and their neighbours) where a quantity exceeds
-    1 + tolerance / 2 by the excess."""
+    1 + tolerance / 2 by the excess; those of every stage where the last tightening did not reduce
+    that quantity's largest ratio (``last``, updated)."""
     target = 1.0 + 0.5 * tolerance
     for q, ratio in ratios.items():
         ratio = np.maximum(ratio, np.maximum(np.r_[ratio[1:], 0.0], np.r_[0.0, ratio[:-1]]))
         over = ratio > target
-        margins[q][over] *= target / ratio[over] * 0.9995
+        if over.any() and ratio.max() > 0.999 * last.get(q, np.inf):
+            margins[q] *= target / ratio.max() * 0.9995
+        else:
+            margins[q][over] *= target / ratio[over] * 0.9995
+        last[q] = float(ratio.max())

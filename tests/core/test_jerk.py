@@ -17,7 +17,7 @@ from core import pipeline, robots, topp, verify
 from core.jerk import time_optimal_jerk
 from core.limits import Limits
 from core.paths import JointPath
-from core.trajectory import QuinticTimedTrajectory
+from core.trajectory import StageJerkTrajectory
 from tests.planner_paths import polyline
 
 LINE = np.array([[0.0, 0.0], [1.0, 0.5]])
@@ -57,7 +57,7 @@ def test_straight_line_matches_ruckig(waypoints, jerk):
     limits = Limits.create(2, jerk=jerk, **KINEMATIC)
     t_star = line_optimum(limits)
     solution = solve(path, limits)
-    assert solution.solver.method == "scp-lp-path-parameter-quintic"
+    assert solution.solver.method == "scp-lp-path-parameter-constant-jerk"
     assert solution.check.feasible
     assert t_star <= solution.duration <= 1.001 * t_star, solution.duration / t_star
     assert solution.solver.converged and solution.solver.estimated_excess <= 1e-2
@@ -72,13 +72,15 @@ def test_samples_agree_with_their_finite_differences():
     dt = 1e-4
     t = np.arange(2 * dt, traj.duration - 2 * dt, dt)
     smp = traj.evaluate(t)
-    # central differences err by dt^2 / 6 times the third derivative: tiny for q and qd, and for
+    # central differences err by dt^2 / 6 times the third derivative: ~1e-7 for q and qd, and for
     # qdd at most ~0.3% of the limit on the shortest stages (the geometric refinement at rest);
-    # compared where the jerk does not step between the three samples (at nodes it does)
+    # the stages join to ~1e-9 rad and ~1e-7 rad/s (the model's relations hold to the LP's
+    # tolerance), which a difference over 2 dt reads as up to ~1e-5 of the speed and ~5e-4 of the
+    # acceleration; compared where the jerk does not step between the three samples (at nodes it does)
     step = np.abs(np.diff(smp.jerks, axis=0)).max(axis=1)
     smooth = (step[:-1] < 0.01 * limits.jerk.min()) & (step[1:] < 0.01 * limits.jerk.min())
     assert smooth.mean() > 0.95
-    for lower, higher, tol in ((smp.positions, smp.velocities, 1e-6), (smp.velocities, smp.accelerations, 1e-5),
+    for lower, higher, tol in ((smp.positions, smp.velocities, 1e-5), (smp.velocities, smp.accelerations, 1e-3),
                                (smp.accelerations, smp.jerks, 5e-3)):
         fd = (lower[2:] - lower[:-2]) / (2 * dt)
         assert np.abs(fd - higher[1:-1]).max(axis=1)[smooth].max() <= tol * np.abs(higher).max()
@@ -107,7 +109,7 @@ def planner_solutions(panda):
 def test_planner_path_is_feasible_on_a_denser_check_and_slower_than_toppra(planner_solutions, panda, interpolation):
     path, limits, solution = planner_solutions[interpolation]
     assert solution.check.feasible
-    assert isinstance(solution.trajectory, QuinticTimedTrajectory)
+    assert isinstance(solution.trajectory, StageJerkTrajectory)
     denser = verify.check(solution.trajectory, limits, panda, per_piece=4 * verify.PER_PIECE, uniform=20_000)
     assert denser.feasible, denser.max_ratio
     assert solution.check.max_ratio["jerk"] >= 0.99  # the jerk limit is what decides

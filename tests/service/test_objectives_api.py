@@ -36,7 +36,7 @@ def ok(r) -> dict:
     data = r.json()
     TrajectoryResponse.model_validate(data)
     assert data["check"]["feasible"] is True
-    if data["solver"]["method"] == "scp-lp-path-parameter-quintic":  # jerk-limited time: core.jerk's LPs
+    if data["solver"]["method"] == "scp-lp-path-parameter-constant-jerk":  # jerk-limited time: core.jerk's LPs
         assert data["solver"]["converged"] is (data["solver"]["estimated_excess"] <= 1e-2)
         assert data["solver"]["status"] == ("converged" if data["solver"]["converged"] else "not-converged")
     else:
@@ -183,7 +183,8 @@ def test_frame_speed_limit_binds_in_the_jerk_limited_minimum_time(client, bound,
 def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkeypatch):
     """When the CasADi result still exceeds a limit between its collocation points, the 422
     points at gridpoints and says what helps there (more stages, more time), not "smooth the
-    path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1."""
+    path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1. The path is
+    linear (a corner: jerk-limited time there is CasADi's; without corners it is core.jerk's, below)."""
     from core import pipeline
     from core.budget import Budget
     from core.errors import SolverFailed
@@ -194,7 +195,7 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
     monkeypatch.setattr(rounds, "MAX_ROUNDS", 1)
     monkeypatch.setattr(rounds, "MAX_ROUNDS_EXACT", 1)
     monkeypatch.setattr(rounds, "MARGINS", {q: 1.05 for q in rounds.MARGINS})
-    body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}}
+    body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}, "interpolation": "linear"}
     del body["gridpoints"]  # the default stage count: the TOPP-RA hint would blame the path
     req = TrajectoryRequest.model_validate(body)
     with pytest.raises(SolverFailed) as err:
@@ -203,6 +204,28 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
     assert err.value.field == ("gridpoints",)
     message = str(err.value)
     assert "more gridpoints" in message and "smooth" not in message
+
+
+def test_limits_not_met_after_the_jerk_limited_lp_suggests_more_stages_or_looser_jerk(monkeypatch):
+    """The same for core.jerk (a path without corners): no rounds, margins above 1."""
+    from core import pipeline
+    from core.budget import Budget
+    from core.errors import SolverFailed
+    from core.jerk import solve as jerk_solve
+    from schemas.convert import trajectory_problem
+    from schemas.trajectories import TrajectoryRequest
+
+    monkeypatch.setattr(jerk_solve, "MAX_ROUNDS", 0)
+    monkeypatch.setattr(jerk_solve, "MARGINS", {q: 1.05 for q in jerk_solve.MARGINS})
+    body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}}
+    del body["gridpoints"]
+    req = TrajectoryRequest.model_validate(body)
+    with pytest.raises(SolverFailed) as err:
+        pipeline.solve(trajectory_problem(req), Budget(max_samples=10_000))
+    assert err.value.details["status"] == "limits-not-met"
+    assert err.value.field == ("gridpoints",)
+    message = str(err.value)
+    assert "more gridpoints" in message and "looser limits.jerk" in message and "smooth" not in message
 
 
 def _random_request(rng) -> dict:
@@ -304,8 +327,9 @@ def test_a_discontinuous_motion_is_refused_as_a_solver_defect():
 def test_a_task_space_line_of_many_ik_points_answers_every_objective(client, objective):
     """A Panda line of 0.34 m has ~35 IK points (34 joint spline pieces): the CasADi objectives
     group the short pieces into segments of stages, so the default grid stays at ~60 stages
-    (not 3 per piece), and each objective answers a feasible 200 (jerk-limited time: jerk ratio
-    <= 1.001 on the dense check)."""
+    (not 3 per piece); jerk-limited time (core.jerk, the path has no corner) grades its grid by
+    the path, about 3 stages per piece and more where the motion is slow; each objective answers a
+    feasible 200 (jerk-limited time: jerk ratio <= 1.001 on the dense check)."""
     p0, R0 = frame_pose("panda", "panda_hand", PANDA_Q0)
     body = {"robot": "panda", "initial_configuration": PANDA_Q0,
             "cartesian": {"frame": "panda_hand", "poses": [pose(p0, R0), pose(p0 + np.array([0.0, 0.3, -0.15]), R0)]},
@@ -317,7 +341,11 @@ def test_a_task_space_line_of_many_ik_points_answers_every_objective(client, obj
     data = ok(post(client, body))
     pieces = data["cartesian"]["ik_points"] - 1
     assert pieces >= 30
-    assert data["solver"]["gridpoints"] - 1 < 3 * pieces
+    if objective == "time":
+        assert data["solver"]["method"] == "scp-lp-path-parameter-constant-jerk"
+        assert 2 * pieces <= data["solver"]["gridpoints"] - 1 <= 6 * pieces
+    else:
+        assert data["solver"]["gridpoints"] - 1 < 3 * pieces
     assert data["duration"] >= data["minimum_time"] * (1 - 1e-9)
     if objective == "time":
         assert data["check"]["max_ratio"]["jerk"] <= 1.001
