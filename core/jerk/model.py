@@ -23,10 +23,11 @@ u = lam^(1/3) a_1 (to rest: mirrored). Joint quantities by the chain rule, q', q
     qd = q' v,  qdd = q' u + q'' x,  qddd = v (q''' x + 3 q'' u) + q' j,  tau = m u + c x + g
 
 (m, c, g: ``RobotModel.path_dynamics`` per unit r). All but the jerk are linear in z (speed
-limits are bounds on x). In the jerk, v and 1 / h are not: ``rows`` either freezes them at upper
-bounds (v = sqrt(X) with X a bound on x that the same LP imposes; 1 / h at the bound; with
-rho = lam^(2/3) on rest stages), which makes the rows imply the true ones up to the 1 / h factor,
-or linearises them at an iterate (exact there). Every row is divided by its limit.
+limits are bounds on x). In the jerk, v and 1 / h are not: ``rows`` freezes them at given x
+(v = sqrt(x), with rho = lam^(2/3) on rest stages where v is the moving end's; 1 / h with the
+nodes' x raised to those). Frozen at a bound X on x that the same LP imposes, the rows imply the
+true ones (up to 1 / h's dependence on the accelerations); frozen at an iterate, they are exact
+there. Every row is divided by its limit.
 
 ``duration`` and ``gradient``: T(z) = sum_i h_i(z) and dT/dz. Arrays: N stages, F fractions, n joints.
 """
@@ -242,12 +243,12 @@ class Model:
         Q = self.dq[..., None] * dA  # q' (a_i+1 - a_i)
         S = np.sqrt(np.maximum(self._root_x(frozen, at), 0.0))  # (N, F)
         zb = at.copy()
-        zb[: self.N + 1] = np.maximum(zb[: self.N + 1], self._node_bound(frozen))
+        zb[: self.N + 1] = np.maximum(zb[: self.N + 1], self.node_bound(frozen))
         w = 1.0 / self.stage_times(zb)
         A = (S[..., None, None] * P + w[:, None, None, None] * Q) / lim.jerk[None, None, :, None]
         return A, -margin, margin
 
-    def _node_bound(self, x_bound: np.ndarray) -> np.ndarray:
+    def node_bound(self, x_bound: np.ndarray) -> np.ndarray:
         """(N+1,) the bound on x at the nodes from the points' (the first and last fractions)."""
         out = np.empty(self.N + 1)
         out[0], out[-1] = x_bound[0, 0], x_bound[-1, -1]

@@ -17,7 +17,7 @@
    a few microseconds, at tiny pieces of a blended path, its jerk is the rounding of the node
    positions over h^3, 3x the limit on a 200-waypoint path.)
 5. ``estimated_excess``: with T_c, T_f the model durations of the coarse and fine solves and
-   ``ORDER`` p the convergence order, the Richardson estimate (T_c - T_f) / ((N_f / N_c)^p - 1) / T_f
+   ``ORDER`` p the convergence order, the Richardson estimate |T_c - T_f| / ((N_f / N_c)^p - 1) / T_f
    of the fine solve's excess over the model's optimum, plus what the rounds' margins cost
    (T_final / T_f - 1). p measured on a 20-waypoint blended Panda path at jerk 50 (fine grids of
    101, 184, 341 nodes: differences 5.5e-3, 1.8e-3 s, p ~ 1.8); 1.5 is used, which overstates the
@@ -36,7 +36,7 @@ import numpy as np
 from .. import verify
 from ..errors import InvalidInput
 from ..limits import Limits
-from ..paths import JointPath
+from ..paths import JointPath, chord_length_knots
 from ..topp import time_optimal
 from ..trajectory import PathTrajectory, StageJerkTrajectory
 from . import grid as grids
@@ -85,8 +85,8 @@ class Run:
 
     def __init__(self, path: JointPath, limits: Limits, robot, topp: PathTrajectory, sd_start: float, sd_end: float):
         self.path, self.limits, self.robot, self.topp = path, limits, robot, topp
-        probe = Model(path, limits, robot, np.array([0.0, 1.0]), 0.0, 0.0)
-        self.R, self.scale, self.s0 = probe.R, probe.scale, probe.s0
+        self.R = float(chord_length_knots(path.waypoints)[-1])  # r's unit, as core.topp's
+        self.scale, self.s0 = self.R / path.length, path.interval[0]
         self.x_start, self.x_end = (sd_start * self.scale) ** 2, (sd_end * self.scale) ** 2
         self.breaks = (path.breaks - self.s0) * self.scale
         self.breaks[0], self.breaks[-1] = 0.0, self.R
@@ -190,7 +190,7 @@ def time_optimal_jerk(
     pilot = run.model(grids.timed_grid(r_ref, t_ref, PILOT_STAGES, run.nodes, run.ramps))
     bound, z0 = run.topp_bound(pilot)
     bound = np.minimum(bound, JERK_SCALE * pilot.jerk_speed_bound())
-    z0[: pilot.N + 1] = np.minimum(z0[: pilot.N + 1], pilot._node_bound(bound))
+    z0[: pilot.N + 1] = np.minimum(z0[: pilot.N + 1], pilot.node_bound(bound))
     sol = run.solve(pilot, bound, z0, iterations=PILOT_ITERATIONS)
 
     t_pilot = np.concatenate(([0.0], np.cumsum(pilot.stage_times(sol.z))))
@@ -202,7 +202,9 @@ def time_optimal_jerk(
     bound, z0 = run.carried(fine, sol_f.z, coarse, CARRY)
     sol_c = run.solve(coarse, bound, z0, iterations=COARSE_ITERATIONS)
     ratio = fine.N / coarse.N
-    model_excess = max(sol_c.duration - sol_f.duration, 0.0) / (ratio**ORDER - 1) / sol_f.duration
+    # |T_c - T_f|: a coarse grid faster than the fine one is no sign of accuracy but of an
+    # unconverged iteration, and their disagreement bounds what is known
+    model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
 
     check_robot = robot if limits.torque is not None else None
     margins = {q: np.full(fine.N, v) for q, v in MARGINS.items()}
