@@ -16,8 +16,9 @@ which a linear objective does not see); it is dropped for an LP it makes infeasi
    twice in a row, or x moves by less than that anywhere, at most ``PICARD_ITERATIONS``.
 2. Conservative: frozen at X_k = (1 + ``DELTA_END``) x_k, the bound the same LP imposes, so the
    rows imply the true ones (v <= sqrt(X); 1 / h at the raised speeds) and every iterate of this
-   phase is feasible for the model; until the time stops improving by ``TOLERANCE``. The best
-   (shortest) iterate of this phase is the answer.
+   phase is feasible for the model; until the time stops improving by ``TOLERANCE``. From the best
+   (shortest) iterate of this phase, the same LP again until the stage relations hold with the c
+   of the answer itself (``CONSISTENCY``; each LP takes c from the iterate before it).
 
 The first LP starts from the caller's bound (TOPP-RA's solution, or another grid's widened) with
 everything frozen there: feasible for the model too.
@@ -41,6 +42,8 @@ PICARD_TOLERANCE = 2e-3
 DELTA_END = 5e-4
 TOLERANCE = 1e-4
 MAX_ITERATIONS = 16
+CONSISTENCY = 1e-7  # of the largest x: the stage relations' residual at the answer, at most
+CONSISTENCY_ITERATIONS = 4
 FLOOR = 0.1  # of the bound (first LP) or of the last x (then): the trust region's lower side
 
 
@@ -55,10 +58,11 @@ class ScpResult:
 
 
 def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str, np.ndarray],
-          iterations: int = MAX_ITERATIONS) -> ScpResult:
+          iterations: int = MAX_ITERATIONS, picard: bool = True) -> ScpResult:
     """Iterate from the bound ``x_bound0`` (N, F) on x at the evaluation points and the
     linearisation point z0 (2 (N+1),); ``margins`` per quantity and stage (N,); at most
-    ``iterations`` LPs."""
+    ``iterations`` LPs; ``picard`` False: the conservative phase only (a start that is already
+    near the answer, e.g. the same grid with tighter margins)."""
     lb_z, ub_z = model.variable_bounds()
     zeros = np.zeros(model.N)
     lp = WarmLP()
@@ -90,7 +94,7 @@ def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str,
     x = np.maximum(model.point_x(z), 0.0)
     durations = [model.duration(z)]
     frozen, calm = x, 0
-    for _ in range(min(PICARD_ITERATIONS, iterations - 2)):
+    for _ in range(min(PICARD_ITERATIONS, iterations - 2) if picard else 0):
         z_new = step(z, (1.0 + PICARD_DELTA) * x, FLOOR * x, frozen)
         x_new = np.maximum(model.point_x(z_new), 0.0)
         durations.append(model.duration(z_new))
@@ -110,4 +114,11 @@ def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str,
             best = (durations[-1], z)
         if done:
             break
-    return ScpResult(best[1], best[0], durations, lp_s)
+    z = best[1]
+    for _ in range(CONSISTENCY_ITERATIONS):  # the LP's c lags one iterate: solve again until it holds
+        if model.inconsistency(z) <= CONSISTENCY:
+            break
+        x = np.maximum(model.point_x(z), 0.0)
+        z = step(z, (1.0 + DELTA_END) * x, FLOOR * x)
+        durations.append(model.duration(z))
+    return ScpResult(z, model.duration(z), durations, lp_s)

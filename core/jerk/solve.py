@@ -131,9 +131,10 @@ class Run:
         an = np.interp(new.r, old.r, old.node_a(z))
         return x, np.concatenate([xn, an])
 
-    def solve(self, m: Model, bound: np.ndarray, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS):
+    def solve(self, m: Model, bound: np.ndarray, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS,
+              picard: bool = True):
         margins = margins or {q: np.full(m.N, v) for q, v in MARGINS.items()}
-        out = scp.solve(m, bound, z0, margins, iterations)
+        out = scp.solve(m, bound, z0, margins, iterations, picard)
         self.solves.append((m.N + 1, out.duration))
         self.lp_seconds += out.lp_seconds
         self.lp_iterations += len(out.durations)
@@ -141,10 +142,13 @@ class Run:
 
     def trajectory(self, m: Model, z: np.ndarray) -> StageJerkTrajectory:
         x, a = m.node_x(z), m.node_a(z)
+        v = np.sqrt(np.maximum(x, 0.0))
+        # the model's h (d = h vbar - h^2 (a_i+1 - a_i) / 12): where its relations hold (the scp's
+        # consistency iterations), each stage's cubic ends on the next node's s and s_dot
         h = m.stage_times(z)
         t = np.concatenate(([0.0], np.cumsum(h)))
-        v = np.sqrt(np.maximum(x, 0.0)) / self.scale
-        return StageJerkTrajectory(self.path, t, self.node_s(m.r), v, a / self.scale, np.diff(a) / h / self.scale)
+        return StageJerkTrajectory(self.path, t, self.node_s(m.r), v / self.scale, a / self.scale,
+                                   np.diff(a) / h / self.scale)
 
     def node_s(self, r: np.ndarray) -> np.ndarray:
         """The nodes' path positions s (N+1,), those on a break exactly the break (r -> s rounds
@@ -218,7 +222,7 @@ def time_optimal_jerk(
             break
         tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)
         bound, _ = run.carried(fine, z, fine, 0.0)
-        z = run.solve(fine, bound, z, margins, iterations=ROUND_ITERATIONS).z
+        z = run.solve(fine, bound, z, margins, iterations=ROUND_ITERATIONS, picard=False).z
         traj = run.trajectory(fine, z)
         report = verify.check(traj, limits, check_robot)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
