@@ -90,12 +90,16 @@ def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str,
         finally:
             lp_s += time.perf_counter() - t0
 
-    z = step(z0, x_bound0, FLOOR * x_bound0)
+    z = step(z0, x_bound0, FLOOR * x_bound0)  # the first LP must succeed: nothing to fall back on
     x = np.maximum(model.point_x(z), 0.0)
     durations = [model.duration(z)]
+    first = (durations[0], z)  # frozen at its own bound: feasible for the model
     frozen, calm = x, 0
     for _ in range(min(PICARD_ITERATIONS, iterations - 2) if picard else 0):
-        z_new = step(z, (1.0 + PICARD_DELTA) * x, FLOOR * x, frozen)
+        try:
+            z_new = step(z, (1.0 + PICARD_DELTA) * x, FLOOR * x, frozen)
+        except SolverFailed:  # numerics (HiGHS's status Unknown): on with the conservative phase
+            break
         x_new = np.maximum(model.point_x(z_new), 0.0)
         durations.append(model.duration(z_new))
         moved = float(np.max(np.abs(x_new - x) / np.maximum(x, 1e-300), where=x > 0, initial=0.0))
@@ -106,7 +110,12 @@ def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str,
             break
     best = (np.inf, z)
     while len(durations) < iterations or best[0] == np.inf:
-        z = step(z, (1.0 + DELTA_END) * x, FLOOR * x)
+        try:
+            z = step(z, (1.0 + DELTA_END) * x, FLOOR * x)
+        except SolverFailed:
+            if best[0] == np.inf:
+                best = first
+            break
         x = np.maximum(model.point_x(z), 0.0)
         durations.append(model.duration(z))
         done = durations[-1] > best[0] * (1 - TOLERANCE)
@@ -119,6 +128,9 @@ def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str,
         if model.inconsistency(z) <= CONSISTENCY:
             break
         x = np.maximum(model.point_x(z), 0.0)
-        z = step(z, (1.0 + DELTA_END) * x, FLOOR * x)
+        try:
+            z = step(z, (1.0 + DELTA_END) * x, FLOOR * x)
+        except SolverFailed:
+            break
         durations.append(model.duration(z))
     return ScpResult(z, model.duration(z), durations, lp_s)

@@ -143,9 +143,20 @@ class Run:
     def trajectory(self, m: Model, z: np.ndarray) -> StageJerkTrajectory:
         x, a = m.node_x(z), m.node_a(z)
         v = np.sqrt(np.maximum(x, 0.0))
-        # the model's h (d = h vbar - h^2 (a_i+1 - a_i) / 12): where its relations hold (the scp's
-        # consistency iterations), each stage's cubic ends on the next node's s and s_dot
-        h = m.stage_times(z)
+        # Each stage lasts the h at which its cubic from (v_i, a_i) with jerk (a_i+1 - a_i) / h ends
+        # on the next node, d = v_i h + A h^2, A = (2 a_i + a_i+1) / 6: the root nearest the model's
+        # h (d = h vbar - h^2 (a_i+1 - a_i) / 12; decelerating to rest, the other root is the wrong
+        # one). So position and acceleration join exactly, and the speed as well as the model's
+        # relations hold (a step of s at a slow stage is a step the dense check refuses).
+        h_model = m.stage_times(z)
+        A = (2 * a[:-1] + a[1:]) / 6.0
+        disc = v[:-1] ** 2 + 4 * A * m.d
+        root = np.sqrt(np.maximum(disc, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h1 = 2 * m.d / (v[:-1] + root)  # the smaller root, stable form
+            h2 = np.where(A < 0, (-v[:-1] - root) / (2 * A), np.inf)  # the larger one (A < 0 only)
+        h = np.where(np.abs(h2 - h_model) < np.abs(h1 - h_model), h2, h1)
+        h = np.where((disc >= 0) & np.isfinite(h) & (h > 0), h, h_model)
         t = np.concatenate(([0.0], np.cumsum(h)))
         return StageJerkTrajectory(self.path, t, self.node_s(m.r), v / self.scale, a / self.scale,
                                    np.diff(a) / h / self.scale)
