@@ -21,7 +21,9 @@ which a linear objective does not see); it is dropped for an LP it makes infeasi
    of the answer itself (``CONSISTENCY``; each LP takes c from the iterate before it).
 
 The first LP starts from the caller's bound (TOPP-RA's solution, or another grid's widened) with
-everything frozen there: feasible for the model too.
+everything frozen there: feasible for the model too. It must succeed (else ``SolverFailed``); an LP
+that fails later (HiGHS stops on numerics) ends its phase, and the answer is the best
+model-feasible iterate so far.
 """
 
 from __future__ import annotations

@@ -20,8 +20,10 @@
    ``ORDER`` p the convergence order, the Richardson estimate |T_c - T_f| / ((N_f / N_c)^p - 1) / T_f
    of the fine solve's excess over the model's optimum, plus what the rounds' margins cost
    (T_final / T_f - 1). p measured on a 20-waypoint blended Panda path at jerk 50 (fine grids of
-   101, 184, 341 nodes: differences 5.5e-3, 1.8e-3 s, p ~ 1.8); 1.5 is used, which overstates the
-   excess a little. ``converged`` when it is at most ``CONVERGED`` (1e-2).
+   101, 184, 341 nodes: differences 5.5e-3, 1.8e-3 s, p ~ 1.8); 1.5 is used, which errs large
+   where that order holds. It is an estimate, not a bound: on a straight line at 50 rad/s^3 it is
+   half the true excess over Ruckig's optimum (2.8e-4 for 6.0e-4). ``converged`` when it is at most
+   ``CONVERGED`` (1e-2).
 
 Units: r the chord length along the path (core.topp's unit), s the path's own parameter, t in s.
 """
