@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import cartesian, optimal, paths, robots, topp, verify
+from . import cartesian, jerk, optimal, paths, robots, topp, verify
 from . import waypoints as waypoints_
 from .budget import DEFAULT_BUDGET, Budget
 from .errors import Infeasible, InvalidInput
@@ -28,6 +28,8 @@ from .refusal import raise_limits_not_met
 from .trajectory import Samples, Sampling, Trajectory
 
 OBJECTIVES = ("time", "jerk", "energy")
+# Of the time budget, what core.jerk may spend: the rest is for the answer's dense check and samples.
+JERK_BUDGET_SHARE = 0.8
 
 
 @dataclass
@@ -282,7 +284,8 @@ def _check_path_tolerance(deviation: PathDeviation, tolerance: float, interpolat
 
 
 def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
-    """Objective "time": TOPP-RA on the adaptive grid; with jerk limits, CasADi (core.optimal)."""
+    """Objective "time": TOPP-RA on the adaptive grid; with jerk limits, sequential LP (core.jerk),
+    or CasADi (core.optimal) on a path with corners."""
     # A duration or weights sent with "time" would be silently dropped: the caller meant another
     # objective. time_factor is let through unused (DESIGN.md's example sends it with "time").
     for name in ("duration", "weights"):
@@ -294,7 +297,9 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
             )
     limits = problem.limits
     if limits.jerk is not None:
-        return _solve_optimal(problem, budget)
+        if problem.path.corners.size:  # stops at corners: the CasADi formulation has them
+            return _solve_optimal(problem, budget)
+        return _solve_jerk_limited(problem, budget)
     tolerance = topp.DEFAULT_TOLERANCE if problem.tolerance is None else problem.tolerance
     result = topp.time_optimal(
         problem.path,
@@ -322,15 +327,56 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
     )
 
 
-def _solve_optimal(problem: TrajectoryProblem, budget: Budget) -> _Solved:
-    """Objectives "jerk", "energy" and jerk-limited "time": core.optimal (CasADi / IPOPT)."""
-    if problem.tolerance is not None:  # it would be silently dropped: refused as duration is with "time"
+def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
+    """Objective "time" with limits.jerk on a path without corners: core.jerk (sequential LP)."""
+    _refuse_tolerance(problem, "the jerk-limited minimum time")
+    result = jerk.time_optimal_jerk(
+        problem.path,
+        problem.limits,
+        problem.robot,
+        start_path_velocity=problem.start_path_velocity,
+        end_path_velocity=problem.end_path_velocity,
+        stages=None if problem.gridpoints is None else problem.gridpoints - 1,
+        joint_names=problem.joint_names,
+        budget_s=None if budget.time_s is None else JERK_BUDGET_SHARE * budget.time_s,
+    )
+    traj, robot = result.trajectory, problem.robot
+    weights = np.ones(problem.dof)
+    value = optimal.figures(traj, robot, weights)
+    comparison = optimal.figures(result.topp, robot, weights)
+    comparison["method"] = "toppra minimum time (no jerk limits)"
+    return _Solved(
+        traj,
+        Grid(traj.s, traj.s_dot, traj.s_ddot, traj.s_dddot, traj.t),
+        SolverReport(
+            method=jerk.METHOD,
+            gridpoints=result.grid_size,
+            estimated_excess=result.estimated_excess,
+            converged=result.converged,
+            iterations=[tuple(it) for it in result.iterations],
+            status="converged" if result.converged else "not-converged",
+            nlp_iterations=result.lp_iterations,
+            nlp_ms=result.lp_seconds * 1e3,
+        ),
+        ObjectiveFigures(result.minimum_time, {k: v for k, v in value.items() if k != "duration"}, comparison),
+        f"use more gridpoints than {result.grid_size}, or looser limits.jerk",
+    )
+
+
+def _refuse_tolerance(problem: TrajectoryProblem, solver: str) -> None:
+    """tolerance is TOPP-RA's: with another solver it would be silently dropped, so it is refused."""
+    if problem.tolerance is not None:
         raise InvalidInput(
-            "tolerance applies to the TOPP-RA minimum-time solve (objective time without limits.jerk); the "
-            f"CasADi objectives ({'jerk-limited time' if problem.objective == 'time' else problem.objective}) "
-            "have a fixed grid: remove tolerance, or set gridpoints",
+            f"tolerance applies to the TOPP-RA minimum-time solve (objective time without limits.jerk); {solver} "
+            "choose their own grid: remove tolerance, or set gridpoints",
             field=("tolerance",),
         )
+
+
+def _solve_optimal(problem: TrajectoryProblem, budget: Budget) -> _Solved:
+    """Objectives "jerk", "energy" and jerk-limited "time": core.optimal (CasADi / IPOPT)."""
+    _refuse_tolerance(problem, f"the CasADi objectives "
+                      f"({'jerk-limited time' if problem.objective == 'time' else problem.objective})")
     result = optimal.optimise(
         problem.path,
         problem.limits,

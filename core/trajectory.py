@@ -282,3 +282,30 @@ class JerkTimedTrajectory(Trajectory):
         """The time scaling in PathTiming's interface (``at_time``, ``time_at``), which core.cartesian
         uses to know the path position at a time exactly (rather than recover it from q(t))."""
         return self
+
+
+class StageJerkTrajectory(JerkTimedTrajectory):
+    """A ``JerkTimedTrajectory`` whose node states come from a model of its stages (core.jerk)
+    rather than from integrating them: stage i starts from its node's s, s_dot, s_ddot and runs
+    with the constant path jerk ``s_dddot[i]``; the stages join as well as the model's relations
+    hold (core.jerk: ~1e-9 in s; the dense check's jump checks see any step of q or qd). s is kept inside
+    its stage, [s_i, s_i+1) before the stage's end time, so that a node on a break of the path is
+    reached at its time and the path is read on the stage's own side of the break (a rounding of
+    s onto the next piece would pair that piece's third derivative with this stage's path jerk).
+    """
+
+    def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        t = np.clip(np.asarray(t, float), 0.0, self.duration)
+        s, v, a, j = super().path_state(t)
+        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
+        end = np.where(t < self.t[i + 1], np.nextafter(self.s[i + 1], -np.inf), self.s[i + 1])
+        return np.clip(s, self.s[i], end), v, a, j
+
+    def time_at(self, s: np.ndarray) -> np.ndarray:
+        """As ``JerkTimedTrajectory.time_at``, a node's time exactly where s is a node's position."""
+        s = np.atleast_1d(np.asarray(s, float))
+        out = super().time_at(s)
+        k = np.clip(np.searchsorted(self.s, s), 0, self.s.size - 1)
+        on_node = np.abs(self.s[k] - s) <= 1e-12 * max(1.0, float(np.abs(self.s).max()))
+        out[on_node] = self.t[k[on_node]]
+        return out

@@ -1,0 +1,332 @@
+"""``time_optimal_jerk``: the jerk-limited minimum time along a path, its grids, rounds and estimate.
+
+1. TOPP-RA (``core.topp.time_optimal``, no jerk limits) gives an upper bound on x = r_dot^2 that
+   every jerk-feasible motion is below, and a first timing.
+2. A pilot grid of ``PILOT_STAGES`` stages equally spaced in TOPP-RA's time (core.jerk.grid) is
+   solved by sequential LP (core.jerk.scp) from that bound.
+3. The fine grid: equally spaced in the pilot's time, ``stages`` stages (default: ``STAGES_PER_PIECE``
+   per path piece, within [``MIN_STAGES``, ``MAX_STAGES``]), every break and the middle of every
+   piece a node; solved from the pilot's solution. Then its coarse half (every other node, the
+   breaks and middles kept), from the fine solution.
+4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
+   s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
+   is checked densely (``core.verify``); where a limit is exceeded, that quantity's margins in the
+   stages where it is exceeded (and their neighbours) are tightened by the excess (in every stage
+   when the last tightening did not reduce it) and the fine grid solved again from its last
+   solution (at most ``MAX_ROUNDS``). (A quintic Hermite through the nodes was tried: on stages of
+   a few microseconds, at tiny pieces of a blended path, its jerk is the rounding of the node
+   positions over h^3, 3x the limit on a 200-waypoint path.)
+5. ``estimated_excess``: with T_c, T_f the model durations of the coarse and fine solves and
+   ``ORDER`` p the convergence order, the Richardson estimate |T_c - T_f| / ((N_f / N_c)^p - 1) / T_f
+   of the fine solve's excess over the model's optimum, plus what the rounds' margins cost
+   (T_final / T_f - 1). p measured on a 20-waypoint blended Panda path at jerk 50 (fine grids of
+   101, 184, 341 nodes: differences 5.5e-3, 1.8e-3 s, p ~ 1.8); 1.5 is used, which errs large
+   where that order holds. It is an estimate, not a bound: on a straight line at 50 rad/s^3 it is
+   half the true excess over Ruckig's optimum (2.8e-4 for 6.0e-4). ``converged`` when it is at most
+   ``CONVERGED`` (1e-2).
+
+Units: r the chord length along the path (core.topp's unit), s the path's own parameter, t in s.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import verify
+from ..errors import BudgetExceeded, InvalidInput
+from ..limits import Limits
+from ..paths import JointPath, chord_length_knots
+from ..topp import time_optimal
+from ..trajectory import PathTrajectory, StageJerkTrajectory
+from . import grid as grids
+from . import scp
+from .model import FRACTIONS, Model
+
+logger = logging.getLogger(__package__)
+
+METHOD = "scp-lp-path-parameter-constant-jerk"  # solver.method in the answer
+PILOT_STAGES = 60
+PILOT_ITERATIONS = 16  # the pilot only times the fine grid
+COARSE_ITERATIONS = 10  # the coarse grid starts from the fine solution
+ROUND_ITERATIONS = 6  # a round starts from the last solution, with tighter margins
+STAGES_PER_PIECE = 3
+MIN_STAGES, MAX_STAGES = 120, 1200
+MAX_ROUNDS = 6
+ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
+CONVERGED = 1e-2
+MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
+CARRY = 0.25  # a solve started from another grid's solution: its x there, widened by this, is the first bound
+JERK_SCALE = 2.0  # the pilot's first bound: at most this times Model.jerk_speed_bound
+# The time budget: an LP's time grows as stages^LP_GROWTH (measured on blended Panda paths: ~50 ms
+# at 150 stages, ~200 ms at 400, ~1 s at 1300); the pilot's LPs, timed on this machine, scale to
+# the rest: FINE_LPS on the fine grid (its iterations and consistency re-solves, one round) and
+# COARSE_ITERATIONS on its half. Predicted over the budget after the pilot: BudgetExceeded.
+LP_GROWTH = 1.4
+FINE_LPS = scp.MAX_ITERATIONS + scp.CONSISTENCY_ITERATIONS + ROUND_ITERATIONS
+
+
+@dataclass
+class JerkResult:
+    """The trajectory and how it was found: TOPP-RA's minimum time (s), the (grid points, duration)
+    of every solve (pilot, fine, coarse, rounds), the estimate and its verdict, LP time (s)."""
+
+    trajectory: StageJerkTrajectory
+    minimum_time: float
+    topp: PathTrajectory
+    estimated_excess: float
+    converged: bool
+    iterations: list[tuple[int, float]] = field(default_factory=list)
+    lp_iterations: int = 0
+    lp_seconds: float = 0.0
+    check: verify.Check | None = None
+
+    @property
+    def grid_size(self) -> int:
+        return self.trajectory.t.size
+
+
+class Run:
+    """One path's problem in r units: limits, boundary speeds, TOPP-RA's solution, and the solves."""
+
+    def __init__(self, path: JointPath, limits: Limits, robot, topp: PathTrajectory, sd_start: float, sd_end: float):
+        self.path, self.limits, self.robot, self.topp = path, limits, robot, topp
+        self.R = float(chord_length_knots(path.waypoints)[-1])  # r's unit, as core.topp's
+        self.scale, self.s0 = self.R / path.length, path.interval[0]
+        self.x_start, self.x_end = (sd_start * self.scale) ** 2, (sd_end * self.scale) ** 2
+        self.breaks = (path.breaks - self.s0) * self.scale
+        self.breaks[0], self.breaks[-1] = 0.0, self.R
+        # nodes every grid has: the breaks, and the middle of every piece (a blend's q'' peaks
+        # there, and one stage over a whole blend reads its motion too coarsely)
+        self.nodes = np.union1d(self.breaks, 0.5 * (self.breaks[:-1] + self.breaks[1:]))
+        ends = ((0.0, self.x_start), (self.R, self.x_end))
+        self.ramps = tuple(
+            grids.ramp_length(path(self.s0 + r / self.scale, 1) / self.scale, limits.acceleration, limits.jerk)
+            if x == 0 else None for r, x in ends)
+        self.solves: list[tuple[int, float]] = []
+        self.lp_seconds = 0.0
+        self.lp_iterations = 0
+
+    def model(self, r: np.ndarray) -> Model:
+        return Model(self.path, self.limits, self.robot, r, self.x_start, self.x_end)
+
+    def topp_bound(self, m: Model) -> tuple[np.ndarray, np.ndarray]:
+        """TOPP-RA's x at the evaluation points (N, F) (exact: x is linear in s on its stages) and
+        a z from it (x at the nodes, a = 0)."""
+        tm = self.topp.timing
+        s = m.s_of((m.r[:-1, None] + m.d[:, None] * FRACTIONS).ravel())
+        i = np.clip(np.searchsorted(tm.s, s, side="right") - 1, 0, tm.s.size - 2)
+        x = np.maximum(tm.x[i] + 2 * tm.s_ddot[i] * (s - tm.s[i]), 0.0) * self.scale**2
+        xn = np.interp(m.s_of(m.r), tm.s, tm.x) * self.scale**2
+        return x.reshape(m.N, -1), np.concatenate([xn, np.zeros_like(xn)])
+
+    def topp_times(self) -> tuple[np.ndarray, np.ndarray]:
+        tm = self.topp.timing
+        return (tm.s - self.s0) * self.scale, tm.t
+
+    @staticmethod
+    def carried(old: Model, z: np.ndarray, new: Model, widen: float) -> tuple[np.ndarray, np.ndarray]:
+        """Another grid's solution z on ``old`` as a bound on x at ``new``'s points (linear
+        interpolation of x between ``old``'s points, widened by ``widen``) and a z."""
+        r_old = (old.r[:-1, None] + old.d[:, None] * FRACTIONS).ravel()
+        x_old = old.point_x(z).ravel()
+        order = np.argsort(r_old, kind="stable")
+        r_new = (new.r[:-1, None] + new.d[:, None] * FRACTIONS).ravel()
+        x = np.interp(r_new, r_old[order], x_old[order]).reshape(new.N, -1) * (1 + widen)
+        xn = np.interp(new.r, old.r, old.node_x(z))
+        an = np.interp(new.r, old.r, old.node_a(z))
+        return x, np.concatenate([xn, an])
+
+    def solve(self, m: Model, bound: np.ndarray, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS,
+              picard: bool = True):
+        margins = margins or {q: np.full(m.N, v) for q, v in MARGINS.items()}
+        out = scp.solve(m, bound, z0, margins, iterations, picard)
+        self.solves.append((m.N + 1, out.duration))
+        self.lp_seconds += out.lp_seconds
+        self.lp_iterations += len(out.durations)
+        return out
+
+    def trajectory(self, m: Model, z: np.ndarray) -> StageJerkTrajectory:
+        x, a = m.node_x(z), m.node_a(z)
+        v = np.sqrt(np.maximum(x, 0.0))
+        # Each stage lasts the h at which its cubic from (v_i, a_i) with jerk (a_i+1 - a_i) / h ends
+        # on the next node, d = v_i h + A h^2, A = (2 a_i + a_i+1) / 6: the root nearest the model's
+        # h (d = h vbar - h^2 (a_i+1 - a_i) / 12; decelerating to rest, the other root is the wrong
+        # one). So position and acceleration join exactly, and the speed as well as the model's
+        # relations hold (a step of s at a slow stage is a step the dense check refuses).
+        h_model = m.stage_times(z)
+        A = (2 * a[:-1] + a[1:]) / 6.0
+        disc = v[:-1] ** 2 + 4 * A * m.d
+        root = np.sqrt(np.maximum(disc, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h1 = 2 * m.d / (v[:-1] + root)  # the smaller root, stable form
+            h2 = np.where(A < 0, (-v[:-1] - root) / (2 * A), np.inf)  # the larger one (A < 0 only)
+        h = np.where(np.abs(h2 - h_model) < np.abs(h1 - h_model), h2, h1)
+        h = np.where((disc >= 0) & np.isfinite(h) & (h > 0), h, h_model)
+        t = np.concatenate(([0.0], np.cumsum(h)))
+        return StageJerkTrajectory(self.path, t, self.node_s(m.r), v / self.scale, a / self.scale,
+                                   np.diff(a) / h / self.scale)
+
+    def node_s(self, r: np.ndarray) -> np.ndarray:
+        """The nodes' path positions s (N+1,), those on a break exactly the break (r -> s rounds
+        by an ulp, and a node an ulp before a break would read the next piece's third derivative
+        with the previous stage's path jerk at that instant)."""
+        s = self.s0 + np.asarray(r, float) / self.scale
+        b = self.path.breaks
+        k = np.clip(np.searchsorted(b, s), 1, b.size - 1)
+        near = np.where(np.abs(b[k] - s) < np.abs(b[k - 1] - s), k, k - 1)
+        on = np.abs(b[near] - s) <= 1e-9 * (1.0 + np.abs(b[near]))
+        s[on] = b[near[on]]
+        return s
+
+
+def time_optimal_jerk(
+    path: JointPath,
+    limits: Limits,
+    robot=None,
+    *,
+    start_path_velocity: float = 0.0,
+    end_path_velocity: float = 0.0,
+    stages: int | None = None,
+    joint_names: tuple[str, ...] | None = None,
+    budget_s: float | None = None,
+) -> JerkResult:
+    """The jerk-limited minimum-time trajectory along ``path`` (see the module docstring).
+
+    ``stages``: the fine grid's stage count (default from the path). Raises ``InvalidInput`` for a
+    path with corners (core.optimal handles those) or without ``limits.jerk``, and core.topp's
+    errors where even the jerk-free problem has no solution. ``budget_s``: wall seconds the call
+    may take (None: unbounded); ``BudgetExceeded`` (at ``gridpoints``, with the predicted time and
+    the stages that fit) when the pilot's LPs predict more, or when the dense check's rounds run out
+    of it; the coarse solve of the estimate is left out when it would not fit (``estimated_excess``
+    NaN, not converged)."""
+    started = time.perf_counter()
+    if limits.jerk is None:
+        raise InvalidInput("the jerk-limited minimum time needs limits.jerk", field=("limits", "jerk"))
+    if path.corners.size:
+        raise InvalidInput("core.jerk solves paths without corners", field=("waypoints",))
+    topp = time_optimal(
+        path, limits, robot if limits.torque is not None else None, start_path_velocity=start_path_velocity,
+        end_path_velocity=end_path_velocity, joint_names=joint_names,
+    ).trajectory
+    run = Run(path, limits, robot, topp, start_path_velocity, end_path_velocity)
+    pieces = path.breaks.size - 1
+    N = int(np.clip(STAGES_PER_PIECE * pieces, MIN_STAGES, MAX_STAGES)) if stages is None else int(stages)
+
+    r_ref, t_ref = run.topp_times()
+    pilot = run.model(grids.timed_grid(r_ref, t_ref, PILOT_STAGES, run.nodes, run.ramps))
+    bound, z0 = run.topp_bound(pilot)
+    bound = np.minimum(bound, JERK_SCALE * pilot.jerk_speed_bound())
+    z0[: pilot.N + 1] = np.minimum(z0[: pilot.N + 1], pilot.node_bound(bound))
+    sol = run.solve(pilot, bound, z0, iterations=PILOT_ITERATIONS)
+    per_lp = LpCost(run.lp_seconds / max(run.lp_iterations, 1), pilot.N)
+    if budget_s is not None:
+        spent = time.perf_counter() - started
+        predicted = spent + per_lp.seconds(N, FINE_LPS) + per_lp.seconds(N // 2, COARSE_ITERATIONS)
+        if predicted > budget_s:
+            fit = per_lp.stages_within(budget_s - spent, FINE_LPS, COARSE_ITERATIONS)
+            advice = f"gridpoints <= {fit + 1}, " if fit >= PILOT_STAGES else ""
+            raise BudgetExceeded(
+                f"the jerk-limited minimum time on {N} stages ({pieces} path pieces) is predicted to take "
+                f"{predicted:.3g} s (from its pilot's LPs on this machine), over the time budget of "
+                f"{budget_s:g} s: use {advice}fewer waypoints, a larger limits.jerk, or a larger time budget "
+                "(TOPP_SOLVE_TIMEOUT_S)",
+                field=("gridpoints",), budget="time", predicted_s=float(predicted), time_budget_s=budget_s,
+                stages=N, suggested_gridpoints=fit + 1 if fit >= PILOT_STAGES else None,
+            )
+
+    t_pilot = np.concatenate(([0.0], np.cumsum(pilot.stage_times(sol.z))))
+    fine_r = grids.timed_grid(pilot.r, t_pilot, N, run.nodes, run.ramps)
+    fine = run.model(fine_r)
+    bound, z0 = run.carried(pilot, sol.z, fine, CARRY)
+    sol_f = run.solve(fine, bound, z0)
+    coarse = run.model(grids.coarse(fine_r, run.breaks))
+    left = None if budget_s is None else budget_s - (time.perf_counter() - started)
+    if left is not None and per_lp.seconds(coarse.N, COARSE_ITERATIONS) + per_lp.seconds(N, ROUND_ITERATIONS) > left:
+        model_excess = float("nan")  # no time for the estimate's coarse solve: the answer, unconverged
+    else:
+        bound, z0 = run.carried(fine, sol_f.z, coarse, CARRY)
+        sol_c = run.solve(coarse, bound, z0, iterations=COARSE_ITERATIONS)
+        ratio = fine.N / coarse.N
+        # |T_c - T_f|: a coarse grid faster than the fine one is no sign of accuracy but of an
+        # unconverged iteration, and their disagreement bounds what is known
+        model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
+
+    check_robot = robot if limits.torque is not None else None
+    margins = {q: np.full(fine.N, v) for q, v in MARGINS.items()}
+    z = sol_f.z
+    traj = run.trajectory(fine, z)
+    report = verify.check(traj, limits, check_robot)
+    last: dict[str, float] = {}
+    for _ in range(MAX_ROUNDS):
+        logger.debug("jerk: dense check %s", report.max_ratio)
+        if report.feasible:
+            break
+        if budget_s is not None and time.perf_counter() - started + per_lp.seconds(N, ROUND_ITERATIONS) > budget_s:
+            raise BudgetExceeded(
+                f"the jerk-limited minimum time on {N} stages ran out of its time budget of {budget_s:g} s while "
+                f"tightening its margins to pass the dense check ({report.max_ratio}): use fewer waypoints, a "
+                "larger limits.jerk, or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
+                field=("gridpoints",), budget="time", time_budget_s=budget_s, stages=N,
+            )
+        tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)
+        bound, _ = run.carried(fine, z, fine, 0.0)
+        z = run.solve(fine, bound, z, margins, iterations=ROUND_ITERATIONS, picard=False).z
+        traj = run.trajectory(fine, z)
+        report = verify.check(traj, limits, check_robot)
+    excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
+    return JerkResult(traj, topp.duration, topp, float(excess), bool(excess <= CONVERGED), run.solves,
+                      run.lp_iterations, run.lp_seconds, report)
+
+
+@dataclass(frozen=True)
+class LpCost:
+    """Seconds of one LP on ``stages`` stages as measured, scaled to other grids as stages^LP_GROWTH."""
+
+    per_lp: float
+    stages: int
+
+    def seconds(self, stages: int, lps: int) -> float:
+        return lps * self.per_lp * (max(stages, 1) / self.stages) ** LP_GROWTH
+
+    def stages_within(self, seconds: float, fine_lps: int, coarse_lps: int) -> int:
+        """The most fine-grid stages whose LPs (and their coarse half's) fit in ``seconds``."""
+        unit = self.seconds(1, fine_lps) + self.seconds(1, coarse_lps) * 0.5**LP_GROWTH
+        return int((max(seconds, 0.0) / unit) ** (1.0 / LP_GROWTH)) if unit > 0 else 0
+
+
+def stage_ratios(traj: StageJerkTrajectory, limits: Limits, robot) -> dict[str, np.ndarray]:
+    """Per stage (N,), the largest |value| / limit of every limited quantity on the dense check's samples."""
+    t = verify.check_times(traj)
+    data = traj.evaluate_with_torques(t, robot, jerk=limits.jerk is not None)
+    N = traj.t.size - 1
+    k = np.clip(np.searchsorted(traj.t, t, side="right") - 1, 0, N - 1)
+    out = {}
+    for q, values in (("velocity", data.velocities), ("acceleration", data.accelerations),
+                      ("jerk", data.jerks), ("torque", data.torques)):
+        limit = getattr(limits, q)
+        if limit is None:
+            continue
+        r = np.zeros(N)
+        np.maximum.at(r, k, verify.ratio_to_limit(values, limit).max(axis=1))
+        out[q] = r
+    return out
+
+
+def tighten(margins: dict[str, np.ndarray], ratios: dict[str, np.ndarray], tolerance: float,
+            last: dict[str, float]) -> None:
+    """Divide the margins of the stages (and their neighbours) where a quantity exceeds
+    1 + tolerance / 2 by the excess; those of every stage where the last tightening did not reduce
+    that quantity's largest ratio (``last``, updated)."""
+    target = 1.0 + 0.5 * tolerance
+    for q, ratio in ratios.items():
+        ratio = np.maximum(ratio, np.maximum(np.r_[ratio[1:], 0.0], np.r_[0.0, ratio[:-1]]))
+        over = ratio > target
+        if over.any() and ratio.max() > 0.999 * last.get(q, np.inf):
+            margins[q] *= target / ratio.max() * 0.9995
+        else:
+            margins[q][over] *= target / ratio[over] * 0.9995
+        last[q] = float(ratio.max())
