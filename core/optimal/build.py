@@ -133,6 +133,11 @@ def clear_cache() -> None:
     _CACHE.clear()
 
 
+def built() -> int:
+    """How many NLPs this process has built and keeps (``nlp``'s cache, emptied by ``clear_cache``)."""
+    return len(_CACHE)
+
+
 def cached(N: int, n: int, objective: str, limited: tuple[str, ...], dynamics: bool, budget: float | None,
            frame: bool = False, K: int = 3) -> bool:
     """Whether ``nlp`` of these arguments is built already in this process."""

@@ -9,7 +9,6 @@ Stage counts are small to keep the suite fast; each new problem structure costs 
 
 from __future__ import annotations
 
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -200,17 +199,16 @@ def test_estimated_excess_of_the_jerk_limited_time_against_the_s_curve():
 
 def test_a_request_predicted_over_its_time_budget_is_refused_before_solving():
     """core.optimal.cost: 1000 stages of the Panda with torque limits are predicted at more than
-    half a 10 s budget: BudgetExceeded at gridpoints before any IPOPT solve or build (within the
-    TOPP-RA solve's time), naming the prediction and gridpoints that fit; the same at the default
+    half a 10 s budget: BudgetExceeded at gridpoints before any IPOPT solve or build (no NLP is
+    built), naming the prediction and gridpoints that fit; the same at the default
     60 stages is admitted and answers."""
     robot = load_builtin("panda")
     limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque="model")
     path = JointPath(PANDA_PATH[:2])
     build.clear_cache()
-    t0 = time.perf_counter()
     with pytest.raises(BudgetExceeded) as err:
         optimal.optimise(path, limits, robot, "jerk", stages=1000, budget_s=10.0)
-    assert time.perf_counter() - t0 < 2.0
+    assert build.built() == 0  # refused before any NLP was built (so before any IPOPT solve)
     assert err.value.field == ("gridpoints",)
     d = err.value.details
     assert d["budget"] == "time" and d["predicted_s"] > 5.0 and d["time_budget_s"] == 10.0
