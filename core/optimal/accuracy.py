@@ -72,7 +72,7 @@ def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float 
     structure, is_cached = half.prediction()
     if structure.stages >= N:
         return Accuracy(None, margins=margins, stages=N, reason="the stages cannot be halved")
-    pace = cost.speed(tally.seconds, tally.iterations, problem.prediction()[0])  # as fast as the first solve
+    pace = cost.pace(tally.seconds, problem.prediction()[0])  # as slow as the answer's solve
     if deadline is not None and time.perf_counter() + cost.solve_seconds(structure, is_cached, pace) > deadline:
         return Accuracy(None, margins=margins, stages=N, reason="no time left for the second solve")
     own = Tally()

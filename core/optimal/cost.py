@@ -97,6 +97,15 @@ def speed(seconds: float, iterations: int, structure: Structure) -> float:
     return max(seconds / (iterations * structure.iteration_seconds()), 0.25)
 
 
+def pace(seconds: float, structure: Structure) -> float:
+    """Measured per predicted time of an optimise call's solves of ``structure`` that took
+    ``seconds`` (wall, its rounds included) against one typical cold solve: the machine's speed
+    and the problem's own iteration count (a problem that needed twice the typical iterations
+    needs them again on half the stages)."""
+    predicted = structure.iterations() * structure.iteration_seconds()
+    return max(seconds / predicted, 0.25) if seconds > 0 and predicted > 0 else 1.0
+
+
 @dataclass(frozen=True)
 class Prediction:
     """The typical s of an optimise call: its solves, (structure, cached) each."""

@@ -18,7 +18,7 @@ from ..limits import Limits
 from ..paths import JointPath
 from ..topp import time_optimal
 from ..trajectory import JerkTimedTrajectory
-from . import accuracy, cost
+from . import accuracy, build, cost
 from .accuracy import Accuracy
 from .figures import figures
 from .rounds import Problem, Solved
@@ -113,7 +113,8 @@ def optimise(
     With ``budget_s`` (the time budget of the request, s, from this call on), a problem whose
     predicted cost (``cost.Prediction``: its solve and the estimate's) exceeds it is refused before
     any IPOPT solve (BudgetExceeded at gridpoints), and the steps that come after the first solve
-    (the one-segment-per-piece fallback, the estimate's solve) are skipped where they would pass it.
+    are skipped where they are predicted to pass it (the one-segment-per-piece fallback) or to pass
+    ``build.WALL_SHARE`` of it (the estimate's solve, predicted from what the first solve took).
     """
     started = time.perf_counter()
     deadline = None if budget_s is None else started + float(budget_s)
@@ -141,7 +142,10 @@ def optimise(
     tally = Tally()
     solved = problem.solve(tally, deadline)
     value = figures(solved.trajectory, robot, w)
-    acc = (accuracy.estimate(problem, solved, value, robot, tally, deadline) if estimate
+    # The estimate is optional: it must end within the share of the budget an IPOPT solve may take,
+    # so that the dense check and the answer still fit (past the budget the pool kills the job: a 504).
+    optional = None if budget_s is None else started + build.WALL_SHARE * float(budget_s)
+    acc = (accuracy.estimate(problem, solved, value, robot, tally, optional) if estimate
            else accuracy.Accuracy(None, reason="not asked"))
     result = _result(problem, robot, solved, value, acc, tally)
     result.predicted_seconds = prediction.seconds

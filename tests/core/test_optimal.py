@@ -9,6 +9,7 @@ Stage counts are small to keep the suite fast; each new problem structure costs 
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -17,7 +18,8 @@ import pytest
 from core import optimal, topp, verify
 from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
-from core.optimal import build, cost, rounds, solve
+from core.optimal import accuracy, build, cost, rounds, solve
+from core.optimal.figures import figures
 from core.optimal.layout import Variables
 from core.paths import JointPath
 from core.robots import from_urdf, load_builtin
@@ -659,3 +661,21 @@ def test_the_jerk_objectives_apply_to_a_blended_path():
         assert np.isfinite(res.value["squared_jerk"]), objective
         assert np.isin(res.trajectory.break_times(), res.trajectory.breakpoints()).all()
         assert res.trajectory.duration >= res.minimum_time
+
+
+def test_the_accuracy_solve_is_skipped_when_the_answers_own_solve_says_it_would_pass_the_deadline():
+    """The estimate's second solve (half the stages) is predicted from what the answer's solve
+    took, not from a typical iteration count: a Panda jerk solve on 300 stages took 29 IPOPT
+    iterations (15 typical) and 6 s of a 10 s budget, its estimate, admitted at 1.6 s, took 3 s
+    and the request was a 504 with its answer ready. Here the answer's solve is said to have
+    taken 4 s in 150 iterations: a half solve costs about 2 s, so with 1 s left it is skipped."""
+    path = JointPath(LINE)
+    T = 2.0
+    warm = topp.time_optimal(path, FAR).trajectory
+    problem = rounds.Problem.create(path, FAR, None, "jerk", T, warm, np.ones(2), 0.0, 0.0, 40, None)
+    solved = problem.solve(solve.Tally())
+    value = figures(solved.trajectory, None, np.ones(2))
+    slow = solve.Tally(iterations=150, seconds=4.0)
+    acc = accuracy.estimate(problem, solved, value, None, slow, deadline=time.perf_counter() + 1.0)
+    assert acc.excess is None and acc.reason == "no time left for the second solve"
+    assert slow.iterations == 150  # nothing was solved
