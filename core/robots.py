@@ -320,9 +320,14 @@ def builtin_names() -> list[str]:
     return sorted(BUILTIN_ROBOTS)
 
 
+def builtin_urdf(name: str) -> str:
+    """The URDF text of the built-in robot ``name`` (a key of ``BUILTIN_ROBOTS``), as installed."""
+    return (_robots_folder() / BUILTIN_ROBOTS[name].urdf).read_text()
+
+
 @functools.cache
 def _builtin_full(name: str) -> pin.Model:
-    return pin.buildModelFromXML((_robots_folder() / BUILTIN_ROBOTS[name].urdf).read_text())
+    return pin.buildModelFromXML(builtin_urdf(name))
 
 
 @functools.lru_cache(maxsize=64)

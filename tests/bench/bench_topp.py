@@ -475,9 +475,9 @@ class DrakeToppra:
         from pydrake.trajectories import PiecewisePolynomial
 
         logging.getLogger("drake").setLevel(logging.ERROR)
-        from core.robots import BUILTIN_ROBOTS, _robots_folder
+        from core.robots import builtin_urdf
 
-        text = (_robots_folder() / BUILTIN_ROBOTS["panda"].urdf).read_text()
+        text = builtin_urdf("panda")
         for tag in ("visual", "collision"):
             text = re.sub(rf"<{tag}[ >].*?</{tag}>", "", text, flags=re.S)
         text = re.sub(r"<(safety_controller|mimic)[^>]*/>", "", text)

@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 from core.errors import InvalidInput
-from core.robots import BUILTIN_ROBOTS, _robots_folder, builtin_names, from_urdf, load_builtin
+from core.robots import BUILTIN_ROBOTS, builtin_names, builtin_urdf, from_urdf, load_builtin
 
 EXPECTED_DOF = {
     "panda": 7,
@@ -135,8 +135,7 @@ def test_path_dynamics_consistent_on_a_permuted_joint_subset():
 def _kinova_as_revolute() -> pin.Model:
     """The kinova URDF with its continuous joints declared revolute: same kinematics and inertias,
     one plain angle per joint in Pinocchio (no cos/sin), so no conversion is involved."""
-    path = _robots_folder() / BUILTIN_ROBOTS["kinova"].urdf
-    text = path.read_text()
+    text = builtin_urdf("kinova")
     assert 'type="continuous"' in text
     return pin.buildModelFromXML(text.replace('type="continuous"', 'type="revolute"'))
 
@@ -173,8 +172,7 @@ def test_continuous_joints_are_periodic():
 
 
 def _full_ur5() -> tuple[pin.Model, list[str]]:
-    path = _robots_folder() / BUILTIN_ROBOTS["ur5"].urdf
-    model = pin.buildModelFromXML(path.read_text())
+    model = pin.buildModelFromXML(builtin_urdf("ur5"))
     return model, list(model.names)[1:]
 
 
@@ -280,3 +278,11 @@ def test_urdf_without_a_movable_joint():
     with pytest.raises(InvalidInput) as err:
         from_urdf("<robot name='rock'><link name='base'/></robot>")
     assert err.value.field == ("robot", "urdf")
+
+
+def test_builtin_urdf_is_the_text_the_built_in_model_is_read_from():
+    """``builtin_urdf`` (for a model built elsewhere: the tests' independent models, the bench's Drake
+    plant) gives the URDF whose joints the built-in model has."""
+    text = builtin_urdf("panda")
+    assert text.lstrip().startswith("<") and "<robot" in text
+    assert all(f'name="{joint}"' in text for joint in load_builtin("panda").joint_names)
