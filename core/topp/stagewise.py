@@ -39,7 +39,12 @@ def _load():
         if spec is None or spec.origin is None:
             logger.info("core.topp: the compiled passes are not built; toppra's seidel wrapper is used")
         else:
-            fn = ctypes.CDLL(spec.origin).topp_passes
+            try:
+                fn = ctypes.CDLL(spec.origin).topp_passes
+            except (OSError, AttributeError) as exc:  # built for another platform, truncated, stale
+                logger.warning("core.topp: the compiled passes at %s do not load (%s); toppra's seidel "
+                               "wrapper is used", spec.origin, exc)
+                return None
             fn.restype = ctypes.c_int
             fn.argtypes = [ctypes.c_int, ctypes.c_int, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES,
                            ctypes.c_double, ctypes.c_double, _DOUBLES, _DOUBLES]

@@ -10,7 +10,12 @@ References used here, none of them produced by the code under test:
 from __future__ import annotations
 
 import functools
+import importlib.machinery
+import os
+import pathlib
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -19,6 +24,7 @@ from hypothesis import strategies as st
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
+import core
 from core import verify
 from core.errors import Infeasible, InvalidInput, ToppError
 from core.limits import Limits
@@ -628,6 +634,24 @@ def test_the_compiled_passes_are_built_where_there_is_a_c_compiler():
         pytest.skip("no C compiler: the compiled passes cannot be built here; toppra's fallback is tested")
     assert stagewise.available(), "a C compiler is installed but core/topp/_stagewise.c is not built: run " \
         "`pip install --no-deps -e .` (the README's test command does)"
+
+
+def test_a_compiled_pass_that_does_not_load_falls_back_to_toppra(tmp_path):
+    """A built file that the loader refuses (built for another platform, truncated) must leave the
+    passes to toppra's wrapper, as a missing one does, not fail every solve: a copy of core whose
+    kernel is not a shared library still answers, and says the compiled passes are not there."""
+    shutil.copytree(pathlib.Path(core.__file__).parent, tmp_path / "core",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.so"))
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    (tmp_path / "core" / "topp" / f"_stagewise{suffix}").write_bytes(b"not a shared library")
+    script = ("from core.topp import stagewise, time_optimal; from core.paths import JointPath; "
+              "from core.limits import Limits; "
+              "r = time_optimal(JointPath([[0.0], [1.0]]), Limits.create(1, velocity=1.0, acceleration=1.0)); "
+              "print(stagewise.available(), round(r.trajectory.duration, 3))")
+    run = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(tmp_path)}, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.split() == ["False", "2.0"]
 
 
 @pytest.mark.skipif(not stagewise.available(), reason="the compiled passes are not built (no C compiler at install)")
