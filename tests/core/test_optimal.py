@@ -18,7 +18,8 @@ import pytest
 from core import optimal, topp, verify
 from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed
 from core.limits import Limits
-from core.optimal import build, cost, rounds, solve
+from core.optimal import accuracy, build, cost, rounds, solve
+from core.optimal.figures import figures
 from core.optimal.layout import Variables
 from core.paths import JointPath
 from core.robots import from_urdf, load_builtin
@@ -200,17 +201,16 @@ def test_estimated_excess_of_the_jerk_limited_time_against_the_s_curve():
 
 def test_a_request_predicted_over_its_time_budget_is_refused_before_solving():
     """core.optimal.cost: 1000 stages of the Panda with torque limits are predicted at more than
-    half a 10 s budget: BudgetExceeded at gridpoints before any IPOPT solve or build (within the
-    TOPP-RA solve's time), naming the prediction and gridpoints that fit; the same at the default
+    half a 10 s budget: BudgetExceeded at gridpoints before any IPOPT solve or build (no NLP is
+    built), naming the prediction and gridpoints that fit; the same at the default
     60 stages is admitted and answers."""
     robot = load_builtin("panda")
     limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration=5.0, torque="model")
     path = JointPath(PANDA_PATH[:2])
     build.clear_cache()
-    t0 = time.perf_counter()
     with pytest.raises(BudgetExceeded) as err:
         optimal.optimise(path, limits, robot, "jerk", stages=1000, budget_s=10.0)
-    assert time.perf_counter() - t0 < 2.0
+    assert build.built() == 0  # refused before any NLP was built (so before any IPOPT solve)
     assert err.value.field == ("gridpoints",)
     d = err.value.details
     assert d["budget"] == "time" and d["predicted_s"] > 5.0 and d["time_budget_s"] == 10.0
@@ -661,3 +661,21 @@ def test_the_jerk_objectives_apply_to_a_blended_path():
         assert np.isfinite(res.value["squared_jerk"]), objective
         assert np.isin(res.trajectory.break_times(), res.trajectory.breakpoints()).all()
         assert res.trajectory.duration >= res.minimum_time
+
+
+def test_the_accuracy_solve_is_skipped_when_the_answers_own_solve_says_it_would_pass_the_deadline():
+    """The estimate's second solve (half the stages) is predicted from what the answer's solve
+    took, not from a typical iteration count: a Panda jerk solve on 300 stages took 29 IPOPT
+    iterations (15 typical) and 6 s of a 10 s budget, its estimate, admitted at 1.6 s, took 3 s
+    and the request was a 504 with its answer ready. Here the answer's solve is said to have
+    taken 4 s in 150 iterations: a half solve costs about 2 s, so with 1 s left it is skipped."""
+    path = JointPath(LINE)
+    T = 2.0
+    warm = topp.time_optimal(path, FAR).trajectory
+    problem = rounds.Problem.create(path, FAR, None, "jerk", T, warm, np.ones(2), 0.0, 0.0, 40, None)
+    solved = problem.solve(solve.Tally())
+    value = figures(solved.trajectory, None, np.ones(2))
+    slow = solve.Tally(iterations=150, seconds=4.0)
+    acc = accuracy.estimate(problem, solved, value, None, slow, deadline=time.perf_counter() + 1.0)
+    assert acc.excess is None and acc.reason == "no time left for the second solve"
+    assert slow.iterations == 150  # nothing was solved
