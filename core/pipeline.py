@@ -300,6 +300,11 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
         if problem.path.corners.size:  # stops at corners: the CasADi formulation has them
             return _solve_optimal(problem, budget)
         return _solve_jerk_limited(problem, budget)
+    if problem.tolerance is not None and problem.gridpoints is not None:  # one would be silently dropped
+        raise InvalidInput(
+            "tolerance sizes the automatic grid and gridpoints gives a grid of its own: give one of them",
+            field=("tolerance",),
+        )
     tolerance = topp.DEFAULT_TOLERANCE if problem.tolerance is None else problem.tolerance
     result = topp.time_optimal(
         problem.path,
@@ -367,8 +372,8 @@ def _refuse_tolerance(problem: TrajectoryProblem, solver: str) -> None:
     """tolerance is TOPP-RA's: with another solver it would be silently dropped, so it is refused."""
     if problem.tolerance is not None:
         raise InvalidInput(
-            f"tolerance applies to the TOPP-RA minimum-time solve (objective time without limits.jerk); {solver} "
-            "choose their own grid: remove tolerance, or set gridpoints",
+            f"tolerance applies to the TOPP-RA minimum-time solve (objective time without limits.jerk), not to "
+            f"{solver}: remove it (gridpoints sets their grid)",
             field=("tolerance",),
         )
 

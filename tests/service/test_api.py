@@ -793,6 +793,15 @@ def test_a_looser_tolerance_is_met_on_a_smaller_grid(client):
     assert tight["duration"] <= loose["duration"] <= tight["duration"] * (1 + 1e-2 + 1e-4)
 
 
+def test_tolerance_is_refused_where_it_would_be_dropped(client):
+    """With gridpoints there is no automatic grid for it to size; with limits.jerk another solver runs."""
+    both = assert_problem(post(client, with_(KINEMATIC, gridpoints=50, tolerance=1e-3)), 422)
+    assert both["pointer"] == "/tolerance" and "give one of them" in both["detail"]
+    jerk = with_(KINEMATIC, tolerance=1e-3, limits={**KINEMATIC["limits"], "jerk": 50.0})
+    refused = assert_problem(post(client, jerk), 422)
+    assert refused["pointer"] == "/tolerance" and "gridpoints sets their grid" in refused["detail"]
+
+
 MIMIC_URDF = PENDULUM_URDF.replace("</robot>", """  <link name="arm2">
     <inertial><mass value="1.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
   </link>
