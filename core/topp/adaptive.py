@@ -22,6 +22,7 @@ AIM = 0.5  # the graded grid is sized for AIM x tolerance ...
 ACCEPT = 0.9  # ... and accepted when the measured estimate is below ACCEPT x tolerance
 CHECK_RATIO = 4  # the accuracy check solves the graded grid with 1 / CHECK_RATIO of its stages
 MAX_STAGES = 20_000
+AGREE = 0.1  # two solves this close (x the accepted excess) agree, whichever is faster
 MAX_REPAIRS = 6  # rounds of splitting stages whose interior breaks a limit ...
 REPAIR_TOLERANCE = 5e-4  # ... by more than this (half of core.verify's tolerance)
 
@@ -37,10 +38,14 @@ def first_order_error(t_coarse: float, n_coarse: int, t_fine: float, n_fine: int
     return max(drop, 0.0) / (n_fine / n_coarse - 1.0)
 
 
-def _last_error(solver: GridSolver) -> float:
-    """``first_order_error`` of the solver's last solve against the one before it."""
+def _last_error(solver: GridSolver, accept: float) -> float:
+    """``first_order_error`` of the solver's last solve against the one before it; where the finer
+    was slower but by less than AGREE x ``accept`` (toppra's safeguards, TINY per stage, make a
+    straight line 1e-5 slower at 6400 stages than at 100), the two agree: their difference."""
     (n_coarse, t_coarse), (n_fine, t_fine) = solver.iterations[-2:]
-    return first_order_error(t_coarse, n_coarse - 1, t_fine, n_fine - 1)
+    error = first_order_error(t_coarse, n_coarse - 1, t_fine, n_fine - 1)
+    change = abs(t_coarse - t_fine) / t_fine
+    return change if np.isnan(error) and change <= AGREE * accept else error
 
 
 def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.ndarray):
@@ -64,11 +69,11 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     pilot = bisect(coarse)
     solver.solve(coarse)
     x_pilot = solver.solve(pilot)
-    error = _last_error(solver)
+    error = _last_error(solver, accept)
     while not np.isfinite(error) and 2 * (pilot.size - 1) <= max_stages:
         coarse, pilot = pilot, bisect(pilot)
         x_pilot = solver.solve(pilot)
-        error = _last_error(solver)
+        error = _last_error(solver, accept)
     if error <= accept or not np.isfinite(error):
         return pilot, x_pilot, error, bool(error <= accept)
     n_pilot = pilot.size - 1
@@ -82,7 +87,7 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     while True:
         grid = with_knots(graded_grid(pilot, k, stages)[0], knots)
         x = solver.solve(grid)
-        error = _last_error(solver)
+        error = _last_error(solver, accept)
         if error <= accept or grid.size - 1 >= max_stages:
             return grid, x, error, bool(error <= accept)
         wanted = stages * error / (AIM * tolerance) if np.isfinite(error) else 2 * stages

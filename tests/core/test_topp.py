@@ -993,3 +993,13 @@ def test_max_velocity_curve_is_zero_at_a_corner():
     corner = np.flatnonzero(np.isclose(s, path.corner_knots[0]))
     assert corner.size == 1 and result.s_dot_max[corner[0]] == 0.0
     assert result.s_dot_max.max() == pytest.approx(1.0)
+
+
+def test_a_line_whose_safeguards_slow_the_finer_grid_converges_on_the_pilots():
+    """Bang-bang on a line: T = 2 sqrt(D / a) exactly on every grid, but toppra's safeguards (TINY per
+    stage) make the finer pilot slower by 1.6e-7; that agreement is convergence, not a missing
+    estimate (it was NaN, the grid doubled to 6400 stages and the answer said not converged)."""
+    result = time_optimal(JointPath([[0.0], [1.0]]), Limits.create(1, acceleration=1.0))
+    assert result.converged and 0 <= result.estimated_excess <= 1e-6
+    assert result.trajectory.duration == pytest.approx(2.0, rel=1e-6)
+    assert result.grid_size <= 401
