@@ -125,9 +125,9 @@ def solve_batch(body: dict, settings: Settings, started: float) -> Answer:
     except ValidationError as exc:
         return _problem(errors.problem_of_validation(list(exc.errors()), BATCH, BatchRequest))
     count = len(batch.requests)
-    if count > settings.max_batch:
-        exc = BudgetExceeded(f"{count} requests exceed the cap of {settings.max_batch} (TOPP_MAX_BATCH)",
-                             field=("requests",), budget="batch", cap=settings.max_batch)
+    try:
+        batch_route.check_count(count, settings.max_batch)
+    except BudgetExceeded as exc:
         return _problem(errors.problem_of_error(exc, BATCH))
     deadline = time.monotonic() + settings.batch_timeout_s
     cap = batch_route.ByteCap(count, settings.max_batch_bytes)

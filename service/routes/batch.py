@@ -13,6 +13,7 @@ order (the item that would cross it and every one after it are 422 cap-exceeded)
 from __future__ import annotations
 
 import asyncio
+import logging
 import time
 from dataclasses import dataclass
 
@@ -30,6 +31,8 @@ from ..deps import MetricsDep, PoolDep, SettingsDep
 from ..workers import PoolError, SolveTimeout
 from .solving import PROBLEM_RESPONSES, solve
 from .trajectories import check_sizes
+
+logger = logging.getLogger(__name__)
 
 router = APIRouter(prefix="/v1", tags=["trajectories"])
 
@@ -61,6 +64,13 @@ class ItemResult:
         if retry_after is not None:
             result["retry_after"] = int(retry_after)
         return orjson.dumps(result)
+
+
+def check_count(count: int, cap: int) -> None:
+    """Refuse a batch of more than ``cap`` requests (TOPP_MAX_BATCH)."""
+    if count > cap:
+        raise BudgetExceeded(f"{count} requests exceed the cap of {cap} (TOPP_MAX_BATCH)",
+                             field=("requests",), budget="batch", cap=cap)
 
 
 def _problem(exc: Exception) -> ItemResult:
@@ -108,9 +118,7 @@ async def create_trajectories(
     body: BatchRequest, request: Request, pool: PoolDep, settings: SettingsDep, metrics: MetricsDep
 ) -> Response:
     count = len(body.requests)
-    if count > settings.max_batch:
-        raise BudgetExceeded(f"{count} requests exceed the cap of {settings.max_batch} (TOPP_MAX_BATCH)",
-                             field=("requests",), budget="batch", cap=settings.max_batch)
+    check_count(count, settings.max_batch)
     record = observe.record_of(request.scope)
     record.items = count
     started = time.perf_counter()
@@ -157,6 +165,10 @@ async def create_trajectories(
                 out = await run(req, index)
             except (ToppError, PoolError, errors.BatchTimeout) as exc:
                 out = _problem(exc)
+            except Exception:  # a bug: this item's 500, the others still answered
+                logger.exception("unexpected error solving item %d of a batch", index)
+                answer = errors.internal_problem(ITEM_INSTANCE)
+                out = ItemResult(answer.status, problem=answer)
         results[index] = out
         cap.add(index, out.size)
         for later in range(cap.cut, count):  # answers past the cap are not held

@@ -156,3 +156,21 @@ def test_each_item_has_the_solve_budget_and_the_batch_a_bound_of_its_own(bounded
     assert types == ["/problems/solve-timeout", "/problems/batch-timeout", "/problems/batch-timeout"]
     assert "TOPP_BATCH_TIMEOUT_S" in results[2]["problem"]["detail"]
     assert elapsed < 1.0 + 2.0  # the bound, the slack for a job waiting for a worker, and margin
+
+
+def test_an_unexpected_error_in_one_item_is_that_items_500_only(client, monkeypatch):
+    """A bug met by one item (here: its size check raising) is logged and answered as that item's
+    500; the batch and its other items are answered as usual."""
+    from service.routes import batch
+
+    checked = batch.check_sizes
+
+    def failing_for_two_joints(req, budget):
+        if len(req.waypoints[0]) == 2:
+            raise RuntimeError("a bug")
+        return checked(req, budget)
+
+    monkeypatch.setattr(batch, "check_sizes", failing_for_two_joints)
+    _, results = post_batch(client, [PANDA, SMALL])
+    assert [r["status"] for r in results] == [200, 500]
+    assert results[1]["problem"]["type"] == "/problems/internal"
