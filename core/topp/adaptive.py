@@ -95,11 +95,12 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
         previous, stages = grid, grown + (-grown % CHECK_RATIO)
 
 
-def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, max_stages: int):
+def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, max_stages: int,
+                  rounds: int = MAX_REPAIRS):
     """Bisect the stages of a solution x (N+1,) on ``sigma`` whose interior breaks a limit by more
     than ``REPAIR_TOLERANCE`` (``stage_excess``), and their neighbours, and solve again; at most
-    ``MAX_REPAIRS`` rounds, and none that would exceed ``max_stages``. Returns (grid, x)."""
-    for _ in range(MAX_REPAIRS):
+    ``rounds`` rounds, and none that would exceed ``max_stages``. Returns (grid, x)."""
+    for _ in range(rounds):
         over = stage_excess(solver.data, sigma, x) > REPAIR_TOLERANCE
         if not over.any() or sigma.size - 1 + over.sum() > max_stages:
             break

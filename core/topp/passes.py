@@ -173,9 +173,41 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarray
     ddq = data.path(inner, 2) * data.length**2
     qdd = dq * u[stage][:, None] + ddq * x_in[:, None]
     if limits.acceleration is not None:
+        # The acceleration's peak inside a stage: the vertex of the quadratic through its quarters,
+        # for the joint it predicts nearest its limit, evaluated exactly (a caller's uniform grid of
+        # 482 points on a 50-waypoint Panda path peaked at 0.9 of a stage, 0.14% over, unseen at the
+        # quarters).
+        vertex = _quadratic_vertices(qdd[: stage.size - int(inside.sum())].reshape(h.size, frac.size, -1),
+                                     limits.acceleration)
+        peak = np.flatnonzero(np.isfinite(vertex))
+        if peak.size:
+            at_v = sigma[peak] + h[peak] * vertex[peak]
+            s_v = data.s0 + data.length * at_v
+            x_v = x[peak] + 2.0 * u[peak] * (at_v - sigma[peak])
+            dq_v = data.path(s_v, 1) * data.length
+            qdd_v = dq_v * u[peak][:, None] + data.path(s_v, 2) * data.length**2 * x_v[:, None]
+            stage, inner = np.concatenate((stage, peak)), np.concatenate((inner, s_v))
+            x_in = np.concatenate((x_in, x_v))
+            dq, qdd = np.concatenate((dq, dq_v)), np.concatenate((qdd, qdd_v))
         np.maximum.at(worst, stage, np.max(ratio_to_limit(qdd, limits.acceleration), axis=1))
     if limits.torque is not None:
         qd = dq * np.sqrt(np.maximum(x_in, 0.0))[:, None]
         tau = data.robot.inverse_dynamics(data.path(inner, 0), qd, qdd)
         np.maximum.at(worst, stage, np.max(ratio_to_limit(tau, limits.torque), axis=1))
     return worst - 1.0
+
+
+def _quadratic_vertices(values: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """Per stage, where in (0, 1) the quadratic through ``values`` (N, 3, n) at 1/4, 1/2, 3/4 of the
+    stage peaks, for the joint whose peak |value| / ``limit`` (n,) it predicts largest; NaN where no
+    joint's peak lies inside the stage off the quarters."""
+    f1, f2, f3 = values[:, 0], values[:, 1], values[:, 2]
+    curvature = f1 - 2.0 * f2 + f3
+    with np.errstate(divide="ignore", invalid="ignore"):
+        where = 0.5 + 0.25 * (f1 - f3) / (2.0 * curvature)
+        peak = np.abs(f2 - (f3 - f1) ** 2 / (8.0 * curvature)) / limit
+    usable = np.isfinite(where) & (where > 0.0) & (where < 1.0) & (np.abs(curvature) > 1e-12 * (1.0 + np.abs(f2)))
+    peak = np.where(usable, peak, -np.inf)
+    joint = np.argmax(peak, axis=1)
+    rows = np.arange(values.shape[0])
+    return np.where(np.isfinite(peak[rows, joint]), where[rows, joint], np.nan)

@@ -18,7 +18,7 @@ from ..errors import InvalidInput, ToppError
 from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
 from ..trajectory import PathTiming, PathTrajectory
-from .adaptive import DEFAULT_TOLERANCE, MAX_STAGES, PILOT_STAGES, adaptive, repair_stages
+from .adaptive import DEFAULT_TOLERANCE, MAX_REPAIRS, MAX_STAGES, PILOT_STAGES, adaptive, repair_stages
 from .constraints import X_CAP, GridData
 from .constraints import max_velocity_curve as max_velocity_curve_of
 from .diagnose import check_boundary_speeds, check_position_range
@@ -235,8 +235,10 @@ def _time_optimal_smooth(
     if fixed is not None:
         # The caller's grid is a minimum: its stages that break a limit inside are split like the
         # automatic grid's, with room to split each of its stages once more than the stage budget.
+        # A coarse grid (4 points on 50 waypoints) needs as many rounds as bisections to the room.
         room = max(max_stages, 2 * (fixed.size - 1))
-        sigma, x = repair_stages(solver, fixed, solver.solve(fixed), room)
+        rounds = MAX_REPAIRS + int(np.ceil(np.log2(room / (fixed.size - 1))))
+        sigma, x = repair_stages(solver, fixed, solver.solve(fixed), room, rounds)
         excess, converged = float("nan"), False
     else:
         knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points

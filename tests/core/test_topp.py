@@ -1003,3 +1003,18 @@ def test_a_line_whose_safeguards_slow_the_finer_grid_converges_on_the_pilots():
     assert result.converged and 0 <= result.estimated_excess <= 1e-6
     assert result.trajectory.duration == pytest.approx(2.0, rel=1e-6)
     assert result.grid_size <= 401
+
+
+@pytest.mark.parametrize("gridpoints", [4, 20])
+def test_a_coarse_caller_grid_on_a_planner_path_is_repaired_until_dense_feasible(gridpoints):
+    """A caller's grid is a minimum: 4 or 20 points on a 50-waypoint Panda planner path with the
+    model's limits are split until the dense check passes (4 was refused after 6 repair rounds; on
+    20 the acceleration peaked at 0.9 of a stage, 0.14% over, between the repair check's quarters)."""
+    panda = load_builtin("panda")
+    waypoints = polyline(50, panda.position_lower, panda.position_upper, seed=0)
+    limits = Limits.for_robot(panda, 7, panda.joint_names)
+    result = time_optimal(JointPath(waypoints), limits, panda, gridpoints=gridpoints)
+    assert result.grid_size > gridpoints
+    assert verify.check(result.trajectory, limits, panda).feasible
+    automatic = time_optimal(JointPath(waypoints), limits, panda).trajectory.duration
+    assert automatic <= result.trajectory.duration <= 1.1 * automatic
