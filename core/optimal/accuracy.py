@@ -75,7 +75,7 @@ def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float 
     pace = cost.pace(tally.seconds, problem.prediction()[0])  # as slow as the answer's solve
     if deadline is not None and time.perf_counter() + cost.solve_seconds(structure, is_cached, pace) > deadline:
         return Accuracy(None, margins=margins, stages=N, reason="no time left for the second solve")
-    own = Tally()
+    own = Tally(stop_at=tally.stop_at)
     try:
         other = half.solve(own, deadline)
     except ToppError as err:

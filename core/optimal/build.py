@@ -18,6 +18,8 @@ and the total time in tau; the units enter through p like every other datum. The
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from .layout import STAGE_BLOCKS, STAGE_INPUTS, Parameters, Variables, advance, collocation_fractions, simpson_weights
@@ -114,6 +116,10 @@ class Nlp:
 
     def __init__(self, ca, definition: dict, options: dict, objective, variables: Variables, parameters: Parameters):
         self.variables, self.parameters = variables, parameters
+        # Stops IPOPT at ``stop.at`` (perf_counter s; None: never), set per solve: the cached solver's
+        # own time caps count from each solve's start, not from the request's.
+        self.stop = _deadline(ca, *(definition[k].shape[0] for k in ("x", "g", "p")))
+        options = {**options, "iteration_callback": self.stop}
         self.cold = ca.nlpsol("optimal", "ipopt", definition, options)
         self.objective = objective
         self._ca, self._definition, self._options = ca, definition, options
@@ -126,6 +132,38 @@ class Nlp:
 
 
 _CACHE: dict[tuple, Nlp] = {}  # problem structure -> Nlp, per process
+
+
+def _deadline(ca, nx: int, ng: int, npar: int):
+    """An IPOPT iteration callback that asks it to stop (status User_Requested_Stop) once
+    ``time.perf_counter()`` passes its ``at``."""
+
+    class Deadline(ca.Callback):
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.at: float | None = None
+            self.construct("deadline", {})
+
+        def get_n_in(self):
+            return ca.nlpsol_n_out()
+
+        def get_n_out(self):
+            return 1
+
+        def get_name_in(self, i):
+            return ca.nlpsol_out(i)
+
+        def get_name_out(self, i):
+            return "stop"
+
+        def get_sparsity_in(self, i):
+            size = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": npar}[ca.nlpsol_out(i)]
+            return ca.Sparsity.dense(size, 1)
+
+        def eval(self, arg):
+            return [1 if self.at is not None and time.perf_counter() > self.at else 0]
+
+    return Deadline()
 
 
 def clear_cache() -> None:

@@ -139,12 +139,12 @@ def optimise(
         solves.append(accuracy.half_problem(problem).prediction())
     prediction = cost.Prediction(tuple(solves))
     cost.check(prediction, budget_s, objective, problem.stages, spent=time.perf_counter() - started)
-    tally = Tally()
-    solved = problem.solve(tally, deadline)
-    value = figures(solved.trajectory, robot, w)
-    # The estimate is optional: it must end within the share of the budget an IPOPT solve may take,
+    # Every IPOPT solve, the estimate's included, ends within the share of the budget they may take,
     # so that the dense check and the answer still fit (past the budget the pool kills the job: a 504).
     optional = None if budget_s is None else started + build.WALL_SHARE * float(budget_s)
+    tally = Tally(stop_at=optional)
+    solved = problem.solve(tally, deadline)
+    value = figures(solved.trajectory, robot, w)
     acc = (accuracy.estimate(problem, solved, value, robot, tally, optional) if estimate
            else accuracy.Accuracy(None, reason="not asked"))
     result = _result(problem, robot, solved, value, acc, tally)

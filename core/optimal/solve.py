@@ -25,7 +25,8 @@ from .build import Nlp
 from .layout import Parameters, Units, Variables
 
 ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-OUT_OF_TIME = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded")
+# User_Requested_Stop: Tally.stop_at passed (build.Nlp.stop)
+OUT_OF_TIME = ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded", "User_Requested_Stop")
 CONTINUITY_TOLERANCE = 1e-7  # relative to each state's largest magnitude (and 1)
 
 
@@ -52,6 +53,7 @@ class Tally:
     iterations: int = 0
     seconds: float = 0.0
     cpu_seconds: float = 0.0  # process CPU time in IPOPT (what core.optimal.cost is measured in)
+    stop_at: float | None = None  # time.perf_counter() at which every IPOPT solve stops (None: never)
 
 
 class Solver:
@@ -71,6 +73,7 @@ class Solver:
         lbg[-1], ubg[-1] = lbg[-1] / data.units.time, ubg[-1] / data.units.time  # the total time, in tau
         bounds = {"lbx": data.lbx / unit, "ubx": data.ubx / unit, "lbg": lbg, "ubg": ubg}
         x0 = x0 / unit
+        self.nlp.stop.at = self.tally.stop_at
         if self.lam_g is not None:
             scale = self.scale
             p = Parameters.scaled(data.p, scale)

@@ -454,8 +454,24 @@ def test_cpu_budget_stops_ipopt(monkeypatch):
     monkeypatch.setattr(cost, "SHARE", 1e12)
     with pytest.raises(SolverFailed) as err:
         optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14, budget_s=1e-6)
-    assert err.value.details["status"] in ("Maximum_CpuTime_Exceeded", "Maximum_WallTime_Exceeded")
+    # the request's deadline (Tally.stop_at), or IPOPT's own caps per solve
+    assert err.value.details["status"] in solve.OUT_OF_TIME
     assert "time budget" in str(err.value)
+
+
+def test_every_ipopt_solve_stops_at_the_requests_deadline(monkeypatch):
+    """The cached solver's own caps count from each solve's start: a request whose first solve ran
+    long could start a re-solve with the whole cap again and pass the budget (a 504 after 10 s on a
+    60-waypoint blended path). Tally.stop_at stops every solve at the request's deadline."""
+    monkeypatch.setattr(cost, "SHARE", 1e12)  # admitted whatever the prediction
+    tally = solve.Tally(stop_at=time.perf_counter() - 1.0)  # passed already: the first iteration stops
+    problem = rounds.Problem.create(JointPath(LINE), FAR, None, "jerk", 2.0,
+                                    topp.time_optimal(JointPath(LINE), FAR).trajectory, np.ones(2), 0.0, 0.0, 14,
+                                    None)
+    with pytest.raises(SolverFailed) as err:
+        problem.solve(tally)
+    assert err.value.details["status"] == "User_Requested_Stop" and "time budget" in str(err.value)
+    assert optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14).trajectory is not None
 
 
 def test_solver_prints_nothing_on_stdout(capfd):
