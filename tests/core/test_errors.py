@@ -60,21 +60,22 @@ def test_hierarchy():
         raise Infeasible("x", limit="velocity")
 
 
-def _raised_in_a_spawned_process(fn, *args):
-    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        future = pool.submit(fn, *args)
-        with pytest.raises(ToppError) as err:
-            future.result(timeout=60)
+def _raised_in_a_spawned_process(pool, fn, *args):
+    future = pool.submit(fn, *args)
+    with pytest.raises(ToppError) as err:
+        future.result(timeout=60)
     return err.value
 
 
 def test_errors_raised_in_a_spawned_process_arrive_intact():
-    error = _raised_in_a_spawned_process(load_builtin, "r2d2")
-    assert type(error) is InvalidInput
-    assert error.field == ("robot",)
-    assert error.details == {"robot": "r2d2"}
-    assert "r2d2" in error.message
+    # One spawned process for both calls: each spawn imports the solver stack anew.
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        robot_error = _raised_in_a_spawned_process(pool, load_builtin, "r2d2")
+        path_error = _raised_in_a_spawned_process(pool, JointPath, [[0.0, 1.0], [0.5, 0.5], [0.5, 0.5]])
+    assert type(robot_error) is InvalidInput
+    assert robot_error.field == ("robot",)
+    assert robot_error.details == {"robot": "r2d2"}
+    assert "r2d2" in robot_error.message
 
-    error = _raised_in_a_spawned_process(JointPath, [[0.0, 1.0], [0.5, 0.5], [0.5, 0.5]])
-    assert type(error) is InvalidInput
-    assert error.field == ("waypoints", 2)
+    assert type(path_error) is InvalidInput
+    assert path_error.field == ("waypoints", 2)
