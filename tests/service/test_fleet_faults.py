@@ -284,6 +284,26 @@ def test_docs_pages_reference_only_assets_the_service_serves(fleet, page):
         assert asset.status_code == 200 and len(asset.content) > 100, url
 
 
+def test_an_answer_over_the_byte_cap_is_refused_before_it_is_built_giving_the_period_that_fits():
+    """A 215-byte request gave a 69 MB answer: the uncompressed body is bounded by
+    TOPP_MAX_RESPONSE_BYTES, estimated from the samples before encoding (here 200 kB).
+
+    Its own app, started before the tests below kill the fleet's workers: started after them, its
+    worker's warm-up shared the CPU with the fleet's replacements and took 12 s instead of 3."""
+    body = {"robot": "panda", "waypoints": [[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4]],
+            "limits": {"acceleration": 5.0}, "sample_period": 1e-4}
+    with TestClient(create_app(Settings(workers=1, max_response_bytes=200_000))) as client:
+        refused = client.post("/v1/trajectories", json=body)
+        assert refused.status_code == 422 and refused.json()["pointer"] == "/sample_period", refused.text
+        detail = refused.json()["detail"]
+        assert "at most 200000 bytes" in detail
+        period = float(detail.rsplit(">= ", 1)[1])
+        answered = client.post("/v1/trajectories", json={**body, "sample_period": period * 1.001},
+                               headers={"accept-encoding": "identity"})
+        assert answered.status_code == 200, answered.text
+        assert len(answered.content) <= 200_000  # the estimate bounds the real body
+
+
 # --------------------------------------------------------------------------------------------------
 # Workers that die: noticed while idle, retried once when killed during a solve, memory-limited
 # --------------------------------------------------------------------------------------------------
@@ -411,25 +431,3 @@ def test_dockerignore_keeps_the_context_to_what_the_image_copies():
             copied.update(arg.split()[:-1])
     assert copied and copied <= back_in, (copied, back_in)  # ... but what the Dockerfile copies
     assert not any(p.startswith((".venv", ".git", "tests")) for p in back_in)
-
-
-def test_an_answer_over_the_byte_cap_is_refused_before_it_is_built_giving_the_period_that_fits():
-    """A 215-byte request gave a 69 MB answer: the uncompressed body is bounded by
-    TOPP_MAX_RESPONSE_BYTES, estimated from the samples before encoding (here 200 kB)."""
-    from fastapi.testclient import TestClient
-
-    from service.app import create_app
-    from service.settings import Settings
-
-    body = {"robot": "panda", "waypoints": [[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4]],
-            "limits": {"acceleration": 5.0}, "sample_period": 1e-4}
-    with TestClient(create_app(Settings(workers=1, max_response_bytes=200_000))) as client:
-        refused = client.post("/v1/trajectories", json=body)
-        assert refused.status_code == 422 and refused.json()["pointer"] == "/sample_period", refused.text
-        detail = refused.json()["detail"]
-        assert "at most 200000 bytes" in detail
-        period = float(detail.rsplit(">= ", 1)[1])
-        answered = client.post("/v1/trajectories", json={**body, "sample_period": period * 1.001},
-                               headers={"accept-encoding": "identity"})
-        assert answered.status_code == 200, answered.text
-        assert len(answered.content) <= 200_000  # the estimate bounds the real body
