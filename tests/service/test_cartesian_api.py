@@ -380,9 +380,9 @@ def test_casadi_objectives_stop_at_a_corner(client, objective, extra):
     """The CasADi objectives put a node on each corner with path speed and acceleration 0 (energy
     too: any other acceleration there overshoots the corner inside a stage): joint velocities are
     continuous (0) there, the frame speed limit holds, and the executed tool path stays on the
-    commanded polyline. At 20 stages (the default 60 cost about 20 s of IPOPT for the three; the
+    commanded polyline. At 24 stages (the default 60 cost about 20 s of IPOPT for the three; the
     corner node and its conditions are the same at any stage count)."""
-    body = {**_ell_request(), "gridpoints": 21}
+    body = {**_ell_request(), "gridpoints": 25}
     if objective != "time":
         body["objective"] = objective
     body["limits"].update(extra)
