@@ -85,6 +85,8 @@ def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float 
         tally.seconds += own.seconds
         tally.cpu_seconds += own.cpu_seconds
     Nh = other.trajectory.t.size - 1
+    if Nh >= N:  # the half layout grouped back to as many stages: no second resolution to compare
+        return Accuracy(None, margins=margins, stages=N, reason="the stages cannot be halved")
     Jh = figure(problem.objective, figures(other.trajectory, robot, problem.weights))
     discretisation = abs(Jh - J) / ((N / Nh) ** ORDER - 1.0)
     excess = (discretisation + max(margins, 0.0)) / abs(J) if J != 0 else None

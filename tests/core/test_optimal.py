@@ -695,3 +695,14 @@ def test_the_accuracy_solve_is_skipped_when_the_answers_own_solve_says_it_would_
     acc = accuracy.estimate(problem, solved, value, None, slow, deadline=time.perf_counter() + 1.0)
     assert acc.excess is None and acc.reason == "no time left for the second solve"
     assert slow.iterations == 150  # nothing was solved
+
+
+def test_an_estimate_whose_half_layout_is_no_coarser_is_left_out():
+    """A blended path at 20 stages: the half problem's segments group back to as many stages, so
+    there is no second resolution to compare (it was a ZeroDivisionError, a 500)."""
+    waypoints = np.array([[0.0, 0.0, 0.0], [0.5, 0.1, 0.0], [0.7, 0.6, 0.2], [1.2, 0.7, 0.1], [1.3, 1.2, 0.5]])
+    path = JointPath(waypoints, interpolation="blended", path_tolerance=0.02)
+    limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 30.0, 15.0])
+    res = optimal.optimise(path, limits, None, "jerk", stages=20)
+    assert res.estimated_excess is None and not res.converged
+    assert verify.check(res.trajectory, limits).feasible
