@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..topp import with_knots
+
 END_GROWTH = 1.25
 END_FRACTION = 0.1
 CLOSENESS = 1.0 / 3.0
@@ -47,16 +49,8 @@ def timed_grid(r_ref: np.ndarray, t_ref: np.ndarray, stages: int, breaks: np.nda
 
 def with_breaks(grid: np.ndarray, breaks: np.ndarray) -> np.ndarray:
     """``grid`` with the ``breaks`` added, dropping nodes closer to a break than ``CLOSENESS`` of
-    their stage (a sliver stage is a needless stage)."""
-    j = np.clip(np.searchsorted(grid, breaks), 1, grid.size - 1)
-    spacing = grid[j] - grid[j - 1]
-    drop = np.zeros(grid.size, bool)
-    drop[j - 1] |= (breaks - grid[j - 1]) < CLOSENESS * spacing
-    drop[j] |= (grid[j] - breaks) < CLOSENESS * spacing
-    drop[0] = drop[-1] = False
-    keep = grid[~drop]
-    # the geometric end refinement is finer than any stage: keep it
-    return np.union1d(keep, breaks)
+    their stage (a sliver stage is a needless stage): core.topp's ``with_knots``."""
+    return with_knots(grid, breaks, CLOSENESS)
 
 
 def coarse(grid: np.ndarray, breaks: np.ndarray) -> np.ndarray:
