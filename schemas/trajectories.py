@@ -395,7 +395,10 @@ class CheckReport(Answer):
 
 
 class SolverReport(Answer):
-    method: str = Field(description="toppra-seidel-interpolation or casadi-ipopt-piecewise-constant-path-jerk")
+    method: str = Field(
+        description="toppra-seidel-interpolation (objective time), scp-lp-path-parameter-constant-jerk (time with "
+        "limits.jerk on a path without corners) or casadi-ipopt-piecewise-constant-path-jerk (the others)"
+    )
     gridpoints: int = Field(
         description="grid points (TOPP-RA: the final grid, a caller's gridpoints and its repairs) or nodes, stages + 1 "
         "(CasADi) of the answer"

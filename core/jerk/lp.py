@@ -42,7 +42,7 @@ class WarmLP:
 
     def solve(self, c, A, lb, ub, lb_z, ub_z) -> np.ndarray:
         """z of the LP; ``LPFailed`` when HiGHS finds no optimum."""
-        if _highs is None:  # pragma: no cover
+        if _highs is None:
             return self._milp(c, A, lb, ub, lb_z, ub_z)
         A = sp.csc_matrix(A)
         inf = _highs.kHighsInf
@@ -77,10 +77,10 @@ class WarmLP:
         return np.asarray(h.getSolution().col_value, float)
 
     @staticmethod
-    def _milp(c, A, lb, ub, lb_z, ub_z) -> np.ndarray:  # pragma: no cover
+    def _milp(c, A, lb, ub, lb_z, ub_z) -> np.ndarray:
         from scipy.optimize import LinearConstraint, milp
 
         res = milp(c, constraints=[LinearConstraint(A, lb, ub)], bounds=(lb_z, ub_z))
-        if res.x is None:
+        if res.status != 0 or res.x is None:  # only an optimal solution is one
             raise LPFailed(str(res.message))
         return res.x

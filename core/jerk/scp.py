@@ -79,9 +79,10 @@ def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str,
             lb[: floor.size] = np.minimum(floor.ravel(), ub[: floor.size])
         t0 = time.perf_counter()
         try:
-            return lp.solve(model.gradient(z), sp.vstack([A_eq, A]), np.concatenate([zeros, lb]),
-                            np.concatenate([zeros, ub]), lb_z, ub_z)
+            result = lp.solve(model.gradient(z), sp.vstack([A_eq, A]), np.concatenate([zeros, lb]),
+                              np.concatenate([zeros, ub]), lb_z, ub_z)
         except LPFailed as exc:
+            lp_s += time.perf_counter() - t0  # this LP only: the retry below times its own
             if floor is not None:  # the floor can cut off every point: without it
                 return step(z, bound, None, frozen)
             raise SolverFailed(
@@ -89,8 +90,8 @@ def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str,
                 "is returned; looser limits or other boundary speeds may help",
                 field=("limits", "jerk"), status="lp-" + exc.status,
             ) from None
-        finally:
-            lp_s += time.perf_counter() - t0
+        lp_s += time.perf_counter() - t0
+        return result
 
     z = step(z0, x_bound0, FLOOR * x_bound0)  # the first LP must succeed: nothing to fall back on
     x = np.maximum(model.point_x(z), 0.0)
@@ -125,6 +126,8 @@ def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str,
             best = (durations[-1], z)
         if done:
             break
+    if best[0] > first[0]:  # a diverged Picard phase can lead this one to a crawl: never slower than the first
+        best = first
     z = best[1]
     for _ in range(CONSISTENCY_ITERATIONS):  # the LP's c lags one iterate: solve again until it holds
         if model.inconsistency(z) <= CONSISTENCY:

@@ -223,29 +223,30 @@ def time_optimal_jerk(
     z0[: pilot.N + 1] = np.minimum(z0[: pilot.N + 1], pilot.node_bound(bound))
     sol = run.solve(pilot, bound, z0, iterations=PILOT_ITERATIONS)
     per_lp = LpCost(run.lp_seconds / max(run.lp_iterations, 1), pilot.N)
-    if budget_s is not None:
+    t_pilot = np.concatenate(([0.0], np.cumsum(pilot.stage_times(sol.z))))
+    fine_r = grids.timed_grid(pilot.r, t_pilot, N, run.nodes, run.ramps)
+    fine = run.model(fine_r)
+    coarse = run.model(grids.coarse(fine_r, run.breaks))
+    if budget_s is not None:  # priced on the grids solved: N stages plus the breaks, middles and end refinement
         spent = time.perf_counter() - started
-        predicted = spent + per_lp.seconds(N, FINE_LPS) + per_lp.seconds(N // 2, COARSE_ITERATIONS)
+        predicted = spent + per_lp.seconds(fine.N, FINE_LPS) + per_lp.seconds(coarse.N, COARSE_ITERATIONS)
         if predicted > budget_s:
-            fit = per_lp.stages_within(budget_s - spent, FINE_LPS, COARSE_ITERATIONS)
+            fit = per_lp.stages_within(budget_s - spent, FINE_LPS, COARSE_ITERATIONS) - (fine.N - N)
             advice = f"gridpoints <= {fit + 1}, " if fit >= PILOT_STAGES else ""
             raise BudgetExceeded(
-                f"the jerk-limited minimum time on {N} stages ({pieces} path pieces) is predicted to take "
+                f"the jerk-limited minimum time on {fine.N} stages ({pieces} path pieces) is predicted to take "
                 f"{predicted:.3g} s (from its pilot's LPs on this machine), over the time budget of "
                 f"{budget_s:g} s: use {advice}fewer waypoints, a larger limits.jerk, or a larger time budget "
                 "(TOPP_SOLVE_TIMEOUT_S)",
                 field=("gridpoints",), budget="time", predicted_s=float(predicted), time_budget_s=budget_s,
-                stages=N, suggested_gridpoints=fit + 1 if fit >= PILOT_STAGES else None,
+                stages=fine.N, suggested_gridpoints=fit + 1 if fit >= PILOT_STAGES else None,
             )
 
-    t_pilot = np.concatenate(([0.0], np.cumsum(pilot.stage_times(sol.z))))
-    fine_r = grids.timed_grid(pilot.r, t_pilot, N, run.nodes, run.ramps)
-    fine = run.model(fine_r)
     bound, z0 = run.carried(pilot, sol.z, fine, CARRY)
     sol_f = run.solve(fine, bound, z0)
-    coarse = run.model(grids.coarse(fine_r, run.breaks))
     left = None if budget_s is None else budget_s - (time.perf_counter() - started)
-    if left is not None and per_lp.seconds(coarse.N, COARSE_ITERATIONS) + per_lp.seconds(N, ROUND_ITERATIONS) > left:
+    if left is not None and (per_lp.seconds(coarse.N, COARSE_ITERATIONS) + per_lp.seconds(fine.N, ROUND_ITERATIONS)
+                             > left):
         model_excess = float("nan")  # no time for the estimate's coarse solve: the answer, unconverged
     else:
         bound, z0 = run.carried(fine, sol_f.z, coarse, CARRY)
@@ -265,12 +266,12 @@ def time_optimal_jerk(
         logger.debug("jerk: dense check %s", report.max_ratio)
         if report.feasible:
             break
-        if budget_s is not None and time.perf_counter() - started + per_lp.seconds(N, ROUND_ITERATIONS) > budget_s:
+        if budget_s is not None and time.perf_counter() - started + per_lp.seconds(fine.N, ROUND_ITERATIONS) > budget_s:
             raise BudgetExceeded(
-                f"the jerk-limited minimum time on {N} stages ran out of its time budget of {budget_s:g} s while "
+                f"the jerk-limited minimum time on {fine.N} stages ran out of its time budget of {budget_s:g} s while "
                 f"tightening its margins to pass the dense check ({report.max_ratio}): use fewer waypoints, a "
                 "larger limits.jerk, or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
-                field=("gridpoints",), budget="time", time_budget_s=budget_s, stages=N,
+                field=("gridpoints",), budget="time", time_budget_s=budget_s, stages=fine.N,
             )
         tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)
         bound, _ = run.carried(fine, z, fine, 0.0)

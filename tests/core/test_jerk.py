@@ -157,3 +157,15 @@ def test_lp_cost_scales_as_stages_to_its_growth_and_inverts():
     total = cost.seconds(fit, 26) + cost.seconds(fit // 2, 10)
     assert total <= 5.0 * (1 + 1e-9) < cost.seconds(fit + 2, 26) + cost.seconds((fit + 2) // 2, 10)
     assert cost.stages_within(0.0, 26, 10) == 0
+
+
+def test_without_scipys_highs_binding_the_milp_fallback_gives_the_same_optimum(monkeypatch):
+    """core.jerk.lp warm-starts HiGHS through scipy's private binding; where a scipy lacks it,
+    scipy.optimize.milp (cold) must give the same line optimum, only slower."""
+    from core.jerk import lp
+
+    monkeypatch.setattr(lp, "_highs", None)
+    limits = Limits.create(2, jerk=50.0, **KINEMATIC)
+    solution = solve(JointPath(LINE), limits)
+    t_star = line_optimum(limits)
+    assert solution.check.feasible and t_star <= solution.duration <= 1.001 * t_star
