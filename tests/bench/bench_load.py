@@ -36,16 +36,16 @@ import math
 import os
 import platform
 import random
-import socket
-import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-HOST = "127.0.0.1"  # loopback only, by construction
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+from tests.bench.served import HOST, ServedProcess  # noqa: E402
+
 BODY = json.dumps({
     "robot": "panda",
     "waypoints": [[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4], [0.8, 0.1, -0.3, -1.6, 0.2, 1.9, 0.9]],
@@ -61,20 +61,11 @@ KEEP_ALIVE_REUSE_S = 3.0  # an idle connection older than this is not reused: th
 # --------------------------------------------------------------------------------------------------
 
 
-class Server:
+class Server(ServedProcess):
     """`topp-service serve` on a free loopback port, JSON logs to a temporary file."""
 
     def __init__(self, workers: int) -> None:
-        with socket.socket() as s:
-            s.bind((HOST, 0))
-            self.port = s.getsockname()[1]
-        self.log = tempfile.NamedTemporaryFile("w+", prefix="bench_load_", suffix=".log", delete=False)
-        env = dict(os.environ, PYTHONPATH=str(REPO), TOPP_MAX_QUEUE="512", TOPP_SOLVE_TIMEOUT_S="30")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "serve", "--host", HOST, "--port", str(self.port),
-             "--workers", str(workers)],
-            cwd=REPO, env=env, stdout=self.log, stderr=subprocess.STDOUT,
-        )
+        super().__init__(workers, "bench_load_", env={"TOPP_MAX_QUEUE": "512", "TOPP_SOLVE_TIMEOUT_S": "30"})
 
     async def wait_ready(self, timeout: float = 180.0) -> float:
         started = time.monotonic()
@@ -108,21 +99,6 @@ class Server:
             rss, hwm = (float(fields[k].split()[0]) / 1024 for k in ("VmRSS", "VmHWM"))
             out["parent" if pid == self.proc.pid else "workers"].append((rss, hwm))
         return out
-
-    def tail(self) -> str:
-        self.log.flush()
-        return "".join(Path(self.log.name).read_text().splitlines(keepends=True)[-20:])
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.log.close()
-        os.unlink(self.log.name)
 
 
 def children(pid: int) -> list[int]:

@@ -33,11 +33,8 @@ import gc
 import logging
 import os
 import platform
-import socket
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from importlib.metadata import PackageNotFoundError, version
 
@@ -61,6 +58,7 @@ from core.limits import Limits  # noqa: E402
 from core.paths import JointPath, chord_length_knots  # noqa: E402
 from core.robots import load_builtin  # noqa: E402
 from core.trajectory import sample_times  # noqa: E402
+from tests.bench.served import ServedProcess  # noqa: E402
 
 logging.getLogger("toppra").setLevel(logging.WARNING)
 
@@ -215,23 +213,9 @@ def core_full(robot, limits):
 # HTTP server as a subprocess
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Server:
+class Server(ServedProcess):
     def __init__(self, workers: int) -> None:
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.log = tempfile.NamedTemporaryFile("w+", prefix="bench_topp_server_", suffix=".log", delete=False)
-        env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port),
-             "--workers", str(workers), "--log-level", "warning"],
-            cwd=REPO, env=env, stdout=self.log, stderr=subprocess.STDOUT,
-        )
+        super().__init__(workers, "bench_topp_server_", args=("--log-level", "warning"))
 
     def wait_ready(self, client, timeout: float = 180.0) -> float:
         t0 = time.perf_counter()
@@ -245,22 +229,6 @@ class Server:
                 pass
             time.sleep(0.1)
         raise RuntimeError(f"server not ready after {timeout:.0f} s:\n{self.tail()}")
-
-    def tail(self) -> str:
-        self.log.flush()
-        with open(self.log.name) as f:
-            return "".join(f.readlines()[-30:])
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.log.close()
-        os.unlink(self.log.name)
 
 
 class CpuMonitor:
