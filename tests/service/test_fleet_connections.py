@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.service.test_fleet_faults import worker_pids
+from tests.service.test_fleet_faults import wait_for, worker_pids
 
 ROOT = Path(__file__).resolve().parents[2]
 PROBLEM = "application/problem+json"
@@ -74,14 +74,6 @@ class Server:
 
     def workers(self) -> set[int]:
         return worker_pids(self.process.pid)
-
-
-def wait_for(predicate, timeout: float = 60.0, what: str = "condition"):
-    deadline = time.monotonic() + timeout
-    while not (value := predicate()):
-        assert time.monotonic() < deadline, f"{what} not reached within {timeout} s"
-        time.sleep(0.01)
-    return value
 
 
 def read_until_closed(sock: socket.socket, limit: float = 15.0) -> bytes:

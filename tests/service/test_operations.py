@@ -19,15 +19,8 @@ from fastapi.testclient import TestClient
 from service.app import create_app
 from service.observe import JsonFormatter
 from service.settings import Settings
+from tests.service.test_fleet_faults import PANDA, PROBLEM, TINY
 
-PROBLEM = "application/problem+json"
-TINY = {"waypoints": [[0], [1]], "limits": {"velocity": 1, "acceleration": 1}}
-PANDA = {
-    "robot": "panda",
-    "waypoints": [[0, 0, 0, -1.5, 0, 1.5, 0], [0.5, 0.3, 0, -1.2, 0, 1.6, 0.4], [0.8, 0.1, -0.3, -1.6, 0.2, 1.9, 0.9]],
-    "limits": {"acceleration": 5.0, "torque": "model"},
-    "sample_period": 0.1,
-}
 LINE_KEYS = {"ts", "level", "logger", "msg", "request_id", "method", "route", "status", "problem_type", "objective",
              "duration_ms", "solve_ms", "worker_pid"}
 _ids = itertools.count()
