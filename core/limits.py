@@ -245,7 +245,12 @@ class Limits:
         return out
 
     def with_frame_speed(self, frame_speed: FrameSpeedLimit | None) -> Limits:
-        """These limits and a speed limit of a robot frame (None: no frame limit)."""
+        """These limits and a speed limit of a robot frame (None: no frame limit), scaled as the joint
+        velocity limits are (MoveIt's velocity scaling factor)."""
+        scale = self.scales.get("velocity", 1.0)
+        if frame_speed is not None and scale != 1.0:
+            frame_speed = replace(frame_speed, **{k: None if getattr(frame_speed, k) is None else
+                                                  scale * getattr(frame_speed, k) for k in ("linear", "angular")})
         return replace(self, cartesian=frame_speed)
 
     def limited(self) -> dict[str, np.ndarray]:

@@ -155,13 +155,8 @@ def _cartesian_problem(req: TrajectoryRequest) -> TrajectoryProblem:
     limits_ = limits(req, robot, robot.dof, robot.joint_names)
     speed = req.limits.cartesian
     if speed is not None and (speed.linear_velocity is not None or speed.angular_velocity is not None):
-        scale = req.max_velocity_scaling_factor
         limits_ = limits_.with_frame_speed(cartesian.FrameSpeedLimit(
-            robot,
-            spec.frame,
-            plan.frame_id,
-            None if speed.linear_velocity is None else scale * speed.linear_velocity,
-            None if speed.angular_velocity is None else scale * speed.angular_velocity,
+            robot, spec.frame, plan.frame_id, speed.linear_velocity, speed.angular_velocity
         ))
     return _problem(req, plan.path, limits_, robot.joint_names, robot, plan)
 

@@ -123,3 +123,13 @@ def test_limits_must_be_positive_and_one_per_joint(bad, where):
     with pytest.raises(InvalidInput) as err:
         Limits.create(2, ("a", "b"), velocity=bad)
     assert err.value.field == where
+
+
+def test_the_velocity_factor_scales_a_frame_speed_limit_too():
+    from core.cartesian import FrameSpeedLimit
+
+    panda = load_builtin("panda")
+    limits = Limits.for_robot(panda, 7, panda.joint_names, velocity_scale=0.5, frame_speed=True)
+    framed = limits.with_frame_speed(FrameSpeedLimit(panda, "panda_hand", 0, 0.8, None))
+    assert (framed.cartesian.linear, framed.cartesian.angular) == (0.4, None)
+    assert framed.applied()["cartesian"] == {"linear_velocity": {"value": 0.4, "source": "request", "scale": 0.5}}
