@@ -4,13 +4,13 @@
 velocities (K, n) /s, accelerations (K, n) /s^2, jerks (K, n) /s^3, and with a robot model joint
 torques (K, n) in N m from inverse dynamics of those samples (not from any solver's internal model).
 
-``PathTrajectory`` is a geometric path composed with a time scaling s(t). Its time scaling is the
-exact constant-path-acceleration reading of a solution given on a grid s_0 < ... < s_N of squared
-path speeds x_i = s_dot(s_i)^2: on [s_i, s_{i+1}] the path acceleration is constant,
-u_i = (x_{i+1} - x_i) / (2 (s_{i+1} - s_i)), so s(t) is a quadratic in time on each segment and the
-segment lasts 2 (s_{i+1} - s_i) / (s_dot_i + s_dot_{i+1}). Joint derivatives follow the chain rule:
-qd = q' s_dot, qdd = q'' s_dot^2 + q' s_ddot, qddd = q''' s_dot^3 + 3 q'' s_dot s_ddot (s_dddot = 0
-inside a segment; the path jerk is impulsive at grid points, where s_ddot jumps).
+``PathTrajectory`` is a geometric path composed with a time scaling s(t). Its time scaling reads a
+solution given on a grid s_0 < ... < s_N of squared path speeds x_i = s_dot(s_i)^2 and the path
+acceleration at each segment's start: on [s_i, s_{i+1}] the path acceleration is linear in s (TOPP-RA's
+trapezoidal scheme; constant in the Interpolation scheme's reading), so x(s) is quadratic there and
+s(t) solves a linear ODE in closed form (``PathTiming``). Joint derivatives follow the chain rule:
+qd = q' s_dot, qdd = q'' s_dot^2 + q' s_ddot, qddd = q''' s_dot^3 + 3 q'' s_dot s_ddot + q' s_dddot, with
+the path jerk s_dddot = (du/ds) s_dot inside a segment (it steps at grid points, where du/ds does).
 """
 
 from __future__ import annotations
@@ -121,55 +121,186 @@ class Trajectory(ABC):
         return samples
 
 
+def _stage_functions(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """c, s1, e1 (each like z) with C = c, S = tau s1, E = tau^2 e1 for z = k tau^2: the solution of
+    s_ddot = u0 + k s (s(0) = 0, s_dot(0) = v0) is s = u0 E + v0 S, s_dot = u0 S + v0 C, where
+    C = cosh(sqrt(k) tau), S = sinh(sqrt(k) tau) / sqrt(k), E = (C - 1) / k (cos and sin for k < 0).
+    All three are entire in z: a series near 0, where the closed forms cancel, the closed forms
+    elsewhere."""
+    z = np.asarray(z, float)
+    c, s1, e1 = np.empty_like(z), np.empty_like(z), np.empty_like(z)
+    near = np.abs(z) < 0.5
+    zn = z[near]
+    tc, ts, te = np.ones_like(zn), np.ones_like(zn), np.full_like(zn, 0.5)
+    c_n, s_n, e_n = np.zeros_like(zn), np.zeros_like(zn), np.zeros_like(zn)
+    for n in range(10):  # 0.5^10 / 20! is far below rounding
+        c_n, s_n, e_n = c_n + tc, s_n + ts, e_n + te
+        tc = tc * zn / ((2 * n + 1) * (2 * n + 2))
+        ts = ts * zn / ((2 * n + 2) * (2 * n + 3))
+        te = te * zn / ((2 * n + 3) * (2 * n + 4))
+    c[near], s1[near], e1[near] = c_n, s_n, e_n
+    up = ~near & (z > 0)
+    w = np.sqrt(np.minimum(z[up], 700.0**2))
+    c[up], s1[up], e1[up] = np.cosh(w), np.sinh(w) / w, (np.cosh(w) - 1.0) / w**2
+    down = ~near & (z < 0)
+    w = np.sqrt(-z[down])
+    c[down], s1[down], e1[down] = np.cos(w), np.sin(w) / w, (1.0 - np.cos(w)) / w**2
+    return c, s1, e1
+
+
+ROOT_STEPS = 100  # safeguarded Newton steps at most; a few reach rounding from a good guess
+
+
+def _time_to_cover(d: np.ndarray, v0: np.ndarray, u0: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Time (K,) to cover a distance d >= 0 from speed v0 >= 0 with path acceleration u0 + k (s - s_0),
+    where the speed stays positive on the way (its end may be at rest). Exact for k = 0 (the
+    trapezoid of the speeds at both ends, known since x is quadratic in s); otherwise Newton's
+    method on s(tau) = d from that guess, kept inside a bracket [lo, hi] of the root (s below d at
+    lo; at hi s beyond d, or the motion turned back, which happens only after the root) and
+    bisecting where a step would leave it: a strongly curved stage (3 grid points on a long path)
+    put the guess 1.65x the root, past the turning point of s(tau), where Newton's method stalls."""
+    x_d = np.maximum(v0**2 + 2.0 * u0 * d + k * d**2, 0.0)
+    speeds = v0 + np.sqrt(x_d)
+    tau = np.divide(2.0 * d, speeds, out=np.zeros_like(d), where=speeds > 0)
+    curved = np.flatnonzero((k != 0.0) & (d > 0))
+    if not curved.size:
+        return tau
+    dc, vc, uc, kc, t = d[curved], v0[curved], u0[curved], k[curved], tau[curved]
+
+    def gap_speed(j, t):
+        c, s1, e1 = _stage_functions(kc[j] * t**2)
+        return uc[j] * t**2 * e1 + vc[j] * t * s1 - dc[j], uc[j] * t * s1 + vc[j] * c
+
+    lo, hi = np.zeros_like(t), 2.0 * t
+    # k < 0: s(tau) oscillates; the root comes before its first turning point, where
+    # v0 cos(w tau) + (u0 / w) sin(w tau) = 0 (w = sqrt(-k)). k > 0: s(tau) never comes back once
+    # it turns, so hi grows until it is past the root.
+    harmonic = kc < 0
+    w = np.sqrt(-kc[harmonic])
+    hi[harmonic] = (np.arctan2(uc[harmonic] / w, vc[harmonic]) + 0.5 * np.pi) / w
+    for _ in range(60):
+        gap, speed = gap_speed(np.arange(t.size), hi)
+        short = np.flatnonzero((gap < 0) & (speed > 0) & ~harmonic)
+        if not short.size:
+            break
+        lo[short], hi[short] = hi[short], 2.0 * hi[short]
+    t = np.clip(t, lo, hi)
+    live = np.arange(t.size)
+    for _ in range(ROOT_STEPS):
+        gap, speed = gap_speed(live, t[live])
+        below = (gap < 0) & (speed > 0)
+        lo[live] = np.where(below, t[live], lo[live])
+        hi[live] = np.where(below, hi[live], t[live])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = t[live] - gap / speed
+        inside = (speed > 0) & (step > lo[live]) & (step < hi[live])
+        new = np.where(inside, step, 0.5 * (lo[live] + hi[live]))
+        done = np.abs(new - t[live]) <= 1e-14 * new
+        t[live] = new
+        live = live[~done]
+        if not live.size:
+            break
+    tau[curved] = t
+    return tau
+
+
 @dataclass(frozen=True)
 class PathTiming:
-    """Squared path speeds on a grid, read with constant path acceleration per segment.
+    """Squared path speeds on a grid, with a path acceleration that is linear in s on each segment.
 
-    ``s`` (N+1,) grid of path positions, ``x`` (N+1,) squared path speeds (x >= 0).
-    Derived: ``s_dot`` (N+1,), ``s_ddot`` (N,) per segment, ``t`` (N+1,) time at each grid point.
+    ``s`` (N+1,) grid of path positions, ``x`` (N+1,) squared path speeds (x >= 0), ``u_start``
+    (N,) the path acceleration at the start of each segment. On segment i the path acceleration
+    runs linearly from ``u_start`` to ``u_end`` = (x_{i+1} - x_i) / h_i - u_start (h_i = s_{i+1} - s_i),
+    so x(s) is the quadratic that meets both grid points. Without ``u_start`` it is the constant
+    reading, u = (x_{i+1} - x_i) / (2 h_i) on each segment (what TOPP-RA's Interpolation scheme
+    solves for). Derived: ``s_dot`` (N+1,), ``u_end`` (N,), ``s_ddot`` (N,) the mean path
+    acceleration of each segment, ``t`` (N+1,) time at each grid point.
+
+    In time, s_ddot = u_start_i + k_i (s - s_i) with k_i = (u_end_i - u_start_i) / h_i, a linear ODE
+    with closed-form solutions (``_stage_functions``); the path jerk k_i s_dot is finite, so joint
+    jerk is finite inside segments and steps at grid points.
     """
 
     s: np.ndarray
     x: np.ndarray
+    u_start: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         s, x = np.asarray(self.s, float), np.maximum(np.asarray(self.x, float), 0.0)
-        object.__setattr__(self, "s", s)
-        object.__setattr__(self, "x", x)
         ds = np.diff(s)
         sd = np.sqrt(x)
         speed_sum = sd[:-1] + sd[1:]
         if np.any(speed_sum <= 0):
             i = int(np.flatnonzero(speed_sum <= 0)[0])
             raise ValueError(f"path speed is zero at both ends of segment {i}: the motion never ends")
-        object.__setattr__(self, "s_dot", sd)
-        object.__setattr__(self, "s_ddot", (x[1:] - x[:-1]) / (2.0 * ds))
-        object.__setattr__(self, "t", np.concatenate(([0.0], np.cumsum(2.0 * ds / speed_sum))))
+        mean = (x[1:] - x[:-1]) / (2.0 * ds)
+        u0 = mean.copy() if self.u_start is None else np.asarray(self.u_start, float)
+        if u0.shape != ds.shape:
+            raise ValueError(f"u_start needs {ds.size} entries (one per segment), got {u0.shape}")
+        u1 = 2.0 * mean - u0
+        k = (u1 - u0) / ds
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vertex = np.where(k > 0, -u0 / k, -1.0)
+            inside = (vertex > 0) & (vertex < ds)
+            dip = np.where(inside, x[:-1] - u0 * u0 / k, np.inf)
+        low = dip < -1e-12 * np.maximum(x[:-1], x[1:])
+        if low.any():
+            i = int(np.flatnonzero(low)[0])
+            raise ValueError(f"path speed reaches zero inside segment {i}: the motion stops there")
+        # An end at rest is left or reached in finite time only with a path acceleration there.
+        endless = ((x[:-1] == 0) & (u0 <= 0)) | ((x[1:] == 0) & (u1 >= 0))
+        if endless.any():
+            i = int(np.flatnonzero(endless)[0])
+            raise ValueError(f"segment {i} has an end at rest and no path acceleration there: it never ends")
+        forward = sd[:-1] <= sd[1:]  # cover each segment from its slower end
+        tau = _time_to_cover(ds, np.where(forward, sd[:-1], sd[1:]), np.where(forward, u0, -u1), k)
+        for name, value in (("s", s), ("x", x), ("u_start", u0), ("u_end", u1), ("s_ddot", mean),
+                            ("s_dot", sd), ("jerk_rate", k), ("t", np.concatenate(([0.0], np.cumsum(tau))))):
+            object.__setattr__(self, name, value)
 
     @property
     def duration(self) -> float:
         return float(self.t[-1])
 
-    def at_time(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Path position, speed and acceleration (each (K,)) at times t."""
+    def x_at(self, s: np.ndarray) -> np.ndarray:
+        """Squared path speed (K,) at path positions s (K,): the segment's quadratic."""
+        s = np.clip(np.asarray(s, float), self.s[0], self.s[-1])
+        i = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2)
+        d = s - self.s[i]
+        return np.maximum(self.x[i] + 2.0 * self.u_start[i] * d + self.jerk_rate[i] * d**2, 0.0)
+
+    def state_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Path position, speed, acceleration and jerk (each (K,)) at times t."""
         t = np.clip(np.asarray(t, float), 0.0, self.duration)
         i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.s) - 2)
         tau = t - self.t[i]
-        u = self.s_ddot[i]
-        s = np.clip(self.s[i] + self.s_dot[i] * tau + 0.5 * u * tau**2, self.s[i], self.s[i + 1])
-        sd = np.maximum(self.s_dot[i] + u * tau, 0.0)
-        return s, sd, u
+        u0, k, v0 = self.u_start[i], self.jerk_rate[i], self.s_dot[i]
+        c, s1, e1 = _stage_functions(k * tau**2)
+        # s stays inside its segment before the segment's end time, so that a sample just before
+        # a corner (where s rounds onto it) reads this segment's side of the path.
+        end = np.where(t < self.t[i + 1], np.nextafter(self.s[i + 1], -np.inf), self.s[i + 1])
+        s = np.clip(self.s[i] + u0 * tau**2 * e1 + v0 * tau * s1, self.s[i], end)
+        sd = np.maximum(u0 * tau * s1 + v0 * c, 0.0)
+        sdd = u0 + k * (s - self.s[i])
+        return s, sd, sdd, k * sd
+
+    def at_time(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Path position, speed and acceleration (each (K,)) at times t."""
+        return self.state_at(t)[:3]
 
     def time_at(self, s: np.ndarray) -> np.ndarray:
         """Time (K,) at which the path position s is reached."""
         s = np.clip(np.asarray(s, float), self.s[0], self.s[-1])
         i = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2)
-        d = s - self.s[i]
-        disc = np.maximum(self.x[i] + 2.0 * self.s_ddot[i] * d, 0.0)
-        denom = self.s_dot[i] + np.sqrt(disc)
-        tau = np.divide(2.0 * d, denom, out=np.zeros_like(d), where=denom > 0)
-        # At a grid point exactly, its own time (the formula's rounding near rest was 1e-10 relative).
-        return np.where(s == self.s[i + 1], self.t[i + 1], self.t[i] + tau)
+        forward = self.s_dot[i] <= self.s_dot[i + 1]
+        d = np.where(forward, s - self.s[i], self.s[i + 1] - s)
+        v0 = np.where(forward, self.s_dot[i], self.s_dot[i + 1])
+        u0 = np.where(forward, self.u_start[i], -self.u_end[i])
+        tau = _time_to_cover(d, v0, u0, self.jerk_rate[i])
+        out = np.where(forward, self.t[i] + tau, self.t[i + 1] - tau)
+        # At a grid point exactly, its own time.
+        out = np.where(s == self.s[i], self.t[i], out)
+        return np.where(s == self.s[i + 1], self.t[i + 1], out)
 
 
 class PathTrajectory(Trajectory):
@@ -183,8 +314,8 @@ class PathTrajectory(Trajectory):
 
     def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
-        s, sd, sdd = self.timing.at_time(t)
-        return _along_path(self.path, t, s, sd, sdd, 0.0, jerk)  # s_dddot = 0 inside a stage
+        s, sd, sdd, sddd = self.timing.state_at(t)
+        return _along_path(self.path, t, s, sd, sdd, sddd, jerk)
 
     def breakpoints(self) -> np.ndarray:
         """The grid's times, where the path acceleration steps, and the times of the path's

@@ -86,6 +86,93 @@ def test_a_segment_at_rest_at_both_ends_is_rejected():
         PathTiming(np.array([0.0, 0.5, 1.0]), np.array([0.0, 0.0, 1.0]))
 
 
+def _linear_timing(seed: int = 3, n: int = 13, length: float = 2.0) -> PathTiming:
+    """A rest-to-rest timing with a path acceleration linear in s on each segment, random and
+    symmetric: u > 0 drawn at the nodes of an uneven grid of the first half, 0 in the middle,
+    mirrored (u(L - s) = -u(s)) on the second half; x integrated by the trapezoid rule."""
+    rng = np.random.default_rng(seed)
+    half = _uneven_grid(length / 2, n, seed)
+    s = np.concatenate((half, length - half[::-1][1:]))
+    u_half = np.concatenate((rng.uniform(0.5, 1.5, n - 1), [0.0]))
+    u = np.concatenate((u_half, -u_half[::-1][1:]))
+    x_half = np.concatenate(([0.0], np.cumsum(np.diff(half) * (u_half[:-1] + u_half[1:]))))
+    x = np.concatenate((x_half, x_half[::-1][1:]))
+    return PathTiming(s, x, u[:-1])
+
+
+def test_linear_path_acceleration_matches_an_ode_integration():
+    """s_ddot = u(s), u linear in s on each segment: integrated numerically (scipy's DOP853) from
+    rest, the time at every grid point and s, s_dot at sampled times agree with the closed form."""
+    from scipy.integrate import solve_ivp
+
+    timing = _linear_timing()
+    s_grid = timing.s
+
+    def rhs(t, y):
+        i = min(max(np.searchsorted(s_grid, y[0], side="right") - 1, 0), s_grid.size - 2)
+        return [y[1], timing.u_start[i] + timing.jerk_rate[i] * (y[0] - s_grid[i])]
+
+    t = np.linspace(0.0, timing.t[-2], 400)  # up to the last stage, where it comes to rest
+    sol = solve_ivp(rhs, (0.0, t[-1]), [0.0, 0.0], t_eval=t, method="DOP853", rtol=1e-12, atol=1e-14, max_step=1e-3)
+    s, sd, _ = timing.at_time(t)
+    np.testing.assert_allclose(s, sol.y[0], atol=2e-9)
+    np.testing.assert_allclose(sd, sol.y[1], atol=2e-8)
+    np.testing.assert_allclose(timing.time_at(s_grid[:-1]), timing.t[:-1], rtol=1e-12, atol=1e-15)
+
+
+def test_linear_path_acceleration_derivatives_match_finite_differences():
+    timing = _linear_timing(seed=4)
+    t = np.linspace(0.0, timing.duration, 3001)[1:-1]
+    t = t[np.min(np.abs(t[:, None] - timing.t[None, :]), axis=1) > 2e-5]  # away from the nodes
+    eps = 1e-6
+    s_lo, sd_lo, sdd_lo, _ = timing.state_at(t - eps)
+    s_hi, sd_hi, sdd_hi, _ = timing.state_at(t + eps)
+    _, sd, sdd, sddd = timing.state_at(t)
+    np.testing.assert_allclose((s_hi - s_lo) / (2 * eps), sd, atol=1e-7)
+    np.testing.assert_allclose((sd_hi - sd_lo) / (2 * eps), sdd, atol=1e-6)
+    np.testing.assert_allclose((sdd_hi - sdd_lo) / (2 * eps), sddd, atol=1e-5)
+    # x(s) is the segment's quadratic, and at_time / time_at are inverse
+    s, sd = timing.at_time(t)[:2]
+    np.testing.assert_allclose(timing.x_at(s), sd**2, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(timing.time_at(s), t, rtol=1e-10, atol=1e-12)
+
+
+def test_a_harmonic_segment_is_a_sine():
+    """u from 0 to -1 over [0, 1] from speed 1: s_ddot = -s, so s = sin t, at rest at s = 1, t = pi / 2."""
+    timing = PathTiming(np.array([0.0, 1.0]), np.array([1.0, 0.0]), np.array([0.0]))
+    assert timing.u_end[0] == pytest.approx(-1.0) and timing.duration == pytest.approx(np.pi / 2, rel=1e-13)
+    t = np.linspace(0.0, np.pi / 2, 50)
+    s, sd, sdd = timing.at_time(t)
+    np.testing.assert_allclose(s, np.sin(t), atol=1e-13)
+    np.testing.assert_allclose(sd, np.cos(t), atol=1e-12)
+    np.testing.assert_allclose(sdd, -np.sin(t), atol=1e-12)
+
+
+def test_a_strongly_curved_segment_takes_the_first_crossing():
+    """From rest with u 0.17 -> -0.085 over 1.226 (k = -0.208: harmonic), the path reaches the end at
+    w t = 2 pi / 3 (w = sqrt(0.208)), long before it would turn back: the guess from the speeds at
+    the ends (7.6 s) is past that turning point (6.9 s) and must not be taken."""
+    h, u0, k = 1.22624083, 0.17012208, -0.20810196
+    x1 = 2 * u0 * h + k * h**2
+    timing = PathTiming(np.array([0.0, h]), np.array([0.0, x1]), np.array([u0]))
+    w = np.sqrt(-k)
+    expected = np.arccos(1 - h * w**2 / u0) / w  # s = u0 (1 - cos w t) / w^2
+    assert timing.duration == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "x, u_start",
+    [
+        ([0.0, 1.0], [0.0]),  # leaves rest with no path acceleration: never starts
+        ([1.0, 0.0], [-1.0]),  # u_end = 0 at the end at rest: x ~ (s - 1)^2, never arrives
+        ([1.0, 1.0], [-3.0]),  # x dips below 0 inside: the motion stops there
+    ],
+)
+def test_a_linear_segment_that_never_ends_is_rejected(x, u_start):
+    with pytest.raises(ValueError):
+        PathTiming(np.array([0.0, 1.0]), np.array(x), np.array(u_start))
+
+
 # -- sample_times ---------------------------------------------------------------------------------
 
 
