@@ -78,11 +78,11 @@ class TrajectoryProblem:
 @dataclass(frozen=True)
 class Grid:
     """The solver's discretisation: path positions ``s``, path speeds ``s_dot`` at them, path
-    accelerations ``s_ddot`` (TOPP-RA: constant per stage, one fewer; CasADi: per node), and for
-    the CasADi objectives the path jerk per stage ``s_dddot`` and the node times ``time`` (s).
-    TOPP-RA, when the problem asks for it: ``s_dot_max``, the maximum velocity curve, the largest
-    path speed at each grid point that its limits admit with some path acceleration (so
-    s_dot <= s_dot_max), 0 at corners."""
+    accelerations ``s_ddot`` (TOPP-RA: at each stage's start, one fewer, and ``s_ddot_end`` at its
+    end, linear in s between; CasADi: per node), the node times ``time`` (s), and for the CasADi
+    objectives the path jerk per stage ``s_dddot``. TOPP-RA, when the problem asks for it:
+    ``s_dot_max``, the maximum velocity curve, the largest path speed at each grid point that its
+    limits admit with some path acceleration (so s_dot <= s_dot_max), 0 at corners."""
 
     s: np.ndarray
     s_dot: np.ndarray
@@ -90,6 +90,7 @@ class Grid:
     s_dddot: np.ndarray | None = None
     time: np.ndarray | None = None
     s_dot_max: np.ndarray | None = None
+    s_ddot_end: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -320,9 +321,10 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
     timing = result.trajectory.timing
     return _Solved(
         result.trajectory,
-        Grid(timing.s, timing.s_dot, timing.s_ddot, s_dot_max=result.s_dot_max),
+        Grid(timing.s, timing.s_dot, timing.u_start, time=timing.t, s_dot_max=result.s_dot_max,
+             s_ddot_end=timing.u_end),
         SolverReport(
-            method="toppra-seidel-interpolation",
+            method=f"toppra-{result.scheme}",
             gridpoints=result.grid_size,
             estimated_excess=None if np.isnan(result.estimated_excess) else result.estimated_excess,
             converged=result.converged,

@@ -248,7 +248,8 @@ def trajectory_body(solution: Solution, req: TrajectoryRequest) -> dict:
     }
     if req.include_grid:
         body["grid"] = {k: v for k, v in (("s", grid.s), ("s_dot", grid.s_dot), ("s_ddot", grid.s_ddot),
-                                          ("s_dddot", grid.s_dddot), ("time", grid.time),
+                                          ("s_ddot_end", grid.s_ddot_end), ("s_dddot", grid.s_dddot),
+                                          ("time", grid.time),
                                           ("s_dot_max", grid.s_dot_max)) if v is not None}
     if solution.path_deviation is not None:
         d = solution.path_deviation

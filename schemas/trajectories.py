@@ -354,11 +354,12 @@ class Grid(Answer):
     s: list[float] = Field(description="grid of path positions (knot units)")
     s_dot: list[float] = Field(description="path units/s; path speed at each grid point")
     s_ddot: list[float] = Field(
-        description="TOPP-RA: constant path acceleration on each stage (one fewer); "
-        "CasADi objectives: path acceleration at each grid point"
+        description="TOPP-RA: path acceleration at the start of each stage (one fewer), linear in s up to "
+        "s_ddot_end; CasADi objectives: path acceleration at each grid point"
     )
+    s_ddot_end: list[float] | None = Field(None, description="TOPP-RA: path acceleration at the end of each stage")
     s_dddot: list[float] | None = Field(None, description="CasADi objectives: constant path jerk on each stage")
-    time: list[float] | None = Field(None, description="CasADi objectives: s; time of each grid point")
+    time: list[float] | None = Field(None, description="s; time of each grid point")
     s_dot_max: list[float] | None = Field(
         None,
         description="TOPP-RA: path units/s; the maximum velocity curve, the largest path speed at each grid point "
@@ -396,7 +397,8 @@ class CheckReport(Answer):
 
 class SolverReport(Answer):
     method: str = Field(
-        description="toppra-seidel-interpolation (objective time), scp-lp-path-parameter-constant-jerk (time with "
+        description="toppra-trapezoidal (objective time; toppra-interpolation where a run needed toppra's "
+        "Interpolation scheme), scp-lp-path-parameter-constant-jerk (time with "
         "limits.jerk on a path without corners) or casadi-ipopt-piecewise-constant-path-jerk (the others)"
     )
     gridpoints: int = Field(

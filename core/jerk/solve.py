@@ -54,6 +54,10 @@ PILOT_ITERATIONS = 16  # the pilot only times the fine grid
 COARSE_ITERATIONS = 10  # the coarse grid starts from the fine solution
 ROUND_ITERATIONS = 6  # a round starts from the last solution, with tighter margins
 STAGES_PER_PIECE = 3
+# The rounds check CHECK_DENSITY x as densely as core.verify: the joint jerk's peaks inside a stage
+# (a polynomial of high degree in t) fall between the check's samples, and the answer must pass
+# that check whatever the peaks' phase (0.14% over at 4x density on a blended Panda path).
+CHECK_DENSITY = 3
 MIN_STAGES, MAX_STAGES = 120, 1200
 MAX_ROUNDS = 6
 ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
@@ -114,13 +118,12 @@ class Run:
         return Model(self.path, self.limits, self.robot, r, self.x_start, self.x_end)
 
     def topp_bound(self, m: Model) -> tuple[np.ndarray, np.ndarray]:
-        """TOPP-RA's x at the evaluation points (N, F) (exact: x is linear in s on its stages) and
-        a z from it (x at the nodes, a = 0)."""
+        """TOPP-RA's x at the evaluation points (N, F) (exact: its timing's x(s)) and a z from it
+        (x at the nodes, a = 0)."""
         tm = self.topp.timing
         s = m.s_of((m.r[:-1, None] + m.d[:, None] * FRACTIONS).ravel())
-        i = np.clip(np.searchsorted(tm.s, s, side="right") - 1, 0, tm.s.size - 2)
-        x = np.maximum(tm.x[i] + 2 * tm.s_ddot[i] * (s - tm.s[i]), 0.0) * self.scale**2
-        xn = np.interp(m.s_of(m.r), tm.s, tm.x) * self.scale**2
+        x = tm.x_at(s) * self.scale**2
+        xn = tm.x_at(m.s_of(m.r)) * self.scale**2
         return x.reshape(m.N, -1), np.concatenate([xn, np.zeros_like(xn)])
 
     def topp_times(self) -> tuple[np.ndarray, np.ndarray]:
@@ -260,7 +263,7 @@ def time_optimal_jerk(
     margins = {q: np.full(fine.N, v) for q, v in MARGINS.items()}
     z = sol_f.z
     traj = run.trajectory(fine, z)
-    report = verify.check(traj, limits, check_robot)
+    report = verify.check(traj, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
     last: dict[str, float] = {}
     for _ in range(MAX_ROUNDS):
         logger.debug("jerk: dense check %s", report.max_ratio)
@@ -277,7 +280,7 @@ def time_optimal_jerk(
         bound, _ = run.carried(fine, z, fine, 0.0)
         z = run.solve(fine, bound, z, margins, iterations=ROUND_ITERATIONS, picard=False).z
         traj = run.trajectory(fine, z)
-        report = verify.check(traj, limits, check_robot)
+        report = verify.check(traj, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
     return JerkResult(traj, topp.duration, topp, float(excess), bool(excess <= CONVERGED), run.solves,
                       run.lp_iterations, run.lp_seconds, report)
@@ -301,7 +304,7 @@ class LpCost:
 
 def stage_ratios(traj: StageJerkTrajectory, limits: Limits, robot) -> dict[str, np.ndarray]:
     """Per stage (N,), the largest |value| / limit of every limited quantity on the dense check's samples."""
-    t = verify.check_times(traj)
+    t = verify.check_times(traj, CHECK_DENSITY * verify.PER_PIECE)
     data = traj.evaluate_with_torques(t, robot, jerk=limits.jerk is not None)
     N = traj.t.size - 1
     k = np.clip(np.searchsorted(traj.t, t, side="right") - 1, 0, N - 1)

@@ -1,112 +1,126 @@
 """The adaptive grid: how many stages, and where, for a duration within a tolerance of the optimum.
 
-The duration on a uniform grid of N stages exceeds the true minimum time by roughly C / N (first
-order). ``adaptive`` measures C with two coarse pilots, grades a grid by where the pilot's error is
-made (core.topp.grid.error_density, graded_grid) and confirms the accuracy by solving that grid
-with a quarter and all of its stages; ``first_order_error`` is the estimate from two solves.
-``repair_stages`` then bisects the stages whose interior breaks a limit. Both solve through one
-``GridSolver`` (core.topp.passes), whose record of solves the estimates are read from. Tolerances
-are relative excesses of the duration (dimensionless); grids are sigma in [0, 1], x = sigma_dot^2.
+``adaptive`` solves the run on a pilot grid (uniform inside each knot interval) and on its
+bisections, one after the other, and reads the discretisation error of the last solve off the
+drops of the duration between them (``refinement_error``): with e(N) ~ C / N^p, the order p is
+measured from three successive solves (about 2 for the trapezoidal scheme on smooth stretches, 1 for
+the Interpolation scheme) and the last drop divided by 2^p - 1. ``repair_stages`` then bisects the
+stages whose interior breaks a limit, which a switch between limits needs several times over. Both
+solve through one ``GridSolver`` (core.topp.passes), whose record of solves the estimates are read
+from. Tolerances are relative excesses of the duration (dimensionless); grids are sigma in [0, 1],
+x = sigma_dot^2.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .grid import bisect, error_density, graded_grid, pilot_grid, with_knots
+from .grid import bisect, pilot_grid
 from .passes import GridSolver, stage_excess
 
 DEFAULT_TOLERANCE = 5e-4  # target relative excess of the duration over the true minimum
 PILOT_STAGES = 200
-AIM = 0.5  # the graded grid is sized for AIM x tolerance ...
-ACCEPT = 0.9  # ... and accepted when the measured estimate is below ACCEPT x tolerance
-CHECK_RATIO = 4  # the accuracy check solves the graded grid with 1 / CHECK_RATIO of its stages
-MAX_STAGES = 20_000
+ACCEPT = 0.9  # an estimate below ACCEPT x tolerance is accepted
+MAX_STAGES = 80_000
 AGREE = 0.1  # two solves this close (x the accepted excess) agree, whichever is faster
-MAX_REPAIRS = 6  # rounds of splitting stages whose interior breaks a limit ...
+ORDER_RANGE = (0.5, 2.0)  # a measured order is used within these bounds (beyond 2: noise, not gain)
+MAX_REPAIRS = 16  # rounds of splitting stages whose interior breaks a limit ...
 REPAIR_TOLERANCE = 5e-4  # ... by more than this (half of core.verify's tolerance)
+MAX_PIECES = 8  # a stage is split into at most this many in one round
+UNCHANGED = 1e-6  # a stage whose x and u moved less than this (x their largest) keeps its excess
 
 
-def first_order_error(t_coarse: float, n_coarse: int, t_fine: float, n_fine: int) -> float:
-    """Relative excess of the finer of two solves, if T(N) = T* + C / N; NaN if T grew with N.
+def refinement_error(durations: list[float], accept: float = 0.0) -> tuple[float, float]:
+    """(relative excess of the last duration over the limit of the sequence, order used) for
+    durations (s) of solves on grids each of which bisects the one before; NaN where the drops say
+    nothing (one solve, or the last finer solve slower beyond ``AGREE`` x ``accept``).
 
-    ``t_coarse`` / ``t_fine``: durations (s) of solves on ``n_coarse`` < ``n_fine`` stages.
+    With e(N) ~ C / N^p, the last drop T_{-2} - T_{-1} = e_{-2} - e_{-1} is (2^p - 1) times the last
+    solve's excess. p is the smaller of log2 of the ratios of the last three drops, at most 2: a
+    feature the grid does not resolve yet (a short ramp inside the first stage) makes one ratio
+    look like order 3.6 and then the next like 1; with fewer than three drops, p = 1 (first order,
+    the larger estimate). Below ORDER_RANGE's floor the solves are not yet in their asymptotic
+    regime and the estimate is made as if convergence were that slow.
     """
-    drop = (t_coarse - t_fine) / t_fine
-    if drop < -1e-7:  # finer and slower beyond rounding: not in the first-order regime, no estimate
-        return float("nan")
-    return max(drop, 0.0) / (n_fine / n_coarse - 1.0)
-
-
-def _last_error(solver: GridSolver, accept: float) -> float:
-    """``first_order_error`` of the solver's last solve against the one before it; where the finer
-    was slower but by less than AGREE x ``accept`` (toppra's safeguards, TINY per stage, make a
-    straight line 1e-5 slower at 6400 stages than at 100), the two agree: their difference."""
-    (n_coarse, t_coarse), (n_fine, t_fine) = solver.iterations[-2:]
-    error = first_order_error(t_coarse, n_coarse - 1, t_fine, n_fine - 1)
-    change = abs(t_coarse - t_fine) / t_fine
-    return change if np.isnan(error) and change <= AGREE * accept else error
+    if len(durations) < 2:
+        return float("nan"), float("nan")
+    t_last = durations[-1]
+    drops = -np.diff(durations[-4:]) / t_last
+    drop = drops[-1]
+    if drop < 0:  # finer and slower: toppra-style safeguards (TINY per stage) or no regime at all
+        return (-drop, float("nan")) if -drop <= AGREE * accept else (float("nan"), float("nan"))
+    order = 1.0
+    if drops.size == 3 and np.all(drops > 0):
+        order = float(np.clip(np.log2(drops[:-1] / drops[1:]).min(), *ORDER_RANGE))
+    return drop / (2.0**order - 1.0), order
 
 
 def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.ndarray):
-    """Pilot solves, then graded grids refined until their measured error is below ``tolerance``.
+    """Pilot solves, then bisections until their measured error is below ``tolerance``.
 
-    Two pilots, uniform within each knot interval with N/2 and N stages (the finer bisects the
-    coarser), measure the first-order discretisation error e(N) ~ C / N by their difference;
-    ``error_density`` of the finer pilot says where that error is made. The graded grid follows
-    that density with the number of stages predicted to reach ``tolerance``; it is solved with a
-    quarter and with all of its stages, and their difference, the same first-order estimate, must
-    confirm the prediction. Otherwise the stages grow as the measured error says and the estimate
-    is repeated against the previous grid; a pair of solves whose duration grew with the number of
-    stages gives no estimate and doubles the stages. Every grid contains the path's knots, where
-    the third derivative of the spline jumps. ``solver`` solves the run and records the solves,
-    ``max_stages`` caps the stages, ``knots`` (K,) are the path's knots in sigma. Returns (grid
-    (N+1,), squared speeds x (N+1,), estimated relative excess of the duration over the optimum,
-    whether that estimate is within ``tolerance``).
+    The first grid has PILOT_STAGES / 2 stages (fewer for a tolerance looser than the default),
+    uniform within each knot interval (every grid
+    contains the path's knots, where the third derivative of the spline jumps); each next grid
+    bisects every stage of the one before, until ``refinement_error`` of the solves is within
+    ACCEPT x ``tolerance`` or the next grid would exceed ``max_stages``. ``solver`` solves the run
+    and records the solves, ``knots`` (K,) are the path's knots in sigma. Returns (grid (N+1,),
+    squared speeds x (N+1,), path accelerations u (N,), estimated relative excess of the duration
+    over the optimum, whether that estimate is within ``tolerance``).
     """
     accept = ACCEPT * tolerance
-    coarse = pilot_grid(knots, PILOT_STAGES // 2)
-    pilot = bisect(coarse)
-    solver.solve(coarse)
-    x_pilot = solver.solve(pilot)
-    error = _last_error(solver, accept)
-    while not np.isfinite(error) and 2 * (pilot.size - 1) <= max_stages:
-        coarse, pilot = pilot, bisect(pilot)
-        x_pilot = solver.solve(pilot)
-        error = _last_error(solver, accept)
-    if error <= accept or not np.isfinite(error):
-        return pilot, x_pilot, error, bool(error <= accept)
-    n_pilot = pilot.size - 1
-    k = error_density(pilot, x_pilot)
-    k *= error * n_pilot / max(float((k * np.diff(pilot)).sum()), 1e-300)  # uniform gives C / N
-    _, factor = graded_grid(pilot, k, n_pilot)
-    stages = int(np.clip(np.ceil(factor / (AIM * tolerance)), n_pilot, max_stages))
-    stages += -stages % CHECK_RATIO  # so the check grid is a subset and its dynamics are reused
-    previous = with_knots(graded_grid(pilot, k, stages // CHECK_RATIO)[0], knots)
-    solver.solve(previous)
+    # A looser tolerance starts coarser (the error falls about as 1 / N^2), down to an eighth.
+    first = PILOT_STAGES / 2 * np.sqrt(DEFAULT_TOLERANCE / tolerance)
+    grid = pilot_grid(knots, int(np.clip(first, PILOT_STAGES / 8, PILOT_STAGES / 2)))
+    durations: list[float] = []
     while True:
-        grid = with_knots(graded_grid(pilot, k, stages)[0], knots)
-        x = solver.solve(grid)
-        error = _last_error(solver, accept)
-        if error <= accept or grid.size - 1 >= max_stages:
-            return grid, x, error, bool(error <= accept)
-        wanted = stages * error / (AIM * tolerance) if np.isfinite(error) else 2 * stages
-        grown = int(min(max_stages, max(1.25 * stages, np.ceil(wanted))))
-        previous, stages = grid, grown + (-grown % CHECK_RATIO)
+        x, u = solver.solve(grid)
+        durations.append(solver.iterations[-1][1])
+        error, _ = refinement_error(durations, accept)
+        if error <= accept or 2 * (grid.size - 1) > max_stages:
+            return grid, x, u, error, bool(error <= accept)
+        grid = bisect(grid)
 
 
-def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, max_stages: int,
+def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, u: np.ndarray, max_stages: int,
                   rounds: int = MAX_REPAIRS):
-    """Bisect the stages of a solution x (N+1,) on ``sigma`` whose interior breaks a limit by more
-    than ``REPAIR_TOLERANCE`` (``stage_excess``), and their neighbours, and solve again; at most
-    ``rounds`` rounds, and none that would exceed ``max_stages``. Returns (grid, x)."""
+    """Bisect the stages of a solution x (N+1,), u (N,) on ``sigma`` whose interior breaks a limit
+    by more than ``REPAIR_TOLERANCE`` (``stage_excess``), and their neighbours, and solve again; at
+    most ``rounds`` rounds, and none that would exceed ``max_stages``. A switch between limits
+    breaks them inside its stage in proportion to the stage's length, so it takes several rounds;
+    each measures only the stages whose solution changed. Returns (grid, x, u)."""
+    data = solver.data
+    excess = stage_excess(data, sigma, x, u)
     for _ in range(rounds):
-        over = stage_excess(solver.data, sigma, x) > REPAIR_TOLERANCE
-        if not over.any() or sigma.size - 1 + over.sum() > max_stages:
+        over = excess > REPAIR_TOLERANCE
+        if not over.any():
             break
-        # Bisect the stages that break a limit inside, and their neighbours.
-        over[1:] |= over[:-1].copy()
-        over[:-1] |= over[1:].copy()
-        sigma = np.union1d(sigma, sigma[:-1][over] + 0.5 * np.diff(sigma)[over])
-        x = solver.solve(sigma)
-    return sigma, x
+        # Split the stages that break a limit inside, and their neighbours, into as many pieces as
+        # the excess is over the tolerance (2 to MAX_PIECES): at a switch between limits the excess
+        # is first order in the stage length, and the switch is as likely to sit in a neighbour
+        # after the next solve.
+        wanted = np.clip(np.ceil(excess / REPAIR_TOLERANCE), 2, MAX_PIECES).astype(int)
+        pieces = np.where(over, wanted, 0)
+        pieces[1:] = np.maximum(pieces[1:], pieces[:-1])
+        pieces[:-1] = np.maximum(pieces[:-1], np.where(over, wanted, 0)[1:])
+        if sigma.size - 1 + (pieces - 1).clip(0).sum() > max_stages:
+            break
+        split = pieces > 0
+        frac = [np.arange(1, p) / p for p in pieces[split]]
+        h = np.diff(sigma)
+        inner = np.repeat(sigma[:-1][split], pieces[split] - 1) + np.repeat(h[split], pieces[split] - 1) * (
+            np.concatenate(frac))
+        finer = np.union1d(sigma, inner)
+        x_new, u_new = solver.solve(finer)
+        # A stage not split whose ends and start acceleration did not move keeps its excess.
+        at = np.searchsorted(finer, sigma)
+        kept = np.flatnonzero(~split)
+        x_moved = np.abs(x_new[at] - x) > UNCHANGED * x.max()
+        u_moved = np.abs(u_new[at[:-1]] - u) > UNCHANGED * np.abs(u).max()
+        same = kept[~(x_moved[kept] | x_moved[kept + 1] | u_moved[kept])]
+        known = np.full(finer.size - 1, np.nan)
+        known[at[same]] = excess[same]
+        todo = np.flatnonzero(np.isnan(known))
+        known[todo] = stage_excess(data, finer, x_new, u_new, todo)
+        sigma, x, u, excess = finer, x_new, u_new, known
+    return sigma, x, u
+

@@ -147,16 +147,17 @@ class UnitPath:
         self.path_interval = np.array([0.0, R])
 
 
-def boxes(data: GridData) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+def boxes(data: GridData, corner_sides: bool = True) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """The acceleration and torque limits on the grid of ``data`` as boxes |a u + b x + c| <= bound,
     in r = R sigma units (u_r = R u_sigma, x_r = R^2 x_sigma): (a, b, c) (N+1, n) per grid point and
-    bound (n,) per box; each holds at both ends of every stage (Interpolation scheme)."""
+    bound (n,) per box; each holds at both ends of every stage (Interpolation scheme). Without
+    ``corner_sides`` the last point of a run that ends at a corner holds its own side only."""
     R = data.R
     out = []
     # A run ending at a corner stops there (x = 0), where a trajectory evaluated exactly at the
     # corner reads the next run's q' (core.paths): its last node must hold both sides, |q'_j u| <= a_j
     # for each (the q'' x term is zero), and |m_j u + g_j| <= tau_j with m of each side.
-    other = data.end_other
+    other = data.end_other if corner_sides else None
     if data.limits.acceleration is not None:
         a = data.dq / R
         if other is not None:
@@ -276,3 +277,33 @@ def _highest_admissible(a, b, c, bound, x_cap):
         # dh >= 0 with h < 0: the admissible speeds, if any, lie above the bound; none below it
         x = np.where(short, np.where(dh < 0, x - h / np.where(dh < 0, dh, -1.0), 0.0), x)
     return np.maximum(x, 0.0)
+
+
+def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The trapezoidal scheme's constraints at each grid point, in r units: A, B, C (N+1, M) with
+    A u + B x + C <= 0 at point i for (u, x) = (u_i, x_i), the path acceleration and squared speed
+    there, and the speed bound y_max (N+2,) of the staggered states (see core.topp.stagewise): the
+    acceleration and torque ``boxes`` at the point, its speed bound x_i <= x_max_i, x_i >= 0; and
+    for the state between points i-1 and i, which is x at that stage's middle to O(h^2), the speed
+    bound there. Joints whose bound is infinite give no rows."""
+    R = data.R
+    cols = []
+    # A run's end at a corner holds its own side only: its linear u reaches the corner's value
+    # only in the limit, and a sample at the corner reads the next run (core.trajectory.PathTiming
+    # keeps s inside a stage before its end time); holding both sides there, as the Interpolation
+    # scheme's constant u must, costs O(sqrt(h)) here (an L path at 3x: 3e-3 at 12800 stages).
+    for a, b, c, bound in boxes(data, corner_sides=False):
+        live = np.isfinite(bound)
+        a, b, c, bound = a[:, live], b[:, live], c[:, live], np.asarray(bound, float)[live]
+        cols += [(a, b, c - bound), (-a, -b, -c - bound)]
+    x_max = data.velocity_bound() * R**2
+    ones = np.ones((x_max.size, 1))
+    cols += [(0 * ones, ones, -x_max[:, None]), (0 * ones, -ones, 0 * ones)]
+    A, B, C = (np.ascontiguousarray(np.hstack([col[k] for col in cols])) for k in range(3))
+    y_max = np.concatenate(([x_max[0]], np.full(x_max.size - 1, data.x_cap * R**2), [x_max[-1]]))
+    if data.speed_limited:
+        sigma = data.sigma
+        middle = data.s0 + data.length * (sigma[:-1] + 0.5 * np.diff(sigma))
+        dq = data.path(middle, 1) * data.length
+        y_max[1:-1] = np.minimum(data.speed_x_bound(middle, dq) * R**2, y_max[1:-1])
+    return A, B, C, y_max

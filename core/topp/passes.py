@@ -1,11 +1,12 @@
 """TOPP-RA's passes on a given grid, and what a solution on that grid does between its points.
 
 ``reachability_pass``: the backward pass (controllable sets K (N+1, 2) of x) and the greedy forward
-pass (x (N+1,)) on toppra's seidel solver wrapper. ``solve_on_grid`` runs it on a grid of sigma
-(N+1,) for a ``GridData``; ``GridSolver`` does so for one corner-free run with its boundary speeds,
-raises core's typed errors when there is no solution, and records each solve. ``stage_excess``
-measures how far a solution breaks a limit inside its stages. x = sigma_dot^2 in sigma units
-((1/s)^2) unless said otherwise; toppra sees r = R sigma units.
+pass (x (N+1,)) on toppra's seidel solver wrapper. ``solve_on_grid`` runs the Interpolation scheme
+on a grid of sigma (N+1,) for a ``GridData``; ``GridSolver`` solves one corner-free run with its
+boundary speeds, by the trapezoidal scheme (core.topp.stagewise) where it can and by Interpolation
+where not, raises core's typed errors when there is no solution, and records each solve.
+``stage_excess`` measures how far a solution breaks a limit inside its stages. x = sigma_dot^2 and
+u = sigma_ddot in sigma units unless said otherwise; toppra sees r = R sigma units.
 """
 
 from __future__ import annotations
@@ -108,84 +109,129 @@ class GridSolver:
         self.x_start, self.x_end = x_start, x_end
         self.sd_start, self.sd_end = sd_start, sd_end
         self._iterations: list[tuple[int, float]] = []
+        self.scheme = ""  # of the last solve: "trapezoidal" or "interpolation"
 
     @property
     def iterations(self) -> list[tuple[int, float]]:
         return list(self._iterations)
 
-    def solve(self, sigma: np.ndarray) -> np.ndarray:
-        """Squared speeds x (N+1,) in sigma units on grid ``sigma`` (N+1,).
+    def solve(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Squared speeds x (N+1,) and the path acceleration at each stage's start u (N,), in sigma
+        units, on grid ``sigma`` (N+1,): the trapezoidal scheme (core.topp.stagewise) where the
+        compiled passes are built; where they are not, or the scheme finds no solution (its limits
+        hold at the grid points with a linear u, a slightly different set from the Interpolation
+        scheme's), the Interpolation scheme, read with constant u per stage.
 
         Raises the most specific ``Infeasible`` (or ``InvalidInput`` for a grid that cannot move)
-        there is, or ``SolverFailed``, when toppra finds no solution.
+        there is, or ``SolverFailed``, when neither finds a solution.
         """
         data = self.data
-        x, K = solve_on_grid(data, sigma, self.x_start, self.x_end)
-        if x is None:
-            constraints = path_constraints(data)
-            raise diagnose(data, constraints, K, sigma, self.x_start, self.x_end, self.sd_start, self.sd_end)
+        found = stagewise.compiled_trapezoid(data, sigma, self.x_start, self.x_end) if stagewise.available() else None
+        if found is not None:
+            x, u = found
+            u = _without_stops(sigma, x, u)
+            self.scheme = "trapezoidal"
+        else:
+            self.scheme = "interpolation"
+            x, K = solve_on_grid(data, sigma, self.x_start, self.x_end)
+            if x is None:
+                constraints = path_constraints(data)
+                raise diagnose(data, constraints, K, sigma, self.x_start, self.x_end, self.sd_start, self.sd_end)
+            u = np.diff(x) / (2.0 * np.diff(sigma))
         check_moving(data, sigma, x)
-        self._iterations.append((sigma.size, PathTiming(sigma, x).duration))
-        return x
+        self._iterations.append((sigma.size, PathTiming(sigma, x, u).duration))
+        return x, u
 
 
-def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Largest |value| / limit - 1 (N,) inside each stage of a solution x (N+1,) on ``sigma``.
-
-    The Interpolation scheme holds acceleration and torque limits at both ends of every stage,
-    and the solve bounds joint speeds at three interior points; in between, the values follow the
-    path's curvature, and on stages where that changes fast (dense or noisy waypoints, a joint
-    turning) they overshoot. Measured here with x(s) = x_i + 2 (s - s_i) u_i, exact on the
-    stage: acceleration and torque (one RNEA of the joint state) at 1/4, 1/2 and 3/4 of the stage
-    (the acceleration is quadratic in s there, but its peak need not be in the middle: a sharp
-    bend of a task-space path's joint spline put it 0.7% over with the middle 10% under) and at
-    every path knot inside a stage (a caller's grid need not contain them; there the third
-    derivative of the spline jumps and the torque has a kink, its peak: 0.11% over on a UR10
-    planner path where the quarters read 0.047%), and speed halfway between the points the solve
-    bounds it at.
-    """
-    limits = data.limits
+def _without_stops(sigma: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``u`` with the constant reading on the stages where the linear one would not move in finite
+    time: a convex x(s) that dips to 0 inside the stage (it holds the limits only at the ends, and
+    the motion would stop there), and a stage with an end at rest whose path acceleration there
+    is less than half the constant reading's (x(s) ~ (s - s_end)^2 at the end takes forever: 3
+    grid points on a long path braked with u = -8e-9 at the last)."""
     h = np.diff(sigma)
-    u = np.diff(x) / (2.0 * h)
-    worst = np.zeros(h.size)
+    mean = np.diff(x) / (2.0 * h)
+    k = 2.0 * (mean - u) / h
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(k > 0, -u / k, -1.0)
+        dip = np.where((vertex > 0) & (vertex < h), x[:-1] - u * u / k, np.inf)
+    u_end = 2.0 * mean - u
+    flat = ((x[:-1] == 0) & (u < 0.5 * mean)) | ((x[1:] == 0) & (u_end > 0.5 * mean))
+    return np.where((dip <= 0.0) | flat, mean, u)
+
+
+def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray,
+                 stages: np.ndarray | None = None) -> np.ndarray:
+    """Largest |value| / limit - 1 inside each stage of a solution x (N+1,), u (N,) (the path
+    acceleration at each stage's start, linear in s up to the end's, see core.trajectory.PathTiming)
+    on ``sigma``: (N,), or for the stage indices ``stages`` only (K,).
+
+    Both schemes hold acceleration and torque limits at both ends of every stage, and bound joint
+    speeds at interior points; in between, the values follow the path's curvature, and on stages
+    where that changes fast (dense or noisy waypoints, a joint turning, a switch between limits,
+    where the trapezoidal scheme's linear u crosses from one bound to the other) they overshoot.
+    Measured here with the stage's exact x(s) and u(s): acceleration and torque (one RNEA of the
+    joint state) at 1/4, 1/2 and 3/4 of the stage (its peak need not be in the middle: a sharp bend
+    of a task-space path's joint spline put it 0.7% over with the middle 10% under), at the vertex
+    of the quadratic through those three, and at every path knot inside a stage (a caller's grid
+    need not contain them; there the third derivative of the spline jumps and the torque has a
+    kink, its peak: 0.11% over on a UR10 planner path where the quarters read 0.047%), and speed
+    halfway between the points the solve bounds it at.
+    """
+    stages = np.arange(sigma.size - 1) if stages is None else np.asarray(stages, int)
+    lo, hi = sigma[stages], sigma[stages + 1]
+    h = hi - lo
+    x0, u0 = x[stages], u[stages]
+    k = ((x[stages + 1] - x0) / h - 2.0 * u0) / h  # du/dsigma on each stage
+    n = stages.size
+    limits = data.limits
+    if n == 0:
+        return np.zeros(0)
+
+    def x_u(j, at):  # x and u at sigma ``at`` inside the j-th selected stage
+        d = at - lo[j]
+        return x0[j] + 2.0 * u0[j] * d + k[j] * d**2, u0[j] + k[j] * d
+
+    def spread(frac):  # (selected stage, sigma) at the fractions ``frac`` of every selected stage
+        return np.repeat(np.arange(n), frac.size), (lo[:, None] + h[:, None] * frac).ravel()
+
+    worst = np.zeros(n)
     if data.speed_limited:
         frac = (np.arange(VELOCITY_SUBSAMPLES + 1) + 0.5) / (VELOCITY_SUBSAMPLES + 1)
-        at = data.s0 + data.length * (sigma[:-1, None] + h[:, None] * frac).ravel()
-        x_at = (x[:-1, None] + 2.0 * (h * u)[:, None] * frac).ravel()
-        dq_at = data.path(at, 1) * data.length
+        j, at = spread(frac)
+        s_at = data.s0 + data.length * at
+        dq_at = data.path(s_at, 1) * data.length
         with np.errstate(divide="ignore", invalid="ignore"):
             # sqrt(x / x_max) is the largest speed ratio of the joints and the frame
-            ratio = np.sqrt(np.maximum(x_at, 0.0) / data.speed_x_bound(at, dq_at))
-        worst = np.nan_to_num(ratio, nan=0.0).reshape(-1, frac.size).max(axis=1)
+            ratio = np.sqrt(np.maximum(x_u(j, at)[0], 0.0) / data.speed_x_bound(s_at, dq_at))
+        worst = np.nan_to_num(ratio, nan=0.0).reshape(n, frac.size).max(axis=1)
     if limits.acceleration is None and limits.torque is None:
         return worst - 1.0
-    # Evaluation points (stage, sigma): the quarters of every stage, then the knots inside stages.
+    # Evaluation points (selected stage, sigma): the quarters of every stage, then the knots inside.
     frac = np.array([0.25, 0.5, 0.75])
-    stage = np.repeat(np.arange(h.size), frac.size)
-    at = (sigma[:-1, None] + h[:, None] * frac).ravel()
+    stage, at = spread(frac)
     knots = (data.path.breaks[1:-1] - data.s0) / data.length
-    k_stage = np.clip(np.searchsorted(sigma, knots, side="right") - 1, 0, h.size - 1)
-    inside = (knots > sigma[k_stage]) & (knots < sigma[k_stage + 1])
+    k_stage = np.clip(np.searchsorted(lo, knots, side="right") - 1, 0, n - 1)
+    inside = (knots > lo[k_stage]) & (knots < hi[k_stage])
     stage, at = np.concatenate((stage, k_stage[inside])), np.concatenate((at, knots[inside]))
     inner = data.s0 + data.length * at
-    x_in = x[stage] + 2.0 * u[stage] * (at - sigma[stage])
+    x_in, u_in = x_u(stage, at)
     dq = data.path(inner, 1) * data.length
     ddq = data.path(inner, 2) * data.length**2
-    qdd = dq * u[stage][:, None] + ddq * x_in[:, None]
+    qdd = dq * u_in[:, None] + ddq * x_in[:, None]
     if limits.acceleration is not None:
         # The acceleration's peak inside a stage: the vertex of the quadratic through its quarters,
         # for the joint it predicts nearest its limit, evaluated exactly (a caller's uniform grid of
         # 482 points on a 50-waypoint Panda path peaked at 0.9 of a stage, 0.14% over, unseen at the
         # quarters).
-        vertex = _quadratic_vertices(qdd[: stage.size - int(inside.sum())].reshape(h.size, frac.size, -1),
-                                     limits.acceleration)
+        vertex = _quadratic_vertices(qdd[: n * frac.size].reshape(n, frac.size, -1), limits.acceleration)
         peak = np.flatnonzero(np.isfinite(vertex))
         if peak.size:
-            at_v = sigma[peak] + h[peak] * vertex[peak]
+            at_v = lo[peak] + h[peak] * vertex[peak]
             s_v = data.s0 + data.length * at_v
-            x_v = x[peak] + 2.0 * u[peak] * (at_v - sigma[peak])
+            x_v, u_v = x_u(peak, at_v)
             dq_v = data.path(s_v, 1) * data.length
-            qdd_v = dq_v * u[peak][:, None] + data.path(s_v, 2) * data.length**2 * x_v[:, None]
+            qdd_v = dq_v * u_v[:, None] + data.path(s_v, 2) * data.length**2 * x_v[:, None]
             stage, inner = np.concatenate((stage, peak)), np.concatenate((inner, s_v))
             x_in = np.concatenate((x_in, x_v))
             dq, qdd = np.concatenate((dq, dq_v)), np.concatenate((qdd, qdd_v))

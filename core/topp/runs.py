@@ -39,6 +39,9 @@ class TimeOptimalResult:
     # With max_velocity_curve=True: the largest path speed (user s units per s) at each grid point
     # that the point's limits admit with some path acceleration; 0 at corners, where the path stops.
     s_dot_max: np.ndarray | None = None
+    # The discretisation of the final solves: "trapezoidal" (linear path acceleration per stage,
+    # core.topp.stagewise), or "interpolation" (toppra's, constant per stage) where a run needed it.
+    scheme: str = "trapezoidal"
 
     @property
     def grid_size(self) -> int:
@@ -157,6 +160,7 @@ def _time_optimal_corners(
     timings = [r.trajectory.timing for r in results]
     s = np.concatenate([timings[0].s] + [tm.s[1:] for tm in timings[1:]])
     x = np.concatenate([timings[0].x] + [tm.x[1:] for tm in timings[1:]])
+    u = np.concatenate([tm.u_start for tm in timings])
     at_corner = np.searchsorted(s, corners)
     s[at_corner], x[at_corner] = corners, 0.0  # exactly the knot, exactly at rest
     s[0], s[-1] = s0, s1
@@ -167,11 +171,12 @@ def _time_optimal_corners(
     excess = [r.estimated_excess for r in results]
     iterations = [it for r in results for it in r.iterations]
     return TimeOptimalResult(
-        PathTrajectory(path, PathTiming(s, x)),
+        PathTrajectory(path, PathTiming(s, x, u)),
         iterations,
         float("nan") if np.isnan(excess).any() else float(max(excess)),
         all(r.converged for r in results),
         s_dot_max,
+        "trapezoidal" if all(r.scheme == "trapezoidal" for r in results) else "interpolation",
     )
 
 
@@ -238,21 +243,26 @@ def _time_optimal_smooth(
         # A coarse grid (4 points on 50 waypoints) needs as many rounds as bisections to the room.
         room = max(max_stages, 2 * (fixed.size - 1))
         rounds = MAX_REPAIRS + int(np.ceil(np.log2(room / (fixed.size - 1))))
-        sigma, x = repair_stages(solver, fixed, solver.solve(fixed), room, rounds)
+        sigma, x, u = repair_stages(solver, fixed, *solver.solve(fixed), room, rounds)
         excess, converged = float("nan"), False
     else:
         knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points
         # Half the stage budget for accuracy, the rest to repair stages that break a limit inside.
-        sigma, x, excess, converged = adaptive(solver, tolerance, max_stages // 2, knots)
-        sigma, x = repair_stages(solver, sigma, x, max_stages)
+        sigma, x, u, excess, converged = adaptive(solver, tolerance, max_stages // 2, knots)
+        settled = solver.iterations[-1][1]
+        sigma, x, u = repair_stages(solver, sigma, x, u, max_stages)
+        # Splitting stages makes the motion slower only where the coarser one broke a limit inside:
+        # that slowdown is added to the estimate (a faster repaired motion keeps it as a bound).
+        excess += max(0.0, (solver.iterations[-1][1] - settled) / settled)
+        converged = converged and excess <= tolerance
 
     if converged and x.max() >= 0.5 * data.x_cap:
         converged = False  # the solver's speed cap, not a limit, decides part of the motion
-    timing = PathTiming(path.interval[0] + L * sigma, x * L**2)
+    timing = PathTiming(path.interval[0] + L * sigma, x * L**2, u * L)
     iterations = solver.iterations
     logger.debug("time_optimal: grids and durations %s", iterations)
     s_dot_max = None
     if max_velocity_curve:
         data.at(sigma)  # the last solve may have been on another grid
         s_dot_max = L * np.sqrt(max_velocity_curve_of(data))
-    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged, s_dot_max)
+    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged, s_dot_max, solver.scheme)

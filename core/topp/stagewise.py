@@ -1,16 +1,17 @@
-"""TOPP-RA's two passes in compiled code: the C kernel ``_stagewise.c`` on ``stage_rows``.
+"""TOPP-RA's two passes in compiled code: the C kernel ``_stagewise.c`` on precomputed LP rows.
 
-``compiled_pass(data, sigma, x_start, x_end)`` gives what ``solve_on_grid`` needs, x (N+1,) and the
-controllable sets K (N+1, 2) in sigma units, from the rows of every stage's LP (core.topp.constraints
-.stage_rows), without toppra's solver wrapper: no per-stage Python, no constraint objects. Each stage's
-LP in (u, x) is solved exactly (the admissible u at a given x form an interval whose width is concave
-and piecewise linear in x; Newton's method finds the extreme x), with the steps, constants and
-safeguards of core.topp.passes.reachability_pass, which stays the reference (tests/core compares
-them on toppra's own constraints).
+``compiled_pass(data, sigma, x_start, x_end)`` gives what ``solve_on_grid`` needs for the
+Interpolation scheme, x (N+1,) and the controllable sets K (N+1, 2) in sigma units, from the rows of
+every stage's LP (core.topp.constraints.stage_rows), without toppra's solver wrapper: no per-stage
+Python, no constraint objects. Each stage's LP in (u, x) is solved exactly (the admissible u at a
+given x form an interval whose width is concave and piecewise linear in x; Newton's method finds
+the extreme x), with the steps, constants and safeguards of core.topp.passes.reachability_pass,
+which stays the reference (tests/core compares them on toppra's own constraints).
+``compiled_trapezoid`` solves the trapezoidal scheme with the same kernel (see there).
 
 The kernel is built with the package (``pip install .``; setuptools' ext-modules, optional: without
-a C compiler the install goes on). ``available()`` says whether it loaded; without it solve_on_grid
-uses toppra's seidel wrapper and reachability_pass, with the same results, several times slower.
+a C compiler the install goes on). ``available()`` says whether it loaded; without it the solver
+uses toppra's seidel wrapper and reachability_pass on the Interpolation scheme, several times slower.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import logging
 
 import numpy as np
 
-from .constraints import GridData, stage_rows
+from .constraints import GridData, node_rows, stage_rows
 
 logger = logging.getLogger(__package__)
 
@@ -73,3 +74,65 @@ def compiled_pass(data: GridData, sigma: np.ndarray, x_start: float, x_end: floa
     deltas = np.ascontiguousarray(R * np.diff(sigma))
     status = kernel(n_stages, A.shape[1], A, B, C, xlo, xhi, deltas, x_start * R**2, x_end * R**2, K, xs)
     return (xs / R**2 if status == 0 else None), K / R**2
+
+
+def compiled_trapezoid(data: GridData, sigma: np.ndarray, x_start: float, x_end: float):
+    """The trapezoidal scheme on grid ``sigma`` (N+1,) of ``data`` (made to match it), boundary
+    squared speeds in sigma units: (x (N+1,), u_start (N,)) in sigma units, or None if the passes
+    find no solution.
+
+    The path acceleration u is linear in s on each stage, so x_{i+1} = x_i + h_i (u_i + u_{i+1})
+    (h_i the stage lengths) and the limits hold exactly at every grid point for (u_i, x_i). With
+    the staggered state y_i = x_i - h_{i-1} u_i (h_{-1} = h_N = 0; y_i is x at the middle of stage
+    i-1 to O(h^2)) this is TOPP-RA's own form, y_{i+1} = y_i + 2 d_i u_i with d_i = (h_{i-1} + h_i) / 2,
+    and each point's rows a u + b x + c <= 0 are the rows (a + h_{i-1} b) u + b y + c <= 0 of one
+    stage: the same kernel solves it, on N+1 stages whose ends are the stages' middles, and its
+    greedy answer is the discrete problem's time-optimal one as in TOPP-RA. The duration converges
+    at second order in h where the Interpolation scheme's constant u per stage converges at first;
+    between grid points the limits hold to O(h^2), to O(h) on a stage where the optimum's path
+    acceleration jumps (a switch between limits), which core.topp.adaptive.repair_stages splits.
+    """
+    kernel = _load()
+    data.at(sigma)
+    R = data.R
+    A, B, C, y_max = node_rows(data)
+    A, B, C = _with_neighbours_where_weak(A, B, C)
+    h = R * np.diff(sigma)
+    before = np.concatenate(([0.0], h))  # h_{i-1}
+    A = np.ascontiguousarray(A + before[:, None] * B)
+    delta = np.ascontiguousarray(0.5 * (before + np.concatenate((h, [0.0]))))
+    n_stages = sigma.size
+    K = np.zeros((n_stages + 1, 2))
+    ys = np.zeros(n_stages + 1)
+    y_low = np.zeros(n_stages + 1)
+    status = kernel(n_stages, A.shape[1], A, B, C, y_low, np.ascontiguousarray(y_max), delta, x_start * R**2,
+                    x_end * R**2, K, ys)
+    if status != 0:
+        return None
+    u = np.diff(ys) / (2.0 * delta)
+    x = np.maximum(ys[:-1] + before * u, 0.0)
+    return x / R**2, u[:-1] / R
+
+
+WEAK = 0.5  # a point whose rows bound u less than this x its neighbours' is near a zero-inertia point
+
+
+def _with_neighbours_where_weak(A: np.ndarray, B: np.ndarray, C: np.ndarray):
+    """The rows (N+1, M) with, at the points where they hardly bound u (largest |a| below WEAK x
+    the neighbours': q' ~ 0 for every joint, where a single joint turns), the neighbours' rows as
+    well. There any u holds the point's own limits, and the greedy pass takes u ~ x / h, which the
+    linear u of the two stages beside it carries to where q' is not small: 1.8% over an
+    acceleration limit where a one-joint path reverses."""
+    strength = np.abs(A).max(axis=1) if A.shape[1] else np.zeros(A.shape[0])
+    beside = np.maximum(np.concatenate(([0.0], strength[:-1])), np.concatenate((strength[1:], [0.0])))
+    weak = strength < WEAK * beside
+    if not weak.any():
+        return A, B, C
+    parts = [(A, B, C)]
+    for shift in (1, -1):  # the previous point's rows, then the next's
+        a, b, c = (np.roll(M, shift, axis=0) for M in (A, B, C))
+        keep = weak.copy()
+        keep[0 if shift == 1 else -1] = False  # no neighbour beyond the ends
+        parts.append((np.where(keep[:, None], a, 0.0), np.where(keep[:, None], b, 0.0),
+                      np.where(keep[:, None], c, -1.0)))
+    return tuple(np.ascontiguousarray(np.hstack([p[k] for p in parts])) for k in range(3))

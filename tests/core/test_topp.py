@@ -31,6 +31,7 @@ from core.limits import Limits
 from core.paths import JointPath
 from core.robots import load_builtin
 from core.topp import DEFAULT_TOLERANCE, GridData, stagewise, time_optimal
+from core.topp.adaptive import REPAIR_TOLERANCE
 from core.topp.passes import solve_on_grid
 from core.trajectory import PathTiming, PathTrajectory
 from tests.planner_paths import polyline
@@ -396,14 +397,15 @@ def test_adaptive_grid_is_within_tolerance_of_converged_reference_on_panda():
 @pytest.mark.parametrize("tolerance", [2e-4, 2e-3, 1e-2])
 def test_a_callers_tolerance_is_met_against_the_reference(tolerance):
     """``tolerance`` is the excess the caller accepts: converged means within it (against T*), and a
-    looser one is reached with fewer stages than the default."""
+    looser one is reached with fewer stages than the default (a tighter one with no fewer: the
+    estimate is conservative, so the default's grid may already meet it)."""
     path, limits, robot = panda_problem(seed=0)
     result = time_optimal(path, limits, robot, tolerance=tolerance)
     excess = rel(result.trajectory.duration, panda_reference(0))
     assert result.converged and result.estimated_excess <= tolerance
     assert -1e-4 <= excess <= tolerance
     default = time_optimal(path, limits, robot)
-    assert (result.grid_size > default.grid_size) if tolerance < DEFAULT_TOLERANCE else (
+    assert (result.grid_size >= default.grid_size) if tolerance < DEFAULT_TOLERANCE else (
         result.grid_size < default.grid_size)
     assert verify.check(result.trajectory, limits, robot).feasible
 
@@ -506,7 +508,7 @@ def test_grid_containing_the_knots_verifies(waypoints, velocity, acceleration):
     grid[-1] = path.interval[1]
     result = time_optimal(path, limits, gridpoints=grid)
     report = verify.check(result.trajectory, limits)
-    assert report.max_ratio["acceleration"] <= 1.0001, report.max_ratio
+    assert report.max_ratio["acceleration"] <= 1 + REPAIR_TOLERANCE, report.max_ratio
     assert report.feasible, report.max_ratio
 
 
@@ -532,8 +534,8 @@ def test_gridpoints_as_a_number_is_a_minimum(n):
     assert result.grid_size >= n and result.grid_size == result.iterations[-1][0]
     assert contains(result.trajectory.timing.s, np.linspace(*path.interval, n))
     assert verify.check(result.trajectory, limits).feasible
-    if n >= 401:  # fine enough already: nothing to split
-        assert result.grid_size == n
+    if n >= 401:  # fine enough already: only the stages around switches between limits are split
+        assert result.grid_size <= 1.5 * n
 
 
 def test_gridpoints_as_positions_are_a_minimum():
@@ -575,13 +577,17 @@ def test_one_stage_grid_from_rest_to_rest_is_invalid():
 
 
 def test_one_stage_grid_with_a_start_speed_moves():
-    """With a start speed one stage is enough: brake uniformly, x linear in s from v0^2 to 0."""
-    v, a, D = 1.0, 1.0, 1.0  # braking from v over D needs a >= v^2 / (2 D) = 0.5
+    """With a start speed one stage is enough. The trapezoidal scheme holds |u| <= a at both ends
+    with x_1 = x_0 + D (u_0 + u_1): the greedy u_0 = 0, u_1 = -1, and s_ddot = -s on the stage, so
+    s = sin t, which reaches D = 1 at rest at t = pi / 2 (braking uniformly would take 2; the
+    optimum, cruising then braking at a, 1.5)."""
+    v, a, D = 1.0, 1.0, 1.0
     path = JointPath([[0.0], [D]])
     limits = Limits.create(1, velocity=v, acceleration=a)
     result = time_optimal(path, limits, start_path_velocity=v, gridpoints=2)
     assert result.grid_size == 2
-    assert result.trajectory.duration == pytest.approx(2 * D / v, rel=1e-9)  # mean speed v / 2
+    assert result.trajectory.duration == pytest.approx(np.pi / 2, rel=1e-7)  # TINY safeguards
+    assert verify.check(result.trajectory, limits).feasible
 
 
 # -- the lean reachability pass against toppra's own ----------------------------------------------
@@ -704,20 +710,32 @@ def test_pilot_grids_subdivide_every_knot_interval():
     assert fine.size - 1 == 2 * (coarse.size - 1) and np.isin(coarse, fine).all()
 
 
+C = 1e-3  # the error constant of the made-up sequences below
+
+
 @pytest.mark.parametrize(
-    "t_coarse, n_coarse, t_fine, n_fine, expected",
-    [(1.02, 100, 1.01, 200, 0.01 / 1.01), (1.04, 100, 1.01, 400, 0.03 / 1.01 / 3), (1.0, 100, 1.0, 200, 0.0)],
+    "durations, expected, order",
+    [
+        ([1 + 2 * C, 1 + C], C / (1 + C), 1.0),  # two solves: first order, the larger estimate
+        ([1 + 8 * C, 1 + 4 * C, 1 + 2 * C, 1 + C], C / (1 + C), 1.0),  # e ~ C / N
+        ([1 + 64 * C, 1 + 16 * C, 1 + 4 * C, 1 + C], C / (1 + C), 2.0),  # e ~ C / N^2
+        ([1 + 512 * C, 1 + 64 * C, 1 + 8 * C, 1 + C], 7 * C / 3 / (1 + C), 2.0),  # order 3 is used as 2
+        # one drop out of line (an unresolved ramp) decides: the smaller order of the two ratios
+        ([1 + 64 * C, 1 + 16 * C, 1 + 12 * C, 1 + C], 11 * C / (2**0.5 - 1) / (1 + C), 0.5),
+    ],
 )
-def test_first_order_error_estimate(t_coarse, n_coarse, t_fine, n_fine, expected):
+def test_refinement_error_estimate(durations, expected, order):
     from core import topp
 
-    assert topp.first_order_error(t_coarse, n_coarse, t_fine, n_fine) == pytest.approx(expected)
+    error, used = topp.refinement_error(durations)
+    assert error == pytest.approx(expected) and used == pytest.approx(order)
 
 
 def test_a_finer_grid_that_is_slower_gives_no_estimate():
     from core import topp
 
-    assert np.isnan(topp.first_order_error(1.0, 100, 1.001, 200))
+    assert np.isnan(topp.refinement_error([1.0, 1.001])[0])
+    assert topp.refinement_error([1.0, 1.0000001], accept=1e-5)[0] == pytest.approx(1e-7, rel=1e-3)  # they agree
 
 
 def test_dense_waypoints_are_verified_and_reported_honestly():
@@ -827,8 +845,8 @@ def test_a_corner_path_is_c0_with_each_runs_own_spline():
 @pytest.mark.parametrize("scale", [1.0, 3.0])
 def test_corner_path_stops_at_the_corner_in_the_closed_form_time(scale):
     # Two straight legs from rest to rest, one joint each: 2 sqrt(1 / a) + 2 sqrt(scale / a).
-    # With scale 3 the second leg's q' is 3 times the first's: the first leg's last stage must
-    # also respect it, since a sample exactly at the corner reads the second leg's q'.
+    # With scale 3 the second leg's q' is 3 times the first's: a sample exactly at the corner reads
+    # the second leg (its q' and its path acceleration), one before it the first leg.
     a, v = 2.0, 10.0
     limits = Limits(velocity=np.array([v, v]), acceleration=np.array([a, a]))
     path = _ell(scale)
@@ -838,9 +856,10 @@ def test_corner_path_stops_at_the_corner_in_the_closed_form_time(scale):
     assert traj.duration >= reference * (1 - 1e-9)
     assert rel(traj.duration, reference) < 2 * DEFAULT_TOLERANCE
     assert 1.0 in traj.timing.s and traj.timing.x[traj.timing.s == 1.0][0] == 0.0
-    # the stage that brakes into the corner within the limit with either side's q' (1 and scale)
-    i = int(np.flatnonzero(traj.timing.s == 1.0)[0])
-    assert abs(traj.timing.s_ddot[i - 1]) * max(1.0, scale) <= a * (1 + 1e-6)
+    # Just before the corner the first leg's q' (1) applies, at it the second's (scale): both in limits.
+    t_corner = traj.timing.t[int(np.flatnonzero(traj.timing.s == 1.0)[0])]
+    around = traj.evaluate(np.array([np.nextafter(t_corner, 0.0), t_corner]))
+    assert np.all(np.abs(around.accelerations) <= a * (1 + 1e-6))
     report = verify.check(traj, limits)
     assert report.feasible, report.max_ratio
     assert report.max_ratio["acceleration"] == pytest.approx(1.0, abs=1e-3)
@@ -995,13 +1014,13 @@ def test_max_velocity_curve_is_zero_at_a_corner():
     assert result.s_dot_max.max() == pytest.approx(1.0)
 
 
-def test_a_line_whose_safeguards_slow_the_finer_grid_converges_on_the_pilots():
-    """Bang-bang on a line: T = 2 sqrt(D / a) exactly on every grid, but toppra's safeguards (TINY per
-    stage) make the finer pilot slower by 1.6e-7; that agreement is convergence, not a missing
-    estimate (it was NaN, the grid doubled to 6400 stages and the answer said not converged)."""
+def test_a_line_converges_on_the_pilots_with_an_estimate_that_bounds_its_excess():
+    """Bang-bang on a line, T* = 2 sqrt(D / a): the trapezoidal scheme's linear u across the switch
+    stage costs O(h^2), and toppra-style safeguards (TINY per stage) a little; the pilots already
+    converge, and the estimate is no smaller than the true excess."""
     result = time_optimal(JointPath([[0.0], [1.0]]), Limits.create(1, acceleration=1.0))
-    assert result.converged and 0 <= result.estimated_excess <= 1e-6
-    assert result.trajectory.duration == pytest.approx(2.0, rel=1e-6)
+    excess = rel(result.trajectory.duration, 2.0)
+    assert result.converged and 0 <= excess <= result.estimated_excess <= DEFAULT_TOLERANCE
     assert result.grid_size <= 401
 
 

@@ -765,12 +765,12 @@ def test_robot_subset_in_another_order_keeps_its_columns(client):
 
 
 def test_a_grid_too_coarse_for_the_limits_is_a_minimum_and_repaired(client):
-    """gridpoints is a minimum: 4 points break the limits between them (a 422 before), so the
-    stages that do are split, and solver.gridpoints is the final size of the grid."""
-    data = ok(post(client, with_(KINEMATIC, gridpoints=4)))
+    """gridpoints is a minimum: 5 points break the limits between them, so the stages that do are
+    split, and solver.gridpoints is the final size of the grid."""
+    data = ok(post(client, with_(KINEMATIC, gridpoints=5)))
     s = np.asarray(data["grid"]["s"])
-    assert data["solver"]["gridpoints"] == s.size > 4
-    assert np.abs(s[:, None] - np.linspace(s[0], s[-1], 4)).min(axis=0).max() < 1e-12  # the caller's 4, kept
+    assert data["solver"]["gridpoints"] == s.size > 5
+    assert np.abs(s[:, None] - np.linspace(s[0], s[-1], 5)).min(axis=0).max() < 1e-12  # the caller's 5, kept
     assert data["check"]["feasible"] is True and data["solver"]["converged"] is False
 
 
