@@ -32,7 +32,7 @@ from core.paths import JointPath
 from core.robots import load_builtin
 from core.topp import DEFAULT_TOLERANCE, GridData, stagewise, time_optimal
 from core.topp.adaptive import REPAIR_TOLERANCE
-from core.topp.passes import solve_on_grid
+from core.topp.passes import GridSolver, solve_on_grid
 from core.trajectory import PathTiming, PathTrajectory
 from tests.planner_paths import polyline
 
@@ -373,15 +373,45 @@ def panda_problem(seed: int):
     return JointPath(waypoints), limits, robot
 
 
+def interpolation_duration(path, limits, robot, stages: int) -> float:
+    """The Interpolation scheme's duration on a uniform grid of ``stages`` (toppra's discretisation,
+    independent of the trapezoidal scheme the service answers with)."""
+    data = GridData(path, limits, robot, robot.joint_names if robot is not None else ("j",) * path.dof)
+    sigma = np.linspace(0.0, 1.0, stages + 1)
+    x, _ = solve_on_grid(data, sigma, 0.0, 0.0)
+    return PathTiming(sigma, x).duration
+
+
 @functools.cache
 def panda_reference(seed: int = 0) -> float:
-    """T* of ``panda_problem(seed)``: uniform grids converge at first order, T(N) ~ T* + C / N,
-    so T* = 2 T(2N) - T(N) (Richardson extrapolation)."""
+    """T* of ``panda_problem(seed)`` from the Interpolation scheme, which converges at first order on
+    uniform grids, T(N) ~ T* + C / N, so T* = 2 T(2N) - T(N) (Richardson extrapolation)."""
     path, limits, robot = panda_problem(seed)
-    t_n, t_2n = (
-        time_optimal(path, limits, robot, gridpoints=n).trajectory.duration for n in (6401, 12801)
-    )
+    t_n, t_2n = (interpolation_duration(path, limits, robot, n) for n in (6400, 12800))
     return 2 * t_2n - t_n
+
+
+def test_the_trapezoidal_scheme_converges_at_second_order():
+    """On grids uniform between the knots (as the adaptive grid's) of 200-1600 stages the trapezoidal
+    scheme's duration drops about 4x per doubling (measured 3.8x, 4.1x; excess 7.5e-4, 1.8e-4, 3.6e-5,
+    5e-8 against the Interpolation scheme's T*), and its 800 stages are closer to T* than the
+    Interpolation scheme's 6400 (2.7e-4)."""
+    from core import topp
+
+    path, limits, robot = panda_problem(seed=0)
+    data = GridData(path, limits, robot, robot.joint_names)
+    solver = GridSolver(data, 0.0, 0.0, 0.0, 0.0)
+    grid = topp.pilot_grid((path.breaks - path.breaks[0]) / path.length, 200)
+    durations = []
+    for _ in range(4):
+        solver.solve(grid)
+        grid = topp.bisect(grid)
+        assert solver.scheme == "trapezoidal"
+        durations.append(solver.iterations[-1][1])
+    drops = -np.diff(durations)
+    assert np.all(drops > 0) and np.all(drops[:-1] / drops[1:] > 3.0), drops
+    t_star = panda_reference(0)
+    assert abs(durations[2] - t_star) < abs(interpolation_duration(path, limits, robot, 6400) - t_star)
 
 
 def test_adaptive_grid_is_within_tolerance_of_converged_reference_on_panda():
