@@ -195,7 +195,9 @@ def _time_to_cover(d: np.ndarray, v0: np.ndarray, u0: np.ndarray, k: np.ndarray)
             step = t[live] - gap / speed
         inside = (speed > 0) & (step > lo[live]) & (step < hi[live])
         new = np.where(inside, step, 0.5 * (lo[live] + hi[live]))
-        done = np.abs(new - t[live]) <= 1e-14 * new
+        at_root = np.abs(gap) <= 1e-15 * dc[live]  # s(tau) - d at rounding: keep tau
+        new = np.where(at_root, t[live], new)
+        done = at_root | (np.abs(new - t[live]) <= 1e-13 * new)
         t[live] = new
         live = live[~done]
         if not live.size:
