@@ -26,6 +26,7 @@ AGREE = 0.1  # two solves this close (x the accepted excess) agree, whichever is
 ORDER_RANGE = (0.5, 2.0)  # a measured order is used within these bounds (beyond 2: noise, not gain)
 MAX_REPAIRS = 16  # rounds of splitting stages whose interior breaks a limit ...
 REPAIR_TOLERANCE = 5e-4  # ... by more than this (half of core.verify's tolerance)
+END_HALVINGS = 8  # of the first and last pilot stages
 MAX_PIECES = 8  # a stage is split into at most this many in one round
 UNCHANGED = 1e-6  # a stage whose x and u moved less than this (x their largest) keeps its excess
 
@@ -71,6 +72,12 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     # A looser tolerance starts coarser (the error falls about as 1 / N^2), down to an eighth.
     first = PILOT_STAGES / 2 * np.sqrt(DEFAULT_TOLERANCE / tolerance)
     grid = pilot_grid(knots, int(np.clip(first, PILOT_STAGES / 8, PILOT_STAGES / 2)))
+    # Stages halving towards both ends: from rest, a motion limited by speed alone (or nearly so)
+    # jumps to its speed bound, and the end stages' 2 h / v of that jump was the whole error,
+    # first order (a one-joint line with a velocity limit needed 3200 stages).
+    h_start, h_end = grid[1] - grid[0], grid[-1] - grid[-2]
+    halves = 0.5 ** np.arange(1, END_HALVINGS + 1)
+    grid = np.union1d(grid, np.concatenate((h_start * halves, 1.0 - h_end * halves)))
     durations: list[float] = []
     while True:
         x, u = solver.solve(grid)

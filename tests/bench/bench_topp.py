@@ -57,7 +57,9 @@ from core import topp, verify  # noqa: E402
 from core.limits import Limits  # noqa: E402
 from core.paths import JointPath, chord_length_knots  # noqa: E402
 from core.robots import load_builtin  # noqa: E402
-from core.trajectory import sample_times  # noqa: E402
+from core.topp import GridData  # noqa: E402
+from core.topp.passes import solve_on_grid  # noqa: E402
+from core.trajectory import PathTiming, sample_times  # noqa: E402
 from tests.bench.served import ServedProcess  # noqa: E402
 
 logging.getLogger("toppra").setLevel(logging.WARNING)
@@ -199,6 +201,17 @@ class PlainToppra:
 def core_solve(robot, limits, **kw):
     path = JointPath(WAYPOINTS)
     return topp.time_optimal(path, limits, robot, **kw)
+
+
+def interpolation_duration(robot, limits, stages: int) -> float:
+    """Duration of toppra's Interpolation scheme (core's compiled passes) on a uniform grid of the
+    standard path: the reference T* is extrapolated from it, a discretisation independent of the
+    trapezoidal scheme the service answers with."""
+    path = JointPath(WAYPOINTS)
+    data = GridData(path, limits, robot, robot.joint_names)
+    sigma = np.linspace(0.0, 1.0, stages + 1)
+    x, _ = solve_on_grid(data, sigma, 0.0, 0.0)
+    return PathTiming(sigma, x).duration
 
 
 def core_full(robot, limits):
@@ -379,7 +392,7 @@ def table2_measure(robot, limits, plain, L, dur_adaptive, http_call, reps, warmu
     """Reference T*, plain toppra on uniform grids, the uniform N of the adaptive accuracy, and the
     HTTP round trip interleaved with plain toppra at that N."""
     n1, n2 = REFERENCE_N
-    t_ref = {n: core_solve(robot, limits, gridpoints=n + 1).trajectory.duration for n in (n1 // 2, n1, n2)}
+    t_ref = {n: interpolation_duration(robot, limits, n) for n in (n1 // 2, n1, n2)}
     t_star = 2 * t_ref[n2] - t_ref[n1]
     excess_adaptive = (dur_adaptive - t_star) / t_star
 
@@ -493,9 +506,10 @@ class DrakeToppra:
 
 
 def reference_time(robot, limits: Limits) -> float:
-    """T* of the standard path with ``limits``: 2 T(12800) - T(6400) on uniform grids."""
+    """T* of the standard path with ``limits``: 2 T(12800) - T(6400) of the Interpolation scheme on
+    uniform grids (first order, so this Richardson extrapolation is exact to second order)."""
     n1, n2 = REFERENCE_N
-    t1, t2 = (core_solve(robot, limits, gridpoints=n + 1).trajectory.duration for n in (n1, n2))
+    t1, t2 = (interpolation_duration(robot, limits, n) for n in (n1, n2))
     return 2 * t2 - t1
 
 
@@ -782,15 +796,16 @@ def main(argv=None) -> int:
     print()
     print(
         f"Reference T* = 2 T(N={n2}) - T(N={n1}) = 2 x {t_ref[n2]:.9f} - {t_ref[n1]:.9f} = {t_star:.9f} s "
-        f"(Richardson extrapolation of core.topp.time_optimal on uniform grids of N={n1} and {n2} stages; "
+        f"(Richardson extrapolation of toppra's first-order Interpolation scheme, core's compiled passes, on "
+        f"uniform grids of N={n1} and {n2} stages; "
         f"the same from N={n1 // 2} and {n1} differs by "
         f"{abs(2 * t_ref[n1] - t_ref[n1 // 2] - t_star) / t_star:.1e} relative)."
     )
     print()
     rows = [
-        ("adaptive default, HTTP round trip (interleaved with the last row)", f"{grid_n - 1} (graded)",
+        ("adaptive default, HTTP round trip (interleaved with the last row)", f"{grid_n - 1} (adaptive)",
          f"{dur_c:.6f}", f"{(dur_c - t_star) / t_star:.2e}", "", ms(t_c2), reps),
-        ("adaptive default, core solve in process", f"{grid_n - 1} (graded)", f"{dur_b:.6f}",
+        ("adaptive default, core solve in process", f"{grid_n - 1} (adaptive)", f"{dur_b:.6f}",
          f"{excess_adaptive:.2e}", "", ms(t_b_solve), reps),
     ]
     for n, dur_n, e_n, t_n, dur_core, r_n in uniform:
@@ -798,7 +813,7 @@ def main(argv=None) -> int:
                      f"{(dur_core - t_star) / t_star:.2e}", ms(t_n), r_n))
     rows.append((f"plain toppra, uniform of equal accuracy (interpolated N = {n_eq_est:.0f}; confirming run)",
                  n_eq, f"{dur_eq:.6f}", f"{excess_eq:.2e}", "", ms(t_eq), reps))
-    print(table(("method", "stages", "duration (s)", "excess over T*", "core.topp same grid: excess",
+    print(table(("method", "stages", "duration (s)", "excess over T*", "core.topp (trapezoidal) same grid: excess",
                  "ms (median)", "R"), rows))
     print()
     print(

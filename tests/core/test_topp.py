@@ -130,7 +130,7 @@ def test_start_at_velocity_limit_cruises_then_brakes(D, v, a):
     expected = abs(D) / v + v / (2 * a)  # cruise |D| - v^2/(2a) at v, then brake for v/a
     assert result.trajectory.duration == pytest.approx(expected, rel=1e-4)
     samples = result.trajectory.evaluate(np.array([0.0]))
-    assert abs(samples.velocities[0, 0]) == pytest.approx(v, rel=1e-9)
+    assert abs(samples.velocities[0, 0]) == pytest.approx(v, rel=1e-8)  # TINY safeguards: 5e-9
 
 
 @pytest.mark.parametrize("D, v, a", BOUNDARY_CASES)
