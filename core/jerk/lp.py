@@ -1,12 +1,19 @@
 """One LP solver for a sequence of similar LPs: HiGHS, warm-started from the last basis.
 
-``WarmLP.solve(c, A, lb, ub, lb_z, ub_z)`` solves  min c.z  s.t.  lb <= A z <= ub, lb_z <= z <= ub_z
+``WarmLP.solve(c, A, lb, ub, lb_z, ub_z, scale)`` solves  min c.z  s.t.  lb <= A z <= ub, lb_z <= z <= ub_z
 (A sparse; infinite bounds as +-inf) and keeps HiGHS's basis, so that the next LP of the same shape
 (the next iteration of core.jerk.scp: same rows, slightly different coefficients and bounds)
 starts from it: measured on a 200-stage line, 0-34 simplex iterations instead of ~400, and about a
 third of the time. scipy bundles HiGHS's own Python binding (scipy.optimize._highspy, the module
 scipy's ``milp`` and ``linprog`` are built on); where a scipy version lacks it, ``scipy.optimize.milp``
 solves each LP from scratch (same answers, slower).
+
+Scaling: HiGHS's tolerances are absolute (1e-7 on rows and bounds), and core.jerk's variables span
+many decades (squared speeds of 1e-12 near rest at huge jerk limits or on tiny moves, next to 1 at
+cruise): unscaled, such x are within tolerance of 0, the LP answers x = 0 inside the path, and the
+next LP's stage times are infinite. So the LP is solved in y = z / ``scale`` (the caller's magnitude
+of every variable), every row divided by its largest coefficient and the cost by its largest, and
+z returned in its own units (a basis is the same in both).
 """
 
 from __future__ import annotations
@@ -40,8 +47,21 @@ class WarmLP:
             self.highs.setOptionValue("output_flag", False)
             self.highs.setOptionValue("threads", 1)
 
-    def solve(self, c, A, lb, ub, lb_z, ub_z) -> np.ndarray:
-        """z of the LP; ``LPFailed`` when HiGHS finds no optimum."""
+    def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None) -> np.ndarray:
+        """z of the LP; ``LPFailed`` when HiGHS finds no optimum. ``scale`` (n,): positive
+        magnitudes of z's entries (None: 1)."""
+        S = np.ones(A.shape[1]) if scale is None else np.asarray(scale, float)
+        A = sp.csr_matrix(A) @ sp.diags(S)
+        peak = abs(A).max(axis=1).toarray().ravel()
+        rows = 1.0 / np.where(peak > 0, peak, 1.0)
+        cost = np.asarray(c, float) * S
+        top = np.abs(cost).max()
+        cost = cost / (top if top > 0 else 1.0)
+        lb, ub = np.asarray(lb, float) * rows, np.asarray(ub, float) * rows
+        y = self._solve(cost, sp.diags(rows) @ A, lb, ub, np.asarray(lb_z, float) / S, np.asarray(ub_z, float) / S)
+        return y * S
+
+    def _solve(self, c, A, lb, ub, lb_z, ub_z) -> np.ndarray:
         if _highs is None:
             return self._milp(c, A, lb, ub, lb_z, ub_z)
         A = sp.csc_matrix(A)

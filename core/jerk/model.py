@@ -261,6 +261,17 @@ class Model:
         out[1:-1] = np.maximum(x_bound[1:, 0], x_bound[:-1, -1])
         return out
 
+    def scales(self, x_bound: np.ndarray, margins: dict[str, np.ndarray]) -> np.ndarray:
+        """(2 (N+1),) the magnitudes of z the LP of ``rows`` is scaled by (core.jerk.lp): x at a
+        node the bound of its x rows (where that is 0 or inf, the nearest node's), a that over the
+        longer adjacent stage (x_i+1 - x_i ~ 2 a d)."""
+        sx = self.node_bound(np.minimum(x_bound, self.speed_bound(margins)))
+        ok = np.isfinite(sx) & (sx > 0)
+        i = np.arange(sx.size)
+        sx = np.interp(i, i[ok], sx[ok]) if ok.any() else np.ones(sx.size)
+        d = np.maximum(np.r_[self.d, 0.0], np.r_[0.0, self.d])
+        return np.concatenate([sx, sx / d])
+
     def equalities(self, c: np.ndarray):
         """A_eq z = 0: x_i+1 - x_i - (d_i + c_i) (a_i + a_i+1) for every stage, c (N,)."""
         N = self.N

@@ -80,7 +80,7 @@ def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str,
         t0 = time.perf_counter()
         try:
             result = lp.solve(model.gradient(z), sp.vstack([A_eq, A]), np.concatenate([zeros, lb]),
-                              np.concatenate([zeros, ub]), lb_z, ub_z)
+                              np.concatenate([zeros, ub]), lb_z, ub_z, model.scales(bound, margins))
         except LPFailed as exc:
             lp_s += time.perf_counter() - t0  # this LP only: the retry below times its own
             if floor is not None:  # the floor can cut off every point: without it
