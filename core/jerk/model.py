@@ -42,7 +42,8 @@ from ..paths import JointPath, chord_length_knots
 
 FRACTIONS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])  # evaluation points of every stage, fractions of its length
 SIDE = 1e-9  # of a stage's length: its end points read the path this far inside (its own piece)
-X_FLOOR = 1e-14  # (rad/s)^2: below it x counts as 0 in the time and its derivatives
+X_FLOOR = 1e-14  # of the largest x: below it x counts as 0 in the time's derivatives (relative: a
+# 1e-6 rad move has x <= 5e-8 (rad/s)^2, and its first nodes' x are below an absolute 1e-14)
 
 
 class Model:
@@ -152,7 +153,8 @@ class Model:
         # kept at B / 4 there so that the gradient stays finite
         Fh = np.maximum(B - h * da / 6.0, 0.25 * B + 1e-300)
         with np.errstate(divide="ignore"):
-            dv = np.where(x > X_FLOOR, 0.5 / np.sqrt(np.maximum(x, X_FLOOR)), 0.0)  # dv/dx
+            floor = X_FLOOR * max(float(x.max()), 1e-300)
+            dv = np.where(x > floor, 0.5 / np.sqrt(np.maximum(x, floor)), 0.0)  # dv/dx
         dh = np.column_stack([-h * 0.5 * dv[:-1], -h * 0.5 * dv[1:],
                               -(h**2 / 12.0), h**2 / 12.0]) / Fh[:, None]
         return h, dh
