@@ -7,7 +7,9 @@ break than a third of their stage are dropped. Where the motion starts or ends a
 stage is the constant-jerk start of the model (core.jerk.model), so it must be short against the
 jerk ramp: the stages there grow geometrically (ratio ``END_GROWTH``) from ``END_FRACTION`` of the
 ramp's length, r_ramp = a^3 / (6 j^2), a and j the largest path acceleration and jerk the limits
-allow at the end (min_j limit_j / |q'_j|), up to the grid's spacing.
+allow at the end (min_j limit_j / |q'_j|), up to the grid's spacing, and at least ``END_FLOOR`` R
+(at 1e8 rad/s^3 on a 1 rad path the ramp is 1e-16 rad, under the rounding of r near R; a first
+stage of length d longer than its ramp costs ~ sqrt(d / a), 5e-6 of the duration at the floor).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from ..topp import with_knots
 
 END_GROWTH = 1.25
 END_FRACTION = 0.1
+END_FLOOR = 1e-10
 CLOSENESS = 1.0 / 3.0
 
 
@@ -37,7 +40,7 @@ def timed_grid(r_ref: np.ndarray, t_ref: np.ndarray, stages: int, breaks: np.nda
         if ramp is None:
             continue
         step = grid[1] - grid[0] if side == 0 else grid[-1] - grid[-2]
-        d, pos, out = END_FRACTION * min(ramp, step), 0.0, []
+        d, pos, out = max(END_FRACTION * min(ramp, step), END_FLOOR * R), 0.0, []
         while pos + d < 0.5 * step:
             pos += d
             out.append(pos)
