@@ -36,9 +36,9 @@ def ruckig_duration(distance: float, v: float, a: float, j: float) -> float:
     return out.duration
 
 
-def line_optimum(limits: Limits) -> float:
-    """T* of the straight line LINE: the path parameter's limits are min_j limit_j / |q'_j|."""
-    step = LINE[1] - LINE[0]
+def line_optimum(limits: Limits, line: np.ndarray = LINE) -> float:
+    """T* of a straight line (LINE): the path parameter's limits are min_j limit_j / |q'_j|."""
+    step = line[-1] - line[0]
     unit = np.abs(step) / np.linalg.norm(step)
     return ruckig_duration(float(np.linalg.norm(step)), *(float(np.min(getattr(limits, q) / unit))
                                                          for q in ("velocity", "acceleration", "jerk")))
@@ -50,19 +50,38 @@ def solve(path: JointPath, limits: Limits, robot=None) -> pipeline.Solution:
     return pipeline.solve(pipeline.TrajectoryProblem(path, limits, names, robot))
 
 
-@pytest.mark.parametrize("jerk", [5.0, 50.0, 500.0])
+@pytest.mark.parametrize("move, jerk", [(1.0, 5.0), (1.0, 50.0), (1.0, 500.0), (1e-4, 50.0), (1e-5, 50.0),
+                                        (1e-6, 50.0), (1.0, 1e5), (1.0, 1e6), (1.0, 1e8)])
 @pytest.mark.parametrize("waypoints", [2, 10], ids=["two-waypoints", "ten-collinear-waypoints"])
-def test_straight_line_matches_ruckig(waypoints, jerk):
+def test_straight_line_matches_ruckig(waypoints, move, jerk):
     """T* <= T <= 1.001 T* (goal 1.0005) on the line from rest to rest, with kinematic limits only,
-    through the general solver: the 10-waypoint line is 9 spline pieces of the same segment."""
-    path = JointPath(np.linspace(LINE[0], LINE[1], waypoints))
+    through the general solver: the 10-waypoint line is 9 spline pieces of the same segment. Also
+    LINE shrunk to ``move`` rad and huge jerk limits, where the LP's squared speeds near rest span
+    twelve decades (unscaled, HiGHS's status was Unknown: a 422) and the end stages' ramps are
+    under r's rounding (1e8)."""
+    line = move * LINE
+    path = JointPath(np.linspace(line[0], line[1], waypoints))
     limits = Limits.create(2, jerk=jerk, **KINEMATIC)
-    t_star = line_optimum(limits)
+    t_star = line_optimum(limits, line)
     solution = solve(path, limits)
     assert solution.solver.method == "scp-lp-path-parameter-constant-jerk"
     assert solution.check.feasible
     assert t_star <= solution.duration <= 1.001 * t_star, solution.duration / t_star
     assert solution.solver.converged and solution.solver.estimated_excess <= 1e-2
+
+
+@pytest.mark.parametrize("waypoints, jerk", [([[0.0], [1e-4]], 50.0), ([[0.0], [1e-5]], 50.0),
+                                             ([[0.0], [0.5], [1.0]], 1e5), ([[0.0], [0.5], [1.0]], 1e6)],
+                         ids=["1e-4-rad", "1e-5-rad", "jerk-1e5", "jerk-1e6"])
+def test_tiny_moves_and_huge_jerk_limits_answer_near_ruckig(waypoints, jerk):
+    """One joint, velocity 1, acceleration 2: the cases that were a 422 lp-Unknown (issue 12)."""
+    path = JointPath(np.array(waypoints))
+    limits = Limits.create(1, velocity=1.0, acceleration=2.0, jerk=jerk)
+    t_star = ruckig_duration(waypoints[-1][0], 1.0, 2.0, jerk)
+    solution = solve(path, limits)
+    assert solution.check.feasible
+    assert t_star <= solution.duration <= 1.001 * t_star, solution.duration / t_star
+    assert solution.solver.converged
 
 
 def test_samples_agree_with_their_finite_differences():
