@@ -14,7 +14,7 @@ Modules, one concept each:
   duration and gradient, and every limit as a linear row (the jerk's sqrt(x) frozen at an upper
   bound).
 - ``scp``: sequential LP on one grid, each LP's trust region the bound the jerk rows are frozen at.
-- ``lp``: HiGHS warm-started from the previous basis.
+- ``lp``: HiGHS warm-started from the previous basis, on the LP scaled to unit magnitudes.
 - ``grid``: grids equally spaced in a reference time, with the path's breaks and a geometric
   refinement at rest ends; their coarse halves.
 - ``solve``: ``time_optimal_jerk``: TOPP-RA, pilot, coarse and fine grids, the dense check and
