@@ -42,7 +42,8 @@ from ..paths import JointPath, chord_length_knots
 
 FRACTIONS = np.array([0.0, 0.25, 0.5, 0.75, 1.0])  # evaluation points of every stage, fractions of its length
 SIDE = 1e-9  # of a stage's length: its end points read the path this far inside (its own piece)
-X_FLOOR = 1e-14  # (rad/s)^2: below it x counts as 0 in the time and its derivatives
+X_FLOOR = 1e-14  # of the largest x: below it x counts as 0 in the time's derivatives (relative: a
+# 1e-6 rad move has x <= 5e-8 (rad/s)^2, and its first nodes' x are below an absolute 1e-14)
 
 
 class Model:
@@ -152,7 +153,8 @@ class Model:
         # kept at B / 4 there so that the gradient stays finite
         Fh = np.maximum(B - h * da / 6.0, 0.25 * B + 1e-300)
         with np.errstate(divide="ignore"):
-            dv = np.where(x > X_FLOOR, 0.5 / np.sqrt(np.maximum(x, X_FLOOR)), 0.0)  # dv/dx
+            floor = X_FLOOR * max(float(x.max()), 1e-300)
+            dv = np.where(x > floor, 0.5 / np.sqrt(np.maximum(x, floor)), 0.0)  # dv/dx
         dh = np.column_stack([-h * 0.5 * dv[:-1], -h * 0.5 * dv[1:],
                               -(h**2 / 12.0), h**2 / 12.0]) / Fh[:, None]
         return h, dh
@@ -260,6 +262,17 @@ class Model:
         out[0], out[-1] = x_bound[0, 0], x_bound[-1, -1]
         out[1:-1] = np.maximum(x_bound[1:, 0], x_bound[:-1, -1])
         return out
+
+    def scales(self, x_bound: np.ndarray, margins: dict[str, np.ndarray]) -> np.ndarray:
+        """(2 (N+1),) the magnitudes of z the LP of ``rows`` is scaled by (core.jerk.lp): x at a
+        node the bound of its x rows (where that is 0 or inf, the nearest node's), a that over the
+        longer adjacent stage (x_i+1 - x_i ~ 2 a d)."""
+        sx = self.node_bound(np.minimum(x_bound, self.speed_bound(margins)))
+        ok = np.isfinite(sx) & (sx > 0)
+        i = np.arange(sx.size)
+        sx = np.interp(i, i[ok], sx[ok]) if ok.any() else np.ones(sx.size)
+        d = np.maximum(np.r_[self.d, 0.0], np.r_[0.0, self.d])
+        return np.concatenate([sx, sx / d])
 
     def equalities(self, c: np.ndarray):
         """A_eq z = 0: x_i+1 - x_i - (d_i + c_i) (a_i + a_i+1) for every stage, c (N,)."""
