@@ -206,6 +206,23 @@ def _time_to_cover(d: np.ndarray, v0: np.ndarray, u0: np.ndarray, k: np.ndarray)
     return tau
 
 
+def never_ending(ds: np.ndarray, x: np.ndarray, u_start: np.ndarray) -> np.ndarray:
+    """Per segment (N,) of a linear-u reading (lengths ``ds``, squared speeds ``x`` (N+1,), path
+    accelerations at the starts ``u_start``), whether the motion never gets through it: its
+    quadratic x(s) reaches 0 inside it (a convex x whose vertex is at or below zero, to rounding:
+    the motion stops and turns back there), or an end at rest has no path acceleration pushing away
+    from (or braking into) it (x ~ (s - s_end)^2 there takes forever)."""
+    mean = (x[1:] - x[:-1]) / (2.0 * ds)
+    u_end = 2.0 * mean - u_start
+    k = (u_end - u_start) / ds
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(k > 0, -u_start / k, -1.0)
+        inside = (vertex > 0) & (vertex < ds)
+        dip = np.where(inside, x[:-1] - u_start * u_start / k, np.inf)
+    stops = dip <= 1e-12 * np.maximum(x[:-1], x[1:])
+    return stops | ((x[:-1] == 0) & (u_start <= 0)) | ((x[1:] == 0) & (u_end >= 0))
+
+
 @dataclass(frozen=True)
 class PathTiming:
     """Squared path speeds on a grid, with a path acceleration that is linear in s on each segment.
@@ -216,7 +233,8 @@ class PathTiming:
     so x(s) is the quadratic that meets both grid points. Without ``u_start`` it is the constant
     reading, u = (x_{i+1} - x_i) / (2 h_i) on each segment (what TOPP-RA's Interpolation scheme
     solves for). Derived: ``s_dot`` (N+1,), ``u_end`` (N,), ``s_ddot`` (N,) the mean path
-    acceleration of each segment, ``t`` (N+1,) time at each grid point.
+    acceleration of each segment, ``du_ds`` (N,) the slope of u in s, ``t`` (N+1,) time at each grid
+    point.
 
     In time, s_ddot = u_start_i + k_i (s - s_i) with k_i = (u_end_i - u_start_i) / h_i, a linear ODE
     with closed-form solutions (``_stage_functions``); the path jerk k_i s_dot is finite, so joint
@@ -241,23 +259,14 @@ class PathTiming:
             raise ValueError(f"u_start needs {ds.size} entries (one per segment), got {u0.shape}")
         u1 = 2.0 * mean - u0
         k = (u1 - u0) / ds
-        with np.errstate(divide="ignore", invalid="ignore"):
-            vertex = np.where(k > 0, -u0 / k, -1.0)
-            inside = (vertex > 0) & (vertex < ds)
-            dip = np.where(inside, x[:-1] - u0 * u0 / k, np.inf)
-        low = dip < -1e-12 * np.maximum(x[:-1], x[1:])
-        if low.any():
-            i = int(np.flatnonzero(low)[0])
-            raise ValueError(f"path speed reaches zero inside segment {i}: the motion stops there")
-        # An end at rest is left or reached in finite time only with a path acceleration there.
-        endless = ((x[:-1] == 0) & (u0 <= 0)) | ((x[1:] == 0) & (u1 >= 0))
-        if endless.any():
-            i = int(np.flatnonzero(endless)[0])
-            raise ValueError(f"segment {i} has an end at rest and no path acceleration there: it never ends")
+        never = never_ending(ds, x, u0)
+        if never.any():
+            i = int(np.flatnonzero(never)[0])
+            raise ValueError(f"segment {i} stops inside or at a rest end without a path acceleration: it never ends")
         forward = sd[:-1] <= sd[1:]  # cover each segment from its slower end
         tau = _time_to_cover(ds, np.where(forward, sd[:-1], sd[1:]), np.where(forward, u0, -u1), k)
         for name, value in (("s", s), ("x", x), ("u_start", u0), ("u_end", u1), ("s_ddot", mean),
-                            ("s_dot", sd), ("jerk_rate", k), ("t", np.concatenate(([0.0], np.cumsum(tau))))):
+                            ("s_dot", sd), ("du_ds", k), ("t", np.concatenate(([0.0], np.cumsum(tau))))):
             object.__setattr__(self, name, value)
 
     @property
@@ -269,14 +278,14 @@ class PathTiming:
         s = np.clip(np.asarray(s, float), self.s[0], self.s[-1])
         i = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2)
         d = s - self.s[i]
-        return np.maximum(self.x[i] + 2.0 * self.u_start[i] * d + self.jerk_rate[i] * d**2, 0.0)
+        return np.maximum(self.x[i] + 2.0 * self.u_start[i] * d + self.du_ds[i] * d**2, 0.0)
 
     def state_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Path position, speed, acceleration and jerk (each (K,)) at times t."""
         t = np.clip(np.asarray(t, float), 0.0, self.duration)
         i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.s) - 2)
         tau = t - self.t[i]
-        u0, k, v0 = self.u_start[i], self.jerk_rate[i], self.s_dot[i]
+        u0, k, v0 = self.u_start[i], self.du_ds[i], self.s_dot[i]
         c, s1, e1 = _stage_functions(k * tau**2)
         # s stays inside its segment before the segment's end time, so that a sample just before
         # a corner (where s rounds onto it) reads this segment's side of the path.
@@ -298,7 +307,7 @@ class PathTiming:
         d = np.where(forward, s - self.s[i], self.s[i + 1] - s)
         v0 = np.where(forward, self.s_dot[i], self.s_dot[i + 1])
         u0 = np.where(forward, self.u_start[i], -self.u_end[i])
-        tau = _time_to_cover(d, v0, u0, self.jerk_rate[i])
+        tau = _time_to_cover(d, v0, u0, self.du_ds[i])
         out = np.where(forward, self.t[i] + tau, self.t[i + 1] - tau)
         # At a grid point exactly, its own time.
         out = np.where(s == self.s[i], self.t[i], out)

@@ -226,7 +226,7 @@ class TrajectoryRequest(Strict):
     gridpoints: Annotated[int, Field(ge=2), IntegralFloatAsInt] | None = Field(
         None,
         description="count; TOPP-RA: a uniform grid of at least this many points, its stages that break a limit "
-        "inside split (default: a graded grid within tolerance of the optimum); CasADi objectives: stages + 1, "
+        "inside split (default: an adaptive grid within tolerance of the optimum); CasADi objectives: stages + 1, "
         "stages in [4, 2000] (default 61)",
     )
     tolerance: Annotated[float, Field(ge=MIN_TOLERANCE, le=MAX_TOLERANCE, allow_inf_nan=False)] | None = Field(
@@ -354,10 +354,12 @@ class Grid(Answer):
     s: list[float] = Field(description="grid of path positions (knot units)")
     s_dot: list[float] = Field(description="path units/s; path speed at each grid point")
     s_ddot: list[float] = Field(
-        description="TOPP-RA: path acceleration at the start of each stage (one fewer), linear in s up to "
-        "s_ddot_end; CasADi objectives: path acceleration at each grid point"
+        description="path units/s^2; TOPP-RA: path acceleration at the start of each stage (one fewer), linear "
+        "in s up to s_ddot_end; CasADi objectives: path acceleration at each grid point"
     )
-    s_ddot_end: list[float] | None = Field(None, description="TOPP-RA: path acceleration at the end of each stage")
+    s_ddot_end: list[float] | None = Field(
+        None, description="path units/s^2; TOPP-RA: path acceleration at the end of each stage"
+    )
     s_dddot: list[float] | None = Field(None, description="CasADi objectives: constant path jerk on each stage")
     time: list[float] | None = Field(None, description="s; time of each grid point")
     s_dot_max: list[float] | None = Field(

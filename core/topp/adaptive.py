@@ -41,17 +41,23 @@ def refinement_error(durations: list[float], accept: float = 0.0) -> tuple[float
     feature the grid does not resolve yet (a short ramp inside the first stage) makes one ratio
     look like order 3.6 and then the next like 1; with fewer than three drops, p = 1 (first order,
     the larger estimate). Below ORDER_RANGE's floor the solves are not yet in their asymptotic
-    regime and the estimate is made as if convergence were that slow.
+    regime and the estimate is made as if convergence were that slow; drops that grow or change
+    sign give no estimate.
     """
     if len(durations) < 2:
         return float("nan"), float("nan")
     t_last = durations[-1]
     drops = -np.diff(durations[-4:]) / t_last
     drop = drops[-1]
-    if drop < 0:  # finer and slower: toppra-style safeguards (TINY per stage) or no regime at all
-        return (-drop, float("nan")) if -drop <= AGREE * accept else (float("nan"), float("nan"))
+    if drop < 0:  # finer and slower: toppra-style safeguards (TINY per stage) or no regime yet
+        # Agreement needs a third solve whose drop to the second was as small: two solves alone
+        # agreed at 7e-7 on a line 7e-5 above its optimum.
+        agree = drops.size >= 2 and np.all(np.abs(drops[-2:]) <= AGREE * accept)
+        return (float(np.abs(drops[-2:]).max()), float("nan")) if agree else (float("nan"), float("nan"))
     order = 1.0
-    if drops.size == 3 and np.all(drops > 0):
+    if drops.size == 3:
+        if not np.all(drops > 0) or np.any(drops[:-1] < drops[1:]):
+            return float("nan"), float("nan")  # the drops grow or change sign: not converging yet
         order = float(np.clip(np.log2(drops[:-1] / drops[1:]).min(), *ORDER_RANGE))
     return drop / (2.0**order - 1.0), order
 
@@ -60,8 +66,8 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     """Pilot solves, then bisections until their measured error is below ``tolerance``.
 
     The first grid has PILOT_STAGES / 2 stages (fewer for a tolerance looser than the default),
-    uniform within each knot interval (every grid
-    contains the path's knots, where the third derivative of the spline jumps); each next grid
+    uniform within each knot interval (every grid contains the path's knots, where the third
+    derivative of the spline jumps), and its end stages halved END_HALVINGS times; each next grid
     bisects every stage of the one before, until ``refinement_error`` of the solves is within
     ACCEPT x ``tolerance`` or the next grid would exceed ``max_stages``. ``solver`` solves the run
     and records the solves, ``knots`` (K,) are the path's knots in sigma. Returns (grid (N+1,),
@@ -81,6 +87,8 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     durations: list[float] = []
     while True:
         x, u = solver.solve(grid)
+        if len(solver.schemes) > 1 and solver.schemes[-1] != solver.schemes[-2]:
+            durations = []  # drops between the two schemes say nothing about either's error
         durations.append(solver.iterations[-1][1])
         error, _ = refinement_error(durations, accept)
         if error <= accept or 2 * (grid.size - 1) > max_stages:

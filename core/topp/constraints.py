@@ -285,7 +285,8 @@ def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     there, and the speed bound y_max (N+2,) of the staggered states (see core.topp.stagewise): the
     acceleration and torque ``boxes`` at the point, its speed bound x_i <= x_max_i, x_i >= 0; and
     for the state between points i-1 and i, which is x at that stage's middle to O(h^2), the speed
-    bound there. Joints whose bound is infinite give no rows."""
+    bound there; at a zero-inertia point also its neighbours' rows (``_with_neighbours_where_weak``).
+    Joints whose bound is infinite give no rows."""
     R = data.R
     cols = []
     # A run's end at a corner holds its own side only: its linear u reaches the corner's value
@@ -299,7 +300,7 @@ def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     x_max = data.velocity_bound() * R**2
     ones = np.ones((x_max.size, 1))
     cols += [(0 * ones, ones, -x_max[:, None]), (0 * ones, -ones, 0 * ones)]
-    A, B, C = (np.ascontiguousarray(np.hstack([col[k] for col in cols])) for k in range(3))
+    A, B, C = _with_neighbours_where_weak(*(np.hstack([col[k] for col in cols]) for k in range(3)))
     y_max = np.concatenate(([x_max[0]], np.full(x_max.size - 1, data.x_cap * R**2), [x_max[-1]]))
     if data.speed_limited:
         sigma = data.sigma
@@ -307,3 +308,27 @@ def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
         dq = data.path(middle, 1) * data.length
         y_max[1:-1] = np.minimum(data.speed_x_bound(middle, dq) * R**2, y_max[1:-1])
     return A, B, C, y_max
+
+
+WEAK = 0.5  # a point whose rows bound u less than this x its neighbours' is near a zero-inertia point
+
+
+def _with_neighbours_where_weak(A: np.ndarray, B: np.ndarray, C: np.ndarray):
+    """The node rows (N+1, M) with, at the points where they hardly bound u (largest |a| below WEAK
+    x the neighbours': q' ~ 0 for every joint, where a single joint turns), the neighbours' rows as
+    well, applied to the point's (u, x). There any u holds the point's own limits, and the greedy
+    pass takes u ~ x / h, which the linear u of the two stages beside it carries to where q' is not
+    small: 1.8% over an acceleration limit where a one-joint path reverses."""
+    strength = np.abs(A).max(axis=1)
+    beside = np.maximum(np.concatenate(([0.0], strength[:-1])), np.concatenate((strength[1:], [0.0])))
+    weak = strength < WEAK * beside
+    if not weak.any():
+        return tuple(np.ascontiguousarray(M) for M in (A, B, C))
+    parts = [(A, B, C)]
+    for shift in (1, -1):  # the previous point's rows, then the next's
+        keep = weak.copy()
+        keep[0 if shift == 1 else -1] = False  # no neighbour beyond the ends
+        a, b, c = (np.roll(M, shift, axis=0) for M in (A, B, C))
+        parts.append((np.where(keep[:, None], a, 0.0), np.where(keep[:, None], b, 0.0),
+                      np.where(keep[:, None], c, -1.0)))
+    return tuple(np.ascontiguousarray(np.hstack([p[k] for p in parts])) for k in range(3))

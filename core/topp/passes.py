@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..trajectory import PathTiming
+from ..trajectory import PathTiming, never_ending
 from ..verify import ratio_to_limit
 from . import stagewise
 from .constraints import VELOCITY_SUBSAMPLES, GridData, UnitPath, path_constraints
@@ -101,7 +101,8 @@ class GridSolver:
     Holds the run's ``GridData`` (reused across grids) and its boundary speeds: ``sd_start`` /
     ``sd_end`` as the caller gave them (ds/dt, user s units per second), ``x_start`` / ``x_end``
     their squares in sigma units. ``iterations`` lists (grid points, duration in s) of every
-    successful ``solve``, in order; the adaptive refinement reads its accuracy off the last two.
+    successful ``solve``, in order, and ``schemes`` the discretisation of each; the adaptive
+    refinement reads its accuracy off the last few of one scheme.
     """
 
     def __init__(self, data: GridData, x_start: float, x_end: float, sd_start: float, sd_end: float) -> None:
@@ -109,7 +110,7 @@ class GridSolver:
         self.x_start, self.x_end = x_start, x_end
         self.sd_start, self.sd_end = sd_start, sd_end
         self._iterations: list[tuple[int, float]] = []
-        self.scheme = ""  # of the last solve: "trapezoidal" or "interpolation"
+        self.schemes: list[str] = []  # of each solve: "trapezoidal" or "interpolation"
 
     @property
     def iterations(self) -> list[tuple[int, float]]:
@@ -130,9 +131,9 @@ class GridSolver:
         if found is not None:
             x, u = found
             u = _without_stops(sigma, x, u)
-            self.scheme = "trapezoidal"
+            scheme = "trapezoidal"
         else:
-            self.scheme = "interpolation"
+            scheme = "interpolation"
             x, K = solve_on_grid(data, sigma, self.x_start, self.x_end)
             if x is None:
                 constraints = path_constraints(data)
@@ -140,24 +141,25 @@ class GridSolver:
             u = np.diff(x) / (2.0 * np.diff(sigma))
         check_moving(data, sigma, x)
         self._iterations.append((sigma.size, PathTiming(sigma, x, u).duration))
+        self.schemes.append(scheme)
         return x, u
+
+    @property
+    def scheme(self) -> str:
+        """The discretisation of the last solve."""
+        return self.schemes[-1]
 
 
 def _without_stops(sigma: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``u`` with the constant reading on the stages where the linear one would not move in finite
-    time: a convex x(s) that dips to 0 inside the stage (it holds the limits only at the ends, and
-    the motion would stop there), and a stage with an end at rest whose path acceleration there
-    is less than half the constant reading's (x(s) ~ (s - s_end)^2 at the end takes forever: 3
-    grid points on a long path braked with u = -8e-9 at the last)."""
+    """``u`` with the constant reading on the stages where the linear one would not get through in
+    finite time (``never_ending``), and where an end at rest has a path acceleration below half the
+    constant reading's (the motion crawls into or out of rest: 3 grid points on a long path braked
+    with u = -8e-9 at the last, 4.5x too slow). The constant reading always gets through."""
     h = np.diff(sigma)
     mean = np.diff(x) / (2.0 * h)
-    k = 2.0 * (mean - u) / h
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(k > 0, -u / k, -1.0)
-        dip = np.where((vertex > 0) & (vertex < h), x[:-1] - u * u / k, np.inf)
     u_end = 2.0 * mean - u
     flat = ((x[:-1] == 0) & (u < 0.5 * mean)) | ((x[1:] == 0) & (u_end > 0.5 * mean))
-    return np.where((dip <= 0.0) | flat, mean, u)
+    return np.where(never_ending(h, x, u) | flat, mean, u)
 
 
 def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray,

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InvalidInput, ToppError
+from ..errors import InvalidInput, SolverFailed, ToppError
 from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
 from ..trajectory import PathTiming, PathTrajectory
@@ -34,7 +34,7 @@ class TimeOptimalResult:
 
     trajectory: PathTrajectory
     iterations: list[tuple[int, float]] = field(default_factory=list)  # (grid points, duration)
-    estimated_excess: float = 0.0  # relative, first-order estimate; NaN for a grid given by the caller
+    estimated_excess: float = 0.0  # relative, measured-order estimate; NaN for a grid given by the caller
     converged: bool = False  # estimated_excess is known and within the tolerance
     # With max_velocity_curve=True: the largest path speed (user s units per s) at each grid point
     # that the point's limits admit with some path acceleration; 0 at corners, where the path stops.
@@ -171,13 +171,23 @@ def _time_optimal_corners(
     excess = [r.estimated_excess for r in results]
     iterations = [it for r in results for it in r.iterations]
     return TimeOptimalResult(
-        PathTrajectory(path, PathTiming(s, x, u)),
+        PathTrajectory(path, _timing(s, x, u)),
         iterations,
         float("nan") if np.isnan(excess).any() else float(max(excess)),
         all(r.converged for r in results),
         s_dot_max,
         "trapezoidal" if all(r.scheme == "trapezoidal" for r in results) else "interpolation",
     )
+
+
+def _timing(s: np.ndarray, x: np.ndarray, u: np.ndarray) -> PathTiming:
+    """The PathTiming of a solution in user units; a reading that would not end (rounding of the
+    rescaled or joined solution) is a typed failure, not a bare ValueError."""
+    try:
+        return PathTiming(s, x, u)
+    except ValueError as exc:
+        raise SolverFailed(f"the time-optimal solution cannot be read as a motion: {exc}", field=("gridpoints",),
+                           status="unreadable") from None
 
 
 def _at(s: float | None, corner: float) -> bool:
@@ -258,7 +268,7 @@ def _time_optimal_smooth(
 
     if converged and x.max() >= 0.5 * data.x_cap:
         converged = False  # the solver's speed cap, not a limit, decides part of the motion
-    timing = PathTiming(path.interval[0] + L * sigma, x * L**2, u * L)
+    timing = _timing(path.interval[0] + L * sigma, x * L**2, u * L)
     iterations = solver.iterations
     logger.debug("time_optimal: grids and durations %s", iterations)
     s_dot_max = None

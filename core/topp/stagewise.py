@@ -96,7 +96,6 @@ def compiled_trapezoid(data: GridData, sigma: np.ndarray, x_start: float, x_end:
     data.at(sigma)
     R = data.R
     A, B, C, y_max = node_rows(data)
-    A, B, C = _with_neighbours_where_weak(A, B, C)
     h = R * np.diff(sigma)
     before = np.concatenate(([0.0], h))  # h_{i-1}
     A = np.ascontiguousarray(A + before[:, None] * B)
@@ -111,28 +110,6 @@ def compiled_trapezoid(data: GridData, sigma: np.ndarray, x_start: float, x_end:
         return None
     u = np.diff(ys) / (2.0 * delta)
     x = np.maximum(ys[:-1] + before * u, 0.0)
+    x[0], x[-1] = ys[0], ys[-1]  # the boundary speeds exactly (y_0 = x_0, y_{N+1} = x_N): rest is 0
     return x / R**2, u[:-1] / R
 
-
-WEAK = 0.5  # a point whose rows bound u less than this x its neighbours' is near a zero-inertia point
-
-
-def _with_neighbours_where_weak(A: np.ndarray, B: np.ndarray, C: np.ndarray):
-    """The rows (N+1, M) with, at the points where they hardly bound u (largest |a| below WEAK x
-    the neighbours': q' ~ 0 for every joint, where a single joint turns), the neighbours' rows as
-    well. There any u holds the point's own limits, and the greedy pass takes u ~ x / h, which the
-    linear u of the two stages beside it carries to where q' is not small: 1.8% over an
-    acceleration limit where a one-joint path reverses."""
-    strength = np.abs(A).max(axis=1) if A.shape[1] else np.zeros(A.shape[0])
-    beside = np.maximum(np.concatenate(([0.0], strength[:-1])), np.concatenate((strength[1:], [0.0])))
-    weak = strength < WEAK * beside
-    if not weak.any():
-        return A, B, C
-    parts = [(A, B, C)]
-    for shift in (1, -1):  # the previous point's rows, then the next's
-        a, b, c = (np.roll(M, shift, axis=0) for M in (A, B, C))
-        keep = weak.copy()
-        keep[0 if shift == 1 else -1] = False  # no neighbour beyond the ends
-        parts.append((np.where(keep[:, None], a, 0.0), np.where(keep[:, None], b, 0.0),
-                      np.where(keep[:, None], c, -1.0)))
-    return tuple(np.ascontiguousarray(np.hstack([p[k] for p in parts])) for k in range(3))

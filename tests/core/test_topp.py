@@ -750,8 +750,8 @@ C = 1e-3  # the error constant of the made-up sequences below
         ([1 + 8 * C, 1 + 4 * C, 1 + 2 * C, 1 + C], C / (1 + C), 1.0),  # e ~ C / N
         ([1 + 64 * C, 1 + 16 * C, 1 + 4 * C, 1 + C], C / (1 + C), 2.0),  # e ~ C / N^2
         ([1 + 512 * C, 1 + 64 * C, 1 + 8 * C, 1 + C], 7 * C / 3 / (1 + C), 2.0),  # order 3 is used as 2
-        # one drop out of line (an unresolved ramp) decides: the smaller order of the two ratios
-        ([1 + 64 * C, 1 + 16 * C, 1 + 12 * C, 1 + C], 11 * C / (2**0.5 - 1) / (1 + C), 0.5),
+        # slower than order 0.5 (drops 12, 10, 9): estimated as if it were 0.5
+        ([1 + 31 * C, 1 + 19 * C, 1 + 9 * C, 1.0], 9 * C / (2**0.5 - 1), 0.5),
     ],
 )
 def test_refinement_error_estimate(durations, expected, order):
@@ -761,11 +761,25 @@ def test_refinement_error_estimate(durations, expected, order):
     assert error == pytest.approx(expected) and used == pytest.approx(order)
 
 
-def test_a_finer_grid_that_is_slower_gives_no_estimate():
+@pytest.mark.parametrize("durations", [
+    [1 + 64 * C, 1 + 16 * C, 1 + 12 * C, 1 + C],  # a drop grows (an unresolved ramp): not converging yet
+    [1 + 4 * C, 1 + 5 * C, 1 + 2 * C, 1 + C],  # a drop changes sign
+    [1.0, 1.001],  # the finer is slower
+    [1.0, 1.0000001],  # two solves that agree are not enough
+])
+def test_refinement_error_gives_no_estimate_where_the_drops_say_nothing(durations):
     from core import topp
 
-    assert np.isnan(topp.refinement_error([1.0, 1.001])[0])
-    assert topp.refinement_error([1.0, 1.0000001], accept=1e-5)[0] == pytest.approx(1e-7, rel=1e-3)  # they agree
+    assert np.isnan(topp.refinement_error(durations, accept=1e-5)[0])
+
+
+def test_solves_that_agree_to_rounding_are_converged():
+    """Three solves whose drops are both within AGREE x accept, one of them slower: converged, at the
+    larger of the two changes."""
+    from core import topp
+
+    error, _ = topp.refinement_error([1.0000001, 1.0, 1.0000001], accept=1e-5)
+    assert error == pytest.approx(1e-7, rel=1e-3)
 
 
 def test_dense_waypoints_are_verified_and_reported_honestly():
@@ -1067,3 +1081,49 @@ def test_a_coarse_caller_grid_on_a_planner_path_is_repaired_until_dense_feasible
     assert verify.check(result.trajectory, limits, panda).feasible
     automatic = time_optimal(JointPath(waypoints), limits, panda).trajectory.duration
     assert automatic <= result.trajectory.duration <= 1.1 * automatic
+
+
+# -- the trapezoidal scheme's own mechanisms -------------------------------------------------------
+
+
+def test_the_trapezoidal_solution_holds_the_limits_at_its_grid_points_and_its_relation():
+    """On the Panda problem: the acceleration and torque limits hold at every grid point for the
+    point's own (u, x) (u linear in s, so these are the values there), x_{i+1} = x_i + h (u_i + u_{i+1}),
+    and the boundary speeds are exact (rest is 0, not a rounding above it)."""
+    path, limits, robot = panda_problem(seed=0)
+    data = GridData(path, limits, robot, robot.joint_names)
+    sigma = np.linspace(0.0, 1.0, 301)
+    x, u = stagewise.compiled_trapezoid(data, sigma, 0.0, 0.0)
+    h = np.diff(sigma)
+    u_end = np.diff(x) / h - u
+    np.testing.assert_allclose(u_end[:-1], u[1:], atol=1e-9 * np.abs(u).max())  # u continuous
+    assert x[0] == 0.0 and x[-1] == 0.0
+    u_node = np.concatenate((u, [u_end[-1]]))
+    qdd = data.dq * u_node[:, None] + data.ddq * x[:, None]
+    assert np.max(np.abs(qdd) / limits.acceleration) <= 1 + 1e-7
+    m, c, g = data.dyn
+    tau = m * u_node[:, None] + c * x[:, None] + g
+    assert np.max(np.abs(tau) / limits.torque) <= 1 + 1e-7
+
+
+def test_a_one_joint_reversal_holds_its_limits():
+    """q' = 0 at the turn: the points there hardly bound u and take their neighbours' rows too;
+    without them the answer was 0.77% over the acceleration limit."""
+    path = JointPath([[0.0], [1.0], [0.0]])
+    limits = Limits.create(1, velocity=1.0, acceleration=1.0)
+    report = verify.check(time_optimal(path, limits).trajectory, limits)
+    assert report.feasible and report.max_ratio["acceleration"] <= 1 + REPAIR_TOLERANCE, report.max_ratio
+
+
+@pytest.mark.parametrize("tolerance", [1e-2, 2e-3, DEFAULT_TOLERANCE, 1e-4])
+@pytest.mark.parametrize("v, a", [(1.0, 1.0), (1.0, 4.0), (1.0, None)])
+def test_converged_lines_are_within_the_tolerance_of_the_closed_form(tolerance, v, a):
+    """Rest to rest on a line of length 2 (with a = None a speed limit alone: T* = D / v, where the
+    pilot's halved end stages hold the jump to full speed): converged means within the tolerance."""
+    limits = Limits.create(1, velocity=v, acceleration=a) if a is not None else Limits.create(1, velocity=v)
+    result = time_optimal(JointPath([[0.0], [2.0]]), limits, tolerance=tolerance)
+    t_star = rest_to_rest_time(2.0, v, a) if a is not None else 2.0 / v
+    assert result.converged
+    assert 0 <= rel(result.trajectory.duration, t_star) <= tolerance
+    if a is None:
+        assert result.grid_size <= 300  # 3200 stages before the end halvings

@@ -110,7 +110,7 @@ def test_linear_path_acceleration_matches_an_ode_integration():
 
     def rhs(t, y):
         i = min(max(np.searchsorted(s_grid, y[0], side="right") - 1, 0), s_grid.size - 2)
-        return [y[1], timing.u_start[i] + timing.jerk_rate[i] * (y[0] - s_grid[i])]
+        return [y[1], timing.u_start[i] + timing.du_ds[i] * (y[0] - s_grid[i])]
 
     t = np.linspace(0.0, timing.t[-2], 400)  # up to the last stage, where it comes to rest
     sol = solve_ivp(rhs, (0.0, t[-1]), [0.0, 0.0], t_eval=t, method="DOP853", rtol=1e-12, atol=1e-14, max_step=1e-3)

@@ -125,7 +125,7 @@ def test_readme_example_is_solved_and_plotted(page):
     worst = browser.find_elements("css selector", "#plot-accelerations .scatterlayer .trace path.point")
     assert len(worst) == 1  # check.worst.acceleration, marked
     assert drawn_lines(browser, "phase") == 2  # s_dot and s_dot_max
-    assert "1.07626 s" in browser.find_element("id", "summary").text
+    assert "1.07591 s" in browser.find_element("id", "summary").text
     assert not errors.is_displayed()
     assert console_errors(browser) == []
 
