@@ -48,9 +48,10 @@ MAX_ROUNDS = 6  # solves with tightened margins, grouped layout (warm-started: c
 # The same, one segment per piece. The margins do not always tame a jerk peak between the collocation
 # points: on the blended path of tests/core/test_optimal.py (jerk-limited time, 30 stages) rounds 1-4 exceed
 # the jerk limit by 23-40% (3.427 .. 3.448 s) with the variables in units (layout.Units), round 5 is feasible
-# at 3.742 s; before, round 3 was at 3.694 s (and at 60 stages all 3 rounds failed, 1.52). Issue 12's
-# jerk-limited solver replaces this path.
-MAX_ROUNDS_EXACT = 5
+# at 3.742 s; before, round 3 was at 3.694 s (and at 60 stages all 3 rounds failed, 1.52). With the
+# trapezoidal TOPP-RA's warm start, round 5 there was still 0.2% over the jerk limit and round 6
+# feasible at 3.696 s. Issue 12's jerk-limited solver replaces this path where it has no corners.
+MAX_ROUNDS_EXACT = 6
 MAX_REASSIGN = 3  # re-solves per round for collocation points that moved to another path piece
 TIME_WARM_FACTOR = 1.1
 
