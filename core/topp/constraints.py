@@ -12,6 +12,9 @@ u = r_ddot and x = r_dot^2 ((rad/s)^2): u_r = R u_sigma, x_r = R^2 x_sigma.
                 |J_v(q) q'| sqrt(x) <= v_lin and |J_w(q) q'| sqrt(x) <= w_max: bounds on x of the
                 same kind as the joint velocity limits, at the grid points and inside the stages.
 
+The stage-interior velocity rows are the Interpolation scheme's (``path_constraints``, ``stage_rows``);
+the trapezoidal scheme's ``node_rows`` bound the speed at the grid points and at the stages' middles.
+
 ``GridData`` computes the coefficients once per grid point, vectorised, and keeps them when the grid
 is refined; ``path_constraints`` hands them to toppra (core.topp.linear) in r units.
 """

@@ -228,51 +228,45 @@ def test_frame_speed_limit_binds_in_the_jerk_limited_minimum_time(client, bound,
     assert limit * (1 - 2e-3) <= fd.max() <= limit * (1 + 1e-3)
 
 
+def _limits_not_met(body: dict) -> str:
+    """Solve ``body`` in process (gridpoints dropped: the default stage count, where the TOPP-RA hint
+    would blame the path) and return the message of its SolverFailed, which must be limits-not-met
+    at gridpoints."""
+    from core import pipeline
+    from core.budget import Budget
+    from core.errors import SolverFailed
+    from schemas.convert import trajectory_problem
+    from schemas.trajectories import TrajectoryRequest
+
+    body = {k: v for k, v in body.items() if k != "gridpoints"}
+    with pytest.raises(SolverFailed) as err:
+        pipeline.solve(trajectory_problem(TrajectoryRequest.model_validate(body)), Budget(max_samples=10_000))
+    assert err.value.details["status"] == "limits-not-met"
+    assert err.value.field == ("gridpoints",)
+    return str(err.value)
+
+
 def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkeypatch):
     """When the CasADi result still exceeds a limit between its collocation points, the 422
     points at gridpoints and says what helps there (more stages, more time), not "smooth the
     path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1. The path is
     linear (a corner: jerk-limited time there is CasADi's; without corners it is core.jerk's, below)."""
-    from core import pipeline
-    from core.budget import Budget
-    from core.errors import SolverFailed
     from core.optimal import rounds
-    from schemas.convert import trajectory_problem
-    from schemas.trajectories import TrajectoryRequest
 
     monkeypatch.setattr(rounds, "MAX_ROUNDS", 1)
     monkeypatch.setattr(rounds, "MAX_ROUNDS_EXACT", 1)
     monkeypatch.setattr(rounds, "MARGINS", {q: 1.05 for q in rounds.MARGINS})
-    body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}, "interpolation": "linear"}
-    del body["gridpoints"]  # the default stage count: the TOPP-RA hint would blame the path
-    req = TrajectoryRequest.model_validate(body)
-    with pytest.raises(SolverFailed) as err:
-        pipeline.solve(trajectory_problem(req), Budget(max_samples=10_000))
-    assert err.value.details["status"] == "limits-not-met"
-    assert err.value.field == ("gridpoints",)
-    message = str(err.value)
+    message = _limits_not_met({**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}, "interpolation": "linear"})
     assert "more gridpoints" in message and "smooth" not in message
 
 
 def test_limits_not_met_after_the_jerk_limited_lp_suggests_more_stages_or_looser_jerk(monkeypatch):
     """The same for core.jerk (a path without corners): no rounds, margins above 1."""
-    from core import pipeline
-    from core.budget import Budget
-    from core.errors import SolverFailed
     from core.jerk import solve as jerk_solve
-    from schemas.convert import trajectory_problem
-    from schemas.trajectories import TrajectoryRequest
 
     monkeypatch.setattr(jerk_solve, "MAX_ROUNDS", 0)
     monkeypatch.setattr(jerk_solve, "MARGINS", {q: 1.05 for q in jerk_solve.MARGINS})
-    body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}}
-    del body["gridpoints"]
-    req = TrajectoryRequest.model_validate(body)
-    with pytest.raises(SolverFailed) as err:
-        pipeline.solve(trajectory_problem(req), Budget(max_samples=10_000))
-    assert err.value.details["status"] == "limits-not-met"
-    assert err.value.field == ("gridpoints",)
-    message = str(err.value)
+    message = _limits_not_met({**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}})
     assert "more gridpoints" in message and "looser limits.jerk" in message and "smooth" not in message
 
 
