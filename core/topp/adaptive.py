@@ -1,20 +1,24 @@
 """The adaptive grid: how many stages, and where, for a duration within a tolerance of the optimum.
 
 ``adaptive`` solves the run on a pilot grid (uniform inside each knot interval) and on its
-bisections, one after the other, and reads the discretisation error of the last solve off the
-drops of the duration between them (``refinement_error``): with e(N) ~ C / N^p, the order p is
-measured from three successive solves (about 2 for the trapezoidal scheme on smooth stretches, 1 for
-the Interpolation scheme) and the last drop divided by 2^p - 1. ``repair_stages`` then bisects the
-stages whose interior breaks a limit, which a switch between limits needs several times over. Both
-solve through one ``GridSolver`` (core.topp.passes), whose record of solves the estimates are read
-from. Tolerances are relative excesses of the duration (dimensionless); grids are sigma in [0, 1],
-x = sigma_dot^2.
+bisections, one after the other, and reads the discretisation error of each solve off the drops of
+the duration between them (``refinement_error``: with e(N) ~ C / N^p, the order p measured from
+three successive solves, about 2 for the trapezoidal scheme on smooth stretches, 1 for the
+Interpolation scheme). Once that error is within a few times the tolerance, ``repair_stages``
+splits the stages whose interior breaks a limit, which a switch between limits needs several times
+over, and ``coarsening_error`` estimates the repaired grid's own error from one solve with every
+other point removed. The repair removes most of the error of the switches, which the bisections
+only halve (on the standard Panda path 1.4e-3 before it, 1.8e-4 after), so the estimate is of the
+grid that is answered, not of the one before its repair. All solves go through one ``GridSolver``
+(core.topp.passes), whose record of solves the estimates are read from. Tolerances are relative
+excesses of the duration (dimensionless); grids are sigma in [0, 1], x = sigma_dot^2.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ToppError
 from .grid import bisect, pilot_grid
 from .passes import GridSolver, stage_excess
 
@@ -29,6 +33,7 @@ REPAIR_TOLERANCE = 5e-4  # ... by more than this (half of core.verify's toleranc
 END_HALVINGS = 8  # of the first and last pilot stages
 MAX_PIECES = 8  # a stage is split into at most this many in one round
 UNCHANGED = 1e-6  # a stage whose x and u moved less than this (x their largest) keeps its excess
+TRY_REPAIR = 4  # bisections stop once their error is within this x the accepted excess; then repair
 
 
 def refinement_error(durations: list[float], accept: float = 0.0) -> tuple[float, float]:
@@ -63,16 +68,21 @@ def refinement_error(durations: list[float], accept: float = 0.0) -> tuple[float
 
 
 def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.ndarray):
-    """Pilot solves, then bisections until their measured error is below ``tolerance``.
+    """Pilot solves and bisections, then the repair of their stages, until the repaired grid's
+    ``coarsening_error`` is within ``tolerance``.
 
     The first grid has PILOT_STAGES / 2 stages (fewer for a tolerance looser than the default),
     uniform within each knot interval (every grid contains the path's knots, where the third
     derivative of the spline jumps), and its end stages halved END_HALVINGS times; each next grid
     bisects every stage of the one before, until ``refinement_error`` of the solves is within
-    ACCEPT x ``tolerance`` or the next grid would exceed ``max_stages``. ``solver`` solves the run
-    and records the solves, ``knots`` (K,) are the path's knots in sigma. Returns (grid (N+1,),
-    squared speeds x (N+1,), path accelerations u (N,), estimated relative excess of the duration
-    over the optimum, whether that estimate is within ``tolerance``).
+    TRY_REPAIR x ACCEPT x ``tolerance``. That grid's stages that break a limit inside are split
+    (``repair_stages``) and the repaired grid's error estimated; while it is above ACCEPT x
+    ``tolerance``, the next try is the bisection of the unrepaired grid with the repair's points
+    added. Bisections stop at ``max_stages`` / 2 stages, a repair at ``max_stages``. ``solver``
+    solves the run and records the solves, ``knots`` (K,) are the path's knots in sigma. Returns
+    (grid (N+1,), squared speeds x (N+1,), path accelerations u (N,), estimated relative excess of
+    the duration over the optimum, whether that estimate is within ``tolerance``, the scheme of
+    the grid's solve).
     """
     accept = ACCEPT * tolerance
     # A looser tolerance starts coarser (the error falls about as 1 / N^2), down to an eighth.
@@ -91,9 +101,41 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
             durations = []  # drops between the two schemes say nothing about either's error
         durations.append(solver.iterations[-1][1])
         error, _ = refinement_error(durations, accept)
-        if error <= accept or 2 * (grid.size - 1) > max_stages:
-            return grid, x, u, error, bool(error <= accept)
+        if error <= TRY_REPAIR * accept or 2 * (grid.size - 1) > max_stages // 2:
+            break
         grid = bisect(grid)
+    while True:
+        repaired, x, u = repair_stages(solver, grid, x, u, max_stages)
+        scheme = solver.scheme
+        error = coarsening_error(solver, repaired, knots)
+        following = np.union1d(bisect(grid), repaired)
+        if error <= accept or following.size - 1 > max_stages // 2:
+            return repaired, x, u, error, bool(error <= accept), scheme
+        grid = following
+        x, u = solver.solve(grid)
+
+
+def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray) -> float:
+    """Relative excess of the duration of the last solve, on ``sigma``, over the optimum, estimated
+    from one more solve on ``sigma`` with every other point removed (its ends and the ``knots``
+    kept): the difference of the two durations, relative, as if the error were first order (the
+    switches' share is; the smooth stretches' is second order, so that this is about 2-4x the
+    excess on the paths of tests/core/test_topp.py). NaN where the coarser grid has no solution.
+
+    The coarser grid keeps the repair's refinement at half its density, so the drop measures the
+    repaired grid's own error; a coarser grid that is faster (it breaks limits inside its stages
+    by more) still measures how much the answer depends on the grid, by the difference's size.
+    """
+    duration = solver.iterations[-1][1]
+    keep = np.zeros(sigma.size, bool)
+    keep[::2] = True
+    keep[[0, -1]] = True
+    keep |= np.isin(sigma, knots)
+    try:
+        solver.solve(sigma[keep])
+    except ToppError:
+        return float("nan")
+    return abs(solver.iterations[-1][1] - duration) / duration
 
 
 def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, u: np.ndarray, max_stages: int,

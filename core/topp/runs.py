@@ -254,17 +254,10 @@ def _time_optimal_smooth(
         room = max(max_stages, 2 * (fixed.size - 1))
         rounds = MAX_REPAIRS + int(np.ceil(np.log2(room / (fixed.size - 1))))
         sigma, x, u = repair_stages(solver, fixed, *solver.solve(fixed), room, rounds)
-        excess, converged = float("nan"), False
+        excess, converged, scheme = float("nan"), False, solver.scheme
     else:
         knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points
-        # Half the stage budget for accuracy, the rest to repair stages that break a limit inside.
-        sigma, x, u, excess, converged = adaptive(solver, tolerance, max_stages // 2, knots)
-        settled = solver.iterations[-1][1]
-        sigma, x, u = repair_stages(solver, sigma, x, u, max_stages)
-        # Splitting stages makes the motion slower only where the coarser one broke a limit inside:
-        # that slowdown is added to the estimate (a faster repaired motion keeps it as a bound).
-        excess += max(0.0, (solver.iterations[-1][1] - settled) / settled)
-        converged = converged and excess <= tolerance
+        sigma, x, u, excess, converged, scheme = adaptive(solver, tolerance, max_stages, knots)
 
     if converged and x.max() >= 0.5 * data.x_cap:
         converged = False  # the solver's speed cap, not a limit, decides part of the motion
@@ -275,4 +268,4 @@ def _time_optimal_smooth(
     if max_velocity_curve:
         data.at(sigma)  # the last solve may have been on another grid
         s_dot_max = L * np.sqrt(max_velocity_curve_of(data))
-    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged, s_dot_max, solver.scheme)
+    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged, s_dot_max, scheme)
