@@ -148,61 +148,33 @@ def _stage_functions(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return c, s1, e1
 
 
-ROOT_STEPS = 100  # safeguarded Newton steps at most; a few reach rounding from a good guess
-
-
 def _time_to_cover(d: np.ndarray, v0: np.ndarray, u0: np.ndarray, k: np.ndarray) -> np.ndarray:
     """Time (K,) to cover a distance d >= 0 from speed v0 >= 0 with path acceleration u0 + k (s - s_0),
-    where the speed stays positive on the way (its end may be at rest). Exact for k = 0 (the
-    trapezoid of the speeds at both ends, known since x is quadratic in s); otherwise Newton's
-    method on s(tau) = d from that guess, kept inside a bracket [lo, hi] of the root (s below d at
-    lo; at hi s beyond d, or the motion turned back, which happens only after the root) and
-    bisecting where a step would leave it: a strongly curved stage (3 grid points on a long path)
-    put the guess 1.65x the root, past the turning point of s(tau), where Newton's method stalls."""
-    x_d = np.maximum(v0**2 + 2.0 * u0 * d + k * d**2, 0.0)
-    speeds = v0 + np.sqrt(x_d)
+    where the speed grows on the way or stays positive (cover a stage from its slower end; its far
+    end may be at rest): in closed form, the integral of ds / sqrt(x(s)) over the quadratic x.
+
+    With u1 = u0 + k d and v1 the speeds at the far end: k = 0 gives 2 d / (v0 + v1); for k = w^2 > 0
+    the pair (u, w v) moves on a hyperbola, w tau = log((w v1 + u1) / (w v0 + u0)) (the denominator is
+    positive for a stage covered from its slower end that gets through); for k = -w^2 < 0 on a
+    circle, w tau = the angle from (w v0, u0) to (w v1, u1), atan2(w N, u0 u1 + w^2 v0 v1) with
+    N = u0 v1 - u1 v0. Both are written without the cancellation of their small-w limit
+    (v1 - v0 from u0 and k, log1p), so that they tend to (v1 - v0) / u0 as k -> 0.
+    """
+    d, v0, u0, k = (np.asarray(a, float) for a in (d, v0, u0, k))
+    rise = np.maximum(2.0 * u0 * d + k * d**2, -(v0**2))  # x1 - x0, not from x1: x0 would swamp it
+    v1 = np.sqrt(v0**2 + rise)
+    speeds = v0 + v1
     tau = np.divide(2.0 * d, speeds, out=np.zeros_like(d), where=speeds > 0)
-    curved = np.flatnonzero((k != 0.0) & (d > 0))
-    if not curved.size:
-        return tau
-    dc, vc, uc, kc, t = d[curved], v0[curved], u0[curved], k[curved], tau[curved]
-
-    def gap_speed(j, t):
-        c, s1, e1 = _stage_functions(kc[j] * t**2)
-        return uc[j] * t**2 * e1 + vc[j] * t * s1 - dc[j], uc[j] * t * s1 + vc[j] * c
-
-    lo, hi = np.zeros_like(t), 2.0 * t
-    # k < 0: s(tau) oscillates; the root comes before its first turning point, where
-    # v0 cos(w tau) + (u0 / w) sin(w tau) = 0 (w = sqrt(-k)). k > 0: s(tau) never comes back once
-    # it turns, so hi grows until it is past the root.
-    harmonic = kc < 0
-    w = np.sqrt(-kc[harmonic])
-    hi[harmonic] = (np.arctan2(uc[harmonic] / w, vc[harmonic]) + 0.5 * np.pi) / w
-    for _ in range(60):
-        gap, speed = gap_speed(np.arange(t.size), hi)
-        short = np.flatnonzero((gap < 0) & (speed > 0) & ~harmonic)
-        if not short.size:
-            break
-        lo[short], hi[short] = hi[short], 2.0 * hi[short]
-    t = np.clip(t, lo, hi)
-    live = np.arange(t.size)
-    for _ in range(ROOT_STEPS):
-        gap, speed = gap_speed(live, t[live])
-        below = (gap < 0) & (speed > 0)
-        lo[live] = np.where(below, t[live], lo[live])
-        hi[live] = np.where(below, hi[live], t[live])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = t[live] - gap / speed
-        inside = (speed > 0) & (step > lo[live]) & (step < hi[live])
-        new = np.where(inside, step, 0.5 * (lo[live] + hi[live]))
-        at_root = np.abs(gap) <= 1e-15 * dc[live]  # s(tau) - d at rounding: keep tau
-        new = np.where(at_root, t[live], new)
-        done = at_root | (np.abs(new - t[live]) <= 1e-13 * new)
-        t[live] = new
-        live = live[~done]
-        if not live.size:
-            break
-    tau[curved] = t
+    gain = np.divide(rise, speeds, out=np.zeros_like(d), where=speeds > 0)  # v1 - v0
+    u1 = u0 + k * d
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        up = (k > 0) & (d > 0)
+        w = np.sqrt(np.abs(k))
+        q = (w * gain + k * d) / (w * v0 + u0)
+        tau = np.where(up, np.log1p(q) / w, tau)
+        down = (k < 0) & (d > 0)
+        turn = u0 * gain - k * d * v0  # N = u0 v1 - u1 v0
+        tau = np.where(down, np.arctan2(w * turn, u0 * u1 - k * v0 * v1) / w, tau)
     return tau
 
 

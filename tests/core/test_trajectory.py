@@ -160,6 +160,33 @@ def test_a_strongly_curved_segment_takes_the_first_crossing():
     assert timing.duration == pytest.approx(expected, rel=1e-12)
 
 
+def test_segment_times_are_the_integral_of_one_over_the_speed():
+    """Each segment's time is the integral of ds / sqrt(x(s)) over its quadratic x (closed form in
+    core.trajectory._time_to_cover): against adaptive quadrature (scipy.integrate.quad, which knows
+    nothing of the closed forms) on random segments, both signs of du/ds, from rest or moving,
+    short and long, near-constant speeds included (where the closed forms' small-k limits cancel)."""
+    from scipy.integrate import quad
+
+    rng = np.random.default_rng(5)
+    checked = 0
+    while checked < 200:
+        h = 10 ** rng.uniform(-6, 0.5)
+        x0 = 0.0 if rng.uniform() < 0.2 else 10 ** rng.uniform(-4, 1)
+        u0 = rng.choice([-1.0, 1.0]) * 10 ** rng.uniform(-6, 1.5)
+        k = rng.choice([-1.0, 1.0]) * 10 ** rng.uniform(-9, 2)
+        s = np.linspace(0.0, h, 1001)
+        x_s = x0 + 2 * u0 * s + k * s**2
+        if x_s[1:].min() <= 0:
+            continue  # the motion stops inside: not a segment the solvers make
+        x1 = x_s[-1]
+        timing = PathTiming(np.array([0.0, h]), np.array([x0, x1]), np.array([u0]))
+        # substitute s = h r^2 near a rest start, where 1 / sqrt(x) is singular
+        exact, _ = quad(lambda r: 2 * h * r / np.sqrt(x0 + 2 * u0 * h * r * r + k * (h * r * r) ** 2), 0.0, 1.0,
+                        epsabs=0.0, epsrel=1e-13, limit=200)
+        assert timing.duration == pytest.approx(exact, rel=1e-9), (h, x0, u0, k)
+        checked += 1
+
+
 @pytest.mark.parametrize(
     "x, u_start",
     [
