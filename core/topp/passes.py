@@ -172,13 +172,15 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
     speeds at interior points; in between, the values follow the path's curvature, and on stages
     where that changes fast (dense or noisy waypoints, a joint turning, a switch between limits,
     where the trapezoidal scheme's linear u crosses from one bound to the other) they overshoot.
-    Measured here with the stage's exact x(s) and u(s): acceleration and torque (one RNEA of the
-    joint state) at 1/4, 1/2 and 3/4 of the stage (its peak need not be in the middle: a sharp bend
-    of a task-space path's joint spline put it 0.7% over with the middle 10% under), at the vertex
-    of the quadratic through those three, and at every path knot inside a stage (a caller's grid
-    need not contain them; there the third derivative of the spline jumps and the torque has a
-    kink, its peak: 0.11% over on a UR10 planner path where the quarters read 0.047%), and speed
-    halfway between the points the solve bounds it at.
+    Measured here with the stage's exact x(s) and u(s): acceleration at 1/4, 1/2 and 3/4 of the
+    stage (its peak need not be in the middle: a sharp bend of a task-space path's joint spline put
+    it 0.7% over with the middle 10% under) and at the vertex of the quadratic through those three;
+    torque at both ends (with the stage's own u, which differs from the next stage's where a stage
+    takes the constant reading), at 1/3 and 2/3 and at the predicted peak (``_torque_excess``); both at
+    every path knot inside a stage (a caller's grid need not contain them; there the third
+    derivative of the spline jumps and the torque has a kink, its peak: 0.11% over on a UR10
+    planner path where the quarters read 0.047%); and speed halfway between the points the solve
+    bounds it at.
     """
     stages = np.arange(sigma.size - 1) if stages is None else np.asarray(stages, int)
     lo, hi = sigma[stages], sigma[stages + 1]
@@ -209,19 +211,15 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
         worst = np.nan_to_num(ratio, nan=0.0).reshape(n, frac.size).max(axis=1)
     if limits.acceleration is None and limits.torque is None:
         return worst - 1.0
-    # Evaluation points (selected stage, sigma): the quarters of every stage, then the knots inside.
-    frac = np.array([0.25, 0.5, 0.75])
-    stage, at = spread(frac)
     knots = (data.path.breaks[1:-1] - data.s0) / data.length
     k_stage = np.clip(np.searchsorted(lo, knots, side="right") - 1, 0, n - 1)
     inside = (knots > lo[k_stage]) & (knots < hi[k_stage])
-    stage, at = np.concatenate((stage, k_stage[inside])), np.concatenate((at, knots[inside]))
-    inner = data.s0 + data.length * at
-    x_in, u_in = x_u(stage, at)
-    dq = data.path(inner, 1) * data.length
-    ddq = data.path(inner, 2) * data.length**2
-    qdd = dq * u_in[:, None] + ddq * x_in[:, None]
     if limits.acceleration is not None:
+        # The quarters of every stage, then the knots inside.
+        frac = np.array([0.25, 0.5, 0.75])
+        stage, at = spread(frac)
+        stage, at = np.concatenate((stage, k_stage[inside])), np.concatenate((at, knots[inside]))
+        qdd = _accelerations(data, stage, at, x_u)
         # The acceleration's peak inside a stage: the vertex of the quadratic through its quarters,
         # for the joint it predicts nearest its limit, evaluated exactly (a caller's uniform grid of
         # 482 points on a 50-waypoint Panda path peaked at 0.9 of a stage, 0.14% over, unseen at the
@@ -229,20 +227,88 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
         vertex = _quadratic_vertices(qdd[: n * frac.size].reshape(n, frac.size, -1), limits.acceleration)
         peak = np.flatnonzero(np.isfinite(vertex))
         if peak.size:
-            at_v = lo[peak] + h[peak] * vertex[peak]
-            s_v = data.s0 + data.length * at_v
-            x_v, u_v = x_u(peak, at_v)
-            dq_v = data.path(s_v, 1) * data.length
-            qdd_v = dq_v * u_v[:, None] + data.path(s_v, 2) * data.length**2 * x_v[:, None]
-            stage, inner = np.concatenate((stage, peak)), np.concatenate((inner, s_v))
-            x_in = np.concatenate((x_in, x_v))
-            dq, qdd = np.concatenate((dq, dq_v)), np.concatenate((qdd, qdd_v))
+            qdd = np.concatenate((qdd, _accelerations(data, peak, lo[peak] + h[peak] * vertex[peak], x_u)))
+            stage = np.concatenate((stage, peak))
         np.maximum.at(worst, stage, np.max(ratio_to_limit(qdd, limits.acceleration), axis=1))
     if limits.torque is not None:
-        qd = dq * np.sqrt(np.maximum(x_in, 0.0))[:, None]
-        tau = data.robot.inverse_dynamics(data.path(inner, 0), qd, qdd)
-        np.maximum.at(worst, stage, np.max(ratio_to_limit(tau, limits.torque), axis=1))
+        np.maximum(worst, _torque_excess(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage), out=worst)
     return worst - 1.0
+
+
+PEAK_MARGIN = 0.05  # a torque peak predicted this far (relative) below its limit is not evaluated
+THIRDS = np.linalg.inv(np.vander(np.arange(4) / 3.0, 4, increasing=True))  # values at 0, 1/3, 2/3, 1 -> cubic
+
+
+def _torque_excess(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage) -> np.ndarray:
+    """The largest torque ratio |tau| / limit inside each selected stage (``stage_excess``).
+
+    At the stage's ends the torque is m u + c x + g from the grid points' path dynamics (each with
+    the stage's own u there: u steps where a stage takes the constant reading), at 1/3 and 2/3 one
+    RNEA of the joint state each; the cubic through those four predicts each joint's peaks
+    (``_cubic_peaks``), and the one predicted nearest its limit is evaluated by RNEA where it lies
+    inside the stage within PEAK_MARGIN of the limit; so is every path knot inside a stage (there
+    the torque has a kink). The quarters alone took three RNEA per stage, 40% of a 400-waypoint
+    solve, and a quadratic through the ends and middle missed an S-shaped stage (1, 0.82, 1.0, 1.046
+    at the quarters, 1 at its end: a planner path's first joint)."""
+    limit = data.limits.torque
+    data.at(sigma)  # the path dynamics of its grid points
+    m, c, g = data.dyn
+    lo, h = sigma[stages], np.diff(sigma)[stages]
+    u_end = u[stages] + k * h
+    start = m[stages] * u[stages][:, None] + c[stages] * x[stages][:, None] + g[stages]
+    end = m[stages + 1] * u_end[:, None] + c[stages + 1] * x[stages + 1][:, None] + g[stages + 1]
+    n = stages.size
+    thirds = _torques(data, np.repeat(np.arange(n), 2), (lo[:, None] + h[:, None] * [1 / 3, 2 / 3]).ravel(), x_u)
+    values = np.concatenate((start[:, None], thirds.reshape(n, 2, -1), end[:, None]), axis=1)  # (n, 4, joints)
+    worst = np.max(ratio_to_limit(values, limit), axis=(1, 2))
+    peak = _cubic_peaks(values, limit, floor=1.0 - PEAK_MARGIN)
+    at = np.flatnonzero(np.isfinite(peak))
+    extra_at = np.concatenate((lo[at] + h[at] * peak[at], knots[inside]))
+    extra_of = np.concatenate((at, k_stage[inside]))
+    if extra_of.size:
+        tau = _torques(data, extra_of, extra_at, x_u)
+        np.maximum.at(worst, extra_of, np.max(ratio_to_limit(tau, limit), axis=1))
+    return worst
+
+
+def _cubic_peaks(values: np.ndarray, limit: np.ndarray, floor: float) -> np.ndarray:
+    """Per stage, where in (0, 1) the cubic through ``values`` (N, 4, n) at 0, 1/3, 2/3 and 1 of the
+    stage has the extreme (a root of its derivative) whose |value| / ``limit`` (n,) is largest over
+    the joints; NaN where no joint has one inside, or none is predicted at ``floor`` or above."""
+    c0, c1, c2, c3 = np.einsum("ij,njk->ink", THIRDS, values)  # each (N, n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.sqrt(np.maximum(c2 * c2 - 3.0 * c1 * c3, 0.0))
+        flat = np.abs(c3) <= 1e-12 * (np.abs(c1) + np.abs(c2) + 1e-300)
+        ends = [np.where(flat, -c1 / (2.0 * c2), (-c2 + sign * root) / (3.0 * c3)) for sign in (1.0, -1.0)]
+    best_at = np.full(values.shape[0], np.nan)
+    best = np.full(values.shape[0], -np.inf)
+    for t in ends:
+        usable = np.isfinite(t) & (t > 0.0) & (t < 1.0)
+        t = np.where(usable, t, 0.5)
+        ratio = np.where(usable, np.abs(c0 + t * (c1 + t * (c2 + t * c3))) / limit, -np.inf)
+        joint = np.argmax(ratio, axis=1)
+        rows = np.arange(ratio.shape[0])
+        better = ratio[rows, joint] > best
+        best = np.where(better, ratio[rows, joint], best)
+        best_at = np.where(better, t[rows, joint], best_at)
+    return np.where(best >= floor, best_at, np.nan)
+
+
+def _accelerations(data, stage: np.ndarray, at: np.ndarray, x_u) -> np.ndarray:
+    """Joint accelerations (K, n) q' u + q'' x at sigma ``at`` (K,) inside the selected stages ``stage``."""
+    x_at, u_at = x_u(stage, at)
+    s_at = data.s0 + data.length * at
+    return data.path(s_at, 1) * data.length * u_at[:, None] + data.path(s_at, 2) * data.length**2 * x_at[:, None]
+
+
+def _torques(data, stage: np.ndarray, at: np.ndarray, x_u) -> np.ndarray:
+    """Joint torques (K, n) by RNEA at sigma ``at`` (K,) inside the selected stages ``stage`` (K,)."""
+    x_at, u_at = x_u(stage, at)
+    s_at = data.s0 + data.length * at
+    dq = data.path(s_at, 1) * data.length
+    qdd = dq * u_at[:, None] + data.path(s_at, 2) * data.length**2 * x_at[:, None]
+    qd = dq * np.sqrt(np.maximum(x_at, 0.0))[:, None]
+    return data.robot.inverse_dynamics(data.path(s_at, 0), qd, qdd)
 
 
 def _quadratic_vertices(values: np.ndarray, limit: np.ndarray) -> np.ndarray:

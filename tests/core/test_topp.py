@@ -1142,3 +1142,51 @@ def test_converged_lines_are_within_the_tolerance_of_the_closed_form(tolerance, 
     assert 0 <= rel(result.trajectory.duration, t_star) <= tolerance
     if a is None:
         assert result.grid_size <= 300  # 3200 stages before the end halvings
+
+
+def _gravity_bound_limits(path: JointPath, robot) -> Limits:
+    """Torque limits 1.15x the largest gravity load along ``path`` (+1 N m): they bind, and leave
+    room to move."""
+    s = np.linspace(*path.interval, 2000)
+    q = path(s, 0)
+    gravity = np.abs(robot.inverse_dynamics(q, 0 * q, 0 * q)).max(axis=0)
+    return Limits.create(robot.dof, velocity=robot.velocity_limit, acceleration=8.0, torque=1.15 * gravity + 1.0)
+
+
+@pytest.mark.parametrize("stages", [40, 120, 400])
+@pytest.mark.parametrize("which", ["panda seed 0", "planner path"])
+def test_the_repair_check_sees_every_torque_breach_that_dense_sampling_sees(which, stages):
+    """``stage_excess`` (torque at the stage's ends from the grid points' dynamics, RNEA at 1/3,
+    2/3 and at the cubic's predicted peak) against RNEA at 201 points of every stage of a uniform
+    grid, torque limits binding: no stage the dense sampling finds more than REPAIR_TOLERANCE over
+    reads within it (measured: the quarters missed 1-2 per grid, an end-and-middle quadratic 4), and
+    near the limit the check reads within 2% of the dense peak (measured 1.4e-2 on 40 stages of
+    the planner path, 2e-3 on 400)."""
+    from core.topp.passes import stage_excess
+
+    robot = load_builtin("panda")
+    if which == "planner path":
+        path = JointPath(polyline(30, robot.position_lower, robot.position_upper, seed=2))
+    else:
+        path = panda_problem(0)[0]
+    limits = _gravity_bound_limits(path, robot)
+    sigma = np.linspace(0.0, 1.0, stages + 1)
+    x, u = GridSolver(GridData(path, limits, robot, robot.joint_names), 0.0, 0.0, 0.0, 0.0).solve(sigma)
+    torque_only = GridData(path, Limits.create(robot.dof, torque=limits.torque), robot, robot.joint_names)
+    read = stage_excess(torque_only, sigma, x, u)
+
+    frac = np.linspace(0.0, 1.0, 201)
+    timing = PathTiming(sigma, x, u)
+    at = (sigma[:-1, None] + np.diff(sigma)[:, None] * frac).ravel()
+    i = np.repeat(np.arange(stages), frac.size)
+    d = at - sigma[i]
+    x_at, u_at = x[i] + 2 * u[i] * d + timing.du_ds[i] * d**2, u[i] + timing.du_ds[i] * d
+    s = path.interval[0] + path.length * at
+    dq, ddq = path(s, 1) * path.length, path(s, 2) * path.length**2
+    tau = robot.inverse_dynamics(path(s, 0), dq * np.sqrt(np.maximum(x_at, 0.0))[:, None],
+                                 dq * u_at[:, None] + ddq * x_at[:, None])
+    dense = (np.abs(tau) / limits.torque).max(axis=1).reshape(stages, frac.size).max(axis=1) - 1.0
+    assert dense.max() > REPAIR_TOLERANCE  # the case has breaches to find
+    assert not np.any((dense > REPAIR_TOLERANCE) & (read <= REPAIR_TOLERANCE))
+    near = dense > -0.02
+    assert np.all(dense[near] - read[near] <= 2e-2)
