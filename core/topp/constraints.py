@@ -291,19 +291,36 @@ def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     bound there; at a zero-inertia point also its neighbours' rows (``_with_neighbours_where_weak``).
     Joints whose bound is infinite give no rows."""
     R = data.R
-    cols = []
     # A run's end at a corner holds its own side only: its linear u reaches the corner's value
     # only in the limit, and a sample at the corner reads the next run (core.trajectory.PathTiming
     # keeps s inside a stage before its end time); holding both sides there, as the Interpolation
     # scheme's constant u must, costs O(sqrt(h)) here (an L path at 3x: 3e-3 at 12800 stages).
+    live_boxes = []
     for a, b, c, bound in boxes(data, corner_sides=False):
         live = np.isfinite(bound)
-        a, b, c, bound = a[:, live], b[:, live], c[:, live], np.asarray(bound, float)[live]
-        cols += [(a, b, c - bound), (-a, -b, -c - bound)]
+        live_boxes.append((a, b, c, np.asarray(bound, float), live))
     x_max = data.velocity_bound() * R**2
-    ones = np.ones((x_max.size, 1))
-    cols += [(0 * ones, ones, -x_max[:, None]), (0 * ones, -ones, 0 * ones)]
-    A, B, C = _with_neighbours_where_weak(*(np.hstack([col[k] for col in cols]) for k in range(3)))
+    # Written column block by column block into arrays made once: building them by hstack of
+    # negated copies cost 50 ms a solve on 50,000 points, more than the passes themselves.
+    width = 2 * sum(int(live.sum()) for *_, live in live_boxes) + 2
+    A, B, C = (np.empty((x_max.size, width)) for _ in range(3))
+    j = 0
+    for a, b, c, bound, live in live_boxes:
+        w = int(live.sum())
+        if w == 0:
+            continue
+        if not live.all():
+            a, b, c, bound = a[:, live], b[:, live], c[:, live], bound[live]
+        A[:, j : j + w], B[:, j : j + w] = a, b
+        np.subtract(c, bound, out=C[:, j : j + w])
+        np.negative(a, out=A[:, j + w : j + 2 * w])
+        np.negative(b, out=B[:, j + w : j + 2 * w])
+        np.subtract(-c, bound, out=C[:, j + w : j + 2 * w])
+        j += 2 * w
+    A[:, j:] = 0.0
+    B[:, j], B[:, j + 1] = 1.0, -1.0
+    C[:, j], C[:, j + 1] = -x_max, 0.0
+    A, B, C = _with_neighbours_where_weak(A, B, C)
     y_max = np.concatenate(([x_max[0]], np.full(x_max.size - 1, data.x_cap * R**2), [x_max[-1]]))
     if data.speed_limited:
         sigma = data.sigma
@@ -326,7 +343,7 @@ def _with_neighbours_where_weak(A: np.ndarray, B: np.ndarray, C: np.ndarray):
     beside = np.maximum(np.concatenate(([0.0], strength[:-1])), np.concatenate((strength[1:], [0.0])))
     weak = strength < WEAK * beside
     if not weak.any():
-        return tuple(np.ascontiguousarray(M) for M in (A, B, C))
+        return A, B, C
     parts = [(A, B, C)]
     for shift in (1, -1):  # the previous point's rows, then the next's
         keep = weak.copy()

@@ -98,7 +98,7 @@ def compiled_trapezoid(data: GridData, sigma: np.ndarray, x_start: float, x_end:
     A, B, C, y_max = node_rows(data)
     h = R * np.diff(sigma)
     before = np.concatenate(([0.0], h))  # h_{i-1}
-    A = np.ascontiguousarray(A + before[:, None] * B)
+    A += before[:, None] * B  # node_rows' arrays are its own, C-ordered
     delta = np.ascontiguousarray(0.5 * (before + np.concatenate((h, [0.0]))))
     n_stages = sigma.size
     K = np.zeros((n_stages + 1, 2))
