@@ -427,12 +427,13 @@ def test_adaptive_grid_is_within_tolerance_of_converged_reference_on_panda():
 @pytest.mark.parametrize("seed", range(6))
 def test_the_estimate_bounds_the_excess_over_an_independent_reference_and_is_not_vacuous(seed):
     """``estimated_excess`` is of the repaired grid that is answered (core.topp.adaptive's
-    coarsening_error): on six Panda paths, at the default tolerance and a looser one, it is at least
-    the excess over the Interpolation scheme's T* (measured 1.5-5x it; before, it was of the grid
-    before its repair, 40-90x) and within 10x of it or of T*'s own uncertainty (5e-6)."""
+    coarsening_error): on six Panda paths, at the default tolerance, a looser and a tighter one (where
+    the first repaired grid's estimate is often too large and the next try adds a bisection), it is
+    at least the excess over the Interpolation scheme's T* (measured 1.5-5x it; before, it was of
+    the grid before its repair, 40-90x) and within 10x of it or of T*'s own uncertainty (5e-6)."""
     path, limits, robot = panda_problem(seed)
     t_star = panda_reference(seed)
-    for tolerance in (DEFAULT_TOLERANCE, 2e-3):
+    for tolerance in (DEFAULT_TOLERANCE, 2e-3, 1e-4):
         result = time_optimal(path, limits, robot, tolerance=tolerance)
         excess = rel(result.trajectory.duration, t_star)
         assert result.converged and result.estimated_excess <= tolerance
