@@ -119,7 +119,7 @@ def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray) -
     """Relative excess of the duration of the last solve, on ``sigma``, over the optimum, estimated
     from one more solve on ``sigma`` with every other point removed (its ends and the ``knots``
     kept): the difference of the two durations, relative, as if the error were first order (the
-    switches' share is; the smooth stretches' is second order, so that this is about 2-4x the
+    switches' share is; the smooth stretches' is second order, so that this is 1.5-5x the
     excess on the paths of tests/core/test_topp.py). NaN where the coarser grid has no solution.
 
     The coarser grid keeps the repair's refinement at half its density, so the drop measures the

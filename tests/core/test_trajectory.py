@@ -160,6 +160,12 @@ def test_a_strongly_curved_segment_takes_the_first_crossing():
     assert timing.duration == pytest.approx(expected, rel=1e-12)
 
 
+def _time_density(r: float, h: float, x0: float, u0: float, k: float) -> float:
+    """dt / dr for s = h r^2 on a segment with x(s) = x0 + 2 u0 s + k s^2."""
+    s = h * r * r
+    return 2 * h * r / np.sqrt(x0 + 2 * u0 * s + k * s * s)
+
+
 def test_segment_times_are_the_integral_of_one_over_the_speed():
     """Each segment's time is the integral of ds / sqrt(x(s)) over its quadratic x (closed form in
     core.trajectory._time_to_cover): against adaptive quadrature (scipy.integrate.quad, which knows
@@ -181,8 +187,7 @@ def test_segment_times_are_the_integral_of_one_over_the_speed():
         x1 = x_s[-1]
         timing = PathTiming(np.array([0.0, h]), np.array([x0, x1]), np.array([u0]))
         # substitute s = h r^2 near a rest start, where 1 / sqrt(x) is singular
-        exact, _ = quad(lambda r: 2 * h * r / np.sqrt(x0 + 2 * u0 * h * r * r + k * (h * r * r) ** 2), 0.0, 1.0,
-                        epsabs=0.0, epsrel=1e-13, limit=200)
+        exact, _ = quad(_time_density, 0.0, 1.0, args=(h, x0, u0, k), epsabs=0.0, epsrel=1e-13, limit=200)
         assert timing.duration == pytest.approx(exact, rel=1e-9), (h, x0, u0, k)
         checked += 1
 
