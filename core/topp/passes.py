@@ -229,6 +229,10 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
         if peak.size:
             qdd = np.concatenate((qdd, _accelerations(data, peak, lo[peak] + h[peak] * vertex[peak], x_u)))
             stage = np.concatenate((stage, peak))
+        # and both ends with the stage's own u (a stage that takes the constant reading ends with
+        # another u than the next one starts with, so the solve's limits at the point do not cover it)
+        ends, at = spread(np.array([0.0, 1.0]))
+        qdd, stage = np.concatenate((qdd, _accelerations(data, ends, at, x_u))), np.concatenate((stage, ends))
         np.maximum.at(worst, stage, np.max(ratio_to_limit(qdd, limits.acceleration), axis=1))
     if limits.torque is not None:
         np.maximum(worst, _torque_excess(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage), out=worst)
