@@ -247,7 +247,12 @@ def _time_optimal_smooth(
 
     solver = GridSolver(data, x_start, x_end, start_path_velocity, end_path_velocity)
     fixed = grid_from_request(path, gridpoints)
+    knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points
     if fixed is not None:
+        # The caller's grid gets the knots too, its own points kept: a stage across a knot, where a
+        # blend's q'' steps from a straight segment's 0, peaked 1.3% over between the repair
+        # check's points (30 points on a blended planner path were a 422 after 401 of repair).
+        fixed = np.union1d(fixed, knots)
         # The caller's grid is a minimum: its stages that break a limit inside are split like the
         # automatic grid's, with room to split each of its stages once more than the stage budget.
         # A coarse grid (4 points on 50 waypoints) needs as many rounds as bisections to the room.
@@ -256,7 +261,6 @@ def _time_optimal_smooth(
         sigma, x, u = repair_stages(solver, fixed, *solver.solve(fixed), room, rounds)
         excess, converged, scheme = float("nan"), False, solver.scheme
     else:
-        knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points
         sigma, x, u, excess, converged, scheme = adaptive(solver, tolerance, max_stages, knots)
 
     if converged and x.max() >= 0.5 * data.x_cap:

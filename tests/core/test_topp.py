@@ -615,11 +615,13 @@ def test_invalid_gridpoints(gridpoints):
 
 
 def test_one_stage_grid_from_rest_to_rest_is_invalid():
-    """One stage with zero speed at both ends cannot move: a domain error, not a bare ValueError."""
-    path = JointPath(GRID_PATH)
+    """One stage with zero speed at both ends cannot move: a domain error, not a bare ValueError.
+    (On a path with knots inside, the caller's grid gets them, and two points are enough.)"""
     with pytest.raises(InvalidInput) as err:
-        time_optimal(path, Limits.create(2, **GRID_LIMITS), gridpoints=2)
+        time_optimal(JointPath([GRID_PATH[0], GRID_PATH[-1]]), Limits.create(2, **GRID_LIMITS), gridpoints=2)
     assert err.value.field == ("gridpoints",)
+    result = time_optimal(JointPath(GRID_PATH), Limits.create(2, **GRID_LIMITS), gridpoints=2)
+    assert verify.check(result.trajectory, Limits.create(2, **GRID_LIMITS)).feasible
 
 
 def test_one_stage_grid_with_a_start_speed_moves():
@@ -1097,6 +1099,25 @@ def test_a_coarse_caller_grid_on_a_planner_path_is_repaired_until_dense_feasible
     assert verify.check(result.trajectory, limits, panda).feasible
     automatic = time_optimal(JointPath(waypoints), limits, panda).trajectory.duration
     assert automatic <= result.trajectory.duration <= 1.1 * automatic
+
+
+@pytest.mark.parametrize("gridpoints", [30, 60])
+def test_a_callers_grid_on_a_blended_path_gets_the_knots_where_q_dd_steps(gridpoints):
+    """A blend's q'' steps from the straight segment's 0 at its knot: on a caller's uniform grid a
+    stage across that knot peaked 1.3% over the acceleration limit between the repair check's points
+    (30 points on a blended 25-waypoint planner path answered 422 after 401 points of repair). The
+    caller's grid gets the knots, as the automatic grid has them, and is dense-feasible."""
+    from core.waypoints import planner_path
+
+    panda = load_builtin("panda")
+    waypoints = polyline(25, panda.position_lower, panda.position_upper, seed=4)
+    path = planner_path(waypoints, None, "blended", None, panda.joint_names).path
+    limits = Limits.create(7, velocity=panda.velocity_limit, acceleration=3.0)
+    result = time_optimal(path, limits, gridpoints=gridpoints)
+    s = result.trajectory.timing.s
+    nearest = np.abs(path.breaks[:, None] - s[None, :]).min(axis=1)
+    assert np.all(nearest <= 1e-12 * path.length)
+    assert verify.check(result.trajectory, limits).feasible
 
 
 # -- the trapezoidal scheme's own mechanisms -------------------------------------------------------
