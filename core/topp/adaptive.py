@@ -74,12 +74,13 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     The first grid has PILOT_STAGES / 2 stages (fewer for a tolerance looser than the default),
     uniform within each knot interval (every grid contains the path's knots, where the third
     derivative of the spline jumps), and its end stages halved END_HALVINGS times; each next grid
-    bisects every stage of the one before, until ``refinement_error`` of the solves is within
-    TRY_REPAIR x ACCEPT x ``tolerance``. That grid's stages that break a limit inside are split
-    (``repair_stages``) and the repaired grid's error estimated; while it is above ACCEPT x
-    ``tolerance``, the next try is the bisection of the unrepaired grid with the repair's points
-    added. Bisections stop at ``max_stages`` / 2 stages, a repair at ``max_stages``. ``solver``
-    solves the run and records the solves, ``knots`` (K,) are the path's knots in sigma. Returns
+    bisects every stage of the one before, until ``refinement_error`` of the solves, or the last
+    drop of the duration either way, is within TRY_REPAIR x ACCEPT x ``tolerance``. That grid's
+    stages that break a limit inside are split (``repair_stages``) and the repaired grid's error
+    estimated; while it is above ACCEPT x ``tolerance``, the next try is the bisection of the
+    unrepaired grid with the repair's points added. Bisections stop at ``max_stages`` / 2 stages,
+    a repair at ``max_stages``. ``solver`` solves the run and records the solves, ``knots`` (K,) are
+    the path's knots in sigma. Returns
     (grid (N+1,), squared speeds x (N+1,), path accelerations u (N,), estimated relative excess of
     the duration over the optimum, whether that estimate is within ``tolerance``, the scheme of
     the grid's solve).
@@ -101,7 +102,11 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
             durations = []  # drops between the two schemes say nothing about either's error
         durations.append(solver.iterations[-1][1])
         error, _ = refinement_error(durations, accept)
-        if error <= TRY_REPAIR * accept or 2 * (grid.size - 1) > max_stages // 2:
+        # Or the last two solves agree that closely either way: where finer grids are slower (the
+        # coarser ones break limits inside their stages), the drops have no order to read, and a
+        # blended planner path bisected to 15,000 stages before the repair that settles it.
+        agree = len(durations) >= 2 and abs(durations[-1] - durations[-2]) <= TRY_REPAIR * accept * durations[-1]
+        if error <= TRY_REPAIR * accept or agree or 2 * (grid.size - 1) > max_stages // 2:
             break
         grid = bisect(grid)
     while True:
