@@ -1120,6 +1120,29 @@ def test_a_callers_grid_on_a_blended_path_gets_the_knots_where_q_dd_steps(gridpo
     assert verify.check(result.trajectory, limits).feasible
 
 
+def test_a_blended_path_whose_finer_grids_are_slower_is_repaired_early_and_converges():
+    """On this blended 25-waypoint planner path the unrepaired solves get slower as the grid is
+    bisected (the coarse ones break the limits inside their stages), so their drops have no order
+    to read, and the bisections ran to 15,233 stages; trying the repair once two solves agree
+    answers on 1491 points, within 1e-4 of the Interpolation scheme's T* on grids through the knots
+    (measured -6e-5: the repair leaves up to 5e-4 of a limit inside stages, which buys a little)."""
+    from core.topp.grid import pilot_grid
+    from core.waypoints import planner_path
+
+    panda = load_builtin("panda")
+    path = planner_path(polyline(25, panda.position_lower, panda.position_upper, seed=7), None, "blended", None,
+                        panda.joint_names).path
+    limits = Limits.create(7, velocity=panda.velocity_limit, acceleration=3.0)
+    result = time_optimal(path, limits)
+    assert result.converged and result.grid_size < 3000
+    assert verify.check(result.trajectory, limits).feasible
+    data = GridData(path, limits, None, panda.joint_names)
+    knots = (path.breaks - path.breaks[0]) / path.length
+    t_n, t_2n = (PathTiming(g, solve_on_grid(data, g, 0.0, 0.0)[0]).duration
+                 for g in (pilot_grid(knots, n) for n in (25600, 51200)))
+    assert abs(rel(result.trajectory.duration, 2 * t_2n - t_n)) <= 1e-4
+
+
 # -- the trapezoidal scheme's own mechanisms -------------------------------------------------------
 
 
