@@ -17,7 +17,8 @@ Prints Markdown tables (machine, date, and every number measured in this run):
    the same path and limits at two torque limits, its default grid, against the HTTP round trip
    at the default tolerance and at one as tight as Drake's excess over T*.
 5. Scaling of the HTTP round trip: Panda paths of 5-400 waypoints (one random walk), generated
-   chains of 3-30 joints (60 waypoints), with each answer's grid size and converged status.
+   chains of 3-30 joints (60 waypoints), with each answer's grid size, converged status and excess
+   over an independent T* (Richardson on the Interpolation scheme, computed after the timing).
 
 HTTP requests send ``Accept-Encoding: identity`` (no gzip on either side).
 
@@ -36,6 +37,7 @@ import platform
 import statistics
 import sys
 import time
+from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 
 # Same BLAS threading as the service's workers (one thread each), set before numpy loads BLAS.
@@ -57,9 +59,11 @@ from core import topp, verify  # noqa: E402
 from core.limits import Limits  # noqa: E402
 from core.paths import JointPath, chord_length_knots  # noqa: E402
 from core.robots import load_builtin  # noqa: E402
-from core.topp import GridData  # noqa: E402
+from core.topp import DEFAULT_TOLERANCE, GridData  # noqa: E402
 from core.topp.passes import solve_on_grid  # noqa: E402
 from core.trajectory import PathTiming, sample_times  # noqa: E402
+from schemas.convert import trajectory_problem  # noqa: E402
+from schemas.trajectories import TrajectoryRequest  # noqa: E402
 from tests.bench.served import ServedProcess  # noqa: E402
 
 logging.getLogger("toppra").setLevel(logging.WARNING)
@@ -88,6 +92,12 @@ TORQUE_SCALE = 0.42
 SAMPLE_PERIOD = 0.01
 UNIFORM_N = (100, 200, 400, 800, 1600, 3200, 6400)
 REFERENCE_N = (6400, 12800)
+# Table 5's T*: N from REFERENCE_PER_INTERVAL stages per knot interval (at least REFERENCE_MIN_STAGES),
+# doubled until T*(N, 2N) and T*(N/2, N) agree within REFERENCE_AGREEMENT (relative); 2N <= REFERENCE_MAX_STAGES.
+REFERENCE_PER_INTERVAL = 256
+REFERENCE_MIN_STAGES = 4096
+REFERENCE_AGREEMENT = 2e-5
+REFERENCE_MAX_STAGES = 1 << 20
 COST_N = (100, 200, 500, 1000, 2000, 5000)
 
 
@@ -203,15 +213,70 @@ def core_solve(robot, limits, **kw):
     return topp.time_optimal(path, limits, robot, **kw)
 
 
-def interpolation_duration(robot, limits, stages: int) -> float:
-    """Duration of toppra's Interpolation scheme (core's compiled passes) on a uniform grid of the
-    standard path: the reference T* is extrapolated from it, a discretisation independent of the
-    trapezoidal scheme the service answers with."""
-    path = JointPath(WAYPOINTS)
-    data = GridData(path, limits, robot, robot.joint_names)
-    sigma = np.linspace(0.0, 1.0, stages + 1)
-    x, _ = solve_on_grid(data, sigma, 0.0, 0.0)
-    return PathTiming(sigma, x).duration
+class InterpolationScheme:
+    """Durations of toppra's first-order Interpolation scheme (core's compiled passes) for one
+    problem, rest to rest, on grids of sigma in [0, 1]: the reference T* is extrapolated from them,
+    a discretisation independent of the trapezoidal scheme the service answers with. One
+    ``GridData``, so a grid that contains the previous one evaluates only its new points."""
+
+    def __init__(self, path: JointPath, limits: Limits, robot, joint_names) -> None:
+        if path.corner_knots.size:
+            raise ValueError("the reference is for a path without corners (one run)")
+        self.data = GridData(path, limits, robot, tuple(joint_names))
+
+    def duration(self, sigma: np.ndarray) -> float:
+        x, _ = solve_on_grid(self.data, sigma, 0.0, 0.0)
+        if x is None:
+            raise RuntimeError(f"the Interpolation scheme found no solution on {sigma.size - 1} stages")
+        return PathTiming(sigma, x).duration
+
+
+@dataclass(frozen=True)
+class Reference:
+    """T* = 2 T(2N) - T(N) (s), Richardson's extrapolation of a first-order scheme's durations
+    T(n) (s) on grids of n stages, and ``agreement``: |T* - (2 T(N) - T(N/2))| / T*."""
+
+    t_star: float
+    agreement: float
+    stages: int  # N
+    durations: dict[int, float]
+
+
+def uniform_grid(stages: int) -> np.ndarray:
+    return np.linspace(0.0, 1.0, stages + 1)
+
+
+def knot_grid(breaks: np.ndarray, stages: int) -> np.ndarray:
+    """sigma (stages + 1,): each interval between ``breaks`` (sigma, from 0 to 1) split into
+    stages / intervals equal stages, so the knots are grid points; halving every stage gives
+    the next finer grid, which contains this one exactly."""
+    intervals = breaks.size - 1
+    per, rest = divmod(stages, intervals)
+    if rest:
+        raise ValueError(f"{stages} stages are not a multiple of the path's {intervals} knot intervals")
+    return np.interp(np.arange(stages + 1) / per, np.arange(intervals + 1), breaks)
+
+
+def reference(scheme: InterpolationScheme, grid, stages: int, agreement: float | None = None,
+              max_stages: int = REFERENCE_MAX_STAGES) -> Reference:
+    """T* from T on grid(N / 2), grid(N), grid(2N), N = ``stages`` doubled until the agreement is
+    within ``agreement`` (None: not doubled) or 2N would pass ``max_stages``."""
+    n = stages
+    durations = {m: scheme.duration(grid(m)) for m in (n // 2, n, 2 * n)}
+    while True:
+        t_star = 2 * durations[2 * n] - durations[n]
+        agree = abs(t_star - (2 * durations[n] - durations[n // 2])) / t_star
+        if agreement is None or agree <= agreement or 4 * n > max_stages:
+            return Reference(t_star, agree, n, durations)
+        n *= 2
+        durations[2 * n] = scheme.duration(grid(2 * n))
+
+
+def reference_time(robot, limits: Limits) -> Reference:
+    """T* of the standard path with ``limits``: 2 T(12800) - T(6400) of the Interpolation scheme on
+    uniform grids (first order, so this Richardson extrapolation is exact to second order)."""
+    scheme = InterpolationScheme(JointPath(WAYPOINTS), limits, robot, robot.joint_names)
+    return reference(scheme, uniform_grid, REFERENCE_N[0])
 
 
 def core_full(robot, limits):
@@ -391,9 +456,8 @@ def ms(x: float) -> str:
 def table2_measure(robot, limits, plain, L, dur_adaptive, http_call, reps, warmup):
     """Reference T*, plain toppra on uniform grids, the uniform N of the adaptive accuracy, and the
     HTTP round trip interleaved with plain toppra at that N."""
-    n1, n2 = REFERENCE_N
-    t_ref = {n: interpolation_duration(robot, limits, n) for n in (n1 // 2, n1, n2)}
-    t_star = 2 * t_ref[n2] - t_ref[n1]
+    ref = reference_time(robot, limits)
+    t_ref, t_star = ref.durations, ref.t_star
     excess_adaptive = (dur_adaptive - t_star) / t_star
 
     uniform = []  # (N, duration, excess, median ms, core.topp duration on the same grid, R)
@@ -505,14 +569,6 @@ class DrakeToppra:
         }
 
 
-def reference_time(robot, limits: Limits) -> float:
-    """T* of the standard path with ``limits``: 2 T(12800) - T(6400) of the Interpolation scheme on
-    uniform grids (first order, so this Richardson extrapolation is exact to second order)."""
-    n1, n2 = REFERENCE_N
-    t1, t2 = (interpolation_duration(robot, limits, n) for n in (n1, n2))
-    return 2 * t2 - t1
-
-
 def drake_section(robot, limits, client, url, reps, warmup):
     """Table 4 rows: per torque scale, Drake's solve against the HTTP round trip at the default
     tolerance and at a tolerance as tight as Drake's excess, interleaved."""
@@ -521,7 +577,7 @@ def drake_section(robot, limits, client, url, reps, warmup):
     for scale in DRAKE_TORQUE_SCALES:
         torque = scale * robot.effort_limit
         lim = Limits(**{**limits.__dict__, "torque": torque})
-        t_star = reference_time(robot, lim)
+        t_star = reference_time(robot, lim).t_star
         s_of_t, n_drake = drake.solve(torque)
         drake_excess = (s_of_t.end_time() - t_star) / t_star
         tight = float(np.clip(0.9 * drake_excess, 1e-5, 0.1)) if drake_excess > 0 else 1e-5
@@ -626,21 +682,43 @@ def scaling_requests() -> list[tuple[str, int, int, dict]]:
 
 
 def scaling_section(client, url, reps, warmup):
+    """The scaling cases and their interleaved round trips (index -> (median ms, min ms, answer, all ms))."""
     cases = scaling_requests()
     calls = {i: (lambda body=body: http_post(client, url, body)) for i, (_, _, _, body) in enumerate(cases)}
-    measured = timed_interleaved(calls, reps, warmup)
-    rows, by_k = [], {}
+    return cases, timed_interleaved(calls, reps, warmup)
+
+
+def scaling_reference(body: dict) -> Reference:
+    """T* of a scaling request (the path and limits the service builds from it): the Interpolation
+    scheme on grids that split each knot interval into equal stages (the knots are grid points),
+    N doubled until T*(N, 2N) and T*(N/2, N) agree within REFERENCE_AGREEMENT."""
+    problem = trajectory_problem(TrajectoryRequest.model_validate(body))
+    path = problem.path
+    breaks = (path.breaks - path.interval[0]) / path.length
+    intervals = breaks.size - 1
+    per = max(REFERENCE_PER_INTERVAL, -(-REFERENCE_MIN_STAGES // intervals))
+    per += per % 2  # N / 2 is a multiple of the intervals too
+    scheme = InterpolationScheme(path, problem.limits, problem.robot, problem.joint_names)
+    return reference(scheme, lambda n: knot_grid(breaks, n), per * intervals, REFERENCE_AGREEMENT)
+
+
+def scaling_rows(cases, measured, references: list[Reference]):
+    """Table 5's rows, the Panda round trips by waypoints (ms) and the excesses over T*."""
+    rows, by_k, excesses = [], {}, []
     for i, (family, k, n, _) in enumerate(cases):
         t_http, t_min, body, _ = measured[i]
-        solver = body["solver"]
-        excess = solver["estimated_excess"]
+        solver, ref = body["solver"], references[i]
+        estimate = solver["estimated_excess"]
+        excess = (body["duration"] - ref.t_star) / ref.t_star
+        excesses.append(excess)
         rows.append((family, k, n, solver["gridpoints"], f"{body['duration']:.5f}",
-                     "n/a" if excess is None else f"{excess:.2e}", solver["converged"],
+                     "n/a" if estimate is None else f"{estimate:.2e}", solver["converged"], f"{excess:.2e}",
+                     f"{ref.t_star:.6f} [{ref.stages}; {ref.agreement:.1e}]",
                      f"{max(v for q, v in body['check']['max_ratio'].items() if not q.endswith('_jump')):.4f}",
                      ms(body["timing_ms"].get("solve", float("nan"))), ms(t_http), ms(t_min)))
         if family.startswith("Panda"):
             by_k[k] = t_http
-    return rows, by_k
+    return rows, by_k, excesses
 
 
 def http_post(client, url, body):
@@ -874,7 +952,12 @@ def main(argv=None) -> int:
     print()
 
     # ---------------- Table 5 ----------------
-    rows5, by_k = t5
+    # T* in process, after every timed section (the server has stopped).
+    cases5, measured5 = t5
+    t0 = time.perf_counter()
+    refs5 = [scaling_reference(body) for _, _, _, body in cases5]
+    ref_s = time.perf_counter() - t0
+    rows5, by_k, excess5 = scaling_rows(cases5, measured5, refs5)
     print("## Table 5 - scaling (HTTP round trip, default tolerance)")
     print()
     print(
@@ -883,15 +966,27 @@ def main(argv=None) -> int:
         f"1 kg links, axes alternating y / x, 2 rad/s, effort limits 1.5 x the largest gravity load), "
         f"{CHAIN_WAYPOINTS} waypoints of a random walk, "
         f"5 rad/s^2 and the model's effort limits. Median of R={reps} interleaved round trips, Accept-Encoding: "
-        "identity; `converged` is the service's own estimate (no independent T* here)."
+        "identity. `estimated excess` and `converged` are the service's own estimate; `excess over T*` is "
+        "against T* = 2 T(2N) - T(N) (Richardson, as in Table 2) of toppra's first-order Interpolation scheme "
+        "(core's compiled passes, in process, after the timed sections) on the path and limits the service "
+        "builds from the request, on grids that split each knot interval into equal stages (the knots are grid "
+        f"points), N from {REFERENCE_PER_INTERVAL} stages per interval (at least {REFERENCE_MIN_STAGES}), doubled "
+        f"until T*(N, 2N) and T*(N/2, N) agree within {REFERENCE_AGREEMENT:g} relative (the column's agreement). "
+        f"T* of the {len(refs5)} cases took {ref_s:.1f} s."
     )
     print()
     print(table(("path", "waypoints", "joints", "grid points", "duration (s)", "estimated excess", "converged",
-                 "max ratio", "solve ms (worker)", "ms (median)", "ms (min)"), rows5))
+                 "excess over T*", "T* (s) [N stages; agreement]", "max ratio", "solve ms (worker)", "ms (median)",
+                 "ms (min)"), rows5))
     print()
     k_lo, k_hi = 40, max(SCALING_WAYPOINTS)
     cost_ratio = by_k[k_hi] / by_k[k_lo] if k_lo in by_k else float("nan")
-    print(f"Panda {k_lo} -> {k_hi} waypoints: round trip x{cost_ratio:.1f} (target <= 11 at the same accuracy).")
+    within5 = all(e <= DEFAULT_TOLERANCE for e in excess5)
+    worst5 = int(np.argmax(excess5))
+    print(f"Panda {k_lo} -> {k_hi} waypoints: round trip x{cost_ratio:.1f} (target <= 11 at the same accuracy). "
+          f"Excess over T* <= {DEFAULT_TOLERANCE:g} in every row: {within5} (largest {excess5[worst5]:.2e}, "
+          f"{cases5[worst5][0]}, {cases5[worst5][1]} waypoints); T* agreement at most "
+          f"{max(r.agreement for r in refs5):.1e}.")
     print(disturbance(other5))
     print()
 
@@ -912,7 +1007,8 @@ def main(argv=None) -> int:
         f"adaptive excess {excess_adaptive:.1e} vs T*, equal-accuracy uniform N = {n_eq}: "
         f"HTTP / plain toppra = {ratio_eq:.2f} (target <= 1.0); core cost {slope * 1e3:.0f} us/stage; "
         f"HTTP / Drake's Toppra (worst row) {drake_ratio:.2f} (target <= 1.0); Panda 40 -> 400 waypoints "
-        f"x{cost_ratio:.1f}. Bench wall time {wall:.0f} s."
+        f"x{cost_ratio:.1f}; scaling excess over T* <= {DEFAULT_TOLERANCE:g} in every row: {within5} "
+        f"(largest {excess5[worst5]:.1e}). Bench wall time {wall:.0f} s."
     )
     return 0
 
