@@ -176,7 +176,8 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
     stage (its peak need not be in the middle: a sharp bend of a task-space path's joint spline put
     it 0.7% over with the middle 10% under) and at the vertex of the quadratic through those three;
     torque at both ends (with the stage's own u, which differs from the next stage's where a stage
-    takes the constant reading), at 1/3 and 2/3 and at the predicted peak (``_torque_excess``); both at
+    takes the constant reading), at 1/3, 1/2 and 2/3 and at the predicted peak, plus the miss of the
+    cubic through the ends and thirds at the middle (``_torque_ratio``); both at
     every path knot inside a stage (a caller's grid need not contain them; there the third
     derivative of the spline jumps and the torque has a kink, its peak: 0.11% over on a UR10
     planner path where the quarters read 0.047%); and speed halfway between the points the solve
@@ -232,10 +233,18 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
         # and both ends with the stage's own u (a stage that takes the constant reading ends with
         # another u than the next one starts with, so the solve's limits at the point do not cover it)
         ends, at = spread(np.array([0.0, 1.0]))
-        qdd, stage = np.concatenate((qdd, _accelerations(data, ends, at, x_u))), np.concatenate((stage, ends))
+        at_ends = _accelerations(data, ends, at, x_u)
+        qdd, stage = np.concatenate((qdd, at_ends)), np.concatenate((stage, ends))
         np.maximum.at(worst, stage, np.max(ratio_to_limit(qdd, limits.acceleration), axis=1))
+        # The quadratic's miss at the ends, where it is known, is added: a stage too long for the
+        # quarters to describe (one per knot interval of a 6-waypoint Panda path, 2.3% over unseen)
+        # reads as over its limit and is split.
+        f1, f2, f3 = (qdd[j : n * frac.size : frac.size] for j in range(3))
+        predicted = np.stack((3 * f1 - 3 * f2 + f3, f1 - 3 * f2 + 3 * f3), axis=1)  # at 0 and 1
+        miss = ratio_to_limit(predicted - at_ends.reshape(n, 2, -1), limits.acceleration)
+        worst += np.max(miss, axis=(1, 2))
     if limits.torque is not None:
-        np.maximum(worst, _torque_excess(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage), out=worst)
+        np.maximum(worst, _torque_ratio(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage), out=worst)
     return worst - 1.0
 
 
@@ -243,17 +252,19 @@ PEAK_MARGIN = 0.05  # a torque peak predicted this far (relative) below its limi
 THIRDS = np.linalg.inv(np.vander(np.arange(4) / 3.0, 4, increasing=True))  # values at 0, 1/3, 2/3, 1 -> cubic
 
 
-def _torque_excess(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage) -> np.ndarray:
-    """The largest torque ratio |tau| / limit inside each selected stage (``stage_excess``).
+def _torque_ratio(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage) -> np.ndarray:
+    """The largest torque ratio |tau| / limit inside each selected stage (``stage_excess``), with
+    the error of the reading added where it can be measured.
 
     At the stage's ends the torque is m u + c x + g from the grid points' path dynamics (each with
-    the stage's own u there: u steps where a stage takes the constant reading), at 1/3 and 2/3 one
-    RNEA of the joint state each; the cubic through those four predicts each joint's peaks
-    (``_cubic_peaks``), and the one predicted nearest its limit is evaluated by RNEA where it lies
-    inside the stage within PEAK_MARGIN of the limit; so is every path knot inside a stage (there
-    the torque has a kink). The quarters alone took three RNEA per stage, 40% of a 400-waypoint
-    solve, and a quadratic through the ends and middle missed an S-shaped stage (1, 0.82, 1.0, 1.046
-    at the quarters, 1 at its end: a planner path's first joint)."""
+    the stage's own u there: u steps where a stage takes the constant reading), at 1/3, 1/2 and 2/3
+    one RNEA of the joint state each. The cubic through the ends and thirds predicts each joint's
+    peaks (``_cubic_peaks``), and the one predicted nearest its limit is evaluated by RNEA where it
+    lies inside the stage within PEAK_MARGIN of the limit; so is every path knot inside a stage
+    (there the torque has a kink). The cubic's miss at the middle is added to the stage's ratio: a
+    stage too long for four points to describe (a caller's 3-point grid on a Panda path: 0.70, 0.72,
+    0.34, 1.0 at the ends and thirds, the peak 1.21 at 0.91) reads as over its limit and is split.
+    The quarters alone took three RNEA per stage and missed one or two breaches per grid."""
     limit = data.limits.torque
     data.at(sigma)  # the path dynamics of its grid points
     m, c, g = data.dyn
@@ -262,31 +273,36 @@ def _torque_excess(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage) ->
     start = m[stages] * u[stages][:, None] + c[stages] * x[stages][:, None] + g[stages]
     end = m[stages + 1] * u_end[:, None] + c[stages + 1] * x[stages + 1][:, None] + g[stages + 1]
     n = stages.size
-    thirds = _torques(data, np.repeat(np.arange(n), 2), (lo[:, None] + h[:, None] * [1 / 3, 2 / 3]).ravel(), x_u)
-    values = np.concatenate((start[:, None], thirds.reshape(n, 2, -1), end[:, None]), axis=1)  # (n, 4, joints)
-    worst = np.max(ratio_to_limit(values, limit), axis=(1, 2))
-    peak = _cubic_peaks(values, limit, floor=1.0 - PEAK_MARGIN)
+    inner = _torques(data, np.repeat(np.arange(n), 3), (lo[:, None] + h[:, None] * [1 / 3, 0.5, 2 / 3]).ravel(), x_u)
+    inner = inner.reshape(n, 3, -1)
+    values = np.concatenate((start[:, None], inner[:, [0, 2]], end[:, None]), axis=1)  # (n, 4, joints)
+    c0, c1, c2, c3 = np.einsum("ij,njk->ink", THIRDS, values)
+    miss = np.max(ratio_to_limit(c0 + c1 / 2 + c2 / 4 + c3 / 8 - inner[:, 1], limit), axis=1)
+    worst = np.maximum(np.max(ratio_to_limit(values, limit), axis=(1, 2)),
+                       np.max(ratio_to_limit(inner[:, 1], limit), axis=1))
+    peak = _cubic_peaks(values, limit, floor=1.0 - PEAK_MARGIN - miss)
     at = np.flatnonzero(np.isfinite(peak))
     extra_at = np.concatenate((lo[at] + h[at] * peak[at], knots[inside]))
     extra_of = np.concatenate((at, k_stage[inside]))
     if extra_of.size:
         tau = _torques(data, extra_of, extra_at, x_u)
         np.maximum.at(worst, extra_of, np.max(ratio_to_limit(tau, limit), axis=1))
-    return worst
+    return worst + miss
 
 
-def _cubic_peaks(values: np.ndarray, limit: np.ndarray, floor: float) -> np.ndarray:
+def _cubic_peaks(values: np.ndarray, limit: np.ndarray, floor: np.ndarray) -> np.ndarray:
     """Per stage, where in (0, 1) the cubic through ``values`` (N, 4, n) at 0, 1/3, 2/3 and 1 of the
     stage has the extreme (a root of its derivative) whose |value| / ``limit`` (n,) is largest over
-    the joints; NaN where no joint has one inside, or none is predicted at ``floor`` or above."""
+    the joints; NaN where no joint has one inside, or none is predicted at the stage's ``floor``
+    (N,) or above."""
     c0, c1, c2, c3 = np.einsum("ij,njk->ink", THIRDS, values)  # each (N, n)
     with np.errstate(divide="ignore", invalid="ignore"):
         root = np.sqrt(np.maximum(c2 * c2 - 3.0 * c1 * c3, 0.0))
         flat = np.abs(c3) <= 1e-12 * (np.abs(c1) + np.abs(c2) + 1e-300)
-        ends = [np.where(flat, -c1 / (2.0 * c2), (-c2 + sign * root) / (3.0 * c3)) for sign in (1.0, -1.0)]
+        critical = [np.where(flat, -c1 / (2.0 * c2), (-c2 + sign * root) / (3.0 * c3)) for sign in (1.0, -1.0)]
     best_at = np.full(values.shape[0], np.nan)
     best = np.full(values.shape[0], -np.inf)
-    for t in ends:
+    for t in critical:
         usable = np.isfinite(t) & (t > 0.0) & (t < 1.0)
         t = np.where(usable, t, 0.5)
         ratio = np.where(usable, np.abs(c0 + t * (c1 + t * (c2 + t * c3))) / limit, -np.inf)

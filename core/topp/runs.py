@@ -22,10 +22,11 @@ from .adaptive import DEFAULT_TOLERANCE, MAX_REPAIRS, MAX_STAGES, PILOT_STAGES, 
 from .constraints import X_CAP, GridData
 from .constraints import max_velocity_curve as max_velocity_curve_of
 from .diagnose import check_boundary_speeds, check_position_range
-from .grid import grid_from_request
+from .grid import grid_from_request, with_knots
 from .passes import GridSolver
 
 logger = logging.getLogger(__package__)  # "core.topp", as before the split
+KNOT_ROUNDING = 1e-9  # a caller's grid point this close to a knot (x its stage) is the knot
 
 
 @dataclass
@@ -249,10 +250,12 @@ def _time_optimal_smooth(
     fixed = grid_from_request(path, gridpoints)
     knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points
     if fixed is not None:
-        # The caller's grid gets the knots too, its own points kept: a stage across a knot, where a
-        # blend's q'' steps from a straight segment's 0, peaked 1.3% over between the repair
-        # check's points (30 points on a blended planner path were a 422 after 401 of repair).
-        fixed = np.union1d(fixed, knots)
+        # The caller's grid gets the knots too: a stage across a knot, where a blend's third
+        # derivative steps (3e4 on a planner path), peaked 1.3% over between the repair check's
+        # points (30 points on a blended planner path were a 422 after 401 of repair). The caller's
+        # points are kept but for those a rounding away from a knot (uniform knots and gridpoints
+        # 10 K + 1), which left a stage of 1 ulp, where du/ds was 2e16 and the joint jerk 8e14.
+        fixed = with_knots(fixed, knots, closeness=KNOT_ROUNDING)
         # The caller's grid is a minimum: its stages that break a limit inside are split like the
         # automatic grid's, with room to split each of its stages once more than the stage budget.
         # A coarse grid (4 points on 50 waypoints) needs as many rounds as bisections to the room.

@@ -1143,6 +1143,35 @@ def test_a_blended_path_whose_finer_grids_are_slower_is_repaired_early_and_conve
     assert abs(rel(result.trajectory.duration, 2 * t_2n - t_n)) <= 1e-4
 
 
+@pytest.mark.parametrize("gridpoints", [6, 11, 51])
+def test_a_callers_grid_point_a_rounding_away_from_a_knot_is_the_knot(gridpoints):
+    """Uniform knots 0..5 and gridpoints 5 m + 1: linspace and the knots differ by an ulp, and their
+    union left stages of 4e-16, where du/ds was 2e16 and the joint jerk 8e14 rad/s^3 in a 200; and
+    6 points, one stage per knot interval, were 2.3% over the acceleration limit between the
+    repair check's quarters (now the quadratic's miss at the stage's ends reads as over)."""
+    panda = load_builtin("panda")
+    path = JointPath(panda_problem(0)[0].waypoints, knots=np.arange(6.0))
+    limits = Limits.create(7, velocity=panda.velocity_limit, acceleration=5.0, torque=0.8 * panda.effort_limit)
+    result = time_optimal(path, limits, panda, gridpoints=gridpoints)
+    timing = result.trajectory.timing
+    assert np.diff(timing.s).min() > 1e-6 * path.length
+    assert np.abs(timing.du_ds).max() < 1e7
+    assert verify.check(result.trajectory, limits, panda).feasible
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_coarse_caller_grids_are_repaired_until_dense_feasible(seed):
+    """2 to 5 points on 6-waypoint Panda paths with binding torque limits: stages far longer than
+    any the automatic grid makes, which the repair check must read as over where they are, whatever
+    their shape (the cubic through the ends and thirds missed a peak of 1.21 at 0.91 of a stage of a
+    3-point grid; its miss at the middle now counts)."""
+    path, limits, robot = panda_problem(seed)
+    limits = _gravity_bound_limits(path, robot)
+    for gridpoints in (2, 3, 4, 5):
+        result = time_optimal(path, limits, robot, gridpoints=gridpoints)
+        assert verify.check(result.trajectory, limits, robot).feasible, gridpoints
+
+
 # -- the trapezoidal scheme's own mechanisms -------------------------------------------------------
 
 
