@@ -225,16 +225,17 @@ class TrajectoryRequest(Strict):
     )
     gridpoints: Annotated[int, Field(ge=2), IntegralFloatAsInt] | None = Field(
         None,
-        description="count; TOPP-RA: a uniform grid of at least this many points, its stages that break a limit "
-        "inside split (default: an adaptive grid within tolerance of the optimum); CasADi objectives: stages + 1, "
-        "stages in [4, 2000] (default 61)",
+        description="count; TOPP-RA: a uniform grid of at least this many points, the path's knots added, its "
+        "stages that break a limit inside split (default: an adaptive grid within tolerance of the optimum); CasADi "
+        "objectives: stages + 1, stages in [4, 2000] (default 61)",
     )
     tolerance: Annotated[float, Field(ge=MIN_TOLERANCE, le=MAX_TOLERANCE, allow_inf_nan=False)] | None = Field(
         None,
         description=f"dimensionless, in [{MIN_TOLERANCE:g}, {MAX_TOLERANCE:g}]; objective time without limits.jerk "
         f"(TOPP-RA): the relative excess of the duration over the true minimum time the caller accepts (default "
         f"{DEFAULT_TOLERANCE:g}); the automatic grid is refined until its estimated excess is within it "
-        "(solver.converged); a larger tolerance answers faster",
+        "(solver.converged); a larger tolerance usually answers on fewer points (below about 2e-3 the grid is set by "
+        "the limits between its points)",
     )
     sample_period: SamplePeriod | None = Field(
         None, description="s; output sampling period (default 0.01 when no other sampling rule is given)"

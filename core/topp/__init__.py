@@ -18,8 +18,10 @@ Corners: a path with corners (``JointPath.corner_knots``, where q' jumps) is sol
 corner-free run at a time, at rest at the corners; see ``time_optimal``.
 
 Grid: a pilot grid and its bisections until the drops of the duration between them, read with
-their measured order of convergence, say the last is within the tolerance of the optimum
-(``adaptive.refinement_error``).
+their measured order of convergence, are within a few times the tolerance
+(``adaptive.refinement_error``); then the repair, and the repaired grid's own estimate from two
+coarser solves on its points (``adaptive.coarsening_error``), which decides whether it is within the
+tolerance of the optimum or the next try is finer.
 
 Modules, after toppra's split (interpolator / constraint / algorithm / parametrizer):
 
@@ -33,7 +35,7 @@ Modules, after toppra's split (interpolator / constraint / algorithm / parametri
                    (one run's solves, either scheme, and their record); ``stage_excess`` inside stages.
 - ``stagewise``:   the two passes compiled (``_stagewise.c``, by ctypes) on either scheme's rows:
                    ``compiled_pass`` (Interpolation), ``compiled_trapezoid``.
-- ``adaptive``:    the bisections, their measured-order accuracy estimate, the repairs.
+- ``adaptive``:    the bisections, the repairs, the repaired grid's accuracy estimate.
 - ``diagnose``:    typed errors: checks before solving, and what made a solve fail.
 - ``backend``:     ``load_backend``, toppra imported on first use.
 """

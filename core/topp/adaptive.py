@@ -7,8 +7,8 @@ three successive solves, about 2 for the trapezoidal scheme on smooth stretches,
 Interpolation scheme). Once that error is within a few times the tolerance, ``repair_stages``
 splits the stages whose interior breaks a limit, which a switch between limits needs several times
 over, and ``coarsening_error`` estimates the repaired grid's own error from one solve with every
-other point removed. The repair removes most of the error of the switches, which the bisections
-only halve (on the standard Panda path 1.4e-3 before it, 1.8e-4 after), so the estimate is of the
+other point removed, and again. The repair removes most of the error of the switches, which the bisections
+only halve (on the standard Panda path 1.3e-3 before it, 1.8e-4 after), so the estimate is of the
 grid that is answered, not of the one before its repair. All solves go through one ``GridSolver``
 (core.topp.passes), whose record of solves the estimates are read from. Tolerances are relative
 excesses of the duration (dimensionless); grids are sigma in [0, 1], x = sigma_dot^2.
@@ -34,6 +34,7 @@ END_HALVINGS = 8  # of the first and last pilot stages
 MAX_PIECES = 8  # a stage is split into at most this many in one round
 UNCHANGED = 1e-6  # a stage whose x and u moved less than this (x their largest) keeps its excess
 TRY_REPAIR = 4  # bisections stop once their error is within this x the accepted excess; then repair
+MAX_DROP_RATIO = 32  # coarsening_error's second drop over its first: beyond, the first is chance
 
 
 def refinement_error(durations: list[float], accept: float = 0.0) -> tuple[float, float]:
@@ -112,7 +113,7 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     while True:
         repaired, x, u = repair_stages(solver, grid, x, u, max_stages)
         scheme = solver.scheme
-        error = coarsening_error(solver, repaired, knots)
+        error = coarsening_error(solver, repaired, knots, accept)
         following = np.union1d(bisect(grid), repaired)
         if error <= accept or following.size - 1 > max_stages // 2:
             return repaired, x, u, error, bool(error <= accept), scheme
@@ -120,27 +121,49 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
         x, u = solver.solve(grid)
 
 
-def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray) -> float:
+def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray, accept: float) -> float:
     """Relative excess of the duration of the last solve, on ``sigma``, over the optimum, estimated
-    from one more solve on ``sigma`` with every other point removed (its ends and the ``knots``
-    kept): the difference of the two durations, relative, as if the error were first order (the
-    switches' share is; the smooth stretches' is second order, so that this is 1.5-5x the
-    excess on the paths of tests/core/test_topp.py). NaN where the coarser grid has no solution.
+    from two more solves, on ``sigma`` with every other point removed and again (the ends and the
+    ``knots`` kept): the first drop of the duration, relative, as if the error were first order (the
+    switches' share is; the smooth stretches' is second order, so that this is 1.5-5x the excess
+    on the Panda paths of tests/core/test_topp.py), or its geometric tail first / (ratio - 1) where
+    the second drop is less than twice the first (the error falls more slowly than first order).
+    The coarser grids keep the repair's refinement at a half and a quarter of its density, so the
+    drops measure the repaired grid's own error.
 
-    The coarser grid keeps the repair's refinement at half its density, so the drop measures the
-    repaired grid's own error; a coarser grid that is faster (it breaks limits inside its stages
-    by more) still measures how much the answer depends on the grid, by the difference's size.
+    The second drop must be at least the first and at most MAX_DROP_RATIO times it: one pair of
+    solves can agree by chance (a bang-bang line: 200 and 400 stages within 1e-8, both 1.5e-5
+    above the optimum, 800 stages 3.8e-6). Where the finer grid is slower (its stages hold limits
+    the coarser ones break inside), both drops must be within AGREE x ``accept``, as for
+    ``refinement_error``. NaN where they are not, or a coarser grid has no solution or is solved by
+    the other scheme (their durations differ by the schemes' errors, not by the grid's).
     """
-    duration = solver.iterations[-1][1]
-    keep = np.zeros(sigma.size, bool)
-    keep[::2] = True
-    keep[[0, -1]] = True
-    keep |= np.isin(sigma, knots)
-    try:
-        solver.solve(sigma[keep])
-    except ToppError:
+    scheme = solver.scheme
+    durations = [solver.iterations[-1][1]]
+    grid = sigma
+    for _ in range(2):
+        keep = np.zeros(grid.size, bool)
+        keep[::2] = True
+        keep[[0, -1]] = True
+        keep |= np.isin(grid, knots)
+        grid = grid[keep]
+        try:
+            solver.solve(grid)
+        except ToppError:
+            return float("nan")
+        if solver.scheme != scheme:
+            return float("nan")
+        durations.append(solver.iterations[-1][1])
+    fine, half, quarter = durations
+    first, second = (half - fine) / fine, (quarter - half) / fine
+    if first < 0:
+        agree = max(abs(first), abs(second)) <= AGREE * accept
+        return max(abs(first), abs(second)) if agree else float("nan")
+    if not first <= second <= MAX_DROP_RATIO * first:
         return float("nan")
-    return abs(solver.iterations[-1][1] - duration) / duration
+    # Where the error falls by less than 2x per halving, the drops still to come add up to more than
+    # the first: its geometric tail, first / (ratio - 1).
+    return first * max(1.0, 1.0 / (second / first - 1.0)) if second > first else float("nan")
 
 
 def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, u: np.ndarray, max_stages: int,

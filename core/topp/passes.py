@@ -168,13 +168,15 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
     acceleration at each stage's start, linear in s up to the end's, see core.trajectory.PathTiming)
     on ``sigma``: (N,), or for the stage indices ``stages`` only (K,).
 
-    Both schemes hold acceleration and torque limits at both ends of every stage, and bound joint
-    speeds at interior points; in between, the values follow the path's curvature, and on stages
+    Both schemes hold acceleration and torque limits at the grid points (for the point's own u; a
+    stage that takes the constant reading ends with another), and bound joint speeds at interior
+    points; in between, the values follow the path's curvature, and on stages
     where that changes fast (dense or noisy waypoints, a joint turning, a switch between limits,
     where the trapezoidal scheme's linear u crosses from one bound to the other) they overshoot.
     Measured here with the stage's exact x(s) and u(s): acceleration at 1/4, 1/2 and 3/4 of the
     stage (its peak need not be in the middle: a sharp bend of a task-space path's joint spline put
-    it 0.7% over with the middle 10% under) and at the vertex of the quadratic through those three;
+    it 0.7% over with the middle 10% under), at the vertex of the quadratic through those three and
+    at both ends, plus that quadratic's miss at the ends;
     torque at both ends (with the stage's own u, which differs from the next stage's where a stage
     takes the constant reading), at 1/3, 1/2 and 2/3 and at the predicted peak, plus the miss of the
     cubic through the ends and thirds at the middle (``_torque_ratio``); both at

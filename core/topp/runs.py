@@ -35,7 +35,7 @@ class TimeOptimalResult:
 
     trajectory: PathTrajectory
     iterations: list[tuple[int, float]] = field(default_factory=list)  # (grid points, duration)
-    estimated_excess: float = 0.0  # relative, measured-order estimate; NaN for a grid given by the caller
+    estimated_excess: float = 0.0  # relative (adaptive.coarsening_error); NaN for a grid given by the caller
     converged: bool = False  # estimated_excess is known and within the tolerance
     # With max_velocity_curve=True: the largest path speed (user s units per s) at each grid point
     # that the point's limits admit with some path acceleration; 0 at corners, where the path stops.

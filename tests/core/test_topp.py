@@ -437,7 +437,7 @@ def test_the_estimate_bounds_the_excess_over_an_independent_reference_and_is_not
         result = time_optimal(path, limits, robot, tolerance=tolerance)
         excess = rel(result.trajectory.duration, t_star)
         assert result.converged and result.estimated_excess <= tolerance
-        assert excess - 1e-5 <= result.estimated_excess <= 10 * max(excess, 1e-5), (tolerance, excess)
+        assert excess - 5e-6 <= result.estimated_excess <= 10 * max(excess, 5e-6), (tolerance, excess)
 
 
 @pytest.mark.parametrize("tolerance", [2e-4, 2e-3, 1e-2])
@@ -1071,7 +1071,7 @@ def test_max_velocity_curve_is_zero_at_a_corner():
     path = JointPath([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], interpolation="linear")
     result = time_optimal(path, Limits.create(2, velocity=1.0, acceleration=2.0), max_velocity_curve=True)
     s = result.trajectory.timing.s
-    corner = np.flatnonzero(np.isclose(s, path.corner_knots[0]))
+    corner = np.flatnonzero(s == path.corner_knots[0])  # set exactly (core.topp.runs)
     assert corner.size == 1 and result.s_dot_max[corner[0]] == 0.0
     assert result.s_dot_max.max() == pytest.approx(1.0)
 
@@ -1102,11 +1102,12 @@ def test_a_coarse_caller_grid_on_a_planner_path_is_repaired_until_dense_feasible
 
 
 @pytest.mark.parametrize("gridpoints", [30, 60])
-def test_a_callers_grid_on_a_blended_path_gets_the_knots_where_q_dd_steps(gridpoints):
-    """A blend's q'' steps from the straight segment's 0 at its knot: on a caller's uniform grid a
-    stage across that knot peaked 1.3% over the acceleration limit between the repair check's points
-    (30 points on a blended 25-waypoint planner path answered 422 after 401 points of repair). The
-    caller's grid gets the knots, as the automatic grid has them, and is dense-feasible."""
+def test_a_callers_grid_on_a_blended_path_gets_the_knots_where_the_third_derivative_steps(gridpoints):
+    """A blend's third derivative steps at its knot (3e4 on this path; q'' is continuous): on a
+    caller's uniform grid a stage across that knot peaked 1.3% over the acceleration limit between
+    the repair check's points (30 points on a blended 25-waypoint planner path answered 422 after
+    401 points of repair). The caller's grid gets the knots, as the automatic grid has them, and is
+    dense-feasible."""
     from core.waypoints import planner_path
 
     panda = load_builtin("panda")
@@ -1124,8 +1125,9 @@ def test_a_blended_path_whose_finer_grids_are_slower_is_repaired_early_and_conve
     """On this blended 25-waypoint planner path the unrepaired solves get slower as the grid is
     bisected (the coarse ones break the limits inside their stages), so their drops have no order
     to read, and the bisections ran to 15,233 stages; trying the repair once two solves agree
-    answers on 1491 points, within 1e-4 of the Interpolation scheme's T* on grids through the knots
-    (measured -6e-5: the repair leaves up to 5e-4 of a limit inside stages, which buys a little)."""
+    answers on 4777 points (the first tries' coarser grids were faster by more than the estimate
+    accepts), within 1e-4 of the Interpolation scheme's T* on grids through the knots (measured
+    -6e-5: the repair leaves up to 5e-4 of a limit inside stages, which buys a little)."""
     from core.topp.grid import pilot_grid
     from core.waypoints import planner_path
 
@@ -1134,7 +1136,7 @@ def test_a_blended_path_whose_finer_grids_are_slower_is_repaired_early_and_conve
                         panda.joint_names).path
     limits = Limits.create(7, velocity=panda.velocity_limit, acceleration=3.0)
     result = time_optimal(path, limits)
-    assert result.converged and result.grid_size < 3000
+    assert result.converged and result.grid_size < 6000
     assert verify.check(result.trajectory, limits).feasible
     data = GridData(path, limits, None, panda.joint_names)
     knots = (path.breaks - path.breaks[0]) / path.length
@@ -1204,17 +1206,37 @@ def test_a_one_joint_reversal_holds_its_limits():
     assert report.feasible and report.max_ratio["acceleration"] <= 1 + REPAIR_TOLERANCE, report.max_ratio
 
 
-@pytest.mark.parametrize("tolerance", [1e-2, 2e-3, DEFAULT_TOLERANCE, 1e-4])
+def test_random_lines_that_say_converged_are_within_their_tolerance():
+    """Bang-bang lines converge irregularly (where the switch falls between grid points varies with
+    the grid): on 40 random lines and tolerances, converged means within the tolerance of the
+    closed form (near the 1e-5 bound of the field the passes' safeguards and the switch's plateaus are
+    as large: 3.03e-5 said converged at 3e-5). A two-solve estimate said converged at 2e-7 on a line
+    1.6e-5 above its optimum."""
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        D, v, a = 10 ** rng.uniform(-1, 1), 10 ** rng.uniform(-0.5, 0.5), 10 ** rng.uniform(-0.7, 1)
+        tolerance = float(rng.choice([1e-4, 5e-4, 2e-3, 1e-2]))
+        result = time_optimal(JointPath([[0.0], [D]]), Limits.create(1, velocity=v, acceleration=a),
+                              tolerance=tolerance)
+        excess = rel(result.trajectory.duration, rest_to_rest_time(D, v, a))
+        assert not result.converged or excess <= tolerance, (D, v, a, tolerance, result.estimated_excess, excess)
+
+
+@pytest.mark.parametrize("tolerance", [1e-2, 2e-3, DEFAULT_TOLERANCE, 1e-4, 1e-5])
 @pytest.mark.parametrize("v, a", [(1.0, 1.0), (1.0, 4.0), (1.0, None)])
 def test_converged_lines_are_within_the_tolerance_of_the_closed_form(tolerance, v, a):
     """Rest to rest on a line of length 2 (with a = None a speed limit alone: T* = D / v, where the
-    pilot's halved end stages hold the jump to full speed): converged means within the tolerance."""
+    pilot's halved end stages hold the jump to full speed): converged means within the tolerance.
+    At 1e-5, the bound of the tolerance field, the passes' safeguards (x lowered by 1e-8 per stage)
+    make finer grids slower (a = 1: 3e-5 above T* on 7425 stages, 1.3e-4 on 29697), and the answer
+    may say it is not converged."""
     limits = Limits.create(1, velocity=v, acceleration=a) if a is not None else Limits.create(1, velocity=v)
     result = time_optimal(JointPath([[0.0], [2.0]]), limits, tolerance=tolerance)
     t_star = rest_to_rest_time(2.0, v, a) if a is not None else 2.0 / v
-    assert result.converged
-    assert 0 <= rel(result.trajectory.duration, t_star) <= tolerance
-    if a is None:
+    excess = rel(result.trajectory.duration, t_star)
+    assert result.converged or tolerance < 1e-4
+    assert excess >= 0 and (excess <= tolerance or not result.converged)
+    if a is None and tolerance >= 1e-4:
         assert result.grid_size <= 300  # 3200 stages before the end halvings
 
 
