@@ -289,7 +289,8 @@ def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     acceleration and torque ``boxes`` at the point, its speed bound x_i <= x_max_i, x_i >= 0; and
     for the state between points i-1 and i, which is x at that stage's middle to O(h^2), the speed
     bound there; at a zero-inertia point also its neighbours' rows (``_with_neighbours_where_weak``).
-    Joints whose bound is infinite give no rows."""
+    Joints whose bound is infinite give no rows. A, B, C are new C-ordered arrays, the caller's to
+    change in place (compiled_trapezoid folds h_{i-1} B into A)."""
     R = data.R
     # A run's end at a corner holds its own side only: its linear u reaches the corner's value
     # only in the limit, and a sample at the corner reads the next run (core.trajectory.PathTiming

@@ -93,8 +93,8 @@ def differences(golden, actual, where: str = "", scale: float = 0.0) -> list[str
             for d in differences(g, a, f"{where}/{k}", scale)
         ]
     number = isinstance(golden, (int, float)) and not isinstance(golden, bool)
-    if number and isinstance(actual, (int, float)) and not isinstance(actual, bool):
-        if isinstance(golden, int) and isinstance(actual, int) and name not in COUNTS:
+    if number and type(actual) is type(golden):
+        if isinstance(golden, int) and name not in COUNTS:
             return [] if golden == actual else [f"{where}: {actual!r}, golden {golden!r}"]
         rel = SAMPLES_REL if name in COUNTS else REL_JERK if "/jerks/" in where else REL
         tolerance = JUMP_ABS if any(part in JUMPS for part in where.split("/")) else 0.0
@@ -199,3 +199,5 @@ def test_rounding_passes_and_a_change_of_behaviour_does_not():
     }
     for where, change in changes.items():
         assert [d.split(":")[0] for d in differences(golden, {**golden, **change})] == [where]
+    assert differences(golden, {**golden, "check": {**golden["check"], "samples": 8855.0}}) == [
+        "/check/samples: 8855.0, golden 8855"]  # a count that became a float is a change
