@@ -11,9 +11,10 @@ Modules, one concept each:
 
 - ``model``: the path-parameter model on a grid (x = r_dot^2 and the path acceleration at the
   nodes, acceleration linear in r on a stage, exact constant-jerk stages at rest ends), its
-  duration and gradient, and every limit as a linear row (the jerk's sqrt(x) frozen at an upper
-  bound).
-- ``scp``: sequential LP on one grid, each LP's trust region the bound the jerk rows are frozen at.
+  duration and gradient, its linear rows, and the jerk and stage relations with their exact
+  first-order expansions.
+- ``scp``: sequential LP on one grid: a trust region on x, the jerk linearised about the iterate
+  with a penalised excess, steps kept by a filter on (time, infeasibility).
 - ``lp``: HiGHS warm-started from the previous basis, on the LP scaled to unit magnitudes.
 - ``grid``: grids equally spaced in a reference time, with the path's breaks and a geometric
   refinement at rest ends; their coarse halves.

@@ -23,11 +23,10 @@ u = lam^(1/3) a_1 (to rest: mirrored). Joint quantities by the chain rule, q', q
     qd = q' v,  qdd = q' u + q'' x,  qddd = v (q''' x + 3 q'' u) + q' j,  tau = m u + c x + g
 
 (m, c, g: ``RobotModel.path_dynamics`` per unit r). All but the jerk are linear in z (speed
-limits are bounds on x). In the jerk, v and 1 / h are not: ``rows`` freezes them at given x
-(v = sqrt(x), with rho = lam^(2/3) on rest stages where v is the moving end's; 1 / h with the
-nodes' x raised to those). Frozen at a bound X on x that the same LP imposes, the rows imply the
-true ones (up to 1 / h's dependence on the accelerations); frozen at an iterate, they are exact
-there. Every row is divided by its limit.
+limits are bounds on x): ``rows``. The jerk, v P(z) + q' (a_i+1 - a_i) / h(z) with P linear (v =
+sqrt(x), with rho = lam^(2/3) on rest stages where v is the moving end's), is not:
+``jerk_ratios`` evaluates it, ``jerk_linearised`` gives its first-order expansion about an iterate
+(v and 1 / h differentiated) for core.jerk.scp. Every row is divided by its limit.
 
 ``duration`` and ``gradient``: T(z) = sum_i h_i(z) and dT/dz. Arrays: N stages, F fractions, n joints.
 """
@@ -178,6 +177,12 @@ class Model:
             c[-1] = self.d[-1] / 2
         return c
 
+    def residuals(self, z: np.ndarray) -> np.ndarray:
+        """(N,) |x_i+1 - x_i - (a_i + a_i+1)(d_i + c_i(z))| relative to the largest x."""
+        x, a = self.node_x(z), self.node_a(z)
+        r = np.diff(x) - (a[:-1] + a[1:]) * (self.d + self.corrections(z))
+        return np.abs(r) / max(float(x.max()), 1e-300)
+
     def inconsistency(self, z: np.ndarray) -> float:
         """The largest residual of x_i+1 - x_i = (a_i + a_i+1)(d_i + c_i(z)), relative to the largest x."""
         x, a = self.node_x(z), self.node_a(z)
@@ -190,18 +195,16 @@ class Model:
         vmar = margins["velocity"][:, None] ** 2
         return np.where(np.isfinite(self.x_speed), self.x_speed * vmar, np.inf)
 
-    def rows(self, x_bound: np.ndarray, margins: dict[str, np.ndarray], at: np.ndarray,
-             frozen: np.ndarray | None = None):
-        """The LP's inequality rows lb <= A z <= ub: x(point) <= min(x_bound (N, F), speed
-        limits), then acceleration, jerk and torque rows, each divided by its limit and within its
-        per-stage margin (N,). The jerk's v and 1 / h are frozen at sqrt(x) and at 1 / h of
-        z = ``at`` with x raised to ``frozen`` (N, F) (default ``x_bound``: then the rows imply
-        the true ones wherever x <= x_bound, up to 1 / h's dependence on the accelerations)."""
+    def rows(self, x_bound: np.ndarray, margins: dict[str, np.ndarray], x_lower: np.ndarray | None = None):
+        """The LP's linear inequality rows lb <= A z <= ub: x_lower (N, F) <= x(point) <= min(x_bound
+        (N, F), speed limits), then acceleration and torque rows, each divided by its limit and
+        within its per-stage margin (N,). (The jerk's rows: ``jerk_linearised``.)"""
         N, F, n = self.N, FRACTIONS.size, self.path.dof
         lim = self.limits
         blocks = []  # (coefficients (N, F, m, 4), lb (N, F, m), ub (N, F, m))
         ub = np.minimum(x_bound, self.speed_bound(margins))
-        blocks.append((self.X[:, :, None, :], np.full((N, F, 1), -np.inf), ub[:, :, None]))
+        lo = np.full((N, F), -np.inf) if x_lower is None else np.minimum(x_lower, ub)
+        blocks.append((self.X[:, :, None, :], lo[:, :, None], ub[:, :, None]))
 
         def m(q):
             return margins[q][:, None, None] * np.ones((N, F, n))
@@ -210,8 +213,6 @@ class Model:
         if lim.acceleration is not None:
             A = (self.dq[..., None] * Un + self.ddq[..., None] * Xn) / lim.acceleration[None, None, :, None]
             blocks.append((A, -m("acceleration"), m("acceleration")))
-        if lim.jerk is not None:
-            blocks.append(self._jerk_rows(x_bound if frozen is None else frozen, m("jerk"), at))
         if lim.torque is not None:
             mm, cc, gg = self.dyn
             A = (mm[..., None] * Un + cc[..., None] * Xn) / lim.torque[None, None, :, None]
@@ -241,20 +242,77 @@ class Model:
             out[k] = x[k + self.root[k]]
         return out
 
-    def _jerk_rows(self, frozen, margin, at):
-        """Jerk rows: v (P + rho-weighted terms) and 1 / h (the q' j term) frozen (see ``rows``)."""
-        lim = self.limits
+    def _jerk_parts(self):
+        """P (N, F, n, 4): the jerk's terms that v multiplies, rho (q3 x + 3 q2 u), on the stage's
+        columns; Q (N, 1, n, 4)... broadcast to P: q' (a_i+1 - a_i), the term 1 / h multiplies."""
         Xn, Un = self.X[:, :, None, :], self.U[:, :, None, :]
-        P = self.rho[..., None, None] * (self.dddq[..., None] * Xn + 3 * self.ddq[..., None] * Un)  # (N,F,n,4)
+        P = self.rho[..., None, None] * (self.dddq[..., None] * Xn + 3 * self.ddq[..., None] * Un)
         dA = np.zeros((self.N, 1, 1, 4))
-        dA[..., 2], dA[..., 3] = -1.0, 1.0  # a_i+1 - a_i
-        Q = self.dq[..., None] * dA  # q' (a_i+1 - a_i)
-        S = np.sqrt(np.maximum(self._root_x(frozen, at), 0.0))  # (N, F)
-        zb = at.copy()
-        zb[: self.N + 1] = np.maximum(zb[: self.N + 1], self.node_bound(frozen))
-        w = 1.0 / self.stage_times(zb)
-        A = (S[..., None, None] * P + w[:, None, None, None] * Q) / lim.jerk[None, None, :, None]
-        return A, -margin, margin
+        dA[..., 2], dA[..., 3] = -1.0, 1.0
+        return P, np.broadcast_to(self.dq[..., None] * dA, P.shape)
+
+    def _root_gradient(self, z: np.ndarray):
+        """S (N, F), the jerk's v at the points (sqrt of ``_root_x``), and dS/d(stage columns) (N, F, 4)."""
+        xr = np.maximum(self._root_x(self.point_x(z), z), 0.0)
+        floor = X_FLOOR * max(float(np.max(self.node_x(z))), 1e-300)
+        dxr = self.X.copy()
+        for k in np.flatnonzero(self.root >= 0):
+            dxr[k] = 0.0
+            dxr[k, :, self.root[k]] = 1.0
+        return np.sqrt(xr), dxr * (0.5 / np.sqrt(np.maximum(xr, floor)))[..., None]
+
+    def jerk_ratios(self, z: np.ndarray) -> np.ndarray:
+        """(N, F, n) the model's joint jerk at the points over its limit, v and 1 / h exact at z."""
+        P, Q = self._jerk_parts()
+        zc = z[self.cols][:, None, None, :]
+        S, _ = self._root_gradient(z)
+        w = 1.0 / self.stage_times(z)
+        f = S[..., None] * (P * zc).sum(-1) + w[:, None, None] * (Q * zc).sum(-1)
+        return f / self.limits.jerk
+
+    def violation(self, z: np.ndarray, margins: dict[str, np.ndarray]) -> np.ndarray:
+        """(N,) per stage, by how much its largest jerk ratio at the points exceeds its margin (>= 0)."""
+        r = np.abs(self.jerk_ratios(z)).max(axis=(1, 2))
+        return np.maximum(r - margins["jerk"], 0.0)
+
+    def jerk_linearised(self, at: np.ndarray):
+        """The joint jerk over its limit at the points to first order about z = ``at``:
+        ratio(z) ~ A z_stage + b, A (N, F, n, 4) on the stage's columns, b (N, F, n). Exact in
+        value and gradient at ``at``: v = sqrt(x) and 1 / h(z) differentiated, not frozen."""
+        P, Q = self._jerk_parts()
+        zc = at[self.cols]
+        S, dS = self._root_gradient(at)
+        h, dh = self.stage_times(at, derivative=True)
+        w, dw = 1.0 / h, -dh / h[:, None] ** 2
+        Pz = np.einsum("nfjk,nk->nfj", P, zc)
+        Qz = np.einsum("nfjk,nk->nfj", Q, zc)
+        A = (S[..., None, None] * P + Pz[..., None] * dS[:, :, None, :]
+             + w[:, None, None, None] * Q + Qz[..., None] * dw[:, None, None, :])
+        b = S[..., None] * Pz + w[:, None, None] * Qz - np.einsum("nfjk,nk->nfj", A, zc)
+        J = self.limits.jerk[None, None, :]
+        return A / J[..., None], b / J
+
+    def equalities_linearised(self, at: np.ndarray):
+        """The stage relations x_i+1 - x_i - (a_i + a_i+1)(d_i + c_i(z)) = 0 to first order about
+        ``at`` (c = h^2 (a_i+1 - a_i) / 12 differentiated; d / 2 on the rest stages): A_eq z = b_eq."""
+        N = self.N
+        a = self.node_a(at)
+        h, dh = self.stage_times(at, derivative=True)
+        da = np.diff(a)
+        c = h**2 * da / 12.0
+        dc = (h * da / 6.0)[:, None] * dh
+        dc[:, 2] -= h**2 / 12.0
+        dc[:, 3] += h**2 / 12.0
+        for k, on in ((0, self.rest_start), (N - 1, self.rest_end)):
+            if on:
+                c[k], dc[k] = self.d[k] / 2, 0.0
+        sa = a[:-1] + a[1:]
+        e = self.d + c
+        G = np.column_stack([-np.ones(N), np.ones(N), -e, -e]) - sa[:, None] * dc
+        value = np.diff(self.node_x(at)) - sa * e
+        b = np.einsum("nk,nk->n", G, at[self.cols]) - value
+        A = sp.csr_matrix((G.ravel(), (np.repeat(np.arange(N), 4), self.cols.ravel())), shape=(N, 2 * (N + 1)))
+        return A, b
 
     def node_bound(self, x_bound: np.ndarray) -> np.ndarray:
         """(N+1,) the bound on x at the nodes from the points' (the first and last fractions)."""

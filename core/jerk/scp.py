@@ -1,33 +1,43 @@
 """Sequential linear programming on one grid: the jerk-limited minimum time of a ``Model``.
 
-Each iteration k solves an LP (HiGHS, warm-started from the last basis: ``core.jerk.lp``)
+A trust-region SLP with an exact l1 penalty (the classical sequential convex programming of
+Debrouwere et al. 2013, with LPs). Each iteration k solves an LP (HiGHS, warm-started from the
+last basis: ``core.jerk.lp``) about the iterate z_k:
 
-    min  g_k . z        g_k = dT/dz at z_k (the time, linearised; T is convex in z)
-    s.t. the stage equalities (their corrections c from z_k) and the boundary speeds,
-         FLOOR x_k <= x(point) <= X_k(point) at every evaluation point (speed limits folded in),
-         acceleration and torque rows, and jerk rows with v and 1 / h frozen (``Model.rows``).
+    min  g_k . z + MU T_0 sum_i sigma_i         g_k = dT/dz at z_k (T is convex in z)
+    s.t. the stage relations to first order about z_k (``Model.equalities_linearised``),
+         x_k / (1 + delta) <= x(point) <= x_k (1 + delta), under the speed limits (the trust region),
+         acceleration and torque rows (linear, exact),
+         |jerk ratio to first order about z_k| <= margin_i + sigma_i,  sigma_i >= 0 per stage i.
 
-The floor keeps the linearised time from preferring a stop inside the path (infinitely slow,
-which a linear objective does not see); it is dropped for an LP it makes infeasible. Two phases:
+The jerk (v = sqrt(x) times a linear term plus q' (a_i+1 - a_i) / h(z)) is linearised exactly
+(value and gradient at z_k; ``Model.jerk_linearised``), so its error over a step is second order
+in the step. A step is kept by a filter (Fletcher & Leyffer) on the pair (T, h), h the
+infeasibility: the stages' true excess of the jerk over its margins (``Model.violation``) plus the
+stage relations' residuals (``Model.residuals``): it is kept when no earlier pair (the filter's,
+and the current one) is better in both, and, when the time decides the step (h small against the
+predicted time gain), when it gives at least ``ACCEPT`` of that gain. A rejected step quarters the
+trust region; a kept step at its edge that achieved ``EXPAND`` of the predicted merit decrease
+doubles it. A start outside the linear rows (a round's tighter margins) is restored by the first
+step, kept without the test. The iteration stops when the LP predicts less than ``TOLERANCE`` of T
+(scaled down with a trust region under ``DELTA_CHECK``), the jerk within ``VIOLATION`` and the stage
+relations within ``CONSISTENCY`` (converged), when the trust region falls under ``DELTA_MIN``, or
+after the iteration budget.
 
-1. Picard: v and 1 / h frozen at F_k, the geometric mean of the last frozen values and x_k
-   (damped: the jerk's frozen factors make x_k+1 ~ 1 / sqrt(x_k), which alternates undamped),
-   X_k = (1 + ``PICARD_DELTA``) x_k; until the time changes by less than ``PICARD_TOLERANCE``
-   twice in a row, or x moves by less than that anywhere, at most ``PICARD_ITERATIONS``.
-2. Conservative: frozen at X_k = (1 + ``DELTA_END``) x_k, the bound the same LP imposes, so the
-   rows imply the true ones (v <= sqrt(X); 1 / h at the raised speeds) and every iterate of this
-   phase is feasible for the model; until the time stops improving by ``TOLERANCE``. From the best
-   (shortest) iterate of this phase, the same LP again until the stage relations hold with the c
-   of the answer itself (``CONSISTENCY``; each LP takes c from the iterate before it).
+(Freezing v and 1 / h at an iterate or a bound instead, as this module did before, drops their
+gradients: the LP then models the jerk to first order wrong, its iterates alternated (a 60-waypoint
+blended Panda path at jerk 200 went 5.1 -> 6.9 -> 14 -> 30 s over its rounds) and, frozen at a bound
+with a floor under x, its first LP could be infeasible.)
 
-The first LP starts from the caller's bound (TOPP-RA's solution, or another grid's widened) with
-everything frozen there: feasible for the model too. It must succeed (else ``SolverFailed``); an LP
-that fails later (HiGHS stops on numerics) ends its phase, and the answer is the best
-model-feasible iterate so far.
+``start``: the first iterate on a grid from nothing but an upper bound on x: the LP of the
+acceleration, torque and speed rows and the jerk's own path term |q' (a_i+1 - a_i)| / h <= J with h
+at least d / sqrt(bound) (linear, conservative), maximising sum x / bound: no stop inside the path is
+preferred, and the linear rows hold from the first iteration.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -36,106 +46,169 @@ import scipy.sparse as sp
 
 from ..errors import SolverFailed
 from .lp import LPFailed, WarmLP
-from .model import Model
+from .model import FRACTIONS, Model
 
-PICARD_DELTA = 0.25
-PICARD_ITERATIONS = 10
-PICARD_TOLERANCE = 2e-3
-DELTA_END = 5e-4
-TOLERANCE = 1e-4
-MAX_ITERATIONS = 16
+logger = logging.getLogger(__name__)
+
+MU = 1.0  # the price of a unit excess jerk ratio of a stage, in units of the start's duration
+DELTA0 = 0.5  # the first trust region, relative on x
+DELTA_MIN = 1e-6
+DELTA_MAX = 4.0
+ACCEPT = 0.1  # of the predicted time decrease, the least a step the time decides achieves
+TOLERANCE = 1e-5  # of T: a predicted decrease of the time below it (the jerk within VIOLATION) is convergence
+MAX_ITERATIONS = 40
 CONSISTENCY = 1e-7  # of the largest x: the stage relations' residual at the answer, at most
-CONSISTENCY_ITERATIONS = 4
-FLOOR = 0.1  # of the bound (first LP) or of the last x (then): the trust region's lower side
+VIOLATION = 1e-4  # the largest stage excess of the jerk ratio over its margin a converged answer has
+HARD = 1e-4  # a linear row (over its limit) this far outside at z: the LP restores it, its step is kept
+GAMMA = 1e-5  # the filter envelope
+EXPAND = 0.5  # of the predicted merit decrease: a kept step at the trust region achieving this doubles it
+DELTA_CHECK = 0.05  # convergence at a smaller trust region asks a proportionally smaller predicted gain
+X_REFERENCE = 1e-9  # of the largest x: a point slower than this may still grow by delta of it
 
 
 @dataclass
 class ScpResult:
-    """z (2 (N+1),) of the answer, its duration (s), the duration of every iterate, LP seconds."""
+    """z (2 (N+1),) of the answer, its duration (s), the duration of every kept iterate, LP
+    seconds, LPs solved, its largest stage excess of the jerk over its margin and whether the
+    iteration converged."""
 
     z: np.ndarray
     duration: float
     durations: list[float] = field(default_factory=list)
     lp_seconds: float = 0.0
+    lps: int = 0
+    violation: float = 0.0
+    converged: bool = False
 
 
-def solve(model: Model, x_bound0: np.ndarray, z0: np.ndarray, margins: dict[str, np.ndarray],
-          iterations: int = MAX_ITERATIONS, picard: bool = True) -> ScpResult:
-    """Iterate from the bound ``x_bound0`` (N, F) on x at the evaluation points and the
-    linearisation point z0 (2 (N+1),); ``margins`` per quantity and stage (N,); at most
-    ``iterations`` LPs; ``picard`` False: the conservative phase only (a start that is already
-    near the answer, e.g. the same grid with tighter margins)."""
+def _failed(exc: LPFailed) -> SolverFailed:
+    return SolverFailed(
+        f"the LP of the jerk-limited minimum time has no solution ({exc.status}): no trajectory "
+        "is returned; looser limits or other boundary speeds may help",
+        field=("limits", "jerk"), status="lp-" + exc.status,
+    )
+
+
+def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp: WarmLP | None = None) -> np.ndarray:
+    """z (2 (N+1),): the jerk-free LP with x <= ``x_bound`` (N, F) at the points (and the speed
+    limits), acceleration and torque rows within ``margins``, the stage relations with c = 0 (d / 2
+    on rest stages), maximising sum over nodes of x / bound. ``SolverFailed`` when it has no solution."""
     lb_z, ub_z = model.variable_bounds()
-    zeros = np.zeros(model.N)
-    lp = WarmLP()
-    lp_s = 0.0
+    N = model.N
+    c = np.zeros(N)
+    for k, on in ((0, model.rest_start), (N - 1, model.rest_end)):
+        if on:
+            c[k] = model.d[k] / 2
+    A_eq = model.equalities(c)
+    A, lb, ub = model.rows(x_bound, margins, x_lower=np.zeros_like(x_bound))
+    if model.limits.jerk is not None:  # the path jerk's own term, q' (a_i+1 - a_i) / h, with h >= d / sqrt(bound)
+        with np.errstate(divide="ignore"):
+            path_jerk = np.min(model.limits.jerk / np.abs(model.dq), axis=(1, 2)) * margins["jerk"]
+        x_top = np.max(np.minimum(x_bound, model.speed_bound(margins)), axis=1)
+        h_min = np.where(np.isfinite(x_top) & (x_top > 0), model.d / np.sqrt(x_top), np.inf)
+        h_min[model.root >= 0] *= 3.0  # a stage from or to rest lasts 3 d / v at its moving end
+        i = np.arange(N)
+        D = sp.csr_matrix((np.r_[-np.ones(N), np.ones(N)], (np.r_[i, i], np.r_[N + 1 + i, N + 2 + i])),
+                          shape=(N, 2 * (N + 1)))
+        w = np.where(np.isfinite(path_jerk * h_min), path_jerk * h_min, np.inf)
+        A, lb, ub = sp.vstack([A, D]), np.r_[lb, -w], np.r_[ub, w]
+    scale = model.scales(x_bound, margins)
+    cost = np.zeros(2 * (N + 1))
+    cost[: N + 1] = -1.0 / scale[: N + 1]
+    try:
+        return (lp or WarmLP()).solve(cost, sp.vstack([A_eq, A]), np.concatenate([np.zeros(N), lb]),
+                                      np.concatenate([np.zeros(N), ub]), lb_z, ub_z, scale)
+    except LPFailed as exc:
+        raise _failed(exc) from None
 
-    def step(z, bound, floor, frozen=None):
-        nonlocal lp_s
-        A_eq = model.equalities(model.corrections(z))
-        A, lb, ub = model.rows(bound, margins, z, frozen)
-        if floor is not None:  # the trust region's lower side, on the x rows (the first N F)
-            lb = lb.copy()
-            lb[: floor.size] = np.minimum(floor.ravel(), ub[: floor.size])
+
+def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iterations: int = MAX_ITERATIONS,
+          delta: float = DELTA0) -> ScpResult:
+    """Iterate from z0 (2 (N+1),) (see the module docstring); ``margins`` per quantity and stage
+    (N,); at most ``iterations`` LPs; ``delta`` the first trust region."""
+    N = model.N
+    lb_z, ub_z = model.variable_bounds()
+    nz = 2 * (N + 1)
+    bounds = (np.concatenate([lb_z, np.zeros(N)]), np.concatenate([ub_z, np.full(N, np.inf)]))
+    lp = WarmLP()
+    z = np.clip(np.asarray(z0, float), lb_z, ub_z)
+    mu = MU * model.duration(z)
+    T, V = model.duration(z), model.violation(z, margins)
+    filter_: list[tuple[float, float]] = []  # (T, infeasibility) of the iterates the filter keeps out
+    h_max = max(10.0 * float(V.sum() + model.residuals(z).sum()), 1.0)
+    out = ScpResult(z, T, [T])
+    stage = np.repeat(np.arange(N), FRACTIONS.size * model.path.dof)
+    slack = sp.csr_matrix((np.ones(stage.size), (np.arange(stage.size), stage)), shape=(stage.size, N))
+    m = np.repeat(margins["jerk"], FRACTIONS.size * model.path.dof)
+
+    def lp_solve(cost, A_all, lo, hi, scale):
         t0 = time.perf_counter()
         try:
-            result = lp.solve(model.gradient(z), sp.vstack([A_eq, A]), np.concatenate([zeros, lb]),
-                              np.concatenate([zeros, ub]), lb_z, ub_z, model.scales(bound, margins))
-        except LPFailed as exc:
-            lp_s += time.perf_counter() - t0  # this LP only: the retry below times its own
-            if floor is not None:  # the floor can cut off every point: without it
-                return step(z, bound, None, frozen)
-            raise SolverFailed(
-                f"the LP of the jerk-limited minimum time has no solution ({exc.status}): no trajectory "
-                "is returned; looser limits or other boundary speeds may help",
-                field=("limits", "jerk"), status="lp-" + exc.status,
-            ) from None
-        lp_s += time.perf_counter() - t0
-        return result
+            return lp.solve(cost, A_all, lo, hi, *bounds, scale)
+        finally:
+            out.lp_seconds += time.perf_counter() - t0
+            out.lps += 1
 
-    z = step(z0, x_bound0, FLOOR * x_bound0)  # the first LP must succeed: nothing to fall back on
-    x = np.maximum(model.point_x(z), 0.0)
-    durations = [model.duration(z)]
-    first = (durations[0], z)  # frozen at its own bound: feasible for the model
-    frozen, calm = x, 0
-    for _ in range(min(PICARD_ITERATIONS, iterations - 2) if picard else 0):
+    while out.lps < iterations and delta >= DELTA_MIN:
+        xp = model.point_x(z)
+        ref = np.maximum(xp, X_REFERENCE * max(float(xp.max()), 1e-300))
+        upper = ref * (1.0 + delta)
+        A_eq, b_eq = model.equalities_linearised(z)
+        A, lb, ub = model.rows(upper, margins, x_lower=np.maximum(xp, 0.0) / (1.0 + delta))
+        Aj, bj = model.jerk_linearised(z)
+        J = sp.csr_matrix((Aj.ravel(), (np.repeat(np.arange(bj.size), 4), np.broadcast_to(
+            model.cols[:, None, None, :], Aj.shape).ravel())), shape=(bj.size, nz))
+        bj = bj.ravel()
+        A_all = sp.vstack([sp.hstack([A_eq, sp.csr_matrix((N, N))]), sp.hstack([A, sp.csr_matrix((A.shape[0], N))]),
+                           sp.hstack([J, -slack]), sp.hstack([J, slack])]).tocsr()
+        inf = np.full(bj.size, np.inf)
+        lo, hi = np.concatenate([b_eq, lb, -inf, -m - bj]), np.concatenate([b_eq, ub, m - bj, inf])
+
+        # a start outside the linear rows (a round's tighter margins, another grid's solution) or
+        # off the stage relations: the LP's step restores them and is kept without the merit test
+        Az = A @ z
+        excess = np.maximum(lb - Az, Az - ub)
+        excess[: xp.size] /= np.maximum(upper.ravel(), 1e-300)  # the x rows relative to their bound
+        restoring = float(np.max(excess, initial=0.0)) > HARD
+        g = model.gradient(z)
+        cost = np.concatenate([g, np.full(N, mu)])
+        scale = np.concatenate([model.scales(upper, margins), np.maximum(V, 1e-3)])
         try:
-            z_new = step(z, (1.0 + PICARD_DELTA) * x, FLOOR * x, frozen)
-        except SolverFailed:  # numerics (HiGHS's status Unknown): on with the conservative phase
+            y = lp_solve(cost, A_all, lo, hi, scale)
+        except LPFailed as exc:
+            if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
+                raise _failed(exc) from None
+            delta /= 4.0  # infeasible within the trust region, or numerics: a smaller step
+            continue
+        z_new = y[:nz]
+        predicted_time = float(g @ (z - z_new))
+        E = model.residuals(z)
+        predicted = predicted_time + mu * float(V.sum() + E.sum() - np.maximum(y[nz:], 0.0).sum())
+        small = predicted_time <= TOLERANCE * T * min(1.0, delta / DELTA_CHECK)
+        if not restoring and V.max() <= VIOLATION and E.max() <= CONSISTENCY and small:
+            out.converged = True  # no step of the LP's trust region improves the time by TOLERANCE
             break
-        x_new = np.maximum(model.point_x(z_new), 0.0)
-        durations.append(model.duration(z_new))
-        moved = float(np.max(np.abs(x_new - x) / np.maximum(x, 1e-300), where=x > 0, initial=0.0))
-        z, x = z_new, x_new
-        frozen = np.sqrt(frozen * x)
-        calm = calm + 1 if abs(durations[-1] - durations[-2]) < PICARD_TOLERANCE * durations[-1] else 0
-        if moved < PICARD_TOLERANCE or calm >= 2:
-            break
-    best = (np.inf, z)
-    while len(durations) < iterations or best[0] == np.inf:
-        try:
-            z = step(z, (1.0 + DELTA_END) * x, FLOOR * x)
-        except SolverFailed:
-            if best[0] == np.inf:
-                best = first
-            break
-        x = np.maximum(model.point_x(z), 0.0)
-        durations.append(model.duration(z))
-        done = durations[-1] > best[0] * (1 - TOLERANCE)
-        if durations[-1] < best[0]:
-            best = (durations[-1], z)
-        if done:
-            break
-    if best[0] > first[0]:  # a diverged Picard phase can lead this one to a crawl: never slower than the first
-        best = first
-    z = best[1]
-    for _ in range(CONSISTENCY_ITERATIONS):  # the LP's c lags one iterate: solve again until it holds
-        if model.inconsistency(z) <= CONSISTENCY:
-            break
-        x = np.maximum(model.point_x(z), 0.0)
-        try:
-            z = step(z, (1.0 + DELTA_END) * x, FLOOR * x)
-        except SolverFailed:
-            break
-        durations.append(model.duration(z))
-    return ScpResult(z, model.duration(z), durations, lp_s)
+        T_new, V_new = model.duration(z_new), model.violation(z_new, margins)
+        h_new = float(V_new.sum() + model.residuals(z_new).sum())
+        h = float(V.sum() + E.sum())
+        f_type = predicted_time > 0 and h <= predicted_time / mu
+        ok = np.isfinite(T_new) and np.isfinite(h_new) and h_new <= h_max and all(
+            T_new <= T_l - GAMMA * mu * h_new or h_new <= (1 - GAMMA) * h_l for T_l, h_l in [*filter_, (T, h)])
+        if ok and f_type:  # a step the time decides: it must give some of the time the LP predicted
+            ok = T - T_new >= ACCEPT * predicted_time
+        logger.debug("scp %d: delta %.3g predicted %.3g (time %.3g) T %.7g h %.3g -> %.7g h %.3g %s%s", out.lps, delta,
+                     predicted, predicted_time, T, h, T_new, h_new, "kept" if ok or restoring else "rejected",
+                     " restoring" if restoring else "")
+        if ok or (restoring and np.isfinite(T_new)):
+            step = float(np.max(np.abs(model.point_x(z_new) - xp) / ref))
+            if not f_type:
+                filter_.append((T, h))
+            T_old, (z, T, V) = T, (z_new, T_new, V_new)
+            out.durations.append(T)
+            ratio = ((T_old - T) + mu * (h - h_new)) / predicted if predicted > 0 else 0.0
+            if step > 0.5 * delta and ratio > EXPAND:
+                delta = min(2.0 * delta, DELTA_MAX)
+        else:
+            delta /= 4.0
+    out.z, out.duration, out.violation = z, T, float(V.max())
+    return out

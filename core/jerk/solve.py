@@ -50,9 +50,9 @@ logger = logging.getLogger(__package__)
 
 METHOD = "scp-lp-path-parameter-constant-jerk"  # solver.method in the answer
 PILOT_STAGES = 60
-PILOT_ITERATIONS = 16  # the pilot only times the fine grid
-COARSE_ITERATIONS = 10  # the coarse grid starts from the fine solution
-ROUND_ITERATIONS = 6  # a round starts from the last solution, with tighter margins
+PILOT_ITERATIONS = 12  # the pilot only times the fine grid
+COARSE_ITERATIONS = 30  # the coarse grid starts from the fine solution
+ROUND_ITERATIONS = 12  # a round starts from the last solution, with tighter margins
 STAGES_PER_PIECE = 3
 # The rounds check CHECK_DENSITY x as densely as core.verify: the joint jerk's peaks inside a stage
 # (a polynomial of high degree in t) fall between the check's samples, and the answer must pass
@@ -63,14 +63,14 @@ MAX_ROUNDS = 6
 ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
 CONVERGED = 1e-2
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
-CARRY = 0.25  # a solve started from another grid's solution: its x there, widened by this, is the first bound
+ROUND_DELTA = 0.05  # a round's first trust region: its start is the last solution, a little too fast
 JERK_SCALE = 2.0  # the pilot's first bound: at most this times Model.jerk_speed_bound
 # The time budget: an LP's time grows as stages^LP_GROWTH (measured on blended Panda paths: ~50 ms
 # at 150 stages, ~200 ms at 400, ~1 s at 1300); the pilot's LPs, timed on this machine, scale to
 # the rest: FINE_LPS on the fine grid (its iterations and consistency re-solves, one round) and
 # COARSE_ITERATIONS on its half. Predicted over the budget after the pilot: BudgetExceeded.
 LP_GROWTH = 1.4
-FINE_LPS = scp.MAX_ITERATIONS + scp.CONSISTENCY_ITERATIONS + ROUND_ITERATIONS
+FINE_LPS = scp.MAX_ITERATIONS + ROUND_ITERATIONS
 
 
 @dataclass
@@ -143,13 +143,14 @@ class Run:
         an = np.interp(new.r, old.r, old.node_a(z))
         return x, np.concatenate([xn, an])
 
-    def solve(self, m: Model, bound: np.ndarray, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS,
-              picard: bool = True):
+    def solve(self, m: Model, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS, delta=scp.DELTA0):
         margins = margins or {q: np.full(m.N, v) for q, v in MARGINS.items()}
-        out = scp.solve(m, bound, z0, margins, iterations, picard)
+        out = scp.solve(m, z0, margins, iterations, delta)
         self.solves.append((m.N + 1, out.duration))
         self.lp_seconds += out.lp_seconds
-        self.lp_iterations += len(out.durations)
+        self.lp_iterations += out.lps
+        logger.debug("jerk: %d stages, %d LPs, converged %s, durations %s", m.N, out.lps, out.converged,
+                     out.durations)
         return out
 
     def trajectory(self, m: Model, z: np.ndarray) -> StageJerkTrajectory:
@@ -223,8 +224,11 @@ def time_optimal_jerk(
     pilot = run.model(grids.timed_grid(r_ref, t_ref, PILOT_STAGES, run.nodes, run.ramps))
     bound, z0 = run.topp_bound(pilot)
     bound = np.minimum(bound, JERK_SCALE * pilot.jerk_speed_bound())
-    z0[: pilot.N + 1] = np.minimum(z0[: pilot.N + 1], pilot.node_bound(bound))
-    sol = run.solve(pilot, bound, z0, iterations=PILOT_ITERATIONS)
+    t0 = time.perf_counter()
+    z0 = scp.start(pilot, bound, {q: np.full(pilot.N, v) for q, v in MARGINS.items()})
+    run.lp_seconds += time.perf_counter() - t0
+    run.lp_iterations += 1
+    sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS)
     per_lp = LpCost(run.lp_seconds / max(run.lp_iterations, 1), pilot.N)
     t_pilot = np.concatenate(([0.0], np.cumsum(pilot.stage_times(sol.z))))
     fine_r = grids.timed_grid(pilot.r, t_pilot, N, run.nodes, run.ramps)
@@ -245,15 +249,17 @@ def time_optimal_jerk(
                 stages=fine.N, suggested_gridpoints=fit + 1 if fit >= PILOT_STAGES else None,
             )
 
-    bound, z0 = run.carried(pilot, sol.z, fine, CARRY)
-    sol_f = run.solve(fine, bound, z0)
+    _, z0 = run.carried(pilot, sol.z, fine, 0.0)
+    sol_f = run.solve(fine, z0)
+    solved = [sol_f]
     left = None if budget_s is None else budget_s - (time.perf_counter() - started)
     if left is not None and (per_lp.seconds(coarse.N, COARSE_ITERATIONS) + per_lp.seconds(fine.N, ROUND_ITERATIONS)
                              > left):
         model_excess = float("nan")  # no time for the estimate's coarse solve: the answer, unconverged
     else:
-        bound, z0 = run.carried(fine, sol_f.z, coarse, CARRY)
-        sol_c = run.solve(coarse, bound, z0, iterations=COARSE_ITERATIONS)
+        _, z0 = run.carried(fine, sol_f.z, coarse, 0.0)
+        sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS)
+        solved.append(sol_c)
         ratio = fine.N / coarse.N
         # |T_c - T_f|: a coarse grid faster than the fine one is no sign of accuracy but of an
         # unconverged iteration, and their disagreement bounds what is known
@@ -277,12 +283,14 @@ def time_optimal_jerk(
                 field=("gridpoints",), budget="time", time_budget_s=budget_s, stages=fine.N,
             )
         tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)
-        bound, _ = run.carried(fine, z, fine, 0.0)
-        z = run.solve(fine, bound, z, margins, iterations=ROUND_ITERATIONS, picard=False).z
+        sol_r = run.solve(fine, z, margins, iterations=ROUND_ITERATIONS, delta=ROUND_DELTA)
+        solved.append(sol_r)
+        z = sol_r.z
         traj = run.trajectory(fine, z)
         report = verify.check(traj, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
-    return JerkResult(traj, topp.duration, topp, float(excess), bool(excess <= CONVERGED), run.solves,
+    converged = excess <= CONVERGED and all(s.converged for s in solved)
+    return JerkResult(traj, topp.duration, topp, float(excess), bool(converged), run.solves,
                       run.lp_iterations, run.lp_seconds, report)
 
 
