@@ -22,7 +22,8 @@ doubles it. A start outside the linear rows (a round's tighter margins) is resto
 step, kept without the test. The iteration stops when the LP predicts less than ``TOLERANCE`` of T
 (scaled down with a trust region under ``DELTA_CHECK``), the jerk within ``VIOLATION`` and the stage
 relations within ``CONSISTENCY`` (converged), when the trust region falls under ``DELTA_MIN``, or
-after the iteration budget.
+after the iteration budget (then up to ``POLISH`` LPs in a small trust region restore the stage
+relations, so that the trajectory of the answer has no jumps).
 
 (Freezing v and 1 / h at an iterate or a bound instead, as this module did before, drops their
 gradients: the LP then models the jerk to first order wrong, its iterates alternated (a 60-waypoint
@@ -63,6 +64,8 @@ HARD = 1e-4  # a linear row (over its limit) this far outside at z: the LP resto
 GAMMA = 1e-5  # the filter envelope
 EXPAND = 0.5  # of the predicted merit decrease: a kept step at the trust region achieving this doubles it
 DELTA_CHECK = 0.05  # convergence at a smaller trust region asks a proportionally smaller predicted gain
+POLISH = 4  # LPs past the iteration budget that only restore the stage relations (a trajectory without jumps)
+POLISH_DELTA = 1e-3  # their trust region
 X_REFERENCE = 1e-9  # of the largest x: a point slower than this may still grow by delta of it
 
 
@@ -149,7 +152,12 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             out.lp_seconds += time.perf_counter() - t0
             out.lps += 1
 
-    while out.lps < iterations and delta >= DELTA_MIN:
+    polishing = restarted = False
+    while delta >= DELTA_MIN:
+        if out.lps >= iterations:  # out of iterations: polish the stage relations, or stop
+            if out.lps >= iterations + POLISH or model.residuals(z).max() <= CONSISTENCY:
+                break
+            polishing, delta = True, min(delta, POLISH_DELTA)
         xp = model.point_x(z)
         ref = np.maximum(xp, X_REFERENCE * max(float(xp.max()), 1e-300))
         upper = ref * (1.0 + delta)
@@ -178,7 +186,15 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         except LPFailed as exc:
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None
-            delta /= 4.0  # infeasible within the trust region, or numerics: a smaller step
+            logger.debug("scp %d: delta %.3g, the LP failed (%s)", out.lps, delta, exc.status)
+            if not restarted:  # no z near z_k meets the linear rows (an interpolated start): from ``start``
+                restarted = True
+                z = start(model, upper, margins)
+                T, V = model.duration(z), model.violation(z, margins)
+                filter_.clear()
+                out.durations.append(T)
+                continue
+            delta /= 4.0  # numerics: a smaller step
             continue
         z_new = y[:nz]
         predicted_time = float(g @ (z - z_new))
@@ -196,6 +212,9 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             T_new <= T_l - GAMMA * mu * h_new or h_new <= (1 - GAMMA) * h_l for T_l, h_l in [*filter_, (T, h)])
         if ok and f_type:  # a step the time decides: it must give some of the time the LP predicted
             ok = T - T_new >= ACCEPT * predicted_time
+        if polishing:  # Newton steps on the stage relations within a small trust region
+            ok = bool(np.isfinite(T_new) and model.residuals(z_new).max() < E.max() and T_new <= T * (1 + 1e-3)
+                      and V_new.max() <= max(V.max(), VIOLATION))
         logger.debug("scp %d: delta %.3g predicted %.3g (time %.3g) T %.7g h %.3g -> %.7g h %.3g %s%s", out.lps, delta,
                      predicted, predicted_time, T, h, T_new, h_new, "kept" if ok or restoring else "rejected",
                      " restoring" if restoring else "")
