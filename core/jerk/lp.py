@@ -27,6 +27,9 @@ except ImportError:  # pragma: no cover - depends on the scipy build
     _highs = None
 
 
+TIME_LIMIT_S = 20.0  # one LP's wall seconds at most (HiGHS's status then: an LPFailed, which core.jerk.scp handles)
+
+
 class LPFailed(Exception):
     """The LP has no optimal solution (``status``: HiGHS's model status as text)."""
 
@@ -46,6 +49,7 @@ class WarmLP:
             self.highs = _highs._Highs()
             self.highs.setOptionValue("output_flag", False)
             self.highs.setOptionValue("threads", 1)
+            self.highs.setOptionValue("time_limit", TIME_LIMIT_S)
 
     def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None) -> np.ndarray:
         """z of the LP; ``LPFailed`` when HiGHS finds no optimum. ``scale`` (n,): positive

@@ -177,6 +177,13 @@ class Model:
             c[-1] = self.d[-1] / 2
         return c
 
+    def unreachable(self, z: np.ndarray) -> int:
+        """How many stages have no cubic from node i (its v and a, the stage's jerk) that reaches
+        node i+1: d = v_i h + (2 a_i + a_i+1) h^2 / 6 without a real root. Such a stage cannot be
+        timed so that positions join (core.jerk.solve's trajectory), whatever the model's h."""
+        x, a = np.maximum(self.node_x(z), 0.0), self.node_a(z)
+        return int(np.count_nonzero(x[:-1] + 4 * (2 * a[:-1] + a[1:]) / 6 * self.d < 0))
+
     def residuals(self, z: np.ndarray) -> np.ndarray:
         """(N,) |x_i+1 - x_i - (a_i + a_i+1)(d_i + c_i(z))| relative to the largest x."""
         x, a = self.node_x(z), self.node_a(z)

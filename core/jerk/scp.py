@@ -19,9 +19,11 @@ and the current one) is better in both, and, when the time decides the step (h s
 predicted time gain), when it gives at least ``ACCEPT`` of that gain. A rejected step quarters the
 trust region; a kept step at its edge that achieved ``EXPAND`` of the predicted merit decrease
 doubles it. A start outside the linear rows (a round's tighter margins) is restored by the first
-step, kept without the test. The iteration stops when the LP predicts less than ``TOLERANCE`` of T
-(scaled down with a trust region under ``DELTA_CHECK``), the jerk within ``VIOLATION`` and the stage
-relations within ``CONSISTENCY`` (converged), when the trust region falls under ``DELTA_MIN``, or
+step, kept without the test. The iteration stops, converged, with the jerk within ``VIOLATION`` and the stage
+relations within ``CONSISTENCY``, when the LP predicts less than ``TOLERANCE`` of T (scaled down
+with a trust region under ``DELTA_CHECK``) or when the last ``STALL_STEPS`` kept iterates' times are
+within ``TOLERANCE`` of T (an LP sees a gain in proportion to its trust region where the optimum is
+no vertex of it, so the first test alone can take many small steps); when the trust region falls under ``DELTA_MIN``, or
 after the iteration budget (then up to ``POLISH`` LPs in a small trust region restore the stage
 relations, so that the trajectory of the answer has no jumps).
 
@@ -56,16 +58,18 @@ DELTA0 = 0.5  # the first trust region, relative on x
 DELTA_MIN = 1e-6
 DELTA_MAX = 4.0
 ACCEPT = 0.1  # of the predicted time decrease, the least a step the time decides achieves
-TOLERANCE = 1e-5  # of T: a predicted decrease of the time below it (the jerk within VIOLATION) is convergence
+TOLERANCE = 1e-4  # of T: a predicted gain below it, or kept times within it, is convergence (feasible)
 MAX_ITERATIONS = 40
 CONSISTENCY = 1e-7  # of the largest x: the stage relations' residual at the answer, at most
 VIOLATION = 1e-4  # the largest stage excess of the jerk ratio over its margin a converged answer has
 HARD = 1e-4  # a linear row (over its limit) this far outside at z: the LP restores it, its step is kept
 GAMMA = 1e-5  # the filter envelope
+H_MAX = 1.0  # a kept step is at most 10x as infeasible as the start, or this
 EXPAND = 0.5  # of the predicted merit decrease: a kept step at the trust region achieving this doubles it
 DELTA_CHECK = 0.05  # convergence at a smaller trust region asks a proportionally smaller predicted gain
 POLISH = 4  # LPs past the iteration budget that only restore the stage relations (a trajectory without jumps)
 POLISH_DELTA = 1e-3  # their trust region
+STALL_STEPS = 4  # kept iterates whose times within tolerance of each other (feasible) are convergence
 X_REFERENCE = 1e-9  # of the largest x: a point slower than this may still grow by delta of it
 
 
@@ -126,9 +130,10 @@ def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp:
 
 
 def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iterations: int = MAX_ITERATIONS,
-          delta: float = DELTA0) -> ScpResult:
+          delta: float = DELTA0, tolerance: float = TOLERANCE) -> ScpResult:
     """Iterate from z0 (2 (N+1),) (see the module docstring); ``margins`` per quantity and stage
-    (N,); at most ``iterations`` LPs; ``delta`` the first trust region."""
+    (N,); at most ``iterations`` LPs; ``delta`` the first trust region; ``tolerance`` of T the
+    predicted gain that is convergence."""
     N = model.N
     lb_z, ub_z = model.variable_bounds()
     nz = 2 * (N + 1)
@@ -138,7 +143,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
     mu = MU * model.duration(z)
     T, V = model.duration(z), model.violation(z, margins)
     filter_: list[tuple[float, float]] = []  # (T, infeasibility) of the iterates the filter keeps out
-    h_max = max(10.0 * float(V.sum() + model.residuals(z).sum()), 1.0)
+    h_max = max(10.0 * float(V.sum() + model.residuals(z).sum()), H_MAX)
     out = ScpResult(z, T, [T])
     stage = np.repeat(np.arange(N), FRACTIONS.size * model.path.dof)
     slack = sp.csr_matrix((np.ones(stage.size), (np.arange(stage.size), stage)), shape=(stage.size, N))
@@ -187,7 +192,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None
             logger.debug("scp %d: delta %.3g, the LP failed (%s)", out.lps, delta, exc.status)
-            if not restarted:  # no z near z_k meets the linear rows (an interpolated start): from ``start``
+            if not restarted:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
                 restarted = True
                 z = start(model, upper, margins)
                 T, V = model.duration(z), model.violation(z, margins)
@@ -200,7 +205,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         predicted_time = float(g @ (z - z_new))
         E = model.residuals(z)
         predicted = predicted_time + mu * float(V.sum() + E.sum() - np.maximum(y[nz:], 0.0).sum())
-        small = predicted_time <= TOLERANCE * T * min(1.0, delta / DELTA_CHECK)
+        small = predicted_time <= tolerance * T * min(1.0, delta / DELTA_CHECK)
         if not restoring and V.max() <= VIOLATION and E.max() <= CONSISTENCY and small:
             out.converged = True  # no step of the LP's trust region improves the time by TOLERANCE
             break
@@ -215,14 +220,21 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         if polishing:  # Newton steps on the stage relations within a small trust region
             ok = bool(np.isfinite(T_new) and model.residuals(z_new).max() < E.max() and T_new <= T * (1 + 1e-3)
                       and V_new.max() <= max(V.max(), VIOLATION))
+        if ok and model.unreachable(z_new) > model.unreachable(z):  # a stage the trajectory cannot time
+            ok = False
         logger.debug("scp %d: delta %.3g predicted %.3g (time %.3g) T %.7g h %.3g -> %.7g h %.3g %s%s", out.lps, delta,
                      predicted, predicted_time, T, h, T_new, h_new, "kept" if ok or restoring else "rejected",
                      " restoring" if restoring else "")
-        if ok or (restoring and np.isfinite(T_new)):
+        if ok or (restoring and np.isfinite(T_new) and model.unreachable(z_new) <= model.unreachable(z)):
             step = float(np.max(np.abs(model.point_x(z_new) - xp) / ref))
             if not f_type:
                 filter_.append((T, h))
             T_old, (z, T, V) = T, (z_new, T_new, V_new)
+            last = out.durations[-STALL_STEPS:]
+            if (not polishing and len(out.durations) > STALL_STEPS and max(last) - min(last) <= tolerance * T
+                    and V.max() <= VIOLATION and model.residuals(z).max() <= CONSISTENCY):
+                out.converged = True  # the time has stopped moving, the iterate is feasible
+                break
             out.durations.append(T)
             ratio = ((T_old - T) + mu * (h - h_new)) / predicted if predicted > 0 else 0.0
             if step > 0.5 * delta and ratio > EXPAND:

@@ -3,11 +3,14 @@
 1. TOPP-RA (``core.topp.time_optimal``, no jerk limits) gives an upper bound on x = r_dot^2 that
    every jerk-feasible motion is below, and a first timing.
 2. A pilot grid of ``PILOT_STAGES`` stages equally spaced in TOPP-RA's time (core.jerk.grid) is
-   solved by sequential LP (core.jerk.scp) from that bound.
+   solved by sequential LP (core.jerk.scp) from the jerk-free LP under that bound (capped at
+   ``JERK_SCALE`` x the jerk's own speed bound), ``PILOT_ITERATIONS`` LPs at most.
 3. The fine grid: equally spaced in the pilot's time, ``stages`` stages (default: ``STAGES_PER_PIECE``
    per path piece, within [``MIN_STAGES``, ``MAX_STAGES``]), every break and the middle of every
    piece a node; solved from the pilot's solution. Then its coarse half (every other node, the
-   breaks and middles kept), from the fine solution.
+   breaks and middles kept), from the fine solution. When the estimate (5.) exceeds ``REFINE_AT``
+   x ``CONVERGED`` and the budget allows, the fine grid doubles once (equally spaced in the fine
+   solution's time), solved from it; the estimate then compares those two.
 4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
    s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
    is checked densely (``core.verify``); where a limit is exceeded, that quantity's margins in the
@@ -19,11 +22,12 @@
 5. ``estimated_excess``: with T_c, T_f the model durations of the coarse and fine solves and
    ``ORDER`` p the convergence order, the Richardson estimate |T_c - T_f| / ((N_f / N_c)^p - 1) / T_f
    of the fine solve's excess over the model's optimum, plus what the rounds' margins cost
-   (T_final / T_f - 1). p measured on a 20-waypoint blended Panda path at jerk 50 (fine grids of
-   101, 184, 341 nodes: differences 5.5e-3, 1.8e-3 s, p ~ 1.8); 1.5 is used, which errs large
-   where that order holds. It is an estimate, not a bound: on a straight line at 50 rad/s^3 it is
-   half the true excess over Ruckig's optimum (2.8e-4 for 6.0e-4). ``converged`` when it is at most
-   ``CONVERGED`` (1e-2).
+   (T_final / T_f - 1). p measured on a 20-waypoint blended Panda path at jerk 50: with the
+   frozen-jerk SLP (fine grids of 101, 184, 341 nodes) p ~ 1.8; with the exact linearisation (fine
+   grids of 132, 230, 432, 828 nodes: 1.12910, 1.12597, 1.12412, 1.12370 s) p ~ 0.9 then 2.3, not
+   yet asymptotic; 1.5 is used. It is an estimate, not a bound: on that path the 132-node answer's
+   estimate is 3.5e-3 for an excess of ~5e-3 over the 828-node one. ``converged`` when it is at
+   most ``CONVERGED`` (1e-2) and the fine and coarse solves converged (core.jerk.scp).
 
 Units: r the chord length along the path (core.topp's unit), s the path's own parameter, t in s.
 """
@@ -52,6 +56,7 @@ METHOD = "scp-lp-path-parameter-constant-jerk"  # solver.method in the answer
 PILOT_STAGES = 60
 PILOT_ITERATIONS = 12  # the pilot only times the fine grid
 COARSE_ITERATIONS = 30  # the coarse grid starts from the fine solution
+PILOT_TOLERANCE = 1e-3  # of T, the pilot's (it only times the fine grid)
 ROUND_ITERATIONS = 12  # a round starts from the last solution, with tighter margins
 STAGES_PER_PIECE = 3
 # The rounds check CHECK_DENSITY x as densely as core.verify: the joint jerk's peaks inside a stage
@@ -60,9 +65,12 @@ STAGES_PER_PIECE = 3
 CHECK_DENSITY = 3
 MIN_STAGES, MAX_STAGES = 120, 1200
 MAX_ROUNDS = 6
+REFINEMENTS = 1  # times the fine grid may double when the estimate is over REFINE_AT x CONVERGED
+REFINE_AT = 0.8  # (the rounds add their cost to it)
 ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
 CONVERGED = 1e-2
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
+WARM_DELTA = 0.1  # the first trust region of the coarse solve (from the fine solution on a subset of its nodes)
 ROUND_DELTA = 0.05  # a round's first trust region: its start is the last solution, a little too fast
 JERK_SCALE = 2.0  # the pilot's first bound: at most this times Model.jerk_speed_bound
 # The time budget: an LP's time grows as stages^LP_GROWTH (measured on blended Panda paths: ~50 ms
@@ -143,9 +151,10 @@ class Run:
         an = np.interp(new.r, old.r, old.node_a(z))
         return x, np.concatenate([xn, an])
 
-    def solve(self, m: Model, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS, delta=scp.DELTA0):
+    def solve(self, m: Model, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS, delta=scp.DELTA0,
+              tolerance=scp.TOLERANCE):
         margins = margins or {q: np.full(m.N, v) for q, v in MARGINS.items()}
-        out = scp.solve(m, z0, margins, iterations, delta)
+        out = scp.solve(m, z0, margins, iterations, delta, tolerance)
         self.solves.append((m.N + 1, out.duration))
         self.lp_seconds += out.lp_seconds
         self.lp_iterations += out.lps
@@ -228,7 +237,7 @@ def time_optimal_jerk(
     z0 = scp.start(pilot, bound, {q: np.full(pilot.N, v) for q, v in MARGINS.items()})
     run.lp_seconds += time.perf_counter() - t0
     run.lp_iterations += 1
-    sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS)
+    sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS, tolerance=PILOT_TOLERANCE)
     per_lp = LpCost(run.lp_seconds / max(run.lp_iterations, 1), pilot.N)
     t_pilot = np.concatenate(([0.0], np.cumsum(pilot.stage_times(sol.z))))
     fine_r = grids.timed_grid(pilot.r, t_pilot, N, run.nodes, run.ramps)
@@ -258,12 +267,25 @@ def time_optimal_jerk(
         model_excess = float("nan")  # no time for the estimate's coarse solve: the answer, unconverged
     else:
         _, z0 = run.carried(fine, sol_f.z, coarse, 0.0)
-        sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS)
+        sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS, delta=WARM_DELTA)
         solved.append(sol_c)
         ratio = fine.N / coarse.N
         # |T_c - T_f|: a coarse grid faster than the fine one is no sign of accuracy but of an
         # unconverged iteration, and their disagreement bounds what is known
         model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
+    for _ in range(REFINEMENTS if stages is None else 0):  # not converged: twice the stages, if they fit
+        over = budget_s is not None and time.perf_counter() - started + per_lp.seconds(2 * fine.N, FINE_LPS) > budget_s
+        if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_STAGES or over:
+            break
+        t_fine = np.concatenate(([0.0], np.cumsum(fine.stage_times(sol_f.z))))
+        N = min(2 * N, MAX_STAGES)
+        finer = run.model(grids.timed_grid(fine.r, t_fine, N, run.nodes, run.ramps))
+        _, z0 = run.carried(fine, sol_f.z, finer, 0.0)
+        sol_n = run.solve(finer, z0, delta=WARM_DELTA)
+        # the estimate from this pair: the last fine grid is the coarse one (about half the stages)
+        ratio = finer.N / fine.N
+        model_excess = abs(sol_f.duration - sol_n.duration) / (ratio**ORDER - 1) / sol_n.duration
+        fine, sol_f, solved = finer, sol_n, [sol_n, sol_f]
 
     check_robot = robot if limits.torque is not None else None
     margins = {q: np.full(fine.N, v) for q, v in MARGINS.items()}
@@ -289,7 +311,8 @@ def time_optimal_jerk(
         traj = run.trajectory(fine, z)
         report = verify.check(traj, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
-    converged = excess <= CONVERGED and all(s.converged for s in solved)
+    # the rounds' cost is in the excess (their duration over the fine solve's), converged or not
+    converged = excess <= CONVERGED and all(s.converged for s in solved[:2])
     return JerkResult(traj, topp.duration, topp, float(excess), bool(converged), run.solves,
                       run.lp_iterations, run.lp_seconds, report)
 

@@ -18,7 +18,7 @@ from core.errors import BudgetExceeded
 from core.jerk import time_optimal_jerk
 from core.jerk.solve import LP_GROWTH, LpCost
 from core.limits import Limits
-from core.paths import JointPath
+from core.paths import JointPath, chord_length_knots
 from core.trajectory import StageJerkTrajectory
 from tests.planner_paths import polyline
 
@@ -188,3 +188,80 @@ def test_without_scipys_highs_binding_the_milp_fallback_gives_the_same_optimum(m
     solution = solve(JointPath(LINE), limits)
     t_star = line_optimum(limits)
     assert solution.check.feasible and t_star <= solution.duration <= 1.001 * t_star
+
+
+@pytest.fixture(scope="module")
+def blended_model(panda):
+    """core.jerk's model of a blended 20-waypoint planner path on a 40-stage grid, and a z off its
+    solution: random path accelerations and speeds 10% off TOPP-RA's (every term of the jerk alive)."""
+    from core.jerk import grid as grids
+    from core.jerk.model import Model
+
+    waypoints = polyline(20, panda.position_lower, panda.position_upper, seed=1)
+    path = JointPath(waypoints, interpolation="blended")
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    tm = topp.time_optimal(path, Limits(velocity=limits.velocity, acceleration=limits.acceleration)).trajectory.timing
+    R = float(chord_length_knots(path.waypoints)[-1])  # the grid's unit; a uniform grid in it suffices here
+    r = grids.with_breaks(np.linspace(0.0, R, 41), (path.breaks - path.interval[0]) * R / path.length)
+    model = Model(path, limits, panda, r, 0.0, 0.0)
+    rng = np.random.default_rng(0)
+    x = tm.x_at(model.s_of(model.r)) * model.scale**2 * (1 + 0.1 * rng.uniform(-1, 1, model.N + 1))
+    a = rng.normal(size=model.N + 1) * 0.02
+    x[0] = x[-1] = a[0] = a[-1] = 0.0
+    z = np.concatenate([x, a])
+    v = np.sqrt(x)
+    assert np.all((0.5 * (v[:-1] + v[1:])) ** 2 > np.diff(a) * model.d / 3)  # every stage a cubic (h smooth)
+    return model, z
+
+
+def test_the_jerk_rows_are_its_first_order_expansion(blended_model):
+    """Model.jerk_linearised against finite differences of Model.jerk_ratios (v = sqrt(x) and
+    1 / h exact): equal at the point, and off by second-order terms only (100x less per 10x
+    smaller step). Frozen v and 1 / h (the former rows) were off to first order."""
+    model, z = blended_model
+    A, b = model.jerk_linearised(z)
+    at = z[model.cols]
+    f0 = model.jerk_ratios(z)
+    assert np.allclose(np.einsum("nfjk,nk->nfj", A, at) + b, f0, rtol=0, atol=1e-12 * np.abs(f0).max())
+    rng = np.random.default_rng(1)
+    step = rng.normal(size=z.size) * np.abs(z).max()
+    step[[0, model.N, model.N + 1, -1]] = 0.0  # the rest ends stay at rest
+    errors = []
+    for eps in (1e-5, 1e-6):
+        dz = eps * step
+        linear = np.einsum("nfjk,nk->nfj", A, (z + dz)[model.cols]) + b
+        errors.append(np.abs(linear - model.jerk_ratios(z + dz)).max())
+    assert errors[1] < 0.03 * errors[0]
+
+
+def test_the_stage_relations_are_their_first_order_expansion(blended_model):
+    """Model.equalities_linearised: A z - b is the residual x_i+1 - x_i - (a_i + a_i+1)(d_i + c_i(z))
+    at the point and to second order about it (Model.residuals, the same relation, as reference)."""
+    model, z = blended_model
+
+    def residual(z):  # Model.residuals is relative to the largest x
+        return model.residuals(z) * z[: model.N + 1].max()
+
+    A, b = model.equalities_linearised(z)
+    assert np.allclose(np.abs(A @ z - b), residual(z), rtol=1e-9, atol=1e-15)
+    dz = 1e-6 * np.random.default_rng(2).normal(size=z.size) * np.abs(z).max()
+    dz[[0, model.N, model.N + 1, -1]] = 0.0
+    change = np.abs(residual(z + dz) - residual(z)).max()
+    assert np.abs(np.abs(A @ (z + dz) - b) - residual(z + dz)).max() < 1e-3 * change
+
+
+def test_a_blended_planner_path_at_a_high_jerk_limit_converges(panda):
+    """Issue 12's failures were at high jerk limits on blended planner paths (tight blends, where
+    the jerk's own speed bound drops steeply): an oscillating SLP (60 waypoints) and an infeasible
+    first LP (200 waypoints), both too slow for this suite (tests/bench/bench_jerk.py has them).
+    A short path of the same kind: feasible on the dense check, converged, and between TOPP-RA's
+    minimum time and 1.1 of it."""
+    jerk = 200.0
+    waypoints = polyline(8, panda.position_lower, panda.position_upper, seed=0)
+    path = JointPath(waypoints, interpolation="blended")
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=jerk)
+    solution = solve(path, limits, panda)
+    assert solution.check.feasible
+    t_topp = solution.figures.minimum_time
+    assert t_topp < solution.duration < 1.1 * t_topp
+    assert solution.solver.converged and solution.solver.estimated_excess <= 1e-2
