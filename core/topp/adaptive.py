@@ -113,15 +113,15 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     while True:
         repaired, x, u = repair_stages(solver, grid, x, u, max_stages)
         scheme = solver.scheme
-        error = coarsening_error(solver, repaired, knots, accept)
+        error, no_better = coarsening_error(solver, repaired, knots, accept)
         following = np.union1d(bisect(grid), repaired)
-        if error <= accept or following.size - 1 > max_stages // 2:
+        if error <= accept or no_better or following.size - 1 > max_stages // 2:
             return repaired, x, u, error, bool(error <= accept), scheme
         grid = following
         x, u = solver.solve(grid)
 
 
-def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray, accept: float) -> float:
+def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray, accept: float) -> tuple[float, bool]:
     """Relative excess of the duration of the last solve, on ``sigma``, over the optimum, estimated
     from two more solves, on ``sigma`` with every other point removed and again (the ends and the
     ``knots`` kept): the first drop of the duration, relative, as if the error were first order (the
@@ -136,7 +136,8 @@ def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray, a
     above the optimum, 800 stages 3.8e-6). Where the finer grid is slower (its stages hold limits
     the coarser ones break inside), both drops must be within AGREE x ``accept``, as for
     ``refinement_error``. NaN where they are not, or a coarser grid has no solution or is solved by
-    the other scheme (their durations differ by the schemes' errors, not by the grid's).
+    the other scheme (their durations differ by the schemes' errors, not by the grid's). With it,
+    whether a finer grid would be slower still (then the answer is this grid's, converged or not).
     """
     scheme = solver.scheme
     durations = [solver.iterations[-1][1]]
@@ -150,20 +151,27 @@ def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray, a
         try:
             solver.solve(grid)
         except ToppError:
-            return float("nan")
+            return float("nan"), False
         if solver.scheme != scheme:
-            return float("nan")
+            return float("nan"), False
         durations.append(solver.iterations[-1][1])
     fine, half, quarter = durations
     first, second = (half - fine) / fine, (quarter - half) / fine
     if first < 0:
-        agree = max(abs(first), abs(second)) <= AGREE * accept
-        return max(abs(first), abs(second)) if agree else float("nan")
+        if max(abs(first), abs(second)) <= AGREE * accept:
+            return max(abs(first), abs(second)), False
+        if second < 0:
+            # Slower on every halving: the passes' safeguards (x lowered by 1e-8 per stage), whose
+            # cost grows with the stages, outweigh the discretisation (a 1 mrad line: 2.2e-4 above
+            # T* on 117 points, 3.8e-4 on 233, 5.7e-2 on 29697). About twice the first drop, and no
+            # finer grid does better.
+            return 2.0 * abs(first), True
+        return float("nan"), False
     if not first <= second <= MAX_DROP_RATIO * first:
-        return float("nan")
+        return float("nan"), False
     # Where the error falls by less than 2x per halving, the drops still to come add up to more than
     # the first: its geometric tail, first / (ratio - 1).
-    return first * max(1.0, 1.0 / (second / first - 1.0)) if second > first else float("nan")
+    return (first * max(1.0, 1.0 / (second / first - 1.0)) if second > first else float("nan")), False
 
 
 def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, u: np.ndarray, max_stages: int,
@@ -176,14 +184,14 @@ def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, u: np.nd
     data = solver.data
     excess = stage_excess(data, sigma, x, u)
     for _ in range(rounds):
-        over = excess > REPAIR_TOLERANCE
+        over = ~(excess <= REPAIR_TOLERANCE)  # a NaN reading is not a pass
         if not over.any():
             break
         # Split the stages that break a limit inside, and their neighbours, into as many pieces as
         # the excess is over the tolerance (2 to MAX_PIECES): at a switch between limits the excess
         # is first order in the stage length, and the switch is as likely to sit in a neighbour
         # after the next solve.
-        wanted = np.clip(np.ceil(excess / REPAIR_TOLERANCE), 2, MAX_PIECES).astype(int)
+        wanted = np.clip(np.ceil(np.nan_to_num(excess, nan=np.inf) / REPAIR_TOLERANCE), 2, MAX_PIECES).astype(int)
         pieces = np.where(over, wanted, 0)
         pieces[1:] = np.maximum(pieces[1:], pieces[:-1])
         pieces[:-1] = np.maximum(pieces[:-1], np.where(over, wanted, 0)[1:])

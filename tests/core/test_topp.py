@@ -1222,6 +1222,20 @@ def test_random_lines_that_say_converged_are_within_their_tolerance():
         assert not result.converged or excess <= tolerance, (D, v, a, tolerance, result.estimated_excess, excess)
 
 
+def test_short_lines_stop_refining_where_finer_grids_are_only_slower():
+    """On 1-100 mrad lines the passes' safeguards (x lowered by 1e-8 per stage) cost more the more
+    stages there are, and finer grids are slower on every halving: refining went on to 29,697 points
+    and answered 5.7% above T*, not converged (it had converged on 233). They stop where a finer
+    grid would be slower, with twice the first drop as the estimate."""
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        D, v, a = 10 ** rng.uniform(-3, -1), 10 ** rng.uniform(-0.5, 0.5), 10 ** rng.uniform(-0.7, 1)
+        result = time_optimal(JointPath([[0.0], [D]]), Limits.create(1, velocity=v, acceleration=a))
+        excess = rel(result.trajectory.duration, rest_to_rest_time(D, v, a))
+        assert result.grid_size < 2000 and excess <= DEFAULT_TOLERANCE, (D, v, a, excess, result.grid_size)
+        assert result.converged, (D, v, a, excess, result.estimated_excess)
+
+
 @pytest.mark.parametrize("tolerance", [1e-2, 2e-3, DEFAULT_TOLERANCE, 1e-4, 1e-5])
 @pytest.mark.parametrize("v, a", [(1.0, 1.0), (1.0, 4.0), (1.0, None)])
 def test_converged_lines_are_within_the_tolerance_of_the_closed_form(tolerance, v, a):
