@@ -11,6 +11,8 @@ u = sigma_ddot in sigma units unless said otherwise; toppra sees r = R sigma uni
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..trajectory import PathTiming, never_ending
@@ -195,22 +197,16 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
     if n == 0:
         return np.zeros(0)
 
-    def x_u(j, at):  # x and u at sigma ``at`` inside the j-th selected stage
-        d = at - lo[j]
-        return x0[j] + 2.0 * u0[j] * d + k[j] * d**2, u0[j] + k[j] * d
-
-    def spread(frac):  # (selected stage, sigma) at the fractions ``frac`` of every selected stage
-        return np.repeat(np.arange(n), frac.size), (lo[:, None] + h[:, None] * frac).ravel()
-
+    read = _Stages(lo, h, x0, u0, k)
     worst = np.zeros(n)
     if data.speed_limited:
         frac = (np.arange(VELOCITY_SUBSAMPLES + 1) + 0.5) / (VELOCITY_SUBSAMPLES + 1)
-        j, at = spread(frac)
+        j, at = read.spread(frac)
         s_at = data.s0 + data.length * at
         dq_at = data.path(s_at, 1) * data.length
         with np.errstate(divide="ignore", invalid="ignore"):
             # sqrt(x / x_max) is the largest speed ratio of the joints and the frame
-            ratio = np.sqrt(np.maximum(x_u(j, at)[0], 0.0) / data.speed_x_bound(s_at, dq_at))
+            ratio = np.sqrt(np.maximum(read.state(j, at)[0], 0.0) / data.speed_x_bound(s_at, dq_at))
         worst = np.nan_to_num(ratio, nan=0.0).reshape(n, frac.size).max(axis=1)
     if limits.acceleration is None and limits.torque is None:
         return worst - 1.0
@@ -220,9 +216,9 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
     if limits.acceleration is not None:
         # The quarters of every stage, then the knots inside.
         frac = np.array([0.25, 0.5, 0.75])
-        stage, at = spread(frac)
+        stage, at = read.spread(frac)
         stage, at = np.concatenate((stage, k_stage[inside])), np.concatenate((at, knots[inside]))
-        qdd = _accelerations(data, stage, at, x_u)
+        qdd = _accelerations(data, read, stage, at)
         # The acceleration's peak inside a stage: the vertex of the quadratic through its quarters,
         # for the joint it predicts nearest its limit, evaluated exactly (a caller's uniform grid of
         # 482 points on a 50-waypoint Panda path peaked at 0.9 of a stage, 0.14% over, unseen at the
@@ -230,12 +226,12 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
         vertex = _quadratic_vertices(qdd[: n * frac.size].reshape(n, frac.size, -1), limits.acceleration)
         peak = np.flatnonzero(np.isfinite(vertex))
         if peak.size:
-            qdd = np.concatenate((qdd, _accelerations(data, peak, lo[peak] + h[peak] * vertex[peak], x_u)))
+            qdd = np.concatenate((qdd, _accelerations(data, read, peak, lo[peak] + h[peak] * vertex[peak])))
             stage = np.concatenate((stage, peak))
         # and both ends with the stage's own u (a stage that takes the constant reading ends with
         # another u than the next one starts with, so the solve's limits at the point do not cover it)
-        ends, at = spread(np.array([0.0, 1.0]))
-        at_ends = _accelerations(data, ends, at, x_u)
+        ends, at = read.spread(np.array([0.0, 1.0]))
+        at_ends = _accelerations(data, read, ends, at)
         qdd, stage = np.concatenate((qdd, at_ends)), np.concatenate((stage, ends))
         np.maximum.at(worst, stage, np.max(ratio_to_limit(qdd, limits.acceleration), axis=1))
         # The quadratic's miss at the ends, where it is known, is added: a stage too long for the
@@ -246,7 +242,7 @@ def stage_excess(data: GridData, sigma: np.ndarray, x: np.ndarray, u: np.ndarray
         miss = ratio_to_limit(predicted - at_ends.reshape(n, 2, -1), limits.acceleration)
         worst += np.max(miss, axis=(1, 2))
     if limits.torque is not None:
-        np.maximum(worst, _torque_ratio(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage), out=worst)
+        np.maximum(worst, _torque_ratio(data, sigma, stages, x, read, k_stage[inside], knots[inside]), out=worst)
     return worst - 1.0
 
 
@@ -254,7 +250,8 @@ PEAK_MARGIN = 0.05  # a torque peak predicted this far (relative) below its limi
 THIRDS = np.linalg.inv(np.vander(np.arange(4) / 3.0, 4, increasing=True))  # values at 0, 1/3, 2/3, 1 -> cubic
 
 
-def _torque_ratio(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage) -> np.ndarray:
+def _torque_ratio(data: GridData, sigma: np.ndarray, stages: np.ndarray, x: np.ndarray, read: _Stages,
+                  knot_stages: np.ndarray, knot_at: np.ndarray) -> np.ndarray:
     """The largest torque ratio |tau| / limit inside each selected stage (``stage_excess``), with
     the error of the reading added where it can be measured.
 
@@ -270,12 +267,12 @@ def _torque_ratio(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage) -> 
     limit = data.limits.torque
     data.at(sigma)  # the path dynamics of its grid points
     m, c, g = data.dyn
-    lo, h = sigma[stages], np.diff(sigma)[stages]
-    u_end = u[stages] + k * h
-    start = m[stages] * u[stages][:, None] + c[stages] * x[stages][:, None] + g[stages]
+    lo, h = read.lo, read.h
+    u_end = read.u0 + read.k * h
+    start = m[stages] * read.u0[:, None] + c[stages] * x[stages][:, None] + g[stages]
     end = m[stages + 1] * u_end[:, None] + c[stages + 1] * x[stages + 1][:, None] + g[stages + 1]
     n = stages.size
-    inner = _torques(data, np.repeat(np.arange(n), 3), (lo[:, None] + h[:, None] * [1 / 3, 0.5, 2 / 3]).ravel(), x_u)
+    inner = _torques(data, read, *read.spread(np.array([1 / 3, 0.5, 2 / 3])))
     inner = inner.reshape(n, 3, -1)
     values = np.concatenate((start[:, None], inner[:, [0, 2]], end[:, None]), axis=1)  # (n, 4, joints)
     c0, c1, c2, c3 = np.einsum("ij,njk->ink", THIRDS, values)
@@ -284,10 +281,10 @@ def _torque_ratio(data, sigma, stages, x, u, k, x_u, knots, inside, k_stage) -> 
                        np.max(ratio_to_limit(inner[:, 1], limit), axis=1))
     peak = _cubic_peaks(values, limit, floor=1.0 - PEAK_MARGIN - miss)
     at = np.flatnonzero(np.isfinite(peak))
-    extra_at = np.concatenate((lo[at] + h[at] * peak[at], knots[inside]))
-    extra_of = np.concatenate((at, k_stage[inside]))
+    extra_at = np.concatenate((lo[at] + h[at] * peak[at], knot_at))
+    extra_of = np.concatenate((at, knot_stages))
     if extra_of.size:
-        tau = _torques(data, extra_of, extra_at, x_u)
+        tau = _torques(data, read, extra_of, extra_at)
         np.maximum.at(worst, extra_of, np.max(ratio_to_limit(tau, limit), axis=1))
     return worst + miss
 
@@ -316,18 +313,39 @@ def _cubic_peaks(values: np.ndarray, limit: np.ndarray, floor: np.ndarray) -> np
     return np.where(best >= floor, best_at, np.nan)
 
 
-def _accelerations(data, stage: np.ndarray, at: np.ndarray, x_u) -> np.ndarray:
-    """Joint accelerations (K, n) q' u + q'' x at sigma ``at`` (K,) inside the selected stages ``stage``."""
-    x_at, u_at = x_u(stage, at)
+@dataclass(frozen=True)
+class _Stages:
+    """Some stages of a solution read as core.trajectory.PathTiming reads them: each stage's start
+    ``lo`` and length ``h`` in sigma, x and u at its start, and u's slope ``k`` in sigma (each (K,))."""
+
+    lo: np.ndarray
+    h: np.ndarray
+    x0: np.ndarray
+    u0: np.ndarray
+    k: np.ndarray
+
+    def state(self, stage: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """x and u at sigma ``at`` inside the stages ``stage`` (indices into these stages)."""
+        d = at - self.lo[stage]
+        return self.x0[stage] + 2.0 * self.u0[stage] * d + self.k[stage] * d**2, self.u0[stage] + self.k[stage] * d
+
+    def spread(self, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(stage, sigma) at the fractions ``frac`` of every stage, stage by stage."""
+        return np.repeat(np.arange(self.lo.size), frac.size), (self.lo[:, None] + self.h[:, None] * frac).ravel()
+
+
+def _accelerations(data: GridData, read: _Stages, stage: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Joint accelerations (K, n) q' u + q'' x at sigma ``at`` (K,) inside the stages ``stage`` of ``read``."""
+    x_at, u_at = read.state(stage, at)
     s_at = data.s0 + data.length * at
     return data.path(s_at, 1) * data.length * u_at[:, None] + data.path(s_at, 2) * data.length**2 * x_at[:, None]
 
 
-def _torques(data, stage: np.ndarray, at: np.ndarray, x_u) -> np.ndarray:
-    """Joint torques (K, n) by RNEA at sigma ``at`` (K,) inside the selected stages ``stage`` (K,)."""
-    x_at, u_at = x_u(stage, at)
+def _torques(data: GridData, read: _Stages, stage: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Joint torques (K, n) by RNEA at sigma ``at`` (K,) inside the stages ``stage`` of ``read``."""
+    x_at, u_at = read.state(stage, at)
     s_at = data.s0 + data.length * at
-    dq = data.path(s_at, 1) * data.length
+    dq = data.path(s_at, 1) * data.length  # once, for both qd and qdd
     qdd = dq * u_at[:, None] + data.path(s_at, 2) * data.length**2 * x_at[:, None]
     qd = dq * np.sqrt(np.maximum(x_at, 0.0))[:, None]
     return data.robot.inverse_dynamics(data.path(s_at, 0), qd, qdd)
