@@ -106,8 +106,8 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
         # Or the last two solves agree that closely either way: where finer grids are slower (the
         # coarser ones break limits inside their stages), the drops have no order to read, and a
         # blended planner path bisected to 15,000 stages before the repair that settles it.
-        agree = len(durations) >= 2 and abs(durations[-1] - durations[-2]) <= TRY_REPAIR * accept * durations[-1]
-        if error <= TRY_REPAIR * accept or agree or 2 * (grid.size - 1) > max_stages // 2:
+        settled = len(durations) >= 2 and abs(durations[-1] - durations[-2]) <= TRY_REPAIR * accept * durations[-1]
+        if error <= TRY_REPAIR * accept or settled or 2 * (grid.size - 1) > max_stages // 2:
             break
         grid = bisect(grid)
     while True:
