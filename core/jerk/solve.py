@@ -69,6 +69,7 @@ REFINEMENTS = 1  # times the fine grid may double when the estimate is over REFI
 REFINE_AT = 0.8  # (the rounds add their cost to it)
 ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
 CONVERGED = 1e-2
+MAX_STAGE_SHARE = 0.05  # of the duration: a converged answer has no stage longer (fine grids have 120+)
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
 WARM_DELTA = 0.1  # the first trust region of the coarse solve (from the fine solution on a subset of its nodes)
 ROUND_DELTA = 0.05  # a round's first trust region: its start is the last solution, a little too fast
@@ -313,6 +314,10 @@ def time_optimal_jerk(
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
     # the rounds' cost is in the excess (their duration over the fine solve's), converged or not
     converged = excess <= CONVERGED and all(s.converged for s in solved[:2])
+    # A stage holding much of the motion means the fine grid was spaced on a wrong timing, and its
+    # coarse subset cannot tell (a 1e-5 rad line with velocity and jerk limits only: one stage half
+    # of the path, 39% over the optimum, the two solves equal to 2e-8).
+    converged = converged and float(np.diff(traj.breakpoints()).max()) <= MAX_STAGE_SHARE * traj.duration
     return JerkResult(traj, topp.duration, topp, float(excess), bool(converged), run.solves,
                       run.lp_iterations, run.lp_seconds, report)
 

@@ -265,3 +265,18 @@ def test_a_blended_planner_path_at_a_high_jerk_limit_converges(panda):
     t_topp = solution.figures.minimum_time
     assert t_topp < solution.duration < 1.1 * t_topp
     assert solution.solver.converged and solution.solver.estimated_excess <= 1e-2
+
+
+@pytest.mark.parametrize("move", [5e-6, 1e-5, 1e-4])
+def test_small_moves_with_velocity_and_jerk_limits_only_are_converged_only_near_the_optimum(move):
+    """One joint, velocity 1 and jerk 10 only: on these moves neither speed nor acceleration binds,
+    so T* = 4 (d / 20)^(1/3) (the pure jerk profile). At 5e-6 and 1e-5 rad the pilot's timing put
+    half the path in one stage of the fine grid, 22-39% over T*, and its coarse subset agreed to
+    2e-8: `converged` was true. A converged answer is within 1.001 T* (issue 12's line bound)."""
+    result = time_optimal_jerk(JointPath([[0.0], [move]]), Limits.create(1, velocity=1.0, jerk=10.0))
+    t_star = 4 * (move / 20) ** (1 / 3)
+    duration = result.trajectory.duration
+    assert duration >= t_star * (1 - 1e-6)
+    assert not result.converged or duration <= 1.001 * t_star, (duration / t_star, result.estimated_excess)
+    if move >= 1e-4:
+        assert result.converged
