@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ToppError
-from .grid import bisect, pilot_grid
+from .grid import bisect, coarsen, pilot_grid
 from .passes import GridSolver, stage_excess
 
 DEFAULT_TOLERANCE = 5e-4  # target relative excess of the duration over the true minimum
@@ -131,7 +131,7 @@ def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray, a
     The coarser grids keep the repair's refinement at a half and a quarter of its density, so the
     drops measure the repaired grid's own error.
 
-    The second drop must be at least the first and at most MAX_DROP_RATIO times it: one pair of
+    The second drop must be more than the first and at most MAX_DROP_RATIO times it: one pair of
     solves can agree by chance (a bang-bang line: 200 and 400 stages within 1e-8, both 1.5e-5
     above the optimum, 800 stages 3.8e-6). Where the finer grid is slower (its stages hold limits
     the coarser ones break inside), both drops must be within AGREE x ``accept``, as for
@@ -143,11 +143,7 @@ def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray, a
     durations = [solver.iterations[-1][1]]
     grid = sigma
     for _ in range(2):
-        keep = np.zeros(grid.size, bool)
-        keep[::2] = True
-        keep[[0, -1]] = True
-        keep |= np.isin(grid, knots)
-        grid = grid[keep]
+        grid = coarsen(grid, knots)
         try:
             solver.solve(grid)
         except ToppError:
@@ -167,11 +163,11 @@ def coarsening_error(solver: GridSolver, sigma: np.ndarray, knots: np.ndarray, a
             # finer grid does better.
             return 2.0 * abs(first), True
         return float("nan"), False
-    if not first <= second <= MAX_DROP_RATIO * first:
+    if not first < second <= MAX_DROP_RATIO * first:
         return float("nan"), False
     # Where the error falls by less than 2x per halving, the drops still to come add up to more than
     # the first: its geometric tail, first / (ratio - 1).
-    return (first * max(1.0, 1.0 / (second / first - 1.0)) if second > first else float("nan")), False
+    return first * max(1.0, 1.0 / (second / first - 1.0)), False
 
 
 def repair_stages(solver: GridSolver, sigma: np.ndarray, x: np.ndarray, u: np.ndarray, max_stages: int,

@@ -1,7 +1,7 @@
 """Grids of the normalised path parameter sigma = (s - s_0) / L in [0, 1].
 
 A grid is a sorted array (N+1,) of sigma with 0 and 1 at its ends, N stages. Here: the pilot grids
-(uniform inside each knot interval) and their bisection, the path's knots added to a grid (core.jerk
+(uniform inside each knot interval), their bisection and coarsening, the path's knots added to a grid (core.jerk
 uses it), and a grid from a request's ``gridpoints``.
 """
 
@@ -28,6 +28,16 @@ def pilot_grid(knots: np.ndarray, stages: int) -> np.ndarray:
 def bisect(grid: np.ndarray) -> np.ndarray:
     """``grid`` (N+1,) with the midpoint of every stage added: (2N+1,), containing ``grid``."""
     return np.union1d(grid, grid[:-1] + 0.5 * np.diff(grid))
+
+
+def coarsen(grid: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """``grid`` with every other point removed, its ends and the ``knots`` kept: about half the
+    stages, the inverse of ``bisect`` on a grid that ``bisect`` made."""
+    keep = np.zeros(grid.size, bool)
+    keep[::2] = True
+    keep[[0, -1]] = True
+    keep |= np.isin(grid, knots)
+    return grid[keep]
 
 
 def with_knots(grid: np.ndarray, knots: np.ndarray, closeness: float = 0.3) -> np.ndarray:
