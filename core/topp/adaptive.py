@@ -16,6 +16,8 @@ excesses of the duration (dimensionless); grids are sigma in [0, 1], x = sigma_d
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from ..errors import ToppError
@@ -68,7 +70,20 @@ def refinement_error(durations: list[float], accept: float = 0.0) -> tuple[float
     return drop / (2.0**order - 1.0), order
 
 
-def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.ndarray):
+class AdaptiveGrid(NamedTuple):
+    """What ``adaptive`` ends with: the grid (N+1,), the squared speeds x (N+1,) and path
+    accelerations u (N,) of its solve, the estimated relative excess of the duration over the
+    optimum, whether that is within the tolerance, and the scheme of the grid's solve."""
+
+    sigma: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    excess: float
+    converged: bool
+    scheme: str
+
+
+def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.ndarray) -> AdaptiveGrid:
     """Pilot solves and bisections, then the repair of their stages, until the repaired grid's
     ``coarsening_error`` is within ``tolerance``.
 
@@ -81,10 +96,7 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     estimated; while it is above ACCEPT x ``tolerance``, the next try is the bisection of the
     unrepaired grid with the repair's points added. Bisections stop at ``max_stages`` / 2 stages,
     a repair at ``max_stages``. ``solver`` solves the run and records the solves, ``knots`` (K,) are
-    the path's knots in sigma. Returns
-    (grid (N+1,), squared speeds x (N+1,), path accelerations u (N,), estimated relative excess of
-    the duration over the optimum, whether that estimate is within ``tolerance``, the scheme of
-    the grid's solve).
+    the path's knots in sigma.
     """
     accept = ACCEPT * tolerance
     # A looser tolerance starts coarser (the error falls about as 1 / N^2), down to an eighth.
@@ -116,7 +128,7 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
         error, no_better = coarsening_error(solver, repaired, knots, accept)
         following = np.union1d(bisect(grid), repaired)
         if error <= accept or no_better or following.size - 1 > max_stages // 2:
-            return repaired, x, u, error, bool(error <= accept), scheme
+            return AdaptiveGrid(repaired, x, u, error, bool(error <= accept), scheme)
         grid = following
         x, u = solver.solve(grid)
 
