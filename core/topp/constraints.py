@@ -58,6 +58,9 @@ class GridData:
         self.R = float(chord_length_knots(path.waypoints)[-1])
         self.x_cap = X_CAP / self.R**2  # in sigma units
         self.sigma = np.empty(0)
+        # Every point computed so far, sorted, and its values by name (dq, ddq, x_frame, m, c, g).
+        self._known = np.empty(0)
+        self._store: dict[str, np.ndarray] = {}
         self.dq = np.empty((0, path.dof))
         self.ddq = np.empty((0, path.dof))
         self.dyn = [np.empty((0, path.dof)) for _ in range(3)]
@@ -85,32 +88,36 @@ class GridData:
         return bound
 
     def at(self, sigma: np.ndarray) -> None:
-        """Make the data match the sorted grid ``sigma``, computing only points not seen before."""
-        new = np.setdiff1d(sigma, self.sigma, assume_unique=True)
+        """Make the data match the sorted grid ``sigma``, computing only points not seen before:
+        the points a coarser grid leaves out are kept aside for the next grid that has them (the
+        accuracy estimate's coarser solves dropped the answer's own points, and reading its
+        maximum velocity curve then cost their RNEA again, 4 ms on the standard Panda request)."""
+        if sigma.shape == self.sigma.shape and np.array_equal(sigma, self.sigma):
+            return
+        new = np.setdiff1d(sigma, self._known, assume_unique=True)
         if new.size:
             s = self.s0 + self.length * new
             dq = self.path(s, 1) * self.length
             ddq = self.path(s, 2) * self.length**2
-            parts = [dq, ddq]
-            if self.limits.torque is not None:
-                parts += list(self.robot.path_dynamics(self.path(s, 0), dq, ddq))
-            allsig = np.concatenate((self.sigma, new))
-            order = np.argsort(allsig, kind="stable")
+            computed = {"dq": dq, "ddq": ddq}
+            if self.cartesian is not None or self.limits.torque is not None:
+                q = self.path(s, 0)
             if self.cartesian is not None:
-                x_frame = self.cartesian.x_bound(self.path(s, 0), dq)
-                self.x_frame = np.concatenate((self.x_frame, x_frame))[order]
-            self.sigma = allsig[order]
-            self.dq = np.concatenate((self.dq, dq))[order]
-            self.ddq = np.concatenate((self.ddq, ddq))[order]
+                computed["x_frame"] = self.cartesian.x_bound(q, dq)
             if self.limits.torque is not None:
-                self.dyn = [np.concatenate((old, p))[order] for old, p in zip(self.dyn, parts[2:], strict=True)]
-        if self.sigma.shape != sigma.shape:  # drop points no longer in the grid
-            keep = np.isin(self.sigma, sigma)
-            self.sigma, self.dq, self.ddq = self.sigma[keep], self.dq[keep], self.ddq[keep]
-            if self.cartesian is not None:
-                self.x_frame = self.x_frame[keep]
-            if self.limits.torque is not None:
-                self.dyn = [d[keep] for d in self.dyn]
+                computed.update(zip(("m", "c", "g"), self.robot.path_dynamics(q, dq, ddq), strict=True))
+            known = np.concatenate((self._known, new))
+            order = np.argsort(known, kind="stable")
+            self._known = known[order]
+            self._store = {name: np.concatenate((self._store.get(name, value[:0]), value))[order]
+                           for name, value in computed.items()}
+        at = np.searchsorted(self._known, sigma)
+        self.sigma = self._known[at]
+        self.dq, self.ddq = self._store["dq"][at], self._store["ddq"][at]
+        if self.cartesian is not None:
+            self.x_frame = self._store["x_frame"][at]
+        if self.limits.torque is not None:
+            self.dyn = [self._store[name][at] for name in ("m", "c", "g")]
 
     def velocity_bound(self) -> np.ndarray:
         """x upper bound (N+1,) at each grid point from the joint velocity (and frame speed) limits."""

@@ -391,6 +391,36 @@ def panda_reference(seed: int = 0) -> float:
     return 2 * t_2n - t_n
 
 
+def test_grid_data_computes_each_point_once_and_reads_a_dropped_point_back_as_computed():
+    """A coarser grid leaves points out; the next grid that has them again reads them back from
+    what was computed, not by RNEA again, and equal to a fresh GridData's values there."""
+    path, limits, robot = panda_problem(seed=0)
+    calls = []
+
+    class Counting:
+        def __getattr__(self, name):
+            return getattr(robot, name)
+
+        def path_dynamics(self, q, dq, ddq):
+            calls.append(len(q))
+            return robot.path_dynamics(q, dq, ddq)
+
+    data = GridData(path, limits, Counting(), robot.joint_names)
+    fine = np.linspace(0.0, 1.0, 101)
+    data.at(fine)
+    data.at(fine[::4])
+    assert data.sigma.size == 26 and data.dyn[0].shape == (26, robot.dof)
+    data.at(fine)
+    assert sum(calls) == fine.size
+    fresh = GridData(path, limits, robot, robot.joint_names)
+    fresh.at(fine)
+    np.testing.assert_array_equal(data.sigma, fine)
+    for mine, theirs in zip((data.dq, data.ddq, *data.dyn), (fresh.dq, fresh.ddq, *fresh.dyn), strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+    data.at(np.union1d(fine, [0.005]))  # one point more: one point computed
+    assert calls[-1] == 1 and data.sigma.size == 102
+
+
 def test_the_trapezoidal_scheme_converges_at_second_order():
     """On grids uniform between the knots (as the adaptive grid's) of 200-1600 stages the trapezoidal
     scheme's duration drops about 4x per doubling (measured 3.8x, 4.1x; excess 7.5e-4, 1.8e-4, 3.6e-5,
