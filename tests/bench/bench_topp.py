@@ -20,7 +20,9 @@ Prints Markdown tables (machine, date, and every number measured in this run):
    chains of 3-30 joints (60 waypoints), with each answer's grid size, converged status and excess
    over an independent T* (Richardson on the Interpolation scheme, computed after the timing).
 
-HTTP requests send ``Accept-Encoding: identity`` (no gzip on either side).
+HTTP requests send ``Accept-Encoding: identity`` (no gzip on either side) and no ``include_grid``
+(the peers return no grid either); the grid compared with the in-process one is from one more,
+untimed request.
 
 Timings: ``time.perf_counter``, warm-up runs first, median of R repetitions (R = 15, 3 with
 ``--quick``). Not collected by pytest (the file name does not start with ``test_``).
@@ -116,7 +118,7 @@ def problem():
         "waypoints": WAYPOINTS.tolist(),
         "limits": {"acceleration": ACCELERATION.tolist(), "torque": torque.tolist()},  # velocity: model
         "sample_period": SAMPLE_PERIOD,
-        "include_grid": True,  # compared with the in-process grid below
+        "include_grid": True,  # compared with the in-process grid below (on one untimed request)
     }
     return robot, limits, request
 
@@ -780,8 +782,12 @@ def main(argv=None) -> int:
         url = server.url + "/v1/trajectories"
         worker_ms, solve_ms = [], []
 
+        # Timed without include_grid: plain toppra and Drake return no grid or maximum velocity curve
+        # (with it, the answer is 259 kB instead of 175 kB, and its JSON decode 10 ms instead of 4).
+        timed_request = {k: v for k, v in request.items() if k != "include_grid"}
+
         def http_call():
-            r = client.post(url, json=request, headers={"Accept-Encoding": "identity"})
+            r = client.post(url, json=timed_request, headers={"Accept-Encoding": "identity"})
             body = r.json()
             if r.status_code != 200:
                 raise RuntimeError(f"HTTP {r.status_code}: {body}")
@@ -815,12 +821,13 @@ def main(argv=None) -> int:
         other4, mark = cpu.since(mark), cpu.snapshot()
         t5 = scaling_section(client, url, reps, warmup)
         other5 = cpu.since(mark)
+        grid_body = http_post(client, url, request)  # the grid, for the comparison with the in-process one
     finally:
         client.close()
         server.stop()
 
     dur_c = float(body["duration"])
-    grid_c = np.asarray(body["grid"]["s"])
+    grid_c = np.asarray(grid_body["grid"]["s"])
     same_grid = grid_c.size == grid_n and np.allclose(grid_c, grid_s, rtol=0, atol=1e-12)
     torque_ratio = body["check"]["max_ratio"].get("torque")
 
