@@ -119,6 +119,26 @@ class Model:
         with np.errstate(divide="ignore"):
             return np.min((self.limits.jerk / np.abs(self.dddq)) ** (2 / 3), axis=2)
 
+    def ramp_speed_bound(self) -> np.ndarray:
+        """(N, F) x at the points reachable from either end by a pure jerk ramp: the end at path
+        speed v_e with path acceleration 0 (both ends are, core.jerk.model.variable_bounds), a
+        path jerk j at most the largest min_j J_j / |q'_j| on the path, so at a distance r from
+        the end r >= j t^3 / 6 and v <= v_e + j t^2 / 2 <= v_e + j^(1/3) (6 r)^(2/3) / 2. Like
+        ``jerk_speed_bound`` a scale (the path's curvature terms may let r_ddd exceed j), not
+        a bound on every feasible motion; it matters where TOPP-RA's bound is far above it: with
+        velocity and jerk limits only TOPP-RA jumps to the speed limit at the ends, and on a
+        1e-6 rad move that is 1e8 x the jerk-reachable x (the first LP then answers x = 0)."""
+        with np.errstate(divide="ignore"):
+            j = float(np.max(np.min(self.limits.jerk / np.abs(self.dq), axis=2)))
+        if not np.isfinite(j):
+            return np.full((self.N, FRACTIONS.size), np.inf)
+        r = self.point_r()
+        out = np.full(r.shape, np.inf)
+        for x_e, dist in ((self.x_start, r), (self.x_end, self.R - r)):
+            v = np.sqrt(x_e) + 0.5 * j ** (1 / 3) * (6 * np.maximum(dist, 0.0)) ** (2 / 3)
+            out = np.minimum(out, v**2)
+        return out
+
     def s_of(self, r: np.ndarray) -> np.ndarray:
         return self.s0 + np.asarray(r) / self.scale
 

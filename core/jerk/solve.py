@@ -233,7 +233,7 @@ def time_optimal_jerk(
     r_ref, t_ref = run.topp_times()
     pilot = run.model(grids.timed_grid(r_ref, t_ref, PILOT_STAGES, run.nodes, run.ramps))
     bound, z0 = run.topp_bound(pilot)
-    bound = np.minimum(bound, JERK_SCALE * pilot.jerk_speed_bound())
+    bound = np.minimum(bound, JERK_SCALE * np.minimum(pilot.jerk_speed_bound(), pilot.ramp_speed_bound()))
     t0 = time.perf_counter()
     z0 = scp.start(pilot, bound, {q: np.full(pilot.N, v) for q, v in MARGINS.items()})
     run.lp_seconds += time.perf_counter() - t0

@@ -267,16 +267,15 @@ def test_a_blended_planner_path_at_a_high_jerk_limit_converges(panda):
     assert solution.solver.converged and solution.solver.estimated_excess <= 1e-2
 
 
-@pytest.mark.parametrize("move", [5e-6, 1e-5, 1e-4])
-def test_small_moves_with_velocity_and_jerk_limits_only_are_converged_only_near_the_optimum(move):
-    """One joint, velocity 1 and jerk 10 only: on these moves neither speed nor acceleration binds,
-    so T* = 4 (d / 20)^(1/3) (the pure jerk profile). At 5e-6 and 1e-5 rad the pilot's timing put
-    half the path in one stage of the fine grid, 22-39% over T*, and its coarse subset agreed to
-    2e-8: `converged` was true. A converged answer is within 1.001 T* (issue 12's line bound)."""
-    result = time_optimal_jerk(JointPath([[0.0], [move]]), Limits.create(1, velocity=1.0, jerk=10.0))
-    t_star = 4 * (move / 20) ** (1 / 3)
-    duration = result.trajectory.duration
-    assert duration >= t_star * (1 - 1e-6)
-    assert not result.converged or duration <= 1.001 * t_star, (duration / t_star, result.estimated_excess)
-    if move >= 1e-4:
-        assert result.converged
+@pytest.mark.parametrize("move", [1e-8, 1e-7, 1e-6, 2e-6, 5e-6, 1e-5, 1e-4])
+def test_tiny_moves_with_velocity_and_jerk_limits_only_answer_at_ruckigs_optimum(move):
+    """One joint, velocity 1 and jerk 10 only (before: a 422 lp-Not Set from 1e-8 to 2e-6 rad,
+    22-39% slow and not converged at 5e-6 and 1e-5). TOPP-RA without an acceleration limit is at
+    the speed limit an instant after the ends, 1e8 x the x a jerk ramp reaches on 1e-6 rad: the
+    first LP under that bound answered x = 0 inside the path. Reference: Ruckig (an acceleration
+    limit of 1e9, never reached: T* = 4 (d / 20)^(1/3))."""
+    solution = solve(JointPath([[0.0], [move]]), Limits.create(1, velocity=1.0, jerk=10.0))
+    t_star = ruckig_duration(move, 1.0, 1e9, 10.0)
+    assert t_star == pytest.approx(4 * (move / 20) ** (1 / 3), rel=1e-6)
+    assert solution.check.feasible and solution.solver.converged
+    assert t_star * (1 - 1e-6) <= solution.duration <= 1.001 * t_star, solution.duration / t_star
