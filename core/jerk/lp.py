@@ -21,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from ..errors import SolverFailed
+
 try:  # HiGHS's binding inside scipy (>= 1.15); not a public API, hence the fallback
     from scipy.optimize._highspy import _core as _highs
 except ImportError:  # pragma: no cover - depends on the scipy build
@@ -38,6 +40,31 @@ class LPFailed(Exception):
         self.status = status
 
 
+class LPDataInvalid(SolverFailed):
+    """The LP's data are not finite (a NaN or infinite cost or coefficient, a NaN bound, a lower
+    bound of +inf or an upper one of -inf), or its scaling over- or underflowed: a solver error of
+    core's (a 422 solver-failed), never an LP HiGHS is given (it drops an inf row in its own
+    scaling and reports a NaN bound "optimal")."""
+
+
+def _validate(c, A, lb, ub, lb_z, ub_z, S, scaled=False) -> None:
+    what = "after scaling" if scaled else "in its data"
+    problems = [name for name, bad in (
+        ("cost", not np.all(np.isfinite(c))),
+        ("coefficients", not np.all(np.isfinite(A.data))),
+        ("row bounds", bool(np.isnan(lb).any() or np.isnan(ub).any() or (lb == np.inf).any() or (ub == -np.inf).any())),
+        ("variable bounds", bool(np.isnan(lb_z).any() or np.isnan(ub_z).any() or (lb_z == np.inf).any()
+                                 or (ub_z == -np.inf).any())),
+        ("scale", not np.all(np.isfinite(S) & (S > 0))),  # after scaling: the rows' factors, finite bounds kept
+    ) if bad]
+    if problems:
+        raise LPDataInvalid(
+            f"the LP of the jerk-limited minimum time has non-finite values {what} ({', '.join(problems)}): no "
+            "trajectory is returned; looser limits or other boundary speeds may help",
+            field=("limits", "jerk"), status="lp-non-finite-data", where=problems,
+        )
+
+
 class WarmLP:
     """Successive LPs of one shape, each warm-started from the last optimal basis."""
 
@@ -52,18 +79,26 @@ class WarmLP:
             self.highs.setOptionValue("time_limit", TIME_LIMIT_S)
 
     def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None) -> np.ndarray:
-        """z of the LP; ``LPFailed`` when HiGHS finds no optimum. ``scale`` (n,): positive
-        magnitudes of z's entries (None: 1)."""
+        """z of the LP; ``LPFailed`` when HiGHS finds no optimum, ``LPDataInvalid`` (before any
+        solve) when its data are not finite or its scaling over- or underflows. ``scale`` (n,):
+        positive magnitudes of z's entries (None: 1)."""
+        A = sp.csr_matrix(A)
+        c, lb, ub, lb_z, ub_z = (np.asarray(v, float) for v in (c, lb, ub, lb_z, ub_z))
         S = np.ones(A.shape[1]) if scale is None else np.asarray(scale, float)
-        A = sp.csr_matrix(A) @ sp.diags(S)
+        _validate(c, A, lb, ub, lb_z, ub_z, S)
+        A = A @ sp.diags(S)
         peak = abs(A).max(axis=1).toarray().ravel()
-        rows = 1.0 / np.where(peak > 0, peak, 1.0)
-        cost = np.asarray(c, float) * S
-        top = np.abs(cost).max()
-        cost = cost / (top if top > 0 else 1.0)
-        lb, ub = np.asarray(lb, float) * rows, np.asarray(ub, float) * rows
-        y = self._solve(cost, sp.diags(rows) @ A, lb, ub, np.asarray(lb_z, float) / S, np.asarray(ub_z, float) / S)
-        return y * S
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            rows = 1.0 / np.where(peak > 0, peak, 1.0)
+            cost = c * S
+            top = np.abs(cost).max(initial=0.0)
+            cost = cost / (top if top > 0 else 1.0)
+            A = sp.diags(rows) @ A
+            scaled = (lb * rows, ub * rows, lb_z / S, ub_z / S)
+        kept = all(np.array_equal(np.isfinite(new), np.isfinite(old))  # no finite bound over- or underflowed
+                   for new, old in zip(scaled, (lb, ub, lb_z, ub_z), strict=True))
+        _validate(cost, A, *scaled, rows if kept else np.zeros(1), scaled=True)
+        return self._solve(cost, A, *scaled) * S
 
     def _solve(self, c, A, lb, ub, lb_z, ub_z) -> np.ndarray:
         if _highs is None:

@@ -14,7 +14,7 @@ import pytest
 import ruckig
 
 from core import pipeline, robots, topp, verify
-from core.errors import BudgetExceeded
+from core.errors import BudgetExceeded, SolverFailed
 from core.jerk import time_optimal_jerk
 from core.jerk.solve import LP_GROWTH, LpCost
 from core.limits import Limits
@@ -279,3 +279,28 @@ def test_tiny_moves_with_velocity_and_jerk_limits_only_answer_at_ruckigs_optimum
     assert t_star == pytest.approx(4 * (move / 20) ** (1 / 3), rel=1e-6)
     assert solution.check.feasible and solution.solver.converged
     assert t_star * (1 - 1e-6) <= solution.duration <= 1.001 * t_star, solution.duration / t_star
+
+
+def test_the_lp_refuses_non_finite_data():
+    """core.jerk.lp.WarmLP: a NaN row bound, an infinite coefficient, a NaN cost or variable bound
+    is a typed solver error (a 422 solver-failed), never an LP solved (HiGHS answered each of
+    these "optimal": the NaN bound as none, the inf row dropped in the scaling). A finite LP
+    gives scipy's linprog's optimum."""
+    from scipy.optimize import linprog
+
+    from core.jerk.lp import WarmLP
+
+    c, A = np.array([-1.0, -2.0]), np.array([[1.0, 1.0], [1.0, 3.0]])
+    lb, ub, lz, uz = np.full(2, -np.inf), np.array([4.0, 6.0]), np.zeros(2), np.full(2, 10.0)
+    reference = linprog(c, A_ub=A, b_ub=ub, bounds=list(zip(lz, uz, strict=True))).x
+    assert np.allclose(WarmLP().solve(c, A, lb, ub, lz, uz), reference, atol=1e-9)
+    bad_A = A.copy()
+    bad_A[0, 1] = np.inf
+    for args in ((c, A, lb, np.array([np.nan, 6.0]), lz, uz), (c, bad_A, lb, ub, lz, uz),
+                 (np.array([np.nan, -2.0]), A, lb, ub, lz, uz), (c, A, lb, ub, np.array([0.0, np.nan]), uz),
+                 (c, A, np.array([np.inf, -np.inf]), ub, lz, uz)):
+        with pytest.raises(SolverFailed) as err:
+            WarmLP().solve(*args)
+        assert err.value.details["status"] == "lp-non-finite-data" and err.value.field == ("limits", "jerk")
+    with pytest.raises(SolverFailed):  # a scale that underflows the cost to inf
+        WarmLP().solve(c, A, lb, ub, lz, uz, scale=np.array([1e-320, 1.0]))
