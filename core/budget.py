@@ -6,6 +6,7 @@ joints; time in s.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 from .errors import BudgetExceeded
@@ -74,6 +75,30 @@ class Budget:
                 budget="samples",
                 cap=cap,
             )
+
+
+@dataclass(frozen=True)
+class Deadline:
+    """The wall-clock end of a solve (``end``, in ``time.perf_counter`` seconds) and the time
+    budget it was set from (``budget_s``, s), handed down to the solvers' inner loops so that
+    each step (one LP) gets the time that is left and a solve that has none left stops with
+    the same ``BudgetExceeded`` its up-front prediction raises."""
+
+    end: float
+    budget_s: float
+
+    @classmethod
+    def after(cls, seconds: float, start: float | None = None) -> Deadline:
+        """``seconds`` from ``start`` (a ``time.perf_counter`` reading; None: now)."""
+        return cls((time.perf_counter() if start is None else start) + seconds, seconds)
+
+    def remaining(self) -> float:
+        """Seconds left (<= 0: past it)."""
+        return self.end - time.perf_counter()
+
+    def exceeded(self, message: str, field: tuple = ("gridpoints",), **details) -> BudgetExceeded:
+        """The error of a solve out of its time (``message`` says what ran out and what to change)."""
+        return BudgetExceeded(message, field=field, budget="time", time_budget_s=self.budget_s, **details)
 
 
 DEFAULT_BUDGET = Budget()  # the default of core's solve functions (frozen: one shared instance is safe)

@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - depends on the scipy build
     _highs = None
 
 
-TIME_LIMIT_S = 20.0  # one LP's wall seconds at most (HiGHS's status then: an LPFailed, which core.jerk.scp handles)
+TIME_LIMIT_S = 20.0  # one LP's wall seconds at most, and at most what ``solve`` is given (HiGHS: LPTimeLimit)
 
 
 class LPFailed(Exception):
@@ -38,6 +38,10 @@ class LPFailed(Exception):
     def __init__(self, status: str):
         super().__init__(status)
         self.status = status
+
+
+class LPTimeLimit(LPFailed):
+    """HiGHS stopped at the LP's time limit (``WarmLP.solve``'s ``seconds``, or ``TIME_LIMIT_S``)."""
 
 
 class LPDataInvalid(SolverFailed):
@@ -76,12 +80,15 @@ class WarmLP:
             self.highs = _highs._Highs()
             self.highs.setOptionValue("output_flag", False)
             self.highs.setOptionValue("threads", 1)
-            self.highs.setOptionValue("time_limit", TIME_LIMIT_S)
 
-    def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None) -> np.ndarray:
-        """z of the LP; ``LPFailed`` when HiGHS finds no optimum, ``LPDataInvalid`` (before any
+    def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None) -> np.ndarray:
+        """z of the LP; ``LPFailed`` when HiGHS finds no optimum (``LPTimeLimit`` when it ran
+        out of ``seconds``, wall seconds, at most ``TIME_LIMIT_S``), ``LPDataInvalid`` (before any
         solve) when its data are not finite or its scaling over- or underflows. ``scale`` (n,):
         positive magnitudes of z's entries (None: 1)."""
+        seconds = TIME_LIMIT_S if seconds is None else min(float(seconds), TIME_LIMIT_S)
+        if not seconds > 0.0:
+            raise LPTimeLimit("Time limit reached")
         A = sp.csr_matrix(A)
         c, lb, ub, lb_z, ub_z = (np.asarray(v, float) for v in (c, lb, ub, lb_z, ub_z))
         S = np.ones(A.shape[1]) if scale is None else np.asarray(scale, float)
@@ -98,11 +105,11 @@ class WarmLP:
         kept = all(np.array_equal(np.isfinite(new), np.isfinite(old))  # no finite bound over- or underflowed
                    for new, old in zip(scaled, (lb, ub, lb_z, ub_z), strict=True))
         _validate(cost, A, *scaled, rows if kept else np.zeros(1), scaled=True)
-        return self._solve(cost, A, *scaled) * S
+        return self._solve(cost, A, *scaled, seconds) * S
 
-    def _solve(self, c, A, lb, ub, lb_z, ub_z) -> np.ndarray:
+    def _solve(self, c, A, lb, ub, lb_z, ub_z, seconds: float) -> np.ndarray:
         if _highs is None:
-            return self._milp(c, A, lb, ub, lb_z, ub_z)
+            return self._milp(c, A, lb, ub, lb_z, ub_z, seconds)
         A = sp.csc_matrix(A)
         inf = _highs.kHighsInf
         model = (A.shape[1], A.shape[0], A.nnz, int(_highs.MatrixFormat.kColwise), 1, 0.0, np.asarray(c, float),
@@ -111,6 +118,8 @@ class WarmLP:
                  A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float),
                  np.zeros(A.shape[1], np.int32))
         h = self.highs
+        # HiGHS's time_limit is on its run clock, which adds up over the object's runs
+        h.setOptionValue("time_limit", h.getRunTime() + seconds)
         self._pass(model)
         if self.basis is not None and self.shape == A.shape:
             h.setBasis(self.basis)
@@ -118,13 +127,14 @@ class WarmLP:
             self.basis = None
         h.run()
         status = h.getModelStatus()
-        if status != _highs.HighsModelStatus.kOptimal and self.basis is not None:  # once more, cold
+        timed_out = _highs.HighsModelStatus.kTimeLimit
+        if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and self.basis is not None:  # once more, cold
             self._pass(model)
             h.run()
             status = h.getModelStatus()
         if status != _highs.HighsModelStatus.kOptimal:
             self.basis = None
-            raise LPFailed(h.modelStatusToString(status))
+            raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
         self.basis, self.shape = h.getBasis(), A.shape
         self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
         return np.asarray(h.getSolution().col_value, float)
@@ -143,10 +153,12 @@ class WarmLP:
             self.highs.passModel(lp)
 
     @staticmethod
-    def _milp(c, A, lb, ub, lb_z, ub_z) -> np.ndarray:
+    def _milp(c, A, lb, ub, lb_z, ub_z, seconds: float) -> np.ndarray:
         from scipy.optimize import LinearConstraint, milp
 
-        res = milp(c, constraints=[LinearConstraint(A, lb, ub)], bounds=(lb_z, ub_z))
+        res = milp(c, constraints=[LinearConstraint(A, lb, ub)], bounds=(lb_z, ub_z), options={"time_limit": seconds})
+        if res.status == 1:  # an iteration or time limit: milp's only limit here is the time
+            raise LPTimeLimit(str(res.message))
         if res.status != 0 or res.x is None:  # only an optimal solution is one
             raise LPFailed(str(res.message))
         return res.x

@@ -47,8 +47,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import SolverFailed
-from .lp import LPFailed, WarmLP
+from ..budget import Deadline
+from ..errors import BudgetExceeded, SolverFailed
+from .lp import LPFailed, LPTimeLimit, WarmLP
 from .model import FRACTIONS, Model
 
 logger = logging.getLogger(__name__)
@@ -96,7 +97,25 @@ def _failed(exc: LPFailed) -> SolverFailed:
     )
 
 
-def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp: WarmLP | None = None) -> np.ndarray:
+def _out_of_time(model: Model, deadline: Deadline) -> BudgetExceeded:
+    return deadline.exceeded(
+        f"the jerk-limited minimum time ran out of its time budget of {deadline.budget_s:g} s in its LPs on "
+        f"{model.N} stages: use fewer waypoints, a larger limits.jerk, no limits.jerk, or a larger time budget "
+        "(TOPP_SOLVE_TIMEOUT_S)", stages=model.N)
+
+
+def _lp_seconds(model: Model, deadline: Deadline | None) -> float | None:
+    """The wall seconds the next LP may take (None: HiGHS's own limit); out of time: BudgetExceeded."""
+    if deadline is None:
+        return None
+    left = deadline.remaining()
+    if left <= 0.0:
+        raise _out_of_time(model, deadline)
+    return left
+
+
+def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp: WarmLP | None = None,
+          deadline: Deadline | None = None) -> np.ndarray:
     """z (2 (N+1),): the jerk-free LP with x <= ``x_bound`` (N, F) at the points (and the speed
     limits), acceleration and torque rows within ``margins``, the stage relations with c = 0 (d / 2
     on rest stages), maximising sum over nodes of x / bound. ``SolverFailed`` when it has no solution."""
@@ -124,16 +143,21 @@ def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp:
     cost[: N + 1] = -1.0 / scale[: N + 1]
     try:
         return (lp or WarmLP()).solve(cost, sp.vstack([A_eq, A]), np.concatenate([np.zeros(N), lb]),
-                                      np.concatenate([np.zeros(N), ub]), lb_z, ub_z, scale)
+                                      np.concatenate([np.zeros(N), ub]), lb_z, ub_z, scale,
+                                      seconds=_lp_seconds(model, deadline))
     except LPFailed as exc:
+        if isinstance(exc, LPTimeLimit) and deadline is not None:
+            raise _out_of_time(model, deadline) from None
         raise _failed(exc) from None
 
 
 def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iterations: int = MAX_ITERATIONS,
-          delta: float = DELTA0, tolerance: float = TOLERANCE) -> ScpResult:
+          delta: float = DELTA0, tolerance: float = TOLERANCE, deadline: Deadline | None = None) -> ScpResult:
     """Iterate from z0 (2 (N+1),) (see the module docstring); ``margins`` per quantity and stage
     (N,); at most ``iterations`` LPs; ``delta`` the first trust region; ``tolerance`` of T the
-    predicted gain that is convergence."""
+    predicted gain that is convergence. ``deadline``: every LP gets the time left before it (HiGHS's
+    time limit), and none left is a ``BudgetExceeded`` at gridpoints (budget "time"), as the
+    prediction of core.jerk.solve raises; None: HiGHS's own limit per LP."""
     N = model.N
     lb_z, ub_z = model.variable_bounds()
     nz = 2 * (N + 1)
@@ -152,7 +176,11 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
     def lp_solve(cost, A_all, lo, hi, scale):
         t0 = time.perf_counter()
         try:
-            return lp.solve(cost, A_all, lo, hi, *bounds, scale)
+            return lp.solve(cost, A_all, lo, hi, *bounds, scale, seconds=_lp_seconds(model, deadline))
+        except LPTimeLimit:
+            if deadline is not None:
+                raise _out_of_time(model, deadline) from None
+            raise  # HiGHS's own limit: a failed LP like any other
         finally:
             out.lp_seconds += time.perf_counter() - t0
             out.lps += 1
@@ -194,7 +222,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             logger.debug("scp %d: delta %.3g, the LP failed (%s)", out.lps, delta, exc.status)
             if not restarted:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
                 restarted = True
-                z = start(model, upper, margins)
+                z = start(model, upper, margins, deadline=deadline)
                 T, V = model.duration(z), model.violation(z, margins)
                 filter_.clear()
                 out.durations.append(T)

@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import verify
+from ..budget import Deadline
 from ..errors import BudgetExceeded, InvalidInput
 from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
@@ -105,8 +106,10 @@ class JerkResult:
 class Run:
     """One path's problem in r units: limits, boundary speeds, TOPP-RA's solution, and the solves."""
 
-    def __init__(self, path: JointPath, limits: Limits, robot, topp: PathTrajectory, sd_start: float, sd_end: float):
+    def __init__(self, path: JointPath, limits: Limits, robot, topp: PathTrajectory, sd_start: float, sd_end: float,
+                 deadline: Deadline | None = None):
         self.path, self.limits, self.robot, self.topp = path, limits, robot, topp
+        self.deadline = deadline  # every LP's time limit is what is left of it (core.jerk.scp)
         self.R = float(chord_length_knots(path.waypoints)[-1])  # r's unit, as core.topp's
         self.scale, self.s0 = self.R / path.length, path.interval[0]
         self.x_start, self.x_end = (sd_start * self.scale) ** 2, (sd_end * self.scale) ** 2
@@ -155,7 +158,7 @@ class Run:
     def solve(self, m: Model, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS, delta=scp.DELTA0,
               tolerance=scp.TOLERANCE):
         margins = margins or {q: np.full(m.N, v) for q, v in MARGINS.items()}
-        out = scp.solve(m, z0, margins, iterations, delta, tolerance)
+        out = scp.solve(m, z0, margins, iterations, delta, tolerance, deadline=self.deadline)
         self.solves.append((m.N + 1, out.duration))
         self.lp_seconds += out.lp_seconds
         self.lp_iterations += out.lps
@@ -226,7 +229,8 @@ def time_optimal_jerk(
         path, limits, robot if limits.torque is not None else None, start_path_velocity=start_path_velocity,
         end_path_velocity=end_path_velocity, joint_names=joint_names,
     ).trajectory
-    run = Run(path, limits, robot, topp, start_path_velocity, end_path_velocity)
+    deadline = None if budget_s is None else Deadline.after(budget_s, started)
+    run = Run(path, limits, robot, topp, start_path_velocity, end_path_velocity, deadline)
     pieces = path.breaks.size - 1
     N = int(np.clip(STAGES_PER_PIECE * pieces, MIN_STAGES, MAX_STAGES)) if stages is None else int(stages)
 
@@ -235,7 +239,7 @@ def time_optimal_jerk(
     bound, z0 = run.topp_bound(pilot)
     bound = np.minimum(bound, JERK_SCALE * np.minimum(pilot.jerk_speed_bound(), pilot.ramp_speed_bound()))
     t0 = time.perf_counter()
-    z0 = scp.start(pilot, bound, {q: np.full(pilot.N, v) for q, v in MARGINS.items()})
+    z0 = scp.start(pilot, bound, {q: np.full(pilot.N, v) for q, v in MARGINS.items()}, deadline=deadline)
     run.lp_seconds += time.perf_counter() - t0
     run.lp_iterations += 1
     sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS, tolerance=PILOT_TOLERANCE)
@@ -268,12 +272,16 @@ def time_optimal_jerk(
         model_excess = float("nan")  # no time for the estimate's coarse solve: the answer, unconverged
     else:
         _, z0 = run.carried(fine, sol_f.z, coarse, 0.0)
-        sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS, delta=WARM_DELTA)
-        solved.append(sol_c)
-        ratio = fine.N / coarse.N
-        # |T_c - T_f|: a coarse grid faster than the fine one is no sign of accuracy but of an
-        # unconverged iteration, and their disagreement bounds what is known
-        model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
+        try:
+            sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS, delta=WARM_DELTA)
+        except BudgetExceeded:  # out of time in the estimate's LPs: the answer, unconverged
+            model_excess = float("nan")
+        else:
+            solved.append(sol_c)
+            ratio = fine.N / coarse.N
+            # |T_c - T_f|: a coarse grid faster than the fine one is no sign of accuracy but of an
+            # unconverged iteration, and their disagreement bounds what is known
+            model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
     for _ in range(REFINEMENTS if stages is None else 0):  # not converged: twice the stages, if they fit
         over = budget_s is not None and time.perf_counter() - started + per_lp.seconds(2 * fine.N, FINE_LPS) > budget_s
         if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_STAGES or over:
@@ -282,7 +290,10 @@ def time_optimal_jerk(
         N = min(2 * N, MAX_STAGES)
         finer = run.model(grids.timed_grid(fine.r, t_fine, N, run.nodes, run.ramps))
         _, z0 = run.carried(fine, sol_f.z, finer, 0.0)
-        sol_n = run.solve(finer, z0, delta=WARM_DELTA)
+        try:
+            sol_n = run.solve(finer, z0, delta=WARM_DELTA)
+        except BudgetExceeded:  # out of time on the finer grid: the fine grid's answer stands
+            break
         # the estimate from this pair: the last fine grid is the coarse one (about half the stages)
         ratio = finer.N / fine.N
         model_excess = abs(sol_f.duration - sol_n.duration) / (ratio**ORDER - 1) / sol_n.duration

@@ -9,11 +9,14 @@ limits; TOPP-RA (no jerk limit) as a lower bound on the duration.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 import ruckig
 
 from core import pipeline, robots, topp, verify
+from core.budget import Deadline
 from core.errors import BudgetExceeded, SolverFailed
 from core.jerk import time_optimal_jerk
 from core.jerk.solve import LP_GROWTH, LpCost
@@ -163,7 +166,9 @@ def test_a_request_predicted_over_its_budget_is_refused_after_the_pilot():
         time_optimal_jerk(JointPath(LINE), limits, budget_s=1e-3)  # less than the TOPP-RA solve alone
     assert err.value.field == ("gridpoints",)
     details = err.value.details
-    assert details["budget"] == "time" and details["predicted_s"] > details["time_budget_s"] == 1e-3
+    assert details["budget"] == "time" and details["time_budget_s"] == 1e-3
+    # out of time before the pilot's first LP (the deadline), or predicted over it after the pilot
+    assert details.get("predicted_s", np.inf) > 1e-3
     assert "TOPP_SOLVE_TIMEOUT_S" in str(err.value)
     answered = time_optimal_jerk(JointPath(LINE), limits, budget_s=60.0)  # room: the same answer as unbounded
     assert answered.converged and answered.check.feasible
@@ -304,3 +309,30 @@ def test_the_lp_refuses_non_finite_data():
         assert err.value.details["status"] == "lp-non-finite-data" and err.value.field == ("limits", "jerk")
     with pytest.raises(SolverFailed):  # a scale that underflows the cost to inf
         WarmLP().solve(c, A, lb, ub, lz, uz, scale=np.array([1e-320, 1.0]))
+
+
+def test_the_sequential_lp_stops_at_its_deadline(panda):
+    """scp.solve with a Deadline (core.budget): every LP gets HiGHS's time limit from what is left,
+    and none left is the BudgetExceeded at gridpoints the prediction raises (before: each LP could
+    run to HiGHS's own 20 s inside a 10 s request). A 600-stage grid of a blended planner path: its
+    LPs take ~0.5 s each, 40 of them unbounded."""
+    from core.jerk import scp
+    from core.jerk.model import Model
+    from core.jerk.solve import MARGINS
+
+    path = JointPath(polyline(20, panda.position_lower, panda.position_upper, seed=1), interpolation="blended")
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    model = Model(path, limits, panda, np.linspace(0.0, float(chord_length_knots(path.waypoints)[-1]), 601), 0.0, 0.0)
+    margins = {q: np.full(model.N, v) for q, v in MARGINS.items()}
+    tm = topp.time_optimal(path, Limits(velocity=limits.velocity, acceleration=limits.acceleration)).trajectory.timing
+    bound = tm.x_at(model.s_of(model.point_r().ravel())).reshape(model.N, -1) * model.scale**2
+    with pytest.raises(BudgetExceeded) as err:
+        scp.start(model, bound, margins, deadline=Deadline.after(0.0))
+    z0 = scp.start(model, bound, margins)
+    for seconds in (0.0, 0.05):
+        t0 = time.perf_counter()
+        with pytest.raises(BudgetExceeded) as err:
+            scp.solve(model, z0, margins, deadline=Deadline.after(seconds))
+        assert time.perf_counter() - t0 < seconds + 0.5
+        assert err.value.field == ("gridpoints",) and err.value.details["budget"] == "time"
+        assert err.value.details["time_budget_s"] == seconds and "TOPP_SOLVE_TIMEOUT_S" in str(err.value)
