@@ -3,11 +3,12 @@
 A grid follows a reference timing t(r) (TOPP-RA's, then a coarser solve's): its nodes are
 equally spaced in that time, so stages last about equally long wherever the motion is slow or
 fast (``timed_grid``). Every break of the path (where q''' jumps) is a node, and nodes closer to a
-break than a third of their stage are dropped. Where the motion starts or ends at rest, the first
-stage is the constant-jerk start of the model (core.jerk.model), so it must be short against the
-jerk ramp: the stages there grow geometrically (ratio ``END_GROWTH``) from ``END_FRACTION`` of the
-ramp's length, r_ramp = a^3 / (6 j^2), a and j the largest path acceleration and jerk the limits
-allow at the end (min_j limit_j / |q'_j|), up to the grid's spacing, and at least ``END_FLOOR`` R
+break than a third of their stage are dropped. At both ends the path acceleration is 0 and the
+motion starts with a jerk ramp (at rest: the model's constant-jerk start, core.jerk.model), so
+the first stages must be short against that ramp: they grow geometrically (ratio ``END_GROWTH``)
+from ``END_FRACTION`` of the ramp's length, r_ramp = v a / j + a^3 / (6 j^2), v the end's path
+speed, a and j the largest path acceleration and jerk the limits allow at the end
+(min_j limit_j / |q'_j|), up to the grid's spacing, and at least ``END_FLOOR`` R
 (at 1e8 rad/s^3 on a 1 rad path the ramp is 1e-16 rad, under the rounding of r near R; a first
 stage of length d longer than its ramp costs ~ sqrt(d / a), 5e-6 of the duration at the floor).
 """
@@ -27,9 +28,9 @@ CLOSENESS = 1.0 / 3.0
 def timed_grid(r_ref: np.ndarray, t_ref: np.ndarray, stages: int, breaks: np.ndarray,
                ramps: tuple[float | None, float | None]) -> np.ndarray:
     """About ``stages`` stages equally spaced in the reference time t_ref at r_ref (both (M,),
-    increasing), with the ``breaks`` (r, both ends included) and, at an end at rest (``ramps``:
-    the ramp length r_ramp at the start and at the end, None where the end moves), geometric
-    refinement. Returns the grid (N+1,) from 0 to R."""
+    increasing), with the ``breaks`` (r, both ends included) and, at the ends (``ramps``: the
+    ramp length r_ramp at the start and at the end, None: none), geometric refinement. Returns
+    the grid (N+1,) from 0 to R."""
     R = float(breaks[-1])
     t = np.linspace(t_ref[0], t_ref[-1], stages + 1)
     grid = np.interp(t, t_ref, r_ref)
@@ -66,12 +67,16 @@ def coarse(grid: np.ndarray, breaks: np.ndarray) -> np.ndarray:
     return grid[keep]
 
 
-def ramp_length(dq: np.ndarray, acceleration, jerk) -> float:
-    """r_ramp = a^3 / (6 j^2) at a rest end with q' = dq (n,) per unit r: the distance a jerk
-    ramp to the largest path acceleration covers (a = min_j A_j / |q'_j|, j likewise)."""
+def ramp_length(dq: np.ndarray, acceleration, jerk, speed: float = 0.0) -> float:
+    """r_ramp = v a / j + a^3 / (6 j^2) at an end with q' = dq (n,) per unit r, path speed v
+    (``speed``, r units) and path acceleration 0 there: the distance a jerk ramp to the largest
+    path acceleration covers (a = min_j A_j / |q'_j|, j likewise). At rest (v = 0) the stage
+    from the end is the model's exact constant-jerk start; at a slow moving end the motion is
+    nearly that ramp too, and its stages must be as short (a first stage of ``step`` from a speed
+    of 1e-9 is a poor read of its acceleration, and the LP can be infeasible)."""
     with np.errstate(divide="ignore"):
         a = np.min(acceleration / np.abs(dq)) if acceleration is not None else np.inf
         j = np.min(jerk / np.abs(dq))
     if not np.isfinite(a):
         a = j ** (2 / 3)  # no acceleration limit: the scale of a unit-length jerk motion
-    return float(a**3 / (6 * j**2))
+    return float(speed * a / j + a**3 / (6 * j**2))

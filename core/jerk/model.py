@@ -370,14 +370,15 @@ class Model:
         return sp.csr_matrix((vals, (rows, cols)), shape=(N, 2 * (N + 1)))
 
     def variable_bounds(self):
-        """lb, ub of z: x >= 0, the boundary speeds, a = 0 at rest ends."""
+        """lb, ub of z: x >= 0, the boundary speeds, and a = 0 at both ends. At rest that is the
+        constant-jerk start; at a moving end it is the continuation of a constant-speed motion (a
+        jerk limit means a continuous acceleration, and a free end acceleration would be a step
+        from the caller's motion into this one)."""
         N = self.N
         lb = np.concatenate([np.zeros(N + 1), np.full(N + 1, -np.inf)])
         ub = np.full(2 * (N + 1), np.inf)
         lb[0] = ub[0] = self.x_start
         lb[N] = ub[N] = self.x_end
-        if self.rest_start:
-            lb[N + 1] = ub[N + 1] = 0.0
-        if self.rest_end:
-            lb[-1] = ub[-1] = 0.0
+        lb[N + 1] = ub[N + 1] = 0.0
+        lb[-1] = ub[-1] = 0.0
         return lb, ub

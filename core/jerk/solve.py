@@ -119,9 +119,8 @@ class Run:
         # there, and one stage over a whole blend reads its motion too coarsely)
         self.nodes = np.union1d(self.breaks, 0.5 * (self.breaks[:-1] + self.breaks[1:]))
         ends = ((0.0, self.x_start), (self.R, self.x_end))
-        self.ramps = tuple(
-            grids.ramp_length(path(self.s0 + r / self.scale, 1) / self.scale, limits.acceleration, limits.jerk)
-            if x == 0 else None for r, x in ends)
+        self.ramps = tuple(grids.ramp_length(path(self.s0 + r / self.scale, 1) / self.scale, limits.acceleration,
+                                             limits.jerk, float(np.sqrt(x))) for r, x in ends)
         self.solves: list[tuple[int, float]] = []
         self.lp_seconds = 0.0
         self.lp_iterations = 0

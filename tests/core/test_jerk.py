@@ -336,3 +336,43 @@ def test_the_sequential_lp_stops_at_its_deadline(panda):
         assert time.perf_counter() - t0 < seconds + 0.5
         assert err.value.field == ("gridpoints",) and err.value.details["budget"] == "time"
         assert err.value.details["time_budget_s"] == seconds and "TOPP_SOLVE_TIMEOUT_S" in str(err.value)
+
+
+def ruckig_line_duration(limits: Limits, line: np.ndarray, start_speed: float, end_speed: float) -> float:
+    """T* of LINE-like straight lines between path speeds (path acceleration 0 at both ends)."""
+    step = line[-1] - line[0]
+    unit = np.abs(step) / np.linalg.norm(step)
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [float(np.linalg.norm(step))]
+    inp.current_velocity, inp.target_velocity = [start_speed], [end_speed]
+    inp.current_acceleration, inp.target_acceleration = [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = ([float(np.min(getattr(limits, q) / unit))]
+                                                            for q in ("velocity", "acceleration", "jerk"))
+    out = ruckig.Trajectory(1)
+    assert ruckig.Ruckig(1).calculate(inp, out) == ruckig.Result.Working
+    return out.duration
+
+
+@pytest.mark.parametrize("start_speed, end_speed", [(1e-9, 0.0), (0.0, 1e-9), (1e-9, 1e-9), (0.3, 0.0), (0.3, 0.5)])
+def test_a_moving_end_continues_with_zero_path_acceleration(start_speed, end_speed):
+    """A jerk limit means a continuous acceleration: an end with a path speed continues a
+    constant-speed motion, so its path acceleration is 0 (before: free, a step into the motion,
+    and the answer was up to 14% faster than the optimum that starts at zero acceleration).
+    Reference: Ruckig's exact 1-DoF optimum on the line with those boundary speeds and zero
+    boundary accelerations; the dense check (jerk included) holds, and at speeds of 1e-9 the
+    answer is the rest-to-rest one."""
+    limits = Limits.create(2, jerk=50.0, **KINEMATIC)
+    problem = pipeline.TrajectoryProblem(JointPath(LINE), limits, ("j0", "j1"), start_path_velocity=start_speed,
+                                         end_path_velocity=end_speed)
+    solution = pipeline.solve(problem)
+    traj = solution.trajectory
+    t_star = ruckig_line_duration(limits, LINE, start_speed, end_speed)
+    assert t_star <= solution.duration <= 1.001 * t_star, solution.duration / t_star
+    assert traj.s_ddot[0] == 0.0 and traj.s_ddot[-1] == 0.0
+    assert traj.s_dot[0] == pytest.approx(start_speed, rel=1e-9)
+    assert traj.s_dot[-1] == pytest.approx(end_speed, rel=1e-9)
+    ends = traj.evaluate(np.array([0.0, traj.duration]))
+    assert np.abs(ends.accelerations).max() <= 1e-9  # a line: q'' = 0, so the joints' too
+    assert solution.check.feasible and solution.check.max_ratio["jerk"] <= 1.0 + verify.TOLERANCE
+    if max(start_speed, end_speed) <= 1e-9:
+        assert solution.duration >= line_optimum(limits) * (1 - 1e-6)  # at least the rest-to-rest optimum
