@@ -237,6 +237,9 @@ def time_optimal_jerk(
     pilot = run.model(grids.timed_grid(r_ref, t_ref, PILOT_STAGES, run.nodes, run.ramps))
     bound, z0 = run.topp_bound(pilot)
     bound = np.minimum(bound, JERK_SCALE * np.minimum(pilot.jerk_speed_bound(), pilot.ramp_speed_bound()))
+    # at the ends the fixed boundary speeds: TOPP-RA's timing reads an end speed of 1e-9 back a rounding
+    # below (x = 9.9993e-19 on a blended Panda path), and a bound under the fixed end x is an infeasible LP
+    bound[0, 0], bound[-1, -1] = run.x_start, run.x_end
     t0 = time.perf_counter()
     z0 = scp.start(pilot, bound, {q: np.full(pilot.N, v) for q, v in MARGINS.items()}, deadline=deadline)
     run.lp_seconds += time.perf_counter() - t0

@@ -376,3 +376,27 @@ def test_a_moving_end_continues_with_zero_path_acceleration(start_speed, end_spe
     assert solution.check.feasible and solution.check.max_ratio["jerk"] <= 1.0 + verify.TOLERANCE
     if max(start_speed, end_speed) <= 1e-9:
         assert solution.duration >= line_optimum(limits) * (1 - 1e-6)  # at least the rest-to-rest optimum
+
+
+@pytest.mark.parametrize("robot_name, waypoints, seed, interpolation, speeds", [
+    ("panda", 8, 0, "blended", (0.0, 1e-9)),  # an infeasible first LP: TOPP-RA's end x a rounding under 1e-18
+    ("ur5", 6, 1, "cubic", (2.3e-10, 3.19e-9)),  # the same
+    ("ur5", 6, 0, "cubic", (9.93e-11, 1.92e-13)),  # a position step of 6e-6 rad at 3 s (a first stage of 3 s)
+], ids=["panda-blended-1e-9", "ur5-cubic-3e-9", "ur5-cubic-1e-10"])
+def test_near_zero_end_speeds_answer_as_from_rest(robot_name, waypoints, seed, interpolation, speeds):
+    """Found by fuzzing boundary speeds of 1e-13 to 1e-3 on planner paths (before: 2 infeasible
+    first LPs, 2 motions with steps refused, 2 out of time in the rounds of 24): an end at 1e-9
+    answers feasible, at zero path acceleration, within 1e-3 of the rest-to-rest answer (which it
+    cannot beat by more than the speed gives: 1e-9 of the path's length per second)."""
+    robot = robots.load_builtin(robot_name)
+    scale = 1.0 if robot_name == "panda" else 0.5
+    path = JointPath(polyline(waypoints, scale * robot.position_lower, scale * robot.position_upper, seed=seed),
+                     interpolation=interpolation)
+    extra = {"acceleration": 3.0, "jerk": 50.0} if robot_name == "panda" else {"jerk": 100.0}
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, **extra)
+    rest = pipeline.solve(pipeline.TrajectoryProblem(path, limits, robot.joint_names, robot))
+    moving = pipeline.solve(pipeline.TrajectoryProblem(path, limits, robot.joint_names, robot,
+                                                       start_path_velocity=speeds[0], end_path_velocity=speeds[1]))
+    assert moving.check.feasible and moving.solver.converged
+    assert moving.trajectory.s_ddot[0] == 0.0 and moving.trajectory.s_ddot[-1] == 0.0
+    assert abs(moving.duration / rest.duration - 1.0) <= 1e-3, moving.duration / rest.duration
