@@ -51,6 +51,27 @@ def timed_grid(r_ref: np.ndarray, t_ref: np.ndarray, stages: int, breaks: np.nda
     return with_breaks(grid, breaks)
 
 
+def largest_within(r_ref: np.ndarray, t_ref: np.ndarray, cap: int, most: int, breaks: np.ndarray,
+                   ramps: tuple[float | None, float | None]) -> int | None:
+    """The largest ``stages`` (at most ``most``) whose ``timed_grid`` has at most ``cap`` stages;
+    None when even one stage's has more (the breaks, and the nodes every grid has, are more than
+    ``cap``: then no stage count the caller asks for fits). Bisection: a grid's size does not
+    fall as ``stages`` grows (its timed nodes are a superset's at most a few nodes off)."""
+
+    def size(n: int) -> int:
+        return timed_grid(r_ref, t_ref, n, breaks, ramps).size - 1
+
+    if most < 1 or size(1) > cap:
+        return None
+    lo, hi = 1, most  # size(lo) <= cap
+    if size(hi) <= cap:
+        return hi
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if size(mid) <= cap else (lo, mid)
+    return lo
+
+
 def with_breaks(grid: np.ndarray, breaks: np.ndarray) -> np.ndarray:
     """``grid`` with the ``breaks`` added, dropping nodes closer to a break than ``CLOSENESS`` of
     their stage (a sliver stage is a needless stage): core.topp's ``with_knots``."""

@@ -254,15 +254,23 @@ def time_optimal_jerk(
         spent = time.perf_counter() - started
         predicted = spent + per_lp.seconds(fine.N, FINE_LPS) + per_lp.seconds(coarse.N, COARSE_ITERATIONS)
         if predicted > budget_s:
-            fit = per_lp.stages_within(budget_s - spent, FINE_LPS, COARSE_ITERATIONS) - (fine.N - N)
-            advice = f"gridpoints <= {fit + 1}, " if fit >= PILOT_STAGES else ""
+            # advice the caller can follow: a gridpoints whose grid (with every break and piece middle)
+            # fits, or, where even the fewest nodes this path's grid has do not, none
+            fit = per_lp.stages_within(budget_s - spent, FINE_LPS, COARSE_ITERATIONS)
+            least = grids.timed_grid(pilot.r, t_pilot, 1, run.nodes, run.ramps).size - 1
+            asked = grids.largest_within(pilot.r, t_pilot, fit, N - 1, run.nodes, run.ramps)
+            asked = asked if asked is not None and asked >= PILOT_STAGES else None
+            advice = (f"use gridpoints <= {asked + 1}, " if asked is not None else
+                      f"this path's grid has at least {least} stages (every break and piece middle is a node) and "
+                      f"about {fit} fit, so fewer gridpoints cannot help: use ")
             raise BudgetExceeded(
                 f"the jerk-limited minimum time on {fine.N} stages ({pieces} path pieces) is predicted to take "
                 f"{predicted:.3g} s (from its pilot's LPs on this machine), over the time budget of "
-                f"{budget_s:g} s: use {advice}fewer waypoints, a larger limits.jerk, or a larger time budget "
-                "(TOPP_SOLVE_TIMEOUT_S)",
+                f"{budget_s:g} s; {advice}fewer waypoints, a larger limits.jerk, no limits.jerk (TOPP-RA's "
+                "minimum time), or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
                 field=("gridpoints",), budget="time", predicted_s=float(predicted), time_budget_s=budget_s,
-                stages=fine.N, suggested_gridpoints=fit + 1 if fit >= PILOT_STAGES else None,
+                stages=fine.N, least_stages=int(least), stages_that_fit=int(fit),
+                suggested_gridpoints=None if asked is None else asked + 1,
             )
 
     _, z0 = run.carried(pilot, sol.z, fine, 0.0)

@@ -400,3 +400,39 @@ def test_near_zero_end_speeds_answer_as_from_rest(robot_name, waypoints, seed, i
     assert moving.check.feasible and moving.solver.converged
     assert moving.trajectory.s_ddot[0] == 0.0 and moving.trajectory.s_ddot[-1] == 0.0
     assert abs(moving.duration / rest.duration - 1.0) <= 1e-3, moving.duration / rest.duration
+
+
+def test_the_largest_stage_count_within_a_cap_gives_a_grid_within_it():
+    """core.jerk.grid.largest_within, the advice of a budget refusal: the grid it names has at most
+    the cap's stages and one more stage asked has more; None when the breaks alone are more."""
+    from core.jerk import grid as grids
+
+    r_ref = np.linspace(0.0, 2.0, 401)
+    t_ref = np.sqrt(r_ref)  # slow at the start: the timed grid is dense there
+    breaks = np.linspace(0.0, 2.0, 41)
+    ramps = (1e-3, None)
+    least = grids.timed_grid(r_ref, t_ref, 1, breaks, ramps).size - 1
+    assert grids.largest_within(r_ref, t_ref, least - 1, 500, breaks, ramps) is None
+    for cap in (least, least + 37, 300):
+        n = grids.largest_within(r_ref, t_ref, cap, 500, breaks, ramps)
+        assert grids.timed_grid(r_ref, t_ref, n, breaks, ramps).size - 1 <= cap
+        assert grids.timed_grid(r_ref, t_ref, n + 1, breaks, ramps).size - 1 > cap
+
+
+def test_a_budget_refusal_on_200_waypoints_gives_advice_that_can_be_followed(panda):
+    """On 200 waypoints every break and piece middle is a node (~500 stages at least): a refusal
+    that names a gridpoints the grid cannot take cannot be followed (before: "gridpoints <= 96"
+    here, 137 in the review). With the service's default budget (0.8 x 10 s; predicted ~25 s):
+    fewer waypoints, a larger jerk limit, no jerk limit or more time, and no gridpoints."""
+    path = JointPath(polyline(200, panda.position_lower, panda.position_upper, seed=0), interpolation="blended")
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    with pytest.raises(BudgetExceeded) as err:
+        time_optimal_jerk(path, limits, panda, budget_s=8.0)
+    message, details = str(err.value), err.value.details
+    assert err.value.field == ("gridpoints",) and details["budget"] == "time"
+    for advice in ("fewer waypoints", "a larger limits.jerk", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
+        assert advice in message
+    if "predicted_s" in details:  # (out of time in the pilot on a slow machine: no prediction, no advice)
+        assert details["least_stages"] > details["stages_that_fit"]  # the grid's least is over what fits
+        assert details["suggested_gridpoints"] is None and "gridpoints <=" not in message
+        assert f"at least {details['least_stages']} stages" in message
