@@ -221,38 +221,45 @@ def blended_model(panda):
 
 def test_the_jerk_rows_are_its_first_order_expansion(blended_model):
     """Model.jerk_linearised against finite differences of Model.jerk_ratios (v = sqrt(x) and
-    1 / h exact): equal at the point, and off by second-order terms only (100x less per 10x
-    smaller step). Frozen v and 1 / h (the former rows) were off to first order."""
+    1 / h exact): off by second-order terms only (100x less per 10x smaller step), and a small
+    part of the change it models. Frozen v and 1 / h (the former rows) were off to first order.
+    (Its value at the point equals jerk_ratios' by construction, b = f(z) - A z: not a check.)"""
     model, z = blended_model
     A, b = model.jerk_linearised(z)
-    at = z[model.cols]
     f0 = model.jerk_ratios(z)
-    assert np.allclose(np.einsum("nfjk,nk->nfj", A, at) + b, f0, rtol=0, atol=1e-12 * np.abs(f0).max())
     rng = np.random.default_rng(1)
     step = rng.normal(size=z.size) * np.abs(z).max()
     step[[0, model.N, model.N + 1, -1]] = 0.0  # the rest ends stay at rest
-    errors = []
+    errors, changes = [], []
     for eps in (1e-5, 1e-6):
         dz = eps * step
         linear = np.einsum("nfjk,nk->nfj", A, (z + dz)[model.cols]) + b
         errors.append(np.abs(linear - model.jerk_ratios(z + dz)).max())
+        changes.append(np.abs(model.jerk_ratios(z + dz) - f0).max())
     assert errors[1] < 0.03 * errors[0]
+    assert errors[0] < 1e-2 * changes[0] and errors[1] < 1e-3 * changes[1]  # the gradient, not only the value
 
 
 def test_the_stage_relations_are_their_first_order_expansion(blended_model):
     """Model.equalities_linearised: A z - b is the residual x_i+1 - x_i - (a_i + a_i+1)(d_i + c_i(z))
-    at the point and to second order about it (Model.residuals, the same relation, as reference)."""
+    to second order about the point (Model.residuals, the same relation, as reference): off by
+    100x less per 10x smaller step, and a small part of the change. (At the point they are equal
+    by construction, b = A z - residual(z): not a check.)"""
     model, z = blended_model
 
     def residual(z):  # Model.residuals is relative to the largest x
         return model.residuals(z) * z[: model.N + 1].max()
 
     A, b = model.equalities_linearised(z)
-    assert np.allclose(np.abs(A @ z - b), residual(z), rtol=1e-9, atol=1e-15)
-    dz = 1e-6 * np.random.default_rng(2).normal(size=z.size) * np.abs(z).max()
-    dz[[0, model.N, model.N + 1, -1]] = 0.0
-    change = np.abs(residual(z + dz) - residual(z)).max()
-    assert np.abs(np.abs(A @ (z + dz) - b) - residual(z + dz)).max() < 1e-3 * change
+    step = np.random.default_rng(2).normal(size=z.size) * np.abs(z).max()
+    step[[0, model.N, model.N + 1, -1]] = 0.0
+    errors = []
+    for eps in (1e-5, 1e-6):
+        dz = eps * step
+        change = np.abs(residual(z + dz) - residual(z)).max()
+        errors.append(np.abs(np.abs(A @ (z + dz) - b) - residual(z + dz)).max())
+        assert errors[-1] < 1e-2 * change
+    assert errors[1] < 0.03 * errors[0]
 
 
 def test_a_blended_planner_path_at_a_high_jerk_limit_converges(panda):
