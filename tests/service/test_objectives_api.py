@@ -84,6 +84,30 @@ def test_jerk_limited_time_objective(client):
     assert data["comparison"]["duration"] == pytest.approx(data["minimum_time"])
 
 
+@pytest.mark.parametrize("move", [1e-8, 1e-6, 2e-6])
+def test_jerk_limited_time_answers_tiny_moves_with_velocity_and_jerk_limits_only(client, move):
+    """1e-8 to 2e-6 rad with velocity and jerk limits only were a 422 lp-Not Set (with an acceleration
+    limit they answered): now a feasible 200 at the pure jerk optimum 4 (d / (2 J))^(1/3) (Ruckig's,
+    tests/core/test_jerk.py), the motion's samples starting and ending at rest."""
+    data = ok(post(client, {"waypoints": [[0.0], [move]], "limits": {"velocity": 1.0, "jerk": 10.0}}))
+    t_star = 4 * (move / 20) ** (1 / 3)
+    assert t_star * (1 - 1e-6) <= data["duration"] <= 1.001 * t_star
+    assert data["solver"]["converged"] is True
+
+
+def test_jerk_limited_time_with_end_speeds_has_zero_path_acceleration_at_them(client):
+    """A moving end continues a constant-speed motion: s_ddot = 0 there (before: free, a step of
+    acceleration into the motion), the dense check (jerk included) feasible."""
+    body = {**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}, "start_path_velocity": 0.2,
+            "end_path_velocity": 1e-9}
+    del body["gridpoints"]
+    data = ok(post(client, body))
+    grid = data["grid"]
+    assert grid["s_dot"][0] == pytest.approx(0.2) and grid["s_dot"][-1] == pytest.approx(1e-9)
+    assert grid["s_ddot"][0] == 0.0 and grid["s_ddot"][-1] == 0.0
+    assert data["check"]["max_ratio"]["jerk"] <= 1.001
+
+
 def test_quintic_path_with_the_jerk_objective(client):
     data = ok(post(client, {**KINEMATIC, "objective": "jerk", "interpolation": "quintic", "time_factor": 2.0}))
     assert data["duration"] == pytest.approx(2.0 * data["minimum_time"], rel=1e-9)
