@@ -42,7 +42,7 @@ import numpy as np
 
 from .. import verify
 from ..budget import Deadline
-from ..errors import BudgetExceeded, InvalidInput
+from ..errors import BudgetExceeded, InvalidInput, SolverFailed
 from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
 from ..topp import time_optimal
@@ -241,7 +241,7 @@ def time_optimal_jerk(
     # below (x = 9.9993e-19 on a blended Panda path), and a bound under the fixed end x is an infeasible LP
     bound[0, 0], bound[-1, -1] = run.x_start, run.x_end
     t0 = time.perf_counter()
-    z0 = scp.start(pilot, bound, {q: np.full(pilot.N, v) for q, v in MARGINS.items()}, deadline=deadline)
+    z0 = _first_iterate(run, pilot, bound, deadline, start_path_velocity, end_path_velocity)
     run.lp_seconds += time.perf_counter() - t0
     run.lp_iterations += 1
     sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS, tolerance=PILOT_TOLERANCE)
@@ -341,6 +341,40 @@ def time_optimal_jerk(
     converged = converged and float(np.diff(traj.breakpoints()).max()) <= MAX_STAGE_SHARE * traj.duration
     return JerkResult(traj, topp.duration, topp, float(excess), bool(converged), run.solves,
                       run.lp_iterations, run.lp_seconds, report)
+
+
+def _first_iterate(run: Run, pilot: Model, bound: np.ndarray, deadline: Deadline | None, sd_start: float,
+                   sd_end: float) -> np.ndarray:
+    """scp.start on the pilot. Where its LP is infeasible with a moving end and feasible with that end
+    at rest, the end's speed is what cannot be followed (from path acceleration 0 there the motion
+    cannot slow down at once, as TOPP-RA's may just under its largest admissible speed): the
+    ``SolverFailed`` names that end's field instead of limits.jerk. (The first LP is conservative,
+    so this is no proof that no motion exists.)"""
+    margins = {q: np.full(pilot.N, v) for q, v in MARGINS.items()}
+    try:
+        return scp.start(pilot, bound, margins, deadline=deadline)
+    except SolverFailed as exc:
+        if exc.details.get("status") != "lp-Infeasible":
+            raise
+        for name, speed, rest in (("start_path_velocity", sd_start, (0.0, run.x_end)),
+                                  ("end_path_velocity", sd_end, (run.x_start, 0.0))):
+            if speed == 0.0:
+                continue
+            at_rest = Model(run.path, run.limits, run.robot, pilot.r, *rest)
+            b = bound.copy()
+            b[0, 0], b[-1, -1] = rest
+            try:
+                scp.start(at_rest, b, margins, deadline=deadline)
+            except SolverFailed:
+                continue
+            end = "start" if name.startswith("start") else "end"
+            raise SolverFailed(
+                f"no jerk-limited motion was found with {name} {speed:g}: at the path's {end} the path "
+                "acceleration is 0 (a constant-speed motion continued), and the first LP, which must change the "
+                f"speed from there within limits.jerk, has no solution, while at rest at the {end} it has: use a "
+                f"lower {name}", field=(name,), status="lp-Infeasible", value=float(speed),
+            ) from None
+        raise
 
 
 @dataclass(frozen=True)

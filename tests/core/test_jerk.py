@@ -443,3 +443,21 @@ def test_a_budget_refusal_on_200_waypoints_gives_advice_that_can_be_followed(pan
         assert details["least_stages"] > details["stages_that_fit"]  # the grid's least is over what fits
         assert details["suggested_gridpoints"] is None and "gridpoints <=" not in message
         assert f"at least {details['least_stages']} stages" in message
+
+
+def test_a_start_speed_the_zero_acceleration_start_cannot_follow_names_start_path_velocity():
+    """A curved start at 0.58 of TOPP-RA's admissible 0.5844: the motion must slow down at once, which
+    a start at path acceleration 0 cannot within the jerk limit (before 89d7b02 it answered with a
+    step to s_ddot = 0.40 at t = 0). The refusal names start_path_velocity (a 422 solver-failed
+    there, not at limits.jerk); 0.55 answers at zero path acceleration."""
+    path = JointPath(np.array([[0.0, 0.0], [0.2, 0.4], [0.0, 0.8], [-0.5, 0.3]]))
+    limits = Limits.create(2, velocity=2.0, acceleration=1.0, jerk=20.0)
+
+    def problem(speed):
+        return pipeline.TrajectoryProblem(path, limits, ("j0", "j1"), start_path_velocity=speed)
+
+    with pytest.raises(SolverFailed) as err:
+        pipeline.solve(problem(0.58))
+    assert err.value.field == ("start_path_velocity",) and "lower start_path_velocity" in str(err.value)
+    answered = pipeline.solve(problem(0.55))
+    assert answered.check.feasible and answered.trajectory.s_ddot[0] == 0.0
