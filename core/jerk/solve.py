@@ -41,7 +41,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import verify
-from ..errors import BudgetExceeded, InvalidInput
+from ..budget import Deadline
+from ..errors import BudgetExceeded, InvalidInput, SolverFailed
 from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
 from ..topp import time_optimal
@@ -105,8 +106,10 @@ class JerkResult:
 class Run:
     """One path's problem in r units: limits, boundary speeds, TOPP-RA's solution, and the solves."""
 
-    def __init__(self, path: JointPath, limits: Limits, robot, topp: PathTrajectory, sd_start: float, sd_end: float):
+    def __init__(self, path: JointPath, limits: Limits, robot, topp: PathTrajectory, sd_start: float, sd_end: float,
+                 deadline: Deadline | None = None):
         self.path, self.limits, self.robot, self.topp = path, limits, robot, topp
+        self.deadline = deadline  # every LP's time limit is what is left of it (core.jerk.scp)
         self.R = float(chord_length_knots(path.waypoints)[-1])  # r's unit, as core.topp's
         self.scale, self.s0 = self.R / path.length, path.interval[0]
         self.x_start, self.x_end = (sd_start * self.scale) ** 2, (sd_end * self.scale) ** 2
@@ -116,9 +119,8 @@ class Run:
         # there, and one stage over a whole blend reads its motion too coarsely)
         self.nodes = np.union1d(self.breaks, 0.5 * (self.breaks[:-1] + self.breaks[1:]))
         ends = ((0.0, self.x_start), (self.R, self.x_end))
-        self.ramps = tuple(
-            grids.ramp_length(path(self.s0 + r / self.scale, 1) / self.scale, limits.acceleration, limits.jerk)
-            if x == 0 else None for r, x in ends)
+        self.ramps = tuple(grids.ramp_length(path(self.s0 + r / self.scale, 1) / self.scale, limits.acceleration,
+                                             limits.jerk, float(np.sqrt(x))) for r, x in ends)
         self.solves: list[tuple[int, float]] = []
         self.lp_seconds = 0.0
         self.lp_iterations = 0
@@ -155,7 +157,7 @@ class Run:
     def solve(self, m: Model, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS, delta=scp.DELTA0,
               tolerance=scp.TOLERANCE):
         margins = margins or {q: np.full(m.N, v) for q, v in MARGINS.items()}
-        out = scp.solve(m, z0, margins, iterations, delta, tolerance)
+        out = scp.solve(m, z0, margins, iterations, delta, tolerance, deadline=self.deadline)
         self.solves.append((m.N + 1, out.duration))
         self.lp_seconds += out.lp_seconds
         self.lp_iterations += out.lps
@@ -226,16 +228,20 @@ def time_optimal_jerk(
         path, limits, robot if limits.torque is not None else None, start_path_velocity=start_path_velocity,
         end_path_velocity=end_path_velocity, joint_names=joint_names,
     ).trajectory
-    run = Run(path, limits, robot, topp, start_path_velocity, end_path_velocity)
+    deadline = None if budget_s is None else Deadline.after(budget_s, started)
+    run = Run(path, limits, robot, topp, start_path_velocity, end_path_velocity, deadline)
     pieces = path.breaks.size - 1
     N = int(np.clip(STAGES_PER_PIECE * pieces, MIN_STAGES, MAX_STAGES)) if stages is None else int(stages)
 
     r_ref, t_ref = run.topp_times()
     pilot = run.model(grids.timed_grid(r_ref, t_ref, PILOT_STAGES, run.nodes, run.ramps))
     bound, z0 = run.topp_bound(pilot)
-    bound = np.minimum(bound, JERK_SCALE * pilot.jerk_speed_bound())
+    bound = np.minimum(bound, JERK_SCALE * np.minimum(pilot.jerk_speed_bound(), pilot.ramp_speed_bound()))
+    # at the ends the fixed boundary speeds: TOPP-RA's timing reads an end speed of 1e-9 back a rounding
+    # below (x = 9.9993e-19 on a blended Panda path), and a bound under the fixed end x is an infeasible LP
+    bound[0, 0], bound[-1, -1] = run.x_start, run.x_end
     t0 = time.perf_counter()
-    z0 = scp.start(pilot, bound, {q: np.full(pilot.N, v) for q, v in MARGINS.items()})
+    z0 = _first_iterate(run, pilot, bound, deadline, start_path_velocity, end_path_velocity)
     run.lp_seconds += time.perf_counter() - t0
     run.lp_iterations += 1
     sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS, tolerance=PILOT_TOLERANCE)
@@ -248,15 +254,23 @@ def time_optimal_jerk(
         spent = time.perf_counter() - started
         predicted = spent + per_lp.seconds(fine.N, FINE_LPS) + per_lp.seconds(coarse.N, COARSE_ITERATIONS)
         if predicted > budget_s:
-            fit = per_lp.stages_within(budget_s - spent, FINE_LPS, COARSE_ITERATIONS) - (fine.N - N)
-            advice = f"gridpoints <= {fit + 1}, " if fit >= PILOT_STAGES else ""
+            # advice the caller can follow: a gridpoints whose grid (with every break and piece middle)
+            # fits, or, where even the fewest nodes this path's grid has do not, none
+            fit = per_lp.stages_within(budget_s - spent, FINE_LPS, COARSE_ITERATIONS)
+            least = grids.timed_grid(pilot.r, t_pilot, 1, run.nodes, run.ramps).size - 1
+            asked = grids.largest_within(pilot.r, t_pilot, fit, N - 1, run.nodes, run.ramps)
+            asked = asked if asked is not None and asked >= PILOT_STAGES else None
+            advice = (f"use gridpoints <= {asked + 1}, " if asked is not None else
+                      f"this path's grid has at least {least} stages (every break and piece middle is a node) and "
+                      f"about {fit} fit, so fewer gridpoints cannot help: use ")
             raise BudgetExceeded(
                 f"the jerk-limited minimum time on {fine.N} stages ({pieces} path pieces) is predicted to take "
                 f"{predicted:.3g} s (from its pilot's LPs on this machine), over the time budget of "
-                f"{budget_s:g} s: use {advice}fewer waypoints, a larger limits.jerk, or a larger time budget "
-                "(TOPP_SOLVE_TIMEOUT_S)",
+                f"{budget_s:g} s; {advice}fewer waypoints, a larger limits.jerk, no limits.jerk (TOPP-RA's "
+                "minimum time), or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
                 field=("gridpoints",), budget="time", predicted_s=float(predicted), time_budget_s=budget_s,
-                stages=fine.N, suggested_gridpoints=fit + 1 if fit >= PILOT_STAGES else None,
+                stages=fine.N, least_stages=int(least), stages_that_fit=int(fit),
+                suggested_gridpoints=None if asked is None else asked + 1,
             )
 
     _, z0 = run.carried(pilot, sol.z, fine, 0.0)
@@ -268,12 +282,16 @@ def time_optimal_jerk(
         model_excess = float("nan")  # no time for the estimate's coarse solve: the answer, unconverged
     else:
         _, z0 = run.carried(fine, sol_f.z, coarse, 0.0)
-        sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS, delta=WARM_DELTA)
-        solved.append(sol_c)
-        ratio = fine.N / coarse.N
-        # |T_c - T_f|: a coarse grid faster than the fine one is no sign of accuracy but of an
-        # unconverged iteration, and their disagreement bounds what is known
-        model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
+        try:
+            sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS, delta=WARM_DELTA)
+        except BudgetExceeded:  # out of time in the estimate's LPs: the answer, unconverged
+            model_excess = float("nan")
+        else:
+            solved.append(sol_c)
+            ratio = fine.N / coarse.N
+            # |T_c - T_f|: a coarse grid faster than the fine one is no sign of accuracy but of an
+            # unconverged iteration, and their disagreement bounds what is known
+            model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
     for _ in range(REFINEMENTS if stages is None else 0):  # not converged: twice the stages, if they fit
         over = budget_s is not None and time.perf_counter() - started + per_lp.seconds(2 * fine.N, FINE_LPS) > budget_s
         if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_STAGES or over:
@@ -282,7 +300,10 @@ def time_optimal_jerk(
         N = min(2 * N, MAX_STAGES)
         finer = run.model(grids.timed_grid(fine.r, t_fine, N, run.nodes, run.ramps))
         _, z0 = run.carried(fine, sol_f.z, finer, 0.0)
-        sol_n = run.solve(finer, z0, delta=WARM_DELTA)
+        try:
+            sol_n = run.solve(finer, z0, delta=WARM_DELTA)
+        except BudgetExceeded:  # out of time on the finer grid: the fine grid's answer stands
+            break
         # the estimate from this pair: the last fine grid is the coarse one (about half the stages)
         ratio = finer.N / fine.N
         model_excess = abs(sol_f.duration - sol_n.duration) / (ratio**ORDER - 1) / sol_n.duration
@@ -320,6 +341,40 @@ def time_optimal_jerk(
     converged = converged and float(np.diff(traj.breakpoints()).max()) <= MAX_STAGE_SHARE * traj.duration
     return JerkResult(traj, topp.duration, topp, float(excess), bool(converged), run.solves,
                       run.lp_iterations, run.lp_seconds, report)
+
+
+def _first_iterate(run: Run, pilot: Model, bound: np.ndarray, deadline: Deadline | None, sd_start: float,
+                   sd_end: float) -> np.ndarray:
+    """scp.start on the pilot. Where its LP is infeasible with a moving end and feasible with that end
+    at rest, the end's speed is what cannot be followed (from path acceleration 0 there the motion
+    cannot slow down at once, as TOPP-RA's may just under its largest admissible speed): the
+    ``SolverFailed`` names that end's field instead of limits.jerk. (The first LP is conservative,
+    so this is no proof that no motion exists.)"""
+    margins = {q: np.full(pilot.N, v) for q, v in MARGINS.items()}
+    try:
+        return scp.start(pilot, bound, margins, deadline=deadline)
+    except SolverFailed as exc:
+        if exc.details.get("status") != "lp-Infeasible":
+            raise
+        for name, speed, rest in (("start_path_velocity", sd_start, (0.0, run.x_end)),
+                                  ("end_path_velocity", sd_end, (run.x_start, 0.0))):
+            if speed == 0.0:
+                continue
+            at_rest = Model(run.path, run.limits, run.robot, pilot.r, *rest)
+            b = bound.copy()
+            b[0, 0], b[-1, -1] = rest
+            try:
+                scp.start(at_rest, b, margins, deadline=deadline)
+            except SolverFailed:
+                continue
+            end = "start" if name.startswith("start") else "end"
+            raise SolverFailed(
+                f"no jerk-limited motion was found with {name} {speed:g}: at the path's {end} the path "
+                "acceleration is 0 (a constant-speed motion continued), and the first LP, which must change the "
+                f"speed from there within limits.jerk, has no solution, while at rest at the {end} it has: use a "
+                f"lower {name}", field=(name,), status="lp-Infeasible", value=float(speed),
+            ) from None
+        raise
 
 
 @dataclass(frozen=True)

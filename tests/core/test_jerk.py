@@ -9,12 +9,15 @@ limits; TOPP-RA (no jerk limit) as a lower bound on the duration.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 import ruckig
 
 from core import pipeline, robots, topp, verify
-from core.errors import BudgetExceeded
+from core.budget import Deadline
+from core.errors import BudgetExceeded, SolverFailed
 from core.jerk import time_optimal_jerk
 from core.jerk.solve import LP_GROWTH, LpCost
 from core.limits import Limits
@@ -163,7 +166,9 @@ def test_a_request_predicted_over_its_budget_is_refused_after_the_pilot():
         time_optimal_jerk(JointPath(LINE), limits, budget_s=1e-3)  # less than the TOPP-RA solve alone
     assert err.value.field == ("gridpoints",)
     details = err.value.details
-    assert details["budget"] == "time" and details["predicted_s"] > details["time_budget_s"] == 1e-3
+    assert details["budget"] == "time" and details["time_budget_s"] == 1e-3
+    # out of time before the pilot's first LP (the deadline), or predicted over it after the pilot
+    assert details.get("predicted_s", np.inf) > 1e-3
     assert "TOPP_SOLVE_TIMEOUT_S" in str(err.value)
     answered = time_optimal_jerk(JointPath(LINE), limits, budget_s=60.0)  # room: the same answer as unbounded
     assert answered.converged and answered.check.feasible
@@ -216,38 +221,45 @@ def blended_model(panda):
 
 def test_the_jerk_rows_are_its_first_order_expansion(blended_model):
     """Model.jerk_linearised against finite differences of Model.jerk_ratios (v = sqrt(x) and
-    1 / h exact): equal at the point, and off by second-order terms only (100x less per 10x
-    smaller step). Frozen v and 1 / h (the former rows) were off to first order."""
+    1 / h exact): off by second-order terms only (100x less per 10x smaller step), and a small
+    part of the change it models. Frozen v and 1 / h (the former rows) were off to first order.
+    (Its value at the point equals jerk_ratios' by construction, b = f(z) - A z: not a check.)"""
     model, z = blended_model
     A, b = model.jerk_linearised(z)
-    at = z[model.cols]
     f0 = model.jerk_ratios(z)
-    assert np.allclose(np.einsum("nfjk,nk->nfj", A, at) + b, f0, rtol=0, atol=1e-12 * np.abs(f0).max())
     rng = np.random.default_rng(1)
     step = rng.normal(size=z.size) * np.abs(z).max()
     step[[0, model.N, model.N + 1, -1]] = 0.0  # the rest ends stay at rest
-    errors = []
+    errors, changes = [], []
     for eps in (1e-5, 1e-6):
         dz = eps * step
         linear = np.einsum("nfjk,nk->nfj", A, (z + dz)[model.cols]) + b
         errors.append(np.abs(linear - model.jerk_ratios(z + dz)).max())
+        changes.append(np.abs(model.jerk_ratios(z + dz) - f0).max())
     assert errors[1] < 0.03 * errors[0]
+    assert errors[0] < 1e-2 * changes[0] and errors[1] < 1e-3 * changes[1]  # the gradient, not only the value
 
 
 def test_the_stage_relations_are_their_first_order_expansion(blended_model):
     """Model.equalities_linearised: A z - b is the residual x_i+1 - x_i - (a_i + a_i+1)(d_i + c_i(z))
-    at the point and to second order about it (Model.residuals, the same relation, as reference)."""
+    to second order about the point (Model.residuals, the same relation, as reference): off by
+    100x less per 10x smaller step, and a small part of the change. (At the point they are equal
+    by construction, b = A z - residual(z): not a check.)"""
     model, z = blended_model
 
     def residual(z):  # Model.residuals is relative to the largest x
         return model.residuals(z) * z[: model.N + 1].max()
 
     A, b = model.equalities_linearised(z)
-    assert np.allclose(np.abs(A @ z - b), residual(z), rtol=1e-9, atol=1e-15)
-    dz = 1e-6 * np.random.default_rng(2).normal(size=z.size) * np.abs(z).max()
-    dz[[0, model.N, model.N + 1, -1]] = 0.0
-    change = np.abs(residual(z + dz) - residual(z)).max()
-    assert np.abs(np.abs(A @ (z + dz) - b) - residual(z + dz)).max() < 1e-3 * change
+    step = np.random.default_rng(2).normal(size=z.size) * np.abs(z).max()
+    step[[0, model.N, model.N + 1, -1]] = 0.0
+    errors = []
+    for eps in (1e-5, 1e-6):
+        dz = eps * step
+        change = np.abs(residual(z + dz) - residual(z)).max()
+        errors.append(np.abs(np.abs(A @ (z + dz) - b) - residual(z + dz)).max())
+        assert errors[-1] < 1e-2 * change
+    assert errors[1] < 0.03 * errors[0]
 
 
 def test_a_blended_planner_path_at_a_high_jerk_limit_converges(panda):
@@ -267,16 +279,185 @@ def test_a_blended_planner_path_at_a_high_jerk_limit_converges(panda):
     assert solution.solver.converged and solution.solver.estimated_excess <= 1e-2
 
 
-@pytest.mark.parametrize("move", [5e-6, 1e-5, 1e-4])
-def test_small_moves_with_velocity_and_jerk_limits_only_are_converged_only_near_the_optimum(move):
-    """One joint, velocity 1 and jerk 10 only: on these moves neither speed nor acceleration binds,
-    so T* = 4 (d / 20)^(1/3) (the pure jerk profile). At 5e-6 and 1e-5 rad the pilot's timing put
-    half the path in one stage of the fine grid, 22-39% over T*, and its coarse subset agreed to
-    2e-8: `converged` was true. A converged answer is within 1.001 T* (issue 12's line bound)."""
-    result = time_optimal_jerk(JointPath([[0.0], [move]]), Limits.create(1, velocity=1.0, jerk=10.0))
-    t_star = 4 * (move / 20) ** (1 / 3)
-    duration = result.trajectory.duration
-    assert duration >= t_star * (1 - 1e-6)
-    assert not result.converged or duration <= 1.001 * t_star, (duration / t_star, result.estimated_excess)
-    if move >= 1e-4:
-        assert result.converged
+@pytest.mark.parametrize("move", [1e-8, 1e-7, 1e-6, 2e-6, 5e-6, 1e-5, 1e-4])
+def test_tiny_moves_with_velocity_and_jerk_limits_only_answer_at_ruckigs_optimum(move):
+    """One joint, velocity 1 and jerk 10 only (before: a 422 lp-Not Set from 1e-8 to 2e-6 rad,
+    22-39% slow and not converged at 5e-6 and 1e-5). TOPP-RA without an acceleration limit is at
+    the speed limit an instant after the ends, 1e8 x the x a jerk ramp reaches on 1e-6 rad: the
+    first LP under that bound answered x = 0 inside the path. Reference: Ruckig (an acceleration
+    limit of 1e9, never reached: T* = 4 (d / 20)^(1/3))."""
+    solution = solve(JointPath([[0.0], [move]]), Limits.create(1, velocity=1.0, jerk=10.0))
+    t_star = ruckig_duration(move, 1.0, 1e9, 10.0)
+    assert t_star == pytest.approx(4 * (move / 20) ** (1 / 3), rel=1e-6)
+    assert solution.check.feasible and solution.solver.converged
+    assert t_star * (1 - 1e-6) <= solution.duration <= 1.001 * t_star, solution.duration / t_star
+
+
+def test_the_lp_refuses_non_finite_data():
+    """core.jerk.lp.WarmLP: a NaN row bound, an infinite coefficient, a NaN cost or variable bound
+    is a typed solver error (a 422 solver-failed), never an LP solved (HiGHS answered each of
+    these "optimal": the NaN bound as none, the inf row dropped in the scaling). A finite LP
+    gives scipy's linprog's optimum."""
+    from scipy.optimize import linprog
+
+    from core.jerk.lp import WarmLP
+
+    c, A = np.array([-1.0, -2.0]), np.array([[1.0, 1.0], [1.0, 3.0]])
+    lb, ub, lz, uz = np.full(2, -np.inf), np.array([4.0, 6.0]), np.zeros(2), np.full(2, 10.0)
+    reference = linprog(c, A_ub=A, b_ub=ub, bounds=list(zip(lz, uz, strict=True))).x
+    assert np.allclose(WarmLP().solve(c, A, lb, ub, lz, uz), reference, atol=1e-9)
+    bad_A = A.copy()
+    bad_A[0, 1] = np.inf
+    for args in ((c, A, lb, np.array([np.nan, 6.0]), lz, uz), (c, bad_A, lb, ub, lz, uz),
+                 (np.array([np.nan, -2.0]), A, lb, ub, lz, uz), (c, A, lb, ub, np.array([0.0, np.nan]), uz),
+                 (c, A, np.array([np.inf, -np.inf]), ub, lz, uz)):
+        with pytest.raises(SolverFailed) as err:
+            WarmLP().solve(*args)
+        assert err.value.details["status"] == "lp-non-finite-data" and err.value.field == ("limits", "jerk")
+    with pytest.raises(SolverFailed):  # a scale that underflows the cost to inf
+        WarmLP().solve(c, A, lb, ub, lz, uz, scale=np.array([1e-320, 1.0]))
+
+
+def test_the_sequential_lp_stops_at_its_deadline(panda):
+    """scp.solve with a Deadline (core.budget): every LP gets HiGHS's time limit from what is left,
+    and none left is the BudgetExceeded at gridpoints the prediction raises (before: each LP could
+    run to HiGHS's own 20 s inside a 10 s request). A 600-stage grid of a blended planner path: its
+    LPs take ~0.5 s each, 40 of them unbounded."""
+    from core.jerk import scp
+    from core.jerk.model import Model
+    from core.jerk.solve import MARGINS
+
+    path = JointPath(polyline(20, panda.position_lower, panda.position_upper, seed=1), interpolation="blended")
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    model = Model(path, limits, panda, np.linspace(0.0, float(chord_length_knots(path.waypoints)[-1]), 601), 0.0, 0.0)
+    margins = {q: np.full(model.N, v) for q, v in MARGINS.items()}
+    tm = topp.time_optimal(path, Limits(velocity=limits.velocity, acceleration=limits.acceleration)).trajectory.timing
+    bound = tm.x_at(model.s_of(model.point_r().ravel())).reshape(model.N, -1) * model.scale**2
+    with pytest.raises(BudgetExceeded) as err:
+        scp.start(model, bound, margins, deadline=Deadline.after(0.0))
+    z0 = scp.start(model, bound, margins)
+    for seconds in (0.0, 0.05):
+        t0 = time.perf_counter()
+        with pytest.raises(BudgetExceeded) as err:
+            scp.solve(model, z0, margins, deadline=Deadline.after(seconds))
+        assert time.perf_counter() - t0 < seconds + 0.5
+        assert err.value.field == ("gridpoints",) and err.value.details["budget"] == "time"
+        assert err.value.details["time_budget_s"] == seconds and "TOPP_SOLVE_TIMEOUT_S" in str(err.value)
+
+
+def ruckig_line_duration(limits: Limits, line: np.ndarray, start_speed: float, end_speed: float) -> float:
+    """T* of LINE-like straight lines between path speeds (path acceleration 0 at both ends)."""
+    step = line[-1] - line[0]
+    unit = np.abs(step) / np.linalg.norm(step)
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [float(np.linalg.norm(step))]
+    inp.current_velocity, inp.target_velocity = [start_speed], [end_speed]
+    inp.current_acceleration, inp.target_acceleration = [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = ([float(np.min(getattr(limits, q) / unit))]
+                                                            for q in ("velocity", "acceleration", "jerk"))
+    out = ruckig.Trajectory(1)
+    assert ruckig.Ruckig(1).calculate(inp, out) == ruckig.Result.Working
+    return out.duration
+
+
+@pytest.mark.parametrize("start_speed, end_speed", [(1e-9, 0.0), (0.0, 1e-9), (1e-9, 1e-9), (0.3, 0.0), (0.3, 0.5)])
+def test_a_moving_end_continues_with_zero_path_acceleration(start_speed, end_speed):
+    """A jerk limit means a continuous acceleration: an end with a path speed continues a
+    constant-speed motion, so its path acceleration is 0 (before: free, a step into the motion,
+    and the answer was up to 14% faster than the optimum that starts at zero acceleration).
+    Reference: Ruckig's exact 1-DoF optimum on the line with those boundary speeds and zero
+    boundary accelerations; the dense check (jerk included) holds, and at speeds of 1e-9 the
+    answer is the rest-to-rest one."""
+    limits = Limits.create(2, jerk=50.0, **KINEMATIC)
+    problem = pipeline.TrajectoryProblem(JointPath(LINE), limits, ("j0", "j1"), start_path_velocity=start_speed,
+                                         end_path_velocity=end_speed)
+    solution = pipeline.solve(problem)
+    traj = solution.trajectory
+    t_star = ruckig_line_duration(limits, LINE, start_speed, end_speed)
+    assert t_star <= solution.duration <= 1.001 * t_star, solution.duration / t_star
+    assert traj.s_ddot[0] == 0.0 and traj.s_ddot[-1] == 0.0
+    assert traj.s_dot[0] == pytest.approx(start_speed, rel=1e-9)
+    assert traj.s_dot[-1] == pytest.approx(end_speed, rel=1e-9)
+    ends = traj.evaluate(np.array([0.0, traj.duration]))
+    assert np.abs(ends.accelerations).max() <= 1e-9  # a line: q'' = 0, so the joints' too
+    assert solution.check.feasible and solution.check.max_ratio["jerk"] <= 1.0 + verify.TOLERANCE
+    if max(start_speed, end_speed) <= 1e-9:
+        assert solution.duration >= line_optimum(limits) * (1 - 1e-6)  # at least the rest-to-rest optimum
+
+
+@pytest.mark.parametrize("robot_name, waypoints, seed, interpolation, speeds", [
+    ("panda", 8, 0, "blended", (0.0, 1e-9)),  # an infeasible first LP: TOPP-RA's end x a rounding under 1e-18
+    ("ur5", 6, 1, "cubic", (2.3e-10, 3.19e-9)),  # the same
+    ("ur5", 6, 0, "cubic", (9.93e-11, 1.92e-13)),  # a position step of 6e-6 rad at 3 s (a first stage of 3 s)
+], ids=["panda-blended-1e-9", "ur5-cubic-3e-9", "ur5-cubic-1e-10"])
+def test_near_zero_end_speeds_answer_as_from_rest(robot_name, waypoints, seed, interpolation, speeds):
+    """Found by fuzzing boundary speeds of 1e-13 to 1e-3 on planner paths (before: 2 infeasible
+    first LPs, 2 motions with steps refused, 2 out of time in the rounds of 24): an end at 1e-9
+    answers feasible, at zero path acceleration, within 1e-3 of the rest-to-rest answer (which it
+    cannot beat by more than the speed gives: 1e-9 of the path's length per second)."""
+    robot = robots.load_builtin(robot_name)
+    scale = 1.0 if robot_name == "panda" else 0.5
+    path = JointPath(polyline(waypoints, scale * robot.position_lower, scale * robot.position_upper, seed=seed),
+                     interpolation=interpolation)
+    extra = {"acceleration": 3.0, "jerk": 50.0} if robot_name == "panda" else {"jerk": 100.0}
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, **extra)
+    rest = pipeline.solve(pipeline.TrajectoryProblem(path, limits, robot.joint_names, robot))
+    moving = pipeline.solve(pipeline.TrajectoryProblem(path, limits, robot.joint_names, robot,
+                                                       start_path_velocity=speeds[0], end_path_velocity=speeds[1]))
+    assert moving.check.feasible and moving.solver.converged
+    assert moving.trajectory.s_ddot[0] == 0.0 and moving.trajectory.s_ddot[-1] == 0.0
+    assert abs(moving.duration / rest.duration - 1.0) <= 1e-3, moving.duration / rest.duration
+
+
+def test_the_largest_stage_count_within_a_cap_gives_a_grid_within_it():
+    """core.jerk.grid.largest_within, the advice of a budget refusal: the grid it names has at most
+    the cap's stages and one more stage asked has more; None when the breaks alone are more."""
+    from core.jerk import grid as grids
+
+    r_ref = np.linspace(0.0, 2.0, 401)
+    t_ref = np.sqrt(r_ref)  # slow at the start: the timed grid is dense there
+    breaks = np.linspace(0.0, 2.0, 41)
+    ramps = (1e-3, None)
+    least = grids.timed_grid(r_ref, t_ref, 1, breaks, ramps).size - 1
+    assert grids.largest_within(r_ref, t_ref, least - 1, 500, breaks, ramps) is None
+    for cap in (least, least + 37, 300):
+        n = grids.largest_within(r_ref, t_ref, cap, 500, breaks, ramps)
+        assert grids.timed_grid(r_ref, t_ref, n, breaks, ramps).size - 1 <= cap
+        assert grids.timed_grid(r_ref, t_ref, n + 1, breaks, ramps).size - 1 > cap
+
+
+def test_a_budget_refusal_on_200_waypoints_gives_advice_that_can_be_followed(panda):
+    """On 200 waypoints every break and piece middle is a node (~500 stages at least): a refusal
+    that names a gridpoints the grid cannot take cannot be followed (before: "gridpoints <= 96"
+    here, 137 in the review). With the service's default budget (0.8 x 10 s; predicted ~25 s):
+    fewer waypoints, a larger jerk limit, no jerk limit or more time, and no gridpoints."""
+    path = JointPath(polyline(200, panda.position_lower, panda.position_upper, seed=0), interpolation="blended")
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    with pytest.raises(BudgetExceeded) as err:
+        time_optimal_jerk(path, limits, panda, budget_s=8.0)
+    message, details = str(err.value), err.value.details
+    assert err.value.field == ("gridpoints",) and details["budget"] == "time"
+    for advice in ("fewer waypoints", "a larger limits.jerk", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
+        assert advice in message
+    if "predicted_s" in details:  # (out of time in the pilot on a slow machine: no prediction, no advice)
+        assert details["least_stages"] > details["stages_that_fit"]  # the grid's least is over what fits
+        assert details["suggested_gridpoints"] is None and "gridpoints <=" not in message
+        assert f"at least {details['least_stages']} stages" in message
+
+
+def test_a_start_speed_the_zero_acceleration_start_cannot_follow_names_start_path_velocity():
+    """A curved start at 0.58 of TOPP-RA's admissible 0.5844: the motion must slow down at once, which
+    a start at path acceleration 0 cannot within the jerk limit (before 89d7b02 it answered with a
+    step to s_ddot = 0.40 at t = 0). The refusal names start_path_velocity (a 422 solver-failed
+    there, not at limits.jerk); 0.55 answers at zero path acceleration."""
+    path = JointPath(np.array([[0.0, 0.0], [0.2, 0.4], [0.0, 0.8], [-0.5, 0.3]]))
+    limits = Limits.create(2, velocity=2.0, acceleration=1.0, jerk=20.0)
+
+    def problem(speed):
+        return pipeline.TrajectoryProblem(path, limits, ("j0", "j1"), start_path_velocity=speed)
+
+    with pytest.raises(SolverFailed) as err:
+        pipeline.solve(problem(0.58))
+    assert err.value.field == ("start_path_velocity",) and "lower start_path_velocity" in str(err.value)
+    answered = pipeline.solve(problem(0.55))
+    assert answered.check.feasible and answered.trajectory.s_ddot[0] == 0.0
