@@ -169,7 +169,9 @@ def test_a_solve_predicted_over_the_budget_is_a_422_before_it_runs(small_pool_cl
     """The small pool's budget is 0.1 s: building and solving a 200-stage Panda problem takes
     seconds. Before, the pool's timeout answered 504 after the whole budget and replaced the worker;
     now core.optimal.cost predicts it before any solve: a 422 cap-exceeded at /gridpoints with the
-    predicted time and what to change, and the same worker answers the next request at once."""
+    predicted time and what to change, and no worker is replaced (a next request's 200 within the
+    0.1 s budget said so before, but a loaded machine can take longer than that for any solve)."""
+    restarts_before = restarts(small_pool_client)
     t0 = time.perf_counter()
     body = problem(post(small_pool_client, {**PANDA, "objective": "jerk", "gridpoints": 201}), "/gridpoints",
                    "cap-exceeded")
@@ -177,7 +179,15 @@ def test_a_solve_predicted_over_the_budget_is_a_422_before_it_runs(small_pool_cl
     details = body["details"]
     assert details["budget"] == "time" and details["time_budget_s"] == 0.1 and details["predicted_s"] > 0.05
     assert "predicted to take" in body["detail"] and "TOPP_SOLVE_TIMEOUT_S" in body["detail"]
-    assert post(small_pool_client, {"waypoints": [[0.0], [1.0]], "limits": {"velocity": 1.0}}).status_code == 200
+    assert restarts(small_pool_client) == restarts_before
+
+
+def restarts(client) -> float:
+    """The pool's count of workers replaced after a timeout or crash, from /metrics."""
+    for line in client.get("/metrics").text.splitlines():
+        if line.startswith("topp_pool_worker_restarts "):
+            return float(line.split()[1])
+    raise AssertionError("/metrics has no topp_pool_worker_restarts")
 
 
 @pytest.mark.parametrize("objective", ["jerk", "energy"])
