@@ -340,7 +340,9 @@ def test_the_sequential_lp_stops_at_its_deadline(panda):
         t0 = time.perf_counter()
         with pytest.raises(BudgetExceeded) as err:
             scp.solve(model, z0, margins, deadline=Deadline.after(seconds))
-        assert time.perf_counter() - t0 < seconds + 0.5
+        # HiGHS reads its clock between simplex iterations: 0.2-0.26 s over with the machine's other
+        # core busy; the solve without a deadline runs ~40 LPs of ~0.5 s.
+        assert time.perf_counter() - t0 < seconds + 1.0
         assert err.value.field == ("gridpoints",) and err.value.details["budget"] == "time"
         assert err.value.details["time_budget_s"] == seconds and "TOPP_SOLVE_TIMEOUT_S" in str(err.value)
 
