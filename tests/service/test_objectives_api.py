@@ -11,11 +11,14 @@ import time
 
 import numpy as np
 import pytest
+from fastapi.testclient import TestClient
 from scipy.spatial.transform import Rotation
 from test_cartesian_api import PANDA_Q0, frame_pose, pose
 
 from core import robots
 from schemas.trajectories import TrajectoryResponse
+from service.app import create_app
+from service.settings import Settings
 
 PROBLEM = "application/problem+json"
 P0 = [0, 0, 0, -1.5, 0, 1.5, 0]
@@ -165,21 +168,29 @@ def test_ur5_short_moves_without_acceleration_limits(client, objective, step):
     assert data["duration"] == pytest.approx(1.5 * data["minimum_time"], rel=1e-9)
 
 
-def test_a_solve_predicted_over_the_budget_is_a_422_before_it_runs(small_pool_client):
-    """The small pool's budget is 0.1 s: building and solving a 200-stage Panda problem takes
-    seconds. Before, the pool's timeout answered 504 after the whole budget and replaced the worker;
-    now core.optimal.cost predicts it before any solve: a 422 cap-exceeded at /gridpoints with the
-    predicted time and what to change, and no worker is replaced (a next request's 200 within the
-    0.1 s budget said so before, but a loaded machine can take longer than that for any solve)."""
-    restarts_before = restarts(small_pool_client)
+@pytest.fixture(scope="module")
+def one_second_client():
+    """One worker with a 1 s budget: long for a refusal (~0.03 s), short for the solves refused."""
+    settings = Settings(workers=1, max_queue=0, solve_timeout_s=1.0)
+    with TestClient(create_app(settings), raise_server_exceptions=False) as client:
+        yield client
+
+
+def test_a_solve_predicted_over_the_budget_is_a_422_before_it_runs(one_second_client):
+    """Building and solving a 400-stage Panda problem takes seconds (predicted 6 s here). Before,
+    the pool's timeout answered 504 after the whole budget and replaced the worker; now
+    core.optimal.cost predicts it before any solve: a 422 cap-exceeded at /gridpoints with the
+    predicted time and what to change, and no worker is replaced. (With the small pool's 0.1 s
+    budget, the refusal itself missed it on a loaded machine: a 504.)"""
+    client = one_second_client
+    restarts_before = restarts(client)
     t0 = time.perf_counter()
-    body = problem(post(small_pool_client, {**PANDA, "objective": "jerk", "gridpoints": 201}), "/gridpoints",
-                   "cap-exceeded")
-    assert time.perf_counter() - t0 < 2.0
+    body = problem(post(client, {**PANDA, "objective": "jerk", "gridpoints": 401}), "/gridpoints", "cap-exceeded")
+    assert time.perf_counter() - t0 < 1.0
     details = body["details"]
-    assert details["budget"] == "time" and details["time_budget_s"] == 0.1 and details["predicted_s"] > 0.05
+    assert details["budget"] == "time" and details["time_budget_s"] == 1.0 and details["predicted_s"] > 1.0
     assert "predicted to take" in body["detail"] and "TOPP_SOLVE_TIMEOUT_S" in body["detail"]
-    assert restarts(small_pool_client) == restarts_before
+    assert restarts(client) == restarts_before
 
 
 def restarts(client) -> float:
