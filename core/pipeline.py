@@ -17,6 +17,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import optimize
 
 from . import cartesian, jerk, optimal, paths, robots, topp, verify
 from . import waypoints as waypoints_
@@ -132,9 +133,9 @@ class FrameTrack:
 
 @dataclass(frozen=True)
 class PathDeviation:
-    """The largest Euclidean joint-space distance (rad) of the motion, on the dense check's samples,
-    from the polyline through the waypoints: the segment (waypoints k -> k + 1) nearest the worst
-    point, and its path position s and time (s)."""
+    """The largest Euclidean joint-space distance (rad) of the motion from the polyline through the
+    waypoints (measured on the path, which the motion follows): the segment (waypoints k -> k + 1)
+    nearest the worst point, and its path position s and time (s)."""
 
     max: float
     segment: int
@@ -211,7 +212,7 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
     check_times = report.times  # the dense check's samples: measured on, not evaluated again
     deviation = cartesian.tracking(plan, trajectory, check_times) if plan is not None else None
     path_deviation = (
-        _path_deviation(problem, trajectory, check_times, report.positions) if problem.polyline is not None else None
+        _path_deviation(problem, trajectory) if problem.polyline is not None else None
     )
     verify_ms = (time.perf_counter() - t_verify) * 1e3
     if deviation is not None:
@@ -250,19 +251,33 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
 
 
 DEVIATION_FLOOR = 1e-12  # rad: below it a path is on its polyline (where the largest is, is rounding)
+DEVIATION_SAMPLES = 64  # per path piece, before the largest distance is refined
 
 
-def _path_deviation(
-    problem: TrajectoryProblem, trajectory: Trajectory, times: np.ndarray, q: np.ndarray
-) -> PathDeviation:
-    """``PathDeviation`` of the positions q (K, n) of ``trajectory`` at times (K,)."""
-    s = trajectory.timing.at_time(times)[0]
-    distance, segment, k = paths.polyline_deviation_along(problem.polyline, problem.path.knots, q, s)
+def _path_deviation(problem: TrajectoryProblem, trajectory: Trajectory) -> PathDeviation:
+    """``PathDeviation`` of ``trajectory``. Its positions are the path's, so the distance is
+    measured on the path: DEVIATION_SAMPLES points per piece, then the largest refined by a bounded
+    scalar search between its neighbours (it was measured on the dense check's samples, about 10
+    per grid stage: 405,000 on a 400-waypoint path, 0.1-0.3 s, not refined)."""
+    path, polyline = problem.path, problem.polyline
+    breaks = path.breaks
+    steps = np.arange(DEVIATION_SAMPLES) / DEVIATION_SAMPLES
+    s = np.append((breaks[:-1, None] + np.diff(breaks)[:, None] * steps).ravel(), breaks[-1])
+    distance, segment, k = paths.polyline_deviation_along(polyline, path.knots, path(s), s)
     if distance <= DEVIATION_FLOOR:
-        return PathDeviation(0.0, 0, float(s[0]), float(times[0]))
+        return PathDeviation(0.0, 0, float(s[0]), 0.0)
+    refined = optimize.minimize_scalar(
+        lambda at: -paths.polyline_deviation(polyline, path(np.array([at]))).distance,
+        bounds=(s[max(k - 1, 0)], s[min(k + 1, s.size - 1)]), method="bounded",
+        options={"xatol": 1e-10 * path.length},
+    )
+    s_max = float(s[k])
+    if -refined.fun > distance:
+        s_max = float(refined.x)
+        distance, segment, _ = paths.polyline_deviation(polyline, path(np.array([s_max])))
     if problem.waypoint_index is not None:  # in the given waypoints' numbering: the last copy of its start
         segment = int(np.searchsorted(problem.waypoint_index, segment + 1)) - 1
-    return PathDeviation(float(distance), int(segment), float(s[k]), float(times[k]))
+    return PathDeviation(float(distance), int(segment), s_max, float(trajectory.timing.time_at(np.array([s_max]))[0]))
 
 
 def _check_path_tolerance(deviation: PathDeviation, tolerance: float, interpolation: str) -> None:

@@ -464,3 +464,32 @@ def test_blended_input_errors():
         assert _field_of(waypoints=WAYPOINTS, interpolation="blended", path_tolerance=bad) == ("path_tolerance",)
     assert _field_of(waypoints=WAYPOINTS, interpolation="cubic", path_tolerance=0.01) == ("path_tolerance",)
     assert JointPath(WAYPOINTS, interpolation="blended").path_tolerance == DEFAULT_PATH_TOLERANCE
+
+
+@pytest.mark.parametrize("interpolation", ["cubic", "blended", "quintic"])
+def test_the_answers_path_deviation_is_the_paths_largest_distance_from_the_polyline(interpolation):
+    """core.pipeline measures path_deviation on the path (the motion follows it), a few points per
+    piece refined by a scalar search: the largest distance from the polyline that 2,000 points per
+    piece find, or a little more (their spacing misses the peak), never less; its time is when the
+    trajectory is there."""
+    from core import pipeline
+    from core.limits import Limits
+    from core.waypoints import planner_path
+
+    rng = np.random.default_rng(3)
+    waypoints = np.cumsum(rng.uniform(-0.4, 0.4, (12, 3)), axis=0)
+    planned = planner_path(waypoints, None, interpolation, None, ("a", "b", "c"))
+    limits = Limits.create(3, velocity=1.0, acceleration=2.0)
+    problem = pipeline.TrajectoryProblem(planned.path, limits, ("a", "b", "c"), polyline=planned.polyline,
+                                         waypoint_index=planned.index)
+    solution = pipeline.solve(problem)
+    deviation = solution.path_deviation
+    breaks = planned.path.breaks
+    s = np.unique(np.concatenate([np.linspace(a, b, 2001) for a, b in zip(breaks[:-1], breaks[1:], strict=True)]))
+    brute = polyline_deviation(planned.polyline, planned.path(s)).distance
+    # At least what the dense sampling finds, and a distance of a point of the path (so at most the
+    # true largest, which 2,000 points per piece miss by ~1e-8 here).
+    assert brute <= deviation.max <= brute + 1e-6
+    assert polyline_deviation(planned.polyline, planned.path(np.array([deviation.s]))).distance == deviation.max
+    position = solution.trajectory.evaluate(np.array([deviation.time])).positions[0]
+    np.testing.assert_allclose(position, planned.path(np.array([deviation.s]))[0], atol=1e-9)
