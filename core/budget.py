@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from .errors import BudgetExceeded
+from .errors import BudgetExceeded, OutOfTime
 from .trajectory import Sampling, sample_times
 
 # Per sample a joint carries 5 values (position ... torque); a frame pose 7 (xyz, quaternion).
@@ -96,9 +96,14 @@ class Deadline:
         """Seconds left (<= 0: past it)."""
         return self.end - time.perf_counter()
 
-    def exceeded(self, message: str, field: tuple = ("gridpoints",), **details) -> BudgetExceeded:
-        """The error of a solve out of its time (``message`` says what ran out and what to change)."""
-        return BudgetExceeded(message, field=field, budget="time", time_budget_s=self.budget_s, **details)
+    def exceeded(self, message: str, field: tuple, **details) -> OutOfTime:
+        """The error of a solve out of its time (``message`` says what ran out and what to change,
+        ``field`` what to change first)."""
+        return OutOfTime(message, field=field, budget="time", time_budget_s=self.budget_s, **details)
+
+    def before(self, seconds: float) -> Deadline:
+        """This deadline ``seconds`` earlier: for a step that must leave that much to the steps after it."""
+        return Deadline(self.end - seconds, self.budget_s)
 
 
 DEFAULT_BUDGET = Budget()  # the default of core's solve functions (frozen: one shared instance is safe)

@@ -58,3 +58,9 @@ class SolverFailed(ToppError):
 
 class BudgetExceeded(ToppError):
     """A size or time budget was exceeded (``details["budget"]`` names it, with the value)."""
+
+
+class OutOfTime(BudgetExceeded):
+    """A solve that ran out of its time budget while running (``core.budget.Deadline``), where a
+    ``BudgetExceeded`` of budget "time" is one predicted before it runs: the same request may fit
+    on a less loaded machine, so the service answers it as the pool's own timeout (504)."""

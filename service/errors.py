@@ -21,7 +21,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed, ToppError
+from core.errors import BudgetExceeded, Infeasible, InvalidInput, OutOfTime, SolverFailed, ToppError
 from schemas.batch import BatchRequest
 from schemas.common import did_you_mean
 from schemas.profiles import ProfileRequest
@@ -52,6 +52,8 @@ PROBLEMS: list[tuple[type[Exception], int, str, str]] = [
     (Infeasible, 422, "infeasible", "No trajectory satisfies the limits"),
     (InvalidInput, 422, "invalid-input", "Invalid input"),
     (SolverFailed, 422, "solver-failed", "The solver did not converge"),
+    # Ran out of time while solving (not predicted to): as the pool's timeout, but the worker lives on.
+    (OutOfTime, 504, "solve-timeout", "The solve exceeded its time budget"),
     (BudgetExceeded, 422, "cap-exceeded", "Request exceeds a service cap"),
     (PoolSaturated, 503, "saturated", "All solver workers are busy"),
     (SolveTimeout, 504, "solve-timeout", "The solve exceeded its time budget"),

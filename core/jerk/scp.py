@@ -101,7 +101,7 @@ def _out_of_time(model: Model, deadline: Deadline) -> BudgetExceeded:
     return deadline.exceeded(
         f"the jerk-limited minimum time ran out of its time budget of {deadline.budget_s:g} s in its LPs on "
         f"{model.N} stages: use fewer waypoints, a larger limits.jerk, no limits.jerk, or a larger time budget "
-        "(TOPP_SOLVE_TIMEOUT_S)", stages=model.N)
+        "(TOPP_SOLVE_TIMEOUT_S)", field=("gridpoints",), stages=model.N)
 
 
 def _lp_seconds(model: Model, deadline: Deadline | None) -> float | None:

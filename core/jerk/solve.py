@@ -155,9 +155,11 @@ class Run:
         return x, np.concatenate([xn, an])
 
     def solve(self, m: Model, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS, delta=scp.DELTA0,
-              tolerance=scp.TOLERANCE):
+              tolerance=scp.TOLERANCE, reserve: float = 0.0):
+        """scp.solve on ``m`` within the run's deadline less ``reserve`` seconds (kept for later steps)."""
         margins = margins or {q: np.full(m.N, v) for q, v in MARGINS.items()}
-        out = scp.solve(m, z0, margins, iterations, delta, tolerance, deadline=self.deadline)
+        deadline = self.deadline.before(reserve) if self.deadline is not None else None
+        out = scp.solve(m, z0, margins, iterations, delta, tolerance, deadline=deadline)
         self.solves.append((m.N + 1, out.duration))
         self.lp_seconds += out.lp_seconds
         self.lp_iterations += out.lps
@@ -282,8 +284,12 @@ def time_optimal_jerk(
         model_excess = float("nan")  # no time for the estimate's coarse solve: the answer, unconverged
     else:
         _, z0 = run.carried(fine, sol_f.z, coarse, 0.0)
+        # The optional solves (this estimate, the refinements) leave one round's time to the rounds
+        # that tighten the margins: a slower solve than predicted ends as an unconverged answer,
+        # not as the rounds' refusal.
+        reserve = per_lp.seconds(fine.N, ROUND_ITERATIONS)
         try:
-            sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS, delta=WARM_DELTA)
+            sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS, delta=WARM_DELTA, reserve=reserve)
         except BudgetExceeded:  # out of time in the estimate's LPs: the answer, unconverged
             model_excess = float("nan")
         else:
@@ -301,7 +307,7 @@ def time_optimal_jerk(
         finer = run.model(grids.timed_grid(fine.r, t_fine, N, run.nodes, run.ramps))
         _, z0 = run.carried(fine, sol_f.z, finer, 0.0)
         try:
-            sol_n = run.solve(finer, z0, delta=WARM_DELTA)
+            sol_n = run.solve(finer, z0, delta=WARM_DELTA, reserve=per_lp.seconds(finer.N, ROUND_ITERATIONS))
         except BudgetExceeded:  # out of time on the finer grid: the fine grid's answer stands
             break
         # the estimate from this pair: the last fine grid is the coarse one (about half the stages)

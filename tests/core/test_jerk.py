@@ -17,7 +17,7 @@ import ruckig
 
 from core import pipeline, robots, topp, verify
 from core.budget import Deadline
-from core.errors import BudgetExceeded, SolverFailed
+from core.errors import BudgetExceeded, OutOfTime, SolverFailed
 from core.jerk import time_optimal_jerk
 from core.jerk.solve import LP_GROWTH, LpCost
 from core.limits import Limits
@@ -345,6 +345,7 @@ def test_the_sequential_lp_stops_at_its_deadline(panda):
         assert time.perf_counter() - t0 < seconds + 1.0
         assert err.value.field == ("gridpoints",) and err.value.details["budget"] == "time"
         assert err.value.details["time_budget_s"] == seconds and "TOPP_SOLVE_TIMEOUT_S" in str(err.value)
+        assert isinstance(err.value, OutOfTime)  # run out, not predicted: the service's 504
 
 
 def ruckig_line_duration(limits: Limits, line: np.ndarray, start_speed: float, end_speed: float) -> float:

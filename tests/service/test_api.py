@@ -835,6 +835,21 @@ def test_pool_errors_map_to_problems():
     assert crashed.status_code == 422 and json.loads(crashed.body)["type"].endswith("solver-crashed")
 
 
+def test_a_solve_out_of_time_is_a_504_and_a_predicted_one_a_422():
+    """A Deadline that ran out inside a solve (core.errors.OutOfTime) may fit on a less loaded
+    machine: the pool's own 504; a solve predicted over the budget before it runs cannot: 422."""
+    from core.budget import Deadline
+    from core.errors import BudgetExceeded
+    from service.errors import domain_problem
+
+    ran_out = domain_problem(Deadline.after(0.1).exceeded("out of time", field=("gridpoints",)), None)
+    body = json.loads(ran_out.body)
+    assert ran_out.status_code == 504 and body["type"].endswith("solve-timeout") and body["pointer"] == "/gridpoints"
+    assert body["details"] == {"budget": "time", "time_budget_s": 0.1}
+    predicted = domain_problem(BudgetExceeded("predicted 3 s", field=("gridpoints",), budget="time"), None)
+    assert predicted.status_code == 422 and json.loads(predicted.body)["type"].endswith("cap-exceeded")
+
+
 @pytest.mark.parametrize(
     "accept, ros",
     [("application/x-ros-joint-trajectory+json", True), ("application/x-ros-joint-trajectory+json;q=0", False),
