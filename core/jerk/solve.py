@@ -42,7 +42,7 @@ import numpy as np
 
 from .. import verify
 from ..budget import Deadline
-from ..errors import BudgetExceeded, InvalidInput, SolverFailed
+from ..errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed
 from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
 from ..topp import time_optimal
@@ -230,6 +230,7 @@ def time_optimal_jerk(
         path, limits, robot if limits.torque is not None else None, start_path_velocity=start_path_velocity,
         end_path_velocity=end_path_velocity, joint_names=joint_names,
     ).trajectory
+    check_moving_ends(path, limits, robot, start_path_velocity, end_path_velocity, joint_names)
     deadline = None if budget_s is None else Deadline.after(budget_s, started)
     run = Run(path, limits, robot, topp, start_path_velocity, end_path_velocity, deadline)
     pieces = path.breaks.size - 1
@@ -349,6 +350,52 @@ def time_optimal_jerk(
                       run.lp_iterations, run.lp_seconds, report)
 
 
+def check_moving_ends(path: JointPath, limits: Limits, robot, sd_start: float, sd_end: float,
+                      joint_names: tuple[str, ...] | None = None) -> None:
+    """Refuse a moving end whose speed the limits do not allow at path acceleration 0 (a jerk limit
+    allows no step of acceleration, so the motion there continues at constant path speed): joint
+    accelerations q'' s_dot^2, torques c s_dot^2 + g (m s_ddot drops out) and speeds q' s_dot, and a
+    frame speed limit, at the end's path position. ``Infeasible`` naming the end's field, the limit,
+    the joint and the largest admissible speed. (TOPP-RA, whose path acceleration is free there,
+    allows more: just under its largest end speed a curved path must change speed at once.)"""
+    names = joint_names or tuple(f"joint {j}" for j in range(path.dof))
+    for name, speed, s in (("start_path_velocity", sd_start, path.interval[0]),
+                           ("end_path_velocity", sd_end, path.interval[1])):
+        if speed == 0.0:
+            continue
+        at = np.array([s])
+        q, dq, ddq = path(at, 0), path(at, 1), path(at, 2)
+        # each row: (kind, joint or None, largest x = s_dot^2 it allows)
+        rows = []
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if limits.acceleration is not None:
+                rows += [("acceleration", j, x) for j, x in enumerate(limits.acceleration / np.abs(ddq[0]))]
+            if limits.velocity is not None:
+                rows += [("velocity", j, x) for j, x in enumerate((limits.velocity / np.abs(dq[0])) ** 2)]
+            if limits.torque is not None and robot is not None:
+                _, c, g = (v[0] for v in robot.path_dynamics(q, dq, ddq))
+                room = limits.torque - np.sign(c) * g  # |c x + g| <= tau, x >= 0: x <= (tau - sign(c) g) / |c|
+                rows += [("torque", j, x) for j, x in enumerate(np.where(c != 0.0, room / np.abs(c), np.inf))]
+            if limits.cartesian is not None:
+                rows.append(("cartesian", None, float(limits.cartesian.x_bound(q, dq)[0])))
+        finite = [r for r in rows if np.isfinite(r[2])]
+        if not finite:
+            continue
+        kind, joint, x_max = min(finite, key=lambda r: r[2])
+        if speed * speed <= x_max * (1.0 + 1e-9):
+            continue
+        end = "start" if name.startswith("start") else "end"
+        whose = f"the {kind} limit of {names[joint]}" if joint is not None else f"the frame speed limit of {kind}"
+        raise Infeasible(
+            f"{name} {speed:g} is more than the {np.sqrt(max(x_max, 0.0)):.6g} a jerk-limited motion can "
+            f"{end} with: with limits.jerk the path acceleration there is 0 (no step of acceleration; a "
+            f"constant-speed motion continued), and at that speed {whose} is reached at the path's {end}: use "
+            f"a lower {name}",
+            field=(name,), limit=kind, joint=None if joint is None else names[joint], s=float(s),
+            value=float(speed), bound=float(np.sqrt(max(x_max, 0.0))),
+        )
+
+
 def _first_iterate(run: Run, pilot: Model, bound: np.ndarray, deadline: Deadline | None, sd_start: float,
                    sd_end: float) -> np.ndarray:
     """scp.start on the pilot. Where its LP is infeasible with a moving end and feasible with that end
@@ -376,9 +423,9 @@ def _first_iterate(run: Run, pilot: Model, bound: np.ndarray, deadline: Deadline
             end = "start" if name.startswith("start") else "end"
             raise SolverFailed(
                 f"no jerk-limited motion was found with {name} {speed:g}: at the path's {end} the path "
-                "acceleration is 0 (a constant-speed motion continued), and the first LP, which must change the "
-                f"speed from there within limits.jerk, has no solution, while at rest at the {end} it has: use a "
-                f"lower {name}", field=(name,), status="lp-Infeasible", value=float(speed),
+                "acceleration is 0 (a constant-speed motion continued), and from there the solver found no way to "
+                f"change the speed within limits.jerk, where from rest at the {end} it did: use a lower {name}",
+                field=(name,), status="lp-Infeasible", value=float(speed),
             ) from None
         raise
 

@@ -17,7 +17,7 @@ import ruckig
 
 from core import pipeline, robots, topp, verify
 from core.budget import Deadline
-from core.errors import BudgetExceeded, OutOfTime, SolverFailed
+from core.errors import BudgetExceeded, Infeasible, OutOfTime, SolverFailed
 from core.jerk import time_optimal_jerk
 from core.jerk.solve import LP_GROWTH, LpCost
 from core.limits import Limits
@@ -448,19 +448,29 @@ def test_a_budget_refusal_on_200_waypoints_gives_advice_that_can_be_followed(pan
         assert f"at least {details['least_stages']} stages" in message
 
 
-def test_a_start_speed_the_zero_acceleration_start_cannot_follow_names_start_path_velocity():
-    """A curved start at 0.58 of TOPP-RA's admissible 0.5844: the motion must slow down at once, which
-    a start at path acceleration 0 cannot within the jerk limit (before 89d7b02 it answered with a
-    step to s_ddot = 0.40 at t = 0). The refusal names start_path_velocity (a 422 solver-failed
-    there, not at limits.jerk); 0.55 answers at zero path acceleration."""
+@pytest.mark.parametrize("end", ["start", "end"])
+def test_a_moving_end_faster_than_zero_path_acceleration_allows_is_infeasible_at_its_field(end):
+    """With limits.jerk a moving end has path acceleration 0, where the joint accelerations are
+    q'' s_dot^2: above sqrt(A / |q''_j|) (0.5506 at this curved path's start, 0.4082 at its end,
+    below TOPP-RA's admissible 0.5844 at the start, whose path acceleration is free) no motion
+    exists. The refusal is Infeasible at that end's field, naming the acceleration limit and the
+    exact bound (before: a solver-failed from the first LP, worded as a jerk problem); just under
+    the bound the answer is feasible at zero path acceleration (before 89d7b02, 0.58 answered with a
+    step to s_ddot = 0.40 at t = 0)."""
     path = JointPath(np.array([[0.0, 0.0], [0.2, 0.4], [0.0, 0.8], [-0.5, 0.3]]))
     limits = Limits.create(2, velocity=2.0, acceleration=1.0, jerk=20.0)
+    s = path.interval[0] if end == "start" else path.interval[1]
+    bound = float(np.sqrt(1.0 / np.abs(path(np.array([s]), 2)[0]).max()))
+    name = f"{end}_path_velocity"
 
     def problem(speed):
-        return pipeline.TrajectoryProblem(path, limits, ("j0", "j1"), start_path_velocity=speed)
+        return pipeline.TrajectoryProblem(path, limits, ("j0", "j1"), **{name: speed})
 
-    with pytest.raises(SolverFailed) as err:
-        pipeline.solve(problem(0.58))
-    assert err.value.field == ("start_path_velocity",) and "lower start_path_velocity" in str(err.value)
-    answered = pipeline.solve(problem(0.55))
-    assert answered.check.feasible and answered.trajectory.s_ddot[0] == 0.0
+    with pytest.raises(Infeasible) as err:
+        pipeline.solve(problem(1.001 * bound))
+    assert err.value.field == (name,) and f"lower {name}" in str(err.value)
+    details = err.value.details
+    assert details["limit"] == "acceleration" and details["bound"] == pytest.approx(bound, rel=1e-12)
+    answered = pipeline.solve(problem(0.999 * bound))
+    index = 0 if end == "start" else -1
+    assert answered.check.feasible and answered.trajectory.s_ddot[index] == 0.0
