@@ -218,9 +218,12 @@ def time_optimal_jerk(
     path with corners (core.optimal handles those) or without ``limits.jerk``, and core.topp's
     errors where even the jerk-free problem has no solution. ``budget_s``: wall seconds the call
     may take (None: unbounded); ``BudgetExceeded`` (at ``gridpoints``, with the predicted time and
-    the stages that fit) when the pilot's LPs predict more, or when the dense check's rounds run out
-    of it; the coarse solve of the estimate is left out when it would not fit (``estimated_excess``
-    NaN, not converged)."""
+    the stages that fit) when the pilot's LPs predict more, or the dense check's rounds would not
+    fit; ``OutOfTime`` when an LP of the pilot, the fine solve or a round runs out of it (every LP
+    gets what is left). The estimate's coarse solve and the refinements are left out when they
+    would not fit, and stop early, keeping a round's time, when they run out: the answer stands
+    (``estimated_excess`` NaN, not converged). A moving end faster than path acceleration 0 allows
+    is ``Infeasible`` (``check_moving_ends``)."""
     started = time.perf_counter()
     if limits.jerk is None:
         raise InvalidInput("the jerk-limited minimum time needs limits.jerk", field=("limits", "jerk"))
