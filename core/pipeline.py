@@ -251,17 +251,21 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
 
 
 DEVIATION_FLOOR = 1e-12  # rad: below it a path is on its polyline (where the largest is, is rounding)
-DEVIATION_SAMPLES = 64  # per path piece, before the largest distance is refined
+# Points per path piece before the largest distance is refined: 64, fewer (down to 8) where the
+# pieces are many, so that a path of thousands of short pieces is measured on ~20,000 points.
+DEVIATION_SAMPLES = 64
+DEVIATION_POINTS = 20_000
 
 
 def _path_deviation(problem: TrajectoryProblem, trajectory: Trajectory) -> PathDeviation:
     """``PathDeviation`` of ``trajectory``. Its positions are the path's, so the distance is
-    measured on the path: DEVIATION_SAMPLES points per piece, then the largest refined by a bounded
-    scalar search between its neighbours (it was measured on the dense check's samples, about 10
-    per grid stage: 405,000 on a 400-waypoint path, 0.1-0.3 s, not refined)."""
+    measured on the path: DEVIATION_SAMPLES points per piece (fewer on many pieces), then the
+    largest refined by a bounded scalar search between its neighbours (it was measured on the
+    dense check's samples, about 10 per grid stage: 405,000 on a 400-waypoint path, 0.1-0.3 s)."""
     path, polyline = problem.path, problem.polyline
     breaks = path.breaks
-    steps = np.arange(DEVIATION_SAMPLES) / DEVIATION_SAMPLES
+    per_piece = int(np.clip(DEVIATION_POINTS // (breaks.size - 1), 8, DEVIATION_SAMPLES))
+    steps = np.arange(per_piece) / per_piece
     s = np.append((breaks[:-1, None] + np.diff(breaks)[:, None] * steps).ravel(), breaks[-1])
     distance, segment, k = paths.polyline_deviation_along(polyline, path.knots, path(s), s)
     if distance <= DEVIATION_FLOOR:

@@ -42,7 +42,7 @@ import numpy as np
 
 from .. import verify
 from ..budget import Deadline
-from ..errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed
+from ..errors import BudgetExceeded, Infeasible, InvalidInput, OutOfTime, SolverFailed
 from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
 from ..topp import time_optimal
@@ -294,7 +294,7 @@ def time_optimal_jerk(
         reserve = per_lp.seconds(fine.N, ROUND_ITERATIONS)
         try:
             sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS, delta=WARM_DELTA, reserve=reserve)
-        except BudgetExceeded:  # out of time in the estimate's LPs: the answer, unconverged
+        except OutOfTime:  # out of time in the estimate's LPs: the answer, unconverged
             model_excess = float("nan")
         else:
             solved.append(sol_c)
@@ -312,7 +312,7 @@ def time_optimal_jerk(
         _, z0 = run.carried(fine, sol_f.z, finer, 0.0)
         try:
             sol_n = run.solve(finer, z0, delta=WARM_DELTA, reserve=per_lp.seconds(finer.N, ROUND_ITERATIONS))
-        except BudgetExceeded:  # out of time on the finer grid: the fine grid's answer stands
+        except OutOfTime:  # out of time on the finer grid: the fine grid's answer stands
             break
         # the estimate from this pair: the last fine grid is the coarse one (about half the stages)
         ratio = finer.N / fine.N
@@ -329,12 +329,12 @@ def time_optimal_jerk(
         logger.debug("jerk: dense check %s", report.max_ratio)
         if report.feasible:
             break
-        if budget_s is not None and time.perf_counter() - started + per_lp.seconds(fine.N, ROUND_ITERATIONS) > budget_s:
-            raise BudgetExceeded(
+        if run.deadline is not None and per_lp.seconds(fine.N, ROUND_ITERATIONS) > run.deadline.remaining():
+            raise run.deadline.exceeded(
                 f"the jerk-limited minimum time on {fine.N} stages ran out of its time budget of {budget_s:g} s while "
                 f"tightening its margins to pass the dense check ({report.max_ratio}): use fewer waypoints, a "
                 "larger limits.jerk, or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
-                field=("gridpoints",), budget="time", time_budget_s=budget_s, stages=fine.N,
+                field=("gridpoints",), stages=fine.N,
             )
         tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)
         sol_r = run.solve(fine, z, margins, iterations=ROUND_ITERATIONS, delta=ROUND_DELTA)
@@ -357,10 +357,11 @@ def check_moving_ends(path: JointPath, limits: Limits, robot, sd_start: float, s
                       joint_names: tuple[str, ...] | None = None) -> None:
     """Refuse a moving end whose speed the limits do not allow at path acceleration 0 (a jerk limit
     allows no step of acceleration, so the motion there continues at constant path speed): joint
-    accelerations q'' s_dot^2, torques c s_dot^2 + g (m s_ddot drops out) and speeds q' s_dot, and a
-    frame speed limit, at the end's path position. ``Infeasible`` naming the end's field, the limit,
-    the joint and the largest admissible speed. (TOPP-RA, whose path acceleration is free there,
-    allows more: just under its largest end speed a curved path must change speed at once.)"""
+    accelerations q'' s_dot^2 and torques c s_dot^2 + g (m s_ddot drops out) at the end's path
+    position. ``Infeasible`` naming the end's field, the limit, the joint and the largest admissible
+    speed. (The speed limits do not depend on the path acceleration: TOPP-RA's check of the
+    boundary speeds, which runs first, holds them. A torque that needs a least speed, |g| above
+    its limit at the end, is left to the solver.)"""
     names = joint_names or tuple(f"joint {j}" for j in range(path.dof))
     for name, speed, s in (("start_path_velocity", sd_start, path.interval[0]),
                            ("end_path_velocity", sd_end, path.interval[1])):
@@ -368,19 +369,14 @@ def check_moving_ends(path: JointPath, limits: Limits, robot, sd_start: float, s
             continue
         at = np.array([s])
         q, dq, ddq = path(at, 0), path(at, 1), path(at, 2)
-        # each row: (kind, joint or None, largest x = s_dot^2 it allows)
-        rows = []
+        rows = []  # (limit, joint, the largest x = s_dot^2 it allows)
         with np.errstate(divide="ignore", invalid="ignore"):
             if limits.acceleration is not None:
                 rows += [("acceleration", j, x) for j, x in enumerate(limits.acceleration / np.abs(ddq[0]))]
-            if limits.velocity is not None:
-                rows += [("velocity", j, x) for j, x in enumerate((limits.velocity / np.abs(dq[0])) ** 2)]
             if limits.torque is not None and robot is not None:
                 _, c, g = (v[0] for v in robot.path_dynamics(q, dq, ddq))
                 room = limits.torque - np.sign(c) * g  # |c x + g| <= tau, x >= 0: x <= (tau - sign(c) g) / |c|
                 rows += [("torque", j, x) for j, x in enumerate(np.where(c != 0.0, room / np.abs(c), np.inf))]
-            if limits.cartesian is not None:
-                rows.append(("cartesian", None, float(limits.cartesian.x_bound(q, dq)[0])))
         finite = [r for r in rows if np.isfinite(r[2])]
         if not finite:
             continue
@@ -388,14 +384,13 @@ def check_moving_ends(path: JointPath, limits: Limits, robot, sd_start: float, s
         if speed * speed <= x_max * (1.0 + 1e-9):
             continue
         end = "start" if name.startswith("start") else "end"
-        whose = f"the {kind} limit of {names[joint]}" if joint is not None else f"the frame speed limit of {kind}"
+        bound = float(np.sqrt(max(x_max, 0.0)))
         raise Infeasible(
-            f"{name} {speed:g} is more than the {np.sqrt(max(x_max, 0.0)):.6g} a jerk-limited motion can "
-            f"{end} with: with limits.jerk the path acceleration there is 0 (no step of acceleration; a "
-            f"constant-speed motion continued), and at that speed {whose} is reached at the path's {end}: use "
+            f"{name} {speed:g} is more than the {bound:.6g} a jerk-limited motion can {end} with: with "
+            f"limits.jerk the path acceleration there is 0 (no step of acceleration; a constant-speed motion "
+            f"continued), and faster the {kind} limit of {names[joint]} is exceeded at the path's {end}: use "
             f"a lower {name}",
-            field=(name,), limit=kind, joint=None if joint is None else names[joint], s=float(s),
-            value=float(speed), bound=float(np.sqrt(max(x_max, 0.0))),
+            field=(name,), limit=kind, joint=names[joint], s=float(s), value=float(speed), bound=bound,
         )
 
 

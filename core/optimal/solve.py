@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import SolverFailed
+from ..errors import OutOfTime, SolverFailed
 from .build import Nlp
 from .layout import Parameters, Units, Variables
 
@@ -94,10 +94,15 @@ class Solver:
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
         iters = int(stats.get("iter_count", 0))
+        if status in OUT_OF_TIME:  # ran out while solving: the same body may fit on a less loaded machine
+            raise OutOfTime(
+                f"IPOPT stopped with status {status} after {iters} iterations ({secs:.3g} s), out of the time "
+                "budget: no trajectory is returned. Use fewer gridpoints or waypoints, or a larger time budget "
+                "(TOPP_SOLVE_TIMEOUT_S)",
+                field=("gridpoints",), budget="time", status=status, iterations=iters,
+            )
         if status not in ACCEPTED:
-            advice = ("IPOPT ran out of the time budget: fewer gridpoints or waypoints, or a larger time budget "
-                      "(TOPP_SOLVE_TIMEOUT_S)" if status in OUT_OF_TIME else
-                      "Near the minimum time the smooth objectives need more stages than the default (gridpoints) "
+            advice = ("Near the minimum time the smooth objectives need more stages than the default (gridpoints) "
                       "or more time (duration, time_factor); a jerk limit far below what the path needs has the "
                       "same effect")
             raise SolverFailed(

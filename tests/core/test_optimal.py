@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from core import optimal, topp, verify
-from core.errors import BudgetExceeded, Infeasible, InvalidInput, SolverFailed
+from core.errors import BudgetExceeded, Infeasible, InvalidInput, OutOfTime, SolverFailed
 from core.limits import Limits
 from core.optimal import accuracy, build, cost, rounds, solve
 from core.optimal.figures import figures
@@ -452,10 +452,10 @@ def test_cpu_budget_stops_ipopt(monkeypatch):
         optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14, budget_s=1e-6)
     assert err.value.details["budget"] == "time"
     monkeypatch.setattr(cost, "SHARE", 1e12)
-    with pytest.raises(SolverFailed) as err:
+    with pytest.raises(OutOfTime) as err:  # ran out while solving: the service's 504, not a 422
         optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14, budget_s=1e-6)
     # the request's deadline (Tally.stop_at), or IPOPT's own caps per solve
-    assert err.value.details["status"] in solve.OUT_OF_TIME
+    assert err.value.details["status"] in solve.OUT_OF_TIME and err.value.field == ("gridpoints",)
     assert "time budget" in str(err.value)
 
 
@@ -468,7 +468,7 @@ def test_every_ipopt_solve_stops_at_the_requests_deadline(monkeypatch):
     problem = rounds.Problem.create(JointPath(LINE), FAR, None, "jerk", 2.0,
                                     topp.time_optimal(JointPath(LINE), FAR).trajectory, np.ones(2), 0.0, 0.0, 14,
                                     None)
-    with pytest.raises(SolverFailed) as err:
+    with pytest.raises(OutOfTime) as err:
         problem.solve(tally)
     assert err.value.details["status"] == "User_Requested_Stop" and "time budget" in str(err.value)
     assert optimal.optimise(JointPath(LINE), FAR, None, "jerk", duration=2.0, stages=14).trajectory is not None
