@@ -15,6 +15,8 @@ stage of length d longer than its ramp costs ~ sqrt(d / a), 5e-6 of the duration
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..topp import with_knots
@@ -31,11 +33,23 @@ def timed_grid(r_ref: np.ndarray, t_ref: np.ndarray, stages: int, breaks: np.nda
     increasing), with the ``breaks`` (r, both ends included) and, at the ends (``ramps``: the
     ramp length r_ramp at the start and at the end, None: none), geometric refinement. Returns
     the grid (N+1,) from 0 to R."""
-    R = float(breaks[-1])
+    timed = _timed(r_ref, t_ref, stages, float(breaks[-1]))
+    extra = end_refinement(timed, ramps)
+    return with_breaks(np.union1d(timed, extra) if extra.size else timed, breaks)
+
+
+def _timed(r_ref: np.ndarray, t_ref: np.ndarray, stages: int, R: float) -> np.ndarray:
     t = np.linspace(t_ref[0], t_ref[-1], stages + 1)
     grid = np.interp(t, t_ref, r_ref)
     grid[0], grid[-1] = 0.0, R
-    grid = np.unique(grid)
+    return np.unique(grid)
+
+
+def end_refinement(grid: np.ndarray, ramps: tuple[float | None, float | None]) -> np.ndarray:
+    """The nodes (sorted) that refine the ends of ``grid`` (0 to R): from ``END_FRACTION`` of the
+    ramp (at least ``END_FLOOR`` R) growing by ``END_GROWTH`` up to half the grid's end stage.
+    Their count grows as that stage does, so a grid asked for fewer stages can have more nodes."""
+    R = float(grid[-1])
     extra = []
     for side, ramp in enumerate(ramps):
         if ramp is None:
@@ -47,29 +61,45 @@ def timed_grid(r_ref: np.ndarray, t_ref: np.ndarray, stages: int, breaks: np.nda
             out.append(pos)
             d *= END_GROWTH
         extra.append(np.array(out) if side == 0 else R - np.array(out))
-    grid = np.union1d(grid, np.concatenate(extra)) if extra else grid
-    return with_breaks(grid, breaks)
+    return np.unique(np.concatenate(extra)) if extra else np.zeros(0)
 
 
-def largest_within(r_ref: np.ndarray, t_ref: np.ndarray, cap: int, most: int, breaks: np.ndarray,
-                   ramps: tuple[float | None, float | None]) -> int | None:
-    """The largest ``stages`` (at most ``most``) whose ``timed_grid`` has at most ``cap`` stages;
-    None when even one stage's has more (the breaks, and the nodes every grid has, are more than
-    ``cap``: then no stage count the caller asks for fits). Bisection: a grid's size does not
-    fall as ``stages`` grows (its timed nodes are a superset's at most a few nodes off)."""
+@dataclass(frozen=True)
+class Family:
+    """The grids of one path on one reference timing (r_ref, t_ref (M,), increasing), by the
+    ``stages`` asked: ``fine`` (``timed_grid`` with the ``nodes`` every grid has: the breaks and
+    piece middles) and its ``coarse`` subset (the ``breaks`` kept). A grid's size is not monotone
+    in the stages asked: fewer timed stages mean longer end stages and more end refinement (a
+    2-waypoint line at 50 rad/s^3: 1 asked -> 70 stages, 20 -> 42, 60 -> 68), and a timed node
+    near a node is dropped."""
 
-    def size(n: int) -> int:
-        return timed_grid(r_ref, t_ref, n, breaks, ramps).size - 1
+    r_ref: np.ndarray
+    t_ref: np.ndarray
+    nodes: np.ndarray
+    breaks: np.ndarray
+    ramps: tuple[float | None, float | None]
 
-    if most < 1 or size(1) > cap:
-        return None
-    lo, hi = 1, most  # size(lo) <= cap
-    if size(hi) <= cap:
-        return hi
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        lo, hi = (mid, hi) if size(mid) <= cap else (lo, mid)
-    return lo
+    def fine(self, stages: int) -> np.ndarray:
+        return timed_grid(self.r_ref, self.t_ref, stages, self.nodes, self.ramps)
+
+    def coarse(self, grid: np.ndarray) -> np.ndarray:
+        return coarse(grid, self.breaks)
+
+    def sizes(self, stages: int) -> tuple[int, int]:
+        """The stages of the fine grid asked for ``stages`` and of its coarse subset."""
+        grid = self.fine(stages)
+        return grid.size - 1, self.coarse(grid).size - 1
+
+    def refined(self, stages: int) -> int:
+        """How many of the fine grid's nodes (asked for ``stages``) refine its ends."""
+        extra = end_refinement(_timed(self.r_ref, self.t_ref, stages, float(self.nodes[-1])), self.ramps)
+        return int(np.isin(extra, self.fine(stages)).sum())
+
+    def at_least(self, stages: int) -> int:
+        """A lower bound on the fine grid's stages asked for ``stages``: its ``stages`` + 1 timed
+        nodes, of which each node of ``nodes`` drops at most its two neighbours (``with_breaks``;
+        up to timed nodes that round to one)."""
+        return stages - 2 * self.nodes.size
 
 
 def with_breaks(grid: np.ndarray, breaks: np.ndarray) -> np.ndarray:

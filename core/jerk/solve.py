@@ -252,26 +252,11 @@ def time_optimal_jerk(
     coarse = run.model(grids.coarse(fine_r, run.breaks))
     if budget_s is not None:  # priced on the grids solved: N stages plus the breaks, middles and end refinement
         spent = time.perf_counter() - started
-        predicted = spent + per_lp.seconds(fine.N, FINE_LPS) + per_lp.seconds(coarse.N, COARSE_ITERATIONS)
+        predicted = spent + per_lp.solves(fine.N, coarse.N)
         if predicted > budget_s:
-            # advice the caller can follow: a gridpoints whose grid (with every break and piece middle)
-            # fits, or, where even the fewest nodes this path's grid has do not, none
-            fit = per_lp.stages_within(budget_s - spent, FINE_LPS, COARSE_ITERATIONS)
-            least = grids.timed_grid(pilot.r, t_pilot, 1, run.nodes, run.ramps).size - 1
-            asked = grids.largest_within(pilot.r, t_pilot, fit, N - 1, run.nodes, run.ramps)
-            asked = asked if asked is not None and asked >= PILOT_STAGES else None
-            advice = (f"use gridpoints <= {asked + 1}, " if asked is not None else
-                      f"this path's grid has at least {least} stages (every break and piece middle is a node) and "
-                      f"about {fit} fit, so fewer gridpoints cannot help: use ")
-            raise BudgetExceeded(
-                f"the jerk-limited minimum time on {fine.N} stages ({pieces} path pieces) is predicted to take "
-                f"{predicted:.3g} s (from its pilot's LPs on this machine), over the time budget of "
-                f"{budget_s:g} s; {advice}fewer waypoints, a larger limits.jerk, no limits.jerk (TOPP-RA's "
-                "minimum time), or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
-                field=("gridpoints",), budget="time", predicted_s=float(predicted), time_budget_s=budget_s,
-                stages=fine.N, least_stages=int(least), stages_that_fit=int(fit),
-                suggested_gridpoints=None if asked is None else asked + 1,
-            )
+            family = grids.Family(pilot.r, t_pilot, run.nodes, run.breaks, run.ramps)
+            advice = grid_advice(per_lp, budget_s - spent, family, max(N - 1, MIN_STAGES))
+            raise budget_refusal(advice, family, spent, predicted, budget_s, fine.N, path)
 
     _, z0 = run.carried(pilot, sol.z, fine, 0.0)
     sol_f = run.solve(fine, z0)
@@ -387,10 +372,106 @@ class LpCost:
     def seconds(self, stages: int, lps: int) -> float:
         return lps * self.per_lp * (max(stages, 1) / self.stages) ** LP_GROWTH
 
+    def solves(self, fine: int, coarse: int) -> float:
+        """Seconds of the rest of a solve after its pilot: ``FINE_LPS`` LPs on the ``fine`` grid's
+        stages and ``COARSE_ITERATIONS`` on its ``coarse`` subset's (the budget check's prediction)."""
+        return self.seconds(fine, FINE_LPS) + self.seconds(coarse, COARSE_ITERATIONS)
+
     def stages_within(self, seconds: float, fine_lps: int, coarse_lps: int) -> int:
         """The most fine-grid stages whose LPs (and their coarse half's) fit in ``seconds``."""
         unit = self.seconds(1, fine_lps) + self.seconds(1, coarse_lps) * 0.5**LP_GROWTH
         return int((max(seconds, 0.0) / unit) ** (1.0 / LP_GROWTH)) if unit > 0 else 0
+
+
+@dataclass(frozen=True)
+class GridAdvice:
+    """What ``seconds`` allow of one path's grids (core.jerk.grid.Family), by the stages asked
+    (1 to a most): the fewest fine stages any of them has (``least``, asked ``least_asked``,
+    predicted ``least_seconds``); the largest count asked whose prediction fits (``asked``, None:
+    none does), its grid's ``stages`` and prediction ``seconds``; and the longest run of counts
+    that all fit, ``lowest`` to ``highest`` (the highest such run where two are as long)."""
+
+    least: int
+    least_asked: int
+    least_seconds: float
+    asked: int | None = None
+    stages: int | None = None
+    seconds: float | None = None
+    lowest: int | None = None
+    highest: int | None = None
+
+
+def grid_advice(cost: LpCost, seconds: float, family: grids.Family, most: int) -> GridAdvice:
+    """The advice of a budget refusal, by the check's own prediction (``LpCost.solves`` on each
+    count's fine grid and its coarse subset), so that a count it names passes that check with the
+    same pilot and LP time. Every count from 1 is tried (a grid's size is not monotone in it, see
+    core.jerk.grid.Family) until no larger one can fit or have fewer stages: a grid that fits has
+    at most ``stages_within`` + 1 fine stages (its coarse subset keeps every other node, at least
+    (N - 1) / 2 stages), and the grid asked for n at least ``Family.at_least(n)``."""
+    if cost.per_lp > 0:
+        ceiling = cost.stages_within(seconds, FINE_LPS, COARSE_ITERATIONS) + 2  # (+1 for the rounding)
+    else:
+        ceiling = np.inf
+    tried: list[tuple[int, float]] = []  # (fine stages, predicted s) of each count asked, from 1
+    least = np.inf
+    while len(tried) < most and family.at_least(len(tried) + 1) <= max(ceiling, least):
+        fine, coarse = family.sizes(len(tried) + 1)
+        tried.append((fine, cost.solves(fine, coarse)))
+        least = min(least, fine)
+    k = min(range(len(tried)), key=lambda k: tried[k][0])
+    least_grid = (tried[k][0], k + 1, tried[k][1])
+    fits = [p <= seconds for _, p in tried]
+    if not any(fits):
+        return GridAdvice(*least_grid)
+    asked = len(fits) - fits[::-1].index(True)
+    runs, start = [], None  # (length, highest, lowest) of every run of fitting counts
+    for n, fit in enumerate([*fits, False], start=1):
+        if fit and start is None:
+            start = n
+        elif not fit and start is not None:
+            runs.append((n - start, n - 1, start))
+            start = None
+    _, highest, lowest = max(runs)
+    return GridAdvice(*least_grid, asked, *tried[asked - 1], lowest, highest)
+
+
+def budget_refusal(advice: GridAdvice, family: grids.Family, spent: float, predicted: float, budget_s: float,
+                   stages: int, path: JointPath) -> BudgetExceeded:
+    """The ``BudgetExceeded`` (at ``gridpoints``) of a solve on ``stages`` predicted at ``predicted``
+    s (``spent`` of them on its pilot), over ``budget_s``: the gridpoints whose prediction fits
+    (``advice``), or why none does, and what else helps: fewer waypoints where there are more than
+    two; a larger limits.jerk where the end refinement is at most a quarter of the smallest grid (a
+    larger jerk limit shortens the ends' jerk ramp, and its refinement takes more nodes: a
+    2-waypoint line at 50, 500, 5000 rad/s^3 has 38, 84, 124 stages at the least; on 200 waypoints
+    the pilot's LPs were measured 2x faster at 500 than at 50)."""
+    refined = family.refined(advice.least_asked)
+    if advice.asked is not None:
+        top, lowest, highest = advice.asked + 1, advice.lowest + 1, advice.highest + 1
+        run = f"<= {highest}" if lowest == 2 else f"from {lowest} to {highest}"
+        text = f"use gridpoints {top} ({advice.stages} stages, predicted {spent + advice.seconds:.3g} s"
+        if highest != top or lowest != top:
+            text += f"; every gridpoints {run} fits"
+        if lowest > 2:
+            text += f", {lowest - 1} not: fewer gridpoints can give more stages, the ends refined up to a wider spacing"
+        if advice.stages < MIN_STAGES:
+            text += f"; on fewer than the default's {MIN_STAGES} stages the answer may not be converged"
+        text += "), or "
+    else:
+        text = (f"no gridpoints fits: the smallest grid of this path has {advice.least} stages (at gridpoints "
+                f"{advice.least_asked + 1}; {family.nodes.size} of its nodes are the path's breaks and piece "
+                f"middles{f', {refined} refine its ends' if refined else ''}) and is predicted at "
+                f"{spent + advice.least_seconds:.3g} s: use ")
+    waypoints = "fewer waypoints, " if path.waypoints.shape[0] > 2 else ""
+    jerk = "a larger limits.jerk, " if 4 * refined <= advice.least else ""
+    return BudgetExceeded(
+        f"the jerk-limited minimum time on {stages} stages ({path.breaks.size - 1} path pieces) is predicted to "
+        f"take {predicted:.3g} s (from its pilot's LPs on this machine), over the time budget of {budget_s:g} s; "
+        f"{text}{waypoints}{jerk}no limits.jerk (TOPP-RA's minimum time), or a larger time budget "
+        "(TOPP_SOLVE_TIMEOUT_S)",
+        field=("gridpoints",), budget="time", predicted_s=float(predicted), time_budget_s=budget_s, stages=stages,
+        least_stages=int(advice.least), stages_that_fit=advice.stages,
+        suggested_gridpoints=None if advice.asked is None else advice.asked + 1,
+    )
 
 
 def stage_ratios(traj: StageJerkTrajectory, limits: Limits, robot) -> dict[str, np.ndarray]:

@@ -18,8 +18,19 @@ import ruckig
 from core import pipeline, robots, topp, verify
 from core.budget import Deadline
 from core.errors import BudgetExceeded, SolverFailed
+from core.jerk import grid as grids
 from core.jerk import time_optimal_jerk
-from core.jerk.solve import LP_GROWTH, LpCost
+from core.jerk.solve import (
+    COARSE_ITERATIONS,
+    FINE_LPS,
+    LP_GROWTH,
+    PILOT_STAGES,
+    GridAdvice,
+    LpCost,
+    Run,
+    budget_refusal,
+    grid_advice,
+)
 from core.limits import Limits
 from core.paths import JointPath, chord_length_knots
 from core.trajectory import StageJerkTrajectory
@@ -411,40 +422,130 @@ def test_near_zero_end_speeds_answer_as_from_rest(robot_name, waypoints, seed, i
     assert abs(moving.duration / rest.duration - 1.0) <= 1e-3, moving.duration / rest.duration
 
 
-def test_the_largest_stage_count_within_a_cap_gives_a_grid_within_it():
-    """core.jerk.grid.largest_within, the advice of a budget refusal: the grid it names has at most
-    the cap's stages and one more stage asked has more; None when the breaks alone are more."""
-    from core.jerk import grid as grids
+ADVICE_COST = LpCost(per_lp=0.01, stages=60)  # a fixed machine: the advice is then deterministic
 
-    r_ref = np.linspace(0.0, 2.0, 401)
-    t_ref = np.sqrt(r_ref)  # slow at the start: the timed grid is dense there
-    breaks = np.linspace(0.0, 2.0, 41)
-    ramps = (1e-3, None)
-    least = grids.timed_grid(r_ref, t_ref, 1, breaks, ramps).size - 1
-    assert grids.largest_within(r_ref, t_ref, least - 1, 500, breaks, ramps) is None
-    for cap in (least, least + 37, 300):
-        n = grids.largest_within(r_ref, t_ref, cap, 500, breaks, ramps)
-        assert grids.timed_grid(r_ref, t_ref, n, breaks, ramps).size - 1 <= cap
-        assert grids.timed_grid(r_ref, t_ref, n + 1, breaks, ramps).size - 1 > cap
+
+def grid_family(path: JointPath, limits: Limits, robot=None) -> grids.Family:
+    """The grids of ``path`` on TOPP-RA's timing (time_optimal_jerk times them on its pilot's)."""
+    run = Run(path, limits, robot, topp.time_optimal(path, limits, None).trajectory, 0.0, 0.0)
+    return grids.Family(*run.topp_times(), run.nodes, run.breaks, run.ramps)
+
+
+@pytest.fixture(scope="module")
+def line_family() -> grids.Family:
+    return grid_family(JointPath(LINE), Limits.create(2, **KINEMATIC, jerk=50.0))
+
+
+@pytest.fixture(scope="module")
+def planner_families(panda) -> dict[int, grids.Family]:
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    return {k: grid_family(JointPath(polyline(k, panda.position_lower, panda.position_upper, seed=0),
+                                     interpolation="blended"), limits, panda) for k in (20, 200)}
+
+
+def predicted(family: grids.Family, asked: int) -> float:
+    """The budget check's prediction (after the pilot) of the grid asked for ``asked`` stages."""
+    return ADVICE_COST.solves(*family.sizes(asked))
+
+
+def assert_advice_is_exact(family: grids.Family, seconds: float, most: int) -> GridAdvice:
+    """grid_advice against every count from 1 to ``most``: the fewest stages, the largest count that
+    fits (followed, its prediction fits), the run of counts that all fit."""
+    advice = grid_advice(ADVICE_COST, seconds, family, most)
+    sizes = [family.sizes(n)[0] for n in range(1, most + 1)]
+    fits = [predicted(family, n) <= seconds for n in range(1, most + 1)]
+    assert advice.least == min(sizes) and sizes[advice.least_asked - 1] == advice.least
+    assert all(size >= family.at_least(n) for n, size in enumerate(sizes, start=1))
+    if not any(fits):
+        assert advice.asked is None and advice.stages is None
+        assert advice.least_seconds == pytest.approx(min(predicted(family, n) for n in range(1, most + 1)), rel=0.2)
+        return advice
+    assert advice.asked == max(n for n, fit in enumerate(fits, start=1) if fit)
+    assert predicted(family, advice.asked) <= seconds  # followed, the check's prediction fits
+    assert advice.stages == sizes[advice.asked - 1]
+    assert all(fits[advice.lowest - 1:advice.highest])
+    assert advice.lowest == 1 or not fits[advice.lowest - 2]
+    return advice
+
+
+def test_the_grid_advice_does_not_assume_a_grid_grows_with_the_stages_asked(line_family):
+    """The review's D1: on a 2-waypoint line the end refinement dominates (it runs up to the grid's
+    spacing, so fewer stages asked give more nodes: 1 -> 70 stages, 20 -> 42, 60 -> 68). The
+    fewest is found, and a budget that the grid of 1 stage asked misses has counts that fit (before:
+    "at least 70 stages ... fewer gridpoints cannot help", while gridpoints 21 answered on 42)."""
+    assert line_family.sizes(1)[0] > line_family.sizes(20)[0] < line_family.sizes(60)[0]
+    seconds = predicted(line_family, 50)
+    advice = assert_advice_is_exact(line_family, seconds, 120)
+    assert advice.least < line_family.sizes(1)[0] and predicted(line_family, 1) > seconds
+    assert advice.asked >= 50 and advice.lowest > 1
+    refusal = budget_refusal(advice, line_family, 0.1, 0.1 + predicted(line_family, 119), 0.1 + seconds, 126,
+                             JointPath(LINE))
+    message, details = str(refusal), refusal.details
+    assert refusal.field == ("gridpoints",) and details["suggested_gridpoints"] == advice.asked + 1
+    assert f"use gridpoints {advice.asked + 1} ({advice.stages} stages" in message
+    assert f"every gridpoints from {advice.lowest + 1} to {advice.highest + 1} fits, {advice.lowest} not" in message
+    assert details["stages_that_fit"] == advice.stages and details["least_stages"] == advice.least
+    # two waypoints: no fewer waypoints; the refinement is most of the grid: no larger jerk limit
+    assert "fewer waypoints" not in message and "limits.jerk," not in message and "cannot help" not in message
+
+
+def test_the_grid_advice_names_grids_coarser_than_the_pilot(line_family):
+    """The review's D2: a count under the pilot's 60 stages that fits is advice (before: dropped, and
+    the refusal said "fewer gridpoints cannot help" with the least under what fits)."""
+    seconds = predicted(line_family, 25)
+    advice = assert_advice_is_exact(line_family, seconds, 120)
+    assert advice.asked is not None and advice.asked < PILOT_STAGES
+    message = str(budget_refusal(advice, line_family, 0.1, 1.0, 0.1 + seconds, 126, JointPath(LINE)))
+    assert f"use gridpoints {advice.asked + 1}" in message and "may not be converged" in message
+
+
+@pytest.mark.parametrize("fit", [80, 150, 250, 400])
+def test_a_followed_grid_advice_is_predicted_within_the_budget(planner_families, fit):
+    """The review's S1: the advice assumed a coarse grid of half the fine one, while the coarse grid
+    keeps every break (0.55-0.65 of it): followed, it was predicted 1.05-1.08 x the time allowed. It
+    now searches with the check's own prediction, every count it names fits."""
+    family = planner_families[20]
+    seconds = ADVICE_COST.seconds(fit, FINE_LPS) + ADVICE_COST.seconds(fit, COARSE_ITERATIONS) * 0.5**LP_GROWTH
+    advice = assert_advice_is_exact(family, seconds, 500)
+    assert advice.asked is not None and advice.lowest == 1  # (20 waypoints: every small grid fits)
+    message = str(budget_refusal(advice, family, 0.5, 20.0, 0.5 + seconds, 400, JointPath(LINE)))
+    assert f"use gridpoints {advice.asked + 1}" in message and f"every gridpoints <= {advice.highest + 1}" in message
+
+
+def test_where_no_grid_fits_the_refusal_says_why_and_names_no_gridpoints(planner_families):
+    """200 waypoints: every break and piece middle is a node (~490 stages at the least); a budget
+    for ~300 has no grid, and the refusal says so with the least grid's size and prediction."""
+    family = planner_families[200]
+    advice = assert_advice_is_exact(family, predicted(family, 1) * 0.6, 1000)
+    assert advice.asked is None and advice.least > 400
+    path = JointPath(np.zeros((200, 2)) + np.arange(200)[:, None])  # more than two waypoints
+    refusal = budget_refusal(advice, family, 1.0, 30.0, 8.0, 900, path)
+    message, details = str(refusal), refusal.details
+    assert details["suggested_gridpoints"] is None and details["stages_that_fit"] is None
+    assert details["least_stages"] == advice.least and "gridpoints <=" not in message
+    assert f"no gridpoints fits: the smallest grid of this path has {advice.least} stages" in message
+    assert f"{family.nodes.size} of its nodes are the path's breaks and piece middles" in message
+    for remedy in ("fewer waypoints", "a larger limits.jerk", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
+        assert remedy in message
 
 
 def test_a_budget_refusal_on_200_waypoints_gives_advice_that_can_be_followed(panda):
-    """On 200 waypoints every break and piece middle is a node (~500 stages at least): a refusal
-    that names a gridpoints the grid cannot take cannot be followed (before: "gridpoints <= 96"
-    here, 137 in the review). With the service's default budget (0.8 x 10 s; predicted ~25 s):
-    fewer waypoints, a larger jerk limit, no jerk limit or more time, and no gridpoints."""
+    """End to end, with the service's default budget (0.8 x 10 s; predicted ~25 s): a 422 at
+    gridpoints whose advice is the prediction's (the tests above check it deterministically)."""
     path = JointPath(polyline(200, panda.position_lower, panda.position_upper, seed=0), interpolation="blended")
     limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
     with pytest.raises(BudgetExceeded) as err:
         time_optimal_jerk(path, limits, panda, budget_s=8.0)
     message, details = str(err.value), err.value.details
     assert err.value.field == ("gridpoints",) and details["budget"] == "time"
-    for advice in ("fewer waypoints", "a larger limits.jerk", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
+    for advice in ("fewer waypoints", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
         assert advice in message
-    if "predicted_s" in details:  # (out of time in the pilot on a slow machine: no prediction, no advice)
-        assert details["least_stages"] > details["stages_that_fit"]  # the grid's least is over what fits
-        assert details["suggested_gridpoints"] is None and "gridpoints <=" not in message
-        assert f"at least {details['least_stages']} stages" in message
+    if "predicted_s" not in details:  # out of time in the pilot's LPs (a slow machine): no prediction
+        return
+    if details["suggested_gridpoints"] is None:
+        assert "no gridpoints fits" in message and f"has {details['least_stages']} stages" in message
+    else:
+        assert f"use gridpoints {details['suggested_gridpoints']} ({details['stages_that_fit']} stages" in message
 
 
 def test_a_start_speed_the_zero_acceleration_start_cannot_follow_names_start_path_velocity():
