@@ -462,11 +462,12 @@ def budget_refusal(advice: GridAdvice, family: grids.Family, spent: float, predi
                 f"middles{f', {refined} refine its ends' if refined else ''}) and is predicted at "
                 f"{spent + advice.least_seconds:.3g} s: use ")
     waypoints = "fewer waypoints, " if path.waypoints.shape[0] > 2 else ""
+    pieces = path.breaks.size - 1
     jerk = "a larger limits.jerk, " if 4 * refined <= advice.least else ""
     return BudgetExceeded(
-        f"the jerk-limited minimum time on {stages} stages ({path.breaks.size - 1} path pieces) is predicted to "
-        f"take {predicted:.3g} s (from its pilot's LPs on this machine), over the time budget of {budget_s:g} s; "
-        f"{text}{waypoints}{jerk}no limits.jerk (TOPP-RA's minimum time), or a larger time budget "
+        f"the jerk-limited minimum time on {stages} stages ({pieces} path piece{'' if pieces == 1 else 's'}) is "
+        f"predicted to take {predicted:.3g} s (from its pilot's LPs on this machine), over the time budget of "
+        f"{budget_s:g} s; {text}{waypoints}{jerk}no limits.jerk (TOPP-RA's minimum time), or a larger time budget "
         "(TOPP_SOLVE_TIMEOUT_S)",
         field=("gridpoints",), budget="time", predicted_s=float(predicted), time_budget_s=budget_s, stages=stages,
         least_stages=int(advice.least), stages_that_fit=advice.stages,
