@@ -255,7 +255,7 @@ def time_optimal_jerk(
         predicted = spent + per_lp.solves(fine.N, coarse.N)
         if predicted > budget_s:
             family = grids.Family(pilot.r, t_pilot, run.nodes, run.breaks, run.ramps)
-            advice = grid_advice(per_lp, budget_s - spent, family, max(N - 1, MIN_STAGES))
+            advice = grid_advice(per_lp, ADVICE_SHARE * (budget_s - spent), family, max(N - 1, MIN_STAGES))
             raise budget_refusal(advice, family, spent, predicted, budget_s, fine.N, path)
 
     _, z0 = run.carried(pilot, sol.z, fine, 0.0)
@@ -383,6 +383,12 @@ class LpCost:
         return int((max(seconds, 0.0) / unit) ** (1.0 / LP_GROWTH)) if unit > 0 else 0
 
 
+# The advice's grids are predicted within this share of the time left after the pilot: followed,
+# the pilot's LP time is measured again, and it varies (+-3% over 8 runs of the 2-waypoint line in
+# one process on this machine, tens of percent between processes and loads).
+ADVICE_SHARE = 0.9
+
+
 @dataclass(frozen=True)
 class GridAdvice:
     """What ``seconds`` allow of one path's grids (core.jerk.grid.Family), by the stages asked
@@ -439,11 +445,12 @@ def budget_refusal(advice: GridAdvice, family: grids.Family, spent: float, predi
                    stages: int, path: JointPath) -> BudgetExceeded:
     """The ``BudgetExceeded`` (at ``gridpoints``) of a solve on ``stages`` predicted at ``predicted``
     s (``spent`` of them on its pilot), over ``budget_s``: the gridpoints whose prediction fits
-    (``advice``), or why none does, and what else helps: fewer waypoints where there are more than
-    two; a larger limits.jerk where the end refinement is at most a quarter of the smallest grid (a
-    larger jerk limit shortens the ends' jerk ramp, and its refinement takes more nodes: a
-    2-waypoint line at 50, 500, 5000 rad/s^3 has 38, 84, 124 stages at the least; on 200 waypoints
-    the pilot's LPs were measured 2x faster at 500 than at 50)."""
+    (``advice``, within ``ADVICE_SHARE`` of the time left), or why none does, and what else helps:
+    fewer waypoints where there are more than two; a larger limits.jerk where the end refinement is
+    at most a quarter of the smallest grid (a larger jerk limit shortens the ends' jerk ramp, and
+    its refinement takes more nodes: a 2-waypoint line at 50, 500, 5000 rad/s^3 has 38, 84, 124
+    stages at the least; on 200 waypoints the pilot's LPs were measured 2x faster at 500 than at
+    50)."""
     refined = family.refined(advice.least_asked)
     if advice.asked is not None:
         top, lowest, highest = advice.asked + 1, advice.lowest + 1, advice.highest + 1
@@ -457,7 +464,8 @@ def budget_refusal(advice: GridAdvice, family: grids.Family, spent: float, predi
             text += f"; on fewer than the default's {MIN_STAGES} stages the answer may not be converged"
         text += "), or "
     else:
-        text = (f"no gridpoints fits: the smallest grid of this path has {advice.least} stages (at gridpoints "
+        text = (f"no gridpoints fits with {1 - ADVICE_SHARE:.0%} to spare for the timing's noise: the smallest "
+                f"grid of this path has {advice.least} stages (at gridpoints "
                 f"{advice.least_asked + 1}; {family.nodes.size} of its nodes are the path's breaks and piece "
                 f"middles{f', {refined} refine its ends' if refined else ''}) and is predicted at "
                 f"{spent + advice.least_seconds:.3g} s: use ")

@@ -523,7 +523,8 @@ def test_where_no_grid_fits_the_refusal_says_why_and_names_no_gridpoints(planner
     message, details = str(refusal), refusal.details
     assert details["suggested_gridpoints"] is None and details["stages_that_fit"] is None
     assert details["least_stages"] == advice.least and "gridpoints <=" not in message
-    assert f"no gridpoints fits: the smallest grid of this path has {advice.least} stages" in message
+    assert "no gridpoints fits" in message
+    assert f"the smallest grid of this path has {advice.least} stages" in message
     assert f"{family.nodes.size} of its nodes are the path's breaks and piece middles" in message
     for remedy in ("fewer waypoints", "a larger limits.jerk", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
         assert remedy in message
