@@ -8,7 +8,7 @@
 3. The fine grid: equally spaced in the pilot's time, ``stages`` stages (default: ``STAGES_PER_PIECE``
    per path piece, within [``MIN_STAGES``, ``MAX_STAGES``]), every break and the middle of every
    piece a node; solved from the pilot's solution. Then its coarse half (every other node, the
-   breaks and middles kept), from the fine solution. When the estimate (5.) exceeds ``REFINE_AT``
+   breaks kept), from the fine solution. When the estimate (5.) exceeds ``REFINE_AT``
    x ``CONVERGED`` and the budget allows, the fine grid doubles once (equally spaced in the fine
    solution's time), solved from it; the estimate then compares those two.
 4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
