@@ -14,9 +14,23 @@ cruise): unscaled, such x are within tolerance of 0, the LP answers x = 0 inside
 next LP's stage times are infinite. So the LP is solved in y = z / ``scale`` (the caller's magnitude
 of every variable), every row divided by its largest coefficient and the cost by its largest, and
 z returned in its own units (a basis is the same in both).
+
+Lazy rows (``solve(..., lazy=mask)``): of a warm LP (same shape as the last), HiGHS is given the
+rows not marked lazy and those of the lazy ones that were active (nonbasic) in the last LP's basis;
+every other lazy row is checked on the answer, and those it violates by more than
+``ROW_TOLERANCE`` (in the scaled LP's units, a hundredth of HiGHS's own primal feasibility
+tolerance) are added (``addRows``: HiGHS keeps its basis, the new rows basic) and the LP run again,
+until the answer meets every row; after ``LAZY_ROUNDS`` rounds, or when a reduced LP is not
+optimal (a relaxation may be unbounded), all the rows are added. So the answer is an optimum of the
+whole LP, found on a few thousand rows instead of all: on the LPs of core.jerk.scp, about 1.3k of
+~43k rows are active at the answer, and HiGHS's time per LP is set by the rows it holds (~0.1 s
+on 43k rows even at 8 simplex iterations, ~0.01-0.03 s on 1-3k). A cold LP (no basis yet) is
+given all its rows.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 import scipy.sparse as sp
@@ -30,6 +44,8 @@ except ImportError:  # pragma: no cover - depends on the scipy build
 
 
 TIME_LIMIT_S = 20.0  # one LP's wall seconds at most, and at most what ``solve`` is given (HiGHS: LPTimeLimit)
+ROW_TOLERANCE = 1e-9  # a left-out lazy row violated by more (scaled units; HiGHS's own tolerance: 1e-7) is added
+LAZY_ROUNDS = 8  # re-solves with violated lazy rows added; then every row is
 
 
 class LPFailed(Exception):
@@ -73,19 +89,23 @@ class WarmLP:
     """Successive LPs of one shape, each warm-started from the last optimal basis."""
 
     def __init__(self) -> None:
-        self.basis = None
         self.shape: tuple[int, int] | None = None
         self.simplex_iterations = 0
+        self.rows_solved = 0  # rows HiGHS held at the answers, over all LPs (lazy rows: those added)
+        self.rounds = 0  # HiGHS runs, over all LPs (a lazy LP: one per round)
+        self._status: tuple[np.ndarray, np.ndarray] | None = None  # the last answer's basis, every row (int8)
         if _highs is not None:
             self.highs = _highs._Highs()
             self.highs.setOptionValue("output_flag", False)
             self.highs.setOptionValue("threads", 1)
 
-    def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None) -> np.ndarray:
+    def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None,
+              lazy: np.ndarray | None = None) -> np.ndarray:
         """z of the LP; ``LPFailed`` when HiGHS finds no optimum (``LPTimeLimit`` when it ran
         out of ``seconds``, wall seconds, at most ``TIME_LIMIT_S``), ``LPDataInvalid`` (before any
         solve) when its data are not finite or its scaling over- or underflows. ``scale`` (n,):
-        positive magnitudes of z's entries (None: 1)."""
+        positive magnitudes of z's entries (None: 1). ``lazy`` (m,) bool: rows HiGHS need not hold
+        while the answer meets them (see the module docstring; None: none)."""
         seconds = TIME_LIMIT_S if seconds is None else min(float(seconds), TIME_LIMIT_S)
         if not seconds > 0.0:
             raise LPTimeLimit("Time limit reached")
@@ -105,38 +125,117 @@ class WarmLP:
         kept = all(np.array_equal(np.isfinite(new), np.isfinite(old))  # no finite bound over- or underflowed
                    for new, old in zip(scaled, (lb, ub, lb_z, ub_z), strict=True))
         _validate(cost, A, *scaled, rows if kept else np.zeros(1), scaled=True)
+        if lazy is not None and _highs is not None and self._warm(A.shape):
+            return self._solve_lazy(cost, A, *scaled, seconds, np.asarray(lazy, bool)) * S
         return self._solve(cost, A, *scaled, seconds) * S
+
+    @staticmethod
+    def _model(c, A, lb, ub, lb_z, ub_z) -> tuple:
+        A = sp.csc_matrix(A)
+        inf = _highs.kHighsInf
+        return (A.shape[1], A.shape[0], A.nnz, int(_highs.MatrixFormat.kColwise), 1, 0.0, np.asarray(c, float),
+                np.where(np.isfinite(lb_z), lb_z, -inf), np.where(np.isfinite(ub_z), ub_z, inf),
+                np.where(np.isfinite(lb), lb, -inf), np.where(np.isfinite(ub), ub, inf),
+                A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float),
+                np.zeros(A.shape[1], np.int32))
+
+    def _warm(self, shape: tuple[int, int]) -> bool:
+        return self._status is not None and self.shape == shape
+
+    def _basis(self, rows: np.ndarray | None = None):
+        """The last answer's basis as HiGHS's, on ``rows`` (None: all)."""
+        col, row = self._status
+        states = np.empty(5, dtype=object)
+        for state in _highs.HighsBasisStatus.__members__.values():
+            states[int(state)] = state
+        basis = _highs.HighsBasis()
+        basis.col_status = states[col].tolist()
+        basis.row_status = states[row if rows is None else row[rows]].tolist()
+        basis.valid = True
+        return basis
+
+    def _keep(self, A_shape: tuple[int, int], rows: np.ndarray | None = None) -> None:
+        """Keep the answer's basis (HiGHS's, on ``rows`` of the LP; None: all) for every row."""
+        basis = self.highs.getBasis()
+        col = np.fromiter(map(int, basis.col_status), np.int8, A_shape[1])
+        row = np.fromiter(map(int, basis.row_status), np.int8, len(basis.row_status))
+        if rows is not None:
+            full = np.full(A_shape[0], int(_highs.HighsBasisStatus.kBasic), np.int8)
+            full[rows] = row
+            row = full
+        self.shape, self._status = A_shape, (col, row)
+        self.rows_solved += len(basis.row_status)
+
+    def _solve_lazy(self, c, A, lb, ub, lb_z, ub_z, seconds: float, lazy: np.ndarray) -> np.ndarray:
+        """The LP with its lazy rows added as its answers violate them (see the module docstring)."""
+        t0 = time.perf_counter()
+        A = sp.csr_matrix(A)
+        inf = _highs.kHighsInf
+        rows = np.flatnonzero(~lazy | (self._status[1] != int(_highs.HighsBasisStatus.kBasic)))
+        h = self.highs
+        h.setOptionValue("time_limit", h.getRunTime() + seconds)
+        self._pass(self._model(c, A[rows], lb[rows], ub[rows], lb_z, ub_z))
+        h.setBasis(self._basis(rows))
+        optimal = _highs.HighsModelStatus.kOptimal
+        for k in range(LAZY_ROUNDS + 1):
+            h.run()
+            self.rounds += 1
+            self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
+            if h.getModelStatus() == _highs.HighsModelStatus.kTimeLimit:
+                self._status = None
+                raise LPTimeLimit(h.modelStatusToString(h.getModelStatus()))
+            out = np.zeros(A.shape[0], bool)
+            out[rows] = True
+            if out.all():
+                break
+            if h.getModelStatus() != optimal or k == LAZY_ROUNDS:
+                new = np.flatnonzero(~out)  # a relaxation that is not optimal, or too many rounds: every row
+            else:
+                Ay = A @ np.asarray(h.getSolution().col_value, float)
+                with np.errstate(invalid="ignore"):
+                    violated = np.maximum(lb - Ay, Ay - ub) > ROW_TOLERANCE
+                new = np.flatnonzero(violated & ~out)
+                if not new.size:
+                    break
+            sub = A[new]
+            h.addRows(new.size, np.where(np.isfinite(lb[new]), lb[new], -inf),
+                      np.where(np.isfinite(ub[new]), ub[new], inf), sub.nnz, sub.indptr[:-1].astype(np.int32),
+                      sub.indices.astype(np.int32), sub.data.astype(float))
+            rows = np.r_[rows, new]
+        if h.getModelStatus() != optimal:  # as a cold LP with every row, whose status is the answer's
+            self._status = None
+            left = seconds - (time.perf_counter() - t0)
+            if not left > 0.0:
+                raise LPTimeLimit("Time limit reached")
+            return self._solve(c, A, lb, ub, lb_z, ub_z, left)
+        self._keep(A.shape, rows)
+        return np.asarray(h.getSolution().col_value, float)
 
     def _solve(self, c, A, lb, ub, lb_z, ub_z, seconds: float) -> np.ndarray:
         if _highs is None:
             return self._milp(c, A, lb, ub, lb_z, ub_z, seconds)
         A = sp.csc_matrix(A)
-        inf = _highs.kHighsInf
-        model = (A.shape[1], A.shape[0], A.nnz, int(_highs.MatrixFormat.kColwise), 1, 0.0, np.asarray(c, float),
-                 np.where(np.isfinite(lb_z), lb_z, -inf), np.where(np.isfinite(ub_z), ub_z, inf),
-                 np.where(np.isfinite(lb), lb, -inf), np.where(np.isfinite(ub), ub, inf),
-                 A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float),
-                 np.zeros(A.shape[1], np.int32))
+        model = self._model(c, A, lb, ub, lb_z, ub_z)
         h = self.highs
         # HiGHS's time_limit is on its run clock, which adds up over the object's runs
         h.setOptionValue("time_limit", h.getRunTime() + seconds)
         self._pass(model)
-        if self.basis is not None and self.shape == A.shape:
-            h.setBasis(self.basis)
-        else:
-            self.basis = None
+        warm = self._warm(A.shape)
+        if warm:
+            h.setBasis(self._basis())
         h.run()
         status = h.getModelStatus()
         timed_out = _highs.HighsModelStatus.kTimeLimit
-        if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and self.basis is not None:  # once more, cold
+        if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and warm:  # once more, cold
             self._pass(model)
             h.run()
             status = h.getModelStatus()
-        if status != _highs.HighsModelStatus.kOptimal:
-            self.basis = None
-            raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
-        self.basis, self.shape = h.getBasis(), A.shape
+        self.rounds += 1
         self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
+        if status != _highs.HighsModelStatus.kOptimal:
+            self._status = None
+            raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
+        self._keep(A.shape)
         return np.asarray(h.getSolution().col_value, float)
 
     def _pass(self, model: tuple) -> None:

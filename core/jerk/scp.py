@@ -173,10 +173,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
     slack = sp.csr_matrix((np.ones(stage.size), (np.arange(stage.size), stage)), shape=(stage.size, N))
     m = np.repeat(margins["jerk"], FRACTIONS.size * model.path.dof)
 
-    def lp_solve(cost, A_all, lo, hi, scale):
+    def lp_solve(cost, A_all, lo, hi, scale, lazy):
         t0 = time.perf_counter()
         try:
-            return lp.solve(cost, A_all, lo, hi, *bounds, scale, seconds=_lp_seconds(model, deadline))
+            return lp.solve(cost, A_all, lo, hi, *bounds, scale, seconds=_lp_seconds(model, deadline), lazy=lazy)
         except LPTimeLimit:
             if deadline is not None:
                 raise _out_of_time(model, deadline) from None
@@ -204,6 +204,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
                            sp.hstack([J, -slack]), sp.hstack([J, slack])]).tocsr()
         inf = np.full(bj.size, np.inf)
         lo, hi = np.concatenate([b_eq, lb, -inf, -m - bj]), np.concatenate([b_eq, ub, m - bj, inf])
+        # HiGHS holds the stage relations and the trust region (x rows) always, the acceleration,
+        # torque and jerk rows only while active or violated (core.jerk.lp's lazy rows)
+        lazy = np.ones(A_all.shape[0], bool)
+        lazy[: N + xp.size] = False
 
         # a start outside the linear rows (a round's tighter margins, another grid's solution) or
         # off the stage relations: the LP's step restores them and is kept without the merit test
@@ -215,7 +219,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         cost = np.concatenate([g, np.full(N, mu)])
         scale = np.concatenate([model.scales(upper, margins), np.maximum(V, 1e-3)])
         try:
-            y = lp_solve(cost, A_all, lo, hi, scale)
+            y = lp_solve(cost, A_all, lo, hi, scale, lazy)
         except LPFailed as exc:
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None
