@@ -18,8 +18,8 @@ z returned in its own units (a basis is the same in both).
 Lazy rows (``solve(..., lazy=mask)``): of a warm LP (same shape as the last), HiGHS is given the
 rows not marked lazy and those of the lazy ones that were active (nonbasic) in the last LP's basis;
 every other lazy row is checked on the answer, and those it violates by more than
-``ROW_TOLERANCE`` (in the scaled LP's units, a hundredth of HiGHS's own primal feasibility
-tolerance) are added (``addRows``: HiGHS keeps its basis, the new rows basic) and the LP run again,
+``ROW_TOLERANCE`` (in the scaled LP's units, HiGHS's primal feasibility tolerance for the rows it
+holds) are added (``addRows``: HiGHS keeps its basis, the new rows basic) and the LP run again,
 until the answer meets every row; after ``LAZY_ROUNDS`` rounds, or when a reduced LP is not
 optimal (a relaxation may be unbounded), all the rows are added. So the answer is an optimum of the
 whole LP, found on a few thousand rows instead of all: on the LPs of core.jerk.scp, about 1.3k of
@@ -44,7 +44,7 @@ except ImportError:  # pragma: no cover - depends on the scipy build
 
 
 TIME_LIMIT_S = 20.0  # one LP's wall seconds at most, and at most what ``solve`` is given (HiGHS: LPTimeLimit)
-ROW_TOLERANCE = 1e-9  # a left-out lazy row violated by more (scaled units; HiGHS's own tolerance: 1e-7) is added
+ROW_TOLERANCE = 1e-9  # HiGHS's primal feasibility tolerance (scaled units; its default 1e-7), and a left-out lazy row's
 LAZY_ROUNDS = 8  # re-solves with violated lazy rows added; then every row is
 
 
@@ -98,6 +98,10 @@ class WarmLP:
             self.highs = _highs._Highs()
             self.highs.setOptionValue("output_flag", False)
             self.highs.setOptionValue("threads", 1)
+            # with HiGHS's default 1e-7 on the scaled rows, a Panda task-space line (jerk 50) stalled for
+            # 10 LPs, not converged: every answer ~9e-8 outside rows, its slacks pricing ~0 of a true
+            # excess of 4.5e-4 (infeasibility h) that no step removed; at 1e-9 it converges in 5 LPs
+            self.highs.setOptionValue("primal_feasibility_tolerance", ROW_TOLERANCE)
 
     def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None,
               lazy: np.ndarray | None = None) -> np.ndarray:
