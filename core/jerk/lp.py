@@ -15,17 +15,19 @@ next LP's stage times are infinite. So the LP is solved in y = z / ``scale`` (th
 of every variable), every row divided by its largest coefficient and the cost by its largest, and
 z returned in its own units (a basis is the same in both).
 
-Lazy rows (``solve(..., lazy=mask)``): of a warm LP (same shape as the last), HiGHS is given the
-rows not marked lazy and those of the lazy ones that were active (nonbasic) in the last LP's basis;
-every other lazy row is checked on the answer, and those it violates by more than
-``ROW_TOLERANCE`` (in the scaled LP's units, HiGHS's primal feasibility tolerance for the rows it
-holds) are added (``addRows``: HiGHS keeps its basis, the new rows basic) and the LP run again,
-until the answer meets every row; after ``LAZY_ROUNDS`` rounds, or when a reduced LP is not
-optimal (a relaxation may be unbounded), all the rows are added. So the answer is an optimum of the
-whole LP, found on a few thousand rows instead of all: on the LPs of core.jerk.scp, about 1.3k of
-~43k rows are active at the answer, and HiGHS's time per LP is set by the rows it holds (~0.1 s
-on 43k rows even at 8 simplex iterations, ~0.01-0.03 s on 1-3k). A cold LP (no basis yet) is
-given all its rows.
+Lazy rows (``solve(..., lazy=mask, at=z)``): HiGHS is given the rows not marked lazy and, of the
+lazy ones, those active (nonbasic) in the last LP's basis when this LP has its shape (warm; the
+basis is carried over on those rows), else those within ``NEAR`` of their bounds at ``at`` (cold;
+without ``at`` every row). Every other lazy row is checked on the answer, and those it violates by
+more than ``ROW_TOLERANCE`` (in the scaled LP's units, HiGHS's primal feasibility tolerance for
+the rows it holds) are added (``addRows``: HiGHS keeps its basis, the new rows basic) and the LP
+run again, until the answer meets every row; after ``LAZY_ROUNDS`` rounds, or when a reduced LP is
+unbounded or otherwise not optimal, all the rows are added. So the answer is an optimum of the
+whole LP; an infeasible reduced LP (a relaxation) proves the whole one infeasible (after one cold
+retry of a warm one, as for a whole LP). On the LPs of core.jerk.scp about 1.3k of ~43k rows are
+active at the answer, and HiGHS's time per LP is set by the rows it holds: measured on a
+60-waypoint path, ~0.1 s on 43k rows even at 8 simplex iterations, 0.018 s per warm LP on its
+~2.8k rows (2.8 runs).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ except ImportError:  # pragma: no cover - depends on the scipy build
 TIME_LIMIT_S = 20.0  # one LP's wall seconds at most, and at most what ``solve`` is given (HiGHS: LPTimeLimit)
 ROW_TOLERANCE = 1e-9  # HiGHS's primal feasibility tolerance (scaled units; its default 1e-7), and a left-out lazy row's
 LAZY_ROUNDS = 8  # re-solves with violated lazy rows added; then every row is
+NEAR = 1e-2  # a cold LP starts with the lazy rows this close to their bounds at ``at`` (scaled units)
 
 
 class LPFailed(Exception):
@@ -104,12 +107,13 @@ class WarmLP:
             self.highs.setOptionValue("primal_feasibility_tolerance", ROW_TOLERANCE)
 
     def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None,
-              lazy: np.ndarray | None = None) -> np.ndarray:
+              lazy: np.ndarray | None = None, at: np.ndarray | None = None) -> np.ndarray:
         """z of the LP; ``LPFailed`` when HiGHS finds no optimum (``LPTimeLimit`` when it ran
         out of ``seconds``, wall seconds, at most ``TIME_LIMIT_S``), ``LPDataInvalid`` (before any
         solve) when its data are not finite or its scaling over- or underflows. ``scale`` (n,):
         positive magnitudes of z's entries (None: 1). ``lazy`` (m,) bool: rows HiGHS need not hold
-        while the answer meets them (see the module docstring; None: none)."""
+        while the answer meets them (see the module docstring; None: none); ``at`` (n,): a point
+        near the answer (the iterate), whose near-active lazy rows a cold LP starts with."""
         seconds = TIME_LIMIT_S if seconds is None else min(float(seconds), TIME_LIMIT_S)
         if not seconds > 0.0:
             raise LPTimeLimit("Time limit reached")
@@ -129,8 +133,15 @@ class WarmLP:
         kept = all(np.array_equal(np.isfinite(new), np.isfinite(old))  # no finite bound over- or underflowed
                    for new, old in zip(scaled, (lb, ub, lb_z, ub_z), strict=True))
         _validate(cost, A, *scaled, rows if kept else np.zeros(1), scaled=True)
-        if lazy is not None and _highs is not None and self._warm(A.shape):
-            return self._solve_lazy(cost, A, *scaled, seconds, np.asarray(lazy, bool)) * S
+        if lazy is not None and _highs is not None and (self._warm(A.shape) or at is not None):
+            lazy = np.asarray(lazy, bool)
+            if self._warm(A.shape):  # the rows active in the last basis
+                held = ~lazy | (self._status[1] != int(_highs.HighsBasisStatus.kBasic))
+            else:  # the rows within NEAR of their bounds at ``at``
+                Ay = A @ (np.asarray(at, float) / S)
+                with np.errstate(invalid="ignore"):
+                    held = ~lazy | ~(np.minimum(Ay - scaled[0], scaled[1] - Ay) > NEAR)
+            return self._solve_lazy(cost, A, *scaled, seconds, held) * S
         return self._solve(cost, A, *scaled, seconds) * S
 
     @staticmethod
@@ -161,39 +172,52 @@ class WarmLP:
     def _keep(self, A_shape: tuple[int, int], rows: np.ndarray | None = None) -> None:
         """Keep the answer's basis (HiGHS's, on ``rows`` of the LP; None: all) for every row."""
         basis = self.highs.getBasis()
-        col = np.fromiter(map(int, basis.col_status), np.int8, A_shape[1])
-        row = np.fromiter(map(int, basis.row_status), np.int8, len(basis.row_status))
+        col, row = basis.col_status, basis.row_status  # each read converts HiGHS's vector
+        self.rows_solved += len(row)
+        col = np.fromiter(map(int, col), np.int8, A_shape[1])
+        row = np.fromiter(map(int, row), np.int8, len(row))
         if rows is not None:
             full = np.full(A_shape[0], int(_highs.HighsBasisStatus.kBasic), np.int8)
             full[rows] = row
             row = full
         self.shape, self._status = A_shape, (col, row)
-        self.rows_solved += len(basis.row_status)
 
-    def _solve_lazy(self, c, A, lb, ub, lb_z, ub_z, seconds: float, lazy: np.ndarray) -> np.ndarray:
-        """The LP with its lazy rows added as its answers violate them (see the module docstring)."""
+    def _solve_lazy(self, c, A, lb, ub, lb_z, ub_z, seconds: float, held: np.ndarray) -> np.ndarray:
+        """The LP from the rows ``held``, the others added as its answers violate them (see the
+        module docstring); warm from the last basis when it has this shape."""
         t0 = time.perf_counter()
         A = sp.csr_matrix(A)
         inf = _highs.kHighsInf
-        rows = np.flatnonzero(~lazy | (self._status[1] != int(_highs.HighsBasisStatus.kBasic)))
+        rows = np.flatnonzero(held)
         h = self.highs
         h.setOptionValue("time_limit", h.getRunTime() + seconds)
         self._pass(self._model(c, A[rows], lb[rows], ub[rows], lb_z, ub_z))
-        h.setBasis(self._basis(rows))
-        optimal = _highs.HighsModelStatus.kOptimal
-        for k in range(LAZY_ROUNDS + 1):
+        if self._warm(A.shape):
+            h.setBasis(self._basis(rows))
+        optimal, statuses = _highs.HighsModelStatus.kOptimal, _highs.HighsModelStatus
+        retry = self._warm(A.shape)
+        k = 0
+        while True:
             h.run()
             self.rounds += 1
             self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
-            if h.getModelStatus() == _highs.HighsModelStatus.kTimeLimit:
+            status = h.getModelStatus()
+            if status == statuses.kTimeLimit:
                 self._status = None
-                raise LPTimeLimit(h.modelStatusToString(h.getModelStatus()))
+                raise LPTimeLimit(h.modelStatusToString(status))
+            if status == statuses.kInfeasible:  # a relaxation of the LP is infeasible: so is the LP
+                if retry:  # once more, cold (as ``_solve``: a warm start's numerics)
+                    retry = False
+                    h.clearSolver()
+                    continue
+                self._status = None
+                raise LPFailed(h.modelStatusToString(status))
             out = np.zeros(A.shape[0], bool)
             out[rows] = True
             if out.all():
                 break
-            if h.getModelStatus() != optimal or k == LAZY_ROUNDS:
-                new = np.flatnonzero(~out)  # a relaxation that is not optimal, or too many rounds: every row
+            if status != optimal or k == LAZY_ROUNDS:
+                new = np.flatnonzero(~out)  # a relaxation not optimal (unbounded), or too many rounds: every row
             else:
                 Ay = A @ np.asarray(h.getSolution().col_value, float)
                 with np.errstate(invalid="ignore"):
@@ -206,7 +230,8 @@ class WarmLP:
                       np.where(np.isfinite(ub[new]), ub[new], inf), sub.nnz, sub.indptr[:-1].astype(np.int32),
                       sub.indices.astype(np.int32), sub.data.astype(float))
             rows = np.r_[rows, new]
-        if h.getModelStatus() != optimal:  # as a cold LP with every row, whose status is the answer's
+            k += 1
+        if status != optimal:  # as a cold LP with every row, whose status is the answer's
             self._status = None
             left = seconds - (time.perf_counter() - t0)
             if not left > 0.0:

@@ -173,10 +173,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
     slack = sp.csr_matrix((np.ones(stage.size), (np.arange(stage.size), stage)), shape=(stage.size, N))
     m = np.repeat(margins["jerk"], FRACTIONS.size * model.path.dof)
 
-    def lp_solve(cost, A_all, lo, hi, scale, lazy):
+    def lp_solve(cost, A_all, lo, hi, scale, lazy, at):
         t0 = time.perf_counter()
         try:
-            return lp.solve(cost, A_all, lo, hi, *bounds, scale, seconds=_lp_seconds(model, deadline), lazy=lazy)
+            return lp.solve(cost, A_all, lo, hi, *bounds, scale, seconds=_lp_seconds(model, deadline), lazy=lazy, at=at)
         except LPTimeLimit:
             if deadline is not None:
                 raise _out_of_time(model, deadline) from None
@@ -219,7 +219,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         cost = np.concatenate([g, np.full(N, mu)])
         scale = np.concatenate([model.scales(upper, margins), np.maximum(V, 1e-3)])
         try:
-            y = lp_solve(cost, A_all, lo, hi, scale, lazy)
+            y = lp_solve(cost, A_all, lo, hi, scale, lazy, np.concatenate([z, V]))
         except LPFailed as exc:
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None

@@ -318,6 +318,37 @@ def test_the_lp_refuses_non_finite_data():
         WarmLP().solve(c, A, lb, ub, lz, uz, scale=np.array([1e-320, 1.0]))
 
 
+def test_lazy_rows_give_the_optimum_of_the_whole_lp():
+    """core.jerk.lp's lazy rows: a sequence of LPs of 2000 rows (a polytope of random halfspaces
+    in 20 variables, most of them redundant; moving costs, and a trust box about the last answer
+    as core.jerk.scp has) answers as linprog does with every row, cold from a point (``at``) and
+    warm from the last basis; the answers meet every row, left out or not, though HiGHS held a
+    fraction of them when warm; an LP whose relaxation is infeasible is an ``LPFailed`` (as the
+    whole one is)."""
+    from scipy.optimize import linprog
+
+    from core.jerk.lp import LPFailed, WarmLP
+
+    rng = np.random.default_rng(3)
+    n, m = 20, 2000
+    A = rng.normal(size=(m, n))
+    lazy = np.ones(m, bool)
+    lazy[:10] = False
+    lb, ub = np.full(m, -np.inf), 1.0 + rng.uniform(0.0, 0.05, m)
+    lp, held, c0, z = WarmLP(), [], rng.normal(size=n), np.zeros(n)
+    for _ in range(6):
+        c = c0 + 0.1 * rng.normal(size=n)
+        lz, uz = z - 0.2, z + 0.2
+        reference = linprog(c, A_ub=A, b_ub=ub, bounds=list(zip(lz, uz, strict=True)))
+        z = lp.solve(c, A, lb, ub, lz, uz, lazy=lazy, at=z)
+        assert c @ z == pytest.approx(reference.fun, rel=1e-7, abs=1e-9)
+        assert np.max(A @ z - ub) <= 1e-7
+        held.append(lp.rows_solved - sum(held))
+    assert max(held[1:]) < m / 4, held  # warm, HiGHS held under a quarter of the rows
+    with pytest.raises(LPFailed):
+        lp.solve(np.ones(n), A, np.full(m, 5.0), ub, lz, uz, lazy=lazy, at=z)
+
+
 def test_the_sequential_lp_stops_at_its_deadline(panda):
     """scp.solve with a Deadline (core.budget): every LP gets HiGHS's time limit from what is left,
     and none left is the BudgetExceeded at gridpoints the prediction raises (before: each LP could
