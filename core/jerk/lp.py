@@ -118,17 +118,26 @@ class WarmLP:
         if not seconds > 0.0:
             raise LPTimeLimit("Time limit reached")
         A = sp.csr_matrix(A)
+        if not A.has_canonical_format:  # (a copy: the caller's matrix is left as it is)
+            A = A.copy()
+            A.sum_duplicates()
         c, lb, ub, lb_z, ub_z = (np.asarray(v, float) for v in (c, lb, ub, lb_z, ub_z))
         S = np.ones(A.shape[1]) if scale is None else np.asarray(scale, float)
         _validate(c, A, lb, ub, lb_z, ub_z, S)
-        A = A @ sp.diags(S)
-        peak = abs(A).max(axis=1).toarray().ravel()
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            # A diag(S), then each row divided by its largest |entry|, on A's arrays (the products
+            # of two sparse matrices and a row maximum were ~20 ms of a 150k-row LP)
+            data = A.data * S[A.indices]
+            counts = np.diff(A.indptr)
+            peak = np.zeros(A.shape[0])
+            filled = counts > 0
+            if data.size:
+                peak[filled] = np.maximum.reduceat(np.abs(data), A.indptr[:-1][filled])
             rows = 1.0 / np.where(peak > 0, peak, 1.0)
             cost = c * S
             top = np.abs(cost).max(initial=0.0)
             cost = cost / (top if top > 0 else 1.0)
-            A = sp.diags(rows) @ A
+            A = sp.csr_matrix((data * np.repeat(rows, counts), A.indices, A.indptr), shape=A.shape)
             scaled = (lb * rows, ub * rows, lb_z / S, ub_z / S)
         kept = all(np.array_equal(np.isfinite(new), np.isfinite(old))  # no finite bound over- or underflowed
                    for new, old in zip(scaled, (lb, ub, lb_z, ub_z), strict=True))
