@@ -141,10 +141,15 @@ def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp:
     scale = model.scales(x_bound, margins)
     cost = np.zeros(2 * (N + 1))
     cost[: N + 1] = -1.0 / scale[: N + 1]
+    # the acceleration, torque and path jerk rows lazy (core.jerk.lp), starting from those near
+    # their bounds at x = the bound's scale (the bound where it is finite), a = 0
+    lazy = np.ones(N + A.shape[0], bool)
+    lazy[: N + N * FRACTIONS.size] = False
+    at = np.concatenate([scale[: N + 1], np.zeros(N + 1)])
     try:
         return (lp or WarmLP()).solve(cost, sp.vstack([A_eq, A]), np.concatenate([np.zeros(N), lb]),
                                       np.concatenate([np.zeros(N), ub]), lb_z, ub_z, scale,
-                                      seconds=_lp_seconds(model, deadline))
+                                      seconds=_lp_seconds(model, deadline), lazy=lazy, at=at)
     except LPFailed as exc:
         if isinstance(exc, LPTimeLimit) and deadline is not None:
             raise _out_of_time(model, deadline) from None
