@@ -33,6 +33,8 @@ sqrt(x), with rho = lam^(2/3) on rest stages where v is the moving end's), is no
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -269,9 +271,11 @@ class Model:
             out[k] = x[k + self.root[k]]
         return out
 
+    @functools.cached_property
     def _jerk_parts(self):
         """P (N, F, n, 4): the jerk's terms that v multiplies, rho (q3 x + 3 q2 u), on the stage's
-        columns; Q (N, 1, n, 4)... broadcast to P: q' (a_i+1 - a_i), the term 1 / h multiplies."""
+        columns; Q (N, 1, n, 4)... broadcast to P: q' (a_i+1 - a_i), the term 1 / h multiplies.
+        Fixed by the grid: computed once (it was ~3 ms of every LP's iteration on 1300 stages)."""
         Xn, Un = self.X[:, :, None, :], self.U[:, :, None, :]
         P = self.rho[..., None, None] * (self.dddq[..., None] * Xn + 3 * self.ddq[..., None] * Un)
         dA = np.zeros((self.N, 1, 1, 4))
@@ -290,7 +294,7 @@ class Model:
 
     def jerk_ratios(self, z: np.ndarray) -> np.ndarray:
         """(N, F, n) the model's joint jerk at the points over its limit, v and 1 / h exact at z."""
-        P, Q = self._jerk_parts()
+        P, Q = self._jerk_parts
         zc = z[self.cols][:, None, None, :]
         S, _ = self._root_gradient(z)
         w = 1.0 / self.stage_times(z)
@@ -306,7 +310,7 @@ class Model:
         """The joint jerk over its limit at the points to first order about z = ``at``:
         ratio(z) ~ A z_stage + b, A (N, F, n, 4) on the stage's columns, b (N, F, n). Exact in
         value and gradient at ``at``: v = sqrt(x) and 1 / h(z) differentiated, not frozen."""
-        P, Q = self._jerk_parts()
+        P, Q = self._jerk_parts
         zc = at[self.cols]
         S, dS = self._root_gradient(at)
         h, dh = self.stage_times(at, derivative=True)
