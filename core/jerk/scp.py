@@ -236,6 +236,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
                 filter_.clear()
                 out.durations.append(T)
                 continue
+            if exc.status == "Infeasible":
+                # the rows at z_k are the same at any trust region, whose feasible sets are nested: every
+                # smaller one is infeasible too (the pilot of a 60-waypoint path ran 9 more LPs for that)
+                break
             delta /= 4.0  # numerics: a smaller step
             continue
         z_new = y[:nz]
