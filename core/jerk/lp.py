@@ -204,7 +204,7 @@ class WarmLP:
         if self._warm(A.shape):
             h.setBasis(self._basis(rows))
         optimal, statuses = _highs.HighsModelStatus.kOptimal, _highs.HighsModelStatus
-        retry = self._warm(A.shape)
+        warm, retried = self._warm(A.shape), False
         k = 0
         while True:
             h.run()
@@ -214,11 +214,14 @@ class WarmLP:
             if status == statuses.kTimeLimit:
                 self._status = None
                 raise LPTimeLimit(h.modelStatusToString(status))
+            if status != optimal and warm and not retried:
+                # once more, cold (as ``_solve``): a warm start's numerics (seen on 200 waypoints: the dual
+                # simplex "Unknown" after 2.6 s from the last basis, cold "Infeasible" in 0.02 s; every
+                # row added then ran into HiGHS's 20 s limit)
+                warm, retried = False, True
+                h.clearSolver()
+                continue
             if status == statuses.kInfeasible:  # a relaxation of the LP is infeasible: so is the LP
-                if retry:  # once more, cold (as ``_solve``: a warm start's numerics)
-                    retry = False
-                    h.clearSolver()
-                    continue
                 self._status = None
                 raise LPFailed(h.modelStatusToString(status))
             out = np.zeros(A.shape[0], bool)
@@ -239,7 +242,7 @@ class WarmLP:
                       np.where(np.isfinite(ub[new]), ub[new], inf), sub.nnz, sub.indptr[:-1].astype(np.int32),
                       sub.indices.astype(np.int32), sub.data.astype(float))
             rows = np.r_[rows, new]
-            k += 1
+            k, warm = k + 1, True  # (HiGHS keeps its basis, the new rows basic)
         if status != optimal:  # as a cold LP with every row, whose status is the answer's
             self._status = None
             left = seconds - (time.perf_counter() - t0)

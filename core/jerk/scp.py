@@ -2,7 +2,9 @@
 
 A trust-region SLP with an exact l1 penalty (the classical sequential convex programming of
 Debrouwere et al. 2013, with LPs). Each iteration k solves an LP (HiGHS, warm-started from the
-last basis: ``core.jerk.lp``) about the iterate z_k:
+last basis, its acceleration, torque and jerk rows lazy: HiGHS holds those active in the last
+basis and gets the others only where its answer violates them, so the answer is the whole LP's
+on ~7% of its rows; ``core.jerk.lp``) about the iterate z_k:
 
     min  g_k . z + MU T_0 sum_i sigma_i         g_k = dT/dz at z_k (T is convex in z)
     s.t. the stage relations to first order about z_k (``Model.equalities_linearised``),
@@ -23,7 +25,9 @@ step, kept without the test. The iteration stops, converged, with the jerk withi
 relations within ``CONSISTENCY``, when the LP predicts less than ``TOLERANCE`` of T (scaled down
 with a trust region under ``DELTA_CHECK``) or when the last ``STALL_STEPS`` kept iterates' times are
 within ``TOLERANCE`` of T (an LP sees a gain in proportion to its trust region where the optimum is
-no vertex of it, so the first test alone can take many small steps); when the trust region falls under ``DELTA_MIN``, or
+no vertex of it, so the first test alone can take many small steps); when the trust region falls under ``DELTA_MIN``,
+at an infeasible LP after the restart from ``start`` (the LP's rows at z_k do not depend on the
+trust region, whose feasible sets are nested: every smaller one is infeasible too), or
 after the iteration budget (then up to ``POLISH`` LPs in a small trust region restore the stage
 relations, so that the trajectory of the answer has no jumps).
 

@@ -460,13 +460,13 @@ def test_the_largest_stage_count_within_a_cap_gives_a_grid_within_it():
 def test_a_budget_refusal_on_200_waypoints_gives_advice_that_can_be_followed(panda):
     """On 200 waypoints every break and piece middle is a node (~500 stages at least): a refusal
     that names a gridpoints the grid cannot take cannot be followed (before: "gridpoints <= 96"
-    here, 137 in the review). With a budget of 3 s (predicted ~10 s; the service's default 0.8 x
-    10 s now fits ~680 stages, and its advice is a gridpoints): fewer waypoints, a larger jerk
-    limit, no jerk limit or more time, and no gridpoints."""
+    here, 137 in the review). With a budget of 1.5 s (predicted ~7 s, ~180 stages fit; the
+    service's default 0.8 x 10 s now fits ~700-900 stages, and its advice is a gridpoints): fewer
+    waypoints, a larger jerk limit, no jerk limit or more time, and no gridpoints."""
     path = JointPath(polyline(200, panda.position_lower, panda.position_upper, seed=0), interpolation="blended")
     limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
     with pytest.raises(BudgetExceeded) as err:
-        time_optimal_jerk(path, limits, panda, budget_s=3.0)
+        time_optimal_jerk(path, limits, panda, budget_s=1.5)
     message, details = str(err.value), err.value.details
     assert err.value.field == ("gridpoints",) and details["budget"] == "time"
     for advice in ("fewer waypoints", "a larger limits.jerk", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
