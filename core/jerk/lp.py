@@ -8,12 +8,12 @@ third of the time. scipy bundles HiGHS's own Python binding (scipy.optimize._hig
 scipy's ``milp`` and ``linprog`` are built on); where a scipy version lacks it, ``scipy.optimize.milp``
 solves each LP from scratch (same answers, slower).
 
-Scaling: HiGHS's tolerances are absolute (1e-7 on rows and bounds), and core.jerk's variables span
-many decades (squared speeds of 1e-12 near rest at huge jerk limits or on tiny moves, next to 1 at
-cruise): unscaled, such x are within tolerance of 0, the LP answers x = 0 inside the path, and the
-next LP's stage times are infinite. So the LP is solved in y = z / ``scale`` (the caller's magnitude
-of every variable), every row divided by its largest coefficient and the cost by its largest, and
-z returned in its own units (a basis is the same in both).
+Scaling: HiGHS's tolerances are absolute (on rows and bounds; 1e-7 by default, 1e-9 here), and
+core.jerk's variables span many decades (squared speeds of 1e-12 near rest at huge jerk limits or on
+tiny moves, next to 1 at cruise): unscaled, such x are within tolerance of 0, the LP answers x = 0
+inside the path, and the next LP's stage times are infinite. So the LP is solved in y = z /
+``scale`` (the caller's magnitude of every variable), every row divided by its largest coefficient
+and the cost by its largest, and z returned in its own units (a basis is the same in both).
 
 Lazy rows (``solve(..., lazy=mask, at=z)``): HiGHS is given the rows not marked lazy and, of the
 lazy ones, those active (nonbasic) in the last LP's basis when this LP has its shape (warm; the
