@@ -8,15 +8,31 @@ third of the time. scipy bundles HiGHS's own Python binding (scipy.optimize._hig
 scipy's ``milp`` and ``linprog`` are built on); where a scipy version lacks it, ``scipy.optimize.milp``
 solves each LP from scratch (same answers, slower).
 
-Scaling: HiGHS's tolerances are absolute (1e-7 on rows and bounds), and core.jerk's variables span
-many decades (squared speeds of 1e-12 near rest at huge jerk limits or on tiny moves, next to 1 at
-cruise): unscaled, such x are within tolerance of 0, the LP answers x = 0 inside the path, and the
-next LP's stage times are infinite. So the LP is solved in y = z / ``scale`` (the caller's magnitude
-of every variable), every row divided by its largest coefficient and the cost by its largest, and
-z returned in its own units (a basis is the same in both).
+Scaling: HiGHS's tolerances are absolute (on rows and bounds; 1e-7 by default, 1e-9 here), and
+core.jerk's variables span many decades (squared speeds of 1e-12 near rest at huge jerk limits or on
+tiny moves, next to 1 at cruise): unscaled, such x are within tolerance of 0, the LP answers x = 0
+inside the path, and the next LP's stage times are infinite. So the LP is solved in y = z /
+``scale`` (the caller's magnitude of every variable), every row divided by its largest coefficient
+and the cost by its largest, and z returned in its own units (a basis is the same in both).
+
+Lazy rows (``solve(..., lazy=mask, at=z)``): HiGHS is given the rows not marked lazy and, of the
+lazy ones, those active (nonbasic) in the last LP's basis when this LP has its shape (warm; the
+basis is carried over on those rows), else those within ``NEAR`` of their bounds at ``at`` (cold;
+without ``at`` every row). Every other lazy row is checked on the answer, and those it violates by
+more than ``ROW_TOLERANCE`` (in the scaled LP's units, HiGHS's primal feasibility tolerance for
+the rows it holds) are added (``addRows``: HiGHS keeps its basis, the new rows basic) and the LP
+run again, until the answer meets every row; after ``LAZY_ROUNDS`` rounds, or when a reduced LP is
+unbounded or otherwise not optimal, all the rows are added. So the answer is an optimum of the
+whole LP; an infeasible reduced LP (a relaxation) proves the whole one infeasible (after one cold
+retry of a warm one, as for a whole LP). On the LPs of core.jerk.scp about 1.3k of ~43k rows are
+active at the answer, and HiGHS's time per LP is set by the rows it holds: measured on a
+60-waypoint path, ~0.1 s on 43k rows even at 8 simplex iterations, 0.018 s per warm LP on its
+~2.8k rows (2.8 runs).
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 import scipy.sparse as sp
@@ -30,6 +46,9 @@ except ImportError:  # pragma: no cover - depends on the scipy build
 
 
 TIME_LIMIT_S = 20.0  # one LP's wall seconds at most, and at most what ``solve`` is given (HiGHS: LPTimeLimit)
+ROW_TOLERANCE = 1e-9  # HiGHS's primal feasibility tolerance (scaled units; its default 1e-7), and a left-out lazy row's
+LAZY_ROUNDS = 8  # re-solves with violated lazy rows added; then every row is
+NEAR = 1e-2  # a cold LP starts with the lazy rows this close to their bounds at ``at`` (scaled units)
 
 
 class LPFailed(Exception):
@@ -73,70 +92,191 @@ class WarmLP:
     """Successive LPs of one shape, each warm-started from the last optimal basis."""
 
     def __init__(self) -> None:
-        self.basis = None
         self.shape: tuple[int, int] | None = None
         self.simplex_iterations = 0
+        self.rows_solved = 0  # rows HiGHS held at the answers, over all LPs (lazy rows: those added)
+        self.rounds = 0  # HiGHS runs, over all LPs (a lazy LP: one per round)
+        self._status: tuple[np.ndarray, np.ndarray] | None = None  # the last answer's basis, every row (int8)
         if _highs is not None:
             self.highs = _highs._Highs()
             self.highs.setOptionValue("output_flag", False)
             self.highs.setOptionValue("threads", 1)
+            # with HiGHS's default 1e-7 on the scaled rows, a Panda task-space line (jerk 50) stalled for
+            # 10 LPs, not converged: every answer ~9e-8 outside rows, its slacks pricing ~0 of a true
+            # excess of 4.5e-4 (infeasibility h) that no step removed; at 1e-9 it converges in 5 LPs
+            self.highs.setOptionValue("primal_feasibility_tolerance", ROW_TOLERANCE)
 
-    def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None) -> np.ndarray:
+    def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None,
+              lazy: np.ndarray | None = None, at: np.ndarray | None = None) -> np.ndarray:
         """z of the LP; ``LPFailed`` when HiGHS finds no optimum (``LPTimeLimit`` when it ran
         out of ``seconds``, wall seconds, at most ``TIME_LIMIT_S``), ``LPDataInvalid`` (before any
         solve) when its data are not finite or its scaling over- or underflows. ``scale`` (n,):
-        positive magnitudes of z's entries (None: 1)."""
+        positive magnitudes of z's entries (None: 1). ``lazy`` (m,) bool: rows HiGHS need not hold
+        while the answer meets them (see the module docstring; None: none); ``at`` (n,): a point
+        near the answer (the iterate), whose near-active lazy rows a cold LP starts with."""
         seconds = TIME_LIMIT_S if seconds is None else min(float(seconds), TIME_LIMIT_S)
         if not seconds > 0.0:
             raise LPTimeLimit("Time limit reached")
         A = sp.csr_matrix(A)
+        if not A.has_canonical_format:  # (a copy: the caller's matrix is left as it is)
+            A = A.copy()
+            A.sum_duplicates()
         c, lb, ub, lb_z, ub_z = (np.asarray(v, float) for v in (c, lb, ub, lb_z, ub_z))
         S = np.ones(A.shape[1]) if scale is None else np.asarray(scale, float)
         _validate(c, A, lb, ub, lb_z, ub_z, S)
-        A = A @ sp.diags(S)
-        peak = abs(A).max(axis=1).toarray().ravel()
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            # A diag(S), then each row divided by its largest |entry|, on A's arrays (the products
+            # of two sparse matrices and a row maximum were ~20 ms of a 150k-row LP)
+            data = A.data * S[A.indices]
+            counts = np.diff(A.indptr)
+            peak = np.zeros(A.shape[0])
+            filled = counts > 0
+            if data.size:
+                peak[filled] = np.maximum.reduceat(np.abs(data), A.indptr[:-1][filled])
             rows = 1.0 / np.where(peak > 0, peak, 1.0)
             cost = c * S
             top = np.abs(cost).max(initial=0.0)
             cost = cost / (top if top > 0 else 1.0)
-            A = sp.diags(rows) @ A
+            A = sp.csr_matrix((data * np.repeat(rows, counts), A.indices, A.indptr), shape=A.shape)
             scaled = (lb * rows, ub * rows, lb_z / S, ub_z / S)
         kept = all(np.array_equal(np.isfinite(new), np.isfinite(old))  # no finite bound over- or underflowed
                    for new, old in zip(scaled, (lb, ub, lb_z, ub_z), strict=True))
         _validate(cost, A, *scaled, rows if kept else np.zeros(1), scaled=True)
+        if lazy is not None and _highs is not None and (self._warm(A.shape) or at is not None):
+            lazy = np.asarray(lazy, bool)
+            if self._warm(A.shape):  # the rows active in the last basis
+                held = ~lazy | (self._status[1] != int(_highs.HighsBasisStatus.kBasic))
+            else:  # the rows within NEAR of their bounds at ``at``
+                Ay = A @ (np.asarray(at, float) / S)
+                with np.errstate(invalid="ignore"):
+                    held = ~lazy | ~(np.minimum(Ay - scaled[0], scaled[1] - Ay) > NEAR)
+            return self._solve_lazy(cost, A, *scaled, seconds, held) * S
         return self._solve(cost, A, *scaled, seconds) * S
+
+    @staticmethod
+    def _model(c, A, lb, ub, lb_z, ub_z) -> tuple:
+        A = sp.csc_matrix(A)
+        inf = _highs.kHighsInf
+        return (A.shape[1], A.shape[0], A.nnz, int(_highs.MatrixFormat.kColwise), 1, 0.0, np.asarray(c, float),
+                np.where(np.isfinite(lb_z), lb_z, -inf), np.where(np.isfinite(ub_z), ub_z, inf),
+                np.where(np.isfinite(lb), lb, -inf), np.where(np.isfinite(ub), ub, inf),
+                A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float),
+                np.zeros(A.shape[1], np.int32))
+
+    def _warm(self, shape: tuple[int, int]) -> bool:
+        return self._status is not None and self.shape == shape
+
+    def _basis(self, rows: np.ndarray | None = None):
+        """The last answer's basis as HiGHS's, on ``rows`` (None: all)."""
+        col, row = self._status
+        states = np.empty(5, dtype=object)
+        for state in _highs.HighsBasisStatus.__members__.values():
+            states[int(state)] = state
+        basis = _highs.HighsBasis()
+        basis.col_status = states[col].tolist()
+        basis.row_status = states[row if rows is None else row[rows]].tolist()
+        basis.valid = True
+        return basis
+
+    def _keep(self, A_shape: tuple[int, int], rows: np.ndarray | None = None) -> None:
+        """Keep the answer's basis (HiGHS's, on ``rows`` of the LP; None: all) for every row."""
+        basis = self.highs.getBasis()
+        col, row = basis.col_status, basis.row_status  # each read converts HiGHS's vector
+        self.rows_solved += len(row)
+        col = np.fromiter(map(int, col), np.int8, A_shape[1])
+        row = np.fromiter(map(int, row), np.int8, len(row))
+        if rows is not None:
+            full = np.full(A_shape[0], int(_highs.HighsBasisStatus.kBasic), np.int8)
+            full[rows] = row
+            row = full
+        self.shape, self._status = A_shape, (col, row)
+
+    def _solve_lazy(self, c, A, lb, ub, lb_z, ub_z, seconds: float, held: np.ndarray) -> np.ndarray:
+        """The LP from the rows ``held``, the others added as its answers violate them (see the
+        module docstring); warm from the last basis when it has this shape."""
+        t0 = time.perf_counter()
+        A = sp.csr_matrix(A)
+        inf = _highs.kHighsInf
+        rows = np.flatnonzero(held)
+        h = self.highs
+        h.setOptionValue("time_limit", h.getRunTime() + seconds)
+        self._pass(self._model(c, A[rows], lb[rows], ub[rows], lb_z, ub_z))
+        if self._warm(A.shape):
+            h.setBasis(self._basis(rows))
+        optimal, statuses = _highs.HighsModelStatus.kOptimal, _highs.HighsModelStatus
+        warm, retried = self._warm(A.shape), False
+        k = 0
+        while True:
+            h.run()
+            self.rounds += 1
+            self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
+            status = h.getModelStatus()
+            if status == statuses.kTimeLimit:
+                self._status = None
+                raise LPTimeLimit(h.modelStatusToString(status))
+            if status != optimal and warm and not retried:
+                # once more, cold (as ``_solve``): a warm start's numerics (seen on 200 waypoints: the dual
+                # simplex "Unknown" after 2.6 s from the last basis, cold "Infeasible" in 0.02 s; every
+                # row added then ran into HiGHS's 20 s limit)
+                warm, retried = False, True
+                h.clearSolver()
+                continue
+            if status == statuses.kInfeasible:  # a relaxation of the LP is infeasible: so is the LP
+                self._status = None
+                raise LPFailed(h.modelStatusToString(status))
+            out = np.zeros(A.shape[0], bool)
+            out[rows] = True
+            if out.all():
+                break
+            if status != optimal or k == LAZY_ROUNDS:
+                new = np.flatnonzero(~out)  # a relaxation not optimal (unbounded), or too many rounds: every row
+            else:
+                Ay = A @ np.asarray(h.getSolution().col_value, float)
+                with np.errstate(invalid="ignore"):
+                    violated = np.maximum(lb - Ay, Ay - ub) > ROW_TOLERANCE
+                new = np.flatnonzero(violated & ~out)
+                if not new.size:
+                    break
+            sub = A[new]
+            h.addRows(new.size, np.where(np.isfinite(lb[new]), lb[new], -inf),
+                      np.where(np.isfinite(ub[new]), ub[new], inf), sub.nnz, sub.indptr[:-1].astype(np.int32),
+                      sub.indices.astype(np.int32), sub.data.astype(float))
+            rows = np.r_[rows, new]
+            k, warm = k + 1, True  # (HiGHS keeps its basis, the new rows basic)
+        if status != optimal:  # as a cold LP with every row, whose status is the answer's
+            self._status = None
+            left = seconds - (time.perf_counter() - t0)
+            if not left > 0.0:
+                raise LPTimeLimit("Time limit reached")
+            return self._solve(c, A, lb, ub, lb_z, ub_z, left)
+        self._keep(A.shape, rows)
+        return np.asarray(h.getSolution().col_value, float)
 
     def _solve(self, c, A, lb, ub, lb_z, ub_z, seconds: float) -> np.ndarray:
         if _highs is None:
             return self._milp(c, A, lb, ub, lb_z, ub_z, seconds)
         A = sp.csc_matrix(A)
-        inf = _highs.kHighsInf
-        model = (A.shape[1], A.shape[0], A.nnz, int(_highs.MatrixFormat.kColwise), 1, 0.0, np.asarray(c, float),
-                 np.where(np.isfinite(lb_z), lb_z, -inf), np.where(np.isfinite(ub_z), ub_z, inf),
-                 np.where(np.isfinite(lb), lb, -inf), np.where(np.isfinite(ub), ub, inf),
-                 A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float),
-                 np.zeros(A.shape[1], np.int32))
+        model = self._model(c, A, lb, ub, lb_z, ub_z)
         h = self.highs
         # HiGHS's time_limit is on its run clock, which adds up over the object's runs
         h.setOptionValue("time_limit", h.getRunTime() + seconds)
         self._pass(model)
-        if self.basis is not None and self.shape == A.shape:
-            h.setBasis(self.basis)
-        else:
-            self.basis = None
+        warm = self._warm(A.shape)
+        if warm:
+            h.setBasis(self._basis())
         h.run()
         status = h.getModelStatus()
         timed_out = _highs.HighsModelStatus.kTimeLimit
-        if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and self.basis is not None:  # once more, cold
+        if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and warm:  # once more, cold
             self._pass(model)
             h.run()
             status = h.getModelStatus()
-        if status != _highs.HighsModelStatus.kOptimal:
-            self.basis = None
-            raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
-        self.basis, self.shape = h.getBasis(), A.shape
+        self.rounds += 1
         self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
+        if status != _highs.HighsModelStatus.kOptimal:
+            self._status = None
+            raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
+        self._keep(A.shape)
         return np.asarray(h.getSolution().col_value, float)
 
     def _pass(self, model: tuple) -> None:

@@ -2,7 +2,9 @@
 
 A trust-region SLP with an exact l1 penalty (the classical sequential convex programming of
 Debrouwere et al. 2013, with LPs). Each iteration k solves an LP (HiGHS, warm-started from the
-last basis: ``core.jerk.lp``) about the iterate z_k:
+last basis, its acceleration, torque and jerk rows lazy: HiGHS holds those active in the last
+basis and gets the others only where its answer violates them, so the answer is the whole LP's
+on ~7% of its rows; ``core.jerk.lp``) about the iterate z_k:
 
     min  g_k . z + MU T_0 sum_i sigma_i         g_k = dT/dz at z_k (T is convex in z)
     s.t. the stage relations to first order about z_k (``Model.equalities_linearised``),
@@ -23,7 +25,9 @@ step, kept without the test. The iteration stops, converged, with the jerk withi
 relations within ``CONSISTENCY``, when the LP predicts less than ``TOLERANCE`` of T (scaled down
 with a trust region under ``DELTA_CHECK``) or when the last ``STALL_STEPS`` kept iterates' times are
 within ``TOLERANCE`` of T (an LP sees a gain in proportion to its trust region where the optimum is
-no vertex of it, so the first test alone can take many small steps); when the trust region falls under ``DELTA_MIN``, or
+no vertex of it, so the first test alone can take many small steps); when the trust region falls under ``DELTA_MIN``,
+at an infeasible LP after the restart from ``start`` (the LP's rows at z_k do not depend on the
+trust region, whose feasible sets are nested: every smaller one is infeasible too), or
 after the iteration budget (then up to ``POLISH`` LPs in a small trust region restore the stage
 relations, so that the trajectory of the answer has no jumps).
 
@@ -141,10 +145,15 @@ def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp:
     scale = model.scales(x_bound, margins)
     cost = np.zeros(2 * (N + 1))
     cost[: N + 1] = -1.0 / scale[: N + 1]
+    # the acceleration, torque and path jerk rows lazy (core.jerk.lp), starting from those near
+    # their bounds at x = the bound's scale (the bound where it is finite), a = 0
+    lazy = np.ones(N + A.shape[0], bool)
+    lazy[: N + N * FRACTIONS.size] = False
+    at = np.concatenate([scale[: N + 1], np.zeros(N + 1)])
     try:
         return (lp or WarmLP()).solve(cost, sp.vstack([A_eq, A]), np.concatenate([np.zeros(N), lb]),
                                       np.concatenate([np.zeros(N), ub]), lb_z, ub_z, scale,
-                                      seconds=_lp_seconds(model, deadline))
+                                      seconds=_lp_seconds(model, deadline), lazy=lazy, at=at)
     except LPFailed as exc:
         if isinstance(exc, LPTimeLimit) and deadline is not None:
             raise _out_of_time(model, deadline) from None
@@ -173,10 +182,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
     slack = sp.csr_matrix((np.ones(stage.size), (np.arange(stage.size), stage)), shape=(stage.size, N))
     m = np.repeat(margins["jerk"], FRACTIONS.size * model.path.dof)
 
-    def lp_solve(cost, A_all, lo, hi, scale):
+    def lp_solve(cost, A_all, lo, hi, scale, lazy, at):
         t0 = time.perf_counter()
         try:
-            return lp.solve(cost, A_all, lo, hi, *bounds, scale, seconds=_lp_seconds(model, deadline))
+            return lp.solve(cost, A_all, lo, hi, *bounds, scale, seconds=_lp_seconds(model, deadline), lazy=lazy, at=at)
         except LPTimeLimit:
             if deadline is not None:
                 raise _out_of_time(model, deadline) from None
@@ -204,6 +213,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
                            sp.hstack([J, -slack]), sp.hstack([J, slack])]).tocsr()
         inf = np.full(bj.size, np.inf)
         lo, hi = np.concatenate([b_eq, lb, -inf, -m - bj]), np.concatenate([b_eq, ub, m - bj, inf])
+        # HiGHS holds the stage relations and the trust region (x rows) always, the acceleration,
+        # torque and jerk rows only while active or violated (core.jerk.lp's lazy rows)
+        lazy = np.ones(A_all.shape[0], bool)
+        lazy[: N + xp.size] = False
 
         # a start outside the linear rows (a round's tighter margins, another grid's solution) or
         # off the stage relations: the LP's step restores them and is kept without the merit test
@@ -215,7 +228,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         cost = np.concatenate([g, np.full(N, mu)])
         scale = np.concatenate([model.scales(upper, margins), np.maximum(V, 1e-3)])
         try:
-            y = lp_solve(cost, A_all, lo, hi, scale)
+            y = lp_solve(cost, A_all, lo, hi, scale, lazy, np.concatenate([z, V]))
         except LPFailed as exc:
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None
@@ -227,6 +240,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
                 filter_.clear()
                 out.durations.append(T)
                 continue
+            if exc.status == "Infeasible":
+                # the rows at z_k are the same at any trust region, whose feasible sets are nested: every
+                # smaller one is infeasible too (the pilot of a 60-waypoint path ran 9 more LPs for that)
+                break
             delta /= 4.0  # numerics: a smaller step
             continue
         z_new = y[:nz]
