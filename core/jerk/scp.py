@@ -52,7 +52,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..budget import Deadline
-from ..errors import BudgetExceeded, SolverFailed
+from ..errors import OutOfTime, SolverFailed
 from .lp import LPFailed, LPTimeLimit, WarmLP
 from .model import FRACTIONS, Model
 
@@ -101,7 +101,7 @@ def _failed(exc: LPFailed) -> SolverFailed:
     )
 
 
-def _out_of_time(model: Model, deadline: Deadline) -> BudgetExceeded:
+def _out_of_time(model: Model, deadline: Deadline) -> OutOfTime:
     return deadline.exceeded(
         f"the jerk-limited minimum time ran out of its time budget of {deadline.budget_s:g} s in its LPs on "
         f"{model.N} stages: use fewer waypoints, a larger limits.jerk, no limits.jerk, or a larger time budget "
@@ -109,7 +109,7 @@ def _out_of_time(model: Model, deadline: Deadline) -> BudgetExceeded:
 
 
 def _lp_seconds(model: Model, deadline: Deadline | None) -> float | None:
-    """The wall seconds the next LP may take (None: HiGHS's own limit); out of time: BudgetExceeded."""
+    """The wall seconds the next LP may take (None: HiGHS's own limit); out of time: OutOfTime."""
     if deadline is None:
         return None
     left = deadline.remaining()
@@ -165,8 +165,8 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
     """Iterate from z0 (2 (N+1),) (see the module docstring); ``margins`` per quantity and stage
     (N,); at most ``iterations`` LPs; ``delta`` the first trust region; ``tolerance`` of T the
     predicted gain that is convergence. ``deadline``: every LP gets the time left before it (HiGHS's
-    time limit), and none left is a ``BudgetExceeded`` at gridpoints (budget "time"), as the
-    prediction of core.jerk.solve raises; None: HiGHS's own limit per LP."""
+    time limit), and none left is an ``OutOfTime`` at gridpoints (budget "time"; the service's 504,
+    where core.jerk.solve's prediction over the budget is a 422); None: HiGHS's own limit per LP."""
     N = model.N
     lb_z, ub_z = model.variable_bounds()
     nz = 2 * (N + 1)
