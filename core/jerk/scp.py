@@ -102,9 +102,10 @@ def _failed(exc: LPFailed) -> SolverFailed:
 
 
 def _out_of_time(model: Model, deadline: Deadline) -> OutOfTime:
+    fewer = "fewer waypoints, " if model.path.waypoints.shape[0] > 2 else ""
     return deadline.exceeded(
         f"the jerk-limited minimum time ran out of its time budget of {deadline.budget_s:g} s in its LPs on "
-        f"{model.N} stages: use fewer waypoints, a larger limits.jerk, no limits.jerk, or a larger time budget "
+        f"{model.N} stages: use {fewer}a larger limits.jerk, no limits.jerk, or a larger time budget "
         "(TOPP_SOLVE_TIMEOUT_S)", field=("gridpoints",), stages=model.N)
 
 

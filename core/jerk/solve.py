@@ -315,10 +315,11 @@ def time_optimal_jerk(
         if report.feasible:
             break
         if run.deadline is not None and per_lp.seconds(fine.N, ROUND_ITERATIONS) > run.deadline.remaining():
+            fewer = "fewer waypoints, " if path.waypoints.shape[0] > 2 else ""
             raise run.deadline.exceeded(
                 f"the jerk-limited minimum time on {fine.N} stages ran out of its time budget of {budget_s:g} s while "
-                f"tightening its margins to pass the dense check ({report.max_ratio}): use fewer waypoints, a "
-                "larger limits.jerk, or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
+                f"tightening its margins to pass the dense check ({report.max_ratio}): use {fewer}a larger "
+                "limits.jerk, or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
                 field=("gridpoints",), stages=fine.N,
             )
         tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)

@@ -366,7 +366,7 @@ def test_the_sequential_lp_stops_at_its_deadline(panda):
     run to HiGHS's own 20 s inside a 10 s request). A 600-stage grid of a blended planner path: its
     LPs take ~0.5 s each, 40 of them unbounded."""
     from core.jerk import scp
-    from core.jerk.model import Model
+    from core.jerk.model import FRACTIONS, Model
     from core.jerk.solve import MARGINS
 
     path = JointPath(polyline(20, panda.position_lower, panda.position_upper, seed=1), interpolation="blended")
@@ -377,6 +377,13 @@ def test_the_sequential_lp_stops_at_its_deadline(panda):
     bound = tm.x_at(model.s_of(model.point_r().ravel())).reshape(model.N, -1) * model.scale**2
     with pytest.raises(BudgetExceeded) as err:
         scp.start(model, bound, margins, deadline=Deadline.after(0.0))
+    assert "fewer waypoints" in str(err.value)
+    line = Model(JointPath(LINE), Limits.create(2, velocity=1.0, acceleration=2.0, jerk=10.0), None,
+                 np.linspace(0.0, float(chord_length_knots(LINE)[-1]), 41), 0.0, 0.0)
+    with pytest.raises(OutOfTime) as out:  # two waypoints: no fewer to suggest
+        scp.start(line, np.full((line.N, FRACTIONS.size), 1.0), {q: np.full(line.N, v) for q, v in MARGINS.items()},
+                  deadline=Deadline.after(0.0))
+    assert "fewer waypoints" not in str(out.value) and "no limits.jerk" in str(out.value)
     z0 = scp.start(model, bound, margins)
     for seconds in (0.0, 0.05):
         t0 = time.perf_counter()
