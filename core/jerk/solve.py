@@ -444,7 +444,8 @@ ADVICE_SHARE = 0.9
 @dataclass(frozen=True)
 class GridAdvice:
     """What ``seconds`` allow of one path's grids (core.jerk.grid.Family), by the stages asked
-    (1 to a most): the fewest fine stages any of them has (``least``, asked ``least_asked``,
+    (1 to a most; LEAST_TRIES where no grid can fit, as every grid holds every node): the fewest
+    fine stages any of them has (``least``, asked ``least_asked``,
     predicted ``least_seconds``); the largest count asked whose prediction fits (``asked``, None:
     none does), its grid's ``stages`` and prediction ``seconds``; and the longest run of counts
     that all fit, ``lowest`` to ``highest`` (the highest such run where two are as long)."""
@@ -459,6 +460,9 @@ class GridAdvice:
     highest: int | None = None
 
 
+LEAST_TRIES = 2 * PILOT_STAGES  # counts tried for the least grid where no grid can fit
+
+
 def grid_advice(cost: LpCost, seconds: float, family: grids.Family, most: int) -> GridAdvice:
     """The advice of a budget refusal, by the check's own prediction (``LpCost.solves`` on each
     count's fine grid and its coarse subset), so that a count it names passes that check with the
@@ -470,6 +474,11 @@ def grid_advice(cost: LpCost, seconds: float, family: grids.Family, most: int) -
         ceiling = cost.stages_within(seconds, FINE_LPS, COARSE_ITERATIONS) + 2  # (+1 for the rounding)
     else:
         ceiling = np.inf
+    if family.nodes.size - 1 > ceiling:
+        # Every grid holds every node, so none fits; at_least's bound, n - 2 x nodes, would keep
+        # the search for the least going to ~3 x nodes grids (13.8 s on 2000 waypoints): the least
+        # is among the smallest counts, whose grids are the nodes and the ends' refinement.
+        most = min(most, LEAST_TRIES)
     tried: list[tuple[int, float]] = []  # (fine stages, predicted s) of each count asked, from 1
     least = np.inf
     while len(tried) < most and family.at_least(len(tried) + 1) <= max(ceiling, least):
@@ -517,7 +526,7 @@ def budget_refusal(advice: GridAdvice, family: grids.Family, spent: float, predi
         text += "), or "
     else:
         text = (f"no gridpoints fits with {1 - ADVICE_SHARE:.0%} to spare for the timing's noise: the smallest "
-                f"grid of this path has {advice.least} stages (at gridpoints "
+                f"grid found has {advice.least} stages (at gridpoints "
                 f"{advice.least_asked + 1}; {family.nodes.size} of its nodes are the path's breaks and piece "
                 f"middles{f', {refined} refine its ends' if refined else ''}) and is predicted at "
                 f"{spent + advice.least_seconds:.3g} s: use ")

@@ -507,6 +507,24 @@ def assert_advice_is_exact(family: grids.Family, seconds: float, most: int) -> G
     return advice
 
 
+def test_the_grid_advice_tries_few_counts_where_no_grid_can_fit(planner_families, monkeypatch):
+    """Every grid holds every node (breaks and piece middles), so where they alone are over the
+    stages that fit, no count fits and the least is among the smallest counts: at most
+    LEAST_TRIES grids are built, whatever ``most`` (the search went on to ~3 x nodes counts: 13.8 s
+    on a 2000-waypoint path at gridpoints 20001), and the least found is within 1% of the nodes."""
+    from core.jerk.solve import LEAST_TRIES
+
+    family = planner_families[200]
+    built = []
+    sizes = grids.Family.sizes
+    monkeypatch.setattr(grids.Family, "sizes", lambda self, n: built.append(n) or sizes(self, n))
+    seconds = ADVICE_COST.solves(family.nodes.size // 2, family.nodes.size // 4)  # the nodes alone are over it
+    advice = grid_advice(ADVICE_COST, seconds, family, 20_000)
+    assert advice.asked is None and len(built) <= LEAST_TRIES
+    others = min(sizes(family, n)[0] for n in (1, 10, 60, 120, 400, 2000))
+    assert family.nodes.size - 1 <= advice.least <= 1.01 * others
+
+
 def test_the_grid_advice_does_not_assume_a_grid_grows_with_the_stages_asked(line_family):
     """The review's D1: on a 2-waypoint line the end refinement dominates (it runs up to the grid's
     spacing, so fewer stages asked give more nodes: 1 -> 70 stages, 20 -> 42, 60 -> 68). The
@@ -563,7 +581,7 @@ def test_where_no_grid_fits_the_refusal_says_why_and_names_no_gridpoints(planner
     assert details["suggested_gridpoints"] is None and details["stages_that_fit"] is None
     assert details["least_stages"] == advice.least and "gridpoints <=" not in message
     assert "no gridpoints fits" in message
-    assert f"the smallest grid of this path has {advice.least} stages" in message
+    assert f"the smallest grid found has {advice.least} stages" in message
     assert f"{family.nodes.size} of its nodes are the path's breaks and piece middles" in message
     for remedy in ("fewer waypoints", "a larger limits.jerk", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
         assert remedy in message
