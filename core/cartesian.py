@@ -633,8 +633,9 @@ class Tracking:
     samples: int
 
 
-def path_positions(plan_: CartesianPlan, trajectory, times: np.ndarray) -> np.ndarray:
-    """Path positions s (K,) the trajectory is at, at times (K,).
+def path_positions(plan_: CartesianPlan, trajectory, times: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
+    """Path positions s (K,) the trajectory is at, at times (K,) (``q`` (K, n): its joint positions
+    there, where the caller has them).
 
     A ``PathTrajectory`` along the plan's path knows them; for any other trajectory they are
     recovered from its joint positions: the nearest of dense path samples, then Newton steps on
@@ -644,7 +645,7 @@ def path_positions(plan_: CartesianPlan, trajectory, times: np.ndarray) -> np.nd
     if getattr(trajectory, "path", None) is plan_.path and hasattr(timing, "at_time"):
         return timing.at_time(times)[0]
     path = plan_.path
-    q = trajectory.evaluate(times, jerk=False).positions
+    q = trajectory.evaluate(times, jerk=False).positions if q is None else q
     table = np.linspace(*path.interval, 20 * path.breaks.size)
     q_table = path(table)
     from scipy.spatial import cKDTree
@@ -657,12 +658,13 @@ def path_positions(plan_: CartesianPlan, trajectory, times: np.ndarray) -> np.nd
     return s
 
 
-def tracking(plan_: CartesianPlan, trajectory, times: np.ndarray) -> Tracking:
+def tracking(plan_: CartesianPlan, trajectory, times: np.ndarray, q: np.ndarray | None = None) -> Tracking:
     """Deviation of ``trajectory`` from the commanded poses at times (K,): the executed
     configuration q(s(t)) through forward kinematics against the commanded pose at the same path
-    position s(t) (``path_positions``)."""
-    s = path_positions(plan_, trajectory, times)
-    q = trajectory.evaluate(times, jerk=False).positions
+    position s(t) (``path_positions``). ``q`` (K, n): the joint positions at ``times`` where the
+    caller has them (the dense check's), else evaluated."""
+    q = trajectory.evaluate(times, jerk=False).positions if q is None else q
+    s = path_positions(plan_, trajectory, times, q)
     p, R = robots.frame_placements(plan_.robot, q, plan_.frame_id)
     p_cmd, R_cmd = plan_.task.pose(s)
     dp, dr = pose_errors(p, R, p_cmd, R_cmd)

@@ -209,8 +209,8 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
             report, names, solved.solver.gridpoints, user_grid=problem.gridpoints is not None,
             frame=plan.frame if plan is not None else None, hint=solved.hint,
         )
-    check_times = report.times  # the dense check's samples: measured on, not evaluated again
-    deviation = cartesian.tracking(plan, trajectory, check_times) if plan is not None else None
+    # measured on the dense check's samples, not evaluated again
+    deviation = cartesian.tracking(plan, trajectory, report.times, report.positions) if plan is not None else None
     path_deviation = (
         _path_deviation(problem, trajectory) if problem.polyline is not None else None
     )

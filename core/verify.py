@@ -59,7 +59,8 @@ class Worst:
 @dataclass(frozen=True)
 class Check:
     """The dense check's verdict; ``times`` (K,) and ``positions`` (K, n) are its samples, for a
-    caller that measures more on them (core.pipeline's path deviation) without evaluating again."""
+    caller that measures more on them (core.pipeline's tracking of a task-space path) without
+    evaluating again."""
 
     feasible: bool
     max_ratio: dict[str, float]

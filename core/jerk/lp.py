@@ -88,6 +88,12 @@ def _validate(c, A, lb, ub, lb_z, ub_z, S, scaled=False) -> None:
         )
 
 
+def _highs_bounds(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds as HiGHS takes them: infinite ones as its kHighsInf."""
+    inf = _highs.kHighsInf
+    return np.where(np.isfinite(lower), lower, -inf), np.where(np.isfinite(upper), upper, inf)
+
+
 class WarmLP:
     """Successive LPs of one shape, each warm-started from the last optimal basis."""
 
@@ -156,10 +162,8 @@ class WarmLP:
     @staticmethod
     def _model(c, A, lb, ub, lb_z, ub_z) -> tuple:
         A = sp.csc_matrix(A)
-        inf = _highs.kHighsInf
         return (A.shape[1], A.shape[0], A.nnz, int(_highs.MatrixFormat.kColwise), 1, 0.0, np.asarray(c, float),
-                np.where(np.isfinite(lb_z), lb_z, -inf), np.where(np.isfinite(ub_z), ub_z, inf),
-                np.where(np.isfinite(lb), lb, -inf), np.where(np.isfinite(ub), ub, inf),
+                *_highs_bounds(lb_z, ub_z), *_highs_bounds(lb, ub),
                 A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float),
                 np.zeros(A.shape[1], np.int32))
 
@@ -195,8 +199,6 @@ class WarmLP:
         """The LP from the rows ``held``, the others added as its answers violate them (see the
         module docstring); warm from the last basis when it has this shape."""
         t0 = time.perf_counter()
-        A = sp.csr_matrix(A)
-        inf = _highs.kHighsInf
         rows = np.flatnonzero(held)
         h = self.highs
         h.setOptionValue("time_limit", h.getRunTime() + seconds)
@@ -238,8 +240,7 @@ class WarmLP:
                 if not new.size:
                     break
             sub = A[new]
-            h.addRows(new.size, np.where(np.isfinite(lb[new]), lb[new], -inf),
-                      np.where(np.isfinite(ub[new]), ub[new], inf), sub.nnz, sub.indptr[:-1].astype(np.int32),
+            h.addRows(new.size, *_highs_bounds(lb[new], ub[new]), sub.nnz, sub.indptr[:-1].astype(np.int32),
                       sub.indices.astype(np.int32), sub.data.astype(float))
             rows = np.r_[rows, new]
             k, warm = k + 1, True  # (HiGHS keeps its basis, the new rows basic)
