@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..topp import with_knots
+from ..topp import coarsen, with_knots
 
 END_GROWTH = 1.25
 END_FRACTION = 0.1
@@ -83,7 +83,9 @@ class Family:
         return timed_grid(self.r_ref, self.t_ref, stages, self.nodes, self.ramps)
 
     def coarse(self, grid: np.ndarray) -> np.ndarray:
-        return coarse(grid, self.breaks)
+        """Every other node of ``grid``, the breaks and both ends kept: about half the stages (the
+        accuracy estimate's coarse solve)."""
+        return coarsen(grid, self.breaks)
 
     def sizes(self, stages: int) -> tuple[int, int]:
         """The stages of the fine grid asked for ``stages`` and of its coarse subset."""
@@ -106,16 +108,6 @@ def with_breaks(grid: np.ndarray, breaks: np.ndarray) -> np.ndarray:
     """``grid`` with the ``breaks`` added, dropping nodes closer to a break than ``CLOSENESS`` of
     their stage (a sliver stage is a needless stage): core.topp's ``with_knots``."""
     return with_knots(grid, breaks, CLOSENESS)
-
-
-def coarse(grid: np.ndarray, breaks: np.ndarray) -> np.ndarray:
-    """Every other node of ``grid``, the breaks and both ends kept: about half the stages, a
-    subset of the same grid family (the coarse solve of the accuracy estimate)."""
-    keep = np.zeros(grid.size, bool)
-    keep[::2] = True
-    keep[-1] = True
-    keep |= np.isin(grid, breaks)
-    return grid[keep]
 
 
 def ramp_length(dq: np.ndarray, acceleration, jerk, speed: float = 0.0) -> float:

@@ -253,14 +253,14 @@ def time_optimal_jerk(
     sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS, tolerance=PILOT_TOLERANCE)
     per_lp = LpCost(run.lp_seconds / max(run.lp_iterations, 1), pilot.N)
     t_pilot = np.concatenate(([0.0], np.cumsum(pilot.stage_times(sol.z))))
-    fine_r = grids.timed_grid(pilot.r, t_pilot, N, run.nodes, run.ramps)
+    family = grids.Family(pilot.r, t_pilot, run.nodes, run.breaks, run.ramps)  # the grids on the pilot's timing
+    fine_r = family.fine(N)
     fine = run.model(fine_r)
-    coarse = run.model(grids.coarse(fine_r, run.breaks))
+    coarse = run.model(family.coarse(fine_r))
     if budget_s is not None:  # priced on the grids solved: N stages plus the breaks, middles and end refinement
         spent = time.perf_counter() - started
         predicted = spent + per_lp.solves(fine.N, coarse.N)
         if predicted > budget_s:
-            family = grids.Family(pilot.r, t_pilot, run.nodes, run.breaks, run.ramps)
             advice = grid_advice(per_lp, ADVICE_SHARE * (budget_s - spent), family, max(N - 1, MIN_STAGES))
             raise budget_refusal(advice, family, spent, predicted, budget_s, fine.N, path)
 

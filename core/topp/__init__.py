@@ -43,7 +43,7 @@ Modules, after toppra's split (interpolator / constraint / algorithm / parametri
 from .adaptive import DEFAULT_TOLERANCE, MAX_STAGES, refinement_error
 from .backend import load_backend
 from .constraints import GridData, UnitPath, max_velocity_curve, path_constraints
-from .grid import bisect, pilot_grid, with_knots
+from .grid import bisect, coarsen, pilot_grid, with_knots
 from .passes import reachability_pass, stage_excess
 from .runs import TimeOptimalResult, time_optimal
 
@@ -54,6 +54,7 @@ __all__ = [
     "TimeOptimalResult",
     "UnitPath",
     "bisect",
+    "coarsen",
     "load_backend",
     "max_velocity_curve",
     "path_constraints",
