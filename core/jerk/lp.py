@@ -21,13 +21,16 @@ basis is carried over on those rows), else those within ``NEAR`` of their bounds
 without ``at`` every row). Every other lazy row is checked on the answer, and those it violates by
 more than ``ROW_TOLERANCE`` (in the scaled LP's units, HiGHS's primal feasibility tolerance for
 the rows it holds) are added (``addRows``: HiGHS keeps its basis, the new rows basic) and the LP
-run again, until the answer meets every row; after ``LAZY_ROUNDS`` rounds, or when a reduced LP is
-unbounded or otherwise not optimal, all the rows are added. So the answer is an optimum of the
-whole LP; an infeasible reduced LP (a relaxation) proves the whole one infeasible (after one cold
-retry of a warm one, as for a whole LP). On the LPs of core.jerk.scp about 1.3k of ~43k rows are
-active at the answer, and HiGHS's time per LP is set by the rows it holds: measured on a
-60-waypoint path, ~0.1 s on 43k rows even at 8 simplex iterations, 0.018 s per warm LP on its
-~2.8k rows (2.8 runs).
+run again, until the answer meets every row; after ``LAZY_ROUNDS`` rounds all the rows are added,
+and a reduced LP that is unbounded or otherwise not optimal is solved again whole (cold, its rows
+in their own order). So the answer is an optimum of the whole LP; an infeasible reduced LP (a
+relaxation) proves the whole one infeasible (after one cold retry of a warm one, as for a whole LP).
+On the LPs of core.jerk.scp about 1.3k of ~43k rows are active at the answer, and HiGHS's time
+per LP is set by the rows it holds: measured on a 60-waypoint path, ~0.1 s on 43k rows even at 8
+simplex iterations, 0.018 s per warm LP on its ~2.8k rows (2.8 runs).
+
+Stalls: a simplex run longer than ``STALL_S`` + ``STALL_PER_ROW_S`` per row is stopped and the LP
+solved by HiGHS's interior point method in the time left (``WarmLP._run``).
 """
 
 from __future__ import annotations
@@ -49,6 +52,10 @@ TIME_LIMIT_S = 20.0  # one LP's wall seconds at most, and at most what ``solve``
 ROW_TOLERANCE = 1e-9  # HiGHS's primal feasibility tolerance (scaled units; its default 1e-7), and a left-out lazy row's
 LAZY_ROUNDS = 8  # re-solves with violated lazy rows added; then every row is
 NEAR = 1e-2  # a cold LP starts with the lazy rows this close to their bounds at ``at`` (scaled units)
+# A simplex run longer than STALL_S + STALL_PER_ROW_S x its rows has stalled (the slowest measured on
+# planner paths: 0.47 s on 148k rows, 0.13 s on 28k); the LP is then solved by the interior point method.
+STALL_S = 0.25
+STALL_PER_ROW_S = 1e-5
 
 
 class LPFailed(Exception):
@@ -102,6 +109,7 @@ class WarmLP:
         self.simplex_iterations = 0
         self.rows_solved = 0  # rows HiGHS held at the answers, over all LPs (lazy rows: those added)
         self.rounds = 0  # HiGHS runs, over all LPs (a lazy LP: one per round)
+        self.stalls = 0  # simplex runs stopped as stalled (then solved by the interior point method)
         self._status: tuple[np.ndarray, np.ndarray] | None = None  # the last answer's basis, every row (int8)
         if _highs is not None:
             self.highs = _highs._Highs()
@@ -201,7 +209,7 @@ class WarmLP:
         t0 = time.perf_counter()
         rows = np.flatnonzero(held)
         h = self.highs
-        h.setOptionValue("time_limit", h.getRunTime() + seconds)
+        until = h.getRunTime() + seconds  # (HiGHS's run clock, which adds up over the object's runs)
         self._pass(self._model(c, A[rows], lb[rows], ub[rows], lb_z, ub_z))
         if self._warm(A.shape):
             h.setBasis(self._basis(rows))
@@ -209,10 +217,9 @@ class WarmLP:
         warm, retried = self._warm(A.shape), False
         k = 0
         while True:
-            h.run()
+            status = self._run(until, rows.size)
             self.rounds += 1
             self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
-            status = h.getModelStatus()
             if status == statuses.kTimeLimit:
                 self._status = None
                 raise LPTimeLimit(h.modelStatusToString(status))
@@ -228,10 +235,10 @@ class WarmLP:
                 raise LPFailed(h.modelStatusToString(status))
             out = np.zeros(A.shape[0], bool)
             out[rows] = True
-            if out.all():
+            if out.all() or status != optimal:  # a relaxation not optimal (unbounded, unknown): the whole LP, below
                 break
-            if status != optimal or k == LAZY_ROUNDS:
-                new = np.flatnonzero(~out)  # a relaxation not optimal (unbounded), or too many rounds: every row
+            if k == LAZY_ROUNDS:
+                new = np.flatnonzero(~out)  # too many rounds: every row
             else:
                 Ay = A @ np.asarray(h.getSolution().col_value, float)
                 with np.errstate(invalid="ignore"):
@@ -259,19 +266,16 @@ class WarmLP:
         A = sp.csc_matrix(A)
         model = self._model(c, A, lb, ub, lb_z, ub_z)
         h = self.highs
-        # HiGHS's time_limit is on its run clock, which adds up over the object's runs
-        h.setOptionValue("time_limit", h.getRunTime() + seconds)
+        until = h.getRunTime() + seconds  # (HiGHS's run clock, which adds up over the object's runs)
         self._pass(model)
         warm = self._warm(A.shape)
         if warm:
             h.setBasis(self._basis())
-        h.run()
-        status = h.getModelStatus()
+        status = self._run(until, A.shape[0])
         timed_out = _highs.HighsModelStatus.kTimeLimit
         if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and warm:  # once more, cold
             self._pass(model)
-            h.run()
-            status = h.getModelStatus()
+            status = self._run(until, A.shape[0])
         self.rounds += 1
         self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
         if status != _highs.HighsModelStatus.kOptimal:
@@ -279,6 +283,29 @@ class WarmLP:
             raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
         self._keep(A.shape)
         return np.asarray(h.getSolution().col_value, float)
+
+    def _run(self, until: float, rows: int):
+        """HiGHS's run of the LP it holds (``rows`` rows) until its run clock reaches ``until``, and
+        its model status. A simplex run past the stall limit (``STALL_S``, ``STALL_PER_ROW_S``) is
+        stopped and the LP solved by the interior point method (with crossover: a basis for the
+        next LP) in the time left: on a planner path the dual simplex ran into HiGHS's 20 s limit
+        on a 17k-row LP that its primal simplex and the interior point method proved infeasible in
+        0.02-0.05 s (and the primal simplex so on another); the interior point method is 5-8x
+        slower than the simplex on these LPs, with the same answers."""
+        h = self.highs
+        stall = h.getRunTime() + STALL_S + STALL_PER_ROW_S * rows
+        h.setOptionValue("time_limit", min(until, stall))
+        h.run()
+        if h.getModelStatus() == _highs.HighsModelStatus.kTimeLimit and stall < until:
+            self.stalls += 1
+            h.setOptionValue("time_limit", until)
+            h.setOptionValue("solver", "ipm")
+            h.clearSolver()
+            try:
+                h.run()
+            finally:
+                h.setOptionValue("solver", "choose")
+        return h.getModelStatus()
 
     def _pass(self, model: tuple) -> None:
         """The LP to HiGHS as arrays (passModel's array overload: ~10x faster than filling a HighsLp's

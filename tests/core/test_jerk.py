@@ -360,6 +360,39 @@ def test_lazy_rows_give_the_optimum_of_the_whole_lp():
         lp.solve(np.ones(n), A, np.full(m, 5.0), ub, lz, uz, lazy=lazy, at=z)
 
 
+def test_a_stalled_simplex_run_is_finished_by_the_interior_point_method(monkeypatch):
+    """core.jerk.lp: a simplex run past the stall limit is stopped and the LP solved by HiGHS's
+    interior point method (on a blended planner path the dual simplex ran 20 s on a 17k-row LP that
+    the interior point method proved infeasible in 0.05 s). With a stall limit of 0 every run
+    stalls: the LPs of the lazy-rows test (cold, warm after an interior point answer, lazy and
+    whole) still answer linprog's optimum, the infeasible one is still an ``LPFailed``, and the
+    stalls are counted."""
+    from scipy.optimize import linprog
+
+    from core.jerk import lp as lps
+
+    monkeypatch.setattr(lps, "STALL_S", 0.0)
+    monkeypatch.setattr(lps, "STALL_PER_ROW_S", 0.0)
+    rng = np.random.default_rng(3)
+    n, m = 20, 2000
+    A = rng.normal(size=(m, n))
+    lazy = np.ones(m, bool)
+    lazy[:10] = False
+    lb, ub = np.full(m, -np.inf), 1.0 + rng.uniform(0.0, 0.05, m)
+    for rows in (lazy, None):
+        lp, c0, z = lps.WarmLP(), rng.normal(size=n), np.zeros(n)
+        for _ in range(3):
+            c = c0 + 0.1 * rng.normal(size=n)
+            lz, uz = z - 0.2, z + 0.2
+            reference = linprog(c, A_ub=A, b_ub=ub, bounds=list(zip(lz, uz, strict=True)))
+            z = lp.solve(c, A, lb, ub, lz, uz, lazy=rows, at=z)
+            assert c @ z == pytest.approx(reference.fun, rel=1e-7, abs=1e-9)
+            assert np.max(A @ z - ub) <= 1e-7
+        assert lp.stalls >= 3
+        with pytest.raises(lps.LPFailed):
+            lp.solve(np.ones(n), A, np.full(m, 5.0), ub, lz, uz, lazy=rows, at=z)
+
+
 def test_the_sequential_lp_stops_at_its_deadline(panda):
     """scp.solve with a Deadline (core.budget): every LP gets HiGHS's time limit from what is left,
     and none left is the BudgetExceeded at gridpoints the prediction raises (before: each LP could
