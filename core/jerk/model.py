@@ -212,12 +212,6 @@ class Model:
         r = np.diff(x) - (a[:-1] + a[1:]) * (self.d + self.corrections(z))
         return np.abs(r) / max(float(x.max()), 1e-300)
 
-    def inconsistency(self, z: np.ndarray) -> float:
-        """The largest residual of x_i+1 - x_i = (a_i + a_i+1)(d_i + c_i(z)), relative to the largest x."""
-        x, a = self.node_x(z), self.node_a(z)
-        r = np.diff(x) - (a[:-1] + a[1:]) * (self.d + self.corrections(z))
-        return float(np.abs(r).max() / max(float(x.max()), 1e-300))
-
     # -- rows ------------------------------------------------------------------------------------
     def speed_bound(self, margins: dict[str, np.ndarray]) -> np.ndarray:
         """(N, F) the speed limits' bound on x at the points, within the velocity margins (inf: none)."""

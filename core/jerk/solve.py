@@ -7,10 +7,15 @@
    ``JERK_SCALE`` x the jerk's own speed bound), ``PILOT_ITERATIONS`` LPs at most.
 3. The fine grid: equally spaced in the pilot's time, ``stages`` stages (default: ``STAGES_PER_PIECE``
    per path piece, within [``MIN_STAGES``, ``MAX_STAGES``]), every break and the middle of every
-   piece a node; solved from the pilot's solution. Then its coarse half (every other node, the
-   breaks kept), from the fine solution. When the estimate (5.) exceeds ``REFINE_AT``
-   x ``CONVERGED`` and the budget allows, the fine grid doubles once (equally spaced in the fine
-   solution's time), solved from it; the estimate then compares those two.
+   piece a node; and its coarse half (every other node, the breaks kept). The coarse grid is
+   solved first, from the pilot's solution, and the fine grid from the coarse solution (``carried``:
+   its motion's state at the fine nodes, so each coarse stage's halves keep its jerk): grid
+   sequencing. On 200-waypoint paths the fine grid took 19-40 LPs from the pilot (whose solution
+   is 15% slower: its 60 timed stages are few among the path's nodes), 9-13 from the coarse
+   solution, which takes 13-32 LPs at half their cost; on one, from the pilot it stalled 0.7%
+   slower. When the estimate (5.) exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows,
+   the fine grid doubles once (equally spaced in the fine solution's time), solved from it; the
+   estimate then compares those two.
 4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
    s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
    is checked densely (``core.verify``); where a limit is exceeded, that quantity's margins in the
@@ -56,7 +61,6 @@ logger = logging.getLogger(__package__)
 METHOD = "scp-lp-path-parameter-constant-jerk"  # solver.method in the answer
 PILOT_STAGES = 60
 PILOT_ITERATIONS = 12  # the pilot only times the fine grid
-COARSE_ITERATIONS = 30  # the coarse grid starts from the fine solution
 PILOT_TOLERANCE = 1e-3  # of T, the pilot's (it only times the fine grid)
 ROUND_ITERATIONS = 12  # a round starts from the last solution, with tighter margins
 STAGES_PER_PIECE = 3
@@ -72,15 +76,19 @@ ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
 CONVERGED = 1e-2
 MAX_STAGE_SHARE = 0.05  # of the duration: a converged answer has no stage longer (fine grids have 120+)
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
-WARM_DELTA = 0.1  # the first trust region of the coarse solve (from the fine solution on a subset of its nodes)
+WARM_DELTA = 0.1  # the first trust region of the fine solve (from the coarse solution: its motion at the fine nodes)
 ROUND_DELTA = 0.05  # a round's first trust region: its start is the last solution, a little too fast
 JERK_SCALE = 2.0  # the pilot's first bound: at most this times Model.jerk_speed_bound
-# The time budget: an LP's time grows as stages^LP_GROWTH (measured on blended Panda paths: ~50 ms
-# at 150 stages, ~200 ms at 400, ~1 s at 1300); the pilot's LPs, timed on this machine, scale to
-# the rest: FINE_LPS on the fine grid (its iterations and consistency re-solves, one round) and
-# COARSE_ITERATIONS on its half. Predicted over the budget after the pilot: BudgetExceeded.
-LP_GROWTH = 1.4
-FINE_LPS = scp.MAX_ITERATIONS + ROUND_ITERATIONS
+# The time budget: the pilot's LPs, timed on this machine, scale to the rest as stages^LP_GROWTH:
+# COARSE_LPS on the coarse grid and FINE_LPS on the fine one (its solve and the dense check's rounds).
+# Predicted over the budget after the pilot: BudgetExceeded. Measured on blended Panda paths of 20,
+# 60, 200 waypoints (seeds 0-3, jerk 5, 50, 500; 36 requests): LP time grows as stages^0.87, the
+# coarse grid takes 3-29 LPs, the fine one 3-20 and its rounds 0-24; with these values the prediction
+# was 1.27-8 x the time taken (median 2.3; before, with the fine grid solved first and growth 1.4
+# assumed, 1.4-12 x, median 3.6, and 200 waypoints at jerk 5 were refused on a busy machine).
+LP_GROWTH = 1.0
+COARSE_LPS = 30
+FINE_LPS = 30
 
 
 @dataclass
@@ -141,18 +149,28 @@ class Run:
         tm = self.topp.timing
         return (tm.s - self.s0) * self.scale, tm.t
 
-    @staticmethod
-    def carried(old: Model, z: np.ndarray, new: Model, widen: float) -> tuple[np.ndarray, np.ndarray]:
-        """Another grid's solution z on ``old`` as a bound on x at ``new``'s points (linear
-        interpolation of x between ``old``'s points, widened by ``widen``) and a z."""
-        r_old = (old.r[:-1, None] + old.d[:, None] * FRACTIONS).ravel()
-        x_old = old.point_x(z).ravel()
-        order = np.argsort(r_old, kind="stable")
-        r_new = (new.r[:-1, None] + new.d[:, None] * FRACTIONS).ravel()
-        x = np.interp(r_new, r_old[order], x_old[order]).reshape(new.N, -1) * (1 + widen)
-        xn = np.interp(new.r, old.r, old.node_x(z))
-        an = np.interp(new.r, old.r, old.node_a(z))
-        return x, np.concatenate([xn, an])
+    def carried(self, old: Model, z: np.ndarray, new: Model) -> np.ndarray:
+        """Another grid's solution z on ``old`` as a z on ``new``: the state (x, path acceleration)
+        of ``old``'s motion (``trajectory``) where it reaches ``new``'s nodes. Where ``new`` splits
+        ``old``'s stages (the fine grid of its coarse subset) the halves of a stage keep its constant
+        jerk, so the stage relations hold from the start; linear interpolation of x and a broke them
+        near a slow end by more than the first trust region allows (an infeasible first LP)."""
+        traj = self.trajectory(old, z)
+        v, a, j = (q * self.scale for q in (traj.s_dot, traj.s_ddot, traj.s_dddot))  # r units
+        i = np.clip(np.searchsorted(old.r, new.r, side="right") - 1, 0, old.N - 1)
+        # the time into stage i at which it has covered d, by bisection in r (nodes near a slow end are
+        # closer to it than node_s's snapping to a break: the trajectory's own time_at reads them as the end)
+        d, lo, hi = new.r - old.r[i], np.zeros(new.r.size), np.diff(traj.t)[i]
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            below = mid * (v[i] + mid * (a[i] / 2 + mid * j[i] / 6)) < d
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        tau = 0.5 * (lo + hi)
+        x, acc = (v[i] + tau * (a[i] + 0.5 * j[i] * tau)) ** 2, a[i] + j[i] * tau
+        k = np.clip(np.searchsorted(old.r, new.r), 0, old.N)
+        on = old.r[k] == new.r  # an old node: its own state (near a rest end the bisection's time is rough)
+        x[on], acc[on] = old.node_x(z)[k[on]], old.node_a(z)[k[on]]
+        return np.concatenate([x, acc])
 
     def solve(self, m: Model, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS, delta=scp.DELTA0,
               tolerance=scp.TOLERANCE, reserve: float = 0.0):
@@ -219,11 +237,10 @@ def time_optimal_jerk(
     errors where even the jerk-free problem has no solution. ``budget_s``: wall seconds the call
     may take (None: unbounded); ``BudgetExceeded`` (at ``gridpoints``, with the predicted time and
     the stages that fit) when the pilot's LPs predict more, or the dense check's rounds would not
-    fit; ``OutOfTime`` when an LP of the pilot, the fine solve or a round runs out of it (every LP
-    gets what is left). The estimate's coarse solve and the refinements are left out when they
-    would not fit, and stop early, keeping a round's time, when they run out: the answer stands
-    (``estimated_excess`` NaN, not converged). A moving end faster than path acceleration 0 allows
-    is ``Infeasible`` (``check_moving_ends``)."""
+    fit; ``OutOfTime`` when an LP of the pilot, the coarse or fine solve or a round runs out of it
+    (every LP gets what is left). The refinement is left out when it would not fit, and stops
+    early, keeping a round's time, when it runs out: the fine grid's answer stands. A moving end
+    faster than path acceleration 0 allows is ``Infeasible`` (``check_moving_ends``)."""
     started = time.perf_counter()
     if limits.jerk is None:
         raise InvalidInput("the jerk-limited minimum time needs limits.jerk", field=("limits", "jerk"))
@@ -264,29 +281,13 @@ def time_optimal_jerk(
             advice = grid_advice(per_lp, ADVICE_SHARE * (budget_s - spent), family, max(N - 1, MIN_STAGES))
             raise budget_refusal(advice, family, spent, predicted, budget_s, fine.N, path)
 
-    _, z0 = run.carried(pilot, sol.z, fine, 0.0)
-    sol_f = run.solve(fine, z0)
-    solved = [sol_f]
-    left = None if budget_s is None else budget_s - (time.perf_counter() - started)
-    if left is not None and (per_lp.seconds(coarse.N, COARSE_ITERATIONS) + per_lp.seconds(fine.N, ROUND_ITERATIONS)
-                             > left):
-        model_excess = float("nan")  # no time for the estimate's coarse solve: the answer, unconverged
-    else:
-        _, z0 = run.carried(fine, sol_f.z, coarse, 0.0)
-        # The optional solves (this estimate, the refinements) leave one round's time to the rounds
-        # that tighten the margins: a slower solve than predicted ends as an unconverged answer,
-        # not as the rounds' refusal.
-        reserve = per_lp.seconds(fine.N, ROUND_ITERATIONS)
-        try:
-            sol_c = run.solve(coarse, z0, iterations=COARSE_ITERATIONS, delta=WARM_DELTA, reserve=reserve)
-        except OutOfTime:  # out of time in the estimate's LPs: the answer, unconverged
-            model_excess = float("nan")
-        else:
-            solved.append(sol_c)
-            ratio = fine.N / coarse.N
-            # |T_c - T_f|: a coarse grid faster than the fine one is no sign of accuracy but of an
-            # unconverged iteration, and their disagreement bounds what is known
-            model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
+    z0 = run.carried(pilot, sol.z, coarse)
+    sol_c = run.solve(coarse, z0)
+    z0 = run.carried(coarse, sol_c.z, fine)
+    sol_f = run.solve(fine, z0, delta=WARM_DELTA)
+    solved = [sol_f, sol_c]
+    ratio = fine.N / coarse.N
+    model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
     for _ in range(REFINEMENTS if stages is None else 0):  # not converged: twice the stages, if they fit
         over = budget_s is not None and time.perf_counter() - started + per_lp.seconds(2 * fine.N, FINE_LPS) > budget_s
         if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_STAGES or over:
@@ -294,7 +295,7 @@ def time_optimal_jerk(
         t_fine = np.concatenate(([0.0], np.cumsum(fine.stage_times(sol_f.z))))
         N = min(2 * N, MAX_STAGES)
         finer = run.model(grids.timed_grid(fine.r, t_fine, N, run.nodes, run.ramps))
-        _, z0 = run.carried(fine, sol_f.z, finer, 0.0)
+        z0 = run.carried(fine, sol_f.z, finer)
         try:
             sol_n = run.solve(finer, z0, delta=WARM_DELTA, reserve=per_lp.seconds(finer.N, ROUND_ITERATIONS))
         except OutOfTime:  # out of time on the finer grid: the fine grid's answer stands
@@ -426,8 +427,8 @@ class LpCost:
 
     def solves(self, fine: int, coarse: int) -> float:
         """Seconds of the rest of a solve after its pilot: ``FINE_LPS`` LPs on the ``fine`` grid's
-        stages and ``COARSE_ITERATIONS`` on its ``coarse`` subset's (the budget check's prediction)."""
-        return self.seconds(fine, FINE_LPS) + self.seconds(coarse, COARSE_ITERATIONS)
+        stages and ``COARSE_LPS`` on its ``coarse`` subset's (the budget check's prediction)."""
+        return self.seconds(fine, FINE_LPS) + self.seconds(coarse, COARSE_LPS)
 
     def stages_within(self, seconds: float, fine_lps: int, coarse_lps: int) -> int:
         """The most fine-grid stages whose LPs (and their coarse half's) fit in ``seconds``."""
@@ -471,7 +472,7 @@ def grid_advice(cost: LpCost, seconds: float, family: grids.Family, most: int) -
     at most ``stages_within`` + 1 fine stages (its coarse subset keeps every other node, at least
     (N - 1) / 2 stages), and the grid asked for n at least ``Family.at_least(n)``."""
     if cost.per_lp > 0:
-        ceiling = cost.stages_within(seconds, FINE_LPS, COARSE_ITERATIONS) + 2  # (+1 for the rounding)
+        ceiling = cost.stages_within(seconds, FINE_LPS, COARSE_LPS) + 2  # (+1 for the rounding)
     else:
         ceiling = np.inf
     if family.nodes.size - 1 > ceiling:

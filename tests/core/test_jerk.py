@@ -21,7 +21,7 @@ from core.errors import BudgetExceeded, Infeasible, OutOfTime, SolverFailed
 from core.jerk import grid as grids
 from core.jerk import time_optimal_jerk
 from core.jerk.solve import (
-    COARSE_ITERATIONS,
+    COARSE_LPS,
     FINE_LPS,
     LP_GROWTH,
     PILOT_STAGES,
@@ -393,6 +393,45 @@ def test_a_stalled_simplex_run_is_finished_by_the_interior_point_method(monkeypa
             lp.solve(np.ones(n), A, np.full(m, 5.0), ub, lz, uz, lazy=rows, at=z)
 
 
+def coarse_and_fine(panda):
+    """A 6-waypoint blended Panda path's Run, its coarse and fine models (a Family on TOPP-RA's
+    timing) and the coarse grid's solution."""
+    from core.jerk import scp
+    from core.jerk.solve import MARGINS
+
+    path = JointPath(polyline(6, panda.position_lower, panda.position_upper, seed=2), interpolation="blended")
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    run = Run(path, limits, None, topp.time_optimal(path, limits, None).trajectory, 0.0, 0.0)
+    family = grids.Family(*run.topp_times(), run.nodes, run.breaks, run.ramps)
+    fine_r = family.fine(120)
+    fine, coarse = run.model(fine_r), run.model(family.coarse(fine_r))
+    margins = {q: np.full(coarse.N, v) for q, v in MARGINS.items()}
+    bound, _ = run.topp_bound(coarse)
+    solution = run.solve(coarse, scp.start(coarse, bound, margins))
+    assert solution.converged
+    return run, coarse, fine, solution.z
+
+
+def test_a_coarse_solution_carried_to_its_fine_grid_is_the_same_motion(panda):
+    """Run.carried: the coarse solution's state at the fine grid's nodes (every other one the
+    coarse grid's) splits each coarse stage into two of the same constant jerk: the stage
+    relations hold on the fine grid (before, linear interpolation of x and a broke them near a
+    slow end by more than the first trust region, and the first LP was infeasible), the coarse
+    nodes keep their x and a, and the fine grid's trajectory is the coarse one's motion."""
+    run, coarse, fine, z = coarse_and_fine(panda)
+    carried = run.carried(coarse, z, fine)
+    assert fine.residuals(carried).max() <= 1e-9, fine.residuals(carried).max()
+    on = np.isin(fine.r, coarse.r)
+    assert on.sum() == coarse.r.size
+    np.testing.assert_allclose(fine.node_x(carried)[on], coarse.node_x(z), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fine.node_a(carried)[on], coarse.node_a(z), rtol=1e-9, atol=1e-9)
+    before, after = run.trajectory(coarse, z), run.trajectory(fine, carried)
+    assert after.duration == pytest.approx(before.duration, rel=1e-9)
+    t = np.linspace(0.0, before.duration, 777)
+    np.testing.assert_allclose(after.evaluate(t).positions, before.evaluate(t).positions, atol=1e-9)
+    np.testing.assert_allclose(after.evaluate(t).velocities, before.evaluate(t).velocities, atol=1e-7)
+
+
 def test_the_sequential_lp_stops_at_its_deadline(panda):
     """scp.solve with a Deadline (core.budget): every LP gets HiGHS's time limit from what is left,
     and none left is the BudgetExceeded at gridpoints the prediction raises (before: each LP could
@@ -530,7 +569,9 @@ def assert_advice_is_exact(family: grids.Family, seconds: float, most: int) -> G
     assert all(size >= family.at_least(n) for n, size in enumerate(sizes, start=1))
     if not any(fits):
         assert advice.asked is None and advice.stages is None
-        assert advice.least_seconds == pytest.approx(min(predicted(family, n) for n in range(1, most + 1)), rel=0.2)
+        assert advice.least_seconds == predicted(family, advice.least_asked)
+        # the fewest fine stages, not the least predicted: their coarse subsets differ (breaks kept)
+        assert advice.least_seconds == pytest.approx(min(predicted(family, n) for n in range(1, most + 1)), rel=0.3)
         return advice
     assert advice.asked == max(n for n, fit in enumerate(fits, start=1) if fit)
     assert predicted(family, advice.asked) <= seconds  # followed, the check's prediction fits
@@ -589,13 +630,13 @@ def test_the_grid_advice_names_grids_coarser_than_the_pilot(line_family):
     assert f"use gridpoints {advice.asked + 1}" in message and "may not be converged" in message
 
 
-@pytest.mark.parametrize("fit", [80, 150, 250, 400])
+@pytest.mark.parametrize("fit", [100, 150, 250, 400])
 def test_a_followed_grid_advice_is_predicted_within_the_budget(planner_families, fit):
     """The review's S1: the advice assumed a coarse grid of half the fine one, while the coarse grid
     keeps every break (0.55-0.65 of it): followed, it was predicted 1.05-1.08 x the time allowed. It
     now searches with the check's own prediction, every count it names fits."""
     family = planner_families[20]
-    seconds = ADVICE_COST.seconds(fit, FINE_LPS) + ADVICE_COST.seconds(fit, COARSE_ITERATIONS) * 0.5**LP_GROWTH
+    seconds = ADVICE_COST.seconds(fit, FINE_LPS) + ADVICE_COST.seconds(fit, COARSE_LPS) * 0.5**LP_GROWTH
     advice = assert_advice_is_exact(family, seconds, 500)
     assert advice.asked is not None and advice.lowest == 1  # (20 waypoints: every small grid fits)
     message = str(budget_refusal(advice, family, 0.5, 20.0, 0.5 + seconds, 400, JointPath(LINE)))
