@@ -357,6 +357,11 @@ class JerkTimedTrajectory(Trajectory):
         s, v, a, j = self.path_state(t)
         return _along_path(self.path, t, s, v, a, j, jerk)
 
+    def slowed(self, k: float):
+        """The same motion k times slower (t -> k t): path speeds / k, accelerations / k^2, jerks
+        / k^3, so every joint velocity, acceleration and jerk ratio to its limit falls by that."""
+        return type(self)(self.path, k * self.t, self.s, self.s_dot / k, self.s_ddot / k**2, self.s_dddot / k**3)
+
     def breakpoints(self) -> np.ndarray:
         """Every stage's start and end, and the times of the path's ``breaks``, where its q''' may jump."""
         return np.union1d(self.t, self.break_times())

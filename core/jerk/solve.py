@@ -18,7 +18,9 @@
    estimate then compares those two.
 4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
    s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
-   is checked densely (``core.verify``); where a limit is exceeded, that quantity's margins in the
+   is checked densely (``core.verify``). Where only kinematic limits are exceeded, by at most
+   ``SLOWING`` in time, the motion is slowed uniformly to meet them (``slowing``; rest to rest
+   only) when that passes the check. Else, where a limit is exceeded, that quantity's margins in the
    stages where it is exceeded (and their neighbours) are tightened by the excess (in every stage
    when the last tightening did not reduce it) and the fine grid solved again from its last
    solution (at most ``MAX_ROUNDS``). (A quintic Hermite through the nodes was tried: on stages of
@@ -315,6 +317,13 @@ def time_optimal_jerk(
         logger.debug("jerk: dense check %s", report.max_ratio)
         if report.feasible:
             break
+        k = slowing(report) if run.x_start == run.x_end == 0.0 else None  # (a moving end's speed is asked)
+        if k is not None and k <= 1.0 + SLOWING:
+            slower = traj.slowed(k)
+            slow_report = verify.check(slower, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
+            if slow_report.feasible:
+                traj, report = slower, slow_report
+                break
         if run.deadline is not None and per_lp.seconds(fine.N, ROUND_ITERATIONS) > run.deadline.remaining():
             fewer = "fewer waypoints, " if path.waypoints.shape[0] > 2 else ""
             raise run.deadline.exceeded(
@@ -338,6 +347,29 @@ def time_optimal_jerk(
     converged = converged and float(np.diff(traj.breakpoints()).max()) <= MAX_STAGE_SHARE * traj.duration
     return JerkResult(traj, topp.duration, topp, float(excess), bool(converged), run.solves,
                       run.lp_iterations, run.lp_seconds, report)
+
+
+# What a dense check's excess in the kinematic limits alone may be taken off by slowing the whole
+# motion (relative time) instead of a round of tightened margins (~10% of a solve): a round's time
+# is ~0.005% longer than the fine solve's, a slowing by k - 1 costs k - 1.
+SLOWING = 1e-3
+SLOWS = {**verify.ORDERS, "cartesian_linear_velocity": 1, "cartesian_angular_velocity": 1}  # the order of each ratio
+
+
+def slowing(report: verify.Check) -> float | None:
+    """The k >= 1 that slowing the motion to k times its duration must have for every ratio over
+    the check's tolerance to fall to 1 + tolerance / 2 (a ratio of order p falls as 1 / k^p: speeds
+    1, accelerations 2, jerks 3); None where another check fails (torque, whose gravity part does
+    not slow; positions; jumps)."""
+    target = 1.0 + 0.5 * report.tolerance
+    k = 1.0
+    for q, ratio in report.max_ratio.items():
+        if ratio <= 1.0 + report.tolerance:
+            continue
+        if q not in SLOWS:
+            return None
+        k = max(k, (ratio / target) ** (1.0 / SLOWS[q]))
+    return k
 
 
 def check_moving_ends(path: JointPath, limits: Limits, robot, sd_start: float, sd_end: float,

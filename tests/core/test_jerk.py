@@ -432,6 +432,35 @@ def test_a_coarse_solution_carried_to_its_fine_grid_is_the_same_motion(panda):
     np.testing.assert_allclose(after.evaluate(t).velocities, before.evaluate(t).velocities, atol=1e-7)
 
 
+def test_a_slowed_motion_scales_every_derivative_by_its_order(panda):
+    """StageJerkTrajectory.slowed(k): the motion at k t is the original's at t, its velocities
+    / k, accelerations / k^2, jerks / k^3 (what ``slowing`` relies on); and ``slowing`` asks the
+    k that brings the largest over-limit ratio to 1 + tolerance / 2 by its order, 1 where none is
+    over, and None where a check slowing cannot fix (torque, jumps) fails."""
+    from core.jerk.solve import slowing
+
+    run, coarse, _, z = coarse_and_fine(panda)
+    traj, k = run.trajectory(coarse, z), 1.01
+    slow = traj.slowed(k)
+    assert slow.duration == pytest.approx(k * traj.duration, rel=1e-12)
+    t = np.linspace(0.0, traj.duration, 501)
+    a, b = traj.evaluate(t), slow.evaluate(k * t)
+    np.testing.assert_allclose(b.positions, a.positions, atol=1e-12)
+    for ours, theirs, order in ((b.velocities, a.velocities, 1), (b.accelerations, a.accelerations, 2),
+                                (b.jerks, a.jerks, 3)):
+        np.testing.assert_allclose(ours, theirs / k**order, rtol=1e-9, atol=1e-9)
+
+    def check(**ratios):
+        return verify.Check(feasible=False, max_ratio=ratios)
+
+    target = 1.0 + 0.5 * verify.TOLERANCE
+    assert slowing(check(velocity=0.9, jerk=1.0009)) == 1.0
+    assert slowing(check(velocity=1.004, jerk=1.003)) == pytest.approx(1.004 / target)  # > (1.003 / target)^(1/3)
+    assert slowing(check(acceleration=1.003, jerk=1.003)) == pytest.approx((1.003 / target) ** 0.5)
+    assert slowing(check(jerk=1.003, torque=1.002)) is None
+    assert slowing(check(jerk=1.003, velocity_jump=2.0)) is None
+
+
 def test_the_sequential_lp_stops_at_its_deadline(panda):
     """scp.solve with a Deadline (core.budget): every LP gets HiGHS's time limit from what is left,
     and none left is the BudgetExceeded at gridpoints the prediction raises (before: each LP could
