@@ -22,9 +22,10 @@ without ``at`` every row). Every other lazy row is checked on the answer, and th
 more than ``ROW_TOLERANCE`` (in the scaled LP's units, HiGHS's primal feasibility tolerance for
 the rows it holds) are added (``addRows``: HiGHS keeps its basis, the new rows basic) and the LP
 run again, until the answer meets every row; after ``LAZY_ROUNDS`` rounds all the rows are added,
-and a reduced LP that is unbounded or otherwise not optimal is solved again whole (cold, its rows
-in their own order). So the answer is an optimum of the whole LP; an infeasible reduced LP (a
-relaxation) proves the whole one infeasible (after one cold retry of a warm one, as for a whole LP).
+and a reduced LP that is unbounded or otherwise not optimal (a warm one after a cold retry) is
+solved again whole (cold, its rows in their own order). So the answer is an optimum of the whole
+LP; an infeasible reduced LP (a relaxation) proves the whole one infeasible (after one cold retry
+of a warm one, as for a whole LP).
 On the LPs of core.jerk.scp about 1.3k of ~43k rows are active at the answer, and HiGHS's time
 per LP is set by the rows it holds: measured on a 60-waypoint path, ~0.1 s on 43k rows even at 8
 simplex iterations, 0.018 s per warm LP on its ~2.8k rows (2.8 runs).
@@ -35,6 +36,7 @@ solved by HiGHS's interior point method in the time left (``WarmLP._run``).
 
 from __future__ import annotations
 
+import logging
 import time
 
 import numpy as np
@@ -47,6 +49,7 @@ try:  # HiGHS's binding inside scipy (>= 1.15); not a public API, hence the fall
 except ImportError:  # pragma: no cover - depends on the scipy build
     _highs = None
 
+logger = logging.getLogger(__name__)
 
 TIME_LIMIT_S = 20.0  # one LP's wall seconds at most, and at most what ``solve`` is given (HiGHS: LPTimeLimit)
 ROW_TOLERANCE = 1e-9  # HiGHS's primal feasibility tolerance (scaled units; its default 1e-7), and a left-out lazy row's
@@ -119,6 +122,7 @@ class WarmLP:
             # 10 LPs, not converged: every answer ~9e-8 outside rows, its slacks pricing ~0 of a true
             # excess of 4.5e-4 (infeasibility h) that no step removed; at 1e-9 it converges in 5 LPs
             self.highs.setOptionValue("primal_feasibility_tolerance", ROW_TOLERANCE)
+            self.highs.setOptionValue("run_crossover", "on")  # (HiGHS's default) an interior point answer's basis
 
     def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None,
               lazy: np.ndarray | None = None, at: np.ndarray | None = None) -> np.ndarray:
@@ -218,8 +222,6 @@ class WarmLP:
         k = 0
         while True:
             status = self._run(until, rows.size)
-            self.rounds += 1
-            self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
             if status == statuses.kTimeLimit:
                 self._status = None
                 raise LPTimeLimit(h.modelStatusToString(status))
@@ -271,41 +273,54 @@ class WarmLP:
         warm = self._warm(A.shape)
         if warm:
             h.setBasis(self._basis())
+        stalls = self.stalls
         status = self._run(until, A.shape[0])
         timed_out = _highs.HighsModelStatus.kTimeLimit
         if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and warm:  # once more, cold
-            self._pass(model)
-            status = self._run(until, A.shape[0])
-        self.rounds += 1
-        self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
+            self._pass(model)  # (after a stall by the interior point method at once)
+            status = self._run(until, A.shape[0], simplex=self.stalls == stalls)
         if status != _highs.HighsModelStatus.kOptimal:
             self._status = None
             raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
         self._keep(A.shape)
         return np.asarray(h.getSolution().col_value, float)
 
-    def _run(self, until: float, rows: int):
+    def _run(self, until: float, rows: int, simplex: bool = True):
         """HiGHS's run of the LP it holds (``rows`` rows) until its run clock reaches ``until``, and
-        its model status. A simplex run past the stall limit (``STALL_S``, ``STALL_PER_ROW_S``) is
-        stopped and the LP solved by the interior point method (with crossover: a basis for the
-        next LP) in the time left: on a planner path the dual simplex ran into HiGHS's 20 s limit
-        on a 17k-row LP that its primal simplex and the interior point method proved infeasible in
-        0.02-0.05 s (and the primal simplex so on another); the interior point method is 5-8x
-        slower than the simplex on these LPs, with the same answers."""
+        its model status; every run counted in ``rounds`` and ``simplex_iterations``. A simplex run
+        past the stall limit (``STALL_S``, ``STALL_PER_ROW_S``) is stopped and the LP solved by the
+        interior point method (with crossover: a basis for the next LP) in the time left; so at
+        once where ``simplex`` is False. On a planner path the dual simplex ran into HiGHS's 20 s
+        limit on a 17k-row LP that its primal simplex and the interior point method proved
+        infeasible in 0.02-0.05 s (and the primal simplex so on another); the interior point method
+        is 5-8x slower than the simplex on these LPs, with the same answers. The limit is 4-5x the
+        slowest run measured without a stall (0.13 s on 28k rows, 0.47 s on 148k): a busy machine's
+        slower runs stay under it."""
         h = self.highs
         stall = h.getRunTime() + STALL_S + STALL_PER_ROW_S * rows
-        h.setOptionValue("time_limit", min(until, stall))
-        h.run()
-        if h.getModelStatus() == _highs.HighsModelStatus.kTimeLimit and stall < until:
+        if simplex:
+            h.setOptionValue("time_limit", min(until, stall))
+            h.run()
+            self._count()
+            if not (h.getModelStatus() == _highs.HighsModelStatus.kTimeLimit and stall < until):
+                return h.getModelStatus()
             self.stalls += 1
+            logger.debug("lp: a simplex run on %d rows stalled; the interior point method takes over", rows)
+        solver = h.getOptionValue("solver")[1]
+        try:
             h.setOptionValue("time_limit", until)
             h.setOptionValue("solver", "ipm")
             h.clearSolver()
-            try:
-                h.run()
-            finally:
-                h.setOptionValue("solver", "choose")
+            h.run()
+            self._count()
+        finally:
+            h.setOptionValue("solver", solver)
         return h.getModelStatus()
+
+    def _count(self) -> None:
+        """Count HiGHS's last run."""
+        self.rounds += 1
+        self.simplex_iterations += int(self.highs.getInfo().simplex_iteration_count)
 
     def _pass(self, model: tuple) -> None:
         """The LP to HiGHS as arrays (passModel's array overload: ~10x faster than filling a HighsLp's
