@@ -43,6 +43,8 @@ MAX_SAMPLES = 400_000
 POSITION_JUMP = 1e-6  # rad or m: a step of position this large at a breakpoint is a defect, not rounding
 JUMPS = ("position_jump", "velocity_jump")
 ORDERS = {"velocity": 1, "acceleration": 2, "jerk": 3}  # derivative order of a limited quantity
+# how each ratio falls when a motion is slowed to k times its duration (t -> k t): as 1 / k^order
+SLOWING_ORDERS = {**ORDERS, "cartesian_linear_velocity": 1, "cartesian_angular_velocity": 1}
 
 
 @dataclass(frozen=True)

@@ -15,11 +15,12 @@ Modules, one concept each:
   first-order expansions.
 - ``scp``: sequential LP on one grid: a trust region on x, the jerk linearised about the iterate
   with a penalised excess, steps kept by a filter on (time, infeasibility).
-- ``lp``: HiGHS warm-started from the previous basis, on the LP scaled to unit magnitudes.
+- ``lp``: HiGHS warm-started from the previous basis, on the LP scaled to unit magnitudes, its
+  inactive rows left out (lazy rows), a stalled simplex run finished by the interior point method.
 - ``grid``: grids equally spaced in a reference time, with the path's breaks and a geometric
   refinement at rest ends; their coarse halves.
-- ``solve``: ``time_optimal_jerk``: TOPP-RA, pilot, coarse and fine grids, the dense check and
-  its rounds of tightened margins, the estimate.
+- ``solve``: ``time_optimal_jerk``: TOPP-RA, pilot, the coarse grid then the fine one from it, the
+  dense check and a slowing or rounds of tightened margins, the estimate.
 """
 
 from .solve import METHOD, JerkResult, time_optimal_jerk

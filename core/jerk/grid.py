@@ -84,7 +84,7 @@ class Family:
 
     def coarse(self, grid: np.ndarray) -> np.ndarray:
         """Every other node of ``grid``, the breaks and both ends kept: about half the stages (the
-        accuracy estimate's coarse solve)."""
+        grid solved before ``grid``, and the accuracy estimate's other solve)."""
         return coarsen(grid, self.breaks)
 
     def sizes(self, stages: int) -> tuple[int, int]:

@@ -11,16 +11,17 @@
    solved first, from the pilot's solution, and the fine grid from the coarse solution (``carried``:
    its motion's state at the fine nodes, so each coarse stage's halves keep its jerk): grid
    sequencing. On 200-waypoint paths the fine grid took 19-40 LPs from the pilot (whose solution
-   is 15% slower: its 60 timed stages are few among the path's nodes), 9-13 from the coarse
-   solution, which takes 13-32 LPs at half their cost; on one, from the pilot it stalled 0.7%
-   slower. When the estimate (5.) exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows,
-   the fine grid doubles once (equally spaced in the fine solution's time), solved from it; the
-   estimate then compares those two.
+   is 15% slower: its 60 timed stages are few among the path's nodes), 4-20 from the coarse
+   solution, which takes 16-28 LPs at about half their cost (12 requests, seeds 0-3, jerk 5, 50,
+   500); on one, from the pilot it stalled 0.7% slower. Out of time in the fine solve (which
+   keeps a round's time), the coarse grid's answer stands, not converged. When the estimate (5.)
+   exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows, the fine grid doubles once (equally
+   spaced in the fine solution's time), solved from it; the estimate then compares those two.
 4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
    s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
    is checked densely (``core.verify``). Where only kinematic limits are exceeded, by at most
-   ``SLOWING`` in time, the motion is slowed uniformly to meet them (``slowing``; rest to rest
-   only) when that passes the check. Else, where a limit is exceeded, that quantity's margins in the
+   ``MAX_SLOWING`` in time, the motion is slowed uniformly to meet them (``slowing_factor``; rest
+   to rest only) when that passes the check. Else, where a limit is exceeded, that quantity's margins in the
    stages where it is exceeded (and their neighbours) are tightened by the excess (in every stage
    when the last tightening did not reduce it) and the fine grid solved again from its last
    solution (at most ``MAX_ROUNDS``). (A quintic Hermite through the nodes was tried: on stages of
@@ -78,16 +79,19 @@ ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
 CONVERGED = 1e-2
 MAX_STAGE_SHARE = 0.05  # of the duration: a converged answer has no stage longer (fine grids have 120+)
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
-WARM_DELTA = 0.1  # the first trust region of the fine solve (from the coarse solution: its motion at the fine nodes)
+WARM_DELTA = 0.1  # the first trust region of the fine solve and the refinement (from the last grid's motion)
 ROUND_DELTA = 0.05  # a round's first trust region: its start is the last solution, a little too fast
 JERK_SCALE = 2.0  # the pilot's first bound: at most this times Model.jerk_speed_bound
 # The time budget: the pilot's LPs, timed on this machine, scale to the rest as stages^LP_GROWTH:
 # COARSE_LPS on the coarse grid and FINE_LPS on the fine one (its solve and the dense check's rounds).
-# Predicted over the budget after the pilot: BudgetExceeded. Measured on blended Panda paths of 20,
-# 60, 200 waypoints (seeds 0-3, jerk 5, 50, 500; 36 requests): LP time grows as stages^0.87, the
-# coarse grid takes 3-29 LPs, the fine one 3-20 and its rounds 0-24; with these values the prediction
-# was 1.27-8 x the time taken (median 2.3; before, with the fine grid solved first and growth 1.4
-# assumed, 1.4-12 x, median 3.6, and 200 waypoints at jerk 5 were refused on a busy machine).
+# Predicted over the budget after the pilot: BudgetExceeded. These are typical counts, not bounds:
+# measured on blended Panda paths of 20, 60, 200 waypoints (seeds 0-3, jerk 5, 50, 500; 36
+# requests), LP time grew as stages^0.87 (1.0 is used: the larger grids' share, and a margin), the
+# coarse grid took 3-29 LPs, the fine one 3-20 and its rounds 0-24, and the prediction was 1.27-8 x
+# the time taken (median 2.3; before, with the fine grid solved first and growth 1.4, fine 52
+# assumed, 1.4-12 x, median 3.6, and 200 waypoints at jerk 5 were refused on a busy machine). A
+# solve slower than predicted ends at the deadline: the coarse answer (the fine solve keeps a
+# round's time) or a 504 (core.errors.OutOfTime).
 LP_GROWTH = 1.0
 COARSE_LPS = 30
 FINE_LPS = 30
@@ -96,7 +100,8 @@ FINE_LPS = 30
 @dataclass
 class JerkResult:
     """The trajectory and how it was found: TOPP-RA's minimum time (s), the (grid points, duration)
-    of every solve (pilot, fine, coarse, rounds), the estimate and its verdict, LP time (s)."""
+    of every solve (pilot, coarse, fine, the refinement, rounds; a slowing adds none), the
+    estimate and its verdict, LP time (s)."""
 
     trajectory: StageJerkTrajectory
     minimum_time: float
@@ -283,13 +288,16 @@ def time_optimal_jerk(
             advice = grid_advice(per_lp, ADVICE_SHARE * (budget_s - spent), family, max(N - 1, MIN_STAGES))
             raise budget_refusal(advice, family, spent, predicted, budget_s, fine.N, path)
 
-    z0 = run.carried(pilot, sol.z, coarse)
-    sol_c = run.solve(coarse, z0)
-    z0 = run.carried(coarse, sol_c.z, fine)
-    sol_f = run.solve(fine, z0, delta=WARM_DELTA)
-    solved = [sol_f, sol_c]
-    ratio = fine.N / coarse.N
-    model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
+    sol_c = run.solve(coarse, run.carried(pilot, sol.z, coarse))
+    try:  # keeping a round's time: out of time on the fine grid, the coarse grid's answer stands, not converged
+        sol_f = run.solve(fine, run.carried(coarse, sol_c.z, fine), delta=WARM_DELTA,
+                          reserve=per_lp.seconds(fine.N, ROUND_ITERATIONS))
+    except OutOfTime:
+        fine, sol_f, solved, model_excess = coarse, sol_c, [sol_c], float("nan")
+    else:
+        solved = [sol_f, sol_c]
+        ratio = fine.N / coarse.N
+        model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
     for _ in range(REFINEMENTS if stages is None else 0):  # not converged: twice the stages, if they fit
         over = budget_s is not None and time.perf_counter() - started + per_lp.seconds(2 * fine.N, FINE_LPS) > budget_s
         if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_STAGES or over:
@@ -308,22 +316,28 @@ def time_optimal_jerk(
         fine, sol_f, solved = finer, sol_n, [sol_n, sol_f]
 
     check_robot = robot if limits.torque is not None else None
+
+    def dense_check(trajectory: StageJerkTrajectory) -> verify.Check:
+        return verify.check(trajectory, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
+
     margins = {q: np.full(fine.N, v) for q, v in MARGINS.items()}
     z = sol_f.z
     traj = run.trajectory(fine, z)
-    report = verify.check(traj, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
+    report = dense_check(traj)
     last: dict[str, float] = {}
-    for _ in range(MAX_ROUNDS):
+    for done in range(MAX_ROUNDS + 1):  # (after the last round only a slowing)
         logger.debug("jerk: dense check %s", report.max_ratio)
         if report.feasible:
             break
-        k = slowing(report) if run.x_start == run.x_end == 0.0 else None  # (a moving end's speed is asked)
-        if k is not None and k <= 1.0 + SLOWING:
+        k = slowing_factor(report) if run.x_start == run.x_end == 0.0 else None  # (a moving end's speed is asked)
+        if k is not None and k <= 1.0 + MAX_SLOWING:
             slower = traj.slowed(k)
-            slow_report = verify.check(slower, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
+            slow_report = dense_check(slower)
             if slow_report.feasible:
                 traj, report = slower, slow_report
                 break
+        if done == MAX_ROUNDS:
+            break
         if run.deadline is not None and per_lp.seconds(fine.N, ROUND_ITERATIONS) > run.deadline.remaining():
             fewer = "fewer waypoints, " if path.waypoints.shape[0] > 2 else ""
             raise run.deadline.exceeded(
@@ -337,9 +351,9 @@ def time_optimal_jerk(
         solved.append(sol_r)
         z = sol_r.z
         traj = run.trajectory(fine, z)
-        report = verify.check(traj, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
+        report = dense_check(traj)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
-    # the rounds' cost is in the excess (their duration over the fine solve's), converged or not
+    # the rounds' and a slowing's cost is in the excess (the duration over the fine solve's), converged or not
     converged = excess <= CONVERGED and all(s.converged for s in solved[:2])
     # A stage holding much of the motion means the fine grid was spaced on a wrong timing, and its
     # coarse subset cannot tell (a 1e-5 rad line with velocity and jerk limits only: one stage half
@@ -352,23 +366,24 @@ def time_optimal_jerk(
 # What a dense check's excess in the kinematic limits alone may be taken off by slowing the whole
 # motion (relative time) instead of a round of tightened margins (~10% of a solve): a round's time
 # is ~0.005% longer than the fine solve's, a slowing by k - 1 costs k - 1.
-SLOWING = 1e-3
-SLOWS = {**verify.ORDERS, "cartesian_linear_velocity": 1, "cartesian_angular_velocity": 1}  # the order of each ratio
+MAX_SLOWING = 1e-3
 
 
-def slowing(report: verify.Check) -> float | None:
+def slowing_factor(report: verify.Check) -> float | None:
     """The k >= 1 that slowing the motion to k times its duration must have for every ratio over
-    the check's tolerance to fall to 1 + tolerance / 2 (a ratio of order p falls as 1 / k^p: speeds
-    1, accelerations 2, jerks 3); None where another check fails (torque, whose gravity part does
-    not slow; positions; jumps)."""
+    the check's tolerance to fall to 1 + tolerance / 2 (core.verify.SLOWING_ORDERS: a ratio of
+    order p falls as 1 / k^p); None where another check fails (torque, whose gravity part does
+    not slow; positions; jumps) or a ratio is not finite."""
     target = 1.0 + 0.5 * report.tolerance
     k = 1.0
     for q, ratio in report.max_ratio.items():
+        if not np.isfinite(ratio):
+            return None
         if ratio <= 1.0 + report.tolerance:
             continue
-        if q not in SLOWS:
+        if q not in verify.SLOWING_ORDERS:
             return None
-        k = max(k, (ratio / target) ** (1.0 / SLOWS[q]))
+        k = max(k, (ratio / target) ** (1.0 / verify.SLOWING_ORDERS[q]))
     return k
 
 

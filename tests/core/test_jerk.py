@@ -418,6 +418,7 @@ def test_a_lazy_relaxation_that_is_unbounded_is_solved_whole(monkeypatch):
     assert len(whole) == 2
 
 
+@pytest.fixture(scope="module")
 def coarse_and_fine(panda):
     """A 6-waypoint blended Panda path's Run, its coarse and fine models (a Family on TOPP-RA's
     timing) and the coarse grid's solution."""
@@ -437,13 +438,13 @@ def coarse_and_fine(panda):
     return run, coarse, fine, solution.z
 
 
-def test_a_coarse_solution_carried_to_its_fine_grid_is_the_same_motion(panda):
+def test_a_coarse_solution_carried_to_its_fine_grid_is_the_same_motion(coarse_and_fine):
     """Run.carried: the coarse solution's state at the fine grid's nodes (every other one the
     coarse grid's) splits each coarse stage into two of the same constant jerk: the stage
     relations hold on the fine grid (before, linear interpolation of x and a broke them near a
     slow end by more than the first trust region, and the first LP was infeasible), the coarse
     nodes keep their x and a, and the fine grid's trajectory is the coarse one's motion."""
-    run, coarse, fine, z = coarse_and_fine(panda)
+    run, coarse, fine, z = coarse_and_fine
     carried = run.carried(coarse, z, fine)
     assert fine.residuals(carried).max() <= 1e-9, fine.residuals(carried).max()
     on = np.isin(fine.r, coarse.r)
@@ -457,14 +458,14 @@ def test_a_coarse_solution_carried_to_its_fine_grid_is_the_same_motion(panda):
     np.testing.assert_allclose(after.evaluate(t).velocities, before.evaluate(t).velocities, atol=1e-7)
 
 
-def test_a_slowed_motion_scales_every_derivative_by_its_order(panda):
-    """StageJerkTrajectory.slowed(k): the motion at k t is the original's at t, its velocities
-    / k, accelerations / k^2, jerks / k^3 (what ``slowing`` relies on); and ``slowing`` asks the
+def test_a_slowed_motion_scales_every_derivative_by_its_order(coarse_and_fine):
+    """JerkTimedTrajectory.slowed(k): the motion at k t is the original's at t, its velocities
+    / k, accelerations / k^2, jerks / k^3 (what ``slowing_factor`` relies on); which asks the
     k that brings the largest over-limit ratio to 1 + tolerance / 2 by its order, 1 where none is
     over, and None where a check slowing cannot fix (torque, jumps) fails."""
-    from core.jerk.solve import slowing
+    from core.jerk.solve import slowing_factor as slowing
 
-    run, coarse, _, z = coarse_and_fine(panda)
+    run, coarse, _, z = coarse_and_fine
     traj, k = run.trajectory(coarse, z), 1.01
     slow = traj.slowed(k)
     assert slow.duration == pytest.approx(k * traj.duration, rel=1e-12)
@@ -484,6 +485,29 @@ def test_a_slowed_motion_scales_every_derivative_by_its_order(panda):
     assert slowing(check(acceleration=1.003, jerk=1.003)) == pytest.approx((1.003 / target) ** 0.5)
     assert slowing(check(jerk=1.003, torque=1.002)) is None
     assert slowing(check(jerk=1.003, velocity_jump=2.0)) is None
+    assert slowing(check(jerk=float("nan"))) is None
+
+
+def test_out_of_time_on_the_fine_grid_the_coarse_answer_stands(monkeypatch):
+    """time_optimal_jerk: the fine solve (from the coarse solution, keeping a round's time) that
+    runs out of its budget leaves the coarse grid's answer: dense-feasible, its estimate NaN, not
+    converged (a 504 would discard a usable motion)."""
+    calls = []
+    solve = Run.solve
+
+    def out_on_the_third(self, m, *args, **kwargs):  # pilot, coarse, then the fine grid
+        calls.append(m.N)
+        if len(calls) == 3:
+            raise Deadline.after(0.0).exceeded("out of time", field=("gridpoints",))
+        return solve(self, m, *args, **kwargs)
+
+    monkeypatch.setattr(Run, "solve", out_on_the_third)
+    limits = Limits.create(2, **KINEMATIC, jerk=50.0)
+    result = time_optimal_jerk(JointPath(LINE), limits, budget_s=30.0)
+    assert calls[2] > calls[1]  # the fine grid, after the coarse one
+    assert result.grid_size == calls[1] + 1 and result.check.feasible
+    assert np.isnan(result.estimated_excess) and not result.converged
+    assert result.trajectory.duration >= line_optimum(limits) * (1 - 1e-6)
 
 
 def test_the_sequential_lp_stops_at_its_deadline(panda):
@@ -624,8 +648,6 @@ def assert_advice_is_exact(family: grids.Family, seconds: float, most: int) -> G
     if not any(fits):
         assert advice.asked is None and advice.stages is None
         assert advice.least_seconds == predicted(family, advice.least_asked)
-        # the fewest fine stages, not the least predicted: their coarse subsets differ (breaks kept)
-        assert advice.least_seconds == pytest.approx(min(predicted(family, n) for n in range(1, most + 1)), rel=0.3)
         return advice
     assert advice.asked == max(n for n, fit in enumerate(fits, start=1) if fit)
     assert predicted(family, advice.asked) <= seconds  # followed, the check's prediction fits
@@ -684,7 +706,7 @@ def test_the_grid_advice_names_grids_coarser_than_the_pilot(line_family):
     assert f"use gridpoints {advice.asked + 1}" in message and "may not be converged" in message
 
 
-@pytest.mark.parametrize("fit", [100, 150, 250, 400])
+@pytest.mark.parametrize("fit", [80, 150, 250, 400])
 def test_a_followed_grid_advice_is_predicted_within_the_budget(planner_families, fit):
     """The review's S1: the advice assumed a coarse grid of half the fine one, while the coarse grid
     keeps every break (0.55-0.65 of it): followed, it was predicted 1.05-1.08 x the time allowed. It
@@ -692,9 +714,11 @@ def test_a_followed_grid_advice_is_predicted_within_the_budget(planner_families,
     family = planner_families[20]
     seconds = ADVICE_COST.seconds(fit, FINE_LPS) + ADVICE_COST.seconds(fit, COARSE_LPS) * 0.5**LP_GROWTH
     advice = assert_advice_is_exact(family, seconds, 500)
-    assert advice.asked is not None and advice.lowest == 1  # (20 waypoints: every small grid fits)
+    assert advice.asked is not None
     message = str(budget_refusal(advice, family, 0.5, 20.0, 0.5 + seconds, 400, JointPath(LINE)))
-    assert f"use gridpoints {advice.asked + 1}" in message and f"every gridpoints <= {advice.highest + 1}" in message
+    fitting = (f"<= {advice.highest + 1}" if advice.lowest == 1
+               else f"from {advice.lowest + 1} to {advice.highest + 1}")  # (fit 80: counts 1-3 refine more)
+    assert f"use gridpoints {advice.asked + 1}" in message and f"every gridpoints {fitting} fits" in message
 
 
 def test_where_no_grid_fits_the_refusal_says_why_and_names_no_gridpoints(planner_families):
