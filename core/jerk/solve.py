@@ -29,13 +29,15 @@
    positions over h^3, 3x the limit on a 200-waypoint path.)
 5. ``estimated_excess``: with T_c, T_f the model durations of the coarse and fine solves and
    ``ORDER`` p the convergence order, the Richardson estimate |T_c - T_f| / ((N_f / N_c)^p - 1) / T_f
-   of the fine solve's excess over the model's optimum, plus what the rounds' margins cost
-   (T_final / T_f - 1). p measured on a 20-waypoint blended Panda path at jerk 50: with the
-   frozen-jerk SLP (fine grids of 101, 184, 341 nodes) p ~ 1.8; with the exact linearisation (fine
-   grids of 132, 230, 432, 828 nodes: 1.12910, 1.12597, 1.12412, 1.12370 s) p ~ 0.9 then 2.3, not
-   yet asymptotic; 1.5 is used. It is an estimate, not a bound: on that path the 132-node answer's
-   estimate is 3.5e-3 for an excess of ~5e-3 over the 828-node one. ``converged`` when it is at
-   most ``CONVERGED`` (1e-2) and the fine and coarse solves converged (core.jerk.scp).
+   of the fine solve's excess over the model's optimum, plus what the rounds' margins or a slowing
+   cost (T_final / T_f - 1). The order is not asymptotic on these grids: on a 20-waypoint blended
+   Panda path at jerk 50 the fine grids asked for 120, 240, 480, 960 stages (151, 270, 504, 995
+   nodes) give 1.12924, 1.12595, 1.12458, 1.12326 s, drops falling 2.4x then not at all; on a
+   200-waypoint path (seed 1, jerk 50) 1341, 2234, 4204 nodes give 13.3227, 13.2557, 13.1987 s,
+   an order near 0.7. 1.0 is used: with 1.5 (an earlier measurement, 1.8) the default grid's
+   estimate there was 4.7e-3 for an excess of at least 5.3e-3 (against the 995-node answer); with
+   1.0 it is 8.0e-3. It is an estimate, not a bound. ``converged`` when it is at most
+   ``CONVERGED`` (1e-2) and the fine and coarse solves converged (core.jerk.scp).
 
 Units: r the chord length along the path (core.topp's unit), s the path's own parameter, t in s.
 """
@@ -75,7 +77,7 @@ MIN_STAGES, MAX_STAGES = 120, 1200
 MAX_ROUNDS = 6
 REFINEMENTS = 1  # times the fine grid may double when the estimate is over REFINE_AT x CONVERGED
 REFINE_AT = 0.8  # (the rounds add their cost to it)
-ORDER = 1.5  # of T(N) - T*: measured ~1.8 (see the module docstring)
+ORDER = 1.0  # of T(N) - T*: measured 0.7-2.4, not asymptotic (see the module docstring)
 CONVERGED = 1e-2
 MAX_STAGE_SHARE = 0.05  # of the duration: a converged answer has no stage longer (fine grids have 120+)
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
