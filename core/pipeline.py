@@ -377,7 +377,7 @@ def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
         SolverReport(
             method=jerk.METHOD,
             gridpoints=result.grid_size,
-            estimated_excess=result.estimated_excess,
+            estimated_excess=None if np.isnan(result.estimated_excess) else result.estimated_excess,
             converged=result.converged,
             iterations=[tuple(it) for it in result.iterations],
             status="converged" if result.converged else "not-converged",

@@ -221,11 +221,13 @@ class WarmLP:
         warm, retried = self._warm(A.shape), False
         k = 0
         while True:
+            stalls = self.stalls
             status = self._run(until, rows.size)
             if status == statuses.kTimeLimit:
                 self._status = None
                 raise LPTimeLimit(h.modelStatusToString(status))
-            if status != optimal and warm and not retried:
+            if status != optimal and warm and not retried and self.stalls == stalls:  # (the interior point method
+                # has no warm start to retry without)
                 # once more, cold (as ``_solve``): a warm start's numerics (seen on 200 waypoints: the dual
                 # simplex "Unknown" after 2.6 s from the last basis, cold "Infeasible" in 0.02 s; every
                 # row added then ran into HiGHS's 20 s limit)
@@ -276,36 +278,34 @@ class WarmLP:
         stalls = self.stalls
         status = self._run(until, A.shape[0])
         timed_out = _highs.HighsModelStatus.kTimeLimit
-        if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and warm:  # once more, cold
-            self._pass(model)  # (after a stall by the interior point method at once)
-            status = self._run(until, A.shape[0], simplex=self.stalls == stalls)
+        if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and warm and self.stalls == stalls:
+            self._pass(model)  # once more, cold (after a stall the interior point method had no warm start)
+            status = self._run(until, A.shape[0])
         if status != _highs.HighsModelStatus.kOptimal:
             self._status = None
             raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
         self._keep(A.shape)
         return np.asarray(h.getSolution().col_value, float)
 
-    def _run(self, until: float, rows: int, simplex: bool = True):
+    def _run(self, until: float, rows: int):
         """HiGHS's run of the LP it holds (``rows`` rows) until its run clock reaches ``until``, and
         its model status; every run counted in ``rounds`` and ``simplex_iterations``. A simplex run
         past the stall limit (``STALL_S``, ``STALL_PER_ROW_S``) is stopped and the LP solved by the
-        interior point method (with crossover: a basis for the next LP) in the time left; so at
-        once where ``simplex`` is False. On a planner path the dual simplex ran into HiGHS's 20 s
-        limit on a 17k-row LP that its primal simplex and the interior point method proved
-        infeasible in 0.02-0.05 s (and the primal simplex so on another); the interior point method
-        is 5-8x slower than the simplex on these LPs, with the same answers. The limit is 4-5x the
-        slowest run measured without a stall (0.13 s on 28k rows, 0.47 s on 148k): a busy machine's
-        slower runs stay under it."""
+        interior point method (with crossover: a basis for the next LP) in the time left. On a
+        planner path the dual simplex ran into HiGHS's 20 s limit on a 17k-row LP that its primal
+        simplex and the interior point method proved infeasible in 0.02-0.05 s (and the primal
+        simplex so on another); the interior point method is 5-8x slower than the simplex on these
+        LPs, with the same answers. The limit is about 4x the slowest run measured without a stall
+        (0.13 s on 28k rows, 0.47 s on 148k): a busy machine's slower runs stay under it."""
         h = self.highs
         stall = h.getRunTime() + STALL_S + STALL_PER_ROW_S * rows
-        if simplex:
-            h.setOptionValue("time_limit", min(until, stall))
-            h.run()
-            self._count()
-            if not (h.getModelStatus() == _highs.HighsModelStatus.kTimeLimit and stall < until):
-                return h.getModelStatus()
-            self.stalls += 1
-            logger.debug("lp: a simplex run on %d rows stalled; the interior point method takes over", rows)
+        h.setOptionValue("time_limit", min(until, stall))
+        h.run()
+        self._count()
+        if not (h.getModelStatus() == _highs.HighsModelStatus.kTimeLimit and stall < until):
+            return h.getModelStatus()
+        self.stalls += 1
+        logger.debug("lp: a simplex run on %d rows stalled; the interior point method takes over", rows)
         solver = h.getOptionValue("solver")[1]
         try:
             h.setOptionValue("time_limit", until)

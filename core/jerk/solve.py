@@ -32,10 +32,11 @@
    of the fine solve's excess over the model's optimum, plus what the rounds' margins or a slowing
    cost (T_final / T_f - 1). The order is not asymptotic on these grids: on a 20-waypoint blended
    Panda path at jerk 50 the fine grids asked for 120, 240, 480, 960 stages (151, 270, 504, 995
-   nodes) give 1.12924, 1.12595, 1.12458, 1.12326 s, drops falling 2.4x then not at all; on a
+   nodes) give 1.12924, 1.12595, 1.12458, 1.12326 s, drops falling 2.4x then not at all (orders
+   ~1.3, then ~0); on a
    200-waypoint path (seed 1, jerk 50) 1341, 2234, 4204 nodes give 13.3227, 13.2557, 13.1987 s,
    an order near 0.7. 1.0 is used: with 1.5 (an earlier measurement, 1.8) the default grid's
-   estimate there was 4.7e-3 for an excess of at least 5.3e-3 (against the 995-node answer); with
+   estimate on the 20-waypoint path was 4.7e-3 for an excess of at least 5.3e-3 (against the 995-node answer); with
    1.0 it is 8.0e-3. It is an estimate, not a bound. ``converged`` when it is at most
    ``CONVERGED`` (1e-2) and the fine and coarse solves converged (core.jerk.scp).
 
@@ -77,7 +78,7 @@ MIN_STAGES, MAX_STAGES = 120, 1200
 MAX_ROUNDS = 6
 REFINEMENTS = 1  # times the fine grid may double when the estimate is over REFINE_AT x CONVERGED
 REFINE_AT = 0.8  # (the rounds add their cost to it)
-ORDER = 1.0  # of T(N) - T*: measured 0.7-2.4, not asymptotic (see the module docstring)
+ORDER = 1.0  # of T(N) - T*: measured ~0-1.3 and ~0.7, not asymptotic (see the module docstring)
 CONVERGED = 1e-2
 MAX_STAGE_SHARE = 0.05  # of the duration: a converged answer has no stage longer (fine grids have 120+)
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
@@ -246,9 +247,11 @@ def time_optimal_jerk(
     errors where even the jerk-free problem has no solution. ``budget_s``: wall seconds the call
     may take (None: unbounded); ``BudgetExceeded`` (at ``gridpoints``, with the predicted time and
     the stages that fit) when the pilot's LPs predict more, or the dense check's rounds would not
-    fit; ``OutOfTime`` when an LP of the pilot, the coarse or fine solve or a round runs out of it
-    (every LP gets what is left). The refinement is left out when it would not fit, and stops
-    early, keeping a round's time, when it runs out: the fine grid's answer stands. A moving end
+    fit; ``OutOfTime`` when an LP of the pilot, the coarse solve or a round runs out of it (every LP
+    gets what is left). Out of time in the fine solve (which keeps a round's time) the coarse
+    grid's answer stands, its estimate NaN, not converged; the refinement is left out when it
+    would not fit, and stops early, keeping a round's time, when it runs out: the fine grid's
+    answer stands. A moving end
     faster than path acceleration 0 allows is ``Infeasible`` (``check_moving_ends``)."""
     started = time.perf_counter()
     if limits.jerk is None:
@@ -295,12 +298,14 @@ def time_optimal_jerk(
         sol_f = run.solve(fine, run.carried(coarse, sol_c.z, fine), delta=WARM_DELTA,
                           reserve=per_lp.seconds(fine.N, ROUND_ITERATIONS))
     except OutOfTime:
+        fell_back = True
         fine, sol_f, solved, model_excess = coarse, sol_c, [sol_c], float("nan")
     else:
+        fell_back = False
         solved = [sol_f, sol_c]
         ratio = fine.N / coarse.N
         model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
-    for _ in range(REFINEMENTS if stages is None else 0):  # not converged: twice the stages, if they fit
+    for _ in range(REFINEMENTS if stages is None and not fell_back else 0):  # twice the stages, if they fit
         over = budget_s is not None and time.perf_counter() - started + per_lp.seconds(2 * fine.N, FINE_LPS) > budget_s
         if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_STAGES or over:
             break
@@ -356,7 +361,7 @@ def time_optimal_jerk(
         report = dense_check(traj)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
     # the rounds' and a slowing's cost is in the excess (the duration over the fine solve's), converged or not
-    converged = excess <= CONVERGED and all(s.converged for s in solved[:2])
+    converged = not fell_back and excess <= CONVERGED and all(s.converged for s in solved[:2])
     # A stage holding much of the motion means the fine grid was spaced on a wrong timing, and its
     # coarse subset cannot tell (a 1e-5 rad line with velocity and jerk limits only: one stage half
     # of the path, 39% over the optimum, the two solves equal to 2e-8).
