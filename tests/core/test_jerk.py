@@ -329,35 +329,50 @@ def test_the_lp_refuses_non_finite_data():
         WarmLP().solve(c, A, lb, ub, lz, uz, scale=np.array([1e-320, 1.0]))
 
 
-def test_lazy_rows_give_the_optimum_of_the_whole_lp():
-    """core.jerk.lp's lazy rows: a sequence of LPs of 2000 rows (a polytope of random halfspaces
-    in 20 variables, most of them redundant; moving costs, and a trust box about the last answer
-    as core.jerk.scp has) answers as linprog does with every row, cold from a point (``at``) and
-    warm from the last basis; the answers meet every row, left out or not, though HiGHS held a
-    fraction of them when warm; an LP whose relaxation is infeasible is an ``LPFailed`` (as the
-    whole one is)."""
-    from scipy.optimize import linprog
+POLYTOPE = (20, 2000)  # variables, rows
 
-    from core.jerk.lp import LPFailed, WarmLP
 
-    rng = np.random.default_rng(3)
-    n, m = 20, 2000
-    A = rng.normal(size=(m, n))
+def polytope(seed: int = 3):
+    """A polytope of 2000 random halfspaces in 20 variables (most of them redundant): rng, A, the
+    rows' bounds, and a mask with all but 10 rows lazy."""
+    rng = np.random.default_rng(seed)
+    n, m = POLYTOPE
     lazy = np.ones(m, bool)
     lazy[:10] = False
-    lb, ub = np.full(m, -np.inf), 1.0 + rng.uniform(0.0, 0.05, m)
-    lp, held, c0, z = WarmLP(), [], rng.normal(size=n), np.zeros(n)
-    for _ in range(6):
-        c = c0 + 0.1 * rng.normal(size=n)
+    return rng, rng.normal(size=(m, n)), np.full(m, -np.inf), 1.0 + rng.uniform(0.0, 0.05, m), lazy
+
+
+def solve_like_scp(lp, rng, A, lb, ub, lazy, steps: int) -> tuple[np.ndarray, list[int]]:
+    """``steps`` LPs on the polytope with moving costs and a trust box about the last answer, as
+    core.jerk.scp has, each checked against linprog with every row; the last answer and the rows
+    HiGHS held at each."""
+    from scipy.optimize import linprog
+
+    c0, z, held = rng.normal(size=A.shape[1]), np.zeros(A.shape[1]), []
+    for _ in range(steps):
+        c = c0 + 0.1 * rng.normal(size=c0.size)
         lz, uz = z - 0.2, z + 0.2
         reference = linprog(c, A_ub=A, b_ub=ub, bounds=list(zip(lz, uz, strict=True)))
         z = lp.solve(c, A, lb, ub, lz, uz, lazy=lazy, at=z)
         assert c @ z == pytest.approx(reference.fun, rel=1e-7, abs=1e-9)
         assert np.max(A @ z - ub) <= 1e-7
         held.append(lp.rows_solved - sum(held))
-    assert max(held[1:]) < m / 4, held  # warm, HiGHS held under a quarter of the rows
+    return z, held
+
+
+def test_lazy_rows_give_the_optimum_of_the_whole_lp():
+    """core.jerk.lp's lazy rows: a sequence of LPs of 2000 rows (``polytope``, ``solve_like_scp``)
+    answers as linprog does with every row, cold from a point (``at``) and warm from the last
+    basis; the answers meet every row, left out or not, though HiGHS held a fraction of them when
+    warm; an LP whose relaxation is infeasible is an ``LPFailed`` (as the whole one is)."""
+    from core.jerk.lp import LPFailed, WarmLP
+
+    rng, A, lb, ub, lazy = polytope()
+    lp = WarmLP()
+    z, held = solve_like_scp(lp, rng, A, lb, ub, lazy, 6)
+    assert max(held[1:]) < A.shape[0] / 4, held  # warm, HiGHS held under a quarter of the rows
     with pytest.raises(LPFailed):
-        lp.solve(np.ones(n), A, np.full(m, 5.0), ub, lz, uz, lazy=lazy, at=z)
+        lp.solve(np.ones(z.size), A, np.full(A.shape[0], 5.0), ub, z - 0.2, z + 0.2, lazy=lazy, at=z)
 
 
 def test_a_stalled_simplex_run_is_finished_by_the_interior_point_method(monkeypatch):
@@ -365,34 +380,21 @@ def test_a_stalled_simplex_run_is_finished_by_the_interior_point_method(monkeypa
     interior point method (on a blended planner path the dual simplex ran 20 s on a 17k-row LP that
     the interior point method proved infeasible in 0.05 s). With a stall limit of 0 every run
     stalls: the LPs of the lazy-rows test (cold, warm after an interior point answer, lazy and
-    whole) still answer linprog's optimum, the infeasible one is still an ``LPFailed``, and the
-    stalls are counted."""
-    from scipy.optimize import linprog
-
+    whole) still answer linprog's optimum, the infeasible one is still an ``LPFailed``, the stalls
+    are counted, and HiGHS is left on its own choice of solver."""
     from core.jerk import lp as lps
 
     monkeypatch.setattr(lps, "STALL_S", 0.0)
     monkeypatch.setattr(lps, "STALL_PER_ROW_S", 0.0)
-    rng = np.random.default_rng(3)
-    n, m = 20, 2000
-    A = rng.normal(size=(m, n))
-    lazy = np.ones(m, bool)
-    lazy[:10] = False
-    lb, ub = np.full(m, -np.inf), 1.0 + rng.uniform(0.0, 0.05, m)
+    rng, A, lb, ub, lazy = polytope()
     for rows in (lazy, None):
-        lp, c0, z = lps.WarmLP(), rng.normal(size=n), np.zeros(n)
-        for _ in range(3):
-            c = c0 + 0.1 * rng.normal(size=n)
-            lz, uz = z - 0.2, z + 0.2
-            reference = linprog(c, A_ub=A, b_ub=ub, bounds=list(zip(lz, uz, strict=True)))
-            z = lp.solve(c, A, lb, ub, lz, uz, lazy=rows, at=z)
-            assert c @ z == pytest.approx(reference.fun, rel=1e-7, abs=1e-9)
-            assert np.max(A @ z - ub) <= 1e-7
-            assert lp.highs.getOptionValue("solver")[1] == "choose"  # the simplex again for the next LP
+        lp = lps.WarmLP()
+        z, _ = solve_like_scp(lp, rng, A, lb, ub, rows, 3)
+        assert lp.highs.getOptionValue("solver")[1] == "choose"  # the simplex again for the next LP
         assert lp.stalls == lp.rounds / 2  # every run a stall and an interior point run
         runs = lp.rounds
         with pytest.raises(lps.LPFailed):
-            lp.solve(np.ones(n), A, np.full(m, 5.0), ub, lz, uz, lazy=rows, at=z)
+            lp.solve(np.ones(z.size), A, np.full(A.shape[0], 5.0), ub, z - 0.2, z + 0.2, lazy=rows, at=z)
         assert runs < lp.rounds and lp.highs.getOptionValue("solver")[1] == "choose"
 
 
