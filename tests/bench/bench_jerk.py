@@ -15,7 +15,9 @@ small against these solves). Times are medians of ``--reps`` calls, after one wa
 path. Columns: waypoints, path pieces, jerk limit, TOPP-RA ms, jerk-limited ms, their ratio (issue
 target <= 10, goal 3), TOPP-RA's duration and the jerk-limited duration (s), solver.estimated_excess
 and converged, fine-grid stages, LPs, and the dense check (feasible, largest jerk ratio). A time
-over 10 s (the service's default budget) would be a 504 from the service.
+over 8 s is over what the service gives this solver (``core.pipeline.JERK_BUDGET_SHARE`` x its default
+10 s budget; the bench runs without one): there it would be refused after its pilot as predicted over
+that, or answered from the coarse grid, or a 504.
 Not collected by pytest.
 """
 
@@ -40,10 +42,11 @@ if REPO not in sys.path:
 
 from core import robots  # noqa: E402
 from core.budget import Budget  # noqa: E402
+from core.pipeline import JERK_BUDGET_SHARE  # noqa: E402
 from tests.planner_paths import polyline  # noqa: E402
 
 ACCELERATION = 3.0  # rad/s^2, every joint
-BUDGET_S = 10.0  # the service's default solve budget
+BUDGET_S = JERK_BUDGET_SHARE * 10.0  # what the service's default budget (10 s) gives this solver
 
 
 def body(waypoints, interpolation: str, jerk: float | None) -> dict:
@@ -106,7 +109,7 @@ def main(argv=None) -> int:
             s = ans["solver"]
             ratio = ms / base_ms
             ratios.append(ratio)
-            over = " (over the 10 s budget)" if ms > 1e3 * BUDGET_S else ""
+            over = f" (over the service's {BUDGET_S:g} s)" if ms > 1e3 * BUDGET_S else ""
             print(f"| {k} | {pieces} | {jerk:g} | {base_ms:.0f} | {ms:.0f}{over} | "
                   f"**{ratio:.1f}** | {base['duration']:.4f} | {ans['duration']:.4f} | {s['estimated_excess']:.2g} | "
                   f"{s['converged']} | {s['gridpoints'] - 1} | {s['nlp_iterations']} | "
