@@ -508,6 +508,26 @@ def test_out_of_time_on_the_fine_grid_the_coarse_answer_stands(monkeypatch):
     assert result.trajectory.duration >= line_optimum(limits) * (1 - 1e-6)
 
 
+def test_a_check_failed_by_a_small_kinematic_excess_is_passed_by_slowing(monkeypatch):
+    """time_optimal_jerk: jerk margins of 1.002 (the LPs allow 0.2% over the limit) fail the dense
+    check by ~0.2%; with no margin rounds left (MAX_ROUNDS 0: the state after the last round) the
+    motion is slowed uniformly onto the limits instead of being refused: the answer passes the
+    check, its jerk ratio at 1 + tolerance / 2, ~(1.002 / 1.0005)^(1/3) slower than the fine solve,
+    and the slowing is in the estimate."""
+    from core.jerk import solve as jerk_solve
+
+    monkeypatch.setattr(jerk_solve, "MARGINS", {**jerk_solve.MARGINS, "jerk": 1.002})
+    monkeypatch.setattr(jerk_solve, "MAX_ROUNDS", 0)
+    limits = Limits.create(2, **KINEMATIC, jerk=50.0)
+    result = time_optimal_jerk(JointPath(LINE), limits)
+    assert result.check.feasible
+    assert result.check.max_ratio["jerk"] == pytest.approx(1.0 + 0.5 * verify.TOLERANCE, abs=1e-6)
+    fine = result.iterations[2][1]  # (pilot, coarse, fine): the fine solve's duration
+    slower = result.trajectory.duration / fine
+    assert 1.0003 <= slower <= (1.002 / (1.0 + 0.5 * verify.TOLERANCE)) ** (1 / 3) * (1 + 1e-6)
+    assert result.estimated_excess >= slower - 1.0
+
+
 def test_the_sequential_lp_stops_at_its_deadline(panda):
     """scp.solve with a Deadline (core.budget): every LP gets HiGHS's time limit from what is left,
     and none left is the BudgetExceeded at gridpoints the prediction raises (before: each LP could
