@@ -81,8 +81,9 @@ class Budget:
 class Deadline:
     """The wall-clock end of a solve (``end``, in ``time.perf_counter`` seconds) and the time
     budget it was set from (``budget_s``, s), handed down to the solvers' inner loops so that
-    each step (one LP) gets the time that is left and a solve that has none left stops with
-    the same ``BudgetExceeded`` its up-front prediction raises."""
+    each step (one LP) gets the time that is left and a solve that has none left stops with an
+    ``OutOfTime`` (``exceeded``; a prediction over the budget before the solve is a
+    ``BudgetExceeded``)."""
 
     end: float
     budget_s: float

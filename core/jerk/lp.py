@@ -221,19 +221,11 @@ class WarmLP:
         warm, retried = self._warm(A.shape), False
         k = 0
         while True:
-            stalls = self.stalls
-            status = self._run(until, rows.size)
+            status, cold = self._run_warm_then_cold(until, rows.size, warm and not retried)
+            retried = retried or cold
             if status == statuses.kTimeLimit:
                 self._status = None
                 raise LPTimeLimit(h.modelStatusToString(status))
-            if status != optimal and warm and not retried and self.stalls == stalls:  # (the interior point method
-                # has no warm start to retry without)
-                # once more, cold (as ``_solve``): a warm start's numerics (seen on 200 waypoints: the dual
-                # simplex "Unknown" after 2.6 s from the last basis, cold "Infeasible" in 0.02 s; every
-                # row added then ran into HiGHS's 20 s limit)
-                warm, retried = False, True
-                h.clearSolver()
-                continue
             if status == statuses.kInfeasible:  # a relaxation of the LP is infeasible: so is the LP
                 self._status = None
                 raise LPFailed(h.modelStatusToString(status))
@@ -275,17 +267,26 @@ class WarmLP:
         warm = self._warm(A.shape)
         if warm:
             h.setBasis(self._basis())
-        stalls = self.stalls
-        status = self._run(until, A.shape[0])
+        status, _ = self._run_warm_then_cold(until, A.shape[0], warm)
         timed_out = _highs.HighsModelStatus.kTimeLimit
-        if status not in (_highs.HighsModelStatus.kOptimal, timed_out) and warm and self.stalls == stalls:
-            self._pass(model)  # once more, cold (after a stall the interior point method had no warm start)
-            status = self._run(until, A.shape[0])
         if status != _highs.HighsModelStatus.kOptimal:
             self._status = None
             raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
         self._keep(A.shape)
         return np.asarray(h.getSolution().col_value, float)
+
+    def _run_warm_then_cold(self, until: float, rows: int, warm: bool):
+        """``_run``, and once more cold where a ``warm`` start ends neither optimal nor out of time
+        (a warm start's numerics: seen on 200 waypoints, the dual simplex "Unknown" after 2.6 s
+        from the last basis, cold "Infeasible" in 0.02 s), but not after a stall (the interior point
+        method had no warm start). The status, and whether it ran cold again."""
+        stalls = self.stalls
+        status = self._run(until, rows)
+        retry = status not in (_highs.HighsModelStatus.kOptimal, _highs.HighsModelStatus.kTimeLimit)
+        if not (warm and retry and self.stalls == stalls):
+            return status, False
+        self.highs.clearSolver()
+        return self._run(until, rows), True
 
     def _run(self, until: float, rows: int):
         """HiGHS's run of the LP it holds (``rows`` rows) until its run clock reaches ``until``, and

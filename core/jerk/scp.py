@@ -119,6 +119,17 @@ def _lp_seconds(model: Model, deadline: Deadline | None) -> float | None:
     return left
 
 
+def _solve_lp(lp: WarmLP, model: Model, deadline: Deadline | None, *args, **kwargs) -> np.ndarray:
+    """``lp.solve(*args, **kwargs)`` within what is left of ``deadline``: out of it, OutOfTime
+    (without a deadline HiGHS's own limit is an LPTimeLimit, a failed LP like any other)."""
+    try:
+        return lp.solve(*args, seconds=_lp_seconds(model, deadline), **kwargs)
+    except LPTimeLimit:
+        if deadline is not None:
+            raise _out_of_time(model, deadline) from None
+        raise
+
+
 def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp: WarmLP | None = None,
           deadline: Deadline | None = None) -> np.ndarray:
     """z (2 (N+1),): the jerk-free LP with x <= ``x_bound`` (N, F) at the points (and the speed
@@ -152,12 +163,9 @@ def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp:
     lazy[: N + N * FRACTIONS.size] = False
     at = np.concatenate([scale[: N + 1], np.zeros(N + 1)])
     try:
-        return (lp or WarmLP()).solve(cost, sp.vstack([A_eq, A]), np.concatenate([np.zeros(N), lb]),
-                                      np.concatenate([np.zeros(N), ub]), lb_z, ub_z, scale,
-                                      seconds=_lp_seconds(model, deadline), lazy=lazy, at=at)
+        return _solve_lp(lp or WarmLP(), model, deadline, cost, sp.vstack([A_eq, A]), np.concatenate([np.zeros(N), lb]),
+                         np.concatenate([np.zeros(N), ub]), lb_z, ub_z, scale, lazy=lazy, at=at)
     except LPFailed as exc:
-        if isinstance(exc, LPTimeLimit) and deadline is not None:
-            raise _out_of_time(model, deadline) from None
         raise _failed(exc) from None
 
 
@@ -186,11 +194,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
     def lp_solve(cost, A_all, lo, hi, scale, lazy, at):
         t0 = time.perf_counter()
         try:
-            return lp.solve(cost, A_all, lo, hi, *bounds, scale, seconds=_lp_seconds(model, deadline), lazy=lazy, at=at)
-        except LPTimeLimit:
-            if deadline is not None:
-                raise _out_of_time(model, deadline) from None
-            raise  # HiGHS's own limit: a failed LP like any other
+            return _solve_lp(lp, model, deadline, cost, A_all, lo, hi, *bounds, scale, lazy=lazy, at=at)
         finally:
             out.lp_seconds += time.perf_counter() - t0
             out.lps += 1

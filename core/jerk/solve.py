@@ -21,24 +21,25 @@
    s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
    is checked densely (``core.verify``). Where only kinematic limits are exceeded, by at most
    ``MAX_SLOWING`` in time, the motion is slowed uniformly to meet them (``slowing_factor``; rest
-   to rest only) when that passes the check. Else, where a limit is exceeded, that quantity's margins in the
-   stages where it is exceeded (and their neighbours) are tightened by the excess (in every stage
-   when the last tightening did not reduce it) and the fine grid solved again from its last
-   solution (at most ``MAX_ROUNDS``). (A quintic Hermite through the nodes was tried: on stages of
-   a few microseconds, at tiny pieces of a blended path, its jerk is the rounding of the node
-   positions over h^3, 3x the limit on a 200-waypoint path.)
+   to rest only) when that passes the check. Else, where a limit is exceeded, that quantity's
+   margins in the stages where it is exceeded (and their neighbours) are tightened by the excess
+   (in every stage when the last tightening did not reduce it) and the fine grid solved again
+   from its last solution (at most ``MAX_ROUNDS``; the last one's result may still be slowed).
+   (A quintic Hermite through the nodes was tried: on stages of a few microseconds, at tiny
+   pieces of a blended path, its jerk is the rounding of the node positions over h^3, 3x the
+   limit on a 200-waypoint path.)
 5. ``estimated_excess``: with T_c, T_f the model durations of the coarse and fine solves and
    ``ORDER`` p the convergence order, the Richardson estimate |T_c - T_f| / ((N_f / N_c)^p - 1) / T_f
    of the fine solve's excess over the model's optimum, plus what the rounds' margins or a slowing
    cost (T_final / T_f - 1). The order is not asymptotic on these grids: on a 20-waypoint blended
    Panda path at jerk 50 the fine grids asked for 120, 240, 480, 960 stages (151, 270, 504, 995
    nodes) give 1.12924, 1.12595, 1.12458, 1.12326 s, drops falling 2.4x then not at all (orders
-   ~1.3, then ~0); on a
-   200-waypoint path (seed 1, jerk 50) 1341, 2234, 4204 nodes give 13.3227, 13.2557, 13.1987 s,
-   an order near 0.7. 1.0 is used: with 1.5 (an earlier measurement, 1.8) the default grid's
-   estimate on the 20-waypoint path was 4.7e-3 for an excess of at least 5.3e-3 (against the 995-node answer); with
-   1.0 it is 8.0e-3. It is an estimate, not a bound. ``converged`` when it is at most
-   ``CONVERGED`` (1e-2) and the fine and coarse solves converged (core.jerk.scp).
+   ~1.3, then ~0); on a 200-waypoint path (seed 1, jerk 50) 1341, 2234, 4204 nodes give 13.3227,
+   13.2557, 13.1987 s, an order near 0.7. 1.0 is used: with 1.5 (an earlier measurement, 1.8) the
+   default grid's estimate on the 20-waypoint path was 4.7e-3 for an excess of at least 5.3e-3
+   (against the 995-node answer); with 1.0 it is 7.9e-3. It is an estimate, not a bound.
+   ``converged`` when it is at most ``CONVERGED`` (1e-2) and the fine and coarse solves
+   converged (core.jerk.scp).
 
 Units: r the chord length along the path (core.topp's unit), s the path's own parameter, t in s.
 """
@@ -60,7 +61,7 @@ from ..topp import time_optimal
 from ..trajectory import PathTrajectory, StageJerkTrajectory
 from . import grid as grids
 from . import scp
-from .model import FRACTIONS, Model
+from .model import Model
 
 logger = logging.getLogger(__package__)
 
@@ -146,14 +147,9 @@ class Run:
     def model(self, r: np.ndarray) -> Model:
         return Model(self.path, self.limits, self.robot, r, self.x_start, self.x_end)
 
-    def topp_bound(self, m: Model) -> tuple[np.ndarray, np.ndarray]:
-        """TOPP-RA's x at the evaluation points (N, F) (exact: its timing's x(s)) and a z from it
-        (x at the nodes, a = 0)."""
-        tm = self.topp.timing
-        s = m.s_of((m.r[:-1, None] + m.d[:, None] * FRACTIONS).ravel())
-        x = tm.x_at(s) * self.scale**2
-        xn = tm.x_at(m.s_of(m.r)) * self.scale**2
-        return x.reshape(m.N, -1), np.concatenate([xn, np.zeros_like(xn)])
+    def topp_bound(self, m: Model) -> np.ndarray:
+        """TOPP-RA's x at the evaluation points (N, F) (exact: its timing's x(s))."""
+        return self.topp.timing.x_at(m.s_of(m.point_r().ravel())).reshape(m.N, -1) * self.scale**2
 
     def topp_times(self) -> tuple[np.ndarray, np.ndarray]:
         tm = self.topp.timing
@@ -251,8 +247,8 @@ def time_optimal_jerk(
     gets what is left). Out of time in the fine solve (which keeps a round's time) the coarse
     grid's answer stands, its estimate NaN, not converged; the refinement is left out when it
     would not fit, and stops early, keeping a round's time, when it runs out: the fine grid's
-    answer stands. A moving end
-    faster than path acceleration 0 allows is ``Infeasible`` (``check_moving_ends``)."""
+    answer stands. A moving end faster than path acceleration 0 allows is ``Infeasible``
+    (``check_moving_ends``)."""
     started = time.perf_counter()
     if limits.jerk is None:
         raise InvalidInput("the jerk-limited minimum time needs limits.jerk", field=("limits", "jerk"))
@@ -270,7 +266,7 @@ def time_optimal_jerk(
 
     r_ref, t_ref = run.topp_times()
     pilot = run.model(grids.timed_grid(r_ref, t_ref, PILOT_STAGES, run.nodes, run.ramps))
-    bound, z0 = run.topp_bound(pilot)
+    bound = run.topp_bound(pilot)
     bound = np.minimum(bound, JERK_SCALE * np.minimum(pilot.jerk_speed_bound(), pilot.ramp_speed_bound()))
     # at the ends the fixed boundary speeds: TOPP-RA's timing reads an end speed of 1e-9 back a rounding
     # below (x = 9.9993e-19 on a blended Panda path), and a bound under the fixed end x is an infeasible LP

@@ -264,8 +264,7 @@ def _time_optimal_smooth(
         sigma, x, u = repair_stages(solver, fixed, *solver.solve(fixed), room, rounds)
         excess, converged, scheme = float("nan"), False, solver.scheme
     else:
-        grid = adaptive(solver, tolerance, max_stages, knots)
-        sigma, x, u, excess, converged, scheme = grid.sigma, grid.x, grid.u, grid.excess, grid.converged, grid.scheme
+        sigma, x, u, excess, converged, scheme = adaptive(solver, tolerance, max_stages, knots)
 
     if converged and x.max() >= 0.5 * data.x_cap:
         converged = False  # the solver's speed cap, not a limit, decides part of the motion

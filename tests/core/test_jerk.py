@@ -430,7 +430,7 @@ def coarse_and_fine(panda):
     fine_r = family.fine(120)
     fine, coarse = run.model(fine_r), run.model(family.coarse(fine_r))
     margins = {q: np.full(coarse.N, v) for q, v in MARGINS.items()}
-    bound, _ = run.topp_bound(coarse)
+    bound = run.topp_bound(coarse)
     solution = run.solve(coarse, scp.start(coarse, bound, margins))
     assert solution.converged
     return run, coarse, fine, solution.z
