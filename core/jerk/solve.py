@@ -101,6 +101,12 @@ COARSE_LPS = 30
 FINE_LPS = 30
 
 
+
+def initial_margins(stages: int) -> dict[str, np.ndarray]:
+    """``MARGINS`` per quantity for each of ``stages`` stages (the rounds tighten them per stage)."""
+    return {q: np.full(stages, v) for q, v in MARGINS.items()}
+
+
 @dataclass
 class JerkResult:
     """The trajectory and how it was found: TOPP-RA's minimum time (s), the (grid points, duration)
@@ -181,7 +187,7 @@ class Run:
     def solve(self, m: Model, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS, delta=scp.DELTA0,
               tolerance=scp.TOLERANCE, reserve: float = 0.0):
         """scp.solve on ``m`` within the run's deadline less ``reserve`` seconds (kept for later steps)."""
-        margins = margins or {q: np.full(m.N, v) for q, v in MARGINS.items()}
+        margins = margins or initial_margins(m.N)
         deadline = self.deadline.before(reserve) if self.deadline is not None else None
         out = scp.solve(m, z0, margins, iterations, delta, tolerance, deadline=deadline)
         self.solves.append((m.N + 1, out.duration))
@@ -323,7 +329,7 @@ def time_optimal_jerk(
     def dense_check(trajectory: StageJerkTrajectory) -> verify.Check:
         return verify.check(trajectory, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
 
-    margins = {q: np.full(fine.N, v) for q, v in MARGINS.items()}
+    margins = initial_margins(fine.N)
     z = sol_f.z
     traj = run.trajectory(fine, z)
     report = dense_check(traj)
@@ -438,7 +444,7 @@ def _first_iterate(run: Run, pilot: Model, bound: np.ndarray, deadline: Deadline
     cannot slow down at once, as TOPP-RA's may just under its largest admissible speed): the
     ``SolverFailed`` names that end's field instead of limits.jerk. (The first LP is conservative,
     so this is no proof that no motion exists.)"""
-    margins = {q: np.full(pilot.N, v) for q, v in MARGINS.items()}
+    margins = initial_margins(pilot.N)
     try:
         return scp.start(pilot, bound, margins, deadline=deadline)
     except SolverFailed as exc:
