@@ -28,7 +28,7 @@ LP; an infeasible reduced LP (a relaxation) proves the whole one infeasible (aft
 of a warm one, as for a whole LP).
 On the LPs of core.jerk.scp about 1.3k of ~43k rows are active at the answer, and HiGHS's time
 per LP is set by the rows it holds: measured on a 60-waypoint path, ~0.1 s on 43k rows even at 8
-simplex iterations, 0.018 s per warm LP on its ~2.8k rows (2.8 runs).
+simplex iterations, ~15 ms per warm LP on its ~2k rows (2.4 runs, each 1.5-5 ms in HiGHS).
 
 Stalls: a simplex run longer than ``STALL_S`` + ``STALL_PER_ROW_S`` per row is stopped and the LP
 solved by HiGHS's interior point method in the time left (``WarmLP._run``).
@@ -123,6 +123,10 @@ class WarmLP:
             # excess of 4.5e-4 (infeasibility h) that no step removed; at 1e-9 it converges in 5 LPs
             self.highs.setOptionValue("primal_feasibility_tolerance", ROW_TOLERANCE)
             self.highs.setOptionValue("run_crossover", "on")  # (HiGHS's default) an interior point answer's basis
+            # devex pricing, not HiGHS's default dual steepest edge: its weights are computed afresh for
+            # every basis passed with a new LP, 3-4x a warm run's own work here (on a 60-waypoint path
+            # 4-16 ms -> 1.4-4.6 ms per warm run, cold runs no slower; the same answers)
+            self.highs.setOptionValue("simplex_dual_edge_weight_strategy", 1)
 
     def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None,
               lazy: np.ndarray | None = None, at: np.ndarray | None = None) -> np.ndarray:
