@@ -221,40 +221,46 @@ class Model:
     def rows(self, x_bound: np.ndarray, margins: dict[str, np.ndarray], x_lower: np.ndarray | None = None):
         """The LP's linear inequality rows lb <= A z <= ub: x_lower (N, F) <= x(point) <= min(x_bound
         (N, F), speed limits), then acceleration and torque rows, each divided by its limit and
-        within its per-stage margin (N,). (The jerk's rows: ``jerk_linearised``.)"""
+        within its per-stage margin (N,). A is ``row_matrix`` (the same for every bound and margin);
+        the jerk's rows: ``jerk_linearised``."""
         N, F, n = self.N, FRACTIONS.size, self.path.dof
         lim = self.limits
-        blocks = []  # (coefficients (N, F, m, 4), lb (N, F, m), ub (N, F, m))
         ub = np.minimum(x_bound, self.speed_bound(margins))
         lo = np.full((N, F), -np.inf) if x_lower is None else np.minimum(x_lower, ub)
-        blocks.append((self.X[:, :, None, :], lo[:, :, None], ub[:, :, None]))
+        lbs, ubs = [lo.ravel()], [ub.ravel()]
 
         def m(q):
-            return margins[q][:, None, None] * np.ones((N, F, n))
+            return np.repeat(margins[q], F * n)
 
+        if lim.acceleration is not None:
+            lbs.append(-m("acceleration"))
+            ubs.append(m("acceleration"))
+        if lim.torque is not None:
+            off = (self.dyn[2] / lim.torque).ravel()
+            lbs.append(-m("torque") - off)
+            ubs.append(m("torque") - off)
+        return self.row_matrix, np.concatenate(lbs), np.concatenate(ubs)
+
+    @functools.cached_property
+    def row_matrix(self) -> sp.csr_matrix:
+        """A of ``rows`` (canonical CSR, 4 entries a row on its stage's columns): x at the points,
+        then the joints' accelerations and torques (without g) over their limits. Fixed by the
+        grid: built once (it was ~3 ms of every LP's iteration on a 60-waypoint path)."""
+        N = self.N
+        lim = self.limits
+        blocks = [self.X[:, :, None, :]]  # coefficients (N, F, k, 4)
         Xn, Un = self.X[:, :, None, :], self.U[:, :, None, :]
         if lim.acceleration is not None:
-            A = (self.dq[..., None] * Un + self.ddq[..., None] * Xn) / lim.acceleration[None, None, :, None]
-            blocks.append((A, -m("acceleration"), m("acceleration")))
+            blocks.append((self.dq[..., None] * Un + self.ddq[..., None] * Xn) / lim.acceleration[None, None, :, None])
         if lim.torque is not None:
-            mm, cc, gg = self.dyn
-            A = (mm[..., None] * Un + cc[..., None] * Xn) / lim.torque[None, None, :, None]
-            off = gg / lim.torque
-            blocks.append((A, -m("torque") - off, m("torque") - off))
-        data, rows, cols, lbs, ubs = [], [], [], [], []
-        start = 0
-        for A, lo, hi in blocks:
-            k = A.shape[2]
-            idx = start + np.arange(N * F * k).reshape(N, F, k)
-            data.append(A.ravel())
-            rows.append(np.repeat(idx[..., None], 4, axis=-1).ravel())
-            cols.append(np.broadcast_to(self.cols[:, None, None, :], A.shape).ravel())
-            lbs.append(np.broadcast_to(lo, (N, F, k)).ravel())
-            ubs.append(np.broadcast_to(hi, (N, F, k)).ravel())
-            start += N * F * k
-        A = sp.csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(start, 2 * (N + 1)))
-        return A, np.concatenate(lbs), np.concatenate(ubs)
+            mm, cc, _ = self.dyn
+            blocks.append((mm[..., None] * Un + cc[..., None] * Xn) / lim.torque[None, None, :, None])
+        cols = [np.broadcast_to(self.cols[:, None, None, :], A.shape).ravel() for A in blocks]
+        rows = np.repeat(np.arange(sum(A.size // 4 for A in blocks)), 4)
+        A = sp.csr_matrix((np.concatenate([A.ravel() for A in blocks]), (rows, np.concatenate(cols))),
+                          shape=(rows.size // 4, 2 * (N + 1)))
+        A.sum_duplicates()
+        return A
 
     def _root_x(self, xp: np.ndarray, z: np.ndarray) -> np.ndarray:
         """(N, F) the x whose sqrt is the jerk's v at each point: the point's own (``xp``, (N, F)),
@@ -319,7 +325,8 @@ class Model:
 
     def equalities_linearised(self, at: np.ndarray):
         """The stage relations x_i+1 - x_i - (a_i + a_i+1)(d_i + c_i(z)) = 0 to first order about
-        ``at`` (c = h^2 (a_i+1 - a_i) / 12 differentiated; d / 2 on the rest stages): A_eq z = b_eq."""
+        ``at`` (c = h^2 (a_i+1 - a_i) / 12 differentiated; d / 2 on the rest stages): G (N, 4) on
+        every stage's columns (``cols``) and b (N,), so that sum_k G_ik z[cols_ik] = b_i."""
         N = self.N
         a = self.node_a(at)
         h, dh = self.stage_times(at, derivative=True)
@@ -336,8 +343,7 @@ class Model:
         G = np.column_stack([-np.ones(N), np.ones(N), -e, -e]) - sa[:, None] * dc
         value = np.diff(self.node_x(at)) - sa * e
         b = np.einsum("nk,nk->n", G, at[self.cols]) - value
-        A = sp.csr_matrix((G.ravel(), (np.repeat(np.arange(N), 4), self.cols.ravel())), shape=(N, 2 * (N + 1)))
-        return A, b
+        return G, b
 
     def node_bound(self, x_bound: np.ndarray) -> np.ndarray:
         """(N+1,) the bound on x at the nodes from the points' (the first and last fractions)."""

@@ -93,6 +93,34 @@ class ScpResult:
     converged: bool = False
 
 
+class _LPMatrix:
+    """The matrix of ``solve``'s LPs in z and the slacks (2 (N+1) + N columns), in CSR: the stage
+    relations, ``Model.row_matrix``, the jerk rows less their stage's slack, the jerk rows plus it.
+    Its structure is the same for every LP on a model (every row on its stage's columns), so it is
+    built once and each LP fills in the values (stacking four sparse blocks was ~5 ms of every LP
+    on a 60-waypoint path)."""
+
+    def __init__(self, model: Model):
+        N, nz = model.N, 2 * (model.N + 1)
+        self.rows = model.row_matrix
+        per_stage = FRACTIONS.size * model.path.dof
+        stage = np.repeat(np.arange(N), per_stage)
+        jerk = np.column_stack([model.cols[stage], nz + stage]).ravel()  # (sorted: the slack's column last)
+        self.jerk_rows = stage.size
+        self.indices = np.concatenate([model.cols.ravel(), self.rows.indices, jerk, jerk]).astype(np.int32)
+        counts = np.concatenate([np.full(N, 4), np.diff(self.rows.indptr), np.full(2 * stage.size, 5)])
+        self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self.shape = (counts.size, nz + N)
+
+    def of(self, G_eq: np.ndarray, A_jerk: np.ndarray) -> sp.csr_matrix:
+        """The LP's matrix for the relations' coefficients ``G_eq`` (N, 4) and the jerk's ``A_jerk``
+        (N, F, n, 4), each on its stage's columns (``Model.cols``)."""
+        J = A_jerk.reshape(self.jerk_rows, 4)
+        one = np.ones((self.jerk_rows, 1))
+        data = np.concatenate([G_eq.ravel(), self.rows.data, np.hstack([J, -one]).ravel(), np.hstack([J, one]).ravel()])
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)
+
+
 def _failed(exc: LPFailed) -> SolverFailed:
     return SolverFailed(
         f"the LP of the jerk-limited minimum time has no solution ({exc.status}): no trajectory "
@@ -187,8 +215,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
     filter_: list[tuple[float, float]] = []  # (T, infeasibility) of the iterates the filter keeps out
     h_max = max(10.0 * float(V.sum() + model.residuals(z).sum()), H_MAX)
     out = ScpResult(z, T, [T])
-    stage = np.repeat(np.arange(N), FRACTIONS.size * model.path.dof)
-    slack = sp.csr_matrix((np.ones(stage.size), (np.arange(stage.size), stage)), shape=(stage.size, N))
+    matrix = _LPMatrix(model)
     m = np.repeat(margins["jerk"], FRACTIONS.size * model.path.dof)
 
     def lp_solve(cost, A_all, lo, hi, scale, lazy, at):
@@ -208,14 +235,11 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         xp = model.point_x(z)
         ref = np.maximum(xp, X_REFERENCE * max(float(xp.max()), 1e-300))
         upper = ref * (1.0 + delta)
-        A_eq, b_eq = model.equalities_linearised(z)
+        G_eq, b_eq = model.equalities_linearised(z)
         A, lb, ub = model.rows(upper, margins, x_lower=np.maximum(xp, 0.0) / (1.0 + delta))
         Aj, bj = model.jerk_linearised(z)
-        J = sp.csr_matrix((Aj.ravel(), (np.repeat(np.arange(bj.size), 4), np.broadcast_to(
-            model.cols[:, None, None, :], Aj.shape).ravel())), shape=(bj.size, nz))
+        A_all = matrix.of(G_eq, Aj)
         bj = bj.ravel()
-        A_all = sp.vstack([sp.hstack([A_eq, sp.csr_matrix((N, N))]), sp.hstack([A, sp.csr_matrix((A.shape[0], N))]),
-                           sp.hstack([J, -slack]), sp.hstack([J, slack])]).tocsr()
         inf = np.full(bj.size, np.inf)
         lo, hi = np.concatenate([b_eq, lb, -inf, -m - bj]), np.concatenate([b_eq, ub, m - bj, inf])
         # HiGHS holds the stage relations and the trust region (x rows) always, the acceleration,

@@ -252,23 +252,23 @@ def test_the_jerk_rows_are_its_first_order_expansion(blended_model):
 
 
 def test_the_stage_relations_are_their_first_order_expansion(blended_model):
-    """Model.equalities_linearised: A z - b is the residual x_i+1 - x_i - (a_i + a_i+1)(d_i + c_i(z))
+    """Model.equalities_linearised: G z - b is the residual x_i+1 - x_i - (a_i + a_i+1)(d_i + c_i(z))
     to second order about the point (Model.residuals, the same relation, as reference): off by
     100x less per 10x smaller step, and a small part of the change. (At the point they are equal
-    by construction, b = A z - residual(z): not a check.)"""
+    by construction, b = G z - residual(z): not a check.)"""
     model, z = blended_model
 
     def residual(z):  # Model.residuals is relative to the largest x
         return model.residuals(z) * z[: model.N + 1].max()
 
-    A, b = model.equalities_linearised(z)
+    G, b = model.equalities_linearised(z)  # on every stage's columns
     step = np.random.default_rng(2).normal(size=z.size) * np.abs(z).max()
     step[[0, model.N, model.N + 1, -1]] = 0.0
     errors = []
     for eps in (1e-5, 1e-6):
         dz = eps * step
         change = np.abs(residual(z + dz) - residual(z)).max()
-        errors.append(np.abs(np.abs(A @ (z + dz) - b) - residual(z + dz)).max())
+        errors.append(np.abs(np.abs((G * (z + dz)[model.cols]).sum(axis=1) - b) - residual(z + dz)).max())
         assert errors[-1] < 1e-2 * change
     assert errors[1] < 0.03 * errors[0]
 
