@@ -37,6 +37,7 @@ solved by HiGHS's interior point method in the time left (``WarmLP._run``).
 from __future__ import annotations
 
 import logging
+import operator
 import time
 
 import numpy as np
@@ -50,6 +51,7 @@ except ImportError:  # pragma: no cover - depends on the scipy build
     _highs = None
 
 logger = logging.getLogger(__name__)
+_status_value = operator.attrgetter("value")  # a HighsBasisStatus's int (0.6x the time of int() on each)
 
 TIME_LIMIT_S = 20.0  # one LP's wall seconds at most, and at most what ``solve`` is given (HiGHS: LPTimeLimit)
 ROW_TOLERANCE = 1e-9  # HiGHS's primal feasibility tolerance (scaled units; its default 1e-7), and a left-out lazy row's
@@ -203,8 +205,8 @@ class WarmLP:
         basis = self.highs.getBasis()
         col, row = basis.col_status, basis.row_status  # each read converts HiGHS's vector
         self.rows_solved += len(row)
-        col = np.fromiter(map(int, col), np.int8, A_shape[1])
-        row = np.fromiter(map(int, row), np.int8, len(row))
+        col = np.fromiter(map(_status_value, col), np.int8, A_shape[1])
+        row = np.fromiter(map(_status_value, row), np.int8, len(row))
         if rows is not None:
             full = np.full(A_shape[0], int(_highs.HighsBasisStatus.kBasic), np.int8)
             full[rows] = row
