@@ -12,7 +12,8 @@ path, the body without ``limits.jerk`` (TOPP-RA) and with each jerk limit (rad/s
 goes through ``service.jobs.solve_trajectory`` in process: what a worker does for POST
 /v1/trajectories (convert, solve, dense check, samples, JSON), without the HTTP hop (a few ms,
 small against these solves). Times are medians of ``--reps`` calls, after one warm-up call per
-path. Columns: waypoints, path pieces, jerk limit, TOPP-RA ms, jerk-limited ms, their ratio (issue
+path, the two bodies of a row timed in turn (each ratio is of times taken side by side).
+Columns: waypoints, path pieces, jerk limit, TOPP-RA ms, jerk-limited ms, their ratio (issue
 target <= 10, goal 3), TOPP-RA's duration and the jerk-limited duration (s), solver.estimated_excess
 and converged, fine-grid stages, LPs, and the dense check (feasible, largest jerk ratio). A time
 over 8 s is over what the service gives this solver (``core.pipeline.JERK_BUDGET_SHARE`` x its default
@@ -77,6 +78,19 @@ def timed(req_body: dict, reps: int) -> tuple[float, dict]:
     return statistics.median(times), answer
 
 
+def interleaved(waypoints, interpolation: str, jerk: float, reps: int) -> tuple[float, dict, float, dict]:
+    """Median ms and last answer of the body without and with ``jerk``, timed in turn ``reps``
+    times: the machine's speed drifts over a run (TOPP-RA's time on one path moved 1.5x between
+    rows measured minutes apart), and each ratio is of times taken side by side."""
+    base, jerked = [], []
+    for _ in range(reps):
+        ms, base_answer = timed(body(waypoints, interpolation, None), 1)
+        base.append(ms)
+        ms, answer = timed(body(waypoints, interpolation, jerk), 1)
+        jerked.append(ms)
+    return statistics.median(base), base_answer, statistics.median(jerked), answer
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--waypoints", type=int, nargs="+", default=[20, 60, 200])
@@ -98,13 +112,11 @@ def main(argv=None) -> int:
         waypoints = polyline(k, panda.position_lower, panda.position_upper, seed=0)
         pieces = service_path(body(waypoints, args.interpolation, None)).breaks.size - 1
         timed(body(waypoints, args.interpolation, None), 1)  # warm-up: imports, robot, toppra
-        base_ms, base = timed(body(waypoints, args.interpolation, None), args.reps)
         for jerk in args.jerk:
             try:
-                ms, ans = timed(body(waypoints, args.interpolation, jerk), args.reps)
+                base_ms, base, ms, ans = interleaved(waypoints, args.interpolation, jerk, args.reps)
             except Exception as exc:  # a refused or failed request is a row too
-                print(f"| {k} | {pieces} | {jerk:g} | {base_ms:.0f} | - | - | {base['duration']:.4f} | "
-                      f"{type(exc).__name__}: {exc} |")
+                print(f"| {k} | {pieces} | {jerk:g} | - | - | - | - | {type(exc).__name__}: {exc} |")
                 continue
             s = ans["solver"]
             ratio = ms / base_ms
