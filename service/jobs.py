@@ -41,6 +41,14 @@ def warm_up() -> None:
     optimal.load_backend()
     for name in robots.builtin_names():
         robots.load_builtin(name)
+    # One small jerk-limited solve (~0.2 s): a worker's first ones ran their LPs ~1.5x slower (first
+    # calls into scipy.sparse, HiGHS and numpy; a 3-waypoint request 266 ms, then 150), and the
+    # budget's prediction is read from a request's first LPs.
+    solve_trajectory(TrajectoryRequest.model_validate(WARM_UP_JERK), Budget(), want_ros=False)
+
+
+WARM_UP_JERK = {"robot": "panda", "limits": {"jerk": 50.0},
+                "waypoints": [[0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0], [0.2, 0.1, 0.1, -1.4, 0.1, 1.6, 0.1]]}
 
 
 def encode(body: dict) -> bytes:
