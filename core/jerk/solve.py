@@ -91,11 +91,11 @@ JERK_SCALE = 2.0  # the pilot's first bound: at most this times Model.jerk_speed
 # Predicted over the budget after the pilot: BudgetExceeded. These are typical counts, not bounds:
 # measured on blended Panda paths of 20, 60, 200 waypoints (seeds 0-3, jerk 5, 50, 500; 36
 # requests), LP time grew as stages^0.87 (1.0 is used: the larger grids' share, and a margin), the
-# coarse grid took 3-29 LPs, the fine one 3-20 and its rounds 0-24, and the prediction was 1.27-8 x
-# the time taken (median 2.3; before, with the fine grid solved first and growth 1.4, fine 52
-# assumed, 1.4-12 x, median 3.6, and 200 waypoints at jerk 5 were refused on a busy machine). A
-# solve slower than predicted ends at the deadline: the coarse answer (the fine solve keeps a
-# round's time) or a 504 (core.errors.OutOfTime).
+# coarse grid took 3-29 LPs, the fine one 3-20 and its rounds 0-24, and the prediction was 0.75-3.05 x
+# the time taken (median 1.22; 1.0-1.65 x at 200 waypoints; under 1 only where the optional
+# refinement ran after it; 1.27-8 x with the slower LPs before devex pricing and the LP matrix
+# built once). A solve slower than predicted ends at the deadline: the coarse answer (the fine
+# solve keeps a round's time) or a 504 (core.errors.OutOfTime).
 LP_GROWTH = 1.0
 COARSE_LPS = 30
 FINE_LPS = 30
