@@ -21,6 +21,11 @@ from schemas.profiles import ProfileRequest
 from schemas.trajectories import TrajectoryRequest
 
 ROS_MEDIA_TYPE = convert.ROS_MEDIA_TYPE
+logger = logging.getLogger(__name__)
+# One small jerk-limited request solved at a worker's start (see warm_up).
+WARM_UP_JERK = {"robot": "panda", "limits": {"jerk": 50.0},
+                "waypoints": [[0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0], [0.2, 0.1, 0.1, -1.4, 0.1, 1.6, 0.1]]}
+WARM_UP_SECONDS = 5.0  # its time budget (it takes ~0.3 s)
 
 
 @dataclass(frozen=True)
@@ -34,21 +39,22 @@ class JobResult:
 
 
 def warm_up() -> None:
-    """Worker initializer: import the solver stack and load the built-in models once."""
+    """Worker initializer: import the solver stack, load the built-in models once, and solve one
+    small jerk-limited request (best effort: a failure is logged, the worker starts)."""
     # toppra warns on every infeasible problem; here that is a client's 422, not a server warning.
     logging.getLogger("toppra").setLevel(logging.ERROR)
     topp.load_backend()
     optimal.load_backend()
     for name in robots.builtin_names():
         robots.load_builtin(name)
-    # One small jerk-limited solve (~0.2 s): a worker's first ones ran their LPs ~1.5x slower (first
-    # calls into scipy.sparse, HiGHS and numpy; a 3-waypoint request 266 ms, then 150), and the
-    # budget's prediction is read from a request's first LPs.
-    solve_trajectory(TrajectoryRequest.model_validate(WARM_UP_JERK), Budget(), want_ros=False)
-
-
-WARM_UP_JERK = {"robot": "panda", "limits": {"jerk": 50.0},
-                "waypoints": [[0.0, 0.0, 0.0, -1.5, 0.0, 1.5, 0.0], [0.2, 0.1, 0.1, -1.4, 0.1, 1.6, 0.1]]}
+    # A worker's first jerk-limited requests ran their LPs ~1.5x slower (first calls into
+    # scipy.sparse, HiGHS and numpy; a 3-waypoint request 266 ms, then 150), and the budget's
+    # prediction is read from a request's first LPs.
+    try:
+        solve_trajectory(TrajectoryRequest.model_validate(WARM_UP_JERK), Budget(time_s=WARM_UP_SECONDS),
+                         want_ros=False)
+    except Exception:  # an optional speed-up: never a reason for the pool not to start
+        logger.warning("the jerk-limited warm-up solve failed", exc_info=True)
 
 
 def encode(body: dict) -> bytes:

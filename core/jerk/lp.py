@@ -26,9 +26,9 @@ and a reduced LP that is unbounded or otherwise not optimal (a warm one after a 
 solved again whole (cold, its rows in their own order). So the answer is an optimum of the whole
 LP; an infeasible reduced LP (a relaxation) proves the whole one infeasible (after one cold retry
 of a warm one, as for a whole LP).
-On the LPs of core.jerk.scp about 1.3k of ~43k rows are active at the answer, and HiGHS's time
-per LP is set by the rows it holds: measured on a 60-waypoint path, ~0.1 s on 43k rows even at 8
-simplex iterations, ~15 ms per warm LP on its ~2k rows (2.4 runs, each 1.5-5 ms in HiGHS).
+HiGHS's time per LP is set by the rows it holds: measured on a 60-waypoint path, ~0.1 s on 43k
+rows even at 8 simplex iterations; a warm LP there holds ~0.9k of its ~28k rows (median) and takes
+~12 ms, 2.4 runs of 1.5-5 ms in HiGHS, the rest numpy.
 
 Stalls: a simplex run longer than ``STALL_S`` + ``STALL_PER_ROW_S`` per row is stopped and the LP
 solved by HiGHS's interior point method in the time left (``WarmLP._run``).
@@ -60,6 +60,7 @@ NEAR = 1e-2  # a cold LP starts with the lazy rows this close to their bounds at
 # A simplex run longer than STALL_S + STALL_PER_ROW_S x its rows has stalled (the slowest measured on
 # planner paths: 0.47 s on 148k rows, 0.13 s on 28k); the LP is then solved by the interior point method.
 STALL_S = 0.25
+DEVEX = 1  # HiGHS's simplex_dual_edge_weight_strategy for devex pricing
 STALL_PER_ROW_S = 1e-5
 
 
@@ -125,10 +126,10 @@ class WarmLP:
             # excess of 4.5e-4 (infeasibility h) that no step removed; at 1e-9 it converges in 5 LPs
             self.highs.setOptionValue("primal_feasibility_tolerance", ROW_TOLERANCE)
             self.highs.setOptionValue("run_crossover", "on")  # (HiGHS's default) an interior point answer's basis
-            # devex pricing, not HiGHS's default dual steepest edge: its weights are computed afresh for
-            # every basis passed with a new LP, 3-4x a warm run's own work here (on a 60-waypoint path
-            # 4-16 ms -> 1.4-4.6 ms per warm run, cold runs no slower; the same answers)
-            self.highs.setOptionValue("simplex_dual_edge_weight_strategy", 1)
+            # devex pricing, not HiGHS's default choice (dual steepest edge here): its weights are
+            # computed afresh for every basis passed with a new LP, 3-4x a warm run's own work (on a
+            # 60-waypoint path 4-16 ms -> 1.4-4.6 ms per warm run, cold runs no slower; the same answers)
+            self.highs.setOptionValue("simplex_dual_edge_weight_strategy", DEVEX)
 
     def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None,
               lazy: np.ndarray | None = None, at: np.ndarray | None = None) -> np.ndarray:

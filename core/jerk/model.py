@@ -221,8 +221,8 @@ class Model:
     def rows(self, x_bound: np.ndarray, margins: dict[str, np.ndarray], x_lower: np.ndarray | None = None):
         """The LP's linear inequality rows lb <= A z <= ub: x_lower (N, F) <= x(point) <= min(x_bound
         (N, F), speed limits), then acceleration and torque rows, each divided by its limit and
-        within its per-stage margin (N,). A is ``row_matrix`` (the same for every bound and margin);
-        the jerk's rows: ``jerk_linearised``."""
+        within its per-stage margin (N,). A is ``row_matrix`` (the same for every bound and margin:
+        shared, read-only); the jerk's rows: ``jerk_linearised``."""
         N, F, n = self.N, FRACTIONS.size, self.path.dof
         lim = self.limits
         ub = np.minimum(x_bound, self.speed_bound(margins))
@@ -260,6 +260,8 @@ class Model:
         A = sp.csr_matrix((np.concatenate([A.ravel() for A in blocks]), (rows, np.concatenate(cols))),
                           shape=(rows.size // 4, 2 * (N + 1)))
         A.sum_duplicates()
+        for shared in (A.data, A.indices, A.indptr):  # every LP of the model reads it
+            shared.flags.writeable = False
         return A
 
     def _root_x(self, xp: np.ndarray, z: np.ndarray) -> np.ndarray:

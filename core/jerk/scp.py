@@ -4,7 +4,7 @@ A trust-region SLP with an exact l1 penalty (the classical sequential convex pro
 Debrouwere et al. 2013, with LPs). Each iteration k solves an LP (HiGHS, warm-started from the
 last basis, its acceleration, torque and jerk rows lazy: HiGHS holds those active in the last
 basis and gets the others only where its answer violates them, so the answer is the whole LP's
-on ~7% of its rows; ``core.jerk.lp``) about the iterate z_k:
+on ~3% of its rows; ``core.jerk.lp``) about the iterate z_k:
 
     min  g_k . z + MU T_0 sum_i sigma_i         g_k = dT/dz at z_k (T is convex in z)
     s.t. the stage relations to first order about z_k (``Model.equalities_linearised``),
@@ -102,22 +102,24 @@ class _LPMatrix:
 
     def __init__(self, model: Model):
         N, nz = model.N, 2 * (model.N + 1)
-        self.rows = model.row_matrix
-        per_stage = FRACTIONS.size * model.path.dof
-        stage = np.repeat(np.arange(N), per_stage)
+        self.row_matrix = model.row_matrix
+        stage = np.repeat(np.arange(N), FRACTIONS.size * model.path.dof)
         jerk = np.column_stack([model.cols[stage], nz + stage]).ravel()  # (sorted: the slack's column last)
-        self.jerk_rows = stage.size
-        self.indices = np.concatenate([model.cols.ravel(), self.rows.indices, jerk, jerk]).astype(np.int32)
-        counts = np.concatenate([np.full(N, 4), np.diff(self.rows.indptr), np.full(2 * stage.size, 5)])
+        self.jerk_count = stage.size
+        self.indices = np.concatenate([model.cols.ravel(), self.row_matrix.indices, jerk, jerk]).astype(np.int32)
+        counts = np.concatenate([np.full(N, 4), np.diff(self.row_matrix.indptr), np.full(2 * stage.size, 5)])
         self.indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        for shared in (self.indices, self.indptr):  # every LP's matrix holds them
+            shared.flags.writeable = False
         self.shape = (counts.size, nz + N)
 
     def of(self, G_eq: np.ndarray, A_jerk: np.ndarray) -> sp.csr_matrix:
         """The LP's matrix for the relations' coefficients ``G_eq`` (N, 4) and the jerk's ``A_jerk``
         (N, F, n, 4), each on its stage's columns (``Model.cols``)."""
-        J = A_jerk.reshape(self.jerk_rows, 4)
-        one = np.ones((self.jerk_rows, 1))
-        data = np.concatenate([G_eq.ravel(), self.rows.data, np.hstack([J, -one]).ravel(), np.hstack([J, one]).ravel()])
+        J = A_jerk.reshape(self.jerk_count, 4)
+        one = np.ones((self.jerk_count, 1))
+        data = np.concatenate([G_eq.ravel(), self.row_matrix.data, np.hstack([J, -one]).ravel(),
+                               np.hstack([J, one]).ravel()])
         return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)
 
 

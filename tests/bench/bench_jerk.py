@@ -98,6 +98,9 @@ def main(argv=None) -> int:
     ap.add_argument("--interpolation", default="blended")
     ap.add_argument("--reps", type=int, default=1)
     args = ap.parse_args(argv)
+    from service.jobs import warm_up
+
+    warm_up()  # what a worker does before its first request (it includes one small jerk-limited solve)
     panda = robots.load_builtin("panda")
     print(f"Measured {datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')} on "
           f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "

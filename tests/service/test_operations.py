@@ -226,3 +226,21 @@ def test_cors_origins_setting_is_a_json_list(monkeypatch):
     assert Settings().cors_origins == []
     monkeypatch.setenv("TOPP_CORS_ORIGINS", '["https://a.example", "https://b.example"]')
     assert Settings().cors_origins == ["https://a.example", "https://b.example"]
+
+
+def test_the_workers_jerk_limited_warm_up_solves_and_a_failure_of_it_only_warns(monkeypatch, caplog):
+    """service.jobs.warm_up's one jerk-limited solve (a speed-up of a worker's first requests)
+    answers; where it fails the worker still starts, with a warning in the log."""
+    from service import jobs
+
+    with caplog.at_level(logging.WARNING, logger="service.jobs"):
+        jobs.warm_up()
+    assert not [r for r in caplog.records if r.name == "service.jobs"]
+
+    def failing(*args, **kwargs):
+        raise RuntimeError("no LP solver")
+
+    monkeypatch.setattr(jobs, "solve_trajectory", failing)
+    with caplog.at_level(logging.WARNING, logger="service.jobs"):
+        jobs.warm_up()
+    assert [r for r in caplog.records if r.name == "service.jobs" and "warm-up solve failed" in r.getMessage()]
