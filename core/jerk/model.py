@@ -180,6 +180,10 @@ class Model:
                               -(h**2 / 12.0), h**2 / 12.0]) / Fh[:, None]
         return h, dh
 
+    def node_times(self, z: np.ndarray) -> np.ndarray:
+        """(N+1,) the time (s) at which z's motion reaches each node, 0 at the first."""
+        return np.concatenate(([0.0], np.cumsum(self.stage_times(z))))
+
     def duration(self, z: np.ndarray) -> float:
         return float(self.stage_times(z).sum())
 

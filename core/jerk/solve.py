@@ -283,7 +283,7 @@ def time_optimal_jerk(
     run.lp_iterations += 1
     sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS, tolerance=PILOT_TOLERANCE)
     per_lp = LpCost(run.lp_seconds / max(run.lp_iterations, 1), pilot.N)
-    t_pilot = np.concatenate(([0.0], np.cumsum(pilot.stage_times(sol.z))))
+    t_pilot = pilot.node_times(sol.z)
     family = grids.Family(pilot.r, t_pilot, run.nodes, run.breaks, run.ramps)  # the grids on the pilot's timing
     fine_r = family.fine(N)
     fine = run.model(fine_r)
@@ -311,7 +311,7 @@ def time_optimal_jerk(
         over = budget_s is not None and time.perf_counter() - started + per_lp.seconds(2 * fine.N, FINE_LPS) > budget_s
         if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_STAGES or over:
             break
-        t_fine = np.concatenate(([0.0], np.cumsum(fine.stage_times(sol_f.z))))
+        t_fine = fine.node_times(sol_f.z)
         N = min(2 * N, MAX_STAGES)
         finer = run.model(grids.timed_grid(fine.r, t_fine, N, run.nodes, run.ramps))
         z0 = run.carried(fine, sol_f.z, finer)
