@@ -15,8 +15,10 @@
    solution, which takes 16-28 LPs at about half their cost (12 requests, seeds 0-3, jerk 5, 50,
    500); on one, from the pilot it stalled 0.7% slower. Out of time in the fine solve (which
    keeps a round's time), the coarse grid's answer stands, not converged. When the estimate (5.)
-   exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows, the fine grid doubles once (equally
-   spaced in the fine solution's time), solved from it; the estimate then compares those two.
+   exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows (``REFINE_LPS`` and a round's LPs
+   predicted), the fine grid doubles once, up to ``MAX_REFINED_STAGES`` (equally spaced in the fine
+   solution's time), solved from it; the estimate then compares those two. A refinement that runs
+   out of time, fails or does not converge is dropped: the fine grid's answer stands.
 4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
    s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
    is checked densely (``core.verify``). Where only kinematic limits are exceeded, by at most
@@ -76,6 +78,7 @@ STAGES_PER_PIECE = 3
 # that check whatever the peaks' phase (0.14% over at 4x density on a blended Panda path).
 CHECK_DENSITY = 3
 MIN_STAGES, MAX_STAGES = 120, 1200
+MAX_REFINED_STAGES = 2 * MAX_STAGES  # a refinement may double the largest default grid
 MAX_ROUNDS = 6
 REFINEMENTS = 1  # times the fine grid may double when the estimate is over REFINE_AT x CONVERGED
 REFINE_AT = 0.8  # (the rounds add their cost to it)
@@ -91,14 +94,16 @@ JERK_SCALE = 2.0  # the pilot's first bound: at most this times Model.jerk_speed
 # Predicted over the budget after the pilot: BudgetExceeded. These are typical counts, not bounds:
 # measured on blended Panda paths of 20, 60, 200 waypoints (seeds 0-3, jerk 5, 50, 500; 36
 # requests), LP time grew as stages^0.87 (1.0 is used: the larger grids' share, and a margin), the
-# coarse grid took 3-29 LPs, the fine one 3-20 and its rounds 0-24, and the prediction was 0.75-3.05 x
-# the time taken (median 1.22; 1.0-1.65 x at 200 waypoints; under 1 only where the optional
-# refinement ran after it; 1.27-8 x with the slower LPs before devex pricing and the LP matrix
-# built once). A solve slower than predicted ends at the deadline: the coarse answer (the fine
-# solve keeps a round's time) or a 504 (core.errors.OutOfTime).
+# coarse grid took 3-29 LPs, the fine one 3-20 and its rounds 0-24 (at 200 waypoints 16-28 and
+# 9-29 with the rounds). With 25 + 25 the prediction was 0.74-2.48 x the time taken without the
+# optional refinement (median 1.17; 0.74-1.39 x at 200 waypoints); 30 + 30 were 1.0-1.65 x there,
+# refusing requests that took half the budget (1.27-8 x with the slower LPs before devex pricing
+# and the LP matrix built once). A solve slower than predicted ends at the deadline: the coarse
+# answer (the fine solve keeps a round's time) or a 504 (core.errors.OutOfTime).
 LP_GROWTH = 1.0
-COARSE_LPS = 30
-FINE_LPS = 30
+COARSE_LPS = 25
+FINE_LPS = 25
+REFINE_LPS = 12  # a refinement's, from the fine solution (4-12 measured on 200-waypoint paths)
 
 
 
@@ -308,16 +313,19 @@ def time_optimal_jerk(
         ratio = fine.N / coarse.N
         model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
     for _ in range(REFINEMENTS if stages is None and not fell_back else 0):  # twice the stages, if they fit
-        over = budget_s is not None and time.perf_counter() - started + per_lp.seconds(2 * fine.N, FINE_LPS) > budget_s
-        if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_STAGES or over:
+        cost = per_lp.seconds(2 * fine.N, REFINE_LPS + ROUND_ITERATIONS)  # its LPs and a round's
+        over = budget_s is not None and time.perf_counter() - started + cost > budget_s
+        if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_REFINED_STAGES or over:
             break
         t_fine = fine.node_times(sol_f.z)
-        N = min(2 * N, MAX_STAGES)
+        N = min(2 * N, MAX_REFINED_STAGES)
         finer = run.model(grids.timed_grid(fine.r, t_fine, N, run.nodes, run.ramps))
         z0 = run.carried(fine, sol_f.z, finer)
         try:
             sol_n = run.solve(finer, z0, delta=WARM_DELTA, reserve=per_lp.seconds(finer.N, ROUND_ITERATIONS))
-        except OutOfTime:  # out of time on the finer grid: the fine grid's answer stands
+        except (OutOfTime, SolverFailed):  # optional: out of time or failed, the fine grid's answer stands
+            break
+        if not sol_n.converged:  # (the sequential LP can stall on grids this fine): likewise
             break
         # the estimate from this pair: the last fine grid is the coarse one (about half the stages)
         ratio = finer.N / fine.N

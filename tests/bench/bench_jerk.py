@@ -3,7 +3,7 @@
 Run from the repository root:
 
     PYTHONPATH=. .venv/bin/python tests/bench/bench_jerk.py [--waypoints 20 60 200] [--jerk 5 20 50 200 500]
-                                                            [--interpolation blended] [--reps 1]
+                                                            [--interpolation blended] [--reps 1] [--unbounded]
 
 Seeded planner-like Panda polylines (tests/planner_paths.py, seed 0) through ``interpolation``
 (default ``blended``, path tolerance 0.01 rad; ``cubic`` for the not-a-knot spline through the
@@ -11,14 +11,16 @@ waypoints), the model's velocity limits and 3 rad/s^2 on every joint, from rest 
 path, the body without ``limits.jerk`` (TOPP-RA) and with each jerk limit (rad/s^3, every joint)
 goes through ``service.jobs.solve_trajectory`` in process: what a worker does for POST
 /v1/trajectories (convert, solve, dense check, samples, JSON), without the HTTP hop (a few ms,
-small against these solves). Times are medians of ``--reps`` calls, after one warm-up call per
-path, the two bodies of a row timed in turn (each ratio is of times taken side by side).
+small against these solves), within the service's default time budget (``--unbounded``: none),
+after ``service.jobs.warm_up`` as a worker. Times are medians of ``--reps`` calls, after one
+warm-up call per path, the two bodies of a row timed in turn (each ratio is of times taken side
+by side); a request refused (predicted over the budget) or failed is a row with its error.
 Columns: waypoints, path pieces, jerk limit, TOPP-RA ms, jerk-limited ms, their ratio (issue
 target <= 10, goal 3), TOPP-RA's duration and the jerk-limited duration (s), solver.estimated_excess
-and converged, fine-grid stages, LPs, and the dense check (feasible, largest jerk ratio). A time
-over 8 s is over what the service gives this solver (``core.pipeline.JERK_BUDGET_SHARE`` x its default
-10 s budget; the bench runs without one): there it would be refused after its pilot as predicted over
-that, or answered from the coarse grid, or a 504.
+and converged, fine-grid stages, LPs, and the dense check (feasible, largest jerk ratio). The
+service gives this solver ``core.pipeline.JERK_BUDGET_SHARE`` x its budget (8 s of 10): a request
+predicted over it after its pilot is refused, a refinement predicted over it is left out, and a
+solve past it answers from its coarser grid or is a 504; an unbounded time over 8 s is marked.
 Not collected by pytest.
 """
 
@@ -44,10 +46,12 @@ if REPO not in sys.path:
 from core import robots  # noqa: E402
 from core.budget import Budget  # noqa: E402
 from core.pipeline import JERK_BUDGET_SHARE  # noqa: E402
+from service.settings import Settings  # noqa: E402
 from tests.planner_paths import polyline  # noqa: E402
 
 ACCELERATION = 3.0  # rad/s^2, every joint
-BUDGET_S = JERK_BUDGET_SHARE * 10.0  # what the service's default budget (10 s) gives this solver
+SOLVE_TIMEOUT_S = Settings.model_fields["solve_timeout_s"].default  # the service's default budget (s)
+BUDGET_S = JERK_BUDGET_SHARE * SOLVE_TIMEOUT_S  # what it gives this solver
 
 
 def body(waypoints, interpolation: str, jerk: float | None) -> dict:
@@ -64,8 +68,9 @@ def service_path(req_body: dict):
     return trajectory_problem(TrajectoryRequest.model_validate(req_body)).path
 
 
-def timed(req_body: dict, reps: int) -> tuple[float, dict]:
-    """Median wall time (ms) of ``reps`` solve_trajectory calls and the last answer."""
+def timed(req_body: dict, reps: int, seconds: float | None = SOLVE_TIMEOUT_S) -> tuple[float, dict]:
+    """Median wall time (ms) of ``reps`` solve_trajectory calls within a time budget of ``seconds``
+    (None: none) and the last answer."""
     from schemas.trajectories import TrajectoryRequest
     from service.jobs import solve_trajectory
 
@@ -73,20 +78,21 @@ def timed(req_body: dict, reps: int) -> tuple[float, dict]:
     for _ in range(reps):
         t0 = time.perf_counter()
         req = TrajectoryRequest.model_validate(req_body)
-        answer = json.loads(solve_trajectory(req, Budget(max_samples=1_000_000), want_ros=False).body)
+        answer = json.loads(solve_trajectory(req, Budget(max_samples=1_000_000, time_s=seconds), want_ros=False).body)
         times.append((time.perf_counter() - t0) * 1e3)
     return statistics.median(times), answer
 
 
-def interleaved(waypoints, interpolation: str, jerk: float, reps: int) -> tuple[float, dict, float, dict]:
+def interleaved(waypoints, interpolation: str, jerk: float, reps: int, seconds: float | None
+                ) -> tuple[float, dict, float, dict]:
     """Median ms and last answer of the body without and with ``jerk``, timed in turn ``reps``
     times: the machine's speed drifts over a run (TOPP-RA's time on one path moved 1.5x between
     rows measured minutes apart), and each ratio is of times taken side by side."""
     base, jerked = [], []
     for _ in range(reps):
-        ms, base_answer = timed(body(waypoints, interpolation, None), 1)
+        ms, base_answer = timed(body(waypoints, interpolation, None), 1, seconds)
         base.append(ms)
-        ms, answer = timed(body(waypoints, interpolation, jerk), 1)
+        ms, answer = timed(body(waypoints, interpolation, jerk), 1, seconds)
         jerked.append(ms)
     return statistics.median(base), base_answer, statistics.median(jerked), answer
 
@@ -97,7 +103,9 @@ def main(argv=None) -> int:
     ap.add_argument("--jerk", type=float, nargs="+", default=[5.0, 20.0, 50.0, 200.0, 500.0])
     ap.add_argument("--interpolation", default="blended")
     ap.add_argument("--reps", type=int, default=1)
+    ap.add_argument("--unbounded", action="store_true", help="no time budget (default: the service's default)")
     args = ap.parse_args(argv)
+    seconds = None if args.unbounded else SOLVE_TIMEOUT_S
     from service.jobs import warm_up
 
     warm_up()  # what a worker does before its first request (it includes one small jerk-limited solve)
@@ -105,7 +113,8 @@ def main(argv=None) -> int:
     print(f"Measured {datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')} on "
           f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"{args.interpolation} Panda planner paths (seed 0), model velocity limits, {ACCELERATION:g} rad/s^2; "
-          f"service.jobs.solve_trajectory in process, median of {args.reps}.\n")
+          f"service.jobs.solve_trajectory in process, median of {args.reps}, "
+          f"{'no time budget' if seconds is None else f'the service budget of {seconds:g} s'}.\n")
     head = ["waypoints", "pieces", "jerk rad/s^3", "TOPP-RA ms", "jerk-limited ms", "x TOPP-RA", "TOPP-RA s",
             "duration s", "estimated excess", "converged", "stages", "LPs", "check feasible (max jerk ratio)"]
     print("| " + " | ".join(head) + " |")
@@ -117,9 +126,11 @@ def main(argv=None) -> int:
         timed(body(waypoints, args.interpolation, None), 1)  # warm-up: imports, robot, toppra
         for jerk in args.jerk:
             try:
-                base_ms, base, ms, ans = interleaved(waypoints, args.interpolation, jerk, args.reps)
+                base_ms, base, ms, ans = interleaved(waypoints, args.interpolation, jerk, args.reps, seconds)
             except Exception as exc:  # a refused or failed request is a row too
-                print(f"| {k} | {pieces} | {jerk:g} | - | - | - | - | {type(exc).__name__}: {exc} |")
+                predicted = getattr(exc, "details", {}).get("predicted_s")
+                said = f"predicted {predicted:.1f} s" if predicted is not None else str(exc)[:160]
+                print(f"| {k} | {pieces} | {jerk:g} | - | - | - | - | {type(exc).__name__}: {said} |")
                 continue
             s = ans["solver"]
             ratio = ms / base_ms

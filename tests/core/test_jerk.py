@@ -508,6 +508,33 @@ def test_out_of_time_on_the_fine_grid_the_coarse_answer_stands(monkeypatch):
     assert result.trajectory.duration >= line_optimum(limits) * (1 - 1e-6)
 
 
+@pytest.mark.parametrize("outcome", ["failed", "not converged"])
+def test_a_refinement_that_fails_or_does_not_converge_leaves_the_fine_answer(monkeypatch, panda, outcome):
+    """time_optimal_jerk: the refinement (the fine grid doubled, optional) that fails or ends
+    unconverged, as the sequential LP can on grids that fine, leaves the fine grid's answer: a
+    usable motion, never a 422 or an unconverged grid's answer in its place. (The benchmark's
+    20-waypoint path at 200 rad/s^3 refines.)"""
+    calls = []
+    solve = Run.solve
+
+    def spoilt_fourth(self, m, *args, **kwargs):  # pilot, coarse, fine, then the refinement
+        calls.append(m.N)
+        if len(calls) == 4 and outcome == "failed":
+            raise SolverFailed("the LP failed", field=("limits", "jerk"))
+        out = solve(self, m, *args, **kwargs)
+        if len(calls) == 4:
+            out.converged = False
+        return out
+
+    monkeypatch.setattr(Run, "solve", spoilt_fourth)
+    path = JointPath(polyline(20, panda.position_lower, panda.position_upper, seed=0), interpolation="blended")
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=200.0)
+    result = time_optimal_jerk(path, limits, panda)
+    assert len(calls) >= 4 and calls[3] > 1.5 * calls[2]  # the refinement was tried, on about twice the stages
+    assert result.grid_size == calls[2] + 1 and result.check.feasible
+    assert np.isfinite(result.estimated_excess)  # the fine and coarse pair's
+
+
 def test_a_check_failed_by_a_small_kinematic_excess_is_passed_by_slowing(monkeypatch):
     """time_optimal_jerk: jerk margins of 1.002 (the LPs allow 0.2% over the limit) fail the dense
     check by ~0.2%; with no margin rounds left (MAX_ROUNDS 0: the state after the last round) the
