@@ -15,10 +15,12 @@
    solution, which takes 16-28 LPs at about half their cost (12 requests, seeds 0-3, jerk 5, 50,
    500); on one, from the pilot it stalled 0.7% slower. Out of time in the fine solve (which
    keeps a round's time), the coarse grid's answer stands, not converged. When the estimate (5.)
-   exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows (``REFINE_LPS`` and a round's LPs
-   predicted), the fine grid doubles once, up to ``MAX_REFINED_STAGES`` (equally spaced in the fine
-   solution's time), solved from it; the estimate then compares those two. A refinement that runs
-   out of time, fails or does not converge is dropped: the fine grid's answer stands.
+   exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows (``REFINE_LPS`` and a round's LPs,
+   priced from the fine solve's own), the fine grid doubles once, equally spaced in the fine
+   solution's time, where that grid has at most ``MAX_REFINED_STAGES``, solved from it; the
+   estimate then compares those two. A refinement that runs out of time, fails or does not
+   converge is dropped, and so is one whose dense check needs a round that does not fit: the fine
+   grid's answer stands.
 4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
    s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
    is checked densely (``core.verify``). Where only kinematic limits are exceeded, by at most
@@ -78,7 +80,7 @@ STAGES_PER_PIECE = 3
 # that check whatever the peaks' phase (0.14% over at 4x density on a blended Panda path).
 CHECK_DENSITY = 3
 MIN_STAGES, MAX_STAGES = 120, 1200
-MAX_REFINED_STAGES = 2 * MAX_STAGES  # a refinement may double the largest default grid
+MAX_REFINED_STAGES = 2 * MAX_STAGES  # the most stages a refined grid has (twice the largest default grid)
 MAX_ROUNDS = 6
 REFINEMENTS = 1  # times the fine grid may double when the estimate is over REFINE_AT x CONVERGED
 REFINE_AT = 0.8  # (the rounds add their cost to it)
@@ -115,7 +117,8 @@ def initial_margins(stages: int) -> dict[str, np.ndarray]:
 @dataclass
 class JerkResult:
     """The trajectory and how it was found: TOPP-RA's minimum time (s), the (grid points, duration)
-    of every solve (pilot, coarse, fine, the refinement, rounds; a slowing adds none), the
+    of every solve run to its end (pilot, coarse, fine, the refinement, rounds; a dropped
+    refinement too, the rounds then on the fine grid; a slowing adds none), the
     estimate and its verdict, LP time (s)."""
 
     trajectory: StageJerkTrajectory
@@ -257,9 +260,9 @@ def time_optimal_jerk(
     fit; ``OutOfTime`` when an LP of the pilot, the coarse solve or a round runs out of it (every LP
     gets what is left). Out of time in the fine solve (which keeps a round's time) the coarse
     grid's answer stands, its estimate NaN, not converged; the refinement is left out when it
-    would not fit, and stops early, keeping a round's time, when it runs out: the fine grid's
-    answer stands. A moving end faster than path acceleration 0 allows is ``Infeasible``
-    (``check_moving_ends``)."""
+    would not fit, and dropped, the fine grid's answer standing, when it runs out (keeping a
+    round's time), fails or does not converge, or when a round on its grid would not fit. A moving
+    end faster than path acceleration 0 allows is ``Infeasible`` (``check_moving_ends``)."""
     started = time.perf_counter()
     if limits.jerk is None:
         raise InvalidInput("the jerk-limited minimum time needs limits.jerk", field=("limits", "jerk"))
@@ -312,25 +315,40 @@ def time_optimal_jerk(
         solved = [sol_f, sol_c]
         ratio = fine.N / coarse.N
         model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
+    # the refinement and the rounds are priced on the LPs of the answer's grid as measured: scaled from
+    # the pilot's (~680 stages on 200 waypoints) the LPs of a ~2250-stage grid were 0.6-0.7x what they
+    # took, and a refined grid's round ran out of the budget (a 504 where the fine grid's answer stood)
+    round_cost = LpCost.measured(sol_f, fine.N) or per_lp
+    fallback = None  # the fine grid's solve while a refinement stands in for it (its rounds may not fit)
     for _ in range(REFINEMENTS if stages is None and not fell_back else 0):  # twice the stages, if they fit
-        cost = per_lp.seconds(2 * fine.N, REFINE_LPS + ROUND_ITERATIONS)  # its LPs and a round's
-        over = budget_s is not None and time.perf_counter() - started + cost > budget_s
-        if not model_excess > REFINE_AT * CONVERGED or fine.N >= MAX_REFINED_STAGES or over:
+        if not model_excess > REFINE_AT * CONVERGED:
             break
-        t_fine = fine.node_times(sol_f.z)
-        N = min(2 * N, MAX_REFINED_STAGES)
-        finer = run.model(grids.timed_grid(fine.r, t_fine, N, run.nodes, run.ramps))
+        N = 2 * N
+        finer_r = grids.timed_grid(fine.r, fine.node_times(sol_f.z), N, run.nodes, run.ramps)
+        # priced on the grid itself: its breaks, piece middles and ends make it 0.74-0.94 of 2 x fine.N
+        cost = round_cost.seconds(finer_r.size - 1, REFINE_LPS + ROUND_ITERATIONS)  # its LPs and a round's
+        over = budget_s is not None and time.perf_counter() - started + cost > budget_s
+        if finer_r.size - 1 > MAX_REFINED_STAGES or over:
+            break
+        finer = run.model(finer_r)
         z0 = run.carried(fine, sol_f.z, finer)
         try:
-            sol_n = run.solve(finer, z0, delta=WARM_DELTA, reserve=per_lp.seconds(finer.N, ROUND_ITERATIONS))
-        except (OutOfTime, SolverFailed):  # optional: out of time or failed, the fine grid's answer stands
+            sol_n = run.solve(finer, z0, delta=WARM_DELTA, reserve=round_cost.seconds(finer.N, ROUND_ITERATIONS))
+        except OutOfTime:  # optional: the fine grid's answer stands
+            logger.debug("jerk: the refinement on %d stages ran out of time", finer.N)
+            break
+        except SolverFailed as exc:  # likewise, but worth an operator's look (a model's defect shows so)
+            logger.warning("jerk: the refinement on %d stages failed, the fine grid's answer stands: %s", finer.N, exc)
             break
         if not sol_n.converged:  # (the sequential LP can stall on grids this fine): likewise
+            logger.debug("jerk: the refinement on %d stages did not converge", finer.N)
             break
+        fallback = (fine, sol_f, solved, model_excess, round_cost)
         # the estimate from this pair: the last fine grid is the coarse one (about half the stages)
         ratio = finer.N / fine.N
         model_excess = abs(sol_f.duration - sol_n.duration) / (ratio**ORDER - 1) / sol_n.duration
         fine, sol_f, solved = finer, sol_n, [sol_n, sol_f]
+        round_cost = LpCost.measured(sol_n, finer.N) or round_cost
 
     check_robot = robot if limits.torque is not None else None
 
@@ -355,7 +373,22 @@ def time_optimal_jerk(
                 break
         if done == MAX_ROUNDS:
             break
-        if run.deadline is not None and per_lp.seconds(fine.N, ROUND_ITERATIONS) > run.deadline.remaining():
+        sol_r = None
+        if run.deadline is None or round_cost.seconds(fine.N, ROUND_ITERATIONS) <= run.deadline.remaining():
+            tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)
+            try:
+                sol_r = run.solve(fine, z, margins, iterations=ROUND_ITERATIONS, delta=ROUND_DELTA)
+            except OutOfTime:
+                if fallback is None:
+                    raise
+        if sol_r is None and fallback is not None:  # no time for the refined grid's round: the fine grid's answer
+            logger.debug("jerk: no time for a round on %d stages; back to the fine grid's %d", fine.N, fallback[0].N)
+            (fine, sol_f, solved, model_excess, round_cost), fallback = fallback, None
+            margins, z, last = initial_margins(fine.N), sol_f.z, {}
+            traj = run.trajectory(fine, z)
+            report = dense_check(traj)
+            continue
+        if sol_r is None:
             fewer = "fewer waypoints, " if path.waypoints.shape[0] > 2 else ""
             raise run.deadline.exceeded(
                 f"the jerk-limited minimum time on {fine.N} stages ran out of its time budget of {budget_s:g} s while "
@@ -363,8 +396,6 @@ def time_optimal_jerk(
                 "limits.jerk, or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
                 field=("gridpoints",), stages=fine.N,
             )
-        tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)
-        sol_r = run.solve(fine, z, margins, iterations=ROUND_ITERATIONS, delta=ROUND_DELTA)
         solved.append(sol_r)
         z = sol_r.z
         traj = run.trajectory(fine, z)
@@ -488,6 +519,11 @@ class LpCost:
 
     def seconds(self, stages: int, lps: int) -> float:
         return lps * self.per_lp * (max(stages, 1) / self.stages) ** LP_GROWTH
+
+    @classmethod
+    def measured(cls, result: scp.ScpResult, stages: int) -> LpCost | None:
+        """One LP's seconds as ``result``'s solve on ``stages`` stages took them (None: it ran none)."""
+        return cls(result.lp_seconds / result.lps, stages) if result.lps and result.lp_seconds > 0 else None
 
     def solves(self, fine: int, coarse: int) -> float:
         """Seconds of the rest of a solve after its pilot: ``FINE_LPS`` LPs on the ``fine`` grid's

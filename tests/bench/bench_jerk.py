@@ -11,7 +11,8 @@ waypoints), the model's velocity limits and 3 rad/s^2 on every joint, from rest 
 path, the body without ``limits.jerk`` (TOPP-RA) and with each jerk limit (rad/s^3, every joint)
 goes through ``service.jobs.solve_trajectory`` in process: what a worker does for POST
 /v1/trajectories (convert, solve, dense check, samples, JSON), without the HTTP hop (a few ms,
-small against these solves), within the service's default time budget (``--unbounded``: none),
+small against these solves), within the service's budget (``Settings().budget()``: its defaults,
+or the TOPP_* settings where set; ``--unbounded``: no time budget),
 after ``service.jobs.warm_up`` as a worker. Times are medians of ``--reps`` calls, after one
 warm-up call per path, the two bodies of a row timed in turn (each ratio is of times taken side
 by side); a request refused (predicted over the budget) or failed is a row with its error.
@@ -27,6 +28,7 @@ Not collected by pytest.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import os
@@ -50,8 +52,8 @@ from service.settings import Settings  # noqa: E402
 from tests.planner_paths import polyline  # noqa: E402
 
 ACCELERATION = 3.0  # rad/s^2, every joint
-SOLVE_TIMEOUT_S = Settings.model_fields["solve_timeout_s"].default  # the service's default budget (s)
-BUDGET_S = JERK_BUDGET_SHARE * SOLVE_TIMEOUT_S  # what it gives this solver
+SERVICE_BUDGET = Settings().budget()  # what a worker gives a request (the defaults, or TOPP_* where set)
+BUDGET_S = JERK_BUDGET_SHARE * SERVICE_BUDGET.time_s  # of which this solver's
 
 
 def body(waypoints, interpolation: str, jerk: float | None) -> dict:
@@ -68,9 +70,8 @@ def service_path(req_body: dict):
     return trajectory_problem(TrajectoryRequest.model_validate(req_body)).path
 
 
-def timed(req_body: dict, reps: int, seconds: float | None = SOLVE_TIMEOUT_S) -> tuple[float, dict]:
-    """Median wall time (ms) of ``reps`` solve_trajectory calls within a time budget of ``seconds``
-    (None: none) and the last answer."""
+def timed(req_body: dict, reps: int, budget: Budget = SERVICE_BUDGET) -> tuple[float, dict]:
+    """Median wall time (ms) of ``reps`` solve_trajectory calls within ``budget`` and the last answer."""
     from schemas.trajectories import TrajectoryRequest
     from service.jobs import solve_trajectory
 
@@ -78,21 +79,21 @@ def timed(req_body: dict, reps: int, seconds: float | None = SOLVE_TIMEOUT_S) ->
     for _ in range(reps):
         t0 = time.perf_counter()
         req = TrajectoryRequest.model_validate(req_body)
-        answer = json.loads(solve_trajectory(req, Budget(max_samples=1_000_000, time_s=seconds), want_ros=False).body)
+        answer = json.loads(solve_trajectory(req, budget, want_ros=False).body)
         times.append((time.perf_counter() - t0) * 1e3)
     return statistics.median(times), answer
 
 
-def interleaved(waypoints, interpolation: str, jerk: float, reps: int, seconds: float | None
+def interleaved(waypoints, interpolation: str, jerk: float, reps: int, budget: Budget
                 ) -> tuple[float, dict, float, dict]:
     """Median ms and last answer of the body without and with ``jerk``, timed in turn ``reps``
     times: the machine's speed drifts over a run (TOPP-RA's time on one path moved 1.5x between
     rows measured minutes apart), and each ratio is of times taken side by side."""
     base, jerked = [], []
     for _ in range(reps):
-        ms, base_answer = timed(body(waypoints, interpolation, None), 1, seconds)
+        ms, base_answer = timed(body(waypoints, interpolation, None), 1, budget)
         base.append(ms)
-        ms, answer = timed(body(waypoints, interpolation, jerk), 1, seconds)
+        ms, answer = timed(body(waypoints, interpolation, jerk), 1, budget)
         jerked.append(ms)
     return statistics.median(base), base_answer, statistics.median(jerked), answer
 
@@ -105,7 +106,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reps", type=int, default=1)
     ap.add_argument("--unbounded", action="store_true", help="no time budget (default: the service's default)")
     args = ap.parse_args(argv)
-    seconds = None if args.unbounded else SOLVE_TIMEOUT_S
+    budget = dataclasses.replace(SERVICE_BUDGET, time_s=None) if args.unbounded else SERVICE_BUDGET
     from service.jobs import warm_up
 
     warm_up()  # what a worker does before its first request (it includes one small jerk-limited solve)
@@ -114,7 +115,7 @@ def main(argv=None) -> int:
           f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"{args.interpolation} Panda planner paths (seed 0), model velocity limits, {ACCELERATION:g} rad/s^2; "
           f"service.jobs.solve_trajectory in process, median of {args.reps}, "
-          f"{'no time budget' if seconds is None else f'the service budget of {seconds:g} s'}.\n")
+          f"{'no time budget' if budget.time_s is None else f'the service budget of {budget.time_s:g} s'}.\n")
     head = ["waypoints", "pieces", "jerk rad/s^3", "TOPP-RA ms", "jerk-limited ms", "x TOPP-RA", "TOPP-RA s",
             "duration s", "estimated excess", "converged", "stages", "LPs", "check feasible (max jerk ratio)"]
     print("| " + " | ".join(head) + " |")
@@ -126,7 +127,7 @@ def main(argv=None) -> int:
         timed(body(waypoints, args.interpolation, None), 1)  # warm-up: imports, robot, toppra
         for jerk in args.jerk:
             try:
-                base_ms, base, ms, ans = interleaved(waypoints, args.interpolation, jerk, args.reps, seconds)
+                base_ms, base, ms, ans = interleaved(waypoints, args.interpolation, jerk, args.reps, budget)
             except Exception as exc:  # a refused or failed request is a row too
                 predicted = getattr(exc, "details", {}).get("predicted_s")
                 said = f"predicted {predicted:.1f} s" if predicted is not None else str(exc)[:160]

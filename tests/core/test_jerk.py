@@ -9,6 +9,7 @@ limits; TOPP-RA (no jerk limit) as a lower bound on the duration.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -22,9 +23,11 @@ from core.jerk import grid as grids
 from core.jerk import time_optimal_jerk
 from core.jerk.solve import (
     COARSE_LPS,
+    CONVERGED,
     FINE_LPS,
     LP_GROWTH,
     PILOT_STAGES,
+    REFINE_AT,
     GridAdvice,
     LpCost,
     Run,
@@ -512,8 +515,8 @@ def test_out_of_time_on_the_fine_grid_the_coarse_answer_stands(monkeypatch):
 def test_a_refinement_that_fails_or_does_not_converge_leaves_the_fine_answer(monkeypatch, panda, outcome):
     """time_optimal_jerk: the refinement (the fine grid doubled, optional) that fails or ends
     unconverged, as the sequential LP can on grids that fine, leaves the fine grid's answer: a
-    usable motion, never a 422 or an unconverged grid's answer in its place. (The benchmark's
-    20-waypoint path at 200 rad/s^3 refines.)"""
+    usable motion, never a 422 or an unconverged grid's answer in its place. (This path, at
+    JointPath's default blend, refines from 140 to 261 stages: its fine estimate is 1.25e-2.)"""
     calls = []
     solve = Run.solve
 
@@ -532,7 +535,45 @@ def test_a_refinement_that_fails_or_does_not_converge_leaves_the_fine_answer(mon
     result = time_optimal_jerk(path, limits, panda)
     assert len(calls) >= 4 and calls[3] > 1.5 * calls[2]  # the refinement was tried, on about twice the stages
     assert result.grid_size == calls[2] + 1 and result.check.feasible
-    assert np.isfinite(result.estimated_excess)  # the fine and coarse pair's
+    assert result.estimated_excess > REFINE_AT * CONVERGED and not result.converged  # the fine pair's estimate
+
+
+@pytest.mark.parametrize("how", ["predicted", "ran out"])
+def test_a_refinement_whose_round_does_not_fit_gives_way_to_the_fine_answer(monkeypatch, panda, how):
+    """time_optimal_jerk: a refinement that converged but whose dense check needs a round that does
+    not fit the budget (predicted not to, or running out in its LPs) gives way to the fine grid's
+    solve (checked, and its rounds run, on its own grid): a 200, where the round alone was a 504."""
+    state = {"solves": [], "refined": None}
+    solve, seconds, check = Run.solve, LpCost.seconds, verify.check
+
+    def counted(self, m, *args, **kwargs):
+        if how == "ran out" and state["refined"] is not None and m.N == state["refined"]:
+            raise Deadline.after(0.0).exceeded("out of time", field=("gridpoints",))  # its round
+        out = solve(self, m, *args, **kwargs)
+        state["solves"].append(m.N)
+        if len(state["solves"]) == 4:  # pilot, coarse, fine, then the refinement
+            state["refined"] = m.N
+        return out
+
+    def no_time_for_the_refined_grid(self, stages, lps):  # once refined, its rounds never fit
+        return 1e9 if how == "predicted" and stages == state["refined"] else seconds(self, stages, lps)
+
+    def refined_fails(trajectory, *args, **kwargs):  # by a jerk excess no slowing within 1e-3 takes off
+        report = check(trajectory, *args, **kwargs)
+        if state["refined"] is not None and trajectory.t.size == state["refined"] + 1:
+            return dataclasses.replace(report, feasible=False, max_ratio={**report.max_ratio, "jerk": 1.5})
+        return report
+
+    monkeypatch.setattr(Run, "solve", counted)
+    monkeypatch.setattr(LpCost, "seconds", no_time_for_the_refined_grid)
+    monkeypatch.setattr(verify, "check", refined_fails)
+    path = JointPath(polyline(20, panda.position_lower, panda.position_upper, seed=0), interpolation="blended")
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=200.0)
+    result = time_optimal_jerk(path, limits, panda, budget_s=60.0)
+    fine = state["solves"][2]
+    assert state["refined"] is not None and state["refined"] > 1.5 * fine  # refined, then given up
+    assert result.grid_size == fine + 1 and result.check.feasible
+    assert result.estimated_excess > REFINE_AT * CONVERGED and not result.converged  # the fine pair's estimate
 
 
 def test_a_check_failed_by_a_small_kinematic_excess_is_passed_by_slowing(monkeypatch):
