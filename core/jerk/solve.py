@@ -320,20 +320,25 @@ def time_optimal_jerk(
     # took, and a refined grid's round ran out of the budget (a 504 where the fine grid's answer stood)
     round_cost = LpCost.measured(sol_f, fine.N) or per_lp
     fallback = None  # the fine grid's solve while a refinement stands in for it (its rounds may not fit)
+    kept = 0.0  # seconds a refined grid's solves leave for the fine grid's round, should it be given back
     for _ in range(REFINEMENTS if stages is None and not fell_back else 0):  # twice the stages, if they fit
         if not model_excess > REFINE_AT * CONVERGED:
             break
         N = 2 * N
         finer_r = grids.timed_grid(fine.r, fine.node_times(sol_f.z), N, run.nodes, run.ramps)
-        # priced on the grid itself: its breaks, piece middles and ends make it 0.74-0.94 of 2 x fine.N
-        cost = round_cost.seconds(finer_r.size - 1, REFINE_LPS + ROUND_ITERATIONS)  # its LPs and a round's
+        # priced on the grid itself (its breaks, piece middles and ends make it 0.74-0.94 of 2 x fine.N):
+        # its LPs and a round's, and a round on the fine grid, whose answer, given back, may need one
+        # (a 504 on the benchmark's 200-waypoint path when the refinement had taken that time)
+        fine_round = round_cost.seconds(fine.N, ROUND_ITERATIONS)
+        cost = round_cost.seconds(finer_r.size - 1, REFINE_LPS + ROUND_ITERATIONS) + fine_round
         over = budget_s is not None and time.perf_counter() - started + cost > budget_s
         if finer_r.size - 1 > MAX_REFINED_STAGES or over:
             break
         finer = run.model(finer_r)
         z0 = run.carried(fine, sol_f.z, finer)
         try:
-            sol_n = run.solve(finer, z0, delta=WARM_DELTA, reserve=round_cost.seconds(finer.N, ROUND_ITERATIONS))
+            sol_n = run.solve(finer, z0, delta=WARM_DELTA,
+                              reserve=round_cost.seconds(finer.N, ROUND_ITERATIONS) + fine_round)
         except OutOfTime:  # optional: the fine grid's answer stands
             logger.debug("jerk: the refinement on %d stages ran out of time", finer.N)
             break
@@ -348,7 +353,7 @@ def time_optimal_jerk(
         ratio = finer.N / fine.N
         model_excess = abs(sol_f.duration - sol_n.duration) / (ratio**ORDER - 1) / sol_n.duration
         fine, sol_f, solved = finer, sol_n, [sol_n, sol_f]
-        round_cost = LpCost.measured(sol_n, finer.N) or round_cost
+        round_cost, kept = LpCost.measured(sol_n, finer.N) or round_cost, fine_round
 
     check_robot = robot if limits.torque is not None else None
 
@@ -374,16 +379,16 @@ def time_optimal_jerk(
         if done == MAX_ROUNDS:
             break
         sol_r = None
-        if run.deadline is None or round_cost.seconds(fine.N, ROUND_ITERATIONS) <= run.deadline.remaining():
+        if run.deadline is None or round_cost.seconds(fine.N, ROUND_ITERATIONS) + kept <= run.deadline.remaining():
             tighten(margins, stage_ratios(traj, limits, check_robot), report.tolerance, last)
             try:
-                sol_r = run.solve(fine, z, margins, iterations=ROUND_ITERATIONS, delta=ROUND_DELTA)
+                sol_r = run.solve(fine, z, margins, iterations=ROUND_ITERATIONS, delta=ROUND_DELTA, reserve=kept)
             except OutOfTime:
                 if fallback is None:
                     raise
         if sol_r is None and fallback is not None:  # no time for the refined grid's round: the fine grid's answer
             logger.debug("jerk: no time for a round on %d stages; back to the fine grid's %d", fine.N, fallback[0].N)
-            (fine, sol_f, solved, model_excess, round_cost), fallback = fallback, None
+            (fine, sol_f, solved, model_excess, round_cost), fallback, kept = fallback, None, 0.0
             margins, z, last = initial_margins(fine.N), sol_f.z, {}
             traj = run.trajectory(fine, z)
             report = dense_check(traj)
