@@ -60,8 +60,8 @@ NEAR = 1e-2  # a cold LP starts with the lazy rows this close to their bounds at
 # A simplex run longer than STALL_S + STALL_PER_ROW_S x its rows has stalled (the slowest measured on
 # planner paths: 0.47 s on 148k rows, 0.13 s on 28k); the LP is then solved by the interior point method.
 STALL_S = 0.25
-DEVEX = 1  # HiGHS's simplex_dual_edge_weight_strategy for devex pricing
 STALL_PER_ROW_S = 1e-5
+DEVEX = 1  # HiGHS's simplex_dual_edge_weight_strategy for devex pricing
 
 
 class LPFailed(Exception):

@@ -53,6 +53,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -106,12 +107,26 @@ LP_GROWTH = 1.0
 COARSE_LPS = 25
 FINE_LPS = 25
 REFINE_LPS = 12  # a refinement's, from the fine solution (4-12 measured on 200-waypoint paths)
-
+# What a dense check's excess in the kinematic limits alone may be taken off by slowing the whole
+# motion (relative time) instead of a round of tightened margins (~10% of a solve): a round's time
+# is ~0.005% longer than the fine solve's, a slowing by k - 1 costs k - 1.
+MAX_SLOWING = 1e-3
 
 
 def initial_margins(stages: int) -> dict[str, np.ndarray]:
     """``MARGINS`` per quantity for each of ``stages`` stages (the rounds tighten them per stage)."""
     return {q: np.full(stages, v) for q, v in MARGINS.items()}
+
+
+class FineAnswer(NamedTuple):
+    """The fine grid's solve, kept while a refinement stands in for it: its model, its result, the
+    solves its estimate compares, that estimate, and the measured cost of its LPs."""
+
+    model: Model
+    result: scp.ScpResult
+    solved: list
+    excess: float
+    round_cost: LpCost
 
 
 @dataclass
@@ -348,7 +363,7 @@ def time_optimal_jerk(
         if not sol_n.converged:  # (the sequential LP can stall on grids this fine): likewise
             logger.debug("jerk: the refinement on %d stages did not converge", finer.N)
             break
-        fallback = (fine, sol_f, solved, model_excess, round_cost)
+        fallback = FineAnswer(fine, sol_f, solved, model_excess, round_cost)
         # the estimate from this pair: the last fine grid is the coarse one (about half the stages)
         ratio = finer.N / fine.N
         model_excess = abs(sol_f.duration - sol_n.duration) / (ratio**ORDER - 1) / sol_n.duration
@@ -387,7 +402,7 @@ def time_optimal_jerk(
                 if fallback is None:
                     raise
         if sol_r is None and fallback is not None:  # no time for the refined grid's round: the fine grid's answer
-            logger.debug("jerk: no time for a round on %d stages; back to the fine grid's %d", fine.N, fallback[0].N)
+            logger.debug("jerk: no time for a round on %d stages; back to the fine grid's %d", fine.N, fallback.model.N)
             (fine, sol_f, solved, model_excess, round_cost), fallback, kept = fallback, None, 0.0
             margins, z, last = initial_margins(fine.N), sol_f.z, {}
             traj = run.trajectory(fine, z)
@@ -414,12 +429,6 @@ def time_optimal_jerk(
     converged = converged and float(np.diff(traj.breakpoints()).max()) <= MAX_STAGE_SHARE * traj.duration
     return JerkResult(traj, topp.duration, topp, float(excess), bool(converged), run.solves,
                       run.lp_iterations, run.lp_seconds, report)
-
-
-# What a dense check's excess in the kinematic limits alone may be taken off by slowing the whole
-# motion (relative time) instead of a round of tightened margins (~10% of a solve): a round's time
-# is ~0.005% longer than the fine solve's, a slowing by k - 1 costs k - 1.
-MAX_SLOWING = 1e-3
 
 
 def slowing_factor(report: verify.Check) -> float | None:
