@@ -423,8 +423,10 @@ class StageJerkTrajectory(JerkTimedTrajectory):
     def time_at(self, s: np.ndarray) -> np.ndarray:
         """As ``JerkTimedTrajectory.time_at``, a node's time exactly where s is a node's position."""
         s = np.atleast_1d(np.asarray(s, float))
-        out = super().time_at(s)
         k = np.clip(np.searchsorted(self.s, s), 0, self.s.size - 1)
         on_node = np.abs(self.s[k] - s) <= 1e-12 * max(1.0, float(np.abs(self.s).max()))
+        out = np.empty(s.size)
         out[on_node] = self.t[k[on_node]]
+        if not on_node.all():  # (core.jerk's grids have every break as a node: no bisection for break_times)
+            out[~on_node] = super().time_at(s[~on_node])
         return out

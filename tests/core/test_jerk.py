@@ -459,6 +459,22 @@ def test_a_coarse_solution_carried_to_its_fine_grid_is_the_same_motion(coarse_an
     np.testing.assert_allclose(after.evaluate(t).velocities, before.evaluate(t).velocities, atol=1e-7)
 
 
+def test_time_at_reads_nodes_exactly_and_inverts_s_between_them(coarse_and_fine):
+    """StageJerkTrajectory.time_at: a node's own time where s is a node's position (no bisection:
+    every break of core.jerk's grids is a node, and break_times is read by every dense check), and
+    between nodes the time whose s(t) is that position, in one call mixing both."""
+    run, coarse, _, z = coarse_and_fine
+    traj = run.trajectory(coarse, z)
+    np.testing.assert_array_equal(traj.time_at(traj.s), traj.t)
+    t_mid = 0.5 * (traj.t[:-1] + traj.t[1:])
+    s_mid = traj.path_state(t_mid)[0]
+    moving = np.diff(traj.s) > 0
+    mixed = np.concatenate((s_mid[moving], traj.s[1:-1]))
+    out = traj.time_at(mixed)
+    np.testing.assert_allclose(out[: moving.sum()], t_mid[moving], rtol=0, atol=1e-9 * traj.duration)
+    np.testing.assert_array_equal(out[moving.sum():], traj.t[1:-1])
+
+
 def test_a_slowed_motion_scales_every_derivative_by_its_order(coarse_and_fine):
     """JerkTimedTrajectory.slowed(k): the motion at k t is the original's at t, its velocities
     / k, accelerations / k^2, jerks / k^3 (what ``slowing_factor`` relies on); which asks the
