@@ -101,6 +101,17 @@ def _validate(c, A, lb, ub, lb_z, ub_z, S, scaled=False) -> None:
         )
 
 
+def _rows_of(A: sp.csr_matrix, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows ``rows`` (K,) of a CSR matrix, in that order, as HiGHS takes a row-wise matrix:
+    starts (K+1,) and column indices (int32), values (scipy's A[rows] and its conversion to CSC
+    were ~1.2 ms of a ~8 ms LP on a 20-waypoint path)."""
+    first, counts = A.indptr[rows], np.diff(A.indptr)[rows]
+    starts = np.zeros(rows.size + 1, np.int32)
+    np.cumsum(counts, out=starts[1:])
+    at = np.arange(starts[-1]) + np.repeat(first - starts[:-1], counts)
+    return starts, A.indices[at].astype(np.int32, copy=False), A.data[at].astype(float, copy=False)
+
+
 def _highs_bounds(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bounds as HiGHS takes them: infinite ones as its kHighsInf."""
     inf = _highs.kHighsInf
@@ -179,12 +190,12 @@ class WarmLP:
         return self._solve(cost, A, *scaled, seconds) * S
 
     @staticmethod
-    def _model(c, A, lb, ub, lb_z, ub_z) -> tuple:
-        A = sp.csc_matrix(A)
-        return (A.shape[1], A.shape[0], A.nnz, int(_highs.MatrixFormat.kColwise), 1, 0.0, np.asarray(c, float),
-                *_highs_bounds(lb_z, ub_z), *_highs_bounds(lb, ub),
-                A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float),
-                np.zeros(A.shape[1], np.int32))
+    def _model(c, rows: tuple[np.ndarray, np.ndarray, np.ndarray], lb, ub, lb_z, ub_z) -> tuple:
+        """passModel's arguments for the LP of the row-wise matrix ``rows`` (``_rows_of``)."""
+        starts, indices, values = rows
+        return (c.size, starts.size - 1, values.size, int(_highs.MatrixFormat.kRowwise), 1, 0.0, np.asarray(c, float),
+                *_highs_bounds(lb_z, ub_z), *_highs_bounds(lb, ub), starts, indices, values,
+                np.zeros(c.size, np.int32))
 
     def _warm(self, shape: tuple[int, int]) -> bool:
         return self._status is not None and self.shape == shape
@@ -221,7 +232,7 @@ class WarmLP:
         rows = np.flatnonzero(held)
         h = self.highs
         until = h.getRunTime() + seconds  # (HiGHS's run clock, which adds up over the object's runs)
-        self._pass(self._model(c, A[rows], lb[rows], ub[rows], lb_z, ub_z))
+        self._pass(self._model(c, _rows_of(A, rows), lb[rows], ub[rows], lb_z, ub_z))
         if self._warm(A.shape):
             h.setBasis(self._basis(rows))
         optimal, statuses = _highs.HighsModelStatus.kOptimal, _highs.HighsModelStatus
@@ -249,9 +260,8 @@ class WarmLP:
                 new = np.flatnonzero(violated & ~out)
                 if not new.size:
                     break
-            sub = A[new]
-            h.addRows(new.size, *_highs_bounds(lb[new], ub[new]), sub.nnz, sub.indptr[:-1].astype(np.int32),
-                      sub.indices.astype(np.int32), sub.data.astype(float))
+            starts, indices, values = _rows_of(A, new)
+            h.addRows(new.size, *_highs_bounds(lb[new], ub[new]), values.size, starts[:-1], indices, values)
             rows = np.r_[rows, new]
             k, warm = k + 1, True  # (HiGHS keeps its basis, the new rows basic)
         if status != optimal:  # as a cold LP with every row, whose status is the answer's
@@ -266,8 +276,9 @@ class WarmLP:
     def _solve(self, c, A, lb, ub, lb_z, ub_z, seconds: float) -> np.ndarray:
         if _highs is None:
             return self._milp(c, A, lb, ub, lb_z, ub_z, seconds)
-        A = sp.csc_matrix(A)
-        model = self._model(c, A, lb, ub, lb_z, ub_z)
+        A = sp.csr_matrix(A)
+        model = self._model(c, (A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float)),
+                            lb, ub, lb_z, ub_z)
         h = self.highs
         until = h.getRunTime() + seconds  # (HiGHS's run clock, which adds up over the object's runs)
         self._pass(model)
@@ -339,7 +350,7 @@ class WarmLP:
             lp = _highs.HighsLp()
             lp.num_col_, lp.num_row_ = model[0], model[1]
             lp.col_cost_, lp.col_lower_, lp.col_upper_, lp.row_lower_, lp.row_upper_ = model[6:11]
-            lp.a_matrix_.format_ = _highs.MatrixFormat.kColwise
+            lp.a_matrix_.format_ = _highs.MatrixFormat.kRowwise
             lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = model[11:14]
             self.highs.passModel(lp)
 
