@@ -4,20 +4,26 @@ Run from the repository root:
 
     PYTHONPATH=. .venv/bin/python tests/bench/bench_jerk.py [--waypoints 20 60 200] [--jerk 5 20 50 200 500]
                                                             [--interpolation blended] [--reps 1] [--unbounded]
+                                                            [--in-process]
 
 Seeded planner-like Panda polylines (tests/planner_paths.py, seed 0) through ``interpolation``
 (default ``blended``, path tolerance 0.01 rad; ``cubic`` for the not-a-knot spline through the
 waypoints), the model's velocity limits and 3 rad/s^2 on every joint, from rest to rest. For each
 path, the body without ``limits.jerk`` (TOPP-RA) and with each jerk limit (rad/s^3, every joint)
-goes through ``service.jobs.solve_trajectory`` in process: what a worker does for POST
-/v1/trajectories (convert, solve, dense check, samples, JSON), without the HTTP hop (a few ms,
-small against these solves), within the service's budget (``Settings().budget()``: its defaults,
-or the TOPP_* settings where set; ``--unbounded``: no time budget),
-after ``service.jobs.warm_up`` as a worker. Times are medians of ``--reps`` calls, after one
+is POSTed to /v1/trajectories of a ``topp-service serve`` child process with one worker
+(tests/bench/served.py; ``Accept-Encoding: identity``, the answer's JSON decoded by httpx), the
+round trip the issue's target is about; the worker's own time of each (its ``Server-Timing``
+``worker`` entry: convert, solve, dense check, samples, JSON) gives the ratio without the HTTP
+hop, whose fixed ~5-10 ms is a fifth of TOPP-RA's time on 20 waypoints. ``--in-process``: each
+body through ``service.jobs.solve_trajectory`` in this process instead (after
+``service.jobs.warm_up``, as a worker). Within the service's budget (``Settings().budget()``: its
+defaults, or the TOPP_* settings where set; ``--unbounded``: none in process, an hour over HTTP).
+Times are medians of ``--reps`` calls, after one
 warm-up call per path, the two bodies of a row timed in turn (each ratio is of times taken side
 by side); a request refused (predicted over the budget) or failed is a row with its error.
 Columns: waypoints, path pieces, jerk limit, TOPP-RA ms, jerk-limited ms, their ratio (issue
-target <= 10, goal 3), TOPP-RA's duration and the jerk-limited duration (s), solver.estimated_excess
+target <= 10, goal 3; over HTTP, then in the worker), TOPP-RA's duration and the jerk-limited
+duration (s), solver.estimated_excess
 and converged, fine-grid stages, LPs, and the dense check (feasible, largest jerk ratio). The
 service gives this solver ``core.pipeline.JERK_BUDGET_SHARE`` x its budget (8 s of 10): a request
 predicted over it after its pilot is refused, a refinement predicted over it is left out, and a
@@ -70,32 +76,95 @@ def service_path(req_body: dict):
     return trajectory_problem(TrajectoryRequest.model_validate(req_body)).path
 
 
-def timed(req_body: dict, reps: int, budget: Budget = SERVICE_BUDGET) -> tuple[float, dict]:
-    """Median wall time (ms) of ``reps`` solve_trajectory calls within ``budget`` and the last answer."""
-    from schemas.trajectories import TrajectoryRequest
-    from service.jobs import solve_trajectory
+class Refused(Exception):
+    """A request answered other than 200 (its problem+json's ``details`` as an exception's)."""
 
-    times, answer = [], None
-    for _ in range(reps):
+    def __init__(self, status: int, problem: dict):
+        super().__init__(f"{status} {problem.get('title', '')}: {problem.get('detail', '')}")
+        self.details = problem.get("details") or {}
+        self.label = f"{status} {str(problem.get('type', '')).rsplit('/', 1)[-1]}"  # e.g. 422 budget-exceeded
+
+
+class InProcess:
+    """A body through ``service.jobs.solve_trajectory`` within ``budget``, as a worker runs it."""
+
+    name = "service.jobs.solve_trajectory in process"
+
+    def __init__(self, budget: Budget):
+        from service.jobs import warm_up
+
+        self.budget = budget
+        warm_up()  # what a worker does before its first request (it includes one small jerk-limited solve)
+
+    def __call__(self, req_body: dict) -> tuple[float, float, dict]:
+        """Wall ms, the worker's ms (the same here) and the answer."""
+        from schemas.trajectories import TrajectoryRequest
+        from service.jobs import solve_trajectory
+
         t0 = time.perf_counter()
         req = TrajectoryRequest.model_validate(req_body)
-        answer = json.loads(solve_trajectory(req, budget, want_ros=False).body)
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times), answer
+        answer = json.loads(solve_trajectory(req, self.budget, want_ros=False).body)
+        ms = (time.perf_counter() - t0) * 1e3
+        return ms, ms, answer
+
+    def close(self) -> None:
+        pass
 
 
-def interleaved(waypoints, interpolation: str, jerk: float, reps: int, budget: Budget
-                ) -> tuple[float, dict, float, dict]:
-    """Median ms and last answer of the body without and with ``jerk``, timed in turn ``reps``
-    times: the machine's speed drifts over a run (TOPP-RA's time on one path moved 1.5x between
-    rows measured minutes apart), and each ratio is of times taken side by side."""
+class OverHttp:
+    """A body POSTed to /v1/trajectories of a served child process with one worker (which warms up
+    as in production), timed with the JSON decode."""
+
+    name = "HTTP POST /v1/trajectories to `topp-service serve --workers 1` (loopback, httpx)"
+
+    def __init__(self, unbounded: bool):
+        import httpx
+
+        from tests.bench.served import ServedProcess
+
+        self.served = ServedProcess(1, "bench-jerk-", env={"TOPP_SOLVE_TIMEOUT_S": "3600"} if unbounded else None)
+        self.client = httpx.Client(base_url=self.served.url, timeout=7200.0)
+        deadline = time.monotonic() + 180.0
+        while True:
+            try:
+                if self.client.get("/readyz").status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if self.served.proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the server did not become ready:\n{self.served.tail()}")
+            time.sleep(0.2)
+
+    def __call__(self, req_body: dict) -> tuple[float, float, dict]:
+        t0 = time.perf_counter()
+        r = self.client.post("/v1/trajectories", json=req_body, headers={"Accept-Encoding": "identity"})
+        answer = r.json()
+        ms = (time.perf_counter() - t0) * 1e3
+        if r.status_code != 200:
+            raise Refused(r.status_code, answer)
+        timing = dict(part.strip().split(";dur=") for part in r.headers["server-timing"].split(","))
+        return ms, float(timing["worker"]), answer
+
+    def close(self) -> None:
+        self.client.close()
+        self.served.stop()
+
+
+def interleaved(call, waypoints, interpolation: str, jerk: float, reps: int) -> tuple[list, dict, list, dict]:
+    """(wall ms, worker ms) of each of ``reps`` calls and the last answer, of the body without and
+    with ``jerk``, timed in turn: the machine's speed drifts over a run (TOPP-RA's time on one path
+    moved 1.5x between rows measured minutes apart), and each ratio is of times taken side by side."""
     base, jerked = [], []
     for _ in range(reps):
-        ms, base_answer = timed(body(waypoints, interpolation, None), 1, budget)
+        *ms, base_answer = call(body(waypoints, interpolation, None))
         base.append(ms)
-        ms, answer = timed(body(waypoints, interpolation, jerk), 1, budget)
+        *ms, answer = call(body(waypoints, interpolation, jerk))
         jerked.append(ms)
-    return statistics.median(base), base_answer, statistics.median(jerked), answer
+    return base, base_answer, jerked, answer
+
+
+def median(times: list, k: int) -> float:
+    return statistics.median(t[k] for t in times)
 
 
 def main(argv=None) -> int:
@@ -105,44 +174,57 @@ def main(argv=None) -> int:
     ap.add_argument("--interpolation", default="blended")
     ap.add_argument("--reps", type=int, default=1)
     ap.add_argument("--unbounded", action="store_true", help="no time budget (default: the service's default)")
+    ap.add_argument("--in-process", action="store_true", help="solve_trajectory in this process, not over HTTP")
     args = ap.parse_args(argv)
     budget = dataclasses.replace(SERVICE_BUDGET, time_s=None) if args.unbounded else SERVICE_BUDGET
-    from service.jobs import warm_up
+    call = InProcess(budget) if args.in_process else OverHttp(args.unbounded)
+    try:
+        return table(call, args, budget)
+    finally:
+        call.close()
 
-    warm_up()  # what a worker does before its first request (it includes one small jerk-limited solve)
+
+def table(call, args, budget: Budget) -> int:
     panda = robots.load_builtin("panda")
+    over_http = isinstance(call, OverHttp)
     print(f"Measured {datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')} on "
           f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"{args.interpolation} Panda planner paths (seed 0), model velocity limits, {ACCELERATION:g} rad/s^2; "
-          f"service.jobs.solve_trajectory in process, median of {args.reps}, "
+          f"{call.name}, median of {args.reps}, "
           f"{'no time budget' if budget.time_s is None else f'the service budget of {budget.time_s:g} s'}.\n")
-    head = ["waypoints", "pieces", "jerk rad/s^3", "TOPP-RA ms", "jerk-limited ms", "x TOPP-RA", "TOPP-RA s",
+    head = ["waypoints", "pieces", "jerk rad/s^3", "TOPP-RA ms", "jerk-limited ms", "x TOPP-RA",
+            *(["x in the worker"] if over_http else []), "TOPP-RA s",
             "duration s", "estimated excess", "converged", "stages", "LPs", "check feasible (max jerk ratio)"]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
-    ratios = []
+    ratios, worker_ratios = [], []
     for k in args.waypoints:
         waypoints = polyline(k, panda.position_lower, panda.position_upper, seed=0)
         pieces = service_path(body(waypoints, args.interpolation, None)).breaks.size - 1
-        timed(body(waypoints, args.interpolation, None), 1)  # warm-up: imports, robot, toppra
+        call(body(waypoints, args.interpolation, None))  # warm-up: imports, robot, toppra
         for jerk in args.jerk:
             try:
-                base_ms, base, ms, ans = interleaved(waypoints, args.interpolation, jerk, args.reps, budget)
+                base_t, base, jerk_t, ans = interleaved(call, waypoints, args.interpolation, jerk, args.reps)
             except Exception as exc:  # a refused or failed request is a row too
                 predicted = getattr(exc, "details", {}).get("predicted_s")
                 said = f"predicted {predicted:.1f} s" if predicted is not None else str(exc)[:160]
-                print(f"| {k} | {pieces} | {jerk:g} | - | - | - | - | {type(exc).__name__}: {said} |")
+                print(f"| {k} | {pieces} | {jerk:g} | - | - | - | - | {getattr(exc, 'label', type(exc).__name__)}: "
+                      f"{said} |")
                 continue
             s = ans["solver"]
-            ratio = ms / base_ms
-            ratios.append(ratio)
+            base_ms, ms = median(base_t, 0), median(jerk_t, 0)
+            ratios.append(ms / base_ms)
+            worker_ratios.append(median(jerk_t, 1) / median(base_t, 1))
+            in_worker = f"{worker_ratios[-1]:.1f} | " if over_http else ""
             over = f" (over the service's {BUDGET_S:g} s)" if ms > 1e3 * BUDGET_S else ""
             print(f"| {k} | {pieces} | {jerk:g} | {base_ms:.0f} | {ms:.0f}{over} | "
-                  f"**{ratio:.1f}** | {base['duration']:.4f} | {ans['duration']:.4f} | {s['estimated_excess']:.2g} | "
-                  f"{s['converged']} | {s['gridpoints'] - 1} | {s['nlp_iterations']} | "
+                  f"**{ratios[-1]:.1f}** | {in_worker}{base['duration']:.4f} | {ans['duration']:.4f} | "
+                  f"{s['estimated_excess']:.2g} | {s['converged']} | {s['gridpoints'] - 1} | {s['nlp_iterations']} | "
                   f"{ans['check']['feasible']} ({ans['check']['max_ratio']['jerk']:.4f}) |", flush=True)
     if ratios:
-        print(f"\nRatio to TOPP-RA: median {statistics.median(ratios):.1f}, largest {max(ratios):.1f}.")
+        worker = (f"; in the worker: median {statistics.median(worker_ratios):.1f}, largest "
+                  f"{max(worker_ratios):.1f}") if over_http else ""
+        print(f"\nRatio to TOPP-RA: median {statistics.median(ratios):.1f}, largest {max(ratios):.1f}{worker}.")
     return 0
 
 
