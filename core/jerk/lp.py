@@ -56,7 +56,11 @@ _status_value = operator.attrgetter("value")  # a HighsBasisStatus's int (0.6x t
 TIME_LIMIT_S = 20.0  # one LP's wall seconds at most, and at most what ``solve`` is given (HiGHS: LPTimeLimit)
 ROW_TOLERANCE = 1e-9  # HiGHS's primal feasibility tolerance (scaled units; its default 1e-7), and a left-out lazy row's
 LAZY_ROUNDS = 8  # re-solves with violated lazy rows added; then every row is
-NEAR = 1e-2  # a cold LP starts with the lazy rows this close to their bounds at ``at`` (scaled units)
+# A cold LP starts with the lazy rows this close to their bounds at ``at`` (scaled units). At 1e-2 the
+# first LP of a 1200-1460-stage refinement of a 60-waypoint cubic path held 56-75k rows and stalled
+# (the refinement then ran out of the budget); at 1e-3 it took 7-12 LPs, no stall, and 27 seeded
+# requests took the same LPs to the same answers (to 1e-11) in 0.93x the time.
+NEAR = 1e-3
 # A simplex run longer than STALL_S + STALL_PER_ROW_S x its rows has stalled (the slowest measured on
 # planner paths: 0.47 s on 148k rows, 0.13 s on 28k); the LP is then solved by the interior point method.
 STALL_S = 0.25
