@@ -16,11 +16,14 @@
    500); on one, from the pilot it stalled 0.7% slower. Out of time in the fine solve (which
    keeps a round's time), the coarse grid's answer stands, not converged. When the estimate (5.)
    exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows (``REFINE_LPS`` and a round's LPs,
-   priced from the fine solve's own), the fine grid doubles once, equally spaced in the fine
+   priced from the fine solve's own), the fine grid doubles, equally spaced in the fine
    solution's time, where that grid has at most ``MAX_REFINED_STAGES``, solved from it; the
-   estimate then compares those two. A refinement that runs out of time, fails or does not
-   converge is dropped, and so is one whose dense check needs a round that does not fit: the fine
-   grid's answer stands.
+   estimate then compares those two; and so on while it exceeds ``CONVERGED``, at most
+   ``REFINEMENTS`` times (cubic splines
+   through 30-100 dense waypoints: 1.7-4.7e-2 after one doubling, 14 of 38 fuzzed requests not
+   converged, 0.3-1.1% slower than after two). A refinement that runs out of time, fails or does
+   not converge is dropped, and so is one whose dense check needs a round that does not fit: the
+   last grid's answer stands.
 4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
    s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
    is checked densely (``core.verify``). Where only kinematic limits are exceeded, by at most
@@ -83,8 +86,8 @@ CHECK_DENSITY = 3
 MIN_STAGES, MAX_STAGES = 120, 1200
 MAX_REFINED_STAGES = 2 * MAX_STAGES  # the most stages a refined grid has (twice the largest default grid)
 MAX_ROUNDS = 6
-REFINEMENTS = 1  # times the fine grid may double when the estimate is over REFINE_AT x CONVERGED
-REFINE_AT = 0.8  # (the rounds add their cost to it)
+REFINEMENTS = 3  # times the fine grid may double while the estimate is over REFINE_AT x CONVERGED
+REFINE_AT = 0.8  # the first refinement's (the rounds add their cost to it); a later one's: 1
 ORDER = 1.0  # of T(N) - T*: measured ~0-1.3 and ~0.7, not asymptotic (see the module docstring)
 CONVERGED = 1e-2
 MAX_STAGE_SHARE = 0.05  # of the duration: a converged answer has no stage longer (fine grids have 120+)
@@ -336,8 +339,10 @@ def time_optimal_jerk(
     round_cost = LpCost.measured(sol_f, fine.N) or per_lp
     fallback = None  # the fine grid's solve while a refinement stands in for it (its rounds may not fit)
     kept = 0.0  # seconds a refined grid's solves leave for the fine grid's round, should it be given back
-    for _ in range(REFINEMENTS if stages is None and not fell_back else 0):  # twice the stages, if they fit
-        if not model_excess > REFINE_AT * CONVERGED:
+    for k in range(REFINEMENTS if stages is None and not fell_back else 0):  # twice the stages, if they fit
+        # a later doubling (about twice the last one's cost) only where the answer is not converged: a
+        # third on a 30-waypoint cubic path at 8.3e-3 took 4 s (its first LP, cold on 59k rows, stalled)
+        if not model_excess > (REFINE_AT if k == 0 else 1.0) * CONVERGED:
             break
         N = 2 * N
         finer_r = grids.timed_grid(fine.r, fine.node_times(sol_f.z), N, run.nodes, run.ramps)
@@ -348,8 +353,12 @@ def time_optimal_jerk(
         cost = round_cost.seconds(finer_r.size - 1, REFINE_LPS + ROUND_ITERATIONS) + fine_round
         over = budget_s is not None and time.perf_counter() - started + cost > budget_s
         if finer_r.size - 1 > MAX_REFINED_STAGES or over:
+            logger.debug("jerk: no refinement to %d stages (%s)", finer_r.size - 1,
+                         f"{cost:.2f} s predicted, {budget_s - (time.perf_counter() - started):.2f} s left" if over
+                         else f"over {MAX_REFINED_STAGES}")
             break
         finer = run.model(finer_r)
+        logger.debug("jerk: refining to %d stages (%.2f s predicted)", finer.N, cost)
         z0 = run.carried(fine, sol_f.z, finer)
         try:
             sol_n = run.solve(finer, z0, delta=WARM_DELTA,

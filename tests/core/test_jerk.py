@@ -554,6 +554,24 @@ def test_a_refinement_that_fails_or_does_not_converge_leaves_the_fine_answer(mon
     assert result.estimated_excess > REFINE_AT * CONVERGED and not result.converged  # the fine pair's estimate
 
 
+def test_the_fine_grid_doubles_again_while_its_estimate_is_not_converged():
+    """time_optimal_jerk: on a cubic spline through 30 dense planner waypoints (UR5, jerk only) one
+    doubling of the fine grid leaves the estimate over CONVERGED (1.65e-2); the grid doubles again,
+    each refinement about twice the last grid, each answer faster, and the estimate from the last
+    pair is converged."""
+    ur5 = robots.load_builtin("ur5")
+    waypoints = polyline(30, 0.5 * ur5.position_lower, 0.5 * ur5.position_upper, seed=2).round(6)
+    path = JointPath(waypoints, interpolation="cubic")
+    limits = Limits.for_robot(ur5, ur5.dof, ur5.joint_names, jerk=1000.0)
+    result = time_optimal_jerk(path, limits, ur5)
+    nodes, durations = zip(*result.iterations, strict=True)  # pilot, coarse, fine, refinements, rounds
+    refined = [k for k in range(3, len(nodes)) if nodes[k] > 1.5 * nodes[k - 1]]
+    assert refined[:2] == [3, 4] and nodes[4] < 2.2 * nodes[3] < 4.84 * nodes[2]
+    assert durations[4] < durations[3] < durations[2]
+    assert result.grid_size == nodes[4] and result.check.feasible
+    assert result.converged and result.estimated_excess <= CONVERGED
+
+
 @pytest.mark.parametrize("how", ["predicted", "ran out"])
 def test_a_refinement_whose_round_does_not_fit_gives_way_to_the_fine_answer(monkeypatch, panda, how):
     """time_optimal_jerk: a refinement that converged but whose dense check needs a round that does
