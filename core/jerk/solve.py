@@ -87,7 +87,8 @@ MIN_STAGES, MAX_STAGES = 120, 1200
 MAX_REFINED_STAGES = 2 * MAX_STAGES  # the most stages a refined grid has (twice the largest default grid)
 MAX_ROUNDS = 6
 REFINEMENTS = 3  # times the fine grid may double while the estimate is over REFINE_AT x CONVERGED
-REFINE_AT = 0.8  # the first refinement's (the rounds add their cost to it); a later one's: 1
+REFINE_AT = 0.8  # x CONVERGED: the model estimate the first refinement needs (the rounds add their cost)
+REFINE_AGAIN_AT = 1.0  # x CONVERGED: a later one's (each costs about twice the last)
 ORDER = 1.0  # of T(N) - T*: measured ~0-1.3 and ~0.7, not asymptotic (see the module docstring)
 CONVERGED = 1e-2
 MAX_STAGE_SHARE = 0.05  # of the duration: a converged answer has no stage longer (fine grids have 120+)
@@ -122,8 +123,10 @@ def initial_margins(stages: int) -> dict[str, np.ndarray]:
 
 
 class FineAnswer(NamedTuple):
-    """The fine grid's solve, kept while a refinement stands in for it: its model, its result, the
-    solves its estimate compares, that estimate, and the measured cost of its LPs."""
+    """The last grid's solve (the fine grid's, or a refinement's), kept while a refinement of it
+    stands in for it: its model, its result, the solves its estimate compares, that estimate, and
+    the measured cost of its LPs. One grid deep: a refinement that stands replaces it with its
+    own grid's, and the time kept for that grid's round (``kept``) is what makes it usable."""
 
     model: Model
     result: scp.ScpResult
@@ -135,8 +138,8 @@ class FineAnswer(NamedTuple):
 @dataclass
 class JerkResult:
     """The trajectory and how it was found: TOPP-RA's minimum time (s), the (grid points, duration)
-    of every solve run to its end (pilot, coarse, fine, the refinement, rounds; a dropped
-    refinement too, the rounds then on the fine grid; a slowing adds none), the
+    of every solve run to its end (pilot, coarse, fine, the refinements, rounds; a dropped
+    refinement too, the rounds then on the last grid that stood; a slowing adds none), the
     estimate and its verdict, LP time (s)."""
 
     trajectory: StageJerkTrajectory
@@ -277,8 +280,8 @@ def time_optimal_jerk(
     the stages that fit) when the pilot's LPs predict more, or the dense check's rounds would not
     fit; ``OutOfTime`` when an LP of the pilot, the coarse solve or a round runs out of it (every LP
     gets what is left). Out of time in the fine solve (which keeps a round's time) the coarse
-    grid's answer stands, its estimate NaN, not converged; the refinement is left out when it
-    would not fit, and dropped, the fine grid's answer standing, when it runs out (keeping a
+    grid's answer stands, its estimate NaN, not converged; a refinement is left out when it
+    would not fit, and dropped, the last grid's answer standing, when it runs out (keeping a
     round's time), fails or does not converge, or when a round on its grid would not fit. A moving
     end faster than path acceleration 0 allows is ``Infeasible`` (``check_moving_ends``)."""
     started = time.perf_counter()
@@ -337,17 +340,18 @@ def time_optimal_jerk(
     # the pilot's (~680 stages on 200 waypoints) the LPs of a ~2250-stage grid were 0.6-0.7x what they
     # took, and a refined grid's round ran out of the budget (a 504 where the fine grid's answer stood)
     round_cost = LpCost.measured(sol_f, fine.N) or per_lp
-    fallback = None  # the fine grid's solve while a refinement stands in for it (its rounds may not fit)
-    kept = 0.0  # seconds a refined grid's solves leave for the fine grid's round, should it be given back
-    for k in range(REFINEMENTS if stages is None and not fell_back else 0):  # twice the stages, if they fit
-        # a later doubling (about twice the last one's cost) only where the answer is not converged: a
-        # third on a 30-waypoint cubic path at 8.3e-3 took 4 s (its first LP, cold on 59k rows, stalled)
-        if not model_excess > (REFINE_AT if k == 0 else 1.0) * CONVERGED:
+    fallback = None  # the last grid's solve while a refinement stands in for it (its rounds may not fit)
+    kept = 0.0  # seconds a refined grid's solves leave for the last grid's round, should it be given back
+    for doubling in range(REFINEMENTS if stages is None and not fell_back else 0):  # twice the stages, if they fit
+        # a later doubling (about twice the last one's cost) only where the model estimate is over
+        # CONVERGED: a third on a 30-waypoint cubic path at 8.3e-3 took 4 s and was dropped
+        if not model_excess > (REFINE_AT if doubling == 0 else REFINE_AGAIN_AT) * CONVERGED:
+            logger.debug("jerk: estimate %.2g, no refinement to do", model_excess)
             break
         N = 2 * N
         finer_r = grids.timed_grid(fine.r, fine.node_times(sol_f.z), N, run.nodes, run.ramps)
         # priced on the grid itself (its breaks, piece middles and ends make it 0.74-0.94 of 2 x fine.N):
-        # its LPs and a round's, and a round on the fine grid, whose answer, given back, may need one
+        # its LPs and a round's, and a round on the last grid, whose answer, given back, may need one
         # (a 504 on the benchmark's 200-waypoint path when the refinement had taken that time)
         fine_round = round_cost.seconds(fine.N, ROUND_ITERATIONS)
         cost = round_cost.seconds(finer_r.size - 1, REFINE_LPS + ROUND_ITERATIONS) + fine_round
@@ -363,11 +367,12 @@ def time_optimal_jerk(
         try:
             sol_n = run.solve(finer, z0, delta=WARM_DELTA,
                               reserve=round_cost.seconds(finer.N, ROUND_ITERATIONS) + fine_round)
-        except OutOfTime:  # optional: the fine grid's answer stands
+        except OutOfTime:  # optional: the last grid's answer stands
             logger.debug("jerk: the refinement on %d stages ran out of time", finer.N)
             break
         except SolverFailed as exc:  # likewise, but worth an operator's look (a model's defect shows so)
-            logger.warning("jerk: the refinement on %d stages failed, the fine grid's answer stands: %s", finer.N, exc)
+            logger.warning("jerk: the refinement on %d stages failed, the %d-stage grid's answer stands: %s",
+                           finer.N, fine.N, exc)
             break
         if not sol_n.converged:  # (the sequential LP can stall on grids this fine): likewise
             logger.debug("jerk: the refinement on %d stages did not converge", finer.N)
@@ -410,8 +415,9 @@ def time_optimal_jerk(
             except OutOfTime:
                 if fallback is None:
                     raise
-        if sol_r is None and fallback is not None:  # no time for the refined grid's round: the fine grid's answer
-            logger.debug("jerk: no time for a round on %d stages; back to the fine grid's %d", fine.N, fallback.model.N)
+        if sol_r is None and fallback is not None:  # no time for the refined grid's round: the last grid's answer
+            logger.debug("jerk: no time for a round on %d stages; back to the %d-stage grid's answer", fine.N,
+                         fallback.model.N)
             (fine, sol_f, solved, model_excess, round_cost), fallback, kept = fallback, None, 0.0
             margins, z, last = initial_margins(fine.N), sol_f.z, {}
             traj = run.trajectory(fine, z)

@@ -14,7 +14,7 @@ is POSTed to /v1/trajectories of a ``topp-service serve`` child process with one
 (tests/bench/served.py; ``Accept-Encoding: identity``, the answer's JSON decoded by httpx), the
 round trip the issue's target is about; the worker's own time of each (its ``Server-Timing``
 ``worker`` entry: convert, solve, dense check, samples, JSON) gives the ratio without the HTTP
-hop, whose fixed ~5-10 ms is a fifth of TOPP-RA's time on 20 waypoints. ``--in-process``: each
+hop, whose fixed ~6-10 ms is a fifth of TOPP-RA's time on 20 waypoints. ``--in-process``: each
 body through ``service.jobs.solve_trajectory`` in this process instead (after
 ``service.jobs.warm_up``, as a worker). Within the service's budget (``Settings().budget()``: its
 defaults, or the TOPP_* settings where set; ``--unbounded``: none in process, an hour over HTTP).
@@ -39,6 +39,7 @@ import datetime
 import json
 import os
 import platform
+import re
 import statistics
 import sys
 import time
@@ -59,6 +60,7 @@ from tests.planner_paths import polyline  # noqa: E402
 
 ACCELERATION = 3.0  # rad/s^2, every joint
 SERVICE_BUDGET = Settings().budget()  # what a worker gives a request (the defaults, or TOPP_* where set)
+UNBOUNDED_S = 3600  # --unbounded over HTTP: the served child's TOPP_SOLVE_TIMEOUT_S
 BUDGET_S = JERK_BUDGET_SHARE * SERVICE_BUDGET.time_s  # of which this solver's
 
 
@@ -85,10 +87,17 @@ class Refused(Exception):
         self.label = f"{status} {str(problem.get('type', '')).rsplit('/', 1)[-1]}"  # e.g. 422 budget-exceeded
 
 
+def worker_ms(server_timing: str) -> float:
+    """The ``worker`` entry's duration (ms) of a Server-Timing header; NaN without one."""
+    found = re.search(r"(?:^|,)\s*worker;(?:[^,]*;)?\s*dur=([0-9.eE+-]+)", server_timing)
+    return float(found.group(1)) if found else float("nan")
+
+
 class InProcess:
     """A body through ``service.jobs.solve_trajectory`` within ``budget``, as a worker runs it."""
 
     name = "service.jobs.solve_trajectory in process"
+    in_worker = False
 
     def __init__(self, budget: Budget):
         from service.jobs import warm_up
@@ -116,34 +125,40 @@ class OverHttp:
     as in production), timed with the JSON decode."""
 
     name = "HTTP POST /v1/trajectories to `topp-service serve --workers 1` (loopback, httpx)"
+    in_worker = True  # the answers' Server-Timing gives the worker's own time
 
     def __init__(self, unbounded: bool):
         import httpx
 
         from tests.bench.served import ServedProcess
 
-        self.served = ServedProcess(1, "bench-jerk-", env={"TOPP_SOLVE_TIMEOUT_S": "3600"} if unbounded else None)
-        self.client = httpx.Client(base_url=self.served.url, timeout=7200.0)
-        deadline = time.monotonic() + 180.0
-        while True:
-            try:
-                if self.client.get("/readyz").status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if self.served.proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"the server did not become ready:\n{self.served.tail()}")
-            time.sleep(0.2)
+        self.served = ServedProcess(1, "bench-jerk-", env={"TOPP_SOLVE_TIMEOUT_S": str(UNBOUNDED_S)} if unbounded
+                                    else None)
+        try:  # (a server that never gets ready is stopped here: the caller has no object to close)
+            self.client = httpx.Client(base_url=self.served.url, timeout=2 * UNBOUNDED_S)
+            deadline = time.monotonic() + 180.0
+            while True:
+                try:
+                    if self.client.get("/readyz").status_code == 200:
+                        break
+                except httpx.TransportError:
+                    pass
+                if self.served.proc.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError(f"the server did not become ready:\n{self.served.tail()}")
+                time.sleep(0.2)
+        except BaseException:
+            self.served.stop()
+            raise
 
     def __call__(self, req_body: dict) -> tuple[float, float, dict]:
         t0 = time.perf_counter()
         r = self.client.post("/v1/trajectories", json=req_body, headers={"Accept-Encoding": "identity"})
-        answer = r.json()
+        json_body = r.headers.get("content-type", "").split(";")[0].endswith("json")
+        answer = r.json() if json_body else {"detail": r.text[:200]}
         ms = (time.perf_counter() - t0) * 1e3
         if r.status_code != 200:
             raise Refused(r.status_code, answer)
-        timing = dict(part.strip().split(";dur=") for part in r.headers["server-timing"].split(","))
-        return ms, float(timing["worker"]), answer
+        return ms, worker_ms(r.headers.get("server-timing", "")), answer
 
     def close(self) -> None:
         self.client.close()
@@ -186,12 +201,15 @@ def main(argv=None) -> int:
 
 def table(call, args, budget: Budget) -> int:
     panda = robots.load_builtin("panda")
-    over_http = isinstance(call, OverHttp)
+    over_http = call.in_worker
+    if budget.time_s is not None:
+        budget_text = f"the service budget of {budget.time_s:g} s"
+    else:
+        budget_text = f"a budget of {UNBOUNDED_S} s (TOPP_SOLVE_TIMEOUT_S)" if over_http else "no time budget"
     print(f"Measured {datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')} on "
           f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"{args.interpolation} Panda planner paths (seed 0), model velocity limits, {ACCELERATION:g} rad/s^2; "
-          f"{call.name}, median of {args.reps}, "
-          f"{'no time budget' if budget.time_s is None else f'the service budget of {budget.time_s:g} s'}.\n")
+          f"{call.name}, median of {args.reps}, {budget_text}.\n")
     head = ["waypoints", "pieces", "jerk rad/s^3", "TOPP-RA ms", "jerk-limited ms", "x TOPP-RA",
             *(["x in the worker"] if over_http else []), "TOPP-RA s",
             "duration s", "estimated excess", "converged", "stages", "LPs", "check feasible (max jerk ratio)"]

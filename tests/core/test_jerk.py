@@ -459,13 +459,20 @@ def test_a_coarse_solution_carried_to_its_fine_grid_is_the_same_motion(coarse_an
     np.testing.assert_allclose(after.evaluate(t).velocities, before.evaluate(t).velocities, atol=1e-7)
 
 
-def test_time_at_reads_nodes_exactly_and_inverts_s_between_them(coarse_and_fine):
+def test_time_at_reads_nodes_exactly_and_inverts_s_between_them(coarse_and_fine, monkeypatch):
     """StageJerkTrajectory.time_at: a node's own time where s is a node's position (no bisection:
     every break of core.jerk's grids is a node, and break_times is read by every dense check), and
     between nodes the time whose s(t) is that position, in one call mixing both."""
+    from core.trajectory import JerkTimedTrajectory
+
     run, coarse, _, z = coarse_and_fine
     traj = run.trajectory(coarse, z)
-    np.testing.assert_array_equal(traj.time_at(traj.s), traj.t)
+    bisect = JerkTimedTrajectory.time_at
+    with monkeypatch.context() as patched:
+        patched.setattr(JerkTimedTrajectory, "time_at", lambda self, s: pytest.fail("bisected for nodes"))
+        np.testing.assert_array_equal(traj.time_at(traj.s), traj.t)
+        np.testing.assert_array_equal(traj.break_times(), traj.time_at(run.node_s(run.breaks)))
+    assert JerkTimedTrajectory.time_at is bisect
     t_mid = 0.5 * (traj.t[:-1] + traj.t[1:])
     s_mid = traj.path_state(t_mid)[0]
     moving = np.diff(traj.s) > 0
@@ -554,22 +561,50 @@ def test_a_refinement_that_fails_or_does_not_converge_leaves_the_fine_answer(mon
     assert result.estimated_excess > REFINE_AT * CONVERGED and not result.converged  # the fine pair's estimate
 
 
-def test_the_fine_grid_doubles_again_while_its_estimate_is_not_converged():
-    """time_optimal_jerk: on a cubic spline through 30 dense planner waypoints (UR5, jerk only) one
-    doubling of the fine grid leaves the estimate over CONVERGED (1.65e-2); the grid doubles again,
-    each refinement about twice the last grid, each answer faster, and the estimate from the last
-    pair is converged."""
+def cubic_ur5_path() -> tuple[JointPath, Limits, object]:
+    """A cubic spline through 30 dense planner waypoints, UR5, jerk 1000 rad/s^3 only: one doubling
+    of its fine grid leaves the estimate at 1.65e-2, a second at 8.3e-3."""
     ur5 = robots.load_builtin("ur5")
     waypoints = polyline(30, 0.5 * ur5.position_lower, 0.5 * ur5.position_upper, seed=2).round(6)
-    path = JointPath(waypoints, interpolation="cubic")
     limits = Limits.for_robot(ur5, ur5.dof, ur5.joint_names, jerk=1000.0)
-    result = time_optimal_jerk(path, limits, ur5)
+    return JointPath(waypoints, interpolation="cubic"), limits, ur5
+
+
+def test_the_fine_grid_doubles_again_while_its_estimate_is_not_converged():
+    """time_optimal_jerk: where one doubling of the fine grid leaves the estimate over CONVERGED,
+    the grid doubles again, each refinement about twice the last grid, each answer faster, and the
+    estimate from the last pair is converged."""
+    result = time_optimal_jerk(*cubic_ur5_path())
     nodes, durations = zip(*result.iterations, strict=True)  # pilot, coarse, fine, refinements, rounds
     refined = [k for k in range(3, len(nodes)) if nodes[k] > 1.5 * nodes[k - 1]]
-    assert refined[:2] == [3, 4] and nodes[4] < 2.2 * nodes[3] < 4.84 * nodes[2]
+    assert refined[:2] == [3, 4]
+    assert nodes[3] < 2.2 * nodes[2] and nodes[4] < 2.2 * nodes[3]
     assert durations[4] < durations[3] < durations[2]
     assert result.grid_size == nodes[4] and result.check.feasible
     assert result.converged and result.estimated_excess <= CONVERGED
+
+
+@pytest.mark.parametrize("outcome", ["failed", "not converged"])
+def test_a_second_refinement_that_fails_leaves_the_first_ones_answer(monkeypatch, outcome):
+    """time_optimal_jerk: a second doubling that fails or ends unconverged gives back the first
+    refinement's answer (the last grid that stood), with that pair's estimate, not the fine grid's."""
+    calls = []
+    solve = Run.solve
+
+    def spoilt_fifth(self, m, *args, **kwargs):  # pilot, coarse, fine, first refinement, then the second
+        calls.append(m.N)
+        if len(calls) == 5 and outcome == "failed":
+            raise SolverFailed("the LP failed", field=("limits", "jerk"))
+        out = solve(self, m, *args, **kwargs)
+        if len(calls) == 5:
+            out.converged = False
+        return out
+
+    monkeypatch.setattr(Run, "solve", spoilt_fifth)
+    result = time_optimal_jerk(*cubic_ur5_path())
+    assert len(calls) >= 5 and calls[4] > 1.5 * calls[3] > 2.25 * calls[2]  # both refinements were tried
+    assert result.grid_size == calls[3] + 1 and result.check.feasible
+    assert result.estimated_excess == pytest.approx(1.65e-2, rel=0.05) and not result.converged
 
 
 @pytest.mark.parametrize("how", ["predicted", "ran out"])
