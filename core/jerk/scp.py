@@ -27,8 +27,7 @@ with a trust region under ``DELTA_CHECK``) or when the last ``STALL_STEPS`` kept
 within ``TOLERANCE`` of T (an LP sees a gain in proportion to its trust region where the optimum is
 no vertex of it, so the first test alone can take many small steps); when the trust region falls under ``DELTA_MIN``,
 at an infeasible LP after the restart from ``start`` (the LP's rows at z_k do not depend on the
-trust region, whose feasible sets are nested: every smaller one is infeasible too; the answer is
-then the less infeasible of the restart's iterate and the one before it), or
+trust region, whose feasible sets are nested: every smaller one is infeasible too), or
 after the iteration budget (then up to ``POLISH`` LPs in a small trust region restore the stage
 relations, so that the trajectory of the answer has no jumps).
 
@@ -229,9 +228,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             out.lp_seconds += time.perf_counter() - t0
             out.lps += 1
 
-    polishing = False
-    before_restart = None  # (z, T, V) where the LP first failed; the answer if the restart's LP fails too
-    restarted_at = 0  # len(out.durations) at the restart
+    polishing = restarted = False
     while delta >= DELTA_MIN:
         if out.lps >= iterations:  # out of iterations: polish the stage relations, or stop
             if out.lps >= iterations + POLISH or model.residuals(z).max() <= CONSISTENCY:
@@ -267,24 +264,16 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None
             logger.debug("scp %d: delta %.3g, the LP failed (%s)", out.lps, delta, exc.status)
-            if before_restart is None:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
-                before_restart = (z, T, V)
+            if not restarted:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
+                restarted = True
                 z = start(model, upper, margins, deadline=deadline)
                 T, V = model.duration(z), model.violation(z, margins)
                 filter_.clear()
                 out.durations.append(T)
-                restarted_at = len(out.durations)
                 continue
             if exc.status == "Infeasible":
                 # the rows at z_k are the same at any trust region, whose feasible sets are nested: every
-                # smaller one is infeasible too (the pilot of a 60-waypoint path ran 9 more LPs for that).
-                # Where that is the restart's own first iterate, the less infeasible of it and the one before
-                # the restart is the answer (the restart's is the jerk-free LP's: 12x as far off on that pilot)
-                z_b, T_b, V_b = before_restart
-                if len(out.durations) == restarted_at and (
-                        V_b.sum() + model.residuals(z_b).sum() <= V.sum() + model.residuals(z).sum()):
-                    z, T, V = z_b, T_b, V_b
-                    out.durations.pop()
+                # smaller one is infeasible too (the pilot of a 60-waypoint path ran 9 more LPs for that)
                 break
             delta /= 4.0  # numerics: a smaller step
             continue

@@ -233,45 +233,6 @@ def blended_model(panda):
     return model, z
 
 
-def test_an_infeasible_lp_after_the_restart_leaves_the_better_iterate(blended_model, monkeypatch):
-    """scp.solve: an LP that fails sends the iteration to ``start``'s jerk-free iterate; when the LP
-    from that one is infeasible as well, the answer is the better (less infeasible) of it and the
-    iterate before the restart (on a 60-waypoint pilot the restart's was 12x as far off the jerk
-    limits, and the coarse grid started from it), its duration the last of ``durations``."""
-    from core.jerk import scp
-    from core.jerk.lp import LPFailed, WarmLP
-    from core.jerk.solve import MARGINS
-
-    model, z0 = blended_model
-    margins = {q: np.full(model.N, v) for q, v in MARGINS.items()}
-    nz = z0.size
-    seen, started = [], []
-    solve_lp, start = WarmLP.solve, scp.start
-
-    def infeasible_from_the_third(self, *args, **kwargs):  # (the fourth LP is the restart's own)
-        seen.append(np.array(kwargs["at"][:nz]) if kwargs.get("at") is not None else None)
-        if len(seen) in (3, 5):
-            raise LPFailed("Infeasible")
-        return solve_lp(self, *args, **kwargs)
-
-    def recorded(*args, **kwargs):
-        started.append(start(*args, **kwargs))
-        return started[-1]
-
-    monkeypatch.setattr(WarmLP, "solve", infeasible_from_the_third)
-    monkeypatch.setattr(scp, "start", recorded)
-    out = scp.solve(model, z0, margins)
-    assert len(seen) == 5 and len(started) == 1 and not out.converged
-
-    def infeasibility(z):
-        return model.violation(z, margins).sum() + model.residuals(z).sum()
-
-    before = seen[2]  # the iterate whose LP failed first
-    best = min((before, started[0]), key=infeasibility)
-    np.testing.assert_array_equal(out.z, best)
-    assert out.duration == out.durations[-1] == model.duration(best)
-
-
 def test_the_jerk_rows_are_its_first_order_expansion(blended_model):
     """Model.jerk_linearised against finite differences of Model.jerk_ratios (v = sqrt(x) and
     1 / h exact): off by second-order terms only (100x less per 10x smaller step), and a small
