@@ -19,11 +19,10 @@
    priced from the fine solve's own), the fine grid doubles, equally spaced in the fine
    solution's time, where that grid has at most ``MAX_REFINED_STAGES``, solved from it; the
    estimate then compares those two; and so on while it exceeds ``CONVERGED``, at most
-   ``REFINEMENTS`` times (cubic splines
-   through 30-100 dense waypoints: 1.7-4.7e-2 after one doubling, 14 of 38 fuzzed requests not
-   converged, 0.3-1.1% slower than after two). A refinement that runs out of time, fails or does
-   not converge is dropped, and so is one whose dense check needs a round that does not fit: the
-   last grid's answer stands.
+   ``REFINEMENTS`` times (cubic splines through 30-100 dense waypoints: 1.7-4.7e-2 after one
+   doubling, 14 of 38 fuzzed requests not converged, 0.3-1.1% slower than after two). A
+   refinement that runs out of time, fails or does not converge is dropped, and so is one whose
+   dense check needs a round that does not fit: the last grid's answer stands.
 4. The fine solution becomes a ``StageJerkTrajectory`` (every stage from its node's s, s_dot,
    s_ddot with the model's constant path jerk (a_i+1 - a_i) / h_i, at the model's node times) and
    is checked densely (``core.verify``). Where only kinematic limits are exceeded, by at most
@@ -334,8 +333,7 @@ def time_optimal_jerk(
     else:
         fell_back = False
         solved = [sol_f, sol_c]
-        ratio = fine.N / coarse.N
-        model_excess = abs(sol_c.duration - sol_f.duration) / (ratio**ORDER - 1) / sol_f.duration
+        model_excess = richardson_excess(sol_c.duration, sol_f.duration, fine.N / coarse.N)
     # the refinement and the rounds are priced on the LPs of the answer's grid as measured: scaled from
     # the pilot's (~680 stages on 200 waypoints) the LPs of a ~2250-stage grid were 0.6-0.7x what they
     # took, and a refined grid's round ran out of the budget (a 504 where the fine grid's answer stood)
@@ -379,8 +377,7 @@ def time_optimal_jerk(
             break
         fallback = FineAnswer(fine, sol_f, solved, model_excess, round_cost)
         # the estimate from this pair: the last fine grid is the coarse one (about half the stages)
-        ratio = finer.N / fine.N
-        model_excess = abs(sol_f.duration - sol_n.duration) / (ratio**ORDER - 1) / sol_n.duration
+        model_excess = richardson_excess(sol_f.duration, sol_n.duration, finer.N / fine.N)
         fine, sol_f, solved = finer, sol_n, [sol_n, sol_f]
         round_cost, kept = LpCost.measured(sol_n, finer.N) or round_cost, fine_round
 
@@ -389,11 +386,12 @@ def time_optimal_jerk(
     def dense_check(trajectory: StageJerkTrajectory) -> verify.Check:
         return verify.check(trajectory, limits, check_robot, per_piece=CHECK_DENSITY * verify.PER_PIECE)
 
-    margins = initial_margins(fine.N)
-    z = sol_f.z
-    traj = run.trajectory(fine, z)
-    report = dense_check(traj)
-    last: dict[str, float] = {}
+    def checked(m: Model, z: np.ndarray) -> tuple[StageJerkTrajectory, verify.Check]:
+        trajectory = run.trajectory(m, z)
+        return trajectory, dense_check(trajectory)
+
+    margins, z, last = initial_margins(fine.N), sol_f.z, {}
+    traj, report = checked(fine, z)
     for done in range(MAX_ROUNDS + 1):  # (after the last round only a slowing)
         logger.debug("jerk: dense check %s", report.max_ratio)
         if report.feasible:
@@ -420,8 +418,7 @@ def time_optimal_jerk(
                          fallback.model.N)
             (fine, sol_f, solved, model_excess, round_cost), fallback, kept = fallback, None, 0.0
             margins, z, last = initial_margins(fine.N), sol_f.z, {}
-            traj = run.trajectory(fine, z)
-            report = dense_check(traj)
+            traj, report = checked(fine, z)
             continue
         if sol_r is None:
             fewer = "fewer waypoints, " if path.waypoints.shape[0] > 2 else ""
@@ -433,8 +430,7 @@ def time_optimal_jerk(
             )
         solved.append(sol_r)
         z = sol_r.z
-        traj = run.trajectory(fine, z)
-        report = dense_check(traj)
+        traj, report = checked(fine, z)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
     # the rounds' and a slowing's cost is in the excess (the duration over the fine solve's), converged or not
     converged = not fell_back and excess <= CONVERGED and all(s.converged for s in solved[:2])
@@ -444,6 +440,12 @@ def time_optimal_jerk(
     converged = converged and float(np.diff(traj.breakpoints()).max()) <= MAX_STAGE_SHARE * traj.duration
     return JerkResult(traj, topp.duration, topp, float(excess), bool(converged), run.solves,
                       run.lp_iterations, run.lp_seconds, report)
+
+
+def richardson_excess(t_coarse: float, t_fine: float, ratio: float) -> float:
+    """The fine solve's relative excess over the model's optimum estimated from two grids' durations
+    (``ratio``: the fine grid's stages over the coarse one's) at convergence order ``ORDER``."""
+    return abs(t_coarse - t_fine) / (ratio**ORDER - 1) / t_fine
 
 
 def slowing_factor(report: verify.Check) -> float | None:

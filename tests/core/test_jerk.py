@@ -534,25 +534,32 @@ def test_out_of_time_on_the_fine_grid_the_coarse_answer_stands(monkeypatch):
     assert result.trajectory.duration >= line_optimum(limits) * (1 - 1e-6)
 
 
+def spoil_solve(monkeypatch, nth: int, outcome: str) -> list[int]:
+    """Run.solve with its ``nth`` call raising SolverFailed (``outcome`` "failed") or returning
+    unconverged ("not converged"); the stage counts of every call, in order."""
+    calls = []
+    solve = Run.solve
+
+    def spoilt(self, m, *args, **kwargs):
+        calls.append(m.N)
+        if len(calls) == nth and outcome == "failed":
+            raise SolverFailed("the LP failed", field=("limits", "jerk"))
+        out = solve(self, m, *args, **kwargs)
+        if len(calls) == nth:
+            out.converged = False
+        return out
+
+    monkeypatch.setattr(Run, "solve", spoilt)
+    return calls
+
+
 @pytest.mark.parametrize("outcome", ["failed", "not converged"])
 def test_a_refinement_that_fails_or_does_not_converge_leaves_the_fine_answer(monkeypatch, panda, outcome):
     """time_optimal_jerk: the refinement (the fine grid doubled, optional) that fails or ends
     unconverged, as the sequential LP can on grids that fine, leaves the fine grid's answer: a
     usable motion, never a 422 or an unconverged grid's answer in its place. (This path, at
     JointPath's default blend, refines from 140 to 261 stages: its fine estimate is 1.25e-2.)"""
-    calls = []
-    solve = Run.solve
-
-    def spoilt_fourth(self, m, *args, **kwargs):  # pilot, coarse, fine, then the refinement
-        calls.append(m.N)
-        if len(calls) == 4 and outcome == "failed":
-            raise SolverFailed("the LP failed", field=("limits", "jerk"))
-        out = solve(self, m, *args, **kwargs)
-        if len(calls) == 4:
-            out.converged = False
-        return out
-
-    monkeypatch.setattr(Run, "solve", spoilt_fourth)
+    calls = spoil_solve(monkeypatch, 4, outcome)  # pilot, coarse, fine, then the refinement
     path = JointPath(polyline(20, panda.position_lower, panda.position_upper, seed=0), interpolation="blended")
     limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=200.0)
     result = time_optimal_jerk(path, limits, panda)
@@ -588,19 +595,7 @@ def test_the_fine_grid_doubles_again_while_its_estimate_is_not_converged():
 def test_a_second_refinement_that_fails_leaves_the_first_ones_answer(monkeypatch, outcome):
     """time_optimal_jerk: a second doubling that fails or ends unconverged gives back the first
     refinement's answer (the last grid that stood), with that pair's estimate, not the fine grid's."""
-    calls = []
-    solve = Run.solve
-
-    def spoilt_fifth(self, m, *args, **kwargs):  # pilot, coarse, fine, first refinement, then the second
-        calls.append(m.N)
-        if len(calls) == 5 and outcome == "failed":
-            raise SolverFailed("the LP failed", field=("limits", "jerk"))
-        out = solve(self, m, *args, **kwargs)
-        if len(calls) == 5:
-            out.converged = False
-        return out
-
-    monkeypatch.setattr(Run, "solve", spoilt_fifth)
+    calls = spoil_solve(monkeypatch, 5, outcome)  # pilot, coarse, fine, first refinement, then the second
     result = time_optimal_jerk(*cubic_ur5_path())
     assert len(calls) >= 5 and calls[4] > 1.5 * calls[3] > 2.25 * calls[2]  # both refinements were tried
     assert result.grid_size == calls[3] + 1 and result.check.feasible
