@@ -134,3 +134,32 @@ def test_the_readme_example_runs(client, monkeypatch, capsys):
     assert re.match(r"\d+\.\d{4} s 1\.0", out[0]), out[0]  # duration, acceleration on its limit
     assert out[1].startswith("panda_joint1 {'sec': 0")
     assert out[2] == "422 /problems/infeasible /limits/torque panda_joint4"
+
+
+def test_without_orjson_the_client_decodes_with_the_standard_library():
+    # The client may be copied where only httpx is installed; answers and problems decode the same.
+    code = (
+        "import sys; sys.modules['orjson'] = None\n"
+        "import httpx, json, service.client as c\n"
+        "assert c._loads is json.loads, c._loads\n"
+        "answers = [httpx.Response(200, json={'robots': []}),\n"
+        "           httpx.Response(404, json={'type': '/problems/not-found', 'title': 'Not Found', 'status': 404})]\n"
+        "t = httpx.MockTransport(lambda request: answers.pop(0))\n"
+        "topp = c.Client(http=httpx.Client(base_url='http://topp', transport=t))\n"
+        "assert topp.robots() == []\n"
+        "try:\n"
+        "    topp.robot('x')\n"
+        "except c.Problem as p:\n"
+        "    assert (p.status, p.type) == (404, '/problems/not-found'), p\n"
+        "else:\n"
+        "    raise AssertionError('no Problem')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+
+
+def test_a_large_answer_decodes_to_the_same_values_as_the_standard_library():
+    samples = {"time": [i / 100 for i in range(2000)], "positions": [[i * 1e-3, -0.1 * i] for i in range(2000)]}
+    body = {**TRAJECTORY, "samples": {**TRAJECTORY["samples"], **samples}}
+    topp, _ = canned(httpx.Response(200, content=json.dumps(body).encode()))
+    assert topp.solve({"waypoints": [[0], [1]]}).raw == json.loads(json.dumps(body))
