@@ -22,7 +22,8 @@ Prints Markdown tables (machine, date, and every number measured in this run):
 
 HTTP requests send ``Accept-Encoding: identity`` (no gzip on either side) and no ``include_grid``
 (the peers return no grid either); the grid compared with the in-process one is from one more,
-untimed request.
+untimed request. Answers are decoded with orjson, as service.client does (the standard library's
+json took 4 ms of the standard answer's round trip, ~200 ms of the 400-waypoint one's 5 MB).
 
 Timings: ``time.perf_counter``, warm-up runs first, median of R repetitions (R = 15, 3 with
 ``--quick``). Not collected by pytest (the file name does not start with ``test_``).
@@ -47,6 +48,7 @@ for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
 
 import numpy as np  # noqa: E402
+import orjson  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 if REPO not in sys.path:
@@ -725,7 +727,7 @@ def scaling_rows(cases, measured, references: list[Reference]):
 
 def http_post(client, url, body):
     r = client.post(url, json=body, headers={"Accept-Encoding": "identity"})
-    out = r.json()
+    out = orjson.loads(r.content)
     if r.status_code != 200:
         raise RuntimeError(f"HTTP {r.status_code}: {str(out)[:400]}")
     return out
@@ -783,12 +785,12 @@ def main(argv=None) -> int:
         worker_ms, solve_ms = [], []
 
         # Timed without include_grid: plain toppra and Drake return no grid or maximum velocity curve
-        # (with it, the answer is 259 kB instead of 175 kB, and its JSON decode 10 ms instead of 4).
+        # (with it, the answer is 259 kB instead of 175 kB).
         timed_request = {k: v for k, v in request.items() if k != "include_grid"}
 
         def http_call():
             r = client.post(url, json=timed_request, headers={"Accept-Encoding": "identity"})
-            body = r.json()
+            body = orjson.loads(r.content)
             if r.status_code != 200:
                 raise RuntimeError(f"HTTP {r.status_code}: {body}")
             parts = parse_server_timing(r.headers.get("server-timing", ""))
@@ -845,7 +847,7 @@ def main(argv=None) -> int:
          ms(t_verify), f"{t_verify / t_a:.2f}", "", ""),
         (f"b) of which sample(0.01, robot) ({len(_samples)} samples)",
          ms(t_sample), f"{t_sample / t_a:.2f}", "", ""),
-        (f"c) HTTP POST /v1/trajectories round trip incl. JSON decode ({args.workers} worker)",
+        (f"c) HTTP POST /v1/trajectories round trip incl. JSON decode (orjson; {args.workers} worker)",
          ms(t_c), f"{t_c / t_a:.2f}", f"{dur_c:.6f}", grid_c.size),
         ("c) of which in the worker (Server-Timing worker)",
          ms(statistics.median(worker_ms)), f"{statistics.median(worker_ms) / t_a:.2f}", "", ""),
