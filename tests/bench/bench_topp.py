@@ -573,9 +573,33 @@ class DrakeToppra:
         }
 
 
+class DynamicsFloor:
+    """The rigid-body dynamics an answer cannot do without, batched as the service batches it: the
+    torques of its dense check's samples (one RNEA each) and the path dynamics m, c, g of its grid
+    points (three each), for core.topp.time_optimal's answer at the default tolerance. With the
+    HTTP hop (round trip less the worker's time) it is what the service spends whatever its solver
+    does, so a ratio to Drake below this floor's is out of reach without a sparser dense check."""
+
+    def __init__(self, robot, limits: Limits) -> None:
+        trajectory = core_solve(robot, limits).trajectory
+        times = verify.check_times(trajectory)
+        states = trajectory.evaluate(times, jerk=False)
+        self.robot, self.samples = robot, times.size
+        self.states = (states.positions, states.velocities, states.accelerations)
+        s = trajectory.timing.s
+        self.grid_points = s.size
+        path = trajectory.path
+        self.path_states = (path(s, 0), path(s, 1), path(s, 2))
+
+    def __call__(self) -> None:
+        self.robot.inverse_dynamics(*self.states)
+        self.robot.path_dynamics(*self.path_states)
+
+
 def drake_section(robot, limits, client, url, reps, warmup):
     """Table 4 rows: per torque scale, Drake's solve against the HTTP round trip at the default
-    tolerance and at a tolerance as tight as Drake's excess, interleaved."""
+    tolerance and at a tolerance as tight as Drake's excess, and the dynamics floor
+    (``DynamicsFloor``), interleaved; the HTTP hop from the default requests' Server-Timing."""
     drake = DrakeToppra(robot, limits)
     rows, notes = [], []
     for scale in DRAKE_TORQUE_SCALES:
@@ -587,10 +611,13 @@ def drake_section(robot, limits, client, url, reps, warmup):
         tight = float(np.clip(0.9 * drake_excess, 1e-5, 0.1)) if drake_excess > 0 else 1e-5
         body = {**problem()[2], "limits": {"acceleration": ACCELERATION.tolist(), "torque": torque.tolist()}}
         body.pop("include_grid")
-        calls = {"drake": lambda t=torque: drake.solve(t)}
+        floor = DynamicsFloor(robot, lim)
+        hops: list[float] = []
+        calls = {"drake": lambda t=torque: drake.solve(t), "floor": floor}
         for name, tol in (("http default", None), ("http tight", tight)):
             req = body if tol is None else {**body, "tolerance": tol}
-            calls[name] = lambda req=req: http_post(client, url, req)
+            hop_of = hops if tol is None else None  # the hop, from the default requests
+            calls[name] = lambda req=req, hop_of=hop_of: http_post(client, url, req, hop_of)
         measured = timed_interleaved(calls, reps, warmup)
         t_drake = measured["drake"][0]
         ratios = drake.ratios(s_of_t, lim)
@@ -611,6 +638,12 @@ def drake_section(robot, limits, client, url, reps, warmup):
                          f"acc {mr.get('acceleration', 0):.4f}, torque {mr.get('torque', 0):.4f}, vel "
                          f"{mr.get('velocity', 0):.4f} (dense check, {body_out['check']['samples']} samples)",
                          ms(t_http), f"{t_http / t_drake:.2f} (pairs {pair:.2f})"))
+        t_floor, hop = measured["floor"][0], statistics.median(hops)
+        rows.append((f"floor: RNEA of the {floor.samples} dense-check samples + m, c, g of the {floor.grid_points} "
+                     "grid points", f"{scale:g}", floor.grid_points, "", "", "", ms(t_floor),
+                     f"{t_floor / t_drake:.2f}"))
+        rows.append((f"floor + HTTP hop ({ms(hop)} ms: round trip less the worker's time)", f"{scale:g}", "", "",
+                     "", "", ms(t_floor + hop), f"{(t_floor + hop) / t_drake:.2f}"))
         notes.append(f"torque {scale:g}: T* = {t_star:.9f} s")
     return rows, notes
 
@@ -725,11 +758,17 @@ def scaling_rows(cases, measured, references: list[Reference]):
     return rows, by_k, excesses
 
 
-def http_post(client, url, body):
+def http_post(client, url, body, hops: list[float] | None = None):
+    """The answer of one POST, decoded; with ``hops``, the round trip less the worker's time
+    (Server-Timing ``worker``; ms) appended to it."""
+    started = time.perf_counter()
     r = client.post(url, json=body, headers={"Accept-Encoding": "identity"})
     out = orjson.loads(r.content)
     if r.status_code != 200:
         raise RuntimeError(f"HTTP {r.status_code}: {str(out)[:400]}")
+    if hops is not None:
+        worker = parse_server_timing(r.headers.get("server-timing", "")).get("worker", float("nan"))
+        hops.append((time.perf_counter() - started) * 1e3 - worker)
     return out
 
 
