@@ -83,7 +83,10 @@ STAGES_PER_PIECE = 3
 # that check whatever the peaks' phase (0.14% over at 4x density on a blended Panda path).
 CHECK_DENSITY = 3
 MIN_STAGES, MAX_STAGES = 120, 1200
-MAX_REFINED_STAGES = 2 * MAX_STAGES  # the most stages a refined grid has (twice the largest default grid)
+# The most stages a refined grid has: a 200-waypoint path's second doubling (2513-2547 measured, the
+# breaks and piece middles added to 2 x 1200) fits; a 300-400-waypoint one's (2680+) not: on a
+# 400-waypoint cubic path its LPs outran the budget's prediction and the request was a 504.
+MAX_REFINED_STAGES = 2600
 MAX_ROUNDS = 6
 REFINEMENTS = 3  # times the fine grid may double while the estimate is over REFINE_AT x CONVERGED
 REFINE_AT = 0.8  # x CONVERGED: the model estimate the first refinement needs (the rounds add their cost)
