@@ -14,6 +14,9 @@ tiny moves, next to 1 at cruise): unscaled, such x are within tolerance of 0, th
 inside the path, and the next LP's stage times are infinite. So the LP is solved in y = z /
 ``scale`` (the caller's magnitude of every variable), every row divided by its largest coefficient
 and the cost by its largest, and z returned in its own units (a basis is the same in both).
+Rows are scaled as HiGHS is given them (``_ScaledRows``): a warm LP holds a few percent of them,
+and scaling every row (~7 ms of a ~45 ms LP of 150k rows on a 200-waypoint path) was work for
+rows that HiGHS never saw and the answer met.
 
 Lazy rows (``solve(..., lazy=mask, at=z)``): HiGHS is given the rows not marked lazy and, of the
 lazy ones, those active (nonbasic) in the last LP's basis when this LP has its shape (warm; the
@@ -87,11 +90,13 @@ class LPDataInvalid(SolverFailed):
     scaling and reports a NaN bound "optimal")."""
 
 
-def _validate(c, A, lb, ub, lb_z, ub_z, S, scaled=False) -> None:
+def _validate(c, values, lb, ub, lb_z, ub_z, S, scaled=False) -> None:
+    """LPDataInvalid unless the cost ``c``, the matrix's ``values``, the bounds and the scale ``S``
+    (of the variables, or after scaling of the rows given) are finite where they must be."""
     what = "after scaling" if scaled else "in its data"
     problems = [name for name, bad in (
         ("cost", not np.all(np.isfinite(c))),
-        ("coefficients", not np.all(np.isfinite(A.data))),
+        ("coefficients", not np.all(np.isfinite(values))),
         ("row bounds", bool(np.isnan(lb).any() or np.isnan(ub).any() or (lb == np.inf).any() or (ub == -np.inf).any())),
         ("variable bounds", bool(np.isnan(lb_z).any() or np.isnan(ub_z).any() or (lb_z == np.inf).any()
                                  or (ub_z == -np.inf).any())),
@@ -114,6 +119,67 @@ def _rows_of(A: sp.csr_matrix, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray
     np.cumsum(counts, out=starts[1:])
     at = np.arange(starts[-1]) + np.repeat(first - starts[:-1], counts)
     return starts, A.indices[at].astype(np.int32, copy=False), A.data[at].astype(float, copy=False)
+
+
+class _ScaledRows:
+    """The rows of an LP lb <= A z <= ub (A CSR) as HiGHS is given them, in y = z / S: A diag(S)
+    with each row divided by its largest |entry|, its bounds likewise; computed for the rows
+    asked, each batch checked finite (``_validate``, with the scaled cost and variable bounds
+    ``checked``) as it is taken. The values, bounds and residuals are those of scaling the whole
+    matrix at once, to the last bit: the same products of each entry, summed in the same order."""
+
+    def __init__(self, A: sp.csr_matrix, S: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+                 checked: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        self.A, self.S, self.lb, self.ub, self.checked = A, S, lb, ub, checked
+        self._factor = np.full(A.shape[0], np.nan)  # 1 / each row's largest |entry| of A diag(S); NaN: not yet
+
+    def take(self, rows: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+        """The rows ``rows`` (K,, increasing), scaled, as HiGHS takes them: ((starts, indices, values),
+        lb, ub)."""
+        A = self.A
+        if rows.size == A.shape[0]:  # every row, in order: A's own arrays
+            starts, indices = A.indptr.astype(np.int32, copy=False), A.indices.astype(np.int32, copy=False)
+            values = A.data
+        else:
+            starts, indices, values = _rows_of(A, rows)
+        counts = np.diff(starts)
+        factor = self._factor[rows]
+        with np.errstate(over="ignore", invalid="ignore"):
+            values = values * self.S[indices]
+            unknown = np.isnan(factor)
+            if unknown.any():
+                peak = np.zeros(rows.size)
+                filled = counts > 0
+                if values.size:
+                    peak[filled] = np.maximum.reduceat(np.abs(values), starts[:-1][filled])
+                with np.errstate(divide="ignore"):
+                    factor = np.where(unknown, 1.0 / np.where(peak > 0, peak, 1.0), factor)
+                self._factor[rows[unknown]] = factor[unknown]
+            values = values * np.repeat(factor, counts)
+            lower, upper = self.lb[rows] * factor, self.ub[rows] * factor
+        kept = (np.array_equal(np.isfinite(lower), np.isfinite(self.lb[rows]))  # no finite bound over- or underflowed
+                and np.array_equal(np.isfinite(upper), np.isfinite(self.ub[rows])))
+        cost, lb_z, ub_z = self.checked
+        _validate(cost, values, lower, upper, lb_z, ub_z, factor if kept else np.zeros(1), scaled=True)
+        return (starts, indices, values), lower, upper
+
+    def product(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A y, lb, ub) of every row, scaled."""
+        (starts, indices, values), lower, upper = self.take(np.arange(self.A.shape[0]))
+        return sp.csr_matrix((values, indices, starts), shape=self.A.shape) @ y, lower, upper
+
+    def violated(self, y: np.ndarray, held: np.ndarray) -> np.ndarray:
+        """The rows not ``held`` (mask) that y breaks by more than ROW_TOLERANCE, scaled: those the
+        unscaled residual puts outside their bounds at all, read again scaled (a row's factor is
+        positive, so it cannot turn a residual inside its bounds into one beyond 1e-9 but by the
+        rounding of its products, ~1e-16 of their size)."""
+        Az = self.A @ (y * self.S)
+        with np.errstate(invalid="ignore"):
+            outside = np.flatnonzero(~held & (np.maximum(self.lb - Az, Az - self.ub) > 0.0))
+        (starts, indices, values), lower, upper = self.take(outside)
+        Ay = sp.csr_matrix((values, indices, starts), shape=(outside.size, self.A.shape[1])) @ y
+        with np.errstate(invalid="ignore"):
+            return outside[np.maximum(lower - Ay, Ay - upper) > ROW_TOLERANCE]
 
 
 def _highs_bounds(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -163,35 +229,27 @@ class WarmLP:
             A.sum_duplicates()
         c, lb, ub, lb_z, ub_z = (np.asarray(v, float) for v in (c, lb, ub, lb_z, ub_z))
         S = np.ones(A.shape[1]) if scale is None else np.asarray(scale, float)
-        _validate(c, A, lb, ub, lb_z, ub_z, S)
+        _validate(c, A.data, lb, ub, lb_z, ub_z, S)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-            # A diag(S), then each row divided by its largest |entry|, on A's arrays (the products
-            # of two sparse matrices and a row maximum were ~20 ms of a 150k-row LP)
-            data = A.data * S[A.indices]
-            counts = np.diff(A.indptr)
-            peak = np.zeros(A.shape[0])
-            filled = counts > 0
-            if data.size:
-                peak[filled] = np.maximum.reduceat(np.abs(data), A.indptr[:-1][filled])
-            rows = 1.0 / np.where(peak > 0, peak, 1.0)
             cost = c * S
             top = np.abs(cost).max(initial=0.0)
             cost = cost / (top if top > 0 else 1.0)
-            A = sp.csr_matrix((data * np.repeat(rows, counts), A.indices, A.indptr), shape=A.shape)
-            scaled = (lb * rows, ub * rows, lb_z / S, ub_z / S)
+            bounds_z = (lb_z / S, ub_z / S)
         kept = all(np.array_equal(np.isfinite(new), np.isfinite(old))  # no finite bound over- or underflowed
-                   for new, old in zip(scaled, (lb, ub, lb_z, ub_z), strict=True))
-        _validate(cost, A, *scaled, rows if kept else np.zeros(1), scaled=True)
+                   for new, old in zip(bounds_z, (lb_z, ub_z), strict=True))
+        _validate(cost, np.zeros(0), np.zeros(0), np.zeros(0), *bounds_z, np.ones(1) if kept else np.zeros(1),
+                  scaled=True)
+        rows = _ScaledRows(A, S, lb, ub, (cost, *bounds_z))
         if lazy is not None and _highs is not None and (self._warm(A.shape) or at is not None):
             lazy = np.asarray(lazy, bool)
             if self._warm(A.shape):  # the rows active in the last basis
                 held = ~lazy | (self._status[1] != int(_highs.HighsBasisStatus.kBasic))
             else:  # the rows within NEAR of their bounds at ``at``
-                Ay = A @ (np.asarray(at, float) / S)
+                Ay, lower, upper = rows.product(np.asarray(at, float) / S)
                 with np.errstate(invalid="ignore"):
-                    held = ~lazy | ~(np.minimum(Ay - scaled[0], scaled[1] - Ay) > NEAR)
-            return self._solve_lazy(cost, A, *scaled, seconds, held) * S
-        return self._solve(cost, A, *scaled, seconds) * S
+                    held = ~lazy | ~(np.minimum(Ay - lower, upper - Ay) > NEAR)
+            return self._solve_lazy(cost, rows, *bounds_z, seconds, held) * S
+        return self._solve(cost, rows, *bounds_z, seconds) * S
 
     @staticmethod
     def _model(c, rows: tuple[np.ndarray, np.ndarray, np.ndarray], lb, ub, lb_z, ub_z) -> tuple:
@@ -229,14 +287,15 @@ class WarmLP:
             row = full
         self.shape, self._status = A_shape, (col, row)
 
-    def _solve_lazy(self, c, A, lb, ub, lb_z, ub_z, seconds: float, held: np.ndarray) -> np.ndarray:
+    def _solve_lazy(self, c, scaled: _ScaledRows, lb_z, ub_z, seconds: float, held: np.ndarray) -> np.ndarray:
         """The LP from the rows ``held``, the others added as its answers violate them (see the
         module docstring); warm from the last basis when it has this shape."""
         t0 = time.perf_counter()
+        A = scaled.A
         rows = np.flatnonzero(held)
         h = self.highs
         until = h.getRunTime() + seconds  # (HiGHS's run clock, which adds up over the object's runs)
-        self._pass(self._model(c, _rows_of(A, rows), lb[rows], ub[rows], lb_z, ub_z))
+        self._pass(self._model(c, *scaled.take(rows), lb_z, ub_z))
         if self._warm(A.shape):
             h.setBasis(self._basis(rows))
         optimal, statuses = _highs.HighsModelStatus.kOptimal, _highs.HighsModelStatus
@@ -258,14 +317,11 @@ class WarmLP:
             if k == LAZY_ROUNDS:
                 new = np.flatnonzero(~out)  # too many rounds: every row
             else:
-                Ay = A @ np.asarray(h.getSolution().col_value, float)
-                with np.errstate(invalid="ignore"):
-                    violated = np.maximum(lb - Ay, Ay - ub) > ROW_TOLERANCE
-                new = np.flatnonzero(violated & ~out)
+                new = scaled.violated(np.asarray(h.getSolution().col_value, float), out)
                 if not new.size:
                     break
-            starts, indices, values = _rows_of(A, new)
-            h.addRows(new.size, *_highs_bounds(lb[new], ub[new]), values.size, starts[:-1], indices, values)
+            (starts, indices, values), lower, upper = scaled.take(new)
+            h.addRows(new.size, *_highs_bounds(lower, upper), values.size, starts[:-1], indices, values)
             rows = np.r_[rows, new]
             k, warm = k + 1, True  # (HiGHS keeps its basis, the new rows basic)
         if status != optimal:  # as a cold LP with every row, whose status is the answer's
@@ -273,28 +329,30 @@ class WarmLP:
             left = seconds - (time.perf_counter() - t0)
             if not left > 0.0:
                 raise LPTimeLimit("Time limit reached")
-            return self._solve(c, A, lb, ub, lb_z, ub_z, left)
+            return self._solve(c, scaled, lb_z, ub_z, left)
         self._keep(A.shape, rows)
         return np.asarray(h.getSolution().col_value, float)
 
-    def _solve(self, c, A, lb, ub, lb_z, ub_z, seconds: float) -> np.ndarray:
+    def _solve(self, c, scaled: _ScaledRows, lb_z, ub_z, seconds: float) -> np.ndarray:
+        """The whole LP (every row), cold or warm from the last basis when it has this shape."""
+        shape = scaled.A.shape
+        arrays, lb, ub = scaled.take(np.arange(shape[0]))
         if _highs is None:
-            return self._milp(c, A, lb, ub, lb_z, ub_z, seconds)
-        A = sp.csr_matrix(A)
-        model = self._model(c, (A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float)),
-                            lb, ub, lb_z, ub_z)
+            starts, indices, values = arrays
+            return self._milp(c, sp.csr_matrix((values, indices, starts), shape=shape), lb, ub, lb_z, ub_z, seconds)
+        model = self._model(c, arrays, lb, ub, lb_z, ub_z)
         h = self.highs
         until = h.getRunTime() + seconds  # (HiGHS's run clock, which adds up over the object's runs)
         self._pass(model)
-        warm = self._warm(A.shape)
+        warm = self._warm(shape)
         if warm:
             h.setBasis(self._basis())
-        status, _ = self._run_warm_then_cold(until, A.shape[0], warm)
+        status, _ = self._run_warm_then_cold(until, shape[0], warm)
         timed_out = _highs.HighsModelStatus.kTimeLimit
         if status != _highs.HighsModelStatus.kOptimal:
             self._status = None
             raise (LPTimeLimit if status == timed_out else LPFailed)(h.modelStatusToString(status))
-        self._keep(A.shape)
+        self._keep(shape)
         return np.asarray(h.getSolution().col_value, float)
 
     def _run_warm_then_cold(self, until: float, rows: int, warm: bool):

@@ -378,6 +378,26 @@ def test_lazy_rows_give_the_optimum_of_the_whole_lp():
         lp.solve(np.ones(z.size), A, np.full(A.shape[0], 5.0), ub, z - 0.2, z + 0.2, lazy=lazy, at=z)
 
 
+def test_lazy_rows_of_any_scale_give_the_optimum_of_the_whole_lp():
+    """core.jerk.lp scales each row by its largest entry as HiGHS is given it (the rows it holds,
+    those added, a cold start's every row): the polytope's rows multiplied by 1e-6 ... 1e6, bounds
+    alike, and the variables given a scale, answer as the unscaled polytope does with linprog."""
+    from core.jerk.lp import WarmLP
+
+    rng, A, lb, ub, lazy = polytope(seed=5)
+    factors = 10.0 ** rng.uniform(-6, 6, A.shape[0])
+    scaled = WarmLP()
+    c0, z, z_ref = rng.normal(size=A.shape[1]), np.zeros(A.shape[1]), WarmLP()
+    for _ in range(4):
+        c = c0 + 0.1 * rng.normal(size=c0.size)
+        lz, uz = z - 0.2, z + 0.2
+        reference = z_ref.solve(c, A, lb, ub, lz, uz)  # every row, unscaled rows
+        z = scaled.solve(c, A * factors[:, None], lb * factors, ub * factors, lz, uz,
+                         scale=np.full(A.shape[1], 0.5), lazy=lazy, at=z)
+        assert c @ z == pytest.approx(c @ reference, rel=1e-7, abs=1e-9)
+        assert np.max(A @ z - ub) <= 1e-7
+
+
 def test_a_stalled_simplex_run_is_finished_by_the_interior_point_method(monkeypatch):
     """core.jerk.lp: a simplex run past the stall limit is stopped and the LP solved by HiGHS's
     interior point method (on a blended planner path the dual simplex ran 20 s on a 17k-row LP that
