@@ -36,7 +36,7 @@ from core.jerk.solve import (
 )
 from core.limits import Limits
 from core.paths import JointPath, chord_length_knots
-from core.trajectory import StageJerkTrajectory
+from core.trajectory import Sampling, StageJerkTrajectory
 from tests.planner_paths import polyline
 
 LINE = np.array([[0.0, 0.0], [1.0, 0.5]])
@@ -305,6 +305,21 @@ def test_tiny_moves_with_velocity_and_jerk_limits_only_answer_at_ruckigs_optimum
     assert t_star == pytest.approx(4 * (move / 20) ** (1 / 3), rel=1e-6)
     assert solution.check.feasible and solution.solver.converged
     assert t_star * (1 - 1e-6) <= solution.duration <= 1.001 * t_star, solution.duration / t_star
+
+
+@pytest.mark.parametrize("jerk, t_star", [(1e-300, (32 / 1e-300) ** (1 / 3)), (1e300, 1.0)])
+def test_jerk_limits_at_the_ends_of_the_floats_answer_the_closed_form(jerk, t_star):
+    """One joint, 1 rad, velocity 1 and a jerk limit of 1e-300 or 1e300 only: the end ramp's length
+    (core.jerk.grid.ramp_length, a^3 / 6 j^2 with a = j^(2/3) without an acceleration limit) was
+    inf / inf or 0 / 0, a NaN that left the ends unrefined: 0.7% slow at 1e300, not converged at
+    1e-300. Closed forms: (32 d / j)^(1/3) where the jerk never lets the speed limit bind, d / v
+    where it does at once."""
+    assert grids.ramp_length(np.ones(1), None, np.array([jerk])) == pytest.approx(1 / 6)
+    problem = pipeline.TrajectoryProblem(JointPath([[0.0], [1.0]]), Limits.create(1, velocity=1.0, jerk=jerk), ("j0",),
+                                         sampling=Sampling(count=3))  # (1e100 s at the default 100 Hz: refused)
+    solution = pipeline.solve(problem)
+    assert solution.check.feasible and solution.solver.converged
+    assert t_star * (1 - 1e-9) <= solution.duration <= 1.005 * t_star, solution.duration / t_star
 
 
 def test_the_lp_refuses_non_finite_data():
