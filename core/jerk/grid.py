@@ -122,8 +122,9 @@ def ramp_length(dq: np.ndarray, acceleration, jerk, speed: float = 0.0) -> float
         j = np.min(jerk / np.abs(dq))
     if not np.isfinite(a):
         a = j ** (2 / 3)  # no acceleration limit: the scale of a unit-length jerk motion
-    with np.errstate(over="ignore", invalid="ignore"):
-        ramp = speed * a / j + a**3 / (6 * j**2)
-    if not np.isfinite(ramp):  # a^3 and j^2 beyond the floats (a jerk limit of ~1e300): the same ramp, scaled
-        ramp = speed * a / j + (a / j ** (2 / 3)) ** 3 / 6
-    return float(ramp)
+    with np.errstate(over="ignore", under="ignore"):  # (a ramp longer than the floats is inf: longer than any path)
+        cube, square = a**3, 6 * j**2
+        if all(np.isfinite(v) and v >= np.finfo(float).tiny for v in (cube, square)):
+            return float(speed * a / j + cube / square)
+        # a^3 or j^2 overflows or underflows (a jerk limit from ~1e154, or under ~1e-154): the same ramp, scaled
+        return float(speed * a / j + (a / j ** (2 / 3)) ** 3 / 6)

@@ -307,13 +307,15 @@ def test_tiny_moves_with_velocity_and_jerk_limits_only_answer_at_ruckigs_optimum
     assert t_star * (1 - 1e-6) <= solution.duration <= 1.001 * t_star, solution.duration / t_star
 
 
-@pytest.mark.parametrize("jerk, t_star", [(1e-300, (32 / 1e-300) ** (1 / 3)), (1e300, 1.0)])
+@pytest.mark.parametrize("jerk, t_star", [(1e-300, (32 / 1e-300) ** (1 / 3)), (1e-160, (32 / 1e-160) ** (1 / 3)),
+                                          (1e154, 1.0), (1e300, 1.0)])
 def test_jerk_limits_at_the_ends_of_the_floats_answer_the_closed_form(jerk, t_star):
-    """One joint, 1 rad, velocity 1 and a jerk limit of 1e-300 or 1e300 only: the end ramp's length
-    (core.jerk.grid.ramp_length, a^3 / 6 j^2 with a = j^(2/3) without an acceleration limit) was
-    inf / inf or 0 / 0, a NaN that left the ends unrefined: 0.7% slow at 1e300, not converged at
-    1e-300. Closed forms: (32 d / j)^(1/3) where the jerk never lets the speed limit bind, d / v
-    where it does at once."""
+    """One joint, 1 rad, velocity 1 and a jerk limit of 1e-300 ... 1e300 only: the end ramp's length
+    (core.jerk.grid.ramp_length, a^3 / 6 j^2 with a = j^(2/3) without an acceleration limit, 1/6)
+    was inf / inf or 0 / 0 at 1e300 and 1e-300, a NaN that left the ends unrefined (0.7% slow at
+    1e300, not converged at 1e-300), and 0 at 1e154 (j^2 overflows, a^3 not: not converged).
+    Closed forms: (32 d / j)^(1/3) where the jerk never lets the speed limit bind, d / v where it
+    does at once."""
     assert grids.ramp_length(np.ones(1), None, np.array([jerk])) == pytest.approx(1 / 6)
     problem = pipeline.TrajectoryProblem(JointPath([[0.0], [1.0]]), Limits.create(1, velocity=1.0, jerk=jerk), ("j0",),
                                          sampling=Sampling(count=3))  # (1e100 s at the default 100 Hz: refused)
@@ -396,7 +398,7 @@ def test_lazy_rows_give_the_optimum_of_the_whole_lp():
 def test_lazy_rows_of_any_scale_give_the_optimum_of_the_whole_lp():
     """core.jerk.lp scales each row by its largest entry as HiGHS is given it (the rows it holds,
     those added, a cold start's every row): the polytope's rows multiplied by 1e-6 ... 1e6, bounds
-    alike, and the variables given a scale, answer as the unscaled polytope does with linprog."""
+    alike, and the variables given a scale, answer as the unscaled polytope solved whole does."""
     from core.jerk.lp import WarmLP
 
     rng, A, lb, ub, lazy = polytope(seed=5)
@@ -411,6 +413,25 @@ def test_lazy_rows_of_any_scale_give_the_optimum_of_the_whole_lp():
                          scale=np.full(A.shape[1], 0.5), lazy=lazy, at=z)
         assert c @ z == pytest.approx(c @ reference, rel=1e-7, abs=1e-9)
         assert np.max(A @ z - ub) <= 1e-7
+
+
+def test_a_row_that_cannot_be_scaled_is_refused_when_highs_is_to_be_given_it():
+    """core.jerk.lp: a row whose scaling overflows (one entry of 1e-310: its factor 1 / 1e-310 is
+    inf) is an ``LPDataInvalid`` when HiGHS is to be given it: held, or in a cold LP, which scales
+    every row to pick its near ones (a lazy row a warm LP never takes is checked unscaled only)."""
+    from core.jerk.lp import WarmLP
+
+    rng, A, lb, ub, lazy = polytope(seed=7)
+    tiny = np.zeros((1, A.shape[1]))
+    tiny[0, 0] = 1e-310
+    A2, lb2, ub2 = np.vstack((A, tiny)), np.r_[lb, -np.inf], np.r_[ub, 1.0]
+    c, z = rng.normal(size=A.shape[1]), np.zeros(A.shape[1])
+    for held in (False, True):
+        with pytest.raises(SolverFailed) as err:
+            WarmLP().solve(c, A2, lb2, ub2, z - 0.2, z + 0.2, lazy=np.r_[lazy, not held], at=z)
+        assert err.value.details["status"] == "lp-non-finite-data"
+    without = WarmLP().solve(c, A, lb, ub, z - 0.2, z + 0.2, lazy=lazy, at=z)  # (without the row: solved)
+    assert c @ without == pytest.approx(c @ WarmLP().solve(c, A, lb, ub, z - 0.2, z + 0.2), rel=1e-9)
 
 
 def test_a_stalled_simplex_run_is_finished_by_the_interior_point_method(monkeypatch):
