@@ -85,9 +85,11 @@ class LPTimeLimit(LPFailed):
 
 class LPDataInvalid(SolverFailed):
     """The LP's data are not finite (a NaN or infinite cost or coefficient, a NaN bound, a lower
-    bound of +inf or an upper one of -inf), or its scaling over- or underflowed: a solver error of
-    core's (a 422 solver-failed), never an LP HiGHS is given (it drops an inf row in its own
-    scaling and reports a NaN bound "optimal")."""
+    bound of +inf or an upper one of -inf), or the scaling of the cost, the variables' bounds or
+    a row HiGHS is to be given over- or underflowed: a solver error of core's (a 422
+    solver-failed), never an LP HiGHS is given (it drops an inf row in its own scaling and reports
+    a NaN bound "optimal"). A lazy row HiGHS is never given is checked unscaled only (its data
+    finite, its residual on the answer): one whose scaling fails is an error when it is taken."""
 
 
 def _validate(c, values, lb, ub, lb_z, ub_z, S, scaled=False) -> None:
@@ -134,8 +136,8 @@ class _ScaledRows:
         self._factor = np.full(A.shape[0], np.nan)  # 1 / each row's largest |entry| of A diag(S); NaN: not yet
 
     def take(self, rows: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
-        """The rows ``rows`` (K,, increasing), scaled, as HiGHS takes them: ((starts, indices, values),
-        lb, ub)."""
+        """The rows ``rows`` (K,; strictly increasing, so that K of them all is every row), scaled, as
+        HiGHS takes them: ((starts, indices, values), lb, ub)."""
         A = self.A
         if rows.size == A.shape[0]:  # every row, in order: A's own arrays
             starts, indices = A.indptr.astype(np.int32, copy=False), A.indices.astype(np.int32, copy=False)
@@ -170,9 +172,12 @@ class _ScaledRows:
 
     def violated(self, y: np.ndarray, held: np.ndarray) -> np.ndarray:
         """The rows not ``held`` (mask) that y breaks by more than ROW_TOLERANCE, scaled: those the
-        unscaled residual puts outside their bounds at all, read again scaled (a row's factor is
-        positive, so it cannot turn a residual inside its bounds into one beyond 1e-9 but by the
-        rounding of its products, ~1e-16 of their size)."""
+        unscaled residual puts outside their bounds at all, read again scaled. A row's factor is
+        positive, so only the rounding of its products, ~1e-16 of their size, can put a residual
+        beyond 1e-9 scaled and inside its bounds unscaled: the rows found are those of the whole
+        scaled matrix's residual while the scaled products are below ~1e6 (core.jerk's y are of
+        order 1 and a scaled row's entries at most 1; fuzzed with |y| of 1e6, 4 of 120k rows were
+        missed)."""
         Az = self.A @ (y * self.S)
         with np.errstate(invalid="ignore"):
             outside = np.flatnonzero(~held & (np.maximum(self.lb - Az, Az - self.ub) > 0.0))
@@ -215,8 +220,9 @@ class WarmLP:
     def solve(self, c, A, lb, ub, lb_z, ub_z, scale=None, seconds: float | None = None,
               lazy: np.ndarray | None = None, at: np.ndarray | None = None) -> np.ndarray:
         """z of the LP; ``LPFailed`` when HiGHS finds no optimum (``LPTimeLimit`` when it ran
-        out of ``seconds``, wall seconds, at most ``TIME_LIMIT_S``), ``LPDataInvalid`` (before any
-        solve) when its data are not finite or its scaling over- or underflows. ``scale`` (n,):
+        out of ``seconds``, wall seconds, at most ``TIME_LIMIT_S``), ``LPDataInvalid`` when its data
+        are not finite (before any solve) or the scaling of a row HiGHS is given over- or
+        underflows (``LPDataInvalid``'s docstring). ``scale`` (n,):
         positive magnitudes of z's entries (None: 1). ``lazy`` (m,) bool: rows HiGHS need not hold
         while the answer meets them (see the module docstring; None: none); ``at`` (n,): a point
         near the answer (the iterate), whose near-active lazy rows a cold LP starts with."""
