@@ -1,4 +1,5 @@
-"""A small synchronous client of topp-service (httpx); imports nothing of the solver stack.
+"""A small synchronous client of topp-service (httpx; orjson for the answers where it is installed);
+imports nothing of the solver stack.
 
     from service.client import Client, Problem
 

@@ -574,11 +574,12 @@ class DrakeToppra:
 
 
 class DynamicsFloor:
-    """The rigid-body dynamics an answer cannot do without, batched as the service batches it: the
-    torques of its dense check's samples (one RNEA each) and the path dynamics m, c, g of its grid
-    points (three each), for core.topp.time_optimal's answer at the default tolerance. With the
-    HTTP hop (round trip less the worker's time) it is what the service spends whatever its solver
-    does, so a ratio to Drake below this floor's is out of reach without a sparser dense check."""
+    """The rigid-body dynamics an answer cannot do without on the service's grid and at its dense
+    check's density, batched as the service batches it: the torques of the dense check's samples
+    (one RNEA each) and the path dynamics m, c, g of the grid points (three each), for
+    core.topp.time_optimal's answer at the default tolerance. With the HTTP hop (round trip less
+    the worker's time) it is what the service spends whatever its passes do, so a ratio to Drake
+    below this floor's needs a sparser dense check or a coarser grid (Drake's has 206 points)."""
 
     def __init__(self, robot, limits: Limits) -> None:
         trajectory = core_solve(robot, limits).trajectory
@@ -638,7 +639,10 @@ def drake_section(robot, limits, client, url, reps, warmup):
                          f"acc {mr.get('acceleration', 0):.4f}, torque {mr.get('torque', 0):.4f}, vel "
                          f"{mr.get('velocity', 0):.4f} (dense check, {body_out['check']['samples']} samples)",
                          ms(t_http), f"{t_http / t_drake:.2f} (pairs {pair:.2f})"))
-        t_floor, hop = measured["floor"][0], statistics.median(hops)
+        timed_hops = [h for h in hops[warmup:] if np.isfinite(h)]  # the timed requests' (warm-up ones first)
+        if not timed_hops:
+            raise RuntimeError("no Server-Timing worker entry in the answers: the HTTP hop cannot be measured")
+        t_floor, hop = measured["floor"][0], statistics.median(timed_hops)
         rows.append((f"floor: RNEA of the {floor.samples} dense-check samples + m, c, g of the {floor.grid_points} "
                      "grid points", f"{scale:g}", floor.grid_points, "", "", "", ms(t_floor),
                      f"{t_floor / t_drake:.2f}"))

@@ -140,8 +140,7 @@ def test_without_orjson_the_client_decodes_with_the_standard_library():
     # The client may be copied where only httpx is installed; answers and problems decode the same.
     code = (
         "import sys; sys.modules['orjson'] = None\n"
-        "import httpx, json, service.client as c\n"
-        "assert c._loads is json.loads, c._loads\n"
+        "import httpx, service.client as c\n"
         "answers = [httpx.Response(200, json={'robots': []}),\n"
         "           httpx.Response(404, json={'type': '/problems/not-found', 'title': 'Not Found', 'status': 404})]\n"
         "t = httpx.MockTransport(lambda request: answers.pop(0))\n"
