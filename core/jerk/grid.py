@@ -117,14 +117,20 @@ def ramp_length(dq: np.ndarray, acceleration, jerk, speed: float = 0.0) -> float
     from the end is the model's exact constant-jerk start; at a slow moving end the motion is
     nearly that ramp too, and its stages must be as short (a first stage of ``step`` from a speed
     of 1e-9 is a poor read of its acceleration, and the LP can be infeasible)."""
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         a = np.min(acceleration / np.abs(dq)) if acceleration is not None else np.inf
         j = np.min(jerk / np.abs(dq))
-    if not np.isfinite(a):
-        a = j ** (2 / 3)  # no acceleration limit: the scale of a unit-length jerk motion
+    unlimited = not np.isfinite(a)  # no acceleration limit: a = j^(2/3), the scale of a unit-length jerk motion
     with np.errstate(over="ignore", under="ignore"):  # (a ramp longer than the floats is inf: longer than any path)
+        if unlimited:
+            a = j ** (2 / 3)
         cube, square = a**3, 6 * j**2
-        if all(np.isfinite(v) and v >= np.finfo(float).tiny for v in (cube, square)):
+        if all(np.isfinite(v) and v >= np.finfo(float).tiny for v in (j, cube, square)):
             return float(speed * a / j + cube / square)
-        # a^3 or j^2 overflows or underflows (a jerk limit from ~1e154, or under ~1e-154): the same ramp, scaled
-        return float(speed * a / j + (a / j ** (2 / 3)) ** 3 / 6)
+        # j, a^3 or j^2 beyond the normal floats (jerk limits from ~1e154 or under ~1e-154, or a
+        # jerk / |q'_j| past them on a many-joint path): the same ramp through k = j^(1/3)
+        with np.errstate(divide="ignore"):
+            k = np.min(np.cbrt(jerk) / np.cbrt(np.abs(dq)))
+        if unlimited:
+            a = k * k
+        return float(speed * (a / k) / k / k + (a / (k * k) / 6 ** (1 / 3)) ** 3)

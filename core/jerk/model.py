@@ -118,7 +118,7 @@ class Model:
         unit r: the largest x at which the jerk of the path's own curvature change, q3 v^3, is
         within the limits at zero path acceleration and jerk (inf where q3 = 0). Not a bound on
         every jerk-feasible motion (the other terms may cancel it), a scale for a first bound."""
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):  # (inf: no bound)
             return np.min((self.limits.jerk / np.abs(self.dddq)) ** (2 / 3), axis=2)
 
     def ramp_speed_bound(self) -> np.ndarray:
@@ -130,7 +130,7 @@ class Model:
         a bound on every feasible motion; it matters where TOPP-RA's bound is far above it: with
         velocity and jerk limits only TOPP-RA jumps to the speed limit at the ends, and on a
         1e-6 rad move that is 1e8 x the jerk-reachable x (the first LP then answers x = 0)."""
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):  # (inf: no bound)
             j = float(np.max(np.min(self.limits.jerk / np.abs(self.dq), axis=2)))
         if not np.isfinite(j):
             return np.full((self.N, FRACTIONS.size), np.inf)

@@ -174,7 +174,7 @@ def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp:
     A_eq = model.equalities(c)
     A, lb, ub = model.rows(x_bound, margins, x_lower=np.zeros_like(x_bound))
     if model.limits.jerk is not None:  # the path jerk's own term, q' (a_i+1 - a_i) / h, with h >= d / sqrt(bound)
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):  # (inf: no bound)
             path_jerk = np.min(model.limits.jerk / np.abs(model.dq), axis=(1, 2)) * margins["jerk"]
         x_top = np.max(np.minimum(x_bound, model.speed_bound(margins)), axis=1)
         h_min = np.where(np.isfinite(x_top) & (x_top > 0), model.d / np.sqrt(x_top), np.inf)

@@ -307,17 +307,21 @@ def test_tiny_moves_with_velocity_and_jerk_limits_only_answer_at_ruckigs_optimum
     assert t_star * (1 - 1e-6) <= solution.duration <= 1.001 * t_star, solution.duration / t_star
 
 
-@pytest.mark.parametrize("jerk, t_star", [(1e-300, (32 / 1e-300) ** (1 / 3)), (1e-160, (32 / 1e-160) ** (1 / 3)),
-                                          (1e154, 1.0), (1e300, 1.0)])
-def test_jerk_limits_at_the_ends_of_the_floats_answer_the_closed_form(jerk, t_star):
+@pytest.mark.parametrize("joints, jerk, t_star", [
+    (1, 1e-300, (32 / 1e-300) ** (1 / 3)), (1, 1e-160, (32 / 1e-160) ** (1 / 3)), (1, 1e154, 1.0), (1, 1e300, 1.0),
+    (4, 1e308, 1.0)])
+def test_jerk_limits_at_the_ends_of_the_floats_answer_the_closed_form(joints, jerk, t_star):
     """One joint, 1 rad, velocity 1 and a jerk limit of 1e-300 ... 1e300 only: the end ramp's length
     (core.jerk.grid.ramp_length, a^3 / 6 j^2 with a = j^(2/3) without an acceleration limit, 1/6)
     was inf / inf or 0 / 0 at 1e300 and 1e-300, a NaN that left the ends unrefined (0.7% slow at
-    1e300, not converged at 1e-300), and 0 at 1e154 (j^2 overflows, a^3 not: not converged).
-    Closed forms: (32 d / j)^(1/3) where the jerk never lets the speed limit bind, d / v where it
-    does at once."""
-    assert grids.ramp_length(np.ones(1), None, np.array([jerk])) == pytest.approx(1 / 6)
-    problem = pipeline.TrajectoryProblem(JointPath([[0.0], [1.0]]), Limits.create(1, velocity=1.0, jerk=jerk), ("j0",),
+    1e300, not converged at 1e-300), and 0 at 1e154 (j^2 overflows, a^3 not: not converged); on 4
+    joints moving alike, jerk / |q'_j| = 2e308 is past the floats. Closed forms, each joint 1 rad:
+    (32 d / j)^(1/3) where the jerk never lets the speed limit bind, d / v where it does at once."""
+    dq = np.full(joints, 1 / np.sqrt(joints))  # q' per unit chord length at the ends
+    assert grids.ramp_length(dq, None, np.full(joints, jerk)) == pytest.approx(1 / 6)
+    problem = pipeline.TrajectoryProblem(JointPath([[0.0] * joints, [1.0] * joints]),
+                                         Limits.create(joints, velocity=1.0, jerk=jerk),
+                                         tuple(f"j{k}" for k in range(joints)),
                                          sampling=Sampling(count=3))  # (1e100 s at the default 100 Hz: refused)
     solution = pipeline.solve(problem)
     assert solution.check.feasible and solution.solver.converged
@@ -415,23 +419,41 @@ def test_lazy_rows_of_any_scale_give_the_optimum_of_the_whole_lp():
         assert np.max(A @ z - ub) <= 1e-7
 
 
-def test_a_row_that_cannot_be_scaled_is_refused_when_highs_is_to_be_given_it():
+def test_a_row_that_cannot_be_scaled_is_refused_where_it_is_scaled():
     """core.jerk.lp: a row whose scaling overflows (one entry of 1e-310: its factor 1 / 1e-310 is
-    inf) is an ``LPDataInvalid`` when HiGHS is to be given it: held, or in a cold LP, which scales
-    every row to pick its near ones (a lazy row a warm LP never takes is checked unscaled only)."""
+    inf) or underflows (1e-320 on a variable of scale 1e-5: every entry scaled to 0) is an
+    ``LPDataInvalid`` where it is scaled: in a cold LP (every row is, to pick the near ones), and
+    held in a warm one; lazy in a warm LP whose answer meets it unscaled it is not scaled, and the
+    LP answers as without it. (The underflow was an all-zero row HiGHS was given: its bound lost.)"""
     from core.jerk.lp import WarmLP
 
     rng, A, lb, ub, lazy = polytope(seed=7)
-    tiny = np.zeros((1, A.shape[1]))
-    tiny[0, 0] = 1e-310
-    A2, lb2, ub2 = np.vstack((A, tiny)), np.r_[lb, -np.inf], np.r_[ub, 1.0]
     c, z = rng.normal(size=A.shape[1]), np.zeros(A.shape[1])
-    for held in (False, True):
-        with pytest.raises(SolverFailed) as err:
-            WarmLP().solve(c, A2, lb2, ub2, z - 0.2, z + 0.2, lazy=np.r_[lazy, not held], at=z)
+    lz, uz = z - 0.2, z + 0.2
+    reference = WarmLP().solve(c, A, lb, ub, lz, uz)
+
+    def extended(entry: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        row = np.zeros((1, A.shape[1]))
+        row[0, 0] = entry
+        return np.vstack((A, row)), np.r_[lb, -np.inf], np.r_[ub, 1.0]  # slack: |entry z_0| << 1
+
+    scale = np.ones(A.shape[1])
+    for entry, scale[0] in ((1e-310, 1.0), (1e-320, 1e-5)):
+        A2, lb2, ub2 = extended(entry)
+        with pytest.raises(SolverFailed) as err:  # cold, the row lazy: scaled with every row
+            WarmLP().solve(c, A2, lb2, ub2, lz, uz, scale=scale, lazy=np.r_[lazy, True], at=z)
         assert err.value.details["status"] == "lp-non-finite-data"
-    without = WarmLP().solve(c, A, lb, ub, z - 0.2, z + 0.2, lazy=lazy, at=z)  # (without the row: solved)
-    assert c @ without == pytest.approx(c @ WarmLP().solve(c, A, lb, ub, z - 0.2, z + 0.2), rel=1e-9)
+        for held in (True, False):
+            lp = WarmLP()
+            A1, lb1, ub1 = extended(1.0)  # the same shape with a harmless row: the next LP is warm
+            lp.solve(c, A1, lb1, ub1, lz, uz, scale=scale, lazy=np.r_[lazy, not held], at=z)
+            if held:
+                with pytest.raises(SolverFailed) as err:
+                    lp.solve(c, A2, lb2, ub2, lz, uz, scale=scale, lazy=np.r_[lazy, False], at=z)
+                assert err.value.details["status"] == "lp-non-finite-data"
+            else:
+                answer = lp.solve(c, A2, lb2, ub2, lz, uz, scale=scale, lazy=np.r_[lazy, True], at=z)
+                assert c @ answer == pytest.approx(c @ reference, rel=1e-9)
 
 
 def test_a_stalled_simplex_run_is_finished_by_the_interior_point_method(monkeypatch):
