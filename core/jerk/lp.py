@@ -86,10 +86,13 @@ class LPTimeLimit(LPFailed):
 class LPDataInvalid(SolverFailed):
     """The LP's data are not finite (a NaN or infinite cost or coefficient, a NaN bound, a lower
     bound of +inf or an upper one of -inf), or the scaling of the cost, the variables' bounds or
-    a row HiGHS is to be given over- or underflowed: a solver error of core's (a 422
-    solver-failed), never an LP HiGHS is given (it drops an inf row in its own scaling and reports
-    a NaN bound "optimal"). A lazy row HiGHS is never given is checked unscaled only (its data
-    finite, its residual on the answer): one whose scaling fails is an error when it is taken."""
+    a row it scales over- or underflowed (a row whose entries all scale to 0, not all 0 before,
+    included): a solver error of core's (a 422 solver-failed), never an LP HiGHS is given (it
+    drops an inf row in its own scaling and reports a NaN bound "optimal"). The rows scaled are
+    those HiGHS is given (held, added), every row of a cold LP started from ``at`` (its near rows
+    are picked scaled), and the lazy rows an answer leaves outside their bounds unscaled (read
+    again scaled); a lazy row none of these takes is checked unscaled only (its data finite, its
+    residual on the answer)."""
 
 
 def _validate(c, values, lb, ub, lb_z, ub_z, S, scaled=False) -> None:
@@ -147,15 +150,20 @@ class _ScaledRows:
         counts = np.diff(starts)
         factor = self._factor[rows]
         with np.errstate(over="ignore", invalid="ignore"):
-            values = values * self.S[indices]
+            raw, values = values, values * self.S[indices]
             unknown = np.isnan(factor)
             if unknown.any():
-                peak = np.zeros(rows.size)
+                peak, lost = np.zeros(rows.size), np.zeros(rows.size, bool)
                 filled = counts > 0
                 if values.size:
                     peak[filled] = np.maximum.reduceat(np.abs(values), starts[:-1][filled])
+                    lost = filled & (peak == 0)  # every entry scaled to 0: an underflow unless all were 0
+                    if lost.any():
+                        lost[filled] &= np.maximum.reduceat(np.abs(raw), starts[:-1][filled]) > 0
                 with np.errstate(divide="ignore"):
-                    factor = np.where(unknown, 1.0 / np.where(peak > 0, peak, 1.0), factor)
+                    fresh = 1.0 / np.where(peak > 0, peak, 1.0)
+                fresh[lost] = 0.0  # (a factor of 0 is refused below)
+                factor = np.where(unknown, fresh, factor)
                 self._factor[rows[unknown]] = factor[unknown]
             values = values * np.repeat(factor, counts)
             lower, upper = self.lb[rows] * factor, self.ub[rows] * factor
@@ -221,8 +229,8 @@ class WarmLP:
               lazy: np.ndarray | None = None, at: np.ndarray | None = None) -> np.ndarray:
         """z of the LP; ``LPFailed`` when HiGHS finds no optimum (``LPTimeLimit`` when it ran
         out of ``seconds``, wall seconds, at most ``TIME_LIMIT_S``), ``LPDataInvalid`` when its data
-        are not finite (before any solve) or the scaling of a row HiGHS is given over- or
-        underflows (``LPDataInvalid``'s docstring). ``scale`` (n,):
+        are not finite (before any solve) or the scaling of a row it scales over- or underflows
+        (``LPDataInvalid``'s docstring says which rows those are). ``scale`` (n,):
         positive magnitudes of z's entries (None: 1). ``lazy`` (m,) bool: rows HiGHS need not hold
         while the answer meets them (see the module docstring; None: none); ``at`` (n,): a point
         near the answer (the iterate), whose near-active lazy rows a cold LP starts with."""
