@@ -95,17 +95,23 @@ class LPDataInvalid(SolverFailed):
     residual on the answer)."""
 
 
-def _validate(c, values, lb, ub, lb_z, ub_z, S, scaled=False) -> None:
-    """LPDataInvalid unless the cost ``c``, the matrix's ``values``, the bounds and the scale ``S``
-    (of the variables, or after scaling of the rows given) are finite where they must be."""
+def _bad_bounds(lower: np.ndarray, upper: np.ndarray) -> bool:
+    return bool(np.isnan(lower).any() or np.isnan(upper).any() or (lower == np.inf).any() or (upper == -np.inf).any())
+
+
+def _validate(scaled: bool = False, *, cost=None, coefficients=None, row_bounds=None, variable_bounds=None,
+              scale=None) -> None:
+    """LPDataInvalid unless each part given is finite where it must be: the ``cost`` and the
+    matrix's ``coefficients`` finite, the (lower, upper) ``row_bounds`` and ``variable_bounds`` no
+    NaN, no lower +inf, no upper -inf, and the ``scale`` (the variables', or after scaling the
+    rows' factors; 0 where a finite bound over- or underflowed) finite and positive."""
     what = "after scaling" if scaled else "in its data"
     problems = [name for name, bad in (
-        ("cost", not np.all(np.isfinite(c))),
-        ("coefficients", not np.all(np.isfinite(values))),
-        ("row bounds", bool(np.isnan(lb).any() or np.isnan(ub).any() or (lb == np.inf).any() or (ub == -np.inf).any())),
-        ("variable bounds", bool(np.isnan(lb_z).any() or np.isnan(ub_z).any() or (lb_z == np.inf).any()
-                                 or (ub_z == -np.inf).any())),
-        ("scale", not np.all(np.isfinite(S) & (S > 0))),  # after scaling: the rows' factors, finite bounds kept
+        ("cost", cost is not None and not np.all(np.isfinite(cost))),
+        ("coefficients", coefficients is not None and not np.all(np.isfinite(coefficients))),
+        ("row bounds", row_bounds is not None and _bad_bounds(*row_bounds)),
+        ("variable bounds", variable_bounds is not None and _bad_bounds(*variable_bounds)),
+        ("scale", scale is not None and not np.all(np.isfinite(scale) & (scale > 0))),
     ) if bad]
     if problems:
         raise LPDataInvalid(
@@ -129,13 +135,12 @@ def _rows_of(A: sp.csr_matrix, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray
 class _ScaledRows:
     """The rows of an LP lb <= A z <= ub (A CSR) as HiGHS is given them, in y = z / S: A diag(S)
     with each row divided by its largest |entry|, its bounds likewise; computed for the rows
-    asked, each batch checked finite (``_validate``, with the scaled cost and variable bounds
-    ``checked``) as it is taken. The values, bounds and residuals are those of scaling the whole
-    matrix at once, to the last bit: the same products of each entry, summed in the same order."""
+    asked, each batch checked finite (``_validate``) as it is taken. The values, bounds and
+    residuals are those of scaling the whole matrix at once, to the last bit: the same products
+    of each entry, summed in the same order."""
 
-    def __init__(self, A: sp.csr_matrix, S: np.ndarray, lb: np.ndarray, ub: np.ndarray,
-                 checked: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
-        self.A, self.S, self.lb, self.ub, self.checked = A, S, lb, ub, checked
+    def __init__(self, A: sp.csr_matrix, S: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> None:
+        self.A, self.S, self.lb, self.ub = A, S, lb, ub
         self._factor = np.full(A.shape[0], np.nan)  # 1 / each row's largest |entry| of A diag(S); NaN: not yet
 
     def take(self, rows: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
@@ -169,8 +174,7 @@ class _ScaledRows:
             lower, upper = self.lb[rows] * factor, self.ub[rows] * factor
         kept = (np.array_equal(np.isfinite(lower), np.isfinite(self.lb[rows]))  # no finite bound over- or underflowed
                 and np.array_equal(np.isfinite(upper), np.isfinite(self.ub[rows])))
-        cost, lb_z, ub_z = self.checked
-        _validate(cost, values, lower, upper, lb_z, ub_z, factor if kept else np.zeros(1), scaled=True)
+        _validate(True, coefficients=values, row_bounds=(lower, upper), scale=factor if kept else np.zeros(1))
         return (starts, indices, values), lower, upper
 
     def product(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -243,7 +247,7 @@ class WarmLP:
             A.sum_duplicates()
         c, lb, ub, lb_z, ub_z = (np.asarray(v, float) for v in (c, lb, ub, lb_z, ub_z))
         S = np.ones(A.shape[1]) if scale is None else np.asarray(scale, float)
-        _validate(c, A.data, lb, ub, lb_z, ub_z, S)
+        _validate(cost=c, coefficients=A.data, row_bounds=(lb, ub), variable_bounds=(lb_z, ub_z), scale=S)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
             cost = c * S
             top = np.abs(cost).max(initial=0.0)
@@ -251,9 +255,8 @@ class WarmLP:
             bounds_z = (lb_z / S, ub_z / S)
         kept = all(np.array_equal(np.isfinite(new), np.isfinite(old))  # no finite bound over- or underflowed
                    for new, old in zip(bounds_z, (lb_z, ub_z), strict=True))
-        _validate(cost, np.zeros(0), np.zeros(0), np.zeros(0), *bounds_z, np.ones(1) if kept else np.zeros(1),
-                  scaled=True)
-        rows = _ScaledRows(A, S, lb, ub, (cost, *bounds_z))
+        _validate(True, cost=cost, variable_bounds=bounds_z, scale=None if kept else np.zeros(1))
+        rows = _ScaledRows(A, S, lb, ub)
         if lazy is not None and _highs is not None and (self._warm(A.shape) or at is not None):
             lazy = np.asarray(lazy, bool)
             if self._warm(A.shape):  # the rows active in the last basis
