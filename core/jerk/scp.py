@@ -21,8 +21,11 @@ and the current one) is better in both, and, when the time decides the step (h s
 predicted time gain), when it gives at least ``ACCEPT`` of that gain. A rejected step quarters the
 trust region; a kept step at its edge that achieved ``EXPAND`` of the predicted merit decrease
 doubles it. A start outside the linear rows (a round's tighter margins) is restored by the first
-step, kept without the test. The iteration stops, converged, with the jerk within ``VIOLATION`` and the stage
-relations within ``CONSISTENCY``, when the LP predicts less than ``TOLERANCE`` of T (scaled down
+step, kept without the test; where no point within a warm start's small trust region restores them (an
+infeasible first LP), the trust region widens once to ``DELTA0``, and then the iteration restarts from
+``start`` (its infeasibility bounding the steps' anew). The iteration stops, converged, with the jerk
+within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and every stage one the trajectory
+can time (``Model.unreachable``), when the LP predicts less than ``TOLERANCE`` of T (scaled down
 with a trust region under ``DELTA_CHECK``) or when the last ``STALL_STEPS`` kept iterates' times are
 within ``TOLERANCE`` of T (an LP sees a gain in proportion to its trust region where the optimum is
 no vertex of it, so the first test alone can take many small steps); when the trust region falls under ``DELTA_MIN``,
@@ -228,7 +231,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             out.lp_seconds += time.perf_counter() - t0
             out.lps += 1
 
-    polishing = restarted = False
+    polishing = restarted = widened = False
     while delta >= DELTA_MIN:
         if out.lps >= iterations:  # out of iterations: polish the stage relations, or stop
             if out.lps >= iterations + POLISH or model.residuals(z).max() <= CONSISTENCY:
@@ -264,10 +267,18 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None
             logger.debug("scp %d: delta %.3g, the LP failed (%s)", out.lps, delta, exc.status)
+            if exc.status == "Infeasible" and len(out.durations) == 1 and not (restarted or widened) and delta < DELTA0:
+                # no point within a warm start's small trust region of z0 meets the hard rows; the first
+                # trust region of a cold start may (they are nested): a 200-waypoint fine grid's carried
+                # start was infeasible at 0.1, feasible at 0.5, where the restart from ``start`` below was
+                # 80x as infeasible as z0 and ended 1.4% slower
+                delta, widened = DELTA0, True
+                continue
             if not restarted:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
                 restarted = True
                 z = start(model, upper, margins, deadline=deadline)
                 T, V = model.duration(z), model.violation(z, margins)
+                h_max = max(10.0 * float(V.sum() + model.residuals(z).sum()), H_MAX)  # of the new start
                 filter_.clear()
                 out.durations.append(T)
                 continue
@@ -282,7 +293,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         E = model.residuals(z)
         predicted = predicted_time + mu * float(V.sum() + E.sum() - np.maximum(y[nz:], 0.0).sum())
         small = predicted_time <= tolerance * T * min(1.0, delta / DELTA_CHECK)
-        if not restoring and V.max() <= VIOLATION and E.max() <= CONSISTENCY and small:
+        if not restoring and V.max() <= VIOLATION and E.max() <= CONSISTENCY and small and not model.unreachable(z):
             out.converged = True  # no step of the LP's trust region improves the time by TOLERANCE
             break
         T_new, V_new = model.duration(z_new), model.violation(z_new, margins)
@@ -308,7 +319,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             T_old, (z, T, V) = T, (z_new, T_new, V_new)
             last = out.durations[-STALL_STEPS:]
             if (not polishing and len(out.durations) > STALL_STEPS and max(last) - min(last) <= tolerance * T
-                    and V.max() <= VIOLATION and model.residuals(z).max() <= CONSISTENCY):
+                    and V.max() <= VIOLATION and model.residuals(z).max() <= CONSISTENCY and not model.unreachable(z)):
                 out.converged = True  # the time has stopped moving, the iterate is feasible
                 break
             out.durations.append(T)

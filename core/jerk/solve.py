@@ -281,8 +281,9 @@ def time_optimal_jerk(
     may take (None: unbounded); ``BudgetExceeded`` (at ``gridpoints``, with the predicted time and
     the stages that fit) when the pilot's LPs predict more, or the dense check's rounds would not
     fit; ``OutOfTime`` when an LP of the pilot, the coarse solve or a round runs out of it (every LP
-    gets what is left). Out of time in the fine solve (which keeps a round's time) the coarse
-    grid's answer stands, its estimate NaN, not converged; a refinement is left out when it
+    gets what is left). Out of time in the fine solve (which keeps a round's time), or with a fine
+    answer that has a stage it cannot time (``Model.unreachable``), the coarse grid's answer
+    stands, its estimate NaN, not converged; a refinement is left out when it
     would not fit, and dropped, the last grid's answer standing, when it runs out (keeping a
     round's time), fails or does not converge, or when a round on its grid would not fit. A moving
     end faster than path acceleration 0 allows is ``Infeasible`` (``check_moving_ends``)."""
@@ -331,10 +332,17 @@ def time_optimal_jerk(
         sol_f = run.solve(fine, run.carried(coarse, sol_c.z, fine), delta=WARM_DELTA,
                           reserve=per_lp.seconds(fine.N, ROUND_ITERATIONS))
     except OutOfTime:
-        fell_back = True
+        sol_f = None
+    if sol_f is not None and fine.unreachable(sol_f.z) and not coarse.unreachable(sol_c.z):
+        # likewise where a stage of the fine answer cannot be timed: its trajectory's position would
+        # step there, which no round of margins mends (Model.unreachable)
+        logger.warning("jerk: the fine grid's answer on %d stages has %d stages it cannot time; the coarse "
+                       "grid's answer stands", fine.N, fine.unreachable(sol_f.z))
+        sol_f = None
+    fell_back = sol_f is None
+    if fell_back:
         fine, sol_f, solved, model_excess = coarse, sol_c, [sol_c], float("nan")
     else:
-        fell_back = False
         solved = [sol_f, sol_c]
         model_excess = richardson_excess(sol_c.duration, sol_f.duration, fine.N / coarse.N)
     # the refinement and the rounds are priced on the LPs of the answer's grid as measured: scaled from

@@ -612,6 +612,50 @@ def test_out_of_time_on_the_fine_grid_the_coarse_answer_stands(monkeypatch):
     assert result.trajectory.duration >= line_optimum(limits) * (1 - 1e-6)
 
 
+def test_a_fine_answer_with_a_stage_it_cannot_time_gives_way_to_the_coarse_one(monkeypatch):
+    """time_optimal_jerk: a fine answer with a stage no cubic from its node reaches the next one
+    (Model.unreachable: its trajectory's position would step there, which no round of margins
+    mends) leaves the coarse grid's answer, as running out of time does."""
+    calls = []
+    solve = Run.solve
+
+    def spoilt_third(self, m, *args, **kwargs):  # pilot, coarse, then the fine grid
+        calls.append(m.N)
+        out = solve(self, m, *args, **kwargs)
+        if len(calls) == 3:
+            k = m.N // 2
+            out.z = out.z.copy()
+            out.z[m.N + 1 + k] = -1e3 * (out.z[k] + 1.0) / m.d[k]  # a_k: braking through zero speed
+            assert m.unreachable(out.z)
+        return out
+
+    monkeypatch.setattr(Run, "solve", spoilt_third)
+    limits = Limits.create(2, **KINEMATIC, jerk=50.0)
+    result = time_optimal_jerk(JointPath(LINE), limits)
+    assert calls[2] > calls[1] and result.grid_size == calls[1] + 1  # the coarse grid's answer
+    assert result.check.feasible and result.check.max_ratio["position_jump"] <= 1.0
+    assert np.isnan(result.estimated_excess) and not result.converged
+    assert result.trajectory.duration >= line_optimum(limits) * (1 - 1e-6)
+
+
+def test_a_200_waypoint_path_on_a_callers_grid_answers_near_its_default_grids_answer(panda):
+    """A 200-waypoint blended planner path (the bench's, seed 0, jerk 50 rad/s^3) on a caller's
+    1300 stages. The fine solve's start, the coarse motion carried to the fine grid, is infeasible
+    within the warm start's trust region (0.1) and feasible within the first one (0.5): before,
+    the solve restarted from the jerk-free LP, 80x as infeasible, whose steps the filter refused
+    against the carried start's infeasibility; its answer had a stage it could not time, and the
+    request was a 422 "defect of the solver" (a 0.2 mrad step of position). Without a budget,
+    ~7 s."""
+    from tests.bench.bench_jerk import body, service_path
+
+    path = service_path(body(polyline(200, panda.position_lower, panda.position_upper, seed=0), "blended", None))
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    result = time_optimal_jerk(path, limits, panda, stages=1300)
+    assert result.check.feasible and result.check.max_ratio["position_jump"] <= 1.0
+    # the default grid's answer (1332 stages): 13.4268 s; TOPP-RA's 10.4998 s
+    assert 10.4998 < result.trajectory.duration <= 13.4268 * 1.01
+
+
 def spoil_solve(monkeypatch, nth: int, outcome: str) -> list[int]:
     """Run.solve with its ``nth`` call raising SolverFailed (``outcome`` "failed") or returning
     unconverged ("not converged"); the stage counts of every call, in order."""
