@@ -21,11 +21,13 @@ and the current one) is better in both, and, when the time decides the step (h s
 predicted time gain), when it gives at least ``ACCEPT`` of that gain. A rejected step quarters the
 trust region; a kept step at its edge that achieved ``EXPAND`` of the predicted merit decrease
 doubles it. A start outside the linear rows (a round's tighter margins) is restored by the first
-step, kept without the test; where no point within a warm start's small trust region restores them (an
-infeasible first LP), the trust region widens once to ``DELTA0``, and then the iteration restarts from
-``start`` (its infeasibility bounding the steps' anew). The iteration stops, converged, with the jerk
-within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and every stage one the trajectory
-can time (``Model.unreachable``), when the LP predicts less than ``TOLERANCE`` of T (scaled down
+step, kept without the test; where the first LP of a warm start (trust region under ``DELTA0``) is
+infeasible, it is solved again within ``DELTA0``, and where an LP is still infeasible the iteration
+restarts from ``start`` (under that trust region's bound; its own infeasibility now bounds the steps'
+``h_max``). The iteration stops, converged, with the jerk within ``VIOLATION``, the stage relations
+within ``CONSISTENCY`` and every stage one the trajectory can time (``Model.unreachable``: the LP
+does not model it, so an iterate that keeps such a stage runs to the end of its budget, not
+converged), when the LP predicts less than ``TOLERANCE`` of T (scaled down
 with a trust region under ``DELTA_CHECK``) or when the last ``STALL_STEPS`` kept iterates' times are
 within ``TOLERANCE`` of T (an LP sees a gain in proportion to its trust region where the optimum is
 no vertex of it, so the first test alone can take many small steps); when the trust region falls under ``DELTA_MIN``,
@@ -231,7 +233,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             out.lp_seconds += time.perf_counter() - t0
             out.lps += 1
 
-    polishing = restarted = widened = False
+    polishing = restarted = False
     while delta >= DELTA_MIN:
         if out.lps >= iterations:  # out of iterations: polish the stage relations, or stop
             if out.lps >= iterations + POLISH or model.residuals(z).max() <= CONSISTENCY:
@@ -267,12 +269,12 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None
             logger.debug("scp %d: delta %.3g, the LP failed (%s)", out.lps, delta, exc.status)
-            if exc.status == "Infeasible" and len(out.durations) == 1 and not (restarted or widened) and delta < DELTA0:
-                # no point within a warm start's small trust region of z0 meets the hard rows; the first
-                # trust region of a cold start may (they are nested): a 200-waypoint fine grid's carried
-                # start was infeasible at 0.1, feasible at 0.5, where the restart from ``start`` below was
-                # 80x as infeasible as z0 and ended 1.4% slower
-                delta, widened = DELTA0, True
+            if exc.status == "Infeasible" and out.lps == 1 and delta < DELTA0:
+                # no point within a warm start's small trust region of z0 meets the rows; the first trust
+                # region of a cold start may (they are nested): a 200-waypoint fine grid's carried start
+                # was infeasible at 0.1, feasible at 0.5, where the restart from ``start`` below was 80x
+                # as infeasible as z0 and ended 1.4% slower
+                delta = DELTA0
                 continue
             if not restarted:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
                 restarted = True

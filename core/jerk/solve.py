@@ -14,7 +14,8 @@
    is 15% slower: its 60 timed stages are few among the path's nodes), 4-20 from the coarse
    solution, which takes 16-28 LPs at about half their cost (12 requests, seeds 0-3, jerk 5, 50,
    500); on one, from the pilot it stalled 0.7% slower. Out of time in the fine solve (which
-   keeps a round's time), the coarse grid's answer stands, not converged. When the estimate (5.)
+   keeps a round's time), or with a fine answer that has a stage it cannot time
+   (``Model.unreachable``), the coarse grid's answer stands, not converged. When the estimate (5.)
    exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows (``REFINE_LPS`` and a round's LPs,
    priced from the fine solve's own), the fine grid doubles, equally spaced in the fine
    solution's time, where that grid has at most ``MAX_REFINED_STAGES``, solved from it; the
@@ -140,8 +141,8 @@ class FineAnswer(NamedTuple):
 @dataclass
 class JerkResult:
     """The trajectory and how it was found: TOPP-RA's minimum time (s), the (grid points, duration)
-    of every solve run to its end (pilot, coarse, fine, the refinements, rounds; a dropped
-    refinement too, the rounds then on the last grid that stood; a slowing adds none), the
+    of every solve run to its end (pilot, coarse, fine, the refinements, rounds; a dropped fine
+    solve or refinement too, the rounds then on the last grid that stood; a slowing adds none), the
     estimate and its verdict, LP time (s)."""
 
     trajectory: StageJerkTrajectory

@@ -37,6 +37,7 @@ from core.jerk.solve import (
 from core.limits import Limits
 from core.paths import JointPath, chord_length_knots
 from core.trajectory import Sampling, StageJerkTrajectory
+from core.waypoints import planner_path
 from tests.planner_paths import polyline
 
 LINE = np.array([[0.0, 0.0], [1.0, 0.5]])
@@ -279,9 +280,9 @@ def test_the_stage_relations_are_their_first_order_expansion(blended_model):
 def test_a_blended_planner_path_at_a_high_jerk_limit_converges(panda):
     """Issue 12's failures were at high jerk limits on blended planner paths (tight blends, where
     the jerk's own speed bound drops steeply): an oscillating SLP (60 waypoints) and an infeasible
-    first LP (200 waypoints), both too slow for this suite (tests/bench/bench_jerk.py has them).
-    A short path of the same kind: feasible on the dense check, converged, and between TOPP-RA's
-    minimum time and 1.1 of it."""
+    first LP (200 waypoints), both too slow for this suite (tests/bench/bench_jerk.py has them;
+    one 200-waypoint case is below, on a caller's grid). A short path of the same kind: feasible
+    on the dense check, converged, and between TOPP-RA's minimum time and 1.1 of it."""
     jerk = 200.0
     waypoints = polyline(8, panda.position_lower, panda.position_upper, seed=0)
     path = JointPath(waypoints, interpolation="blended")
@@ -625,7 +626,7 @@ def test_a_fine_answer_with_a_stage_it_cannot_time_gives_way_to_the_coarse_one(m
         if len(calls) == 3:
             k = m.N // 2
             out.z = out.z.copy()
-            out.z[m.N + 1 + k] = -1e3 * (out.z[k] + 1.0) / m.d[k]  # a_k: braking through zero speed
+            m.node_a(out.z)[k] = -1e3 * (m.node_x(out.z)[k] + 1.0) / m.d[k]  # braking through zero speed
             assert m.unreachable(out.z)
         return out
 
@@ -646,14 +647,13 @@ def test_a_200_waypoint_path_on_a_callers_grid_answers_near_its_default_grids_an
     against the carried start's infeasibility; its answer had a stage it could not time, and the
     request was a 422 "defect of the solver" (a 0.2 mrad step of position). Without a budget,
     ~7 s."""
-    from tests.bench.bench_jerk import body, service_path
-
-    path = service_path(body(polyline(200, panda.position_lower, panda.position_upper, seed=0), "blended", None))
+    waypoints = polyline(200, panda.position_lower, panda.position_upper, seed=0).round(6)  # the bench's body
+    path = planner_path(waypoints, None, "blended", None, panda.joint_names, panda).path  # and the service's path
     limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
     result = time_optimal_jerk(path, limits, panda, stages=1300)
     assert result.check.feasible and result.check.max_ratio["position_jump"] <= 1.0
-    # the default grid's answer (1332 stages): 13.4268 s; TOPP-RA's 10.4998 s
-    assert 10.4998 < result.trajectory.duration <= 13.4268 * 1.01
+    # the default grid's answer (1332 stages) is 13.4268 s; the coarse grid's here 13.68 s
+    assert result.minimum_time < result.trajectory.duration <= 13.4268 * 1.01
 
 
 def spoil_solve(monkeypatch, nth: int, outcome: str) -> list[int]:
