@@ -365,6 +365,7 @@ def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
         stages=None if problem.gridpoints is None else problem.gridpoints - 1,
         joint_names=problem.joint_names,
         budget_s=None if budget.time_s is None else JERK_BUDGET_SHARE * budget.time_s,
+        max_gridpoints=budget.max_gridpoints,
     )
     traj, robot = result.trajectory, problem.robot
     weights = np.ones(problem.dof)

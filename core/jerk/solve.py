@@ -273,6 +273,7 @@ def time_optimal_jerk(
     stages: int | None = None,
     joint_names: tuple[str, ...] | None = None,
     budget_s: float | None = None,
+    max_gridpoints: int | None = None,
 ) -> JerkResult:
     """The jerk-limited minimum-time trajectory along ``path`` (see the module docstring).
 
@@ -280,14 +281,15 @@ def time_optimal_jerk(
     path with corners (core.optimal handles those) or without ``limits.jerk``, and core.topp's
     errors where even the jerk-free problem has no solution. ``budget_s``: wall seconds the call
     may take (None: unbounded); ``BudgetExceeded`` (at ``gridpoints``, with the predicted time and
-    the stages that fit) when the pilot's LPs predict more, or the dense check's rounds would not
-    fit; ``OutOfTime`` when an LP of the pilot, the coarse solve or a round runs out of it (every LP
-    gets what is left). Out of time in the fine solve (which keeps a round's time), or with a fine
-    answer that has a stage it cannot time (``Model.unreachable``), the coarse grid's answer
-    stands, its estimate NaN, not converged; a refinement is left out when it
-    would not fit, and dropped, the last grid's answer standing, when it runs out (keeping a
-    round's time), fails or does not converge, or when a round on its grid would not fit. A moving
-    end faster than path acceleration 0 allows is ``Infeasible`` (``check_moving_ends``)."""
+    the stages that fit, never over ``max_gridpoints``, the caller's cap) when the pilot's LPs
+    predict more, or the dense check's rounds would not fit; ``OutOfTime`` when an LP of the
+    pilot, the coarse solve or a round runs out of it (every LP gets what is left). Out of time in
+    the fine solve (which keeps a round's time), or with a fine answer that has a stage it cannot
+    time (``Model.unreachable``), the coarse grid's answer stands, its estimate NaN, not
+    converged; a refinement is left out when it would not fit, and dropped, the last grid's answer
+    standing, when it runs out (keeping a round's time), fails or does not converge, or when a
+    round on its grid would not fit. A moving end faster than path acceleration 0 allows is
+    ``Infeasible`` (``check_moving_ends``)."""
     started = time.perf_counter()
     if limits.jerk is None:
         raise InvalidInput("the jerk-limited minimum time needs limits.jerk", field=("limits", "jerk"))
@@ -325,7 +327,10 @@ def time_optimal_jerk(
         spent = time.perf_counter() - started
         predicted = spent + per_lp.solves(fine.N, coarse.N)
         if predicted > budget_s:
-            advice = grid_advice(per_lp, ADVICE_SHARE * (budget_s - spent), family, max(N - 1, MIN_STAGES))
+            most = max(N - 1, MIN_STAGES)  # counts asked: the advice is gridpoints = count + 1
+            if max_gridpoints is not None:  # (a default grid can be finer than a lowered cap allows a caller)
+                most = min(most, max_gridpoints - 1)
+            advice = grid_advice(per_lp, ADVICE_SHARE * (budget_s - spent), family, most)
             raise budget_refusal(advice, family, spent, predicted, budget_s, fine.N, path)
 
     sol_c = run.solve(coarse, run.carried(pilot, sol.z, coarse))

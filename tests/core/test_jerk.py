@@ -189,6 +189,22 @@ def test_a_request_predicted_over_its_budget_is_refused_after_the_pilot():
     assert answered.converged and answered.check.feasible
 
 
+def test_a_budget_refusal_suggests_no_gridpoints_over_the_callers_cap(monkeypatch):
+    """The advice of a refusal is a count a caller may send: at most ``max_gridpoints`` (the
+    service's TOPP_MAX_GRIDPOINTS), though the default grid it was asked for is finer (before: a
+    lowered cap of 21 and the advice "use gridpoints 47", refused as cap-exceeded when followed).
+    The rest's prediction is made 1 s a fine stage, so the refusal and its advice do not depend on
+    this machine's speed."""
+    monkeypatch.setattr(LpCost, "solves", lambda self, fine, coarse: float(fine))
+    limits = Limits.create(2, **KINEMATIC, jerk=50.0)
+    suggested = {}
+    for cap in (None, 21):
+        with pytest.raises(BudgetExceeded) as err:
+            time_optimal_jerk(JointPath(LINE), limits, budget_s=60.0, max_gridpoints=cap)
+        suggested[cap] = err.value.details["suggested_gridpoints"]
+    assert suggested[None] > 21 and 2 <= suggested[21] <= 21
+
+
 def test_lp_cost_scales_as_stages_to_its_growth_and_inverts():
     cost = LpCost(per_lp=0.01, stages=60)
     assert cost.seconds(120, 10) == pytest.approx(10 * 0.01 * 2**LP_GROWTH)
