@@ -554,6 +554,44 @@ def test_a_coarse_solution_carried_to_its_fine_grid_is_the_same_motion(coarse_an
     np.testing.assert_allclose(after.evaluate(t).velocities, before.evaluate(t).velocities, atol=1e-7)
 
 
+def test_a_restart_that_ends_worse_than_the_kept_steps_gives_them_back(coarse_and_fine, monkeypatch):
+    """scp.solve: an infeasible LP after kept steps restarts from ``start`` (a pilot's rescue), but
+    a restart that ends unconverged and worse than the last kept iterate (more stages it cannot
+    time, infeasible where it was feasible, or slower or more infeasible) answers that iterate.
+    Before, a 200-waypoint fine solve at 13.41 s restarted, ended on the restart's 13.68 s with a
+    stage its trajectory could not time, and its rounds made it 24.4 s. Here a carried start 5%
+    too fast is restored by the first LP; the second LP, and the first after the restart, are made
+    infeasible, so the restart ends on ``start``'s jerk-free iterate."""
+    from core.jerk import lp as jerk_lp
+    from core.jerk import scp
+    from core.jerk.solve import MARGINS
+
+    run, coarse, fine, z = coarse_and_fine
+    start = run.carried(coarse, z, fine)
+    start[1 : fine.N] *= 1.05
+    margins = {q: np.full(fine.N, v) for q, v in MARGINS.items()}
+    calls, starts = [], []
+    solve, cold = jerk_lp.WarmLP.solve, scp.start
+
+    def infeasible_second_and_fourth(self, *args, **kwargs):  # (the third is start's own LP)
+        calls.append(1)
+        if len(calls) in (2, 4):
+            raise jerk_lp.LPFailed("Infeasible")
+        return solve(self, *args, **kwargs)
+
+    def restart(*args, **kwargs):
+        starts.append(1)
+        return cold(*args, **kwargs)
+
+    monkeypatch.setattr(jerk_lp.WarmLP, "solve", infeasible_second_and_fourth)
+    monkeypatch.setattr(scp, "start", restart)
+    out = scp.solve(fine, start, margins, delta=0.1)
+    assert starts == [1] and len(calls) == 4 and not out.converged
+    restored = out.durations[1]  # the first LP's step, kept (it restores the too fast start: slower)
+    assert restored > fine.duration(start) and out.duration == restored == out.durations[-1]
+    assert fine.residuals(out.z).max() < fine.residuals(start).max()
+
+
 def test_time_at_reads_nodes_exactly_and_inverts_s_between_them(coarse_and_fine, monkeypatch):
     """StageJerkTrajectory.time_at: a node's own time where s is a node's position (no bisection:
     every break of core.jerk's grids is a node, and break_times is read by every dense check), and
@@ -655,18 +693,20 @@ def test_a_fine_answer_with_a_stage_it_cannot_time_gives_way_to_the_coarse_one(m
     assert result.trajectory.duration >= line_optimum(limits) * (1 - 1e-6)
 
 
-def test_a_200_waypoint_path_on_a_callers_grid_answers_near_its_default_grids_answer(panda):
+@pytest.mark.parametrize("stages", [1300, 2398])
+def test_a_200_waypoint_path_on_a_callers_grid_answers_near_its_default_grids_answer(panda, stages):
     """A 200-waypoint blended planner path (the bench's, seed 0, jerk 50 rad/s^3) on a caller's
-    1300 stages. The fine solve's start, the coarse motion carried to the fine grid, is infeasible
-    within the warm start's trust region (0.1) and feasible within the first one (0.5): before,
-    the solve restarted from the jerk-free LP, 80x as infeasible, whose steps the filter refused
-    against the carried start's infeasibility; its answer had a stage it could not time, and the
-    request was a 422 "defect of the solver" (a 0.2 mrad step of position). Without a budget,
-    ~7 s."""
+    grid. On 1300 stages the fine solve's start, the coarse motion carried to the fine grid, is
+    infeasible within the warm start's trust region (0.1) and feasible within the first one (0.5):
+    before, the solve restarted from the jerk-free LP, 80x as infeasible, whose steps the filter
+    refused against the carried start's infeasibility; its answer had a stage it could not time,
+    and the request was a 422 "defect of the solver" (a 0.2 mrad step of position). On 2398 the
+    fine solve restarted after 35 kept steps (at 13.41 s), ended on the restart's 13.68 s, and the
+    rounds from the coarse answer made it 24.4 s. Without a budget, ~6 s each."""
     waypoints = polyline(200, panda.position_lower, panda.position_upper, seed=0).round(6)  # the bench's body
     path = planner_path(waypoints, None, "blended", None, panda.joint_names, panda).path  # and the service's path
     limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
-    result = time_optimal_jerk(path, limits, panda, stages=1300)
+    result = time_optimal_jerk(path, limits, panda, stages=stages)
     assert result.check.feasible and result.check.max_ratio["position_jump"] <= 1.0
     # the default grid's answer (1332 stages) is 13.4268 s; the coarse grid's here 13.68 s
     assert result.minimum_time < result.trajectory.duration <= 13.4268 * 1.01
