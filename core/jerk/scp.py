@@ -24,8 +24,9 @@ doubles it. A start outside the linear rows (a round's tighter margins) is resto
 step, kept without the test; where the first LP of a warm start (trust region under ``DELTA0``) is
 infeasible, it is solved again within ``DELTA0``, and where an LP is still infeasible the
 iteration restarts from ``start``, once (under that trust region's bound; its own infeasibility
-now bounds the steps' ``h_max``); a restart after kept steps that ends unconverged and worse than
-their last iterate (``_worse``) answers that iterate. The iteration stops, converged, with the jerk
+now bounds the steps' ``h_max``); a restart that ends unconverged and worse than the iterate it
+left (more stages it cannot time, then infeasible where that was feasible, then slower or more
+infeasible), where that met the linear rows, answers that iterate. The iteration stops, converged, with the jerk
 within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and every stage one the
 trajectory can time (``Model.unreachable``: the LP does not model it, so an iterate that keeps
 such a stage runs to the end of its budget, not converged), when the LP predicts less than
@@ -87,9 +88,9 @@ X_REFERENCE = 1e-9  # of the largest x: a point slower than this may still grow 
 
 @dataclass
 class ScpResult:
-    """z (2 (N+1),) of the answer, its duration (s), the duration of every kept iterate, LP
-    seconds, LPs solved, its largest stage excess of the jerk over its margin and whether the
-    iteration converged."""
+    """z (2 (N+1),) of the answer, its duration (s), the duration of every kept iterate (and of a
+    restart's start, and of the iterate a restart gave back), LP seconds, LPs solved, its largest
+    stage excess of the jerk over its margin and whether the iteration converged."""
 
     z: np.ndarray
     duration: float
@@ -236,7 +237,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             out.lps += 1
 
     polishing = restarted = False
-    before = None  # the iterate a restart after kept steps left
+    before = None  # the iterate a restart left, where it met the linear rows
     while delta >= DELTA_MIN:
         if out.lps >= iterations:  # out of iterations: polish the stage relations, or stop
             if out.lps >= iterations + POLISH or model.residuals(z).max() <= CONSISTENCY:
@@ -281,7 +282,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
                 continue
             if not restarted:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
                 restarted = True
-                if len(out.durations) > 1:  # the steps' progress, should the restart end worse
+                if not restoring:  # the steps' progress (or a start within the rows), should the restart end worse
                     before = (z, T, V)
                 z = start(model, upper, margins, deadline=deadline)
                 T, V = model.duration(z), model.violation(z, margins)
@@ -336,8 +337,8 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         else:
             delta /= 4.0
     if before is not None and not out.converged and _worse(model, (z, T, V), before):
-        # a 200-waypoint fine solve restarted at 13.41 s and ended on the restart's 13.68 s with a stage
-        # its trajectory could not time (its rounds made it 24.4 s); a pilot's restart was its rescue
+        # a 200-waypoint pilot restarted at 15.30 s and ended on the restart's 16.03 s, and the grids timed
+        # by it gave a 200 of 24.4 s; another pilot's restart was its rescue (5.38 s from 5.49)
         z, T, V = before
         out.durations.append(T)
     out.z, out.duration, out.violation = z, T, float(V.max())

@@ -282,8 +282,8 @@ def time_optimal_jerk(
     errors where even the jerk-free problem has no solution. ``budget_s``: wall seconds the call
     may take (None: unbounded); ``BudgetExceeded`` (at ``gridpoints``, with the predicted time and
     the stages that fit, never over ``max_gridpoints``, the caller's cap) when the pilot's LPs
-    predict more, or the dense check's rounds would not fit; ``OutOfTime`` when an LP of the
-    pilot, the coarse solve or a round runs out of it (every LP gets what is left). Out of time in
+    predict more; ``OutOfTime`` when an LP of the pilot, the coarse solve or a round runs out of
+    it (every LP gets what is left), or the dense check's rounds would not fit. Out of time in
     the fine solve (which keeps a round's time), or with a fine answer that has a stage it cannot
     time (``Model.unreachable``), the coarse grid's answer stands, its estimate NaN, not
     converged; a refinement is left out when it would not fit, and dropped, the last grid's answer

@@ -558,17 +558,17 @@ def test_a_restart_that_ends_worse_than_the_kept_steps_gives_them_back(coarse_an
     """scp.solve: an infeasible LP after kept steps restarts from ``start`` (a pilot's rescue), but
     a restart that ends unconverged and worse than the last kept iterate (more stages it cannot
     time, infeasible where it was feasible, or slower or more infeasible) answers that iterate.
-    Before, a 200-waypoint fine solve at 13.41 s restarted, ended on the restart's 13.68 s with a
-    stage its trajectory could not time, and its rounds made it 24.4 s. Here a carried start 5%
-    too fast is restored by the first LP; the second LP, and the first after the restart, are made
-    infeasible, so the restart ends on ``start``'s jerk-free iterate."""
+    Before, a 200-waypoint pilot restarted at 15.30 s and ended on the restart's 16.03 s, and the
+    grids timed by it gave a 200 of 24.4 s (``gridpoints`` 2399, below). Here a carried start with
+    x 5% high (too fast) is restored by the first LP; the second LP, and the first after the
+    restart, are made infeasible, so the restart ends on ``start``'s jerk-free iterate."""
     from core.jerk import lp as jerk_lp
     from core.jerk import scp
     from core.jerk.solve import MARGINS
 
     run, coarse, fine, z = coarse_and_fine
     start = run.carried(coarse, z, fine)
-    start[1 : fine.N] *= 1.05
+    fine.node_x(start)[1:-1] *= 1.05  # (a view)
     margins = {q: np.full(fine.N, v) for q, v in MARGINS.items()}
     calls, starts = [], []
     solve, cold = jerk_lp.WarmLP.solve, scp.start
@@ -590,6 +590,35 @@ def test_a_restart_that_ends_worse_than_the_kept_steps_gives_them_back(coarse_an
     restored = out.durations[1]  # the first LP's step, kept (it restores the too fast start: slower)
     assert restored > fine.duration(start) and out.duration == restored == out.durations[-1]
     assert fine.residuals(out.z).max() < fine.residuals(start).max()
+
+
+def test_a_restart_from_a_start_within_the_rows_that_ends_worse_gives_the_start_back(coarse_and_fine,
+                                                                                       monkeypatch):
+    """scp.solve: a warm start within the linear rows (a round's start where its margins hold)
+    whose LPs are infeasible, within its trust region and within DELTA0, restarts from ``start``;
+    ending worse than that start, it answers the start (the review's find: a round whose steps
+    were all rejected answered ``start``'s iterate, 80x as infeasible as its own start). Here the
+    first, second and fourth LPs are made infeasible (the third is ``start``'s own)."""
+    from core.jerk import lp as jerk_lp
+    from core.jerk import scp
+    from core.jerk.solve import MARGINS
+
+    run, coarse, fine, z = coarse_and_fine
+    carried = run.carried(coarse, z, fine)
+    calls = []
+    solve = jerk_lp.WarmLP.solve
+
+    def infeasible_but_the_third(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) != 3:
+            raise jerk_lp.LPFailed("Infeasible")
+        return solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(jerk_lp.WarmLP, "solve", infeasible_but_the_third)
+    out = scp.solve(fine, carried, {q: np.full(fine.N, v) for q, v in MARGINS.items()}, delta=0.1)
+    assert len(calls) == 4 and not out.converged
+    np.testing.assert_array_equal(out.z, carried)
+    assert out.duration == fine.duration(carried) == out.durations[-1]
 
 
 def test_time_at_reads_nodes_exactly_and_inverts_s_between_them(coarse_and_fine, monkeypatch):
@@ -701,14 +730,17 @@ def test_a_200_waypoint_path_on_a_callers_grid_answers_near_its_default_grids_an
     before, the solve restarted from the jerk-free LP, 80x as infeasible, whose steps the filter
     refused against the carried start's infeasibility; its answer had a stage it could not time,
     and the request was a 422 "defect of the solver" (a 0.2 mrad step of position). On 2398 the
-    fine solve restarted after 35 kept steps (at 13.41 s), ended on the restart's 13.68 s, and the
-    rounds from the coarse answer made it 24.4 s. Without a budget, ~6 s each."""
+    pilot restarted at 15.30 s and ended on the restart's 16.03 s; on grids timed by that, the fine
+    solve restarted after 35 kept steps (at 13.41 s) and ended on 13.68 s, and the rounds from the
+    coarse answer made it 24.4 s (now the pilot answers 15.30 s, and the coarse and fine solves
+    converge, 13.34 s). Without a budget, ~6 s each; with the compiled passes (core.topp.stagewise,
+    as the install builds them: toppra's solver wrapper gives other pilot timings)."""
     waypoints = polyline(200, panda.position_lower, panda.position_upper, seed=0).round(6)  # the bench's body
     path = planner_path(waypoints, None, "blended", None, panda.joint_names, panda).path  # and the service's path
     limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
     result = time_optimal_jerk(path, limits, panda, stages=stages)
     assert result.check.feasible and result.check.max_ratio["position_jump"] <= 1.0
-    # the default grid's answer (1332 stages) is 13.4268 s; the coarse grid's here 13.68 s
+    # the default grid's answer at c965aa9 (1332 stages): 13.4268 s; the coarse grid's on 1300: 13.68 s
     assert result.minimum_time < result.trajectory.duration <= 13.4268 * 1.01
 
 
