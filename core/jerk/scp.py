@@ -26,14 +26,14 @@ infeasible, it is solved again within ``DELTA0``, and where an LP is still infea
 iteration restarts from ``start``, once (under that trust region's bound; its own infeasibility
 now bounds the steps' ``h_max``); a restart that ends unconverged and worse than the iterate it
 left (more stages it cannot time, then infeasible where that was feasible, then slower or more
-infeasible), where that met the linear rows, answers that iterate. The iteration stops, converged, with the jerk
-within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and every stage one the
-trajectory can time (``Model.unreachable``: the LP does not model it, so an iterate that keeps
-such a stage runs to the end of its budget, not converged), when the LP predicts less than
-``TOLERANCE`` of T (scaled down with a trust region under ``DELTA_CHECK``) or when the last
-``STALL_STEPS`` kept iterates' times are within ``TOLERANCE`` of T (an LP sees a gain in
-proportion to its trust region where the optimum is no vertex of it, so the first test alone can
-take many small steps); when the trust region falls under ``DELTA_MIN``, at an infeasible LP
+infeasible), where that met the linear rows, answers that iterate. The iteration stops,
+converged, with the jerk within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and
+every stage one the trajectory can time (``Model.unreachable``: the LP does not model it, so an
+iterate that keeps such a stage runs to the end of its budget, not converged), when the LP
+predicts less than ``TOLERANCE`` of T (scaled down with a trust region under ``DELTA_CHECK``) or
+when the last ``STALL_STEPS`` kept iterates' times are within ``TOLERANCE`` of T (an LP sees a
+gain in proportion to its trust region where the optimum is no vertex of it, so the first test
+alone can take many small steps); when the trust region falls under ``DELTA_MIN``, at an infeasible LP
 after the restart (the LP's rows at z_k do not depend on the trust region, whose feasible sets are
 nested: every smaller one is infeasible too), or after the iteration budget (then up to ``POLISH``
 LPs in a small trust region restore the stage relations, so that the trajectory of the answer has
@@ -88,8 +88,9 @@ X_REFERENCE = 1e-9  # of the largest x: a point slower than this may still grow 
 
 @dataclass
 class ScpResult:
-    """z (2 (N+1),) of the answer, its duration (s), the duration of every kept iterate (and of a
-    restart's start, and of the iterate a restart gave back), LP seconds, LPs solved, its largest
+    """z (2 (N+1),) of the answer, its duration (s), the durations of the start and of the kept
+    iterates (a restart's start and a given-back iterate too; not a last one that converged by
+    stalling), LP seconds, LPs solved, its largest
     stage excess of the jerk over its margin and whether the iteration converged."""
 
     z: np.ndarray
@@ -338,7 +339,8 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             delta /= 4.0
     if before is not None and not out.converged and _worse(model, (z, T, V), before):
         # a 200-waypoint pilot restarted at 15.30 s and ended on the restart's 16.03 s, and the grids timed
-        # by it gave a 200 of 24.4 s; another pilot's restart was its rescue (5.38 s from 5.49)
+        # by it gave a 200 of 24.4 s; another pilot's restart was its rescue (its 5.38 s for 5.49: the
+        # answer 4.79 s, where 4.95 s without the restart)
         z, T, V = before
         out.durations.append(T)
     out.z, out.duration, out.violation = z, T, float(V.max())

@@ -594,11 +594,11 @@ def test_a_restart_that_ends_worse_than_the_kept_steps_gives_them_back(coarse_an
 
 def test_a_restart_from_a_start_within_the_rows_that_ends_worse_gives_the_start_back(coarse_and_fine,
                                                                                        monkeypatch):
-    """scp.solve: a warm start within the linear rows (a round's start where its margins hold)
-    whose LPs are infeasible, within its trust region and within DELTA0, restarts from ``start``;
-    ending worse than that start, it answers the start (the review's find: a round whose steps
-    were all rejected answered ``start``'s iterate, 80x as infeasible as its own start). Here the
-    first, second and fourth LPs are made infeasible (the third is ``start``'s own)."""
+    """scp.solve: a warm start within the linear rows (here a coarse solution carried to the fine
+    grid) whose LPs are infeasible, within its trust region and within DELTA0, restarts from
+    ``start``; ending worse than that start, it answers the start (a review's find: a round whose
+    steps were all rejected answered ``start``'s iterate, far more infeasible than its own start).
+    Here the first, second and fourth LPs are made infeasible (the third is ``start``'s own)."""
     from core.jerk import lp as jerk_lp
     from core.jerk import scp
     from core.jerk.solve import MARGINS
