@@ -33,11 +33,11 @@ iterate that keeps such a stage runs to the end of its budget, not converged), w
 predicts less than ``TOLERANCE`` of T (scaled down with a trust region under ``DELTA_CHECK``) or
 when the last ``STALL_STEPS`` kept iterates' times are within ``TOLERANCE`` of T (an LP sees a
 gain in proportion to its trust region where the optimum is no vertex of it, so the first test
-alone can take many small steps); when the trust region falls under ``DELTA_MIN``, at an infeasible LP
-after the restart (the LP's rows at z_k do not depend on the trust region, whose feasible sets are
-nested: every smaller one is infeasible too), or after the iteration budget (then up to ``POLISH``
-LPs in a small trust region restore the stage relations, so that the trajectory of the answer has
-no jumps).
+alone can take many small steps); when the trust region falls under ``DELTA_MIN``, at an
+infeasible LP after the restart (the LP's rows at z_k do not depend on the trust region, whose
+feasible sets are nested: every smaller one is infeasible too), or after the iteration budget
+(then up to ``POLISH`` LPs in a small trust region restore the stage relations, so that the
+trajectory of the answer has no jumps).
 
 (Freezing v and 1 / h at an iterate or a bound instead, as this module did before, drops their
 gradients: the LP then models the jerk to first order wrong, its iterates alternated (a 60-waypoint
@@ -90,8 +90,8 @@ X_REFERENCE = 1e-9  # of the largest x: a point slower than this may still grow 
 class ScpResult:
     """z (2 (N+1),) of the answer, its duration (s), the durations of the start and of the kept
     iterates (a restart's start and a given-back iterate too; not a last one that converged by
-    stalling), LP seconds, LPs solved, its largest
-    stage excess of the jerk over its margin and whether the iteration converged."""
+    stalling), LP seconds, LPs solved, its largest stage excess of the jerk over its margin and
+    whether the iteration converged."""
 
     z: np.ndarray
     duration: float
