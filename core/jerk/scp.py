@@ -26,7 +26,8 @@ infeasible, it is solved again within ``DELTA0``, and where an LP is still infea
 iteration restarts from ``start``, once (under that trust region's bound; its own infeasibility
 now bounds the steps' ``h_max``); a restart that ends unconverged and worse than the iterate it
 left (more stages it cannot time, then infeasible where that was feasible, then slower or more
-infeasible), where that met the linear rows, answers that iterate. The iteration stops,
+infeasible; the linear rows are not compared: an answer outside them fails the dense check, or is
+the next grid's start) answers that iterate. The iteration stops,
 converged, with the jerk within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and
 every stage one the trajectory can time (``Model.unreachable``: the LP does not model it, so an
 iterate that keeps such a stage runs to the end of its budget, not converged), when the LP
@@ -238,7 +239,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             out.lps += 1
 
     polishing = restarted = False
-    before = None  # the iterate a restart left, where it met the linear rows
+    before = None  # the iterate a restart left
     while delta >= DELTA_MIN:
         if out.lps >= iterations:  # out of iterations: polish the stage relations, or stop
             if out.lps >= iterations + POLISH or model.residuals(z).max() <= CONSISTENCY:
@@ -283,8 +284,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
                 continue
             if not restarted:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
                 restarted = True
-                if not restoring:  # the steps' progress (or a start within the rows), should the restart end worse
-                    before = (z, T, V)
+                before = (z, T, V)  # the steps' progress (or the start), should the restart end worse
                 z = start(model, upper, margins, deadline=deadline)
                 T, V = model.duration(z), model.violation(z, margins)
                 h_max = max(10.0 * float(V.sum() + model.residuals(z).sum()), H_MAX)  # of the new start
@@ -339,8 +339,9 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             delta /= 4.0
     if before is not None and not out.converged and _worse(model, (z, T, V), before):
         # a 200-waypoint pilot restarted at 15.30 s and ended on the restart's 16.03 s, and the grids timed
-        # by it gave a 200 of 24.4 s; another pilot's restart was its rescue (its 5.38 s for 5.49: the
-        # answer 4.79 s, where 4.95 s without the restart)
+        # by it gave a 200 of 24.4 s; a 100-waypoint coarse solve's carried start, 8.15 s, restarted and
+        # ended at 50.6 s; another pilot's restart was its rescue (its 5.38 s for 5.49: the answer 4.79 s,
+        # where 4.95 s without the restart)
         z, T, V = before
         out.durations.append(T)
     out.z, out.duration, out.violation = z, T, float(V.max())
