@@ -22,23 +22,21 @@ predicted time gain), when it gives at least ``ACCEPT`` of that gain. A rejected
 trust region; a kept step at its edge that achieved ``EXPAND`` of the predicted merit decrease
 doubles it. A start outside the linear rows (a round's tighter margins) is restored by the first
 step, kept without the test; where the first LP of a warm start (trust region under ``DELTA0``) is
-infeasible, it is solved again within ``DELTA0``, and where an LP is still infeasible the
-iteration restarts from ``start``, once (under that trust region's bound; its own infeasibility
-now bounds the steps' ``h_max``); a restart that ends unconverged and worse than the iterate it
-left (more stages it cannot time, then infeasible where that was feasible, then slower or more
-infeasible; the linear rows are not compared: an answer outside them fails the dense check, or is
-the next grid's start) answers that iterate. The iteration stops,
-converged, with the jerk within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and
-every stage one the trajectory can time (``Model.unreachable``: the LP does not model it, so an
-iterate that keeps such a stage runs to the end of its budget, not converged), when the LP
-predicts less than ``TOLERANCE`` of T (scaled down with a trust region under ``DELTA_CHECK``) or
-when the last ``STALL_STEPS`` kept iterates' times are within ``TOLERANCE`` of T (an LP sees a
-gain in proportion to its trust region where the optimum is no vertex of it, so the first test
-alone can take many small steps); when the trust region falls under ``DELTA_MIN``, at an
-infeasible LP after the restart (the LP's rows at z_k do not depend on the trust region, whose
-feasible sets are nested: every smaller one is infeasible too), or after the iteration budget
-(then up to ``POLISH`` LPs in a small trust region restore the stage relations, so that the
-trajectory of the answer has no jumps).
+infeasible, it is solved again within ``DELTA0``, and where an LP is still infeasible the iteration
+restarts from ``start``, once (under that trust region's bound; its own infeasibility now bounds
+the steps' ``h_max``); a restart that ends unconverged and worse than the iterate it left (more
+stages it cannot time, then infeasible where that was feasible, then slower or more infeasible; an
+iterate outside the linear rows is infeasible) answers that iterate. The iteration stops,
+converged, with the jerk within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and every
+stage one the trajectory can time (``Model.unreachable``: the LP does not model it, so an iterate
+that keeps such a stage runs to the end of its budget, not converged), when the LP predicts less
+than ``TOLERANCE`` of T (scaled down with a trust region under ``DELTA_CHECK``) or when the last
+``STALL_STEPS`` kept iterates' times are within ``TOLERANCE`` of T (an LP sees a gain in proportion
+to its trust region where the optimum is no vertex of it, so the first test alone can take many
+small steps); when the trust region falls under ``DELTA_MIN``, at an infeasible LP after the
+restart (the LP's rows at z_k do not depend on the trust region, whose feasible sets are nested:
+every smaller one is infeasible too), or after the iteration budget (then up to ``POLISH`` LPs in a
+small trust region restore the stage relations, so that the trajectory of the answer has no jumps).
 
 (Freezing v and 1 / h at an iterate or a bound instead, as this module did before, drops their
 gradients: the LP then models the jerk to first order wrong, its iterates alternated (a 60-waypoint
@@ -284,7 +282,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
                 continue
             if not restarted:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
                 restarted = True
-                before = (z, T, V)  # the steps' progress (or the start), should the restart end worse
+                before = (z, T, V, restoring)  # the steps' progress (or the start), should the restart end worse
                 z = start(model, upper, margins, deadline=deadline)
                 T, V = model.duration(z), model.violation(z, margins)
                 h_max = max(10.0 * float(V.sum() + model.residuals(z).sum()), H_MAX)  # of the new start
@@ -342,20 +340,20 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         # by it gave a 200 of 24.4 s; a 100-waypoint coarse solve's carried start, 8.15 s, restarted and
         # ended at 50.6 s; another pilot's restart was its rescue (its 5.38 s for 5.49: the answer 4.79 s,
         # where 4.95 s without the restart)
-        z, T, V = before
+        z, T, V, _ = before
         out.durations.append(T)
     out.z, out.duration, out.violation = z, T, float(V.max())
     return out
 
 
 def _worse(model: Model, a: tuple, b: tuple) -> bool:
-    """Whether iterate ``a`` (z, T, V) is a worse answer than ``b``: more stages its trajectory
-    cannot time, then infeasible where ``b`` is feasible (the jerk within VIOLATION, the stage
-    relations within CONSISTENCY), then the slower of two feasible ones or the more infeasible of two
-    infeasible ones."""
-    def key(z, T, V):
+    """Whether iterate ``a`` (z, T, V[, outside the linear rows]) is a worse answer than ``b``: more
+    stages its trajectory cannot time, then infeasible where ``b`` is feasible (within the linear
+    rows, the jerk within VIOLATION, the stage relations within CONSISTENCY), then the slower of two
+    feasible ones or the more infeasible of two infeasible ones."""
+    def key(z, T, V, outside=False):
         h = float(V.sum() + model.residuals(z).sum())
-        feasible = V.max() <= VIOLATION and model.residuals(z).max() <= CONSISTENCY
+        feasible = not outside and V.max() <= VIOLATION and model.residuals(z).max() <= CONSISTENCY
         return model.unreachable(z), not feasible, T if feasible else h
 
     return key(*a) > key(*b)
