@@ -95,6 +95,12 @@ class LPDataInvalid(SolverFailed):
     residual on the answer)."""
 
 
+def _finite_kept(scaled, original) -> bool:
+    """Whether the ``scaled`` bounds are finite exactly where the ``original`` ones are: no finite
+    bound over- or underflowed in the scaling."""
+    return all(np.array_equal(np.isfinite(new), np.isfinite(old)) for new, old in zip(scaled, original, strict=True))
+
+
 def _bad_bounds(lower: np.ndarray, upper: np.ndarray) -> bool:
     return bool(np.isnan(lower).any() or np.isnan(upper).any() or (lower == np.inf).any() or (upper == -np.inf).any())
 
@@ -172,8 +178,7 @@ class _ScaledRows:
                 self._factor[rows[unknown]] = factor[unknown]
             values = values * np.repeat(factor, counts)
             lower, upper = self.lb[rows] * factor, self.ub[rows] * factor
-        kept = (np.array_equal(np.isfinite(lower), np.isfinite(self.lb[rows]))  # no finite bound over- or underflowed
-                and np.array_equal(np.isfinite(upper), np.isfinite(self.ub[rows])))
+        kept = _finite_kept((lower, upper), (self.lb[rows], self.ub[rows]))
         _validate(True, coefficients=values, row_bounds=(lower, upper), scale=factor if kept else np.zeros(1))
         return (starts, indices, values), lower, upper
 
@@ -253,8 +258,7 @@ class WarmLP:
             top = np.abs(cost).max(initial=0.0)
             cost = cost / (top if top > 0 else 1.0)
             bounds_z = (lb_z / S, ub_z / S)
-        kept = all(np.array_equal(np.isfinite(new), np.isfinite(old))  # no finite bound over- or underflowed
-                   for new, old in zip(bounds_z, (lb_z, ub_z), strict=True))
+        kept = _finite_kept(bounds_z, (lb_z, ub_z))
         _validate(True, cost=cost, variable_bounds=bounds_z, scale=None if kept else np.zeros(1))
         rows = _ScaledRows(A, S, lb, ub)
         if lazy is not None and _highs is not None and (self._warm(A.shape) or at is not None):

@@ -352,8 +352,8 @@ def _worse(model: Model, a: tuple, b: tuple) -> bool:
     rows, the jerk within VIOLATION, the stage relations within CONSISTENCY), then the slower of two
     feasible ones or the more infeasible of two infeasible ones."""
     def key(z, T, V, outside=False):
-        h = float(V.sum() + model.residuals(z).sum())
-        feasible = not outside and V.max() <= VIOLATION and model.residuals(z).max() <= CONSISTENCY
-        return model.unreachable(z), not feasible, T if feasible else h
+        residuals = model.residuals(z)
+        feasible = not outside and V.max() <= VIOLATION and residuals.max() <= CONSISTENCY
+        return model.unreachable(z), not feasible, T if feasible else float(V.sum() + residuals.sum())
 
     return key(*a) > key(*b)

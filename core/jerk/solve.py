@@ -339,11 +339,12 @@ def time_optimal_jerk(
                           reserve=per_lp.seconds(fine.N, ROUND_ITERATIONS))
     except OutOfTime:
         sol_f = None
-    if sol_f is not None and fine.unreachable(sol_f.z) and not coarse.unreachable(sol_c.z):
+    untimed = fine.unreachable(sol_f.z) if sol_f is not None else 0
+    if untimed and not coarse.unreachable(sol_c.z):
         # likewise where a stage of the fine answer cannot be timed: its trajectory's position would
         # step there, which no round of margins mends (Model.unreachable)
         logger.warning("jerk: the fine grid's answer on %d stages has %d stages it cannot time; the coarse "
-                       "grid's answer stands", fine.N, fine.unreachable(sol_f.z))
+                       "grid's answer stands", fine.N, untimed)
         sol_f = None
     fell_back = sol_f is None
     if fell_back:
