@@ -8,7 +8,7 @@ on ~3% of its rows; ``core.jerk.lp``) about the iterate z_k:
 
     min  g_k . z + MU T_0 sum_i sigma_i         g_k = dT/dz at z_k (T is convex in z)
     s.t. the stage relations to first order about z_k (``Model.equalities_linearised``),
-         x_k / (1 + delta) <= x(point) <= x_k (1 + delta), under the speed limits (the trust region),
+         x_k / (1 + delta_p) <= x(point) <= x_k (1 + delta_p), under the speed limits (the trust region),
          acceleration and torque rows (linear, exact),
          |jerk ratio to first order about z_k| <= margin_i + sigma_i,  sigma_i >= 0 per stage i.
 
@@ -20,10 +20,18 @@ stage relations' residuals (``Model.residuals``): it is kept when no earlier pai
 and the current one) is better in both, and, when the time decides the step (h small against the
 predicted time gain), when it gives at least ``ACCEPT`` of that gain. A rejected step quarters the
 trust region; a kept step at its edge that achieved ``EXPAND`` of the predicted merit decrease
-doubles it. A start outside the linear rows (a round's tighter margins) is restored by the first
-step, kept without the test; where the first LP of a warm start (trust region under ``DELTA0``) is
-infeasible, it is solved again within ``DELTA0``, and where an LP is still infeasible the iteration
-restarts from ``start``, once (under that trust region's bound; its own infeasibility now bounds
+doubles it. Each point's trust region delta_p is delta times the point's own factor
+(``adapted_move_limits``, the adaptive move limits of SLP in structural optimisation): a kept step that moves
+its x back against the last kept step's direction multiplies it by ``REVERSAL``, one that moves it
+on the same way doubles it, up to 1. An LP's answer is a vertex, and where the optimum is none the
+iterates alternate about it: on the bench's 200-waypoint blended path at 50 rad/s^3 the fine
+solve's kept steps alternated true infeasibility 0.108 / 0.202 for 38 LPs at trust region 0.2 and
+ended unconverged; with move limits it converged in 13. An infeasible LP with factors under 1 is
+solved again with all of them 1 (the common trust region holds the smaller ones). A start outside
+the linear rows (a round's tighter margins) is restored by the first step, kept without the test;
+where the first LP of a warm start (trust region under ``DELTA0``) is infeasible, it is solved
+again within ``DELTA0``, and where an LP is still infeasible the iteration restarts from
+``start``, once (under that trust region's bound; its own infeasibility now bounds
 the steps' ``h_max``); a restart that ends unconverged and worse than the iterate it left (more
 stages it cannot time, then infeasible where that was feasible, then slower or more infeasible; an
 iterate outside the linear rows is infeasible) answers that iterate. The iteration stops,
@@ -82,6 +90,8 @@ DELTA_CHECK = 0.05  # convergence at a smaller trust region asks a proportionall
 POLISH = 4  # LPs past the iteration budget that only restore the stage relations (a trajectory without jumps)
 POLISH_DELTA = 1e-3  # their trust region
 STALL_STEPS = 4  # kept iterates whose times within tolerance of each other (feasible) are convergence
+REVERSAL = 0.5  # a point whose x a kept step moves back against the last one's direction: its trust region x this
+SETTLED = 0.25  # of a point's trust region: a move of its x smaller than this has no direction
 X_REFERENCE = 1e-9  # of the largest x: a point slower than this may still grow by delta of it
 
 
@@ -208,10 +218,12 @@ def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp:
 
 
 def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iterations: int = MAX_ITERATIONS,
-          delta: float = DELTA0, tolerance: float = TOLERANCE, deadline: Deadline | None = None) -> ScpResult:
+          delta: float = DELTA0, tolerance: float = TOLERANCE, deadline: Deadline | None = None,
+          move_limits: bool = True) -> ScpResult:
     """Iterate from z0 (2 (N+1),) (see the module docstring); ``margins`` per quantity and stage
     (N,); at most ``iterations`` LPs; ``delta`` the first trust region; ``tolerance`` of T the
-    predicted gain that is convergence. ``deadline``: every LP gets the time left before it (HiGHS's
+    predicted gain that is convergence; ``move_limits``: each point's own trust region (False: the
+    common one for every point). ``deadline``: every LP gets the time left before it (HiGHS's
     time limit), and none left is an ``OutOfTime`` at gridpoints (budget "time"; the service's 504,
     where core.jerk.solve's prediction over the budget is a 422); None: HiGHS's own limit per LP."""
     N = model.N
@@ -237,6 +249,8 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             out.lps += 1
 
     polishing = restarted = False
+    shrink = np.ones((N, FRACTIONS.size))  # each point's trust region over delta (``adapted_move_limits``)
+    direction = None  # each point's direction of motion in the last kept step
     before = None  # the iterate a restart left
     while delta >= DELTA_MIN:
         if out.lps >= iterations:  # out of iterations: polish the stage relations, or stop
@@ -245,9 +259,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             polishing, delta = True, min(delta, POLISH_DELTA)
         xp = model.point_x(z)
         ref = np.maximum(xp, X_REFERENCE * max(float(xp.max()), 1e-300))
-        upper = ref * (1.0 + delta)
+        region = delta * shrink  # each point's trust region, relative on its x
+        upper = ref * (1.0 + region)
         G_eq, b_eq = model.equalities_linearised(z)
-        A, lb, ub = model.rows(upper, margins, x_lower=np.maximum(xp, 0.0) / (1.0 + delta))
+        A, lb, ub = model.rows(upper, margins, x_lower=np.maximum(xp, 0.0) / (1.0 + region))
         Aj, bj = model.jerk_linearised(z)
         A_all = matrix.of(G_eq, Aj)
         bj = bj.ravel()
@@ -273,6 +288,11 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None
             logger.debug("scp %d: delta %.3g, the LP failed (%s)", out.lps, delta, exc.status)
+            if exc.status == "Infeasible" and shrink.min() < 1.0:
+                # within the common trust region, which holds every smaller one (on a 200-waypoint coarse grid the
+                # reduced ones left no room to restore the stage relations, and the solve ended unconverged)
+                shrink, direction = np.ones_like(shrink), None
+                continue
             if exc.status == "Infeasible" and out.lps == 1 and delta < DELTA0:
                 # no point within a warm start's small trust region of z0 meets the rows; the first trust
                 # region of a cold start may (they are nested): a 200-waypoint fine grid's carried start
@@ -287,6 +307,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
                 T, V = model.duration(z), model.violation(z, margins)
                 h_max = max(10.0 * float(V.sum() + model.residuals(z).sum()), H_MAX)  # of the new start
                 filter_.clear()
+                shrink, direction = np.ones_like(shrink), None
                 out.durations.append(T)
                 continue
             if exc.status == "Infeasible":
@@ -320,7 +341,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
                      predicted, predicted_time, T, h, T_new, h_new, "kept" if ok or restoring else "rejected",
                      " restoring" if restoring else "")
         if ok or (restoring and np.isfinite(T_new) and model.unreachable(z_new) <= model.unreachable(z)):
-            step = float(np.max(np.abs(model.point_x(z_new) - xp) / ref))
+            moved = (model.point_x(z_new) - xp) / ref
+            step = float(np.max(np.abs(moved)))
+            if move_limits and not (restoring or polishing):
+                shrink, direction = adapted_move_limits(moved, region, shrink, direction)
             if not f_type:
                 filter_.append((T, h))
             T_old, (z, T, V) = T, (z_new, T_new, V_new)
@@ -344,6 +368,19 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         out.durations.append(T)
     out.z, out.duration, out.violation = z, T, float(V.max())
     return out
+
+
+def adapted_move_limits(moved: np.ndarray, region: np.ndarray, shrink: np.ndarray, direction: np.ndarray | None):
+    """(shrink, direction) after a kept step: each point's trust region over delta (N, F) and the
+    direction its x moved (-1, 0, 1; 0: by less than SETTLED of its trust region ``region``), from
+    the step's relative moves ``moved`` (N, F). A point moved back against the last kept step's
+    direction has its trust region multiplied by REVERSAL; one moved on the same way has it doubled,
+    up to delta's."""
+    now = np.sign(moved) * (np.abs(moved) > SETTLED * region)
+    if direction is not None:
+        turn = now * direction
+        shrink = np.where(turn < 0, REVERSAL * shrink, np.where(turn > 0, np.minimum(2.0 * shrink, 1.0), shrink))
+    return shrink, now
 
 
 def _worse(model: Model, a: tuple, b: tuple) -> bool:

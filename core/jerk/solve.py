@@ -217,11 +217,11 @@ class Run:
         return np.concatenate([x, acc])
 
     def solve(self, m: Model, z0: np.ndarray, margins=None, iterations=scp.MAX_ITERATIONS, delta=scp.DELTA0,
-              tolerance=scp.TOLERANCE, reserve: float = 0.0):
+              tolerance=scp.TOLERANCE, reserve: float = 0.0, move_limits: bool = True):
         """scp.solve on ``m`` within the run's deadline less ``reserve`` seconds (kept for later steps)."""
         margins = margins or initial_margins(m.N)
         deadline = self.deadline.before(reserve) if self.deadline is not None else None
-        out = scp.solve(m, z0, margins, iterations, delta, tolerance, deadline=deadline)
+        out = scp.solve(m, z0, margins, iterations, delta, tolerance, deadline=deadline, move_limits=move_limits)
         self.solves.append((m.N + 1, out.duration))
         self.lp_seconds += out.lp_seconds
         self.lp_iterations += out.lps
@@ -316,7 +316,10 @@ def time_optimal_jerk(
     z0 = _first_iterate(run, pilot, bound, deadline, start_path_velocity, end_path_velocity)
     run.lp_seconds += time.perf_counter() - t0
     run.lp_iterations += 1
-    sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS, tolerance=PILOT_TOLERANCE)
+    # The pilot keeps one trust region for every point: with move limits its answer moved (on the bench's
+    # 200-waypoint blended path at 50 rad/s^3, 15.30 -> 15.11 s), and so did every grid it times; with
+    # gridpoints 2399 there, the coarse and fine solves on those grids ended in infeasible LPs (17.37 s)
+    sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS, tolerance=PILOT_TOLERANCE, move_limits=False)
     per_lp = LpCost(run.lp_seconds / max(run.lp_iterations, 1), pilot.N)
     t_pilot = pilot.node_times(sol.z)
     family = grids.Family(pilot.r, t_pilot, run.nodes, run.breaks, run.ramps)  # the grids on the pilot's timing

@@ -744,6 +744,39 @@ def test_a_200_waypoint_path_on_a_callers_grid_answers_near_its_default_grids_an
     assert result.minimum_time < result.trajectory.duration <= 13.4268 * 1.01
 
 
+def test_the_benchs_200_waypoint_blended_path_converges_on_its_default_grid(panda):
+    """The bench's hardest row (200-waypoint blended planner path, seed 0, jerk 50 rad/s^3) on its
+    default grid, without a budget. With one trust region common to every point the solves' kept
+    steps alternated about optima that are no vertex of the LP (the fine solve's true infeasibility
+    0.108 / 0.202 for 38 LPs at trust region 0.2, in the service's budget) and the answer was not
+    converged (13.3641 s, in 6.5 s); with each point's own trust region (scp.adapted_move_limits) it
+    converges (13.3598 s, in 5.5 s). With the compiled passes, as the test above."""
+    waypoints = polyline(200, panda.position_lower, panda.position_upper, seed=0).round(6)  # the bench's body
+    path = planner_path(waypoints, None, "blended", None, panda.joint_names, panda).path
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    result = time_optimal_jerk(path, limits, panda)
+    assert result.converged and result.estimated_excess <= 1e-2
+    assert result.check.feasible and result.check.max_ratio["position_jump"] <= 1.0
+    assert result.minimum_time < result.trajectory.duration <= 13.40
+
+
+def test_adapted_move_limits_halve_a_reversed_points_trust_region_and_restore_a_steady_ones():
+    """scp.adapted_move_limits, per point: moved back against the last kept step (by more than SETTLED of
+    its trust region), its trust region halves; moved on the same way, it doubles, up to delta's;
+    a move under SETTLED of its trust region has no direction and leaves it as it was."""
+    from core.jerk import scp
+
+    shrink = np.array([[1.0, 0.5, 0.5, 0.25, 0.5]])
+    region = 0.2 * shrink
+    direction = np.array([[1.0, 1.0, 1.0, 1.0, 0.0]])
+    moved = np.array([[0.1, -0.1, 0.01, 0.1, -0.1]])
+    shrink, now = scp.adapted_move_limits(moved, region, shrink, direction)
+    np.testing.assert_array_equal(now, [[1, -1, 0, 1, -1]])
+    np.testing.assert_array_equal(shrink, [[1.0, 0.25, 0.5, 0.5, 0.5]])
+    first, _ = scp.adapted_move_limits(moved, region, np.ones((1, 5)), None)  # a first step: nothing to compare with
+    np.testing.assert_array_equal(first, np.ones((1, 5)))
+
+
 def spoil_solve(monkeypatch, nth: int, outcome: str) -> list[int]:
     """Run.solve with its ``nth`` call raising SolverFailed (``outcome`` "failed") or returning
     unconverged ("not converged"); the stage counts of every call, in order."""
