@@ -26,7 +26,7 @@ its x back against the last kept step's direction multiplies it by ``REVERSAL``,
 on the same way doubles it, up to 1. An LP's answer is a vertex, and where the optimum is none the
 iterates alternate about it: on the bench's 200-waypoint blended path at 50 rad/s^3 the fine
 solve's kept steps alternated true infeasibility 0.108 / 0.202 for 38 LPs at trust region 0.2 and
-ended unconverged; with move limits it converged in 13. An infeasible LP with factors under 1 is
+ended unconverged; with move limits it converged in 31. An infeasible LP with factors under 1 is
 solved again with all of them 1 (the common trust region holds the smaller ones). A start outside
 the linear rows (a round's tighter margins) is restored by the first step, kept without the test;
 where the first LP of a warm start (trust region under ``DELTA0``) is infeasible, it is solved
