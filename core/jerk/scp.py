@@ -21,20 +21,23 @@ and the current one) is better in both, and, when the time decides the step (h s
 predicted time gain), when it gives at least ``ACCEPT`` of that gain. A rejected step quarters the
 trust region; a kept step at its edge that achieved ``EXPAND`` of the predicted merit decrease
 doubles it. Each point's trust region delta_p is delta times the point's own factor
-(``adapted_move_limits``, the adaptive move limits of SLP in structural optimisation): a kept step that moves
-its x back against the last kept step's direction multiplies it by ``REVERSAL``, one that moves it
-on the same way doubles it, up to 1. An LP's answer is a vertex, and where the optimum is none the
-iterates alternate about it: on the bench's 200-waypoint blended path at 50 rad/s^3 the fine
-solve's kept steps alternated true infeasibility 0.108 / 0.202 for 38 LPs at trust region 0.2 and
-ended unconverged; with move limits it converged in 31. An infeasible LP with factors under 1 is
-solved again with all of them 1 (the common trust region holds the smaller ones). A start outside
-the linear rows (a round's tighter margins) is restored by the first step, kept without the test;
-where the first LP of a warm start (trust region under ``DELTA0``) is infeasible, it is solved
-again within ``DELTA0``, and where an LP is still infeasible the iteration restarts from
-``start``, once (under that trust region's bound; its own infeasibility now bounds
-the steps' ``h_max``); a restart that ends unconverged and worse than the iterate it left (more
-stages it cannot time, then infeasible where that was feasible, then slower or more infeasible; an
-iterate outside the linear rows is infeasible) answers that iterate. The iteration stops,
+(``adapted_move_limits``, the adaptive move limits of SLP in structural optimisation): a kept step
+that moves its x back against the last kept step's direction (by more than ``SETTLED`` of its trust
+region each time; a smaller move has no direction) multiplies the factor by ``REVERSAL``, one that
+moves it on the same way doubles it, up to 1 (steps that restore the rows or polish leave factors
+and directions as they were; the trust region's expansion reads the largest move against delta). An
+LP's answer is a vertex, and where the optimum is none the iterates alternate about it: on the
+bench's 200-waypoint blended path at 50 rad/s^3 the fine solve's kept steps alternated true
+infeasibility 0.108 / 0.202 for 38 LPs at trust region 0.2 and ended unconverged; with move limits
+it converged in 31. An infeasible LP with factors under 1 is solved again with all of them 1 (the
+common trust region holds the smaller ones). A start outside the linear rows (a round's tighter
+margins) is restored by the first step, kept without the test; where the first LP of a warm start
+(trust region under ``DELTA0``) is infeasible, it is solved again within ``DELTA0``, and where an LP
+is still infeasible the iteration restarts from ``start``, once (under the common trust region's
+bound; its own infeasibility now bounds the steps' ``h_max``); a restart that ends unconverged and
+worse than the iterate it left (more stages it cannot time, then infeasible where that was
+feasible, then slower or more infeasible; an iterate outside the linear rows is infeasible)
+answers that iterate. The iteration stops,
 converged, with the jerk within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and every
 stage one the trajectory can time (``Model.unreachable``: the LP does not model it, so an iterate
 that keeps such a stage runs to the end of its budget, not converged), when the LP predicts less
@@ -90,7 +93,7 @@ DELTA_CHECK = 0.05  # convergence at a smaller trust region asks a proportionall
 POLISH = 4  # LPs past the iteration budget that only restore the stage relations (a trajectory without jumps)
 POLISH_DELTA = 1e-3  # their trust region
 STALL_STEPS = 4  # kept iterates whose times within tolerance of each other (feasible) are convergence
-REVERSAL = 0.5  # a point whose x a kept step moves back against the last one's direction: its trust region x this
+REVERSAL = 0.5  # a point whose x a kept step moves back against the last one's direction: its factor times this
 SETTLED = 0.25  # of a point's trust region: a move of its x smaller than this has no direction
 X_REFERENCE = 1e-9  # of the largest x: a point slower than this may still grow by delta of it
 
@@ -249,7 +252,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             out.lps += 1
 
     polishing = restarted = False
-    shrink = np.ones((N, FRACTIONS.size))  # each point's trust region over delta (``adapted_move_limits``)
+    factor = np.ones((N, FRACTIONS.size))  # each point's trust region over delta (``adapted_move_limits``)
     direction = None  # each point's direction of motion in the last kept step
     before = None  # the iterate a restart left
     while delta >= DELTA_MIN:
@@ -259,7 +262,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             polishing, delta = True, min(delta, POLISH_DELTA)
         xp = model.point_x(z)
         ref = np.maximum(xp, X_REFERENCE * max(float(xp.max()), 1e-300))
-        region = delta * shrink  # each point's trust region, relative on its x
+        region = delta * factor  # each point's trust region, relative on its x
         upper = ref * (1.0 + region)
         G_eq, b_eq = model.equalities_linearised(z)
         A, lb, ub = model.rows(upper, margins, x_lower=np.maximum(xp, 0.0) / (1.0 + region))
@@ -288,10 +291,10 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             if out.lps == 1 and len(out.durations) == 1 and delta <= 4 * DELTA_MIN:
                 raise _failed(exc) from None
             logger.debug("scp %d: delta %.3g, the LP failed (%s)", out.lps, delta, exc.status)
-            if exc.status == "Infeasible" and shrink.min() < 1.0:
+            if exc.status == "Infeasible" and factor.min() < 1.0:
                 # within the common trust region, which holds every smaller one (on a 200-waypoint coarse grid the
                 # reduced ones left no room to restore the stage relations, and the solve ended unconverged)
-                shrink, direction = np.ones_like(shrink), None
+                factor, direction = np.ones_like(factor), None
                 continue
             if exc.status == "Infeasible" and out.lps == 1 and delta < DELTA0:
                 # no point within a warm start's small trust region of z0 meets the rows; the first trust
@@ -303,11 +306,11 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             if not restarted:  # no point near z_k meets the hard rows (an interpolated start): from ``start``
                 restarted = True
                 before = (z, T, V, restoring)  # the steps' progress (or the start), should the restart end worse
-                z = start(model, upper, margins, deadline=deadline)
+                z = start(model, ref * (1.0 + delta), margins, deadline=deadline)  # (the common trust region's bound)
                 T, V = model.duration(z), model.violation(z, margins)
                 h_max = max(10.0 * float(V.sum() + model.residuals(z).sum()), H_MAX)  # of the new start
                 filter_.clear()
-                shrink, direction = np.ones_like(shrink), None
+                factor, direction = np.ones_like(factor), None
                 out.durations.append(T)
                 continue
             if exc.status == "Infeasible":
@@ -343,8 +346,8 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         if ok or (restoring and np.isfinite(T_new) and model.unreachable(z_new) <= model.unreachable(z)):
             moved = (model.point_x(z_new) - xp) / ref
             step = float(np.max(np.abs(moved)))
-            if move_limits and not (restoring or polishing):
-                shrink, direction = adapted_move_limits(moved, region, shrink, direction)
+            if move_limits and not (restoring or polishing):  # (those steps leave the factors and directions)
+                factor, direction = adapted_move_limits(moved, region, factor, direction)
             if not f_type:
                 filter_.append((T, h))
             T_old, (z, T, V) = T, (z_new, T_new, V_new)
@@ -370,17 +373,18 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
     return out
 
 
-def adapted_move_limits(moved: np.ndarray, region: np.ndarray, shrink: np.ndarray, direction: np.ndarray | None):
-    """(shrink, direction) after a kept step: each point's trust region over delta (N, F) and the
+def adapted_move_limits(moved: np.ndarray, region: np.ndarray, factor: np.ndarray,
+                        direction: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(factor, direction) after a kept step: each point's trust region over delta (N, F) and the
     direction its x moved (-1, 0, 1; 0: by less than SETTLED of its trust region ``region``), from
-    the step's relative moves ``moved`` (N, F). A point moved back against the last kept step's
-    direction has its trust region multiplied by REVERSAL; one moved on the same way has it doubled,
-    up to delta's."""
+    the step's relative moves ``moved`` (N, F) and the last ``factor`` and ``direction`` (None: no
+    step before). A point moved back against the last direction has its factor multiplied by
+    REVERSAL; one moved on the same way has it doubled, up to 1."""
     now = np.sign(moved) * (np.abs(moved) > SETTLED * region)
     if direction is not None:
         turn = now * direction
-        shrink = np.where(turn < 0, REVERSAL * shrink, np.where(turn > 0, np.minimum(2.0 * shrink, 1.0), shrink))
-    return shrink, now
+        factor = np.where(turn < 0, REVERSAL * factor, np.where(turn > 0, np.minimum(2.0 * factor, 1.0), factor))
+    return factor, now
 
 
 def _worse(model: Model, a: tuple, b: tuple) -> bool:

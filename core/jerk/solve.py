@@ -316,9 +316,10 @@ def time_optimal_jerk(
     z0 = _first_iterate(run, pilot, bound, deadline, start_path_velocity, end_path_velocity)
     run.lp_seconds += time.perf_counter() - t0
     run.lp_iterations += 1
-    # The pilot keeps one trust region for every point: with move limits its answer moved (on the bench's
-    # 200-waypoint blended path at 50 rad/s^3, 15.30 -> 15.11 s), and so did every grid it times; with
-    # gridpoints 2399 there, the coarse and fine solves on those grids ended in infeasible LPs (17.37 s)
+    # The pilot keeps one trust region for every point (scp's move limits): with them, on the bench's
+    # 200-waypoint blended path at 50 rad/s^3 with gridpoints 2399, the coarse and fine solves on the grids
+    # it timed ended in infeasible LPs and the answer was 17.37 s (13.34 s without; its own answer moved
+    # from 15.30 to 15.11 s, and every grid with it)
     sol = run.solve(pilot, z0, iterations=PILOT_ITERATIONS, tolerance=PILOT_TOLERANCE, move_limits=False)
     per_lp = LpCost(run.lp_seconds / max(run.lp_iterations, 1), pilot.N)
     t_pilot = pilot.node_times(sol.z)

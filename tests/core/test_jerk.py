@@ -20,7 +20,7 @@ from core import pipeline, robots, topp, verify
 from core.budget import Deadline
 from core.errors import BudgetExceeded, Infeasible, OutOfTime, SolverFailed
 from core.jerk import grid as grids
-from core.jerk import time_optimal_jerk
+from core.jerk import scp, time_optimal_jerk
 from core.jerk.solve import (
     COARSE_LPS,
     CONVERGED,
@@ -518,7 +518,6 @@ def test_a_lazy_relaxation_that_is_unbounded_is_solved_whole():
 def coarse_and_fine(panda):
     """A 6-waypoint blended Panda path's Run, its coarse and fine models (a Family on TOPP-RA's
     timing) and the coarse grid's solution."""
-    from core.jerk import scp
     from core.jerk.solve import MARGINS
 
     path = JointPath(polyline(6, panda.position_lower, panda.position_upper, seed=2), interpolation="blended")
@@ -563,7 +562,6 @@ def test_a_restart_that_ends_worse_than_the_kept_steps_gives_them_back(coarse_an
     x 5% high (too fast) is restored by the first LP; the second LP, and the first after the
     restart, are made infeasible, so the restart ends on ``start``'s jerk-free iterate."""
     from core.jerk import lp as jerk_lp
-    from core.jerk import scp
     from core.jerk.solve import MARGINS
 
     run, coarse, fine, z = coarse_and_fine
@@ -600,7 +598,6 @@ def test_a_restart_from_a_start_within_the_rows_that_ends_worse_gives_the_start_
     steps were all rejected answered ``start``'s iterate, far more infeasible than its own start).
     Here the first, second and fourth LPs are made infeasible (the third is ``start``'s own)."""
     from core.jerk import lp as jerk_lp
-    from core.jerk import scp
     from core.jerk.solve import MARGINS
 
     run, coarse, fine, z = coarse_and_fine
@@ -764,15 +761,13 @@ def test_adapted_move_limits_halve_a_reversed_points_trust_region_and_restore_a_
     """scp.adapted_move_limits, per point: moved back against the last kept step (by more than SETTLED of
     its trust region), its trust region halves; moved on the same way, it doubles, up to delta's;
     a move under SETTLED of its trust region has no direction and leaves it as it was."""
-    from core.jerk import scp
-
-    shrink = np.array([[1.0, 0.5, 0.5, 0.25, 0.5]])
-    region = 0.2 * shrink
+    factor = np.array([[1.0, 0.5, 0.5, 0.25, 0.5]])
+    region = 0.2 * factor
     direction = np.array([[1.0, 1.0, 1.0, 1.0, 0.0]])
     moved = np.array([[0.1, -0.1, 0.01, 0.1, -0.1]])
-    shrink, now = scp.adapted_move_limits(moved, region, shrink, direction)
+    factor, now = scp.adapted_move_limits(moved, region, factor, direction)
     np.testing.assert_array_equal(now, [[1, -1, 0, 1, -1]])
-    np.testing.assert_array_equal(shrink, [[1.0, 0.25, 0.5, 0.5, 0.5]])
+    np.testing.assert_array_equal(factor, [[1.0, 0.25, 0.5, 0.5, 0.5]])
     first, _ = scp.adapted_move_limits(moved, region, np.ones((1, 5)), None)  # a first step: nothing to compare with
     np.testing.assert_array_equal(first, np.ones((1, 5)))
 
@@ -908,7 +903,6 @@ def test_the_sequential_lp_stops_at_its_deadline(panda):
     and none left is the BudgetExceeded at gridpoints the prediction raises (before: each LP could
     run to HiGHS's own 20 s inside a 10 s request). A 600-stage grid of a blended planner path: its
     LPs take ~0.5 s each, 40 of them unbounded."""
-    from core.jerk import scp
     from core.jerk.model import FRACTIONS, Model
     from core.jerk.solve import MARGINS
 
