@@ -29,7 +29,7 @@ and directions as they were; the trust region's expansion reads the largest move
 LP's answer is a vertex, and where the optimum is none the iterates alternate about it: on the
 bench's 200-waypoint blended path at 50 rad/s^3 the fine solve's kept steps alternated true
 infeasibility 0.108 / 0.202 for 38 LPs at trust region 0.2 and ended unconverged; with move limits
-it converged in 31. An infeasible LP with factors under 1 is solved again with all of them 1 (the
+it converged in 32. An infeasible LP with factors under 1 is solved again with all of them 1 (the
 common trust region holds the smaller ones); a convergence test (below) passed with factors under 1
 is taken again with all of them 1 (on 30 200-waypoint requests one more converged, in 5% more LPs).
 A start outside the linear rows (a round's tighter margins) is restored by the first step, kept
