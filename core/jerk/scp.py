@@ -29,26 +29,27 @@ and directions as they were; the trust region's expansion reads the largest move
 LP's answer is a vertex, and where the optimum is none the iterates alternate about it: on the
 bench's 200-waypoint blended path at 50 rad/s^3 the fine solve's kept steps alternated true
 infeasibility 0.108 / 0.202 for 38 LPs at trust region 0.2 and ended unconverged; with move limits
-it converged in 32. An infeasible LP with factors under 1 is solved again with all of them 1 (the
-common trust region holds the smaller ones); a convergence test (below) passed with factors under 1
-is taken again with all of them 1 (on 30 200-waypoint requests one more converged, in 5% more LPs).
-A start outside the linear rows (a round's tighter margins) is restored by the first step, kept
-without the test; where the first LP of a warm start (trust region under ``DELTA0``) is infeasible,
-it is solved again within ``DELTA0``, and where an LP is still infeasible the iteration restarts
-from ``start``, once (under the common trust region's bound; its own infeasibility now bounds the
-steps' ``h_max``); a restart that ends unconverged and worse than the iterate it left (more stages
-it cannot time, then infeasible where that was feasible, then slower or more infeasible; an iterate
-outside the linear rows is infeasible) answers that iterate. The iteration stops, converged, with
-the jerk within ``VIOLATION``, the stage relations within ``CONSISTENCY`` and every stage one the
-trajectory can time (``Model.unreachable``: the LP does not model it, so an iterate that keeps such
-a stage runs to the end of its budget, not converged), when the LP predicts less than ``TOLERANCE``
-of T (scaled down with a trust region under ``DELTA_CHECK``) or when the last ``STALL_STEPS`` kept
-iterates' times are within ``TOLERANCE`` of T (an LP sees a gain in proportion to its trust region
-where the optimum is no vertex of it, so the first test alone can take many small steps); when the
-trust region falls under ``DELTA_MIN``, at an infeasible LP after the restart (the LP's rows at z_k
-do not depend on the trust region, whose feasible sets are nested: every smaller one is infeasible
-too), or after the iteration budget (then up to ``POLISH`` LPs in a small trust region restore the
-stage relations, so that the trajectory of the answer has no jumps).
+it converged in 31. An infeasible LP with factors under 1 is solved again with all of them 1 (the
+common trust region holds the smaller ones), and so is one whose predicted gain is convergence
+(below), but for the last LP of the budget: the gain within the common trust region decides (on 30
+200-waypoint requests 21 converged, 20 without it). A start outside the linear rows (a round's
+tighter margins) is restored by the first step, kept without the test; where the first LP of a warm
+start (trust region under ``DELTA0``) is infeasible, it is solved again within ``DELTA0``, and where
+an LP is still infeasible the iteration restarts from ``start``, once (under the common trust
+region's bound; its own infeasibility now bounds the steps' ``h_max``); a restart that ends
+unconverged and worse than the iterate it left (more stages it cannot time, then infeasible where
+that was feasible, then slower or more infeasible; an iterate outside the linear rows is infeasible)
+answers that iterate. The iteration stops, converged, with the jerk within ``VIOLATION``, the stage
+relations within ``CONSISTENCY`` and every stage one the trajectory can time (``Model.unreachable``:
+the LP does not model it, so an iterate that keeps such a stage runs to the end of its budget, not
+converged), when the LP predicts less than ``TOLERANCE`` of T (scaled down with a trust region under
+``DELTA_CHECK``) or when the last ``STALL_STEPS`` kept iterates' times are within ``TOLERANCE`` of T
+(an LP sees a gain in proportion to its trust region where the optimum is no vertex of it, so the
+first test alone can take many small steps); when the trust region falls under ``DELTA_MIN``, at an
+infeasible LP after the restart (the LP's rows at z_k do not depend on the trust region, whose
+feasible sets are nested: every smaller one is infeasible too), or after the iteration budget (then
+up to ``POLISH`` LPs in a small trust region restore the stage relations, so that the trajectory of
+the answer has no jumps).
 
 (Freezing v and 1 / h at an iterate or a bound instead, as this module did before, drops their
 gradients: the LP then models the jerk to first order wrong, its iterates alternated (a 60-waypoint
@@ -326,7 +327,7 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         predicted = predicted_time + mu * float(V.sum() + E.sum() - np.maximum(y[nz:], 0.0).sum())
         small = predicted_time <= tolerance * T * min(1.0, delta / DELTA_CHECK)
         if not restoring and V.max() <= VIOLATION and E.max() <= CONSISTENCY and small and not model.unreachable(z):
-            if factor.min() < 1.0:  # convergence is read within the common trust region
+            if factor.min() < 1.0 and out.lps < iterations:  # the gain within the common trust region decides
                 factor, direction = np.ones_like(factor), None
                 continue
             out.converged = True  # no step of the LP's trust region improves the time by TOLERANCE
@@ -359,10 +360,8 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
             last = out.durations[-STALL_STEPS:]
             if (not polishing and len(out.durations) > STALL_STEPS and max(last) - min(last) <= tolerance * T
                     and V.max() <= VIOLATION and model.residuals(z).max() <= CONSISTENCY and not model.unreachable(z)):
-                if factor.min() == 1.0:
-                    out.converged = True  # the time has stopped moving, the iterate is feasible
-                    break
-                factor, direction = np.ones_like(factor), None  # (as above: read again within the common one)
+                out.converged = True  # the time has stopped moving, the iterate is feasible
+                break
             out.durations.append(T)
             ratio = ((T_old - T) + mu * (h - h_new)) / predicted if predicted > 0 else 0.0
             if step > 0.5 * delta and ratio > EXPAND:
