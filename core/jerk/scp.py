@@ -343,9 +343,9 @@ def solve(model: Model, z0: np.ndarray, margins: dict[str, np.ndarray], iteratio
         if polishing:  # Newton steps on the stage relations within a small trust region
             ok = bool(np.isfinite(T_new) and model.residuals(z_new).max() < E.max() and T_new <= T * (1 + 1e-3)
                       and V_new.max() <= max(V.max(), VIOLATION))
-        if ok and model.unreachable(z_new) > model.unreachable(z):  # a stage the trajectory cannot time
-            ok = False
-        kept = ok or (restoring and np.isfinite(T_new) and model.unreachable(z_new) <= model.unreachable(z))
+        untimeable = model.unreachable(z_new) > model.unreachable(z)  # more stages the trajectory cannot time
+        ok = ok and not untimeable
+        kept = ok or (restoring and np.isfinite(T_new) and not untimeable)
         logger.debug("scp %d: delta %.3g predicted %.3g (time %.3g) T %.7g h %.3g -> %.7g h %.3g %s%s", out.lps, delta,
                      predicted, predicted_time, T, h, T_new, h_new, "kept" if kept else "rejected",
                      " restoring" if restoring else "")

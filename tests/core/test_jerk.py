@@ -20,12 +20,14 @@ from core import pipeline, robots, topp, verify
 from core.budget import Deadline
 from core.errors import BudgetExceeded, Infeasible, OutOfTime, SolverFailed
 from core.jerk import grid as grids
+from core.jerk import lp as jerk_lp
 from core.jerk import scp, time_optimal_jerk
 from core.jerk.solve import (
     COARSE_LPS,
     CONVERGED,
     FINE_LPS,
     LP_GROWTH,
+    MARGINS,
     PILOT_STAGES,
     REFINE_AT,
     GridAdvice,
@@ -518,7 +520,6 @@ def test_a_lazy_relaxation_that_is_unbounded_is_solved_whole():
 def coarse_and_fine(panda):
     """A 6-waypoint blended Panda path's Run, its coarse and fine models (a Family on TOPP-RA's
     timing) and the coarse grid's solution."""
-    from core.jerk.solve import MARGINS
 
     path = JointPath(polyline(6, panda.position_lower, panda.position_upper, seed=2), interpolation="blended")
     limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
@@ -561,8 +562,6 @@ def test_a_restart_that_ends_worse_than_the_kept_steps_gives_them_back(coarse_an
     grids timed by it gave a 200 of 24.4 s (``gridpoints`` 2399, below). Here a carried start with
     x 5% high (too fast) is restored by the first LP; the second LP, and the first after the
     restart, are made infeasible, so the restart ends on ``start``'s jerk-free iterate."""
-    from core.jerk import lp as jerk_lp
-    from core.jerk.solve import MARGINS
 
     run, coarse, fine, z = coarse_and_fine
     start = run.carried(coarse, z, fine)
@@ -597,8 +596,6 @@ def test_a_restart_from_a_start_within_the_rows_that_ends_worse_gives_the_start_
     ``start``; ending worse than that start, it answers the start (a review's find: a round whose
     steps were all rejected answered ``start``'s iterate, far more infeasible than its own start).
     Here the first, second and fourth LPs are made infeasible (the third is ``start``'s own)."""
-    from core.jerk import lp as jerk_lp
-    from core.jerk.solve import MARGINS
 
     run, coarse, fine, z = coarse_and_fine
     carried = run.carried(coarse, z, fine)
@@ -719,8 +716,18 @@ def test_a_fine_answer_with_a_stage_it_cannot_time_gives_way_to_the_coarse_one(m
     assert result.trajectory.duration >= line_optimum(limits) * (1 - 1e-6)
 
 
+@pytest.fixture(scope="module")
+def hardest_bench_path(panda):
+    """(path, limits) of the jerk bench's hardest row: its 200-waypoint blended Panda body (seed 0),
+    as the service builds the path, at 3 rad/s^2 and 50 rad/s^3."""
+    waypoints = polyline(200, panda.position_lower, panda.position_upper, seed=0).round(6)  # the bench's body
+    path = planner_path(waypoints, None, "blended", None, panda.joint_names, panda).path  # and the service's path
+    return path, Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+
+
 @pytest.mark.parametrize("stages", [1300, 2398])
-def test_a_200_waypoint_path_on_a_callers_grid_answers_near_its_default_grids_answer(panda, stages):
+def test_a_200_waypoint_path_on_a_callers_grid_answers_near_its_default_grids_answer(panda, hardest_bench_path,
+                                                                                     stages):
     """A 200-waypoint blended planner path (the bench's, seed 0, jerk 50 rad/s^3) on a caller's
     grid. On 1300 stages the fine solve's start, the coarse motion carried to the fine grid, is
     infeasible within the warm start's trust region (0.1) and feasible within the first one (0.5):
@@ -732,25 +739,21 @@ def test_a_200_waypoint_path_on_a_callers_grid_answers_near_its_default_grids_an
     coarse answer made it 24.4 s (now the pilot answers 15.30 s, and the coarse and fine solves
     converge, 13.34 s). Without a budget, ~6 s each; with the compiled passes (core.topp.stagewise,
     as the install builds them: toppra's solver wrapper gives other pilot timings)."""
-    waypoints = polyline(200, panda.position_lower, panda.position_upper, seed=0).round(6)  # the bench's body
-    path = planner_path(waypoints, None, "blended", None, panda.joint_names, panda).path  # and the service's path
-    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    path, limits = hardest_bench_path
     result = time_optimal_jerk(path, limits, panda, stages=stages)
     assert result.check.feasible and result.check.max_ratio["position_jump"] <= 1.0
     # the default grid's answer at c965aa9 (1332 stages): 13.4268 s; the coarse grid's on 1300: 13.68 s
     assert result.minimum_time < result.trajectory.duration <= 13.4268 * 1.01
 
 
-def test_the_benchs_200_waypoint_blended_path_converges_on_its_default_grid(panda):
+def test_the_benchs_200_waypoint_blended_path_converges_on_its_default_grid(panda, hardest_bench_path):
     """The bench's hardest row (200-waypoint blended planner path, seed 0, jerk 50 rad/s^3) on its
     default grid, without a budget. With one trust region common to every point the solves' kept
     steps alternated about optima that are no vertex of the LP (the fine solve's true infeasibility
     0.108 / 0.202 for 38 LPs at trust region 0.2, in the service's budget) and the answer was not
     converged (13.3641 s, in 6.5 s); with each point's own trust region (scp.adapted_move_limits) it
     converges (13.3598 s, in 5.5 s). With the compiled passes, as the test above."""
-    waypoints = polyline(200, panda.position_lower, panda.position_upper, seed=0).round(6)  # the bench's body
-    path = planner_path(waypoints, None, "blended", None, panda.joint_names, panda).path
-    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
+    path, limits = hardest_bench_path
     result = time_optimal_jerk(path, limits, panda)
     assert result.converged and result.estimated_excess <= 1e-2
     assert result.check.feasible and result.check.max_ratio["position_jump"] <= 1.0
@@ -904,7 +907,6 @@ def test_the_sequential_lp_stops_at_its_deadline(panda):
     run to HiGHS's own 20 s inside a 10 s request). A 600-stage grid of a blended planner path: its
     LPs take ~0.5 s each, 40 of them unbounded."""
     from core.jerk.model import FRACTIONS, Model
-    from core.jerk.solve import MARGINS
 
     path = JointPath(polyline(20, panda.position_lower, panda.position_upper, seed=1), interpolation="blended")
     limits = Limits.for_robot(panda, panda.dof, panda.joint_names, acceleration=3.0, jerk=50.0)
