@@ -28,6 +28,7 @@ import signal
 import threading
 import time
 import traceback
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -237,24 +238,39 @@ class _Worker:
             pass
 
 
+_reaper_locks: weakref.WeakKeyDictionary[BaseProcess, threading.Lock] = weakref.WeakKeyDictionary()
+_reaper_locks_guard = threading.Lock()
+
+
+def _reaper_lock(process: BaseProcess) -> threading.Lock:
+    """The lock every thread holds while it joins, stops or closes ``process``. Two threads reaping one
+    child race in waitpid: the loser sees no exit status while the child is gone, takes a dead worker for
+    one that survived SIGKILL, and may find the process object closed under it. (The pool's close()
+    and a replacement's start-up stop the same fresh worker.)"""
+    with _reaper_locks_guard:
+        lock = _reaper_locks.get(process)
+        if lock is None:
+            lock = _reaper_locks[process] = threading.Lock()
+        return lock
+
+
 def _stop_process(process: BaseProcess, grace: float) -> None:
     """Blocking: terminate, then kill if needed, and reap the process."""
-    try:
-        if process.exitcode is None:
-            process.terminate()
-            process.join(grace)
-        if process.exitcode is None:
-            process.kill()
-            process.join(5.0)
-    except ValueError:
-        return  # already closed
-    if process.exitcode is None:
-        logger.error("worker pid %s did not die after SIGKILL", process.pid)
-        return
-    try:
-        process.close()
-    except (ValueError, AttributeError):  # closed meanwhile by another reaper (close() is not idempotent)
-        pass
+    with _reaper_lock(process):
+        try:
+            pid = process.pid
+            if process.exitcode is None:
+                process.terminate()
+                process.join(grace)
+            if process.exitcode is None:
+                process.kill()
+                process.join(5.0)
+            if process.exitcode is None:
+                logger.error("worker pid %s did not die after SIGKILL", pid)
+                return
+            process.close()
+        except ValueError:
+            return  # already reaped and closed by another owner
 
 
 def _reap(worker: _Worker, grace: float) -> None:
@@ -263,11 +279,12 @@ def _reap(worker: _Worker, grace: float) -> None:
 
 
 def _join_exitcode(process: BaseProcess, timeout: float) -> int | None:
-    try:
-        process.join(timeout)
-        return process.exitcode
-    except ValueError:  # closed concurrently by close()
-        return None
+    with _reaper_lock(process):
+        try:
+            process.join(timeout)
+            return process.exitcode
+        except ValueError:  # already reaped and closed by close()
+            return None
 
 
 def _stop_all(processes: list[tuple[BaseProcess, Connection | None]], grace: float) -> None:
@@ -281,10 +298,7 @@ def _stop_all(processes: list[tuple[BaseProcess, Connection | None]], grace: flo
             pass
     deadline = time.monotonic() + grace
     for process, _ in processes:
-        try:
-            process.join(max(0.0, deadline - time.monotonic()))
-        except (AssertionError, ValueError):
-            continue  # never started or already closed
+        _join_exitcode(process, max(0.0, deadline - time.monotonic()))
     for process, _ in processes:
         _stop_process(process, 0.5)
 
@@ -743,9 +757,8 @@ class WorkerPool:
         try:
             status, value = conn.recv()
         except (EOFError, OSError):
-            worker.process.join(1.0)
             raise PoolError(
-                f"worker exited during startup (exitcode {worker.process.exitcode})"
+                f"worker exited during startup (exitcode {_join_exitcode(worker.process, 1.0)})"
             ) from None
         if status == "init_error":
             raise PoolError(f"worker initializer failed: {value!r}") from value
