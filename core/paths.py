@@ -23,8 +23,9 @@ q''' of a cubic spline is piecewise constant and jumps at the knots.
   waypoints at chord-length knots are passed without one.
 
 - ``blended``: straight segments between the waypoints, with a C2 blend at every corner (a turn of
-  the polyline above ``BLEND_TURN`` rad) that stays within ``path_tolerance`` (rad, Euclidean
-  joint-space distance) of the polyline; see "Blends" below. ``knots`` are refused: the path
+  the polyline above ``BLEND_TURN`` rad) that passes within ``path_tolerance`` (rad, Euclidean
+  joint-space distance) of the corner's waypoint, and so stays within it of the polyline; see
+  "Blends" below. ``knots`` are refused: the path
   parameter is the polyline's chord length. No corners: the path is C2 everywhere.
 
 Corners: ``corners`` names interior waypoints (indices) where the path is only C0. The path is then
@@ -49,18 +50,20 @@ the one polynomial of degree <= 5 that matches q, q' and q'' = 0 of the lines at
 is C2, q''' is finite (it steps at the blend's ends, to +-1.5 (u_out - u_in) / d_k^2), |q'| = 1 on
 the lines and >= cos(theta_k / 2) in a blend. q'' = 6 tau (1 - tau) (u_out - u_in) / (2 d_k) rises
 from and returns to 0 (a circular arc, TOTG's blend, steps q'' at its ends: infinite joint jerk).
-The blend is symmetric about its middle q(d_k), at s_k, which is the path point nearest W_k (so
-``waypoint_s`` = ``knots``). Its distance from the incoming segment is 2 d_k g(tau) sin(theta_k),
-g = tau^3 - tau^4 / 2, increasing up to the middle, and mirrored from the outgoing one: the blend is
-at most ``BLEND_DEVIATION`` d_k sin(theta_k) = (3/16) d_k sin(theta_k) from the polyline, at its
-middle, linear in d_k for a given turn. So
+The blend is symmetric about its middle q(d_k) = W_k + (3/16) d_k (u_out - u_in), at s_k, which is
+the path point nearest W_k (so ``waypoint_s`` = ``knots``), ``BLEND_MISS`` d_k sin(theta_k / 2) =
+(3/8) d_k sin(theta_k / 2) from it. Its distance from the incoming segment is
+2 d_k g(tau) sin(theta_k), g = tau^3 - tau^4 / 2, increasing up to the middle, and mirrored from
+the outgoing one: at most (3/16) d_k sin(theta_k), the miss times cos(theta_k / 2). So
 
-    d_k = min(path_tolerance / (BLEND_DEVIATION sin theta_k), |W_k - W_k-1| / 2, |W_k+1 - W_k| / 2):
+    d_k = min(path_tolerance / (BLEND_MISS sin(theta_k / 2)), |W_k - W_k-1| / 2, |W_k+1 - W_k| / 2):
 
 as long as the tolerance allows, using at most half of each adjacent segment (so blends never
-overlap). ``blend_extent`` gives d_k (K,), 0 where the waypoint is passed exactly: the ends and the
-collinear waypoints (theta_k <= ``BLEND_TURN``). A reversal (theta_k = pi) deviates by 0: its blend
-takes half of the shorter segment and turns back on the polyline, short of W_k.
+overlap). The tolerance bounds the miss of the waypoint, the measure of TOTG's max_deviation and of
+an industrial controller's blend radius or zone, not only the distance from the polyline: near a
+reversal that distance vanishes (the blend turns back on the incoming segment) and would let the
+blend stop short of W_k by 3/16 of the shorter segment. ``blend_extent`` gives d_k (K,), 0 where
+the waypoint is passed exactly: the ends and the collinear waypoints (theta_k <= ``BLEND_TURN``).
 
 ``polyline_deviation`` (``JointPath.deviation_from_polyline``) measures how far points (a path's,
 or a trajectory's samples) are from the polyline through the waypoints, for any interpolation.
@@ -91,7 +94,7 @@ MIN_KNOT_STEP = 1e-9  # relative to the knots' span (or 1); closer knots make q'
 
 DEFAULT_PATH_TOLERANCE = 0.01  # rad: a blended path's largest distance from its polyline
 BLEND_TURN = 1e-9  # rad: a waypoint where the polyline turns by at most this is passed without a blend
-BLEND_DEVIATION = 3.0 / 16.0  # largest distance of a blend from the polyline, per unit d_k and sin(turn)
+BLEND_MISS = 3.0 / 8.0  # distance of a blend's middle from its waypoint, per unit d_k and sin(turn / 2)
 
 
 def chord_length_knots(waypoints: np.ndarray) -> np.ndarray:
@@ -170,7 +173,7 @@ def _blend_extents(q: np.ndarray, s: np.ndarray, tolerance: float) -> np.ndarray
     u_in, u_out = u[:-1], u[1:]
     # 2 atan2(|u_out - u_in|, |u_out + u_in|): accurate for small turns and near reversals alike
     turn = 2.0 * np.arctan2(np.linalg.norm(u_out - u_in, axis=1), np.linalg.norm(u_out + u_in, axis=1))
-    per_unit = BLEND_DEVIATION * np.sin(turn)  # the blend's deviation per unit of d_k
+    per_unit = BLEND_MISS * np.sin(0.5 * turn)  # the blend's miss of its waypoint per unit of d_k
     by_tolerance = np.divide(tolerance, per_unit, out=np.full_like(per_unit, np.inf), where=per_unit > 0)
     d = np.minimum(by_tolerance, 0.5 * np.minimum(lengths[:-1], lengths[1:]))
     d[turn <= BLEND_TURN] = 0.0
@@ -273,7 +276,9 @@ class JointPath:
         scale = max(float(np.abs(q).max()), 1.0)
         if steps.sum() <= DUPLICATE_TOLERANCE * scale:
             raise InvalidInput(
-                "the path has zero length: all waypoints are the same point", field=("waypoints",)
+                f"the path has zero length: all waypoints are the same point (to {DUPLICATE_TOLERANCE * scale:.2g}, "
+                f"{DUPLICATE_TOLERANCE:g} of the largest coordinate or 1)",
+                field=("waypoints",),
             )
         dup = np.flatnonzero(steps <= DUPLICATE_TOLERANCE * scale)
         if dup.size:

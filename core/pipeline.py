@@ -285,8 +285,8 @@ def _path_deviation(problem: TrajectoryProblem, trajectory: Trajectory) -> PathD
 
 
 def _check_path_tolerance(deviation: PathDeviation, tolerance: float, interpolation: str) -> None:
-    """The planner checked the straight segments: a motion that leaves them by more is refused (a
-    blend's middle sits on its tolerance, so rounding above it is not a breach)."""
+    """The planner checked the straight segments: a motion that leaves them by more is refused (the
+    middle of a blend on a slight turn sits on its tolerance, so rounding above it is not a breach)."""
     if deviation.max > tolerance * (1 + 1e-9):
         k = deviation.segment
         advice = ("a larger path_tolerance" if interpolation == "blended" else

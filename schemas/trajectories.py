@@ -175,7 +175,7 @@ class TrajectoryRequest(Strict):
         description="path through the waypoints: not-a-knot cubic spline (default), natural, clamped; "
         "quintic: C4 quintic spline with zero q'' and q''' at the ends (continuous q''', for jerk); linear: "
         "straight segments, stopping at corners; blended: straight segments with C2 blends at the corners, "
-        "within path_tolerance rad (default 0.01) of them",
+        "each passing within path_tolerance rad (default 0.01) of its waypoint",
     )
     limits: TrajectoryLimits = Field(
         default_factory=TrajectoryLimits,
@@ -258,7 +258,8 @@ class TrajectoryRequest(Strict):
     path_tolerance: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] | None = Field(
         None,
         description="rad; joint waypoints: refuse a path that leaves the polyline through the waypoints by more "
-        "(Euclidean joint-space distance); default: reported only (blended: 0.01, its blends' tolerance)",
+        "(Euclidean joint-space distance); default: reported only (blended: 0.01, its blends' tolerance: each "
+        "passes within it of its waypoint, and so of the polyline)",
     )
     joint_trajectory: JointTrajectory | None = Field(
         None,

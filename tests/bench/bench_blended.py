@@ -5,13 +5,14 @@ timed by ``core.topp.time_optimal`` at 2 rad/s and 5 rad/s^2 (every joint) along
 
 - ``linear``: the polyline, stopping at every corner;
 - ``cubic``: the not-a-knot spline through the waypoints;
-- ``blended``: the polyline with C2 quartic blends within ``--tolerance`` of it (core.paths);
+- ``blended``: the polyline with C2 quartic blends, each passing within ``--tolerance`` of its
+  waypoint (core.paths), as TOTG's arcs do;
 - ``totg-arcs``: TOTG's geometry (Kunz & Stilman 2012, MoveIt's default time parameterisation):
   the polyline with circular arcs, the arc's distance from the waypoint at most the tolerance (TOTG's
   max_deviation) and each arc within half of each adjacent segment, timed by the same TOPP-RA (so
   only the geometry differs; the real TOTG is in the second table);
-- ``arcs-polyline``: the same arcs, as long as a distance from the polyline (blended's measure, less
-  strict at sharp turns) of at most the tolerance allows.
+- ``arcs-polyline``: the same arcs, as long as a distance from the polyline (blended's measure until
+  2026-12-25: less strict at sharp turns, and none at a reversal) of at most the tolerance allows.
 
 TOPP-RA steps q'' at the arcs' ends only to its grid's accuracy: their dense check fails by a
 little (acceleration up to ~0.1-0.5% over), so their durations are, if anything, optimistic.

@@ -348,7 +348,7 @@ def test_blended_path_is_c2_at_every_blend_boundary_with_finite_third_derivative
 
 
 @pytest.mark.parametrize("seed, tolerance", [(0, 0.01), (1, 0.01), (2, 1e-3), (3, 2e-4)])
-def test_blended_path_stays_within_the_tolerance_of_its_polyline(seed, tolerance):
+def test_blended_path_passes_within_the_tolerance_of_each_waypoint_and_of_its_polyline(seed, tolerance):
     waypoints = _planner(seed)
     path = JointPath(waypoints, interpolation="blended", path_tolerance=tolerance)
     s = _dense_s(path)
@@ -358,15 +358,20 @@ def test_blended_path_stays_within_the_tolerance_of_its_polyline(seed, tolerance
     assert dev.distance == pytest.approx(brute.max(), rel=0, abs=1e-12)
     assert brute[dev.sample] == pytest.approx(dev.distance, rel=0, abs=1e-12)
     assert dev.distance <= tolerance * (1 + 1e-9)
-    # each blend is as long as allowed: at the tolerance, or at half of a segment
+    # each blended waypoint's distance from the path (the nearest of the dense samples), which bounds
+    # the polyline's: within the tolerance, and each blend as long as allowed: at the tolerance, or at
+    # half of a segment
     lengths = np.diff(path.knots)
     half = 0.5 * np.minimum(lengths[:-1], lengths[1:])
     k = _corners(path)
-    peak = _brute_force_distances(waypoints, path(path.waypoint_s[k]))
+    miss = np.array([np.linalg.norm(q - waypoints[c], axis=1).min() for c in k])
+    assert miss.max() <= tolerance * (1 + 1e-9)
     at_half = np.isclose(path.blend_extent[k], half[k - 1], rtol=1e-12)
-    assert np.all(at_half | np.isclose(peak, tolerance, rtol=1e-9)), (peak, tolerance)
+    assert np.all(at_half | np.isclose(miss, tolerance, rtol=1e-9)), (miss, tolerance)
     if tolerance < 0.005:
         assert not at_half.all()  # the tolerance binds somewhere
+    peak = _brute_force_distances(waypoints, path(path.waypoint_s[k]))
+    assert np.all(peak <= miss * (1 + 1e-12))  # and the polyline is nearer than the waypoint
     # the rest is the polyline itself
     in_blend = np.zeros(s.size, bool)
     for c in k:
@@ -410,28 +415,34 @@ def test_a_collinear_waypoint_gets_no_blend_and_a_tiny_turn_does():
 
 
 def test_the_blend_is_the_quartic_of_the_module_docstring():
-    """A right angle in the plane, blend extent d: q(d) = W + (3/16) d (u_out - u_in) (its middle),
-    q'' there 0.75 (u_out - u_in) / d, q''' steps to 1.5 (u_out - u_in) / d^2 at its start."""
+    """A right angle in the plane, blend extent d: q(d) = W + (3/16) d (u_out - u_in) (its middle,
+    the tolerance from W), q'' there 0.75 (u_out - u_in) / d, q''' steps to 1.5 (u_out - u_in) / d^2
+    at its start."""
     tol = 0.01
     path = JointPath([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], interpolation="blended", path_tolerance=tol)
     d = path.blend_extent[1]
-    assert d == pytest.approx(tol / (3 / 16))  # sin(pi/2) = 1
+    assert d == pytest.approx(tol / (3 / 8 * np.sin(np.pi / 4)))
     delta = np.array([-1.0, 1.0])
     np.testing.assert_allclose(path(1.0), [1.0, 0.0] + 3 / 16 * d * delta, atol=1e-15)
+    assert np.linalg.norm(path(1.0) - [1.0, 0.0]) == pytest.approx(tol, rel=1e-12)
     np.testing.assert_allclose(path(1.0, 2), 0.75 * delta / d, rtol=1e-12)
     np.testing.assert_allclose(path(1.0 - d, 3), 1.5 * delta / d**2, rtol=1e-12)
     np.testing.assert_allclose(path(1.0, 1), [0.5, 0.5], atol=1e-15)  # |q'| = cos(pi/4) at the middle
 
 
-def test_a_reversal_blends_on_the_polyline():
-    """Turning by pi, the blend runs back on the incoming segment: deviation 0, C2, stopping 3/8 d
-    short of the waypoint (d: half the shorter segment)."""
-    path = JointPath([[0.0, 0.0], [1.0, 0.0], [0.5, 0.0]], interpolation="blended")
+@pytest.mark.parametrize("tolerance", [0.01, 0.1])
+def test_a_reversal_turns_back_within_the_tolerance_of_its_waypoint(tolerance):
+    """Turning by pi, the blend runs back on the incoming segment (deviation 0 from the polyline) and
+    turns 3/8 d short of the waypoint: the tolerance, d = tolerance / (3/8), where half the shorter
+    segment (0.25) allows. Bounded by the distance from the polyline alone, it took that half and
+    turned 0.094 short of a waypoint asked for within 0.01."""
+    path = JointPath([[0.0, 0.0], [1.0, 0.0], [0.5, 0.0]], interpolation="blended", path_tolerance=tolerance)
     d = path.blend_extent[1]
-    assert d == pytest.approx(0.25)
+    assert d == pytest.approx(min(tolerance / (3 / 8), 0.25))
     s = _dense_s(path, 2001)
     assert np.abs(path(s)[:, 1]).max() == 0.0
     assert path(s)[:, 0].max() == pytest.approx(1.0 - 3 / 8 * d)
+    assert 1.0 - path(s)[:, 0].max() <= tolerance * (1 + 1e-12)
 
 
 @pytest.mark.parametrize("seed", range(3))

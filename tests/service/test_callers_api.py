@@ -180,6 +180,22 @@ def test_blended_paths_stay_within_path_tolerance_and_beat_stopping_at_corners(c
     problem(post(client, {**base, "interpolation": "blended", "knots": list(range(40))}), "/knots")
 
 
+@pytest.mark.parametrize("jerk", [None, 30.0])
+def test_a_blended_there_and_back_path_reaches_within_path_tolerance_of_its_far_waypoint(client, jerk):
+    """A pick and return (the polyline turns back on itself): the motion's sample at the far
+    waypoint's time is within path_tolerance of it, and no other is nearer. (Held to the distance
+    from the polyline alone, which is 0 on a reversal, the blend turned back 0.248 rad short.)"""
+    home, far = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785], [0.5, -0.285, 0.5, -1.856, 0.5, 2.071, 1.285]
+    limits = {**LIMITS, **({"jerk": jerk} if jerk else {})}
+    body = ok(post(client, {"robot": "panda", "waypoints": [home, far, home], "interpolation": "blended",
+                            "path_tolerance": 0.01, "limits": limits, "sample_at_waypoints": True}))
+    q, t = np.array(body["samples"]["positions"]), np.array(body["samples"]["time"])
+    at_far = int(np.flatnonzero(t == body["waypoint_times"][1])[0])
+    miss = np.linalg.norm(q - far, axis=1)
+    assert miss[at_far] == pytest.approx(0.01, rel=1e-9) and miss.min() == miss[at_far]
+    assert body["check"]["feasible"]
+
+
 def test_jerk_objective_on_a_blended_planner_path(client, planner_path):
     body = ok(post(client, {"waypoints": planner_path[:12].tolist(), "limits": LIMITS, "interpolation": "blended",
                             "objective": "jerk"}))
@@ -188,7 +204,9 @@ def test_jerk_objective_on_a_blended_planner_path(client, planner_path):
 
 def test_path_deviation_names_the_segment_in_the_given_numbering(client):
     """A square corner: the cubic spline bulges most on the long second segment (waypoints 2 -> 3
-    once the repeat at index 1 is counted); and a blend exactly on its tolerance is not refused."""
+    once the repeat at index 1 is counted). A blend passes the tolerance from its waypoint, so
+    cos(turn / 2) of it from the polyline; one on a slight turn, on its tolerance to 5e-7, is not
+    refused."""
     waypoints = [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [1.0, 3.0]]
     body = ok(post(client, {"waypoints": waypoints, "limits": LIMITS, "sample_period": 0.001}))
     assert body["dropped_waypoints"] == [1]
@@ -198,7 +216,10 @@ def test_path_deviation_names_the_segment_in_the_given_numbering(client):
     assert body["path_deviation"]["segment"] == 1 + int(np.argmin([d[worst] for d in distances]))
     blended = {"waypoints": [[0, 0], [1, 0], [1, 1]], "interpolation": "blended", "path_tolerance": 0.01,
                "limits": LIMITS}
-    assert ok(post(client, blended))["path_deviation"]["max"] == pytest.approx(0.01, rel=1e-5)
+    assert ok(post(client, blended))["path_deviation"]["max"] == pytest.approx(0.01 * np.cos(np.pi / 4), rel=1e-5)
+    slight = {**blended, "waypoints": [[0, 0], [100, 0], [200, 0.2]]}
+    assert ok(post(client, slight))["path_deviation"]["max"] == pytest.approx(0.01 * np.cos(np.arctan(2e-3) / 2),
+                                                                             rel=1e-6)
 
 
 def test_a_joint_trajectory_is_held_to_the_size_caps_and_its_knots_to_its_points(client, api_settings):
