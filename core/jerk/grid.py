@@ -67,8 +67,9 @@ def end_refinement(grid: np.ndarray, ramps: tuple[float | None, float | None]) -
 @dataclass(frozen=True)
 class Family:
     """The grids of one path on one reference timing (r_ref, t_ref (M,), increasing), by the
-    ``stages`` asked: ``fine`` (``timed_grid`` with the ``nodes`` every grid has: the breaks and
-    piece middles) and its ``coarse`` subset (the ``breaks`` kept). A grid's size is not monotone
+    ``stages`` asked: ``fine`` (``timed_grid`` with the ``nodes`` every grid has: the breaks, piece
+    middles and tight blends' inner nodes, core.jerk.solve.blend_nodes) and its ``coarse`` subset
+    (the ``breaks`` kept). A grid's size is not monotone
     in the stages asked: fewer timed stages mean longer end stages and more end refinement (a
     2-waypoint line at 50 rad/s^3: 1 asked -> 70 stages, 20 -> 42, 60 -> 68), and a timed node
     near a node is dropped."""

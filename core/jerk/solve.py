@@ -79,6 +79,7 @@ PILOT_ITERATIONS = 12  # the pilot only times the fine grid
 PILOT_TOLERANCE = 1e-3  # of T, the pilot's (it only times the fine grid)
 ROUND_ITERATIONS = 12  # a round starts from the last solution, with tighter margins
 STAGES_PER_PIECE = 3
+BLEND_STAGES = 8  # stages of a blend kept short by the tolerance, in every grid but a coarse one (blend_nodes)
 # The rounds check CHECK_DENSITY x as densely as core.verify: the joint jerk's peaks inside a stage
 # (a polynomial of high degree in t) fall between the check's samples, and the answer must pass
 # that check whatever the peaks' phase (0.14% over at 4x density on a blended Panda path).
@@ -118,6 +119,23 @@ REFINE_LPS = 12  # a refinement's, from the fine solution (4-12 measured on 200-
 # motion (relative time) instead of a round of tightened margins (~10% of a solve): a round's time
 # is ~0.005% longer than the fine solve's, a slowing by k - 1 costs k - 1.
 MAX_SLOWING = 1e-3
+
+
+def blend_nodes(path: JointPath) -> np.ndarray:
+    """Path positions s that split each blend that ``path_tolerance`` keeps shorter than half its
+    shorter segment into BLEND_STAGES equal stages (none for another path). Such a blend, at a sharp
+    turn between long segments, has q''' ~ 1 / d^2 and slows a jerk-limited motion far more than
+    TOPP-RA's timing, which spaces the grids, says, while the grids' other nodes (the pieces' ends
+    and middles) are few there. With its ends and middle only, a pick-and-return Panda path (a
+    reversal blended within 0.01 rad, 50 rad/s^3) answered 2.81 s, unconverged (excess 0.94), and
+    stopping at the waypoint 1.37 s (Ruckig). A blend at half a segment (dense planner waypoints) has
+    its neighbours' nodes around it."""
+    lengths = np.diff(path.knots)
+    half = 0.5 * np.minimum(lengths[:-1], lengths[1:])
+    d = path.blend_extent[1:-1]
+    tight = 1 + np.flatnonzero((d > 0) & (d < half * (1 - 1e-9)))
+    frac = 2.0 * np.arange(1, BLEND_STAGES) / BLEND_STAGES - 1.0  # in (-1, 1) of the blend's half-width
+    return (path.knots[tight, None] + path.blend_extent[tight, None] * frac).ravel()
 
 
 def initial_margins(stages: int) -> dict[str, np.ndarray]:
@@ -173,8 +191,10 @@ class Run:
         self.breaks = (path.breaks - self.s0) * self.scale
         self.breaks[0], self.breaks[-1] = 0.0, self.R
         # nodes every grid has: the breaks, and the middle of every piece (a blend's q'' peaks
-        # there, and one stage over a whole blend reads its motion too coarsely)
+        # there, and one stage over a whole blend reads its motion too coarsely), and more in a blend
+        # the tolerance keeps short against its segments (blend_nodes)
         self.nodes = np.union1d(self.breaks, 0.5 * (self.breaks[:-1] + self.breaks[1:]))
+        self.nodes = np.union1d(self.nodes, (blend_nodes(path) - self.s0) * self.scale)
         ends = ((0.0, self.x_start), (self.R, self.x_end))
         self.ramps = tuple(grids.ramp_length(path(self.s0 + r / self.scale, 1) / self.scale, limits.acceleration,
                                              limits.jerk, float(np.sqrt(x))) for r, x in ends)
@@ -681,8 +701,9 @@ def budget_refusal(advice: GridAdvice, family: grids.Family, spent: float, predi
     else:
         text = (f"no gridpoints fits with {1 - ADVICE_SHARE:.0%} to spare for the timing's noise: the smallest "
                 f"grid found has {advice.least} stages (at gridpoints "
-                f"{advice.least_asked + 1}; {family.nodes.size} of its nodes are the path's breaks and piece "
-                f"middles{f', {refined} refine its ends' if refined else ''}) and is predicted at "
+                f"{advice.least_asked + 1}; {family.nodes.size} of its nodes are the path's breaks, piece "
+                f"middles and blends' inner nodes{f', {refined} refine its ends' if refined else ''}) and is "
+                f"predicted at "
                 f"{spent + advice.least_seconds:.3g} s: use ")
     waypoints = "fewer waypoints, " if path.waypoints.shape[0] > 2 else ""
     pieces = path.breaks.size - 1

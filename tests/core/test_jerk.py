@@ -146,6 +146,31 @@ def planner_solutions(panda):
     return out
 
 
+@pytest.mark.parametrize("turn_deg, over_stopping", [(120.0, 1.02), (180.0, 1.0)])
+def test_a_sharp_turn_blended_within_its_tolerance_converges_near_stopping_there(panda, turn_deg, over_stopping):
+    """Two 1.3 rad segments of a Panda path meeting at a sharp turn (180: a pick and return),
+    blended within 0.01 rad, at 50 rad/s^3, against stopping at the waypoint (two rest-to-rest
+    lines, each Ruckig's optimum at the path parameter's limits): the reversal is faster (its joints
+    turn back without coming to rest in acceleration), the 120-degree turn at most 2% slower (the
+    tight blend, q''' ~ 1 / d^2, is crossed slowly), each with the model's torque limits too. With the
+    blend's ends and middle its only nodes the reversal answered 2.81 s (2.05x stopping, excess
+    estimate 0.94) and the turn 1.617 s (1.10x), neither converged; now 1.3125 s and 1.484 s."""
+    home = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    u = np.ones(7) / np.sqrt(7)
+    v = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 0.0])
+    v = (v - (v @ u) * u) / np.linalg.norm(v - (v @ u) * u)
+    turn = np.radians(turn_deg)
+    corner = home + 1.3 * u
+    waypoints = np.array([home, corner, corner + 1.3 * (np.cos(turn) * u + np.sin(turn) * v)])
+    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, jerk=50.0)
+    stopping = line_optimum(limits, waypoints[:2]) + line_optimum(limits, waypoints[1:])
+    path = JointPath(waypoints, interpolation="blended", path_tolerance=0.01)
+    solution = solve(path, limits, panda)
+    assert solution.check.feasible and solution.solver.converged
+    assert solution.duration <= over_stopping * stopping, solution.duration / stopping
+    assert np.linalg.norm(path(path.waypoint_s[1]) - corner) == pytest.approx(0.01, rel=1e-9)
+
+
 @pytest.mark.parametrize("interpolation", ["blended", "cubic"])
 def test_planner_path_is_feasible_on_a_denser_check_and_slower_than_toppra(planner_solutions, panda, interpolation):
     path, limits, solution = planner_solutions[interpolation]
@@ -1123,7 +1148,7 @@ def test_where_no_grid_fits_the_refusal_says_why_and_names_no_gridpoints(planner
     assert details["least_stages"] == advice.least and "gridpoints <=" not in message
     assert "no gridpoints fits" in message
     assert f"the smallest grid found has {advice.least} stages" in message
-    assert f"{family.nodes.size} of its nodes are the path's breaks and piece middles" in message
+    assert f"{family.nodes.size} of its nodes are the path's breaks, piece middles and blends' inner nodes" in message
     for remedy in ("fewer waypoints", "a larger limits.jerk", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
         assert remedy in message
 
