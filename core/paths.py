@@ -276,8 +276,8 @@ class JointPath:
         scale = max(float(np.abs(q).max()), 1.0)
         if steps.sum() <= DUPLICATE_TOLERANCE * scale:
             raise InvalidInput(
-                f"the path has zero length: all waypoints are the same point (to {DUPLICATE_TOLERANCE * scale:.2g}, "
-                f"{DUPLICATE_TOLERANCE:g} of the largest coordinate or 1)",
+                f"the path has zero length: all waypoints are one point to within {DUPLICATE_TOLERANCE * scale:.2g} "
+                f"({DUPLICATE_TOLERANCE:g} of the largest |coordinate|, or of 1)",
                 field=("waypoints",),
             )
         dup = np.flatnonzero(steps <= DUPLICATE_TOLERANCE * scale)
