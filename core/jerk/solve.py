@@ -418,8 +418,9 @@ def time_optimal_jerk(
             logger.debug("jerk: the refinement on %d stages did not converge", finer.N)
             break
         fallback = FineAnswer(fine, sol_f, solved, model_excess, round_cost)
-        # the estimate from this pair: the last fine grid is the coarse one (about half the stages)
-        model_excess = richardson_excess(sol_f.duration, sol_n.duration, finer.N / fine.N)
+        # the estimate from this pair (the last fine grid is the coarse one, about half the stages),
+        # read with the pair before it
+        model_excess = refined_excess(solved[1].duration, sol_f.duration, sol_n.duration, finer.N / fine.N)
         fine, sol_f, solved = finer, sol_n, [sol_n, sol_f]
         round_cost, kept = LpCost.measured(sol_n, finer.N) or round_cost, fine_round
 
@@ -488,6 +489,25 @@ def richardson_excess(t_coarse: float, t_fine: float, ratio: float) -> float:
     """The fine solve's relative excess over the model's optimum estimated from two grids' durations
     (``ratio``: the fine grid's stages over the coarse one's) at convergence order ``ORDER``."""
     return abs(t_coarse - t_fine) / (ratio**ORDER - 1) / t_fine
+
+
+def refined_excess(t_coarse: float, t_mid: float, t_fine: float, ratio: float) -> float:
+    """The fine solve's relative excess from three grids' durations, each about ``ratio`` x the
+    stages of the one before: ``richardson_excess`` of the last two where the drops fall at least as
+    fast as order ORDER predicts; where they fall more slowly, the drops still to come summed as a
+    geometric series (t_mid - t_fine) q / (1 - q), q the ratio of the last drop to the one before,
+    which is more; where they do not fall at all or change sign, at least the larger drop. One pair
+    can agree by chance: on a pick-and-return Panda path (50 rad/s^3) 130 and 248 stages gave
+    1.3076 s and 1.3161 s, 0.72% by the pair, after 1.3409 s on 65 stages; the optimum is 1.2201 s
+    (Ruckig, the joints' common line). Another's drops grew, 1.5%, 1.9%, 3.3% on 131-968 stages."""
+    pair = richardson_excess(t_mid, t_fine, ratio)
+    first, last = (t_coarse - t_mid) / t_fine, (t_mid - t_fine) / t_fine
+    if first > 0 and 0 < last < first:
+        q = last / first
+        return max(pair, last * q / (1 - q))
+    if first > 0 and last == 0:
+        return pair
+    return max(pair, abs(first), abs(last))
 
 
 def slowing_factor(report: verify.Check) -> float | None:

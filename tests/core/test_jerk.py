@@ -146,15 +146,9 @@ def planner_solutions(panda):
     return out
 
 
-@pytest.mark.parametrize("turn_deg, over_stopping", [(120.0, 1.02), (180.0, 1.0)])
-def test_a_sharp_turn_blended_within_its_tolerance_converges_near_stopping_there(panda, turn_deg, over_stopping):
-    """Two 1.3 rad segments of a Panda path meeting at a sharp turn (180: a pick and return),
-    blended within 0.01 rad, at 50 rad/s^3, against stopping at the waypoint (two rest-to-rest
-    lines, each Ruckig's optimum at the path parameter's limits): the reversal is faster (its joints
-    turn back without coming to rest in acceleration), the 120-degree turn at most 2% slower (the
-    tight blend, q''' ~ 1 / d^2, is crossed slowly), each with the model's torque limits too. With the
-    blend's ends and middle its only nodes the reversal answered 2.81 s (2.05x stopping, excess
-    estimate 0.94) and the turn 1.617 s (1.10x), neither converged; now 1.3125 s and 1.484 s."""
+def sharp_turn(panda, turn_deg: float) -> tuple[JointPath, Limits, np.ndarray]:
+    """Two 1.3 rad segments of a Panda path (every joint alike on the first) meeting at a turn of
+    ``turn_deg`` (180: a pick and return), blended within 0.01 rad; the model's limits, 50 rad/s^3."""
     home = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
     u = np.ones(7) / np.sqrt(7)
     v = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 0.0])
@@ -162,13 +156,51 @@ def test_a_sharp_turn_blended_within_its_tolerance_converges_near_stopping_there
     turn = np.radians(turn_deg)
     corner = home + 1.3 * u
     waypoints = np.array([home, corner, corner + 1.3 * (np.cos(turn) * u + np.sin(turn) * v)])
-    limits = Limits.for_robot(panda, panda.dof, panda.joint_names, jerk=50.0)
-    stopping = line_optimum(limits, waypoints[:2]) + line_optimum(limits, waypoints[1:])
     path = JointPath(waypoints, interpolation="blended", path_tolerance=0.01)
+    return path, Limits.for_robot(panda, panda.dof, panda.joint_names, jerk=50.0), waypoints
+
+
+def test_a_pick_and_return_answers_near_its_one_dimensional_optimum_and_says_how_near(panda):
+    """The reversal: every joint moves on one line, out to 0.01 short of the waypoint (the blend's
+    turn) and back, so T* is the one-dimensional optimum of that line's parameter (Ruckig, out to
+    rest in speed at each turning acceleration, the best of them, twice; the torques stay under 0.3
+    of their limits). The answer is within 2% of it, and its estimate is at least the true excess
+    (1.2346 s, 1.2% over, estimate 3.6e-2, not converged). With the blend's ends and middle its only
+    nodes it was 2.81 s (excess estimate 0.94); with them and the last pair's estimate alone, 1.3125 s,
+    7.6% over, said converged (7.9e-3)."""
+    path, limits, waypoints = sharp_turn(panda, 180.0)
+    step = waypoints[1] - waypoints[0]
+    unit = np.abs(step) / np.linalg.norm(step)
+    v, a, j = (float(np.min(getattr(limits, q) / unit)) for q in ("velocity", "acceleration", "jerk"))
+
+    def out(turning: float) -> float:
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [float(np.linalg.norm(step)) - 0.01]
+        inp.target_velocity, inp.target_acceleration = [0.0], [-turning]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+        trajectory = ruckig.Trajectory(1)
+        assert ruckig.Ruckig(1).calculate(inp, trajectory) == ruckig.Result.Working
+        return trajectory.duration
+
+    t_star = 2.0 * min(out(f * a) for f in np.linspace(0.0, 1.0, 21))
+    solution = solve(path, limits, panda)
+    assert solution.check.feasible
+    assert t_star * (1 - verify.TOLERANCE) <= solution.duration <= 1.02 * t_star, solution.duration / t_star
+    assert solution.duration / t_star - 1 <= solution.solver.estimated_excess
+    assert solution.solver.converged == (solution.solver.estimated_excess <= CONVERGED)
+
+
+def test_a_sharp_turn_blended_within_its_tolerance_converges_near_stopping_there(panda):
+    """120 degrees against stopping at the waypoint (two rest-to-rest lines, each Ruckig's optimum at
+    the path parameter's limits): at most 2% slower (the tight blend, q''' ~ 1 / d^2, is crossed
+    slowly; 1.3% measured), converged. With the blend's ends and middle its only nodes, 1.617 s
+    (1.10x), not converged."""
+    path, limits, waypoints = sharp_turn(panda, 120.0)
+    stopping = line_optimum(limits, waypoints[:2]) + line_optimum(limits, waypoints[1:])
     solution = solve(path, limits, panda)
     assert solution.check.feasible and solution.solver.converged
-    assert solution.duration <= over_stopping * stopping, solution.duration / stopping
-    assert np.linalg.norm(path(path.waypoint_s[1]) - corner) == pytest.approx(0.01, rel=1e-9)
+    assert solution.duration <= 1.02 * stopping, solution.duration / stopping
+    assert np.linalg.norm(path(path.waypoint_s[1]) - waypoints[1]) == pytest.approx(0.01, rel=1e-9)
 
 
 @pytest.mark.parametrize("interpolation", ["blended", "cubic"])
@@ -836,7 +868,8 @@ def test_a_refinement_that_fails_or_does_not_converge_leaves_the_fine_answer(mon
 
 def cubic_ur5_path() -> tuple[JointPath, Limits, object]:
     """A cubic spline through 30 dense planner waypoints, UR5, jerk 1000 rad/s^3 only: one doubling
-    of its fine grid leaves the estimate at 1.65e-2, a second at 8.3e-3."""
+    of its fine grid leaves the estimate at 1.65e-2, a second at 1.3e-2 (its drop, 0.77%, is 0.63 of
+    the one before: the geometric tail; 8.3e-3 by the pair alone), a third at 3.9e-3."""
     ur5 = robots.load_builtin("ur5")
     waypoints = polyline(30, 0.5 * ur5.position_lower, 0.5 * ur5.position_upper, seed=2).round(6)
     limits = Limits.for_robot(ur5, ur5.dof, ur5.joint_names, jerk=1000.0)
@@ -846,14 +879,13 @@ def cubic_ur5_path() -> tuple[JointPath, Limits, object]:
 def test_the_fine_grid_doubles_again_while_its_estimate_is_not_converged():
     """time_optimal_jerk: where one doubling of the fine grid leaves the estimate over CONVERGED,
     the grid doubles again, each refinement about twice the last grid, each answer faster, and the
-    estimate from the last pair is converged."""
+    estimate from the last three grids is converged."""
     result = time_optimal_jerk(*cubic_ur5_path())
     nodes, durations = zip(*result.iterations, strict=True)  # pilot, coarse, fine, refinements, rounds
     refined = [k for k in range(3, len(nodes)) if nodes[k] > 1.5 * nodes[k - 1]]
-    assert refined[:2] == [3, 4]
-    assert nodes[3] < 2.2 * nodes[2] and nodes[4] < 2.2 * nodes[3]
-    assert durations[4] < durations[3] < durations[2]
-    assert result.grid_size == nodes[4] and result.check.feasible
+    assert refined == [3, 4, 5]
+    assert all(nodes[k] < 2.2 * nodes[k - 1] and durations[k] < durations[k - 1] for k in refined)
+    assert result.grid_size == nodes[5] and result.check.feasible
     assert result.converged and result.estimated_excess <= CONVERGED
 
 
