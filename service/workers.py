@@ -226,10 +226,17 @@ class _Worker:
     sentinel: int  # readable once the process has exited
 
     def is_alive(self) -> bool:
+        """Polls the child (a waitpid that may reap it) only under its reaper lock; while another
+        thread holds that (joining or stopping it), alive until that thread is done."""
+        lock = _reaper_lock(self.process)
+        if not lock.acquire(blocking=False):
+            return True
         try:
             return self.process.is_alive()
         except ValueError:  # process object already closed
             return False
+        finally:
+            lock.release()
 
     def close_conn(self) -> None:
         try:
