@@ -92,7 +92,7 @@ DUPLICATE_TOLERANCE = 1e-9
 MAX_COORDINATE = 1e6
 MIN_KNOT_STEP = 1e-9  # relative to the knots' span (or 1); closer knots make q' overflow
 
-DEFAULT_PATH_TOLERANCE = 0.01  # rad: a blended path's largest distance from its polyline
+DEFAULT_PATH_TOLERANCE = 0.01  # rad: the largest distance of a blended path's blend from its waypoint
 BLEND_TURN = 1e-9  # rad: a waypoint where the polyline turns by at most this is passed without a blend
 BLEND_MISS = 3.0 / 8.0  # distance of a blend's middle from its waypoint, per unit d_k and sin(turn / 2)
 
@@ -166,8 +166,9 @@ def polyline_deviation(waypoints: np.ndarray, q: np.ndarray, block: int = 200_00
     return best
 
 
-def _blend_extents(q: np.ndarray, s: np.ndarray, tolerance: float) -> np.ndarray:
-    """d_k (K,) of the module docstring's blends; 0 at the ends and at collinear waypoints."""
+def _blend_extents(q: np.ndarray, s: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """d_k (K,) of the module docstring's blends, 0 at the ends and at collinear waypoints, and
+    where the tolerance, not half a segment, sets it (K,) bool."""
     lengths = np.diff(s)
     u = np.diff(q, axis=0) / lengths[:, None]
     u_in, u_out = u[:-1], u[1:]
@@ -175,9 +176,11 @@ def _blend_extents(q: np.ndarray, s: np.ndarray, tolerance: float) -> np.ndarray
     turn = 2.0 * np.arctan2(np.linalg.norm(u_out - u_in, axis=1), np.linalg.norm(u_out + u_in, axis=1))
     per_unit = BLEND_MISS * np.sin(0.5 * turn)  # the blend's miss of its waypoint per unit of d_k
     by_tolerance = np.divide(tolerance, per_unit, out=np.full_like(per_unit, np.inf), where=per_unit > 0)
-    d = np.minimum(by_tolerance, 0.5 * np.minimum(lengths[:-1], lengths[1:]))
+    half = 0.5 * np.minimum(lengths[:-1], lengths[1:])
+    d = np.minimum(by_tolerance, half)
     d[turn <= BLEND_TURN] = 0.0
-    return np.concatenate(([0.0], d, [0.0]))
+    bound = (d > 0) & (by_tolerance < half)
+    return np.concatenate(([0.0], d, [0.0])), np.concatenate(([False], bound, [False]))
 
 
 def _blended_pieces(q: np.ndarray, s: np.ndarray, d: np.ndarray) -> PPoly:
@@ -240,7 +243,8 @@ class JointPath:
 
     Attributes: ``waypoints`` (K, n), ``knots`` (K,), ``interpolation``, ``corners`` (C,) waypoint
     indices, ``breaks`` (P+1,) piece boundaries, ``blend_extent`` (K,) d_k of each blend (0 where
-    none), ``path_tolerance`` (rad, blended; else None).
+    none), ``tolerance_bound`` (K,) the blends whose d_k the tolerance sets (shorter than half
+    their shorter segment), ``path_tolerance`` (rad, blended; else None).
     """
 
     def __init__(
@@ -321,6 +325,7 @@ class JointPath:
         self.interpolation = interpolation
         self.path_tolerance = tolerance
         self.blend_extent = np.zeros(q.shape[0])
+        self.tolerance_bound = np.zeros(q.shape[0], bool)
         c = np.unique(np.asarray([] if corners is None else corners, dtype=int))
         if interpolation == "linear":
             slopes = np.diff(q, axis=0) / np.diff(s)[:, None]
@@ -345,7 +350,7 @@ class JointPath:
             coeffs = np.concatenate([r._spline.c for r in self._runs], axis=1)
             self._spline = PPoly(coeffs, s, extrapolate=True)
         elif interpolation == "blended":
-            self.blend_extent = _blend_extents(q, s, tolerance)
+            self.blend_extent, self.tolerance_bound = _blend_extents(q, s, tolerance)
             self._spline = _blended_pieces(q, s, self.blend_extent)
         elif interpolation == "linear":  # one straight run: cubic pieces of zero curvature
             coeffs = np.zeros((4, q.shape[0] - 1, q.shape[1]))

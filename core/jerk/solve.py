@@ -130,11 +130,11 @@ def blend_nodes(path: JointPath) -> np.ndarray:
     reversal blended within 0.01 rad, 50 rad/s^3) answered 2.81 s, unconverged (excess 0.94), and
     stopping at the waypoint 1.37 s (Ruckig). A blend at half a segment (dense planner waypoints) has
     its neighbours' nodes around it."""
-    lengths = np.diff(path.knots)
-    half = 0.5 * np.minimum(lengths[:-1], lengths[1:])
-    d = path.blend_extent[1:-1]
-    tight = 1 + np.flatnonzero((d > 0) & (d < half * (1 - 1e-9)))
+    tight = np.flatnonzero(path.tolerance_bound)
     frac = 2.0 * np.arange(1, BLEND_STAGES) / BLEND_STAGES - 1.0  # in (-1, 1) of the blend's half-width
+    # not its middle: that is the piece's middle, a node already, and the two differ by an ulp (a
+    # stage of 2e-15 whose node times do not increase: a 500 that a reviewer found)
+    frac = frac[frac != 0.0]
     return (path.knots[tight, None] + path.blend_extent[tight, None] * frac).ravel()
 
 
@@ -719,11 +719,12 @@ def budget_refusal(advice: GridAdvice, family: grids.Family, spent: float, predi
             text += f"; on fewer than the default's {MIN_STAGES} stages the answer may not be converged"
         text += "), or "
     else:
+        kinds = "breaks, piece middles and tight blends' inner nodes" if path.tolerance_bound.any() else (
+            "breaks and piece middles")
         text = (f"no gridpoints fits with {1 - ADVICE_SHARE:.0%} to spare for the timing's noise: the smallest "
                 f"grid found has {advice.least} stages (at gridpoints "
-                f"{advice.least_asked + 1}; {family.nodes.size} of its nodes are the path's breaks, piece "
-                f"middles and blends' inner nodes{f', {refined} refine its ends' if refined else ''}) and is "
-                f"predicted at "
+                f"{advice.least_asked + 1}; {family.nodes.size} of its nodes are the path's {kinds}"
+                f"{f', {refined} refine its ends' if refined else ''}) and is predicted at "
                 f"{spent + advice.least_seconds:.3g} s: use ")
     waypoints = "fewer waypoints, " if path.waypoints.shape[0] > 2 else ""
     pieces = path.breaks.size - 1

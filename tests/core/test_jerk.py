@@ -33,6 +33,7 @@ from core.jerk.solve import (
     GridAdvice,
     LpCost,
     Run,
+    blend_nodes,
     budget_refusal,
     grid_advice,
 )
@@ -201,6 +202,26 @@ def test_a_sharp_turn_blended_within_its_tolerance_converges_near_stopping_there
     assert solution.check.feasible and solution.solver.converged
     assert solution.duration <= 1.02 * stopping, solution.duration / stopping
     assert np.linalg.norm(path(path.waypoint_s[1]) - waypoints[1]) == pytest.approx(0.01, rel=1e-9)
+
+
+@pytest.mark.parametrize("jerk", [50.0, 500.0])
+def test_a_tight_blends_nodes_keep_clear_of_the_nodes_every_grid_has(jerk):
+    """A reviewer's request (5 waypoints of 3 joints, path_tolerance 0.0571): a tight blend's middle,
+    once among its inner nodes, lay an ulp from its piece's middle, which every grid has: a stage of
+    2e-15 whose node times did not increase, a 500."""
+    waypoints = np.array([[-0.03130835837858584, -1.8036852607477158, -0.23718128214773312],
+                          [-0.42736115412788256, -0.10728482040546591, -0.5335797533992825],
+                          [-1.4994987990404969, 1.0795152392105625, -0.5208147266473605],
+                          [-0.6369028381252151, -0.6748736105307189, -0.9464140516828858],
+                          [1.4143485260213746, -0.91384070493767, 1.1225653579262584]])
+    path = JointPath(waypoints, interpolation="blended", path_tolerance=0.057103356654606044)
+    inner = blend_nodes(path)
+    assert inner.size > 0
+    b = path.breaks
+    nodes = np.union1d(np.union1d(b, 0.5 * (b[:-1] + b[1:])), inner)
+    assert np.diff(nodes).min() > 1e-9 * path.length
+    solution = solve(path, Limits.create(3, velocity=2.0, acceleration=5.0, jerk=jerk))
+    assert solution.check.feasible
 
 
 @pytest.mark.parametrize("interpolation", ["blended", "cubic"])
@@ -1180,7 +1201,7 @@ def test_where_no_grid_fits_the_refusal_says_why_and_names_no_gridpoints(planner
     assert details["least_stages"] == advice.least and "gridpoints <=" not in message
     assert "no gridpoints fits" in message
     assert f"the smallest grid found has {advice.least} stages" in message
-    assert f"{family.nodes.size} of its nodes are the path's breaks, piece middles and blends' inner nodes" in message
+    assert f"{family.nodes.size} of its nodes are the path's breaks and piece middles" in message
     for remedy in ("fewer waypoints", "a larger limits.jerk", "no limits.jerk", "TOPP_SOLVE_TIMEOUT_S"):
         assert remedy in message
 
