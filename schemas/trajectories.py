@@ -416,8 +416,9 @@ class SolverReport(Answer):
         "stages (discretisation error of order 2: |J(N/2) - J(N)| / 3) plus the first-order cost of the limit "
         "margins (IPOPT's multipliers); null when that second solve could not be run (it failed, the stages "
         "cannot be halved, or no time was left). Jerk-limited time on a path without corners: of the duration, "
-        "from the fine and coarse grids' solves (order 1: |T_c - T_f| / (N_f / N_c - 1) / T_f) plus what the "
-        "margin rounds or a slowing cost; null when out of time on the fine grid (the coarse grid's answer)"
+        "from the fine and coarse grids' solves (order 1: |T_c - T_f| / (N_f / N_c - 1) / T_f; after a refinement "
+        "from the last three grids, at least the sum of the drops to come where they fall more slowly) plus what "
+        "the margin rounds or a slowing cost; null when out of time on the fine grid (the coarse grid's answer)"
     )
     converged: bool = Field(
         description="estimated_excess is known and within the tolerance (TOPP-RA: the request's tolerance, default "

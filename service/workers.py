@@ -253,7 +253,9 @@ def _reaper_lock(process: BaseProcess) -> threading.Lock:
     """The lock every thread holds while it joins, stops or closes ``process``. Two threads reaping one
     child race in waitpid: the loser sees no exit status while the child is gone, takes a dead worker for
     one that survived SIGKILL, and may find the process object closed under it. (The pool's close()
-    and a replacement's start-up stop the same fresh worker.)"""
+    and a replacement's start-up stop the same fresh worker.) Outside it only multiprocessing's own
+    Process.start() polls the other children (its _cleanup), a window of a few bytecodes in which
+    a loser usually reads the returncode the winner stored."""
     with _reaper_locks_guard:
         lock = _reaper_locks.get(process)
         if lock is None:

@@ -19,7 +19,8 @@
    exceeds ``REFINE_AT`` x ``CONVERGED`` and the budget allows (``REFINE_LPS`` and a round's LPs,
    priced from the fine solve's own), the fine grid doubles, equally spaced in the fine
    solution's time, where that grid has at most ``MAX_REFINED_STAGES``, solved from it; the
-   estimate then compares those two; and so on while it exceeds ``CONVERGED``, at most
+   estimate then reads those two with the pair before (``refined_excess``); and so on while it
+   exceeds ``CONVERGED``, at most
    ``REFINEMENTS`` times (cubic splines through 30-100 dense waypoints: 1.7-4.7e-2 after one
    doubling, 14 of 38 fuzzed requests not converged, 0.3-1.1% slower than after two). A
    refinement that runs out of time, fails or does not converge is dropped, and so is one whose
@@ -37,7 +38,8 @@
    limit on a 200-waypoint path.)
 5. ``estimated_excess``: with T_c, T_f the model durations of the coarse and fine solves and
    ``ORDER`` p the convergence order, the Richardson estimate |T_c - T_f| / ((N_f / N_c)^p - 1) / T_f
-   of the fine solve's excess over the model's optimum, plus what the rounds' margins or a slowing
+   of the fine solve's excess over the model's optimum (after a refinement, ``refined_excess`` of
+   the last three grids), plus what the rounds' margins or a slowing
    cost (T_final / T_f - 1). The order is not asymptotic on these grids: on a 20-waypoint blended
    Panda path at jerk 50 the fine grids asked for 120, 240, 480, 960 stages (151, 270, 504, 995
    nodes) give 1.12924, 1.12595, 1.12458, 1.12326 s, drops falling 2.4x then not at all (orders
@@ -94,6 +96,7 @@ REFINEMENTS = 3  # times the fine grid may double while the estimate is over REF
 REFINE_AT = 0.8  # x CONVERGED: the model estimate the first refinement needs (the rounds add their cost)
 REFINE_AGAIN_AT = 1.0  # x CONVERGED: a later one's (each costs about twice the last)
 ORDER = 1.0  # of T(N) - T*: measured ~0-1.3 and ~0.7, not asymptotic (see the module docstring)
+TAIL_RATIO = 0.75  # the largest ratio of successive drops refined_excess sums as a geometric series
 CONVERGED = 1e-2
 MAX_STAGE_SHARE = 0.05  # of the duration: a converged answer has no stage longer (fine grids have 120+)
 MARGINS = {"velocity": 1.0, "acceleration": 1.0, "jerk": 1.0, "torque": 1.0}
@@ -493,19 +496,21 @@ def richardson_excess(t_coarse: float, t_fine: float, ratio: float) -> float:
 
 def refined_excess(t_coarse: float, t_mid: float, t_fine: float, ratio: float) -> float:
     """The fine solve's relative excess from three grids' durations, each about ``ratio`` x the
-    stages of the one before: ``richardson_excess`` of the last two where the drops fall at least as
-    fast as order ORDER predicts; where they fall more slowly, the drops still to come summed as a
-    geometric series (t_mid - t_fine) q / (1 - q), q the ratio of the last drop to the one before,
-    which is more; where they do not fall at all or change sign, at least the larger drop. One pair
-    can agree by chance: on a pick-and-return Panda path (50 rad/s^3) 130 and 248 stages gave
-    1.3076 s and 1.3161 s, 0.72% by the pair, after 1.3409 s on 65 stages; the optimum is 1.2201 s
-    (Ruckig, the joints' common line). Another's drops grew, 1.5%, 1.9%, 3.3% on 131-968 stages."""
+    stages of the one before: where the two drops have one sign (the durations approach from one
+    side), the drops still to come summed as a geometric series |last| q / (1 - q), q the ratio of
+    the last drop to the one before, at most ``TAIL_RATIO`` (drops that do not fall, or grow, read
+    as 3x the last), or ``richardson_excess`` of the last two where that is more (the drops fall at
+    least as fast as order ORDER predicts: there the two agree); where they change sign, at least
+    the larger drop. One pair can agree by chance: on a pick-and-return Panda path (50 rad/s^3)
+    130 and 250 stages gave 1.3030 s and 1.3125 s, 7.9e-3 by the pair, after 1.3326 s on 67; the
+    optimum is 1.2201 s (Ruckig, the joints' common line). Another's drops grew, 1.5%, 1.9%, 3.3%
+    on 131-968 stages."""
     pair = richardson_excess(t_mid, t_fine, ratio)
     first, last = (t_coarse - t_mid) / t_fine, (t_mid - t_fine) / t_fine
-    if first > 0 and 0 < last < first:
-        q = last / first
-        return max(pair, last * q / (1 - q))
-    if first > 0 and last == 0:
+    if first * last > 0:
+        q = min(last / first, TAIL_RATIO)
+        return max(pair, abs(last) * q / (1 - q))
+    if last == 0:
         return pair
     return max(pair, abs(first), abs(last))
 

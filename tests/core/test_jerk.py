@@ -36,6 +36,7 @@ from core.jerk.solve import (
     blend_nodes,
     budget_refusal,
     grid_advice,
+    refined_excess,
 )
 from core.limits import Limits
 from core.paths import JointPath, chord_length_knots
@@ -166,7 +167,7 @@ def test_a_pick_and_return_answers_near_its_one_dimensional_optimum_and_says_how
     turn) and back, so T* is the one-dimensional optimum of that line's parameter (Ruckig, out to
     rest in speed at each turning acceleration, the best of them, twice; the torques stay under 0.3
     of their limits). The answer is within 2% of it, and its estimate is at least the true excess
-    (1.2346 s, 1.2% over, estimate 3.6e-2, not converged). With the blend's ends and middle its only
+    (1.2346 s, 1.2% over, estimate 0.11, not converged). With the blend's ends and middle its only
     nodes it was 2.81 s (excess estimate 0.94); with them and the last pair's estimate alone, 1.3125 s,
     7.6% over, said converged (7.9e-3)."""
     path, limits, waypoints = sharp_turn(panda, 180.0)
@@ -895,6 +896,36 @@ def cubic_ur5_path() -> tuple[JointPath, Limits, object]:
     waypoints = polyline(30, 0.5 * ur5.position_lower, 0.5 * ur5.position_upper, seed=2).round(6)
     limits = Limits.for_robot(ur5, ur5.dof, ur5.joint_names, jerk=1000.0)
     return JointPath(waypoints, interpolation="cubic"), limits, ur5
+
+
+@pytest.mark.parametrize("order", [1.0, 0.5, 2.0])
+def test_the_three_grid_estimate_is_the_excess_of_a_power_law_in_the_stages(order):
+    """T(N) = T* (1 + C N^-p) on grids 1.9x apart, the excess relative to the answer as the estimate
+    is: at order 1 or above the Richardson estimate of the last pair (exact at 1, 2.9x the excess
+    at 2), at order 0.5 the geometric tail of the drops (exact: N^-0.5 falls by a constant ratio per
+    grid), where the pair alone says 0.42 of it."""
+    t_star, c, n = 2.0, 5.0, np.array([100.0, 190.0, 361.0])
+    t = t_star * (1 + c * n**-order)
+    excess = 1 - t_star / t[2]
+    estimate = refined_excess(*t, 1.9)
+    assert estimate >= excess * (1 - 1e-12)
+    assert estimate == pytest.approx(excess, rel=1e-9) if order <= 1.0 else estimate < 3 * excess
+    # approached from below (durations rising to T*), the same reading of the drops' sizes
+    below = 2 * t_star - t
+    if order <= 1.0:
+        assert refined_excess(*below, 1.9) == pytest.approx(t_star / below[2] - 1, rel=1e-9)
+
+
+def test_the_three_grid_estimate_of_drops_that_do_not_fall_is_large_and_continuous():
+    """Equal or growing drops read as TAIL_RATIO / (1 - TAIL_RATIO) = 3x the last, the same on
+    either side of equal drops (it jumped from 1e11 to 4e-3 there); drops of both signs read as at
+    least the larger."""
+    last = 4e-3
+    for first in (4e-3 * (1 + 1e-12), 4e-3, 4e-3 * (1 - 1e-12), 2e-3):
+        t_fine = 1.0
+        estimate = refined_excess(t_fine + last + first, t_fine + last, t_fine, 1.9)
+        assert estimate == pytest.approx(3 * last, rel=1e-9), first
+    assert refined_excess(1.02, 0.995, 1.0, 1.9) >= 0.025
 
 
 def test_the_fine_grid_doubles_again_while_its_estimate_is_not_converged():
