@@ -368,6 +368,7 @@ def test_blended_path_passes_within_the_tolerance_of_each_waypoint_and_of_its_po
     assert miss.max() <= tolerance * (1 + 1e-9)
     at_half = np.isclose(path.blend_extent[k], half[k - 1], rtol=1e-12)
     assert np.all(at_half | np.isclose(miss, tolerance, rtol=1e-9)), (miss, tolerance)
+    np.testing.assert_array_equal(path.tolerance_bound, np.isin(np.arange(waypoints.shape[0]), k[~at_half]))
     if tolerance < 0.005:
         assert not at_half.all()  # the tolerance binds somewhere
     peak = _brute_force_distances(waypoints, path(path.waypoint_s[k]))
