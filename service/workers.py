@@ -224,6 +224,7 @@ class _Worker:
     conn: Connection
     pid: int  # cached: BaseProcess.pid raises once the process is closed
     sentinel: int  # readable once the process has exited
+    watched: bool = False  # the loop has a reader on the sentinel
 
     def is_alive(self) -> bool:
         """Polls the child (a waitpid that may reap it) only under its reaper lock; while another
@@ -646,10 +647,13 @@ class WorkerPool:
     def _watch(self, worker: _Worker) -> None:
         assert self._loop is not None
         self._loop.add_reader(worker.sentinel, self._on_exit, worker)
+        worker.watched = True
 
     def _unwatch(self, worker: _Worker) -> None:
-        if self._loop is not None:
+        # once only: after close() has closed the sentinel its fd number may be another file's reader
+        if self._loop is not None and worker.watched:
             self._loop.remove_reader(worker.sentinel)
+            worker.watched = False
 
     def _on_exit(self, worker: _Worker) -> None:
         """The worker's process ended. Idle: replace it now, so capacity and /readyz recover without
