@@ -48,10 +48,12 @@ LINE = np.array([[0.0, 0.0], [1.0, 0.5]])
 KINEMATIC = {"velocity": [1.0, 2.0], "acceleration": [2.0, 3.0]}
 
 
-def ruckig_duration(distance: float, v: float, a: float, j: float) -> float:
-    """The exact minimum time of a rest-to-rest motion over ``distance`` with |v|, |a|, |j| bounds."""
+def ruckig_duration(distance: float, v: float, a: float, j: float, end_acceleration: float = 0.0) -> float:
+    """The exact minimum time of a motion from rest over ``distance`` to speed 0 and
+    ``end_acceleration`` (0: to rest) with |v|, |a|, |j| bounds."""
     inp = ruckig.InputParameter(1)
     inp.current_position, inp.target_position = [0.0], [distance]
+    inp.target_acceleration = [end_acceleration]
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
     out = ruckig.Trajectory(1)
     assert ruckig.Ruckig(1).calculate(inp, out) == ruckig.Result.Working
@@ -174,17 +176,8 @@ def test_a_pick_and_return_answers_near_its_one_dimensional_optimum_and_says_how
     step = waypoints[1] - waypoints[0]
     unit = np.abs(step) / np.linalg.norm(step)
     v, a, j = (float(np.min(getattr(limits, q) / unit)) for q in ("velocity", "acceleration", "jerk"))
-
-    def out(turning: float) -> float:
-        inp = ruckig.InputParameter(1)
-        inp.current_position, inp.target_position = [0.0], [float(np.linalg.norm(step)) - 0.01]
-        inp.target_velocity, inp.target_acceleration = [0.0], [-turning]
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
-        trajectory = ruckig.Trajectory(1)
-        assert ruckig.Ruckig(1).calculate(inp, trajectory) == ruckig.Result.Working
-        return trajectory.duration
-
-    t_star = 2.0 * min(out(f * a) for f in np.linspace(0.0, 1.0, 21))
+    out = float(np.linalg.norm(step)) - 0.01  # to the blend's turn
+    t_star = 2.0 * min(ruckig_duration(out, v, a, j, end_acceleration=-f * a) for f in np.linspace(0.0, 1.0, 21))
     solution = solve(path, limits, panda)
     assert solution.check.feasible
     assert t_star * (1 - verify.TOLERANCE) <= solution.duration <= 1.02 * t_star, solution.duration / t_star
