@@ -149,6 +149,80 @@ class GridData:
         return frac, np.minimum(xmax, self.x_cap)
 
 
+INTERPOLATION_ERROR = 1e-5  # of a torque limit: a stage whose interpolated torques are less sure is read by RNEA
+ERROR_FACTOR = 4.0  # x the next term of the Newton form: the error estimate (measured up to 4.3x under at 2)
+
+
+class DynamicsBetween:
+    """The path dynamics m, c, g of ``GridData`` between its grid points, interpolated: in each of
+    ``stages`` (S,) the cubic through four grid points of the stage's knot interval (its ends and a
+    neighbour either side, shifted to stay inside the interval), its error estimated as ERROR_FACTOR
+    x the next term of its Newton form, |f[x_0, ..., x_4]| max |prod_k (sigma - x_k)| over the stage,
+    through a fifth point. Inside a knot interval the path is a polynomial and m, c, g are smooth in
+    (q, q', q''), so on the fine grids of long paths the error is at rounding level, where RNEA of
+    three interior points per stage was half of the repair's cost (a 400-waypoint path: 330,000
+    calls). ``usable`` (S,) marks the stages that have the five points (none where a knot lies
+    inside the stage, as on a caller's grid)."""
+
+    def __init__(self, data: GridData, stages: np.ndarray) -> None:
+        sigma = data.sigma
+        knots = (data.path.breaks - data.s0) / data.length
+        bounds = np.concatenate(([0.0], knots[(knots > 0.0) & (knots < 1.0)], [1.0]))
+        lo, hi = sigma[stages], sigma[stages + 1]
+        piece = np.minimum(np.searchsorted(bounds, lo, side="right") - 1, bounds.size - 2)
+        first = np.searchsorted(sigma, bounds[piece], side="left")
+        last = np.searchsorted(sigma, bounds[piece + 1], side="right") - 1
+        self.usable = (hi <= bounds[piece + 1]) & (last - first >= 4)
+        self._slot = np.cumsum(self.usable) - 1  # a usable stage's row in the tables below
+        i, first, last = stages[self.usable], first[self.usable], last[self.usable]
+        self._start = np.clip(i - 1, first, last - 3)  # the cubic's points: start .. start + 3
+        self._sigma, self._n = sigma, data.path.dof
+        # The divided differences f[x_j, ..., x_j+k] of m, c, g over the whole grid, k = 0..4 (those
+        # across a knot are not used)
+        self._table = [np.concatenate(data.dyn, axis=1)]  # (N+1, 3n)
+        for k in range(1, 5):
+            self._table.append(np.diff(self._table[-1], axis=0) / (sigma[k:] - sigma[:-k])[:, None])
+        # The next term's five points: a fifth after the four, or before them where the interval ends
+        five = np.where(self._start + 4 <= last, self._start, self._start - 1)
+        # |prod_k (sigma - x_k)| on the stage [x_i, x_i+1]: at most h^2 / 4 for its own ends, and
+        # the distance to the stage's far end for the two others
+        a, b = sigma[i], sigma[i + 1]
+        near = np.where(self._start == i, self._start + 2, self._start)  # the point before or after i, i+1
+        other = np.where(self._start == i - 2, i - 1, np.where(self._start == i, i + 3, i + 2))
+        far = [np.maximum(np.abs(sigma[p] - a), np.abs(sigma[p] - b)) for p in (near, other)]
+        product = (b - a) ** 2 / 4.0 * far[0] * far[1]
+        self._error = ERROR_FACTOR * np.abs(self._table[4][five]) * product[:, None]  # of m, c, g (U, 3n)
+
+    def error(self, u_max: np.ndarray, x_max: np.ndarray) -> np.ndarray:
+        """The estimated bound (S, n) on the error of ``torques`` in each stage (0 where not
+        usable), for |u| <= ``u_max`` and 0 <= x <= ``x_max`` (S,) on it."""
+        n, use = self._n, self.usable
+        e = self._error
+        out = np.zeros((use.size, n))
+        out[use] = e[:, :n] * u_max[use, None] + e[:, n : 2 * n] * x_max[use, None] + e[:, 2 * n :]
+        return out
+
+    def torques(self, which: np.ndarray, at: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Torques m u + c x + g (K, n) at sigma ``at`` (K,) inside the usable stages ``which`` (K,)
+        (indices into ``stages``), for squared speeds ``x`` and path accelerations ``u`` (K,) there."""
+        n, sigma = self._n, self._sigma
+        tau = np.empty((which.size, n))
+        for block in _blocks(which.size):
+            start = self._start[self._slot[which[block]]]
+            a0, a1, a2, a3 = (t[start] for t in self._table[:4])
+            w = [(at[block] - sigma[start + k])[:, None] for k in range(3)]
+            value = a0 + w[0] * (a1 + w[1] * (a2 + w[2] * a3))
+            tau[block] = value[:, :n] * u[block, None] + value[:, n : 2 * n] * x[block, None] + value[:, 2 * n :]
+        return tau
+
+
+BLOCK = 2048  # rows at a time: small arrays are reused by the allocator, fresh large ones page-fault
+
+
+def _blocks(size: int):
+    return (slice(start, start + BLOCK) for start in range(0, size, BLOCK))
+
+
 class UnitPath:
     """The path over r in [0, R], as toppra wants it (only the interval and dof are used)."""
 

@@ -18,7 +18,7 @@ import numpy as np
 from ..trajectory import PathTiming, never_ending
 from ..verify import ratio_to_limit
 from . import stagewise
-from .constraints import VELOCITY_SUBSAMPLES, GridData, UnitPath, path_constraints
+from .constraints import INTERPOLATION_ERROR, VELOCITY_SUBSAMPLES, DynamicsBetween, GridData, UnitPath, path_constraints
 from .diagnose import check_moving, diagnose
 
 
@@ -257,12 +257,15 @@ def _torque_ratio(data: GridData, sigma: np.ndarray, stages: np.ndarray, x: np.n
 
     At the stage's ends the torque is m u + c x + g from the grid points' path dynamics (each with
     the stage's own u there: u steps where a stage takes the constant reading), at 1/3, 1/2 and 2/3
-    one RNEA of the joint state each. The cubic through the ends and thirds predicts each joint's
-    peaks (``_cubic_peaks``), and the one predicted nearest its limit is evaluated by RNEA where it
-    lies inside the stage within PEAK_MARGIN of the limit; so is every path knot inside a stage
-    (there the torque has a kink). The cubic's miss at the middle is added to the stage's ratio: a
-    stage too long for four points to describe (a caller's 3-point grid on a Panda path: 0.70, 0.72,
-    0.34, 1.0 at the ends and thirds, the peak 1.21 at 0.91) reads as over its limit and is split.
+    the same with m, c, g interpolated from the grid points (``DynamicsBetween``) where the
+    interpolation's estimated error is within INTERPOLATION_ERROR of the limits (it is added to the
+    ratio), else one RNEA of the joint state each. The cubic through the ends and thirds predicts
+    each joint's peaks (``_cubic_peaks``), and the one predicted nearest its limit is evaluated,
+    the same way, where it lies inside the stage within PEAK_MARGIN of the limit; so is every path
+    knot inside a stage, by RNEA (there the torque has a kink). The cubic's miss at the middle is
+    added to the stage's ratio: a stage too long for four points to describe (a caller's 3-point
+    grid on a Panda path: 0.70, 0.72, 0.34, 1.0 at the ends and thirds, the peak 1.21 at 0.91) reads
+    as over its limit and is split.
     The quarters alone took three RNEA per stage and missed one or two breaches per grid."""
     limit = data.limits.torque
     data.at(sigma)  # the path dynamics of its grid points
@@ -272,7 +275,21 @@ def _torque_ratio(data: GridData, sigma: np.ndarray, stages: np.ndarray, x: np.n
     start = m[stages] * read.u0[:, None] + c[stages] * x[stages][:, None] + g[stages]
     end = m[stages + 1] * u_end[:, None] + c[stages + 1] * x[stages + 1][:, None] + g[stages + 1]
     n = stages.size
-    inner = _torques(data, read, *read.spread(np.array([1 / 3, 0.5, 2 / 3])))
+    # Inside the stages by interpolated path dynamics where their error is known to be small, else RNEA.
+    between = DynamicsBetween(data, stages)
+    vertex = np.clip(np.where(read.k < 0, -read.u0 / np.where(read.k < 0, read.k, -1.0), 0.0), 0.0, h)
+    x_max = np.maximum(np.maximum(x[stages], x[stages + 1]), read.x0 + 2.0 * read.u0 * vertex + read.k * vertex**2)
+    error = np.max(ratio_to_limit(between.error(np.maximum(np.abs(read.u0), np.abs(u_end)), x_max), limit), axis=1)
+    sure = between.usable & (error <= INTERPOLATION_ERROR)
+    error[~sure] = 0.0
+    j, at = read.spread(np.array([1 / 3, 0.5, 2 / 3]))
+    inner = np.empty((j.size, limit.size))
+    by_value = sure[j]
+    if by_value.any():
+        inner[by_value] = between.torques(j[by_value], at[by_value], *read.state(j[by_value], at[by_value]))
+    by_rnea = ~by_value
+    if by_rnea.any():
+        inner[by_rnea] = _torques(data, read, j[by_rnea], at[by_rnea])
     inner = inner.reshape(n, 3, -1)
     values = np.concatenate((start[:, None], inner[:, [0, 2]], end[:, None]), axis=1)  # (n, 4, joints)
     c0, c1, c2, c3 = np.einsum("ij,njk->ink", THIRDS, values)
@@ -284,9 +301,15 @@ def _torque_ratio(data: GridData, sigma: np.ndarray, stages: np.ndarray, x: np.n
     extra_at = np.concatenate((lo[at] + h[at] * peak[at], knot_at))
     extra_of = np.concatenate((at, knot_stages))
     if extra_of.size:
-        tau = _torques(data, read, extra_of, extra_at)
+        tau = np.empty((extra_of.size, limit.size))
+        by_value = sure[extra_of]
+        if by_value.any():
+            tau[by_value] = between.torques(
+                extra_of[by_value], extra_at[by_value], *read.state(extra_of[by_value], extra_at[by_value]))
+        if not by_value.all():
+            tau[~by_value] = _torques(data, read, extra_of[~by_value], extra_at[~by_value])
         np.maximum.at(worst, extra_of, np.max(ratio_to_limit(tau, limit), axis=1))
-    return worst + miss
+    return worst + miss + error
 
 
 def _cubic_peaks(values: np.ndarray, limit: np.ndarray, floor: np.ndarray) -> np.ndarray:

@@ -1284,6 +1284,58 @@ def test_converged_lines_are_within_the_tolerance_of_the_closed_form(tolerance, 
         assert result.grid_size <= 300  # 3200 stages before the end halvings
 
 
+@pytest.mark.parametrize("interpolation", ["cubic", "blended"])
+def test_interpolated_path_dynamics_are_within_their_bound_of_rnea(interpolation):
+    """``DynamicsBetween`` (the repair check's torques inside a stage, from the grid points' m, c, g)
+    against RNEA of the same joint states at random points of every stage, on a uniform grid and
+    on it with some stages split into 2-8 pieces (as the repair does): where its error estimate
+    accepts a stage (within INTERPOLATION_ERROR of the limits), the torques are that close to RNEA;
+    on 2000 stages of a 12-waypoint path the estimate is above the error everywhere and tiny (under
+    1e-7 of the limits); on 60 stages it sends some stages to RNEA. The estimate is not a bound
+    on coarse grids: on 48 grids of 30-2000 stages (cubic, blended, quintic; waypoint seeds
+    0-3) the error reached 2.2x it, at 3e-6 of a limit in a blend; accepted stages' errors were at
+    most 4.6e-6 of the limits. No stage with a knot inside it is read by value."""
+    from core.topp.constraints import INTERPOLATION_ERROR, DynamicsBetween
+
+    robot = load_builtin("panda")
+    for seed, stages in ((1, 120), (4, 60), (4, 2000)):
+        waypoints = polyline(12, robot.position_lower, robot.position_upper, seed=seed)
+        path = JointPath(waypoints, interpolation=interpolation)
+        limits = _gravity_bound_limits(path, robot)
+        data = GridData(path, limits, robot, robot.joint_names)
+        knots = (path.breaks - path.interval[0]) / path.length
+        rng = np.random.default_rng(0)
+        uniform = np.union1d(np.linspace(0.0, 1.0, stages + 1), knots)
+        split = rng.choice(uniform.size - 1, size=uniform.size // 5, replace=False)
+        pieces = [uniform[i] + np.diff(uniform)[i] * np.arange(1, p) / p
+                  for i, p in zip(split, rng.integers(2, 9, split.size), strict=True)]
+        for sigma in (uniform, np.union1d(uniform, np.concatenate(pieces))):
+            data.at(sigma)
+            index = np.arange(sigma.size - 1)
+            between = DynamicsBetween(data, index)
+            lo, h = sigma[:-1], np.diff(sigma)
+            x0 = rng.uniform(0.0, 2.0, index.size)
+            u = rng.uniform(-5.0, 5.0, index.size)
+            at = lo + h * rng.uniform(0.0, 1.0, index.size)
+            tau = between.torques(index[between.usable], at[between.usable], x0[between.usable], u[between.usable])
+            s = path.interval[0] + path.length * at[between.usable]
+            dq = path(s, 1) * path.length
+            qd = dq * np.sqrt(x0[between.usable])[:, None]
+            qdd = dq * u[between.usable, None] + path(s, 2) * path.length**2 * x0[between.usable, None]
+            exact = robot.inverse_dynamics(path(s, 0), qd, qdd)
+            bound = between.error(np.abs(u), x0)[between.usable]
+            ratio = (bound / limits.torque).max(axis=1)
+            accepted = ratio <= INTERPOLATION_ERROR
+            assert np.all(np.abs(tau - exact)[accepted] <= INTERPOLATION_ERROR * limits.torque)
+            if stages == 2000:
+                assert between.usable.mean() > 0.95 and ratio.max() < 1e-2 * INTERPOLATION_ERROR
+                assert np.all(np.abs(tau - exact) <= bound + 1e-12 * np.abs(exact).max())
+            else:
+                assert not accepted.all()  # some stages are read by RNEA
+            inside = (knots[None, 1:-1] > lo[:, None]) & (knots[None, 1:-1] < sigma[1:, None])
+            assert not np.any(between.usable & inside.any(axis=1))
+
+
 def _gravity_bound_limits(path: JointPath, robot) -> Limits:
     """Torque limits 1.15x the largest gravity load along ``path`` (+1 N m): they bind, and leave
     room to move."""
