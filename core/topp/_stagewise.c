@@ -147,6 +147,43 @@ int topp_passes(int N, int M, const double *A, const double *B, const double *C,
     return 0;
 }
 
+/* The trapezoidal scheme's rows at Np1 grid points (core.topp.constraints.node_rows) from nbox boxes
+ * |a u + b x + c| <= bound of width[k] joints each: box k's a, b, c are (Np1, width[k]), C-ordered,
+ * and bound (width[k],). Row by row into A, B, C (Np1, M), M = 2 sum(width) + 2: for each box its
+ * upper rows a u + b x + c - bound, then its lower rows -a u - b x - c - bound, then x <= x_max and
+ * x >= 0; strength[i] = max_j |A[i, j]|. Column blocks written by numpy took 20 ms on 45,000 points. */
+void topp_node_rows(int Np1, int nbox, const int *width, const double *const *a, const double *const *b,
+                    const double *const *c, const double *const *bound, const double *x_max, double *A,
+                    double *B, double *C, double *strength) {
+    int M = 2;
+    for (int k = 0; k < nbox; k++) M += 2 * width[k];
+    for (int i = 0; i < Np1; i++) {
+        double *Ar = A + (size_t)i * M, *Br = B + (size_t)i * M, *Cr = C + (size_t)i * M, s = 0.0;
+        int j = 0;
+        for (int k = 0; k < nbox; k++) {
+            int w = width[k];
+            const double *ai = a[k] + (size_t)i * w, *bi = b[k] + (size_t)i * w, *ci = c[k] + (size_t)i * w;
+            for (int q = 0; q < w; q++) {
+                Ar[j + q] = ai[q];
+                Br[j + q] = bi[q];
+                Cr[j + q] = ci[q] - bound[k][q];
+                Ar[j + w + q] = -ai[q];
+                Br[j + w + q] = -bi[q];
+                Cr[j + w + q] = -ci[q] - bound[k][q];
+                if (fabs(ai[q]) > s) s = fabs(ai[q]);
+            }
+            j += 2 * w;
+        }
+        Ar[j] = 0.0;
+        Ar[j + 1] = 0.0;
+        Br[j] = 1.0;
+        Br[j + 1] = -1.0;
+        Cr[j] = -x_max[i];
+        Cr[j + 1] = 0.0;
+        strength[i] = s;
+    }
+}
+
 /* An importable module, so that the build installs it where the package is (no Python functions). */
 static struct PyModuleDef stagewise_module = {PyModuleDef_HEAD_INIT, "_stagewise", NULL, -1, NULL};
 

@@ -34,9 +34,10 @@ class GridData:
     """Path derivatives and constraint coefficients on a growing grid of sigma in [0, 1].
 
     After ``at(sigma)``, for the N+1 grid points: ``sigma`` (N+1,), ``dq`` = dq/dsigma and
-    ``ddq`` = d2q/dsigma2 (N+1, n); with torque limits ``dyn`` = [m, c, g], (N+1, n) each, with
+    ``ddq`` = d2q/dsigma2 (N+1, n); with velocity limits ``x_joints`` (N+1,), their bound on
+    x = sigma_dot^2; with torque limits ``dyn`` = [m, c, g], (N+1, n) each, with
     tau = m sigma_ddot + c sigma_dot^2 + g (N m); with a frame speed limit ``x_frame`` (N+1,), its
-    bound on x = sigma_dot^2.
+    bound on x.
     ``end_other``: q', q'' (user s units) of the next run at this run's end, where it stops at a
     corner; kept in sigma units.
     """
@@ -67,6 +68,7 @@ class GridData:
         # Speed limit of a robot frame (core.cartesian.FrameSpeedLimit) and its x bound per point.
         self.cartesian = limits.cartesian
         self.x_frame = np.empty(0)
+        self.x_joints = np.empty(0)  # the joint velocity limits' bound on x per point
         # At the end of a run that stops at a corner: q', q'' (per sigma) of the next run there.
         self.end_other: tuple[np.ndarray, np.ndarray] | None = None
         if end_other is not None:
@@ -100,6 +102,9 @@ class GridData:
             dq = self.path(s, 1) * self.length
             ddq = self.path(s, 2) * self.length**2
             computed = {"dq": dq, "ddq": ddq}
+            if self.limits.velocity is not None:
+                with np.errstate(divide="ignore", over="ignore"):
+                    computed["x_joints"] = np.min((self.limits.velocity / np.abs(dq)) ** 2, axis=1)
             if self.cartesian is not None or self.limits.torque is not None:
                 q = self.path(s, 0)
             if self.cartesian is not None:
@@ -114,6 +119,8 @@ class GridData:
         at = np.searchsorted(self._known, sigma)
         self.sigma = self._known[at]
         self.dq, self.ddq = self._store["dq"][at], self._store["ddq"][at]
+        if self.limits.velocity is not None:
+            self.x_joints = self._store["x_joints"][at]
         if self.cartesian is not None:
             self.x_frame = self._store["x_frame"][at]
         if self.limits.torque is not None:
@@ -121,11 +128,9 @@ class GridData:
 
     def velocity_bound(self) -> np.ndarray:
         """x upper bound (N+1,) at each grid point from the joint velocity (and frame speed) limits."""
-        v = self.limits.velocity
         bound = np.full(self.sigma.shape, self.x_cap)
-        if v is not None:
-            with np.errstate(divide="ignore", over="ignore"):
-                bound = np.minimum(bound, np.min((v / np.abs(self.dq)) ** 2, axis=1))
+        if self.limits.velocity is not None:
+            bound = np.minimum(bound, self.x_joints)
         if self.cartesian is not None:
             bound = np.minimum(bound, self.x_frame)
         return bound
@@ -363,7 +368,7 @@ def _highest_admissible(a, b, c, bound, x_cap):
     return np.maximum(x, 0.0)
 
 
-def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def node_rows(data: GridData, fill=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The trapezoidal scheme's constraints at each grid point, in r units: A, B, C (N+1, M) with
     A u + B x + C <= 0 at point i for (u, x) = (u_i, x_i), the path acceleration and squared speed
     there, and the speed bound y_max (N+2,) of the staggered states (see core.topp.stagewise): the
@@ -371,7 +376,9 @@ def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     for the state between points i-1 and i, which is x at that stage's middle to O(h^2), the speed
     bound there; at a zero-inertia point also its neighbours' rows (``_with_neighbours_where_weak``).
     Joints whose bound is infinite give no rows. A, B, C are new C-ordered arrays, the caller's to
-    change in place (compiled_trapezoid folds h_{i-1} B into A)."""
+    change in place (compiled_trapezoid folds h_{i-1} B into A). ``fill(boxes, x_max)`` writes the
+    rows from the live boxes (a, b, c, bound) and x_max and returns (A, B, C, max_j |A[:, j]|), as
+    ``fill_node_rows`` does (core.topp.stagewise has it compiled)."""
     R = data.R
     # A run's end at a corner holds its own side only: its linear u reaches the corner's value
     # only in the limit, and a sample at the corner reads the next run (core.trajectory.PathTiming
@@ -380,29 +387,14 @@ def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     live_boxes = []
     for a, b, c, bound in boxes(data, corner_sides=False):
         live = np.isfinite(bound)
-        live_boxes.append((a, b, c, np.asarray(bound, float), live))
-    x_max = data.velocity_bound() * R**2
-    # Written column block by column block into arrays made once: building them by hstack of
-    # negated copies cost 50 ms a solve on 50,000 points, more than the passes themselves.
-    width = 2 * sum(int(live.sum()) for *_, live in live_boxes) + 2
-    A, B, C = (np.empty((x_max.size, width)) for _ in range(3))
-    j = 0
-    for a, b, c, bound, live in live_boxes:
-        w = int(live.sum())
-        if w == 0:
+        if not live.any():
             continue
         if not live.all():
-            a, b, c, bound = a[:, live], b[:, live], c[:, live], bound[live]
-        A[:, j : j + w], B[:, j : j + w] = a, b
-        np.subtract(c, bound, out=C[:, j : j + w])
-        np.negative(a, out=A[:, j + w : j + 2 * w])
-        np.negative(b, out=B[:, j + w : j + 2 * w])
-        np.subtract(-c, bound, out=C[:, j + w : j + 2 * w])
-        j += 2 * w
-    A[:, j:] = 0.0
-    B[:, j], B[:, j + 1] = 1.0, -1.0
-    C[:, j], C[:, j + 1] = -x_max, 0.0
-    A, B, C = _with_neighbours_where_weak(A, B, C)
+            a, b, c = a[:, live], b[:, live], c[:, live]
+        live_boxes.append((a, b, c, np.asarray(bound, float)[live]))
+    x_max = data.velocity_bound() * R**2
+    A, B, C, strength = (fill or fill_node_rows)(live_boxes, x_max)
+    A, B, C = _with_neighbours_where_weak(A, B, C, strength)
     y_max = np.concatenate(([x_max[0]], np.full(x_max.size - 1, data.x_cap * R**2), [x_max[-1]]))
     if data.speed_limited:
         sigma = data.sigma
@@ -412,16 +404,39 @@ def node_rows(data: GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     return A, B, C, y_max
 
 
+def fill_node_rows(live_boxes: list, x_max: np.ndarray):
+    """``node_rows``' rows (N+1, M) from the boxes (a, b, c (N+1, w) and bound (w,) each): for each
+    box its upper rows a u + b x + c - bound, then its lower rows, then x <= x_max and x >= 0; with
+    the largest |A| of each point (N+1,)."""
+    # Written column block by column block into arrays made once: building them by hstack of
+    # negated copies cost 50 ms a solve on 50,000 points, more than the passes themselves.
+    width = 2 * sum(bound.size for *_, bound in live_boxes) + 2
+    A, B, C = (np.empty((x_max.size, width)) for _ in range(3))
+    j = 0
+    for a, b, c, bound in live_boxes:
+        w = bound.size
+        A[:, j : j + w], B[:, j : j + w] = a, b
+        np.subtract(c, bound, out=C[:, j : j + w])
+        np.negative(a, out=A[:, j + w : j + 2 * w])
+        np.negative(b, out=B[:, j + w : j + 2 * w])
+        np.subtract(-c, bound, out=C[:, j + w : j + 2 * w])
+        j += 2 * w
+    A[:, j:] = 0.0
+    B[:, j], B[:, j + 1] = 1.0, -1.0
+    C[:, j], C[:, j + 1] = -x_max, 0.0
+    return A, B, C, np.abs(A).max(axis=1)
+
+
 WEAK = 0.5  # a point whose rows bound u less than this x its neighbours' is near a zero-inertia point
 
 
-def _with_neighbours_where_weak(A: np.ndarray, B: np.ndarray, C: np.ndarray):
-    """The node rows (N+1, M) with, at the points where they hardly bound u (largest |a| below WEAK
-    x the neighbours': q' ~ 0 for every joint, where a single joint turns), the neighbours' rows as
-    well, applied to the point's (u, x). There any u holds the point's own limits, and the greedy
-    pass takes u ~ x / h, which the linear u of the two stages beside it carries to where q' is not
-    small: 1.8% over an acceleration limit where a one-joint path reverses."""
-    strength = np.abs(A).max(axis=1)
+def _with_neighbours_where_weak(A: np.ndarray, B: np.ndarray, C: np.ndarray, strength: np.ndarray):
+    """The node rows (N+1, M) with, at the points where they hardly bound u (``strength``, the
+    largest |a| of each, below WEAK x the neighbours': q' ~ 0 for every joint, where a single joint
+    turns), the neighbours' rows as well, applied to the point's (u, x). There any u holds the
+    point's own limits, and the greedy pass takes u ~ x / h, which the linear u of the two stages
+    beside it carries to where q' is not small: 1.8% over an acceleration limit where a one-joint
+    path reverses."""
     beside = np.maximum(np.concatenate(([0.0], strength[:-1])), np.concatenate((strength[1:], [0.0])))
     weak = strength < WEAK * beside
     if not weak.any():

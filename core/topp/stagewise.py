@@ -27,13 +27,16 @@ from .constraints import GridData, node_rows, stage_rows
 logger = logging.getLogger(__package__)
 
 _DOUBLES = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+_POINTERS = ctypes.POINTER(ctypes.c_void_p)
 _kernel = None
+_fill_rows = None  # the kernel's topp_node_rows
 _tried = False
 
 
 def _load():
-    """The kernel's ``topp_passes`` by ctypes from the built extension module, or None."""
-    global _kernel, _tried
+    """The kernel's ``topp_passes`` by ctypes from the built extension module, or None (and its
+    ``topp_node_rows`` kept aside)."""
+    global _kernel, _fill_rows, _tried
     if not _tried:
         _tried = True
         spec = importlib.util.find_spec(f"{__package__}._stagewise")
@@ -41,7 +44,8 @@ def _load():
             logger.info("core.topp: the compiled passes are not built; toppra's seidel wrapper is used")
         else:
             try:
-                fn = ctypes.CDLL(spec.origin).topp_passes
+                library = ctypes.CDLL(spec.origin)
+                fn, rows = library.topp_passes, library.topp_node_rows
             except (OSError, AttributeError) as exc:  # built for another platform, truncated, stale
                 logger.warning("core.topp: the compiled passes at %s do not load (%s); toppra's seidel "
                                "wrapper is used", spec.origin, exc)
@@ -49,8 +53,24 @@ def _load():
             fn.restype = ctypes.c_int
             fn.argtypes = [ctypes.c_int, ctypes.c_int, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES,
                            ctypes.c_double, ctypes.c_double, _DOUBLES, _DOUBLES]
-            _kernel = fn
+            rows.restype = None
+            rows.argtypes = [ctypes.c_int, ctypes.c_int, np.ctypeslib.ndpointer(dtype=np.intc), _POINTERS, _POINTERS,
+                             _POINTERS, _POINTERS, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES]
+            _kernel, _fill_rows = fn, rows
     return _kernel
+
+
+def fill_node_rows(live_boxes: list, x_max: np.ndarray):
+    """constraints.fill_node_rows in compiled code: the same rows, bit for bit, written point by point."""
+    boxes = [tuple(np.ascontiguousarray(v, dtype=float) for v in box) for box in live_boxes]
+    n_points = x_max.size
+    width = np.array([bound.size for *_, bound in boxes], dtype=np.intc)
+    columns = 2 * int(width.sum()) + 2
+    A, B, C = (np.empty((n_points, columns)) for _ in range(3))
+    strength = np.empty(n_points)
+    pointers = [(ctypes.c_void_p * len(boxes))(*(box[k].ctypes.data for box in boxes)) for k in range(4)]
+    _fill_rows(n_points, len(boxes), width, *pointers, np.ascontiguousarray(x_max, dtype=float), A, B, C, strength)
+    return A, B, C, strength
 
 
 def available() -> bool:
@@ -95,7 +115,7 @@ def compiled_trapezoid(data: GridData, sigma: np.ndarray, x_start: float, x_end:
     kernel = _load()
     data.at(sigma)
     R = data.R
-    A, B, C, y_max = node_rows(data)
+    A, B, C, y_max = node_rows(data, fill_node_rows)
     h = R * np.diff(sigma)
     before = np.concatenate(([0.0], h))  # h_{i-1}
     A += before[:, None] * B  # node_rows' arrays are its own, C-ordered

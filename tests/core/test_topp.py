@@ -763,6 +763,34 @@ def test_compiled_passes_fail_where_toppra_fails_and_agree_elsewhere(name, seed)
             np.testing.assert_allclose(K, K_ref, rtol=1e-6, atol=1e-12)
 
 
+@pytest.mark.skipif(not stagewise.available(), reason="the compiled passes are not built (no C compiler at install)")
+@pytest.mark.parametrize("limited", ["acceleration and torque", "acceleration", "torque, some joints unlimited"])
+def test_compiled_node_rows_are_numpys_bit_for_bit(limited):
+    """The trapezoidal scheme's rows written by the kernel (stagewise.fill_node_rows) are
+    constraints.fill_node_rows' to the last bit, with the neighbours' rows added where a point's
+    rows hardly bound u (a one-joint reversal's middle point)."""
+    from core.topp.constraints import node_rows
+
+    robot = load_builtin("panda")
+    torque = robot.effort_limit * 0.5
+    if limited.startswith("torque"):
+        torque = np.where(np.arange(robot.dof) % 3 == 0, np.inf, torque)
+    limits = Limits(velocity=robot.velocity_limit, torque=None if limited == "acceleration" else torque,
+                    acceleration=None if limited.startswith("torque") else np.full(robot.dof, 4.0))
+    q0 = 0.5 * (robot.position_lower + robot.position_upper)
+    reversal = np.array([q0, q0 + 0.3 * np.eye(robot.dof)[1], q0])  # joint 1 out and back
+    for waypoints in (panda_problem(3)[0].waypoints, reversal):
+        data = GridData(JointPath(waypoints), limits, robot, robot.joint_names)
+        for n in (2, 9, 1001):
+            data.at(np.linspace(0.0, 1.0, n))
+            numpy_rows, compiled_rows = node_rows(data), node_rows(data, stagewise.fill_node_rows)
+            for ours, theirs in zip(numpy_rows, compiled_rows, strict=True):
+                assert ours.shape == theirs.shape and np.array_equal(ours, theirs)
+        if waypoints is reversal:  # its middle point has its neighbours' rows too
+            live = sum(int(np.isfinite(v).sum()) for v in (limits.acceleration, limits.torque) if v is not None)
+            assert numpy_rows[0].shape[1] == 3 * (2 * live + 2)
+
+
 # -- review findings: speeds inside stages, pilots on dense knots, estimates -----------------------
 def test_velocity_holds_inside_stages_at_a_turning_point():
     """Joint 1 turns around at the middle waypoint: v / |q'| is unbounded there, so bounding the
