@@ -2,7 +2,9 @@
 
 ``Trajectory.evaluate(t)`` gives ``Samples`` at times t of shape (K,): positions (K, n) in rad or m,
 velocities (K, n) /s, accelerations (K, n) /s^2, jerks (K, n) /s^3, and with a robot model joint
-torques (K, n) in N m from inverse dynamics of those samples (not from any solver's internal model).
+torques (K, n) in N m from inverse dynamics of those samples (not from any solver's internal model;
+``evaluate_densely``, for core.verify's many samples per stage, reads a path-following motion's
+torques from the path dynamics at its own stages' ends, ``torques_along_path``).
 
 ``PathTrajectory`` is a geometric path composed with a time scaling s(t). Its time scaling reads a
 solution given on a grid s_0 < ... < s_N of squared path speeds x_i = s_dot(s_i)^2 and the path
@@ -20,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .dynamics import INTERPOLATION_ERROR, DynamicsBetween
 from .errors import InvalidInput
 from .paths import JointPath
 
@@ -119,6 +122,48 @@ class Trajectory(ABC):
                 samples.positions, samples.velocities, samples.accelerations
             )
         return samples
+
+    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True, torque_limit=None) -> Samples:
+        """``evaluate_with_torques`` for core.verify.check's many samples per piece. A trajectory
+        along a path reads the torques from the path dynamics at its stages' ends where that is
+        within INTERPOLATION_ERROR of ``torque_limit`` (``torques_along_path``)."""
+        return self.evaluate_with_torques(t, robot, jerk)
+
+
+DENSE = 4  # samples per stage from which torques_along_path interpolates (3 RNEA per stage end)
+
+
+def torques_along_path(path: JointPath, node_t: np.ndarray, node_s: np.ndarray, state, samples: Samples, robot,
+                       limit: np.ndarray | None) -> np.ndarray:
+    """Joint torques (K, n) of ``samples`` (in time order) of a motion along ``path`` whose stages
+    run between the nodes ``node_t`` (times, N+1) and ``node_s`` (path positions):
+    tau = m s_ddot + c s_dot^2 + g with m, c, g by RNEA at the nodes and interpolated between them
+    (core.dynamics.DynamicsBetween) in the stages where the estimated error, at the stage's largest
+    |s_ddot| and s_dot^2 among the samples, is within INTERPOLATION_ERROR of ``limit``; by RNEA of
+    the samples' joint states in the others (in all, with fewer than DENSE samples per stage or no
+    ``limit``). ``state`` = (s, s_dot, s_ddot) (K,) of the samples. On a 400-waypoint path the
+    dense check's 405,000 samples took 0.5 s of RNEA; their 45,000 stage ends take 3 RNEA each."""
+    s, sd, sdd = state
+    n_stages = node_s.size - 1
+    if limit is None or n_stages < 1 or s.size < DENSE * n_stages:
+        return robot.inverse_dynamics(samples.positions, samples.velocities, samples.accelerations)
+    stage = np.clip(np.searchsorted(node_t, samples.time, side="right") - 1, 0, n_stages - 1)
+    dyn = robot.path_dynamics(path(node_s, 0), path(node_s, 1), path(node_s, 2))
+    between = DynamicsBetween(node_s, dyn, path.breaks, np.arange(n_stages), path.corner_knots)
+    x = sd**2
+    first = np.flatnonzero(np.diff(stage, prepend=-1))  # each stage's first sample (samples in time order)
+    u_max, x_max = np.zeros(n_stages), np.zeros(n_stages)
+    u_max[stage[first]] = np.maximum.reduceat(np.abs(sdd), first)
+    x_max[stage[first]] = np.maximum.reduceat(x, first)
+    sure = between.usable & np.all(between.error(u_max, x_max) <= INTERPOLATION_ERROR * limit, axis=1)
+    by_value = sure[stage]
+    if by_value.all():
+        return between.torques(stage, s, x, sdd)
+    tau = np.empty(samples.positions.shape)
+    tau[by_value] = between.torques(stage[by_value], s[by_value], x[by_value], sdd[by_value])
+    rest = ~by_value
+    tau[rest] = robot.inverse_dynamics(samples.positions[rest], samples.velocities[rest], samples.accelerations[rest])
+    return tau
 
 
 def _stage_functions(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -300,6 +345,15 @@ class PathTrajectory(Trajectory):
         s, sd, sdd, sddd = self.timing.state_at(t)
         return _along_path(self.path, t, s, sd, sdd, sddd, jerk)
 
+    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True, torque_limit=None) -> Samples:
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
+        s, sd, sdd, sddd = self.timing.state_at(t)
+        samples = _along_path(self.path, t, s, sd, sdd, sddd, jerk)
+        if robot is not None:
+            samples.torques = torques_along_path(self.path, self.timing.t, self.timing.s, (s, sd, sdd), samples,
+                                                 robot, torque_limit)
+        return samples
+
     def breakpoints(self) -> np.ndarray:
         """The grid's times, where the path acceleration steps, and the times of the path's
         ``breaks``, where its pieces join and its third derivative jumps (a grid given by a caller
@@ -356,6 +410,14 @@ class JerkTimedTrajectory(Trajectory):
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
         s, v, a, j = self.path_state(t)
         return _along_path(self.path, t, s, v, a, j, jerk)
+
+    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True, torque_limit=None) -> Samples:
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
+        s, v, a, j = self.path_state(t)
+        samples = _along_path(self.path, t, s, v, a, j, jerk)
+        if robot is not None:
+            samples.torques = torques_along_path(self.path, self.t, self.s, (s, v, a), samples, robot, torque_limit)
+        return samples
 
     def slowed(self, k: float):
         """The same motion k times slower (t -> k t): path speeds / k, accelerations / k^2, jerks

@@ -5,7 +5,11 @@
 its start and at equal steps inside it, and just before its end, where a derivative that steps
 at the breakpoint has its left value), the final time, and ``MIN_SAMPLES`` uniform in time
 when the pieces give fewer samples than that.
-It recomputes joint torques by inverse dynamics of those samples when a robot is given, and
+It recomputes joint torques by inverse dynamics when a robot is given (``evaluate_densely``: of
+the samples, or, for a motion along a path, tau = m s_ddot + c s_dot^2 + g with the path dynamics
+m, c, g by RNEA at its own stages' ends and interpolated between them where the interpolation's
+estimated error is within core.dynamics.INTERPOLATION_ERROR of the limit, 1e-5, a hundredth of
+``TOLERANCE``; RNEA of the samples elsewhere), and
 reports for each limited quantity the largest ratio |value| / limit over all samples and joints. Position limits are
 reported as |q - centre| / half-range, so 1 means on a position bound (``Worst.limit`` is then
 the nearer bound itself).
@@ -146,7 +150,8 @@ def check(
     t = check_times(trajectory, per_piece, uniform)
     n = t.size
     need_torque = limits.torque is not None and robot is not None
-    data = trajectory.evaluate_with_torques(t, robot if need_torque else None, jerk=limits.jerk is not None)
+    data = trajectory.evaluate_densely(t, robot if need_torque else None, jerk=limits.jerk is not None,
+                                       torque_limit=limits.torque)
 
     worst: dict[str, Worst] = {}
     for name, values in (

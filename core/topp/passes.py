@@ -15,10 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..dynamics import INTERPOLATION_ERROR, DynamicsBetween
 from ..trajectory import PathTiming, never_ending
 from ..verify import ratio_to_limit
 from . import stagewise
-from .constraints import INTERPOLATION_ERROR, VELOCITY_SUBSAMPLES, DynamicsBetween, GridData, UnitPath, path_constraints
+from .constraints import VELOCITY_SUBSAMPLES, GridData, UnitPath, path_constraints
 from .diagnose import check_moving, diagnose
 
 
@@ -276,7 +277,7 @@ def _torque_ratio(data: GridData, sigma: np.ndarray, stages: np.ndarray, x: np.n
     end = m[stages + 1] * u_end[:, None] + c[stages + 1] * x[stages + 1][:, None] + g[stages + 1]
     n = stages.size
     # Inside the stages by interpolated path dynamics where their error is known to be small, else RNEA.
-    between = DynamicsBetween(data, stages)
+    between = DynamicsBetween(sigma, data.dyn, (data.path.breaks - data.s0) / data.length, stages)
     vertex = np.clip(np.where(read.k < 0, -read.u0 / np.where(read.k < 0, read.k, -1.0), 0.0), 0.0, h)
     x_max = np.maximum(np.maximum(x[stages], x[stages + 1]), read.x0 + 2.0 * read.u0 * vertex + read.k * vertex**2)
     error = np.max(ratio_to_limit(between.error(np.maximum(np.abs(read.u0), np.abs(u_end)), x_max), limit), axis=1)

@@ -1323,7 +1323,7 @@ def test_interpolated_path_dynamics_are_within_their_bound_of_rnea(interpolation
     on coarse grids: on 48 grids of 30-2000 stages (cubic, blended, quintic; waypoint seeds
     0-3) the error reached 2.2x it, at 3e-6 of a limit in a blend; accepted stages' errors were at
     most 4.6e-6 of the limits. No stage with a knot inside it is read by value."""
-    from core.topp.constraints import INTERPOLATION_ERROR, DynamicsBetween
+    from core.dynamics import INTERPOLATION_ERROR, DynamicsBetween
 
     robot = load_builtin("panda")
     for seed, stages in ((1, 120), (4, 60), (4, 2000)):
@@ -1340,7 +1340,7 @@ def test_interpolated_path_dynamics_are_within_their_bound_of_rnea(interpolation
         for sigma in (uniform, np.union1d(uniform, np.concatenate(pieces))):
             data.at(sigma)
             index = np.arange(sigma.size - 1)
-            between = DynamicsBetween(data, index)
+            between = DynamicsBetween(sigma, data.dyn, knots, index)
             lo, h = sigma[:-1], np.diff(sigma)
             x0 = rng.uniform(0.0, 2.0, index.size)
             u = rng.uniform(-5.0, 5.0, index.size)

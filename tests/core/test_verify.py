@@ -8,7 +8,7 @@ import pytest
 from core import verify
 from core.limits import Limits
 from core.paths import JointPath
-from core.trajectory import Samples, Trajectory
+from core.trajectory import PathTiming, PathTrajectory, Samples, Trajectory
 
 
 class SineTrajectory(Trajectory):
@@ -230,3 +230,61 @@ def test_a_position_step_is_infeasible_and_unlimited_velocity_is_scaled_by_the_p
     report = verify.check(TwoRamps(0.5, 0.5 + 1e-5), Limits.create(1, acceleration=1.0))
     # a step of 1e-5 against 1e-3 x the peak speed 0.50001
     assert report.max_ratio["velocity_jump"] == pytest.approx(1e-5 / (1e-3 * 0.50001), rel=1e-6)
+
+
+def _dense_and_exact_torques(trajectory, robot, limit):
+    """The dense check's torques at its own times (``evaluate_densely``) with the number of samples
+    it gave to RNEA, and RNEA of every sample."""
+    t = verify.check_times(trajectory)
+    calls = []
+    inverse_dynamics = robot.inverse_dynamics
+
+    def counted(q, qd, qdd):
+        calls.append(len(q))
+        return inverse_dynamics(q, qd, qdd)
+
+    robot.inverse_dynamics = counted
+    try:
+        dense = trajectory.evaluate_densely(t, robot, torque_limit=limit).torques
+    finally:
+        del robot.inverse_dynamics
+    exact = trajectory.evaluate_with_torques(t, robot).torques
+    return dense, sum(calls), exact
+
+
+@pytest.mark.parametrize("case", ["cubic with a corner", "blended", "coarse grid", "jerk-limited"])
+def test_dense_torques_from_path_dynamics_are_rnea_within_the_interpolation_error(case):
+    """The dense check's torques of a path-following trajectory, tau = m s_ddot + c s_dot^2 + g with
+    m, c, g from the stage ends (core.trajectory.torques_along_path), against RNEA of every sample:
+    within INTERPOLATION_ERROR of the limits; on the solver's own grids nearly every sample is read
+    that way (all but a corner's or a path end's few stages), on a coarse grid (knots inside its
+    stages) none is, and the check's verdict is RNEA's."""
+    from core.dynamics import INTERPOLATION_ERROR
+    from core.jerk import time_optimal_jerk
+    from core.robots import load_builtin
+    from core.topp import time_optimal
+    from tests.planner_paths import polyline
+
+    robot = load_builtin("panda")
+    waypoints = polyline(8, robot.position_lower, robot.position_upper, seed=3)
+    torque = 0.5 * robot.effort_limit
+    limits = Limits.create(robot.dof, velocity=robot.velocity_limit, acceleration=6.0, torque=torque)
+    if case == "cubic with a corner":
+        trajectory = time_optimal(JointPath(waypoints, corners=[4]), limits, robot).trajectory
+    elif case == "blended":
+        trajectory = time_optimal(JointPath(waypoints, interpolation="blended"), limits, robot).trajectory
+    elif case == "coarse grid":  # 11 stages over 7 knot intervals: knots inside stages, pieces of 1-2 stages
+        path = JointPath(waypoints)
+        trajectory = PathTrajectory(path, PathTiming(np.linspace(*path.interval, 12), np.full(12, 0.04)))
+    else:
+        jerk_limits = Limits.create(robot.dof, velocity=robot.velocity_limit, acceleration=6.0, torque=torque,
+                                    jerk=200.0)
+        trajectory = time_optimal_jerk(JointPath(waypoints, interpolation="blended"), jerk_limits, robot).trajectory
+    dense, by_rnea, exact = _dense_and_exact_torques(trajectory, robot, torque)
+    assert np.all(np.abs(dense - exact) <= INTERPOLATION_ERROR * torque)
+    if case == "coarse grid":
+        assert by_rnea == len(exact)
+    else:
+        assert by_rnea < 0.05 * len(exact)
+    report = verify.check(trajectory, limits, robot)
+    assert report.max_ratio["torque"] == pytest.approx(np.max(np.abs(exact) / torque), abs=INTERPOLATION_ERROR)
