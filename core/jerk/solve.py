@@ -47,8 +47,8 @@
    13.2557, 13.1987 s, an order near 0.7. 1.0 is used: with 1.5 (an earlier measurement, 1.8) the
    default grid's estimate on the 20-waypoint path was 4.7e-3 for an excess of at least 5.3e-3
    (against the 995-node answer); with 1.0 it is 7.9e-3. It is an estimate, not a bound.
-   ``converged`` when it is at most ``CONVERGED`` (1e-2) and the fine and coarse solves
-   converged (core.jerk.scp).
+   ``converged`` when it is at most ``CONVERGED`` (1e-2) and the solves it reads (fine and
+   coarse, after a refinement the last three grids') converged (core.jerk.scp).
 
 Units: r the chord length along the path (core.topp's unit), s the path's own parameter, t in s.
 """
@@ -424,7 +424,7 @@ def time_optimal_jerk(
         # the estimate from this pair (the last fine grid is the coarse one, about half the stages),
         # read with the pair before it
         model_excess = refined_excess(solved[1].duration, sol_f.duration, sol_n.duration, finer.N / fine.N)
-        fine, sol_f, solved = finer, sol_n, [sol_n, sol_f]
+        fine, sol_f, solved = finer, sol_n, [sol_n, sol_f, solved[1]]  # the three the estimate read
         round_cost, kept = LpCost.measured(sol_n, finer.N) or round_cost, fine_round
 
     check_robot = robot if limits.torque is not None else None
@@ -474,12 +474,12 @@ def time_optimal_jerk(
                 "limits.jerk, or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
                 field=("gridpoints",), stages=fine.N,
             )
-        solved.append(sol_r)
         z = sol_r.z
         traj, report = checked(fine, z)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
     # the rounds' and a slowing's cost is in the excess (the duration over the fine solve's), converged or not
-    converged = not fell_back and excess <= CONVERGED and all(s.converged for s in solved[:2])
+    # every solve the estimate read converged (after a refinement three: a reviewer's find)
+    converged = not fell_back and excess <= CONVERGED and all(s.converged for s in solved)
     # A stage holding much of the motion means the fine grid was spaced on a wrong timing, and its
     # coarse subset cannot tell (a 1e-5 rad line with velocity and jerk limits only: one stage half
     # of the path, 39% over the optimum, the two solves equal to 2e-8).
