@@ -46,8 +46,9 @@ class DynamicsBetween:
         # The divided differences f[x_j, ..., x_j+k] of m, c, g over all nodes, k = 0..4 (those
         # across a break are not used)
         self._table = [np.concatenate(dyn, axis=1)]  # (N+1, 3n)
-        for k in range(1, 5):
-            self._table.append(np.diff(self._table[-1], axis=0) / (nodes[k:] - nodes[:-k])[:, None])
+        with np.errstate(divide="ignore", invalid="ignore"):  # repeated nodes: a NaN error, so RNEA
+            for k in range(1, 5):
+                self._table.append(np.diff(self._table[-1], axis=0) / (nodes[k:] - nodes[:-k])[:, None])
         # The next term's five nodes: a fifth after the four, or before them where the piece ends
         five = np.where(self._start + 4 <= last, self._start, self._start - 1)
         # |prod_k (s - x_k)| on the stage [x_i, x_i+1]: at most h^2 / 4 for its own ends, and the
@@ -57,7 +58,8 @@ class DynamicsBetween:
         other = np.where(self._start == i - 2, i - 1, np.where(self._start == i, i + 3, i + 2))
         far = [np.maximum(np.abs(nodes[p] - a), np.abs(nodes[p] - b)) for p in (near, other)]
         product = (b - a) ** 2 / 4.0 * far[0] * far[1]
-        self._error = ERROR_FACTOR * np.abs(self._table[4][five]) * product[:, None]  # of m, c, g (U, 3n)
+        with np.errstate(invalid="ignore"):
+            self._error = ERROR_FACTOR * np.abs(self._table[4][five]) * product[:, None]  # of m, c, g (U, 3n)
 
     def error(self, u_max: np.ndarray, x_max: np.ndarray) -> np.ndarray:
         """The estimated bound (S, n) on the error of ``torques`` in each stage (0 where not
