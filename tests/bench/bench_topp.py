@@ -574,27 +574,25 @@ class DrakeToppra:
 
 
 class DynamicsFloor:
-    """The rigid-body dynamics an answer cannot do without on the service's grid and at its dense
-    check's density, batched as the service batches it: the torques of the dense check's samples
-    (one RNEA each) and the path dynamics m, c, g of the grid points (three each), for
+    """The rigid-body dynamics an answer cannot do without on the service's grid, batched as the
+    service batches it: the path dynamics m, c, g of the grid points (three RNEA each), once for the
+    solver and once for the dense check, which computes its own and reads its samples' torques from
+    them (core.trajectory.torques_along_path; until 2026-12-25 one RNEA per sample), for
     core.topp.time_optimal's answer at the default tolerance. With the HTTP hop (round trip less
     the worker's time) it is what the service spends whatever its passes do, so a ratio to Drake
-    below this floor's needs a sparser dense check or a coarser grid (Drake's has 206 points)."""
+    below this floor's needs a coarser grid (Drake's has 206 points)."""
 
     def __init__(self, robot, limits: Limits) -> None:
         trajectory = core_solve(robot, limits).trajectory
-        times = verify.check_times(trajectory)
-        states = trajectory.evaluate(times, jerk=False)
-        self.robot, self.samples = robot, times.size
-        self.states = (states.positions, states.velocities, states.accelerations)
+        self.robot, self.samples = robot, verify.check_times(trajectory).size
         s = trajectory.timing.s
         self.grid_points = s.size
         path = trajectory.path
         self.path_states = (path(s, 0), path(s, 1), path(s, 2))
 
     def __call__(self) -> None:
-        self.robot.inverse_dynamics(*self.states)
-        self.robot.path_dynamics(*self.path_states)
+        for _ in range(2):  # the solver's and the dense check's
+            self.robot.path_dynamics(*self.path_states)
 
 
 def drake_section(robot, limits, client, url, reps, warmup):
@@ -643,8 +641,8 @@ def drake_section(robot, limits, client, url, reps, warmup):
         if not timed_hops:
             raise RuntimeError("no Server-Timing worker entry in the answers: the HTTP hop cannot be measured")
         t_floor, hop = measured["floor"][0], statistics.median(timed_hops)
-        rows.append((f"floor: RNEA of the {floor.samples} dense-check samples + m, c, g of the {floor.grid_points} "
-                     "grid points", f"{scale:g}", floor.grid_points, "", "", "", ms(t_floor),
+        rows.append((f"floor: m, c, g of the {floor.grid_points} grid points, for the solve and for the dense "
+                     f"check of {floor.samples} samples", f"{scale:g}", floor.grid_points, "", "", "", ms(t_floor),
                      f"{t_floor / t_drake:.2f}"))
         rows.append((f"floor + HTTP hop ({ms(hop)} ms: round trip less the worker's time)", f"{scale:g}", "", "",
                      "", "", ms(t_floor + hop), f"{(t_floor + hop) / t_drake:.2f}"))
@@ -886,7 +884,7 @@ def main(argv=None) -> int:
          f"{grid_n} (solves on {', '.join(str(n) for n, _ in res.iterations)})"),
         ("b) core solve + verify.check + sample(0.01, robot)",
          ms(t_b_full), f"{t_b_full / t_a:.2f}", f"{res_full.trajectory.duration:.6f}", grid_n),
-        (f"b) of which verify.check ({report.samples} samples, torques by RNEA)",
+        (f"b) of which verify.check ({report.samples} samples, torques from the path dynamics)",
          ms(t_verify), f"{t_verify / t_a:.2f}", "", ""),
         (f"b) of which sample(0.01, robot) ({len(_samples)} samples)",
          ms(t_sample), f"{t_sample / t_a:.2f}", "", ""),
