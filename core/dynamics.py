@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-INTERPOLATION_ERROR = 1e-5  # of a torque limit: a stage whose interpolated torques are less sure is read by RNEA
-ERROR_FACTOR = 4.0  # x the next term of the Newton form: the error estimate (measured up to 4.3x under at 2)
+INTERPOLATION_ERROR = 1e-5  # of a torque limit: a stage whose estimated error is larger is read by RNEA
+# x the Newton form's next term, the estimate of the error: at 2 the error reached 4.3x the
+# estimate at a blend's end on a coarse grid, at 4 1.9x on a grid of uneven stages (a reviewer's)
+ERROR_FACTOR = 8.0
 
 
 class DynamicsBetween:
@@ -49,8 +51,8 @@ class DynamicsBetween:
         with np.errstate(divide="ignore", invalid="ignore"):  # repeated nodes: a NaN error, so RNEA
             for k in range(1, 5):
                 self._table.append(np.diff(self._table[-1], axis=0) / (nodes[k:] - nodes[:-k])[:, None])
-        # The next term's five nodes: a fifth after the four, or before them where the piece ends
-        five = np.where(self._start + 4 <= last, self._start, self._start - 1)
+        # Where the next term's five nodes start: a fifth after the four, or before them where the piece ends
+        next_term = np.where(self._start + 4 <= last, self._start, self._start - 1)
         # |prod_k (s - x_k)| on the stage [x_i, x_i+1]: at most h^2 / 4 for its own ends, and the
         # distance to the stage's far end for the two others
         a, b = nodes[i], nodes[i + 1]
@@ -59,7 +61,7 @@ class DynamicsBetween:
         far = [np.maximum(np.abs(nodes[p] - a), np.abs(nodes[p] - b)) for p in (near, other)]
         product = (b - a) ** 2 / 4.0 * far[0] * far[1]
         with np.errstate(invalid="ignore"):
-            self._error = ERROR_FACTOR * np.abs(self._table[4][five]) * product[:, None]  # of m, c, g (U, 3n)
+            self._error = ERROR_FACTOR * np.abs(self._table[4][next_term]) * product[:, None]  # of m, c, g (U, 3n)
 
     def error(self, u_max: np.ndarray, x_max: np.ndarray) -> np.ndarray:
         """The estimated bound (S, n) on the error of ``torques`` in each stage (0 where not
@@ -74,6 +76,8 @@ class DynamicsBetween:
         """Torques m u + c x + g (K, n) at positions ``at`` (K,) inside the usable stages ``which``
         (K,) (indices into ``stages``), for squared path speeds ``x`` and path accelerations ``u``
         (K,) there, in the nodes' units."""
+        if not self.usable[which].all():
+            raise ValueError("torques between nodes asked of a stage without its five nodes (see usable)")
         n, nodes = self._n, self._nodes
         tau = np.empty((which.size, n))
         for block in _blocks(which.size):

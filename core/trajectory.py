@@ -123,46 +123,55 @@ class Trajectory(ABC):
             )
         return samples
 
-    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True, torque_limit=None) -> Samples:
+    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True,
+                         torque_limit: np.ndarray | None = None) -> Samples:
         """``evaluate_with_torques`` for core.verify.check's many samples per piece. A trajectory
         along a path reads the torques from the path dynamics at its stages' ends where that is
         within INTERPOLATION_ERROR of ``torque_limit`` (``torques_along_path``)."""
         return self.evaluate_with_torques(t, robot, jerk)
 
 
-DENSE = 4  # samples per stage from which torques_along_path interpolates (3 RNEA per stage end)
+INTERPOLATE_FROM = 4  # samples per stage from which torques_along_path interpolates (3 RNEA per stage end)
 
 
 def torques_along_path(path: JointPath, node_t: np.ndarray, node_s: np.ndarray, state, samples: Samples, robot,
                        limit: np.ndarray | None) -> np.ndarray:
-    """Joint torques (K, n) of ``samples`` (in time order) of a motion along ``path`` whose stages
-    run between the nodes ``node_t`` (times, N+1) and ``node_s`` (path positions):
-    tau = m s_ddot + c s_dot^2 + g with m, c, g by RNEA at the nodes and interpolated between them
-    (core.dynamics.DynamicsBetween) in the stages where the estimated error, at the stage's largest
-    |s_ddot| and s_dot^2 among the samples, is within INTERPOLATION_ERROR of ``limit``; by RNEA of
-    the samples' joint states in the others (in all, with fewer than DENSE samples per stage or no
-    ``limit``). ``state`` = (s, s_dot, s_ddot) (K,) of the samples. On a 400-waypoint path the
-    dense check's 405,000 samples took 0.5 s of RNEA; their 45,000 stage ends take 3 RNEA each."""
+    """Joint torques (K, n) of ``samples`` of a motion along ``path`` whose stages run between the
+    nodes ``node_t`` (times, N+1) and ``node_s`` (path positions): tau = m s_ddot + c s_dot^2 + g
+    with m, c, g by RNEA at the nodes and interpolated between them (core.dynamics.DynamicsBetween)
+    in the stages where the estimated error, at the stage's largest |s_ddot| and s_dot^2 among the
+    samples, is within INTERPOLATION_ERROR of ``limit``, each reading moved away from zero by that
+    estimate (so that an error errs towards the limit); by RNEA of the samples' joint states in the
+    others (in all, with fewer than INTERPOLATE_FROM samples per stage or no ``limit``).
+    ``state`` = (s, s_dot, s_ddot) (K,) of the samples. On a 400-waypoint path the dense check's
+    405,000 samples took 0.5 s of RNEA; their 45,000 stage ends take 3 RNEA each."""
     s, sd, sdd = state
     n_stages = node_s.size - 1
-    if limit is None or n_stages < 1 or s.size < DENSE * n_stages:
+    if limit is None or n_stages < 1 or s.size < INTERPOLATE_FROM * n_stages:
         return robot.inverse_dynamics(samples.positions, samples.velocities, samples.accelerations)
     stage = np.clip(np.searchsorted(node_t, samples.time, side="right") - 1, 0, n_stages - 1)
     dyn = robot.path_dynamics(path(node_s, 0), path(node_s, 1), path(node_s, 2))
     between = DynamicsBetween(node_s, dyn, path.breaks, np.arange(n_stages), path.corner_knots)
     x = sd**2
-    first = np.flatnonzero(np.diff(stage, prepend=-1))  # each stage's first sample (samples in time order)
     u_max, x_max = np.zeros(n_stages), np.zeros(n_stages)
-    u_max[stage[first]] = np.maximum.reduceat(np.abs(sdd), first)
-    x_max[stage[first]] = np.maximum.reduceat(x, first)
-    sure = between.usable & np.all(between.error(u_max, x_max) <= INTERPOLATION_ERROR * limit, axis=1)
-    by_value = sure[stage]
-    if by_value.all():
-        return between.torques(stage, s, x, sdd)
+    if np.all(np.diff(stage) >= 0):  # samples in time order: each stage's are one run
+        first = np.flatnonzero(np.diff(stage, prepend=-1))
+        u_max[stage[first]] = np.maximum.reduceat(np.abs(sdd), first)
+        x_max[stage[first]] = np.maximum.reduceat(x, first)
+    else:
+        np.maximum.at(u_max, stage, np.abs(sdd))
+        np.maximum.at(x_max, stage, x)
+    error = between.error(u_max, x_max)  # (N, n)
+    interpolated = between.usable & np.all(error <= INTERPOLATION_ERROR * limit, axis=1)
+    by_value = interpolated[stage]
     tau = np.empty(samples.positions.shape)
-    tau[by_value] = between.torques(stage[by_value], s[by_value], x[by_value], sdd[by_value])
+    at = stage[by_value]
+    read = between.torques(at, s[by_value], x[by_value], sdd[by_value])
+    tau[by_value] = read + np.copysign(error[at], read)
     rest = ~by_value
-    tau[rest] = robot.inverse_dynamics(samples.positions[rest], samples.velocities[rest], samples.accelerations[rest])
+    if rest.any():
+        tau[rest] = robot.inverse_dynamics(samples.positions[rest], samples.velocities[rest],
+                                           samples.accelerations[rest])
     return tau
 
 
@@ -345,7 +354,8 @@ class PathTrajectory(Trajectory):
         s, sd, sdd, sddd = self.timing.state_at(t)
         return _along_path(self.path, t, s, sd, sdd, sddd, jerk)
 
-    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True, torque_limit=None) -> Samples:
+    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True,
+                         torque_limit: np.ndarray | None = None) -> Samples:
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
         s, sd, sdd, sddd = self.timing.state_at(t)
         samples = _along_path(self.path, t, s, sd, sdd, sddd, jerk)
@@ -411,7 +421,8 @@ class JerkTimedTrajectory(Trajectory):
         s, v, a, j = self.path_state(t)
         return _along_path(self.path, t, s, v, a, j, jerk)
 
-    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True, torque_limit=None) -> Samples:
+    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True,
+                         torque_limit: np.ndarray | None = None) -> Samples:
         t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
         s, v, a, j = self.path_state(t)
         samples = _along_path(self.path, t, s, v, a, j, jerk)

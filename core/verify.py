@@ -9,7 +9,8 @@ It recomputes joint torques by inverse dynamics when a robot is given (``evaluat
 the samples, or, for a motion along a path, tau = m s_ddot + c s_dot^2 + g with the path dynamics
 m, c, g by RNEA at its own stages' ends and interpolated between them where the interpolation's
 estimated error is within core.dynamics.INTERPOLATION_ERROR of the limit, 1e-5, a hundredth of
-``TOLERANCE``; RNEA of the samples elsewhere), and
+``TOLERANCE``, each reading moved away from zero by that estimate; RNEA of the samples
+elsewhere), and
 reports for each limited quantity the largest ratio |value| / limit over all samples and joints. Position limits are
 reported as |q - centre| / half-range, so 1 means on a position bound (``Worst.limit`` is then
 the nearer bound itself).

@@ -478,7 +478,7 @@ def time_optimal_jerk(
         traj, report = checked(fine, z)
     excess = model_excess + max(traj.duration / sol_f.duration - 1.0, 0.0)
     # the rounds' and a slowing's cost is in the excess (the duration over the fine solve's), converged or not
-    # every solve the estimate read converged (after a refinement three: a reviewer's find)
+    # every solve the estimate read converged (after a refinement, three)
     converged = not fell_back and excess <= CONVERGED and all(s.converged for s in solved)
     # A stage holding much of the motion means the fine grid was spaced on a wrong timing, and its
     # coarse subset cannot tell (a 1e-5 rad line with velocity and jerk limits only: one stage half

@@ -21,6 +21,8 @@ is refined; ``path_constraints`` hands them to toppra (core.topp.linear) in r un
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..limits import Limits
@@ -294,7 +296,7 @@ def _highest_admissible(a, b, c, bound, x_cap):
     return np.maximum(x, 0.0)
 
 
-def node_rows(data: GridData, fill=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def node_rows(data: GridData, fill: Callable | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The trapezoidal scheme's constraints at each grid point, in r units: A, B, C (N+1, M) with
     A u + B x + C <= 0 at point i for (u, x) = (u_i, x_i), the path acceleration and squared speed
     there, and the speed bound y_max (N+2,) of the staggered states (see core.topp.stagewise): the
@@ -333,7 +335,8 @@ def node_rows(data: GridData, fill=None) -> tuple[np.ndarray, np.ndarray, np.nda
 def fill_node_rows(live_boxes: list, x_max: np.ndarray):
     """``node_rows``' rows (N+1, M) from the boxes (a, b, c (N+1, w) and bound (w,) each): for each
     box its upper rows a u + b x + c - bound, then its lower rows, then x <= x_max and x >= 0; with
-    the largest |A| of each point (N+1,)."""
+    the largest |A| of each point (N+1,). The reference for core.topp.stagewise.fill_node_rows,
+    the compiled writer the solver uses (tests/core compares them bit for bit)."""
     # Written column block by column block into arrays made once: building them by hstack of
     # negated copies cost 50 ms a solve on 50,000 points, more than the passes themselves.
     width = 2 * sum(bound.size for *_, bound in live_boxes) + 2

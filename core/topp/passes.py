@@ -281,11 +281,11 @@ def _torque_ratio(data: GridData, sigma: np.ndarray, stages: np.ndarray, x: np.n
     vertex = np.clip(np.where(read.k < 0, -read.u0 / np.where(read.k < 0, read.k, -1.0), 0.0), 0.0, h)
     x_max = np.maximum(np.maximum(x[stages], x[stages + 1]), read.x0 + 2.0 * read.u0 * vertex + read.k * vertex**2)
     error = np.max(ratio_to_limit(between.error(np.maximum(np.abs(read.u0), np.abs(u_end)), x_max), limit), axis=1)
-    sure = between.usable & (error <= INTERPOLATION_ERROR)
-    error[~sure] = 0.0
+    interpolated = between.usable & (error <= INTERPOLATION_ERROR)
+    error[~interpolated] = 0.0
     j, at = read.spread(np.array([1 / 3, 0.5, 2 / 3]))
     inner = np.empty((j.size, limit.size))
-    by_value = sure[j]
+    by_value = interpolated[j]
     if by_value.any():
         inner[by_value] = between.torques(j[by_value], at[by_value], *read.state(j[by_value], at[by_value]))
     by_rnea = ~by_value
@@ -303,7 +303,7 @@ def _torque_ratio(data: GridData, sigma: np.ndarray, stages: np.ndarray, x: np.n
     extra_of = np.concatenate((at, knot_stages))
     if extra_of.size:
         tau = np.empty((extra_of.size, limit.size))
-        by_value = sure[extra_of]
+        by_value = interpolated[extra_of]
         if by_value.any():
             tau[by_value] = between.torques(
                 extra_of[by_value], extra_at[by_value], *read.state(extra_of[by_value], extra_at[by_value]))

@@ -62,8 +62,14 @@ def _load():
 
 def fill_node_rows(live_boxes: list, x_max: np.ndarray):
     """constraints.fill_node_rows in compiled code: the same rows, bit for bit, written point by point."""
+    if _load() is None:
+        raise RuntimeError("the compiled passes are not built (stagewise.available() is False)")
     boxes = [tuple(np.ascontiguousarray(v, dtype=float) for v in box) for box in live_boxes]
     n_points = x_max.size
+    for a, b, c, bound in boxes:  # the kernel reads them by pointer: a wrong shape is an out-of-bounds read
+        if not (a.shape == b.shape == c.shape == (n_points, bound.size) and bound.ndim == 1):
+            raise ValueError(f"node row boxes must be ({n_points}, w) with bounds (w,), got {a.shape}, {b.shape}, "
+                             f"{c.shape}, {bound.shape}")
     width = np.array([bound.size for *_, bound in boxes], dtype=np.intc)
     columns = 2 * int(width.sum()) + 2
     A, B, C = (np.empty((n_points, columns)) for _ in range(3))

@@ -232,7 +232,7 @@ def test_a_position_step_is_infeasible_and_unlimited_velocity_is_scaled_by_the_p
     assert report.max_ratio["velocity_jump"] == pytest.approx(1e-5 / (1e-3 * 0.50001), rel=1e-6)
 
 
-def _dense_and_exact_torques(trajectory, robot, limit):
+def _dense_and_exact_torques(trajectory, robot, limit, monkeypatch):
     """The dense check's torques at its own times (``evaluate_densely``) with the number of samples
     it gave to RNEA, and RNEA of every sample."""
     t = verify.check_times(trajectory)
@@ -243,22 +243,21 @@ def _dense_and_exact_torques(trajectory, robot, limit):
         calls.append(len(q))
         return inverse_dynamics(q, qd, qdd)
 
-    robot.inverse_dynamics = counted
-    try:
+    with monkeypatch.context() as patch:
+        patch.setattr(robot, "inverse_dynamics", counted)
         dense = trajectory.evaluate_densely(t, robot, torque_limit=limit).torques
-    finally:
-        del robot.inverse_dynamics
     exact = trajectory.evaluate_with_torques(t, robot).torques
     return dense, sum(calls), exact
 
 
 @pytest.mark.parametrize("case", ["cubic with a corner", "blended", "coarse grid", "jerk-limited"])
-def test_dense_torques_from_path_dynamics_are_rnea_within_the_interpolation_error(case):
+def test_dense_torques_from_path_dynamics_are_rnea_within_the_interpolation_error(case, monkeypatch):
     """The dense check's torques of a path-following trajectory, tau = m s_ddot + c s_dot^2 + g with
     m, c, g from the stage ends (core.trajectory.torques_along_path), against RNEA of every sample:
-    within INTERPOLATION_ERROR of the limits; on the solver's own grids nearly every sample is read
-    that way (all but a corner's or a path end's few stages), on a coarse grid (knots inside its
-    stages) none is, and the check's verdict is RNEA's."""
+    within twice INTERPOLATION_ERROR of the limits (the interpolation's error and the estimate of
+    it that moves each reading away from zero) and no smaller in magnitude; on the solver's own
+    grids nearly every sample is read that way (all but a corner's or a path end's few stages), on a
+    coarse grid (knots inside its stages) none is, and the check's verdict is RNEA's."""
     from core.dynamics import INTERPOLATION_ERROR
     from core.jerk import time_optimal_jerk
     from core.robots import load_builtin
@@ -280,11 +279,34 @@ def test_dense_torques_from_path_dynamics_are_rnea_within_the_interpolation_erro
         jerk_limits = Limits.create(robot.dof, velocity=robot.velocity_limit, acceleration=6.0, torque=torque,
                                     jerk=200.0)
         trajectory = time_optimal_jerk(JointPath(waypoints, interpolation="blended"), jerk_limits, robot).trajectory
-    dense, by_rnea, exact = _dense_and_exact_torques(trajectory, robot, torque)
-    assert np.all(np.abs(dense - exact) <= INTERPOLATION_ERROR * torque)
+    dense, by_rnea, exact = _dense_and_exact_torques(trajectory, robot, torque, monkeypatch)
+    assert np.all(np.abs(dense - exact) <= 2 * INTERPOLATION_ERROR * torque)
+    assert np.all(np.abs(dense) >= np.abs(exact) - 1e-12 * torque)
     if case == "coarse grid":
         assert by_rnea == len(exact)
     else:
         assert by_rnea < 0.05 * len(exact)
     report = verify.check(trajectory, limits, robot)
-    assert report.max_ratio["torque"] == pytest.approx(np.max(np.abs(exact) / torque), abs=INTERPOLATION_ERROR)
+    assert report.max_ratio["torque"] == pytest.approx(np.max(np.abs(exact) / torque), abs=2 * INTERPOLATION_ERROR)
+
+
+def test_a_stage_that_ends_at_a_corner_is_not_interpolated_across_it():
+    """At a corner q' steps, and the node there holds the next piece's m, c, g (the path reads the
+    piece after a break): DynamicsBetween leaves it out of the piece before, whose last stage is
+    then read by RNEA, however smooth the values look (here they do not step at all)."""
+    from core.dynamics import DynamicsBetween
+
+    nodes = np.linspace(0.0, 2.0, 21)  # a corner at 1.0, node 10
+    dyn = [np.cos(nodes)[:, None] * np.ones((1, 2)) for _ in range(3)]
+    stages = np.arange(20)
+    plain = DynamicsBetween(nodes, dyn, np.array([0.0, 1.0, 2.0]), stages)
+    cornered = DynamicsBetween(nodes, dyn, np.array([0.0, 1.0, 2.0]), stages, corners=np.array([1.0]))
+    assert plain.usable.all()
+    assert not cornered.usable[9] and np.delete(cornered.usable, 9).all()
+    with pytest.raises(ValueError, match="five nodes"):
+        cornered.torques(np.array([9]), np.array([0.95]), np.array([1.0]), np.array([0.0]))
+    # the stage before it is interpolated from nodes 5..9 only: exact for a cubic, as without the corner
+    cubic = [(nodes**3)[:, None] * np.ones((1, 2)) for _ in range(3)]
+    tau = DynamicsBetween(nodes, cubic, np.array([0.0, 1.0, 2.0]), stages, corners=np.array([1.0])).torques(
+        np.array([8]), np.array([0.85]), np.array([1.0]), np.array([1.0]))
+    np.testing.assert_allclose(tau, 3 * 0.85**3, rtol=1e-12)
