@@ -17,6 +17,7 @@ the path jerk s_dddot = (du/ds) s_dot inside a segment (it steps at grid points,
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -164,14 +165,16 @@ def torques_along_path(path: JointPath, node_t: np.ndarray, node_s: np.ndarray, 
     error = between.error(u_max, x_max)  # (N, n)
     interpolated = between.usable & np.all(error <= INTERPOLATION_ERROR * limit, axis=1)
     by_value = interpolated[stage]
+    if by_value.all():  # (no copies of the samples' arrays: 405,000 of them on a 400-waypoint path)
+        tau = between.torques(stage, s, x, sdd)
+        tau += np.copysign(error[stage], tau)
+        return tau
     tau = np.empty(samples.positions.shape)
     at = stage[by_value]
     read = between.torques(at, s[by_value], x[by_value], sdd[by_value])
     tau[by_value] = read + np.copysign(error[at], read)
     rest = ~by_value
-    if rest.any():
-        tau[rest] = robot.inverse_dynamics(samples.positions[rest], samples.velocities[rest],
-                                           samples.accelerations[rest])
+    tau[rest] = robot.inverse_dynamics(samples.positions[rest], samples.velocities[rest], samples.accelerations[rest])
     return tau
 
 
@@ -187,7 +190,10 @@ def _stage_functions(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     zn = z[near]
     tc, ts, te = np.ones_like(zn), np.ones_like(zn), np.full_like(zn, 0.5)
     c_n, s_n, e_n = np.zeros_like(zn), np.zeros_like(zn), np.zeros_like(zn)
-    for n in range(10):  # 0.5^10 / 20! is far below rounding
+    # 0.5^10 / 20! is far below rounding; on short stages |z| is far smaller and fewer terms do
+    largest = float(np.abs(zn).max()) if zn.size else 0.0
+    terms = next((n for n in range(1, 10) if largest**n / math.factorial(2 * n) < 1e-17), 10)
+    for n in range(terms):
         c_n, s_n, e_n = c_n + tc, s_n + ts, e_n + te
         tc = tc * zn / ((2 * n + 1) * (2 * n + 2))
         ts = ts * zn / ((2 * n + 2) * (2 * n + 3))
