@@ -346,7 +346,37 @@ class PathTiming:
         return np.where(s == self.s[i + 1], self.t[i + 1], out)
 
 
-class PathTrajectory(Trajectory):
+class TrajectoryAlongPath(Trajectory):
+    """A JointPath ``path`` followed with a time scaling given stage by stage between nodes
+    (``stage_nodes``): samples by the chain rule from the path state (``path_state``), the dense
+    check's torques from the path dynamics at the nodes (``torques_along_path``)."""
+
+    path: JointPath
+
+    @abstractmethod
+    def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """s, s_dot, s_ddot, s_dddot (each (K,)) at times t (K,) in [0, duration]."""
+
+    @abstractmethod
+    def stage_nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The times and path positions (each (N+1,)) of the nodes between which the stages run."""
+
+    def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
+        return _along_path(self.path, t, *self.path_state(t), jerk)
+
+    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True,
+                         torque_limit: np.ndarray | None = None) -> Samples:
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
+        state = self.path_state(t)
+        samples = _along_path(self.path, t, *state, jerk)
+        if robot is not None:
+            samples.torques = torques_along_path(self.path, *self.stage_nodes(), state[:3], samples, robot,
+                                                 torque_limit)
+        return samples
+
+
+class PathTrajectory(TrajectoryAlongPath):
     """A JointPath followed with a PathTiming; see the module docstring."""
 
     def __init__(self, path: JointPath, timing: PathTiming) -> None:
@@ -355,20 +385,11 @@ class PathTrajectory(Trajectory):
         self.duration = timing.duration
         self.dof = path.dof
 
-    def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
-        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
-        s, sd, sdd, sddd = self.timing.state_at(t)
-        return _along_path(self.path, t, s, sd, sdd, sddd, jerk)
+    def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self.timing.state_at(t)
 
-    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True,
-                         torque_limit: np.ndarray | None = None) -> Samples:
-        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
-        s, sd, sdd, sddd = self.timing.state_at(t)
-        samples = _along_path(self.path, t, s, sd, sdd, sddd, jerk)
-        if robot is not None:
-            samples.torques = torques_along_path(self.path, self.timing.t, self.timing.s, (s, sd, sdd), samples,
-                                                 robot, torque_limit)
-        return samples
+    def stage_nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.timing.t, self.timing.s
 
     def breakpoints(self) -> np.ndarray:
         """The grid's times, where the path acceleration steps, and the times of the path's
@@ -386,7 +407,7 @@ class PathTrajectory(Trajectory):
         return self.timing.time_at(self.path.waypoint_s)
 
 
-class JerkTimedTrajectory(Trajectory):
+class JerkTimedTrajectory(TrajectoryAlongPath):
     """A JointPath followed with a time scaling s(t) that is a cubic polynomial on each stage.
 
     Nodes ``t`` (N+1,) in s, strictly increasing from 0; at the nodes the path position ``s``,
@@ -422,19 +443,8 @@ class JerkTimedTrajectory(Trajectory):
         s0, s1 = self.path.interval
         return np.clip(s, s0, s1), v, a, j
 
-    def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
-        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
-        s, v, a, j = self.path_state(t)
-        return _along_path(self.path, t, s, v, a, j, jerk)
-
-    def evaluate_densely(self, t: np.ndarray, robot=None, jerk: bool = True,
-                         torque_limit: np.ndarray | None = None) -> Samples:
-        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
-        s, v, a, j = self.path_state(t)
-        samples = _along_path(self.path, t, s, v, a, j, jerk)
-        if robot is not None:
-            samples.torques = torques_along_path(self.path, self.t, self.s, (s, v, a), samples, robot, torque_limit)
-        return samples
+    def stage_nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.t, self.s
 
     def slowed(self, k: float):
         """The same motion k times slower (t -> k t): path speeds / k, accelerations / k^2, jerks
