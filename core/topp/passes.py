@@ -283,15 +283,17 @@ def _torque_ratio(data: GridData, sigma: np.ndarray, stages: np.ndarray, x: np.n
     error = np.max(ratio_to_limit(between.error(np.maximum(np.abs(read.u0), np.abs(u_end)), x_max), limit), axis=1)
     interpolated = between.usable & (error <= INTERPOLATION_ERROR)
     error[~interpolated] = 0.0
-    j, at = read.spread(np.array([1 / 3, 0.5, 2 / 3]))
-    inner = np.empty((j.size, limit.size))
-    by_value = interpolated[j]
-    if by_value.any():
-        inner[by_value] = between.torques(j[by_value], at[by_value], *read.state(j[by_value], at[by_value]))
-    by_rnea = ~by_value
-    if by_rnea.any():
-        inner[by_rnea] = _torques(data, read, j[by_rnea], at[by_rnea])
-    inner = inner.reshape(n, 3, -1)
+
+    def torques(stage: np.ndarray, at: np.ndarray) -> np.ndarray:  # at sigma ``at`` inside the stages ``stage``
+        tau = np.empty((stage.size, limit.size))
+        by_value = interpolated[stage]
+        if by_value.any():
+            tau[by_value] = between.torques(stage[by_value], at[by_value], *read.state(stage[by_value], at[by_value]))
+        if not by_value.all():
+            tau[~by_value] = _torques(data, read, stage[~by_value], at[~by_value])
+        return tau
+
+    inner = torques(*read.spread(np.array([1 / 3, 0.5, 2 / 3]))).reshape(n, 3, -1)
     values = np.concatenate((start[:, None], inner[:, [0, 2]], end[:, None]), axis=1)  # (n, 4, joints)
     c0, c1, c2, c3 = np.einsum("ij,njk->ink", THIRDS, values)
     miss = np.max(ratio_to_limit(c0 + c1 / 2 + c2 / 4 + c3 / 8 - inner[:, 1], limit), axis=1)
@@ -302,14 +304,7 @@ def _torque_ratio(data: GridData, sigma: np.ndarray, stages: np.ndarray, x: np.n
     extra_at = np.concatenate((lo[at] + h[at] * peak[at], knot_at))
     extra_of = np.concatenate((at, knot_stages))
     if extra_of.size:
-        tau = np.empty((extra_of.size, limit.size))
-        by_value = interpolated[extra_of]
-        if by_value.any():
-            tau[by_value] = between.torques(
-                extra_of[by_value], extra_at[by_value], *read.state(extra_of[by_value], extra_at[by_value]))
-        if not by_value.all():
-            tau[~by_value] = _torques(data, read, extra_of[~by_value], extra_at[~by_value])
-        np.maximum.at(worst, extra_of, np.max(ratio_to_limit(tau, limit), axis=1))
+        np.maximum.at(worst, extra_of, np.max(ratio_to_limit(torques(extra_of, extra_at), limit), axis=1))
     return worst + miss + error
 
 
