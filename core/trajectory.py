@@ -163,11 +163,13 @@ def torques_along_path(path: JointPath, node_t: np.ndarray, node_s: np.ndarray, 
         np.maximum.at(u_max, stage, np.abs(sdd))
         np.maximum.at(x_max, stage, x)
     error = between.error(u_max, x_max)  # (N, n)
-    interpolated = between.usable & np.all(error <= INTERPOLATION_ERROR * limit, axis=1)
+    # (an infinite error passes an unlimited joint's test: it is no reading)
+    interpolated = between.usable & np.all((error <= INTERPOLATION_ERROR * limit) & np.isfinite(error), axis=1)
     by_value = interpolated[stage]
-    if by_value.all():  # (no copies of the samples' arrays: 405,000 of them on a 400-waypoint path)
+    if by_value.all():  # (the samples' arrays are not copied by a mask: 405,000 on a 400-waypoint path)
         tau = between.torques(stage, s, x, sdd)
-        tau += np.copysign(error[stage], tau)
+        shift = error[stage]
+        tau += np.copysign(shift, tau, out=shift)
         return tau
     tau = np.empty(samples.positions.shape)
     at = stage[by_value]
@@ -185,7 +187,7 @@ def _stage_functions(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     All three are entire in z: a series near 0, where the closed forms cancel, the closed forms
     elsewhere."""
     z = np.asarray(z, float)
-    c, s1, e1 = np.empty_like(z), np.empty_like(z), np.empty_like(z)
+    c, s1, e1 = np.full_like(z, np.nan), np.full_like(z, np.nan), np.full_like(z, np.nan)  # NaN where z is
     near = np.abs(z) < 0.5
     zn = z[near]
     tc, ts, te = np.ones_like(zn), np.ones_like(zn), np.full_like(zn, 0.5)
