@@ -83,13 +83,15 @@ class GridData:
     def speed_x_bound(self, s: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """x upper bound (K,) from the joint velocity and frame speed limits at path positions s
         (user units) with dq = dq/dsigma (K, n); inf where nothing limits the speed."""
-        bound = np.full(s.shape, np.inf)
-        if self.limits.velocity is not None:
-            with np.errstate(divide="ignore", over="ignore"):
-                bound = np.min((self.limits.velocity / np.abs(dq)) ** 2, axis=1)
+        bound = self._joint_speed_x(dq) if self.limits.velocity is not None else np.full(s.shape, np.inf)
         if self.cartesian is not None:
             bound = np.minimum(bound, self.cartesian.x_bound(self.path(s, 0), dq))
         return bound
+
+    def _joint_speed_x(self, dq: np.ndarray) -> np.ndarray:
+        """The joint velocity limits' bound on x (K,) where dq = dq/dsigma (K, n)."""
+        with np.errstate(divide="ignore", over="ignore"):
+            return np.min((self.limits.velocity / np.abs(dq)) ** 2, axis=1)
 
     def at(self, sigma: np.ndarray) -> None:
         """Make the data match the sorted grid ``sigma``, computing only points not seen before:
@@ -105,8 +107,7 @@ class GridData:
             ddq = self.path(s, 2) * self.length**2
             computed = {"dq": dq, "ddq": ddq}
             if self.limits.velocity is not None:
-                with np.errstate(divide="ignore", over="ignore"):
-                    computed["x_joints"] = np.min((self.limits.velocity / np.abs(dq)) ** 2, axis=1)
+                computed["x_joints"] = self._joint_speed_x(dq)
             if self.cartesian is not None or self.limits.torque is not None:
                 q = self.path(s, 0)
             if self.cartesian is not None:
