@@ -26,6 +26,7 @@ from .passes import GridSolver, stage_excess
 
 DEFAULT_TOLERANCE = 5e-4  # target relative excess of the duration over the true minimum
 PILOT_STAGES = 200
+PILOT_PER_INTERVAL = 3  # stages per knot interval below which a looser tolerance does not start coarser
 ACCEPT = 0.9  # an estimate below ACCEPT x tolerance is accepted
 MAX_STAGES = 80_000
 AGREE = 0.1  # two solves this close (x the accepted excess) agree, whichever is faster
@@ -87,20 +88,24 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     """Pilot solves and bisections, then the repair of their stages, until the repaired grid's
     ``coarsening_error`` is within ``tolerance``.
 
-    The first grid has PILOT_STAGES / 2 stages (fewer for a tolerance looser than the default),
-    uniform within each knot interval (every grid contains the path's knots, where the third
-    derivative of the spline jumps), and its end stages halved END_HALVINGS times; each next grid
-    bisects every stage of the one before, until ``refinement_error`` of the solves, or the last
-    drop of the duration either way, is within TRY_REPAIR x ACCEPT x ``tolerance``. That grid's
-    stages that break a limit inside are split (``repair_stages``) and the repaired grid's error
-    estimated; while it is above ACCEPT x ``tolerance``, the next try is the bisection of the
-    unrepaired grid with the repair's points added. Bisections stop at ``max_stages`` / 2 stages,
-    a repair at ``max_stages``. ``solver`` solves the run and records the solves, ``knots`` (K,) are
-    the path's knots in sigma.
+    The first grid has PILOT_STAGES / 2 stages (fewer for a tolerance looser than the default, on
+    paths of few waypoints), uniform within each knot interval (every grid contains the path's
+    knots, where the third derivative of the spline jumps), and its end stages halved END_HALVINGS
+    times; each next grid bisects every stage of the one before, until ``refinement_error`` of
+    the solves, or the last drop of the duration either way, is within TRY_REPAIR x ACCEPT x
+    ``tolerance``. That grid's stages that break a limit inside are split (``repair_stages``) and
+    the repaired grid's error estimated; while it is above ACCEPT x ``tolerance``, the next try is
+    the bisection of the unrepaired grid with the repair's points added. Bisections stop at
+    ``max_stages`` / 2 stages, a repair at ``max_stages``. ``solver`` solves the run and records the
+    solves, ``knots`` (K,) are the path's knots in sigma.
     """
     accept = ACCEPT * tolerance
-    # A looser tolerance starts coarser (the error falls about as 1 / N^2), down to an eighth.
-    first = PILOT_STAGES / 2 * np.sqrt(DEFAULT_TOLERANCE / tolerance)
+    # A looser tolerance starts coarser (the error falls about as 1 / N^2), down to an eighth, but
+    # not below PILOT_PER_INTERVAL stages per knot interval: on fewer, two solves agreed by chance
+    # (a 40-waypoint Panda path at 2e-3: 56 and 111 stages within 6.5e-3, both 23% above the
+    # optimum), and the repair and estimates after them took 10,022 stages and 0.37 s, where the
+    # default tolerance takes 4,545 and 0.14 s.
+    first = max(PILOT_STAGES / 2 * np.sqrt(DEFAULT_TOLERANCE / tolerance), PILOT_PER_INTERVAL * (knots.size - 1))
     grid = pilot_grid(knots, int(np.clip(first, PILOT_STAGES / 8, PILOT_STAGES / 2)))
     # Stages halving towards both ends: from rest, a motion limited by speed alone (or nearly so)
     # jumps to its speed bound, and the end stages' 2 h / v of that jump was the whole error,

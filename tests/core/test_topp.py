@@ -486,6 +486,32 @@ def test_a_callers_tolerance_is_met_against_the_reference(tolerance):
     assert verify.check(result.trajectory, limits, robot).feasible
 
 
+def test_a_looser_tolerance_on_a_long_path_costs_no_more_than_the_default():
+    """On a 40-waypoint Panda walk (tests/bench's scaling family) a looser tolerance started on a
+    first grid of 1-2 stages per knot interval, where two solves agreed by chance, and ended on
+    10,022 stages where the default's has 4,545. Now at most ~1.1x the default's stages (a repair
+    from the coarser grids before it can add a few more), converged, and within its tolerance of the
+    default's duration (either side: both are within their tolerances of the optimum)."""
+    robot = load_builtin("panda")
+    lo, hi = robot.position_lower, robot.position_upper
+    rng = np.random.default_rng(11)
+    centre, half = (lo + hi) / 2, (hi - lo) / 2 * 0.7
+    points = [np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])]  # "ready", then steps of 0.25 rad
+    while len(points) < 40:
+        d = rng.normal(size=robot.dof)
+        step = points[-1] + 0.25 * d / np.linalg.norm(d)
+        if np.all(np.abs(step - centre) <= half):
+            points.append(step)
+    path = JointPath(np.array(points))
+    limits = Limits.create(robot.dof, velocity=robot.velocity_limit,
+                           acceleration=[15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0], torque=robot.effort_limit)
+    default = time_optimal(path, limits, robot)
+    for tolerance in (2e-3, 1e-2):
+        loose = time_optimal(path, limits, robot, tolerance=tolerance)
+        assert loose.converged and loose.grid_size <= 1.1 * default.grid_size, (tolerance, loose.grid_size)
+        assert abs(rel(loose.trajectory.duration, default.trajectory.duration)) <= tolerance
+
+
 @pytest.mark.parametrize("tolerance", [0.0, -1e-3, float("nan"), float("inf")])
 def test_invalid_tolerance(tolerance):
     with pytest.raises(InvalidInput) as err:
