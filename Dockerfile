@@ -20,8 +20,9 @@ COPY service ./service
 # One layer: install, then drop what the service never loads (C++ headers, CMake files, static
 # libraries, example-robot-data's meshes; its URDFs stay) and hard-link the identical copies of each
 # shared library that wheels carry (libfoo.so, libfoo.so.3, libfoo.so.3.7). site-packages 1.5 GB -> 0.62 GB.
-# gcc builds core/topp/_stagewise.c (TOPP-RA's compiled passes) and leaves with its dependencies in
-# the same layer; without it the install goes on and the service uses toppra's slower solver wrapper.
+# gcc builds core/topp/_stagewise.c and core/_dynamics.c (TOPP-RA's compiled passes, the torques
+# between grid points) and leaves with its dependencies in the same layer; without it the install
+# goes on and the service uses toppra's slower solver wrapper and numpy.
 RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
  && python3 -m venv /opt/venv && /opt/venv/bin/pip install --no-cache-dir . \
  && SP="$(/opt/venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \

@@ -9,7 +9,11 @@ core.verify's dense check of a path-following trajectory read their many samples
 
 from __future__ import annotations
 
+import ctypes
+
 import numpy as np
+
+from . import compiled
 
 INTERPOLATION_ERROR = 1e-5  # of a torque limit: a stage whose estimated error is larger is read by RNEA
 # x the Newton form's next term, the estimate of the error: at 2 the error reached 4.3x the
@@ -44,7 +48,7 @@ class DynamicsBetween:
         self._slot = np.cumsum(self.usable) - 1  # a usable stage's row in the tables below
         i, first, last = stages[self.usable], first[self.usable], last[self.usable]
         self._start = np.clip(i - 1, first, last - 3)  # the cubic's nodes: start .. start + 3
-        self._nodes, self._n = nodes, dyn[0].shape[1]
+        self._nodes, self._n = np.ascontiguousarray(nodes, dtype=float), dyn[0].shape[1]
         # The divided differences f[x_j, ..., x_j+k] of m, c, g over all nodes, k = 0..4 (those
         # across a break are not used)
         self._table = [np.concatenate(dyn, axis=1)]  # (N+1, 3n)
@@ -72,14 +76,25 @@ class DynamicsBetween:
         out[use] = e[:, :n] * u_max[use, None] + e[:, n : 2 * n] * x_max[use, None] + e[:, 2 * n :]
         return out
 
-    def torques(self, which: np.ndarray, at: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def torques(self, which: np.ndarray, at: np.ndarray, x: np.ndarray, u: np.ndarray,
+                compiled: bool = True) -> np.ndarray:
         """Torques m u + c x + g (K, n) at positions ``at`` (K,) inside the usable stages ``which``
         (K,) (indices into ``stages``), for squared path speeds ``x`` and path accelerations ``u``
-        (K,) there, in the nodes' units."""
+        (K,) there, in the nodes' units. By the C kernel (core/_dynamics.c) where it is built and
+        ``compiled``, else by numpy: the same values."""
         if not self.usable[which].all():
             raise ValueError("torques between nodes asked of a stage without its five nodes (see usable)")
         n, nodes = self._n, self._nodes
+        at, x, u = (np.ascontiguousarray(v, dtype=float) for v in (at, x, u))
+        if not at.shape == x.shape == u.shape == which.shape:  # the kernel reads them by pointer
+            raise ValueError(f"need which, at, x, u of one shape (K,), got {which.shape}, {at.shape}, {x.shape}, "
+                             f"{u.shape}")
         tau = np.empty((which.size, n))
+        kernel = _cubic_torques() if compiled else None
+        if kernel is not None:
+            start = np.ascontiguousarray(self._start[self._slot[which]], dtype=np.int64)
+            kernel(which.size, n, start, nodes, *self._table[:4], at, x, u, tau)
+            return tau
         for block in _blocks(which.size):
             start = self._start[self._slot[which[block]]]
             a0, a1, a2, a3 = (t[start] for t in self._table[:4])
@@ -90,6 +105,29 @@ class DynamicsBetween:
 
 
 BLOCK = 2048  # rows at a time: small arrays are reused by the allocator, fresh large ones page-fault
+_DOUBLES = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+_kernel = None
+_tried = False
+
+
+def _cubic_torques():
+    """The C kernel's ``cubic_torques`` (core/_dynamics.c), or None where it is not built."""
+    global _kernel, _tried
+    if not _tried:
+        _tried = True
+        library = compiled.load(f"{__package__}._dynamics", "numpy")
+        fn = getattr(library, "cubic_torques", None) if library is not None else None
+        if fn is not None:
+            fn.restype = None
+            fn.argtypes = [ctypes.c_int, ctypes.c_int, np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS"),
+                           *[_DOUBLES] * 9]
+            _kernel = fn
+    return _kernel
+
+
+def compiled_available() -> bool:
+    """Whether ``DynamicsBetween.torques`` runs compiled (else numpy)."""
+    return _cubic_torques() is not None
 
 
 def _blocks(size: int):

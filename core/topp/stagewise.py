@@ -17,11 +17,11 @@ uses toppra's seidel wrapper and reachability_pass on the Interpolation scheme, 
 from __future__ import annotations
 
 import ctypes
-import importlib.util
 import logging
 
 import numpy as np
 
+from .. import compiled
 from .constraints import GridData, node_rows, stage_rows
 
 logger = logging.getLogger(__package__)
@@ -39,16 +39,13 @@ def _load():
     global _kernel, _fill_rows, _tried
     if not _tried:
         _tried = True
-        spec = importlib.util.find_spec(f"{__package__}._stagewise")
-        if spec is None or spec.origin is None:
-            logger.info("core.topp: the compiled passes are not built; toppra's seidel wrapper is used")
-        else:
+        library = compiled.load(f"{__package__}._stagewise", "toppra's seidel wrapper")
+        if library is not None:
             try:
-                library = ctypes.CDLL(spec.origin)
                 fn, rows = library.topp_passes, library.topp_node_rows
-            except (OSError, AttributeError) as exc:  # built for another platform, truncated, stale
-                logger.warning("core.topp: the compiled passes at %s do not load (%s); toppra's seidel "
-                               "wrapper is used", spec.origin, exc)
+            except AttributeError as exc:  # a stale build without them
+                logger.warning("core.topp: the compiled passes lack a function (%s); toppra's seidel "
+                               "wrapper is used", exc)
                 return None
             fn.restype = ctypes.c_int
             fn.argtypes = [ctypes.c_int, ctypes.c_int, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES,

@@ -1390,6 +1390,33 @@ def test_interpolated_path_dynamics_are_within_their_bound_of_rnea(interpolation
             assert not np.any(between.usable & inside.any(axis=1))
 
 
+def test_compiled_interpolated_torques_equal_numpys():
+    """DynamicsBetween.torques by the C kernel (core/_dynamics.c) and by its numpy loop, the
+    reference: the same values to rounding, in stages of one piece and of the pieces either side of
+    a break, at points in any order and repeated; and a mismatched argument is refused, not read
+    out of bounds."""
+    from core import dynamics
+    from core.dynamics import DynamicsBetween
+
+    if not dynamics.compiled_available():
+        if shutil.which("cc") is None and shutil.which("gcc") is None:
+            pytest.skip("no C compiler: core/_dynamics.c cannot be built here; numpy's loop is tested")
+        pytest.fail("a C compiler is installed but core/_dynamics.c is not built: run `pip install --no-deps -e .`")
+    rng = np.random.default_rng(3)
+    nodes = np.union1d(np.sort(rng.uniform(0.0, 1.0, 3000)), [0.0, 0.4, 1.0])
+    dyn = [rng.normal(size=(nodes.size, 7)) * 10.0 ** rng.uniform(-3, 3, 7) for _ in range(3)]
+    between = DynamicsBetween(nodes, dyn, np.array([0.0, 0.4, 1.0]), np.arange(nodes.size - 1))
+    usable = np.flatnonzero(between.usable)
+    which = rng.choice(usable, 20_000)  # in no order, with repeats (the repair's thirds and peaks)
+    at = nodes[which] + rng.uniform(0.0, 1.0, which.size) * (nodes[which + 1] - nodes[which])
+    x, u = rng.uniform(0.0, 3.0, which.size), rng.normal(size=which.size)
+    compiled = between.torques(which, at, x, u)
+    reference = between.torques(which, at, x, u, compiled=False)
+    np.testing.assert_allclose(compiled, reference, rtol=1e-13, atol=1e-13 * np.abs(reference).max())
+    with pytest.raises(ValueError, match="one shape"):
+        between.torques(which, at[:-1], x, u)
+
+
 def _gravity_bound_limits(path: JointPath, robot) -> Limits:
     """Torque limits 1.15x the largest gravity load along ``path`` (+1 N m): they bind, and leave
     room to move."""
