@@ -15,8 +15,11 @@ trajectory). Two parts, both measured on the answer:
   over the limit rows (``rounds.Attempt.margin_excess``, IPOPT's multipliers).
 
 ``estimated_excess`` = (discretisation + margins) / J, relative; ``CONVERGED`` = 1e-2 the bound
-below which ``converged`` is true. None (and not converged) when the second solve fails or
-cannot halve the stages (a layout with 3 stages per segment already) or would pass the deadline.
+below which ``converged`` is true. None (and not converged) when the second solve fails, cannot
+halve the stages (a layout with 3 stages per segment already: the half problem's has more than
+``MAX_HALF`` of the answer's), would pass the deadline, or takes more than ``ESTIMATE_SHARE`` x
+the answer's IPOPT time (+ ``ESTIMATE_FLOOR_S``): the estimate is optional, and the answer is not
+held back for it.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 
-from ..errors import ToppError
+from ..errors import OutOfTime, ToppError
 from . import cost
 from .figures import figures
 from .solve import Tally
@@ -32,6 +35,18 @@ from .solve import Tally
 ORDER = 2  # J(N) - J* ~ N^-ORDER (measured: see the module docstring)
 CONVERGED = 1e-2  # estimated_excess at most this: converged
 ESTIMATE_STAGES = 0.5  # the second solve's stages, a fraction of the answer's
+# ... where the layout has room: beyond this fraction of the answer's (a blended path's short
+# blends take 2 stages each) the two solves' difference is amplified more than it says (55 of 60
+# stages: 5.3 x; at 0.9, 4.3 x), and on a 20-waypoint blended walk that second solve cost 3.5 x the
+# answer's. The benchmark's 200-waypoint cubic path has 54 of 61.
+MAX_HALF = 0.9
+# The second solve stops after this x the answer's IPOPT wall time, + ESTIMATE_FLOOR_S. Measured
+# (2026-12-25, 34 Panda jerk / energy requests: random-walk paths of 5-20 waypoints, blended and
+# cubic, the README's and the benchmark's): it took 0.45-1.5 x the answer's on 26, 1.8-2.8 x on 3,
+# and 5.7-7.5 x on three blended walks of 10-20 waypoints (4.4-6.9 s after a 0.8-1.0 s answer, to
+# the budget's end on one), whose half layouts re-solve round after round.
+ESTIMATE_SHARE = 3.0
+ESTIMATE_FLOOR_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -70,14 +85,18 @@ def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float 
     margins = solved.margin_excess
     half = half_problem(problem)
     structure, is_cached = half.prediction()
-    if structure.stages >= N:
+    if structure.stages > MAX_HALF * N:
         return Accuracy(None, margins=margins, stages=N, reason="the stages cannot be halved")
     pace = cost.pace(tally.seconds, problem.prediction()[0])  # as slow as the answer's solve
-    if deadline is not None and time.perf_counter() + cost.solve_seconds(structure, is_cached, pace) > deadline:
+    allowed = time.perf_counter() + ESTIMATE_SHARE * tally.seconds + ESTIMATE_FLOOR_S
+    stop = allowed if deadline is None else min(deadline, allowed)
+    if time.perf_counter() + cost.solve_seconds(structure, is_cached, pace) > stop:
         return Accuracy(None, margins=margins, stages=N, reason="no time left for the second solve")
-    own = Tally(stop_at=tally.stop_at)
+    own = Tally(stop_at=stop if tally.stop_at is None else min(tally.stop_at, stop))
     try:
-        other = half.solve(own, deadline)
+        other = half.solve(own, stop)
+    except OutOfTime:
+        return Accuracy(None, margins=margins, stages=N, reason="the second solve did not finish in its time")
     except ToppError as err:
         return Accuracy(None, margins=margins, stages=N, reason=f"the second solve failed: {err}")
     finally:

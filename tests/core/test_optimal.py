@@ -615,6 +615,7 @@ def test_grouping_keeps_long_pieces_alone_and_groups_short_ones():
     assert list(optimal.group_pieces(np.full(6, 1.0), 60)) == list(range(7))  # the standard case: unchanged
 
 
+
 MANY_STAGES = 20  # with 19 pieces a piece lasts about one stage, as 59 pieces do at the default 60
 
 
@@ -695,6 +696,28 @@ def test_the_accuracy_solve_is_skipped_when_the_answers_own_solve_says_it_would_
     acc = accuracy.estimate(problem, solved, value, None, slow, deadline=time.perf_counter() + 1.0)
     assert acc.excess is None and acc.reason == "no time left for the second solve"
     assert slow.iterations == 150  # nothing was solved
+
+
+def test_the_accuracy_solve_stops_at_a_multiple_of_the_answers_own_time(monkeypatch):
+    """The estimate is optional: its second solve stops after ESTIMATE_SHARE x the answer's IPOPT
+    time (+ ESTIMATE_FLOOR_S), predicted or not. On a blended 20-waypoint Panda walk it took 6.9 s
+    after a 1.0 s answer, to the budget's end. Here the prediction is made to say it fits and the
+    allowance is 1 ms (less than building the half problem's NLP): IPOPT is stopped in its first
+    iteration and the answer keeps no estimate."""
+    path = JointPath(LINE)
+    warm = topp.time_optimal(path, FAR).trajectory
+    problem = rounds.Problem.create(path, FAR, None, "jerk", 2.0, warm, np.ones(2), 0.0, 0.0, 40, None)
+    solved = problem.solve(solve.Tally())
+    value = figures(solved.trajectory, None, np.ones(2))
+    monkeypatch.setattr(cost, "solve_seconds", lambda *args, **kw: 0.0)
+    monkeypatch.setattr(accuracy, "ESTIMATE_FLOOR_S", 1e-3)
+    answer = solve.Tally(iterations=20, seconds=0.0)
+    acc = accuracy.estimate(problem, solved, value, None, answer)
+    assert acc.excess is None and acc.reason == "the second solve did not finish in its time"
+    assert answer.iterations - 20 <= 1
+    monkeypatch.setattr(accuracy, "ESTIMATE_FLOOR_S", 60.0)  # the same with time: an estimate
+    acc = accuracy.estimate(problem, solved, value, None, solve.Tally(iterations=20, seconds=0.0))
+    assert acc.excess is not None and acc.half_stages == 20
 
 
 def test_an_estimate_whose_half_layout_is_no_coarser_is_left_out():
