@@ -382,6 +382,14 @@ class JointPath:
         """Path positions (C,) of the corners, where the path speed must be zero; empty if none."""
         return self.knots[self.corners]
 
+    @property
+    def blend_pieces(self) -> np.ndarray:
+        """Indices of the pieces (between ``breaks``) that are blends of a blended path, where it
+        curves (its lines have q'' = 0); empty for the other interpolations."""
+        if self.interpolation != "blended":
+            return np.zeros(0, dtype=int)
+        return np.flatnonzero(np.any(self._spline.c[:3] != 0.0, axis=(0, 2)))
+
     def runs(self) -> list[JointPath]:
         """The corner-free runs as smooth JointPaths (the path itself when it has no corners)."""
         return list(self._runs) if self.corners.size else [self]

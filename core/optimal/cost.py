@@ -131,10 +131,12 @@ class Prediction:
         return lo if lo >= 4 and self.scaled(lo / asked).seconds <= seconds else 0
 
 
-def check(prediction: Prediction, budget_s: float | None, objective: str, asked: int, spent: float = 0.0) -> None:
+def check(prediction: Prediction, budget_s: float | None, objective: str, asked: int, spent: float = 0.0,
+          least: int = 4) -> None:
     """BudgetExceeded (at gridpoints) when the prediction exceeds ``SHARE`` of what is left of
     ``budget_s`` after ``spent`` s: what it predicts, from what, and the stage count that would fit.
-    ``asked``: the stages asked for."""
+    ``asked``: the stages asked for; ``least``: the fewest the path's layout takes, whatever is
+    asked (no stage count below it is suggested)."""
     if budget_s is None:
         return
     seconds = prediction.seconds
@@ -143,16 +145,17 @@ def check(prediction: Prediction, budget_s: float | None, objective: str, asked:
         return
     main = prediction.solves[0][0]
     fit = prediction.fitting(asked, left)
-    advice = f"gridpoints <= {fit + 1}, " if fit >= 4 else ""
+    fit = fit if fit >= max(4, least) else 0
+    advice = f"gridpoints <= {fit + 1}, " if fit else ""
     raise BudgetExceeded(
         f"objective {objective} on {main.stages} stages x {main.points} points, {main.joints} joints is predicted "
         f"to take {seconds:.3g} s (IPOPT and its builds, {len(prediction.solves)} solves: the answer and its "
-        f"accuracy estimate), over half the time budget of {budget_s:g} s: use {advice}fewer waypoints (each "
-        "path segment takes 3 stages at least), or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
+        f"accuracy estimate), over half the time budget of {budget_s:g} s: use {advice}fewer waypoints (this "
+        f"path's pieces take {least} stages at least), or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
         field=("gridpoints",),
         budget="time",
         predicted_s=seconds,
         time_budget_s=budget_s,
         stages=main.stages,
-        suggested_gridpoints=fit + 1 if fit >= 4 else None,
+        suggested_gridpoints=fit + 1 if fit else None,
     )

@@ -9,7 +9,7 @@ itself is ``rounds.Problem.solve``; the accuracy estimate ``accuracy.estimate``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -138,7 +138,8 @@ def optimise(
     if estimate:
         solves.append(accuracy.half_problem(problem).prediction())
     prediction = cost.Prediction(tuple(solves))
-    cost.check(prediction, budget_s, objective, problem.stages, spent=time.perf_counter() - started)
+    least = replace(problem, stages=MIN_STAGES).prediction()[0].stages
+    cost.check(prediction, budget_s, objective, problem.stages, spent=time.perf_counter() - started, least=least)
     # Every IPOPT solve, the estimate's included, ends within the share of the budget they may take,
     # so that the dense check and the answer still fit (past the budget the pool kills the job: a 504).
     optional = None if budget_s is None else started + build.WALL_SHARE * float(budget_s)

@@ -34,7 +34,7 @@ from . import cost
 from .build import cached, nlp
 from .layout import Units, Variables
 from .pieces import PieceData
-from .segments import Segments, group_pieces
+from .segments import Segments, group_pieces, short_pieces
 from .solve import NlpData, Solver, Tally
 
 # Fraction of each limit imposed at the collocation points: between them a limit can be exceeded
@@ -78,6 +78,7 @@ class Problem:
     check_robot: object  # the robot of the dense check (None without torque limits)
     frame_limit: object  # core.cartesian.FrameSpeedLimit or None
     corners: np.ndarray  # waypoint indices where the path is only C0, and the motion stops
+    blends: np.ndarray  # piece indices of a blended path's blends: segments of their own (``Segments.create``)
     pieces: PieceData
     group: bool = True  # try grouped segments first
 
@@ -104,6 +105,7 @@ class Problem:
             # Corners: a node on each, with path speed and acceleration zero there
             # (``Attempt.data``); segments never span one.
             corners=np.asarray(path.corners, dtype=int),
+            blends=path.blend_pieces,
             pieces=PieceData.along(path, scale, robot if dynamics else None, frame_limit),
             group=group,
         )
@@ -139,16 +141,19 @@ class Problem:
         return TIME_WARM_FACTOR * self.t_min if self.T is None else self.T
 
     def grouped(self) -> bool:
-        """Whether the first attempt is on grouped segments (``group``, and grouping joins pieces)."""
-        first = group_pieces(self.piece_durations(), self.stages, self.corners)
-        return self.group and bool(np.any(np.diff(first) > 1))
+        """Whether the first attempt is on grouped segments (``group``, and grouping joins pieces or the
+        path has short blends, which take fewer stages there)."""
+        durations = self.piece_durations()
+        short = short_pieces(durations, self.stages, self.blends)
+        first = group_pieces(durations, self.stages, self.corners, short)
+        return self.group and (bool(np.any(np.diff(first) > 1)) or short.size > 0)
 
     def layout(self, group: bool) -> Segments:
         """The segments of stages of an attempt, grouped or one per piece, at TOPP-RA's piece times
         rescaled to T0."""
         piece_t = self.piece_durations() * self.warm_time / self.t_min
         jerky = self.objective == "jerk" or self.limits.jerk is not None
-        return Segments.create(piece_t, self.stages, self.knots_r(), self.corners, group, jerky)
+        return Segments.create(piece_t, self.stages, self.knots_r(), self.corners, group, jerky, self.blends)
 
     def nlp_key(self, segments: Segments) -> tuple:
         """The arguments of ``build.nlp`` for the NLP of ``segments``."""

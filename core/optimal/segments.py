@@ -21,20 +21,26 @@ import numpy as np
 from .layout import Variables, collocation_fractions
 
 MIN_PER_SEGMENT = 3  # stages per segment at least
+# A short blend (see Segments.create): at least this many stages, and every stage of its layout
+# this many collocation points.
+BLEND_STAGES = 2
+BLEND_POINTS = 5
 ASSIGN_TOLERANCE = 0.02  # of a piece's length: a point this close outside its piece stays on it
 POINTS_PER_PIECE = 1  # collocation points per path piece at least, on average, in grouped segments
 MAX_POINTS = 5  # collocation points per stage at most (beyond it, grouped segments get more stages)
 
 
-def group_pieces(durations: np.ndarray, N: int, breaks=()) -> np.ndarray:
+def group_pieces(durations: np.ndarray, N: int, breaks=(), alone=()) -> np.ndarray:
     """Segments of consecutive path pieces: the first piece of every segment and P at the end
     ((G+1,) indices). With warm-start piece durations (P,) and N stages of about equal duration h,
     a piece lasting at least MIN_PER_SEGMENT h is a segment alone; shorter neighbours are grouped
     until the group lasts that long (a short rest joins the last group). A segment always starts
-    at each piece index in ``breaks`` (the path's corners, where the motion stops)."""
+    at each piece index in ``breaks`` (the path's corners, where the motion stops), and every
+    piece in ``alone`` is a segment of its own (a blended path's blends: see ``Segments.create``)."""
     P = durations.size
-    breaks = set(int(b) for b in breaks)
-    need = MIN_PER_SEGMENT * durations.sum() / N
+    alone = set(int(a) for a in alone)
+    breaks = set(int(b) for b in breaks) | alone | {a + 1 for a in alone if a + 1 < P}
+    need = segment_time(durations, N)
     first, acc = [0], 0.0
     for p, d in enumerate(durations):
         if acc > 0 and (d >= need or p in breaks):  # a long piece stays alone; a corner ends a group
@@ -50,15 +56,28 @@ def group_pieces(durations: np.ndarray, N: int, breaks=()) -> np.ndarray:
     return np.array(first + [P])
 
 
-def allocate_stages(N: int, durations: np.ndarray) -> np.ndarray:
-    """Stages per segment (G,): MIN_PER_SEGMENT each, the rest in proportion to the durations
-    (largest remainders), summing to max(N, MIN_PER_SEGMENT G) so solvers can be reused across paths."""
-    G = durations.size
-    extra = max(N - MIN_PER_SEGMENT * G, 0)
+def segment_time(durations: np.ndarray, N: int) -> float:
+    """The least duration of a segment: MIN_PER_SEGMENT of N stages of equal duration over the
+    pieces' ``durations``."""
+    return MIN_PER_SEGMENT * float(durations.sum()) / N
+
+
+def short_pieces(durations: np.ndarray, N: int, pieces) -> np.ndarray:
+    """Those of ``pieces`` (indices) shorter than ``segment_time``: the ones ``group_pieces`` groups."""
+    pieces = np.asarray(pieces, dtype=int)
+    return pieces[durations[pieces] < segment_time(durations, N)]
+
+
+def allocate_stages(N: int, durations: np.ndarray, least: np.ndarray | None = None) -> np.ndarray:
+    """Stages per segment (G,): ``least`` each (default MIN_PER_SEGMENT), the rest in proportion to
+    the durations (largest remainders), summing to max(N, sum of ``least``) so solvers can be reused
+    across paths."""
+    least = np.full(durations.size, MIN_PER_SEGMENT) if least is None else least
+    extra = max(N - int(least.sum()), 0)
     share = extra * durations / durations.sum()
     n_g = np.floor(share).astype(int)
     n_g[np.argsort(share - n_g)[::-1][: extra - n_g.sum()]] += 1
-    return n_g + MIN_PER_SEGMENT
+    return n_g + least
 
 
 def collocation_points(n_g: np.ndarray, pieces: np.ndarray) -> tuple[np.ndarray, int]:
@@ -88,15 +107,35 @@ class Segments:
 
     @classmethod
     def create(cls, durations: np.ndarray, N: int, knots_r: np.ndarray, breaks=(), group: bool = True,
-               jerky: bool = False) -> Segments:
+               jerky: bool = False, blends=()) -> Segments:
         """The segments of pieces of (warm-start) durations (P,) at about N stages: grouped
         (``group_pieces``, a segment starting at every piece in ``breaks``) or one per piece.
         ``jerky`` (the jerk objective or a jerk limit): q''' of every piece matters, and steps at
         each knot of a cubic path: more collocation points per stage where a segment has several
-        pieces; else start, middle and end."""
-        first = group_pieces(durations, N, breaks) if group else np.arange(durations.size + 1)
-        n_g = allocate_stages(N, np.add.reduceat(durations, first[:-1]))
+        pieces; else start, middle and end.
+
+        ``blends`` (grouped only): a blended path's blends, where it curves (q'' is 0 on its lines).
+        Grouped with lines into stages of equal duration, a blend shorter than MIN_PER_SEGMENT
+        stages had a point or two somewhere inside, not where q'' peaks, and the points moved from
+        piece to piece as the solution moved (14-20 re-assigned a solve): on a 20-waypoint Panda
+        walk the dense check read 6.8 x the acceleration limit after 4 solves, 4.9 x after 6, and
+        the request ran out of its budget. Such a blend is a segment of its own (its ends are
+        nodes, its points stay on it) of BLEND_STAGES stages at least, the other short pieces
+        (lines, between blends) of 1, and every stage gets BLEND_POINTS points (with 3, the largest
+        acceleration ratio fell by only ~3 x a round: 2.17, 1.37, 1.033, 1.009, 1.0034, 1.0012,
+        all 6 rounds spent; with 5: 1.0225, 1.0026, then feasible)."""
+        short = short_pieces(durations, N, blends) if group else np.zeros(0, dtype=int)
+        first = group_pieces(durations, N, breaks, short) if group else np.arange(durations.size + 1)
+        seg_t = np.add.reduceat(durations, first[:-1])
+        least = None
+        if short.size:
+            single = np.diff(first) == 1
+            brief = seg_t < segment_time(durations, N)
+            least = np.where(single & np.isin(first[:-1], short), BLEND_STAGES,
+                             np.where(single & brief, 1, MIN_PER_SEGMENT))
+        n_g = allocate_stages(N, seg_t, least)
         n_g, K = collocation_points(n_g, np.diff(first)) if jerky else (n_g, 3)
+        K = max(K, BLEND_POINTS) if short.size else K
         return cls(n_g, np.repeat(np.arange(n_g.size), n_g), knots_r, first, K)
 
     @property
@@ -156,4 +195,4 @@ class Segments:
             return p
         length = np.diff(self.knots_r)[current]
         out = np.maximum(self.knots_r[current] - r, r - self.knots_r[current + 1])
-        return current if (out <= ASSIGN_TOLERANCE * length).all() else p
+        return current if (out <= ASSIGN_TOLERANCE * length).all() or np.array_equal(p, current) else p

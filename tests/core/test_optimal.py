@@ -18,7 +18,7 @@ import pytest
 from core import optimal, topp, verify
 from core.errors import BudgetExceeded, Infeasible, InvalidInput, OutOfTime, SolverFailed
 from core.limits import Limits
-from core.optimal import accuracy, build, cost, rounds, solve
+from core.optimal import accuracy, build, cost, rounds, segments, solve
 from core.optimal.figures import figures
 from core.optimal.layout import Variables
 from core.paths import JointPath
@@ -616,6 +616,25 @@ def test_grouping_keeps_long_pieces_alone_and_groups_short_ones():
 
 
 
+def test_short_blends_are_segments_of_their_own_and_long_ones_change_nothing():
+    """Segments.create with ``blends``: a blend (odd pieces here) shorter than 3 stages is a segment
+    of BLEND_STAGES stages at least, a short line between blends of 1, every stage BLEND_POINTS
+    points; where every blend lasts 3 stages or more the layout is the one without blends."""
+    d = np.array([3.0, 0.2, 0.1, 0.2, 4.0, 0.3, 2.2])  # 10 s, N = 10: 3 stages = 3 s
+    knots = np.concatenate(([0.0], np.cumsum(d)))
+    seg = segments.Segments.create(d, 10, knots, blends=[1, 3, 5])
+    assert list(seg.first) == list(range(8)) and seg.points == segments.BLEND_POINTS
+    assert list(seg.n_g[[1, 3, 5]] >= segments.BLEND_STAGES) == [True] * 3
+    assert seg.n_g[[2, 6]].min() >= 1 and seg.n_g[[0, 4]].min() >= segments.MIN_PER_SEGMENT  # 2.2 s: short
+    assert seg.stages == 2 * 3 + 3 * 2 + 2 * 1  # the least of each, over N = 10
+    plain = segments.Segments.create(d, 10, knots)
+    assert list(plain.first) == [0, 1, 4, 5, 7] and plain.points == 3  # the blends grouped with lines
+    long = np.array([3.0, 3.5, 3.0, 3.5])
+    with_blends = segments.Segments.create(long, 20, np.r_[0.0, np.cumsum(long)], blends=[1, 3])
+    without = segments.Segments.create(long, 20, np.r_[0.0, np.cumsum(long)])  # 3 stages: 1.95 s
+    assert (list(with_blends.first), list(with_blends.n_g), with_blends.points) == (
+        list(without.first), list(without.n_g), without.points)
+
 MANY_STAGES = 20  # with 19 pieces a piece lasts about one stage, as 59 pieces do at the default 60
 
 
@@ -718,6 +737,41 @@ def test_the_accuracy_solve_stops_at_a_multiple_of_the_answers_own_time(monkeypa
     monkeypatch.setattr(accuracy, "ESTIMATE_FLOOR_S", 60.0)  # the same with time: an estimate
     acc = accuracy.estimate(problem, solved, value, None, solve.Tally(iterations=20, seconds=0.0))
     assert acc.excess is not None and acc.half_stages == 20
+
+
+def blended_walk(count: int, seed: int = 5) -> JointPath:
+    """A planner-like Panda path: a random walk of ``count`` waypoints, steps up to 0.12 rad per
+    joint, blended (its blends are short: the path turns at every waypoint)."""
+    rng = np.random.default_rng(seed)
+    start = np.array([[0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8]])
+    return JointPath(np.cumsum(np.vstack([start, rng.uniform(-0.12, 0.12, (count - 1, 7))]), axis=0),
+                     interpolation="blended")
+
+
+def test_every_short_blend_is_a_segment_of_its_own():
+    """A blend shorter than 3 stages is a segment of its own (BLEND_STAGES stages, BLEND_POINTS
+    points). Grouped with the lines, the energy objective on this 20-waypoint walk re-assigned
+    14-20 collocation points a solve, read 6.8 x the acceleration limit inside blends after 4
+    solves, and was infeasible after 353 IPOPT iterations (the service: a 504 after 8 s). Here
+    the answer is feasible in at most 4 solves."""
+    robot = load_builtin("panda")
+    path = blended_walk(20)
+    limits = Limits.for_robot(robot, 7, robot.joint_names, acceleration="model", torque="model")
+    warm = topp.time_optimal(path, limits, robot).trajectory
+    problem = rounds.Problem.create(path, limits, robot, "energy", 1.5 * warm.duration, warm, np.ones(7), 0.0, 0.0,
+                                    60, None)
+    durations = problem.piece_durations()
+    short = segments.short_pieces(durations, 60, problem.blends)
+    assert short.size >= 10 and problem.grouped()
+    attempt = rounds.Attempt(problem, True, solve.Tally())
+    layout = attempt.segments
+    assert layout.points == segments.BLEND_POINTS
+    alone = np.flatnonzero(np.diff(layout.first) == 1)  # segments of one piece
+    assert set(short) <= set(layout.first[alone])
+    assert np.all(layout.n_g[np.isin(layout.first[:-1], short)] >= segments.BLEND_STAGES)
+    traj, report, _ = attempt.run()
+    assert report.feasible, report.max_ratio
+    assert len(attempt.tally.rounds) <= 4
 
 
 def test_an_estimate_whose_half_layout_is_no_coarser_is_left_out():
