@@ -13,9 +13,11 @@ and energy at the default time_factor 1.5; jerk-limited time with jerk 200 rad/s
 
 Many-piece table (``--many``, default on): paths with many spline pieces through
 ``service.jobs.solve_trajectory`` in process (problem build, solve, dense check, sampling,
-encoding; IPOPT's CPU time bounded by the default 10 s budget): a 200-waypoint Panda joint path
-(199 pieces) and a Panda task-space path through 4 poses (3 straight lines with corners, ~120 IK
-points), each objective once (after one warm-up request per case). ``--exact`` adds the same
+encoding; IPOPT's CPU time bounded by the default 10 s budget): a planner's path (a random walk
+of 20 Panda waypoints, blended: lines and short blends, the model's limits), a 200-waypoint Panda
+joint path (199 pieces) and a Panda task-space path through 4 poses (3 straight lines with
+corners, ~120 IK points), each objective once (after one warm-up request per case); jerk-limited
+time only on the task-space path (the others' is core.jerk's, in bench_jerk.py). ``--exact`` adds the same
 requests with one segment of stages per path piece (the layout before grouping,
 ``optimise(..., group=False)``, called in core directly: problem build, solve, dense check) for comparison.
 Not collected by pytest.
@@ -46,6 +48,8 @@ for p in (REPO, HERE):
 from bench_topp import WAYPOINTS, problem  # noqa: E402
 
 from core import optimal, topp, verify  # noqa: E402
+from core.budget import Budget  # noqa: E402
+from core.errors import OutOfTime  # noqa: E402
 from core.paths import JointPath  # noqa: E402
 
 JERK_LIMIT = 200.0
@@ -60,7 +64,12 @@ def many_piece_requests() -> dict[str, dict]:
     u = np.linspace(0, 1, 200)[:, None]
     joints = p0 + (p1 - p0) * u + 0.15 * np.sin(2 * np.pi * u * np.arange(1, 8) / 3)
     corners = [[0.46486, 0.0, 0.5846], [0.46486, 0.3, 0.45], [0.36, 0.3, 0.45], [0.36, -0.1, 0.58]]
+    rng = np.random.default_rng(5)  # a planner's path: turns at every waypoint, steps up to 0.12 rad
+    walk = np.cumsum(np.vstack([[0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8], rng.uniform(-0.12, 0.12, (19, 7))]), axis=0)
     return {
+        "blended walk, 20 waypoints": {
+            "robot": "panda", "waypoints": walk.tolist(), "interpolation": "blended", "sample_period": 0.05,
+        },
         "joint path, 200 waypoints": {
             "robot": "panda", "waypoints": joints.tolist(), "limits": {"acceleration": 5.0, "torque": "model"},
             "sample_period": 0.05,
@@ -74,37 +83,38 @@ def many_piece_requests() -> dict[str, dict]:
     }
 
 
-def solve_exact(req, caps) -> dict:
+def solve_exact(req, budget: Budget) -> dict:
     """The fields of the table for ``req`` solved with one segment per path piece
-    (``optimise(..., group=False)``): core directly, as service.jobs.solve_optimal calls it (the
-    service has no such option), from the problem build to the dense check."""
+    (``optimise(..., group=False)``): core directly, as core.pipeline calls it (the service has no
+    such option), from the problem build to the dense check."""
     from core.errors import SolverFailed
-    from service.jobs import build_problem
+    from schemas.convert import trajectory_problem
 
-    problem = build_problem(req)
+    problem = trajectory_problem(req)
     res = optimal.optimise(
         problem.path, problem.limits, problem.robot, req.objective, duration=req.duration,
         time_factor=req.time_factor, weights=req.weights, start_path_velocity=req.start_path_velocity,
         end_path_velocity=req.end_path_velocity, stages=None if req.gridpoints is None else req.gridpoints - 1,
-        budget_s=caps.time_budget_s, joint_names=problem.names, group=False,
+        budget_s=budget.time_s, joint_names=problem.joint_names, group=False,
     )
     check = verify.check(res.trajectory, problem.limits, problem.robot)
     if not check.feasible:  # where the service answers 422
         raise SolverFailed("limits not met", status="limits-not-met")
-    return {"pieces": problem.path.knots.size - 1, "stages": res.grid_size - 1, "solves": len(res.rounds),
+    return {"pieces": problem.path.breaks.size - 1, "stages": res.grid_size - 1, "solves": len(res.rounds),
             "nlp_iterations": res.nlp_iterations, "duration": res.trajectory.duration,
             "feasible": check.feasible, "max_ratio": max(check.max_ratio.values())}
 
 
-def solve_service(req, caps) -> dict:
+def solve_service(req, budget: Budget) -> dict:
     """The fields of the table for ``req`` through service.jobs.solve_trajectory (grouped segments)."""
     import json
 
+    from schemas.convert import trajectory_problem
     from service.jobs import solve_trajectory
 
-    d = json.loads(solve_trajectory(req, caps, want_ros=False).body)
+    d = json.loads(solve_trajectory(req, budget, want_ros=False).body)
     solver = d["solver"]
-    pieces = (d["cartesian"]["ik_points"] if "cartesian" in d else len(req.waypoints)) - 1
+    pieces = d["cartesian"]["ik_points"] - 1 if "cartesian" in d else trajectory_problem(req).path.breaks.size - 1
     return {"pieces": pieces, "stages": solver["gridpoints"] - 1, "solves": len(solver["iterations"]),
             "nlp_iterations": solver["nlp_iterations"], "duration": d["duration"],
             "feasible": d["check"]["feasible"], "max_ratio": max(d["check"]["max_ratio"].values())}
@@ -112,21 +122,22 @@ def solve_service(req, caps) -> dict:
 
 def many_piece_rows(exact: bool) -> list[list[str]]:
     from schemas.trajectories import TrajectoryRequest
-    from service.jobs import Caps
 
-    caps = Caps(max_samples=1_000_000, time_budget_s=BUDGET_S)
+    budget = Budget(max_samples=1_000_000, time_s=BUDGET_S)
     rows = []
     layouts = [("grouped", solve_service)] + ([("exact", solve_exact)] if exact else [])
     for case, base in many_piece_requests().items():
         for layout, solve in layouts:
-            for objective in ("jerk", "energy", "time"):
+            # Jerk-limited time is the CasADi formulation only on a path with corners (the task-space
+            # path's); on the others the service solves it with core.jerk (bench_jerk.py).
+            for objective in ("jerk", "energy", "time") if "cartesian" in base else ("jerk", "energy"):
                 body = dict(base, objective=objective)
                 if objective == "time":
                     body["limits"] = dict(base["limits"], jerk=MANY_JERK_LIMIT)
                 req = TrajectoryRequest.model_validate(body)
                 t0 = time.perf_counter()
                 try:
-                    d = solve(req, caps)
+                    d = solve(req, budget)
                     wall = time.perf_counter() - t0
                     over = wall > BUDGET_S
                     rows.append([case, layout, objective, str(d["pieces"]), str(d["stages"]), str(d["solves"]),
@@ -135,8 +146,9 @@ def many_piece_rows(exact: bool) -> list[list[str]]:
                 except Exception as err:  # noqa: BLE001 - reported in the table
                     wall = time.perf_counter() - t0
                     status = getattr(err, "details", {}).get("status", type(err).__name__)
-                    rows.append([case, layout, objective, "", "", "", "", f"{wall:.2f}",
-                                 f"422 ({status})" if wall <= BUDGET_S else "504 (over budget)", "", ""])
+                    answer = "504" if isinstance(err, OutOfTime) or wall > BUDGET_S else "422"  # as the service
+                    rows.append([case, layout, objective, "", "", "", "", f"{wall:.2f}", f"{answer} ({status})",
+                                 "", ""])
     return rows
 
 
@@ -206,10 +218,10 @@ def main(argv=None) -> int:
         warm_up()
         for body in many_piece_requests().values():  # warm-up: the IK, the solver builds
             from schemas.trajectories import TrajectoryRequest
-            from service.jobs import Caps, solve_trajectory
+            from service.jobs import solve_trajectory
 
             solve_trajectory(TrajectoryRequest.model_validate(dict(body, objective="jerk")),
-                             Caps(max_samples=1_000_000, time_budget_s=BUDGET_S), want_ros=False)
+                             Budget(max_samples=1_000_000, time_s=BUDGET_S), want_ros=False)
         many = many_piece_rows(args.exact)
         print(f"\nMany-piece paths, service.jobs.solve_trajectory in process, budget {BUDGET_S:g} s "
               f"(wall time over it: the service answers 504); jerk-limited time with {MANY_JERK_LIMIT:g} rad/s^3.\n")
