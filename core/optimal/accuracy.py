@@ -40,12 +40,14 @@ ESTIMATE_STAGES = 0.5  # the second solve's stages, a fraction of the answer's
 # stages: 5.3 x; at 0.9, 4.3 x), and on a 20-waypoint blended walk that second solve cost 3.5 x the
 # answer's. The benchmark's 200-waypoint cubic path has 54 of 61.
 MAX_HALF = 0.9
-# The second solve stops after this x the answer's IPOPT wall time, + ESTIMATE_FLOOR_S. Measured
-# (2026-12-25, 34 Panda jerk / energy requests: random-walk paths of 5-20 waypoints, blended and
-# cubic, the README's and the benchmark's): it took 0.45-1.5 x the answer's on 26, 1.8-2.8 x on 3,
-# and 5.7-7.5 x on three blended walks of 10-20 waypoints (4.4-6.9 s after a 0.8-1.0 s answer, to
-# the budget's end on one), whose half layouts re-solve round after round.
-ESTIMATE_SHARE = 3.0
+# The second solve stops after this x the answer's IPOPT wall time, + ESTIMATE_FLOOR_S (on half
+# the stages it should take about half). Measured (2026-12-25, 34 Panda jerk / energy requests:
+# random-walk paths of 5-20 waypoints, blended and cubic, the README's and the benchmark's): it
+# took 0.45-1.5 x the answer's on 26, 1.6-2.9 x on 5 (the 3 over 2 x on energy answers of ~1 s,
+# 1.3-1.6e-2 above their optimum, unconverged either way), and 5.7-7.5 x on three blended walks of
+# 10-20 waypoints (4.4-6.9 s after a 0.8-1.0 s answer, to the budget's end on one); at 3 x, a
+# blended 20-waypoint planner path still answered after 8.1 s, its answer ready at 2 s.
+ESTIMATE_SHARE = 1.5
 ESTIMATE_FLOOR_S = 0.5
 
 
