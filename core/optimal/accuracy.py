@@ -18,8 +18,8 @@ trajectory). Two parts, both measured on the answer:
 below which ``converged`` is true. None (and not converged) when the second solve fails, cannot
 halve the stages (a layout with 3 stages per segment already: the half problem's has more than
 ``MAX_HALF`` of the answer's), would pass the deadline, or takes more than ``ESTIMATE_SHARE`` x
-the answer's IPOPT time (+ ``ESTIMATE_FLOOR_S``): the estimate is optional, and the answer is not
-held back for it.
+the answer's time (+ ``ESTIMATE_FLOOR_S``): the estimate is optional, and the answer is not held
+back for it.
 """
 
 from __future__ import annotations
@@ -40,13 +40,14 @@ ESTIMATE_STAGES = 0.5  # the second solve's stages, a fraction of the answer's
 # stages: 5.3 x; at 0.9, 4.3 x), and on a 20-waypoint blended walk that second solve cost 3.5 x the
 # answer's. The benchmark's 200-waypoint cubic path has 54 of 61.
 MAX_HALF = 0.9
-# The second solve stops after this x the answer's IPOPT wall time, + ESTIMATE_FLOOR_S (on half
-# the stages it should take about half). Measured (2026-12-25, 34 Panda jerk / energy requests:
-# random-walk paths of 5-20 waypoints, blended and cubic, the README's and the benchmark's): it
-# took 0.45-1.5 x the answer's on 26, 1.6-2.9 x on 5 (the 3 over 2 x on energy answers of ~1 s,
-# 1.3-1.6e-2 above their optimum, unconverged either way), and 5.7-7.5 x on three blended walks of
-# 10-20 waypoints (4.4-6.9 s after a 0.8-1.0 s answer, to the budget's end on one); at 3 x, a
-# blended 20-waypoint planner path still answered after 8.1 s, its answer ready at 2 s.
+# The second solve stops after this x the answer's wall time (``estimate``'s answer_seconds), +
+# ESTIMATE_FLOOR_S: on half the stages it should take about half. Measured (2026-12-25, 34 Panda
+# jerk / energy requests: random-walk paths of 5-20 waypoints, blended and cubic, the README's and
+# the benchmark's; against the answer's IPOPT time): it took 0.45-1.5 x the answer's on 26, 1.6-2.9
+# x on 5 (the 3 over 2 x on energy answers of ~1 s, 1.3-1.6e-2 above their optimum, unconverged
+# either way), and 5.7-7.5 x on three blended walks of 10-20 waypoints (4.4-6.9 s after a 0.8-1.0 s
+# answer, to the budget's end on one); at 3 x, a blended 20-waypoint planner path still answered
+# after 8.1 s, its answer ready at 2 s.
 ESTIMATE_SHARE = 1.5
 ESTIMATE_FLOOR_S = 0.5
 
@@ -79,9 +80,12 @@ def half_problem(problem):
     return replace(problem, stages=max(int(problem.stages * ESTIMATE_STAGES), 3))
 
 
-def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float | None = None) -> Accuracy:
+def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float | None = None, *,
+             answer_seconds: float) -> Accuracy:
     """The accuracy of ``solved`` (``rounds.Solved``, whose figures are ``value``) for ``problem``
-    (``rounds.Problem``); the second solve's IPOPT work is added to ``tally`` (not its rounds)."""
+    (``rounds.Problem``); the second solve's IPOPT work is added to ``tally`` (not its rounds).
+    ``answer_seconds``: the wall time of the answer's ``Problem.solve`` (its NLP builds, rounds and
+    checks with its IPOPT solves), what the second solve's whole wall time is held to."""
     N = solved.trajectory.t.size - 1
     J = figure(problem.objective, value)
     margins = solved.margin_excess
@@ -90,7 +94,7 @@ def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float 
     if structure.stages > MAX_HALF * N:
         return Accuracy(None, margins=margins, stages=N, reason="the stages cannot be halved")
     pace = cost.pace(tally.seconds, problem.prediction()[0])  # as slow as the answer's solve
-    allowed = time.perf_counter() + ESTIMATE_SHARE * tally.seconds + ESTIMATE_FLOOR_S
+    allowed = time.perf_counter() + ESTIMATE_SHARE * answer_seconds + ESTIMATE_FLOOR_S
     stop = allowed if deadline is None else min(deadline, allowed)
     if time.perf_counter() + cost.solve_seconds(structure, is_cached, pace) > stop:
         return Accuracy(None, margins=margins, stages=N, reason="no time left for the second solve")
@@ -106,7 +110,7 @@ def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float 
         tally.seconds += own.seconds
         tally.cpu_seconds += own.cpu_seconds
     Nh = other.trajectory.t.size - 1
-    if Nh >= N:  # the half layout grouped back to as many stages: no second resolution to compare
+    if Nh > MAX_HALF * N:  # solved on another layout (one segment per piece): too few fewer stages
         return Accuracy(None, margins=margins, stages=N, reason="the stages cannot be halved")
     Jh = figure(problem.objective, figures(other.trajectory, robot, problem.weights))
     discretisation = abs(Jh - J) / ((N / Nh) ** ORDER - 1.0)

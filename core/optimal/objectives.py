@@ -144,10 +144,12 @@ def optimise(
     # so that the dense check and the answer still fit (past the budget the pool kills the job: a 504).
     optional = None if budget_s is None else started + build.WALL_SHARE * float(budget_s)
     tally = Tally(stop_at=optional)
+    solving = time.perf_counter()
     solved = problem.solve(tally, deadline)
+    answer_seconds = time.perf_counter() - solving
     value = figures(solved.trajectory, robot, w)
-    acc = (accuracy.estimate(problem, solved, value, robot, tally, optional) if estimate
-           else accuracy.Accuracy(None, reason="not asked"))
+    acc = (accuracy.estimate(problem, solved, value, robot, tally, optional, answer_seconds=answer_seconds)
+           if estimate else accuracy.Accuracy(None, reason="not asked"))
     result = _result(problem, robot, solved, value, acc, tally)
     result.predicted_seconds = prediction.seconds
     return result

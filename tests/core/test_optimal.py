@@ -221,6 +221,21 @@ def test_a_request_predicted_over_its_time_budget_is_refused_before_solving():
     assert verify.check(res.trajectory, limits, robot).feasible
 
 
+def test_no_stage_count_is_suggested_below_what_the_paths_layout_takes():
+    """cost.check with ``least``: a 60-waypoint blended walk takes 175 stages whatever is asked; a
+    count that fits below that is not suggested (it was: gridpoints <= 47), and the message says
+    how many stages the path takes."""
+    pred = cost.Prediction(((cost.Structure(175, 5, 7, 3, True), False), (cost.Structure(175, 5, 7, 3, True), False)))
+    assert 4 <= pred.fitting(175, 0.5) < 175  # what half of a 1 s budget fits: the prediction alone suggests it
+    with pytest.raises(BudgetExceeded) as err:
+        cost.check(pred, 1.0, "energy", 175, least=175)
+    assert err.value.details["suggested_gridpoints"] is None
+    assert "gridpoints <=" not in str(err.value) and "take 175 stages at least" in str(err.value)
+    with pytest.raises(BudgetExceeded) as err:
+        cost.check(pred, 1.0, "energy", 175, least=4)
+    assert err.value.details["suggested_gridpoints"] == pred.fitting(175, 0.5) + 1
+
+
 def test_the_suggested_stage_count_is_the_largest_that_fits():
     """cost.Prediction.fitting: the prediction grows faster than N with dynamics (the per-iteration
     cost per stage grows with N, measured), so the stage count that fits is searched, not scaled."""
@@ -712,14 +727,15 @@ def test_the_accuracy_solve_is_skipped_when_the_answers_own_solve_says_it_would_
     solved = problem.solve(solve.Tally())
     value = figures(solved.trajectory, None, np.ones(2))
     slow = solve.Tally(iterations=150, seconds=4.0)
-    acc = accuracy.estimate(problem, solved, value, None, slow, deadline=time.perf_counter() + 1.0)
+    acc = accuracy.estimate(problem, solved, value, None, slow, deadline=time.perf_counter() + 1.0,
+                            answer_seconds=4.0)
     assert acc.excess is None and acc.reason == "no time left for the second solve"
     assert slow.iterations == 150  # nothing was solved
 
 
 def test_the_accuracy_solve_stops_at_a_multiple_of_the_answers_own_time(monkeypatch):
-    """The estimate is optional: its second solve stops after ESTIMATE_SHARE x the answer's IPOPT
-    time (+ ESTIMATE_FLOOR_S), predicted or not. On a blended 20-waypoint Panda walk it took 6.9 s
+    """The estimate is optional: its second solve stops after ESTIMATE_SHARE x the answer's time
+    (+ ESTIMATE_FLOOR_S), predicted or not. On a blended 20-waypoint Panda walk it took 6.9 s
     after a 1.0 s answer, to the budget's end. Here the prediction is made to say it fits and the
     allowance is 1 ms (less than building the half problem's NLP): IPOPT is stopped in its first
     iteration and the answer keeps no estimate."""
@@ -731,11 +747,12 @@ def test_the_accuracy_solve_stops_at_a_multiple_of_the_answers_own_time(monkeypa
     monkeypatch.setattr(cost, "solve_seconds", lambda *args, **kw: 0.0)
     monkeypatch.setattr(accuracy, "ESTIMATE_FLOOR_S", 1e-3)
     answer = solve.Tally(iterations=20, seconds=0.0)
-    acc = accuracy.estimate(problem, solved, value, None, answer)
+    acc = accuracy.estimate(problem, solved, value, None, answer, answer_seconds=0.0)
     assert acc.excess is None and acc.reason == "the second solve did not finish in its time"
     assert answer.iterations - 20 <= 1
     monkeypatch.setattr(accuracy, "ESTIMATE_FLOOR_S", 60.0)  # the same with time: an estimate
-    acc = accuracy.estimate(problem, solved, value, None, solve.Tally(iterations=20, seconds=0.0))
+    acc = accuracy.estimate(problem, solved, value, None, solve.Tally(iterations=20, seconds=0.0),
+                            answer_seconds=0.0)
     assert acc.excess is not None and acc.half_stages == 20
 
 
@@ -782,4 +799,5 @@ def test_an_estimate_whose_half_layout_is_no_coarser_is_left_out():
     limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 30.0, 15.0])
     res = optimal.optimise(path, limits, None, "jerk", stages=20)
     assert res.estimated_excess is None and not res.converged
+    assert res.accuracy.reason == "the stages cannot be halved"
     assert verify.check(res.trajectory, limits).feasible
