@@ -34,7 +34,7 @@ from . import cost
 from .build import cached, nlp
 from .layout import Units, Variables
 from .pieces import PieceData
-from .segments import Segments, group_pieces, short_pieces
+from .segments import Segments
 from .solve import NlpData, Solver, Tally
 
 # Fraction of each limit imposed at the collocation points: between them a limit can be exceeded
@@ -141,12 +141,13 @@ class Problem:
         return TIME_WARM_FACTOR * self.t_min if self.T is None else self.T
 
     def grouped(self) -> bool:
-        """Whether the first attempt is on grouped segments (``group``, and grouping joins pieces or the
-        path has short blends, which take fewer stages there)."""
-        durations = self.piece_durations()
-        short = short_pieces(durations, self.stages, self.blends)
-        first = group_pieces(durations, self.stages, self.corners, short)
-        return self.group and (bool(np.any(np.diff(first) > 1)) or short.size > 0)
+        """Whether the first attempt is on grouped segments: ``group``, and their layout is not the
+        one of one segment per piece (grouping joins pieces, or short blends take fewer stages)."""
+        if not self.group:
+            return False
+        grouped, exact = self.layout(True), self.layout(False)
+        return not (np.array_equal(grouped.first, exact.first) and np.array_equal(grouped.n_g, exact.n_g)
+                    and grouped.points == exact.points)
 
     def layout(self, group: bool) -> Segments:
         """The segments of stages of an attempt, grouped or one per piece, at TOPP-RA's piece times
@@ -172,8 +173,8 @@ class Problem:
         return self.structure(segments), cached(*self.nlp_key(segments))
 
     def solve(self, tally: Tally, deadline: float | None = None) -> Solved:
-        """The trajectory and what its solve reports (``Solved``): grouped segments first (with ``group``, where
-        grouping joins pieces at all); where they do not give a feasible trajectory, one segment per
+        """The trajectory and what its solve reports (``Solved``): grouped segments first (where
+        ``grouped``); where they do not give a feasible trajectory, one segment per
         piece, unless its predicted cost (``cost.solve_seconds``) would pass ``deadline``
         (``time.perf_counter()`` s): then the grouped answer (SolverFailed if there is none)."""
         group = self.grouped()

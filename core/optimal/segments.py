@@ -5,11 +5,12 @@ P path pieces, G segments, N stages, K collocation points per stage; r the chord
 path (core.topp's unit). A segment's end nodes are pinned to knots of the path and its stages are
 of equal duration. A piece that lasts at least ``MIN_PER_SEGMENT`` stages (of TOPP-RA's time
 rescaled to the total time T, at N stages in T) is a segment of its own; consecutive shorter pieces
-are grouped into one segment until it lasts that long (``group_pieces``). N_g stages per segment,
-in proportion to its time (``allocate_stages``): the stage count stays about N however many
-pieces the path has (a task-space path has one per IK point). In a segment of several pieces
-q''' steps at every knot of a cubic path, so where jerk matters the stages get more collocation
-points (``collocation_points``).
+are grouped into one segment until it lasts that long (``group_pieces``), but a blended path's
+short blends, which are segments of their own (``Segments.create``). N_g stages per segment, in
+proportion to its time (``allocate_stages``): the stage count stays about N however many pieces
+the path has (a task-space path has one per IK point), but for short blends. In a segment of
+several pieces q''' steps at every knot of a cubic path, so where jerk matters the stages get
+more collocation points (``collocation_points``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 
 from .layout import Variables, collocation_fractions
 
-MIN_PER_SEGMENT = 3  # stages per segment at least
+MIN_PER_SEGMENT = 3  # stages per segment at least (on a layout with short blends, see Segments.create)
 # A short blend (see Segments.create): at least this many stages, and every stage of its layout
 # this many collocation points.
 BLEND_STAGES = 2
@@ -120,10 +121,12 @@ class Segments:
         piece to piece as the solution moved (14-20 re-assigned a solve): on a 20-waypoint Panda
         walk the dense check read 6.8 x the acceleration limit after 4 solves, 4.9 x after 6, and
         the request ran out of its budget. Such a blend is a segment of its own (its ends are
-        nodes, its points stay on it) of BLEND_STAGES stages at least, the other short pieces
-        (lines, between blends) of 1, and every stage gets BLEND_POINTS points (with 3, the largest
-        acceleration ratio fell by only ~3 x a round: 2.17, 1.37, 1.033, 1.009, 1.0034, 1.0012,
-        all 6 rounds spent; with 5: 1.0225, 1.0026, then feasible)."""
+        nodes, its points stay on it) of BLEND_STAGES stages at least, every other piece shorter
+        than MIN_PER_SEGMENT stages (the lines between blends, a short first or last line) of 1
+        (on a line the joint acceleration is q' s'', linear in a stage), and every stage gets
+        BLEND_POINTS points (with 3, the largest acceleration ratio fell by only ~3 x a round:
+        2.17, 1.37, 1.033, 1.009, 1.0034, 1.0012, all 6 rounds spent; with 5: 1.0225, 1.0026, then
+        feasible)."""
         short = short_pieces(durations, N, blends) if group else np.zeros(0, dtype=int)
         first = group_pieces(durations, N, breaks, short) if group else np.arange(durations.size + 1)
         seg_t = np.add.reduceat(durations, first[:-1])
