@@ -1,6 +1,6 @@
 /* core.dynamics.DynamicsBetween's torques in compiled code (loaded by ctypes; the numpy loop in
- * core/dynamics.py is the reference and gives the same values). On the dense check of a 400-waypoint
- * path, 405,000 samples, numpy took 140 ms, this 15 ms. */
+ * core/dynamics.py is the reference and gives the same values to rounding). On the dense check of a
+ * 400-waypoint path, 405,000 samples, numpy took 93 ms, this 15 ms. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <stddef.h>

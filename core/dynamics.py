@@ -10,10 +10,13 @@ core.verify's dense check of a path-following trajectory read their many samples
 from __future__ import annotations
 
 import ctypes
+import logging
 
 import numpy as np
 
-from . import compiled
+from .compiled import load as load_kernel
+
+logger = logging.getLogger(__name__)
 
 INTERPOLATION_ERROR = 1e-5  # of a torque limit: a stage whose estimated error is larger is read by RNEA
 # x the Newton form's next term, the estimate of the error: at 2 the error reached 4.3x the
@@ -51,7 +54,7 @@ class DynamicsBetween:
         self._nodes, self._n = np.ascontiguousarray(nodes, dtype=float), dyn[0].shape[1]
         # The divided differences f[x_j, ..., x_j+k] of m, c, g over all nodes, k = 0..4 (those
         # across a break are not used)
-        self._table = [np.concatenate(dyn, axis=1)]  # (N+1, 3n)
+        self._table = [np.ascontiguousarray(np.concatenate(dyn, axis=1), dtype=float)]  # (N+1, 3n), C order
         with np.errstate(divide="ignore", invalid="ignore"):  # repeated nodes: a NaN error, so RNEA
             for k in range(1, 5):
                 self._table.append(np.diff(self._table[-1], axis=0) / (nodes[k:] - nodes[:-k])[:, None])
@@ -81,7 +84,7 @@ class DynamicsBetween:
         """Torques m u + c x + g (K, n) at positions ``at`` (K,) inside the usable stages ``which``
         (K,) (indices into ``stages``), for squared path speeds ``x`` and path accelerations ``u``
         (K,) there, in the nodes' units. By the C kernel (core/_dynamics.c) where it is built and
-        ``compiled``, else by numpy: the same values."""
+        ``compiled``, else by numpy: the same values to rounding."""
         if not self.usable[which].all():
             raise ValueError("torques between nodes asked of a stage without its five nodes (see usable)")
         n, nodes = self._n, self._nodes
@@ -115,8 +118,10 @@ def _cubic_torques():
     global _kernel, _tried
     if not _tried:
         _tried = True
-        library = compiled.load(f"{__package__}._dynamics", "numpy")
+        library = load_kernel(f"{__package__}._dynamics", "numpy")
         fn = getattr(library, "cubic_torques", None) if library is not None else None
+        if library is not None and fn is None:
+            logger.warning("core._dynamics has no cubic_torques (a stale build?); numpy is used")
         if fn is not None:
             fn.restype = None
             fn.argtypes = [ctypes.c_int, ctypes.c_int, np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS"),

@@ -101,10 +101,11 @@ def adaptive(solver: GridSolver, tolerance: float, max_stages: int, knots: np.nd
     """
     accept = ACCEPT * tolerance
     # A looser tolerance starts coarser (the error falls about as 1 / N^2), down to an eighth, but
-    # not below PILOT_PER_INTERVAL stages per knot interval: on fewer, two solves agreed by chance
-    # (a 40-waypoint Panda path at 2e-3: 56 and 111 stages within 6.5e-3, both 23% above the
-    # optimum), and the repair and estimates after them took 10,022 stages and 0.37 s, where the
-    # default tolerance takes 4,545 and 0.14 s.
+    # only while PILOT_PER_INTERVAL stages per knot interval remain; a path of more pieces than
+    # PILOT_STAGES / (2 PILOT_PER_INTERVAL) starts where the default does. Coarser, two solves
+    # agreed by chance (a 40-waypoint Panda path at 2e-3: 56 and 111 stages within 6.5e-3, both 23%
+    # above the optimum), and the repair and estimates after them took 10,022 stages and 0.37 s,
+    # where the default tolerance takes 4,545 and 0.14 s.
     first = max(PILOT_STAGES / 2 * np.sqrt(DEFAULT_TOLERANCE / tolerance), PILOT_PER_INTERVAL * (knots.size - 1))
     grid = pilot_grid(knots, int(np.clip(first, PILOT_STAGES / 8, PILOT_STAGES / 2)))
     # Stages halving towards both ends: from rest, a motion limited by speed alone (or nearly so)

@@ -512,6 +512,19 @@ def test_a_looser_tolerance_on_a_long_path_costs_no_more_than_the_default():
         assert abs(rel(loose.trajectory.duration, default.trajectory.duration)) <= tolerance
 
 
+def test_a_looser_tolerance_keeps_three_stages_per_knot_interval_on_its_first_grid():
+    """The floor where it binds (9 to 33 knot intervals; beyond, the first grid is the default's
+    100 stages): 15 waypoints, 14 intervals, at 1e-2 start on 42 stages (3 per interval) where the
+    tolerance alone asks 22, plus at most the END_HALVINGS (8) points towards either end; at the
+    default, on the default's 100."""
+    rng = np.random.default_rng(3)
+    path = JointPath(np.cumsum(rng.uniform(-0.2, 0.2, (15, 2)), axis=0))
+    limits = Limits.create(2, velocity=1.0, acceleration=3.0)
+    first = time_optimal(path, limits, tolerance=1e-2).iterations[0][0]
+    assert 3 * 14 + 1 <= first <= 3 * 14 + 1 + 2 * 8, first
+    assert time_optimal(path, limits).iterations[0][0] >= 100 + 1
+
+
 @pytest.mark.parametrize("tolerance", [0.0, -1e-3, float("nan"), float("inf")])
 def test_invalid_tolerance(tolerance):
     with pytest.raises(InvalidInput) as err:
