@@ -107,6 +107,7 @@ from .objectives import (
     min_jerk,
     min_time_jerk_limited,
     optimise,
+    rest_to_rest_time,
     weight_vector,
 )
 from .segments import group_pieces
@@ -127,5 +128,6 @@ __all__ = [
     "min_jerk",
     "min_time_jerk_limited",
     "optimise",
+    "rest_to_rest_time",
     "weight_vector",
 ]

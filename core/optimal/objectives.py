@@ -16,6 +16,7 @@ import numpy as np
 from ..errors import Infeasible, InvalidInput
 from ..limits import Limits
 from ..paths import JointPath
+from ..profiles.single import scurve_minimum
 from ..topp import time_optimal
 from ..trajectory import JerkTimedTrajectory
 from . import accuracy, build, cost
@@ -131,6 +132,8 @@ def optimise(
         joint_names=joint_names,
     ).trajectory
     T = _total_time(objective, duration, time_factor, topp.duration)
+    if T is not None and limits.jerk is not None and start_path_velocity == 0 and end_path_velocity == 0:
+        _check_jerk_time(T, duration is not None, topp.duration, path, limits, joint_names)
     problem = Problem.create(
         path, limits, robot, objective, T, topp, w, start_path_velocity, end_path_velocity, N, budget_s, group
     )
@@ -194,6 +197,51 @@ def _total_time(objective: str, duration: float | None, time_factor: float | Non
             minimum_time=t_min,
         )
     return T
+
+
+def rest_to_rest_time(path: JointPath, limits: Limits) -> tuple[float, int, float]:
+    """A lower bound (s) on the duration of any motion along ``path`` at rest at its ends and
+    corners (speed and acceleration 0) that keeps the joint jerk limits and the velocity and
+    acceleration limits: over the path's runs (between corners), the sum of the largest over the
+    joints of the rest-to-rest S-curve time of the joint's net displacement in the run
+    (core.profiles.single.scurve_minimum, the least time of any one-joint motion between those
+    rests), with the joint (index) and displacement (rad) of the largest term. ``limits.jerk``
+    must be set."""
+    total, worst = 0.0, (0.0, 0, 0.0)
+    for run in path.runs():
+        d = np.abs(run.waypoints[-1] - run.waypoints[0])
+        times = [scurve_minimum(float(d[j]), float(limits.jerk[j]), _finite(limits.acceleration, j),
+                                _finite(limits.velocity, j)) for j in range(path.dof)]
+        j = int(np.argmax(times))
+        total += times[j]
+        worst = max(worst, (times[j], j, float(d[j])))
+    return total, worst[1], worst[2]
+
+
+def _finite(values: np.ndarray | None, j: int) -> float | None:
+    return float(values[j]) if values is not None and np.isfinite(values[j]) else None
+
+
+def _check_jerk_time(T: float, given: bool, t_min: float, path: JointPath, limits: Limits, joint_names) -> None:
+    """Infeasible (at duration if ``given``, else time_factor) where the fixed total time ``T`` is
+    below ``rest_to_rest_time``: no motion keeps the jerk limits in it, and IPOPT took the whole
+    budget to stop (a 3-waypoint Panda path, jerk 5 rad/s^3, the default 1.5 x the 0.19 s minimum
+    time without jerk limits: 447 iterations, a 504; its jerk-limited minimum time is 1.51 s)."""
+    least, j, moved = rest_to_rest_time(path, limits)
+    if T >= least:
+        return
+    runs = len(path.runs())
+    where = f" over its {runs} runs between corners" if runs > 1 else ""
+    raise Infeasible(
+        f"the total time {T:.6g} s is below {least:.6g} s, the least in which the motion can keep the jerk "
+        f"limits{where} ({joint_names[j]} moves {moved:.4g} rad from rest to rest at {limits.jerk[j]:g} rad/s^3 at "
+        f"most); the jerk-limited minimum time (objective time with limits.jerk) is at least that: give "
+        f"duration >= {least:.6g} or time_factor >= {least / t_min:.4g}",
+        field=("duration",) if given else ("time_factor",),
+        limit="jerk",
+        duration=T,
+        least_duration=least,
+    )
 
 
 def _result(problem: Problem, robot, solved: Solved, value: dict, acc: accuracy.Accuracy,

@@ -15,13 +15,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from core import optimal, topp, verify
+from core import optimal, pipeline, topp, verify
 from core.errors import BudgetExceeded, Infeasible, InvalidInput, OutOfTime, SolverFailed
 from core.limits import Limits
 from core.optimal import accuracy, build, cost, rounds, segments, solve
 from core.optimal.figures import figures
 from core.optimal.layout import Variables
 from core.paths import JointPath
+from core.profiles.single import scurve_minimum
 from core.robots import from_urdf, load_builtin
 from core.trajectory import JerkTimedTrajectory
 
@@ -801,3 +802,48 @@ def test_an_estimate_whose_half_layout_is_no_coarser_is_left_out():
     assert res.estimated_excess is None and not res.converged
     assert res.accuracy.reason == "the stages cannot be halved"
     assert verify.check(res.trajectory, limits).feasible
+
+
+def test_a_total_time_below_the_jerk_limits_rest_to_rest_bound_is_refused_at_once():
+    """3 Panda waypoints, jerk 5 rad/s^3: the default T (1.5 x the 0.19 s minimum time without jerk
+    limits) is below the least time in which panda_joint2 covers its 0.165 rad from rest to rest at
+    that jerk (1.02 s), and IPOPT took the whole budget to give up (a 504 after 8 s). Refused before
+    any IPOPT solve, at time_factor (at duration when that is given), with the bound. Above the
+    path's jerk-limited minimum time (1.51 s; the bound is a necessary condition, not that time) it
+    answers, feasible."""
+    robot = load_builtin("panda")
+    waypoints = np.array([[0.395627, -0.155289, -0.28613, -1.786475, -0.057986, 1.749843, -0.000198],
+                          [0.439461, 0.035631, -0.357569, -1.735378, -0.015463, 1.760699, 0.060649],
+                          [0.435847, 0.010226, -0.348813, -1.762796, -0.079669, 1.687583, 0.149117]])
+    path = JointPath(waypoints, interpolation="quintic")
+    limits = Limits.for_robot(robot, 7, robot.joint_names, torque="model", jerk=5.0)
+    least, j, moved = optimal.rest_to_rest_time(path, limits)
+    assert j == 1 and moved == pytest.approx(abs(waypoints[-1, 1] - waypoints[0, 1]))  # 0.1655 rad
+    assert limits.acceleration is None  # torque limits given: no acceleration limit of the model's
+    assert least == pytest.approx(scurve_minimum(moved, 5.0, None, float(limits.velocity[1])))
+    assert least == pytest.approx((32 * moved / 5.0) ** (1 / 3))  # the velocity limit is not reached
+    build.clear_cache()
+    for kw, field in (({}, ("time_factor",)), ({"duration": 0.9 * least}, ("duration",))):
+        with pytest.raises(Infeasible) as err:
+            optimal.optimise(path, limits, robot, "energy", budget_s=10.0, **kw)
+        assert err.value.field == field and err.value.details["least_duration"] == pytest.approx(least)
+        assert "panda_joint2" in str(err.value) and "time_factor >=" in str(err.value)
+    assert build.built() == 0  # no NLP built, so no IPOPT solve
+    res = optimal.optimise(path, limits, robot, "energy", duration=2.5, stages=20, estimate=False)
+    assert res.trajectory.duration == pytest.approx(2.5) and verify.check(res.trajectory, limits, robot).feasible
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_rest_to_rest_bound_is_below_the_jerk_limited_minimum_time(seed):
+    """rest_to_rest_time is a lower bound: the service's own jerk-limited minimum time (core.jerk,
+    objective time with limits.jerk, an independent solver) on random 4-waypoint paths with a
+    corner-free cubic and with a corner (a linear path, which stops there) is never below it."""
+    rng = np.random.default_rng(seed)
+    waypoints = np.cumsum(rng.uniform(-0.6, 0.6, (4, 3)), axis=0)
+    limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 10.0, 15.0])
+    for interpolation in ("cubic", "linear"):
+        path = JointPath(waypoints, interpolation=interpolation)
+        least, _, _ = optimal.rest_to_rest_time(path, limits)
+        T = pipeline.solve(pipeline.TrajectoryProblem(path, limits, ("a", "b", "c"))).trajectory.duration
+        assert least <= T * (1 + 1e-9), (interpolation, least, T)
+        assert least >= 0.3 * T  # and not vacuous
