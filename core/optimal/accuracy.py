@@ -49,7 +49,7 @@ MAX_HALF = 0.9
 # answer, to the budget's end on one); at 3 x, a blended 20-waypoint planner path still answered
 # after 8.1 s, its answer ready at 2 s.
 ESTIMATE_SHARE = 1.5
-ESTIMATE_FLOOR_S = 0.5
+ESTIMATE_FLOOR_S = 1.0  # s: room for the half problem's NLP build where the answer's was cached, and for load
 
 
 @dataclass(frozen=True)

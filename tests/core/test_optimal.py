@@ -792,9 +792,12 @@ def test_every_short_blend_is_a_segment_of_its_own():
     assert len(attempt.tally.rounds) <= 4
 
 
-def test_an_estimate_whose_half_layout_is_no_coarser_is_left_out():
+def test_an_estimate_whose_half_layout_is_no_coarser_is_left_out(monkeypatch):
     """A blended path at 20 stages: the half problem's segments group back to as many stages, so
-    there is no second resolution to compare (it was a ZeroDivisionError, a 500)."""
+    there is no second resolution to compare (it was a ZeroDivisionError, a 500). The second
+    solve's time allowance is lifted: under a loaded test run it stopped that solve first ("did not
+    finish in its time"), which says nothing about the layout."""
+    monkeypatch.setattr(accuracy, "ESTIMATE_FLOOR_S", 600.0)
     waypoints = np.array([[0.0, 0.0, 0.0], [0.5, 0.1, 0.0], [0.7, 0.6, 0.2], [1.2, 0.7, 0.1], [1.3, 1.2, 0.5]])
     path = JointPath(waypoints, interpolation="blended", path_tolerance=0.02)
     limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 30.0, 15.0])
