@@ -22,11 +22,12 @@ a' = a + j h.
 Segments: the stages are grouped into segments whose end nodes are pinned to knots of the path
 and whose stages are of equal duration. A path piece that lasts at least ``MIN_PER_SEGMENT`` stages
 (of TOPP-RA's time rescaled to T, at N stages in T) is a segment of its own; consecutive shorter
-pieces are grouped into one segment until it lasts that long (``segments.group_pieces``), but a
-blended path's short blends, which are segments of their own (``BLEND_STAGES`` stages at least,
-the short lines between them 1). N_g stages per segment, in proportion to its time: the stage
-count stays about N however many pieces the path has (a task-space path has one per IK point),
-but for a blended path's short blends.
+pieces are grouped into one segment until it lasts that long (``segments.group_pieces``). A
+blended path's blends shorter than that are not grouped: each is a segment of its own
+(``BLEND_STAGES`` stages at least), and every other piece shorter than ``MIN_PER_SEGMENT`` stages
+gets 1 at least (``segments.Segments.create``). N_g stages per segment, in proportion to its time:
+the stage count stays about N however many pieces the path has (a task-space path has one per IK
+point), but for the stages a blended path's short blends take.
 Collocation points: K per stage, equally spaced from its start to its end (K = 3; for the jerk
 objective or ``limits.jerk`` on grouped segments up to ``MAX_POINTS``, so that each piece has about
 ``POINTS_PER_PIECE`` of them: q''' steps at every knot of a cubic path; ``BLEND_POINTS`` on a

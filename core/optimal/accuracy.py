@@ -99,8 +99,10 @@ def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float 
     if time.perf_counter() + cost.solve_seconds(structure, is_cached, pace) > stop:
         return Accuracy(None, margins=margins, stages=N, reason="no time left for the second solve")
     own = Tally(stop_at=stop if tally.stop_at is None else min(tally.stop_at, stop))
+    # The one-segment-per-piece layout, where the grouped one fails, only if it is coarser enough
+    fallback = half.layout(False).stages <= MAX_HALF * N
     try:
-        other = half.solve(own, stop)
+        other = half.solve(own, stop, fallback=fallback)
     except OutOfTime:
         return Accuracy(None, margins=margins, stages=N, reason="the second solve did not finish in its time")
     except ToppError as err:
@@ -110,8 +112,9 @@ def estimate(problem, solved, value: dict, robot, tally: Tally, deadline: float 
         tally.seconds += own.seconds
         tally.cpu_seconds += own.cpu_seconds
     Nh = other.trajectory.t.size - 1
-    if Nh > MAX_HALF * N:  # solved on another layout (one segment per piece): too few fewer stages
-        return Accuracy(None, margins=margins, stages=N, reason="the stages cannot be halved")
+    if Nh > MAX_HALF * N:
+        return Accuracy(None, margins=margins, stages=N, half_stages=Nh,
+                        reason=f"the second solve's layout has {Nh} of the answer's {N} stages")
     Jh = figure(problem.objective, figures(other.trajectory, robot, problem.weights))
     discretisation = abs(Jh - J) / ((N / Nh) ** ORDER - 1.0)
     excess = (discretisation + max(margins, 0.0)) / abs(J) if J != 0 else None

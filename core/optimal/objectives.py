@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import Infeasible, InvalidInput
 from ..limits import Limits
 from ..paths import JointPath
-from ..profiles.single import scurve_minimum
+from ..profiles.single import minimum_durations
 from ..topp import time_optimal
 from ..trajectory import JerkTimedTrajectory
 from . import accuracy, build, cost
@@ -199,49 +200,65 @@ def _total_time(objective: str, duration: float | None, time_factor: float | Non
     return T
 
 
-def rest_to_rest_time(path: JointPath, limits: Limits) -> tuple[float, int, float]:
-    """A lower bound (s) on the duration of any motion along ``path`` at rest at its ends and
-    corners (speed and acceleration 0) that keeps the joint jerk limits and the velocity and
-    acceleration limits: over the path's runs (between corners), the sum of the largest over the
-    joints of the rest-to-rest S-curve time of the joint's net displacement in the run
-    (core.profiles.single.scurve_minimum, the least time of any one-joint motion between those
-    rests), with the joint (index) and displacement (rad) of the largest term. ``limits.jerk``
-    must be set."""
+class RestToRest(NamedTuple):
+    """``rest_to_rest_time``: the bound (s), and the joint (index) and net displacement of the
+    largest of its terms."""
+
+    seconds: float
+    joint: int
+    distance: float
+
+
+def rest_to_rest_time(path: JointPath, limits: Limits) -> RestToRest:
+    """A lower bound on the duration of any motion along ``path`` at rest at its ends and corners
+    (speed and acceleration 0) that keeps the joint jerk limits and the velocity and acceleration
+    limits: over the path's runs (between corners), the sum of the largest over the joints of the
+    rest-to-rest S-curve time of the joint's net displacement in the run (the least time of any
+    one-joint motion between those rests, ``core.profiles.single.minimum_durations``).
+    ``limits.jerk`` must be set."""
     total, worst = 0.0, (0.0, 0, 0.0)
     for run in path.runs():
         d = np.abs(run.waypoints[-1] - run.waypoints[0])
-        times = [scurve_minimum(float(d[j]), float(limits.jerk[j]), _finite(limits.acceleration, j),
-                                _finite(limits.velocity, j)) for j in range(path.dof)]
+        times = minimum_durations("s-curve", d, limits)
         j = int(np.argmax(times))
-        total += times[j]
-        worst = max(worst, (times[j], j, float(d[j])))
-    return total, worst[1], worst[2]
-
-
-def _finite(values: np.ndarray | None, j: int) -> float | None:
-    return float(values[j]) if values is not None and np.isfinite(values[j]) else None
+        total += float(times[j])
+        worst = max(worst, (float(times[j]), j, float(d[j])))
+    return RestToRest(total, worst[1], worst[2])
 
 
 def _check_jerk_time(T: float, given: bool, t_min: float, path: JointPath, limits: Limits, joint_names) -> None:
     """Infeasible (at duration if ``given``, else time_factor) where the fixed total time ``T`` is
     below ``rest_to_rest_time``: no motion keeps the jerk limits in it, and IPOPT took the whole
     budget to stop (a 3-waypoint Panda path, jerk 5 rad/s^3, the default 1.5 x the 0.19 s minimum
-    time without jerk limits: 447 iterations, a 504; its jerk-limited minimum time is 1.51 s)."""
+    time without jerk limits: 447 iterations, a 504; its jerk-limited minimum time is 1.51 s). The
+    suggested values are rounded up, so that following them is not refused again."""
     least, j, moved = rest_to_rest_time(path, limits)
     if T >= least:
         return
     runs = len(path.runs())
     where = f" over its {runs} runs between corners" if runs > 1 else ""
+    duration, factor = _round_up(least, 6), _round_up(least / t_min, 4)
     raise Infeasible(
         f"the total time {T:.6g} s is below {least:.6g} s, the least in which the motion can keep the jerk "
-        f"limits{where} ({joint_names[j]} moves {moved:.4g} rad from rest to rest at {limits.jerk[j]:g} rad/s^3 at "
-        f"most); the jerk-limited minimum time (objective time with limits.jerk) is at least that: give "
-        f"duration >= {least:.6g} or time_factor >= {least / t_min:.4g}",
+        f"limits{where} ({joint_names[j]} moves {moved:.4g} from rest to rest with |jerk| <= {limits.jerk[j]:g}); "
+        f"the jerk-limited minimum time (objective time with limits.jerk) is at least that: give duration >= "
+        f"{duration:.6g} or time_factor >= {factor:.4g}",
         field=("duration",) if given else ("time_factor",),
         limit="jerk",
+        joint=joint_names[j],
         duration=T,
         least_duration=least,
+        minimum_time=t_min,
+        least_time_factor=least / t_min,
     )
+
+
+def _round_up(x: float, digits: int) -> float:
+    """x rounded up to ``digits`` significant digits."""
+    if x <= 0 or not np.isfinite(x):
+        return x
+    scale = 10.0 ** (digits - 1 - int(np.floor(np.log10(x))))
+    return float(np.ceil(x * scale) / scale)
 
 
 def _result(problem: Problem, robot, solved: Solved, value: dict, acc: accuracy.Accuracy,

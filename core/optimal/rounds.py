@@ -145,9 +145,7 @@ class Problem:
         one of one segment per piece (grouping joins pieces, or short blends take fewer stages)."""
         if not self.group:
             return False
-        grouped, exact = self.layout(True), self.layout(False)
-        return not (np.array_equal(grouped.first, exact.first) and np.array_equal(grouped.n_g, exact.n_g)
-                    and grouped.points == exact.points)
+        return not self.layout(True).same_layout(self.layout(False))
 
     def layout(self, group: bool) -> Segments:
         """The segments of stages of an attempt, grouped or one per piece, at TOPP-RA's piece times
@@ -172,11 +170,12 @@ class Problem:
         segments = self.layout(self.grouped() if group is None else group)
         return self.structure(segments), cached(*self.nlp_key(segments))
 
-    def solve(self, tally: Tally, deadline: float | None = None) -> Solved:
+    def solve(self, tally: Tally, deadline: float | None = None, fallback: bool = True) -> Solved:
         """The trajectory and what its solve reports (``Solved``): grouped segments first (where
-        ``grouped``); where they do not give a feasible trajectory, one segment per
-        piece, unless its predicted cost (``cost.solve_seconds``) would pass ``deadline``
-        (``time.perf_counter()`` s): then the grouped answer (SolverFailed if there is none)."""
+        ``grouped``); where they do not give a feasible trajectory, one segment per piece, unless
+        its predicted cost (``cost.solve_seconds``) would pass ``deadline`` (``time.perf_counter()``
+        s): then the grouped answer (SolverFailed if there is none). Without ``fallback``, no
+        second layout: SolverFailed where the grouped one gives no feasible trajectory."""
         group = self.grouped()
         failure = None
         try:
@@ -187,6 +186,9 @@ class Problem:
                 raise
             report, failure = None, err
         if group and (report is None or not report.feasible):
+            if not fallback:
+                raise failure or SolverFailed("the grouped layout gave no feasible trajectory",
+                                              field=("objective",), status="limits-not-met")
             exact, is_cached = self.prediction(False)
             pace = cost.speed(tally.seconds, tally.iterations, self.prediction(group)[0])
             if deadline is not None and time.perf_counter() + cost.solve_seconds(exact, is_cached, pace) > deadline:

@@ -5,10 +5,11 @@ P path pieces, G segments, N stages, K collocation points per stage; r the chord
 path (core.topp's unit). A segment's end nodes are pinned to knots of the path and its stages are
 of equal duration. A piece that lasts at least ``MIN_PER_SEGMENT`` stages (of TOPP-RA's time
 rescaled to the total time T, at N stages in T) is a segment of its own; consecutive shorter pieces
-are grouped into one segment until it lasts that long (``group_pieces``), but a blended path's
-short blends, which are segments of their own (``Segments.create``). N_g stages per segment, in
-proportion to its time (``allocate_stages``): the stage count stays about N however many pieces
-the path has (a task-space path has one per IK point), but for short blends. In a segment of
+are grouped into one segment until it lasts that long (``group_pieces``); a blended path's short
+blends are not grouped but are segments of their own (``Segments.create``). N_g stages per
+segment, in proportion to its time (``allocate_stages``): the stage count stays about N however
+many pieces the path has (a task-space path has one per IK point), but for the stages short
+blends take. In a segment of
 several pieces q''' steps at every knot of a cubic path, so where jerk matters the stages get
 more collocation points (``collocation_points``).
 """
@@ -143,7 +144,13 @@ class Segments:
 
     @property
     def grouped(self) -> bool:
+        """Whether a segment has several pieces."""
         return bool(np.any(np.diff(self.first) > 1))
+
+    def same_layout(self, other: Segments) -> bool:
+        """Whether ``other`` has the same segments, stages per segment and collocation points."""
+        return (np.array_equal(self.first, other.first) and np.array_equal(self.n_g, other.n_g)
+                and self.points == other.points)
 
     @property
     def stages(self) -> int:

@@ -9,6 +9,7 @@ Stage counts are small to keep the suite fast; each new problem structure costs 
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import replace
 
@@ -751,9 +752,9 @@ def test_the_accuracy_solve_stops_at_a_multiple_of_the_answers_own_time(monkeypa
     acc = accuracy.estimate(problem, solved, value, None, answer, answer_seconds=0.0)
     assert acc.excess is None and acc.reason == "the second solve did not finish in its time"
     assert answer.iterations - 20 <= 1
-    monkeypatch.setattr(accuracy, "ESTIMATE_FLOOR_S", 60.0)  # the same with time: an estimate
+    # The same with an answer that took 60 s (its IPOPT time still 0): an estimate
     acc = accuracy.estimate(problem, solved, value, None, solve.Tally(iterations=20, seconds=0.0),
-                            answer_seconds=0.0)
+                            answer_seconds=60.0)
     assert acc.excess is not None and acc.half_stages == 20
 
 
@@ -792,18 +793,21 @@ def test_every_short_blend_is_a_segment_of_its_own():
     assert len(attempt.tally.rounds) <= 4
 
 
-def test_an_estimate_whose_half_layout_is_no_coarser_is_left_out(monkeypatch):
-    """A blended path at 20 stages: the half problem's segments group back to as many stages, so
-    there is no second resolution to compare (it was a ZeroDivisionError, a 500). The second
-    solve's time allowance is lifted: under a loaded test run it stopped that solve first ("did not
-    finish in its time"), which says nothing about the layout."""
-    monkeypatch.setattr(accuracy, "ESTIMATE_FLOOR_S", 600.0)
+def test_an_estimate_whose_half_layout_is_no_coarser_is_left_out():
+    """A blended path at 20 stages: the half problem's grouped layout (10 stages) gives no feasible
+    trajectory, and its one-segment-per-piece layout has 21, more than the answer's: there is no
+    second resolution to compare (it was a ZeroDivisionError, a 500), and that layout is not solved
+    (it was, for nothing, and under a loaded test run the time allowance stopped it)."""
     waypoints = np.array([[0.0, 0.0, 0.0], [0.5, 0.1, 0.0], [0.7, 0.6, 0.2], [1.2, 0.7, 0.1], [1.3, 1.2, 0.5]])
     path = JointPath(waypoints, interpolation="blended", path_tolerance=0.02)
     limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 30.0, 15.0])
     res = optimal.optimise(path, limits, None, "jerk", stages=20)
     assert res.estimated_excess is None and not res.converged
-    assert res.accuracy.reason == "the stages cannot be halved"
+    assert res.accuracy.reason.startswith("the second solve failed"), res.accuracy.reason
+    half = accuracy.half_problem(rounds.Problem.create(
+        path, limits, None, "jerk", res.trajectory.duration, topp.time_optimal(path, limits).trajectory,
+        np.ones(3), 0.0, 0.0, 20, None))
+    assert half.layout(True).stages == 10 and half.layout(False).stages > 20
     assert verify.check(res.trajectory, limits).feasible
 
 
@@ -829,8 +833,11 @@ def test_a_total_time_below_the_jerk_limits_rest_to_rest_bound_is_refused_at_onc
     for kw, field in (({}, ("time_factor",)), ({"duration": 0.9 * least}, ("duration",))):
         with pytest.raises(Infeasible) as err:
             optimal.optimise(path, limits, robot, "energy", budget_s=10.0, **kw)
-        assert err.value.field == field and err.value.details["least_duration"] == pytest.approx(least)
-        assert "panda_joint2" in str(err.value) and "time_factor >=" in str(err.value)
+        d = err.value.details
+        assert err.value.field == field and d["least_duration"] == pytest.approx(least)
+        assert d["joint"] == "panda_joint2" and d["least_time_factor"] == pytest.approx(least / d["minimum_time"])
+        suggested = re.search(r"duration >= ([0-9.e+-]+) or time_factor >= ([0-9.e+-]+)", str(err.value))
+        assert float(suggested[1]) >= least and float(suggested[2]) >= d["least_time_factor"]  # rounded up
     assert build.built() == 0  # no NLP built, so no IPOPT solve
     res = optimal.optimise(path, limits, robot, "energy", duration=2.5, stages=20, estimate=False)
     assert res.trajectory.duration == pytest.approx(2.5) and verify.check(res.trajectory, limits, robot).feasible
@@ -838,9 +845,10 @@ def test_a_total_time_below_the_jerk_limits_rest_to_rest_bound_is_refused_at_onc
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_rest_to_rest_bound_is_below_the_jerk_limited_minimum_time(seed):
-    """rest_to_rest_time is a lower bound: the service's own jerk-limited minimum time (core.jerk,
-    objective time with limits.jerk, an independent solver) on random 4-waypoint paths with a
-    corner-free cubic and with a corner (a linear path, which stops there) is never below it."""
+    """rest_to_rest_time is a lower bound: the service's own jerk-limited minimum time (objective
+    time with limits.jerk) on random 4-waypoint paths is never below it, on a cubic through them
+    (core.jerk's sequential LP, a solver independent of the bound) and on the polyline (linear, 2
+    corners where the motion stops: core.optimal's CasADi formulation)."""
     rng = np.random.default_rng(seed)
     waypoints = np.cumsum(rng.uniform(-0.6, 0.6, (4, 3)), axis=0)
     limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 10.0, 15.0])

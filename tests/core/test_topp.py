@@ -1428,6 +1428,11 @@ def test_compiled_interpolated_torques_equal_numpys():
     np.testing.assert_allclose(compiled, reference, rtol=1e-13, atol=1e-13 * np.abs(reference).max())
     with pytest.raises(ValueError, match="one shape"):
         between.torques(which, at[:-1], x, u)
+    # m, c, g in Fortran order and float32 (the kernel reads C-ordered float64): the same values
+    other = DynamicsBetween(nodes, [np.asfortranarray(d).astype(np.float32) for d in dyn], np.array([0.0, 0.4, 1.0]),
+                            np.arange(nodes.size - 1))
+    np.testing.assert_allclose(other.torques(which, at, x, u), other.torques(which, at, x, u, compiled=False),
+                               rtol=1e-13, atol=1e-13 * np.abs(reference).max())
 
 
 def _gravity_bound_limits(path: JointPath, robot) -> Limits:
