@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -100,6 +101,8 @@ class Trajectory(ABC):
 
     duration: float
     dof: int
+    # Samples per smooth piece of core.verify's dense check; None: its default (verify.PER_PIECE)
+    check_per_piece: ClassVar[int | None] = None
 
     @abstractmethod
     def evaluate(self, t: np.ndarray, jerk: bool = True) -> Samples:
@@ -420,6 +423,11 @@ class JerkTimedTrajectory(TrajectoryAlongPath):
     qddd = q''' s_dot^3 + 3 q'' s_dot s_ddot + q' s_dddot, which steps where s_dddot or q''' does.
     """
 
+    # The CasADi objectives' stages are long (about 60 in all) and their joint acceleration can peak
+    # sharply inside one: on a blended 25-waypoint z1 walk (energy, jerk 500 rad/s^3) 10 samples a
+    # piece read 1.00054 x the acceleration limit, 20 or more 1.00272, 2e-5 s sampling 1.00292.
+    check_per_piece: ClassVar[int | None] = 40
+
     def __init__(self, path: JointPath, t, s, s_dot, s_ddot, s_dddot) -> None:
         self.path = path
         self.t = np.asarray(t, float)
@@ -503,6 +511,9 @@ class StageJerkTrajectory(JerkTimedTrajectory):
     reached at its time and the path is read on the stage's own side of the break (a rounding of
     s onto the next piece would pair that piece's third derivative with this stage's path jerk).
     """
+
+    # core.jerk's stages are short; its own rounds check them CHECK_DENSITY x more densely than this
+    check_per_piece: ClassVar[int | None] = None
 
     def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         t = np.clip(np.asarray(t, float), 0.0, self.duration)

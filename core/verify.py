@@ -94,9 +94,12 @@ def _worst(values: np.ndarray, limit: np.ndarray, time: np.ndarray) -> Worst:
     return Worst(float(ratios[k, j]), float(time[k]), int(j), float(values[k, j]), float(limit[j]))
 
 
-def check_times(trajectory: Trajectory, per_piece: int = PER_PIECE, uniform: int = MIN_SAMPLES) -> np.ndarray:
-    """The sample times of ``check``: ``per_piece`` per smooth piece and the end; ``uniform``
-    uniform in time where the trajectory has fewer than ``uniform`` samples that way."""
+def check_times(trajectory: Trajectory, per_piece: int | None = None, uniform: int = MIN_SAMPLES) -> np.ndarray:
+    """The sample times of ``check``: ``per_piece`` per smooth piece (default: the trajectory's
+    ``check_per_piece``, else PER_PIECE) and the end; ``uniform`` uniform in time where the
+    trajectory has fewer than ``uniform`` samples that way."""
+    if per_piece is None:
+        per_piece = trajectory.check_per_piece or PER_PIECE
     duration = trajectory.duration
     pieces = trajectory.breakpoints()
     if pieces.size < 2 or per_piece * (pieces.size - 1) < uniform:
@@ -144,7 +147,7 @@ def check(
     limits: Limits,
     robot=None,
     *,
-    per_piece: int = PER_PIECE,
+    per_piece: int | None = None,
     uniform: int = MIN_SAMPLES,
 ) -> Check:
     """Verify ``trajectory`` against ``limits`` on dense samples; see the module docstring."""

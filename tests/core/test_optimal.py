@@ -858,3 +858,23 @@ def test_the_rest_to_rest_bound_is_below_the_jerk_limited_minimum_time(seed):
         T = pipeline.solve(pipeline.TrajectoryProblem(path, limits, ("a", "b", "c"))).trajectory.duration
         assert least <= T * (1 + 1e-9), (interpolation, least, T)
         assert least >= 0.3 * T  # and not vacuous
+
+
+def test_the_dense_check_of_a_casadi_answer_reads_its_peaks():
+    """The CasADi objectives' stages are long and the joint acceleration can peak sharply inside
+    one: on a blended z1 walk (energy, jerk 500 rad/s^3) the dense check's 10 samples a piece read
+    4.5e-4 of the acceleration limit below what 400 a piece read (a 25-waypoint walk: 1.00054
+    where the motion reached 1.00292, called feasible). JerkTimedTrajectory's 40 a piece read
+    within 3e-4 of 400 here."""
+    robot = load_builtin("z1")
+    rng = np.random.default_rng(1)
+    middle = (robot.position_lower + robot.position_upper) / 2
+    path = JointPath(np.cumsum(np.vstack([middle, rng.normal(size=(7, robot.dof)) * 0.1]), axis=0),
+                     interpolation="blended")
+    limits = Limits.for_robot(robot, robot.dof, robot.joint_names, acceleration=4.79, jerk=500.0)
+    res = optimal.optimise(path, limits, robot, "energy", estimate=False)
+    assert JerkTimedTrajectory.check_per_piece == 40
+    default = verify.check(res.trajectory, limits).max_ratio["acceleration"]
+    dense = verify.check(res.trajectory, limits, per_piece=400).max_ratio["acceleration"]
+    assert dense - 3e-4 <= default <= dense
+    assert dense - verify.check(res.trajectory, limits, per_piece=10).max_ratio["acceleration"] > 3e-4
