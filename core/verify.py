@@ -3,8 +3,9 @@
 ``check`` samples the trajectory with its own sampling: ``per_piece`` points in every smooth piece
 (``Trajectory.breakpoints``; for a TOPP-RA solution, every grid stage, however short in time, at
 its start and at equal steps inside it, and just before its end, where a derivative that steps
-at the breakpoint has its left value), the final time, and ``MIN_SAMPLES`` uniform in time
-when the pieces give fewer samples than that.
+at the breakpoint has its left value; ``PER_PIECE`` unless the trajectory's ``check_per_piece``
+says more: the CasADi objectives' long stages get 40), the final time, and ``MIN_SAMPLES``
+uniform in time when PER_PIECE a piece gives fewer samples than that.
 It recomputes joint torques by inverse dynamics when a robot is given (``evaluate_densely``: of
 the samples, or, for a motion along a path, tau = m s_ddot + c s_dot^2 + g with the path dynamics
 m, c, g by RNEA at its own stages' ends and interpolated between them where the interpolation's
@@ -97,12 +98,13 @@ def _worst(values: np.ndarray, limit: np.ndarray, time: np.ndarray) -> Worst:
 def check_times(trajectory: Trajectory, per_piece: int | None = None, uniform: int = MIN_SAMPLES) -> np.ndarray:
     """The sample times of ``check``: ``per_piece`` per smooth piece (default: the trajectory's
     ``check_per_piece``, else PER_PIECE) and the end; ``uniform`` uniform in time where the
-    trajectory has fewer than ``uniform`` samples that way."""
+    trajectory has fewer than ``uniform`` samples at PER_PIECE a piece (decided at PER_PIECE, so
+    that a denser ``per_piece`` only adds samples: k / 40 of a piece contains k / 10)."""
     if per_piece is None:
         per_piece = trajectory.check_per_piece or PER_PIECE
     duration = trajectory.duration
     pieces = trajectory.breakpoints()
-    if pieces.size < 2 or per_piece * (pieces.size - 1) < uniform:
+    if pieces.size < 2 or PER_PIECE * (pieces.size - 1) < uniform:
         times = [np.linspace(0.0, duration, uniform)]
     else:
         times = [np.array([duration])]

@@ -310,3 +310,23 @@ def test_a_stage_that_ends_at_a_corner_is_not_interpolated_across_it():
     tau = DynamicsBetween(nodes, cubic, np.array([0.0, 1.0, 2.0]), stages, corners=np.array([1.0])).torques(
         np.array([8]), np.array([0.85]), np.array([1.0]), np.array([1.0]))
     np.testing.assert_allclose(tau, 3 * 0.85**3, rtol=1e-12)
+
+
+def test_a_denser_check_only_adds_samples():
+    """A trajectory's check_per_piece (40 for the CasADi answers) adds to the default sampling and
+    takes none of it away: the 1000 uniform samples of a trajectory of under 100 pieces stayed only
+    while per_piece x pieces was under 1000, so a 60-stage CasADi answer lost them at 40 a piece and
+    read one case lower than at 10 (1.000343 against 1.000458)."""
+    from core.trajectory import JerkTimedTrajectory
+
+    path = JointPath(np.array([[0.0, 0.0], [0.4, 0.2], [1.0, 0.5]]))
+    n = 60
+    t = np.linspace(0.0, 3.0, n + 1)
+    s = path.interval[0] + (path.interval[1] - path.interval[0]) * (3 * (t / 3) ** 2 - 2 * (t / 3) ** 3)
+    s_dot = (path.interval[1] - path.interval[0]) * (6 * t / 9 - 6 * t**2 / 27)
+    s_ddot = (path.interval[1] - path.interval[0]) * (6 / 9 - 12 * t / 27)
+    trajectory = JerkTimedTrajectory(path, t, s, s_dot, s_ddot, np.diff(s_ddot) / np.diff(t))
+    assert trajectory.check_per_piece == 40
+    default, sparse = verify.check_times(trajectory), verify.check_times(trajectory, verify.PER_PIECE)
+    assert np.isin(sparse, default).all() and default.size > sparse.size
+    assert sparse.size > verify.MIN_SAMPLES  # the uniform samples are there, and kept
