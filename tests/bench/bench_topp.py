@@ -299,19 +299,6 @@ class Server(ServedProcess):
     def __init__(self, workers: int) -> None:
         super().__init__(workers, "bench_topp_server_", args=("--log-level", "warning"))
 
-    def wait_ready(self, client, timeout: float = 180.0) -> float:
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < timeout:
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"server exited with {self.proc.returncode}:\n{self.tail()}")
-            try:
-                if client.get(self.url + "/readyz", timeout=2.0).status_code == 200:
-                    return time.perf_counter() - t0
-            except Exception:  # noqa: BLE001 - not listening yet
-                pass
-            time.sleep(0.1)
-        raise RuntimeError(f"server not ready after {timeout:.0f} s:\n{self.tail()}")
-
 
 class CpuMonitor:
     """CPU time used by other processes on the machine (from /proc/stat) while the bench runs.

@@ -117,16 +117,8 @@ def main(argv=None) -> int:
     url = args.url or server.url
     try:
         with httpx.Client(timeout=120) as client:
-            deadline = time.monotonic() + 180
-            while True:
-                try:
-                    if client.get(f"{url}/readyz").status_code == 200:
-                        break
-                except httpx.TransportError:
-                    pass
-                if time.monotonic() > deadline:
-                    raise SystemExit(f"the service did not get ready:\n{server.tail() if server else ''}")
-                time.sleep(0.5)
+            if server is not None:
+                server.wait_ready(client)
             robots = {r: client.get(f"{url}/v1/robots/{r}").json() for r in ROBOTS}
             rng = np.random.default_rng(args.seed)
             counts = {"200": 0, "4xx": 0, "504": 0, "5xx other": 0, "broken": 0}
