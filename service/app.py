@@ -12,7 +12,7 @@ from fastapi_offline import FastAPIOffline
 from starlette.middleware.cors import CORSMiddleware
 from starlette.middleware.gzip import GZipMiddleware
 
-from . import errors, jobs
+from . import errors, heap, jobs
 from .limits_middleware import BodyLimits
 from .metrics import Metrics
 from .observe import REQUEST_ID_HEADER, Observe, RouteNames
@@ -23,12 +23,6 @@ from .workers import WorkerPool
 logger = logging.getLogger(__name__)
 
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-# glibc's malloc, read by each worker at its start: arrays up to 64 MB come from the heap, and up to
-# 256 MB of freed heap stay mapped, instead of a fresh mmap (page faults, zeroed pages) for every
-# large array; a 400-waypoint answer allocates hundreds of 10-30 MB arrays. Interleaved with other
-# requests in one process it took 1.5-1.7 s instead of 1.9-2.3 s (a quiet run; noisier runs: 3 of
-# 4 pairs faster), its worker's resident memory after it 199 MB instead of 235 MB.
-MALLOC_VARIABLES = {"MALLOC_MMAP_THRESHOLD_": str(64 << 20), "MALLOC_TRIM_THRESHOLD_": str(256 << 20)}
 GZIP_MINIMUM_BYTES = 1000
 # What a browser's script may read of an answer beyond the CORS-safelisted headers.
 CORS_EXPOSED_HEADERS = ("Server-Timing", REQUEST_ID_HEADER, "Retry-After")
@@ -44,12 +38,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # slower whenever another worker was busy (tests/bench).
         for name in BLAS_THREAD_VARIABLES:
             os.environ.setdefault(name, "1")
-        for name, value in MALLOC_VARIABLES.items():  # an operator's own setting wins
+        for name, value in heap.MALLOC_VARIABLES.items():  # an operator's own setting wins
             os.environ.setdefault(name, value)
         pool = WorkerPool(
             settings.workers, settings.max_queue, initializer=jobs.warm_up,
             crash_retries=1,  # a worker killed from outside (OOM killer, operator) is not the request's fault
             memory_limit_mb=settings.worker_memory_mb or None,
+            on_idle=heap.release, idle_after_s=settings.worker_idle_release_s,
         )
         app.state.pool = pool
         await pool.start()

@@ -41,6 +41,10 @@ class Settings(BaseSettings):
     worker_memory_mb: int = Field(
         2048, ge=0, description="address-space limit (RLIMIT_AS) of each solver worker in MB; past it 422; 0: none"
     )
+    worker_idle_release_s: float = Field(
+        30.0, ge=0, description="seconds a solver worker waits for its next job before it gives its freed memory "
+        "back to the system (until then it keeps it for the next job); 0: after every job"
+    )
 
     # POST /v1/trajectories/batch: each item has the solve budget; these bound the batch as a whole.
     max_batch: int = Field(32, ge=1, description="requests in one batch; more is a 422")

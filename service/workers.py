@@ -9,8 +9,10 @@ and killing and replacing workers that time out, crash, die while idle (noticed
 at once through the process sentinel) or are abandoned by a cancelled caller,
 so that capacity recovers on its own. Optionally each worker runs under an
 address-space limit (RLIMIT_AS), so that a job that exhausts memory fails with
-``MemoryLimitExceeded`` instead of drawing the kernel's OOM killer, and a job
-whose worker died is retried on another worker within what is left of its budget.
+``MemoryLimitExceeded`` instead of drawing the kernel's OOM killer, a job
+whose worker died is retried on another worker within what is left of its budget,
+and a worker that has waited a while for its next job runs an idle hook (the
+server's gives freed memory back to the system).
 """
 
 from __future__ import annotations
@@ -167,7 +169,8 @@ def _encode(status: str, value: Any) -> bytes:
 
 
 def _worker_main(
-    conn: Connection, initializer: Callable[[], None] | None, memory_limit_mb: int | None = None
+    conn: Connection, initializer: Callable[[], None] | None, memory_limit_mb: int | None = None,
+    on_idle: Callable[[], object] | None = None, idle_after_s: float = 0.0,
 ) -> None:
     """Entry point of a worker process."""
     # Ctrl-C hits the whole process group; let the parent shut us down
@@ -185,6 +188,11 @@ def _worker_main(
     conn.send(("ready", os.getpid()))
     while True:
         try:
+            if on_idle is not None and not conn.poll(idle_after_s):
+                try:
+                    on_idle()
+                except Exception:  # best effort: the worker serves on
+                    pass
             data = conn.recv_bytes()
         except (EOFError, OSError):
             return  # parent went away
@@ -331,9 +339,13 @@ class WorkerPool:
         grace: float = 1.0,
         crash_retries: int = 0,
         memory_limit_mb: int | None = None,
+        on_idle: Callable[[], object] | None = None,
+        idle_after_s: float = 0.0,
     ) -> None:
         """``crash_retries``: how often a job whose worker died is run again on another worker, within
-        its remaining timeout. ``memory_limit_mb``: address-space limit of each worker (None: none)."""
+        its remaining timeout. ``memory_limit_mb``: address-space limit of each worker (None: none).
+        ``on_idle``: run in a worker (once) when it has waited ``idle_after_s`` for a job after its
+        start or its last job; picklable, its exceptions ignored."""
         if size < 1:
             raise ValueError("size must be >= 1")
         if max_queue < 0:
@@ -345,6 +357,8 @@ class WorkerPool:
         self._grace = grace
         self._crash_retries = crash_retries
         self._memory_limit_mb = memory_limit_mb
+        self._on_idle = on_idle
+        self._idle_after_s = idle_after_s
         self._ctx = multiprocessing.get_context("spawn")
         self._loop: asyncio.AbstractEventLoop | None = None
         self._started = False
@@ -743,7 +757,7 @@ class WorkerPool:
         parent_conn, child_conn = self._ctx.Pipe(duplex=True)
         process = self._ctx.Process(
             target=_worker_main,
-            args=(child_conn, self._initializer, self._memory_limit_mb),
+            args=(child_conn, self._initializer, self._memory_limit_mb, self._on_idle, self._idle_after_s),
             name="topp-worker",
             daemon=True,  # multiprocessing kills daemonic children at interpreter exit
         )

@@ -345,6 +345,41 @@ def test_cancelled_waiter_leaves_the_queue(
     run(scenario())
 
 
+# -- idle hook ------------------------------------------------------------
+
+
+def test_idle_hook_runs_once_per_idle_wait(tmp_path: Path) -> None:
+    log = tmp_path / "idle-pids.txt"
+
+    def calls() -> list[str]:
+        return log.read_text().split() if log.exists() else []
+
+    async def scenario() -> None:
+        hook = functools.partial(jobs.record_init, str(log))
+        async with WorkerPool(size=1, max_queue=0, on_idle=hook, idle_after_s=0.2) as pool:
+            await until(lambda: len(calls()) == 1)  # the wait since its start
+            await asyncio.sleep(1.0)  # five idle periods' length: still that one wait
+            (pid,) = calls()
+            assert await pool.run(jobs.pid_after, 0.0, timeout=5) == int(pid)  # in the worker
+            await until(lambda: len(calls()) == 2)
+            await asyncio.sleep(1.0)
+            assert calls() == [pid, pid]
+
+    asyncio.run(scenario())
+
+
+def test_failing_idle_hook_keeps_the_worker() -> None:
+    async def scenario() -> None:
+        async with WorkerPool(size=1, max_queue=0, on_idle=jobs.failing_init, idle_after_s=0.01) as pool:
+            (pid,) = await worker_pids(pool)
+            for _ in range(3):
+                await asyncio.sleep(0.2)
+                assert await pool.run(jobs.pid_after, 0.0, timeout=5) == pid
+            assert pool.restarts == 0
+
+    asyncio.run(scenario())
+
+
 # -- capacity -------------------------------------------------------------
 
 
