@@ -305,7 +305,8 @@ def _check_path_tolerance(deviation: PathDeviation, tolerance: float, interpolat
 
 def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
     """Objective "time": TOPP-RA on the adaptive grid; with jerk limits, sequential LP (core.jerk),
-    or CasADi (core.optimal) on a path with corners."""
+    or on a path with corners one S-curve per straight run (kinematic limits; core.jerk.straight),
+    else CasADi (core.optimal)."""
     # A duration or weights sent with "time" would be silently dropped: the caller meant another
     # objective. time_factor is let through unused (DESIGN.md's example sends it with "time").
     for name in ("duration", "weights"):
@@ -317,6 +318,10 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
             )
     limits = problem.limits
     if limits.jerk is not None:
+        # A caller's gridpoints keeps the grid-based solver it sizes.
+        if problem.plan is None and problem.gridpoints is None and jerk.straight.applies(
+                problem.path, limits, problem.start_path_velocity, problem.end_path_velocity):
+            return _solve_straight_runs(problem)
         if problem.path.corners.size:  # stops at corners: the CasADi formulation has them
             return _solve_optimal(problem, budget)
         return _solve_jerk_limited(problem, budget)
@@ -387,6 +392,32 @@ def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
         ),
         ObjectiveFigures(result.minimum_time, {k: v for k, v in value.items() if k != "duration"}, comparison),
         f"use more gridpoints than {result.grid_size}, or looser limits.jerk",
+    )
+
+
+def _solve_straight_runs(problem: TrajectoryProblem) -> _Solved:
+    """Objective "time" with limits.jerk on a linear path with corners and kinematic limits: the exact
+    S-curve of each straight run (core.jerk.straight); TOPP-RA's minimum time to compare."""
+    _refuse_tolerance(problem, "the jerk-limited minimum time")
+    traj = jerk.straight.time_optimal_straight(problem.path, problem.limits).trajectory
+    topp_traj = topp.time_optimal(problem.path, problem.limits, None, joint_names=problem.joint_names).trajectory
+    weights = np.ones(problem.dof)
+    value = optimal.figures(traj, problem.robot, weights)
+    comparison = optimal.figures(topp_traj, problem.robot, weights)
+    comparison["method"] = "toppra minimum time (no jerk limits)"
+    return _Solved(
+        traj,
+        Grid(traj.s, traj.s_dot, traj.s_ddot, traj.s_dddot, traj.t),
+        SolverReport(
+            method=jerk.straight.METHOD,
+            gridpoints=traj.t.size,
+            estimated_excess=0.0,  # the closed form of each run's optimum
+            converged=True,
+            iterations=[(traj.t.size, traj.duration)],
+            status="exact",
+        ),
+        ObjectiveFigures(topp_traj.duration, {k: v for k, v in value.items() if k != "duration"}, comparison),
+        "give gridpoints to solve it on a grid (core.optimal) instead",
     )
 
 

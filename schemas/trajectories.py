@@ -403,7 +403,9 @@ class SolverReport(Answer):
     method: str = Field(
         description="toppra-trapezoidal (objective time; toppra-interpolation where a run needed toppra's "
         "Interpolation scheme), scp-lp-path-parameter-constant-jerk (time with "
-        "limits.jerk on a path without corners) or casadi-ipopt-piecewise-constant-path-jerk (the others)"
+        "limits.jerk on a path without corners), s-curve-per-straight-run (time with limits.jerk on a linear path "
+        "with corners, velocity, acceleration and jerk limits only, at rest at both ends, no gridpoints: the exact "
+        "optimum) or casadi-ipopt-piecewise-constant-path-jerk (the others)"
     )
     gridpoints: int = Field(
         description="grid points (TOPP-RA: the final grid, a caller's gridpoints and its repairs) or nodes, stages + 1 "
@@ -418,7 +420,8 @@ class SolverReport(Answer):
         "cannot be halved, or no time was left). Jerk-limited time on a path without corners: of the duration, "
         "from the fine and coarse grids' solves (order 1: |T_c - T_f| / (N_f / N_c - 1) / T_f; after a refinement "
         "from the last three grids, at least the sum of the drops to come where they fall more slowly) plus what "
-        "the margin rounds or a slowing cost; null when out of time on the fine grid (the coarse grid's answer)"
+        "the margin rounds or a slowing cost; null when out of time on the fine grid (the coarse grid's answer). "
+        "s-curve-per-straight-run: 0 (each run's closed-form optimum)"
     )
     converged: bool = Field(
         description="estimated_excess is known and within the tolerance (TOPP-RA: the request's tolerance, default "

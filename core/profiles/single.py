@@ -40,6 +40,7 @@ still.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import brentq
@@ -165,16 +166,34 @@ def _trapezoid(q0: float, D: float, duration: float, tb: float) -> JointPieces:
     )
 
 
-def _scurve(q0: float, D: float, duration: float, jerk: float, accel: float | None) -> tuple[JointPieces, dict]:
-    d, sign = abs(D), math.copysign(1.0, D)
+class ScurvePhases(NamedTuple):
+    """The seven phases of a rest-to-rest S-curve over a distance d >= 0 (see the module docstring):
+    their ``durations`` and constant ``jerks`` (7,) each, and its peak speed and acceleration."""
+
+    durations: list[float]
+    jerks: list[float]
+    peak_velocity: float
+    peak_acceleration: float
+
+
+def scurve_phases(d: float, duration: float, jerk: float, accel: float | None) -> ScurvePhases:
+    """The S-curve over distance d >= 0 in exactly ``duration`` (>= ``scurve_minimum``) with jerk J
+    and acceleration cap ``accel``: phases of jerk +J, 0, -J, 0 (cruise), -J, 0, +J; a phase a
+    profile does not need (no constant acceleration, no cruise) lasts 0."""
     vp = scurve_peak_velocity(d, duration, jerk, accel)
     ta = _scurve_accel_time(vp, jerk, accel)
     ap = math.sqrt(vp * jerk) if accel is None or vp * jerk <= accel * accel else accel
     tj = ap / jerk
     tac = max(ta - 2.0 * tj, 0.0)
     tv = max(duration - 2.0 * ta, 0.0)
-    phases = [tj, tac, tj, tv, tj, tac, tj]
-    jerks = [sign * jerk * s for s in (1, 0, -1, 0, -1, 0, 1)]
+    return ScurvePhases([tj, tac, tj, tv, tj, tac, tj], [jerk * s for s in (1, 0, -1, 0, -1, 0, 1)], vp, ap)
+
+
+def _scurve(q0: float, D: float, duration: float, jerk: float, accel: float | None) -> tuple[JointPieces, dict]:
+    sign = math.copysign(1.0, D)
+    profile = scurve_phases(abs(D), duration, jerk, accel)
+    phases, vp, ap = profile.durations, profile.peak_velocity, profile.peak_acceleration
+    jerks = [sign * j for j in profile.jerks]
     starts, coeffs = [], []
     t, q, qd, qdd = 0.0, q0, 0.0, 0.0
     for h, jk in zip(phases, jerks, strict=True):

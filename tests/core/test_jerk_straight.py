@@ -1,0 +1,115 @@
+"""core.jerk.straight: the jerk-limited minimum time of a linear path with corners under kinematic
+limits, one S-curve per straight run, against Ruckig (an independent implementation of the
+one-dimensional jerk-limited time-optimal motion) per run, core.verify's dense check and the
+polyline the path must keep to; and which requests the pipeline gives it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import ruckig
+
+from core import jerk, pipeline, verify
+from core.limits import Limits
+from core.paths import JointPath, chord_length_knots, polyline_deviation
+from core.trajectory import Sampling
+
+
+def ruckig_run_duration(a: np.ndarray, b: np.ndarray, limits: Limits) -> float:
+    """Ruckig's one-DoF rest-to-rest time over |b - a| with the path's limits min_j limit_j / |u_j|."""
+    step = b - a
+    unit = np.abs(step) / np.linalg.norm(step)
+    moving = unit > 0
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [float(np.linalg.norm(step))]
+    bound = {q: float(np.min(getattr(limits, q)[moving] / unit[moving])) if getattr(limits, q) is not None else 1e9
+             for q in ("velocity", "acceleration", "jerk")}
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [bound["velocity"]], [bound["acceleration"]], [bound["jerk"]]
+    out = ruckig.Trajectory(1)
+    assert ruckig.Ruckig(1).calculate(inp, out) == ruckig.Result.Working
+    return out.duration
+
+
+def random_case(rng: np.random.Generator) -> tuple[np.ndarray, Limits]:
+    """A random walk of 3-9 waypoints in 1-6 joints with turns at every waypoint (one joint still on
+    some runs) and random limits, acceleration left out one time in four."""
+    n = int(rng.integers(1, 7))
+    steps = rng.normal(size=(int(rng.integers(2, 9)), n)) * rng.choice([1e-3, 0.1, 1.0])
+    if n > 1:
+        steps[rng.random(steps.shape[0]) < 0.3, 0] = 0.0  # a joint that does not move on a run
+    if n == 1:
+        steps = np.abs(steps) * np.where(np.arange(steps.shape[0]) % 2 == 0, 1.0, -1.0)[:, None]  # reversals
+    q = np.vstack([np.zeros(n), np.cumsum(steps, axis=0)])
+    limits = Limits.create(
+        n,
+        velocity=rng.uniform(0.2, 3.0, n),
+        acceleration=None if rng.random() < 0.25 else rng.uniform(0.5, 20.0, n),
+        jerk=rng.uniform(1.0, 500.0, n),
+    )
+    return q, limits
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_each_run_is_ruckigs_optimum_and_the_motion_holds_its_limits(seed: int) -> None:
+    q, limits = random_case(np.random.default_rng(seed))
+    path = JointPath(q, chord_length_knots(q), "linear")
+    assert path.corners.size  # collinear waypoints (a joint still on two runs in a row) are inside a run
+    result = jerk.straight.time_optimal_straight(path, limits)
+    traj = result.trajectory
+    expected = np.array([ruckig_run_duration(run.waypoints[0], run.waypoints[-1], limits) for run in path.runs()])
+    np.testing.assert_allclose(result.run_durations, expected, rtol=1e-9, atol=1e-12)
+    assert traj.duration == pytest.approx(expected.sum(), rel=1e-9)
+    report = verify.check(traj, limits)
+    assert report.feasible, report.max_ratio
+    # optimal: on every run some limit is reached (the jerk at least, on a rest-to-rest S-curve)
+    assert report.max_ratio["jerk"] == pytest.approx(1.0, abs=1e-9)
+    # on the polyline, at rest at every corner and at the ends, on each waypoint at its time
+    samples = traj.evaluate(np.linspace(0.0, traj.duration, 2001))
+    assert polyline_deviation(q, samples.positions).distance < 1e-9 * max(1.0, np.abs(q).max())
+    at_waypoints = traj.evaluate(traj.waypoint_times())
+    np.testing.assert_allclose(at_waypoints.positions, q, atol=1e-12 * max(1.0, np.abs(q).max()))
+    stops = np.concatenate(([0], path.corners, [q.shape[0] - 1]))
+    assert np.abs(at_waypoints.velocities[stops]).max() <= 1e-9 * np.abs(samples.velocities).max()
+    assert np.abs(at_waypoints.accelerations[stops]).max() <= 1e-9 * np.abs(samples.accelerations).max()
+
+
+def test_the_pipeline_answers_a_linear_path_with_corners_by_it() -> None:
+    q = np.array([[0.0, 0.0, 0.0], [0.5, 0.2, 0.1], [0.5, 0.7, 0.1], [1.0, 0.7, -0.3]])
+    limits = Limits.create(3, velocity=[1.0, 0.8, 1.2], acceleration=[2.0, 3.0, 2.5], jerk=[10.0, 20.0, 15.0])
+    path = JointPath(q, chord_length_knots(q), "linear")
+    problem = pipeline.TrajectoryProblem(path, limits, ("a", "b", "c"), sampling=Sampling(period=0.01))
+    solution = pipeline.solve(problem)
+    assert solution.solver.method == jerk.straight.METHOD
+    assert solution.solver.converged and solution.solver.estimated_excess == 0.0
+    assert solution.check.feasible
+    assert solution.trajectory.duration == pytest.approx(
+        sum(ruckig_run_duration(a, b, limits) for a, b in zip(q[:-1], q[1:], strict=True)), rel=1e-9)
+    # TOPP-RA's jerk-free minimum time is the comparison, and a lower bound
+    assert solution.figures.minimum_time < solution.trajectory.duration
+
+
+def test_what_it_does_not_solve() -> None:
+    q = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    kinematic = Limits.create(2, velocity=1.0, acceleration=2.0, jerk=10.0)
+    linear = JointPath(q, chord_length_knots(q), "linear")
+    assert jerk.straight.applies(linear, kinematic, 0.0, 0.0)
+    assert not jerk.straight.applies(JointPath(q, interpolation="blended"), kinematic, 0.0, 0.0)  # curves
+    assert not jerk.straight.applies(JointPath(q[:2], chord_length_knots(q[:2]), "linear"), kinematic, 0.0, 0.0)
+    assert not jerk.straight.applies(linear, Limits.create(2, velocity=1.0, acceleration=2.0), 0.0, 0.0)
+    assert not jerk.straight.applies(linear, kinematic, 0.1, 0.0)  # a moving end is no rest-to-rest run
+    assert not jerk.straight.applies(linear, dataclasses.replace(kinematic, torque=np.ones(2)), 0.0, 0.0)
+    # a frame speed limit (core.cartesian.FrameSpeedLimit; only its presence matters here)
+    assert not jerk.straight.applies(linear, dataclasses.replace(kinematic, cartesian=object()), 0.0, 0.0)
+
+
+def test_a_callers_gridpoints_keeps_the_grid_solver() -> None:
+    q = np.array([[0.0], [0.5], [0.2]])
+    limits = Limits.create(1, velocity=1.0, acceleration=2.0, jerk=10.0)
+    problem = pipeline.TrajectoryProblem(JointPath(q, chord_length_knots(q), "linear"), limits, ("a",),
+                                         gridpoints=21)
+    solution = pipeline.solve(problem)
+    assert solution.solver.method != jerk.straight.METHOD
+    exact = jerk.straight.time_optimal_straight(problem.path, limits).trajectory.duration
+    assert solution.check.feasible and solution.trajectory.duration >= exact * (1 - 1e-9)
