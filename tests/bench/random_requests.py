@@ -24,6 +24,7 @@ Not collected by pytest.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -112,7 +113,10 @@ def main(argv=None) -> int:
     ap.add_argument("--count", type=int, default=120)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--url", help="a running service (default: start one)")
+    ap.add_argument("--save", metavar="DIR", help="write the body of every request printed to DIR/<seed>-<i>.json")
     args = ap.parse_args(argv)
+    if args.save:
+        os.makedirs(args.save, exist_ok=True)
     server = None if args.url else ServedProcess(2, "random-requests-")
     url = args.url or server.url
     try:
@@ -130,10 +134,12 @@ def main(argv=None) -> int:
                 seconds = time.perf_counter() - started
                 tag = (f"#{i} {body['robot']} {len(body['waypoints'])} waypoints {body['interpolation']} "
                        f"{body.get('objective', 'time')} limits={body.get('limits', {})}")
+                shown = True  # printed below, so saved with --save
                 if response.status_code == 200:
                     counts["200"] += 1
                     answer = response.json()
                     problems = broken_rules(body, answer)
+                    shown = bool(problems)
                     if problems:
                         counts["broken"] += 1
                         print("BROKEN", tag, problems)
@@ -147,8 +153,12 @@ def main(argv=None) -> int:
                     print(f"{response.status_code} {tag} {seconds:.1f} s {response.text[:300]}")
                 else:
                     counts["4xx"] += 1
-                    if seconds > 3:
+                    shown = seconds > 3
+                    if shown:
                         print(f"{response.status_code} after {seconds:.1f} s: {tag} {response.json().get('type')}")
+                if args.save and shown:
+                    with open(os.path.join(args.save, f"{args.seed}-{i}.json"), "w") as f:
+                        json.dump(body, f)
             print(f"\n{args.count} requests (seed {args.seed}): {counts}")
             largest.sort(reverse=True)
             print("largest check.max_ratio of the 200s:", [round(r, 5) for r, _ in largest[:5]])
