@@ -24,6 +24,10 @@ import pytest
 
 from tests.service.test_fleet_faults import wait_for, worker_pids
 
+# One server for the module, and its last test reads the log of the others: under pytest-xdist
+# (``--dist loadgroup``, pyproject.toml) they all run on one worker, in order.
+pytestmark = pytest.mark.xdist_group("fleet-connections")
+
 ROOT = Path(__file__).resolve().parents[2]
 PROBLEM = "application/problem+json"
 ENV = {
