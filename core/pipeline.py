@@ -318,11 +318,14 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
             )
     limits = problem.limits
     if limits.jerk is not None:
-        # A caller's gridpoints keeps the grid-based solver it sizes.
-        if problem.plan is None and problem.gridpoints is None and jerk.straight.applies(
-                problem.path, limits, problem.start_path_velocity, problem.end_path_velocity):
-            return _solve_straight_runs(problem)
-        if problem.path.corners.size:  # stops at corners: the CasADi formulation has them
+        # Stops at corners: each run between them is a motion of its own (core.jerk.runs). A caller's
+        # gridpoints keeps the CasADi grid it sizes; a task-space plan's frame limits are CasADi's too.
+        corners = problem.path.corners.size > 0
+        if corners and problem.plan is None and problem.gridpoints is None:
+            if jerk.straight.applies(problem.path, limits, problem.start_path_velocity, problem.end_path_velocity):
+                return _solve_straight_runs(problem)
+            return _solve_jerk_limited(problem, budget)
+        if corners:
             return _solve_optimal(problem, budget)
         return _solve_jerk_limited(problem, budget)
     if problem.tolerance is not None and problem.gridpoints is not None:  # one would be silently dropped
@@ -359,19 +362,22 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
 
 
 def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
-    """Objective "time" with limits.jerk on a path without corners: core.jerk (sequential LP)."""
+    """Objective "time" with limits.jerk: core.jerk (sequential LP) on a path without corners, or run
+    by run on one with corners (no gridpoints: those go to core.optimal)."""
     _refuse_tolerance(problem, "the jerk-limited minimum time")
-    result = jerk.time_optimal_jerk(
-        problem.path,
-        problem.limits,
-        problem.robot,
+    common = dict(
         start_path_velocity=problem.start_path_velocity,
         end_path_velocity=problem.end_path_velocity,
-        stages=None if problem.gridpoints is None else problem.gridpoints - 1,
         joint_names=problem.joint_names,
         budget_s=None if budget.time_s is None else JERK_BUDGET_SHARE * budget.time_s,
         max_gridpoints=budget.max_gridpoints,
     )
+    by_runs = problem.path.corners.size > 0
+    if by_runs:
+        result = jerk.time_optimal_jerk_runs(problem.path, problem.limits, problem.robot, **common)
+    else:
+        result = jerk.time_optimal_jerk(problem.path, problem.limits, problem.robot,
+                                        stages=None if problem.gridpoints is None else problem.gridpoints - 1, **common)
     traj, robot = result.trajectory, problem.robot
     weights = np.ones(problem.dof)
     value = optimal.figures(traj, robot, weights)
@@ -391,7 +397,8 @@ def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
             nlp_ms=result.lp_seconds * 1e3,
         ),
         ObjectiveFigures(result.minimum_time, {k: v for k, v in value.items() if k != "duration"}, comparison),
-        f"use more gridpoints than {result.grid_size}, or looser limits.jerk",
+        "use looser limits.jerk, or gridpoints (a CasADi solve on that grid)" if by_runs
+        else f"use more gridpoints than {result.grid_size}, or looser limits.jerk",
     )
 
 

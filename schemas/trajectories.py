@@ -403,7 +403,8 @@ class SolverReport(Answer):
     method: str = Field(
         description="toppra-trapezoidal (objective time; toppra-interpolation where a run needed toppra's "
         "Interpolation scheme), scp-lp-path-parameter-constant-jerk (time with "
-        "limits.jerk on a path without corners), s-curve-per-straight-run (time with limits.jerk on a linear path "
+        "limits.jerk on a path without corners, or run by run between the corners of one without gridpoints), "
+        "s-curve-per-straight-run (time with limits.jerk on a linear path "
         "with corners, velocity, acceleration and jerk limits only, at rest at both ends, no gridpoints: the exact "
         "optimum) or casadi-ipopt-piecewise-constant-path-jerk (the others)"
     )

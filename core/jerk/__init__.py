@@ -21,11 +21,14 @@ Modules, one concept each:
   refinement at rest ends; their coarse halves.
 - ``solve``: ``time_optimal_jerk``: TOPP-RA, pilot, the coarse grid then the fine one from it, the
   dense check and a slowing or rounds of tightened margins, the estimate.
+- ``runs``: a path with corners: its runs between them are independent motions, each solved by
+  ``time_optimal_jerk``, the budget shared as they come.
 - ``straight``: a linear path with corners under kinematic limits: its straight runs are
   independent rest-to-rest motions, each solved exactly by the one-dimensional S-curve.
 """
 
 from . import straight
+from .runs import time_optimal_jerk_runs
 from .solve import METHOD, JerkResult, time_optimal_jerk
 
-__all__ = ["METHOD", "JerkResult", "straight", "time_optimal_jerk"]
+__all__ = ["METHOD", "JerkResult", "straight", "time_optimal_jerk", "time_optimal_jerk_runs"]

@@ -1,7 +1,8 @@
 """core.jerk.straight: the jerk-limited minimum time of a linear path with corners under kinematic
 limits, one S-curve per straight run, against Ruckig (an independent implementation of the
 one-dimensional jerk-limited time-optimal motion) per run, core.verify's dense check and the
-polyline the path must keep to; and which requests the pipeline gives it."""
+polyline the path must keep to; and which requests the pipeline gives it. core.jerk.runs, the
+sequential LP run by run on such paths (torque limits, moving ends), against the exact S-curves."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ import numpy as np
 import pytest
 import ruckig
 
-from core import jerk, pipeline, verify
+from core import jerk, pipeline, robots, verify
+from core.errors import BudgetExceeded
 from core.limits import Limits
 from core.paths import JointPath, chord_length_knots, polyline_deviation
 from core.trajectory import Sampling
@@ -113,3 +115,49 @@ def test_a_callers_gridpoints_keeps_the_grid_solver() -> None:
     assert solution.solver.method != jerk.straight.METHOD
     exact = jerk.straight.time_optimal_straight(problem.path, limits).trajectory.duration
     assert solution.check.feasible and solution.trajectory.duration >= exact * (1 - 1e-9)
+
+
+# -- core.jerk.runs: the general solver run by run (torque limits, moving ends) -------------------
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_run_by_run_sequential_lp_reaches_the_exact_optimum(seed: int) -> None:
+    """The same polylines through core.jerk run by run: the joined motion is feasible, at rest at
+    the corners, and within core.jerk's accuracy of the exact S-curves (never below them)."""
+    rng = np.random.default_rng(100 + seed)
+    q = np.vstack([np.zeros(2), np.cumsum(rng.normal(size=(3, 2)) * 0.4, axis=0)])
+    limits = Limits.create(2, velocity=rng.uniform(0.5, 2.0, 2), acceleration=rng.uniform(1.0, 10.0, 2),
+                           jerk=rng.uniform(5.0, 200.0, 2))
+    path = JointPath(q, chord_length_knots(q), "linear")
+    exact = jerk.straight.time_optimal_straight(path, limits).trajectory.duration
+    result = jerk.time_optimal_jerk_runs(path, limits)
+    traj = result.trajectory
+    assert exact * (1 - 1e-9) <= traj.duration <= exact * 1.003
+    assert result.converged and 0 <= result.estimated_excess <= 1e-2
+    assert verify.check(traj, limits).feasible
+    stops = traj.evaluate(traj.waypoint_times()[np.concatenate(([0], path.corners, [q.shape[0] - 1]))])
+    assert np.abs(stops.velocities).max() <= 1e-9 and np.abs(stops.accelerations).max() <= 1e-6
+    np.testing.assert_allclose(stops.positions, q[np.concatenate(([0], path.corners, [q.shape[0] - 1]))], atol=1e-9)
+
+
+def test_torque_limits_on_a_polyline_are_solved_run_by_run() -> None:
+    robot = robots.load_builtin("ur5")
+    q = np.array([[0.0, -1.57, 1.57, 0.0, 0.0, 0.0], [0.3, -1.3, 1.3, 0.1, 0.1, 0.0],
+                  [0.1, -1.1, 1.5, 0.2, 0.0, 0.1]])
+    path = JointPath(q, chord_length_knots(q), "linear")
+    limits = Limits.for_robot(robot, 6, robot.joint_names, acceleration=3.0, jerk=50.0, torque="model")
+    solution = pipeline.solve(pipeline.TrajectoryProblem(path, limits, robot.joint_names, robot))
+    assert solution.solver.method == jerk.METHOD and solution.check.feasible
+    kinematic = dataclasses.replace(limits, torque=None)
+    assert solution.trajectory.duration >= jerk.straight.time_optimal_straight(path, kinematic).trajectory.duration
+    assert solution.trajectory.duration > solution.figures.minimum_time  # TOPP-RA's jerk-free time
+
+
+def test_a_path_whose_runs_cannot_fit_the_budget_is_refused_at_waypoints() -> None:
+    q = np.cumsum(np.tile([[0.3, 0.0], [0.0, 0.3]], (20, 1)), axis=0)  # a staircase: 40 waypoints, 39 runs
+    limits = Limits.create(2, velocity=1.0, acceleration=2.0, jerk=10.0, torque=None)
+    path = JointPath(q, chord_length_knots(q), "linear")
+    with pytest.raises(BudgetExceeded) as info:
+        jerk.time_optimal_jerk_runs(path, limits, budget_s=1.0)  # runs of ~0.1 s each
+    assert info.value.field == ("waypoints",) and info.value.details["runs"] == 39
+    assert info.value.details["predicted_s"] > 1.0

@@ -294,16 +294,15 @@ def _limits_not_met(body: dict) -> str:
 def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkeypatch):
     """When the CasADi result still exceeds a limit between its collocation points, the 422
     points at gridpoints and says what helps there (more stages, more time), not "smooth the
-    path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1. The path is
-    linear (a corner) with a moving start: jerk-limited time there is CasADi's (at rest at both ends it
-    is core.jerk.straight's, without corners core.jerk's, below)."""
+    path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1; objective jerk
+    (jerk-limited time is core.jerk's, run by run on a path with corners: below)."""
     from core.optimal import rounds
 
     monkeypatch.setattr(rounds, "MAX_ROUNDS", 1)
     monkeypatch.setattr(rounds, "MAX_ROUNDS_EXACT", 1)
     monkeypatch.setattr(rounds, "MARGINS", {q: 1.05 for q in rounds.MARGINS})
-    message = _limits_not_met({**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}, "interpolation": "linear",
-                               "start_path_velocity": 0.1})
+    message = _limits_not_met({**KINEMATIC, "objective": "jerk", "interpolation": "linear",
+                               "time_factor": 1.05})  # near the minimum time: at its limits
     assert "more gridpoints" in message and "smooth" not in message
 
 
