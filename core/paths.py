@@ -378,6 +378,18 @@ class JointPath:
         return polyline_deviation(self.waypoints, q)
 
     @property
+    def reversals(self) -> np.ndarray:
+        """The corners (indices, (R,)) where a linear path turns straight back along its line: a
+        motion may turn there with its joints decelerating through the turn, where at any other
+        corner it stops with zero acceleration (jerk limits: the acceleration q' s_ddot must not step)."""
+        if self.interpolation != "linear" or not self.corners.size:
+            return np.zeros(0, dtype=int)
+        steps = np.diff(self.waypoints, axis=0)
+        unit = steps / np.linalg.norm(steps, axis=1)[:, None]
+        c = self.corners
+        return c[np.linalg.norm(unit[c - 1] + unit[c], axis=1) <= LINEAR_CORNER_TOLERANCE]
+
+    @property
     def corner_knots(self) -> np.ndarray:
         """Path positions (C,) of the corners, where the path speed must be zero; empty if none."""
         return self.knots[self.corners]

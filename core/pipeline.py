@@ -112,12 +112,13 @@ class SolverReport:
 
 @dataclass(frozen=True)
 class ObjectiveFigures:
-    """CasADi objectives: the TOPP-RA minimum time (s), the objective figures of the answer and of
-    the TOPP-RA solution stretched to the same duration (see core.optimal)."""
+    """CasADi objectives and the jerk-limited time: the TOPP-RA minimum time (s), the objective
+    figures of the answer and of the TOPP-RA solution stretched to the same duration (see
+    core.optimal; None where no TOPP-RA solution is computed)."""
 
     minimum_time: float
     value: dict
-    comparison: dict
+    comparison: dict | None
 
 
 @dataclass(frozen=True)
@@ -403,28 +404,28 @@ def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
 
 
 def _solve_straight_runs(problem: TrajectoryProblem) -> _Solved:
-    """Objective "time" with limits.jerk on a linear path with corners and kinematic limits: the exact
-    S-curve of each straight run (core.jerk.straight); TOPP-RA's minimum time to compare."""
+    """Objective "time" with limits.jerk on a linear path with corners and kinematic limits: the
+    S-curve of each straight run (core.jerk.straight), and the runs' minimum time without the jerk
+    limit in closed form (no TOPP-RA solve to compare: it took 0.35-5 s on 25-400 waypoints)."""
     _refuse_tolerance(problem, "the jerk-limited minimum time")
-    traj = jerk.straight.time_optimal_straight(problem.path, problem.limits).trajectory
-    topp_traj = topp.time_optimal(problem.path, problem.limits, None, joint_names=problem.joint_names).trajectory
-    weights = np.ones(problem.dof)
-    value = optimal.figures(traj, problem.robot, weights)
-    comparison = optimal.figures(topp_traj, problem.robot, weights)
-    comparison["method"] = "toppra minimum time (no jerk limits)"
+    result = jerk.straight.time_optimal_straight(problem.path, problem.limits)
+    traj = result.trajectory
+    value = optimal.figures(traj, problem.robot, np.ones(problem.dof))
     return _Solved(
         traj,
         Grid(traj.s, traj.s_dot, traj.s_ddot, traj.s_dddot, traj.t),
         SolverReport(
             method=jerk.straight.METHOD,
             gridpoints=traj.t.size,
-            estimated_excess=0.0,  # the closed form of each run's optimum
-            converged=True,
+            # each run's closed-form optimum; at a reversal the optimum of motions that stop there
+            estimated_excess=0.0 if result.exact else None,
+            converged=result.exact,
             iterations=[(traj.t.size, traj.duration)],
-            status="exact",
+            status="exact" if result.exact else "stops-at-reversals",
         ),
-        ObjectiveFigures(topp_traj.duration, {k: v for k, v in value.items() if k != "duration"}, comparison),
-        "give gridpoints to solve it on a grid (core.optimal) instead",
+        ObjectiveFigures(float(result.jerk_free_durations.sum()),
+                         {k: v for k, v in value.items() if k != "duration"}, None),
+        "give gridpoints to solve it on a grid instead (a CasADi solve)",
     )
 
 

@@ -262,7 +262,8 @@ def trajectory_body(solution: Solution, req: TrajectoryRequest) -> dict:
     if solution.figures is not None:
         body["minimum_time"] = solution.figures.minimum_time
         body["objective_value"] = solution.figures.value
-        body["comparison"] = solution.figures.comparison
+        if solution.figures.comparison is not None:
+            body["comparison"] = solution.figures.comparison
     if frame is not None:
         body["cartesian"] = _frame_body(frame)
     return body

@@ -422,7 +422,8 @@ class SolverReport(Answer):
         "from the fine and coarse grids' solves (order 1: |T_c - T_f| / (N_f / N_c - 1) / T_f; after a refinement "
         "from the last three grids, at least the sum of the drops to come where they fall more slowly) plus what "
         "the margin rounds or a slowing cost; null when out of time on the fine grid (the coarse grid's answer). "
-        "s-curve-per-straight-run: 0 (each run's closed-form optimum)"
+        "s-curve-per-straight-run: 0 (each run's closed-form optimum), null where the path turns straight back "
+        "(a reversal: the optimum of the motions that stop there with zero acceleration, not the optimum)"
     )
     converged: bool = Field(
         description="estimated_excess is known and within the tolerance (TOPP-RA: the request's tolerance, default "
@@ -433,7 +434,9 @@ class SolverReport(Answer):
         f"{DEFAULT_TOLERANCE:g}); null for the CasADi objectives"
     )
     iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve")
-    status: str | None = Field(None, description="CasADi objectives: IPOPT return status")
+    status: str | None = Field(None, description="CasADi objectives: IPOPT return status; jerk-limited time by "
+                               "core.jerk: converged or not-converged; s-curve-per-straight-run: exact, or "
+                               "stops-at-reversals (see estimated_excess)")
     nlp_iterations: int | None = Field(None, description="CasADi objectives: IPOPT iterations")
     nlp_ms: float | None = Field(None, description="CasADi objectives: ms in IPOPT")
 
@@ -537,12 +540,14 @@ class TrajectoryResponse(Answer):
     unwound: list[UnwoundStep] | None = Field(
         None, description="continuous joints moved by whole turns so that each step takes the short way"
     )
-    minimum_time: float | None = Field(None, description="CasADi objectives: s; TOPP-RA minimum time (no jerk limits)")
+    minimum_time: float | None = Field(None, description="CasADi objectives and jerk-limited time: s; TOPP-RA minimum "
+                                       "time (no jerk limits; s-curve-per-straight-run: its closed form, per run)")
     objective_value: ObjectiveFigures | None = Field(None, description="CasADi objectives: figures of this trajectory")
     comparison: ObjectiveFigures | None = Field(
         None,
         description="CasADi objectives: the same figures for the TOPP-RA solution stretched to the same duration "
-        "(squared_jerk null: its jerk is impulsive; squared_jerk_inside_stages is the part between the impulses)",
+        "(squared_jerk null: its jerk is impulsive; squared_jerk_inside_stages is the part between the impulses); "
+        "absent for s-curve-per-straight-run (no TOPP-RA solve)",
     )
 
 

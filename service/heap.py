@@ -6,9 +6,10 @@ jobs, they cost nothing the next time; returned to the system after each job (gl
 memory at the top of the heap past its trim threshold), every job faults them in again: ~20,000 page
 faults and 0.07-0.8 s of system time a 400-waypoint answer on this project's machines (measured
 from the worker's /proc stat, 2026-12-25), where the answer takes 1.1-1.7 s. So the heap is
-never trimmed while jobs come (a trim threshold beyond the workers' address-space limit), and
-``release`` gives the freed memory back once a worker has waited ``worker_idle_release_s`` for
-its next job: a busy worker keeps its largest job's memory, an idle one shrinks to its warm size.
+never trimmed while jobs come (a trim threshold of 4 GB, twice the workers' default address-space
+limit), and ``release`` gives the freed memory back once a worker has waited
+``worker_idle_release_s`` for its next job: a busy worker keeps its largest job's memory, an idle
+one shrinks to its warm size. (Giving back 1.5 GB took 0.26 s: a job that arrives meanwhile waits.)
 """
 
 from __future__ import annotations
@@ -32,6 +33,11 @@ def _malloc_trim():
         return None
     trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
     return trim
+
+
+def glibc() -> bool:
+    """Whether the C library is glibc (has malloc_trim): else ``release`` does nothing."""
+    return _malloc_trim() is not None
 
 
 def release() -> bool:

@@ -42,8 +42,9 @@ class Settings(BaseSettings):
         2048, ge=0, description="address-space limit (RLIMIT_AS) of each solver worker in MB; past it 422; 0: none"
     )
     worker_idle_release_s: float = Field(
-        30.0, ge=0, description="seconds a solver worker waits for its next job before it gives its freed memory "
-        "back to the system (until then it keeps it for the next job); 0: after every job"
+        30.0, ge=0, le=86_400, allow_inf_nan=False,
+        description="seconds a solver worker waits for its next job before it gives its freed memory back to the "
+        "system (until then it keeps it for the next job); 0: after every job; at most a day",
     )
 
     # POST /v1/trajectories/batch: each item has the solve budget; these bound the batch as a whole.

@@ -65,6 +65,7 @@ def _dumps(obj: Any) -> bytes:
 _SHUTDOWN = _dumps(None)
 _REPLACE_ATTEMPTS = 5
 _MAX_RETRY_AFTER = 60
+_MAX_IDLE_S = 1e6  # s; Connection.poll takes at most ~2.1e6 (a C int of ms)
 
 
 class PoolError(Exception):
@@ -350,6 +351,8 @@ class WorkerPool:
             raise ValueError("size must be >= 1")
         if max_queue < 0:
             raise ValueError("max_queue must be >= 0")
+        if not 0.0 <= idle_after_s <= _MAX_IDLE_S:  # (NaN fails too) beyond it Connection.poll overflows
+            raise ValueError(f"idle_after_s must be within [0, {_MAX_IDLE_S:g}] s")
         self._size = size
         self._max_queue = max_queue
         self._initializer = initializer

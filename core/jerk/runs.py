@@ -36,8 +36,9 @@ def time_optimal_jerk_runs(
     max_gridpoints: int | None = None,
 ) -> JerkResult:
     """``time_optimal_jerk`` of each run of ``path`` (which has corners), joined. The result's
-    ``estimated_excess`` is the runs' weighted by their durations, ``converged`` whether each run's
-    is and that within core.jerk's bound; ``iterations`` and the LP counts are the runs' in turn,
+    ``estimated_excess`` is the runs' weighted by their durations (NaN where the path turns
+    straight back: see ``JointPath.reversals``), ``converged`` whether each run's is and that
+    within core.jerk's bound; ``iterations`` and the LP counts are the runs' in turn,
     ``topp`` and ``minimum_time`` TOPP-RA's on the whole path (first: where even the jerk-free
     problem has no solution, its error). Raises ``BudgetExceeded`` (at ``waypoints``) when the runs
     are predicted over ``budget_s``, ``OutOfTime`` when one runs out of it."""
@@ -107,6 +108,8 @@ def _joined(path: JointPath, topp, results: list[JerkResult]) -> JerkResult:
     trajectory = StageJerkTrajectory(path, *(np.concatenate(a) for a in (t, s, s_dot, s_ddot, s_dddot)))
     durations = np.array([r.trajectory.duration for r in results])
     excess = float(np.dot([r.estimated_excess for r in results], durations) / durations.sum())
+    if path.reversals.size:  # the runs' optimum stops there; the path's may turn decelerating (core.jerk.straight)
+        excess = float("nan")
     converged = all(r.converged for r in results) and excess <= CONVERGED
     return JerkResult(
         trajectory,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import ruckig
 
-from core import jerk, pipeline, robots, verify
+from core import jerk, pipeline, robots, topp, verify
 from core.errors import BudgetExceeded
 from core.limits import Limits
 from core.paths import JointPath, chord_length_knots, polyline_deviation
@@ -88,8 +88,40 @@ def test_the_pipeline_answers_a_linear_path_with_corners_by_it() -> None:
     assert solution.check.feasible
     assert solution.trajectory.duration == pytest.approx(
         sum(ruckig_run_duration(a, b, limits) for a, b in zip(q[:-1], q[1:], strict=True)), rel=1e-9)
-    # TOPP-RA's jerk-free minimum time is the comparison, and a lower bound
+    # the runs' minimum time without the jerk limit, in closed form: what TOPP-RA converges to
+    jerk_free = topp.time_optimal(path, limits).trajectory.duration
+    assert solution.figures.minimum_time <= jerk_free <= solution.figures.minimum_time * (1 + 1e-3)
     assert solution.figures.minimum_time < solution.trajectory.duration
+    assert solution.figures.comparison is None
+
+
+@pytest.mark.parametrize("jerk_limit", [1e9, 1e13])
+def test_a_jerk_limit_far_above_the_acceleration_approaches_the_trapezoid(jerk_limit: float) -> None:
+    """Jerk phases of 2e-13 s (acceleration 2, jerk 1e13) against runs of ~1 s: each still changes
+    the acceleration by all of it, so none may be dropped as short (a reviewer's 422 "discontinuous")."""
+    q = np.array([[0.0, 0.0], [1.0, 0.5], [1.5, -0.5]])
+    limits = Limits.create(2, velocity=1.0, acceleration=2.0, jerk=jerk_limit)
+    path = JointPath(q, chord_length_knots(q), "linear")
+    solution = pipeline.solve(pipeline.TrajectoryProblem(path, limits, ("a", "b")))
+    assert solution.check.feasible
+    T, jerk_free = solution.trajectory.duration, solution.figures.minimum_time
+    assert jerk_free <= T <= jerk_free * (1 + 1e-6)
+
+
+def test_a_reversal_is_answered_but_not_called_the_optimum() -> None:
+    """There and back along one line: the joints may turn decelerating through the reversal (Ruckig
+    to the turn with acceleration -2, then back: 3.207 s), where the runs stop at rest (3.4 s)."""
+    q = np.array([[0.0], [1.0], [0.0]])
+    limits = Limits.create(1, velocity=1.0, acceleration=2.0, jerk=10.0)
+    path = JointPath(q, chord_length_knots(q), "linear")
+    assert path.reversals.tolist() == [1]
+    solution = pipeline.solve(pipeline.TrajectoryProblem(path, limits, ("a",)))
+    assert solution.check.feasible and solution.trajectory.duration == pytest.approx(3.4, rel=1e-9)
+    assert solution.solver.estimated_excess is None and not solution.solver.converged
+    assert solution.solver.status == "stops-at-reversals"
+    # a turn that is not a reversal stops at rest in the optimum too
+    turn = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1e-3]])
+    assert JointPath(turn, chord_length_knots(turn), "linear").reversals.size == 0
 
 
 def test_what_it_does_not_solve() -> None:

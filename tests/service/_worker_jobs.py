@@ -23,6 +23,12 @@ def record_init(log_path: str) -> None:
         f.write(f"{os.getpid()}\n")
 
 
+def record_then_fail(log_path: str) -> None:
+    """Idle hook: log our pid to a file, then raise."""
+    record_init(log_path)
+    raise ValueError("idle hook failed")
+
+
 def init_info(seconds: float = 0.0) -> tuple[int, int]:
     time.sleep(seconds)
     return os.getpid(), init_calls

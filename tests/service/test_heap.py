@@ -12,7 +12,8 @@ import pytest
 
 from service import heap
 
-pytestmark = pytest.mark.skipif(not os.path.exists("/proc/self/statm"), reason="reads /proc: Linux only")
+pytestmark = pytest.mark.skipif(not (heap.glibc() and os.path.exists("/proc/self/statm")),
+                                reason="glibc's malloc, read from /proc")
 
 # A child with the workers' environment: 300 MB of 1 MB arrays, freed; its resident MB then, and
 # after release().

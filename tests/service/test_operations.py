@@ -228,6 +228,13 @@ def test_cors_origins_setting_is_a_json_list(monkeypatch):
     assert Settings().cors_origins == ["https://a.example", "https://b.example"]
 
 
+@pytest.mark.parametrize("value", ["inf", "nan", "-1", "1e7"])
+def test_an_idle_release_time_a_worker_cannot_wait_is_refused_at_start(monkeypatch, value):
+    monkeypatch.setenv("TOPP_WORKER_IDLE_RELEASE_S", value)
+    with pytest.raises(ValueError, match="worker_idle_release_s"):
+        Settings()
+
+
 def test_the_workers_jerk_limited_warm_up_solves_and_a_failure_of_it_only_warns(monkeypatch, caplog):
     """service.jobs.warm_up's one jerk-limited solve (a speed-up of a worker's first requests)
     answers; where it fails the worker still starts, with a warning in the log."""

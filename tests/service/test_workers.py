@@ -368,16 +368,31 @@ def test_idle_hook_runs_once_per_idle_wait(tmp_path: Path) -> None:
     asyncio.run(scenario())
 
 
-def test_failing_idle_hook_keeps_the_worker() -> None:
+def test_failing_idle_hook_keeps_the_worker(tmp_path: Path) -> None:
+    log = tmp_path / "idle-pids.txt"
+
     async def scenario() -> None:
-        async with WorkerPool(size=1, max_queue=0, on_idle=jobs.failing_init, idle_after_s=0.01) as pool:
+        hook = functools.partial(jobs.record_then_fail, str(log))
+        async with WorkerPool(size=1, max_queue=0, on_idle=hook, idle_after_s=0.01) as pool:
             (pid,) = await worker_pids(pool)
+
+            def calls() -> int:
+                return len(log.read_text().split()) if log.exists() else 0
+
             for _ in range(3):
-                await asyncio.sleep(0.2)
+                before = calls()
                 assert await pool.run(jobs.pid_after, 0.0, timeout=5) == pid
+                await until(lambda before=before: calls() > before)  # it ran after the job, and raised
+            assert await pool.run(jobs.pid_after, 0.0, timeout=5) == pid
             assert pool.restarts == 0
 
     asyncio.run(scenario())
+
+
+@pytest.mark.parametrize("idle_after_s", [-1.0, float("nan"), float("inf"), 1e7])
+def test_an_idle_wait_poll_cannot_take_is_refused(idle_after_s: float) -> None:
+    with pytest.raises(ValueError, match="idle_after_s"):
+        WorkerPool(size=1, max_queue=0, idle_after_s=idle_after_s)
 
 
 # -- capacity -------------------------------------------------------------
