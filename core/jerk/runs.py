@@ -67,11 +67,11 @@ def time_optimal_jerk_runs(
             ))
         except OutOfTime:
             raise
-        except BudgetExceeded as exc:  # the run's own prediction, from its pilot, over its share
+        except BudgetExceeded as exc:
             if exc.details.get("budget") != "time":
                 raise
+            # the run's own prediction, from its pilot, is over all that is left: the path's, at that pace
             raise _over_budget(len(runs), k, exc.details.get("predicted_s", float("nan")), budget_s) from exc
-    # (a run refused by its own prediction is predicted over all that is left: at least as slow per run)
     return _joined(path, topp, results)
 
 

@@ -57,7 +57,8 @@ def _path_bound(limit: np.ndarray | None, slopes: np.ndarray) -> float | None:
 
 
 def time_optimal_straight(path: JointPath, limits: Limits) -> StraightRuns:
-    """The exact jerk-limited minimum time along ``path`` (``applies`` must hold)."""
+    """The jerk-limited minimum time along ``path`` stopping at rest at every corner (``applies`` must
+    hold): the optimum unless the path reverses (``StraightRuns.exact``)."""
     t, s, s_dot, s_ddot, s_dddot = [0.0], [float(path.knots[0])], [0.0], [0.0], []
     durations, jerk_free = [], []
     for run in path.runs():
