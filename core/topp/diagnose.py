@@ -71,7 +71,8 @@ def check_boundary_speeds(data: GridData, x_start, x_end, sd_start, sd_end) -> N
                 bound=float(vmax),
             )
         if xb > xmax[i] * (1 + 1e-9):
-            joint = int(np.argmin((data.limits.velocity / np.abs(data.dq[i])) ** 2))
+            with np.errstate(divide="ignore", over="ignore"):  # a still joint binds nothing: inf
+                joint = int(np.argmin((data.limits.velocity / np.abs(data.dq[i])) ** 2))
             vmax = np.sqrt(xmax[i]) * data.length
             s = data.s0 + data.length * i
             raise Infeasible(

@@ -1481,3 +1481,17 @@ def test_the_repair_check_sees_every_torque_breach_that_dense_sampling_sees(whic
     assert not np.any((dense > REPAIR_TOLERANCE) & (read <= REPAIR_TOLERANCE))
     near = dense > -0.02
     assert np.all(dense[near] - read[near] <= 2e-2)
+
+
+def test_an_end_speed_over_a_velocity_limit_names_the_joint_with_a_still_joint_beside_it():
+    """The joint that sets the bound is named; a joint that does not move (q' = 0) binds nothing
+    and is read without a numpy warning (a divide by zero was logged with every such 422)."""
+    import warnings
+
+    path = JointPath(np.array([[0.0, 0.0], [1.0, 0.0]]))
+    limits = Limits.create(2, velocity=[1.0, 1.0], acceleration=[2.0, 2.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(Infeasible) as info:
+            core.topp.time_optimal(path, limits, end_path_velocity=1000.0)
+    assert info.value.field == ("end_path_velocity",) and info.value.details["joint"] == "joint 0"
