@@ -512,8 +512,9 @@ class StageJerkTrajectory(JerkTimedTrajectory):
     s onto the next piece would pair that piece's third derivative with this stage's path jerk).
     """
 
-    # core.jerk's stages are short; its own rounds check them CHECK_DENSITY x more densely than this
-    check_per_piece: ClassVar[int | None] = None
+    # As densely as core.jerk's own rounds (core.jerk.solve.CHECK_DENSITY x verify.PER_PIECE): a sparser
+    # check here could pass an answer whose own check, after its last round, had failed.
+    check_per_piece: ClassVar[int | None] = 30
 
     def path_state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         t = np.clip(np.asarray(t, float), 0.0, self.duration)
