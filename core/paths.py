@@ -378,16 +378,21 @@ class JointPath:
         return polyline_deviation(self.waypoints, q)
 
     @property
-    def reversals(self) -> np.ndarray:
-        """The corners (indices, (R,)) where a linear path turns straight back along its line: a
-        motion may turn there with its joints decelerating through the turn, where at any other
-        corner it stops with zero acceleration (jerk limits: the acceleration q' s_ddot must not step)."""
+    def inline_corners(self) -> np.ndarray:
+        """The corners (indices, (R,)) of a linear path that do not turn it off its line: a reversal
+        (straight back), where the joints may turn decelerating through it, or collinear waypoints
+        whose ``knots`` change the path speed, where they need not slow at all. At any other corner a
+        motion stops with zero acceleration (with a jerk limit q' s_ddot must not step), and every
+        solver here stops at these too (its s_dot is continuous, s_ddot 0 at corners). Curved runs
+        (cubic corners, core only) are not examined."""
         if self.interpolation != "linear" or not self.corners.size:
             return np.zeros(0, dtype=int)
         steps = np.diff(self.waypoints, axis=0)
         unit = steps / np.linalg.norm(steps, axis=1)[:, None]
         c = self.corners
-        return c[np.linalg.norm(unit[c - 1] + unit[c], axis=1) <= LINEAR_CORNER_TOLERANCE]
+        back = np.linalg.norm(unit[c - 1] + unit[c], axis=1) <= LINEAR_CORNER_TOLERANCE
+        on = np.linalg.norm(unit[c - 1] - unit[c], axis=1) <= LINEAR_CORNER_TOLERANCE
+        return c[back | on]
 
     @property
     def corner_knots(self) -> np.ndarray:

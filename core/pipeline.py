@@ -31,6 +31,8 @@ from .trajectory import Samples, Sampling, Trajectory
 OBJECTIVES = ("time", "jerk", "energy")
 # Of the time budget, what core.jerk may spend: the rest is for the answer's dense check and samples.
 JERK_BUDGET_SHARE = 0.8
+# solver.status of a jerk-limited answer on a path with JointPath.inline_corners: it stops there
+INLINE_STOPS = "stops-at-inline-corners"
 
 
 @dataclass
@@ -320,7 +322,8 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
     limits = problem.limits
     if limits.jerk is not None:
         # Stops at corners: each run between them is a motion of its own (core.jerk.runs). A caller's
-        # gridpoints keeps the CasADi grid it sizes; a task-space plan's frame limits are CasADi's too.
+        # gridpoints keeps the CasADi grid it sizes; a task-space plan with corners (its IK path's, not
+        # a polyline's) stays CasADi's, untried run by run.
         corners = problem.path.corners.size > 0
         if corners and problem.plan is None and problem.gridpoints is None:
             if jerk.straight.applies(problem.path, limits, problem.start_path_velocity, problem.end_path_velocity):
@@ -382,8 +385,13 @@ def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
     traj, robot = result.trajectory, problem.robot
     weights = np.ones(problem.dof)
     value = optimal.figures(traj, robot, weights)
-    comparison = optimal.figures(result.topp, robot, weights)
-    comparison["method"] = "toppra minimum time (no jerk limits)"
+    comparison = None  # run by run there is no TOPP-RA solution of the whole path to compare
+    if result.topp is not None:
+        comparison = optimal.figures(result.topp, robot, weights)
+        comparison["method"] = "toppra minimum time (no jerk limits)"
+    status = "converged" if result.converged else "not-converged"
+    if by_runs and problem.path.inline_corners.size:
+        status = INLINE_STOPS
     return _Solved(
         traj,
         Grid(traj.s, traj.s_dot, traj.s_ddot, traj.s_dddot, traj.t),
@@ -393,7 +401,7 @@ def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
             estimated_excess=None if np.isnan(result.estimated_excess) else result.estimated_excess,
             converged=result.converged,
             iterations=[tuple(it) for it in result.iterations],
-            status="converged" if result.converged else "not-converged",
+            status=status,
             nlp_iterations=result.lp_iterations,
             nlp_ms=result.lp_seconds * 1e3,
         ),
@@ -417,11 +425,11 @@ def _solve_straight_runs(problem: TrajectoryProblem) -> _Solved:
         SolverReport(
             method=jerk.straight.METHOD,
             gridpoints=traj.t.size,
-            # each run's closed-form optimum; at a reversal the optimum of motions that stop there
+            # each run's closed-form optimum; at an inline corner the optimum of motions that stop there
             estimated_excess=0.0 if result.exact else None,
             converged=result.exact,
             iterations=[(traj.t.size, traj.duration)],
-            status="exact" if result.exact else "stops-at-reversals",
+            status="exact" if result.exact else INLINE_STOPS,
         ),
         ObjectiveFigures(float(result.jerk_free_durations.sum()),
                          {k: v for k, v in value.items() if k != "duration"}, None),

@@ -405,8 +405,8 @@ class SolverReport(Answer):
         "Interpolation scheme), scp-lp-path-parameter-constant-jerk (time with "
         "limits.jerk on a path without corners, or run by run between the corners of one without gridpoints), "
         "s-curve-per-straight-run (time with limits.jerk on a linear path "
-        "with corners, velocity, acceleration and jerk limits only, at rest at both ends, no gridpoints: the exact "
-        "optimum) or casadi-ipopt-piecewise-constant-path-jerk (the others)"
+        "with corners, velocity, acceleration and jerk limits only, at rest at both ends, no gridpoints: the "
+        "optimum in closed form, but see estimated_excess) or casadi-ipopt-piecewise-constant-path-jerk (the others)"
     )
     gridpoints: int = Field(
         description="grid points (TOPP-RA: the final grid, a caller's gridpoints and its repairs) or nodes, stages + 1 "
@@ -422,8 +422,10 @@ class SolverReport(Answer):
         "from the fine and coarse grids' solves (order 1: |T_c - T_f| / (N_f / N_c - 1) / T_f; after a refinement "
         "from the last three grids, at least the sum of the drops to come where they fall more slowly) plus what "
         "the margin rounds or a slowing cost; null when out of time on the fine grid (the coarse grid's answer). "
-        "s-curve-per-straight-run: 0 (each run's closed-form optimum), null where the path turns straight back "
-        "(a reversal: the optimum of the motions that stop there with zero acceleration, not the optimum)"
+        "s-curve-per-straight-run: 0 (each run's closed-form optimum), null at an inline corner (straight back, "
+        "or collinear waypoints whose knots change the path speed: the optimum of the motions that stop there "
+        "with zero acceleration, not the optimum). Run by run between corners: the runs' estimates weighted by "
+        "their durations, null at an inline corner"
     )
     converged: bool = Field(
         description="estimated_excess is known and within the tolerance (TOPP-RA: the request's tolerance, default "
@@ -433,10 +435,12 @@ class SolverReport(Answer):
         description="TOPP-RA: the relative excess over the minimum time accepted (the request's tolerance, default "
         f"{DEFAULT_TOLERANCE:g}); null for the CasADi objectives"
     )
-    iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve")
+    iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve; run by run "
+                                                "between corners: each run's solves in turn, with the run's duration")
     status: str | None = Field(None, description="CasADi objectives: IPOPT return status; jerk-limited time by "
                                "core.jerk: converged or not-converged; s-curve-per-straight-run: exact, or "
-                               "stops-at-reversals (see estimated_excess)")
+                               "stops-at-inline-corners (see estimated_excess); the latter also for core.jerk "
+                               "run by run")
     nlp_iterations: int | None = Field(None, description="CasADi objectives: IPOPT iterations")
     nlp_ms: float | None = Field(None, description="CasADi objectives: ms in IPOPT")
 

@@ -4,10 +4,13 @@ With a jerk limit a path stops at a corner with zero path acceleration (its dire
 and a joint's acceleration q' s_ddot must be continuous), so its runs between corners are
 independent motions, at rest where they meet, and the fastest motion of the path is the fastest
 of each run in turn: ``time_optimal_jerk`` on every run (the first keeps the path's start speed,
-the last its end speed), the answers joined at the corners. Each run may take what is left of the
-budget (core.jerk's own prediction, 25 + 25 LPs, is several times what a short run takes: 0.77 s
-predicted for 0.1-0.18 s runs of a UR10 polyline), and once one has been timed, a path whose runs
-still to go would take longer at the pace so far is refused before they run.
+the last its end speed), the answers joined at the corners. (At ``JointPath.inline_corners`` a
+motion need not stop so; the answer says it is not the optimum there.)
+
+The budget: a run is not refused on core.jerk's own prediction (25 + 25 LPs, several times what a
+short run takes: 0.77 s predicted for 0.1-0.18 s runs of a UR10 polyline); each may run until the
+deadline, and once one has been timed, a path whose remaining runs would not fit at the pace so
+far is refused before they run.
 """
 
 from __future__ import annotations
@@ -19,9 +22,11 @@ import numpy as np
 from ..errors import BudgetExceeded, OutOfTime
 from ..limits import Limits
 from ..paths import JointPath
-from ..topp import time_optimal
+from ..refusal import raise_limits_not_met
 from ..trajectory import StageJerkTrajectory
 from .solve import CONVERGED, JerkResult, time_optimal_jerk
+
+ADVICE = "use fewer waypoints, interpolation blended (no stops), a larger limits.jerk, or no limits.jerk"
 
 
 def time_optimal_jerk_runs(
@@ -36,52 +41,55 @@ def time_optimal_jerk_runs(
     max_gridpoints: int | None = None,
 ) -> JerkResult:
     """``time_optimal_jerk`` of each run of ``path`` (which has corners), joined. The result's
-    ``estimated_excess`` is the runs' weighted by their durations (NaN where the path turns
-    straight back: see ``JointPath.reversals``), ``converged`` whether each run's is and that
-    within core.jerk's bound; ``iterations`` and the LP counts are the runs' in turn,
-    ``topp`` and ``minimum_time`` TOPP-RA's on the whole path (first: where even the jerk-free
-    problem has no solution, its error). Raises ``BudgetExceeded`` (at ``waypoints``) when the runs
-    are predicted over ``budget_s``, ``OutOfTime`` when one runs out of it."""
+    ``estimated_excess`` is the runs' weighted by their durations (NaN at an inline corner),
+    ``converged`` whether each run's is and that within core.jerk's bound; ``minimum_time`` is the
+    runs' TOPP-RA minimum times summed (``topp`` None: no solution of the whole path), ``iterations``
+    and the LP counts the runs' in turn. Raises ``BudgetExceeded`` (at ``waypoints``) when the runs
+    still to go would not fit ``budget_s`` at the pace so far, ``OutOfTime`` (at ``waypoints``)
+    when a run runs out of it, and core.refusal's limits-not-met where a run's own dense check
+    still fails (the others are not solved)."""
     started = time.perf_counter()
-    topp = time_optimal(
-        path, limits, robot if limits.torque is not None else None, start_path_velocity=start_path_velocity,
-        end_path_velocity=end_path_velocity, joint_names=joint_names,
-    ).trajectory
     runs = path.runs()
+    names = tuple(joint_names) if joint_names is not None else tuple(f"joint{j}" for j in range(path.dof))
     results: list[JerkResult] = []
-    runs_started = time.perf_counter()
     for k, run in enumerate(runs):
-        left = None if budget_s is None else budget_s - (time.perf_counter() - started)
-        if left is not None and results:
-            pace = (time.perf_counter() - runs_started) / k  # s per run so far
-            if pace * (len(runs) - k) > left:
-                raise _over_budget(len(runs), k, pace, budget_s)
+        elapsed = time.perf_counter() - started
+        if budget_s is not None:
+            if elapsed >= budget_s:
+                raise _out_of_time(len(runs), k, elapsed, budget_s)
+            if k and elapsed + elapsed / k * (len(runs) - k) > budget_s:
+                raise _over_budget(len(runs), k, elapsed + elapsed / k * (len(runs) - k), budget_s)
         try:
-            results.append(time_optimal_jerk(
+            result = time_optimal_jerk(
                 run, limits, robot,
                 start_path_velocity=start_path_velocity if k == 0 else 0.0,
                 end_path_velocity=end_path_velocity if k == len(runs) - 1 else 0.0,
-                joint_names=joint_names,
-                budget_s=left,
+                joint_names=names,
+                budget_s=None if budget_s is None else budget_s - elapsed,
                 max_gridpoints=max_gridpoints,
-            ))
-        except OutOfTime:
-            raise
-        except BudgetExceeded as exc:
-            if exc.details.get("budget") != "time":
-                raise
-            # the run's own prediction, from its pilot, is over all that is left: the path's, at that pace
-            raise _over_budget(len(runs), k, exc.details.get("predicted_s", float("nan")), budget_s) from exc
-    return _joined(path, topp, results)
+                refuse_predicted=False,
+            )
+        except OutOfTime as exc:
+            raise _out_of_time(len(runs), k, time.perf_counter() - started, budget_s) from exc
+        if result.check is not None and not result.check.feasible:
+            raise_limits_not_met(result.check, names, result.grid_size, user_grid=False,
+                                 hint=f"use looser limits.jerk, or gridpoints (a CasADi solve on that grid); in the "
+                                      f"run between waypoints {_ends(path, k)}")
+        results.append(result)
+    return _joined(path, results)
 
 
-def _over_budget(runs: int, done: int, seconds_per_run: float, budget_s: float) -> BudgetExceeded:
-    predicted = seconds_per_run * runs
+def _ends(path: JointPath, k: int) -> str:
+    """The path waypoints run ``k`` goes between, as 'a and b'."""
+    bounds = np.concatenate(([0], path.corners, [path.waypoints.shape[0] - 1]))
+    return f"{int(bounds[k])} and {int(bounds[k + 1])}"
+
+
+def _over_budget(runs: int, done: int, predicted: float, budget_s: float) -> BudgetExceeded:
     return BudgetExceeded(
         f"the jerk-limited minimum time of this path's {runs} runs between corners (a linear path stops at "
-        f"each) is predicted to take {predicted:.3g} s at {seconds_per_run:.3g} s a run, over the time budget of "
-        f"{budget_s:.3g} s: use fewer waypoints, interpolation blended (no stops), a larger limits.jerk, or no "
-        f"limits.jerk",
+        f"each) is predicted to take {predicted:.3g} s at the pace of its first {done}, over the time budget of "
+        f"{budget_s:.3g} s: {ADVICE}",
         field=("waypoints",),
         budget="time",
         predicted_s=predicted,
@@ -91,7 +99,20 @@ def _over_budget(runs: int, done: int, seconds_per_run: float, budget_s: float) 
     )
 
 
-def _joined(path: JointPath, topp, results: list[JerkResult]) -> JerkResult:
+def _out_of_time(runs: int, done: int, elapsed: float, budget_s: float) -> OutOfTime:
+    return OutOfTime(
+        f"the jerk-limited minimum time of this path's {runs} runs between corners ran out of its time budget of "
+        f"{budget_s:.3g} s after {done} of them ({elapsed:.3g} s): {ADVICE}, or a larger time budget "
+        "(TOPP_SOLVE_TIMEOUT_S)",
+        field=("waypoints",),
+        budget="time",
+        time_budget_s=budget_s,
+        runs=runs,
+        runs_solved=done,
+    )
+
+
+def _joined(path: JointPath, results: list[JerkResult]) -> JerkResult:
     """One trajectory of the runs' along ``path``: their nodes in turn, each corner's once (both
     runs are at rest there with zero path acceleration)."""
     t, s, s_dot, s_ddot, s_dddot = [], [], [], [], []
@@ -108,13 +129,13 @@ def _joined(path: JointPath, topp, results: list[JerkResult]) -> JerkResult:
     trajectory = StageJerkTrajectory(path, *(np.concatenate(a) for a in (t, s, s_dot, s_ddot, s_dddot)))
     durations = np.array([r.trajectory.duration for r in results])
     excess = float(np.dot([r.estimated_excess for r in results], durations) / durations.sum())
-    if path.reversals.size:  # the runs' optimum stops there; the path's may turn decelerating (core.jerk.straight)
+    if path.inline_corners.size:  # the runs stop there; the path's optimum need not (core.jerk.straight)
         excess = float("nan")
     converged = all(r.converged for r in results) and excess <= CONVERGED
     return JerkResult(
         trajectory,
-        topp.duration,
-        topp,
+        float(sum(r.minimum_time for r in results)),
+        None,
         excess,
         bool(converged),
         [it for r in results for it in r.iterations],

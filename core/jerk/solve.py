@@ -168,7 +168,7 @@ class JerkResult:
 
     trajectory: StageJerkTrajectory
     minimum_time: float
-    topp: PathTrajectory
+    topp: PathTrajectory | None  # None: run by run (core.jerk.runs), no TOPP-RA solution of the whole path
     estimated_excess: float
     converged: bool
     iterations: list[tuple[int, float]] = field(default_factory=list)
@@ -297,16 +297,18 @@ def time_optimal_jerk(
     joint_names: tuple[str, ...] | None = None,
     budget_s: float | None = None,
     max_gridpoints: int | None = None,
+    refuse_predicted: bool = True,
 ) -> JerkResult:
     """The jerk-limited minimum-time trajectory along ``path`` (see the module docstring).
 
     ``stages``: the fine grid's stage count (default from the path). Raises ``InvalidInput`` for a
-    path with corners (core.optimal handles those) or without ``limits.jerk``, and core.topp's
+    path with corners (``time_optimal_jerk_runs`` solves those) or without ``limits.jerk``, and core.topp's
     errors where even the jerk-free problem has no solution. ``budget_s``: wall seconds the call
     may take (None: unbounded); ``BudgetExceeded`` (at ``gridpoints``, with the predicted time and
     the stages that fit, never over ``max_gridpoints``, the caller's cap) when the pilot's LPs
     predict more; ``OutOfTime`` when an LP of the pilot, the coarse solve or a round runs out of
-    it (every LP gets what is left), or the dense check's rounds would not fit. Out of time in
+    it (every LP gets what is left), or the dense check's rounds would not fit. Without
+    ``refuse_predicted`` the pilot's prediction refuses nothing (the deadline alone stops it). Out of time in
     the fine solve (which keeps a round's time), or with a fine answer that has a stage it cannot
     time (``Model.unreachable``), the coarse grid's answer stands, its estimate NaN, not
     converged; a refinement is left out when it would not fit, and dropped, the last grid's answer
@@ -350,7 +352,8 @@ def time_optimal_jerk(
     fine_r = family.fine(N)
     fine = run.model(fine_r)
     coarse = run.model(family.coarse(fine_r))
-    if budget_s is not None:  # priced on the grids solved: N stages plus the breaks, middles and end refinement
+    if budget_s is not None and refuse_predicted:  # priced on the grids solved: N stages plus the breaks, middles
+        # and end refinement
         spent = time.perf_counter() - started
         predicted = spent + per_lp.solves(fine.N, coarse.N)
         if predicted > budget_s:

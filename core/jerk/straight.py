@@ -7,10 +7,11 @@ independent rest-to-rest motions. On a straight run q(s) = q_a + (s - s_a) q', q
 joint's velocity, acceleration and jerk are q'_j times the path's, so its limits are the path's:
 V = min_j v_j / |q'_j|, A and J alike, and the fastest motion is the one-dimensional
 time-optimal rest-to-rest S-curve over the run's length (``core.profiles.single``, checked against
-Ruckig in the tests). Where the path turns straight back (``JointPath.reversals``) the joints'
-accelerations do not step if the path's changes sign there, so a motion may turn decelerating
-and is faster than one that stops at rest (1-D [0, 1, 0] at v 1, a 2, j 10: 3.207 s turning at
--2 rad/s^2 against 3.4 s): there the answer is this restricted optimum, not the optimum. Torque and
+Ruckig in the tests). Where the path turns straight back (``JointPath.inline_corners``) the
+joints' accelerations do not step if the path's changes sign there, so a motion may turn
+decelerating and is faster than one that stops at rest (1-D [0, 1, 0] at v 1, a 2, j 10: 3.207 s
+turning at -2 rad/s^2 against 3.4 s), and at collinear waypoints whose knots change the path
+speed it need not stop at all: there the answer is this restricted optimum, not the optimum. Torque and
 frame speed limits do not scale so (core.optimal has them), nor does a moving end start at rest.
 """
 
@@ -31,7 +32,7 @@ METHOD = "s-curve-per-straight-run"
 class StraightRuns(NamedTuple):
     """The answer: the trajectory (a node at every phase change, the corners at rest), each run's
     duration (R,) and its minimum time without the jerk limit (R,), in s, and whether that is the
-    optimum (no reversal: see the module docstring)."""
+    optimum (no inline corner: see the module docstring)."""
 
     trajectory: StageJerkTrajectory
     run_durations: np.ndarray
@@ -58,7 +59,7 @@ def _path_bound(limit: np.ndarray | None, slopes: np.ndarray) -> float | None:
 
 def time_optimal_straight(path: JointPath, limits: Limits) -> StraightRuns:
     """The jerk-limited minimum time along ``path`` stopping at rest at every corner (``applies`` must
-    hold): the optimum unless the path reverses (``StraightRuns.exact``)."""
+    hold): the optimum unless the path has inline corners (``StraightRuns.exact``)."""
     t, s, s_dot, s_ddot, s_dddot = [0.0], [float(path.knots[0])], [0.0], [0.0], []
     durations, jerk_free = [], []
     for run in path.runs():
@@ -87,7 +88,7 @@ def time_optimal_straight(path: JointPath, limits: Limits) -> StraightRuns:
         durations.append(t_run - t_start)
         jerk_free.append(_jerk_free_time(length, accel, speed))
     trajectory = StageJerkTrajectory(path, t, s, s_dot, s_ddot, s_dddot)
-    return StraightRuns(trajectory, np.asarray(durations), np.asarray(jerk_free), not path.reversals.size)
+    return StraightRuns(trajectory, np.asarray(durations), np.asarray(jerk_free), not path.inline_corners.size)
 
 
 def _jerk_free_time(length: float, accel: float | None, speed: float | None) -> float:

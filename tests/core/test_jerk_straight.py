@@ -7,13 +7,15 @@ sequential LP run by run on such paths (torque limits, moving ends), against the
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
 import ruckig
 
 from core import jerk, pipeline, robots, topp, verify
-from core.errors import BudgetExceeded
+from core.errors import BudgetExceeded, OutOfTime
+from core.jerk import runs as jerk_runs
 from core.limits import Limits
 from core.paths import JointPath, chord_length_knots, polyline_deviation
 from core.trajectory import Sampling
@@ -108,20 +110,30 @@ def test_a_jerk_limit_far_above_the_acceleration_approaches_the_trapezoid(jerk_l
     assert jerk_free <= T <= jerk_free * (1 + 1e-6)
 
 
-def test_a_reversal_is_answered_but_not_called_the_optimum() -> None:
+def test_inline_corners_are_answered_but_not_called_the_optimum() -> None:
     """There and back along one line: the joints may turn decelerating through the reversal (Ruckig
-    to the turn with acceleration -2, then back: 3.207 s), where the runs stop at rest (3.4 s)."""
-    q = np.array([[0.0], [1.0], [0.0]])
+    to the turn with acceleration -2, then back: 3.207 s), where the runs stop at rest (3.4 s); and
+    collinear waypoints whose knots change the path speed need no stop at all (2.7 s without the
+    knots)."""
     limits = Limits.create(1, velocity=1.0, acceleration=2.0, jerk=10.0)
-    path = JointPath(q, chord_length_knots(q), "linear")
-    assert path.reversals.tolist() == [1]
-    solution = pipeline.solve(pipeline.TrajectoryProblem(path, limits, ("a",)))
-    assert solution.check.feasible and solution.trajectory.duration == pytest.approx(3.4, rel=1e-9)
-    assert solution.solver.estimated_excess is None and not solution.solver.converged
-    assert solution.solver.status == "stops-at-reversals"
-    # a turn that is not a reversal stops at rest in the optimum too
+    back = np.array([[0.0], [1.0], [0.0]])
+    on = np.array([[0.0], [1.0], [2.0]])
+    for path, T in ((JointPath(back, chord_length_knots(back), "linear"), 3.4),
+                    (JointPath(on, np.array([0.0, 1.0, 3.0]), "linear"), 3.4)):
+        assert path.inline_corners.tolist() == [1]
+        solution = pipeline.solve(pipeline.TrajectoryProblem(path, limits, ("a",)))
+        assert solution.check.feasible and solution.trajectory.duration == pytest.approx(T, rel=1e-9)
+        assert solution.solver.estimated_excess is None and not solution.solver.converged
+        assert solution.solver.status == pipeline.INLINE_STOPS
+    # the same line by chord length has no corner; a turn, however sharp, is not inline
+    assert JointPath(on, chord_length_knots(on), "linear").corners.size == 0
     turn = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1e-3]])
-    assert JointPath(turn, chord_length_knots(turn), "linear").reversals.size == 0
+    assert JointPath(turn, chord_length_knots(turn), "linear").inline_corners.size == 0
+    # run by run (a moving start) the same verdict
+    moving = pipeline.solve(pipeline.TrajectoryProblem(JointPath(back, chord_length_knots(back), "linear"), limits,
+                                                       ("a",), start_path_velocity=0.05))
+    assert moving.solver.method == jerk.METHOD and moving.solver.status == pipeline.INLINE_STOPS
+    assert moving.solver.estimated_excess is None and not moving.solver.converged
 
 
 def test_what_it_does_not_solve() -> None:
@@ -173,23 +185,59 @@ def test_run_by_run_sequential_lp_reaches_the_exact_optimum(seed: int) -> None:
 
 
 def test_torque_limits_on_a_polyline_are_solved_run_by_run() -> None:
+    """A UR5 polyline whose torque limits bind (model effort x 0.25): core.jerk on each run, at rest at
+    the corner, slower than the same path's exact optimum under the kinematic limits alone."""
     robot = robots.load_builtin("ur5")
     q = np.array([[0.0, -1.57, 1.57, 0.0, 0.0, 0.0], [0.3, -1.3, 1.3, 0.1, 0.1, 0.0],
                   [0.1, -1.1, 1.5, 0.2, 0.0, 0.1]])
     path = JointPath(q, chord_length_knots(q), "linear")
-    limits = Limits.for_robot(robot, 6, robot.joint_names, acceleration=3.0, jerk=50.0, torque="model")
+    limits = Limits.for_robot(robot, 6, robot.joint_names, acceleration=3.0, jerk=50.0,
+                              torque=(0.25 * robot.effort_limit).tolist())
     solution = pipeline.solve(pipeline.TrajectoryProblem(path, limits, robot.joint_names, robot))
-    assert solution.solver.method == jerk.METHOD and solution.check.feasible
+    assert solution.solver.method == jerk.METHOD and solution.check.feasible and solution.solver.converged
+    assert solution.check.max_ratio["torque"] == pytest.approx(1.0, abs=2e-3)  # it binds
     kinematic = dataclasses.replace(limits, torque=None)
-    assert solution.trajectory.duration >= jerk.straight.time_optimal_straight(path, kinematic).trajectory.duration
-    assert solution.trajectory.duration > solution.figures.minimum_time  # TOPP-RA's jerk-free time
+    kinematic_optimum = jerk.straight.time_optimal_straight(path, kinematic).trajectory.duration
+    assert solution.trajectory.duration > 1.01 * kinematic_optimum
+    traj = solution.trajectory
+    corner = traj.evaluate(traj.waypoint_times()[1:2])
+    np.testing.assert_allclose(corner.positions[0], q[1], atol=1e-9)
+    assert np.abs(corner.velocities).max() <= 1e-9 and np.abs(corner.accelerations).max() <= 1e-6
 
 
-def test_a_path_whose_runs_cannot_fit_the_budget_is_refused_at_waypoints() -> None:
+def test_a_path_whose_runs_cannot_fit_the_budget_is_refused_at_waypoints(monkeypatch) -> None:
     q = np.cumsum(np.tile([[0.3, 0.0], [0.0, 0.3]], (20, 1)), axis=0)  # a staircase: 40 waypoints, 39 runs
-    limits = Limits.create(2, velocity=1.0, acceleration=2.0, jerk=10.0, torque=None)
+    limits = Limits.create(2, velocity=1.0, acceleration=2.0, jerk=10.0)
     path = JointPath(q, chord_length_knots(q), "linear")
+    solve_run = jerk_runs.time_optimal_jerk
+
+    def slow_run(*args, **kwargs):  # at least 0.05 s a run, however fast the machine
+        time.sleep(0.05)
+        return solve_run(*args, **kwargs)
+
+    monkeypatch.setattr(jerk_runs, "time_optimal_jerk", slow_run)
     with pytest.raises(BudgetExceeded) as info:
-        jerk.time_optimal_jerk_runs(path, limits, budget_s=1.0)  # runs of ~0.1 s each
+        jerk.time_optimal_jerk_runs(path, limits, budget_s=1.0)  # 39 x 0.05 s at least
+    assert not isinstance(info.value, OutOfTime)  # refused on the pace, before the deadline
     assert info.value.field == ("waypoints",) and info.value.details["runs"] == 39
-    assert info.value.details["predicted_s"] > 1.0
+    assert info.value.details["predicted_s"] > 1.0 and 1 <= info.value.details["runs_solved"] < 20
+
+
+def test_a_run_out_of_time_is_the_paths_504_at_waypoints() -> None:
+    q = np.array([[0.0, 0.0], [1.0, 0.5], [1.5, -0.5]])
+    limits = Limits.create(2, velocity=1.0, acceleration=2.0, jerk=10.0)
+    path = JointPath(q, chord_length_knots(q), "linear")
+    for budget in (0.0, 1e-4):
+        with pytest.raises(OutOfTime) as info:
+            jerk.time_optimal_jerk_runs(path, limits, budget_s=budget)
+        assert info.value.field == ("waypoints",) and info.value.details["time_budget_s"] == budget
+        assert info.value.details["runs"] == 2 and "fewer waypoints" in str(info.value)
+
+
+def test_the_pipelines_check_of_a_stage_jerk_answer_is_as_dense_as_core_jerks_own() -> None:
+    """A sparser check in the pipeline could call feasible an answer whose own check, after core.jerk's
+    last round, had failed (both sample the same times at the same density: the same verdict)."""
+    from core.jerk.solve import CHECK_DENSITY
+    from core.trajectory import StageJerkTrajectory
+
+    assert StageJerkTrajectory.check_per_piece == CHECK_DENSITY * verify.PER_PIECE

@@ -295,7 +295,7 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
     """When the CasADi result still exceeds a limit between its collocation points, the 422
     points at gridpoints and says what helps there (more stages, more time), not "smooth the
     path" (the TOPP-RA grid's advice). Provoked in-process: one solve, margins above 1; objective jerk
-    (jerk-limited time is core.jerk's, run by run on a path with corners: below)."""
+    (jerk-limited time is core.jerk's, on a path with corners run by run: the next test)."""
     from core.optimal import rounds
 
     monkeypatch.setattr(rounds, "MAX_ROUNDS", 1)
@@ -307,13 +307,18 @@ def test_limits_not_met_after_a_casadi_solve_suggests_more_stages_or_time(monkey
 
 
 def test_limits_not_met_after_the_jerk_limited_lp_suggests_more_stages_or_looser_jerk(monkeypatch):
-    """The same for core.jerk (a path without corners): no rounds, margins above 1."""
+    """The same for core.jerk (a path without corners, and run by run on one with corners): no rounds,
+    margins above 1."""
     from core.jerk import solve as jerk_solve
 
     monkeypatch.setattr(jerk_solve, "MAX_ROUNDS", 0)
     monkeypatch.setattr(jerk_solve, "MARGINS", {q: 1.05 for q in jerk_solve.MARGINS})
     message = _limits_not_met({**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}})
     assert "more gridpoints" in message and "looser limits.jerk" in message and "smooth" not in message
+    # run by run on a path with corners (a moving start: not the straight runs' S-curves): which run
+    message = _limits_not_met({**KINEMATIC, "limits": {**KINEMATIC["limits"], "jerk": 10.0}, "interpolation": "linear",
+                               "start_path_velocity": 0.1})
+    assert "looser limits.jerk" in message and "run between waypoints 0 and 1" in message
 
 
 def _random_request(rng) -> dict:

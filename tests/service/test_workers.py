@@ -375,6 +375,7 @@ def test_failing_idle_hook_keeps_the_worker(tmp_path: Path) -> None:
         hook = functools.partial(jobs.record_then_fail, str(log))
         async with WorkerPool(size=1, max_queue=0, on_idle=hook, idle_after_s=0.01) as pool:
             (pid,) = await worker_pids(pool)
+            await asyncio.sleep(0.3)  # 30 idle waits' length: the hooks after the start and that job have run
 
             def calls() -> int:
                 return len(log.read_text().split()) if log.exists() else 0
