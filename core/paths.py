@@ -388,10 +388,15 @@ class JointPath:
         if self.interpolation != "linear" or not self.corners.size:
             return np.zeros(0, dtype=int)
         steps = np.diff(self.waypoints, axis=0)
-        unit = steps / np.linalg.norm(steps, axis=1)[:, None]
+        length = np.linalg.norm(steps, axis=1)
+        unit = steps / length[:, None]
         c = self.corners
-        back = np.linalg.norm(unit[c - 1] + unit[c], axis=1) <= LINEAR_CORNER_TOLERANCE
-        on = np.linalg.norm(unit[c - 1] - unit[c], axis=1) <= LINEAR_CORNER_TOLERANCE
+        # a step's direction is known to the rounding of its ends over its length (a waypoint 1e-8 rad
+        # off a line through joints near 3 rad: 1e-9 off by that alone)
+        tolerance = LINEAR_CORNER_TOLERANCE + 8 * np.finfo(float).eps * np.abs(self.waypoints).max() / np.minimum(
+            length[c - 1], length[c])
+        back = np.linalg.norm(unit[c - 1] + unit[c], axis=1) <= tolerance
+        on = np.linalg.norm(unit[c - 1] - unit[c], axis=1) <= tolerance
         return c[back | on]
 
     @property

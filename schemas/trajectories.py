@@ -551,7 +551,7 @@ class TrajectoryResponse(Answer):
         None,
         description="CasADi objectives: the same figures for the TOPP-RA solution stretched to the same duration "
         "(squared_jerk null: its jerk is impulsive; squared_jerk_inside_stages is the part between the impulses); "
-        "absent for s-curve-per-straight-run (no TOPP-RA solve)",
+        "absent for s-curve-per-straight-run and run by run between corners (no TOPP-RA solve of the whole path)",
     )
 
 

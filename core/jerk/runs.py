@@ -15,15 +15,18 @@ far is refused before they run.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 
-from ..errors import BudgetExceeded, OutOfTime
+from ..errors import BudgetExceeded, OutOfTime, ToppError
 from ..limits import Limits
 from ..paths import JointPath
 from ..refusal import raise_limits_not_met
+from ..topp import at_corner
 from ..trajectory import StageJerkTrajectory
+from ..verify import Check
 from .solve import CONVERGED, JerkResult, time_optimal_jerk
 
 ADVICE = "use fewer waypoints, interpolation blended (no stops), a larger limits.jerk, or no limits.jerk"
@@ -46,12 +49,14 @@ def time_optimal_jerk_runs(
     runs' TOPP-RA minimum times summed (``topp`` None: no solution of the whole path), ``iterations``
     and the LP counts the runs' in turn. Raises ``BudgetExceeded`` (at ``waypoints``) when the runs
     still to go would not fit ``budget_s`` at the pace so far, ``OutOfTime`` (at ``waypoints``)
-    when a run runs out of it, and core.refusal's limits-not-met where a run's own dense check
-    still fails (the others are not solved)."""
+    when a run runs out of it, core.refusal's limits-not-met where a run's own dense check still
+    fails (the others are not solved; its times the path's), and a run's other errors as the
+    path's (``core.topp.at_corner``: an end of the run that is a corner says so)."""
     started = time.perf_counter()
     runs = path.runs()
     names = tuple(joint_names) if joint_names is not None else tuple(f"joint{j}" for j in range(path.dof))
     results: list[JerkResult] = []
+    offset = 0.0  # the run's start time in the path's motion
     for k, run in enumerate(runs):
         elapsed = time.perf_counter() - started
         if budget_s is not None:
@@ -71,12 +76,23 @@ def time_optimal_jerk_runs(
             )
         except OutOfTime as exc:
             raise _out_of_time(len(runs), k, time.perf_counter() - started, budget_s) from exc
+        except ToppError as exc:
+            start, end = run.interval
+            raise at_corner(exc, k, len(runs), start, end) from None
         if result.check is not None and not result.check.feasible:
-            raise_limits_not_met(result.check, names, result.grid_size, user_grid=False,
+            raise_limits_not_met(_later(result.check, offset), names, result.grid_size, user_grid=False,
                                  hint=f"use looser limits.jerk, or gridpoints (a CasADi solve on that grid); in the "
                                       f"run between waypoints {_ends(path, k)}")
         results.append(result)
+        offset += result.trajectory.duration
     return _joined(path, results)
+
+
+def _later(report: Check, offset: float) -> Check:
+    """A run's dense check with its times in the path's motion (the run starts ``offset`` s in)."""
+    worst = {q: dataclasses.replace(w, time=w.time + offset) for q, w in report.worst.items()}
+    times = None if report.times is None else report.times + offset
+    return dataclasses.replace(report, worst=worst, times=times)
 
 
 def _ends(path: JointPath, k: int) -> str:
@@ -88,8 +104,8 @@ def _ends(path: JointPath, k: int) -> str:
 def _over_budget(runs: int, done: int, predicted: float, budget_s: float) -> BudgetExceeded:
     return BudgetExceeded(
         f"the jerk-limited minimum time of this path's {runs} runs between corners (a linear path stops at "
-        f"each) is predicted to take {predicted:.3g} s at the pace of its first {done}, over the time budget of "
-        f"{budget_s:.3g} s: {ADVICE}",
+        f"each) is predicted to take {predicted:.3g} s at the pace of the {done} solved first, over its share of "
+        f"the time budget, {budget_s:.3g} s: {ADVICE}, or a larger time budget (TOPP_SOLVE_TIMEOUT_S)",
         field=("waypoints",),
         budget="time",
         predicted_s=predicted,
@@ -101,8 +117,8 @@ def _over_budget(runs: int, done: int, predicted: float, budget_s: float) -> Bud
 
 def _out_of_time(runs: int, done: int, elapsed: float, budget_s: float) -> OutOfTime:
     return OutOfTime(
-        f"the jerk-limited minimum time of this path's {runs} runs between corners ran out of its time budget of "
-        f"{budget_s:.3g} s after {done} of them ({elapsed:.3g} s): {ADVICE}, or a larger time budget "
+        f"the jerk-limited minimum time of this path's {runs} runs between corners ran out of its share of the "
+        f"time budget, {budget_s:.3g} s, after {done} of them ({elapsed:.3g} s): {ADVICE}, or a larger time budget "
         "(TOPP_SOLVE_TIMEOUT_S)",
         field=("waypoints",),
         budget="time",

@@ -45,7 +45,7 @@ from .backend import load_backend
 from .constraints import GridData, UnitPath, max_velocity_curve, path_constraints
 from .grid import bisect, coarsen, pilot_grid, with_knots
 from .passes import reachability_pass, stage_excess
-from .runs import TimeOptimalResult, time_optimal
+from .runs import TimeOptimalResult, at_corner, time_optimal
 
 __all__ = [
     "DEFAULT_TOLERANCE",
@@ -53,6 +53,7 @@ __all__ = [
     "GridData",
     "TimeOptimalResult",
     "UnitPath",
+    "at_corner",
     "bisect",
     "coarsen",
     "load_backend",

@@ -140,35 +140,18 @@ def _time_optimal_corners(
                 )
             )
         except ToppError as exc:
-            # An end of this run that is a corner is a stop the path needs, not a boundary speed
-            # the caller chose: say so, and point at the limits rather than at a path speed.
-            s_err = exc.details.get("s")
-            corner = None
-            if k > 0 and (exc.field == ("start_path_velocity",) or _at(s_err, a)):
-                corner = a
-            elif k < len(runs) - 1 and (exc.field == ("end_path_velocity",) or _at(s_err, b)):
-                corner = b
-            if corner is None:
-                raise
-            boundary = exc.field in (("start_path_velocity",), ("end_path_velocity",))
-            raise type(exc)(
-                f"{exc.message} (there the path has a corner, at s={corner:.6g}, where it must stop: "
-                "its direction of motion changes)",
-                field=("limits",) if boundary else exc.field,
-                corner_s=float(corner),
-                **exc.details,
-            ) from None
+            raise at_corner(exc, k, len(runs), a, b) from None
     timings = [r.trajectory.timing for r in results]
     s = np.concatenate([timings[0].s] + [tm.s[1:] for tm in timings[1:]])
     x = np.concatenate([timings[0].x] + [tm.x[1:] for tm in timings[1:]])
     u = np.concatenate([tm.u_start for tm in timings])
-    at_corner = np.searchsorted(s, corners)
-    s[at_corner], x[at_corner] = corners, 0.0  # exactly the knot, exactly at rest
+    corner_index = np.searchsorted(s, corners)
+    s[corner_index], x[corner_index] = corners, 0.0  # exactly the knot, exactly at rest
     s[0], s[-1] = s0, s1
     s_dot_max = None
     if max_velocity_curve:
         s_dot_max = np.concatenate([results[0].s_dot_max] + [r.s_dot_max[1:] for r in results[1:]])
-        s_dot_max[at_corner] = 0.0
+        s_dot_max[corner_index] = 0.0
     excess = [r.estimated_excess for r in results]
     iterations = [it for r in results for it in r.iterations]
     return TimeOptimalResult(
@@ -189,6 +172,28 @@ def _timing(s: np.ndarray, x: np.ndarray, u: np.ndarray) -> PathTiming:
     except ValueError as exc:
         raise SolverFailed(f"the time-optimal solution cannot be read as a motion: {exc}", field=("gridpoints",),
                            status="unreadable") from None
+
+
+def at_corner(exc: ToppError, k: int, runs: int, a: float, b: float) -> ToppError:
+    """``exc`` of run ``k`` (of ``runs``, over [a, b]) of a path with corners as the path's error: an
+    end of the run that is a corner is a stop the path needs, not a boundary speed the caller chose,
+    so it says so and points at the limits rather than at a path speed. ``exc`` itself otherwise."""
+    s_err = exc.details.get("s")
+    corner = None
+    if k > 0 and (exc.field == ("start_path_velocity",) or _at(s_err, a)):
+        corner = a
+    elif k < runs - 1 and (exc.field == ("end_path_velocity",) or _at(s_err, b)):
+        corner = b
+    if corner is None:
+        return exc
+    boundary = exc.field in (("start_path_velocity",), ("end_path_velocity",))
+    return type(exc)(
+        f"{exc.message} (there the path has a corner, at s={corner:.6g}, where it must stop: "
+        "its direction of motion changes)",
+        field=("limits",) if boundary else exc.field,
+        corner_s=float(corner),
+        **exc.details,
+    )
 
 
 def _at(s: float | None, corner: float) -> bool:

@@ -14,7 +14,7 @@ import pytest
 import ruckig
 
 from core import jerk, pipeline, robots, topp, verify
-from core.errors import BudgetExceeded, OutOfTime
+from core.errors import BudgetExceeded, Infeasible, OutOfTime, SolverFailed
 from core.jerk import runs as jerk_runs
 from core.limits import Limits
 from core.paths import JointPath, chord_length_knots, polyline_deviation
@@ -241,3 +241,53 @@ def test_the_pipelines_check_of_a_stage_jerk_answer_is_as_dense_as_core_jerks_ow
     from core.trajectory import StageJerkTrajectory
 
     assert StageJerkTrajectory.check_per_piece == CHECK_DENSITY * verify.PER_PIECE
+
+
+def test_a_later_runs_errors_speak_of_the_path() -> None:
+    """A run's refusal as the path's: a torque limit too small to stop at a corner says it is a
+    corner (as TOPP-RA's does), and a run's failed check gives its time in the path's motion."""
+    robot = robots.load_builtin("ur5")
+    q = np.array([[0.0, -1.57, 0.0, 0.0, 0.0, 0.0], [0.1, -0.3, 0.0, 0.1, 0.0, 0.0],  # the corner: arm out
+                  [0.2, -1.57, 0.0, 0.2, 0.0, 0.1]])
+    path = JointPath(q, chord_length_knots(q), "linear")
+    limits = Limits.for_robot(robot, 6, robot.joint_names, acceleration=3.0, jerk=50.0,
+                              torque=(0.25 * robot.effort_limit).tolist())
+    with pytest.raises(Infeasible) as jerk_limited:
+        jerk.time_optimal_jerk_runs(path, limits, robot, joint_names=robot.joint_names, start_path_velocity=0.0)
+    with pytest.raises(Infeasible) as jerk_free:
+        topp.time_optimal(path, dataclasses.replace(limits, jerk=None), robot, joint_names=robot.joint_names)
+    assert "corner" in str(jerk_limited.value) and "corner" in str(jerk_free.value)
+    assert jerk_limited.value.details.get("corner_s") == jerk_free.value.details.get("corner_s")
+
+
+def test_a_later_runs_failed_check_is_timed_in_the_path(monkeypatch) -> None:
+    q = np.array([[0.0, 0.0], [1.0, 0.5], [1.5, -0.5], [1.0, -1.0]])
+    limits = Limits.create(2, velocity=1.0, acceleration=2.0, jerk=10.0)
+    path = JointPath(q, chord_length_knots(q), "linear")
+    solve_run, calls = jerk_runs.time_optimal_jerk, []
+
+    def failing_second_run(*args, **kwargs):  # the second run's own check reads 1.5 x its jerk limit
+        result = solve_run(*args, **kwargs)
+        calls.append(result.trajectory.duration)
+        if len(calls) == 2:
+            worst = dataclasses.replace(result.check.worst["jerk"], ratio=1.5, time=0.1)
+            result.check = dataclasses.replace(result.check, feasible=False,
+                                               worst={**result.check.worst, "jerk": worst})
+        return result
+
+    monkeypatch.setattr(jerk_runs, "time_optimal_jerk", failing_second_run)
+    with pytest.raises(SolverFailed) as info:
+        jerk.time_optimal_jerk_runs(path, limits, start_path_velocity=0.05)
+    assert len(calls) == 2  # the third run is not solved
+    assert info.value.details["time"] == pytest.approx(calls[0] + 0.1)
+    assert "run between waypoints 1 and 2" in str(info.value)
+
+
+def test_a_waypoint_off_a_line_by_rounding_is_an_inline_corner() -> None:
+    """A repeat 1e-8 rad off (kept: repeats are dropped within 1e-9) on a line through joints near
+    3 rad turns the path by rounding only: a corner of the model, not a turn."""
+    a, b = np.full(6, 3.0), np.full(6, 3.0) + np.linspace(0.1, 0.6, 6)
+    mid = (a + b) / 2
+    q = np.array([a, mid, mid + 1e-8 * (b - a) / np.linalg.norm(b - a), b])
+    path = JointPath(q, chord_length_knots(q), "linear")
+    assert set(path.inline_corners) == set(path.corners)
