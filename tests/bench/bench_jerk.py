@@ -8,7 +8,8 @@ Run from the repository root:
 
 Seeded planner-like Panda polylines (tests/planner_paths.py, seed 0) through ``interpolation``
 (default ``blended``, path tolerance 0.01 rad; ``cubic`` for the not-a-knot spline through the
-waypoints), the model's velocity limits and 3 rad/s^2 on every joint, from rest to rest. For each
+waypoints; ``linear``: straight segments that stop at every corner, solved exactly by one S-curve
+per run, core.jerk.straight, its LPs "-"), the model's velocity limits and 3 rad/s^2 on every joint, from rest to rest. For each
 path, the body without ``limits.jerk`` (TOPP-RA) and with each jerk limit (rad/s^3, every joint)
 is POSTed to /v1/trajectories of a ``topp-service serve`` child process with one worker
 (tests/bench/served.py; ``Accept-Encoding: identity``, the answer's JSON decoded by httpx), the
@@ -237,13 +238,19 @@ def table(call, args, budget: Budget) -> int:
             over = f" (over the service's {BUDGET_S:g} s)" if ms > 1e3 * BUDGET_S else ""
             print(f"| {k} | {pieces} | {jerk:g} | {base_ms:.0f} | {ms:.0f}{over} | "
                   f"**{ratios[-1]:.1f}** | {in_worker}{base['duration']:.4f} | {ans['duration']:.4f} | "
-                  f"{s['estimated_excess']:.2g} | {s['converged']} | {s['gridpoints'] - 1} | {s['nlp_iterations']} | "
+                  f"{_estimate(s['estimated_excess'])} | {s['converged']} | {s['gridpoints'] - 1} | "
+                  f"{s.get('nlp_iterations', '-')} | "
                   f"{ans['check']['feasible']} ({ans['check']['max_ratio']['jerk']:.4f}) |", flush=True)
     if ratios:
         worker = (f"; in the worker: median {statistics.median(worker_ratios):.1f}, largest "
                   f"{max(worker_ratios):.1f}") if over_http else ""
         print(f"\nRatio to TOPP-RA: median {statistics.median(ratios):.1f}, largest {max(ratios):.1f}{worker}.")
     return 0
+
+
+def _estimate(value: float | None) -> str:
+    """solver.estimated_excess, null where none was made (an inline corner of a linear path)."""
+    return "-" if value is None else f"{value:.2g}"
 
 
 if __name__ == "__main__":
