@@ -9,10 +9,10 @@ Run from the repository root:
 Seeded planner-like Panda polylines (tests/planner_paths.py, seed 0) through ``interpolation``
 (default ``blended``, path tolerance 0.01 rad; ``cubic`` for the not-a-knot spline through the
 waypoints; ``linear``: straight segments that stop at every corner, solved exactly by one S-curve
-per run, core.jerk.straight, its LPs "-"), the model's velocity limits and 3 rad/s^2 on every joint, from rest to rest. For each
-path, the body without ``limits.jerk`` (TOPP-RA) and with each jerk limit (rad/s^3, every joint)
-is POSTed to /v1/trajectories of a ``topp-service serve`` child process with one worker
-(tests/bench/served.py; ``Accept-Encoding: identity``, the answer's JSON decoded by httpx), the
+per run, core.jerk.straight, its LPs "-"), the model's velocity limits and 3 rad/s^2 on every
+joint, from rest to rest. For each path, the body without ``limits.jerk`` (TOPP-RA) and with each
+jerk limit (rad/s^3, every joint) is POSTed to /v1/trajectories of a ``topp-service serve`` child
+process with one worker (tests/bench/served.py; ``Accept-Encoding: identity``, the answer's JSON decoded by httpx), the
 round trip the issue's target is about; the worker's own time of each (its ``Server-Timing``
 ``worker`` entry: convert, solve, dense check, samples, JSON) gives the ratio without the HTTP
 hop, whose fixed ~6-10 ms is a fifth of TOPP-RA's time on 20 waypoints. ``--in-process``: each
