@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import Infeasible, InvalidInput
+from ..jerk.straight import time_optimal_straight
 from ..limits import Limits
 from ..paths import JointPath
 from ..profiles.single import minimum_durations
@@ -214,8 +215,10 @@ def rest_to_rest_time(path: JointPath, limits: Limits) -> RestToRest:
     (speed and acceleration 0) that keeps the joint jerk limits and the velocity and acceleration
     limits: over the path's runs (between corners), the sum of the largest over the joints of the
     rest-to-rest S-curve time of the joint's net displacement in the run (the least time of any
-    one-joint motion between those rests, ``core.profiles.single.minimum_durations``).
-    ``limits.jerk`` must be set."""
+    one-joint motion between those rests, ``core.profiles.single.minimum_durations``); on a linear
+    path, whose runs are straight, the least time itself: the path's S-curve of each run
+    (``core.jerk.straight``; with the joints' bounds coupled it can only be longer). The joint is
+    the largest one-joint term's. ``limits.jerk`` must be set."""
     total, worst = 0.0, (0.0, 0, 0.0)
     for run in path.runs():
         d = np.abs(run.waypoints[-1] - run.waypoints[0])
@@ -223,6 +226,8 @@ def rest_to_rest_time(path: JointPath, limits: Limits) -> RestToRest:
         j = int(np.argmax(times))
         total += float(times[j])
         worst = max(worst, (float(times[j]), j, float(d[j])))
+    if path.interpolation == "linear":
+        total = max(total, float(time_optimal_straight(path, limits).run_durations.sum()))
     return RestToRest(total, worst[1], worst[2])
 
 
@@ -238,9 +243,12 @@ def _check_jerk_time(T: float, given: bool, t_min: float, path: JointPath, limit
     runs = len(path.runs())
     where = f" over its {runs} runs between corners" if runs > 1 else ""
     duration, factor = _round_up(least, 6), _round_up(least / t_min, 4)
+    why = ("each straight run from rest to rest under the path's velocity, acceleration and jerk limits"
+           if path.interpolation == "linear" else
+           f"{joint_names[j]} moves {moved:.4g} from rest to rest with |jerk| <= {limits.jerk[j]:g}")
     raise Infeasible(
         f"the total time {T:.6g} s is below {least:.6g} s, the least in which the motion can keep the jerk "
-        f"limits{where} ({joint_names[j]} moves {moved:.4g} from rest to rest with |jerk| <= {limits.jerk[j]:g}); "
+        f"limits{where} ({why}); "
         f"the jerk-limited minimum time (objective time with limits.jerk) is at least that: give duration >= "
         f"{duration:.6g} or time_factor >= {factor:.4g}",
         field=("duration",) if given else ("time_factor",),

@@ -23,7 +23,7 @@ from core.optimal import accuracy, build, cost, rounds, segments, solve
 from core.optimal.figures import figures
 from core.optimal.layout import Variables
 from core.paths import JointPath
-from core.profiles.single import scurve_minimum
+from core.profiles.single import minimum_durations, scurve_minimum
 from core.robots import from_urdf, load_builtin
 from core.trajectory import JerkTimedTrajectory
 
@@ -843,12 +843,29 @@ def test_a_total_time_below_the_jerk_limits_rest_to_rest_bound_is_refused_at_onc
     assert res.trajectory.duration == pytest.approx(2.5) and verify.check(res.trajectory, limits, robot).feasible
 
 
+def test_on_a_straight_run_the_bound_couples_the_joints():
+    """On a line the joints' limits bind together: joint a's jerk (alone: 1.474 s over its 1 rad)
+    and joint b's speed (alone: 1.0 s) give the path S-curve 1.632 s. A duration of 1.55 s is above
+    either joint's own bound and still refused, before any NLP is built."""
+    path = JointPath(np.array([[0.0, 0.0], [1.0, 1.0]]), interpolation="linear")
+    limits = Limits.create(2, velocity=[100.0, 1.0], acceleration=[100.0, 100.0], jerk=[10.0, 1e6])
+    alone = minimum_durations("s-curve", np.array([1.0, 1.0]), limits)
+    least, _, _ = optimal.rest_to_rest_time(path, limits)
+    assert alone.max() == pytest.approx((32 / 10.0) ** (1 / 3)) and least == pytest.approx(1.0 + 2 * np.sqrt(0.1))
+    build.clear_cache()
+    with pytest.raises(Infeasible) as err:
+        optimal.optimise(path, limits, None, "jerk", duration=1.55, budget_s=10.0)
+    assert err.value.field == ("duration",) and err.value.details["least_duration"] == pytest.approx(least)
+    assert build.built() == 0
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_rest_to_rest_bound_is_below_the_jerk_limited_minimum_time(seed):
     """rest_to_rest_time is a lower bound: the service's own jerk-limited minimum time (objective
     time with limits.jerk) on random 4-waypoint paths is never below it, on a cubic through them
-    (core.jerk's sequential LP, a solver independent of the bound) and on the polyline (linear, 2
-    corners where the motion stops: core.optimal's CasADi formulation)."""
+    (core.jerk's sequential LP, a solver independent of the bound); on the polyline (linear, 2
+    corners where the motion stops) the bound is that time, the straight runs' S-curves, and
+    core.optimal's CasADi formulation (given gridpoints) is not below it either."""
     rng = np.random.default_rng(seed)
     waypoints = np.cumsum(rng.uniform(-0.6, 0.6, (4, 3)), axis=0)
     limits = Limits.create(3, velocity=[1.0, 1.5, 2.0], acceleration=[3.0, 2.0, 4.0], jerk=[20.0, 10.0, 15.0])
@@ -858,6 +875,10 @@ def test_the_rest_to_rest_bound_is_below_the_jerk_limited_minimum_time(seed):
         T = pipeline.solve(pipeline.TrajectoryProblem(path, limits, ("a", "b", "c"))).trajectory.duration
         assert least <= T * (1 + 1e-9), (interpolation, least, T)
         assert least >= 0.3 * T  # and not vacuous
+        if interpolation == "linear":
+            assert least == pytest.approx(T, rel=1e-9)
+            casadi = pipeline.solve(pipeline.TrajectoryProblem(path, limits, ("a", "b", "c"), gridpoints=41))
+            assert casadi.solver.method.startswith("casadi") and least <= casadi.trajectory.duration * (1 + 1e-9)
 
 
 def test_the_dense_check_of_a_casadi_answer_reads_its_peaks():
