@@ -78,7 +78,10 @@ def time_optimal_jerk_runs(
             raise _out_of_time(len(runs), k, time.perf_counter() - started, budget_s) from exc
         except ToppError as exc:
             start, end = run.interval
-            raise at_corner(exc, k, len(runs), start, end) from None
+            error = at_corner(exc, k, len(runs), start, end)
+            if error is exc:
+                raise
+            raise error from None
         if result.check is not None and not result.check.feasible:
             raise_limits_not_met(_later(result.check, offset), names, result.grid_size, user_grid=False,
                                  hint=f"use looser limits.jerk, or gridpoints (a CasADi solve on that grid); in the "

@@ -236,29 +236,38 @@ def _check_jerk_time(T: float, given: bool, t_min: float, path: JointPath, limit
     below ``rest_to_rest_time``: no motion keeps the jerk limits in it, and IPOPT took the whole
     budget to stop (a 3-waypoint Panda path, jerk 5 rad/s^3, the default 1.5 x the 0.19 s minimum
     time without jerk limits: 447 iterations, a 504; its jerk-limited minimum time is 1.51 s). The
-    suggested values are rounded up, so that following them is not refused again."""
+    suggested values are rounded up, so that following them is not refused again; on a linear
+    path, where the bound is the least time itself, NEAR_LEAST above it."""
     least, j, moved = rest_to_rest_time(path, limits)
     if T >= least:
         return
     runs = len(path.runs())
     where = f" over its {runs} runs between corners" if runs > 1 else ""
-    duration, factor = _round_up(least, 6), _round_up(least / t_min, 4)
+    linear = path.interpolation == "linear"
+    advised = least * (1.0 + NEAR_LEAST) if linear else least
+    duration, factor = _round_up(advised, 6), _round_up(advised / t_min, 4)
     why = ("each straight run from rest to rest under the path's velocity, acceleration and jerk limits"
-           if path.interpolation == "linear" else
-           f"{joint_names[j]} moves {moved:.4g} from rest to rest with |jerk| <= {limits.jerk[j]:g}")
+           if linear else f"{joint_names[j]} moves {moved:.4g} from rest to rest with |jerk| <= {limits.jerk[j]:g}")
+    near = f" ({100 * NEAR_LEAST:g}% over it: the solver keeps a margin from the limits)" if linear else ""
     raise Infeasible(
         f"the total time {T:.6g} s is below {least:.6g} s, the least in which the motion can keep the jerk "
         f"limits{where} ({why}); "
         f"the jerk-limited minimum time (objective time with limits.jerk) is at least that: give duration >= "
-        f"{duration:.6g} or time_factor >= {factor:.4g}",
+        f"{duration:.6g} or time_factor >= {factor:.4g}{near}",
         field=("duration",) if given else ("time_factor",),
         limit="jerk",
-        joint=joint_names[j],
+        joint=None if linear else joint_names[j],  # on a line the joints' limits bind together
         duration=T,
         least_duration=least,
         minimum_time=t_min,
         least_time_factor=least / t_min,
     )
+
+
+# Above the straight runs' least time, the advice's margin: the CasADi model holds its limits at
+# core.optimal.rounds.MARGINS (0.995-0.999), and at that time itself, or 0.5% over it, IPOPT found
+# three linear paths infeasible; 1% over, all three solved (a reviewer, 2026-12-25).
+NEAR_LEAST = 0.01
 
 
 def _round_up(x: float, digits: int) -> float:

@@ -140,7 +140,10 @@ def _time_optimal_corners(
                 )
             )
         except ToppError as exc:
-            raise at_corner(exc, k, len(runs), a, b) from None
+            error = at_corner(exc, k, len(runs), a, b)
+            if error is exc:
+                raise
+            raise error from None
     timings = [r.trajectory.timing for r in results]
     s = np.concatenate([timings[0].s] + [tm.s[1:] for tm in timings[1:]])
     x = np.concatenate([timings[0].x] + [tm.x[1:] for tm in timings[1:]])

@@ -856,7 +856,12 @@ def test_on_a_straight_run_the_bound_couples_the_joints():
     with pytest.raises(Infeasible) as err:
         optimal.optimise(path, limits, None, "jerk", duration=1.55, budget_s=10.0)
     assert err.value.field == ("duration",) and err.value.details["least_duration"] == pytest.approx(least)
+    assert err.value.details["joint"] is None  # both joints set it
     assert build.built() == 0
+    advised = float(re.search(r"duration >= ([0-9.e+-]+)", str(err.value))[1])
+    assert advised >= least * (1 + optimal.objectives.NEAR_LEAST)
+    res = optimal.optimise(path, limits, None, "jerk", duration=advised, budget_s=10.0)  # followed, it solves
+    assert verify.check(res.trajectory, limits).feasible
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
