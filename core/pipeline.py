@@ -308,8 +308,9 @@ def _check_path_tolerance(deviation: PathDeviation, tolerance: float, interpolat
 
 def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
     """Objective "time": TOPP-RA on the adaptive grid; with jerk limits, sequential LP (core.jerk),
-    or on a path with corners one S-curve per straight run (kinematic limits; core.jerk.straight),
-    else CasADi (core.optimal)."""
+    on a path with corners run by run: one S-curve per straight run under kinematic limits
+    (core.jerk.straight), else core.jerk on each (core.jerk.runs); CasADi (core.optimal) with a
+    caller's gridpoints or on a task-space path with corners."""
     # A duration or weights sent with "time" would be silently dropped: the caller meant another
     # objective. time_factor is let through unused (DESIGN.md's example sends it with "time").
     for name in ("duration", "weights"):

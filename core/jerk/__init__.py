@@ -5,7 +5,8 @@ Given a ``JointPath`` without corners, ``Limits`` with ``jerk`` (and any of velo
 torque with a ``RobotModel``, frame speeds) and boundary path speeds, ``time_optimal_jerk`` returns
 a ``JerkResult``: a ``StageJerkTrajectory`` (core.trajectory) checked densely by ``core.verify``, TOPP-RA's
 minimum time, the solves it took and ``estimated_excess``, the estimated relative excess of its
-duration over the optimum.
+duration over the optimum. A path with corners is solved run by run between them:
+``time_optimal_jerk_runs``, or exactly, under kinematic limits on a linear path, ``straight``.
 
 Modules, one concept each:
 
