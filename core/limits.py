@@ -253,6 +253,21 @@ class Limits:
                                                   scale * getattr(frame_speed, k) for k in ("linear", "angular")})
         return replace(self, cartesian=frame_speed)
 
+    def along_line(self, slope: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The path's own velocity, acceleration and jerk limits on straight lines whose joints move
+        ``slope`` (..., n) = |q'_j| per unit of s: there joint j's rates are q'_j times the path's,
+        so each is min_j limit_j / |q'_j| over the moving joints; arrays of shape (...), inf where
+        none binds (the quantity is not limited, or no joint moves)."""
+        slope = np.asarray(slope, float)
+        bounds = []
+        for limit in (self.velocity, self.acceleration, self.jerk):
+            if limit is None:
+                bounds.append(np.full(slope.shape[:-1], np.inf))
+                continue
+            with np.errstate(divide="ignore"):
+                bounds.append(np.min(np.where(slope > 0, np.asarray(limit, float) / slope, np.inf), axis=-1))
+        return bounds[0], bounds[1], bounds[2]
+
     def limited(self) -> dict[str, np.ndarray]:
         """The limited rate quantities (velocity, acceleration, jerk, torque) and their arrays."""
         return {

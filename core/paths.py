@@ -378,6 +378,14 @@ class JointPath:
         return polyline_deviation(self.waypoints, q)
 
     @property
+    def run_slopes(self) -> np.ndarray:
+        """|q'_j| (R, n) on each run between corners of a linear path (R = corners + 1), the largest over
+        its pieces: how far each joint moves per unit of s (on a run the pieces' slopes agree to
+        LINEAR_CORNER_TOLERANCE)."""
+        pieces = np.abs(np.diff(self.waypoints, axis=0) / np.diff(self.knots)[:, None])
+        return np.maximum.reduceat(pieces, np.concatenate(([0], self.corners)), axis=0)
+
+    @property
     def inline_corners(self) -> np.ndarray:
         """The corners (indices, (R,)) of a linear path that do not turn it off its line: a reversal
         (straight back), where the joints may turn decelerating through it, or collinear waypoints

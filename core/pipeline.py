@@ -356,12 +356,13 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
         Grid(timing.s, timing.s_dot, timing.u_start, time=timing.t, s_dot_max=result.s_dot_max,
              s_ddot_end=timing.u_end),
         SolverReport(
-            method=f"toppra-{result.scheme}",
+            method=result.method,
             gridpoints=result.grid_size,
             estimated_excess=None if np.isnan(result.estimated_excess) else result.estimated_excess,
             converged=result.converged,
             iterations=[tuple(it) for it in result.iterations],
             tolerance=tolerance,
+            status="exact" if result.scheme == topp.straight.SCHEME else None,
         ),
     )
 

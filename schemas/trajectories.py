@@ -402,8 +402,10 @@ class CheckReport(Answer):
 class SolverReport(Answer):
     method: str = Field(
         description="toppra-trapezoidal (objective time; toppra-interpolation where a run needed toppra's "
-        "Interpolation scheme), scp-lp-path-parameter-constant-jerk (time with "
-        "limits.jerk on a path without corners, or run by run between the corners of one without gridpoints), "
+        "Interpolation scheme), trapezoid-per-straight-run (objective time on a linear path under velocity and "
+        "acceleration limits only, no gridpoints: each straight run's optimum in closed form), "
+        "scp-lp-path-parameter-constant-jerk (time with limits.jerk on a path without corners, or run by run "
+        "between the corners of one without gridpoints), "
         "s-curve-per-straight-run (time with limits.jerk on a linear path "
         "with corners, velocity, acceleration and jerk limits only, at rest at both ends, no gridpoints: the "
         "optimum in closed form, but see estimated_excess) or casadi-ipopt-piecewise-constant-path-jerk (the others)"
@@ -422,6 +424,7 @@ class SolverReport(Answer):
         "from the fine and coarse grids' solves (order 1: |T_c - T_f| / (N_f / N_c - 1) / T_f; after a refinement "
         "from the last three grids, at least the sum of the drops to come where they fall more slowly) plus what "
         "the margin rounds or a slowing cost; null when out of time on the fine grid (the coarse grid's answer). "
+        "trapezoid-per-straight-run: 0 (each run's closed-form optimum). "
         "s-curve-per-straight-run: 0 (each run's closed-form optimum), null at an inline corner (straight back, "
         "or collinear waypoints whose knots change the path speed: the optimum of the motions that stop there "
         "with zero acceleration, not the optimum). Run by run between corners: the runs' estimates weighted by "
@@ -438,7 +441,8 @@ class SolverReport(Answer):
     iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve; run by run "
                                                 "between corners: each run's solves in turn, with the run's duration")
     status: str | None = Field(None, description="CasADi objectives: IPOPT return status; jerk-limited time by "
-                               "core.jerk: converged or not-converged; s-curve-per-straight-run: exact, or "
+                               "core.jerk: converged or not-converged; trapezoid-per-straight-run: exact; "
+                               "s-curve-per-straight-run: exact, or "
                                "stops-at-inline-corners (see estimated_excess); the latter also for core.jerk "
                                "run by run")
     nlp_iterations: int | None = Field(None, description="CasADi objectives: IPOPT iterations")

@@ -48,26 +48,15 @@ def applies(path: JointPath, limits: Limits, start_path_velocity: float, end_pat
             and start_path_velocity == 0.0 and end_path_velocity == 0.0)
 
 
-def _path_bound(limit: np.ndarray | None, slopes: np.ndarray) -> float | None:
-    """The path's bound min_j limit_j / |q'_j| over the moving joints; None where none binds."""
-    if limit is None:
-        return None
-    moving = slopes > 0
-    bound = float(np.min(np.asarray(limit, float)[moving] / slopes[moving])) if moving.any() else np.inf
-    return bound if np.isfinite(bound) else None
-
-
 def time_optimal_straight(path: JointPath, limits: Limits) -> StraightRuns:
     """The jerk-limited minimum time along ``path`` stopping at rest at every corner (``applies`` must
     hold): the optimum unless the path has inline corners (``StraightRuns.exact``)."""
     t, s, s_dot, s_ddot, s_dddot = [0.0], [float(path.knots[0])], [0.0], [0.0], []
     durations, jerk_free = [], []
-    for run in path.runs():
+    bounds = limits.along_line(path.run_slopes)
+    for k, run in enumerate(path.runs()):
         start, end = run.interval
-        # Within a run the slopes agree to LINEAR_CORNER_TOLERANCE; the largest of each joint bounds it.
-        slopes = np.abs(np.diff(run.waypoints, axis=0) / np.diff(run.knots)[:, None]).max(axis=0)
-        jerk = _path_bound(limits.jerk, slopes)
-        accel, speed = _path_bound(limits.acceleration, slopes), _path_bound(limits.velocity, slopes)
+        speed, accel, jerk = (float(b[k]) if np.isfinite(b[k]) else None for b in bounds)
         length = end - start
         duration = scurve_minimum(length, jerk, accel, speed)
         phases = scurve_phases(length, duration, jerk, accel)

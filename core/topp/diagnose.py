@@ -21,11 +21,12 @@ from .constraints import GridData, UnitPath
 
 def check_position_range(path: JointPath, limits: Limits, names: tuple[str, ...], samples: int = 2000) -> None:
     """Raise ``Infeasible`` if q(s) leaves [position_lower, position_upper] at one of ``samples``
-    uniform path positions (nothing to check unless both bounds are given)."""
+    uniform path positions or a waypoint (where a linear path has its extremes; nothing to check
+    unless both bounds are given)."""
     lo, hi = limits.position_lower, limits.position_upper
     if lo is None or hi is None:
         return
-    s = np.linspace(*path.interval, samples)
+    s = np.union1d(np.linspace(*path.interval, samples), path.knots)
     q = path(s)
     tol = 1e-9
     for bound, side in ((lo, "below"), (hi, "above")):

@@ -18,6 +18,7 @@ from ..errors import InvalidInput, SolverFailed, ToppError
 from ..limits import Limits
 from ..paths import JointPath, chord_length_knots
 from ..trajectory import PathTiming, PathTrajectory
+from . import straight
 from .adaptive import DEFAULT_TOLERANCE, MAX_REPAIRS, MAX_STAGES, PILOT_STAGES, adaptive, repair_stages
 from .constraints import X_CAP, GridData
 from .constraints import max_velocity_curve as max_velocity_curve_of
@@ -41,12 +42,18 @@ class TimeOptimalResult:
     # that the point's limits admit with some path acceleration; 0 at corners, where the path stops.
     s_dot_max: np.ndarray | None = None
     # The discretisation of the final solves: "trapezoidal" (linear path acceleration per stage,
-    # core.topp.stagewise), or "interpolation" (toppra's, constant per stage) where a run needed it.
+    # core.topp.stagewise), or "interpolation" (toppra's, constant per stage) where a run needed it;
+    # straight.SCHEME where every run is a straight one's closed form (no grid solved).
     scheme: str = "trapezoidal"
 
     @property
     def grid_size(self) -> int:
         return len(self.trajectory.timing.s)
+
+    @property
+    def method(self) -> str:
+        """What solved it: core.topp.straight's trapezoids, or TOPP-RA in its scheme."""
+        return straight.METHOD if self.scheme == straight.SCHEME else f"toppra-{self.scheme}"
 
 
 def time_optimal(
@@ -61,6 +68,7 @@ def time_optimal(
     max_stages: int = MAX_STAGES,
     joint_names: tuple[str, ...] | None = None,
     max_velocity_curve: bool = False,
+    closed_form: bool = True,
 ) -> TimeOptimalResult:
     """The minimum-time trajectory along ``path``; see core.topp.
 
@@ -71,6 +79,9 @@ def time_optimal(
     the minimum time, and ``converged`` says whether the estimate confirmed it. Raises ``Infeasible`` when no trajectory
     satisfies the limits, with the limit, joint and path position where it fails.
     ``max_velocity_curve``: also compute ``TimeOptimalResult.s_dot_max`` on the final grid.
+    ``closed_form``: a straight run under velocity and acceleration limits without ``gridpoints`` is
+    its exact trapezoid (core.topp.straight: ``estimated_excess`` 0, no grid solved); False solves
+    it with TOPP-RA like any other.
 
     A path with corners (``path.corner_knots``, where q' jumps) stops at each of them: the
     corner-free runs are solved one after the other, each from rest at its starting corner to rest
@@ -81,6 +92,17 @@ def time_optimal(
     """
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise InvalidInput(f"tolerance must be a finite number > 0, got {tolerance:g}", field=("tolerance",))
+    if closed_form and gridpoints is None and straight.applies(path, limits):
+        data = _checked(path, limits, robot, start_path_velocity, end_path_velocity, joint_names)[0]
+        timing = straight.trapezoids(path, limits, start_path_velocity, end_path_velocity)
+        if timing is not None:  # else out of reach: TOPP-RA's diagnosis of the run says why
+            s_dot_max = None
+            if max_velocity_curve:
+                data.at((timing.s - path.interval[0]) / path.length)
+                s_dot_max = path.length * np.sqrt(max_velocity_curve_of(data))
+                s_dot_max[np.isin(timing.s, path.corner_knots)] = 0.0  # the path stops there
+            return TimeOptimalResult(PathTrajectory(path, timing), [(timing.s.size, timing.duration)], 0.0, True,
+                                     s_dot_max, straight.SCHEME)
     if path.corners.size:
         return _time_optimal_corners(
             path, limits, robot, start_path_velocity, end_path_velocity, gridpoints, tolerance, max_stages, joint_names,
@@ -163,8 +185,15 @@ def _time_optimal_corners(
         float("nan") if np.isnan(excess).any() else float(max(excess)),
         all(r.converged for r in results),
         s_dot_max,
-        "trapezoidal" if all(r.scheme == "trapezoidal" for r in results) else "interpolation",
+        _joined_scheme([r.scheme for r in results]),
     )
+
+
+def _joined_scheme(schemes: list[str]) -> str:
+    """The scheme of runs solved in ``schemes``: theirs where they agree, else the least exact."""
+    if len(set(schemes)) == 1:
+        return schemes[0]
+    return "interpolation" if "interpolation" in schemes else "trapezoidal"
 
 
 def _timing(s: np.ndarray, x: np.ndarray, u: np.ndarray) -> PathTiming:
@@ -220,6 +249,47 @@ def _time_optimal_smooth(
 ) -> TimeOptimalResult:
     """``time_optimal`` of a path without corners. ``end_other``: q', q'' (user s units) of the
     next run at this run's end, where it stops at a corner (see ``path_constraints``)."""
+    data, x_start, x_end = _checked(path, limits, robot, start_path_velocity, end_path_velocity, joint_names,
+                                    end_other)
+    L = path.length
+    solver = GridSolver(data, x_start, x_end, start_path_velocity, end_path_velocity)
+    fixed = grid_from_request(path, gridpoints)
+    knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points
+    if fixed is not None:
+        # The caller's grid gets the knots too: a stage across a knot, where a blend's third
+        # derivative steps (3e4 on a planner path), peaked 1.3% over between the repair check's
+        # points (30 points on a blended planner path were a 422 after 401 of repair). The caller's
+        # points are kept but for those a rounding away from a knot (uniform knots and gridpoints
+        # 10 K + 1), which left a stage of 1 ulp, where du/ds was 2e16 and the joint jerk 8e14.
+        fixed = with_knots(fixed, knots, closeness=KNOT_ROUNDING)
+        # The caller's grid is a minimum: its stages that break a limit inside are split like the
+        # automatic grid's, with room to split each of its stages once more than the stage budget.
+        # A coarse grid (4 points on 50 waypoints) needs as many rounds as bisections to the room.
+        room = max(max_stages, 2 * (fixed.size - 1))
+        rounds = MAX_REPAIRS + int(np.ceil(np.log2(room / (fixed.size - 1))))
+        sigma, x, u = repair_stages(solver, fixed, *solver.solve(fixed), room, rounds)
+        excess, converged, scheme = float("nan"), False, solver.scheme
+    else:
+        sigma, x, u, excess, converged, scheme = adaptive(solver, tolerance, max_stages, knots)
+
+    if converged and x.max() >= 0.5 * data.x_cap:
+        converged = False  # the solver's speed cap, not a limit, decides part of the motion
+    timing = _timing(path.interval[0] + L * sigma, x * L**2, u * L)
+    iterations = solver.iterations
+    logger.debug("time_optimal: grids and durations %s", iterations)
+    s_dot_max = None
+    if max_velocity_curve:
+        data.at(sigma)  # the last solve may have been on another grid
+        s_dot_max = L * np.sqrt(max_velocity_curve_of(data))
+    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged, s_dot_max, scheme)
+
+
+def _checked(path: JointPath, limits: Limits, robot, start_path_velocity: float, end_path_velocity: float,
+             joint_names: tuple[str, ...] | None, end_other=None) -> tuple[GridData, float, float]:
+    """The request's checks before any solve (typed errors naming the field): limits for the path's
+    joints, a robot for torque limits, finite representable boundary speeds within the velocity
+    limits, the path within the position limits. Returns the path's ``GridData`` and the squared
+    boundary speeds in sigma units."""
     if limits.torque is not None and robot is None:
         raise InvalidInput("torque limits need a robot model", field=("limits", "torque"))
     if limits.velocity is None and limits.acceleration is None and limits.torque is None:
@@ -253,34 +323,4 @@ def _time_optimal_smooth(
     check_position_range(path, limits, joint_names)
     data = GridData(path, limits, robot, joint_names, end_other)
     check_boundary_speeds(data, x_start, x_end, start_path_velocity, end_path_velocity)
-
-    solver = GridSolver(data, x_start, x_end, start_path_velocity, end_path_velocity)
-    fixed = grid_from_request(path, gridpoints)
-    knots = (path.breaks - path.breaks[0]) / L  # where the pieces join: grid points
-    if fixed is not None:
-        # The caller's grid gets the knots too: a stage across a knot, where a blend's third
-        # derivative steps (3e4 on a planner path), peaked 1.3% over between the repair check's
-        # points (30 points on a blended planner path were a 422 after 401 of repair). The caller's
-        # points are kept but for those a rounding away from a knot (uniform knots and gridpoints
-        # 10 K + 1), which left a stage of 1 ulp, where du/ds was 2e16 and the joint jerk 8e14.
-        fixed = with_knots(fixed, knots, closeness=KNOT_ROUNDING)
-        # The caller's grid is a minimum: its stages that break a limit inside are split like the
-        # automatic grid's, with room to split each of its stages once more than the stage budget.
-        # A coarse grid (4 points on 50 waypoints) needs as many rounds as bisections to the room.
-        room = max(max_stages, 2 * (fixed.size - 1))
-        rounds = MAX_REPAIRS + int(np.ceil(np.log2(room / (fixed.size - 1))))
-        sigma, x, u = repair_stages(solver, fixed, *solver.solve(fixed), room, rounds)
-        excess, converged, scheme = float("nan"), False, solver.scheme
-    else:
-        sigma, x, u, excess, converged, scheme = adaptive(solver, tolerance, max_stages, knots)
-
-    if converged and x.max() >= 0.5 * data.x_cap:
-        converged = False  # the solver's speed cap, not a limit, decides part of the motion
-    timing = _timing(path.interval[0] + L * sigma, x * L**2, u * L)
-    iterations = solver.iterations
-    logger.debug("time_optimal: grids and durations %s", iterations)
-    s_dot_max = None
-    if max_velocity_curve:
-        data.at(sigma)  # the last solve may have been on another grid
-        s_dot_max = L * np.sqrt(max_velocity_curve_of(data))
-    return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged, s_dot_max, scheme)
+    return data, x_start, x_end

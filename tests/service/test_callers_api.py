@@ -253,3 +253,33 @@ def test_a_value_just_past_a_limit_is_not_taken_for_degrees(client):
     detail = problem(post(client, {"robot": "ur5", "waypoints": waypoints, "limits": {"acceleration": 3.0}}),
                      "/waypoints")["detail"]
     assert "degrees" not in detail
+
+
+def test_a_linear_planner_path_under_kinematic_limits_is_a_trapezoid_per_run(client, planner_path):
+    """The polyline (duplicates dropped) stops at every turn; each run between turns is the 1-D
+    trapezoid at the path's own limits V = min_j v / |u_j|, A = min_j a / |u_j| over its length d
+    (u its unit direction; chord-length knots), computed here apart from core. With torque limits
+    it stays TOPP-RA's."""
+    base = {"robot": "panda", "waypoints": planner_path.tolist(), "interpolation": "linear"}
+    body = ok(post(client, {**base, "limits": LIMITS, "tolerance": 1e-3, "include_grid": True}))
+    solver = body["solver"]
+    assert (solver["method"], solver["status"], solver["estimated_excess"], solver["converged"]) == (
+        "trapezoid-per-straight-run", "exact", 0.0, True)
+    assert solver["tolerance"] == 1e-3 and solver["gridpoints"] == len(body["grid"]["s"])
+    q = np.delete(planner_path, body["dropped_waypoints"], axis=0)
+    steps = np.diff(q, axis=0)
+    unit = steps / np.linalg.norm(steps, axis=1)[:, None]
+    turns = np.flatnonzero(np.linalg.norm(np.diff(unit, axis=0), axis=1) > 1e-9) + 1
+    expected = 0.0
+    for a, b in zip(np.r_[0, turns], np.r_[turns, len(q) - 1], strict=True):
+        d = np.linalg.norm(q[b] - q[a])
+        u = np.abs(q[b] - q[a]) / d
+        v, acc = LIMITS["velocity"] / u.max(), LIMITS["acceleration"] / u.max()
+        expected += 2 * np.sqrt(d / acc) if d < v**2 / acc else d / v + v / acc
+    assert body["duration"] == pytest.approx(expected, rel=1e-12)
+    assert body["check"]["feasible"] and body["check"]["max_ratio"]["acceleration"] == pytest.approx(1.0, abs=1e-9)
+    times = body["waypoint_times"]
+    assert np.all(np.diff(times) >= 0) and times[18] == times[17]
+
+    torque = ok(post(client, {**base, "limits": {**LIMITS, "torque": "model"}}))
+    assert torque["solver"]["method"] == "toppra-trapezoidal" and torque["duration"] >= body["duration"]
