@@ -77,6 +77,7 @@ logger = logging.getLogger(__package__)
 
 METHOD = "scp-lp-path-parameter-constant-jerk"  # solver.method in the answer
 PILOT_STAGES = 60
+TIMED_READINGS = 8 * PILOT_STAGES + 1  # of TOPP-RA's timing, for the pilot's grid (Run.topp_times)
 PILOT_ITERATIONS = 12  # the pilot only times the fine grid
 PILOT_TOLERANCE = 1e-3  # of T, the pilot's (it only times the fine grid)
 ROUND_ITERATIONS = 12  # a round starts from the last solution, with tighter margins
@@ -213,8 +214,12 @@ class Run:
         return self.topp.timing.x_at(m.s_of(m.point_r().ravel())).reshape(m.N, -1) * self.scale**2
 
     def topp_times(self) -> tuple[np.ndarray, np.ndarray]:
+        """TOPP-RA's path positions (r) and times at its nodes and, read from its timing, at
+        TIMED_READINGS equal steps of time: a closed-form answer (core.topp.straight) has three
+        stages a run, and r interpolated linearly in t between them misplaces a timed grid's nodes."""
         tm = self.topp.timing
-        return (tm.s - self.s0) * self.scale, tm.t
+        t = np.union1d(tm.t, np.linspace(0.0, tm.duration, TIMED_READINGS))
+        return (tm.at_time(t)[0] - self.s0) * self.scale, t
 
     def carried(self, old: Model, z: np.ndarray, new: Model) -> np.ndarray:
         """Another grid's solution z on ``old`` as a z on ``new``: the state (x, path acceleration)

@@ -15,7 +15,9 @@ optimum switches between limits; such stages are split (``adaptive.repair_stages
 coefficients are computed once per grid point and reused when the grid is refined.
 
 Corners: a path with corners (``JointPath.corner_knots``, where q' jumps) is solved one
-corner-free run at a time, at rest at the corners; see ``time_optimal``.
+corner-free run at a time, at rest at the corners; see ``time_optimal``. A linear path under
+velocity and acceleration limits alone is no grid problem: each straight run's optimum is a
+trapezoid in closed form (``straight``).
 
 Grid: a pilot grid and its bisections until the drops of the duration between them, read with
 their measured order of convergence, are within a few times the tolerance
@@ -26,6 +28,7 @@ tolerance of the optimum or the next try is finer.
 Modules, after toppra's split (interpolator / constraint / algorithm / parametrizer):
 
 - ``runs``:        ``time_optimal`` and ``TimeOptimalResult``; input checks, corners, one run.
+- ``straight``:    the closed form of a linear path under kinematic limits (a trapezoid per run).
 - ``grid``:        pilot and bisected grids; knots added; a request's grid.
 - ``constraints``: ``GridData`` (per grid point data) and ``path_constraints`` (toppra's, in r
                    units), ``stage_rows`` / ``node_rows`` (the two schemes' LP rows), ``UnitPath``
