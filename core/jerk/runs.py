@@ -51,7 +51,8 @@ def time_optimal_jerk_runs(
     still to go would not fit ``budget_s`` at the pace so far, ``OutOfTime`` (at ``waypoints``)
     when a run runs out of it, core.refusal's limits-not-met where a run's own dense check still
     fails (the others are not solved; its times the path's), and a run's other errors as the
-    path's (``core.topp.at_corner``: an end of the run that is a corner says so)."""
+    path's, naming the run's waypoints (``core.topp.at_corner``: an end of the run that is a
+    corner says so)."""
     started = time.perf_counter()
     runs = path.runs()
     names = tuple(joint_names) if joint_names is not None else tuple(f"joint{j}" for j in range(path.dof))
@@ -78,10 +79,7 @@ def time_optimal_jerk_runs(
             raise _out_of_time(len(runs), k, time.perf_counter() - started, budget_s) from exc
         except ToppError as exc:
             start, end = run.interval
-            error = at_corner(exc, k, len(runs), start, end)
-            if error is exc:
-                raise
-            raise error from None
+            raise _in_run(at_corner(exc, k, len(runs), start, end), path, k) from None
         if result.check is not None and not result.check.feasible:
             raise_limits_not_met(_later(result.check, offset), names, result.grid_size, user_grid=False,
                                  hint=f"use looser limits.jerk, or gridpoints (a CasADi solve on that grid); in the "
@@ -98,10 +96,22 @@ def _later(report: Check, offset: float) -> Check:
     return dataclasses.replace(report, worst=worst, times=times)
 
 
+def _bounds(path: JointPath, k: int) -> tuple[int, int]:
+    """The path waypoints run ``k`` goes between."""
+    bounds = np.concatenate(([0], path.corners, [path.waypoints.shape[0] - 1]))
+    return int(bounds[k]), int(bounds[k + 1])
+
+
 def _ends(path: JointPath, k: int) -> str:
     """The path waypoints run ``k`` goes between, as 'a and b'."""
-    bounds = np.concatenate(([0], path.corners, [path.waypoints.shape[0] - 1]))
-    return f"{int(bounds[k])} and {int(bounds[k + 1])}"
+    return "{} and {}".format(*_bounds(path, k))
+
+
+def _in_run(exc: ToppError, path: JointPath, k: int) -> ToppError:
+    """``exc`` of run ``k`` as the path's error: the message names the run's waypoints, and so does
+    ``details.run_waypoints``."""
+    return type(exc)(f"{exc.message} (in the run between waypoints {_ends(path, k)})", field=exc.field,
+                     run_waypoints=list(_bounds(path, k)), **exc.details)
 
 
 def _over_budget(runs: int, done: int, predicted: float, budget_s: float) -> BudgetExceeded:

@@ -245,7 +245,8 @@ def test_the_pipelines_check_of_a_stage_jerk_answer_is_as_dense_as_core_jerks_ow
 
 def test_a_later_runs_errors_speak_of_the_path() -> None:
     """A run's refusal as the path's: a torque limit too small to stop at a corner says it is a
-    corner (as TOPP-RA's does), and a run's failed check gives its time in the path's motion."""
+    corner (as TOPP-RA's does) and names the run's waypoints, and a run's failed check gives its
+    time in the path's motion."""
     robot = robots.load_builtin("ur5")
     q = np.array([[0.0, -1.57, 0.0, 0.0, 0.0, 0.0], [0.1, -0.3, 0.0, 0.1, 0.0, 0.0],  # the corner: arm out
                   [0.2, -1.57, 0.0, 0.2, 0.0, 0.1]])
@@ -258,6 +259,8 @@ def test_a_later_runs_errors_speak_of_the_path() -> None:
         topp.time_optimal(path, dataclasses.replace(limits, jerk=None), robot, joint_names=robot.joint_names)
     assert "corner" in str(jerk_limited.value) and "corner" in str(jerk_free.value)
     assert jerk_limited.value.details.get("corner_s") == jerk_free.value.details.get("corner_s")
+    k = jerk_limited.value.details["run_waypoints"]
+    assert k in ([0, 1], [1, 2]) and f"in the run between waypoints {k[0]} and {k[1]}" in str(jerk_limited.value)
 
 
 def test_a_later_runs_failed_check_is_timed_in_the_path(monkeypatch) -> None:
