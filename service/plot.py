@@ -55,6 +55,31 @@ def samples_of(answer: dict) -> dict:
     raise NotAnAnswer(f"nothing to plot: {kind}")
 
 
+PHASE_POINTS = 4000  # the phase plane's curve is read at about this many points (at least a grid's own)
+SPARSE_GRID = 200  # a maximum velocity curve on fewer points is drawn as its points: it is known only there
+
+
+def phase_curve(grid: dict) -> tuple[np.ndarray, np.ndarray]:
+    """s and s_dot of the solution for the phase plane. A TOPP-RA grid (``s_ddot_end`` given) has the
+    path acceleration linear in s on each stage, so x = s_dot^2 is the quadratic x_i + 2 u_i d + k d^2
+    (d = s - s_i, k = (u_end - u_i) / h_i) between its points, read at several points a stage where
+    the grid is sparse (a straight run's closed form has three stages; lines between them are not
+    the motion). Other grids as given."""
+    s, s_dot = np.asarray(grid["s"], float), np.asarray(grid["s_dot"], float)
+    if "s_ddot_end" not in grid or s.size < 2:
+        return s, s_dot
+    pieces = int(np.clip(PHASE_POINTS // (s.size - 1), 1, 16))
+    if pieces == 1:
+        return s, s_dot
+    u0, u1 = np.asarray(grid["s_ddot"], float), np.asarray(grid["s_ddot_end"], float)
+    h = np.diff(s)
+    d = h[:, None] * (np.arange(pieces) / pieces)
+    k = np.divide(u1 - u0, h, out=np.zeros_like(h), where=h > 0)
+    x = s_dot[:-1, None] ** 2 + 2.0 * u0[:, None] * d + k[:, None] * d**2
+    return (np.append((s[:-1, None] + d).ravel(), s[-1]),
+            np.append(np.sqrt(np.maximum(x, 0.0)).ravel(), s_dot[-1]))
+
+
 def _limit_lines(limit: dict | None, quantity: str) -> list[tuple[int, float]]:
     if not limit:
         return []
@@ -135,12 +160,14 @@ def draw(answer: dict, path: Path) -> Figure:
         fig.legend(handles, labels, loc="upper center", ncol=min(len(names), 8), fontsize=8, frameon=False)
     if grid:
         ax = axes.pop(0)
-        s, s_dot = np.asarray(grid["s"], float), np.asarray(grid["s_dot"], float)
-        ax.plot(s, s_dot, color="#2457c5", lw=1.8, label="s_dot (the solution)")
-        top = float(s_dot.max()) if s_dot.size else 1.0
+        s = np.asarray(grid["s"], float)
+        curve_s, curve = phase_curve(grid)
+        ax.plot(curve_s, curve, color="#2457c5", lw=1.8, label="s_dot (the solution)")
+        top = float(curve.max()) if curve.size else 1.0
         if "s_dot_max" in grid:
             s_dot_max = np.asarray(grid["s_dot_max"], float)
-            ax.plot(s, s_dot_max, color="#b3261e", lw=1.3, ls="--", label="s_dot_max (maximum velocity curve)")
+            ax.plot(s, s_dot_max, color="#b3261e", lw=1.3, ls="none" if s.size < SPARSE_GRID else "--",
+                    marker="o" if s.size < SPARSE_GRID else None, ms=4, label="s_dot_max (maximum velocity curve)")
             top = min(max(top, float(s_dot_max.max())), 3 * top or 1.0)  # the solver's speed cap: not the view
         ax.set_ylim(0, 1.08 * top)
         ax.set_title("phase plane", fontsize=10, loc="left")

@@ -193,3 +193,24 @@ def test_plot_usage_errors(tmp_path, capsys):
     problem.write_text(json.dumps({"type": "/problems/infeasible", "detail": "no"}))
     assert main(["plot", str(problem), "-o", str(tmp_path / "plot.png")]) == EXIT_USAGE
     assert "nothing to plot" in capsys.readouterr().err
+
+
+def test_the_phase_plane_reads_a_sparse_toppra_grid_between_its_points():
+    """plot.phase_curve on the closed form of a linear path (3 stages a run) against the timing's own
+    x(s) (core.trajectory.PathTiming.x_at) at the curve's points; a dense grid is drawn as given."""
+    import numpy as np
+
+    from core import topp
+    from core.limits import Limits
+    from core.paths import JointPath
+    from service import plot
+
+    path = JointPath([[0.0, 0.0], [1.0, 0.2], [1.5, 1.0]], interpolation="linear")
+    timing = topp.time_optimal(path, Limits.create(2, velocity=1.0, acceleration=2.0)).trajectory.timing
+    grid = {"s": timing.s.tolist(), "s_dot": timing.s_dot.tolist(), "s_ddot": timing.u_start.tolist(),
+            "s_ddot_end": timing.u_end.tolist()}
+    s, s_dot = plot.phase_curve(grid)
+    assert s.size == 16 * (timing.s.size - 1) + 1 and np.all(np.diff(s) > 0)
+    np.testing.assert_allclose(s_dot, np.sqrt(timing.x_at(s)), rtol=1e-9, atol=1e-12)
+    dense = {**grid, "s": np.linspace(0, 1, 5001).tolist(), "s_dot": np.ones(5001).tolist()}
+    assert plot.phase_curve(dense)[0].size == 5001

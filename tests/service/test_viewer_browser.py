@@ -155,6 +155,27 @@ def test_a_422_is_shown_next_to_the_field_it_names(page):
     assert console_errors(browser) == []
 
 
+def test_a_sparse_grids_phase_plane_is_the_motions_curve(page):
+    """A linear path's closed form has at most three stages a run: the phase plane draws s_dot^2's
+    quadratic within each stage (not lines between the 5 points) and the maximum velocity curve as
+    its points."""
+    browser, url = page
+    if not browser.current_url.startswith(url + "/viewer"):
+        browser.get(url + "/viewer")
+    box = browser.find_element("id", "request")
+    box.clear()
+    box.send_keys('{"waypoints": [[0, 0], [0.5, 0.2], [1.0, 0.0]], "interpolation": "linear", '
+                  '"limits": {"velocity": 1, "acceleration": 2}, "include_grid": true}')
+    browser.find_element("id", "send").click()
+    assert wait_done(browser) == "plotted"
+    assert drawn_lines(browser, "phase") == 1  # s_dot; s_dot_max as points
+    line = browser.find_element("css selector", "#plot-phase .scatterlayer .trace path.js-line").get_attribute("d")
+    assert line.count("L") >= 40, line  # 4 stages read at 16 points each
+    points = browser.find_elements("css selector", "#plot-phase .scatterlayer .trace path.point")
+    assert len(points) == 5  # the grid's points: two triangles (the speed limit is not reached), the corner shared
+    assert console_errors(browser) == []
+
+
 def main() -> None:  # pragma: no cover - run by hand to retake the README's screenshot
     server = Server()
     browser = chromium(1400, 1000)
