@@ -341,7 +341,7 @@ class JointPath:
             raise InvalidInput("corners are supported for cubic interpolations only", field=("corners",))
         self.corners = c
         if c.size:
-            bounds = np.concatenate(([0], c, [q.shape[0] - 1]))
+            bounds = self.run_bounds
             self._runs = [
                 JointPath(q[a : b + 1], s[a : b + 1], interpolation)
                 for a, b in zip(bounds[:-1], bounds[1:], strict=True)
@@ -378,12 +378,29 @@ class JointPath:
         return polyline_deviation(self.waypoints, q)
 
     @property
+    def run_bounds(self) -> np.ndarray:
+        """The waypoint indices (R + 1,) where the runs between corners start and end: 0, the corners,
+        the last waypoint."""
+        return np.concatenate(([0], self.corners, [self.waypoints.shape[0] - 1])).astype(int)
+
+    @property
     def run_slopes(self) -> np.ndarray:
         """|q'_j| (R, n) on each run between corners of a linear path (R = corners + 1), the largest over
         its pieces: how far each joint moves per unit of s (on a run the pieces' slopes agree to
         LINEAR_CORNER_TOLERANCE)."""
         pieces = np.abs(np.diff(self.waypoints, axis=0) / np.diff(self.knots)[:, None])
-        return np.maximum.reduceat(pieces, np.concatenate(([0], self.corners)), axis=0)
+        return np.maximum.reduceat(pieces, self.run_bounds[:-1], axis=0)
+
+    @property
+    def speed_corners(self) -> np.ndarray:
+        """The inline corners (indices) that are no reversal: collinear waypoints whose ``knots``
+        change the path speed. The path's model stops there (s_dot is continuous, so q' s_dot would
+        step), where the joints need not slow at all; at a reversal they must stop anyway."""
+        c = self.inline_corners
+        if not c.size:
+            return c
+        steps = np.diff(self.waypoints, axis=0)
+        return c[np.einsum("ij,ij->i", steps[c - 1], steps[c]) > 0]
 
     @property
     def inline_corners(self) -> np.ndarray:

@@ -362,7 +362,7 @@ def _solve_time(problem: TrajectoryProblem, budget: Budget) -> _Solved:
             converged=result.converged,
             iterations=[tuple(it) for it in result.iterations],
             tolerance=tolerance,
-            status="exact" if result.scheme == topp.straight.SCHEME else None,
+            status=result.status,
         ),
     )
 

@@ -226,7 +226,8 @@ class TrajectoryRequest(Strict):
     gridpoints: Annotated[int, Field(ge=2), IntegralFloatAsInt] | None = Field(
         None,
         description="count; TOPP-RA: a uniform grid of at least this many points, the path's knots added, its "
-        "stages that break a limit inside split (default: an adaptive grid within tolerance of the optimum); CasADi "
+        "stages that break a limit inside split (default: an adaptive grid within tolerance of the optimum, or on a "
+        "linear path under velocity and acceleration limits the closed form, which a gridpoints replaces); CasADi "
         "objectives: stages + 1, stages in [4, 2000] (default 61)",
     )
     tolerance: Annotated[float, Field(ge=MIN_TOLERANCE, le=MAX_TOLERANCE, allow_inf_nan=False)] | None = Field(
@@ -235,7 +236,8 @@ class TrajectoryRequest(Strict):
         f"(TOPP-RA): the relative excess of the duration over the true minimum time the caller accepts (default "
         f"{DEFAULT_TOLERANCE:g}); the automatic grid is refined until its estimated excess is within it "
         "(solver.converged); a larger tolerance usually answers on fewer points (below about 2e-3 the grid is set by "
-        "the limits between its points)",
+        "the limits between its points); the closed form of a linear path under kinematic limits is exact whatever "
+        "it is",
     )
     sample_period: SamplePeriod | None = Field(
         None, description="s; output sampling period (default 0.01 when no other sampling rule is given)"
@@ -424,7 +426,8 @@ class SolverReport(Answer):
         "from the fine and coarse grids' solves (order 1: |T_c - T_f| / (N_f / N_c - 1) / T_f; after a refinement "
         "from the last three grids, at least the sum of the drops to come where they fall more slowly) plus what "
         "the margin rounds or a slowing cost; null when out of time on the fine grid (the coarse grid's answer). "
-        "trapezoid-per-straight-run: 0 (each run's closed-form optimum). "
+        "trapezoid-per-straight-run: 0 (each run's closed-form optimum), null at collinear waypoints whose knots "
+        "change the path speed (the optimum of the motions that stop there, as the path's model does). "
         "s-curve-per-straight-run: 0 (each run's closed-form optimum), null at an inline corner (straight back, "
         "or collinear waypoints whose knots change the path speed: the optimum of the motions that stop there "
         "with zero acceleration, not the optimum). Run by run between corners: the runs' estimates weighted by "
@@ -441,7 +444,8 @@ class SolverReport(Answer):
     iterations: list[tuple[int, float]] = Field(description="(grid points, duration) of each solve; run by run "
                                                 "between corners: each run's solves in turn, with the run's duration")
     status: str | None = Field(None, description="CasADi objectives: IPOPT return status; jerk-limited time by "
-                               "core.jerk: converged or not-converged; trapezoid-per-straight-run: exact; "
+                               "core.jerk: converged or not-converged; trapezoid-per-straight-run: exact, or "
+                               "stops-at-inline-corners (collinear waypoints whose knots change the path speed); "
                                "s-curve-per-straight-run: exact, or "
                                "stops-at-inline-corners (see estimated_excess); the latter also for core.jerk "
                                "run by run")

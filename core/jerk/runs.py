@@ -98,8 +98,7 @@ def _later(report: Check, offset: float) -> Check:
 
 def _bounds(path: JointPath, k: int) -> tuple[int, int]:
     """The path waypoints run ``k`` goes between."""
-    bounds = np.concatenate(([0], path.corners, [path.waypoints.shape[0] - 1]))
-    return int(bounds[k]), int(bounds[k + 1])
+    return int(path.run_bounds[k]), int(path.run_bounds[k + 1])
 
 
 def _ends(path: JointPath, k: int) -> str:

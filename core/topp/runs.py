@@ -3,8 +3,10 @@
 Checks the request (limits for the path's joints, finite boundary path speeds ds/dt in the user's s
 units per second, a torque limit only with a robot), stops at every corner of the path and solves
 each corner-free run through one ``GridSolver`` on the adaptive grid (core.topp.adaptive, which
-then splits the stages that break a limit inside) or on the caller's grid. The result, ``TimeOptimalResult``, holds a
-``PathTrajectory`` (s in user units, x = s_dot^2) and the solves it took.
+then splits the stages that break a limit inside) or on the caller's grid; a linear path under
+kinematic limits without a caller's grid is its closed form instead (core.topp.straight). The
+result, ``TimeOptimalResult``, holds a ``PathTrajectory`` (s in user units, x = s_dot^2) and the
+solves it took.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from .passes import GridSolver
 
 logger = logging.getLogger(__package__)  # "core.topp", as before the split
 KNOT_ROUNDING = 1e-9  # a caller's grid point this close to a knot (x its stage) is the knot
+STOPS_AT_SPEED_CORNERS = "stops-at-inline-corners"  # TimeOptimalResult.status, as core.jerk's
 
 
 @dataclass
@@ -45,6 +48,9 @@ class TimeOptimalResult:
     # core.topp.stagewise), or "interpolation" (toppra's, constant per stage) where a run needed it;
     # straight.SCHEME where every run is a straight one's closed form (no grid solved).
     scheme: str = "trapezoidal"
+    # The closed form at collinear waypoints whose knots change the path speed (JointPath.speed_corners):
+    # the optimum of motions that stop there, as the path's model does, not the joints' optimum.
+    stops_at_speed_corners: bool = False
 
     @property
     def grid_size(self) -> int:
@@ -54,6 +60,13 @@ class TimeOptimalResult:
     def method(self) -> str:
         """What solved it: core.topp.straight's trapezoids, or TOPP-RA in its scheme."""
         return straight.METHOD if self.scheme == straight.SCHEME else f"toppra-{self.scheme}"
+
+    @property
+    def status(self) -> str | None:
+        """The closed form's: "exact", or ``STOPS_AT_SPEED_CORNERS``; None for a TOPP-RA solve."""
+        if self.scheme != straight.SCHEME:
+            return None
+        return STOPS_AT_SPEED_CORNERS if self.stops_at_speed_corners else "exact"
 
 
 def time_optimal(
@@ -93,16 +106,21 @@ def time_optimal(
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise InvalidInput(f"tolerance must be a finite number > 0, got {tolerance:g}", field=("tolerance",))
     if closed_form and gridpoints is None and straight.applies(path, limits):
-        data = _checked(path, limits, robot, start_path_velocity, end_path_velocity, joint_names)[0]
+        # no solver's speed cap to check (X_CAP): the closed form represents any speed
+        data = _checked(path, limits, robot, start_path_velocity, end_path_velocity, joint_names, speed_cap=False)[0]
         timing = straight.trapezoids(path, limits, start_path_velocity, end_path_velocity)
         if timing is not None:  # else out of reach: TOPP-RA's diagnosis of the run says why
-            s_dot_max = None
-            if max_velocity_curve:
-                data.at((timing.s - path.interval[0]) / path.length)
-                s_dot_max = path.length * np.sqrt(max_velocity_curve_of(data))
-                s_dot_max[np.isin(timing.s, path.corner_knots)] = 0.0  # the path stops there
-            return TimeOptimalResult(PathTrajectory(path, timing), [(timing.s.size, timing.duration)], 0.0, True,
-                                     s_dot_max, straight.SCHEME)
+            stops = path.speed_corners.size > 0  # there the optimum of the motions that stop, no more
+            return TimeOptimalResult(
+                PathTrajectory(path, timing),
+                iterations=[(timing.s.size, timing.duration)],
+                estimated_excess=float("nan") if stops else 0.0,
+                converged=not stops,
+                s_dot_max=_s_dot_max(data, (timing.s - path.interval[0]) / path.length,
+                                     np.isin(timing.s, path.corner_knots)) if max_velocity_curve else None,
+                scheme=straight.SCHEME,
+                stops_at_speed_corners=stops,
+            )
     if path.corners.size:
         return _time_optimal_corners(
             path, limits, robot, start_path_velocity, end_path_velocity, gridpoints, tolerance, max_stages, joint_names,
@@ -185,15 +203,18 @@ def _time_optimal_corners(
         float("nan") if np.isnan(excess).any() else float(max(excess)),
         all(r.converged for r in results),
         s_dot_max,
-        _joined_scheme([r.scheme for r in results]),
+        "trapezoidal" if all(r.scheme == "trapezoidal" for r in results) else "interpolation",
     )
 
 
-def _joined_scheme(schemes: list[str]) -> str:
-    """The scheme of runs solved in ``schemes``: theirs where they agree, else the least exact."""
-    if len(set(schemes)) == 1:
-        return schemes[0]
-    return "interpolation" if "interpolation" in schemes else "trapezoidal"
+def _s_dot_max(data: GridData, sigma: np.ndarray, corners: np.ndarray | None = None) -> np.ndarray:
+    """The maximum velocity curve (user s units per s) at grid points ``sigma``, 0 where ``corners``
+    (a mask; the path stops there)."""
+    data.at(sigma)  # the last solve may have been on another grid
+    s_dot_max = data.length * np.sqrt(max_velocity_curve_of(data))
+    if corners is not None:
+        s_dot_max[corners] = 0.0
+    return s_dot_max
 
 
 def _timing(s: np.ndarray, x: np.ndarray, u: np.ndarray) -> PathTiming:
@@ -277,19 +298,17 @@ def _time_optimal_smooth(
     timing = _timing(path.interval[0] + L * sigma, x * L**2, u * L)
     iterations = solver.iterations
     logger.debug("time_optimal: grids and durations %s", iterations)
-    s_dot_max = None
-    if max_velocity_curve:
-        data.at(sigma)  # the last solve may have been on another grid
-        s_dot_max = L * np.sqrt(max_velocity_curve_of(data))
+    s_dot_max = _s_dot_max(data, sigma) if max_velocity_curve else None
     return TimeOptimalResult(PathTrajectory(path, timing), iterations, excess, converged, s_dot_max, scheme)
 
 
 def _checked(path: JointPath, limits: Limits, robot, start_path_velocity: float, end_path_velocity: float,
-             joint_names: tuple[str, ...] | None, end_other=None) -> tuple[GridData, float, float]:
+             joint_names: tuple[str, ...] | None, end_other=None,
+             speed_cap: bool = True) -> tuple[GridData, float, float]:
     """The request's checks before any solve (typed errors naming the field): limits for the path's
-    joints, a robot for torque limits, finite representable boundary speeds within the velocity
-    limits, the path within the position limits. Returns the path's ``GridData`` and the squared
-    boundary speeds in sigma units."""
+    joints, a robot for torque limits, finite boundary speeds within the velocity limits (and, with
+    ``speed_cap``, within the speed the grid solver represents, X_CAP), the path within the position
+    limits. Returns the path's ``GridData`` and the squared boundary speeds in sigma units."""
     if limits.torque is not None and robot is None:
         raise InvalidInput("torque limits need a robot model", field=("limits", "torque"))
     if limits.velocity is None and limits.acceleration is None and limits.torque is None:
@@ -311,7 +330,7 @@ def _checked(path: JointPath, limits: Limits, robot, start_path_velocity: float,
         if not (np.isfinite(value) and value >= 0):
             raise InvalidInput(f"{name} must be a finite number >= 0, got {value:g}", field=(name,))
         R = float(chord_length_knots(path.waypoints)[-1])
-        if value / L * R > np.sqrt(X_CAP):
+        if speed_cap and value / L * R > np.sqrt(X_CAP):
             raise InvalidInput(
                 f"{name} {value:g} is beyond any speed the solver represents ({np.sqrt(X_CAP) * L / R:g})",
                 field=(name,),

@@ -294,3 +294,16 @@ def test_a_waypoint_off_a_line_by_rounding_is_an_inline_corner() -> None:
     q = np.array([a, mid, mid + 1e-8 * (b - a) / np.linalg.norm(b - a), b])
     path = JointPath(q, chord_length_knots(q), "linear")
     assert set(path.inline_corners) == set(path.corners)
+
+
+def test_a_straight_line_timed_from_the_closed_form_keeps_core_jerks_accuracy() -> None:
+    """core.jerk times its pilot grid by the TOPP-RA timing, which on a linear path is now the closed
+    form's three stages: read between them, not interpolated (a 2-waypoint UR5 line at 50 rad/s^3
+    was 1.2e-4 over Ruckig's optimum when the pilot interpolated r(t) between the nodes, 3.4e-5 with
+    the timing read at equal times, as with TOPP-RA's grid)."""
+    robot = robots.load_builtin("ur5")
+    q = np.array([[0.0, -1.57, 1.57, 0.0, 0.0, 0.0], [0.4, -1.2, 1.2, 0.2, 0.1, 0.0]])
+    limits = Limits.for_robot(robot, 6, robot.joint_names, acceleration=3.0, jerk=50.0, torque=None)
+    result = jerk.time_optimal_jerk(JointPath(q, interpolation="linear"), limits, joint_names=robot.joint_names)
+    optimum = ruckig_run_duration(q[0], q[1], limits)
+    assert optimum <= result.trajectory.duration <= optimum * (1 + 6e-5)

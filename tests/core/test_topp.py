@@ -1166,7 +1166,9 @@ def test_max_velocity_curve_is_the_largest_admissible_speed_and_bounds_the_solut
 
 def test_max_velocity_curve_is_zero_at_a_corner():
     path = JointPath([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], interpolation="linear")
-    result = time_optimal(path, Limits.create(2, velocity=1.0, acceleration=2.0), max_velocity_curve=True)
+    # TOPP-RA's grid solve of the runs (a linear path's default is its closed form: core.topp.straight)
+    result = time_optimal(path, Limits.create(2, velocity=1.0, acceleration=2.0), max_velocity_curve=True,
+                          closed_form=False)
     s = result.trajectory.timing.s
     corner = np.flatnonzero(s == path.corner_knots[0])  # set exactly (core.topp.runs)
     assert corner.size == 1 and result.s_dot_max[corner[0]] == 0.0

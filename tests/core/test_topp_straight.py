@@ -48,13 +48,22 @@ def random_case(rng: np.random.Generator) -> tuple[JointPath, Limits]:
     return JointPath(q, interpolation="linear"), limits
 
 
+def line_limits(run: JointPath, limits: Limits) -> tuple[float, float]:
+    """The run's own speed and acceleration limits, from its first segment (apart from core's
+    Limits.along_line): min_j limit_j / |dq_j / ds| over the moving joints."""
+    slope = np.abs(run.waypoints[1] - run.waypoints[0]) / (run.knots[1] - run.knots[0])
+    moving = slope > 0
+    speed = np.inf if limits.velocity is None else float(np.min(limits.velocity[moving] / slope[moving]))
+    return speed, float(np.min(limits.acceleration[moving] / slope[moving]))
+
+
 def end_speeds(path: JointPath, limits: Limits, rng: np.random.Generator) -> tuple[float, float]:
     """Reachable path speeds at the ends, half the time at rest: up to the speed limit of the end's
     run and to what its acceleration limit reaches over half that run."""
     runs = path.runs()
     speeds = []
     for run in (runs[0], runs[-1]):
-        speed, accel, _ = limits.along_line(run.run_slopes[0])
+        speed, accel = line_limits(run, limits)
         speeds.append(0.0 if rng.random() < 0.5 else float(rng.uniform(0, 1) * min(np.sqrt(accel * run.length), speed)))
     return speeds[0], speeds[1]
 
@@ -71,9 +80,8 @@ def test_each_run_is_ruckigs_optimum_and_toppra_converges_to_it_from_above(seed:
     ends = np.concatenate(([path.interval[0]], path.corner_knots, [path.interval[1]]))
     run_times = np.diff(trajectory.timing.time_at(ends))
     for k, run in enumerate(runs):
-        speed, accel, _ = limits.along_line(run.run_slopes[0])
-        expected = ruckig_duration(run.length, v0 if k == 0 else 0.0, v1 if k == len(runs) - 1 else 0.0,
-                                   float(speed), float(accel))
+        speed, accel = line_limits(run, limits)
+        expected = ruckig_duration(run.length, v0 if k == 0 else 0.0, v1 if k == len(runs) - 1 else 0.0, speed, accel)
         # Ruckig's S-curve is longer by ~accel / jerk per change of acceleration
         assert expected - 1e-7 <= run_times[k] <= expected + 1e-12 * max(1.0, expected), (k, run_times[k], expected)
 
@@ -163,3 +171,50 @@ def test_the_pipeline_reports_the_closed_form() -> None:
         straight.METHOD, "exact", 0.0, True)
     assert report.gridpoints == solution.grid.s.size == 10  # 3 stages per run, the corners shared
     assert solution.check.feasible
+
+
+def test_collinear_waypoints_whose_knots_change_speed_are_not_called_the_optimum() -> None:
+    """0 -> 1 -> 2 rad with knots [0, 1, 3]: the path's model stops at the middle waypoint (3.0 s, two
+    trapezoids) where the joint need not (2.5 s by chord length); a reversal's stop is the optimum."""
+    limits = Limits.create(1, velocity=1.0, acceleration=2.0)
+    speed_change = topp.time_optimal(JointPath([[0.0], [1.0], [2.0]], [0.0, 1.0, 3.0], "linear"), limits)
+    assert speed_change.trajectory.duration == pytest.approx(3.0, rel=1e-14)
+    assert (speed_change.status, speed_change.converged, np.isnan(speed_change.estimated_excess)) == (
+        topp.runs.STOPS_AT_SPEED_CORNERS, False, True)
+    chord = topp.time_optimal(JointPath([[0.0], [1.0], [2.0]], interpolation="linear"), limits)
+    assert chord.trajectory.duration == pytest.approx(2.5, rel=1e-14) and chord.status == "exact"
+    reversal = topp.time_optimal(JointPath([[0.0], [1.0], [0.0]], interpolation="linear"), limits)
+    assert reversal.trajectory.duration == pytest.approx(3.0, rel=1e-14)
+    assert (reversal.status, reversal.converged, reversal.estimated_excess) == ("exact", True, 0.0)
+
+
+def test_phases_below_the_rounding_of_s_are_dropped() -> None:
+    """Far from s = 0 a phase longer than 1e-12 of the run can be below one ulp of s: its node would
+    repeat its neighbour's s (a stage of zero length, an infinite path acceleration)."""
+    line = JointPath([[0.0], [0.1]], [1e5, 1e5 + 0.1], "linear")
+    result = topp.time_optimal(line, Limits.create(1, velocity=1.0, acceleration=1e4), start_path_velocity=0.99999995)
+    timing = result.trajectory.timing
+    assert np.all(np.diff(timing.s) > 0) and np.isfinite(timing.u_start).all()
+    assert verify.check(result.trajectory, Limits.create(1, velocity=1.0, acceleration=1e4)).feasible
+
+
+def test_the_closed_form_has_no_solver_speed_cap() -> None:
+    """The grid solver's X_CAP on the boundary speeds is checked per run with that run's scaling; the
+    closed form represents any speed, so a fast end on a long last run is answered, as TOPP-RA did."""
+    path = JointPath([[0.0], [1000.0], [999.0]], [0.0, 1.0, 1001.0], "linear")
+    limits = Limits.create(1, acceleration=400.0)
+    grid = topp.time_optimal(path, limits, end_path_velocity=2e4, closed_form=False)
+    exact = topp.time_optimal(path, limits, end_path_velocity=2e4)
+    assert exact.method == straight.METHOD
+    assert exact.trajectory.duration <= grid.trajectory.duration <= exact.trajectory.duration * (1 + 1e-3)
+
+
+def test_a_waypoint_past_a_position_limit_is_refused_where_uniform_samples_miss_it() -> None:
+    """The position range is read at the waypoints too: a linear path's extremes, which 2000 uniform
+    samples miss when the excess is narrow (1e-6 rad here, at a knot between two samples)."""
+    limits = Limits.create(1, velocity=1.0, acceleration=2.0, position_lower=[-1.0], position_upper=[1.0])
+    path = JointPath([[0.0], [1.0 + 1e-6], [0.0]], interpolation="linear")
+    for closed_form in (True, False):
+        with pytest.raises(Infeasible) as caught:
+            topp.time_optimal(path, limits, closed_form=closed_form)
+        assert caught.value.details["limit"] == "position" and caught.value.field == ("waypoints",)

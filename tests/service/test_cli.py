@@ -195,9 +195,12 @@ def test_plot_usage_errors(tmp_path, capsys):
     assert "nothing to plot" in capsys.readouterr().err
 
 
-def test_the_phase_plane_reads_a_sparse_toppra_grid_between_its_points():
-    """plot.phase_curve on the closed form of a linear path (3 stages a run) against the timing's own
-    x(s) (core.trajectory.PathTiming.x_at) at the curve's points; a dense grid is drawn as given."""
+@pytest.mark.parametrize("case", ["closed form", "caller grid"])
+def test_the_phase_plane_reads_a_sparse_toppra_grid_between_its_points(case):
+    """plot.phase_curve on sparse TOPP-RA grids, the closed form of a linear path (3 stages a run,
+    constant path acceleration) and a caller's 20 points on a cubic path (linear in s on each stage),
+    against the timing's own x(s) (core.trajectory.PathTiming.x_at) at the curve's points; a dense
+    grid is drawn as given."""
     import numpy as np
 
     from core import topp
@@ -205,12 +208,19 @@ def test_the_phase_plane_reads_a_sparse_toppra_grid_between_its_points():
     from core.paths import JointPath
     from service import plot
 
-    path = JointPath([[0.0, 0.0], [1.0, 0.2], [1.5, 1.0]], interpolation="linear")
-    timing = topp.time_optimal(path, Limits.create(2, velocity=1.0, acceleration=2.0)).trajectory.timing
+    q = [[0.0, 0.0], [1.0, 0.2], [1.5, 1.0]]
+    limits = Limits.create(2, velocity=1.0, acceleration=2.0)
+    if case == "closed form":
+        result = topp.time_optimal(JointPath(q, interpolation="linear"), limits)
+    else:
+        result = topp.time_optimal(JointPath(q), limits, gridpoints=20)
+    timing = result.trajectory.timing
+    assert timing.s.size < plot.PHASE_POINTS // 16 and (case == "closed form") == np.allclose(timing.du_ds, 0)
     grid = {"s": timing.s.tolist(), "s_dot": timing.s_dot.tolist(), "s_ddot": timing.u_start.tolist(),
             "s_ddot_end": timing.u_end.tolist()}
     s, s_dot = plot.phase_curve(grid)
     assert s.size == 16 * (timing.s.size - 1) + 1 and np.all(np.diff(s) > 0)
-    np.testing.assert_allclose(s_dot, np.sqrt(timing.x_at(s)), rtol=1e-9, atol=1e-12)
+    # (x_at reads the end at rest as a rounding above 0: 3e-19)
+    np.testing.assert_allclose(s_dot, np.sqrt(timing.x_at(s)), rtol=1e-9, atol=1e-8)
     dense = {**grid, "s": np.linspace(0, 1, 5001).tolist(), "s_dot": np.ones(5001).tolist()}
     assert plot.phase_curve(dense)[0].size == 5001
