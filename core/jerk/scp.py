@@ -184,10 +184,11 @@ def _solve_lp(lp: WarmLP, model: Model, deadline: Deadline | None, *args, **kwar
 
 
 def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp: WarmLP | None = None,
-          deadline: Deadline | None = None) -> np.ndarray:
+          deadline: Deadline | None = None, even: bool = False) -> np.ndarray:
     """z (2 (N+1),): the jerk-free LP with x <= ``x_bound`` (N, F) at the points (and the speed
     limits), acceleration and torque rows within ``margins``, the stage relations with c = 0 (d / 2
-    on rest stages), maximising sum over nodes of x / bound. ``SolverFailed`` when it has no solution."""
+    on rest stages), maximising sum over nodes of x / bound (``even``: of x, every node alike).
+    ``SolverFailed`` when it has no solution."""
     lb_z, ub_z = model.variable_bounds()
     N = model.N
     c = np.zeros(N)
@@ -209,7 +210,7 @@ def start(model: Model, x_bound: np.ndarray, margins: dict[str, np.ndarray], lp:
         A, lb, ub = sp.vstack([A, D]), np.r_[lb, -w], np.r_[ub, w]
     scale = model.scales(x_bound, margins)
     cost = np.zeros(2 * (N + 1))
-    cost[: N + 1] = -1.0 / scale[: N + 1]
+    cost[: N + 1] = -1.0 / (np.median(scale[: N + 1]) if even else scale[: N + 1])
     # the acceleration, torque and path jerk rows lazy (core.jerk.lp), starting from those near
     # their bounds at x = the bound's scale (the bound where it is finite), a = 0
     lazy = np.ones(N + A.shape[0], bool)

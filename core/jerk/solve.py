@@ -214,10 +214,15 @@ class Run:
         return self.topp.timing.x_at(m.s_of(m.point_r().ravel())).reshape(m.N, -1) * self.scale**2
 
     def topp_times(self) -> tuple[np.ndarray, np.ndarray]:
-        """TOPP-RA's path positions (r) and times at its nodes and, read from its timing, at
-        TIMED_READINGS equal steps of time: a closed-form answer (core.topp.straight) has three
-        stages a run, and r interpolated linearly in t between them misplaces a timed grid's nodes."""
+        """TOPP-RA's path positions (r) and times at its nodes and, where it has fewer than
+        TIMED_READINGS, read from its timing at that many equal steps of time: a closed-form answer
+        (core.topp.straight) has three stages a run, and r interpolated linearly in t between them
+        misplaces a timed grid's nodes. (Read so on a grid answer's thousands of nodes too, the
+        pilot moved, and on the bench's 200-waypoint cubic path its prediction no longer let the
+        refinement into the budget: 4 of 4 requests unconverged, 1 of 4 before.)"""
         tm = self.topp.timing
+        if tm.t.size >= TIMED_READINGS:
+            return (tm.s - self.s0) * self.scale, tm.t
         t = np.union1d(tm.t, np.linspace(0.0, tm.duration, TIMED_READINGS))
         return (tm.at_time(t)[0] - self.s0) * self.scale, t
 
@@ -584,36 +589,58 @@ def check_moving_ends(path: JointPath, limits: Limits, robot, sd_start: float, s
 
 def _first_iterate(run: Run, pilot: Model, bound: np.ndarray, deadline: Deadline | None, sd_start: float,
                    sd_end: float) -> np.ndarray:
-    """scp.start on the pilot. Where its LP is infeasible with a moving end and feasible with that end
+    """scp.start on the pilot (and, where that stops inside the path, the faster of it and the start
+    that weighs every node alike). Where its LP is infeasible with a moving end and feasible with that end
     at rest, the end's speed is what cannot be followed (from path acceleration 0 there the motion
     cannot slow down at once, as TOPP-RA's may just under its largest admissible speed): the
     ``SolverFailed`` names that end's field instead of limits.jerk. (The first LP is conservative,
     so this is no proof that no motion exists.)"""
     margins = initial_margins(pilot.N)
     try:
-        return scp.start(pilot, bound, margins, deadline=deadline)
+        z = scp.start(pilot, bound, margins, deadline=deadline)
     except SolverFailed as exc:
-        if exc.details.get("status") != "lp-Infeasible":
-            raise
-        for name, speed, rest in (("start_path_velocity", sd_start, (0.0, run.x_end)),
-                                  ("end_path_velocity", sd_end, (run.x_start, 0.0))):
-            if speed == 0.0:
-                continue
-            at_rest = Model(run.path, run.limits, run.robot, pilot.r, *rest)
-            b = bound.copy()
-            b[0, 0], b[-1, -1] = rest
-            try:
-                scp.start(at_rest, b, margins, deadline=deadline)
-            except SolverFailed:
-                continue
-            end = "start" if name.startswith("start") else "end"
-            raise SolverFailed(
-                f"no jerk-limited motion was found with {name} {speed:g}: at the path's {end} the path "
-                "acceleration is 0 (a constant-speed motion continued), and from there the solver found no way to "
-                f"change the speed within limits.jerk, where from rest at the {end} it did: use a lower {name}",
-                field=(name,), status="lp-Infeasible", value=float(speed),
-            ) from None
-        raise
+        raise _start_failed(exc, run, pilot, bound, margins, deadline, sd_start, sd_end) from None
+    if np.any(pilot.node_x(z)[1:-1] <= 0.0):
+        # Stops inside the path: nodes with large bounds (mid-line, between tight blends) weigh little
+        # in sum x / bound, and the LP gave them up (a 61-waypoint UR10 blended walk at 20 rad/s^3:
+        # 30 stops, 248 s for TOPP-RA's 20.5 s; the sequential LP then ended in infeasible LPs and a
+        # 1018 s motion refused as discontinuous). Weighing every node alike does not stop there (66 s;
+        # the request then converges at 52.5 s), but as the only start it lost 200-waypoint blended
+        # paths that the weighted start solves: the faster of the two.
+        try:
+            even = scp.start(pilot, bound, margins, deadline=deadline, even=True)
+        except SolverFailed:
+            return z
+        if pilot.duration(even) < pilot.duration(z):
+            return even
+    return z
+
+
+def _start_failed(exc: SolverFailed, run: Run, pilot: Model, bound: np.ndarray, margins, deadline: Deadline | None,
+                  sd_start: float, sd_end: float) -> SolverFailed:
+    """The first LP's failure ``exc`` as the request's error: where the LP is infeasible with a moving
+    end and feasible with that end at rest, the error naming that end's field (see ``_first_iterate``)."""
+    if exc.details.get("status") != "lp-Infeasible":
+        return exc
+    for name, speed, rest in (("start_path_velocity", sd_start, (0.0, run.x_end)),
+                              ("end_path_velocity", sd_end, (run.x_start, 0.0))):
+        if speed == 0.0:
+            continue
+        at_rest = Model(run.path, run.limits, run.robot, pilot.r, *rest)
+        b = bound.copy()
+        b[0, 0], b[-1, -1] = rest
+        try:
+            scp.start(at_rest, b, margins, deadline=deadline)
+        except SolverFailed:
+            continue
+        end = "start" if name.startswith("start") else "end"
+        return SolverFailed(
+            f"no jerk-limited motion was found with {name} {speed:g}: at the path's {end} the path "
+            "acceleration is 0 (a constant-speed motion continued), and from there the solver found no way to "
+            f"change the speed within limits.jerk, where from rest at the {end} it did: use a lower {name}",
+            field=(name,), status="lp-Infeasible", value=float(speed),
+        )
+    return exc
 
 
 @dataclass(frozen=True)

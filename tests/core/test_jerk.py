@@ -1276,3 +1276,28 @@ def test_a_moving_end_faster_than_zero_path_acceleration_allows_is_infeasible_at
     answered = pipeline.solve(problem(0.999 * bound))
     index = 0 if end == "start" else -1
     assert answered.check.feasible and answered.trajectory.s_ddot[index] == 0.0
+
+
+# A random UR10 planner walk (random_requests.py, seed 71, its first 12 waypoints), blended at the
+# default tolerance: its tight blends between long lines are where the first LP stopped.
+UR10_WALK = np.array([
+    [0.3428, -0.7104, 0.0432, 0.174, 0.7078, 0.9595], [0.6617, -0.6544, 0.1229, 0.3279, 1.1758, 0.8837],
+    [0.4976, -0.6543, 0.0274, 0.0319, 0.9994, 1.3164], [1.2468, -1.0376, 0.3146, -0.1318, 1.1498, 1.3428],
+    [1.1648, -0.6621, 0.2078, -0.3798, 1.1407, 1.0782], [1.0732, -0.9808, 0.2412, -0.224, 0.855, 0.975],
+    [1.3425, -0.8901, 0.281, 0.0326, 0.9437, 1.1607], [1.0349, -1.0279, 0.4504, -0.2832, 1.6177, 0.7637],
+    [1.9879, -1.3312, 0.8969, 0.5232, 1.4089, 0.8432], [1.9354, -1.1948, 0.5221, 0.7523, 1.3591, 0.4],
+    [1.8357, -1.1497, 0.3548, 0.692, 1.7266, -0.1118], [1.8179, -1.654, 0.5488, 0.4575, 1.9121, 0.0039],
+])
+
+
+def test_a_first_lp_that_stops_inside_the_path_is_not_the_start():
+    """The first LP maximises sum x / bound; on this walk at 20 rad/s^3 it gave up nodes in the middle
+    of long lines (large bounds, small weights): stops inside the path, 38.7 s for TOPP-RA's 4.24 s,
+    and the sequential LP ended at 133 s, not converged, failing its dense check. The start that
+    weighs every node alike does not stop there; the faster start is taken: converged, feasible,
+    about 2.4 x TOPP-RA's time (at 20 rad/s^3 each tight blend is slow)."""
+    robot = robots.load_builtin("ur10")
+    limits = Limits.for_robot(robot, 6, robot.joint_names, acceleration=11.726, jerk=20.0, torque=None)
+    result = time_optimal_jerk(JointPath(UR10_WALK, interpolation="blended"), limits, joint_names=robot.joint_names)
+    assert result.converged and result.check.feasible
+    assert result.minimum_time < result.trajectory.duration < 3.0 * result.minimum_time
