@@ -87,6 +87,8 @@ LINEAR_CORNER_TOLERANCE = 1e-9
 
 # Relative size below which two consecutive waypoints count as the same point.
 DUPLICATE_TOLERANCE = 1e-9
+# solver.status of an answer that stops at inline corners where the joints need not (see inline_corners)
+INLINE_STOPS = "stops-at-inline-corners"
 # Largest accepted coordinate or knot: keeps every derived quantity (chord lengths, spline
 # coefficients, squared speeds) far from floating-point overflow.
 MAX_COORDINATE = 1e6
@@ -393,9 +395,10 @@ class JointPath:
 
     @property
     def speed_corners(self) -> np.ndarray:
-        """The inline corners (indices) that are no reversal: collinear waypoints whose ``knots``
-        change the path speed. The path's model stops there (s_dot is continuous, so q' s_dot would
-        step), where the joints need not slow at all; at a reversal they must stop anyway."""
+        """The inline corners (indices) that are no reversal: collinear waypoints (to rounding) where
+        the path's model has a corner, knots that change the path speed or a waypoint off the line by
+        rounding. The model stops there (s_dot is continuous, so q' s_dot would step) where the
+        joints need not slow at all; at a reversal they must stop anyway."""
         c = self.inline_corners
         if not c.size:
             return c

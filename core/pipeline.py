@@ -32,7 +32,7 @@ OBJECTIVES = ("time", "jerk", "energy")
 # Of the time budget, what core.jerk may spend: the rest is for the answer's dense check and samples.
 JERK_BUDGET_SHARE = 0.8
 # solver.status of a jerk-limited answer on a path with JointPath.inline_corners: it stops there
-INLINE_STOPS = "stops-at-inline-corners"
+INLINE_STOPS = paths.INLINE_STOPS
 
 
 @dataclass

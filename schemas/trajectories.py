@@ -236,8 +236,8 @@ class TrajectoryRequest(Strict):
         f"(TOPP-RA): the relative excess of the duration over the true minimum time the caller accepts (default "
         f"{DEFAULT_TOLERANCE:g}); the automatic grid is refined until its estimated excess is within it "
         "(solver.converged); a larger tolerance usually answers on fewer points (below about 2e-3 the grid is set by "
-        "the limits between its points); the closed form of a linear path under kinematic limits is exact whatever "
-        "it is",
+        "the limits between its points); the closed form of a linear path under kinematic limits is exact (see "
+        "solver.status) whatever it is",
     )
     sample_period: SamplePeriod | None = Field(
         None, description="s; output sampling period (default 0.01 when no other sampling rule is given)"

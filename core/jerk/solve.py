@@ -215,11 +215,10 @@ class Run:
 
     def topp_times(self) -> tuple[np.ndarray, np.ndarray]:
         """TOPP-RA's path positions (r) and times at its nodes and, where it has fewer than
-        TIMED_READINGS, read from its timing at that many equal steps of time: a closed-form answer
-        (core.topp.straight) has three stages a run, and r interpolated linearly in t between them
-        misplaces a timed grid's nodes. (Read so on a grid answer's thousands of nodes too, the
-        pilot moved, and on the bench's 200-waypoint cubic path its prediction no longer let the
-        refinement into the budget: 4 of 4 requests unconverged, 1 of 4 before.)"""
+        TIMED_READINGS, at that many equal times read from its timing: lines between the three
+        stages a run of a closed-form answer misplace a timed grid's nodes. (A grid answer's nodes
+        are used as they are: read there too, the bench's 200-waypoint cubic pilot moved and its
+        refinement no longer fitted the budget.)"""
         tm = self.topp.timing
         if tm.t.size >= TIMED_READINGS:
             return (tm.s - self.s0) * self.scale, tm.t
@@ -348,9 +347,9 @@ def time_optimal_jerk(
     # below (x = 9.9993e-19 on a blended Panda path), and a bound under the fixed end x is an infeasible LP
     bound[0, 0], bound[-1, -1] = run.x_start, run.x_end
     t0 = time.perf_counter()
-    z0 = _first_iterate(run, pilot, bound, deadline, start_path_velocity, end_path_velocity)
+    z0, first_lps = _first_iterate(run, pilot, bound, deadline, start_path_velocity, end_path_velocity)
     run.lp_seconds += time.perf_counter() - t0
-    run.lp_iterations += 1
+    run.lp_iterations += first_lps
     # The pilot keeps one trust region for every point (scp's move limits): with them, on the bench's
     # 200-waypoint blended path at 50 rad/s^3 with gridpoints 2399, the coarse and fine solves on the grids
     # it timed ended in infeasible LPs and the answer was 17.37 s (13.34 s without; its own answer moved
@@ -588,38 +587,34 @@ def check_moving_ends(path: JointPath, limits: Limits, robot, sd_start: float, s
 
 
 def _first_iterate(run: Run, pilot: Model, bound: np.ndarray, deadline: Deadline | None, sd_start: float,
-                   sd_end: float) -> np.ndarray:
-    """scp.start on the pilot (and, where that stops inside the path, the faster of it and the start
-    that weighs every node alike). Where its LP is infeasible with a moving end and feasible with that end
-    at rest, the end's speed is what cannot be followed (from path acceleration 0 there the motion
-    cannot slow down at once, as TOPP-RA's may just under its largest admissible speed): the
-    ``SolverFailed`` names that end's field instead of limits.jerk. (The first LP is conservative,
-    so this is no proof that no motion exists.)"""
+                   sd_end: float) -> tuple[np.ndarray, int]:
+    """scp.start on the pilot, and the LPs it took: where that start stops inside the path, the faster
+    of it and the start that weighs every node alike. A failure is ``_start_failed``'s error."""
     margins = initial_margins(pilot.N)
     try:
         z = scp.start(pilot, bound, margins, deadline=deadline)
     except SolverFailed as exc:
         raise _start_failed(exc, run, pilot, bound, margins, deadline, sd_start, sd_end) from None
-    if np.any(pilot.node_x(z)[1:-1] <= 0.0):
-        # Stops inside the path: nodes with large bounds (mid-line, between tight blends) weigh little
-        # in sum x / bound, and the LP gave them up (a 61-waypoint UR10 blended walk at 20 rad/s^3:
-        # 30 stops, 248 s for TOPP-RA's 20.5 s; the sequential LP then ended in infeasible LPs and a
-        # 1018 s motion refused as discontinuous). Weighing every node alike does not stop there (66 s;
-        # the request then converges at 52.5 s), but as the only start it lost 200-waypoint blended
-        # paths that the weighted start solves: the faster of the two.
-        try:
-            even = scp.start(pilot, bound, margins, deadline=deadline, even=True)
-        except SolverFailed:
-            return z
-        if pilot.duration(even) < pilot.duration(z):
-            return even
-    return z
+    if not np.any(pilot.node_x(z)[1:-1] <= 0.0):
+        return z, 1
+    # In sum x / bound a node with a large bound (mid-line between tight blends) weighs little, and
+    # the LP may give it up; weighing every node alike does not, but alone lost paths the weighted
+    # start solves (see the README's "Iteration").
+    try:
+        even = scp.start(pilot, bound, margins, deadline=deadline, even=True)
+    except SolverFailed as exc:
+        logger.debug("jerk: the even first LP failed (%s); the weighted start stands", exc)
+        return z, 2
+    return (even if pilot.duration(even) < pilot.duration(z) else z), 2
 
 
-def _start_failed(exc: SolverFailed, run: Run, pilot: Model, bound: np.ndarray, margins, deadline: Deadline | None,
-                  sd_start: float, sd_end: float) -> SolverFailed:
-    """The first LP's failure ``exc`` as the request's error: where the LP is infeasible with a moving
-    end and feasible with that end at rest, the error naming that end's field (see ``_first_iterate``)."""
+def _start_failed(exc: SolverFailed, run: Run, pilot: Model, bound: np.ndarray, margins: dict[str, np.ndarray],
+                  deadline: Deadline | None, sd_start: float, sd_end: float) -> SolverFailed:
+    """The first LP's failure ``exc`` as the request's error. Where the LP is infeasible with a moving
+    end and feasible with that end at rest, the end's speed is what cannot be followed (from path
+    acceleration 0 there the motion cannot slow down at once, as TOPP-RA's may just under its
+    largest admissible speed): the error names that end's field instead of limits.jerk. (The first
+    LP is conservative, so this is no proof that no motion exists.) Else ``exc`` itself."""
     if exc.details.get("status") != "lp-Infeasible":
         return exc
     for name, speed, rest in (("start_path_velocity", sd_start, (0.0, run.x_end)),

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InvalidInput, SolverFailed, ToppError
 from ..limits import Limits
-from ..paths import JointPath, chord_length_knots
+from ..paths import INLINE_STOPS, JointPath, chord_length_knots
 from ..trajectory import PathTiming, PathTrajectory
 from . import straight
 from .adaptive import DEFAULT_TOLERANCE, MAX_REPAIRS, MAX_STAGES, PILOT_STAGES, adaptive, repair_stages
@@ -30,7 +30,6 @@ from .passes import GridSolver
 
 logger = logging.getLogger(__package__)  # "core.topp", as before the split
 KNOT_ROUNDING = 1e-9  # a caller's grid point this close to a knot (x its stage) is the knot
-STOPS_AT_SPEED_CORNERS = "stops-at-inline-corners"  # TimeOptimalResult.status, as core.jerk's
 
 
 @dataclass
@@ -63,10 +62,10 @@ class TimeOptimalResult:
 
     @property
     def status(self) -> str | None:
-        """The closed form's: "exact", or ``STOPS_AT_SPEED_CORNERS``; None for a TOPP-RA solve."""
+        """The closed form's: "exact", or ``paths.INLINE_STOPS`` at speed corners; None for TOPP-RA."""
         if self.scheme != straight.SCHEME:
             return None
-        return STOPS_AT_SPEED_CORNERS if self.stops_at_speed_corners else "exact"
+        return INLINE_STOPS if self.stops_at_speed_corners else "exact"
 
 
 def time_optimal(

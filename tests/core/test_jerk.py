@@ -26,6 +26,7 @@ from core.jerk.solve import (
     COARSE_LPS,
     CONVERGED,
     FINE_LPS,
+    JERK_SCALE,
     LP_GROWTH,
     MARGINS,
     PILOT_STAGES,
@@ -36,6 +37,7 @@ from core.jerk.solve import (
     blend_nodes,
     budget_refusal,
     grid_advice,
+    initial_margins,
     refined_excess,
 )
 from core.limits import Limits
@@ -1278,7 +1280,7 @@ def test_a_moving_end_faster_than_zero_path_acceleration_allows_is_infeasible_at
     assert answered.check.feasible and answered.trajectory.s_ddot[index] == 0.0
 
 
-# A random UR10 planner walk (random_requests.py, seed 71, its first 12 waypoints), blended at the
+# A random UR10 planner walk (random_requests.py, seed 71, its first 16 waypoints), blended at the
 # default tolerance: its tight blends between long lines are where the first LP stopped.
 UR10_WALK = np.array([
     [0.3428, -0.7104, 0.0432, 0.174, 0.7078, 0.9595], [0.6617, -0.6544, 0.1229, 0.3279, 1.1758, 0.8837],
@@ -1287,17 +1289,29 @@ UR10_WALK = np.array([
     [1.3425, -0.8901, 0.281, 0.0326, 0.9437, 1.1607], [1.0349, -1.0279, 0.4504, -0.2832, 1.6177, 0.7637],
     [1.9879, -1.3312, 0.8969, 0.5232, 1.4089, 0.8432], [1.9354, -1.1948, 0.5221, 0.7523, 1.3591, 0.4],
     [1.8357, -1.1497, 0.3548, 0.692, 1.7266, -0.1118], [1.8179, -1.654, 0.5488, 0.4575, 1.9121, 0.0039],
+    [1.8831, -1.8209, 0.5807, 0.2932, 1.8333, -0.3539], [1.9528, -1.9396, 0.6643, -0.1516, 2.0489, -0.3746],
+    [1.6145, -2.407, 0.5996, -0.0352, 1.8263, -0.2295], [1.4904, -2.3151, 0.7584, 0.2564, 2.0278, -0.2421],
 ])
 
 
 def test_a_first_lp_that_stops_inside_the_path_is_not_the_start():
-    """The first LP maximises sum x / bound; on this walk at 20 rad/s^3 it gave up nodes in the middle
-    of long lines (large bounds, small weights): stops inside the path, 38.7 s for TOPP-RA's 4.24 s,
-    and the sequential LP ended at 133 s, not converged, failing its dense check. The start that
-    weighs every node alike does not stop there; the faster start is taken: converged, feasible,
-    about 2.4 x TOPP-RA's time (at 20 rad/s^3 each tight blend is slow)."""
+    """On this walk at 20 rad/s^3 the first LP (sum x / bound) gives up nodes in the middle of long
+    lines (large bounds, small weights) and stops there; the LP weighing every node alike does not,
+    and is the faster start. From the stopping start the sequential LP ended at 72.7 s, not converged,
+    failing its dense check; from the faster one: 13.64 s, converged, feasible."""
     robot = robots.load_builtin("ur10")
     limits = Limits.for_robot(robot, 6, robot.joint_names, acceleration=11.726, jerk=20.0, torque=None)
-    result = time_optimal_jerk(JointPath(UR10_WALK, interpolation="blended"), limits, joint_names=robot.joint_names)
+    path = JointPath(UR10_WALK, interpolation="blended")
+    topp_time = topp.time_optimal(path, dataclasses.replace(limits, jerk=None)).trajectory
+    run = Run(path, limits, None, topp_time, 0.0, 0.0, None)
+    pilot = run.model(grids.timed_grid(*run.topp_times(), PILOT_STAGES, run.nodes, run.ramps))
+    bound = np.minimum(run.topp_bound(pilot), JERK_SCALE * np.minimum(pilot.jerk_speed_bound(),
+                                                                      pilot.ramp_speed_bound()))
+    weighted = scp.start(pilot, bound, initial_margins(pilot.N))
+    even = scp.start(pilot, bound, initial_margins(pilot.N), even=True)
+    assert np.any(pilot.node_x(weighted)[1:-1] <= 0.0) and np.all(pilot.node_x(even)[1:-1] > 0.0)
+    assert pilot.duration(even) < pilot.duration(weighted)
+
+    result = time_optimal_jerk(path, limits, joint_names=robot.joint_names)
     assert result.converged and result.check.feasible
     assert result.minimum_time < result.trajectory.duration < 3.0 * result.minimum_time

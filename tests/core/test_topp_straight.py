@@ -180,7 +180,7 @@ def test_collinear_waypoints_whose_knots_change_speed_are_not_called_the_optimum
     speed_change = topp.time_optimal(JointPath([[0.0], [1.0], [2.0]], [0.0, 1.0, 3.0], "linear"), limits)
     assert speed_change.trajectory.duration == pytest.approx(3.0, rel=1e-14)
     assert (speed_change.status, speed_change.converged, np.isnan(speed_change.estimated_excess)) == (
-        topp.runs.STOPS_AT_SPEED_CORNERS, False, True)
+        pipeline.INLINE_STOPS, False, True)
     chord = topp.time_optimal(JointPath([[0.0], [1.0], [2.0]], interpolation="linear"), limits)
     assert chord.trajectory.duration == pytest.approx(2.5, rel=1e-14) and chord.status == "exact"
     reversal = topp.time_optimal(JointPath([[0.0], [1.0], [0.0]], interpolation="linear"), limits)
