@@ -202,9 +202,6 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
     plan = problem.plan
     path_times = trajectory.waypoint_times()  # of the path's waypoints (repeats dropped)
     waypoint_times = path_times if problem.waypoint_index is None else path_times[problem.waypoint_index]
-    budget.check_samples(trajectory.duration, problem.sampling, problem.dof, frame=plan is not None,
-                         waypoints=path_times.size)
-
     t_verify = time.perf_counter()
     report = verify.check(trajectory, problem.limits, problem.robot)
     if not report.feasible:
@@ -212,6 +209,10 @@ def solve(problem: TrajectoryProblem, budget: Budget = DEFAULT_BUDGET) -> Soluti
             report, names, solved.solver.gridpoints, user_grid=problem.gridpoints is not None,
             frame=plan.frame if plan is not None else None, hint=solved.hint,
         )
+    # After the check: a refused motion is refused as such, not as too many samples (whose advice,
+    # followed, only led to the refusal)
+    budget.check_samples(trajectory.duration, problem.sampling, problem.dof, frame=plan is not None,
+                         waypoints=path_times.size)
     # measured on the dense check's samples, not evaluated again
     deviation = cartesian.tracking(plan, trajectory, report.times, report.positions) if plan is not None else None
     path_deviation = (

@@ -6,6 +6,8 @@ core.verify's dense check; and which requests it answers."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import ruckig
@@ -218,3 +220,29 @@ def test_a_waypoint_past_a_position_limit_is_refused_where_uniform_samples_miss_
         with pytest.raises(Infeasible) as caught:
             topp.time_optimal(path, limits, closed_form=closed_form)
         assert caught.value.details["limit"] == "position" and caught.value.field == ("waypoints",)
+
+
+def test_a_refused_motion_is_refused_as_such_before_the_sample_cap(monkeypatch) -> None:
+    """The dense check comes before the output's size: an answer it refuses (here made to read a
+    step in position) is that refusal even where sample_period would also exceed the cap, whose
+    advice would only have led to it."""
+    from core.budget import Budget
+    from core.errors import BudgetExceeded, ToppError
+
+    path = JointPath([[0.0], [1.0], [0.0]], interpolation="linear")
+    problem = pipeline.TrajectoryProblem(path, Limits.create(1, velocity=1.0, acceleration=2.0), ("a",),
+                                         sampling=Sampling(period=1e-6))
+    with pytest.raises(BudgetExceeded):
+        pipeline.solve(problem, Budget(max_samples=1000))
+    check = verify.check
+
+    def stepped(trajectory, *args, **kwargs):
+        report = check(trajectory, *args, **kwargs)
+        step = dataclasses.replace(report.worst["position_jump"], ratio=50.0, value=5e-5)
+        return dataclasses.replace(report, feasible=False, max_ratio={**report.max_ratio, "position_jump": 50.0},
+                                   worst={**report.worst, "position_jump": step})
+
+    monkeypatch.setattr(verify, "check", stepped)
+    with pytest.raises(ToppError) as refused:
+        pipeline.solve(problem, Budget(max_samples=1000))
+    assert not isinstance(refused.value, BudgetExceeded) and "discontinuous" in str(refused.value)
