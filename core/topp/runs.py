@@ -91,9 +91,9 @@ def time_optimal(
     the minimum time, and ``converged`` says whether the estimate confirmed it. Raises ``Infeasible`` when no trajectory
     satisfies the limits, with the limit, joint and path position where it fails.
     ``max_velocity_curve``: also compute ``TimeOptimalResult.s_dot_max`` on the final grid.
-    ``closed_form``: a straight run under velocity and acceleration limits without ``gridpoints`` is
-    its exact trapezoid (core.topp.straight: ``estimated_excess`` 0, no grid solved); False solves
-    it with TOPP-RA like any other.
+    ``closed_form``: a linear path under velocity and acceleration limits without ``gridpoints`` is
+    each straight run's exact trapezoid (core.topp.straight: ``estimated_excess`` 0, no grid
+    solved); False solves it with TOPP-RA like any other path.
 
     A path with corners (``path.corner_knots``, where q' jumps) stops at each of them: the
     corner-free runs are solved one after the other, each from rest at its starting corner to rest
