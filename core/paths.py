@@ -71,6 +71,7 @@ or a trajectory's samples) are from the polyline through the waypoints, for any 
 
 from __future__ import annotations
 
+from functools import cached_property
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -399,11 +400,7 @@ class JointPath:
         the path's model has a corner, knots that change the path speed or a waypoint off the line by
         rounding. The model stops there (s_dot is continuous, so q' s_dot would step) where the
         joints need not slow at all; at a reversal they must stop anyway."""
-        c = self.inline_corners
-        if not c.size:
-            return c
-        steps = np.diff(self.waypoints, axis=0)
-        return c[np.einsum("ij,ij->i", steps[c - 1], steps[c]) > 0]
+        return self._inline_kinds[1]
 
     @property
     def inline_corners(self) -> np.ndarray:
@@ -413,8 +410,14 @@ class JointPath:
         motion stops with zero acceleration (with a jerk limit q' s_ddot must not step), and every
         solver here stops at these too (its s_dot is continuous, s_ddot 0 at corners). Curved runs
         (cubic corners, core only) are not examined."""
+        back, on = self._inline_kinds
+        return np.union1d(back, on)
+
+    @cached_property
+    def _inline_kinds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The inline corners (indices) that reverse the path, and those that keep its direction."""
         if self.interpolation != "linear" or not self.corners.size:
-            return np.zeros(0, dtype=int)
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
         steps = np.diff(self.waypoints, axis=0)
         length = np.linalg.norm(steps, axis=1)
         unit = steps / length[:, None]
@@ -425,7 +428,7 @@ class JointPath:
             length[c - 1], length[c])
         back = np.linalg.norm(unit[c - 1] + unit[c], axis=1) <= tolerance
         on = np.linalg.norm(unit[c - 1] - unit[c], axis=1) <= tolerance
-        return c[back | on]
+        return c[back], c[on]
 
     @property
     def corner_knots(self) -> np.ndarray:

@@ -417,7 +417,7 @@ def _solve_jerk_limited(problem: TrajectoryProblem, budget: Budget) -> _Solved:
 def _solve_straight_runs(problem: TrajectoryProblem) -> _Solved:
     """Objective "time" with limits.jerk on a linear path with corners and kinematic limits: the
     S-curve of each straight run (core.jerk.straight), and the runs' minimum time without the jerk
-    limit in closed form (no TOPP-RA solve to compare: it took 0.35-5 s on 25-400 waypoints)."""
+    limit in closed form (so no comparison)."""
     _refuse_tolerance(problem, "the jerk-limited minimum time")
     result = jerk.straight.time_optimal_straight(problem.path, problem.limits)
     traj = result.trajectory
